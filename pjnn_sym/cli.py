@@ -1,0 +1,133 @@
+"""Command line: ``pjnn-sym generate|inspect DESIGN.py`` and the design scripts' ``main``.
+
+A design script defines ``design()`` returning a :class:`~pjnn_sym.Design` and ends with
+``if __name__ == "__main__": design_main(design)``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import re
+import runpy
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from . import codegen
+from .design import Design
+from .errors import PjnnSymError, ValidationError
+from .pipeline import Build, build
+from .report import model_summary, verification_summary
+
+
+def load_design(script: str | Path) -> Design:
+    """Run a design script (without its ``__main__`` block) and return its ``design()``."""
+    path = Path(script)
+    if not path.is_file():
+        raise ValidationError("DESIGN", f"{str(path)!r} is not a file",
+                              "the path of a design script such as designs/cart_pendulum.py")
+    namespace = runpy.run_path(str(path), run_name="pjnn_sym_design")
+    factory = namespace.get("design")
+    if not callable(factory):
+        raise ValidationError("DESIGN", f"{str(path)!r} defines no design() function",
+                              "a script defining design() -> pjnn_sym.Design")
+    result = factory()
+    if not isinstance(result, Design):
+        raise ValidationError("DESIGN", f"design() in {str(path)!r} returned {type(result).__name__}",
+                              "a pjnn_sym.Design (built with make_design)")
+    return result
+
+
+def parse_state(text: str, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Parse ``q=a,b,...,dq=c,d,...`` (``dq`` optional, default zero) into two n-vectors."""
+    expected = f"'q=v1,...,v{n}' optionally followed by ',dq=w1,...,w{n}'"
+    pieces = re.split(r"(?:^|[,;\s])(dq|q)\s*=", text.strip())
+    if pieces[0].strip(" ,;") or len(pieces) < 3:
+        raise ValidationError("--at", f"{text!r} is not of the form q=...,dq=...", expected)
+    values: dict[str, np.ndarray] = {}
+    for key, numbers in zip(pieces[1::2], pieces[2::2]):
+        if key in values:
+            raise ValidationError("--at", f"{text!r} gives {key} twice", expected)
+        try:
+            vector = np.array([float(v) for v in numbers.strip(" ,;").split(",")])
+        except ValueError:
+            raise ValidationError(f"--at {key}", f"{numbers!r} is not a list of numbers",
+                                  f"{n} comma-separated numbers") from None
+        if vector.shape != (n,) or not np.all(np.isfinite(vector)):
+            raise ValidationError(f"--at {key}", f"{numbers.strip(' ,;')!r} has {vector.size} "
+                                  "value(s)", f"{n} finite comma-separated numbers")
+        values[key] = vector
+    if "q" not in values:
+        raise ValidationError("--at", f"{text!r} gives no q", expected)
+    return values["q"], values.get("dq", np.zeros(n))
+
+
+def _print_build(b: Build, at: str | None) -> None:
+    q = dq = None
+    if at is not None:
+        q, dq = parse_state(at, b.dynamics.n)
+    print(model_summary(b, q, dq))
+    print()
+    print(verification_summary(b))
+
+
+def run_design(design: Design, out: str | Path | None = None, quiet: bool = False,
+               at: str | None = None) -> Path:
+    """Build, verify and generate ``design`` into ``out`` (default ``generated/<name>``)."""
+    target = Path(out) if out is not None else Path("generated") / design.name
+    b = build(design)
+    folder = codegen.generate(b)
+    if not quiet:
+        _print_build(b, at)
+    path = codegen.write(folder, target)
+    if not quiet:
+        print(f"\nwrote {path}/: " + ", ".join(sorted(folder.files)))
+    return path
+
+
+def _fail(error: PjnnSymError) -> int:
+    print(f"pjnn-sym: error: {error}", file=sys.stderr)
+    return 2
+
+
+def design_main(factory: Callable[[], Design], argv: Sequence[str] | None = None) -> int:
+    """``python designs/<name>.py [--out DIR] [--quiet] [--at STATE]``."""
+    parser = argparse.ArgumentParser(description="Derive, verify and generate this design.")
+    parser.add_argument("--out", help="output folder (default generated/<name>)")
+    parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
+    parser.add_argument("--at", help="also print the model at a state, e.g. 'q=0,0.1,dq=0,0'")
+    args = parser.parse_args(argv)
+    try:
+        run_design(factory(), args.out, args.quiet, args.at)
+    except PjnnSymError as error:
+        sys.exit(_fail(error))
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``pjnn-sym`` console script."""
+    parser = argparse.ArgumentParser(prog="pjnn-sym", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True)
+    gen = commands.add_parser("generate", help="derive, verify and write generated/<name>/")
+    gen.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
+    gen.add_argument("--out", help="output folder (default generated/<name>)")
+    gen.add_argument("--quiet", action="store_true")
+    ins = commands.add_parser("inspect", help="print the derived model and its verification")
+    ins.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
+    ins.add_argument("--at", help="state for numeric values, e.g. 'q=0,0.1,dq=0,0'")
+    args = parser.parse_args(argv)
+    try:
+        design = load_design(args.design)
+        if args.command == "generate":
+            run_design(design, args.out, args.quiet)
+        else:
+            _print_build(build(design), args.at)
+    except PjnnSymError as error:
+        return _fail(error)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,347 @@
+"""Stage 2 — the manipulator dynamics from the Lagrangian (paper eqs. (4)–(5)).
+
+``derive(robot)`` builds, in CasADi ``SX``, the kinetic energy ``T(q, q̇)`` from the link
+velocities, the potential energy ``V(q)``, and
+
+* ``M(q) = ∂²T/∂q̇²`` (the mass matrix),
+* ``C(q, q̇)`` from the Christoffel symbols of the first kind,
+  ``C_kj = Σ_i ½ (∂M_kj/∂q_i + ∂M_ki/∂q_j - ∂M_ij/∂q_k) q̇_i = ½ (Ṁ + J - Jᵀ)_kj`` with
+  ``J = ∂(M q̇)/∂q``; both ``Ṁ`` and ``J`` come from the one Jacobian ``∂ vec(M)/∂q``,
+* ``g(q) = ∂V/∂q``,
+* the noise-free forward dynamics ``q̈ = M⁻¹ (I0ᵀ τ_a - C q̇ - g)`` by an ``LDLᵀ`` solve
+  (no explicit inverse; ``M`` is SPD, see DESIGN.md).
+
+``check_properties(dynamics)`` is the property check any user can run on any robot: ``M``
+symmetric positive definite, ``Ṁ - 2C`` skew-symmetric, the forward dynamics solving (5), and
+energy conserved by the unforced dynamics over an accurate integration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .errors import ModelError, VerificationError
+from .robot import Robot
+from .sampling import sample_states
+
+
+def rpy_matrix(rpy: tuple[float, float, float]) -> np.ndarray:
+    """Rotation ``Rz(yaw) Ry(pitch) Rx(roll)`` (URDF convention) as a numpy 3×3 matrix."""
+    roll, pitch, yaw = rpy
+    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
+                              np.cos(yaw), np.sin(yaw))
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cr, -sr], [0.0, sr, cr]])
+    ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    return rz @ ry @ rx
+
+
+def _constant(matrix: np.ndarray) -> ca.SX:
+    """A numeric matrix as SX, with exact zeros and ones kept structural (cleaner expressions)."""
+    matrix = np.where(np.abs(matrix) < 1e-15, 0.0, matrix)
+    matrix = np.where(np.abs(matrix - 1.0) < 1e-15, 1.0, matrix)
+    matrix = np.where(np.abs(matrix + 1.0) < 1e-15, -1.0, matrix)
+    return ca.sparsify(ca.SX(ca.DM(matrix)))
+
+
+def axis_angle_rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
+    """Rotation by ``angle`` about the unit ``axis`` (Rodrigues): ``cI + (1-c) a aᵀ + s [a]×``."""
+    c, s = ca.cos(angle), ca.sin(angle)
+    a = np.asarray(axis, dtype=float)
+    outer = _constant(np.outer(a, a))
+    cross = _constant(np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]]))
+    return c * _constant(np.eye(3) - np.outer(a, a)) + outer + s * cross
+
+
+@dataclass(frozen=True, eq=False)
+class Dynamics:
+    """Symbolic dynamics ``M q̈ + C q̇ + g = I0ᵀ τ_a`` of a robot (noise-free part of (5)).
+
+    Attributes
+    ----------
+    robot : Robot
+    q, dq : SX (n×1)
+        Joint coordinates and velocities, named ``q_<link>`` and ``dq_<link>``.
+    tau_a : SX ((n-1)×1)
+        Actuated joint torques/forces, named ``tau_<link>``.
+    kinetic, potential : SX (scalar)
+        ``T(q, q̇)`` (J) and ``V(q)`` (J).
+    M, C, g : SX
+        Mass matrix (n×n), Christoffel Coriolis matrix (n×n), gravity vector (n×1).
+    ddq : SX (n×1)
+        Noise-free forward dynamics.
+    """
+
+    robot: Robot
+    q: ca.SX
+    dq: ca.SX
+    tau_a: ca.SX
+    kinetic: ca.SX
+    potential: ca.SX
+    M: ca.SX
+    C: ca.SX
+    g: ca.SX
+    ddq: ca.SX
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def n(self) -> int:
+        return self.robot.n
+
+    def function(self, label: str) -> ca.Function:
+        """A cached numeric CasADi Function: ``"M"``, ``"C"``, ``"g"``, ``"ddq"``, ``"energy"``
+        or ``"Mdot"`` (``Ṁ = Σ_i ∂M/∂q_i q̇_i`` by forward-mode AD, independent of ``C``)."""
+        if label not in self._cache:
+            q, dq, tau = self.q, self.dq, self.tau_a
+            if label == "Mdot":
+                mdot = ca.reshape(ca.jtimes(ca.vec(self.M), q, dq), self.n, self.n)
+                fn = ca.Function("Mdot", [q, dq], [mdot], ["q", "dq"], ["Mdot"])
+            else:
+                table = {
+                    "M": ([q], [self.M], ["q"], ["M"]),
+                    "C": ([q, dq], [self.C], ["q", "dq"], ["C"]),
+                    "g": ([q], [self.g], ["q"], ["g"]),
+                    "ddq": ([q, dq, tau], [self.ddq], ["q", "dq", "tau_a"], ["ddq"]),
+                    "energy": ([q, dq], [self.kinetic, self.potential], ["q", "dq"], ["T", "V"]),
+                }
+                if label not in table:
+                    raise KeyError(f"unknown dynamics function {label!r}; known: "
+                                   f"{sorted(table) + ['Mdot']}")
+                inputs, outputs, names_in, names_out = table[label]
+                fn = ca.Function(label, inputs, outputs, names_in, names_out)
+            self._cache[label] = fn
+        return self._cache[label]
+
+
+def _kinematics(robot: Robot, q: ca.SX, dq: ca.SX) -> tuple[ca.SX, ca.SX]:
+    """Kinetic and potential energy of the chain.
+
+    Velocities are propagated in body frames (``ω_i``, ``v_i`` of each frame origin) together
+    with ``|v_i|²`` computed rotation-invariantly (``|Rᵀu|² = |u|²``), so that the kinetic energy
+    has no ``sin² + cos²`` left for CasADi, which does not simplify trigonometry, to carry. The
+    potential energy uses the world-frame centres of mass.
+    """
+    zero = ca.SX.zeros(3, 1)
+    omega, velocity, speed2 = zero, zero, ca.SX(0)  # base: at rest
+    rotation, position = ca.SX.eye(3), zero  # world pose of the parent frame
+    kinetic = ca.SX(0)
+    potential = ca.SX(0)
+    gravity = _constant(np.array(robot.gravity).reshape(3, 1))
+    for i, link in enumerate(robot.links):
+        xyz = _constant(np.array(link.origin_xyz).reshape(3, 1))
+        placement = _constant(rpy_matrix(link.origin_rpy))
+        axis = _constant(np.array(link.axis).reshape(3, 1))
+        # velocity of the joint origin, in the parent frame, and its squared norm
+        lever = ca.cross(omega, xyz)
+        speed2 = speed2 + 2.0 * ca.dot(velocity, lever) + ca.dot(lever, lever)
+        velocity = placement.T @ (velocity + lever)
+        omega = placement.T @ omega
+        position = position + rotation @ xyz
+        rotation = rotation @ placement
+        if link.is_revolute:
+            joint = axis_angle_rotation(np.array(link.axis), q[i])
+            velocity = joint.T @ velocity
+            omega = joint.T @ omega + axis * dq[i]
+            rotation = rotation @ joint
+        else:
+            lever = ca.cross(omega, axis * q[i])
+            speed2 = speed2 + 2.0 * ca.dot(velocity, lever) + ca.dot(lever, lever)
+            velocity = velocity + lever
+            speed2 = speed2 + 2.0 * dq[i] * ca.dot(velocity, axis) + dq[i] ** 2
+            velocity = velocity + axis * dq[i]
+            position = position + rotation @ (axis * q[i])
+        com = _constant(np.array(link.com).reshape(3, 1))
+        lever = ca.cross(omega, com)
+        com_speed2 = speed2 + 2.0 * ca.dot(velocity, lever) + ca.dot(lever, lever)
+        inertia = _constant(np.array(link.inertia))
+        kinetic = kinetic + 0.5 * link.mass * com_speed2 + 0.5 * ca.dot(omega, inertia @ omega)
+        potential = potential - link.mass * ca.dot(gravity, position + rotation @ com)
+    return kinetic, potential
+
+
+def christoffel(M: ca.SX, q: ca.SX, dq: ca.SX) -> ca.SX:
+    """Coriolis matrix from the Christoffel symbols, with one Jacobian of ``vec(M)``.
+
+    With ``D = ∂ vec(M)/∂q`` (n²×n), ``Ṁ = reshape(D q̇)`` and
+    ``J = [reshape(D[:, j]) q̇]_j = ∂(M q̇)/∂q``; then ``C = ½ (Ṁ + J - Jᵀ)``, so that
+    ``Ṁ - 2C = Jᵀ - J`` is skew-symmetric by construction.
+    """
+    n = q.numel()
+    dvec = ca.jacobian(ca.vec(M), q)
+    mdot = ca.reshape(dvec @ dq, n, n)
+    jac = ca.horzcat(*[ca.reshape(dvec[:, j], n, n) @ dq for j in range(n)])
+    return 0.5 * (mdot + jac - jac.T)
+
+
+def spd_solve(A: ca.SX, b: ca.SX) -> ca.SX:
+    """Solve ``A x = b`` for a symbolic SPD ``A`` by ``LDLᵀ`` (no explicit inverse)."""
+    if A.shape == (1, 1):
+        return b / A
+    D, LT, p = ca.ldl(A)
+    return ca.ldl_solve(b, D, LT, p)
+
+
+def derive(robot: Robot, samples: int = 64, seed: int = 0) -> Dynamics:
+    """Derive the symbolic dynamics of ``robot`` from its Lagrangian ``L = T - V``.
+
+    Raises
+    ------
+    ModelError
+        If ``M`` is singular (a joint that moves no mass or inertia) at a sampled state.
+    """
+    n = robot.n
+    names = robot.joint_names
+    q = ca.vertcat(*[ca.SX.sym(f"q_{name}") for name in names])
+    dq = ca.vertcat(*[ca.SX.sym(f"dq_{name}") for name in names])
+    tau_a = ca.vertcat(*[ca.SX.sym(f"tau_{name}") for name in names[:-1]])
+    kinetic, potential = _kinematics(robot, q, dq)
+    M = ca.hessian(kinetic, dq)[0]  # (4)-(5): M = ∂²T/∂q̇²
+    C = christoffel(M, q, dq)
+    g = ca.gradient(potential, q)
+    rhs = ca.vertcat(tau_a, ca.SX(0)) - C @ dq - g  # I0ᵀ τ_a - C q̇ - g
+    ddq = spd_solve(M, rhs)
+    dynamics = Dynamics(robot, q, dq, tau_a, kinetic, potential, M, C, g, ddq)
+    _require_nonsingular(dynamics, samples, seed)
+    return dynamics
+
+
+def _require_nonsingular(dynamics: Dynamics, samples: int, seed: int) -> None:
+    robot = dynamics.robot
+    mass_matrix = dynamics.function("M")
+    qs, _ = sample_states(robot, samples, seed)
+    for qk in qs:
+        M = np.array(mass_matrix(qk))
+        eigenvalues, vectors = np.linalg.eigh(0.5 * (M + M.T))
+        if eigenvalues[0] <= 1e-12 * max(eigenvalues[-1], 1e-300):
+            joint = robot.joint_names[int(np.argmax(np.abs(vectors[:, 0])))]
+            raise ModelError(
+                f"robot {robot.name!r}: the mass matrix is singular at q = {np.round(qk, 4)} "
+                f"(eigenvalues {np.array2string(eigenvalues, precision=3)}); joint {joint!r} "
+                "moves no mass or inertia there. Give its link a mass off the joint axis "
+                "(revolute) or make sure no two joints produce the same motion.")
+
+
+@dataclass(frozen=True)
+class PropertyReport:
+    """Outcome of :func:`check_properties`: worst relative residual of each property.
+
+    Attributes
+    ----------
+    samples : int
+        Number of sampled states.
+    symmetry : float
+        ``max ‖M - Mᵀ‖ / ‖M‖``.
+    definiteness : float
+        ``min λ_min(M) / λ_max(M)`` (must be > 0).
+    skew : float
+        ``max ‖N + Nᵀ‖ / (‖Ṁ‖ + 2‖C‖)`` with ``N = Ṁ - 2C`` and ``Ṁ`` by forward-mode AD.
+    forward_dynamics : float
+        ``max ‖M q̈ + C q̇ + g - I0ᵀ τ_a‖ / (‖M q̈‖ + ‖C q̇‖ + ‖g‖ + ‖τ_a‖)`` for the derived ``q̈``.
+    energy_drift : float
+        ``max |E(t) - E(0)| / max T`` along unforced trajectories integrated with DOP853.
+    tolerances : dict
+        The bound each figure is held to.
+    """
+
+    samples: int
+    symmetry: float
+    definiteness: float
+    skew: float
+    forward_dynamics: float
+    energy_drift: float
+    tolerances: dict
+
+    def failures(self) -> list[str]:
+        """Human-readable list of the properties that do not hold."""
+        out = []
+        t = self.tolerances
+        if not self.symmetry <= t["symmetry"]:
+            out.append(f"M is not symmetric (relative asymmetry {self.symmetry:.3g})")
+        if not self.definiteness > 0.0:
+            out.append(f"M is not positive definite (min λ_min/λ_max {self.definiteness:.3g})")
+        if not self.skew <= t["skew"]:
+            out.append(f"Ṁ - 2C is not skew-symmetric (relative residual {self.skew:.3g})")
+        if not self.forward_dynamics <= t["forward_dynamics"]:
+            out.append(f"forward dynamics do not solve (5) (residual {self.forward_dynamics:.3g})")
+        if not self.energy_drift <= t["energy_drift"]:
+            out.append(f"energy is not conserved unforced (relative drift "
+                       f"{self.energy_drift:.3g})")
+        return out
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures()
+
+
+DEFAULT_TOLERANCES = {"symmetry": 1e-13, "skew": 1e-12, "forward_dynamics": 1e-11,
+                      "energy_drift": 1e-7}
+
+
+def check_properties(dynamics: Dynamics, samples: int = 32, seed: int = 1,
+                     trajectories: int = 3, horizon_s: float = 1.0) -> PropertyReport:
+    """Check the physical properties of derived dynamics at seeded random states.
+
+    The energy check integrates ``M q̈ = -C q̇ - g`` (solved numerically here, independently of
+    the derived forward dynamics) with scipy's DOP853 at ``rtol = 1e-11`` and measures the drift
+    of ``E = T + V``. A deliberately broken ``C`` or ``g`` fails it.
+    """
+    robot = dynamics.robot
+    n = robot.n
+    fM, fC, fg = dynamics.function("M"), dynamics.function("C"), dynamics.function("g")
+    fddq, fMdot, fE = dynamics.function("ddq"), dynamics.function("Mdot"), dynamics.function("energy")
+    rng = np.random.default_rng(seed)
+    qs, dqs = sample_states(robot, samples, seed)
+    symmetry = skew = residual = 0.0
+    definiteness = np.inf
+    for qk, dqk in zip(qs, dqs):
+        M = np.array(fM(qk))
+        C = np.array(fC(qk, dqk))
+        g = np.array(fg(qk)).ravel()
+        Mdot = np.array(fMdot(qk, dqk))
+        symmetry = max(symmetry, np.linalg.norm(M - M.T) / np.linalg.norm(M))
+        eigenvalues = np.linalg.eigvalsh(0.5 * (M + M.T))
+        definiteness = min(definiteness, eigenvalues[0] / eigenvalues[-1])
+        N = Mdot - 2.0 * C
+        skew = max(skew, np.linalg.norm(N + N.T)
+                   / max(np.linalg.norm(Mdot) + 2.0 * np.linalg.norm(C), 1e-300))
+        tau = rng.normal(0.0, 5.0, n - 1)
+        ddq = np.array(fddq(qk, dqk, tau)).ravel()
+        forcing = np.concatenate([tau, [0.0]])
+        lhs = M @ ddq + C @ dqk + g - forcing
+        scale = (np.linalg.norm(M @ ddq) + np.linalg.norm(C @ dqk) + np.linalg.norm(g)
+                 + np.linalg.norm(tau))
+        residual = max(residual, np.linalg.norm(lhs) / max(scale, 1e-300))
+
+    def unforced(_t: float, x: np.ndarray) -> np.ndarray:
+        qk, dqk = x[:n], x[n:]
+        M = np.array(fM(qk))
+        rhs = -np.array(fC(qk, dqk)) @ dqk - np.array(fg(qk)).ravel()
+        return np.concatenate([dqk, np.linalg.solve(M, rhs)])
+
+    drift = 0.0
+    for qk, dqk in zip(qs[:trajectories], dqs[:trajectories]):
+        solution = solve_ivp(unforced, (0.0, horizon_s), np.concatenate([qk, dqk]),
+                             method="DOP853", rtol=1e-11, atol=1e-12, dense_output=False,
+                             t_eval=np.linspace(0.0, horizon_s, 51))
+        energies = np.array([[float(v) for v in fE(x[:n], x[n:])] for x in solution.y.T])
+        total = energies.sum(axis=1)
+        scale = max(float(np.max(np.abs(energies[:, 0]))), 1e-300)
+        drift = max(drift, float(np.max(np.abs(total - total[0]))) / scale)
+
+    return PropertyReport(samples, float(symmetry), float(definiteness), float(skew),
+                          float(residual), drift, dict(DEFAULT_TOLERANCES))
+
+
+def require_properties(report: PropertyReport, name: str) -> None:
+    """Raise :class:`VerificationError` if any property of ``report`` fails."""
+    if not report.passed:
+        raise VerificationError(f"robot {name!r}: the derived dynamics fail their property "
+                                "check: " + "; ".join(report.failures()))
+
+
+__all__ = ["Dynamics", "derive", "christoffel", "spd_solve", "check_properties",
+           "require_properties", "PropertyReport", "ModelError"]

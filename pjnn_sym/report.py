@@ -1,0 +1,125 @@
+"""Readable text of the derived model: symbolic (common subexpressions named) and numeric."""
+
+from __future__ import annotations
+
+import re
+
+import casadi as ca
+import numpy as np
+
+from .partition import BLOCK_NAMES
+from .pipeline import Build
+
+_STRUCTURAL_ZERO = re.compile(r"(?<![\w.])00(?![\w.])")  # CasADi prints structural zeros as 00
+
+_DISPLAY = {
+    "M": ("M", "mass matrix, (5)"), "C": ("C", "Coriolis, Christoffel form, (5)"),
+    "g": ("g", "gravity, (5)"),
+    "M_a": ("M_a", "(4)"), "M_ab": ("M_ab", "(4)"), "M_ba": ("M_ba", "(4)"), "M_b": ("M_b", "(4)"),
+    "C_a": ("C_a", "(4)"), "C_ab": ("C_ab", "(4)"), "C_ba": ("C_ba", "(4)"), "C_b": ("C_b", "(4)"),
+    "g_a": ("g_a", "(4)"), "g_b": ("g_b", "(4)"),
+    "S_a": ("S_a", "Schur complement of M_a, (6)"), "S_b": ("S_b", "Schur complement of M_b, (6)"),
+    "calM": ("𝓜", "= S_b, (8)"), "calS": ("𝓢", "= S_b I0 M⁻¹ = [I, -M_ab/M_b], (8)"),
+    "calC_a": ("𝓒_a", "(8)"), "calC_b": ("𝓒_b", "(8)"), "calG": ("𝓖", "= 𝓢 g, (8)"),
+    "A_a": ("A_a", "(12)"), "A_b": ("A_b", "(12)"), "B": ("B", "(12)"),
+}
+
+
+def _split_definitions(text: str) -> tuple[list[str], str]:
+    """Split CasADi's ``@1=expr, @2=expr, body`` printing into definitions and body."""
+    definitions = []
+    text = text.strip()
+    while text.startswith("@"):
+        depth = 0
+        for i, char in enumerate(text):
+            if char in "([":
+                depth += 1
+            elif char in ")]":
+                depth -= 1
+            elif char == "," and depth == 0:
+                definitions.append(text[:i].strip())
+                text = text[i + 1:].strip()
+                break
+        else:
+            break
+    return definitions, text
+
+
+_NUMBER = re.compile(r"^-?\d+(\.\d*)?(e[-+]?\d+)?$")
+
+
+def _inline_constants(definitions: list[str], body: str) -> tuple[list[str], str]:
+    """Put back subexpressions that are bare numbers (CasADi names repeated constants too)."""
+    kept = []
+    for definition in definitions:
+        name, _, value = definition.partition("=")
+        if _NUMBER.match(value.strip()):
+            token = re.compile(re.escape(name.strip()) + r"(?!\d)")
+            body = token.sub(value.strip(), body)
+            kept = [token.sub(value.strip(), d) for d in kept]
+        else:
+            kept.append(definition)
+    return kept, body
+
+
+def format_symbolic(label: str, note: str, expr: ca.SX) -> str:
+    """One matrix as text: its named common subexpressions, then the matrix."""
+    definitions, body = _inline_constants(*_split_definitions(str(expr)))
+    lines = [f"{label}  [{note}]  ({expr.size1()}x{expr.size2()})"]
+    lines += [f"    {line}" for line in _STRUCTURAL_ZERO.sub("0", body).splitlines()]
+    if definitions:
+        lines.append("  where " + definitions[0].replace("=", " = ", 1))
+        lines += ["        " + d.replace("=", " = ", 1) for d in definitions[1:]]
+    return "\n".join(lines)
+
+
+def format_numeric(label: str, value: np.ndarray) -> str:
+    text = np.array2string(np.atleast_2d(value), precision=6, suppress_small=True,
+                           max_line_width=100)
+    return f"{label} =\n" + "\n".join("    " + row for row in text.splitlines())
+
+
+def model_summary(b: Build, q: np.ndarray | None = None, dq: np.ndarray | None = None) -> str:
+    """The derived model and subsystem matrices, symbolically and (optionally) at ``(q, dq)``."""
+    d, part = b.dynamics, b.partition
+    robot = b.design.robot
+    out = [f"design {b.design.name!r}: {b.design.description}".rstrip(": "),
+           f"  joints q = [{', '.join(robot.joint_names)}] "
+           f"({', '.join(link.joint for link in robot.links)}); passive: {robot.joint_names[-1]}"]
+    symbolic = {"M": d.M, "C": d.C, "g": d.g}
+    symbolic.update({k: getattr(part, k) for k in BLOCK_NAMES})
+    out.append("\n-- symbolic model --")
+    for key, expr in symbolic.items():
+        label, note = _DISPLAY[key]
+        out.append(format_symbolic(label, note, expr))
+    if q is not None:
+        dq = np.zeros(d.n) if dq is None else dq
+        out.append(f"\n-- numeric at q = {np.array2string(q, precision=4)}, "
+                   f"dq = {np.array2string(dq, precision=4)} --")
+        numeric = {"M": np.array(d.function("M")(q)), "C": np.array(d.function("C")(q, dq)),
+                   "g": np.array(d.function("g")(q)).T}
+        numeric.update(part.evaluate(q, dq))
+        for key, value in numeric.items():
+            out.append(format_numeric(_DISPLAY[key][0], value))
+    return "\n".join(out)
+
+
+def verification_summary(b: Build) -> str:
+    """The measured residual of every check, with its bound."""
+    p, r = b.properties, b.partition_report
+    t = p.tolerances
+    rows = [
+        ("M symmetric", p.symmetry, f"<= {t['symmetry']:g}"),
+        ("M positive definite (min λmin/λmax)", p.definiteness, "> 0"),
+        ("Ṁ - 2C skew-symmetric", p.skew, f"<= {t['skew']:g}"),
+        ("forward dynamics solve (5)", p.forward_dynamics, f"<= {t['forward_dynamics']:g}"),
+        ("energy drift, unforced, 1 s", p.energy_drift, f"<= {t['energy_drift']:g}"),
+        ("block inverse (6) vs inv(M)", r.block_inverse, f"<= {r.tolerance:g}"),
+        ("𝓢, 𝓒, 𝓖 (8) vs inv(M) formulas", r.calS, f"<= {r.tolerance:g}"),
+        ("(9)+(10) reproduce (5)", r.subsystems, f"<= {r.tolerance:g}"),
+        ("state space (11) vs (5)", r.state_space, f"<= {r.tolerance:g}"),
+    ]
+    width = max(len(name) for name, _, _ in rows)
+    lines = [f"-- verification ({p.samples} seeded states) --"]
+    lines += [f"  {name:<{width}}  {value:9.2e}  ({bound})" for name, value, bound in rows]
+    return "\n".join(lines)

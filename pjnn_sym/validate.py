@@ -1,0 +1,109 @@
+"""Small validation helpers with named messages (one place, used by every stage).
+
+Each helper returns the value converted to its canonical form (float, tuple, numpy array) or
+raises :class:`~pjnn_sym.errors.ValidationError` naming the field.
+"""
+
+from __future__ import annotations
+
+import keyword
+import math
+import re
+from collections.abc import Iterable, Mapping
+
+import numpy as np
+
+from .errors import ValidationError
+
+_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+
+def check_identifier(name: str, value: object) -> str:
+    """A C- and Python-safe identifier (used for design, link and joint names)."""
+    if not isinstance(value, str) or not _IDENTIFIER.match(value) or keyword.iskeyword(value):
+        raise ValidationError(name, f"{value!r} is not a valid identifier",
+                              "letters, digits and '_', not starting with a digit")
+    return value
+
+
+def check_real(name: str, value: object) -> float:
+    """A finite real number."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValidationError(name, f"{value!r} is not a real number", "a finite real number")
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValidationError(name, f"{value!r} is not finite", "a finite real number")
+    return value
+
+
+def check_positive(name: str, value: object, unit: str = "") -> float:
+    """A finite real number > 0."""
+    value = check_real(name, value)
+    if value <= 0.0:
+        suffix = f" {unit}" if unit else ""
+        raise ValidationError(name, f"{value!r}{suffix} is not positive", f"a value > 0{suffix}")
+    return value
+
+
+def check_array(name: str, value: object, shape: tuple[int, ...]) -> np.ndarray:
+    """A finite real array of exactly ``shape`` (returned as a new float64 array)."""
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValidationError(name, f"{value!r} is not a numeric array",
+                              f"a finite real array of shape {shape}") from None
+    if array.shape != shape:
+        raise ValidationError(name, f"has shape {array.shape}", f"shape {shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValidationError(name, f"has non-finite entries {array.tolist()}",
+                              "finite real entries")
+    return array
+
+
+def check_symmetric(name: str, value: object, n: int, rtol: float = 1e-12) -> np.ndarray:
+    """A finite real symmetric ``n × n`` matrix (returned symmetrised exactly)."""
+    matrix = check_array(name, value, (n, n))
+    scale = max(float(np.max(np.abs(matrix))), 1e-300)
+    asym = float(np.max(np.abs(matrix - matrix.T)))
+    if asym > rtol * scale:
+        raise ValidationError(name, f"is not symmetric (max |A - A^T| = {asym:.3g})",
+                              f"a symmetric {n}x{n} matrix")
+    return 0.5 * (matrix + matrix.T)
+
+
+def check_spd(name: str, value: object, n: int, semidefinite: bool = False,
+              rtol: float = 1e-12) -> np.ndarray:
+    """A symmetric positive definite (or, with ``semidefinite``, PSD) ``n × n`` matrix."""
+    matrix = check_symmetric(name, value, n, rtol)
+    eigenvalues = np.linalg.eigvalsh(matrix)
+    scale = max(float(np.max(np.abs(eigenvalues))), 1e-300)
+    lowest = float(eigenvalues[0])
+    if semidefinite:
+        if lowest < -rtol * scale * 10:
+            raise ValidationError(name, f"is not positive semi-definite (eigenvalues "
+                                  f"{np.array2string(eigenvalues, precision=4)})",
+                                  f"a symmetric positive semi-definite {n}x{n} matrix")
+    elif lowest <= rtol * scale * 10 or scale <= 1e-300:
+        raise ValidationError(name, f"is not positive definite (eigenvalues "
+                              f"{np.array2string(eigenvalues, precision=4)})",
+                              f"a symmetric positive definite {n}x{n} matrix")
+    return matrix
+
+
+def check_choice(name: str, value: object, choices: Iterable[str]) -> str:
+    """One of a fixed set of strings."""
+    choices = tuple(choices)
+    if value not in choices:
+        raise ValidationError(name, f"{value!r} is not a known option",
+                              "one of " + ", ".join(repr(c) for c in choices))
+    return value  # type: ignore[return-value]
+
+
+def check_options(name: str, options: Mapping[str, object], allowed: Iterable[str]) -> dict:
+    """Reject unknown keys of an option mapping."""
+    allowed = tuple(allowed)
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise ValidationError(name, "unknown option(s) " + ", ".join(map(repr, unknown)),
+                              "options among " + ", ".join(map(repr, allowed)))
+    return dict(options)
