@@ -1,0 +1,180 @@
+"""Stage 'codegen': the generated C compiles cleanly, has no heap and no writable globals,
+equals the CasADi Functions, and the committed folders are reproduced byte for byte."""
+
+from __future__ import annotations
+
+import builtins
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from conftest import DESIGNS, ROOT, design_path, relative_error
+from pjnn_sym import ValidationError, codegen
+from pjnn_sym.fileio import write_tree_atomically
+from pjnn_sym.sampling import sample_states
+
+STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+BUILD_PRODUCTS = (".o", ".a", ".so")
+
+
+@pytest.fixture(scope="session")
+def folders(builds, tmp_path_factory):
+    """Each design generated afresh into a temporary folder and built with its Makefile."""
+    root = tmp_path_factory.mktemp("generated")
+    out = {}
+    for name, b in builds.items():
+        folder = codegen.generate(b)
+        path = codegen.write(folder, root / name)
+        subprocess.run(["make", "-s", "-C", str(path), "CFLAGS=-O2 " + " ".join(STRICT)],
+                       check=True, capture_output=True, text=True)
+        out[name] = (folder, path)
+    return out
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_makefile_builds_both_libraries(folders, name):
+    _, path = folders[name]
+    assert (path / f"lib{name}.a").stat().st_size > 0
+    assert (path / f"lib{name}.so").stat().st_size > 0
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+@pytest.mark.parametrize("compiler", ["gcc", "clang"])
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_c_compiles_warning_free(folders, tmp_path, name, compiler, real):
+    if shutil.which(compiler) is None:
+        pytest.skip(f"{compiler} is not installed on this machine")
+    _, path = folders[name]
+    flags = STRICT + ([] if real == "double" else ["-Dcasadi_real=float"])
+    result = subprocess.run([compiler, *flags, "-O2", "-c", str(path / f"{name}.c"),
+                             "-o", str(tmp_path / "x.o")], capture_output=True, text=True)
+    assert result.returncode == 0 and result.stderr == "", result.stderr
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_no_heap_and_no_writable_globals(folders, name):
+    _, path = folders[name]
+    symbols = subprocess.run(["nm", str(path / f"{name}.o")], capture_output=True, text=True,
+                             check=True).stdout.splitlines()
+    kinds = {line.split()[-2]: line for line in symbols if len(line.split()) >= 2}
+    writable = [line for line in symbols if line.split()[-2] in "DdBbCGgSs"]
+    assert writable == [], f"writable data in the generated object: {writable}"
+    undefined = {line.split()[-1] for line in symbols if line.split()[-2] == "U"}
+    assert undefined <= {"sin", "cos", "sincos", "tan", "sqrt", "exp", "log", "pow", "fabs",
+                         "tanh", "atan2", "fmin", "fmax", "floor", "ceil"}, undefined
+    source = (path / f"{name}.c").read_text()
+    for call in ("malloc", "calloc", "realloc", "free("):
+        assert call not in source
+    assert kinds  # nm listed something
+
+
+def _random_inputs(fn: ca.Function, dyn, rng, q, dq):
+    values = []
+    for i in range(fn.n_in()):
+        arg = fn.name_in(i)
+        values.append({"q": q, "dq": dq}.get(arg, rng.normal(0.0, 10.0, fn.size1_in(i))))
+    return values
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_compiled_c_equals_casadi_function(builds, folders, name):
+    folder, path = folders[name]
+    dyn = builds[name].dynamics
+    rng = np.random.default_rng(12)
+    qs, dqs = sample_states(dyn.robot, 200, seed=12)
+    for fn in folder.functions:
+        compiled = ca.external(fn.name(), str(path / f"lib{name}.so"))
+        assert compiled.n_in() == fn.n_in() and compiled.n_out() == fn.n_out()
+        worst = 0.0
+        for q, dq in zip(qs, dqs):
+            args = _random_inputs(fn, dyn, rng, q, dq)
+            for expected, actual in zip(fn.call(args), compiled.call(args)):
+                worst = max(worst, relative_error(actual, expected))
+        assert worst < 1e-12, (fn.name(), worst)
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_manifest_describes_every_function(folders, name):
+    folder, path = folders[name]
+    manifest = json.loads((path / "manifest.json").read_text())
+    assert manifest["generator"]["name"] == "pjnn_sym"
+    assert manifest["generator"]["casadi"] == ca.__version__
+    n = manifest["dimensions"]["n"]
+    expected = {f"{name}_{fn}" for fn in ("mass_matrix", "coriolis", "gravity", "forward_dynamics")}
+    assert set(manifest["functions"]) == expected
+    for fn in folder.functions:
+        entry = manifest["functions"][fn.name()]
+        assert [a["name"] for a in entry["inputs"]] == [fn.name_in(i) for i in range(fn.n_in())]
+        assert [a["shape"] for a in entry["inputs"]] == [list(fn.size_in(i)) for i in range(fn.n_in())]
+        assert [a["shape"] for a in entry["outputs"]] == [list(fn.size_out(i)) for i in range(fn.n_out())]
+    assert manifest["functions"][f"{name}_mass_matrix"]["outputs"][0]["shape"] == [n, n]
+    assert manifest["functions"][f"{name}_forward_dynamics"]["inputs"][2]["shape"] == [n - 1, 1]
+    assert len(manifest["robot"]["links"]) == n
+
+
+def _tracked_files(folder):
+    return {p.name for p in folder.iterdir() if p.is_file() and not p.name.endswith(BUILD_PRODUCTS)}
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_regeneration_reproduces_committed_folder(builds, name):
+    """The committed generated/<name>/ is exactly what the design produces now (not stale)."""
+    committed = ROOT / "generated" / name
+    folder = codegen.generate(builds[name])
+    assert _tracked_files(committed) == set(folder.files), "committed folder has other files"
+    for relative, data in folder.files.items():
+        assert (committed / relative).read_bytes() == data, (
+            f"generated/{name}/{relative} is stale: run `python designs/{name}.py`")
+
+
+def test_design_script_is_deterministic_across_processes(tmp_path):
+    """Two runs of a design script, with different hash seeds, write identical bytes."""
+    outputs = []
+    for seed in ("1", "2"):
+        out = tmp_path / f"run{seed}"
+        env = dict(os.environ, PYTHONHASHSEED=seed)
+        subprocess.run([sys.executable, str(design_path("pendubot")), "--out", str(out),
+                        "--quiet"], check=True, env=env, cwd=tmp_path)
+        outputs.append({p.name: p.read_bytes() for p in sorted(out.iterdir())})
+    assert outputs[0] == outputs[1]
+
+
+def test_atomic_write_leaves_old_folder_intact_on_failure(folders, tmp_path, monkeypatch):
+    folder, _ = folders["cart_pendulum"]
+    target = tmp_path / "cart_pendulum"
+    write_tree_atomically(target, {"manifest.json": folder.files["manifest.json"], "old.txt": b"x"})
+    before = {p.name: p.read_bytes() for p in target.iterdir()}
+    real_open = builtins.open
+    calls = {"n": 0}
+
+    def failing_open(path, mode="r", *args, **kwargs):
+        if "w" in mode:
+            calls["n"] += 1
+            if calls["n"] == 3:
+                raise OSError("disk full (simulated)")
+        return real_open(path, mode, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "open", failing_open)
+    with pytest.raises(OSError, match="simulated"):
+        codegen.write(folder, target)
+    monkeypatch.undo()
+    assert {p.name: p.read_bytes() for p in target.iterdir()} == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cart_pendulum"]  # no staging left
+    codegen.write(folder, target)
+    assert set(p.name for p in target.iterdir()) == set(folder.files)
+
+
+def test_refuses_to_replace_a_folder_it_did_not_generate(folders, tmp_path):
+    folder, _ = folders["cart_pendulum"]
+    precious = tmp_path / "src"
+    precious.mkdir()
+    (precious / "main.c").write_text("int main(void) { return 0; }\n")
+    with pytest.raises(ValidationError, match=r"--out: .* non-empty folder that pjnn_sym did not generate"):
+        codegen.write(folder, precious)
+    assert (precious / "main.c").exists()
