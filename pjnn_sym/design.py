@@ -1,17 +1,40 @@
 """A design: everything a design script specifies for one robot (frozen and validated).
 
-At this stage a design names its robot; later stages add the reference model, the LQR weights
-and horizon, the passive-joint target, the HONN configuration, the control period and the noise
-gains. ``make_design`` is the factory design scripts call.
+A design names its robot and, optionally, the offline reference design: the passive-joint
+target with the gains of (45), the initial state of the plan, and the LQR weights and horizon of
+(19). The HONN configuration, the control period and the noise gains come with the controller
+slice. ``make_design`` is the factory design scripts call; unknown options are rejected.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+
+import numpy as np
 
 from . import validate
 from .errors import ValidationError
+from .lqr import LqrWeights, make_weights
+from .plan import PassiveTarget, make_target
 from .robot import Robot
+
+LQR_OPTIONS = ("Q", "M_d", "t0", "tf", "step", "Qf")
+PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0")
+
+
+@dataclass(frozen=True, eq=False)
+class Reference:
+    """The offline reference design: passive target (45), plan start, LQR weights (19).
+
+    ``step`` (s) is the grid of the plan and of the tabulated ``K_d, C_d, F_η``.
+    """
+
+    target: PassiveTarget
+    q0: tuple
+    dq0: tuple
+    weights: LqrWeights
+    step: float
 
 
 @dataclass(frozen=True)
@@ -27,11 +50,14 @@ class Design:
         The manipulator, passive joint last.
     description : str
         One line shown in reports and the manifest.
+    reference : Reference or None
+        The offline reference design (built by ``make_design`` from its ``lqr`` and ``plan``).
     """
 
     name: str
     robot: Robot
     description: str = ""
+    reference: Reference | None = None
 
     def __post_init__(self) -> None:
         validate.check_identifier("design.name", self.name)
@@ -41,8 +67,53 @@ class Design:
         if not isinstance(self.description, str) or "\n" in self.description:
             raise ValidationError("design.description", f"{self.description!r}",
                                   "a one-line string")
+        if self.reference is not None and not isinstance(self.reference, Reference):
+            raise ValidationError("design.reference", f"{self.reference!r}",
+                                  "None or a Reference (pass lqr= and plan= to make_design)")
 
 
-def make_design(name: str, robot: Robot, *, description: str = "") -> Design:
-    """Build a validated :class:`Design` (the factory design scripts call)."""
-    return Design(name=name, robot=robot, description=description)
+def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
+    n, n_a = robot.n, robot.n - 1
+    lqr = validate.check_options("lqr", lqr, LQR_OPTIONS)
+    plan = validate.check_options("plan", plan, PLAN_OPTIONS)
+    for key in ("Q", "M_d", "t0", "tf", "step"):
+        if key not in lqr:
+            raise ValidationError(f"lqr.{key}", "is missing", f"lqr options {', '.join(LQR_OPTIONS[:5])}")
+    for key in ("q_bd", "k1", "k2"):
+        if key not in plan:
+            raise ValidationError(f"plan.{key}", "is missing", "plan options q_bd, k1, k2")
+    weights = make_weights(lqr["Q"], lqr["M_d"], lqr["t0"], lqr["tf"], lqr.get("Qf"), n_a=n_a)
+    step = validate.check_positive("lqr.step", lqr["step"], "s")
+    count = round((weights.tf - weights.t0) / step)
+    if count < 2 or abs(count * step - (weights.tf - weights.t0)) > 1e-9 * (weights.tf - weights.t0):
+        raise ValidationError("lqr.step", f"{step!r} s does not divide the horizon "
+                              f"[{weights.t0}, {weights.tf}] s", "a step dividing tf - t0 into "
+                              "a whole number (>= 2) of intervals")
+    target = make_target(plan["q_bd"], plan["k1"], plan["k2"])
+    q0 = validate.check_array("plan.q0", plan.get("q0", np.zeros(n)), (n,))
+    dq0 = validate.check_array("plan.dq0", plan.get("dq0", np.zeros(n)), (n,))
+    return Reference(target, tuple(q0.tolist()), tuple(dq0.tolist()), weights, step)
+
+
+def make_design(name: str, robot: Robot, *, description: str = "",
+                lqr: Mapping | None = None, plan: Mapping | None = None) -> Design:
+    """Build a validated :class:`Design` (the factory design scripts call).
+
+    Parameters
+    ----------
+    lqr : mapping, optional
+        ``Q``, ``M_d`` ((n-1)×(n-1) SPD), ``t0``, ``tf`` (s, ``tf > t0``), ``step`` (s, the table
+        grid) and optionally ``Qf`` (2(n-1)×2(n-1) PSD, default zero).
+    plan : mapping, optional
+        ``q_bd`` (text, an expression of ``t``), ``k1``, ``k2`` (> 0) of (45), and the plan's
+        initial state ``q0``, ``dq0`` (default zero).
+    """
+    if (lqr is None) != (plan is None):
+        missing = "plan" if plan is None else "lqr"
+        raise ValidationError(missing, "is missing", "both lqr and plan (the LQR is solved for "
+                              "the plan), or neither")
+    validate.check_identifier("design.name", name)
+    if not isinstance(robot, Robot):
+        raise ValidationError("design.robot", f"{robot!r} is not a Robot", "a pjnn_sym.Robot")
+    reference = None if lqr is None else _reference(robot, lqr, plan)
+    return Design(name=name, robot=robot, description=description, reference=reference)

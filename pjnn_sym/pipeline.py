@@ -8,10 +8,18 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .design import Design
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from .design import Design, Reference
 from .dynamics import Dynamics, PropertyReport, check_properties, derive, require_properties
 from .errors import VerificationError
+from .gains import IdealGains, ideal_gains, matching_residual
+from .lqr import FiniteHorizonLqr, solve_tracking
 from .partition import Partition, PartitionReport, partition, verify_partition
+from .plan import IdealGenerator, Plan, ideal_generator, nominal_plan
+
+MATCHING_TOLERANCE = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -23,6 +31,11 @@ class Build:
     properties: PropertyReport
     partition: Partition
     partition_report: PartitionReport
+    gains: IdealGains
+    matching: float
+    generator: IdealGenerator | None = None
+    plan: Plan | None = None
+    lqr: FiniteHorizonLqr | None = None
 
 
 def build(design: Design) -> Build:
@@ -43,4 +56,27 @@ def build(design: Design) -> Build:
     if not report.passed:
         raise VerificationError(f"design {design.name!r}: partition identities fail: "
                                 + "; ".join(report.failures()))
-    return Build(design, dynamics, properties, part, report)
+    gains = ideal_gains(part)
+    matching = matching_residual(gains)
+    if not matching <= MATCHING_TOLERANCE:
+        raise VerificationError(f"design {design.name!r}: the ideal gains (26)-(27) do not "
+                                f"reproduce the reference model (13) (residual {matching:.3g})")
+    if design.reference is None:
+        return Build(design, dynamics, properties, part, report, gains, matching)
+    generator, plan, solution = reference_design(part, design.reference)
+    return Build(design, dynamics, properties, part, report, gains, matching, generator, plan,
+                 solution)
+
+
+def reference_design(part: Partition, reference: Reference
+                     ) -> tuple[IdealGenerator, Plan, FiniteHorizonLqr]:
+    """The nominal plan under ``v*`` and the finite-horizon LQR solved for it."""
+    weights = reference.weights
+    count = round((weights.tf - weights.t0) / reference.step)
+    t = np.linspace(weights.t0, weights.tf, count + 1)
+    generator = ideal_generator(part, reference.target)
+    plan = nominal_plan(generator, np.array(reference.q0), np.array(reference.dq0), t)
+    # the plan is C² (q̈_ad = v* is continuous): a cubic spline of its nodes feeds the costate
+    spline = CubicSpline(t, plan.qbar_d(), axis=0)
+    solution = solve_tracking(weights, spline, reference.step)
+    return generator, plan, solution

@@ -27,7 +27,8 @@ def test_design_script_prints_model_and_writes_folder(tmp_path):
     # numeric M at θ = 0.2: M12 = m l cos θ = 0.23 * 0.18 * cos 0.2
     assert "0.040575" in text
     assert sorted(p.name for p in out.iterdir()) == ["Makefile", "cart_pendulum.c",
-                                                     "cart_pendulum.h", "manifest.json"]
+                                                     "cart_pendulum.h", "manifest.json",
+                                                     "plan.csv"]
 
 
 def test_inspect_command(capsys):

@@ -67,7 +67,8 @@ def test_no_heap_and_no_writable_globals(folders, name):
     assert writable == [], f"writable data in the generated object: {writable}"
     undefined = {line.split()[-1] for line in symbols if line.split()[-2] == "U"}
     assert undefined <= {"sin", "cos", "sincos", "tan", "sqrt", "exp", "log", "pow", "fabs",
-                         "tanh", "atan2", "fmin", "fmax", "floor", "ceil"}, undefined
+                         "tanh", "atan2", "fmin", "fmax", "floor", "ceil",
+                         "memset", "memcpy", "memmove"}, undefined  # libm and string.h only
     source = (path / f"{name}.c").read_text()
     for call in ("malloc", "calloc", "realloc", "free("):
         assert call not in source
@@ -77,8 +78,14 @@ def test_no_heap_and_no_writable_globals(folders, name):
 def _random_inputs(fn: ca.Function, dyn, rng, q, dq):
     values = []
     for i in range(fn.n_in()):
-        arg = fn.name_in(i)
-        values.append({"q": q, "dq": dq}.get(arg, rng.normal(0.0, 10.0, fn.size1_in(i))))
+        arg, shape = fn.name_in(i), fn.size_in(i)
+        if arg == "Md":
+            A = rng.normal(size=shape)
+            values.append(A @ A.T + 0.5 * np.eye(shape[0]))
+        elif arg == "t":
+            values.append(rng.uniform(-1.0, 23.0))  # inside and beyond the horizon
+        else:
+            values.append({"q": q, "dq": dq}.get(arg, rng.normal(0.0, 10.0, shape)))
     return values
 
 
@@ -106,7 +113,10 @@ def test_manifest_describes_every_function(folders, name):
     assert manifest["generator"]["name"] == "pjnn_sym"
     assert manifest["generator"]["casadi"] == ca.__version__
     n = manifest["dimensions"]["n"]
-    expected = {f"{name}_{fn}" for fn in ("mass_matrix", "coriolis", "gravity", "forward_dynamics")}
+    expected = {f"{name}_{fn}" for fn in ("mass_matrix", "coriolis", "gravity",
+                                          "forward_dynamics", "ideal_gains")}
+    if "lqr" in manifest:
+        expected.add(f"{name}_reference_gains")
     assert set(manifest["functions"]) == expected
     for fn in folder.functions:
         entry = manifest["functions"][fn.name()]

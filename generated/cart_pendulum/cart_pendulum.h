@@ -90,6 +90,42 @@ int cart_pendulum_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz
 #define cart_pendulum_forward_dynamics_SZ_RES 1
 #define cart_pendulum_forward_dynamics_SZ_IW 0
 #define cart_pendulum_forward_dynamics_SZ_W 0
+int cart_pendulum_ideal_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int cart_pendulum_ideal_gains_checkout(void);
+void cart_pendulum_ideal_gains_release(int mem);
+void cart_pendulum_ideal_gains_incref(void);
+void cart_pendulum_ideal_gains_decref(void);
+casadi_int cart_pendulum_ideal_gains_n_in(void);
+casadi_int cart_pendulum_ideal_gains_n_out(void);
+casadi_real cart_pendulum_ideal_gains_default_in(casadi_int i);
+const char* cart_pendulum_ideal_gains_name_in(casadi_int i);
+const char* cart_pendulum_ideal_gains_name_out(casadi_int i);
+const casadi_int* cart_pendulum_ideal_gains_sparsity_in(casadi_int i);
+const casadi_int* cart_pendulum_ideal_gains_sparsity_out(casadi_int i);
+int cart_pendulum_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int cart_pendulum_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define cart_pendulum_ideal_gains_SZ_ARG 5
+#define cart_pendulum_ideal_gains_SZ_RES 4
+#define cart_pendulum_ideal_gains_SZ_IW 0
+#define cart_pendulum_ideal_gains_SZ_W 0
+int cart_pendulum_reference_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int cart_pendulum_reference_gains_checkout(void);
+void cart_pendulum_reference_gains_release(int mem);
+void cart_pendulum_reference_gains_incref(void);
+void cart_pendulum_reference_gains_decref(void);
+casadi_int cart_pendulum_reference_gains_n_in(void);
+casadi_int cart_pendulum_reference_gains_n_out(void);
+casadi_real cart_pendulum_reference_gains_default_in(casadi_int i);
+const char* cart_pendulum_reference_gains_name_in(casadi_int i);
+const char* cart_pendulum_reference_gains_name_out(casadi_int i);
+const casadi_int* cart_pendulum_reference_gains_sparsity_in(casadi_int i);
+const casadi_int* cart_pendulum_reference_gains_sparsity_out(casadi_int i);
+int cart_pendulum_reference_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int cart_pendulum_reference_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define cart_pendulum_reference_gains_SZ_ARG 3
+#define cart_pendulum_reference_gains_SZ_RES 4
+#define cart_pendulum_reference_gains_SZ_IW 4
+#define cart_pendulum_reference_gains_SZ_W 5
 void cart_pendulum_casadi_version(int* major, int* minor, int* patch);
 int cart_pendulum_casadi_int_size(void);
 int cart_pendulum_casadi_real_size(void);

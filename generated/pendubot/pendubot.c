@@ -34,9 +34,12 @@ extern "C" {
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
+#define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
+#define casadi_s3 CASADI_PREFIX(s3)
+#define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -53,6 +56,8 @@ extern "C" {
   #endif
 #endif
 
+casadi_real casadi_sq(casadi_real x) { return x*x;}
+
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void pendubot_casadi_version(int* major, int* minor, int* patch) {
   (void)major; (void)minor; (void)patch;
@@ -66,6 +71,7 @@ CASADI_SYMBOL_EXPORT int pendubot_casadi_real_size(void) { return (int) sizeof(c
 static const casadi_int casadi_s0[3] = {2, 1, 1};
 static const casadi_int casadi_s1[3] = {2, 2, 1};
 static const casadi_int casadi_s2[3] = {1, 1, 1};
+static const casadi_int casadi_s3[3] = {1, 2, 1};
 
 /* pendubot_mass_matrix:(q[2])->(M[2x2]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -576,6 +582,198 @@ CASADI_SYMBOL_EXPORT int pendubot_forward_dynamics_work_bytes(casadi_int *sz_arg
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* pendubot_ideal_gains:(q[2],dq[2],Md,Kd,Cd)->(K[1x2],L[1x2],T,G) */
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12;
+  a00=2.6500000000000000e-03;
+  a01=1.2619047619047619e-01;
+  a02=6.3000000000000000e-02;
+  a03=7.5283018867924531e-02;
+  a04=arg[0]? arg[0][1] : 0;
+  a05=cos(a04);
+  a06=(a03*a05);
+  a06=(a02+a06);
+  a01=(a01*a06);
+  a00=(a00+a01);
+  a01=1.5079365079365079e-01;
+  a02=(a02*a05);
+  a02=(a02+a03);
+  a01=(a01*a02);
+  a00=(a00+a01);
+  a01=4.6980607966457047e-03;
+  a00=(a00+a01);
+  a00=(a00+a01);
+  a01=1.0051677148846959e-02;
+  a00=(a00+a01);
+  a01=1.0600000000000000e-02;
+  a02=9.4999999999999998e-03;
+  a03=(a02*a05);
+  a03=(a01+a03);
+  a06=casadi_sq(a03);
+  a06=(a06/a01);
+  a00=(a00-a06);
+  a06=arg[3]? arg[3][0] : 0;
+  a07=arg[2]? arg[2][0] : 0;
+  a06=(a06/a07);
+  a06=(a00*a06);
+  a06=(-a06);
+  if (res[0]!=0) res[0][0]=a06;
+  a06=arg[4]? arg[4][0] : 0;
+  a06=(a06/a07);
+  a08=5.0000000000000000e-01;
+  a09=1.9000000000000000e-02;
+  a10=sin(a04);
+  a09=(a09*a10);
+  a11=arg[1]? arg[1][1] : 0;
+  a12=(a09*a11);
+  a12=(a08*a12);
+  a03=(a03/a01);
+  a01=arg[1]? arg[1][0] : 0;
+  a09=(a09*a01);
+  a01=(a08*a09);
+  a01=(a03*a01);
+  a12=(a12+a01);
+  a12=(a12/a00);
+  a06=(a06+a12);
+  a06=(a00*a06);
+  a06=(-a06);
+  if (res[0]!=0) res[0][1]=a06;
+  a06=0.;
+  if (res[1]!=0) res[1][0]=a06;
+  a02=(a02*a10);
+  a10=(a02*a11);
+  a02=(a02*a11);
+  a09=(a09+a02);
+  a10=(a10+a09);
+  a08=(a08*a10);
+  a08=(-a08);
+  if (res[1]!=0) res[1][1]=a08;
+  a00=(a00/a07);
+  if (res[2]!=0) res[2][0]=a00;
+  a00=arg[0]? arg[0][0] : 0;
+  a07=cos(a00);
+  a08=6.1803000000000008e-01;
+  a05=(a08*a05);
+  a10=7.3852641509433969e-01;
+  a05=(a05+a10);
+  a10=1.3078395849056603e+00;
+  a05=(a05+a10);
+  a07=(a07*a05);
+  a05=sin(a00);
+  a10=sin(a04);
+  a10=(a08*a10);
+  a05=(a05*a10);
+  a07=(a07-a05);
+  a05=cos(a04);
+  a10=cos(a00);
+  a10=(a08*a10);
+  a05=(a05*a10);
+  a04=sin(a04);
+  a00=sin(a00);
+  a08=(a08*a00);
+  a04=(a04*a08);
+  a05=(a05-a04);
+  a03=(a03*a05);
+  a07=(a07-a03);
+  if (res[3]!=0) res[3][0]=a07;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_ideal_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f4(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_ideal_gains_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void pendubot_ideal_gains_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void pendubot_ideal_gains_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void pendubot_ideal_gains_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int pendubot_ideal_gains_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int pendubot_ideal_gains_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real pendubot_ideal_gains_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendubot_ideal_gains_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "q";
+    case 1: return "dq";
+    case 2: return "Md";
+    case 3: return "Kd";
+    case 4: return "Cd";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* pendubot_ideal_gains_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "K";
+    case 1: return "L";
+    case 2: return "T";
+    case 3: return "G";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendubot_ideal_gains_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s2;
+    case 3: return casadi_s2;
+    case 4: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* pendubot_ideal_gains_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s3;
+    case 1: return casadi_s3;
+    case 2: return casadi_s2;
+    case 3: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int pendubot_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

@@ -90,6 +90,24 @@ int pendubot_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* sz_res,
 #define pendubot_forward_dynamics_SZ_RES 1
 #define pendubot_forward_dynamics_SZ_IW 0
 #define pendubot_forward_dynamics_SZ_W 0
+int pendubot_ideal_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pendubot_ideal_gains_checkout(void);
+void pendubot_ideal_gains_release(int mem);
+void pendubot_ideal_gains_incref(void);
+void pendubot_ideal_gains_decref(void);
+casadi_int pendubot_ideal_gains_n_in(void);
+casadi_int pendubot_ideal_gains_n_out(void);
+casadi_real pendubot_ideal_gains_default_in(casadi_int i);
+const char* pendubot_ideal_gains_name_in(casadi_int i);
+const char* pendubot_ideal_gains_name_out(casadi_int i);
+const casadi_int* pendubot_ideal_gains_sparsity_in(casadi_int i);
+const casadi_int* pendubot_ideal_gains_sparsity_out(casadi_int i);
+int pendubot_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pendubot_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pendubot_ideal_gains_SZ_ARG 5
+#define pendubot_ideal_gains_SZ_RES 4
+#define pendubot_ideal_gains_SZ_IW 0
+#define pendubot_ideal_gains_SZ_W 0
 void pendubot_casadi_version(int* major, int* minor, int* patch);
 int pendubot_casadi_int_size(void);
 int pendubot_casadi_real_size(void);

@@ -34,9 +34,13 @@ extern "C" {
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
+#define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
+#define casadi_s3 CASADI_PREFIX(s3)
+#define casadi_s4 CASADI_PREFIX(s4)
+#define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -53,6 +57,8 @@ extern "C" {
   #endif
 #endif
 
+casadi_real casadi_sq(casadi_real x) { return x*x;}
+
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void three_link_arm_casadi_version(int* major, int* minor, int* patch) {
   (void)major; (void)minor; (void)patch;
@@ -66,6 +72,8 @@ CASADI_SYMBOL_EXPORT int three_link_arm_casadi_real_size(void) { return (int) si
 static const casadi_int casadi_s0[3] = {3, 1, 1};
 static const casadi_int casadi_s1[3] = {3, 3, 1};
 static const casadi_int casadi_s2[3] = {2, 1, 1};
+static const casadi_int casadi_s3[3] = {2, 2, 1};
+static const casadi_int casadi_s4[3] = {2, 4, 1};
 
 /* three_link_arm_mass_matrix:(q[3])->(M[3x3]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -1016,6 +1024,515 @@ CASADI_SYMBOL_EXPORT int three_link_arm_forward_dynamics_work_bytes(casadi_int *
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* three_link_arm_ideal_gains:(q[3],dq[3],Md[2x2],Kd[2x2],Cd[2x2])->(K[2x4],L[2x2],T[2x2],G[2]) */
+static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36;
+  a00=1.8229166666666665e-03;
+  a01=1.2500000000000000e-01;
+  a02=4.3749999999999997e-02;
+  a03=3.4999999999999998e-01;
+  a04=arg[0]? arg[0][2] : 0;
+  a05=cos(a04);
+  a06=4.0000000000000002e-01;
+  a07=arg[0]? arg[0][1] : 0;
+  a08=cos(a07);
+  a09=(a06*a08);
+  a09=(a09+a03);
+  a10=(a05*a09);
+  a11=sin(a04);
+  a12=sin(a07);
+  a13=(a06*a12);
+  a14=(a11*a13);
+  a10=(a10-a14);
+  a10=(a03*a10);
+  a10=(a02+a10);
+  a10=(a01*a10);
+  a10=(a00+a10);
+  a14=(a02*a05);
+  a15=1.2249999999999998e-01;
+  a16=(a14+a15);
+  a17=1.3999999999999999e-01;
+  a18=(a17*a08);
+  a16=(a16+a18);
+  a16=(a03*a16);
+  a10=(a10+a16);
+  a16=4.0833333333333329e-03;
+  a10=(a10+a16);
+  a10=(a10+a16);
+  a18=1.7499999999999999e-01;
+  a19=3.2000000000000006e-01;
+  a19=(a19*a08);
+  a19=(a17+a19);
+  a18=(a18*a19);
+  a10=(a10+a18);
+  a14=(a14+a15);
+  a14=(a14+a17);
+  a18=(a08*a14);
+  a19=(a02*a11);
+  a20=(a12*a19);
+  a18=(a18-a20);
+  a20=4.5999999999999996e-01;
+  a18=(a18+a20);
+  a18=(a06*a18);
+  a10=(a10+a18);
+  a18=8.0000000000000019e-03;
+  a10=(a10+a18);
+  a10=(a10+a18);
+  a18=4.8000000000000001e-02;
+  a10=(a10+a18);
+  a18=7.2916666666666659e-03;
+  a20=1.5312499999999998e-02;
+  a21=(a20*a05);
+  a21=(a18+a21);
+  a22=(a02*a05);
+  a23=(a08*a22);
+  a24=(a02*a11);
+  a25=(a12*a24);
+  a23=(a23-a25);
+  a23=(a06*a23);
+  a23=(a21+a23);
+  a25=casadi_sq(a23);
+  a25=(a25/a18);
+  a10=(a10-a25);
+  a25=arg[3]? arg[3][0] : 0;
+  a26=arg[2]? arg[2][0] : 0;
+  a27=(a25/a26);
+  a28=arg[2]? arg[2][2] : 0;
+  a29=(a28/a26);
+  a30=arg[3]? arg[3][1] : 0;
+  a25=(a29*a25);
+  a30=(a30-a25);
+  a25=arg[2]? arg[2][3] : 0;
+  a31=(a28*a29);
+  a31=(a25-a31);
+  a30=(a30/a31);
+  a32=(a29*a30);
+  a27=(a27-a32);
+  a32=(a10*a27);
+  a33=(a15*a05);
+  a33=(a02+a33);
+  a01=(a01*a33);
+  a00=(a00+a01);
+  a01=(a02*a05);
+  a33=(a01+a15);
+  a03=(a03*a33);
+  a00=(a00+a03);
+  a00=(a00+a16);
+  a00=(a00+a16);
+  a16=2.4499999999999997e-02;
+  a00=(a00+a16);
+  a01=(a01+a15);
+  a01=(a01+a17);
+  a17=(a08*a01);
+  a15=(a02*a11);
+  a16=(a12*a15);
+  a17=(a17-a16);
+  a17=(a06*a17);
+  a17=(a00+a17);
+  a16=(a23*a21);
+  a16=(a16/a18);
+  a16=(a17-a16);
+  a03=(a16*a30);
+  a32=(a32+a03);
+  a32=(-a32);
+  if (res[0]!=0) res[0][0]=a32;
+  a32=(a21*a23);
+  a32=(a32/a18);
+  a17=(a17-a32);
+  a27=(a17*a27);
+  a32=casadi_sq(a21);
+  a32=(a32/a18);
+  a00=(a00-a32);
+  a30=(a00*a30);
+  a27=(a27+a30);
+  a27=(-a27);
+  if (res[0]!=0) res[0][1]=a27;
+  a27=arg[3]? arg[3][2] : 0;
+  a30=(a27/a26);
+  a32=arg[3]? arg[3][3] : 0;
+  a27=(a29*a27);
+  a32=(a32-a27);
+  a32=(a32/a31);
+  a27=(a29*a32);
+  a30=(a30-a27);
+  a27=(a10*a30);
+  a03=(a16*a32);
+  a27=(a27+a03);
+  a27=(-a27);
+  if (res[0]!=0) res[0][2]=a27;
+  a30=(a17*a30);
+  a32=(a00*a32);
+  a30=(a30+a32);
+  a30=(-a30);
+  if (res[0]!=0) res[0][3]=a30;
+  a30=5.0000000000000000e-01;
+  a32=sin(a07);
+  a27=(a06*a32);
+  a27=(a05*a27);
+  a03=cos(a07);
+  a33=(a06*a03);
+  a33=(a11*a33);
+  a27=(a27+a33);
+  a27=(a02*a27);
+  a33=4.8999999999999995e-02;
+  a33=(a33*a32);
+  a27=(a27+a33);
+  a33=5.6000000000000008e-02;
+  a33=(a33*a32);
+  a27=(a27+a33);
+  a14=(a14*a32);
+  a19=(a19*a03);
+  a14=(a14+a19);
+  a14=(a06*a14);
+  a27=(a27+a14);
+  a14=arg[1]? arg[1][0] : 0;
+  a19=(a27*a14);
+  a01=(a01*a32);
+  a15=(a15*a03);
+  a01=(a01+a15);
+  a01=(a06*a01);
+  a15=arg[1]? arg[1][1] : 0;
+  a33=(a01*a15);
+  a19=(a19+a33);
+  a22=(a22*a32);
+  a24=(a24*a03);
+  a22=(a22+a24);
+  a22=(a06*a22);
+  a24=arg[1]? arg[1][2] : 0;
+  a03=(a22*a24);
+  a19=(a19+a03);
+  a03=(a01*a15);
+  a32=3.0624999999999996e-02;
+  a33=sin(a04);
+  a32=(a32*a33);
+  a34=(a02*a33);
+  a34=(a08*a34);
+  a35=cos(a04);
+  a36=(a02*a35);
+  a36=(a12*a36);
+  a34=(a34+a36);
+  a34=(a06*a34);
+  a34=(a32+a34);
+  a36=(a34*a24);
+  a03=(a03+a36);
+  a03=(a19-a03);
+  a03=(a30*a03);
+  a21=(a21/a18);
+  a09=(a09*a33);
+  a13=(a13*a35);
+  a09=(a09+a13);
+  a09=(a02*a09);
+  a13=(a20*a33);
+  a09=(a09+a13);
+  a13=(a02*a33);
+  a13=(a08*a13);
+  a36=(a02*a35);
+  a36=(a12*a36);
+  a13=(a13+a36);
+  a13=(a06*a13);
+  a09=(a09+a13);
+  a13=(a09*a14);
+  a36=(a34*a15);
+  a13=(a13+a36);
+  a20=(a20*a33);
+  a33=(a02*a33);
+  a33=(a08*a33);
+  a02=(a02*a35);
+  a02=(a12*a02);
+  a33=(a33+a02);
+  a06=(a06*a33);
+  a06=(a20+a06);
+  a33=(a06*a24);
+  a13=(a13+a33);
+  a33=(a22*a15);
+  a02=(a06*a24);
+  a33=(a33+a02);
+  a33=(a13-a33);
+  a33=(a30*a33);
+  a02=(a21*a33);
+  a03=(a03-a02);
+  a02=(a16/a10);
+  a27=(a27*a15);
+  a09=(a09*a24);
+  a27=(a27+a09);
+  a27=(a30*a27);
+  a23=(a23/a18);
+  a33=(a23*a33);
+  a27=(a27+a33);
+  a33=(a02*a27);
+  a03=(a03+a33);
+  a33=(a16*a02);
+  a33=(a00-a33);
+  a03=(a03/a33);
+  a18=arg[4]? arg[4][1] : 0;
+  a09=arg[4]? arg[4][0] : 0;
+  a35=(a29*a09);
+  a18=(a18-a35);
+  a18=(a18/a31);
+  a35=(a03-a18);
+  a36=(a16*a35);
+  a09=(a09/a26);
+  a18=(a29*a18);
+  a09=(a09-a18);
+  a27=(a27/a10);
+  a03=(a02*a03);
+  a27=(a27+a03);
+  a09=(a09+a27);
+  a27=(a10*a09);
+  a36=(a36-a27);
+  if (res[0]!=0) res[0][4]=a36;
+  a35=(a00*a35);
+  a09=(a17*a09);
+  a35=(a35-a09);
+  if (res[0]!=0) res[0][5]=a35;
+  a01=(a01*a15);
+  a35=(a34*a24);
+  a01=(a01+a35);
+  a01=(a01+a19);
+  a01=(a30*a01);
+  a34=(a34*a14);
+  a19=(a32*a15);
+  a34=(a34+a19);
+  a19=(a20*a24);
+  a34=(a34+a19);
+  a19=(a20*a24);
+  a14=(a22*a14);
+  a19=(a19+a14);
+  a19=(a34-a19);
+  a19=(a30*a19);
+  a35=(a23*a19);
+  a01=(a01+a35);
+  a35=(a02*a01);
+  a32=(a32*a24);
+  a32=(a30*a32);
+  a19=(a21*a19);
+  a32=(a32+a19);
+  a35=(a35-a32);
+  a35=(a35/a33);
+  a33=arg[4]? arg[4][3] : 0;
+  a32=arg[4]? arg[4][2] : 0;
+  a19=(a29*a32);
+  a33=(a33-a19);
+  a33=(a33/a31);
+  a31=(a35-a33);
+  a19=(a16*a31);
+  a32=(a32/a26);
+  a29=(a29*a33);
+  a32=(a32-a29);
+  a01=(a01/a10);
+  a02=(a02*a35);
+  a01=(a01+a02);
+  a32=(a32+a01);
+  a01=(a10*a32);
+  a19=(a19-a01);
+  if (res[0]!=0) res[0][6]=a19;
+  a31=(a00*a31);
+  a32=(a17*a32);
+  a31=(a31-a32);
+  if (res[0]!=0) res[0][7]=a31;
+  a31=0.;
+  if (res[1]!=0) res[1][0]=a31;
+  if (res[1]!=0) res[1][1]=a31;
+  a20=(a20*a24);
+  a20=(a20+a34);
+  a14=(a14-a20);
+  a14=(a30*a14);
+  a20=(a16/a10);
+  a22=(a22*a15);
+  a06=(a06*a24);
+  a22=(a22+a06);
+  a22=(a22+a13);
+  a30=(a30*a22);
+  a22=(a20*a30);
+  a14=(a14+a22);
+  a22=(a16*a20);
+  a22=(a00-a22);
+  a14=(a14/a22);
+  a22=(a16*a14);
+  a30=(a30/a10);
+  a20=(a20*a14);
+  a30=(a30+a20);
+  a20=(a10*a30);
+  a22=(a22-a20);
+  if (res[1]!=0) res[1][2]=a22;
+  a14=(a00*a14);
+  a30=(a17*a30);
+  a14=(a14-a30);
+  if (res[1]!=0) res[1][3]=a14;
+  a14=(a10/a26);
+  a30=(a28/a26);
+  a10=(a30*a10);
+  a17=(a17-a10);
+  a28=(a28*a30);
+  a25=(a25-a28);
+  a17=(a17/a25);
+  a28=(a30*a17);
+  a14=(a14-a28);
+  if (res[2]!=0) res[2][0]=a14;
+  a26=(a16/a26);
+  a16=(a30*a16);
+  a00=(a00-a16);
+  a00=(a00/a25);
+  a30=(a30*a00);
+  a26=(a26-a30);
+  if (res[2]!=0) res[2][1]=a26;
+  if (res[2]!=0) res[2][2]=a17;
+  if (res[2]!=0) res[2][3]=a00;
+  a00=arg[0]? arg[0][0] : 0;
+  a17=cos(a00);
+  a26=4.2918750000000000e-01;
+  a05=(a26*a05);
+  a30=1.2017249999999999e+00;
+  a05=(a05+a30);
+  a30=1.3734000000000000e+00;
+  a05=(a05+a30);
+  a30=(a08*a05);
+  a11=(a26*a11);
+  a25=(a12*a11);
+  a30=(a30-a25);
+  a25=4.5126000000000008e+00;
+  a30=(a30+a25);
+  a25=2.3544000000000000e+00;
+  a30=(a30+a25);
+  a17=(a17*a30);
+  a30=sin(a00);
+  a25=(a08*a11);
+  a16=(a12*a05);
+  a25=(a25+a16);
+  a30=(a30*a25);
+  a17=(a17-a30);
+  a30=cos(a04);
+  a25=cos(a00);
+  a16=(a25*a08);
+  a00=sin(a00);
+  a14=(a00*a12);
+  a16=(a16-a14);
+  a16=(a26*a16);
+  a30=(a30*a16);
+  a04=sin(a04);
+  a08=(a00*a08);
+  a12=(a25*a12);
+  a08=(a08+a12);
+  a26=(a26*a08);
+  a04=(a04*a26);
+  a30=(a30-a04);
+  a23=(a23*a30);
+  a17=(a17-a23);
+  if (res[3]!=0) res[3][0]=a17;
+  a17=cos(a07);
+  a23=(a25*a05);
+  a04=(a00*a11);
+  a23=(a23-a04);
+  a17=(a17*a23);
+  a07=sin(a07);
+  a25=(a25*a11);
+  a00=(a00*a05);
+  a25=(a25+a00);
+  a07=(a07*a25);
+  a17=(a17-a07);
+  a21=(a21*a30);
+  a17=(a17-a21);
+  if (res[3]!=0) res[3][1]=a17;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int three_link_arm_ideal_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f4(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int three_link_arm_ideal_gains_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void three_link_arm_ideal_gains_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void three_link_arm_ideal_gains_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void three_link_arm_ideal_gains_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int three_link_arm_ideal_gains_n_in(void) { return 5;}
+
+CASADI_SYMBOL_EXPORT casadi_int three_link_arm_ideal_gains_n_out(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_real three_link_arm_ideal_gains_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* three_link_arm_ideal_gains_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "q";
+    case 1: return "dq";
+    case 2: return "Md";
+    case 3: return "Kd";
+    case 4: return "Cd";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* three_link_arm_ideal_gains_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "K";
+    case 1: return "L";
+    case 2: return "T";
+    case 3: return "G";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* three_link_arm_ideal_gains_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s0;
+    case 2: return casadi_s3;
+    case 3: return casadi_s3;
+    case 4: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* three_link_arm_ideal_gains_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s4;
+    case 1: return casadi_s3;
+    case 2: return casadi_s3;
+    case 3: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int three_link_arm_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5;
+  if (sz_res) *sz_res = 4;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int three_link_arm_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
   return 0;

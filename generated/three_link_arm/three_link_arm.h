@@ -90,6 +90,24 @@ int three_link_arm_forward_dynamics_work_bytes(casadi_int *sz_arg, casadi_int* s
 #define three_link_arm_forward_dynamics_SZ_RES 1
 #define three_link_arm_forward_dynamics_SZ_IW 0
 #define three_link_arm_forward_dynamics_SZ_W 0
+int three_link_arm_ideal_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int three_link_arm_ideal_gains_checkout(void);
+void three_link_arm_ideal_gains_release(int mem);
+void three_link_arm_ideal_gains_incref(void);
+void three_link_arm_ideal_gains_decref(void);
+casadi_int three_link_arm_ideal_gains_n_in(void);
+casadi_int three_link_arm_ideal_gains_n_out(void);
+casadi_real three_link_arm_ideal_gains_default_in(casadi_int i);
+const char* three_link_arm_ideal_gains_name_in(casadi_int i);
+const char* three_link_arm_ideal_gains_name_out(casadi_int i);
+const casadi_int* three_link_arm_ideal_gains_sparsity_in(casadi_int i);
+const casadi_int* three_link_arm_ideal_gains_sparsity_out(casadi_int i);
+int three_link_arm_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int three_link_arm_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define three_link_arm_ideal_gains_SZ_ARG 5
+#define three_link_arm_ideal_gains_SZ_RES 4
+#define three_link_arm_ideal_gains_SZ_IW 0
+#define three_link_arm_ideal_gains_SZ_W 0
 void three_link_arm_casadi_version(int* major, int* minor, int* patch);
 int three_link_arm_casadi_int_size(void);
 int three_link_arm_casadi_real_size(void);

@@ -1,0 +1,231 @@
+"""Stage 'plan' — the passive-joint target and the nominal plan of the actuated joints
+(paper Section V, eqs. (43)–(46), with the ERRATA readings).
+
+The passive joint obeys (43); with ``φ = [q_b, q̇_b]``, ``ϕ = [q_ad, q̇_ad]`` and
+``v = q̈_ad`` (ERRATA (43)–(44)),
+
+    φ̇_1 = φ_2,   φ̇_2 = f(φ, ϕ, v) = -M_b⁻¹ (M_ba v + C_b φ_2 + g_b + C_ba ϕ_2).
+
+The reference model (45) is ``φ̈_m = f_m = -k1 (φ_1m - q_bd) - k2 (φ_2m - q̇_bd) + q̈_bd`` and
+the ideal ``v*`` of (46) solves ``f(φ, ϕ, v*) = f_m(q_bd, q̇_bd, φ)``. For one actuated joint
+``v* = -(M_b f_m + C_b φ_2 + g_b + C_ba ϕ_2) / M_ba``; for several, the minimum-norm solution
+``v* = -M_baᵀ (M_b f_m + …) / (M_ba M_baᵀ)`` is adopted (the paper leaves the choice open).
+
+The nominal plan (ERRATA, "what the paper leaves open") simulates the nominal, noise-free
+robot with ``q̈_a = v*`` from the design's initial state; the LQR is then solved for the planned
+``q̄_ad(t)``. A plan on which the coupling ``M_ba`` comes near zero or changes sign is rejected
+(ERRATA (50)–(52): ``V_2`` needs ``M_b⁻¹ M_ba > 0``).
+"""
+
+from __future__ import annotations
+
+import ast
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from . import validate
+from .errors import ModelError, ValidationError
+from .partition import Partition
+
+_FUNCTIONS = {"sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "exp": ca.exp, "log": ca.log,
+              "sqrt": ca.sqrt, "tanh": ca.tanh, "atan": ca.atan, "fabs": ca.fabs}
+_CONSTANTS = {"pi": np.pi}
+COUPLING_FLOOR = 1e-2
+
+
+def parse_expression(text: str, name: str = "plan.q_bd") -> ca.SX:
+    """A scalar expression of ``t`` (``+ - * / **``, numbers, ``pi``, sin, cos, tan, exp, log,
+    sqrt, tanh, atan, fabs) as CasADi SX in the symbol ``t`` (derivatives are then exact)."""
+    valid = "an expression of t such as 'pi/30*sin(t)' using + - * / **, numbers, pi, " \
+            + ", ".join(sorted(_FUNCTIONS))
+    if not isinstance(text, str):
+        raise ValidationError(name, f"{text!r} is not a string", valid)
+    try:
+        tree = ast.parse(text, mode="eval")
+    except SyntaxError:
+        raise ValidationError(name, f"{text!r} is not a valid expression", valid) from None
+    t = ca.SX.sym("t")
+
+    def build(node: ast.AST) -> ca.SX:
+        if isinstance(node, ast.Expression):
+            return build(node.body)
+        if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
+                and not isinstance(node.value, bool):
+            return ca.SX(float(node.value))
+        if isinstance(node, ast.Name):
+            if node.id == "t":
+                return t
+            if node.id in _CONSTANTS:
+                return ca.SX(_CONSTANTS[node.id])
+        if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+            inner = build(node.operand)
+            return -inner if isinstance(node.op, ast.USub) else inner
+        if isinstance(node, ast.BinOp):
+            ops = {ast.Add: lambda a, b: a + b, ast.Sub: lambda a, b: a - b,
+                   ast.Mult: lambda a, b: a * b, ast.Div: lambda a, b: a / b,
+                   ast.Pow: lambda a, b: a ** b}
+            if type(node.op) in ops:
+                return ops[type(node.op)](build(node.left), build(node.right))
+        if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) \
+                and node.func.id in _FUNCTIONS and len(node.args) == 1 and not node.keywords:
+            return _FUNCTIONS[node.func.id](build(node.args[0]))
+        raise ValidationError(name, f"{text!r} uses {ast.unparse(node)!r}", valid)
+
+    return t, build(tree)
+
+
+@dataclass(frozen=True, eq=False)
+class PassiveTarget:
+    """``q_bd(t)`` and its exact derivatives, with the reference-model gains of (45)."""
+
+    text: str
+    k1: float
+    k2: float
+    t: ca.SX
+    q_bd: ca.SX
+    dq_bd: ca.SX
+    ddq_bd: ca.SX
+
+    def function(self) -> ca.Function:
+        return ca.Function("passive_target", [self.t], [self.q_bd, self.dq_bd, self.ddq_bd],
+                           ["t"], ["q_bd", "dq_bd", "ddq_bd"])
+
+
+def make_target(text: str, k1: float, k2: float) -> PassiveTarget:
+    """Validate ``q_bd(t)`` (text) and the gains ``k1, k2 > 0`` of (45)."""
+    t, q_bd = parse_expression(text)
+    k1 = validate.check_positive("plan.k1", k1, "1/s²")
+    k2 = validate.check_positive("plan.k2", k2, "1/s")
+    dq_bd = ca.jacobian(q_bd, t)
+    ddq_bd = ca.jacobian(dq_bd, t)
+    return PassiveTarget(text, k1, k2, t, q_bd, dq_bd, ddq_bd)
+
+
+@dataclass(frozen=True, eq=False)
+class IdealGenerator:
+    """``v*(q, dq, t)`` of (46) as SX, with ``f_m`` of (45) and ``f`` of (44)."""
+
+    partition: Partition
+    target: PassiveTarget
+    v_star: ca.SX
+    f_m: ca.SX
+    t: ca.SX
+
+    def function(self) -> ca.Function:
+        d = self.partition.dynamics
+        return ca.Function("v_star", [d.q, d.dq, self.t], [self.v_star, self.f_m],
+                           ["q", "dq", "t"], ["v_star", "f_m"])
+
+
+def ideal_generator(part: Partition, target: PassiveTarget) -> IdealGenerator:
+    """``v*`` solving ``f(φ, ϕ, v*) = f_m`` (46) on the symbolic model."""
+    d = part.dynamics
+    n_a = part.n_a
+    t = target.t
+    phi_1, phi_2 = d.q[n_a], d.dq[n_a]
+    f_m = -target.k1 * (phi_1 - target.q_bd) - target.k2 * (phi_2 - target.dq_bd) \
+        + target.ddq_bd  # (45)
+    # f(φ, ϕ, v) = f_m  ⇔  M_ba v = -(M_b f_m + C_b φ_2 + g_b + C_ba ϕ_2)   (ERRATA (44))
+    rhs = -(part.M_b * f_m + part.C_b * phi_2 + part.g_b + part.C_ba @ d.dq[:n_a])
+    v_star = part.M_ba.T * rhs / ca.dot(part.M_ba, part.M_ba)  # (46), minimum norm
+    return IdealGenerator(part, target, v_star, f_m, t)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The nominal plan on a uniform grid.
+
+    Attributes
+    ----------
+    t : (N,)
+    q_ad, dq_ad, v : (N, n-1)
+        Planned actuated positions, velocities and accelerations ``v = q̈_ad``.
+    q_b, dq_b, q_bd : (N,)
+        Passive joint along the plan, and its target.
+    coupling : (N,)
+        ``M_b⁻¹ M_ba`` (its norm for several actuated joints) along the plan.
+    """
+
+    t: np.ndarray
+    q_ad: np.ndarray
+    dq_ad: np.ndarray
+    v: np.ndarray
+    q_b: np.ndarray
+    dq_b: np.ndarray
+    q_bd: np.ndarray
+    coupling: np.ndarray
+
+    def qbar_d(self) -> np.ndarray:
+        """``q̄_d = [q_ad; q̇_ad]`` at every node, shape (N, 2(n-1))."""
+        return np.hstack([self.q_ad, self.dq_ad])
+
+
+def nominal_plan(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray,
+                 t: np.ndarray) -> Plan:
+    """Simulate the nominal noise-free robot under ``q̈_a = v*`` (DOP853, rtol 1e-11)."""
+    part = generator.partition
+    d = part.dynamics
+    n, n_a = d.n, part.n_a
+    q0 = validate.check_array("plan.q0", q0, (n,))
+    dq0 = validate.check_array("plan.dq0", dq0, (n,))
+    fv = generator.function()
+    coupling_fn = ca.Function("coupling", [d.q], [part.M_ba / part.M_b])
+    v_sym = ca.SX.sym("v", n_a)
+    f_expr = -(part.M_ba @ v_sym + part.C_b * d.dq[n_a] + part.g_b
+               + part.C_ba @ d.dq[:n_a]) / part.M_b  # (44), ERRATA
+    f_fn = ca.Function("f_44", [d.q, d.dq, v_sym], [f_expr])
+
+    def rhs(time: float, x: np.ndarray) -> np.ndarray:
+        q, dq = x[:n], x[n:]
+        v = np.array(fv(q, dq, time)[0]).ravel()
+        ddq_b = float(f_fn(q, dq, v))
+        return np.concatenate([dq, v, [ddq_b]])
+
+    initial_coupling = float(np.linalg.norm(np.array(coupling_fn(q0))))
+
+    def coupling_lost(_time: float, x: np.ndarray) -> float:
+        value = np.array(coupling_fn(x[:n])).ravel()
+        sign = 1.0 if n_a > 1 else float(np.sign(value[0]) * np.sign(np.array(coupling_fn(q0))[0, 0]))
+        return sign * float(np.linalg.norm(value)) - COUPLING_FLOOR * initial_coupling
+
+    coupling_lost.terminal = True
+    solution = solve_ivp(rhs, (float(t[0]), float(t[-1])), np.concatenate([q0, dq0]),
+                         method="DOP853", t_eval=t, rtol=1e-11, atol=1e-12, events=coupling_lost)
+    if solution.status == 1:
+        when = float(solution.t_events[0][0])
+        q_b = float(solution.y_events[0][0][n_a])
+        raise ModelError(
+            f"plan: the coupling M_b⁻¹ M_ba of passive joint {d.robot.joint_names[-1]!r} falls "
+            f"below {COUPLING_FLOOR:g} of its initial value at t = {when:.3f} s (q_b = "
+            f"{q_b:.3f}): the generator law (50) needs it bounded away from zero with a fixed "
+            "sign (ERRATA (50)-(52)). Choose a target q_bd(t) that keeps the passive joint where "
+            "it is coupled.")
+    if not solution.success:
+        raise ModelError(f"the nominal plan simulation failed: {solution.message}")
+    x = solution.y.T
+    q, dq = x[:, :n], x[:, n:]
+    v = np.array([np.array(fv(qk, dqk, tk)[0]).ravel() for qk, dqk, tk in zip(q, dq, t)])
+    coupling = np.array([np.array(coupling_fn(qk)).ravel() for qk in q])
+    target = generator.target.function()
+    q_bd = np.array([float(target(tk)[0]) for tk in t])
+    plan = Plan(t, q[:, :n_a], dq[:, :n_a], v, q[:, n_a], dq[:, n_a], q_bd,
+                coupling[:, 0] if n_a == 1 else np.linalg.norm(coupling, axis=1))
+    _require_coupling_on_plan(part, plan, coupling)
+    return plan
+
+
+def _require_coupling_on_plan(part: Partition, plan: Plan, coupling: np.ndarray) -> None:
+    name = part.dynamics.robot.joint_names[-1]
+    magnitude = np.linalg.norm(coupling, axis=1)
+    worst = int(np.argmin(magnitude))
+    flips = part.n_a == 1 and np.any(np.sign(coupling[:, 0]) != np.sign(coupling[0, 0]))
+    if flips or magnitude[worst] < COUPLING_FLOOR * np.max(magnitude):
+        raise ModelError(
+            f"plan: the coupling M_b⁻¹ M_ba of passive joint {name!r} "
+            + ("changes sign" if flips else f"falls to {magnitude[worst]:.2e}")
+            + f" at t = {plan.t[worst]:.3f} s (q_b = {plan.q_b[worst]:.3f}): the generator "
+            "law (50) needs it bounded away from zero with a fixed sign (ERRATA (50)-(52)). "
+            "Choose a target q_bd(t) that keeps the passive joint where it is coupled.")

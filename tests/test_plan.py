@@ -1,0 +1,106 @@
+"""Stage 'plan': the passive target, the ideal v* of (46), and the nominal plan; design options."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from conftest import DESIGNS
+from pjnn_sym import ModelError, ValidationError, make_design
+from pjnn_sym.plan import ideal_generator, make_target, nominal_plan, parse_expression
+from pjnn_sym.sampling import sample_states
+
+
+def test_shipped_plan_follows_the_passive_target(builds):
+    """Noise-free nominal model under v*: RMS(q_b - q_bd) over [5, 22] s <= 1e-6 rad."""
+    plan = builds["cart_pendulum"].plan
+    after = plan.t >= 5.0
+    rms = np.sqrt(np.mean((plan.q_b[after] - plan.q_bd[after]) ** 2))
+    assert rms <= 1e-6, rms
+    assert plan.t[-1] >= 22.0
+    assert np.allclose(plan.q_bd, np.pi / 30 * np.sin(plan.t), atol=1e-15)
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_v_star_makes_the_passive_joint_follow_45(builds, name):
+    """τ_a realising q̈_a = v* through (9), then (5): q̈_b equals f_m of (45)."""
+    b = builds[name]
+    part, dyn = b.partition, b.dynamics
+    generator = ideal_generator(part, make_target("0.1*sin(2*t)", 9.0, 6.0))
+    fv = generator.function()
+    n_a = part.n_a
+    qs, dqs = sample_states(dyn.robot, 30, seed=13)
+    qs[:, -1] *= 0.3  # keep the passive joint where it is coupled
+    for q, dq in zip(qs, dqs):
+        t = float(np.random.default_rng(int(abs(q[0]) * 1e6)).uniform(0, 10))
+        v_star, f_m = (np.array(x).ravel() for x in fv(q, dq, t))
+        values = part.evaluate(q, dq)
+        tau = values["calM"] @ v_star + values["calC_a"] @ dq[:n_a] \
+            + values["calC_b"].ravel() * dq[n_a] + values["calG"].ravel()  # (9)
+        ddq = np.array(dyn.function("ddq")(q, dq, tau)).ravel()
+        assert np.allclose(ddq[:n_a], v_star, rtol=1e-9, atol=1e-9)
+        assert abs(ddq[n_a] - f_m[0]) <= 1e-9 * (1 + abs(f_m[0]))
+
+
+def test_target_derivatives_are_exact():
+    target = make_target("pi/30*sin(t) + 0.1*t**2", 1.0, 2.0)
+    fn = target.function()
+    for t in (0.0, 0.3, 7.1):
+        q, dq, ddq = (float(v) for v in fn(t))
+        assert q == pytest.approx(np.pi / 30 * np.sin(t) + 0.1 * t * t, abs=1e-15)
+        assert dq == pytest.approx(np.pi / 30 * np.cos(t) + 0.2 * t, abs=1e-15)
+        assert ddq == pytest.approx(-np.pi / 30 * np.sin(t) + 0.2, abs=1e-15)
+
+
+@pytest.mark.parametrize("text, message", [
+    ("__import__('os')", r"plan\.q_bd: .* uses"),
+    ("sin(t", r"not a valid expression"),
+    ("x + t", r"uses 'x'"),
+    (3.0, r"is not a string"),
+])
+def test_bad_target_text_is_rejected(text, message):
+    with pytest.raises(ValidationError, match=message):
+        parse_expression(text)
+
+
+def test_bad_gains_are_rejected():
+    with pytest.raises(ValidationError, match=r"plan\.k1: -1\.0 1/s² is not positive"):
+        make_target("sin(t)", -1.0, 1.0)
+    with pytest.raises(ValidationError, match=r"plan\.k2: 0\.0 1/s is not positive"):
+        make_target("sin(t)", 1.0, 0.0)
+
+
+def test_plan_where_the_coupling_changes_sign_is_rejected(builds):
+    """A pole swinging past horizontal (cos θ = 0: M_ba = m l cos θ vanishes) is refused."""
+    part = builds["cart_pendulum"].partition
+    generator = ideal_generator(part, make_target("2*sin(t)", 4.0, 4.0))
+    with pytest.raises(ModelError, match=r"coupling M_b⁻¹ M_ba of passive joint 'pole'"):
+        nominal_plan(generator, np.zeros(2), np.zeros(2), np.linspace(0.0, 4.0, 401))
+
+
+def test_lqr_tables_are_those_of_the_plan(builds):
+    b = builds["cart_pendulum"]
+    assert np.allclose(b.lqr.qbar_d, b.plan.qbar_d(), rtol=1e-13, atol=1e-13)
+    assert b.lqr.t[-1] - b.lqr.t[0] >= 22.0
+    # the gains fade to zero at tf (P(tf) = Qf = 0) and are at the CARE values at t0
+    assert np.all(b.lqr.K_d[-1] == 0.0)
+    assert b.lqr.K_d[0, 0, 0] == pytest.approx(b.lqr.P_inf[1, 0], rel=1e-9)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    (dict(lqr=dict(Q=[[1.0]], M_d=[[1.0]], t0=0, tf=1, step=0.1)), r"plan: is missing"),
+    (dict(lqr=dict(Q=[[1.0]], M_d=[[1.0]], t0=0, tf=1, step=0.1, foo=1),
+          plan=dict(q_bd="sin(t)", k1=1, k2=1)), r"lqr: unknown option\(s\) 'foo'"),
+    (dict(lqr=dict(Q=[[1.0]], M_d=[[1.0]], t0=0, tf=1, step=0.3),
+          plan=dict(q_bd="sin(t)", k1=1, k2=1)), r"lqr\.step: 0\.3 s does not divide"),
+    (dict(lqr=dict(Q=[[1.0]], M_d=[[1.0]], t0=0, tf=1, step=0.1),
+          plan=dict(q_bd="sin(t)", k1=1)), r"plan\.k2: is missing"),
+    (dict(lqr=dict(Q=[[1.0]], M_d=[[1.0]], t0=0, tf=1, step=0.1),
+          plan=dict(q_bd="sin(t)", k1=1, k2=1, q0=[0.0])), r"plan\.q0: has shape \(1,\)"),
+    (dict(lqr=dict(Q=np.eye(2), M_d=[[1.0]], t0=0, tf=1, step=0.1),
+          plan=dict(q_bd="sin(t)", k1=1, k2=1)), r"lqr\.Q: has shape \(2, 2\); expected shape \(1, 1\)"),
+])
+def test_design_options_are_validated(designs, kwargs, message):
+    robot = designs["cart_pendulum"].robot
+    with pytest.raises(ValidationError, match=message):
+        make_design("x", robot, **kwargs)
