@@ -19,6 +19,7 @@ from . import codegen
 from .design import Design
 from .errors import PjnnSymError, ValidationError
 from .pipeline import Build, build
+from .plots import design_plots
 from .report import model_summary, verification_summary
 
 
@@ -82,8 +83,10 @@ def run_design(design: Design, out: str | Path | None = None, quiet: bool = Fals
     if not quiet:
         _print_build(b, at)
     path = codegen.write(folder, target)
+    plots = design_plots(b, path / "plots")
     if not quiet:
-        print(f"\nwrote {path}/: " + ", ".join(sorted(folder.files)))
+        print(f"\nwrote {path}/: " + ", ".join(sorted(folder.files)
+                                                + [f"plots/{p.name}" for p in plots]))
     return path
 
 
@@ -117,13 +120,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     ins = commands.add_parser("inspect", help="print the derived model and its verification")
     ins.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
     ins.add_argument("--at", help="state for numeric values, e.g. 'q=0,0.1,dq=0,0'")
+    ins.add_argument("--plots", help="folder for the PNG plots (default generated/<name>/plots)")
     args = parser.parse_args(argv)
     try:
         design = load_design(args.design)
         if args.command == "generate":
             run_design(design, args.out, args.quiet)
         else:
-            _print_build(build(design), args.at)
+            b = build(design)
+            _print_build(b, args.at)
+            target = args.plots or str(Path("generated") / design.name / "plots")
+            for path in design_plots(b, target):
+                print(f"wrote {path}")
     except PjnnSymError as error:
         return _fail(error)
     return 0

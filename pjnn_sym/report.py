@@ -92,6 +92,11 @@ def model_summary(b: Build, q: np.ndarray | None = None, dq: np.ndarray | None =
     for key, expr in symbolic.items():
         label, note = _DISPLAY[key]
         out.append(format_symbolic(label, note, expr))
+    gains = b.gains
+    out.append("\n-- ideal gains (26)-(27), in the reference model's Md, Kd, Cd --")
+    for label, note, expr in (("K", "(26)", gains.K), ("L", "(27)", gains.L),
+                              ("T", "(27)", gains.T), ("G", "(26)", gains.G)):
+        out.append(format_symbolic(label, note, expr))
     if q is not None:
         dq = np.zeros(d.n) if dq is None else dq
         out.append(f"\n-- numeric at q = {np.array2string(q, precision=4)}, "
@@ -101,6 +106,14 @@ def model_summary(b: Build, q: np.ndarray | None = None, dq: np.ndarray | None =
         numeric.update(part.evaluate(q, dq))
         for key, value in numeric.items():
             out.append(format_numeric(_DISPLAY[key][0], value))
+        if b.lqr is not None:
+            lqr = b.lqr
+            Md, Kd, Cd = lqr.weights.M_d, lqr.K_d[0], lqr.C_d[0]
+            out.append(f"ideal gains with the LQR reference model at t = {lqr.t[0]:g} s "
+                       f"(Kd = {np.array2string(Kd, precision=4)}, "
+                       f"Cd = {np.array2string(Cd, precision=4)}):")
+            for label, value in zip("KLTG", gains.function()(q, dq, Md, Kd, Cd)):
+                out.append(format_numeric(label, np.array(value)))
     return "\n".join(out)
 
 
@@ -118,7 +131,14 @@ def verification_summary(b: Build) -> str:
         ("𝓢, 𝓒, 𝓖 (8) vs inv(M) formulas", r.calS, f"<= {r.tolerance:g}"),
         ("(9)+(10) reproduce (5)", r.subsystems, f"<= {r.tolerance:g}"),
         ("state space (11) vs (5)", r.state_space, f"<= {r.tolerance:g}"),
+        ("ideal gains (26)-(27): (23) into (5) gives (13)", b.matching, "<= 1e-09"),
     ]
+    if b.plan is not None:
+        after = b.plan.t >= b.plan.t[0] + 5.0
+        rms = float(np.sqrt(np.mean((b.plan.q_b[after] - b.plan.q_bd[after]) ** 2)))
+        care_gap = float(np.max(np.abs(b.lqr.P[0] - b.lqr.P_inf)) / np.max(np.abs(b.lqr.P_inf)))
+        rows += [("plan: RMS(q_b - q_bd) after 5 s (rad)", rms, "nominal, noise-free"),
+                 ("LQR: |P(t0) - P_CARE| / |P_CARE|", care_gap, "long-horizon limit")]
     width = max(len(name) for name, _, _ in rows)
     lines = [f"-- verification ({p.samples} seeded states) --"]
     lines += [f"  {name:<{width}}  {value:9.2e}  ({bound})" for name, value, bound in rows]

@@ -31,10 +31,25 @@ def test_design_script_prints_model_and_writes_folder(tmp_path):
                                                      "plan.csv"]
 
 
-def test_inspect_command(capsys):
-    assert main(["inspect", str(design_path("pendubot")), "--at", "q=0.1,0.2"]) == 0
+def test_inspect_command(capsys, tmp_path):
+    assert main(["inspect", str(design_path("pendubot")), "--at", "q=0.1,0.2",
+                 "--plots", str(tmp_path)]) == 0
     text = capsys.readouterr().out
     assert "design 'pendubot'" in text and "-- numeric at q = [0.1 0.2]" in text
+    assert "K  [(26)]" in text and "T  [(27)]" in text
+    assert list(tmp_path.iterdir()) == []  # no LQR in this design: no plots
+
+
+def test_inspect_writes_lqr_and_plan_plots(capsys, tmp_path):
+    assert main(["inspect", str(design_path("cart_pendulum")), "--at", "q=0,0.1,dq=0,0",
+                 "--plots", str(tmp_path)]) == 0
+    text = capsys.readouterr().out
+    assert "ideal gains with the LQR reference model at t = 0 s" in text
+    assert "plan: RMS(q_b - q_bd) after 5 s" in text
+    for name in ("lqr_gains.png", "plan.png"):
+        data = (tmp_path / name).read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["lqr_gains.png", "plan.png"]
 
 
 def test_errors_are_one_line_messages_not_tracebacks(tmp_path):
