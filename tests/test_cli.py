@@ -28,7 +28,8 @@ def test_design_script_prints_model_and_writes_folder(tmp_path):
     assert "0.040575" in text
     assert sorted(p.name for p in out.iterdir()) == ["Makefile", "cart_pendulum.c",
                                                      "cart_pendulum.h", "manifest.json",
-                                                     "plan.csv"]
+                                                     "plan.csv", "plots"]
+    assert sorted(p.name for p in (out / "plots").iterdir()) == ["lqr_gains.png", "plan.png"]
 
 
 def test_inspect_command(capsys, tmp_path):
