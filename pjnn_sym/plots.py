@@ -28,6 +28,17 @@ def _save(figure, path: Path) -> None:
             os.remove(staging)
 
 
+def _finish(figure, axes, titles, suptitle: str) -> None:
+    """Titles, grids and legends of a stacked figure sharing its time axis."""
+    for axis, title in zip(axes, titles):
+        axis.set_title(title)
+        axis.grid(True, alpha=0.3)
+        axis.legend(loc="best", fontsize=8)
+    axes[-1].set_xlabel("t (s)")
+    figure.suptitle(suptitle)
+    figure.tight_layout()
+
+
 def design_plots(b: Build, folder: str | os.PathLike) -> list[Path]:
     """``lqr_gains.png`` (K_d, C_d, F_η against t) and ``plan.png`` into ``folder``."""
     if b.lqr is None:
@@ -42,13 +53,8 @@ def design_plots(b: Build, folder: str | os.PathLike) -> list[Path]:
             axes[0].plot(lqr.t, lqr.K_d[:, i, j], label=f"K_d[{i},{j}]")
             axes[1].plot(lqr.t, lqr.C_d[:, i, j], label=f"C_d[{i},{j}]")
         axes[2].plot(lqr.t, lqr.F_eta[:, i], label=f"F_η[{i}]")
-    for axis, title in zip(axes, ("K_d(t)  (22)", "C_d(t)  (22)", "F_η(t)  (22)")):
-        axis.set_title(title)
-        axis.grid(True, alpha=0.3)
-        axis.legend(loc="best", fontsize=8)
-    axes[2].set_xlabel("t (s)")
-    figure.suptitle(f"{b.design.name}: finite-horizon LQR of the reference model")
-    figure.tight_layout()
+    _finish(figure, axes, ("K_d(t)  (22)", "C_d(t)  (22)", "F_η(t)  (22)"),
+            f"{b.design.name}: finite-horizon LQR of the reference model")
     lqr_path = folder / "lqr_gains.png"
     _save(figure, lqr_path)
 
@@ -58,14 +64,9 @@ def design_plots(b: Build, folder: str | os.PathLike) -> list[Path]:
     for i in range(n_a):
         axes[1].plot(plan.t, plan.q_ad[:, i], label=f"q_ad {names[i]}")
         axes[2].plot(plan.t, plan.v[:, i], label=f"v* = q̈_ad {names[i]}")
-    for axis, title in zip(axes, ("passive joint (45)", "planned actuated positions",
-                                  "planned accelerations v* (46)")):
-        axis.set_title(title)
-        axis.grid(True, alpha=0.3)
-        axis.legend(loc="best", fontsize=8)
-    axes[2].set_xlabel("t (s)")
-    figure.suptitle(f"{b.design.name}: nominal noise-free plan")
-    figure.tight_layout()
+    _finish(figure, axes, ("passive joint (45)", "planned actuated positions",
+                           "planned accelerations v* (46)"),
+            f"{b.design.name}: nominal noise-free plan")
     plan_path = folder / "plan.png"
     _save(figure, plan_path)
     return [lqr_path, plan_path]
