@@ -15,7 +15,7 @@ import numpy as np
 
 from . import validate
 from .errors import ValidationError
-from .lqr import LqrWeights, make_weights
+from .lqr import LqrWeights, make_weights, time_grid
 from .plan import PassiveTarget, make_target
 from .robot import Robot
 
@@ -83,12 +83,8 @@ def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
         if key not in plan:
             raise ValidationError(f"plan.{key}", "is missing", "plan options q_bd, k1, k2")
     weights = make_weights(lqr["Q"], lqr["M_d"], lqr["t0"], lqr["tf"], lqr.get("Qf"), n_a=n_a)
-    step = validate.check_positive("lqr.step", lqr["step"], "s")
-    count = round((weights.tf - weights.t0) / step)
-    if count < 2 or abs(count * step - (weights.tf - weights.t0)) > 1e-9 * (weights.tf - weights.t0):
-        raise ValidationError("lqr.step", f"{step!r} s does not divide the horizon "
-                              f"[{weights.t0}, {weights.tf}] s", "a step dividing tf - t0 into "
-                              "a whole number (>= 2) of intervals")
+    time_grid(weights, lqr["step"])  # validates the step before anything is solved
+    step = float(lqr["step"])
     target = make_target(plan["q_bd"], plan["k1"], plan["k2"])
     q0 = validate.check_array("plan.q0", plan.get("q0", np.zeros(n)), (n,))
     dq0 = validate.check_array("plan.dq0", plan.get("dq0", np.zeros(n)), (n,))

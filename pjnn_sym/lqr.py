@@ -231,13 +231,8 @@ class FiniteHorizonLqr:
         return -np.linalg.solve(self.weights.M_d, gain @ qbar_m + self.F_eta[k])
 
 
-def solve_tracking(weights: LqrWeights, qbar_d: Callable[[float], np.ndarray],
-                   step: float, costate_sign: float = -1.0) -> FiniteHorizonLqr:
-    """Solve (19) for the desired trajectory ``qbar_d(t) -> [q_d; q̇_d]`` on a grid of ``step``.
-
-    ``costate_sign = -1`` is the corrected (21); ``+1`` reproduces the printed sign (kept only so
-    that a test can show that it gives a worse law).
-    """
+def time_grid(weights: LqrWeights, step: float) -> np.ndarray:
+    """The uniform grid ``t0, t0 + step, …, tf`` of the tables; ``step`` must divide the horizon."""
     step = validate.check_positive("lqr.step", step, "s")
     span = weights.tf - weights.t0
     count = int(round(span / step))
@@ -245,10 +240,20 @@ def solve_tracking(weights: LqrWeights, qbar_d: Callable[[float], np.ndarray],
         raise ValidationError("lqr.step", f"{step!r} s does not divide the horizon "
                               f"[{weights.t0}, {weights.tf}] s into at least 2 steps",
                               "a step that divides tf - t0 into a whole number (>= 2) of steps")
+    return np.linspace(weights.t0, weights.tf, count + 1)
+
+
+def solve_tracking(weights: LqrWeights, qbar_d: Callable[[float], np.ndarray],
+                   step: float, costate_sign: float = -1.0) -> FiniteHorizonLqr:
+    """Solve (19) for the desired trajectory ``qbar_d(t) -> [q_d; q̇_d]`` on a grid of ``step``.
+
+    ``costate_sign = -1`` is the corrected (21); ``+1`` reproduces the printed sign (kept only so
+    that a test can show that it gives a worse law).
+    """
+    t = time_grid(weights, step)
     n_a = weights.n_a
     A_d, B = reference_model(n_a)
     Qb = Q_bar(weights.Q)
-    t = np.linspace(weights.t0, weights.tf, count + 1)
     ric = riccati(A_d, B, Qb, weights.M_d, weights.Qf, t)
     form = _ClosedForm(A_d, B, Qb, weights.M_d, weights.Qf)
 

@@ -15,7 +15,7 @@ from .design import Design, Reference
 from .dynamics import Dynamics, PropertyReport, check_properties, derive, require_properties
 from .errors import VerificationError
 from .gains import IdealGains, ideal_gains, matching_residual
-from .lqr import FiniteHorizonLqr, solve_tracking
+from .lqr import FiniteHorizonLqr, solve_tracking, time_grid
 from .partition import Partition, PartitionReport, partition, verify_partition
 from .plan import IdealGenerator, Plan, ideal_generator, nominal_plan
 
@@ -72,8 +72,7 @@ def reference_design(part: Partition, reference: Reference
                      ) -> tuple[IdealGenerator, Plan, FiniteHorizonLqr]:
     """The nominal plan under ``v*`` and the finite-horizon LQR solved for it."""
     weights = reference.weights
-    count = round((weights.tf - weights.t0) / reference.step)
-    t = np.linspace(weights.t0, weights.tf, count + 1)
+    t = time_grid(weights, reference.step)
     generator = ideal_generator(part, reference.target)
     plan = nominal_plan(generator, np.array(reference.q0), np.array(reference.dq0), t)
     # the plan is C² (q̈_ad = v* is continuous): a cubic spline of its nodes feeds the costate

@@ -13,8 +13,9 @@ the ideal ``v*`` of (46) solves ``f(φ, ϕ, v*) = f_m(q_bd, q̇_bd, φ)``. For o
 
 The nominal plan (ERRATA, "what the paper leaves open") simulates the nominal, noise-free
 robot with ``q̈_a = v*`` from the design's initial state; the LQR is then solved for the planned
-``q̄_ad(t)``. A plan on which the coupling ``M_ba`` comes near zero or changes sign is rejected
-(ERRATA (50)–(52): ``V_2`` needs ``M_b⁻¹ M_ba > 0``).
+``q̄_ad(t)``. A plan on which the coupling ``M_ba`` falls below 1 % of its initial size or changes sign is
+rejected, by a terminal event of the simulation (ERRATA (50)–(52): ``V_2`` needs
+``M_b⁻¹ M_ba > 0``).
 """
 
 from __future__ import annotations
@@ -184,12 +185,18 @@ def nominal_plan(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray,
         ddq_b = float(f_fn(q, dq, v))
         return np.concatenate([dq, v, [ddq_b]])
 
-    initial_coupling = float(np.linalg.norm(np.array(coupling_fn(q0))))
+    initial = np.array(coupling_fn(q0)).ravel()
+    if np.linalg.norm(initial) == 0.0:
+        raise ModelError(f"plan.q0: the passive joint {d.robot.joint_names[-1]!r} has no "
+                         f"coupling M_ba at the initial configuration {q0.tolist()}; start where "
+                         "the actuated joints can accelerate it")
 
     def coupling_lost(_time: float, x: np.ndarray) -> float:
+        """Crosses zero when |M_b⁻¹ M_ba| falls below COUPLING_FLOOR of its initial value or, for
+        one actuated joint, when it changes sign (ERRATA (50)-(52))."""
         value = np.array(coupling_fn(x[:n])).ravel()
-        sign = 1.0 if n_a > 1 else float(np.sign(value[0]) * np.sign(np.array(coupling_fn(q0))[0, 0]))
-        return sign * float(np.linalg.norm(value)) - COUPLING_FLOOR * initial_coupling
+        sign = 1.0 if n_a > 1 else float(np.sign(value[0]) * np.sign(initial[0]))
+        return sign * float(np.linalg.norm(value)) - COUPLING_FLOOR * float(np.linalg.norm(initial))
 
     coupling_lost.terminal = True
     solution = solve_ivp(rhs, (float(t[0]), float(t[-1])), np.concatenate([q0, dq0]),
@@ -211,21 +218,6 @@ def nominal_plan(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray,
     coupling = np.array([np.array(coupling_fn(qk)).ravel() for qk in q])
     target = generator.target.function()
     q_bd = np.array([float(target(tk)[0]) for tk in t])
-    plan = Plan(t, q[:, :n_a], dq[:, :n_a], v, q[:, n_a], dq[:, n_a], q_bd,
+    return Plan(t, q[:, :n_a], dq[:, :n_a], v, q[:, n_a], dq[:, n_a], q_bd,
                 coupling[:, 0] if n_a == 1 else np.linalg.norm(coupling, axis=1))
-    _require_coupling_on_plan(part, plan, coupling)
-    return plan
 
-
-def _require_coupling_on_plan(part: Partition, plan: Plan, coupling: np.ndarray) -> None:
-    name = part.dynamics.robot.joint_names[-1]
-    magnitude = np.linalg.norm(coupling, axis=1)
-    worst = int(np.argmin(magnitude))
-    flips = part.n_a == 1 and np.any(np.sign(coupling[:, 0]) != np.sign(coupling[0, 0]))
-    if flips or magnitude[worst] < COUPLING_FLOOR * np.max(magnitude):
-        raise ModelError(
-            f"plan: the coupling M_b⁻¹ M_ba of passive joint {name!r} "
-            + ("changes sign" if flips else f"falls to {magnitude[worst]:.2e}")
-            + f" at t = {plan.t[worst]:.3f} s (q_b = {plan.q_b[worst]:.3f}): the generator "
-            "law (50) needs it bounded away from zero with a fixed sign (ERRATA (50)-(52)). "
-            "Choose a target q_bd(t) that keeps the passive joint where it is coupled.")

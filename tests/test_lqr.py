@@ -13,6 +13,12 @@ from pjnn_sym import ValidationError
 from pjnn_sym import lqr
 
 
+def _problem(w):
+    """``A_d, B, Q̄, S = B M_d⁻¹ Bᵀ`` of the reference model for weights ``w``."""
+    A, B = lqr.reference_model(w.n_a)
+    return A, B, lqr.Q_bar(w.Q), B @ np.linalg.solve(w.M_d, B.T)
+
+
 def _random_weights(rng, n_a, tf=20.0):
     Q = rng.normal(size=(n_a, n_a))
     R = rng.normal(size=(n_a, n_a))
@@ -23,9 +29,7 @@ def _random_weights(rng, n_a, tf=20.0):
 def test_riccati_residual_is_zero_along_the_solution(n_a):
     rng = np.random.default_rng(n_a)
     w = _random_weights(rng, n_a)
-    A, B = lqr.reference_model(n_a)
-    Qb = lqr.Q_bar(w.Q)
-    S = B @ np.linalg.solve(w.M_d, B.T)
+    A, B, Qb, S = _problem(w)
     delta = 1e-3
     for tau in (0.05, 0.7, 3.0, 11.0):
         P = lqr.riccati_at(A, B, Qb, w.M_d, w.Qf, tau)
@@ -44,9 +48,7 @@ def test_grid_solution_equals_scipy_ode(n_a):
     """Cross-check with solve_ivp (DOP853, rtol 1e-12) on the plain Riccati ODE, 5 s back."""
     rng = np.random.default_rng(10 + n_a)
     w = _random_weights(rng, n_a)
-    A, B = lqr.reference_model(n_a)
-    Qb = lqr.Q_bar(w.Q)
-    S = B @ np.linalg.solve(w.M_d, B.T)
+    A, B, Qb, S = _problem(w)
     t = np.linspace(0.0, 20.0, 2001)
     ric = lqr.riccati(A, B, Qb, w.M_d, w.Qf, t)
 
@@ -64,8 +66,7 @@ def test_grid_solution_equals_scipy_ode(n_a):
 def test_P_t0_converges_to_care(n_a):
     rng = np.random.default_rng(20 + n_a)
     w = _random_weights(rng, n_a)
-    A, B = lqr.reference_model(n_a)
-    Qb = lqr.Q_bar(w.Q)
+    A, B, Qb, _ = _problem(w)
     P_care = sla.solve_continuous_are(A, B, Qb, w.M_d)
     errors = [relative_error(lqr.riccati_at(A, B, Qb, w.M_d, w.Qf, tau), P_care)
               for tau in (1.0, 5.0, 20.0, 60.0, 200.0)]
@@ -95,8 +96,7 @@ def test_long_horizon_ten_states_stays_psd_and_accurate(n):
     n_a = n // 2
     rng = np.random.default_rng(30 + n)
     w = _random_weights(rng, n_a, tf=60.0)
-    A, B = lqr.reference_model(n_a)
-    Qb = lqr.Q_bar(w.Q)
+    A, B, Qb, _ = _problem(w)
     t = np.linspace(0.0, 60.0, 6001)
     ric = lqr.riccati(A, B, Qb, w.M_d, w.Qf, t)
     assert np.max(np.abs(ric.P - np.transpose(ric.P, (0, 2, 1)))) == 0.0
