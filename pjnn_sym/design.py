@@ -2,8 +2,9 @@
 
 A design names its robot and, optionally, the offline reference design: the passive-joint
 target with the gains of (45), the initial state of the plan, and the LQR weights and horizon of
-(19). The HONN configuration, the control period and the noise gains come with the controller
-slice. ``make_design`` is the factory design scripts call; unknown options are rejected.
+(19); and, with a reference design, the online controller (control period, noise gains, HONN
+configuration, adaptation and robust gains: :class:`~pjnn_sym.controller.ControllerConfig`).
+``make_design`` is the factory design scripts call; unknown options are rejected.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 
 from . import validate
 from .errors import ValidationError
+from .controller import ControllerConfig, make_controller_config
 from .lqr import LqrWeights, make_weights, time_grid
 from .plan import PassiveTarget, make_target
 from .robot import Robot
@@ -52,12 +54,15 @@ class Design:
         One line shown in reports and the manifest.
     reference : Reference or None
         The offline reference design (built by ``make_design`` from its ``lqr`` and ``plan``).
+    controller : ControllerConfig or None
+        The online controller (needs the reference design).
     """
 
     name: str
     robot: Robot
     description: str = ""
     reference: Reference | None = None
+    controller: ControllerConfig | None = None
 
     def __post_init__(self) -> None:
         validate.check_identifier("design.name", self.name)
@@ -70,6 +75,13 @@ class Design:
         if self.reference is not None and not isinstance(self.reference, Reference):
             raise ValidationError("design.reference", f"{self.reference!r}",
                                   "None or a Reference (pass lqr= and plan= to make_design)")
+        if self.controller is not None:
+            if not isinstance(self.controller, ControllerConfig):
+                raise ValidationError("design.controller", f"{self.controller!r}",
+                                      "None or a ControllerConfig (pass controller= to make_design)")
+            if self.reference is None:
+                raise ValidationError("design.controller", "needs the reference design",
+                                      "lqr= and plan= with controller=")
 
 
 def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
@@ -92,7 +104,8 @@ def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
 
 
 def make_design(name: str, robot: Robot, *, description: str = "",
-                lqr: Mapping | None = None, plan: Mapping | None = None) -> Design:
+                lqr: Mapping | None = None, plan: Mapping | None = None,
+                controller: Mapping | None = None) -> Design:
     """Build a validated :class:`Design` (the factory design scripts call).
 
     Parameters
@@ -103,6 +116,9 @@ def make_design(name: str, robot: Robot, *, description: str = "",
     plan : mapping, optional
         ``q_bd`` (text, an expression of ``t``), ``k1``, ``k2`` (> 0) of (45), and the plan's
         initial state ``q0``, ``dq0`` (default zero).
+    controller : mapping, optional
+        The online controller's options (:class:`~pjnn_sym.controller.ControllerConfig`;
+        ``dt`` is required); needs ``lqr`` and ``plan``.
     """
     if (lqr is None) != (plan is None):
         missing = "plan" if plan is None else "lqr"
@@ -112,4 +128,8 @@ def make_design(name: str, robot: Robot, *, description: str = "",
     if not isinstance(robot, Robot):
         raise ValidationError("design.robot", f"{robot!r} is not a Robot", "a pjnn_sym.Robot")
     reference = None if lqr is None else _reference(robot, lqr, plan)
-    return Design(name=name, robot=robot, description=description, reference=reference)
+    if controller is not None and reference is None:
+        raise ValidationError("controller", "needs the reference design", "lqr= and plan= too")
+    config = None if controller is None else make_controller_config(robot.n, controller)
+    return Design(name=name, robot=robot, description=description, reference=reference,
+                  controller=config)

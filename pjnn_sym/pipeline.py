@@ -1,4 +1,5 @@
-"""The design pipeline: design → dynamics → partition, each stage checked before the next.
+"""The design pipeline: design → dynamics → partition → gains → plan → LQR → controller, each
+stage checked before the next.
 
 ``build(design)`` runs every stage and its independent check and raises before anything is
 written if a check fails; ``codegen.generate`` then turns the result into the generated folder.
@@ -6,17 +7,20 @@ written if a check fails; ``codegen.generate`` then turns the result into the ge
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+import casadi as ca
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from .controller import Controller, design_controller
 from .design import Design, Reference
 from .dynamics import Dynamics, PropertyReport, check_properties, derive, require_properties
 from .errors import VerificationError
 from .gains import IdealGains, ideal_gains, matching_residual
 from .lqr import FiniteHorizonLqr, solve_tracking, time_grid
 from .partition import Partition, PartitionReport, partition, verify_partition
+from .sde import plant_step
 from .plan import IdealGenerator, Plan, ideal_generator, nominal_plan
 
 MATCHING_TOLERANCE = 1e-9
@@ -36,6 +40,8 @@ class Build:
     generator: IdealGenerator | None = None
     plan: Plan | None = None
     lqr: FiniteHorizonLqr | None = None
+    controller: Controller | None = None
+    plant_step: ca.Function | None = None
 
 
 def build(design: Design) -> Build:
@@ -64,8 +70,14 @@ def build(design: Design) -> Build:
     if design.reference is None:
         return Build(design, dynamics, properties, part, report, gains, matching)
     generator, plan, solution = reference_design(part, design.reference)
-    return Build(design, dynamics, properties, part, report, gains, matching, generator, plan,
-                 solution)
+    result = Build(design, dynamics, properties, part, report, gains, matching, generator, plan,
+                   solution)
+    if design.controller is None:
+        return result
+    config = design.controller
+    return replace(result, controller=design_controller(result, config),
+                   plant_step=plant_step(dynamics, config.dt, config.noise,
+                                         f"{design.name}_plant_step"))
 
 
 def reference_design(part: Partition, reference: Reference

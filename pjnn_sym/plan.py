@@ -121,18 +121,25 @@ class IdealGenerator:
                            ["q", "dq", "t"], ["v_star", "f_m"])
 
 
-def ideal_generator(part: Partition, target: PassiveTarget) -> IdealGenerator:
-    """``v*`` solving ``f(φ, ϕ, v*) = f_m`` (46) on the symbolic model."""
+def v_star_expression(part: Partition, k1: float, k2: float, q_bd, dq_bd, ddq_bd
+                      ) -> tuple[ca.SX, ca.SX]:
+    """``v*`` of (46) and ``f_m`` of (45) in the robot's ``(q, q̇)`` for given target values
+    (symbols or expressions) ``q_bd, q̇_bd, q̈_bd``."""
     d = part.dynamics
     n_a = part.n_a
-    t = target.t
     phi_1, phi_2 = d.q[n_a], d.dq[n_a]
-    f_m = -target.k1 * (phi_1 - target.q_bd) - target.k2 * (phi_2 - target.dq_bd) \
-        + target.ddq_bd  # (45)
+    f_m = -k1 * (phi_1 - q_bd) - k2 * (phi_2 - dq_bd) + ddq_bd  # (45)
     # f(φ, ϕ, v) = f_m  ⇔  M_ba v = -(M_b f_m + C_b φ_2 + g_b + C_ba ϕ_2)   (ERRATA (44))
     rhs = -(part.M_b * f_m + part.C_b * phi_2 + part.g_b + part.C_ba @ d.dq[:n_a])
     v_star = part.M_ba.T * rhs / ca.dot(part.M_ba, part.M_ba)  # (46), minimum norm
-    return IdealGenerator(part, target, v_star, f_m, t)
+    return v_star, f_m
+
+
+def ideal_generator(part: Partition, target: PassiveTarget) -> IdealGenerator:
+    """``v*`` solving ``f(φ, ϕ, v*) = f_m`` (46) on the symbolic model."""
+    v_star, f_m = v_star_expression(part, target.k1, target.k2, target.q_bd, target.dq_bd,
+                                    target.ddq_bd)
+    return IdealGenerator(part, target, v_star, f_m, target.t)
 
 
 @dataclass(frozen=True)

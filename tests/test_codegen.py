@@ -117,6 +117,8 @@ def test_manifest_describes_every_function(folders, name):
                                           "forward_dynamics", "ideal_gains")}
     if "lqr" in manifest:
         expected.add(f"{name}_reference_gains")
+    if "controller" in manifest:
+        expected |= {f"{name}_{fn}" for fn in ("controller_init", "controller_step", "plant_step")}
     assert set(manifest["functions"]) == expected
     for fn in folder.functions:
         entry = manifest["functions"][fn.name()]

@@ -122,10 +122,64 @@ const casadi_int* cart_pendulum_reference_gains_sparsity_in(casadi_int i);
 const casadi_int* cart_pendulum_reference_gains_sparsity_out(casadi_int i);
 int cart_pendulum_reference_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int cart_pendulum_reference_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define cart_pendulum_reference_gains_SZ_ARG 3
-#define cart_pendulum_reference_gains_SZ_RES 4
+#define cart_pendulum_reference_gains_SZ_ARG 4
+#define cart_pendulum_reference_gains_SZ_RES 5
 #define cart_pendulum_reference_gains_SZ_IW 4
-#define cart_pendulum_reference_gains_SZ_W 5
+#define cart_pendulum_reference_gains_SZ_W 17
+int cart_pendulum_controller_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int cart_pendulum_controller_init_checkout(void);
+void cart_pendulum_controller_init_release(int mem);
+void cart_pendulum_controller_init_incref(void);
+void cart_pendulum_controller_init_decref(void);
+casadi_int cart_pendulum_controller_init_n_in(void);
+casadi_int cart_pendulum_controller_init_n_out(void);
+casadi_real cart_pendulum_controller_init_default_in(casadi_int i);
+const char* cart_pendulum_controller_init_name_in(casadi_int i);
+const char* cart_pendulum_controller_init_name_out(casadi_int i);
+const casadi_int* cart_pendulum_controller_init_sparsity_in(casadi_int i);
+const casadi_int* cart_pendulum_controller_init_sparsity_out(casadi_int i);
+int cart_pendulum_controller_init_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int cart_pendulum_controller_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define cart_pendulum_controller_init_SZ_ARG 0
+#define cart_pendulum_controller_init_SZ_RES 1
+#define cart_pendulum_controller_init_SZ_IW 0
+#define cart_pendulum_controller_init_SZ_W 0
+int cart_pendulum_controller_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int cart_pendulum_controller_step_checkout(void);
+void cart_pendulum_controller_step_release(int mem);
+void cart_pendulum_controller_step_incref(void);
+void cart_pendulum_controller_step_decref(void);
+casadi_int cart_pendulum_controller_step_n_in(void);
+casadi_int cart_pendulum_controller_step_n_out(void);
+casadi_real cart_pendulum_controller_step_default_in(casadi_int i);
+const char* cart_pendulum_controller_step_name_in(casadi_int i);
+const char* cart_pendulum_controller_step_name_out(casadi_int i);
+const casadi_int* cart_pendulum_controller_step_sparsity_in(casadi_int i);
+const casadi_int* cart_pendulum_controller_step_sparsity_out(casadi_int i);
+int cart_pendulum_controller_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int cart_pendulum_controller_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define cart_pendulum_controller_step_SZ_ARG 7
+#define cart_pendulum_controller_step_SZ_RES 5
+#define cart_pendulum_controller_step_SZ_IW 4
+#define cart_pendulum_controller_step_SZ_W 396
+int cart_pendulum_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int cart_pendulum_plant_step_checkout(void);
+void cart_pendulum_plant_step_release(int mem);
+void cart_pendulum_plant_step_incref(void);
+void cart_pendulum_plant_step_decref(void);
+casadi_int cart_pendulum_plant_step_n_in(void);
+casadi_int cart_pendulum_plant_step_n_out(void);
+casadi_real cart_pendulum_plant_step_default_in(casadi_int i);
+const char* cart_pendulum_plant_step_name_in(casadi_int i);
+const char* cart_pendulum_plant_step_name_out(casadi_int i);
+const casadi_int* cart_pendulum_plant_step_sparsity_in(casadi_int i);
+const casadi_int* cart_pendulum_plant_step_sparsity_out(casadi_int i);
+int cart_pendulum_plant_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int cart_pendulum_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define cart_pendulum_plant_step_SZ_ARG 3
+#define cart_pendulum_plant_step_SZ_RES 1
+#define cart_pendulum_plant_step_SZ_IW 0
+#define cart_pendulum_plant_step_SZ_W 0
 void cart_pendulum_casadi_version(int* major, int* minor, int* patch);
 int cart_pendulum_casadi_int_size(void);
 int cart_pendulum_casadi_real_size(void);

@@ -1,0 +1,599 @@
+"""Stage 'honn' — the online controller as a discrete-time system (paper IV-B, V; ERRATA).
+
+One call per control period ``dt``: ``controller_step(xc, x, t) -> (xc_next, tau_a)``. The
+controller state ``xc`` holds, in this order (see :attr:`Controller.layout`):
+
+``q_m, dq_m``
+    the reference model (13)–(14), ``q̈_m = M_d⁻¹(-K_d(t) q_m - C_d(t) q̇_m + r_m)``;
+``q_ad, dq_ad``
+    the passive-joint generator state ``ϕ = [q_ad, q̇_ad]`` of (44), ``ϕ̈ = v̂`` (47);
+``q_bm, dq_bm``
+    the passive reference model ``φ_m`` of (45);
+``W_K, W_L, W_T, W_G, W_v``
+    the HONN weights of (32) and (47), each block stored ``W[(i·cols + j)·l + k]`` for gain entry
+    ``(i, j)`` and neuron ``k`` (``W_G``, ``W_v``: ``W[i·l + k]``).
+
+Within a period, with the measurement ``x = [q; q̇]`` and ``t``:
+
+1. the tables give ``K_d, C_d, F_η`` (22) and the plan ``q_ad^p, q̇_ad^p, v^p`` at ``t``;
+2. ``v̂ = Ŵ_vᵀ S_v(z)`` (47), ``z = [q_bd, q̇_bd, q̈_bd, q_b, q̇_b, q_ad, q̇_ad]`` (``q̈_bd`` added
+   to the paper's ``z``, since ``f_m`` of (45) contains it);
+3. ``r_m = -F_η + K_d δq_ad + C_d δq̇_ad + M_d δv`` with ``δ = online - plan`` (ERRATA, the
+   adopted reading of the online reference model);
+4. ``e = q̄_a - q̄_m`` (33), ``ρ = eᵀ P_m e``, ``b = Bᵀ P_m e``;
+5. ``τ_r = -[k_r ρ + k_3 (‖B‖‖P_m‖‖e‖)²] sat(b/φ) - k_2 b`` (37, ERRATA's dimension-consistent
+   form; ``sgn`` instead of ``sat`` on request);
+6. ``τ_a = K̂ q̄_a + L̂ q̄_b + T̂ r_m + Ĝ + τ_r`` (32);
+7. the laws are integrated over the period, with the inputs held: explicit Euler for the weight
+   laws (36) and (50); the three second-order models are double integrators driven by an
+   acceleration held over the period, advanced exactly for that held acceleration
+   (``p' = p + dt·p' + dt²/2·a``, ``ṗ' = ṗ + dt·a``), as a robot under a held force moves.
+
+The weight laws carry a σ-modification toward the initial weights, ``-σ Γ (Ŵ - Ŵ_0)``: it is
+(50)'s own term for ``Ŵ_v`` (with ``Ŵ_0 = 0`` it is exactly (50)), and for (36) the guard that
+keeps the weights bounded under noise (with no leak the cubic laws integrate noise forever).
+(50) assumes ``M_b⁻¹ M_ba,i > 0`` (ERRATA (50)–(52)); a coupling of fixed negative sign flips
+the law, by the sign of the nominal coupling at the plan's start.
+
+With ``mode="model"`` the same controller uses the ideal gains (26)–(27) and ``v*`` (46) of a
+given (true) model instead of the networks, no robust term and no weights: the ideal
+model-based peer of the tracking study.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from . import validate
+from .errors import ModelError, ValidationError
+from .fileio import rounded
+from .gains import ideal_gains
+from .honn import Basis, Fit, blockwise, fit_weights, make_basis
+from .lqr import lyapunov
+from .partition import Partition
+from .plan import v_star_expression
+
+CONTROLLER_OPTIONS = ("dt", "noise", "order", "order_v", "inputs", "inputs_v", "init", "gamma",
+                      "sigma", "sigma_v", "k_r", "k2", "k3", "boundary", "robust", "Q_m", "Q_W",
+                      "margin", "samples")
+GAMMA_KEYS = ("K", "L", "T", "G", "v")
+STEP_LIMIT = 0.2  # dt · |λ|max of the fastest mode; explicit Euler is accurate well below 1
+SCALE_FACTOR = 2.0  # basis input scale c_j = 2 max|z_j| over the region: tanh stays near-linear
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The controller options of a design (``make_design(..., controller=...)``).
+
+    Parameters
+    ----------
+    dt : float
+        Control period (s); also the plant stepper's step.
+    noise : tuple of float
+        Diffusion gain per joint (N/√s or N·m/√s): the generalised-force noise ``Σ dW``.
+    order, order_v : int
+        HONN order of the gain networks (K, L, T, G) and of the generator network.
+    inputs, inputs_v : tuple of str or None
+        Basis inputs (names from :meth:`Controller.candidates`); ``None`` selects the inputs the
+        nominal ideal gains (resp. ``v*``) depend on, found symbolically.
+    init : {"fit", "zero"}
+        Initial weights: least squares to the nominal ideal gains and ``v*``, or zero (paper).
+    gamma : dict
+        Adaptation gains ``Γ = γ I`` of (36) (``K, L, T, G``) and (50) (``v``).
+    sigma, sigma_v : float
+        σ-modification of (36) and of (50) (1/s per unit γ).
+    k_r, k2, k3 : float
+        Robust-term gains of (37); ``k3=None`` takes ``6 m̄ 𝓕²`` over the operating region.
+    boundary : float
+        Width φ of the boundary layer of ``sat(Bᵀ P_m e / φ)``.
+    robust : {"sat", "sgn"}
+    Q_m, Q_W : arrays
+        SPD right-hand sides of (35) and of the ``P_W`` equation of (51).
+    margin : float
+        The operating region of the fit: the plan's range widened by ``margin`` of its span on
+        each side (at least 0.1 in positions and 0.5 in velocities).
+    samples : int
+        Sample points of the least-squares fit.
+    """
+
+    dt: float
+    noise: tuple
+    order: int = 2
+    order_v: int = 2
+    inputs: tuple | None = None
+    inputs_v: tuple | None = None
+    init: str = "fit"
+    gamma: Mapping = field(default_factory=lambda: {k: 1.0 for k in GAMMA_KEYS})
+    sigma: float = 0.1
+    sigma_v: float = 0.1
+    k_r: float = 1.0
+    k2: float = 10.0
+    k3: float | None = None
+    boundary: float = 0.05
+    robust: str = "sat"
+    Q_m: np.ndarray | None = None
+    Q_W: np.ndarray | None = None
+    margin: float = 0.5
+    samples: int = 4000
+
+    def as_dict(self) -> dict:
+        return {"dt": self.dt, "noise": list(self.noise), "order": self.order,
+                "order_v": self.order_v, "init": self.init, "gamma": dict(self.gamma),
+                "sigma": self.sigma, "sigma_v": self.sigma_v, "k_r": self.k_r, "k2": self.k2,
+                "k3": self.k3, "boundary": self.boundary, "robust": self.robust,
+                "Q_m": np.asarray(self.Q_m).tolist(), "Q_W": np.asarray(self.Q_W).tolist(),
+                "margin": self.margin, "samples": self.samples}
+
+
+def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
+    """Validate the ``controller`` options of a design with ``n`` joints."""
+    options = validate.check_options("controller", options, CONTROLLER_OPTIONS)
+    if "dt" not in options:
+        raise ValidationError("controller.dt", "is missing", "the control period in s, e.g. 0.001")
+    n_a = n - 1
+    dt = validate.check_positive("controller.dt", options["dt"], "s")
+    noise = validate.check_array("controller.noise", options.get("noise", np.zeros(n)), (n,))
+    if np.any(noise < 0):
+        raise ValidationError("controller.noise", f"{noise.tolist()} has negative entries",
+                              "one diffusion gain >= 0 per joint (N/√s or N·m/√s)")
+    orders = {}
+    for key in ("order", "order_v"):
+        value = options.get(key, 2)
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+            raise ValidationError(f"controller.{key}", f"{value!r}", "an integer >= 0")
+        orders[key] = int(value)
+    init = validate.check_choice("controller.init", options.get("init", "fit"), ("fit", "zero"))
+    robust = validate.check_choice("controller.robust", options.get("robust", "sat"),
+                                   ("sat", "sgn"))
+    gamma = validate.check_options("controller.gamma", options.get("gamma", {}), GAMMA_KEYS)
+    gamma = {k: validate.check_positive(f"controller.gamma.{k}", gamma.get(k, 1.0))
+             for k in GAMMA_KEYS}
+    scalars = {}
+    for key, default, positive in (("sigma", 0.1, False), ("sigma_v", 0.1, False),
+                                   ("k_r", 1.0, False), ("k2", 10.0, False),
+                                   ("boundary", 0.05, True), ("margin", 0.5, False)):
+        value = validate.check_real(f"controller.{key}", options.get(key, default))
+        if value < 0 or (positive and value == 0):
+            raise ValidationError(f"controller.{key}", f"{value!r}",
+                                  "a value > 0" if positive else "a value >= 0")
+        scalars[key] = value
+    k3 = options.get("k3")
+    if k3 is not None:
+        k3 = validate.check_real("controller.k3", k3)
+        if k3 < 0:
+            raise ValidationError("controller.k3", f"{k3!r}", "a value >= 0, or None for 6 m̄ 𝓕²")
+    Q_m = validate.check_spd("controller.Q_m", options.get("Q_m", np.eye(2 * n_a)), 2 * n_a)
+    Q_W = validate.check_spd("controller.Q_W", options.get("Q_W", np.eye(2)), 2)
+    samples = options.get("samples", 4000)
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 100:
+        raise ValidationError("controller.samples", f"{samples!r}", "an integer >= 100")
+    inputs = {}
+    for key in ("inputs", "inputs_v"):
+        value = options.get(key)
+        if value is not None:
+            if isinstance(value, str) or not all(isinstance(v, str) for v in value) \
+                    or len(set(value)) != len(value) or not value:
+                raise ValidationError(f"controller.{key}", f"{value!r}",
+                                      "None (automatic) or a list of distinct input names")
+            value = tuple(value)
+        inputs[key] = value
+    return ControllerConfig(dt=dt, noise=tuple(noise.tolist()), init=init, robust=robust,
+                            gamma=gamma, k3=k3, Q_m=Q_m, Q_W=Q_W, samples=int(samples),
+                            **orders, **inputs, **scalars)
+
+
+@dataclass(frozen=True)
+class Block:
+    """One block of the controller state: name, offset and length in ``xc``."""
+
+    name: str
+    offset: int
+    length: int
+    doc: str
+
+    def as_dict(self) -> dict:
+        return {"name": self.name, "offset": self.offset, "length": self.length, "doc": self.doc}
+
+
+@dataclass(frozen=True, eq=False)
+class Controller:
+    """The designed online controller.
+
+    Attributes
+    ----------
+    step : casadi.Function
+        ``(xc, x, t) -> (xc_next, tau_a)``, one control period.
+    monitor : casadi.Function
+        ``(xc, x, t) -> signals`` (named in :attr:`signal_names`), the quantities of the same
+        period for plots and tests.
+    init : casadi.Function
+        ``() -> xc``, the initial controller state :attr:`xc0`.
+    """
+
+    mode: str
+    config: ControllerConfig
+    layout: tuple
+    xc0: np.ndarray
+    basis: Basis | None
+    basis_v: Basis | None
+    fits: dict
+    P_m: np.ndarray
+    P_W: np.ndarray
+    A_m: np.ndarray
+    m_bar: float
+    k3: float
+    coupling_sign: np.ndarray
+    region: dict
+    step: ca.Function
+    monitor: ca.Function
+    init: ca.Function
+    signal_names: tuple
+
+    @property
+    def nxc(self) -> int:
+        return int(self.xc0.size)
+
+    def block(self, name: str) -> Block:
+        for b in self.layout:
+            if b.name == name:
+                return b
+        raise KeyError(name)
+
+
+def candidates(part: Partition) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """Names of the possible basis inputs: the gain networks' (the state) and the generator's."""
+    names = part.dynamics.robot.joint_names
+    state = tuple(f"q_{j}" for j in names) + tuple(f"dq_{j}" for j in names)
+    generator = ("q_bd", "dq_bd", "ddq_bd", f"q_{names[-1]}", f"dq_{names[-1]}") \
+        + tuple(f"q_ad_{j}" for j in names[:-1]) + tuple(f"dq_ad_{j}" for j in names[:-1])
+    return state, generator
+
+
+def _generator_symbols(part: Partition, k1: float, k2: float) -> tuple[ca.SX, ca.SX]:
+    """``z`` (all generator candidates) as symbols and ``v*`` of (46) as an expression of them:
+    the actuated joints enter through the generator state ``ϕ`` as in the paper's ``z``."""
+    d = part.dynamics
+    n_a = part.n_a
+    z = ca.SX.sym("z", 5 + 2 * n_a)
+    v_star, _ = v_star_expression(part, k1, k2, z[0], z[1], z[2])
+    q_sub = ca.vertcat(z[5:5 + n_a], z[3])
+    dq_sub = ca.vertcat(z[5 + n_a:], z[4])
+    return z, ca.substitute(v_star, ca.vertcat(d.q, d.dq), ca.vertcat(q_sub, dq_sub))
+
+
+def reference_table(name: str, b) -> tuple[ca.Function, tuple[tuple[str, int], ...]]:
+    """``t -> [vec K_d, vec C_d, F_η, q_ad^p, q̇_ad^p, v^p]`` by linear interpolation of the LQR
+    tables (22) and the plan on their grid, ``t`` clamped to ``[t0, tf]``; with the column
+    blocks ``(name, length)``."""
+    solution, plan = b.lqr, b.plan
+    n_a = solution.weights.n_a
+    count = len(solution.t)
+    columns = (("Kd", n_a * n_a), ("Cd", n_a * n_a), ("F_eta", n_a), ("q_ad", n_a),
+               ("dq_ad", n_a), ("v", n_a))
+    rows = np.hstack([solution.K_d.transpose(0, 2, 1).reshape(count, -1),
+                      solution.C_d.transpose(0, 2, 1).reshape(count, -1), solution.F_eta,
+                      plan.q_ad, plan.dq_ad, plan.v])
+    table = ca.interpolant(f"{name}_reference_table", "linear", [solution.t.tolist()],
+                           rounded(rows).ravel().tolist())
+    t = ca.MX.sym("t")
+    clamped = ca.fmin(ca.fmax(t, float(solution.t[0])), float(solution.t[-1]))
+    return ca.Function(f"{name}_reference_values", [t], [table(clamped)], ["t"], ["values"]), \
+        columns
+
+
+def _split(vector, blocks):
+    out, offset = {}, 0
+    for name, length in blocks:
+        out[name] = vector[offset:offset + length]
+        offset += length
+    return out
+
+
+def _fastest_mode(b, A_m: np.ndarray, A_W: np.ndarray) -> tuple[float, str]:
+    """The largest |λ| among the reference model, the passive reference model and the nominal
+    robot linearised (unforced) at the plan's start."""
+    d = b.dynamics
+    n = d.n
+    x = ca.vertcat(d.q, d.dq)
+    f = ca.vertcat(d.dq, ca.substitute(d.ddq, d.tau_a, ca.DM.zeros(n - 1)))
+    jac = ca.Function("linearised", [x], [ca.jacobian(f, x)])
+    x0 = np.concatenate([b.design.reference.q0, b.design.reference.dq0])
+    modes = {"the reference model A_m of (14)": A_m, "A_W of (51)": A_W,
+             "the robot linearised at the plan's start": np.array(jac(x0))}
+    worst = max(((float(np.max(np.abs(np.linalg.eigvals(A)))), label)
+                 for label, A in modes.items()))
+    return worst
+
+
+def _dependencies(expr: ca.SX, variables: ca.SX, names: tuple, samples: np.ndarray,
+                  rtol: float = 1e-9) -> tuple:
+    """The variables ``expr`` depends on: its Jacobian at 64 sample points is not negligible
+    (numeric, so a symbol that cancels, e.g. a cart position in ``x - x``, is not selected)."""
+    jac = ca.Function("dependency", [variables], [ca.jacobian(expr, variables)])
+    peak = np.zeros(len(names))
+    for point in samples[:64]:
+        peak = np.maximum(peak, np.max(np.abs(np.array(jac(point))), axis=0))
+    return tuple(nm for nm, p in zip(names, peak) if p > rtol * max(peak.max(), 1e-300))
+
+
+def _box(columns: np.ndarray, position: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+    lo, hi = columns.min(axis=0), columns.max(axis=0)
+    floor = np.where(position, 0.1, 0.5)
+    widen = np.maximum(margin * (hi - lo), floor)
+    return lo - widen, hi + widen
+
+
+def design_controller(b, config: ControllerConfig, mode: str = "honn",
+                      model: Partition | None = None, seed: int = 5) -> Controller:
+    """Design the online controller of a build (which must have its plan and LQR).
+
+    Parameters
+    ----------
+    b : pipeline.Build
+        The nominal design (plan, LQR tables, partition).
+    config : ControllerConfig
+    mode : {"honn", "model"}
+        The HONN controller (32)/(47), or the ideal model-based peer built on ``model``.
+    model : Partition, optional
+        With ``mode="model"``: the model whose ideal gains (26)–(27) and ``v*`` are used.
+    seed : int
+        Seed of the fit's sample points (the fit is deterministic for a seed).
+    """
+    if b.lqr is None or b.plan is None:
+        raise ValidationError("design.controller", "needs the reference design",
+                              "lqr= and plan= in make_design")
+    mode = validate.check_choice("mode", mode, ("honn", "model"))
+    if mode == "model" and model is None:
+        raise ValidationError("model", "is missing", "the Partition whose ideal gains are used")
+    part = b.partition
+    d = b.dynamics
+    name = b.design.name
+    n, n_a = d.n, part.n_a
+    ref = b.design.reference
+    target = ref.target
+    Md = ref.weights.M_d
+    P_inf = b.lqr.P_inf
+    Kd_inf, Cd_inf = P_inf[n_a:, :n_a], P_inf[n_a:, n_a:]  # (22) at steady state: Bᵀ P∞
+    A_m = np.block([[np.zeros((n_a, n_a)), np.eye(n_a)],
+                    [-np.linalg.solve(Md, Kd_inf), -np.linalg.solve(Md, Cd_inf)]])  # (14)
+    P_m = rounded(lyapunov(A_m, config.Q_m, "A_m"))  # (35), for the steady-state gains of the table
+    A_W = np.array([[0.0, 1.0], [-target.k1, -target.k2]])  # (51)
+    P_W = rounded(lyapunov(A_W, config.Q_W, "A_W"))
+    fastest, label = _fastest_mode(b, A_m, A_W)
+    if config.dt * fastest > STEP_LIMIT:
+        raise ValidationError("controller.dt", f"{config.dt:g} s is too coarse: {label} has a "
+                              f"mode of {fastest:.4g} 1/s (dt·|λ| = {config.dt * fastest:.3g})",
+                              f"dt <= {STEP_LIMIT / fastest:.3g} s (dt·|λ| <= {STEP_LIMIT})")
+
+    # the operating region: the plan's range, widened (module docstring of ControllerConfig)
+    plan = b.plan
+    state_names, generator_names = candidates(part)
+    tfun = target.function()
+    tq = np.array([[float(v) for v in tfun(tk)] for tk in plan.t])
+    states = np.column_stack([plan.q_ad, plan.q_b, plan.dq_ad, plan.dq_b])
+    zs = np.column_stack([tq, plan.q_b, plan.dq_b, plan.q_ad, plan.dq_ad])
+    position = np.array([True] * n + [False] * n)
+    position_v = np.array([True, False, False, True, False] + [True] * n_a + [False] * n_a)
+    lo, hi = _box(states, position, config.margin)
+    lo_v, hi_v = _box(zs, position_v, config.margin)
+    rng = np.random.default_rng(seed)
+    x_samples = rng.uniform(lo, hi, (config.samples, 2 * n))
+    z_samples = rng.uniform(lo_v, hi_v, (config.samples, zs.shape[1]))
+    region = {"state": dict(zip(state_names, zip(lo.tolist(), hi.tolist()))),
+              "generator": dict(zip(generator_names, zip(lo_v.tolist(), hi_v.tolist())))}
+
+    # nominal ideal gains at the steady-state LQR gains, and v* of (46) in z
+    gains = ideal_gains(part)
+    xs = ca.vertcat(d.q, d.dq)
+    numeric = [ca.substitute(g, ca.vertcat(ca.vec(gains.M_d), ca.vec(gains.K_d),
+                                           ca.vec(gains.C_d)),
+                             ca.DM(np.concatenate([Md.ravel("F"), Kd_inf.ravel("F"),
+                                                   Cd_inf.ravel("F")])))
+               for g in (gains.K, gains.L, gains.T, gains.G)]
+    gain_vector = ca.vertcat(*[ca.vec(g) for g in numeric])
+    z_sym, v_star_z = _generator_symbols(part, target.k1, target.k2)
+    calM_inv = ca.Function("calM_inv_norm", [xs], [ca.inv(part.calM)])
+    m_bar = max(float(np.linalg.norm(np.array(calM_inv(x)), 2)) for x in x_samples[:200])
+    if config.k3 is None:
+        Sigma = np.diag(config.noise)
+        calS = ca.Function("calS", [xs], [part.calS])
+        F_bound = max(float(np.linalg.norm(np.array(calS(x)) @ Sigma, 2)) for x in x_samples[:200])
+        k3 = float(rounded(6.0 * m_bar * F_bound ** 2))  # (37): k_3 >= 6 m̄ 𝓕²
+    else:
+        k3 = config.k3
+    coupling = ca.Function("coupling", [d.q], [part.M_ba / part.M_b])
+    coupling_sign = np.sign(np.array(coupling(np.array(ref.q0))).ravel())
+    coupling_sign[coupling_sign == 0] = 1.0
+
+    basis = basis_v = None
+    fits: dict[str, Fit] = {}
+    if mode == "honn":
+        inputs = config.inputs or _dependencies(gain_vector, xs, state_names, x_samples)
+        inputs_v = config.inputs_v or _dependencies(v_star_z, z_sym, generator_names, z_samples)
+        for field_name, chosen, known in (("controller.inputs", inputs, state_names),
+                                          ("controller.inputs_v", inputs_v, generator_names)):
+            unknown = [c for c in chosen if c not in known]
+            if unknown:
+                raise ValidationError(field_name, f"unknown inputs {unknown}",
+                                      f"names among {list(known)}")
+        pick = [state_names.index(c) for c in inputs]
+        pick_v = [generator_names.index(c) for c in inputs_v]
+        scale = rounded(SCALE_FACTOR * np.maximum(np.abs(lo[pick]), np.abs(hi[pick])))
+        scale_v = rounded(SCALE_FACTOR * np.maximum(np.abs(lo_v[pick_v]), np.abs(hi_v[pick_v])))
+        basis = make_basis(inputs, scale, config.order, "controller")
+        basis_v = make_basis(inputs_v, scale_v, config.order_v, "controller")
+        gain_fn = ca.Function("gains_nominal", [xs], [gain_vector]).map(config.samples)
+        v_fn = ca.Function("v_star_z", [z_sym], [v_star_z]).map(config.samples)
+        gain_values = np.array(gain_fn(x_samples.T)).T  # (N, entries)
+        v_values = np.array(v_fn(z_samples.T)).T
+        if not (np.all(np.isfinite(gain_values)) and np.all(np.isfinite(v_values))):
+            raise ModelError(f"design {name!r}: the nominal ideal gains or v* are not finite on "
+                             "the operating region (coupling lost?)")
+        fits["gains"] = fit_weights(basis, x_samples[:, pick], gain_values)
+        fits["v"] = fit_weights(basis_v, z_samples[:, pick_v], v_values)
+
+    return _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar, k3,
+                     coupling_sign, region, name)
+
+
+def _gain_blocks(n_a: int) -> tuple[tuple[str, int, int, str], ...]:
+    """The gain networks of (30)–(31): name, rows, cols, what the entries multiply."""
+    return (("K", n_a, 2 * n_a, "q̄_a"), ("L", n_a, 2, "q̄_b"), ("T", n_a, n_a, "r_m"),
+            ("G", n_a, 1, "1"))
+
+
+def _stored(fit_weights_: np.ndarray, rows: int, cols: int) -> np.ndarray:
+    """Fit weights of a block (entries in column-major order, ``(entries, l)``) in the storage
+    order ``W[(i·cols + j)·l + k]``."""
+    order = [j * rows + i for i in range(rows) for j in range(cols)]
+    return fit_weights_[order].ravel()
+
+
+def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar, k3,
+              coupling_sign, region, name) -> Controller:
+    part = b.partition
+    d = b.dynamics
+    n, n_a = d.n, part.n_a
+    ref = b.design.reference
+    target = ref.target
+    Md = ref.weights.M_d
+    dt = config.dt
+    blocks = [("q_m", n_a, "reference model position (13)"),
+              ("dq_m", n_a, "reference model velocity (13)"),
+              ("q_ad", n_a, "generator position ϕ_1 (44)"),
+              ("dq_ad", n_a, "generator velocity ϕ_2 (44)"),
+              ("q_bm", 1, "passive reference model φ_1m (45)"),
+              ("dq_bm", 1, "passive reference model φ_2m (45)")]
+    q0, dq0 = np.array(ref.q0), np.array(ref.dq0)
+    initial = [q0[:n_a], dq0[:n_a], q0[:n_a], dq0[:n_a], q0[n_a:], dq0[n_a:]]
+    gain_blocks = _gain_blocks(n_a)
+    if mode == "honn":
+        l, l_v = basis.size, basis_v.size
+        offset = 0
+        for key, rows, cols, multiplies in gain_blocks:
+            blocks.append((f"W_{key}", rows * cols * l,
+                           f"weights of {key} (30)-(31), {rows}x{cols} entries x {l} neurons, "
+                           f"multiplying {multiplies}"))
+            if config.init == "fit":
+                entries = rows * cols
+                initial.append(_stored(fits["gains"].weights[offset:offset + entries], rows, cols))
+            else:
+                initial.append(np.zeros(rows * cols * l))
+            offset += rows * cols
+        blocks.append(("W_v", n_a * l_v, f"weights of v (47), {n_a} x {l_v} neurons"))
+        initial.append(fits["v"].weights.ravel() if config.init == "fit" else np.zeros(n_a * l_v))
+    layout, offset = [], 0
+    for block_name, length, doc in blocks:
+        layout.append(Block(block_name, offset, length, doc))
+        offset += length
+    xc0 = rounded(np.concatenate([np.asarray(v, dtype=float).ravel() for v in initial]))
+    nxc = xc0.size
+
+    table, columns = reference_table(name, b)
+    ncols = sum(length for _, length in columns)
+    xc = ca.SX.sym("xc", nxc)
+    x = ca.SX.sym("x", 2 * n)
+    t = ca.SX.sym("t")
+    tab = ca.SX.sym("tab", ncols)
+    st = _split(xc, [(blk.name, blk.length) for blk in layout])
+    tv = _split(tab, columns)
+    Kd, Cd = ca.reshape(tv["Kd"], n_a, n_a), ca.reshape(tv["Cd"], n_a, n_a)
+    q_bd, dq_bd, ddq_bd = target.function()(t)
+    q, dq = x[:n], x[n:]
+    qbar_a = ca.vertcat(q[:n_a], dq[:n_a])
+    qbar_b = ca.vertcat(q[n_a], dq[n_a])
+    z_all = ca.vertcat(q_bd, dq_bd, ddq_bd, q[n_a], dq[n_a], st["q_ad"], st["dq_ad"])
+    state_names, generator_names = candidates(part)
+    norms = []
+    if mode == "honn":
+        S_v = basis_v.expression(z_all[[generator_names.index(c) for c in basis_v.inputs]])
+        v_hat = blockwise(st["W_v"], S_v, n_a, 1)  # (47)
+        S = basis.expression(x[[state_names.index(c) for c in basis.inputs]])
+        estimate = {}
+        for key, rows, cols, _ in gain_blocks:
+            estimate[key] = blockwise(st[f"W_{key}"], S, rows, cols)  # (30)-(31)
+            norms.append(ca.norm_2(st[f"W_{key}"]))
+        norms.append(ca.norm_2(st["W_v"]))
+    else:
+        z_sym, v_model = _generator_symbols(model, target.k1, target.k2)
+        v_hat = ca.Function("v_star_model", [z_sym], [v_model])(z_all)  # (46) on the model
+        ideal = ideal_gains(model).function()
+        K, L, T, G = ideal(q, dq, ca.DM(Md), Kd, Cd)  # (26)-(27) on the model
+        estimate = {"K": K, "L": L, "T": T, "G": G}
+        norms = [ca.SX(0.0)] * 5
+    delta_q = st["q_ad"] - tv["q_ad"]
+    delta_dq = st["dq_ad"] - tv["dq_ad"]
+    delta_v = v_hat - tv["v"]
+    r_m = -tv["F_eta"] + Kd @ delta_q + Cd @ delta_dq + ca.DM(Md) @ delta_v  # ERRATA reading
+    e = qbar_a - ca.vertcat(st["q_m"], st["dq_m"])  # (33)
+    Pe = ca.DM(P_m) @ e
+    rho = ca.dot(e, Pe)  # eᵀ P_m e
+    bvec = Pe[n_a:]  # Bᵀ P_m e, B = [0; I] (12)
+    if mode == "honn":
+        norm_P = float(rounded(np.linalg.norm(P_m, 2)))
+        direction = ca.sign(bvec) if config.robust == "sgn" \
+            else ca.fmin(ca.fmax(bvec / config.boundary, -1.0), 1.0)
+        # (37), ERRATA: τ_r = -[k_r eᵀP_m e + k_3 (‖B‖‖P_m‖‖e‖)²] sat(Bᵀ P_m e/φ) - k_2 Bᵀ P_m e
+        tau_r = -(config.k_r * rho + k3 * (norm_P * ca.norm_2(e)) ** 2) * direction \
+            - config.k2 * bvec
+    else:
+        tau_r = ca.SX.zeros(n_a)
+    tau = estimate["K"] @ qbar_a + estimate["L"] @ qbar_b + estimate["T"] @ r_m \
+        + estimate["G"] + tau_r  # (32) (with the model's gains: (23))
+
+    # one period of the laws (module docstring, item 7)
+    nxt = {}
+    Md_inv = ca.DM(np.linalg.inv(Md))
+    ddq_m = Md_inv @ (-Kd @ st["q_m"] - Cd @ st["dq_m"] + r_m)  # (13)-(14)
+    f_m = -target.k1 * (st["q_bm"] - q_bd) - target.k2 * (st["dq_bm"] - dq_bd) + ddq_bd  # (45)
+    for pos, vel, acc in (("q_m", "dq_m", ddq_m), ("q_ad", "dq_ad", v_hat),  # (44): ϕ̈ = v
+                          ("q_bm", "dq_bm", f_m)):
+        nxt[pos] = st[pos] + dt * st[vel] + (0.5 * dt * dt) * acc
+        nxt[vel] = st[vel] + dt * acc
+    phi_tilde = ca.vertcat(q[n_a] - st["q_bm"], dq[n_a] - st["dq_bm"])  # (49): φ̃ = φ - φ_m
+    if mode == "honn":
+        gamma, sigma = config.gamma, config.sigma
+        multipliers = {"K": qbar_a, "L": qbar_b, "T": r_m, "G": ca.SX.ones(1)}
+        for key, rows, cols, _ in gain_blocks:
+            W0 = ca.DM(xc0[st_slice(layout, f"W_{key}")])
+            c = ca.vertcat(*[bvec[i] * multipliers[key][j] for i in range(rows)
+                             for j in range(cols)]) * rho
+            # (36) (W_G without q̄_b, ERRATA) with the σ-modification toward Ŵ_0
+            dW = -gamma[key] * ca.vec(S @ c.T) - sigma * gamma[key] * (st[f"W_{key}"] - W0)
+            nxt[f"W_{key}"] = st[f"W_{key}"] + dt * dW
+        W0_v = ca.DM(xc0[st_slice(layout, "W_v")])
+        drive = ca.dot(phi_tilde, ca.DM(P_W[:, 1]))  # φ̃ᵀ P_W [0 1]ᵀ
+        dW_v = gamma["v"] * ca.vec(S_v @ (ca.DM(coupling_sign) * drive).T) \
+            - config.sigma_v * gamma["v"] * (st["W_v"] - W0_v)  # (50)
+        nxt["W_v"] = st["W_v"] + dt * dW_v
+    xc_next = ca.vertcat(*[nxt[blk.name] for blk in layout])
+    signals = (("e", e), ("rho", rho), ("v_hat", v_hat), ("r_m", r_m), ("tau_r", tau_r),
+               ("phi_tilde", phi_tilde), ("q_bd", q_bd), ("weight_norms", ca.vertcat(*norms)),
+               ("tau_a", tau))
+    core = ca.Function(f"{name}_controller_core", [xc, x, t, tab],
+                       [xc_next, tau, ca.vertcat(*[s for _, s in signals])],
+                       ["xc", "x", "t", "tab"], ["xc_next", "tau_a", "signals"])
+    signal_names = []
+    for label, expr in signals:
+        size = expr.numel()
+        signal_names += [label] if size == 1 else [f"{label}[{i}]" for i in range(size)]
+    mxc, mx, mt = ca.MX.sym("xc", nxc), ca.MX.sym("x", 2 * n), ca.MX.sym("t")
+    out = core(mxc, mx, mt, table(mt))
+    step = ca.Function(f"{name}_controller_step", [mxc, mx, mt], [out[0], out[1]],
+                       ["xc", "x", "t"], ["xc_next", "tau_a"])
+    monitor = ca.Function(f"{name}_controller_monitor", [mxc, mx, mt], [out[2]],
+                          ["xc", "x", "t"], ["signals"])
+    init = ca.Function(f"{name}_controller_init", [], [ca.DM(xc0)], [], ["xc"])
+    return Controller(mode, config, tuple(layout), xc0, basis, basis_v, fits, P_m, P_W, A_m,
+                      m_bar, k3, coupling_sign, region, step, monitor, init, tuple(signal_names))
+
+
+def st_slice(layout, name: str) -> slice:
+    for blk in layout:
+        if blk.name == name:
+            return slice(blk.offset, blk.offset + blk.length)
+    raise KeyError(name)

@@ -1,0 +1,54 @@
+"""Stage 'sde' — the Euler–Maruyama stepper of the stochastic robot (Itô form of (1), (5)).
+
+The robot with generalised-force noise is the Itô SDE
+
+    dq = q̇ dt,     M(q) dq̇ = (τ - C(q, q̇) q̇ - g(q)) dt + Σ dW,
+
+``τ = [τ_a; 0]``, ``Σ = diag(noise)`` (one diffusion gain per joint, DESIGN.md conventions) and
+``dW ~ N(0, dt I)`` an input, so a path is reproducible from its increments. One step is
+
+    q_{k+1} = q_k + dt q̇_k,
+    q̇_{k+1} = q̇_k + M(q_k)⁻¹ [dt (τ - C q̇_k - g) + Σ ΔW_k]      (one LDLᵀ solve, no inverse).
+
+The diffusion ``[0; M(q)⁻¹ Σ]`` depends on ``q`` only and acts on ``q̇`` only, so the Milstein
+correction ``Σ_j (∂b/∂x) b_j`` vanishes (``∂b/∂q̇ = 0`` and ``b`` has no ``q`` rows): here
+Euler–Maruyama is the Milstein scheme, of strong order 1 (measured in the tests).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from . import validate
+from .dynamics import Dynamics, spd_solve
+
+
+def plant_step(dynamics: Dynamics, dt: float, noise, name: str = "plant_step") -> ca.Function:
+    """``(x, tau_a, dW) -> x_next``, one Euler–Maruyama step of ``dt`` (s).
+
+    Parameters
+    ----------
+    noise : (n,) array
+        Diffusion gains ``Σ = diag(noise)`` (N/√s, N·m/√s).
+    """
+    d = dynamics
+    n = d.n
+    dt = validate.check_positive("dt", dt, "s")
+    noise = validate.check_array("noise", noise, (n,))
+    x = ca.SX.sym("x", 2 * n)
+    tau_a = ca.SX.sym("tau_a", n - 1)
+    dW = ca.SX.sym("dW", n)
+    q, dq = x[:n], x[n:]
+    subs = ca.Function("parts", [d.q, d.dq], [d.M, d.C, d.g])
+    M, C, g = subs(q, dq)
+    tau = ca.vertcat(tau_a, 0)
+    impulse = dt * (tau - C @ dq - g) + ca.DM(np.diag(noise)) @ dW
+    dq_next = dq + spd_solve(M, impulse)
+    x_next = ca.vertcat(q + dt * dq, dq_next)
+    return ca.Function(name, [x, tau_a, dW], [x_next], ["x", "tau_a", "dW"], ["x_next"])
+
+
+def brownian_increments(seed: int, steps: int, n: int, dt: float) -> np.ndarray:
+    """``dW ~ N(0, dt I)`` for ``steps`` periods, shape ``(steps, n)`` (numpy PCG64, seeded)."""
+    return np.random.default_rng(seed).normal(0.0, np.sqrt(dt), (steps, n))

@@ -1,0 +1,135 @@
+"""Monte Carlo simulation of the closed loop through the generated CasADi Functions.
+
+The closed-loop period is ``controller_step`` then ``plant_step``: the very Functions that are
+generated to C (one source of truth). The two are composed symbolically, folded over a chunk
+of periods with ``mapaccum`` and evaluated over all paths at once with ``map``; a progress bar
+(tqdm) advances per chunk. Common random numbers: path ``i`` of every controller uses the same
+increments ``dW`` (seed ``seeds[i]``), so the controllers are compared on the same noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import validate
+from .errors import ValidationError
+from .sde import brownian_increments
+
+CHUNK = 200
+
+
+@dataclass(frozen=True)
+class Paths:
+    """Simulated paths.
+
+    Attributes
+    ----------
+    t : (steps + 1,)
+    x : (paths, steps + 1, 2n)
+        Plant state.
+    tau : (paths, steps, n - 1)
+        Actuator effort of each period.
+    signals : (paths, steps, m) or None
+        The controller monitor's signals (named by ``signal_names``).
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    tau: np.ndarray
+    signals: np.ndarray | None
+    signal_names: tuple
+    seeds: tuple
+    label: str
+
+    def signal(self, name: str) -> np.ndarray:
+        """All columns of signal ``name`` (``e`` → ``e[0]``, ``e[1]``, …), ``(paths, steps, k)``."""
+        idx = [i for i, s in enumerate(self.signal_names) if s == name or s.startswith(name + "[")]
+        if not idx or self.signals is None:
+            raise KeyError(f"no signal {name!r}; known: {self.signal_names}")
+        return self.signals[:, :, idx]
+
+
+def closed_loop_period(controller_step: ca.Function, plant_step: ca.Function,
+                       monitor: ca.Function | None = None) -> ca.Function:
+    """``(xc, x, t, dW) -> (xc_next, x_next, tau_a, signals)``: one period."""
+    nxc = controller_step.size1_in(0)
+    nx = controller_step.size1_in(1)
+    nw = plant_step.size1_in(2)
+    xc, x, t, dW = ca.MX.sym("xc", nxc), ca.MX.sym("x", nx), ca.MX.sym("t"), ca.MX.sym("dW", nw)
+    xc_next, tau = controller_step(xc, x, t)
+    x_next = plant_step(x, tau, dW)
+    signals = monitor(xc, x, t) if monitor is not None else ca.MX.zeros(0, 1)
+    return ca.Function("closed_loop_period", [xc, x, t, dW], [xc_next, x_next, tau, signals],
+                       ["xc", "x", "t", "dW"], ["xc_next", "x_next", "tau_a", "signals"])
+
+
+def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Function,
+             x0: np.ndarray, seeds, dt: float, t0: float, t_end: float,
+             monitor: ca.Function | None = None, signal_names: tuple = (), label: str = "",
+             progress: bool = True, increments: np.ndarray | None = None) -> Paths:
+    """Simulate one path per seed (and per row of ``x0``) from ``t0`` to ``t_end``.
+
+    Parameters
+    ----------
+    x0 : (paths, 2n) or (2n,)
+        Initial plant states (one row per path, or one for all).
+    seeds : sequence of int
+        One seed per path (its ``dW``, :func:`~pjnn_sym.sde.brownian_increments`).
+    increments : (paths, steps, n), optional
+        Use these increments instead of drawing them from the seeds.
+    """
+    dt = validate.check_positive("dt", dt, "s")
+    if not t_end > t0:
+        raise ValidationError("t_end", f"{t_end!r} s is not after t0 = {t0!r} s", "t_end > t0")
+    seeds = tuple(int(s) for s in seeds)
+    paths = len(seeds)
+    if paths < 1:
+        raise ValidationError("seeds", "is empty", "at least one seed")
+    nx = controller_step.size1_in(1)
+    nw = plant_step.size1_in(2)
+    x0 = np.broadcast_to(np.asarray(x0, dtype=float), (paths, nx)).copy()
+    steps = int(round((t_end - t0) / dt))
+    t = t0 + dt * np.arange(steps + 1)
+    if increments is None:
+        increments = np.stack([brownian_increments(s, steps, nw, dt) for s in seeds])
+    period = closed_loop_period(controller_step, plant_step, monitor)
+    m = period.size1_out(3)
+    chunk = min(CHUNK, steps)
+    folded = period.mapaccum("chunk", chunk, 2).map(paths, "thread", 2)
+    xc = np.tile(np.asarray(xc0, dtype=float).reshape(-1, 1), (1, paths))
+    x = x0.T.copy()
+    xs = np.empty((paths, steps + 1, nx))
+    xs[:, 0] = x0
+    taus = np.empty((paths, steps, controller_step.size1_out(1)))
+    signals = np.empty((paths, steps, m)) if m else None
+    bar = _progress(steps, label) if progress else None
+    k = 0
+    while k < steps:
+        size = min(chunk, steps - k)
+        fn = folded if size == chunk else period.mapaccum("tail", size, 2).map(paths, "thread", 2)
+        tt = np.tile(t[k:k + size], paths).reshape(1, -1)
+        dW = increments[:, k:k + size].transpose(2, 0, 1).reshape(nw, -1)
+        xc_h, x_h, tau_h, sig_h = fn(xc, x, tt, dW)
+        x_h = np.array(x_h).reshape(nx, paths, size)
+        xs[:, k + 1:k + 1 + size] = x_h.transpose(1, 2, 0)
+        taus[:, k:k + size] = np.array(tau_h).reshape(-1, paths, size).transpose(1, 2, 0)
+        if m:
+            signals[:, k:k + size] = np.array(sig_h).reshape(m, paths, size).transpose(1, 2, 0)
+        xc = np.array(xc_h).reshape(-1, paths, size)[:, :, -1]
+        x = x_h[:, :, -1]
+        k += size
+        if bar is not None:
+            bar.update(size)
+    if bar is not None:
+        bar.close()
+    return Paths(t, xs, taus, signals, tuple(signal_names), seeds, label)
+
+
+def _progress(total: int, label: str):
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=label or "simulate", unit="step", leave=False,
+                mininterval=0.5)
