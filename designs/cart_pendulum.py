@@ -17,10 +17,11 @@ POLE_HALF_LENGTH_M = 0.18  # paper Section VI: 2l = 0.36 m
 GRAVITY_M_PER_S2 = 9.81  # paper Section VI
 
 POLE_TARGET_RAD = "pi/30*sin(t)"  # paper Section VI: θ tracks π/30 sin t
-# (45): poles of the passive reference model at -5, -5 (1/s): k1 = 25 1/s², k2 = 10 1/s. Under the
-# pole's noise the stationary tracking error of this loop is ≈ σ_θ̈ / sqrt(2 k1 k2) (about 4e-3 rad
-# here); poles at -3 (k1 = 9, k2 = 6) measured ≈ 9e-3 rad, too close to the 1e-2 target.
-PASSIVE_K1, PASSIVE_K2 = 25.0, 10.0
+# (45): poles of the passive reference model at -8, -8 (1/s): k1 = 64 1/s², k2 = 16 1/s. Under
+# the pole's noise the generator loop's stationary error is ≈ σ_θ̈ / sqrt(2 k1 k2); measured in the
+# tracking study (mis-modelled plant, noise, 4 seeds): poles at -3 → 9.1e-3 rad RMS, -5 → 4.1e-3,
+# -8 → 2.1e-3, -10 → 1.6e-3 rad, at the same peak force (≈ 4.3 N).
+PASSIVE_K1, PASSIVE_K2 = 64.0, 16.0
 # (19): tracking weight on the cart (1/(m²·s)), acceleration weight (s³/m²). Q/M_d = 1000 makes
 # the reference model follow the plan to ~1e-3 m at 1 rad/s (Q = 100 lags by ~1 %, which
 # measured 3e-3 rad of pole error noise-free). The horizon covers the paper's run and the
@@ -29,10 +30,14 @@ LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)
 # the online controller: period 1 ms; noise gains of the tracking study (issue 4): 0.01 N/√s on
 # the cart, 0.001 N·m/√s on the pole; HONN orders 4 (gains, inputs θ, θ̇) and 3 (generator);
 # weights fitted offline to the nominal ideal gains and v* (a zero start lets the pole fall in
-# < 1 s, see README); adaptation gains 100, σ-modification 0.1, robust gains of (37).
+# < 1 s, see README). Gains from a sweep on the study's plant (2 paths each, README):
+# (36) is cubic in e (its rate carries eᵀP_m e ~ 1e-5 here), so Γ = 1e6 is what makes it act
+# (Γ = 1e5 halves its effect, 1e7 diverges at this dt); the leak σΓ = 10 1/s. (50) is linear in φ̃:
+# Γ_v = 1e4 (1e3: 1.5e-3 rad RMS, 1e4: 6e-4, 3e4 rings after the 0.05 rad start, 1e6 diverges).
+# k2 = 3000 on Bᵀ P_m e is a PD of about 47 N/m and 195 N·s/m on the matching error.
 CONTROLLER = dict(dt=0.001, noise=[0.01, 0.001], order=4, order_v=3, init="fit",
-                  gamma=dict(K=100.0, L=100.0, T=100.0, G=100.0, v=100.0), sigma=0.1,
-                  sigma_v=0.1, k_r=1.0, k2=10.0, boundary=0.05, robust="sat")
+                  gamma=dict(K=1e6, L=1e6, T=1e6, G=1e6, v=1e4), sigma=1e-5, sigma_v=1e-3,
+                  k_r=1.0, k2=3000.0, boundary=0.05, robust="sat")
 
 
 def cart_pendulum_robot(cart_mass: float = CART_MASS_KG, pole_mass: float = POLE_MASS_KG,

@@ -293,9 +293,10 @@ def _split(vector, blocks):
     return out
 
 
-def _fastest_mode(b, A_m: np.ndarray, A_W: np.ndarray) -> tuple[float, str]:
-    """The largest |λ| among the reference model, the passive reference model and the nominal
-    robot linearised (unforced) at the plan's start."""
+def _fastest_mode(b, A_m: np.ndarray, A_W: np.ndarray, config: ControllerConfig
+                  ) -> tuple[float, str]:
+    """The largest |λ| among the reference model, the passive reference model, the nominal
+    robot linearised (unforced) at the plan's start, and the σ-modification leaks ``σ Γ``."""
     d = b.dynamics
     n = d.n
     x = ca.vertcat(d.q, d.dq)
@@ -306,6 +307,9 @@ def _fastest_mode(b, A_m: np.ndarray, A_W: np.ndarray) -> tuple[float, str]:
              "the robot linearised at the plan's start": np.array(jac(x0))}
     worst = max(((float(np.max(np.abs(np.linalg.eigvals(A)))), label)
                  for label, A in modes.items()))
+    leak = config.sigma * max(config.gamma[k] for k in GAMMA_KEYS[:4])
+    worst = max(worst, (leak, "the leak sigma*gamma of (36)"),
+                (config.sigma_v * config.gamma["v"], "the leak sigma_v*gamma_v of (50)"))
     return worst
 
 
@@ -363,7 +367,7 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
     P_m = rounded(lyapunov(A_m, config.Q_m, "A_m"))  # (35), for the steady-state gains of the table
     A_W = np.array([[0.0, 1.0], [-target.k1, -target.k2]])  # (51)
     P_W = rounded(lyapunov(A_W, config.Q_W, "A_W"))
-    fastest, label = _fastest_mode(b, A_m, A_W)
+    fastest, label = _fastest_mode(b, A_m, A_W, config)
     if config.dt * fastest > STEP_LIMIT:
         raise ValidationError("controller.dt", f"{config.dt:g} s is too coarse: {label} has a "
                               f"mode of {fastest:.4g} 1/s (dt·|λ| = {config.dt * fastest:.3g})",

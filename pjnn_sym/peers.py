@@ -1,0 +1,95 @@
+"""Peer controllers for the tracking study, with the controller interface
+``step(xc, x, t) -> (xc_next, tau_a)``.
+
+* :func:`model_based` — the ideal model-based controller: (23) with the ideal gains (26)–(27)
+  and ``v*`` (46) of a given (true) model, the same reference model and generator as the HONN
+  controller (:func:`~pjnn_sym.controller.design_controller` with ``mode="model"``).
+* :func:`infinite_horizon_lqr` — the textbook alternative: the robot linearised at the plan's
+  start (upright for the cart-pendulum), an infinite-horizon LQR gain from the CARE (scipy),
+  tracking the same nominal plan with its inverse-dynamics feedforward,
+  ``τ_a = τ_plan(t) - K (x - x_plan(t))``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import validate
+from .controller import Controller, design_controller
+from .fileio import rounded
+from .lqr import care
+from .partition import Partition
+
+
+def model_based(b, model: Partition) -> Controller:
+    """The ideal model-based peer on ``model`` (the true plant's partition)."""
+    return design_controller(b, b.design.controller, mode="model", model=model)
+
+
+@dataclass(frozen=True, eq=False)
+class LqrPeer:
+    """An infinite-horizon LQR tracking the plan (see module docstring)."""
+
+    K: np.ndarray
+    Q: np.ndarray
+    R: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    step: ca.Function
+    xc0: np.ndarray
+    monitor: None = None
+    signal_names: tuple = ()
+
+
+def plan_force(b) -> np.ndarray:
+    """The nominal actuator effort along the plan: ``τ_a = (M q̈ + C q̇ + g)_a`` with
+    ``q̈ = [v, f]``, ``f`` the passive acceleration of (44)."""
+    d, plan = b.dynamics, b.plan
+    n_a = d.n - 1
+    fM, fC, fg = d.function("M"), d.function("C"), d.function("g")
+    tau = []
+    for k in range(len(plan.t)):
+        q = np.concatenate([plan.q_ad[k], [plan.q_b[k]]])
+        dq = np.concatenate([plan.dq_ad[k], [plan.dq_b[k]]])
+        M, C, g = np.array(fM(q)), np.array(fC(q, dq)), np.array(fg(q)).ravel()
+        # passive row (10): M_ba v + M_b q̈_b + (C dq + g)_b = 0
+        ddq_b = -(M[n_a, :n_a] @ plan.v[k] + C[n_a] @ dq + g[n_a]) / M[n_a, n_a]
+        ddq = np.concatenate([plan.v[k], [ddq_b]])
+        tau.append((M @ ddq + C @ dq + g)[:n_a])
+    return np.array(tau)
+
+
+def infinite_horizon_lqr(b, Q, R) -> LqrPeer:
+    """LQR on the nominal robot linearised at the plan's start, tracking the plan.
+
+    Parameters
+    ----------
+    Q : (2n, 2n) SPD
+        State weight on ``x - x_plan``.
+    R : (n-1, n-1) SPD
+        Effort weight.
+    """
+    d = b.dynamics
+    n = d.n
+    Q = validate.check_spd("lqr_peer.Q", Q, 2 * n, semidefinite=True)
+    R = validate.check_spd("lqr_peer.R", R, n - 1)
+    x = ca.vertcat(d.q, d.dq)
+    f = ca.vertcat(d.dq, d.ddq)
+    lin = ca.Function("linearisation", [x, d.tau_a], [ca.jacobian(f, x), ca.jacobian(f, d.tau_a)])
+    ref = b.design.reference
+    A, B = (np.array(m) for m in lin(np.concatenate([ref.q0, ref.dq0]), np.zeros(n - 1)))
+    P = care(A, B, Q, R)
+    K = np.linalg.solve(R, B.T @ P)
+    plan = b.plan
+    rows = np.column_stack([plan.q_ad, plan.q_b, plan.dq_ad, plan.dq_b, plan_force(b)])
+    table = ca.interpolant("lqr_peer_table", "linear", [plan.t.tolist()],
+                           rounded(rows).ravel().tolist())
+    xc, xs, t = ca.MX.sym("xc", 0), ca.MX.sym("x", 2 * n), ca.MX.sym("t")
+    values = table(ca.fmin(ca.fmax(t, float(plan.t[0])), float(plan.t[-1])))
+    tau = values[2 * n:] - ca.DM(K) @ (xs - values[:2 * n])
+    step = ca.Function("lqr_peer_step", [xc, xs, t], [xc, tau], ["xc", "x", "t"],
+                       ["xc_next", "tau_a"])
+    return LqrPeer(K, Q, R, A, B, step, np.zeros(0))

@@ -1,0 +1,259 @@
+"""The tracking study: the designed controller on a mis-modelled, noisy robot, over Monte Carlo
+seeds, side by side with its peers in the same run (same plant, same noise paths).
+
+Controllers compared (:data:`CONTROLLERS`):
+
+* ``honn`` — the design's HONN controller, weights fitted offline (the shipped setting);
+* ``honn_zero`` — the same with zero initial weights (the paper's setting);
+* ``model`` — the ideal model-based controller: (23) with (26)–(27) and ``v*`` of the *true* plant;
+* ``lqr`` — an infinite-horizon LQR on the nominal robot linearised at upright, tracking the
+  same plan with its feedforward (:func:`~pjnn_sym.peers.infinite_horizon_lqr`).
+
+Metrics per path: pole tracking RMS over the window, peak ``|q_b|`` and ``|τ|``, whether and
+when the passive joint fell (``|q_b| ≥ fall_angle`` or a non-finite state), and the settling time
+of the matching error ``e`` of (33): the first time after which ``‖e‖_{P_m} = sqrt(eᵀ P_m e)``
+stays below ``band`` up to the end of the window. Under noise ``e`` cannot stay at 0 (the noise
+enters (34) directly), so finite-time attractiveness is measured to a band, stated with it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import validate
+from .controller import design_controller
+from .dynamics import derive
+from .errors import ValidationError
+from .partition import partition
+from .peers import infinite_horizon_lqr, model_based
+from .robot import Robot
+from .sde import plant_step
+from .simulate import Paths, simulate
+
+CONTROLLERS = {
+    "honn": "HONN, fitted initial weights",
+    "honn_zero": "HONN, zero initial weights (paper)",
+    "model": "ideal model-based, true plant (23), (26)-(27), v*",
+    "lqr": "infinite-horizon LQR at upright + plan feedforward",
+}
+MISMATCH_KEYS = ("mass", "length")
+# the LQR peer's weights: the best pole RMS with |F| < 100 N over a sweep of six weightings
+# (diag(1,100,1,1)/1 … diag(1e3,1e6,10,10)/1e-3) on this study's plant and noise, 4 seeds
+LQR_PEER_Q = (100.0, 1.0e4, 10.0, 10.0)
+LQR_PEER_R = 0.01
+
+
+def parse_mismatch(text: str, robot: Robot) -> tuple[tuple[str, float], ...]:
+    """``"cart.mass=+20%,pole.mass=+15%,pole.length=-5%"`` → ``(("cart.mass", 0.2), …)``.
+
+    ``LINK.mass`` scales the link's mass and inertia; ``LINK.length`` scales its centre of mass,
+    its inertia (by the square) and the origin of the next joint, as for a rod.
+    """
+    valid = ("comma-separated LINK.mass=±P% or LINK.length=±P% with LINK among "
+             + ", ".join(robot.joint_names))
+    if not text.strip():
+        return ()
+    out = []
+    for item in text.split(","):
+        match = re.fullmatch(r"\s*(\w+)\.(\w+)\s*=\s*([+-]?\d+(?:\.\d*)?)\s*%\s*", item)
+        if not match or match.group(1) not in robot.joint_names \
+                or match.group(2) not in MISMATCH_KEYS:
+            raise ValidationError("--mismatch", f"{item.strip()!r}", valid)
+        relative = float(match.group(3)) / 100.0
+        if relative <= -1.0:
+            raise ValidationError("--mismatch", f"{item.strip()!r} makes a size <= 0",
+                                  "changes above -100%")
+        out.append((f"{match.group(1)}.{match.group(2)}", relative))
+    return tuple(out)
+
+
+def perturbed_robot(robot: Robot, mismatch: tuple[tuple[str, float], ...]) -> Robot:
+    """The robot with the relative changes of :func:`parse_mismatch` applied."""
+    links = list(robot.links)
+    for key, relative in mismatch:
+        link_name, what = key.split(".")
+        i = robot.joint_names.index(link_name)
+        link, factor = links[i], 1.0 + relative
+        if what == "mass":
+            links[i] = dataclasses.replace(link, mass=link.mass * factor,
+                                           inertia=tuple(map(tuple, np.array(link.inertia) * factor)))
+        else:
+            links[i] = dataclasses.replace(
+                link, com=tuple(np.array(link.com) * factor),
+                inertia=tuple(map(tuple, np.array(link.inertia) * factor ** 2)))
+            if i + 1 < len(links):
+                child = links[i + 1]
+                links[i + 1] = dataclasses.replace(
+                    child, origin_xyz=tuple(np.array(child.origin_xyz) * factor))
+    return Robot(robot.name, tuple(links), gravity=robot.gravity)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One tracking study: plant mismatch, noise, seeds, passive-joint starts, horizon."""
+
+    mismatch: tuple = ()
+    noise: tuple | None = None  # None: the design's noise gains
+    seeds: int = 20
+    starts: tuple = (0.0, 0.05)
+    t_end: float = 20.0
+    window: tuple = (5.0, 18.0)
+    fall_angle: float = 0.5
+    band: float = 2.5e-3
+    controllers: tuple = tuple(CONTROLLERS)
+
+    def __post_init__(self) -> None:
+        if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
+            raise ValidationError("--seeds", f"{self.seeds!r}", "an integer >= 1")
+        validate.check_positive("--t-end", self.t_end, "s")
+        lo, hi = self.window
+        if not 0.0 <= lo < hi <= self.t_end:
+            raise ValidationError("window", f"{self.window!r}", f"0 <= start < end <= t_end = "
+                                  f"{self.t_end} s")
+        unknown = [c for c in self.controllers if c not in CONTROLLERS]
+        if unknown:
+            raise ValidationError("controllers", f"unknown {unknown}", f"among {list(CONTROLLERS)}")
+
+
+@dataclass(frozen=True)
+class Metrics:
+    """Per-path figures of one controller (arrays over the paths)."""
+
+    rms: np.ndarray
+    peak_angle: np.ndarray
+    peak_force: np.ndarray
+    fell_at: np.ndarray  # NaN where it did not fall
+    settling: np.ndarray | None  # NaN where e never settled into the band
+    peak_e: np.ndarray | None
+
+    def summary(self) -> dict:
+        stood = np.isnan(self.fell_at)
+        rms = self.rms[stood]
+        out = {"paths": int(self.rms.size), "fell": int((~stood).sum()),
+               "rms_mean": float(np.mean(rms)) if rms.size else float("nan"),
+               "rms_p5": float(np.percentile(rms, 5)) if rms.size else float("nan"),
+               "rms_p95": float(np.percentile(rms, 95)) if rms.size else float("nan"),
+               "rms_max": float(np.max(rms)) if rms.size else float("nan"),
+               "peak_angle": float(np.max(self.peak_angle[stood])) if rms.size else float("nan"),
+               "peak_force": float(np.max(self.peak_force[stood])) if rms.size else float("nan"),
+               "first_fall": float(np.nanmin(self.fell_at)) if (~stood).any() else None}
+        if self.settling is not None and rms.size:
+            settled = self.settling[stood]
+            ok = settled[~np.isnan(settled)]
+            out.update(settled=int(ok.size),
+                       settling_median=float(np.median(ok)) if ok.size else float("nan"),
+                       settling_p5=float(np.percentile(ok, 5)) if ok.size else float("nan"),
+                       settling_p95=float(np.percentile(ok, 95)) if ok.size else float("nan"))
+        return out
+
+
+@dataclass(frozen=True, eq=False)
+class Study:
+    scenario: Scenario
+    noise: tuple
+    plant: Robot
+    paths: dict
+    metrics: dict
+    lemma1: dict
+
+
+def _metrics(paths: Paths, b, scenario: Scenario, P_m: np.ndarray | None) -> Metrics:
+    n_a = b.dynamics.n - 1
+    t = paths.t
+    q_b = paths.x[:, :, n_a]
+    target = b.design.reference.target.function()
+    q_bd = np.array([float(target(tk)[0]) for tk in t])
+    with np.errstate(over="ignore", invalid="ignore"):
+        bad = ~np.isfinite(q_b) | (np.abs(q_b) >= scenario.fall_angle)
+        fell_at = np.array([t[np.argmax(row)] if row.any() else np.nan for row in bad])
+        lo, hi = scenario.window
+        window = (t >= lo) & (t <= hi)
+        rms = np.sqrt(np.mean((q_b - q_bd)[:, window] ** 2, axis=1))
+        peak_angle = np.max(np.abs(q_b), axis=1)
+        peak_force = np.max(np.abs(paths.tau), axis=(1, 2))
+    settling = peak_e = None
+    if paths.signals is not None and P_m is not None:
+        e = paths.signal("e")
+        with np.errstate(over="ignore", invalid="ignore"):
+            norm = np.sqrt(np.einsum("pti,ij,ptj->pt", e, P_m, e))
+        t_sig = t[:-1]
+        inside = t_sig <= hi
+        settling = np.full(norm.shape[0], np.nan)
+        peak_e = np.nanmax(np.where(np.isfinite(norm), norm, np.nan), axis=1)
+        for i, row in enumerate(norm[:, inside]):
+            outside = ~(row <= scenario.band)
+            if not outside.any():
+                settling[i] = t_sig[0]
+            elif not outside[-1]:
+                settling[i] = t_sig[inside][np.nonzero(outside)[0][-1] + 1]
+    return Metrics(rms, peak_angle, peak_force, fell_at, settling, peak_e)
+
+
+def lemma1_bound(controller, e: np.ndarray) -> float:
+    """``E[T] ≤ V^{1-γ} / (c (1-γ))`` of Lemma 1 with (42): ``γ = 3/4``, ``V = U_1 =
+    (eᵀ P_m e)² / (2 m̄)``, ``c = k_0 (2 m̄ / ‖P_m‖²)^{3/4}``, ``k_0 = 2 k_1 ‖P_m‖² ‖B‖``
+    (``k_1 = k_r``, ``‖B‖ = 1``), from the state ``e``."""
+    P_m, m_bar = controller.P_m, controller.m_bar
+    norm_P = np.linalg.norm(P_m, 2)
+    k0 = 2.0 * controller.config.k_r * norm_P ** 2
+    c = k0 * (2.0 * m_bar / norm_P ** 2) ** 0.75
+    V = float(e @ P_m @ e) ** 2 / (2.0 * m_bar)
+    return V ** 0.25 / (c * 0.25)
+
+
+def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
+    """Run every controller of ``scenario`` on the perturbed plant, on the same noise paths."""
+    if b.controller is None:
+        raise ValidationError("design.controller", "is missing",
+                              "a design with controller= (the study simulates its controller)")
+    config = b.design.controller
+    d = b.dynamics
+    n = d.n
+    noise = config.noise if scenario.noise is None else tuple(
+        validate.check_array("--noise", scenario.noise, (n,)).tolist())
+    if np.any(np.array(noise) < 0):
+        raise ValidationError("--noise", f"{list(noise)}", "gains >= 0")
+    plant_robot = perturbed_robot(b.design.robot, scenario.mismatch)
+    true_dynamics = derive(plant_robot)
+    stepper = plant_step(true_dynamics, config.dt, noise, "true_plant_step")
+    ref = b.design.reference
+    x0s, seeds = [], []
+    for start in scenario.starts:
+        for s in range(scenario.seeds):
+            q0 = np.array(ref.q0, dtype=float)
+            q0[-1] = start
+            x0s.append(np.concatenate([q0, ref.dq0]))
+            seeds.append(s)
+    x0s = np.array(x0s)
+    t0 = ref.weights.t0
+    results, metrics = {}, {}
+    for key in scenario.controllers:
+        if key in ("honn", "honn_zero"):
+            ctrl = b.controller if key == "honn" else design_controller(
+                b, dataclasses.replace(config, init="zero"))
+            P_m = ctrl.P_m
+        elif key == "model":
+            ctrl = model_based(b, partition(true_dynamics))
+            P_m = ctrl.P_m
+        else:
+            ctrl = infinite_horizon_lqr(b, np.diag(LQR_PEER_Q), np.array([[LQR_PEER_R]]))
+            P_m = None
+        paths = simulate(ctrl.step, ctrl.xc0, stepper, x0s, seeds, config.dt, t0,
+                         t0 + scenario.t_end, monitor=ctrl.monitor,
+                         signal_names=ctrl.signal_names, label=key, progress=progress)
+        results[key] = paths
+        metrics[key] = _metrics(paths, b, scenario, P_m)
+    lemma = {}
+    if "honn" in results:
+        e = results["honn"].signal("e")
+        norm = np.sqrt(np.einsum("pti,ij,ptj->pt", e, b.controller.P_m, e))
+        i, k = np.unravel_index(np.nanargmax(norm), norm.shape)
+        lemma = {"path": int(i), "t_peak": float(results["honn"].t[k]),
+                 "peak": float(norm[i, k]), "bound": lemma1_bound(b.controller, e[i, k]),
+                 "measured": float(metrics["honn"].settling[i] - results["honn"].t[k])
+                 if metrics["honn"].settling is not None else float("nan")}
+    return Study(scenario, tuple(noise), plant_robot, results, metrics, lemma)
