@@ -1,4 +1,4 @@
-"""Command line: ``pjnn-sym generate|inspect DESIGN.py`` and the design scripts' ``main``.
+"""Command line: ``pjnn-sym generate|inspect|simulate DESIGN.py`` and the design scripts' ``main``.
 
 A design script defines ``design()`` returning a :class:`~pjnn_sym.Design` and ends with
 ``if __name__ == "__main__": design_main(design)``.
@@ -7,6 +7,7 @@ A design script defines ``design()`` returning a :class:`~pjnn_sym.Design` and e
 from __future__ import annotations
 
 import argparse
+import hashlib
 import re
 import runpy
 import sys
@@ -19,8 +20,10 @@ from . import codegen
 from .design import Design
 from .errors import PjnnSymError, ValidationError
 from .pipeline import Build, build
-from .plots import design_plots
-from .report import model_summary, verification_summary
+from .fileio import write_file_atomically
+from .plots import design_plots, study_plots
+from .report import model_summary, study_checks, study_report, study_table, verification_summary
+from .study import CONTROLLERS, TARGETS, Scenario, parse_mismatch, run_study
 
 
 def load_design(script: str | Path) -> Design:
@@ -90,6 +93,53 @@ def run_design(design: Design, out: str | Path | None = None, quiet: bool = Fals
     return path
 
 
+def _numbers(option: str, text: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ValidationError(option, f"{text!r} is not a list of numbers",
+                              "comma-separated numbers, e.g. 0,0.05") from None
+    if not values or not all(np.isfinite(values)):
+        raise ValidationError(option, f"{text!r}", "finite comma-separated numbers")
+    return values
+
+
+def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 20,
+                   mismatch: str = "", noise: str | None = None, starts: str = "0,0.05",
+                   t_end: float = 20.0, controllers: str | None = None, quiet: bool = False,
+                   command: str = "pjnn-sym simulate") -> Path:
+    """Run the tracking study of ``design`` and write ``report.md`` and ``plots/study_*.png``
+    into its generated folder (regenerated first if missing or stale)."""
+    if design.controller is None:
+        raise ValidationError("DESIGN", f"design {design.name!r} has no controller",
+                              "a design made with make_design(..., controller=...)")
+    chosen = tuple(c.strip() for c in controllers.split(",")) if controllers else tuple(CONTROLLERS)
+    scenario = Scenario(
+        mismatch=parse_mismatch(mismatch, design.robot),
+        noise=None if noise is None else _numbers("--noise", noise), seeds=seeds,
+        starts=_numbers("--starts", starts), t_end=float(t_end), controllers=chosen)
+    target = Path(out) if out is not None else Path("generated") / design.name
+    b = build(design)
+    folder = codegen.generate(b)
+    manifest = folder.files["manifest.json"]
+    current = target / "manifest.json"
+    if not current.is_file() or current.read_bytes() != manifest:
+        codegen.write(folder, target)
+        design_plots(b, target / "plots")
+    study = run_study(b, scenario, progress=not quiet)
+    figures = study_plots(study, b, target / "plots")
+    sha = hashlib.sha256(manifest).hexdigest()
+    text = study_report(study, b, command, sha, figures, TARGETS)
+    write_file_atomically(target / "report.md", text.encode())
+    if not quiet:
+        print(study_table(study))
+        print()
+        for name, passed, measured in study_checks(study, TARGETS):
+            print(f"{'PASS' if passed else 'FAIL'}: {name} (measured {measured})")
+        print(f"\nwrote {target}/report.md and " + ", ".join(f"plots/{p.name}" for p in figures))
+    return target
+
+
 def _fail(error: PjnnSymError) -> int:
     print(f"pjnn-sym: error: {error}", file=sys.stderr)
     return 2
@@ -121,11 +171,31 @@ def main(argv: Sequence[str] | None = None) -> int:
     ins.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
     ins.add_argument("--at", help="state for numeric values, e.g. 'q=0,0.1,dq=0,0'")
     ins.add_argument("--plots", help="folder for the PNG plots (default generated/<name>/plots)")
+    sim = commands.add_parser("simulate", help="Monte Carlo tracking study of the design's "
+                              "controller against its peers; writes report.md and plots")
+    sim.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
+    sim.add_argument("--seeds", type=int, default=20, help="noise seeds per start (default 20)")
+    sim.add_argument("--mismatch", default="", help="plant mis-modelling, e.g. "
+                     "'cart.mass=+20%%,pole.mass=+15%%,pole.length=-5%%' (default none)")
+    sim.add_argument("--noise", help="noise gains per joint, e.g. 0.01,0.001 (default the "
+                     "design's)")
+    sim.add_argument("--starts", default="0,0.05", help="passive-joint starts in rad "
+                     "(default 0,0.05)")
+    sim.add_argument("--t-end", type=float, default=20.0, help="horizon in s (default 20)")
+    sim.add_argument("--controllers", help="subset of " + ",".join(CONTROLLERS))
+    sim.add_argument("--out", help="generated folder (default generated/<name>)")
+    sim.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     args = parser.parse_args(argv)
     try:
         design = load_design(args.design)
         if args.command == "generate":
             run_design(design, args.out, args.quiet)
+        elif args.command == "simulate":
+            command = "pjnn-sym simulate " + " ".join(
+                [Path(args.design).as_posix()] + [a for a in (argv if argv is not None else
+                                                              sys.argv[2:])[1:]])
+            run_simulation(design, args.out, args.seeds, args.mismatch, args.noise, args.starts,
+                           args.t_end, args.controllers, args.quiet, command)
         else:
             b = build(design)
             _print_build(b, args.at)

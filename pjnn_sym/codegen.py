@@ -268,6 +268,10 @@ def generate(b: Build) -> GeneratedFolder:
     return GeneratedFolder(name, files, functions)
 
 
+STUDY_OUTPUTS = ("report.md", "plots")  # written by `pjnn-sym simulate`, kept on regeneration
+
+
 def write(folder: GeneratedFolder, out: str | Path) -> Path:
-    """Write ``folder`` to ``out`` atomically (all files or none)."""
-    return write_tree_atomically(out, folder.files)
+    """Write ``folder`` to ``out`` atomically (all files or none); the study's outputs of an
+    earlier run (:data:`STUDY_OUTPUTS`) are kept."""
+    return write_tree_atomically(out, folder.files, keep=STUDY_OUTPUTS)

@@ -2,30 +2,30 @@
 
 from __future__ import annotations
 
+import io
 import os
-import tempfile
 from pathlib import Path
+
+import numpy as np
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from .fileio import write_file_atomically  # noqa: E402
 from .pipeline import Build  # noqa: E402
+from .study import CONTROLLERS  # noqa: E402
 
 
 def _save(figure, path: Path) -> None:
-    """Write a PNG atomically (temporary file in the same folder, then rename)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    handle, staging = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(handle)
+    """Write a PNG atomically (rendered in memory, then written by a rename)."""
+    buffer = io.BytesIO()
     try:
-        figure.savefig(staging, dpi=110, metadata={"Software": None})
-        os.replace(staging, path)
+        figure.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
     finally:
         plt.close(figure)
-        if os.path.exists(staging):
-            os.remove(staging)
+    write_file_atomically(path, buffer.getvalue())
 
 
 def _finish(figure, axes, titles, suptitle: str) -> None:
@@ -70,3 +70,122 @@ def design_plots(b: Build, folder: str | os.PathLike) -> list[Path]:
     plan_path = folder / "plan.png"
     _save(figure, plan_path)
     return [lqr_path, plan_path]
+
+
+COLOURS = {"honn": "C0", "honn_zero": "C3", "model": "C2", "lqr": "C1"}
+
+
+def _band(axis, t, values, key, label, median=True):
+    """Median and 5–95 % band over the paths (rows) of ``values``."""
+    with np.errstate(invalid="ignore"):
+        lo, mid, hi = np.nanpercentile(values, [5, 50, 95], axis=0)
+    axis.fill_between(t, lo, hi, color=COLOURS.get(key, "C4"), alpha=0.25, linewidth=0)
+    if median:
+        axis.plot(t, mid, color=COLOURS.get(key, "C4"), linewidth=1.0, label=f"{label} (median, 5-95 %)")
+
+
+def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
+    """The tracking study's figures (``study_*.png``) into ``folder``.
+
+    ``study_pole.png``: the passive joint against its target (HONN paths, median and 5–95 %
+    band), ``study_cart.png``, ``study_force.png``, ``study_matching_error.png`` (``‖e‖_{P_m}`` and
+    the settling band), ``study_weights.png`` (weight norms relative to their start),
+    ``study_tracking_band.png`` (tracking error band of every controller) and
+    ``study_settling.png`` (distribution of the matching error's settling time).
+    """
+    folder = Path(folder)
+    names = b.design.robot.joint_names
+    n_a = len(names) - 1
+    target = b.design.reference.target.function()
+    out = []
+    standing = {k: p for k, p in study.paths.items()
+                if np.isnan(study.metrics[k].fell_at).all()}
+    honn = study.paths.get("honn")
+    t = honn.t if honn is not None else next(iter(study.paths.values())).t
+    step = max(1, len(t) // 2000)  # thin to ~2000 points per curve
+    ts = t[::step]
+    q_bd = np.array([float(target(tk)[0]) for tk in ts])
+
+    def figure_for(title, ylabel, draw, name):
+        figure, axis = plt.subplots(figsize=(8, 3.6))
+        draw(axis)
+        axis.set_ylabel(ylabel)
+        _finish(figure, [axis], [title], f"{b.design.name}: tracking study")
+        path = folder / name
+        _save(figure, path)
+        out.append(path)
+
+    if honn is not None:
+        def pole(axis):
+            axis.plot(ts, q_bd, "k--", linewidth=1.0, label=f"target q_bd = {b.design.reference.target.text}")
+            _band(axis, ts, honn.x[:, ::step, n_a], "honn", CONTROLLERS["honn"])
+        figure_for(f"{names[-1]} against its target", "rad", pole, "study_pole.png")
+
+    def cart(axis):
+        for key, p in standing.items():
+            _band(axis, ts, p.x[:, ::step, 0], key, CONTROLLERS[key])
+    figure_for(f"{names[0]} position", "m" if b.design.robot.links[0].joint == "prismatic" else "rad",
+               cart, "study_cart.png")
+
+    def force(axis):
+        for key, p in standing.items():
+            _band(axis, t[:-1][::step], p.tau[:, ::step, 0], key, CONTROLLERS[key])
+    figure_for(f"actuator effort on {names[0]}", "N or N·m", force, "study_force.png")
+
+    def matching(axis):
+        for key in ("honn", "model"):
+            if key in standing and standing[key].signals is not None:
+                e = standing[key].signal("e")[:, ::step]
+                norm = np.sqrt(np.einsum("pti,ij,ptj->pt", e, b.controller.P_m, e))
+                _band(axis, t[:-1][::step], norm, key, CONTROLLERS[key])
+        axis.axhline(study.scenario.band, color="k", linestyle=":", linewidth=1.0,
+                     label=f"settling band {study.scenario.band:g}")
+        axis.set_yscale("log")
+    figure_for("matching error ‖e‖_Pm of (33)", "", matching, "study_matching_error.png")
+
+    if honn is not None and honn.signals is not None:
+        def weights(axis):
+            norms = honn.signal("weight_norms")[:, ::step]
+            start = honn.signal("weight_norms")[:, :1]
+            labels = ("W_K", "W_L", "W_T", "W_G", "W_v")
+            for j, label in enumerate(labels):
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    change = np.abs(norms[:, :, j] - start[:, :, j])
+                axis.plot(t[:-1][::step], np.median(change, axis=0), label=f"|‖{label}‖ - ‖{label}(0)‖|")
+            axis.set_yscale("symlog", linthresh=1e-6)
+        figure_for("weight norms: change from the initial weights (median)", "", weights,
+                   "study_weights.png")
+
+    figure, axes = plt.subplots(len(standing), 1, sharex=True, sharey=True,
+                                figsize=(8, 1.8 + 1.6 * len(standing)), squeeze=False)
+    axes = axes[:, 0]
+    for axis, (key, p) in zip(axes, standing.items()):
+        _band(axis, ts, p.x[:, ::step, n_a] - q_bd, key, CONTROLLERS[key])
+        lo, hi = study.scenario.window
+        axis.axvspan(lo, hi, color="k", alpha=0.05)
+        axis.set_ylabel("rad")
+    _finish(figure, list(axes), [f"{CONTROLLERS[k]}" for k in standing],
+            f"{b.design.name}: tracking error q_b - q_bd over {len(honn.seeds) if honn else ''} paths "
+            "(grey: evaluation window)")
+    path = folder / "study_tracking_band.png"
+    _save(figure, path)
+    out.append(path)
+
+    settling = {k: study.metrics[k].settling for k in ("honn", "model")
+                if k in study.metrics and study.metrics[k].settling is not None}
+    if settling:
+        figure, axis = plt.subplots(figsize=(8, 3.2))
+        for key, values in settling.items():
+            values = values[~np.isnan(values)]
+            if values.size:
+                axis.hist(values, bins=20, alpha=0.6, color=COLOURS[key], label=CONTROLLERS[key])
+        axis.set_xlabel(f"settling time of ‖e‖_Pm into {study.scenario.band:g} (s)")
+        axis.set_ylabel("paths")
+        axis.grid(True, alpha=0.3)
+        axis.legend(fontsize=8)
+        figure.suptitle(f"{b.design.name}: finite-time attractiveness, measured")
+        figure.tight_layout()
+        path = folder / "study_settling.png"
+        _save(figure, path)
+        out.append(path)
+    return out

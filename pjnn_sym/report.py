@@ -9,6 +9,7 @@ import numpy as np
 
 from .partition import BLOCK_NAMES
 from .pipeline import Build
+from .study import CONTROLLERS
 
 _STRUCTURAL_ZERO = re.compile(r"(?<![\w.])00(?![\w.])")  # CasADi prints structural zeros as 00
 
@@ -143,3 +144,117 @@ def verification_summary(b: Build) -> str:
     lines = [f"-- verification ({p.samples} seeded states) --"]
     lines += [f"  {name:<{width}}  {value:9.2e}  ({bound})" for name, value, bound in rows]
     return "\n".join(lines)
+
+
+def _g(value, digits: int = 3) -> str:
+    """A number to ``digits`` significant digits ("—" for None/NaN)."""
+    if value is None or (isinstance(value, float) and not np.isfinite(value)):
+        return "—"
+    return f"{value:.{digits}g}"
+
+
+def study_table(study) -> str:
+    """The study's results as a markdown table, one row per controller."""
+    lo, hi = study.scenario.window
+    rows = ["| controller | paths | fell (first at) | pole RMS over "
+            f"[{lo:g}, {hi:g}] s, mean (5–95 %) [max], rad | peak \\|q_b\\|, rad | "
+            "peak \\|τ\\|, N | e settled (median, 5–95 %), s |",
+            "|---|---|---|---|---|---|---|"]
+    for key, metrics in study.metrics.items():
+        s = metrics.summary()
+        fell = f"{s['fell']}" + (f" ({_g(s['first_fall'])} s)" if s["fell"] else "")
+        rms = f"{_g(s['rms_mean'])} ({_g(s['rms_p5'])}–{_g(s['rms_p95'])}) [{_g(s['rms_max'])}]"
+        settle = "—"
+        if "settled" in s and s["settled"]:
+            settle = (f"{s['settled']}/{s['paths'] - s['fell']}: {_g(s['settling_median'])} "
+                      f"({_g(s['settling_p5'])}–{_g(s['settling_p95'])})")
+        rows.append(f"| {CONTROLLERS[key]} | {s['paths']} | {fell} | {rms} | "
+                    f"{_g(s['peak_angle'])} | {_g(s['peak_force'])} | {settle} |")
+    return "\n".join(rows)
+
+
+def study_checks(study, targets: dict) -> list[tuple[str, bool, str]]:
+    """The tracking targets (name, passed, measured) for the HONN controller."""
+    if "honn" not in study.metrics:
+        return []
+    s = study.metrics["honn"].summary()
+    return [
+        (f"pole RMS mean <= {targets['rms']:g} rad", s["fell"] == 0 and s["rms_mean"] <= targets["rms"],
+         _g(s["rms_mean"])),
+        (f"no path with |q_b| >= {study.scenario.fall_angle:g} rad", s["fell"] == 0,
+         f"{s['fell']} fell, peak {_g(s['peak_angle'])} rad"),
+        (f"|τ| < {targets['force']:g} N", s["fell"] == 0 and s["peak_force"] < targets["force"],
+         f"peak {_g(s['peak_force'])} N"),
+    ]
+
+
+def study_report(study, b: Build, command: str, manifest_sha256: str, figures: list,
+                 targets: dict) -> str:
+    """``report.md`` of the tracking study (numbers to 3 significant digits)."""
+    sc = study.scenario
+    cfg = b.design.controller
+    c = b.controller
+    mismatch = ", ".join(f"{k} {v * 100:+g} %" for k, v in sc.mismatch) or "none (nominal plant)"
+    lines = [
+        f"# {b.design.name}: tracking study",
+        "",
+        f"Written by `{command}` for the design whose `manifest.json` has SHA-256 "
+        f"`{manifest_sha256}` (a test fails when this report is stale).",
+        "",
+        "## Scenario",
+        "",
+        f"- plant: the design's robot mis-modelled by {mismatch}",
+        f"- noise gains (generalised force, per joint): {', '.join(_g(v) for v in study.noise)} "
+        "(N/√s or N·m/√s), `dW ~ N(0, dt I)`, seeds 0…"
+        f"{sc.seeds - 1}, the same noise paths for every controller",
+        f"- passive joint starts at {', '.join(_g(v) for v in sc.starts)} rad; "
+        f"{sc.seeds} seeds each, {sc.seeds * len(sc.starts)} paths per controller",
+        f"- control period dt = {_g(cfg.dt)} s, horizon {_g(sc.t_end)} s, evaluation window "
+        f"[{sc.window[0]:g}, {sc.window[1]:g}] s, target q_bd = `{b.design.reference.target.text}`",
+        f"- matching-error settling band ‖e‖_Pm ≤ {_g(sc.band)} (the noise enters (34), so e "
+        "cannot stay at exactly 0)",
+        "",
+        "## Results",
+        "",
+        study_table(study),
+        "",
+        "## Targets (HONN controller, fitted weights)",
+        "",
+    ]
+    for name, passed, measured in study_checks(study, targets):
+        lines.append(f"- {'PASS' if passed else 'FAIL'}: {name} (measured {measured})")
+    lemma = study.lemma1
+    if lemma:
+        lines += [
+            "",
+            "## Lemma 1",
+            "",
+            f"From the largest matching error of the HONN run (‖e‖_Pm = {_g(lemma['peak'])} at "
+            f"t = {_g(lemma['t_peak'])} s, path {lemma['path']}), Lemma 1 with (42) (γ = 3/4, "
+            f"c = k_0 (2 m̄/‖P_m‖²)^(3/4), k_0 = 2 k_1 ‖P_m‖², k_1 = k_r = {_g(cfg.k_r)}, "
+            f"m̄ = {_g(c.m_bar)}) bounds the expected time to reach e = 0 by "
+            f"{_g(lemma['bound'])} s; measured from the peak to the band: "
+            f"{_g(lemma['measured'])} s. The bound assumes k_r ≥ k_1 + k_r1 + k_r2 with k_r1, "
+            "k_r2 bounding the networks' errors, which cannot be verified on the plant; the "
+            "measured settling is slower than the bound, so the bound's hypotheses do not hold "
+            "here with this k_r: read it as the paper's claim, not as a guarantee.",
+        ]
+    fits = {k: _g(f.relative()) for k, f in c.fits.items()}
+    lines += [
+        "",
+        "## Controller",
+        "",
+        f"- HONN gains network: inputs {', '.join(c.basis.inputs)}, order {c.basis.order}, "
+        f"{c.basis.size} neurons; generator network: inputs {', '.join(c.basis_v.inputs)}, "
+        f"order {c.basis_v.order}, {c.basis_v.size} neurons; controller state {c.nxc} numbers",
+        f"- initial weights: {cfg.init}; least-squares fit, held-out RMS relative to the target: "
+        f"gains {fits.get('gains', '—')}, v* {fits.get('v', '—')}",
+        f"- adaptation Γ = {', '.join(f'{k} {_g(v)}' for k, v in cfg.gamma.items())}; σ = "
+        f"{_g(cfg.sigma)}, σ_v = {_g(cfg.sigma_v)}; robust term k_r = {_g(cfg.k_r)}, "
+        f"k_2 = {_g(cfg.k2)}, k_3 = {_g(c.k3)}, {cfg.robust} with boundary layer {_g(cfg.boundary)}",
+        "",
+        "## Figures",
+        "",
+    ]
+    lines += [f"![{p.stem}](plots/{p.name})" for p in figures]
+    return "\n".join(lines) + "\n"

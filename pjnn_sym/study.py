@@ -41,6 +41,7 @@ CONTROLLERS = {
     "lqr": "infinite-horizon LQR at upright + plan feedforward",
 }
 MISMATCH_KEYS = ("mass", "length")
+TARGETS = {"rms": 1.0e-2, "force": 100.0}  # issue 4: pole RMS (rad), actuator bound (N)
 # the LQR peer's weights: the best pole RMS with |F| < 100 N over a sweep of six weightings
 # (diag(1,100,1,1)/1 … diag(1e3,1e6,10,10)/1e-3) on this study's plant and noise, 4 seeds
 LQR_PEER_Q = (100.0, 1.0e4, 10.0, 10.0)
