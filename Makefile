@@ -13,8 +13,14 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test]'
 	touch $@
 
+# the paper's design, then issue 4's tracking study: a plant mis-modelled by +20 % cart mass,
+# +15 % pole mass, -5 % pole half-length, the design's noise, 20 seeds, pole starts 0 and 0.05 rad
+MISMATCH := cart.mass=+20%,pole.mass=+15%,pole.length=-5%
+
 demo: $(STAMP)
 	$(BIN)/python designs/cart_pendulum.py
+	$(BIN)/pjnn-sym simulate designs/cart_pendulum.py --seeds 20 --starts 0,0.05 \
+		--mismatch "$(MISMATCH)"
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

@@ -23,7 +23,7 @@ from .pipeline import Build, build
 from .fileio import write_file_atomically
 from .plots import design_plots, study_plots
 from .report import model_summary, study_checks, study_report, study_table, verification_summary
-from .study import CONTROLLERS, TARGETS, Scenario, parse_mismatch, run_study
+from .study import CONTROLLERS, TARGETS, Scenario, check_noise, parse_mismatch, run_study
 
 
 def load_design(script: str | Path) -> Design:
@@ -104,6 +104,13 @@ def _numbers(option: str, text: str) -> tuple[float, ...]:
     return values
 
 
+def evaluation_window(t_end: float) -> tuple[float, float]:
+    """Issue 4's window [5, 18] s, cut to the horizon (from 0 when the horizon is under 5 s)."""
+    if not t_end > 0:
+        raise ValidationError("--t-end", f"{t_end!r} s", "a horizon > 0 s")
+    return (5.0, min(18.0, t_end)) if t_end > 5.0 else (0.0, t_end)
+
+
 def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 20,
                    mismatch: str = "", noise: str | None = None, starts: str = "0,0.05",
                    t_end: float = 20.0, controllers: str | None = None, quiet: bool = False,
@@ -117,7 +124,10 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
     scenario = Scenario(
         mismatch=parse_mismatch(mismatch, design.robot),
         noise=None if noise is None else _numbers("--noise", noise), seeds=seeds,
-        starts=_numbers("--starts", starts), t_end=float(t_end), controllers=chosen)
+        starts=_numbers("--starts", starts), t_end=float(t_end), controllers=chosen,
+        window=evaluation_window(float(t_end)))
+    if scenario.noise is not None:
+        check_noise(scenario.noise, design.robot.n)
     target = Path(out) if out is not None else Path("generated") / design.name
     b = build(design)
     folder = codegen.generate(b)

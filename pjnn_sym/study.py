@@ -93,6 +93,14 @@ def perturbed_robot(robot: Robot, mismatch: tuple[tuple[str, float], ...]) -> Ro
     return Robot(robot.name, tuple(links), gravity=robot.gravity)
 
 
+def check_noise(noise, n: int) -> tuple:
+    """Noise gains: one value >= 0 per joint."""
+    noise = validate.check_array("--noise", noise, (n,))
+    if np.any(noise < 0):
+        raise ValidationError("--noise", f"{noise.tolist()}", "one gain >= 0 per joint")
+    return tuple(noise.tolist())
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One tracking study: plant mismatch, noise, seeds, passive-joint starts, horizon."""
@@ -214,10 +222,7 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
     config = b.design.controller
     d = b.dynamics
     n = d.n
-    noise = config.noise if scenario.noise is None else tuple(
-        validate.check_array("--noise", scenario.noise, (n,)).tolist())
-    if np.any(np.array(noise) < 0):
-        raise ValidationError("--noise", f"{list(noise)}", "gains >= 0")
+    noise = config.noise if scenario.noise is None else check_noise(scenario.noise, n)
     plant_robot = perturbed_robot(b.design.robot, scenario.mismatch)
     true_dynamics = derive(plant_robot)
     stepper = plant_step(true_dynamics, config.dt, noise, "true_plant_step")

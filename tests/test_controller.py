@@ -1,0 +1,217 @@
+"""Stage 'honn' (controller): the discrete-time controller equals an independent numpy
+implementation of (13), (32), (36), (37), (45), (47), (50) and the adopted ERRATA readings; the
+weight laws are still at zero error; P_m and P_W solve their Lyapunov equations; the layout of
+xc matches the manifest; bad options are rejected before anything is written."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from pjnn_sym import ValidationError, make_design
+from pjnn_sym.controller import design_controller, make_controller_config
+from pjnn_sym.fileio import rounded
+from pjnn_sym.pipeline import build
+
+
+@pytest.fixture(scope="module")
+def cart(builds):
+    return builds["cart_pendulum"]
+
+
+def _table(b, t):
+    """K_d, C_d, F_η and the plan at t, by numpy interpolation of the (rounded) tables."""
+    lqr, plan = b.lqr, b.plan
+    tc = min(max(t, lqr.t[0]), lqr.t[-1])
+    rows = rounded(np.column_stack([lqr.K_d[:, 0, 0], lqr.C_d[:, 0, 0], lqr.F_eta[:, 0],
+                                    plan.q_ad[:, 0], plan.dq_ad[:, 0], plan.v[:, 0]]))
+    return [np.interp(tc, lqr.t, rows[:, j]) for j in range(rows.shape[1])]
+
+
+def _reference_step(b, c, xc, x, t):
+    """One period of the HONN controller of the cart-pendulum (n = 2), written from the paper."""
+    cfg = c.config
+    target = b.design.reference.target
+    q_bd, dq_bd, ddq_bd = (float(v) for v in target.function()(t))
+    Kd, Cd, F_eta, q_p, dq_p, v_p = _table(b, t)
+    Md = float(b.design.reference.weights.M_d[0, 0])
+    blk = {blk.name: xc[blk.offset:blk.offset + blk.length] for blk in c.layout}
+    l, l_v = c.basis.size, c.basis_v.size
+    state = dict(q_cart=x[0], q_pole=x[1], dq_cart=x[2], dq_pole=x[3])
+    S = c.basis.expression(np.array([[state[k]] for k in c.basis.inputs]))[:, 0]
+    zvals = dict(q_bd=q_bd, dq_bd=dq_bd, ddq_bd=ddq_bd, q_pole=x[1], dq_pole=x[3],
+                 q_ad_cart=blk["q_ad"][0], dq_ad_cart=blk["dq_ad"][0])
+    S_v = c.basis_v.expression(np.array([[zvals[k]] for k in c.basis_v.inputs]))[:, 0]
+    W = {k: blk[f"W_{k}"].reshape(-1, l) for k in "KLTG"}  # rows: gain entries (row-major)
+    K_hat, L_hat, T_hat, G_hat = W["K"] @ S, W["L"] @ S, W["T"] @ S, W["G"] @ S
+    v_hat = float(blk["W_v"] @ S_v)  # (47), n-1 = 1
+    r_m = -F_eta + Kd * (blk["q_ad"][0] - q_p) + Cd * (blk["dq_ad"][0] - dq_p) \
+        + Md * (v_hat - v_p)  # ERRATA: online reference model
+    qbar_a, qbar_b = np.array([x[0], x[2]]), np.array([x[1], x[3]])
+    e = qbar_a - np.array([blk["q_m"][0], blk["dq_m"][0]])  # (33)
+    rho = e @ c.P_m @ e
+    b_ = (c.P_m @ e)[1]
+    sat = np.clip(b_ / cfg.boundary, -1, 1)
+    tau_r = -(cfg.k_r * rho + c.k3 * (np.linalg.norm(c.P_m, 2) * np.linalg.norm(e)) ** 2) * sat \
+        - cfg.k2 * b_  # (37), corrected
+    tau = float(K_hat @ qbar_a + L_hat @ qbar_b + (T_hat * r_m)[0] + G_hat[0] + tau_r)  # (32)
+    dt = cfg.dt
+    W0 = {k: c.xc0[c.block(f"W_{k}").offset:][:c.block(f"W_{k}").length].reshape(-1, l)
+          for k in "KLTG"}
+    nxt = {}
+    for k, mult in (("K", qbar_a), ("L", qbar_b), ("T", np.array([r_m])), ("G", np.ones(1))):
+        law = -cfg.gamma[k] * np.outer(b_ * mult * rho, S)  # (36), W_G without q̄_b (ERRATA)
+        nxt[k] = W[k] + dt * (law - cfg.sigma * cfg.gamma[k] * (W[k] - W0[k]))
+    phi_t = np.array([x[1] - blk["q_bm"][0], x[3] - blk["dq_bm"][0]])
+    W0_v = c.xc0[c.block("W_v").offset:][:l_v]
+    W_v = blk["W_v"] + dt * (cfg.gamma["v"] * S_v * (phi_t @ c.P_W[:, 1]) * c.coupling_sign[0]
+                             - cfg.sigma_v * cfg.gamma["v"] * (blk["W_v"] - W0_v))  # (50)
+    ddq_m = (-Kd * blk["q_m"][0] - Cd * blk["dq_m"][0] + r_m) / Md  # (13)
+    f_m = -target.k1 * (blk["q_bm"][0] - q_bd) - target.k2 * (blk["dq_bm"][0] - dq_bd) + ddq_bd
+
+    def hold(p, v, a):
+        return p + dt * v + 0.5 * dt * dt * a, v + dt * a
+
+    q_m, dq_m = hold(blk["q_m"][0], blk["dq_m"][0], ddq_m)
+    q_ad, dq_ad = hold(blk["q_ad"][0], blk["dq_ad"][0], v_hat)
+    q_bm, dq_bm = hold(blk["q_bm"][0], blk["dq_bm"][0], f_m)
+    xc_next = np.concatenate([[q_m, dq_m, q_ad, dq_ad, q_bm, dq_bm]]
+                             + [nxt[k].ravel() for k in "KLTG"] + [W_v])
+    return xc_next, tau
+
+
+def _random_controller_state(c, rng):
+    xc = c.xc0.copy()
+    xc[:6] += rng.normal(0, [0.5, 0.5, 0.5, 0.5, 0.1, 0.3])
+    xc[6:] *= 1 + rng.normal(0, 0.05, xc.size - 6)
+    return xc
+
+
+def test_step_equals_independent_implementation(cart):
+    c = cart.controller
+    rng = np.random.default_rng(7)
+    worst_x = worst_tau = 0.0
+    for _ in range(60):
+        xc = _random_controller_state(c, rng)
+        x = rng.normal(0, [1.0, 0.15, 1.0, 0.5])
+        t = rng.uniform(-1, 23)
+        xc_next, tau = (np.array(v).ravel() for v in c.step(xc, x, t))
+        ref_xc, ref_tau = _reference_step(cart, c, xc, x, t)
+        worst_x = max(worst_x, np.max(np.abs(xc_next - ref_xc) / (1 + np.abs(ref_xc))))
+        worst_tau = max(worst_tau, float(np.abs(tau[0] - ref_tau) / (1 + abs(ref_tau))))
+    assert worst_x < 1e-12 and worst_tau < 1e-12, (worst_x, worst_tau)
+
+
+def test_weight_laws_are_still_at_zero_error(cart):
+    """e = 0 and φ̃ = 0 (and no leak): every weight keeps its value exactly."""
+    cfg = dataclasses.replace(cart.design.controller, sigma=0.0, sigma_v=0.0)
+    c = design_controller(cart, cfg)
+    rng = np.random.default_rng(8)
+    start = c.block("W_K").offset
+    for _ in range(20):
+        xc = _random_controller_state(c, rng)
+        x = rng.normal(0, [1.0, 0.15, 1.0, 0.5])
+        xc[c.block("q_m").offset], xc[c.block("dq_m").offset] = x[0], x[2]  # e = 0
+        xc[c.block("q_bm").offset], xc[c.block("dq_bm").offset] = x[1], x[3]  # φ̃ = 0
+        xc_next = np.array(c.step(xc, x, rng.uniform(0, 20))[0]).ravel()
+        assert np.array_equal(xc_next[start:], xc[start:])
+        # and a non-zero error moves every gain block
+        x2 = x + np.array([0.05, 0.02, 0.1, 0.05])
+        moved = np.array(c.step(xc, x2, 1.0)[0]).ravel()
+        for name in ("W_K", "W_L", "W_T", "W_G", "W_v"):
+            blk = c.block(name)
+            assert np.any(moved[blk.offset:blk.offset + blk.length]
+                          != xc[blk.offset:blk.offset + blk.length]), name
+
+
+def test_leak_pulls_toward_the_initial_weights(cart):
+    c = cart.controller
+    xc = c.xc0.copy()
+    xc[c.block("W_G").offset] += 1.0  # away from Ŵ_0, with e = φ̃ = 0 at the plan's start
+    x = np.concatenate([cart.design.reference.q0, cart.design.reference.dq0])
+    moved = np.array(c.step(xc, x, 0.0)[0]).ravel()[c.block("W_G").offset]
+    cfg = c.config
+    assert moved == pytest.approx(c.xc0[c.block("W_G").offset] + 1.0
+                                  - cfg.dt * cfg.sigma * cfg.gamma["G"], rel=1e-12)
+
+
+def test_lyapunov_solutions_of_35_and_51(cart):
+    c = cart.controller
+    residual = c.P_m @ c.A_m + c.A_m.T @ c.P_m + c.config.Q_m  # (35)
+    assert np.max(np.abs(residual)) < 1e-8 * np.max(np.abs(c.config.Q_m))
+    assert np.all(np.linalg.eigvalsh(c.P_m) > 0)
+    target = cart.design.reference.target
+    A_W = np.array([[0, 1], [-target.k1, -target.k2]])
+    assert np.max(np.abs(c.P_W @ A_W + A_W.T @ c.P_W + c.config.Q_W)) < 1e-8
+    # the steady-state reference model is that of the CARE gains (22)
+    assert c.A_m[1, 0] == pytest.approx(-cart.lqr.K_d[0, 0, 0], rel=1e-6)
+
+
+def test_xc_layout_matches_manifest_and_init(cart):
+    manifest = json.loads((ROOT / "generated" / "cart_pendulum" / "manifest.json").read_text())
+    entry = manifest["controller"]
+    c = cart.controller
+    assert entry["xc_layout"] == [blk.as_dict() for blk in c.layout]
+    offset = 0
+    for blk in entry["xc_layout"]:
+        assert blk["offset"] == offset
+        offset += blk["length"]
+    assert offset == entry["nxc"] == c.nxc
+    assert manifest["functions"]["cart_pendulum_controller_init"]["outputs"][0]["shape"] == [c.nxc, 1]
+    assert np.array_equal(np.array(c.init()["xc"]).ravel(), c.xc0)
+    l, l_v = c.basis.size, c.basis_v.size
+    assert {b["name"]: b["length"] for b in entry["xc_layout"]} == {
+        "q_m": 1, "dq_m": 1, "q_ad": 1, "dq_ad": 1, "q_bm": 1, "dq_bm": 1,
+        "W_K": 2 * l, "W_L": 2 * l, "W_T": l, "W_G": l, "W_v": l_v}
+    assert entry["dt"] == c.config.dt and entry["noise"]["gains"] == list(c.config.noise)
+
+
+def test_fit_of_initial_weights_is_accurate(cart):
+    c = cart.controller
+    assert c.fits["gains"].relative() < 1e-2  # measured 1.0e-3
+    assert c.fits["v"].relative() < 1e-2  # measured 9.4e-4
+    assert c.basis.inputs == ("q_pole", "dq_pole")  # the cart-pendulum is invariant in x
+    assert set(c.basis_v.inputs) == {"q_bd", "dq_bd", "ddq_bd", "q_pole", "dq_pole"}
+
+
+def test_zero_initial_weights_are_available(cart):
+    c = design_controller(cart, dataclasses.replace(cart.design.controller, init="zero"))
+    assert np.all(c.xc0[c.block("W_K").offset:] == 0.0)
+
+
+@pytest.mark.parametrize("options, field", [
+    (dict(dt=0.05), "controller.dt"),  # too coarse for the reference model / robot
+    (dict(dt=0.001, gamma=dict(K=1e9)), "controller.dt"),  # leak σΓ too stiff for dt
+    (dict(dt=-1.0), "controller.dt"),
+    (dict(dt=0.001, noise=[0.1, -0.1]), "controller.noise"),
+    (dict(dt=0.001, noise=[0.1]), "controller.noise"),
+    (dict(dt=0.001, init="random"), "controller.init"),
+    (dict(dt=0.001, robust="tanh"), "controller.robust"),
+    (dict(dt=0.001, Q_m=[[1, 0], [0, -1]]), "controller.Q_m"),
+    (dict(dt=0.001, gamma=dict(Z=1.0)), "controller.gamma"),
+    (dict(dt=0.001, boundary=0.0), "controller.boundary"),
+    (dict(dt=0.001, inputs=["q_nothing"]), "controller.inputs"),
+    (dict(dt=0.001, frobnicate=1), "controller"),
+    (dict(), "controller.dt"),
+])
+def test_bad_controller_options_are_rejected_by_name(cart, tmp_path, options, field):
+    d = cart.design
+    ref = d.reference
+    with pytest.raises(ValidationError, match=field.replace(".", r"\.")):
+        design = make_design("bad", d.robot, lqr=dict(Q=ref.weights.Q, M_d=ref.weights.M_d,
+                                                      t0=0.0, tf=4.0, step=0.01),
+                             plan=dict(q_bd=ref.target.text, k1=ref.target.k1, k2=ref.target.k2),
+                             controller=options)
+        build(design)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_controller_needs_the_reference_design(cart):
+    with pytest.raises(ValidationError, match="controller"):
+        make_design("bad", cart.design.robot, controller=dict(dt=0.001))
+    with pytest.raises(ValidationError, match="controller.dt"):
+        make_controller_config(2, {"noise": [0, 0]})

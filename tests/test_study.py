@@ -1,0 +1,129 @@
+"""The tracking study: the closed-loop targets of the shipped cart-pendulum design on a reduced
+Monte Carlo run, the plant mis-modelling, and `pjnn-sym simulate`."""
+
+from __future__ import annotations
+
+import hashlib
+import re
+import runpy
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, design_path
+from pjnn_sym import ValidationError
+from pjnn_sym.cli import main
+from pjnn_sym.dynamics import derive
+from pjnn_sym.sampling import sample_states
+from pjnn_sym.study import Scenario, parse_mismatch, perturbed_robot, run_study
+
+MISMATCH = "cart.mass=+20%,pole.mass=+15%,pole.length=-5%"  # issue 4
+
+
+@pytest.fixture(scope="module")
+def cart(builds):
+    return builds["cart_pendulum"]
+
+
+@pytest.fixture(scope="module")
+def reduced_study(cart):
+    """3 seeds × 2 pole starts, 12 s (the full study: 20 seeds, 20 s, in README/report.md)."""
+    scenario = Scenario(mismatch=parse_mismatch(MISMATCH, cart.design.robot), seeds=3,
+                        starts=(0.0, 0.05), t_end=12.0, window=(5.0, 12.0),
+                        controllers=("honn", "model", "lqr"))
+    return run_study(cart, scenario, progress=False)
+
+
+def test_reduced_tracking_run_meets_the_targets(reduced_study):
+    """Issue 4's targets: pole RMS over the window <= 1e-2 rad (mean over seeds), no path with
+    |θ| >= 0.5 rad, |F| < 100 N. The full run measured 7.3e-4 rad; the tighter 2.5e-3 bound here
+    catches a regression long before the target is lost."""
+    s = reduced_study.metrics["honn"].summary()
+    assert s["paths"] == 6 and s["fell"] == 0
+    assert s["rms_mean"] <= 1e-2 and s["rms_mean"] <= 2.5e-3, s
+    assert s["peak_angle"] < 0.5 and s["peak_force"] < 100.0, s
+
+
+def test_peers_run_on_the_same_plant_and_noise(reduced_study):
+    """The ideal model-based controller and the LQR track too (measured ~2e-3 rad); every
+    controller saw the same increments, so their first plant states coincide."""
+    for key in ("model", "lqr"):
+        s = reduced_study.metrics[key].summary()
+        assert s["fell"] == 0 and s["rms_mean"] < 5e-3, (key, s)
+    x = {k: p.x[:, 0] for k, p in reduced_study.paths.items()}
+    assert np.array_equal(x["honn"], x["model"]) and np.array_equal(x["honn"], x["lqr"])
+    assert reduced_study.metrics["lqr"].settling is None  # no matching error for the LQR
+
+
+def test_matching_error_settles_into_the_band(reduced_study):
+    m = reduced_study.metrics["honn"]
+    assert np.all(np.isfinite(m.settling)) and np.all(m.settling < 12.0)
+    assert reduced_study.lemma1["bound"] > 0
+
+
+def test_zero_initial_weights_let_the_pole_fall(cart):
+    """The paper's zero start: the generator does not learn v* before the pole falls (measured
+    on the nominal plant: at 2.7-2.9 s from a 0.05 rad start, 8-9 s from 0); the shipped design
+    therefore fits its weights offline."""
+    scenario = Scenario(seeds=2, starts=(0.05,), t_end=6.0, window=(1.0, 6.0),
+                        controllers=("honn_zero",))
+    s = run_study(cart, scenario, progress=False).metrics["honn_zero"].summary()
+    assert s["fell"] == 2 and s["first_fall"] < 6.0
+
+
+def test_mismatch_scales_mass_and_length_like_a_rod(cart):
+    factory = runpy.run_path(str(design_path("cart_pendulum")))["cart_pendulum_robot"]
+    robot = perturbed_robot(cart.design.robot, parse_mismatch(MISMATCH, cart.design.robot))
+    expected = factory(2.4 * 1.2, 0.23 * 1.15, 0.18 * 0.95)
+    mine, theirs = derive(robot), derive(expected)
+    qs, dqs = sample_states(robot, 20, seed=3)
+    for q, dq in zip(qs, dqs):
+        for label in ("M", "g"):
+            a = np.array(mine.function(label)(q))
+            b = np.array(theirs.function(label)(q))
+            assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b))
+
+
+@pytest.mark.parametrize("text", ["cart.mass=20", "wheel.mass=+1%", "pole.colour=+1%",
+                                  "pole.mass=-100%"])
+def test_bad_mismatch_is_rejected(cart, text):
+    with pytest.raises(ValidationError, match="--mismatch"):
+        parse_mismatch(text, cart.design.robot)
+
+
+def test_committed_report_is_current():
+    """generated/cart_pendulum/report.md names the SHA-256 of the manifest it was made for."""
+    folder = ROOT / "generated" / "cart_pendulum"
+    sha = hashlib.sha256((folder / "manifest.json").read_bytes()).hexdigest()
+    report = (folder / "report.md").read_text()
+    assert re.search(rf"`{sha}`", report), "report.md is stale: run `make demo`"
+    for figure in re.findall(r"\(plots/([\w.]+\.png)\)", report):
+        assert (folder / "plots" / figure).is_file(), figure
+
+
+def test_simulate_command_writes_report_and_plots(tmp_path, capsys):
+    out = tmp_path / "cart"
+    code = main(["simulate", str(design_path("cart_pendulum")), "--seeds", "1", "--starts", "0",
+                 "--t-end", "6", "--controllers", "honn,lqr", "--out", str(out), "--quiet"])
+    assert code == 0
+    report = (out / "report.md").read_text()
+    assert "| HONN, fitted initial weights | 1 | 0 |" in report
+    assert {p.name for p in (out / "plots").glob("study_*.png")} >= {
+        "study_pole.png", "study_cart.png", "study_force.png", "study_tracking_band.png"}
+    assert (out / "manifest.json").is_file()  # the folder was generated first
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--mismatch", "cart.mass=+20"], "--mismatch"),
+    (["--seeds", "0"], "--seeds"),
+    (["--starts", "a,b"], "--starts"),
+    (["--noise", "0.1"], "--noise"),
+    (["--controllers", "pid"], "controllers"),
+])
+def test_simulate_rejects_bad_options_before_writing(tmp_path, capsys, args, field):
+    out = tmp_path / "never"
+    code = main(["simulate", str(design_path("cart_pendulum")), "--out", str(out), "--quiet",
+                 "--t-end", "2", *args])
+    assert code == 2
+    assert field in capsys.readouterr().err
+    assert not out.exists()
