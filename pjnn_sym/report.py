@@ -168,6 +168,8 @@ def study_table(study) -> str:
         if "settled" in s and s["settled"]:
             settle = (f"{s['settled']}/{s['paths'] - s['fell']}: {_g(s['settling_median'])} "
                       f"({_g(s['settling_p5'])}–{_g(s['settling_p95'])})")
+            if s["settled"] == s["paths"] - s["fell"] and s["settling_p95"] == s["t0"]:
+                settle = "inside throughout"
         rows.append(f"| {CONTROLLERS[key]} | {s['paths']} | {fell} | {rms} | "
                     f"{_g(s['peak_angle'])} | {_g(s['peak_force'])} | {settle} |")
     return "\n".join(rows)

@@ -92,6 +92,9 @@ def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Funct
     nw = plant_step.size1_in(2)
     x0 = np.broadcast_to(np.asarray(x0, dtype=float), (paths, nx)).copy()
     steps = int(round((t_end - t0) / dt))
+    if steps < 1 or abs(steps * dt - (t_end - t0)) > 1e-9 * max(1.0, abs(t_end - t0)):
+        raise ValidationError("t_end", f"the horizon {t_end - t0!r} s is not a whole number "
+                              f"(>= 1) of periods dt = {dt!r} s", "t_end - t0 = k dt, k >= 1")
     t = t0 + dt * np.arange(steps + 1)
     if increments is None:
         increments = np.stack([brownian_increments(s, steps, nw, dt) for s in seeds])

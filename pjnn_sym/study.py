@@ -138,6 +138,7 @@ class Metrics:
     fell_at: np.ndarray  # NaN where it did not fall
     settling: np.ndarray | None  # NaN where e never settled into the band
     peak_e: np.ndarray | None
+    t0: float = 0.0
 
     def summary(self) -> dict:
         stood = np.isnan(self.fell_at)
@@ -153,7 +154,7 @@ class Metrics:
         if self.settling is not None and rms.size:
             settled = self.settling[stood]
             ok = settled[~np.isnan(settled)]
-            out.update(settled=int(ok.size),
+            out.update(settled=int(ok.size), t0=self.t0,
                        settling_median=float(np.median(ok)) if ok.size else float("nan"),
                        settling_p5=float(np.percentile(ok, 5)) if ok.size else float("nan"),
                        settling_p95=float(np.percentile(ok, 95)) if ok.size else float("nan"))
@@ -199,7 +200,7 @@ def _metrics(paths: Paths, b, scenario: Scenario, P_m: np.ndarray | None) -> Met
                 settling[i] = t_sig[0]
             elif not outside[-1]:
                 settling[i] = t_sig[inside][np.nonzero(outside)[0][-1] + 1]
-    return Metrics(rms, peak_angle, peak_force, fell_at, settling, peak_e)
+    return Metrics(rms, peak_angle, peak_force, fell_at, settling, peak_e, float(t[0]))
 
 
 def lemma1_bound(controller, e: np.ndarray) -> float:

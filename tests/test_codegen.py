@@ -131,7 +131,8 @@ def test_manifest_describes_every_function(folders, name):
 
 
 def _tracked_files(folder):
-    return {p.name for p in folder.iterdir() if p.is_file() and not p.name.endswith(BUILD_PRODUCTS)}
+    return {p.name for p in folder.iterdir() if p.is_file() and not p.name.endswith(BUILD_PRODUCTS)
+            and p.name not in codegen.STUDY_OUTPUTS}
 
 
 @pytest.mark.parametrize("name", DESIGNS)

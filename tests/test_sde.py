@@ -56,7 +56,8 @@ def test_euler_maruyama_has_strong_order_one():
     """E|x_dt(T) - x_ref(T)| on one Brownian path per seed falls like dt¹: the diffusion
     [0; M(q)⁻¹Σ] acts on q̇ only and depends on q only, so EM is Milstein here (order 1, not ½).
 
-    The noise is large (pole angle spread ≈ 0.27 rad at T, up to 0.94 rad) so M(q)⁻¹ really varies along paths."""
+    The noise is large (pole angle spread ≈ 0.27 rad at T, up to 0.94 rad), so that M(q)⁻¹
+    really varies along the paths; an LQR feedback keeps the pole from falling."""
     d = derive(load_design(design_path(NAME)).robot)
     n = d.n
     noise = np.array([2.0, 0.2])  # N/√s on the cart, N·m/√s on the pole
@@ -95,8 +96,8 @@ def test_euler_maruyama_has_strong_order_one():
 
 
 def test_brownian_increments_are_seeded_and_scaled():
-    """Same seed → same increments, other seed → other; N(0, dt): variance/dt within 1 %, mean and
-    cross-correlation within ~4 standard errors of 0 (2e5 samples)."""
+    """Same seed → same increments, other seed → other; N(0, dt): variance/dt within 1 %, mean
+    and cross-correlation within ~4 standard errors of 0 (2e5 samples)."""
     dt = 1e-3
     a = brownian_increments(7, 100_000, 2, dt)
     assert a.shape == (100_000, 2)
@@ -115,8 +116,8 @@ def _run(b, seeds, x0=X0, t_end=0.5, **kwargs):
 
 
 def test_simulate_same_seed_same_path(cart_pendulum):
-    """Simulation is a function of the seeds: rerun → bit-identical paths; another seed → another
-    path from the same start; a path does not depend on the other paths run with it."""
+    """Simulation is a function of the seeds: rerun → bit-identical paths; another seed →
+    another path from the same start; a path does not depend on the other paths run with it."""
     b = cart_pendulum
     first = _run(b, [3, 4])
     steps = int(round(0.5 / b.design.controller.dt))
