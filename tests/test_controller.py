@@ -12,10 +12,11 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from pjnn_sym import ValidationError, make_design
+from pjnn_sym import Link, Robot, ValidationError, make_design, rod_inertia
 from pjnn_sym.controller import design_controller, make_controller_config
 from pjnn_sym.fileio import rounded
 from pjnn_sym.pipeline import build
+from pjnn_sym.study import Scenario, run_study
 
 
 @pytest.fixture(scope="module")
@@ -55,7 +56,7 @@ def _reference_step(b, c, xc, x, t):
     e = qbar_a - np.array([blk["q_m"][0], blk["dq_m"][0]])  # (33)
     rho = e @ c.P_m @ e
     b_ = (c.P_m @ e)[1]
-    sat = np.clip(b_ / cfg.boundary, -1, 1)
+    sat = np.sign(b_) if cfg.robust == "sgn" else np.clip(b_ / cfg.boundary, -1, 1)
     tau_r = -(cfg.k_r * rho + c.k3 * (np.linalg.norm(c.P_m, 2) * np.linalg.norm(e)) ** 2) * sat \
         - cfg.k2 * b_  # (37), corrected
     tau = float(K_hat @ qbar_a + L_hat @ qbar_b + (T_hat * r_m)[0] + G_hat[0] + tau_r)  # (32)
@@ -91,8 +92,10 @@ def _random_controller_state(c, rng):
     return xc
 
 
-def test_step_equals_independent_implementation(cart):
-    c = cart.controller
+@pytest.mark.parametrize("robust", ["sat", "sgn"])
+def test_step_equals_independent_implementation(cart, robust):
+    c = cart.controller if robust == "sat" else design_controller(
+        cart, dataclasses.replace(cart.design.controller, robust="sgn"))
     rng = np.random.default_rng(7)
     worst_x = worst_tau = 0.0
     for _ in range(60):
@@ -215,3 +218,37 @@ def test_controller_needs_the_reference_design(cart):
         make_design("bad", cart.design.robot, controller=dict(dt=0.001))
     with pytest.raises(ValidationError, match="controller.dt"):
         make_controller_config(2, {"noise": [0, 0]})
+
+
+def test_two_actuated_joints_with_negative_coupling():
+    """n - 1 = 2: a gantry (x, y prismatic) carrying a pole whose passive axis is diagonal, so
+    both carriages couple to it, with a negative sign (M_b⁻¹ M_ba < 0 flips (50), ERRATA
+    (50)-(52)). The layout has the n-1 = 2 block sizes, the minimum-norm generator drives both
+    carriages, and the HONN closed loop tracks on the nominal plant (measured 1.1e-3 rad RMS
+    over [3, 8] s, noise-free)."""
+    half = np.sqrt(0.5)
+    robot = Robot("gantry", (
+        Link("x", "prismatic", axis=(1, 0, 0), mass=2.0),
+        Link("y", "prismatic", axis=(0, 1, 0), mass=1.5),
+        Link("pole", "revolute", axis=(half, -half, 0), mass=0.3, com=(0, 0, 0.2),
+             inertia=rod_inertia(0.3, 0.4, along="z"), actuated=False)), gravity=(0, 0, -9.81))
+    design = make_design(
+        "gantry", robot, lqr=dict(Q=np.diag([1000.0, 1000.0]), M_d=np.eye(2), t0=0.0, tf=8.0,
+                                  step=0.005),
+        plan=dict(q_bd="0.05*sin(t)", k1=25.0, k2=10.0),
+        controller=dict(dt=0.001, noise=[0, 0, 0], order=3, order_v=2, sigma=1e-5, sigma_v=1e-3,
+                        gamma=dict(K=1e6, L=1e6, T=1e6, G=1e6, v=1e4), k2=3000.0))
+    b = build(design)
+    c = b.controller
+    l, l_v = c.basis.size, c.basis_v.size
+    assert {blk.name: blk.length for blk in c.layout} == {
+        "q_m": 2, "dq_m": 2, "q_ad": 2, "dq_ad": 2, "q_bm": 1, "dq_bm": 1,
+        "W_K": 2 * 4 * l, "W_L": 2 * 2 * l, "W_T": 2 * 2 * l, "W_G": 2 * l, "W_v": 2 * l_v}
+    assert np.array_equal(c.coupling_sign, [-1.0, -1.0])
+    assert c.fits["gains"].relative() < 5e-2 and c.fits["v"].relative() < 5e-2  # 3.0e-2, 2.2e-2
+    study = run_study(b, Scenario(seeds=1, starts=(0.0,), t_end=8.0, window=(3.0, 8.0),
+                                  controllers=("honn",)), progress=False)
+    s = study.metrics["honn"].summary()
+    assert s["fell"] == 0 and s["rms_mean"] < 3e-3, s
+    v_hat = study.paths["honn"].signal("v_hat")
+    assert np.all(np.max(np.abs(v_hat), axis=(0, 1)) > 0.1)  # both carriages are driven
