@@ -15,7 +15,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from .fileio import write_file_atomically  # noqa: E402
 from .pipeline import Build  # noqa: E402
-from .study import CONTROLLERS  # noqa: E402
 
 
 def _save(figure, path: Path) -> None:
@@ -118,18 +117,18 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
     if honn is not None:
         def pole(axis):
             axis.plot(ts, q_bd, "k--", linewidth=1.0, label=f"target q_bd = {b.design.reference.target.text}")
-            _band(axis, ts, honn.x[:, ::step, n_a], "honn", CONTROLLERS["honn"])
+            _band(axis, ts, honn.x[:, ::step, n_a], "honn", study.labels["honn"])
         figure_for(f"{names[-1]} against its target", "rad", pole, "study_pole.png")
 
     def cart(axis):
         for key, p in standing.items():
-            _band(axis, ts, p.x[:, ::step, 0], key, CONTROLLERS[key])
+            _band(axis, ts, p.x[:, ::step, 0], key, study.labels[key])
     figure_for(f"{names[0]} position", "m" if b.design.robot.links[0].joint == "prismatic" else "rad",
                cart, "study_cart.png")
 
     def force(axis):
         for key, p in standing.items():
-            _band(axis, t[:-1][::step], p.tau[:, ::step, 0], key, CONTROLLERS[key])
+            _band(axis, t[:-1][::step], p.tau[:, ::step, 0], key, study.labels[key])
     figure_for(f"actuator effort on {names[0]}", "N or N·m", force, "study_force.png")
 
     def matching(axis):
@@ -137,7 +136,7 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
             if key in standing and standing[key].signals is not None:
                 e = standing[key].signal("e")[:, ::step]
                 norm = np.sqrt(np.einsum("pti,ij,ptj->pt", e, b.controller.P_m, e))
-                _band(axis, t[:-1][::step], norm, key, CONTROLLERS[key])
+                _band(axis, t[:-1][::step], norm, key, study.labels[key])
         axis.axhline(study.scenario.band, color="k", linestyle=":", linewidth=1.0,
                      label=f"settling band {study.scenario.band:g}")
         axis.set_yscale("log")
@@ -160,11 +159,11 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
                                 figsize=(8, 1.8 + 1.6 * len(standing)), squeeze=False)
     axes = axes[:, 0]
     for axis, (key, p) in zip(axes, standing.items()):
-        _band(axis, ts, p.x[:, ::step, n_a] - q_bd, key, CONTROLLERS[key])
+        _band(axis, ts, p.x[:, ::step, n_a] - q_bd, key, study.labels[key])
         lo, hi = study.scenario.window
         axis.axvspan(lo, hi, color="k", alpha=0.05)
         axis.set_ylabel("rad")
-    _finish(figure, list(axes), [f"{CONTROLLERS[k]}" for k in standing],
+    _finish(figure, list(axes), [f"{study.labels[k]}" for k in standing],
             f"{b.design.name}: tracking error q_b - q_bd over {len(honn.seeds) if honn else ''} paths "
             "(grey: evaluation window)")
     path = folder / "study_tracking_band.png"
@@ -178,7 +177,7 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
         for key, values in settling.items():
             values = values[~np.isnan(values)]
             if values.size:
-                axis.hist(values, bins=20, alpha=0.6, color=COLOURS[key], label=CONTROLLERS[key])
+                axis.hist(values, bins=20, alpha=0.6, color=COLOURS[key], label=study.labels[key])
         axis.set_xlabel(f"settling time of ‖e‖_Pm into {study.scenario.band:g} (s)")
         axis.set_ylabel("paths")
         axis.grid(True, alpha=0.3)

@@ -9,7 +9,6 @@ import numpy as np
 
 from .partition import BLOCK_NAMES
 from .pipeline import Build
-from .study import CONTROLLERS
 
 _STRUCTURAL_ZERO = re.compile(r"(?<![\w.])00(?![\w.])")  # CasADi prints structural zeros as 00
 
@@ -170,7 +169,7 @@ def study_table(study) -> str:
                       f"({_g(s['settling_p5'])}–{_g(s['settling_p95'])})")
             if s["settled"] == s["paths"] - s["fell"] and s["settling_p95"] == s["t0"]:
                 settle = "inside throughout"
-        rows.append(f"| {CONTROLLERS[key]} | {s['paths']} | {fell} | {rms} | "
+        rows.append(f"| {study.labels[key]} | {s['paths']} | {fell} | {rms} | "
                     f"{_g(s['peak_angle'])} | {_g(s['peak_force'])} | {settle} |")
     return "\n".join(rows)
 

@@ -35,7 +35,7 @@ from .sde import plant_step
 from .simulate import Paths, simulate
 
 CONTROLLERS = {
-    "honn": "HONN, fitted initial weights",
+    "honn": "HONN, the design's initial weights",
     "honn_zero": "HONN, zero initial weights (paper)",
     "model": "ideal model-based, true plant (23), (26)-(27), v*",
     "lqr": "infinite-horizon LQR at upright + plan feedforward",
@@ -169,6 +169,7 @@ class Study:
     paths: dict
     metrics: dict
     lemma1: dict
+    labels: dict
 
 
 def _metrics(paths: Paths, b, scenario: Scenario, P_m: np.ndarray | None) -> Metrics:
@@ -259,8 +260,10 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
         e = results["honn"].signal("e")
         norm = np.sqrt(np.einsum("pti,ij,ptj->pt", e, b.controller.P_m, e))
         i, k = np.unravel_index(np.nanargmax(norm), norm.shape)
+        settled = metrics["honn"].settling[i]
         lemma = {"path": int(i), "t_peak": float(results["honn"].t[k]),
                  "peak": float(norm[i, k]), "bound": lemma1_bound(b.controller, e[i, k]),
-                 "measured": float(metrics["honn"].settling[i] - results["honn"].t[k])
-                 if metrics["honn"].settling is not None else float("nan")}
-    return Study(scenario, tuple(noise), plant_robot, results, metrics, lemma)
+                 "measured": max(0.0, float(settled - results["honn"].t[k]))}
+    labels = dict(CONTROLLERS, honn=f"HONN, {'fitted' if config.init == 'fit' else 'zero'} "
+                  "initial weights (the design's)")
+    return Study(scenario, tuple(noise), plant_robot, results, metrics, lemma, labels)

@@ -107,7 +107,7 @@ def test_simulate_command_writes_report_and_plots(tmp_path, capsys):
                  "--t-end", "6", "--controllers", "honn,lqr", "--out", str(out), "--quiet"])
     assert code == 0
     report = (out / "report.md").read_text()
-    assert "| HONN, fitted initial weights | 1 | 0 |" in report
+    assert "| HONN, fitted initial weights (the design's) | 1 | 0 |" in report
     assert {p.name for p in (out / "plots").glob("study_*.png")} >= {
         "study_pole.png", "study_cart.png", "study_force.png", "study_tracking_band.png"}
     assert (out / "manifest.json").is_file()  # the folder was generated first
