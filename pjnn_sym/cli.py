@@ -201,9 +201,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "generate":
             run_design(design, args.out, args.quiet)
         elif args.command == "simulate":
-            command = "pjnn-sym simulate " + " ".join(
-                [Path(args.design).as_posix()] + [a for a in (argv if argv is not None else
-                                                              sys.argv[2:])[1:]])
+            command = (f"pjnn-sym simulate {Path(args.design).as_posix()} --seeds {args.seeds} "
+                       f"--starts {args.starts} --t-end {args.t_end:g}"
+                       + (f" --mismatch {args.mismatch}" if args.mismatch else "")
+                       + (f" --noise {args.noise}" if args.noise else "")
+                       + (f" --controllers {args.controllers}" if args.controllers else ""))
             run_simulation(design, args.out, args.seeds, args.mismatch, args.noise, args.starts,
                            args.t_end, args.controllers, args.quiet, command)
         else:

@@ -22,7 +22,7 @@ import casadi as ca
 import numpy as np
 
 from . import __version__
-from .fileio import DIGITS, GENERATOR, rounded, write_tree_atomically
+from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
 from .controller import reference_table
 from .pipeline import Build
 
@@ -108,7 +108,7 @@ def plan_csv(b: Build) -> str:
     """``t``, the planned positions ``q_<joint>`` and velocities ``dq_<joint>`` (rounded)."""
     names = b.design.robot.joint_names[:-1]
     header = ["t"] + [f"q_{n}" for n in names] + [f"dq_{n}" for n in names]
-    data = rounded(np.column_stack([b.plan.t, b.plan.q_ad, b.plan.dq_ad]))
+    data = quantized(np.column_stack([b.plan.t, b.plan.q_ad, b.plan.dq_ad]), axis=0)
     lines = [",".join(header)] + [",".join(f"{v:.{DIGITS}g}" for v in row) for row in data]
     return "\n".join(lines) + "\n"
 
@@ -272,6 +272,12 @@ STUDY_OUTPUTS = ("report.md", "plots")  # written by `pjnn-sym simulate`, kept o
 
 
 def write(folder: GeneratedFolder, out: str | Path) -> Path:
-    """Write ``folder`` to ``out`` atomically (all files or none); the study's outputs of an
-    earlier run (:data:`STUDY_OUTPUTS`) are kept."""
-    return write_tree_atomically(out, folder.files, keep=STUDY_OUTPUTS)
+    """Write ``folder`` to ``out`` atomically (all files or none).
+
+    The study's outputs of an earlier run (:data:`STUDY_OUTPUTS`) are kept when the design is
+    unchanged (the same ``manifest.json``), and dropped with the old folder otherwise: a report
+    never outlives the design it was made for.
+    """
+    old = Path(out) / "manifest.json"
+    same = old.is_file() and old.read_bytes() == folder.files["manifest.json"]
+    return write_tree_atomically(out, folder.files, keep=STUDY_OUTPUTS if same else ())

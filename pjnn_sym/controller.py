@@ -27,13 +27,22 @@ Within a period, with the measurement ``x = [q; q̇]`` and ``t``:
 7. the laws are integrated over the period, with the inputs held: explicit Euler for the weight
    laws (36) and (50); the three second-order models are double integrators driven by an
    acceleration held over the period, advanced exactly for that held acceleration
-   (``p' = p + dt·p' + dt²/2·a``, ``ṗ' = ṗ + dt·a``), as a robot under a held force moves.
+   (``p⁺ = p + dt·ṗ + dt²/2·a``, ``ṗ⁺ = ṗ + dt·a``), as a robot under a held force moves.
 
 The weight laws carry a σ-modification toward the initial weights, ``-σ Γ (Ŵ - Ŵ_0)``: it is
 (50)'s own term for ``Ŵ_v`` (with ``Ŵ_0 = 0`` it is exactly (50)), and for (36) the guard that
 keeps the weights bounded under noise (with no leak the cubic laws integrate noise forever).
 (50) assumes ``M_b⁻¹ M_ba,i > 0`` (ERRATA (50)–(52)); a coupling of fixed negative sign flips
 the law, by the sign of the nominal coupling at the plan's start.
+
+``k_3`` of (37) must satisfy ``k_3 ≥ 6 m̄ 𝓕²``; the paper does not define ``𝓕``. Adopted reading:
+the bound of the diffusion that reaches the actuated subsystem, ``𝓕 = max ‖𝓢 Σ‖`` over the
+operating region (9), with ``m̄ = max ‖𝓜⁻¹‖``; ``k3=None`` takes exactly that.
+
+The structure of (32) multiplies the actuated state itself: for a robot whose actuated joints
+drift (the cart-pendulum's cart, 19 m over the study), ``K̂ q̄_a`` and ``T̂ r_m`` are large terms
+that cancel (±1.6 kN to ~5 N there) and the rates of the ``W_K``, ``W_T`` laws grow with
+``|q_a|`` and ``|r_m|``; the adaptation gains are tuned for the plan's range.
 
 With ``mode="model"`` the same controller uses the ideal gains (26)–(27) and ``v*`` (46) of a
 given (true) model instead of the networks, no robust term and no weights: the ideal
@@ -50,7 +59,7 @@ import numpy as np
 
 from . import validate
 from .errors import ModelError, ValidationError
-from .fileio import rounded
+from .fileio import quantized, rounded
 from .gains import ideal_gains
 from .honn import Basis, Fit, blockwise, fit_weights, make_basis
 from .lqr import lyapunov
@@ -61,6 +70,7 @@ CONTROLLER_OPTIONS = ("dt", "noise", "order", "order_v", "inputs", "inputs_v", "
                       "sigma", "sigma_v", "k_r", "k2", "k3", "boundary", "robust", "Q_m", "Q_W",
                       "margin", "samples")
 GAMMA_KEYS = ("K", "L", "T", "G", "v")
+MAX_MARGIN = 10.0
 STEP_LIMIT = 0.2  # dt · |λ|max of the fastest mode; explicit Euler is accurate well below 1
 SCALE_FACTOR = 2.0  # basis input scale c_j = 2 max|z_j| over the region: tanh stays near-linear
 
@@ -160,6 +170,9 @@ def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
         if value < 0 or (positive and value == 0):
             raise ValidationError(f"controller.{key}", f"{value!r}",
                                   "a value > 0" if positive else "a value >= 0")
+        if key == "margin" and value > MAX_MARGIN:
+            raise ValidationError("controller.margin", f"{value!r} widens the fit region "
+                                  "beyond any use", f"a value in [0, {MAX_MARGIN:g}]")
         scalars[key] = value
     k3 = options.get("k3")
     if k3 is not None:
@@ -175,7 +188,7 @@ def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
     for key in ("inputs", "inputs_v"):
         value = options.get(key)
         if value is not None:
-            if isinstance(value, str) or not all(isinstance(v, str) for v in value) \
+            if not isinstance(value, (list, tuple)) or not all(isinstance(v, str) for v in value) \
                     or len(set(value)) != len(value) or not value:
                 raise ValidationError(f"controller.{key}", f"{value!r}",
                                       "None (automatic) or a list of distinct input names")
@@ -235,17 +248,26 @@ class Controller:
 
     @property
     def nxc(self) -> int:
+        """The length of the controller state ``xc``."""
         return int(self.xc0.size)
 
     def block(self, name: str) -> Block:
-        for b in self.layout:
-            if b.name == name:
-                return b
-        raise KeyError(name)
+        """The block ``name`` of ``xc`` (see :attr:`layout`)."""
+        return _block(self.layout, name)
 
 
 def candidates(part: Partition) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """Names of the possible basis inputs: the gain networks' (the state) and the generator's."""
+    """Names of the possible basis inputs.
+
+    Returns
+    -------
+    state : tuple of str
+        The gain networks' candidates: ``q_<joint>``, ``dq_<joint>`` (the measured state).
+    generator : tuple of str
+        The generator's: ``q_bd, dq_bd, ddq_bd``, the passive joint's ``q_<j>, dq_<j>`` and the
+        generator state ``q_ad_<j>, dq_ad_<j>`` of each actuated joint (the paper's ``z`` of (46)
+        with ``q̈_bd``).
+    """
     names = part.dynamics.robot.joint_names
     state = tuple(f"q_{j}" for j in names) + tuple(f"dq_{j}" for j in names)
     generator = ("q_bd", "dq_bd", "ddq_bd", f"q_{names[-1]}", f"dq_{names[-1]}") \
@@ -278,7 +300,7 @@ def reference_table(name: str, b) -> tuple[ca.Function, tuple[tuple[str, int], .
                       solution.C_d.transpose(0, 2, 1).reshape(count, -1), solution.F_eta,
                       plan.q_ad, plan.dq_ad, plan.v])
     table = ca.interpolant(f"{name}_reference_table", "linear", [solution.t.tolist()],
-                           rounded(rows).ravel().tolist())
+                           quantized(rows, axis=0).ravel().tolist())
     t = ca.MX.sym("t")
     clamped = ca.fmin(ca.fmax(t, float(solution.t[0])), float(solution.t[-1]))
     return ca.Function(f"{name}_reference_values", [t], [table(clamped)], ["t"], ["values"]), \
@@ -293,10 +315,11 @@ def _split(vector, blocks):
     return out
 
 
-def _fastest_mode(b, A_m: np.ndarray, A_W: np.ndarray, config: ControllerConfig
-                  ) -> tuple[float, str]:
+def _fastest_mode(b, A_m: np.ndarray, A_W: np.ndarray, config: ControllerConfig,
+                  P_m: np.ndarray, m_bar: float) -> tuple[float, str]:
     """The largest |λ| among the reference model, the passive reference model, the nominal
-    robot linearised (unforced) at the plan's start, and the σ-modification leaks ``σ Γ``."""
+    robot linearised (unforced) at the plan's start, the matching-error loop closed by the
+    ``k_2`` term of (37) (``A_m - m̄ k_2 B Bᵀ P_m``) and the σ-modification leaks ``σ Γ``."""
     d = b.dynamics
     n = d.n
     x = ca.vertcat(d.q, d.dq)
@@ -305,6 +328,10 @@ def _fastest_mode(b, A_m: np.ndarray, A_W: np.ndarray, config: ControllerConfig
     x0 = np.concatenate([b.design.reference.q0, b.design.reference.dq0])
     modes = {"the reference model A_m of (14)": A_m, "A_W of (51)": A_W,
              "the robot linearised at the plan's start": np.array(jac(x0))}
+    if config.k2 > 0:
+        n_a = A_m.shape[0] // 2
+        B = np.vstack([np.zeros((n_a, n_a)), np.eye(n_a)])
+        modes["the matching-error loop of k2 in (37)"] = A_m - m_bar * config.k2 * B @ B.T @ P_m
     worst = max(((float(np.max(np.abs(np.linalg.eigvals(A)))), label)
                  for label, A in modes.items()))
     leak = config.sigma * max(config.gamma[k] for k in GAMMA_KEYS[:4])
@@ -324,11 +351,13 @@ def _dependencies(expr: ca.SX, variables: ca.SX, names: tuple, samples: np.ndarr
     return tuple(nm for nm, p in zip(names, peak) if p > rtol * max(peak.max(), 1e-300))
 
 
-def _box(columns: np.ndarray, position: np.ndarray, margin: float) -> tuple[np.ndarray, np.ndarray]:
+def _box(columns: np.ndarray, position: np.ndarray, margin: float) -> np.ndarray:
+    """``[lo; hi]`` of each column, widened by ``margin`` of its span (at least 0.1 for
+    positions, 0.5 for velocities) on each side."""
     lo, hi = columns.min(axis=0), columns.max(axis=0)
     floor = np.where(position, 0.1, 0.5)
     widen = np.maximum(margin * (hi - lo), floor)
-    return lo - widen, hi + widen
+    return np.vstack([lo - widen, hi + widen])
 
 
 def design_controller(b, config: ControllerConfig, mode: str = "honn",
@@ -364,15 +393,9 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
     Kd_inf, Cd_inf = P_inf[n_a:, :n_a], P_inf[n_a:, n_a:]  # (22) at steady state: Bᵀ P∞
     A_m = np.block([[np.zeros((n_a, n_a)), np.eye(n_a)],
                     [-np.linalg.solve(Md, Kd_inf), -np.linalg.solve(Md, Cd_inf)]])  # (14)
-    P_m = rounded(lyapunov(A_m, config.Q_m, "A_m"))  # (35), for the steady-state gains of the table
+    P_m = quantized(lyapunov(A_m, config.Q_m, "A_m"))  # (35), for the steady-state gains of the table
     A_W = np.array([[0.0, 1.0], [-target.k1, -target.k2]])  # (51)
-    P_W = rounded(lyapunov(A_W, config.Q_W, "A_W"))
-    fastest, label = _fastest_mode(b, A_m, A_W, config)
-    if config.dt * fastest > STEP_LIMIT:
-        raise ValidationError("controller.dt", f"{config.dt:g} s is too coarse: {label} has a "
-                              f"mode of {fastest:.4g} 1/s (dt·|λ| = {config.dt * fastest:.3g})",
-                              f"dt <= {STEP_LIMIT / fastest:.3g} s (dt·|λ| <= {STEP_LIMIT})")
-
+    P_W = quantized(lyapunov(A_W, config.Q_W, "A_W"))
     # the operating region: the plan's range, widened (module docstring of ControllerConfig)
     plan = b.plan
     state_names, generator_names = candidates(part)
@@ -382,8 +405,8 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
     zs = np.column_stack([tq, plan.q_b, plan.dq_b, plan.q_ad, plan.dq_ad])
     position = np.array([True] * n + [False] * n)
     position_v = np.array([True, False, False, True, False] + [True] * n_a + [False] * n_a)
-    lo, hi = _box(states, position, config.margin)
-    lo_v, hi_v = _box(zs, position_v, config.margin)
+    lo, hi = quantized(_box(states, position, config.margin), axis=0)
+    lo_v, hi_v = quantized(_box(zs, position_v, config.margin), axis=0)
     rng = np.random.default_rng(seed)
     x_samples = rng.uniform(lo, hi, (config.samples, 2 * n))
     z_samples = rng.uniform(lo_v, hi_v, (config.samples, zs.shape[1]))
@@ -400,8 +423,15 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
                for g in (gains.K, gains.L, gains.T, gains.G)]
     gain_vector = ca.vertcat(*[ca.vec(g) for g in numeric])
     z_sym, v_star_z = _generator_symbols(part, target.k1, target.k2)
-    calM_inv = ca.Function("calM_inv_norm", [xs], [ca.inv(part.calM)])
-    m_bar = max(float(np.linalg.norm(np.array(calM_inv(x)), 2)) for x in x_samples[:200])
+    calM = ca.Function("calM", [xs], [part.calM])
+    # m̄ = max ‖𝓜⁻¹‖ = max 1/λ_min(𝓜) over the region (𝓜 = S_b is SPD)
+    m_bar = max(1.0 / float(np.min(np.linalg.eigvalsh(np.array(calM(x)))))
+                for x in x_samples[:200])
+    fastest, label = _fastest_mode(b, A_m, A_W, config, P_m, m_bar)
+    if config.dt * fastest > STEP_LIMIT:
+        raise ValidationError("controller.dt", f"{config.dt:g} s is too coarse: {label} has a "
+                              f"mode of {fastest:.4g} 1/s (dt·|λ| = {config.dt * fastest:.3g})",
+                              f"dt <= {STEP_LIMIT / fastest:.3g} s (dt·|λ| <= {STEP_LIMIT})")
     if config.k3 is None:
         Sigma = np.diag(config.noise)
         calS = ca.Function("calS", [xs], [part.calS])
@@ -428,8 +458,8 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
         pick_v = [generator_names.index(c) for c in inputs_v]
         scale = rounded(SCALE_FACTOR * np.maximum(np.abs(lo[pick]), np.abs(hi[pick])))
         scale_v = rounded(SCALE_FACTOR * np.maximum(np.abs(lo_v[pick_v]), np.abs(hi_v[pick_v])))
-        basis = make_basis(inputs, scale, config.order, "controller")
-        basis_v = make_basis(inputs_v, scale_v, config.order_v, "controller")
+        basis = make_basis(inputs, scale, config.order, "controller", "order")
+        basis_v = make_basis(inputs_v, scale_v, config.order_v, "controller", "order_v")
         gain_fn = ca.Function("gains_nominal", [xs], [gain_vector]).map(config.samples)
         v_fn = ca.Function("v_star_z", [z_sym], [v_star_z]).map(config.samples)
         gain_values = np.array(gain_fn(x_samples.T)).T  # (N, entries)
@@ -494,7 +524,8 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
     for block_name, length, doc in blocks:
         layout.append(Block(block_name, offset, length, doc))
         offset += length
-    xc0 = rounded(np.concatenate([np.asarray(v, dtype=float).ravel() for v in initial]))
+    # each block on its own grid (fitted weights span many scales; see fileio.quantized)
+    xc0 = np.concatenate([quantized(np.asarray(v, dtype=float).ravel()) for v in initial])
     nxc = xc0.size
 
     table, columns = reference_table(name, b)
@@ -551,7 +582,7 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
 
     # one period of the laws (module docstring, item 7)
     nxt = {}
-    Md_inv = ca.DM(np.linalg.inv(Md))
+    Md_inv = ca.DM(quantized(np.linalg.inv(Md)))
     ddq_m = Md_inv @ (-Kd @ st["q_m"] - Cd @ st["dq_m"] + r_m)  # (13)-(14)
     f_m = -target.k1 * (st["q_bm"] - q_bd) - target.k2 * (st["dq_bm"] - dq_bd) + ddq_bd  # (45)
     for pos, vel, acc in (("q_m", "dq_m", ddq_m), ("q_ad", "dq_ad", v_hat),  # (44): ϕ̈ = v
@@ -563,13 +594,15 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
         gamma, sigma = config.gamma, config.sigma
         multipliers = {"K": qbar_a, "L": qbar_b, "T": r_m, "G": ca.SX.ones(1)}
         for key, rows, cols, _ in gain_blocks:
-            W0 = ca.DM(xc0[st_slice(layout, f"W_{key}")])
+            blk = _block(layout, f"W_{key}")
+            W0 = ca.DM(xc0[blk.offset:blk.offset + blk.length])
             c = ca.vertcat(*[bvec[i] * multipliers[key][j] for i in range(rows)
                              for j in range(cols)]) * rho
             # (36) (W_G without q̄_b, ERRATA) with the σ-modification toward Ŵ_0
             dW = -gamma[key] * ca.vec(S @ c.T) - sigma * gamma[key] * (st[f"W_{key}"] - W0)
             nxt[f"W_{key}"] = st[f"W_{key}"] + dt * dW
-        W0_v = ca.DM(xc0[st_slice(layout, "W_v")])
+        blk = _block(layout, "W_v")
+        W0_v = ca.DM(xc0[blk.offset:blk.offset + blk.length])
         drive = ca.dot(phi_tilde, ca.DM(P_W[:, 1]))  # φ̃ᵀ P_W [0 1]ᵀ
         dW_v = gamma["v"] * ca.vec(S_v @ (ca.DM(coupling_sign) * drive).T) \
             - config.sigma_v * gamma["v"] * (st["W_v"] - W0_v)  # (50)
@@ -596,8 +629,10 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
                       m_bar, k3, coupling_sign, region, step, monitor, init, tuple(signal_names))
 
 
-def st_slice(layout, name: str) -> slice:
+def _block(layout, name: str) -> Block:
+    """The block ``name`` of a layout."""
     for blk in layout:
         if blk.name == name:
-            return slice(blk.offset, blk.offset + blk.length)
-    raise KeyError(name)
+            return blk
+    raise KeyError(f"no block {name!r} in the controller state; blocks: "
+                   f"{[blk.name for blk in layout]}")

@@ -30,6 +30,22 @@ def rounded(values) -> np.ndarray:
         np.asarray(values, dtype=float))
 
 
+def quantized(values, axis: int | None = None) -> np.ndarray:
+    """Round to an absolute grid of ``DIGITS`` significant digits of the largest magnitude (of the
+    whole array, or of each column with ``axis=0``).
+
+    For arrays whose entries span many scales (fitted weights, tables that cross zero), rounding
+    each value to significant digits keeps noise digits in the tiny entries; a grid set by the
+    largest entry removes them: ``q = 10^(⌊log10 max|v|⌋ - DIGITS + 1)``, ``v ↦ round(v / q) q``.
+    """
+    values = np.asarray(values, dtype=float)
+    peak = np.max(np.abs(values), axis=axis, keepdims=axis is not None) if values.size else 0.0
+    with np.errstate(divide="ignore"):
+        exponent = np.floor(np.log10(np.where(peak > 0, peak, 1.0)))
+    grid = 10.0 ** (exponent - DIGITS + 1)
+    return np.where(peak > 0, np.round(values / grid) * grid, 0.0)
+
+
 def _is_generated_folder(path: Path) -> bool:
     try:
         manifest = json.loads((path / MARKER_FILE).read_text())

@@ -35,7 +35,7 @@ def exponents(d: int, order: int) -> np.ndarray:
     rows = [e for degree in range(order + 1)
             for e in sorted((c for c in itertools.product(range(degree + 1), repeat=d)
                              if sum(c) == degree), reverse=True)]
-    return np.array(rows, dtype=int).reshape(-1, d)
+    return np.array(rows, dtype=int).reshape(len(rows), d)  # d = 0: the constant neuron only
 
 
 @dataclass(frozen=True)
@@ -79,22 +79,46 @@ class Basis:
             neurons.append(value)
         return ca.vertcat(*neurons) if symbolic else np.array(neurons, dtype=float)
 
+    def evaluate(self, z: np.ndarray) -> np.ndarray:
+        """``S`` at the rows of ``z`` (``(N, d)`` → ``(N, l)``), evaluated by CasADi like the
+        generated code (numpy's vectorised ``tanh`` may differ in the last bit between CPUs)."""
+        z = np.asarray(z, dtype=float)
+        count = z.shape[0]
+        z = z.reshape(count, len(self.inputs))
+        symbol = ca.SX.sym("z", len(self.inputs))
+        fn = ca.Function("basis", [symbol], [self.expression(symbol)])
+        return np.array(fn.map(count)(z.T)).T.reshape(count, self.size)
+
     def as_dict(self) -> dict:
+        """The basis for the manifest: inputs, scales, order, neuron count, sigmoid."""
         return {"inputs": list(self.inputs), "scale": [float(c) for c in self.scale],
                 "order": self.order, "neurons": self.size, "sigmoid": "tanh"}
 
 
-def make_basis(inputs: tuple, scale, order: int, field: str = "honn") -> Basis:
-    """Validate and build a basis (``order`` ≥ 0, one positive scale per input)."""
+def make_basis(inputs: tuple, scale, order: int, field: str = "honn",
+               order_name: str = "order") -> Basis:
+    """Validate and build a basis.
+
+    Parameters
+    ----------
+    inputs : tuple of str
+        Input names (may be empty: the basis is then the constant neuron).
+    scale : array
+        One positive scale ``c_j`` per input.
+    order : int
+        Total degree ``p >= 0``.
+    field, order_name : str
+        Names used in error messages (``<field>.<order_name>``, ``<field>.scale``).
+    """
     if isinstance(order, bool) or not isinstance(order, (int, np.integer)) or order < 0:
-        raise ValidationError(f"{field}.order", f"{order!r}", "an integer >= 0")
+        raise ValidationError(f"{field}.{order_name}", f"{order!r}", "an integer >= 0")
     scale = validate.check_array(f"{field}.scale", scale, (len(inputs),))
     if np.any(scale <= 0.0):
         raise ValidationError(f"{field}.scale", f"{scale.tolist()} has entries <= 0",
                               "one positive scale per basis input")
     powers = exponents(len(inputs), int(order))
     if powers.shape[0] > MAX_NEURONS:
-        raise ValidationError(f"{field}.order", f"{order} on {len(inputs)} inputs gives "
+        raise ValidationError(f"{field}.{order_name}", f"{order} on {len(inputs)} inputs gives "
                               f"{powers.shape[0]} neurons", f"at most {MAX_NEURONS} neurons "
                               "(lower the order or select fewer inputs)")
     return Basis(tuple(inputs), tuple(float(c) for c in scale), int(order), powers)
@@ -140,7 +164,7 @@ def fit_weights(basis: Basis, z: np.ndarray, targets: np.ndarray, ridge: float =
     holdout : float
         Fraction of the points kept out of the fit and used to measure it.
     """
-    S = basis.expression(z.T).T  # (N, l)
+    S = basis.evaluate(z)  # (N, l)
     count = S.shape[0]
     cut = int(round(count * (1.0 - holdout)))
     A, b = S[:cut], targets[:cut]

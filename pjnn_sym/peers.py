@@ -19,7 +19,7 @@ import numpy as np
 
 from . import validate
 from .controller import Controller, design_controller
-from .fileio import rounded
+from .fileio import quantized
 from .lqr import care
 from .partition import Partition
 
@@ -86,7 +86,7 @@ def infinite_horizon_lqr(b, Q, R) -> LqrPeer:
     plan = b.plan
     rows = np.column_stack([plan.q_ad, plan.q_b, plan.dq_ad, plan.dq_b, plan_force(b)])
     table = ca.interpolant("lqr_peer_table", "linear", [plan.t.tolist()],
-                           rounded(rows).ravel().tolist())
+                           quantized(rows, axis=0).ravel().tolist())
     xc, xs, t = ca.MX.sym("xc", 0), ca.MX.sym("x", 2 * n), ca.MX.sym("t")
     values = table(ca.fmin(ca.fmax(t, float(plan.t[0])), float(plan.t[-1])))
     tau = values[2 * n:] - ca.DM(K) @ (xs - values[:2 * n])

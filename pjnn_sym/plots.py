@@ -84,26 +84,34 @@ def _band(axis, t, values, key, label, median=True):
 
 
 def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
-    """The tracking study's figures (``study_*.png``) into ``folder``.
+    """The tracking study's figures (``study_*.png``) into ``folder``; returns their paths.
 
     ``study_pole.png``: the passive joint against its target (HONN paths, median and 5–95 %
-    band), ``study_cart.png``, ``study_force.png``, ``study_matching_error.png`` (``‖e‖_{P_m}`` and
-    the settling band), ``study_weights.png`` (weight norms relative to their start),
-    ``study_tracking_band.png`` (tracking error band of every controller) and
-    ``study_settling.png`` (distribution of the matching error's settling time).
+    band); ``study_cart.png``, ``study_force.png``: every actuated joint and its effort;
+    ``study_matching_error.png``: ``‖e‖_{P_m}`` with the settling band; ``study_weights.png``:
+    weight norms relative to their start; ``study_tracking_band.png``: the tracking error band of
+    every controller; ``study_settling.png``: the matching error's settling times. Only the paths
+    that stayed up are drawn; a controller none of whose paths stayed up is left out.
     """
     folder = Path(folder)
     names = b.design.robot.joint_names
     n_a = len(names) - 1
     target = b.design.reference.target.function()
     out = []
-    standing = {k: p for k, p in study.paths.items()
-                if np.isnan(study.metrics[k].fell_at).all()}
-    honn = study.paths.get("honn")
-    t = honn.t if honn is not None else next(iter(study.paths.values())).t
+    standing = {}
+    for key, p in study.paths.items():
+        up = np.isnan(study.metrics[key].fell_at)
+        if up.any():
+            standing[key] = up
+    if not standing:
+        return out
+    t = next(iter(study.paths.values())).t
     step = max(1, len(t) // 2000)  # thin to ~2000 points per curve
-    ts = t[::step]
+    ts, tp = t[::step], t[:-1][::step]
     q_bd = np.array([float(target(tk)[0]) for tk in ts])
+
+    def rows(key, values):
+        return values[standing[key]]
 
     def figure_for(title, ylabel, draw, name):
         figure, axis = plt.subplots(figsize=(8, 3.6))
@@ -114,43 +122,49 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
         _save(figure, path)
         out.append(path)
 
-    if honn is not None:
+    if "honn" in standing:
         def pole(axis):
-            axis.plot(ts, q_bd, "k--", linewidth=1.0, label=f"target q_bd = {b.design.reference.target.text}")
-            _band(axis, ts, honn.x[:, ::step, n_a], "honn", study.labels["honn"])
+            axis.plot(ts, q_bd, "k--", linewidth=1.0,
+                      label=f"target q_bd = {b.design.reference.target.text}")
+            _band(axis, ts, rows("honn", study.paths["honn"].x[:, ::step, n_a]), "honn",
+                  study.labels["honn"])
         figure_for(f"{names[-1]} against its target", "rad", pole, "study_pole.png")
 
-    def cart(axis):
-        for key, p in standing.items():
-            _band(axis, ts, p.x[:, ::step, 0], key, study.labels[key])
-    figure_for(f"{names[0]} position", "m" if b.design.robot.links[0].joint == "prismatic" else "rad",
-               cart, "study_cart.png")
+    def actuated(values_of, times):
+        def draw(axis):
+            for key in standing:
+                for j in range(n_a):
+                    suffix = f", {names[j]}" if n_a > 1 else ""
+                    _band(axis, times, rows(key, values_of(study.paths[key], j)), key,
+                          study.labels[key] + suffix)
+        return draw
 
-    def force(axis):
-        for key, p in standing.items():
-            _band(axis, t[:-1][::step], p.tau[:, ::step, 0], key, study.labels[key])
-    figure_for(f"actuator effort on {names[0]}", "N or N·m", force, "study_force.png")
+    units = ", ".join("m" if link.joint == "prismatic" else "rad"
+                      for link in b.design.robot.links[:-1])
+    figure_for("actuated joints", units, actuated(lambda p, j: p.x[:, ::step, j], ts),
+               "study_cart.png")
+    figure_for("actuator effort", "N or N·m", actuated(lambda p, j: p.tau[:, ::step, j], tp),
+               "study_force.png")
 
-    def matching(axis):
-        for key in ("honn", "model"):
-            if key in standing and standing[key].signals is not None:
-                e = standing[key].signal("e")[:, ::step]
+    matched = [k for k in ("honn", "model") if k in standing
+               and study.paths[k].signals is not None]
+    if matched:
+        def matching(axis):
+            for key in matched:
+                e = rows(key, study.paths[key].signal("e")[:, ::step])
                 norm = np.sqrt(np.einsum("pti,ij,ptj->pt", e, b.controller.P_m, e))
-                _band(axis, t[:-1][::step], norm, key, study.labels[key])
-        axis.axhline(study.scenario.band, color="k", linestyle=":", linewidth=1.0,
-                     label=f"settling band {study.scenario.band:g}")
-        axis.set_yscale("log")
-    figure_for("matching error ‖e‖_Pm of (33)", "", matching, "study_matching_error.png")
+                _band(axis, tp, norm, key, study.labels[key])
+            axis.axhline(study.scenario.band, color="k", linestyle=":", linewidth=1.0,
+                         label=f"settling band {study.scenario.band:g}")
+            axis.set_yscale("log")
+        figure_for("matching error ‖e‖_Pm of (33)", "", matching, "study_matching_error.png")
 
-    if honn is not None and honn.signals is not None:
+    if "honn" in standing and study.paths["honn"].signals is not None:
         def weights(axis):
-            norms = honn.signal("weight_norms")[:, ::step]
-            start = honn.signal("weight_norms")[:, :1]
-            labels = ("W_K", "W_L", "W_T", "W_G", "W_v")
-            for j, label in enumerate(labels):
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    change = np.abs(norms[:, :, j] - start[:, :, j])
-                axis.plot(t[:-1][::step], np.median(change, axis=0), label=f"|‖{label}‖ - ‖{label}(0)‖|")
+            norms = rows("honn", study.paths["honn"].signal("weight_norms"))
+            for j, label in enumerate(("W_K", "W_L", "W_T", "W_G", "W_v")):
+                change = np.abs(norms[:, ::step, j] - norms[:, :1, j])
+                axis.plot(tp, np.median(change, axis=0), label=f"|‖{label}‖ - ‖{label}(0)‖|")
             axis.set_yscale("symlog", linthresh=1e-6)
         figure_for("weight norms: change from the initial weights (median)", "", weights,
                    "study_weights.png")
@@ -158,26 +172,27 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
     figure, axes = plt.subplots(len(standing), 1, sharex=True, sharey=True,
                                 figsize=(8, 1.8 + 1.6 * len(standing)), squeeze=False)
     axes = axes[:, 0]
-    for axis, (key, p) in zip(axes, standing.items()):
-        _band(axis, ts, p.x[:, ::step, n_a] - q_bd, key, study.labels[key])
-        lo, hi = study.scenario.window
-        axis.axvspan(lo, hi, color="k", alpha=0.05)
+    lo, hi = study.scenario.window
+    for axis, key in zip(axes, standing):
+        _band(axis, ts, rows(key, study.paths[key].x[:, ::step, n_a]) - q_bd, key,
+              study.labels[key])
+        axis.axvspan(t[0] + lo, t[0] + hi, color="k", alpha=0.05)
         axis.set_ylabel("rad")
-    _finish(figure, list(axes), [f"{study.labels[k]}" for k in standing],
-            f"{b.design.name}: tracking error q_b - q_bd over {len(honn.seeds) if honn else ''} paths "
+    _finish(figure, list(axes), [study.labels[k] for k in standing],
+            f"{b.design.name}: tracking error q_b - q_bd, paths that stayed up "
             "(grey: evaluation window)")
     path = folder / "study_tracking_band.png"
     _save(figure, path)
     out.append(path)
 
-    settling = {k: study.metrics[k].settling for k in ("honn", "model")
-                if k in study.metrics and study.metrics[k].settling is not None}
+    settling = {k: rows(k, study.metrics[k].settling) for k in matched
+                if study.metrics[k].settling is not None}
+    settling = {k: v[~np.isnan(v)] for k, v in settling.items()}
+    settling = {k: v for k, v in settling.items() if v.size}
     if settling:
         figure, axis = plt.subplots(figsize=(8, 3.2))
         for key, values in settling.items():
-            values = values[~np.isnan(values)]
-            if values.size:
-                axis.hist(values, bins=20, alpha=0.6, color=COLOURS[key], label=study.labels[key])
+            axis.hist(values, bins=20, alpha=0.6, color=COLOURS[key], label=study.labels[key])
         axis.set_xlabel(f"settling time of ‖e‖_Pm into {study.scenario.band:g} (s)")
         axis.set_ylabel("paths")
         axis.grid(True, alpha=0.3)

@@ -157,20 +157,21 @@ def study_table(study) -> str:
     lo, hi = study.scenario.window
     rows = ["| controller | paths | fell (first at) | pole RMS over "
             f"[{lo:g}, {hi:g}] s, mean (5–95 %) [max], rad | peak \\|q_b\\|, rad | "
-            "peak \\|τ\\|, N | e settled (median, 5–95 %), s |",
-            "|---|---|---|---|---|---|---|"]
+            "peak \\|τ\\|, N | e settled (median, 5–95 %), s | e plateau, ‖e‖_Pm |",
+            "|---|---|---|---|---|---|---|---|"]
     for key, metrics in study.metrics.items():
         s = metrics.summary()
         fell = f"{s['fell']}" + (f" ({_g(s['first_fall'])} s)" if s["fell"] else "")
         rms = f"{_g(s['rms_mean'])} ({_g(s['rms_p5'])}–{_g(s['rms_p95'])}) [{_g(s['rms_max'])}]"
         settle = "—"
+        plateau = _g(s.get("plateau"))
         if "settled" in s and s["settled"]:
             settle = (f"{s['settled']}/{s['paths'] - s['fell']}: {_g(s['settling_median'])} "
                       f"({_g(s['settling_p5'])}–{_g(s['settling_p95'])})")
             if s["settled"] == s["paths"] - s["fell"] and s["settling_p95"] == s["t0"]:
                 settle = "inside throughout"
         rows.append(f"| {study.labels[key]} | {s['paths']} | {fell} | {rms} | "
-                    f"{_g(s['peak_angle'])} | {_g(s['peak_force'])} | {settle} |")
+                    f"{_g(s['peak_angle'])} | {_g(s['peak_force'])} | {settle} | {plateau} |")
     return "\n".join(rows)
 
 
@@ -212,8 +213,12 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         f"{sc.seeds} seeds each, {sc.seeds * len(sc.starts)} paths per controller",
         f"- control period dt = {_g(cfg.dt)} s, horizon {_g(sc.t_end)} s, evaluation window "
         f"[{sc.window[0]:g}, {sc.window[1]:g}] s, target q_bd = `{b.design.reference.target.text}`",
-        f"- matching-error settling band ‖e‖_Pm ≤ {_g(sc.band)} (the noise enters (34), so e "
-        "cannot stay at exactly 0)",
+        f"- matching-error settling band ‖e‖_Pm ≤ {_g(sc.band)}: the controller starts on the "
+        "plan (e(0) = 0); the mis-modelling and the passive start push e up in the first "
+        "seconds, and the settling time is when it re-enters the band for good. e does not "
+        "return to 0: the mismatch leaves a plateau the laws do not remove (the table's "
+        "plateau: the median ‖e‖_Pm over the second half of the window) and the noise enters "
+        "(34) directly",
         "",
         "## Results",
         "",
@@ -226,19 +231,33 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         lines.append(f"- {'PASS' if passed else 'FAIL'}: {name} (measured {measured})")
     lemma = study.lemma1
     if lemma:
+        measured = lemma["measured"]
+        if not np.isfinite(measured):
+            verdict = "that path never settled into the band"
+        elif measured > lemma["bound"]:
+            verdict = (f"the measured time is {measured / lemma['bound']:.3g}× the bound, so the "
+                       "bound does not hold here")
+        else:
+            verdict = "the measured time is within the bound"
         lines += [
             "",
             "## Lemma 1",
             "",
-            f"From the largest matching error of the HONN run (‖e‖_Pm = {_g(lemma['peak'])} at "
-            f"t = {_g(lemma['t_peak'])} s, path {lemma['path']}), Lemma 1 with (42) (γ = 3/4, "
-            f"c = k_0 (2 m̄/‖P_m‖²)^(3/4), k_0 = 2 k_1 ‖P_m‖², k_1 = k_r = {_g(cfg.k_r)}, "
-            f"m̄ = {_g(c.m_bar)}) bounds the expected time to reach e = 0 by "
-            f"{_g(lemma['bound'])} s; measured from the peak to the band: "
-            f"{_g(lemma['measured'])} s. The bound assumes k_r ≥ k_1 + k_r1 + k_r2 with k_r1, "
-            "k_r2 bounding the networks' errors, which cannot be verified on the plant; the "
-            "measured settling is slower than the bound, so the bound's hypotheses do not hold "
-            "here with this k_r: read it as the paper's claim, not as a guarantee.",
+            f"From the largest matching error of the HONN paths that stayed up (‖e‖_Pm = "
+            f"{_g(lemma['peak'])} at t = {_g(lemma['t_peak'])} s, path {lemma['path']}), Lemma 1 "
+            f"with (42) (γ = 3/4, V = U_1, c = k_0 (2 m̄/‖P_m‖²)^(3/4), k_0 = 2 k_1 ‖P_m‖², "
+            f"k_1 = k_r = {_g(cfg.k_r)}, m̄ = {_g(c.m_bar)}) bounds the expected time to e = 0 by "
+            f"{_g(lemma['bound'])} s; measured from the peak into the band: "
+            f"{_g(measured)} s: {verdict}.",
+            "",
+            "It cannot be expected to hold, for reasons of structure rather than tuning: the "
+            "proof's (41) needs `sgn` (the default `sat` is linear inside its boundary layer) and "
+            "k_r ≥ k_1 + k_r1 + k_r2 with k_r1, k_r2 bounding the networks' errors, which cannot "
+            "be checked on a plant; the Itô term of U_1 is O(‖e‖²) while -k_0‖e‖³ vanishes "
+            "faster near 0; and Bᵀ P_m e = 0 does not imply e = 0. In this run the cubic part of "
+            f"(37), k_r eᵀP_m e + k_3 (‖P_m‖‖e‖)², peaked at {_g(lemma['cubic_peak'])} N against "
+            f"{_g(lemma['linear_peak'])} N for k_2 Bᵀ P_m e: the matching error is held by the "
+            "k_2 term and the adaptation, not by the finite-time mechanism of the proof.",
         ]
     fits = {k: _g(f.relative()) for k, f in c.fits.items()}
     lines += [

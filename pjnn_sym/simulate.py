@@ -54,7 +54,19 @@ class Paths:
 
 def closed_loop_period(controller_step: ca.Function, plant_step: ca.Function,
                        monitor: ca.Function | None = None) -> ca.Function:
-    """``(xc, x, t, dW) -> (xc_next, x_next, tau_a, signals)``: one period."""
+    """One closed-loop period as a CasADi Function.
+
+    Parameters
+    ----------
+    controller_step : Function ``(xc, x, t) -> (xc_next, tau_a)``
+    plant_step : Function ``(x, tau_a, dW) -> x_next``
+    monitor : Function ``(xc, x, t) -> signals``, optional
+
+    Returns
+    -------
+    Function ``(xc, x, t, dW) -> (xc_next, x_next, tau_a, signals)``: the controller acts on
+    the state at the start of the period, the plant then advances with that ``tau_a``.
+    """
     nxc = controller_step.size1_in(0)
     nx = controller_step.size1_in(1)
     nw = plant_step.size1_in(2)
@@ -90,7 +102,15 @@ def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Funct
         raise ValidationError("seeds", "is empty", "at least one seed")
     nx = controller_step.size1_in(1)
     nw = plant_step.size1_in(2)
-    x0 = np.broadcast_to(np.asarray(x0, dtype=float), (paths, nx)).copy()
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape not in ((nx,), (paths, nx)) or not np.all(np.isfinite(x0)):
+        raise ValidationError("x0", f"has shape {x0.shape}", f"finite, shape ({nx},) or "
+                              f"({paths}, {nx}) for {paths} path(s)")
+    x0 = np.broadcast_to(x0, (paths, nx)).copy()
+    xc0 = np.asarray(xc0, dtype=float).ravel()
+    if xc0.size != controller_step.size1_in(0):
+        raise ValidationError("xc0", f"has {xc0.size} entries",
+                              f"{controller_step.size1_in(0)} (the controller's state)")
     steps = int(round((t_end - t0) / dt))
     if steps < 1 or abs(steps * dt - (t_end - t0)) > 1e-9 * max(1.0, abs(t_end - t0)):
         raise ValidationError("t_end", f"the horizon {t_end - t0!r} s is not a whole number "
@@ -98,11 +118,14 @@ def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Funct
     t = t0 + dt * np.arange(steps + 1)
     if increments is None:
         increments = np.stack([brownian_increments(s, steps, nw, dt) for s in seeds])
+    elif np.shape(increments) != (paths, steps, nw):
+        raise ValidationError("increments", f"has shape {np.shape(increments)}",
+                              f"({paths}, {steps}, {nw}): paths x periods x joints")
     period = closed_loop_period(controller_step, plant_step, monitor)
     m = period.size1_out(3)
     chunk = min(CHUNK, steps)
     folded = period.mapaccum("chunk", chunk, 2).map(paths, "thread", 2)
-    xc = np.tile(np.asarray(xc0, dtype=float).reshape(-1, 1), (1, paths))
+    xc = np.tile(xc0.reshape(-1, 1), (1, paths))
     x = x0.T.copy()
     xs = np.empty((paths, steps + 1, nx))
     xs[:, 0] = x0

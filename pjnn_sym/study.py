@@ -122,10 +122,17 @@ class Scenario:
         lo, hi = self.window
         if not 0.0 <= lo < hi <= self.t_end:
             raise ValidationError("window", f"{self.window!r}", f"0 <= start < end <= t_end = "
-                                  f"{self.t_end} s")
+                                  f"{self.t_end} s (seconds after the design's t0)")
+        validate.check_positive("fall_angle", self.fall_angle)
+        validate.check_positive("band", self.band)
+        if not self.starts or not all(abs(validate.check_real("--starts", v)) < self.fall_angle
+                                      for v in self.starts):
+            raise ValidationError("--starts", f"{self.starts!r}",
+                                  f"one or more passive-joint starts with |q_b| < {self.fall_angle}")
         unknown = [c for c in self.controllers if c not in CONTROLLERS]
-        if unknown:
-            raise ValidationError("controllers", f"unknown {unknown}", f"among {list(CONTROLLERS)}")
+        if unknown or not self.controllers:
+            raise ValidationError("controllers", f"{list(self.controllers)}",
+                                  f"one or more of {list(CONTROLLERS)}")
 
 
 @dataclass(frozen=True)
@@ -138,6 +145,7 @@ class Metrics:
     fell_at: np.ndarray  # NaN where it did not fall
     settling: np.ndarray | None  # NaN where e never settled into the band
     peak_e: np.ndarray | None
+    plateau: np.ndarray | None = None  # median ‖e‖_Pm over the last half of the window
     t0: float = 0.0
 
     def summary(self) -> dict:
@@ -155,6 +163,7 @@ class Metrics:
             settled = self.settling[stood]
             ok = settled[~np.isnan(settled)]
             out.update(settled=int(ok.size), t0=self.t0,
+                       plateau=float(np.median(self.plateau[stood])),
                        settling_median=float(np.median(ok)) if ok.size else float("nan"),
                        settling_p5=float(np.percentile(ok, 5)) if ok.size else float("nan"),
                        settling_p95=float(np.percentile(ok, 95)) if ok.size else float("nan"))
@@ -182,32 +191,46 @@ def _metrics(paths: Paths, b, scenario: Scenario, P_m: np.ndarray | None) -> Met
         bad = ~np.isfinite(q_b) | (np.abs(q_b) >= scenario.fall_angle)
         fell_at = np.array([t[np.argmax(row)] if row.any() else np.nan for row in bad])
         lo, hi = scenario.window
-        window = (t >= lo) & (t <= hi)
+        window = (t - t[0] >= lo) & (t - t[0] <= hi)
         rms = np.sqrt(np.mean((q_b - q_bd)[:, window] ** 2, axis=1))
         peak_angle = np.max(np.abs(q_b), axis=1)
         peak_force = np.max(np.abs(paths.tau), axis=(1, 2))
-    settling = peak_e = None
+    settling = peak_e = plateau = None
     if paths.signals is not None and P_m is not None:
         e = paths.signal("e")
         with np.errstate(over="ignore", invalid="ignore"):
             norm = np.sqrt(np.einsum("pti,ij,ptj->pt", e, P_m, e))
         t_sig = t[:-1]
-        inside = t_sig <= hi
+        inside = t_sig - t[0] <= hi
         settling = np.full(norm.shape[0], np.nan)
         peak_e = np.nanmax(np.where(np.isfinite(norm), norm, np.nan), axis=1)
+        late = (t_sig - t[0] >= 0.5 * (lo + hi)) & inside
+        plateau = np.median(norm[:, late], axis=1)
         for i, row in enumerate(norm[:, inside]):
             outside = ~(row <= scenario.band)
             if not outside.any():
                 settling[i] = t_sig[0]
             elif not outside[-1]:
                 settling[i] = t_sig[inside][np.nonzero(outside)[0][-1] + 1]
-    return Metrics(rms, peak_angle, peak_force, fell_at, settling, peak_e, float(t[0]))
+    return Metrics(rms, peak_angle, peak_force, fell_at, settling, peak_e, plateau, float(t[0]))
 
 
 def lemma1_bound(controller, e: np.ndarray) -> float:
-    """``E[T] ≤ V^{1-γ} / (c (1-γ))`` of Lemma 1 with (42): ``γ = 3/4``, ``V = U_1 =
-    (eᵀ P_m e)² / (2 m̄)``, ``c = k_0 (2 m̄ / ‖P_m‖²)^{3/4}``, ``k_0 = 2 k_1 ‖P_m‖² ‖B‖``
-    (``k_1 = k_r``, ``‖B‖ = 1``), from the state ``e``."""
+    """Lemma 1's bound on the expected settling time from the matching error ``e``.
+
+    ``E[T] ≤ V^{1-γ} / (c (1-γ))`` with (42): ``γ = 3/4``, ``V = U_1 = (eᵀ P_m e)² / (2 m̄)``,
+    ``c = k_0 (2 m̄ / ‖P_m‖²)^{3/4}``, ``k_0 = 2 k_1 ‖P_m‖² ‖B‖`` (``k_1 = k_r``, ``‖B‖ = 1``).
+
+    Parameters
+    ----------
+    controller : Controller
+    e : (2(n-1),) array
+
+    Returns
+    -------
+    float
+        The bound in seconds.
+    """
     P_m, m_bar = controller.P_m, controller.m_bar
     norm_P = np.linalg.norm(P_m, 2)
     k0 = 2.0 * controller.config.k_r * norm_P ** 2
@@ -216,14 +239,63 @@ def lemma1_bound(controller, e: np.ndarray) -> float:
     return V ** 0.25 / (c * 0.25)
 
 
+def lemma1_study(controller, paths: Paths, metrics: Metrics) -> dict:
+    """Lemma 1's bound from the largest matching error of the paths that stayed up, the
+    measured time from there into the band, and the size of the cubic part of (37).
+
+    Returns a dict with ``path``, ``t_peak``, ``peak`` (‖e‖_Pm), ``bound`` (s), ``measured`` (s;
+    NaN if that path never settled) and ``cubic_peak``, ``linear_peak`` (N): the largest
+    ``k_r eᵀP_m e + k_3 (‖P_m‖‖e‖)²`` and ``k_2 |Bᵀ P_m e|`` over the run.
+    """
+    standing = np.isnan(metrics.fell_at)
+    if not standing.any():
+        return {}
+    cfg = controller.config
+    e = paths.signal("e")[standing]
+    P_m = controller.P_m
+    rho = np.einsum("pti,ij,ptj->pt", e, P_m, e)
+    norm = np.sqrt(rho)
+    i, k = np.unravel_index(np.argmax(norm), norm.shape)
+    cubic = cfg.k_r * rho + controller.k3 * (np.linalg.norm(P_m, 2)
+                                              * np.linalg.norm(e, axis=2)) ** 2
+    n_a = e.shape[2] // 2
+    linear = cfg.k2 * np.abs(np.einsum("ij,ptj->pti", P_m[n_a:], e))
+    settled = metrics.settling[standing][i]
+    return {"path": int(np.nonzero(standing)[0][i]), "t_peak": float(paths.t[k]),
+            "peak": float(norm[i, k]), "bound": lemma1_bound(controller, e[i, k]),
+            "measured": float(max(0.0, settled - paths.t[k])) if np.isfinite(settled)
+            else float("nan"),
+            "cubic_peak": float(np.max(cubic)), "linear_peak": float(np.max(linear))}
+
+
 def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
-    """Run every controller of ``scenario`` on the perturbed plant, on the same noise paths."""
+    """Run every controller of ``scenario`` on the perturbed plant, on the same noise paths.
+
+    Parameters
+    ----------
+    b : pipeline.Build
+        A design with its controller.
+    scenario : Scenario
+    progress : bool
+        Show a progress bar per controller (tqdm, on stderr).
+
+    Returns
+    -------
+    Study
+        The paths and metrics of every controller, Lemma 1's figures and the row labels.
+    """
     if b.controller is None:
         raise ValidationError("design.controller", "is missing",
                               "a design with controller= (the study simulates its controller)")
     config = b.design.controller
     d = b.dynamics
     n = d.n
+    weights = b.design.reference.weights
+    if scenario.t_end > weights.tf - weights.t0 + 1e-12:
+        raise ValidationError("--t-end", f"{scenario.t_end:g} s runs past the LQR horizon "
+                              f"[{weights.t0:g}, {weights.tf:g}] s, where K_d, C_d, F_η fade to "
+                              "Qf and the controller is not designed to run",
+                              f"t_end <= {weights.tf - weights.t0:g} s (or a longer lqr.tf)")
     noise = config.noise if scenario.noise is None else check_noise(scenario.noise, n)
     plant_robot = perturbed_robot(b.design.robot, scenario.mismatch)
     true_dynamics = derive(plant_robot)
@@ -255,15 +327,8 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
                          signal_names=ctrl.signal_names, label=key, progress=progress)
         results[key] = paths
         metrics[key] = _metrics(paths, b, scenario, P_m)
-    lemma = {}
-    if "honn" in results:
-        e = results["honn"].signal("e")
-        norm = np.sqrt(np.einsum("pti,ij,ptj->pt", e, b.controller.P_m, e))
-        i, k = np.unravel_index(np.nanargmax(norm), norm.shape)
-        settled = metrics["honn"].settling[i]
-        lemma = {"path": int(i), "t_peak": float(results["honn"].t[k]),
-                 "peak": float(norm[i, k]), "bound": lemma1_bound(b.controller, e[i, k]),
-                 "measured": max(0.0, float(settled - results["honn"].t[k]))}
+    lemma = lemma1_study(b.controller, results.get("honn"), metrics.get("honn")) \
+        if "honn" in results else {}
     labels = dict(CONTROLLERS, honn=f"HONN, {'fitted' if config.init == 'fit' else 'zero'} "
                   "initial weights (the design's)")
     return Study(scenario, tuple(noise), plant_robot, results, metrics, lemma, labels)

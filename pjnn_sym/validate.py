@@ -100,8 +100,11 @@ def check_choice(name: str, value: object, choices: Iterable[str]) -> str:
 
 
 def check_options(name: str, options: Mapping[str, object], allowed: Iterable[str]) -> dict:
-    """Reject unknown keys of an option mapping."""
+    """Reject unknown keys of an option mapping (and anything that is not a mapping)."""
     allowed = tuple(allowed)
+    if not isinstance(options, Mapping):
+        raise ValidationError(name, f"{options!r} is not a mapping",
+                              "a dict with keys among " + ", ".join(map(repr, allowed)))
     unknown = sorted(set(options) - set(allowed))
     if unknown:
         raise ValidationError(name, "unknown option(s) " + ", ".join(map(repr, unknown)),

@@ -191,3 +191,22 @@ def test_refuses_to_replace_a_folder_it_did_not_generate(folders, tmp_path):
     with pytest.raises(ValidationError, match=r"--out: .* non-empty folder that pjnn_sym did not generate"):
         codegen.write(folder, precious)
     assert (precious / "main.c").exists()
+
+
+def test_quantized_tables_do_not_depend_on_the_last_bits():
+    """Numbers that go into the C (tables, weights) are put on a grid of 10 significant digits of
+    their column's peak: a 1-ulp change (another BLAS, libm or CPU) gives the same bits, also for
+    entries near zero, where per-value rounding would keep the noise."""
+    from pjnn_sym.fileio import quantized, rounded
+
+    rng = np.random.default_rng(5)
+    table = np.column_stack([rng.normal(0, 1, 2000), 1e-13 * rng.normal(0, 1, 2000)
+                             + np.where(np.arange(2000) < 1000, 0, 1.0)])
+    table[:, 0] *= np.logspace(-18, 0, 2000)  # a column crossing zero over many scales
+    # what another machine changes: the last bit of the computation, i.e. ~1 ulp of the
+    # column's scale (a value near zero is a difference of values of that scale)
+    peak = np.max(np.abs(table), axis=0)
+    nudged = table + np.spacing(peak) * rng.choice([-1.0, 1.0], table.shape)
+    assert np.array_equal(quantized(nudged, axis=0), quantized(table, axis=0))
+    assert not np.array_equal(rounded(nudged), rounded(table))  # per-value rounding keeps noise
+    assert np.max(np.abs(quantized(table, axis=0) - table)) <= 5e-10 * np.max(np.abs(table))

@@ -14,7 +14,9 @@ import pytest
 from conftest import ROOT
 from pjnn_sym import Link, Robot, ValidationError, make_design, rod_inertia
 from pjnn_sym.controller import design_controller, make_controller_config
-from pjnn_sym.fileio import rounded
+from pjnn_sym import controller as controller_module
+from pjnn_sym.fileio import quantized
+from pjnn_sym.cli import main
 from pjnn_sym.pipeline import build
 from pjnn_sym.study import Scenario, run_study
 
@@ -28,8 +30,8 @@ def _table(b, t):
     """K_d, C_d, F_η and the plan at t, by numpy interpolation of the (rounded) tables."""
     lqr, plan = b.lqr, b.plan
     tc = min(max(t, lqr.t[0]), lqr.t[-1])
-    rows = rounded(np.column_stack([lqr.K_d[:, 0, 0], lqr.C_d[:, 0, 0], lqr.F_eta[:, 0],
-                                    plan.q_ad[:, 0], plan.dq_ad[:, 0], plan.v[:, 0]]))
+    rows = quantized(np.column_stack([lqr.K_d[:, 0, 0], lqr.C_d[:, 0, 0], lqr.F_eta[:, 0],
+                                      plan.q_ad[:, 0], plan.dq_ad[:, 0], plan.v[:, 0]]), axis=0)
     return [np.interp(tc, lqr.t, rows[:, j]) for j in range(rows.shape[1])]
 
 
@@ -144,12 +146,14 @@ def test_leak_pulls_toward_the_initial_weights(cart):
 
 def test_lyapunov_solutions_of_35_and_51(cart):
     c = cart.controller
+    # P_m and P_W are stored to 10 significant digits (fileio.quantized): residual ~1e-10 ‖P‖‖A‖
     residual = c.P_m @ c.A_m + c.A_m.T @ c.P_m + c.config.Q_m  # (35)
-    assert np.max(np.abs(residual)) < 1e-8 * np.max(np.abs(c.config.Q_m))
+    assert np.max(np.abs(residual)) < 1e-9 * np.linalg.norm(c.P_m, 2) * np.linalg.norm(c.A_m, 2)
     assert np.all(np.linalg.eigvalsh(c.P_m) > 0)
     target = cart.design.reference.target
     A_W = np.array([[0, 1], [-target.k1, -target.k2]])
-    assert np.max(np.abs(c.P_W @ A_W + A_W.T @ c.P_W + c.config.Q_W)) < 1e-8
+    assert np.max(np.abs(c.P_W @ A_W + A_W.T @ c.P_W + c.config.Q_W)) \
+        < 1e-9 * np.linalg.norm(c.P_W, 2) * np.linalg.norm(A_W, 2)
     # the steady-state reference model is that of the CARE gains (22)
     assert c.A_m[1, 0] == pytest.approx(-cart.lqr.K_d[0, 0, 0], rel=1e-6)
 
@@ -181,6 +185,19 @@ def test_fit_of_initial_weights_is_accurate(cart):
     assert set(c.basis_v.inputs) == {"q_bd", "dq_bd", "ddq_bd", "q_pole", "dq_pole"}
 
 
+def test_initial_weights_do_not_depend_on_the_last_bits(cart, monkeypatch):
+    """The fitted weights go into the generated C: a 1-ulp change of every fit target (as another
+    BLAS or libm would make) must give the same xc0, bit for bit."""
+    fit = controller_module.fit_weights
+
+    def nudged(basis, z, targets, *args, **kwargs):
+        return fit(basis, z, np.nextafter(targets, np.inf), *args, **kwargs)
+
+    monkeypatch.setattr(controller_module, "fit_weights", nudged)
+    again = design_controller(cart, cart.design.controller)
+    assert np.array_equal(again.xc0, cart.controller.xc0)
+
+
 def test_zero_initial_weights_are_available(cart):
     c = design_controller(cart, dataclasses.replace(cart.design.controller, init="zero"))
     assert np.all(c.xc0[c.block("W_K").offset:] == 0.0)
@@ -201,7 +218,7 @@ def test_zero_initial_weights_are_available(cart):
     (dict(dt=0.001, frobnicate=1), "controller"),
     (dict(), "controller.dt"),
 ])
-def test_bad_controller_options_are_rejected_by_name(cart, tmp_path, options, field):
+def test_bad_controller_options_are_rejected_by_name(cart, options, field):
     d = cart.design
     ref = d.reference
     with pytest.raises(ValidationError, match=field.replace(".", r"\.")):
@@ -210,7 +227,24 @@ def test_bad_controller_options_are_rejected_by_name(cart, tmp_path, options, fi
                              plan=dict(q_bd=ref.target.text, k1=ref.target.k1, k2=ref.target.k2),
                              controller=options)
         build(design)
-    assert list(tmp_path.iterdir()) == []
+
+
+def test_bad_controller_in_a_design_script_writes_nothing(tmp_path, capsys):
+    script = tmp_path / "bad.py"
+    script.write_text(
+        "import runpy\n"
+        f"base = runpy.run_path({str(ROOT / 'designs' / 'cart_pendulum.py')!r})\n"
+        "from pjnn_sym import make_design\n"
+        "def design():\n"
+        "    return make_design('bad', base['cart_pendulum_robot'](), lqr=base['LQR'],\n"
+        "                       plan=dict(q_bd='pi/30*sin(t)', k1=64.0, k2=16.0),\n"
+        "                       controller=dict(base['CONTROLLER'], dt=0.02))\n")
+    out = tmp_path / "out"
+    assert main(["generate", str(script), "--out", str(out)]) == 2
+    error = capsys.readouterr().err
+    assert error.startswith("pjnn-sym: error: controller.dt: 0.02 s is too coarse") and \
+        "Traceback" not in error
+    assert not out.exists()
 
 
 def test_controller_needs_the_reference_design(cart):
@@ -252,3 +286,18 @@ def test_two_actuated_joints_with_negative_coupling():
     assert s["fell"] == 0 and s["rms_mean"] < 3e-3, s
     v_hat = study.paths["honn"].signal("v_hat")
     assert np.all(np.max(np.abs(v_hat), axis=(0, 1)) > 0.1)  # both carriages are driven
+    # the stored weights are read back in the right orientation: K̂ (2x4) and T̂ (2x2) from xc0
+    # equal the ideal gains they were fitted to (a transposed or column-major read would not)
+    from pjnn_sym.honn import blockwise
+    import casadi as ca
+    ideal = b.gains.function()
+    Kd, Cd = b.lqr.P_inf[2:, :2], b.lqr.P_inf[2:, 2:]
+    for q_pole in (-0.08, 0.0, 0.06):
+        x = np.array([0.3, -0.2, q_pole, 0.1, -0.1, 0.2])
+        K, _, T, _ = (np.array(v) for v in ideal(x[:3], x[3:], np.eye(2), Kd, Cd))
+        S = c.basis.evaluate(np.array([[x[2], x[5]]]))[0]
+        for name, rows_, cols, expected in (("W_K", 2, 4, K), ("W_T", 2, 2, T)):
+            blk = c.block(name)
+            got = np.array(ca.DM(blockwise(ca.DM(c.xc0[blk.offset:blk.offset + blk.length]),
+                                           ca.DM(S), rows_, cols)))
+            assert np.max(np.abs(got - expected)) < 5e-2 * np.max(np.abs(expected)), name

@@ -56,9 +56,18 @@ def test_peers_run_on_the_same_plant_and_noise(reduced_study):
 
 
 def test_matching_error_settles_into_the_band(reduced_study):
+    """e starts at 0, is pushed above the band by the mismatch, and re-enters it (measured
+    ~4 s); its plateau stays below the band. The cubic part of (37) is negligible against the
+    k_2 term (the report's reading of Lemma 1)."""
     m = reduced_study.metrics["honn"]
-    assert np.all(np.isfinite(m.settling)) and np.all(m.settling < 12.0)
-    assert reduced_study.lemma1["bound"] > 0
+    band = reduced_study.scenario.band
+    assert np.all(m.peak_e > band)  # there was something to settle
+    assert np.all(np.isfinite(m.settling)) and np.all((m.settling > 1.0) & (m.settling < 8.0))
+    assert np.all(m.plateau < band)
+    lemma = reduced_study.lemma1
+    assert lemma["peak"] == pytest.approx(np.max(m.peak_e))
+    assert 0 < lemma["bound"] < lemma["measured"]  # the bound does not hold here
+    assert lemma["cubic_peak"] < 1e-3 * lemma["linear_peak"]
 
 
 def test_zero_initial_weights_let_the_pole_fall(cart):
@@ -82,6 +91,33 @@ def test_mismatch_scales_mass_and_length_like_a_rod(cart):
             a = np.array(mine.function(label)(q))
             b = np.array(theirs.function(label)(q))
             assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b))
+
+
+def test_study_refuses_to_run_past_the_lqr_horizon(cart):
+    """Beyond tf the tables hold P(tf) = Qf = 0: K_d, C_d, F_η vanish and the controller is not
+    designed to run there (the pole falls at about 21.5 s if one lets it)."""
+    with pytest.raises(ValidationError, match=r"--t-end: 30 s runs past the LQR horizon"):
+        run_study(cart, Scenario(seeds=1, starts=(0.0,), t_end=30.0), progress=False)
+
+
+@pytest.mark.parametrize("kwargs, field", [
+    (dict(starts=()), "--starts"), (dict(starts=(0.7,)), "--starts"),
+    (dict(band=0.0), "band"), (dict(window=(5.0, 25.0)), "window"),
+    (dict(controllers=()), "controllers"), (dict(seeds=0), "--seeds"),
+])
+def test_bad_scenario_is_rejected(kwargs, field):
+    with pytest.raises(ValidationError, match=field):
+        Scenario(**kwargs)
+
+
+def test_readme_table_is_the_reports():
+    """The README's results table is the one report.md was written with (no hand edits)."""
+    report = (ROOT / "generated" / "cart_pendulum" / "report.md").read_text()
+    readme = (ROOT / "README.md").read_text()
+    table = [line for line in report.split("## Results")[1].splitlines() if line.startswith("|")]
+    assert len(table) >= 6
+    for line in table:
+        assert line in readme, line
 
 
 @pytest.mark.parametrize("text", ["cart.mass=20", "wheel.mass=+1%", "pole.colour=+1%",
