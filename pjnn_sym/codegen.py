@@ -187,17 +187,20 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
                         "q0": list(b.design.reference.q0), "dq0": list(b.design.reference.dq0),
                         "file": "plan.csv", "v_star": "minimum-norm solution of (46)"}
     if b.controller is not None:
-        data["controller"] = controller_manifest(b.controller)
+        data["controller"] = controller_manifest(b.controller, b.lqr.weights)
     return data
 
 
-def controller_manifest(c) -> dict:
-    """dt, noise gains, the HONN configuration and the layout of ``xc``."""
+def controller_manifest(c, weights) -> dict:
+    """dt, noise gains, the HONN configuration, the layout of ``xc`` and the time range."""
     cfg = c.config
     fits = {key: {"holdout_relative_rms": float(f"{fit.relative():.3g}"), "samples": fit.samples}
             for key, fit in c.fits.items()}
     return {
         "dt": cfg.dt,
+        "valid_for_t": {"range": [weights.t0, weights.tf],
+                        "note": "the LQR horizon: past tf the tables hold P(tf) = Qf and the "
+                                "reference model loses its gains; do not run beyond it"},
         "noise": {"gains": list(cfg.noise), "units": "N/sqrt(s) (prismatic), N m/sqrt(s) "
                   "(revolute)", "model": "M dq' = (tau - C dq - g) dt + diag(noise) dW"},
         "honn": {"gains_basis": c.basis.as_dict() if c.basis else None,
