@@ -30,8 +30,11 @@ Within a period, with the measurement ``x = [q; q̇]`` and ``t``:
    (``p⁺ = p + dt·ṗ + dt²/2·a``, ``ṗ⁺ = ṗ + dt·a``), as a robot under a held force moves.
 
 The weight laws carry a σ-modification toward the initial weights, ``-σ Γ (Ŵ - Ŵ_0)``: it is
-(50)'s own term for ``Ŵ_v`` (with ``Ŵ_0 = 0`` it is exactly (50)), and for (36) the guard that
-keeps the weights bounded under noise (with no leak the cubic laws integrate noise forever).
+(50)'s own term for ``Ŵ_v`` (with ``Ŵ_0 = 0`` it is exactly (50)), and for (36) it keeps the
+weights from integrating noise forever. It does not bound the cubic laws under large errors (a
+fuzz test of the generated C drove them to overflow within 200 periods of random
+measurements), so each block is also projected radially onto ``‖Ŵ - Ŵ_0‖ <= R`` after each
+period (``ControllerConfig.radius``); in the tracking study the projection never acts.
 (50) assumes ``M_b⁻¹ M_ba,i > 0`` (ERRATA (50)–(52)); a coupling of fixed negative sign flips
 the law, by the sign of the nominal coupling at the plan's start.
 
@@ -68,7 +71,7 @@ from .plan import v_star_expression
 
 CONTROLLER_OPTIONS = ("dt", "noise", "order", "order_v", "inputs", "inputs_v", "init", "gamma",
                       "sigma", "sigma_v", "k_r", "k2", "k3", "boundary", "robust", "Q_m", "Q_W",
-                      "margin", "samples")
+                      "margin", "samples", "radius", "radius_floor")
 GAMMA_KEYS = ("K", "L", "T", "G", "v")
 MAX_MARGIN = 10.0
 STEP_LIMIT = 0.2  # dt · |λ|max of the fastest mode; explicit Euler is accurate well below 1
@@ -108,6 +111,9 @@ class ControllerConfig:
         each side (at least 0.1 in positions and 0.5 in velocities).
     samples : int
         Sample points of the least-squares fit.
+    radius, radius_floor : float
+        The projection that bounds every weight block: after each period
+        ``‖Ŵ - Ŵ_0‖ <= R = radius · max(‖Ŵ_0‖, radius_floor)`` (radial projection onto the ball).
     """
 
     dt: float
@@ -129,6 +135,8 @@ class ControllerConfig:
     Q_W: np.ndarray | None = None
     margin: float = 0.5
     samples: int = 4000
+    radius: float = 1.0
+    radius_floor: float = 100.0
 
     def as_dict(self) -> dict:
         return {"dt": self.dt, "noise": list(self.noise), "order": self.order,
@@ -136,7 +144,8 @@ class ControllerConfig:
                 "sigma": self.sigma, "sigma_v": self.sigma_v, "k_r": self.k_r, "k2": self.k2,
                 "k3": self.k3, "boundary": self.boundary, "robust": self.robust,
                 "Q_m": np.asarray(self.Q_m).tolist(), "Q_W": np.asarray(self.Q_W).tolist(),
-                "margin": self.margin, "samples": self.samples}
+                "margin": self.margin, "samples": self.samples, "radius": self.radius,
+                "radius_floor": self.radius_floor}
 
 
 def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
@@ -165,7 +174,8 @@ def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
     scalars = {}
     for key, default, positive in (("sigma", 0.1, False), ("sigma_v", 0.1, False),
                                    ("k_r", 1.0, False), ("k2", 10.0, False),
-                                   ("boundary", 0.05, True), ("margin", 0.5, False)):
+                                   ("boundary", 0.05, True), ("margin", 0.5, False),
+                                   ("radius", 1.0, True), ("radius_floor", 100.0, True)):
         value = validate.check_real(f"controller.{key}", options.get(key, default))
         if value < 0 or (positive and value == 0):
             raise ValidationError(f"controller.{key}", f"{value!r}",
@@ -600,13 +610,13 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
                              for j in range(cols)]) * rho
             # (36) (W_G without q̄_b, ERRATA) with the σ-modification toward Ŵ_0
             dW = -gamma[key] * ca.vec(S @ c.T) - sigma * gamma[key] * (st[f"W_{key}"] - W0)
-            nxt[f"W_{key}"] = st[f"W_{key}"] + dt * dW
+            nxt[f"W_{key}"] = _project(st[f"W_{key}"] + dt * dW, W0, config)
         blk = _block(layout, "W_v")
         W0_v = ca.DM(xc0[blk.offset:blk.offset + blk.length])
         drive = ca.dot(phi_tilde, ca.DM(P_W[:, 1]))  # φ̃ᵀ P_W [0 1]ᵀ
         dW_v = gamma["v"] * ca.vec(S_v @ (ca.DM(coupling_sign) * drive).T) \
             - config.sigma_v * gamma["v"] * (st["W_v"] - W0_v)  # (50)
-        nxt["W_v"] = st["W_v"] + dt * dW_v
+        nxt["W_v"] = _project(st["W_v"] + dt * dW_v, W0_v, config)
     xc_next = ca.vertcat(*[nxt[blk.name] for blk in layout])
     signals = (("e", e), ("rho", rho), ("v_hat", v_hat), ("r_m", r_m), ("tau_r", tau_r),
                ("phi_tilde", phi_tilde), ("q_bd", q_bd), ("weight_norms", ca.vertcat(*norms)),
@@ -627,6 +637,16 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
     init = ca.Function(f"{name}_controller_init", [], [ca.DM(xc0)], [], ["xc"])
     return Controller(mode, config, tuple(layout), xc0, basis, basis_v, fits, P_m, P_W, A_m,
                       m_bar, k3, coupling_sign, region, step, monitor, init, tuple(signal_names))
+
+
+def _project(W, W0: ca.DM, config: ControllerConfig):
+    """Radial projection of a weight block onto ``‖W - W_0‖ <= R`` (ControllerConfig.radius):
+    the guard that keeps the weights bounded whatever the measurements (the σ-modification
+    alone does not bound the cubic laws (36) under large errors)."""
+    R = config.radius * max(float(np.linalg.norm(np.array(W0))), config.radius_floor)
+    offset = W - W0
+    size = ca.norm_2(offset)
+    return W0 + offset * (R / ca.fmax(size, R))
 
 
 def _block(layout, name: str) -> Block:

@@ -52,26 +52,44 @@ def test_c_compiles_warning_free(folders, tmp_path, name, compiler, real):
         pytest.skip(f"{compiler} is not installed on this machine")
     _, path = folders[name]
     flags = STRICT + ([] if real == "double" else ["-Dcasadi_real=float"])
-    result = subprocess.run([compiler, *flags, "-O2", "-c", str(path / f"{name}.c"),
-                             "-o", str(tmp_path / "x.o")], capture_output=True, text=True)
-    assert result.returncode == 0 and result.stderr == "", result.stderr
+    sources = sorted(path.glob("*.c"))
+    assert path / f"{name}.c" in sources
+    for source in sources:  # the CasADi functions, and the typed API and demo where present
+        result = subprocess.run([compiler, *flags, "-O2", "-c", str(source),
+                                 "-o", str(tmp_path / "x.o")], capture_output=True, text=True)
+        assert result.returncode == 0 and result.stderr == "", (source.name, result.stderr)
 
 
 @pytest.mark.parametrize("name", DESIGNS)
 def test_no_heap_and_no_writable_globals(folders, name):
     _, path = folders[name]
-    symbols = subprocess.run(["nm", str(path / f"{name}.o")], capture_output=True, text=True,
-                             check=True).stdout.splitlines()
+    symbols = []
+    for obj in sorted(path.glob("*.o")):
+        symbols += [line for line in subprocess.run(["nm", str(obj)], capture_output=True,
+                                                    text=True, check=True).stdout.splitlines()
+                    if len(line.split()) >= 2]
     kinds = {line.split()[-2]: line for line in symbols if len(line.split()) >= 2}
     writable = [line for line in symbols if line.split()[-2] in "DdBbCGgSs"]
     assert writable == [], f"writable data in the generated object: {writable}"
-    undefined = {line.split()[-1] for line in symbols if line.split()[-2] == "U"}
-    assert undefined <= {"sin", "cos", "sincos", "tan", "sqrt", "exp", "log", "pow", "fabs",
-                         "tanh", "atan2", "fmin", "fmax", "floor", "ceil",
-                         "memset", "memcpy", "memmove"}, undefined  # libm and string.h only
-    source = (path / f"{name}.c").read_text()
-    for call in ("malloc", "calloc", "realloc", "free("):
-        assert call not in source
+    defined = {line.split()[-1] for line in symbols if line.split()[-2] in "Tt"}
+    undefined = {line.split()[-1] for line in symbols if line.split()[-2] == "U"} - defined
+    allowed = {"sin", "cos", "sincos", "tan", "sqrt", "exp", "log", "pow", "fabs", "tanh",
+               "atan2", "fmin", "fmax", "floor", "ceil", "memset", "memcpy", "memmove"}
+    demo_io = {"fopen", "fclose", "fprintf", "printf", "puts", "putchar", "fputc", "fwrite",
+               "atol", "atof", "strtoull", "strtod", "strtol", "stderr", "main",
+               "_GLOBAL_OFFSET_TABLE_"}  # -fPIC objects reference the GOT
+    assert undefined <= allowed | demo_io, undefined  # libm, string.h (and the demo's stdio)
+    library = subprocess.run(["nm", str(path / f"{name}.o")] + [str(p) for p in
+                             path.glob(f"{name}_api.o")], capture_output=True, text=True,
+                             check=True).stdout.splitlines()
+    library = [line for line in library if len(line.split()) >= 2]
+    lib_undefined = {line.split()[-1] for line in library if line.split()[-2] == "U"}
+    assert lib_undefined <= allowed | {f"{name}_controller_init", f"{name}_controller_step",
+                                       f"{name}_plant_step"}, lib_undefined
+    for source in path.glob("*.c"):
+        text = source.read_text()
+        for call in ("malloc", "calloc", "realloc", "free("):
+            assert call not in text, (source.name, call)
     assert kinds  # nm listed something
 
 
@@ -94,7 +112,7 @@ def test_compiled_c_equals_casadi_function(builds, folders, name):
     folder, path = folders[name]
     dyn = builds[name].dynamics
     rng = np.random.default_rng(12)
-    qs, dqs = sample_states(dyn.robot, 200, seed=12)
+    qs, dqs = sample_states(dyn.robot, 1000, seed=12)
     for fn in folder.functions:
         compiled = ca.external(fn.name(), str(path / f"lib{name}.so"))
         assert compiled.n_in() == fn.n_in() and compiled.n_out() == fn.n_out()

@@ -68,11 +68,14 @@ def _reference_step(b, c, xc, x, t):
     nxt = {}
     for k, mult in (("K", qbar_a), ("L", qbar_b), ("T", np.array([r_m])), ("G", np.ones(1))):
         law = -cfg.gamma[k] * np.outer(b_ * mult * rho, S)  # (36), W_G without q̄_b (ERRATA)
-        nxt[k] = W[k] + dt * (law - cfg.sigma * cfg.gamma[k] * (W[k] - W0[k]))
+        nxt[k] = _projected(W[k] + dt * (law - cfg.sigma * cfg.gamma[k] * (W[k] - W0[k])), W0[k],
+                            cfg)
     phi_t = np.array([x[1] - blk["q_bm"][0], x[3] - blk["dq_bm"][0]])
     W0_v = c.xc0[c.block("W_v").offset:][:l_v]
-    W_v = blk["W_v"] + dt * (cfg.gamma["v"] * S_v * (phi_t @ c.P_W[:, 1]) * c.coupling_sign[0]
-                             - cfg.sigma_v * cfg.gamma["v"] * (blk["W_v"] - W0_v))  # (50)
+    W_v = _projected(blk["W_v"] + dt * (cfg.gamma["v"] * S_v * (phi_t @ c.P_W[:, 1])
+                                        * c.coupling_sign[0]
+                                        - cfg.sigma_v * cfg.gamma["v"] * (blk["W_v"] - W0_v)),
+                     W0_v, cfg)  # (50)
     ddq_m = (-Kd * blk["q_m"][0] - Cd * blk["dq_m"][0] + r_m) / Md  # (13)
     f_m = -target.k1 * (blk["q_bm"][0] - q_bd) - target.k2 * (blk["dq_bm"][0] - dq_bd) + ddq_bd
 
@@ -85,6 +88,13 @@ def _reference_step(b, c, xc, x, t):
     xc_next = np.concatenate([[q_m, dq_m, q_ad, dq_ad, q_bm, dq_bm]]
                              + [nxt[k].ravel() for k in "KLTG"] + [W_v])
     return xc_next, tau
+
+
+def _projected(W, W0, cfg):
+    """The radial projection onto ‖W - W0‖ <= radius · max(‖W0‖, radius_floor)."""
+    R = cfg.radius * max(np.linalg.norm(W0), cfg.radius_floor)
+    offset = W - W0
+    return W0 + offset * min(1.0, R / max(np.linalg.norm(offset), R))
 
 
 def _random_controller_state(c, rng):
@@ -142,6 +152,25 @@ def test_leak_pulls_toward_the_initial_weights(cart):
     cfg = c.config
     assert moved == pytest.approx(c.xc0[c.block("W_G").offset] + 1.0
                                   - cfg.dt * cfg.sigma * cfg.gamma["G"], rel=1e-12)
+
+
+def test_projection_bounds_every_weight_block(cart):
+    """Whatever the measurement, no block leaves the ball ‖Ŵ - Ŵ_0‖ <= R after a period."""
+    c = cart.controller
+    cfg = c.config
+    rng = np.random.default_rng(9)
+    xc = c.xc0.copy()
+    for name in ("W_K", "W_L", "W_T", "W_G", "W_v"):
+        blk = c.block(name)
+        xc[blk.offset:blk.offset + blk.length] += rng.normal(0, 50.0, blk.length)  # far outside
+    x = np.array([0.8, 0.4, -4.0, 3.0])  # a large matching error: the laws push hard
+    xc_next = np.array(c.step(xc, x, 3.0)[0]).ravel()
+    for name in ("W_K", "W_L", "W_T", "W_G", "W_v"):
+        blk = c.block(name)
+        W0 = c.xc0[blk.offset:blk.offset + blk.length]
+        R = cfg.radius * max(np.linalg.norm(W0), cfg.radius_floor)
+        assert np.linalg.norm(xc_next[blk.offset:blk.offset + blk.length] - W0) \
+            == pytest.approx(R, rel=1e-12), name
 
 
 def test_lyapunov_solutions_of_35_and_51(cart):

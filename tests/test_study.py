@@ -72,8 +72,8 @@ def test_matching_error_settles_into_the_band(reduced_study):
 
 def test_zero_initial_weights_let_the_pole_fall(cart):
     """The paper's zero start: the generator does not learn v* before the pole falls (measured
-    on the nominal plant: at 2.7-2.9 s from a 0.05 rad start, 8-9 s from 0); the shipped design
-    therefore fits its weights offline."""
+    on the mis-modelled plant: at 2.9-3.8 s from a 0.05 rad start, 8.8-14.3 s from 0); the
+    shipped design therefore fits its weights offline."""
     scenario = Scenario(seeds=2, starts=(0.05,), t_end=6.0, window=(1.0, 6.0),
                         controllers=("honn_zero",))
     s = run_study(cart, scenario, progress=False).metrics["honn_zero"].summary()

@@ -161,7 +161,7 @@ int cart_pendulum_controller_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_
 #define cart_pendulum_controller_step_SZ_ARG 7
 #define cart_pendulum_controller_step_SZ_RES 5
 #define cart_pendulum_controller_step_SZ_IW 4
-#define cart_pendulum_controller_step_SZ_W 396
+#define cart_pendulum_controller_step_SZ_W 453
 int cart_pendulum_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int cart_pendulum_plant_step_checkout(void);
 void cart_pendulum_plant_step_release(int mem);

@@ -1,0 +1,377 @@
+"""Stage 'codegen', deployment part: the typed C API, the closed-loop demo program and the build
+files of a generated folder (issue 5; DESIGN.md, "The generated folder").
+
+For a design with a controller, ``<name>_api.h`` / ``<name>_api.c`` wrap the CasADi functions
+in one struct per controller that the user allocates (static or on the stack; no heap, no
+global state, so several controllers in one process do not interfere):
+
+.. code-block:: c
+
+    <name>_ctrl c;                       /* holds xc and the CasADi work arrays */
+    <name>_ctrl_reset(&c);               /* xc = controller_init() */
+    int rc = <name>_ctrl_step(&c, x, t, tau_a);   /* one period */
+
+``<name>_ctrl_step`` returns ``<NAME>_OK`` (0) or a documented nonzero code: a non-finite
+measurement or time (``<NAME>_E_INPUT``), a time outside the LQR horizon the controller was
+designed for (``<NAME>_E_TIME``), or a step whose result is not finite (``<NAME>_E_OUTPUT``).
+On any nonzero code ``tau_a`` is set to 0 and the controller state is left untouched: a bad
+sensor sample does not poison the learned weights. The step is computed into scratch space and
+copied into the state only when everything is finite.
+
+``<name>_demo.c`` simulates the plant (``plant_step``) under the controller in C, with a small
+built-in PRNG (xorshift64*, Box–Muller) for ``dW``, writes CSV and exits nonzero if the passive
+joint falls or a value turns non-finite; :func:`demo_increments` reproduces its ``dW`` in Python.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+FALL_ANGLE = 0.5  # rad: the demo's "fallen" threshold of the passive joint (issue 4's bound)
+DEMO_SECONDS = 20.0
+DEMO_SEED = 1
+
+
+def _macro(name: str) -> str:
+    return name.upper()
+
+
+def _work(functions) -> dict:
+    """The largest work sizes over ``functions`` (CasADi ``sz_arg, sz_res, sz_iw, sz_w``)."""
+    return {key: max(max(getattr(fn, f"sz_{key}")() for fn in functions), 1)
+            for key in ("arg", "res", "iw", "w")}
+
+
+def api_header(b) -> str:
+    """``<name>_api.h``: dimensions, period, return codes, the controller and plant structs."""
+    name = b.design.name
+    N = _macro(name)
+    c = b.controller
+    n = b.dynamics.n
+    ctrl_work = _work([c.step, c.init])
+    plant_work = _work([b.plant_step])
+    w = b.design.reference.weights
+    return f"""/* Typed C API of the pjnn_sym design '{name}' (C99, no heap, no global state).
+ *
+ * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
+ * One call of {name}_ctrl_step per control period {N}_DT, at times t in [{N}_T0, {N}_TF].
+ * Return codes: {N}_OK = 0; {N}_E_INPUT: x or t not finite; {N}_E_TIME: t outside
+ * [{N}_T0, {N}_TF] (the LQR horizon the controller was designed for); {N}_E_OUTPUT: the step
+ * would produce a non-finite value. On any nonzero code tau_a is set to 0 and the controller
+ * state is left untouched. Several {name}_ctrl in one process are independent.
+ */
+#ifndef {N}_API_H
+#define {N}_API_H
+
+#include "{name}.h"
+
+#ifdef __cplusplus
+extern "C" {{
+#endif
+
+#define {N}_NQ {n}
+#define {N}_NU {n - 1}
+#define {N}_NX {2 * n}
+#define {N}_NXC {c.nxc}
+#define {N}_DT {c.config.dt!r}
+#define {N}_T0 {w.t0!r}
+#define {N}_TF {w.tf!r}
+
+#define {N}_OK 0
+#define {N}_E_INPUT 1
+#define {N}_E_TIME 2
+#define {N}_E_OUTPUT 3
+
+#define {N}_CTRL_SZ_ARG {ctrl_work["arg"]}
+#define {N}_CTRL_SZ_RES {ctrl_work["res"]}
+#define {N}_CTRL_SZ_IW {ctrl_work["iw"]}
+#define {N}_CTRL_SZ_W {ctrl_work["w"]}
+#define {N}_PLANT_SZ_IW {plant_work["iw"]}
+#define {N}_PLANT_SZ_W {plant_work["w"]}
+
+/* One controller: its state xc (layout in manifest.json, "xc_layout") and work space. */
+typedef struct {{
+  casadi_real xc[{N}_NXC];
+  casadi_real xc_next[{N}_NXC];
+  casadi_real tau[{N}_NU];
+  casadi_int iw[{N}_CTRL_SZ_IW];
+  casadi_real w[{N}_CTRL_SZ_W];
+}} {name}_ctrl;
+
+/* Work space of the plant stepper (simulation only). */
+typedef struct {{
+  casadi_int iw[{N}_PLANT_SZ_IW];
+  casadi_real w[{N}_PLANT_SZ_W];
+}} {name}_plant;
+
+/* Set the controller state to its initial value (controller_init). */
+void {name}_ctrl_reset({name}_ctrl *c);
+
+/* One control period: measurement x[{N}_NX] at time t -> effort tau_a[{N}_NU]. */
+int {name}_ctrl_step({name}_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
+
+/* One Euler-Maruyama step of {N}_DT of the nominal robot: x[{N}_NX], tau_a[{N}_NU],
+ * dW[{N}_NQ] ~ N(0, {N}_DT I) -> x_next[{N}_NX]. Returns {N}_OK or {N}_E_INPUT/OUTPUT (then
+ * x_next is left as it was). */
+int {name}_plant_advance({name}_plant *p, const casadi_real x[], const casadi_real tau_a[],
+                         const casadi_real dW[], casadi_real x_next[]);
+
+#ifdef __cplusplus
+}}
+#endif
+
+#endif /* {N}_API_H */
+"""
+
+
+def api_source(b) -> str:
+    """``<name>_api.c``: the wrappers (finite checks, scratch step, copy on success)."""
+    name = b.design.name
+    N = _macro(name)
+    return f"""/* Typed C API of the pjnn_sym design '{name}': see {name}_api.h. */
+#include <math.h>
+#include <string.h>
+
+#include "{name}_api.h"
+
+static int all_finite(const casadi_real *v, int n) {{
+  int i;
+  for (i = 0; i < n; ++i) {{
+    if (!isfinite(v[i])) return 0;
+  }}
+  return 1;
+}}
+
+void {name}_ctrl_reset({name}_ctrl *c) {{
+  const casadi_real *arg[1];
+  casadi_real *res[1];
+  arg[0] = 0;
+  res[0] = c->xc;
+  {name}_controller_init(arg, res, c->iw, c->w, 0);
+  memset(c->xc_next, 0, sizeof c->xc_next);
+  memset(c->tau, 0, sizeof c->tau);
+}}
+
+int {name}_ctrl_step({name}_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {{
+  const casadi_real *arg[{N}_CTRL_SZ_ARG];
+  casadi_real *res[{N}_CTRL_SZ_RES];
+  int i, rc = {N}_OK;
+  if (!all_finite(x, {N}_NX) || !isfinite(t)) {{
+    rc = {N}_E_INPUT;
+  }} else if (t < {N}_T0 || t > {N}_TF) {{
+    rc = {N}_E_TIME;
+  }} else {{
+    arg[0] = c->xc;
+    arg[1] = x;
+    arg[2] = &t;
+    res[0] = c->xc_next;
+    res[1] = c->tau;
+    if ({name}_controller_step(arg, res, c->iw, c->w, 0) != 0
+        || !all_finite(c->xc_next, {N}_NXC) || !all_finite(c->tau, {N}_NU)) {{
+      rc = {N}_E_OUTPUT;
+    }}
+  }}
+  if (rc != {N}_OK) {{
+    for (i = 0; i < {N}_NU; ++i) tau_a[i] = 0;
+    return rc;
+  }}
+  memcpy(c->xc, c->xc_next, sizeof c->xc);
+  for (i = 0; i < {N}_NU; ++i) tau_a[i] = c->tau[i];
+  return {N}_OK;
+}}
+
+int {name}_plant_advance({name}_plant *p, const casadi_real x[], const casadi_real tau_a[],
+                         const casadi_real dW[], casadi_real x_next[]) {{
+  const casadi_real *arg[3];
+  casadi_real *res[1];
+  casadi_real out[{N}_NX];
+  if (!all_finite(x, {N}_NX) || !all_finite(tau_a, {N}_NU) || !all_finite(dW, {N}_NQ)) {{
+    return {N}_E_INPUT;
+  }}
+  arg[0] = x;
+  arg[1] = tau_a;
+  arg[2] = dW;
+  res[0] = out;
+  if ({name}_plant_step(arg, res, p->iw, p->w, 0) != 0 || !all_finite(out, {N}_NX)) {{
+    return {N}_E_OUTPUT;
+  }}
+  memcpy(x_next, out, sizeof out);
+  return {N}_OK;
+}}
+"""
+
+
+def demo_source(b) -> str:
+    """``<name>_demo.c``: the closed loop in C, CSV out, exit 1 if the passive joint falls."""
+    name = b.design.name
+    N = _macro(name)
+    ref = b.design.reference
+    n = b.dynamics.n
+    x0 = ", ".join(repr(float(v)) for v in list(ref.q0) + list(ref.dq0))
+    steps = int(round(min(DEMO_SECONDS, ref.weights.tf - ref.weights.t0) / b.design.controller.dt))
+    return f"""/* Closed-loop demo of the pjnn_sym design '{name}': the plant ({name}_plant_advance) under
+ * the controller ({name}_ctrl_step), noise dW ~ N(0, dt I) from a built-in PRNG (xorshift64*
+ * and Box-Muller, in double so that the sequence is the same in every build).
+ *
+ * usage: {name}_demo [CSV] [STEPS] [SEED] [PASSIVE_START] [PASSIVE_START_VELOCITY]
+ * Writes t, x, tau_a per period to CSV (default {name}_demo.csv); exits 1 if the passive joint
+ * reaches |q_b| >= {FALL_ANGLE} rad or a value turns non-finite, 2 on a usage or I/O error.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "{name}_api.h"
+
+typedef unsigned long long u64;
+
+static u64 next_u64(u64 *s) {{
+  *s ^= *s >> 12;
+  *s ^= *s << 25;
+  *s ^= *s >> 27;
+  return *s * 2685821657736338717ULL;
+}}
+
+/* uniform in (0, 1] with 53 random bits */
+static double uniform(u64 *s) {{
+  return ((double)(next_u64(s) >> 11) + 1.0) * (1.0 / 9007199254740992.0);
+}}
+
+/* two independent N(0, 1) samples (Box-Muller) */
+static void gaussian_pair(u64 *s, double out[2]) {{
+  double r = sqrt(-2.0 * log(uniform(s)));
+  double phi = 6.283185307179586 * uniform(s);
+  out[0] = r * cos(phi);
+  out[1] = r * sin(phi);
+}}
+
+int main(int argc, char **argv) {{
+  const char *path = argc > 1 ? argv[1] : "{name}_demo.csv";
+  long steps = argc > 2 ? atol(argv[2]) : {steps}L;
+  u64 state = argc > 3 ? (u64)strtoull(argv[3], 0, 10) : {DEMO_SEED}ULL;
+  {name}_ctrl ctrl;   /* on the stack: the generated code has no writable globals */
+  {name}_plant plant;
+  casadi_real x[{N}_NX] = {{{x0}}};
+  casadi_real x_next[{N}_NX], tau[{N}_NU], dW[{N}_NQ];
+  double pair[2];
+  double peak = 0.0;
+  long k;
+  int i, have = 0, rc;
+  FILE *csv;
+  if (steps < 1 || steps > (long)(({N}_TF - {N}_T0) / {N}_DT + 0.5)) {{
+    fprintf(stderr, "{name}_demo: STEPS must be in [1, %ld]\\n", (long)(({N}_TF - {N}_T0) / {N}_DT + 0.5));
+    return 2;
+  }}
+  if (state == 0) state = 1;
+  if (argc > 4) x[{N}_NQ - 1] = (casadi_real)atof(argv[4]);
+  if (argc > 5) x[{N}_NX - 1] = (casadi_real)atof(argv[5]);
+  csv = fopen(path, "w");
+  if (!csv) {{
+    fprintf(stderr, "{name}_demo: cannot write %s\\n", path);
+    return 2;
+  }}
+  fprintf(csv, "t{''.join(f',x{i}' for i in range(2 * n))}{''.join(f',tau{i}' for i in range(n - 1))}\\n");
+  {name}_ctrl_reset(&ctrl);
+  for (k = 0; k < steps; ++k) {{
+    casadi_real t = (casadi_real)({N}_T0 + (double)k * {N}_DT);
+    rc = {name}_ctrl_step(&ctrl, x, t, tau);
+    if (rc != {N}_OK) {{
+      fprintf(stderr, "{name}_demo: ctrl_step returned %d at t = %g s\\n", rc, (double)t);
+      fclose(csv);
+      return 1;
+    }}
+    for (i = 0; i < {N}_NQ; ++i) {{
+      if (!have) {{
+        gaussian_pair(&state, pair);
+        have = 2;
+      }}
+      dW[i] = (casadi_real)(sqrt({N}_DT) * pair[2 - have]);
+      --have;
+    }}
+    fprintf(csv, "%.17g", (double)t);
+    for (i = 0; i < {N}_NX; ++i) fprintf(csv, ",%.17g", (double)x[i]);
+    for (i = 0; i < {N}_NU; ++i) fprintf(csv, ",%.17g", (double)tau[i]);
+    fprintf(csv, "\\n");
+    if ({name}_plant_advance(&plant, x, tau, dW, x_next) != {N}_OK) {{
+      fprintf(stderr, "{name}_demo: the plant state turned non-finite at t = %g s\\n", (double)t);
+      fclose(csv);
+      return 1;
+    }}
+    for (i = 0; i < {N}_NX; ++i) x[i] = x_next[i];
+    if (fabs((double)x[{N}_NQ - 1]) > peak) peak = fabs((double)x[{N}_NQ - 1]);
+    if (peak >= {FALL_ANGLE}) {{
+      fprintf(stderr, "{name}_demo: the passive joint fell (|q_b| = %g rad) at t = %g s\\n",
+              peak, (double)t);
+      fclose(csv);
+      return 1;
+    }}
+  }}
+  fclose(csv);
+  printf("{name}_demo: %ld periods, peak |q_b| = %.4g rad, wrote %s\\n", steps, peak, path);
+  return 0;
+}}
+"""
+
+
+def demo_increments(steps: int, n: int, dt: float, seed: int = DEMO_SEED) -> np.ndarray:
+    """The demo's ``dW`` (``(steps, n)``), reproduced bit for bit in Python (same xorshift64*,
+    same Box–Muller, same libm)."""
+    import math
+
+    mask = (1 << 64) - 1
+    state = seed or 1
+
+    def next_u64() -> int:
+        nonlocal state
+        state ^= state >> 12
+        state ^= (state << 25) & mask
+        state ^= state >> 27
+        return (state * 2685821657736338717) & mask
+
+    def uniform() -> float:
+        return ((next_u64() >> 11) + 1.0) * (1.0 / 9007199254740992.0)
+
+    out = np.empty((steps, n))
+    pair: list[float] = []
+    root = math.sqrt(dt)
+    for k in range(steps):
+        for i in range(n):
+            if not pair:
+                r = math.sqrt(-2.0 * math.log(uniform()))
+                phi = 6.283185307179586 * uniform()
+                pair = [r * math.sin(phi), r * math.cos(phi)]  # popped from the end: cos first
+            out[k, i] = root * pair.pop()
+    return out
+
+
+def cmakelists(name: str) -> str:
+    """A CMakeLists.txt usable standalone or through ``add_subdirectory``."""
+    return f"""# Generated by pjnn_sym for design '{name}'. Use it standalone or from a firmware project:
+#   add_subdirectory(path/to/{name})
+#   target_link_libraries(your_target PRIVATE {name})
+# Single precision: set CASADI_REAL_FLOAT=ON (adds -Dcasadi_real=float to users of {name}).
+cmake_minimum_required(VERSION 3.13)
+project({name} C)
+
+option({_macro(name)}_BUILD_DEMO "build the closed-loop demo {name}_demo" ON)
+option(CASADI_REAL_FLOAT "compile {name} with casadi_real = float" OFF)
+
+add_library({name} STATIC {name}.c {name}_api.c)
+target_include_directories({name} PUBLIC ${{CMAKE_CURRENT_SOURCE_DIR}})
+set_target_properties({name} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+if(CASADI_REAL_FLOAT)
+  target_compile_definitions({name} PUBLIC casadi_real=float)
+endif()
+find_library(MATH_LIBRARY m)
+if(MATH_LIBRARY)
+  target_link_libraries({name} PUBLIC ${{MATH_LIBRARY}})
+endif()
+
+if({_macro(name)}_BUILD_DEMO)
+  add_executable({name}_demo {name}_demo.c)
+  target_link_libraries({name}_demo PRIVATE {name})
+  set_target_properties({name}_demo PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
+  enable_testing()
+  add_test(NAME {name}_closed_loop COMMAND {name}_demo ${{CMAKE_CURRENT_BINARY_DIR}}/{name}_demo.csv)
+endif()
+"""

@@ -1,0 +1,336 @@
+"""The deployment contract of a generated folder (issue 5): the typed C API, the demo and its
+`make check`, single precision, sanitizers, valgrind, a fuzz test of ctrl_step, CMake, and the
+C demo against the Python simulation on the same dW."""
+
+from __future__ import annotations
+
+import ctypes
+import math
+import shutil
+import subprocess
+import textwrap
+
+import numpy as np
+import pytest
+
+from pjnn_sym import codegen, deploy
+from pjnn_sym.simulate import simulate
+
+STRICT = "-std=c99 -Wall -Wextra -Werror -pedantic"
+SANITIZE = "-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer"
+NAME = "cart_pendulum"
+
+
+def _make(path, *targets, cflags="-O2 " + STRICT, ldflags="", env=None):
+    return subprocess.run(["make", "-s", "-C", str(path), f"CFLAGS={cflags}",
+                           f"LDFLAGS={ldflags}", *targets], capture_output=True, text=True,
+                          env=env)
+
+
+@pytest.fixture(scope="module")
+def cart(builds):
+    return builds[NAME]
+
+
+@pytest.fixture(scope="module")
+def folder(cart, tmp_path_factory):
+    """The design's folder, generated afresh and built (double) with the strict flags."""
+    path = codegen.write(codegen.generate(cart), tmp_path_factory.mktemp("deploy") / NAME)
+    result = _make(path, "all")
+    assert result.returncode == 0 and result.stderr == "", result.stderr
+    return path
+
+
+@pytest.fixture(scope="module")
+def api(folder):
+    lib = ctypes.CDLL(str(folder / f"lib{NAME}.so"))
+    real_p = ctypes.POINTER(ctypes.c_double)
+    lib.cart_pendulum_ctrl_reset.argtypes = [ctypes.c_void_p]
+    lib.cart_pendulum_ctrl_step.argtypes = [ctypes.c_void_p, real_p, ctypes.c_double, real_p]
+    lib.cart_pendulum_ctrl_step.restype = ctypes.c_int
+    return lib
+
+
+def _vector(values):
+    values = np.ascontiguousarray(values, dtype=float)
+    return values, values.ctypes.data_as(ctypes.POINTER(ctypes.c_double))
+
+
+class Ctrl:
+    """A cart_pendulum_ctrl in a Python-owned buffer (the struct starts with xc)."""
+
+    def __init__(self, api, nxc):
+        self.api, self.nxc = api, nxc
+        self.buffer = ctypes.create_string_buffer(1 << 20)
+
+    def reset(self):
+        self.api.cart_pendulum_ctrl_reset(self.buffer)
+
+    @property
+    def xc(self):
+        return np.frombuffer(self.buffer, dtype=float, count=self.nxc).copy()
+
+    def step(self, x, t, n_u=1):
+        _, xp = _vector(x)
+        tau, tp = _vector(np.full(n_u, 123.0))
+        rc = self.api.cart_pendulum_ctrl_step(self.buffer, xp, t, tp)
+        return rc, tau
+
+
+def test_api_header_and_source_compile_strictly(folder, tmp_path):
+    for compiler in ("gcc", "clang"):
+        if shutil.which(compiler) is None:
+            continue
+        for real in ("", "-Dcasadi_real=float"):
+            result = subprocess.run([compiler, *STRICT.split(), real or "-O2", "-O2", "-c",
+                                     str(folder / f"{NAME}_api.c"), "-o",
+                                     str(tmp_path / "api.o")], capture_output=True, text=True)
+            assert result.returncode == 0 and result.stderr == "", (compiler, real, result.stderr)
+    header = (folder / f"{NAME}_api.h").read_text()
+    for macro in ("NQ 2", "NU 1", "NX 4", "NXC ", "DT 0.001", "OK 0", "E_INPUT 1", "E_TIME 2",
+                  "E_OUTPUT 3"):
+        assert f"#define CART_PENDULUM_{macro}" in header, macro
+
+
+def test_typed_step_equals_the_casadi_function(cart, api):
+    c = cart.controller
+    ctrl = Ctrl(api, c.nxc)
+    ctrl.reset()
+    assert np.array_equal(ctrl.xc, c.xc0)
+    rng = np.random.default_rng(21)
+    worst = 0.0
+    for _ in range(200):
+        x = rng.normal(0, [1.0, 0.1, 1.0, 0.5])
+        t = rng.uniform(0.0, 22.0)
+        before = ctrl.xc
+        rc, tau = ctrl.step(x, t)
+        xc_next, tau_ref = (np.array(v).ravel() for v in c.step(before, x, t))
+        assert rc == 0
+        worst = max(worst, float(np.max(np.abs(ctrl.xc - xc_next) / (1 + np.abs(xc_next)))),
+                    float(np.max(np.abs(tau - tau_ref) / (1 + np.abs(tau_ref)))))
+    assert worst < 1e-12, worst
+
+
+@pytest.mark.parametrize("bad, code", [
+    (dict(x=(0, math.nan, 0, 0)), 1), (dict(x=(math.inf, 0, 0, 0)), 1),
+    (dict(x=(0, 0, 0, -math.inf)), 1), (dict(t=math.nan), 1), (dict(t=math.inf), 1),
+    (dict(t=-0.5), 2), (dict(t=22.5), 2), (dict(x=(1e300, 0.1, 1e300, 1e300)), 3),
+])
+def test_bad_sample_leaves_the_state_untouched(cart, api, bad, code):
+    ctrl = Ctrl(api, cart.controller.nxc)
+    ctrl.reset()
+    for k in range(50):  # move the weights away from their start first
+        ctrl.step([0.0, 0.02, 0.0, 0.0], 0.001 * k)
+    before = ctrl.buffer.raw[:8 * ctrl.nxc]
+    rc, tau = ctrl.step(bad.get("x", (0.0, 0.02, 0.0, 0.0)), bad.get("t", 0.05))
+    assert rc == code
+    assert np.all(tau == 0.0)
+    assert ctrl.buffer.raw[:8 * ctrl.nxc] == before
+
+
+def test_controllers_are_independent(cart, api):
+    """Two controllers stepped alternately give what each gives alone (reentrant, no globals)."""
+    rng = np.random.default_rng(3)
+    xs = rng.normal(0, [0.5, 0.05, 0.5, 0.2], (2, 300, 4))
+    alone = []
+    for j in range(2):
+        ctrl = Ctrl(api, cart.controller.nxc)
+        ctrl.reset()
+        alone.append([ctrl.step(xs[j, k], 0.001 * k)[1][0] for k in range(300)])
+    pair = [Ctrl(api, cart.controller.nxc) for _ in range(2)]
+    for ctrl in pair:
+        ctrl.reset()
+    mixed = [[], []]
+    for k in range(300):
+        for j in (1, 0):
+            mixed[j].append(pair[j].step(xs[j, k], 0.001 * k)[1][0])
+    assert mixed == alone
+
+
+def _demo_csv(path):
+    return np.loadtxt(path, delimiter=",", skiprows=1)
+
+
+def test_make_check_runs_the_closed_loop(folder):
+    result = _make(folder, "check")
+    assert result.returncode == 0, result.stderr
+    data = _demo_csv(folder / f"{NAME}_demo.csv")
+    t, pole = data[:, 0], data[:, 2]
+    window = (t >= 5) & (t <= 18)
+    rms = np.sqrt(np.mean((pole[window] - np.pi / 30 * np.sin(t[window])) ** 2))
+    assert data.shape == (20000, 6) and rms < 2e-3, rms  # measured 5.8e-4 rad (nominal plant)
+
+
+def test_demo_fails_when_the_pole_falls(folder):
+    """Thrown at 10 rad/s from 0.3 rad the pole passes 0.5 rad within 25 ms, before the cart can
+    stop it (from 0.49 rad at rest, or 0.3 rad at 6 rad/s, the controller catches it): the demo
+    exits 1 and says so."""
+    result = subprocess.run([str(folder / f"{NAME}_demo"), str(folder / "fall.csv"), "3000", "1",
+                             "0.3", "10"], capture_output=True, text=True)
+    assert result.returncode == 1 and "fell" in result.stderr, result.stderr
+
+
+def test_demo_equals_the_python_simulation_on_the_same_dW(cart, folder):
+    """The C demo's dW is reproduced in Python (deploy.demo_increments): the Python simulation
+    through the same CasADi Functions gives the same trajectory."""
+    data = _demo_csv(folder / f"{NAME}_demo.csv")[:3000]
+    dt = cart.design.controller.dt
+    dW = deploy.demo_increments(3000, 2, dt)
+    x0 = np.concatenate([cart.design.reference.q0, cart.design.reference.dq0])
+    paths = simulate(cart.controller.step, cart.controller.xc0, cart.plant_step, x0, [0], dt,
+                     0.0, 3000 * dt, progress=False, increments=dW[None])
+    x = paths.x[0, :3000]
+    scale = np.max(np.abs(x), axis=0)
+    assert np.max(np.abs(data[:, 1:5] - x) / scale) < 1e-10
+    assert np.max(np.abs(data[:, 5] - paths.tau[0, :, 0])) < 1e-10 * np.max(np.abs(data[:, 5]))
+
+
+def test_float_build_tracks_like_double(folder, tmp_path):
+    """-Dcasadi_real=float builds warning-free and tracks: the pole stays within 1e-3 rad of the
+    double build and its RMS within 5 % (measured 4.6e-5 rad and 0.1 %)."""
+    single = tmp_path / "float"
+    shutil.copytree(folder, single)
+    _make(single, "clean")
+    result = _make(single, "check", cflags="-O2 -Dcasadi_real=float " + STRICT)
+    assert result.returncode == 0 and "warning" not in result.stderr, result.stderr
+    a = _demo_csv(folder / f"{NAME}_demo.csv")
+    b = _demo_csv(single / f"{NAME}_demo.csv")
+    assert np.max(np.abs(a[:, 2] - b[:, 2])) < 1e-3
+    t = a[:, 0]
+    window = (t >= 5) & (t <= 18)
+    rms = [np.sqrt(np.mean((m[window, 2] - np.pi / 30 * np.sin(t[window])) ** 2)) for m in (a, b)]
+    assert abs(rms[1] - rms[0]) < 0.05 * rms[0], rms
+
+
+def test_make_check_is_clean_under_sanitizers(folder, tmp_path):
+    copy = tmp_path / "asan"
+    shutil.copytree(folder, copy)
+    _make(copy, "clean")
+    result = _make(copy, "check", cflags=f"-O1 -g {SANITIZE} " + STRICT, ldflags=SANITIZE)
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert "runtime error" not in result.stderr and "ERROR: AddressSanitizer" not in result.stderr
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+def test_demo_is_clean_under_valgrind(folder):
+    result = subprocess.run(["valgrind", "--error-exitcode=9", "--leak-check=full", "--quiet",
+                             str(folder / f"{NAME}_demo"), str(folder / "vg.csv"), "2000"],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr[-3000:]
+
+
+FUZZ = r"""
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+#include "cart_pendulum_api.h"
+
+typedef unsigned long long u64;
+static u64 s = 88172645463325252ULL;
+static u64 next(void) { s ^= s << 13; s ^= s >> 7; s ^= s << 17; return s; }
+static double unit(void) { return (double)(next() >> 11) / 9007199254740992.0; }
+static double extreme(void) {
+  static const double v[] = {0.0, -0.0, 1e-310, -1e-310, 1e300, -1e300, 1.7976931348623157e308,
+                             -1.7976931348623157e308, 1e-20, 3.0e5};
+  return v[next() % 10];
+}
+static double special(void) {
+  switch (next() % 3) { case 0: return NAN; case 1: return INFINITY; default: return -INFINITY; }
+}
+
+int main(void) {
+  static cart_pendulum_ctrl c;
+  static unsigned char before[sizeof c.xc];
+  const double lim[4] = {1.0, 0.45, 5.0, 5.0};  /* the documented envelope */
+  long k, ok = 0, input = 0, time = 0, output = 0, fail = 0;
+  cart_pendulum_ctrl_reset(&c);
+  for (k = 0; k < 100000; ++k) {
+    double x[4], t, tau[1] = {42.0};
+    int i, kind = (int)(next() % 8), rc, nonfinite = 0, inside = 1;
+    if (k % 200 == 0) cart_pendulum_ctrl_reset(&c);
+    for (i = 0; i < 4; ++i) {
+      x[i] = (2.0 * unit() - 1.0) * lim[i];
+      if (kind == 5) x[i] = extreme();
+      if (kind == 6 && next() % 2) { x[i] = special(); }
+      if (!isfinite(x[i])) nonfinite = 1;
+      if (!(fabs(x[i]) <= lim[i])) inside = 0;
+    }
+    t = CART_PENDULUM_T0 + unit() * (CART_PENDULUM_TF - CART_PENDULUM_T0);
+    if (kind == 7) t = (next() % 2) ? special() : (next() % 2 ? -1.0 : 1e9);
+    if (!isfinite(t)) nonfinite = 1;
+    memcpy(before, c.xc, sizeof c.xc);
+    rc = cart_pendulum_ctrl_step(&c, x, t, tau);
+    if (rc == CART_PENDULUM_OK) {
+      ++ok;
+      if (!isfinite(tau[0])) { ++fail; printf("non-finite tau with rc 0 at case %ld\n", k); }
+      for (i = 0; i < CART_PENDULUM_NXC; ++i) if (!isfinite(c.xc[i])) { ++fail; break; }
+    } else {
+      if (rc == CART_PENDULUM_E_INPUT) ++input;
+      else if (rc == CART_PENDULUM_E_TIME) ++time;
+      else if (rc == CART_PENDULUM_E_OUTPUT) ++output;
+      else { ++fail; printf("unknown code %d\n", rc); }
+      if (tau[0] != 0.0 || memcmp(before, c.xc, sizeof c.xc) != 0) {
+        ++fail; printf("state or tau touched on code %d at case %ld\n", rc, k);
+      }
+    }
+    if (nonfinite && rc != CART_PENDULUM_E_INPUT) { ++fail; printf("non-finite accepted %ld\n", k); }
+    if (!nonfinite && inside && t >= CART_PENDULUM_T0 && t <= CART_PENDULUM_TF && rc != 0) {
+      ++fail; printf("in-envelope case %ld rejected with %d\n", k, rc);
+    }
+  }
+  printf("cases 100000 ok %ld input %ld time %ld output %ld failures %ld\n", ok, input, time,
+         output, fail);
+  return fail != 0;
+}
+"""
+
+
+def test_fuzz_ctrl_step(folder, tmp_path):
+    """10^5 random and extreme samples (NaN, ±Inf, ±1e300, denormals, times outside the horizon)
+    under ASan + UBSan: no crash; a code for every non-finite input with tau = 0 and the state
+    untouched; finite outputs for every finite input inside the documented envelope
+    (|x| <= 1 m, |θ| <= 0.45 rad, |ẋ|, |θ̇| <= 5, t in [T0, TF]), from states reached through
+    sequences of 200 such steps."""
+    (tmp_path / "fuzz.c").write_text(textwrap.dedent(FUZZ))
+    exe = tmp_path / "fuzz"
+    sources = [str(tmp_path / "fuzz.c"), str(folder / f"{NAME}_api.c"), str(folder / f"{NAME}.c")]
+    build = subprocess.run(["gcc", *STRICT.split(), "-O1", "-g", *SANITIZE.split(),
+                            f"-I{folder}", *sources, "-o", str(exe), "-lm"],
+                           capture_output=True, text=True)
+    assert build.returncode == 0, build.stderr
+    run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and "runtime error" not in run.stderr, run.stdout[-2000:] + run.stderr[-2000:]
+    counts = dict(zip(run.stdout.split()[-10::2], map(int, run.stdout.split()[-9::2])))
+    assert counts["failures"] == 0 and counts["ok"] > 50000 and counts["input"] > 10000, counts
+
+
+@pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake is not installed")
+def test_cmake_add_subdirectory(folder, tmp_path):
+    project = tmp_path / "firmware"
+    shutil.copytree(folder, project / NAME, ignore=shutil.ignore_patterns("*.o", "*.a", "*.so",
+                                                                          "*_demo", "*.csv"))
+    (project / "CMakeLists.txt").write_text(textwrap.dedent(f"""\
+        cmake_minimum_required(VERSION 3.13)
+        project(firmware C)
+        add_subdirectory({NAME})
+        add_executable(loop loop.c)
+        target_link_libraries(loop PRIVATE {NAME})
+        """))
+    (project / "loop.c").write_text(textwrap.dedent("""\
+        #include "cart_pendulum_api.h"
+        int main(void) {
+          static cart_pendulum_ctrl c;
+          casadi_real x[CART_PENDULUM_NX] = {0}, tau[CART_PENDULUM_NU];
+          cart_pendulum_ctrl_reset(&c);
+          return cart_pendulum_ctrl_step(&c, x, CART_PENDULUM_T0, tau);
+        }
+        """))
+    build = tmp_path / "build"
+    for command in (["cmake", "-S", str(project), "-B", str(build), "-DCMAKE_BUILD_TYPE=Release"],
+                    ["cmake", "--build", str(build), "-j", "2"]):
+        result = subprocess.run(command, capture_output=True, text=True)
+        assert result.returncode == 0, result.stdout[-2000:] + result.stderr[-2000:]
+    assert subprocess.run([str(build / "loop")]).returncode == 0
+    test = subprocess.run(["ctest", "--test-dir", str(build / NAME), "--output-on-failure"],
+                          capture_output=True, text=True)
+    assert test.returncode == 0, test.stdout[-2000:]
