@@ -26,9 +26,9 @@ def test_design_script_prints_model_and_writes_folder(tmp_path):
         assert label in text, label
     # numeric M at θ = 0.2: M12 = m l cos θ = 0.23 * 0.18 * cos 0.2
     assert "0.040575" in text
-    assert sorted(p.name for p in out.iterdir()) == ["Makefile", "cart_pendulum.c",
-                                                     "cart_pendulum.h", "manifest.json",
-                                                     "plan.csv", "plots"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "CMakeLists.txt", "Makefile", "cart_pendulum.c", "cart_pendulum.h", "cart_pendulum_api.c",
+        "cart_pendulum_api.h", "cart_pendulum_demo.c", "manifest.json", "plan.csv", "plots"]
     assert sorted(p.name for p in (out / "plots").iterdir()) == ["lqr_gains.png", "plan.png"]
 
 
