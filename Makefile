@@ -21,6 +21,9 @@ demo: $(STAMP)
 	$(BIN)/python designs/cart_pendulum.py
 	$(BIN)/pjnn-sym simulate designs/cart_pendulum.py --seeds 20 --starts 0,0.05 \
 		--mismatch "$(MISMATCH)"
+	$(MAKE) -s -C generated/cart_pendulum check
+	$(BIN)/pjnn-sym plot-demo designs/cart_pendulum.py generated/cart_pendulum/cart_pendulum_demo.csv
+	$(MAKE) -s -C generated/cart_pendulum clean
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

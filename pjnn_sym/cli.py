@@ -21,7 +21,7 @@ from .design import Design
 from .errors import PjnnSymError, ValidationError
 from .pipeline import Build, build
 from .fileio import write_file_atomically
-from .plots import design_plots, study_plots
+from .plots import demo_plot, design_plots, study_plots
 from .report import model_summary, study_checks, study_report, study_table, verification_summary
 from .study import CONTROLLERS, TARGETS, Scenario, check_noise, parse_mismatch, run_study
 
@@ -195,9 +195,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     sim.add_argument("--controllers", help="subset of " + ",".join(CONTROLLERS))
     sim.add_argument("--out", help="generated folder (default generated/<name>)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    plot = commands.add_parser("plot-demo", help="plot the CSV written by the generated C demo")
+    plot.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
+    plot.add_argument("csv", help="the demo's CSV, e.g. generated/cart_pendulum/cart_pendulum_demo.csv")
+    plot.add_argument("--out", help="PNG (default plots/c_demo.png beside the CSV)")
     args = parser.parse_args(argv)
     try:
         design = load_design(args.design)
+        if args.command == "plot-demo":
+            csv = Path(args.csv)
+            if not csv.is_file():
+                raise ValidationError("csv", f"{str(csv)!r} is not a file",
+                                      "the CSV the demo wrote (make -C generated/<name> check)")
+            out = Path(args.out) if args.out else csv.parent / "plots" / "c_demo.png"
+            print(f"wrote {demo_plot(csv, build(design), out)}")
+            return 0
         if args.command == "generate":
             run_design(design, args.out, args.quiet)
         elif args.command == "simulate":

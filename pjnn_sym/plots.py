@@ -203,3 +203,27 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
         _save(figure, path)
         out.append(path)
     return out
+
+
+def demo_plot(csv_path: str | os.PathLike, b: Build, out: str | os.PathLike) -> Path:
+    """``plots/c_demo.png`` from the C demo's CSV: the passive joint against its target, the
+    actuated joints and the effort."""
+    data = np.loadtxt(csv_path, delimiter=",", skiprows=1, ndmin=2)
+    names = b.design.robot.joint_names
+    n = len(names)
+    t = data[:, 0]
+    target = b.design.reference.target.function()
+    figure, axes = plt.subplots(3, 1, sharex=True, figsize=(8, 7))
+    axes[0].plot(t, [float(target(tk)[0]) for tk in t], "k--", linewidth=1.0,
+                 label=f"target {b.design.reference.target.text}")
+    axes[0].plot(t, data[:, n], label=f"{names[-1]} (C demo)")
+    for j in range(n - 1):
+        axes[1].plot(t, data[:, 1 + j], label=names[j])
+        axes[2].plot(t, data[:, 1 + 2 * n + j], label=f"tau {names[j]}")
+    axes[0].set_ylabel("rad")
+    axes[2].set_ylabel("N or N·m")
+    _finish(figure, axes, ("passive joint", "actuated joints", "actuator effort"),
+            f"{b.design.name}: the generated C closed loop ({Path(csv_path).name})")
+    path = Path(out)
+    _save(figure, path)
+    return path
