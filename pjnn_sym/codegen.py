@@ -4,9 +4,11 @@
 design and CasADi version (no timestamps, absolute paths or random names). ``write(folder,
 out)`` writes them atomically.
 
-The C is CasADi's code generator output, with one post-processing step: CasADi leaves unused
+The C is CasADi's code generator output, with two post-processing steps: CasADi leaves unused
 parameters (``iw``, ``w``, ``mem``) in every function, which ``-Wextra -Werror`` rejects, so a
-``(void)`` cast of each parameter is inserted at the top of every function body. Every output
+``(void)`` cast of each parameter is inserted at the top of every function body; and
+:func:`~pjnn_sym.single.single_precision` casts floating literals to ``casadi_real`` and types the
+math calls, so that ``-Dcasadi_real=float`` computes in single precision throughout. Every output
 is densified, so each one fills a plain column-major array of its full shape.
 """
 
@@ -21,7 +23,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import __version__, deploy
+from . import __version__, deploy, mcu
+from .single import single_precision
 from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
 from .controller import reference_table
 from .pipeline import Build
@@ -135,7 +138,9 @@ def emit_c(name: str, functions: tuple[ca.Function, ...], banner: str) -> tuple[
         generator.generate(scratch + "/")
         source = Path(scratch, f"{name}.c").read_text()
         header = Path(scratch, f"{name}.h").read_text()
-    return banner + _silence_unused_parameters(source), banner + header
+    # single_precision: literals cast to casadi_real and math calls typed, so that the float
+    # build has no double operation (the double build compiles to the same object code)
+    return banner + single_precision(_silence_unused_parameters(source)), banner + header
 
 
 def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Function, ...]
@@ -296,6 +301,8 @@ def generate(b: Build) -> GeneratedFolder:
         files[f"{name}_api.c"] = (banner + deploy.api_source(b)).encode()
         files[f"{name}_demo.c"] = (banner + deploy.demo_source(b)).encode()
         files["CMakeLists.txt"] = deploy.cmakelists(name).encode()
+        partial = GeneratedFolder(name, files, functions)
+        files.update({f"mcu/{path}": data for path, data in mcu.mcu_files(partial).items()})
     return GeneratedFolder(name, files, functions)
 
 

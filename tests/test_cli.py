@@ -28,7 +28,8 @@ def test_design_script_prints_model_and_writes_folder(tmp_path):
     assert "0.040575" in text
     assert sorted(p.name for p in out.iterdir()) == [
         "CMakeLists.txt", "Makefile", "cart_pendulum.c", "cart_pendulum.h", "cart_pendulum_api.c",
-        "cart_pendulum_api.h", "cart_pendulum_demo.c", "manifest.json", "plan.csv", "plots"]
+        "cart_pendulum_api.h", "cart_pendulum_demo.c", "manifest.json", "mcu", "plan.csv",
+        "plots"]
     assert sorted(p.name for p in (out / "plots").iterdir()) == ["lqr_gains.png", "plan.png"]
 
 

@@ -149,8 +149,10 @@ def test_manifest_describes_every_function(folders, name):
 
 
 def _tracked_files(folder):
-    return {p.name for p in folder.iterdir() if p.is_file() and not p.name.endswith(BUILD_PRODUCTS)
-            and p.name not in codegen.STUDY_OUTPUTS}
+    """Every file of a committed folder but the study's outputs and build products."""
+    return {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file()
+            and not p.name.endswith(BUILD_PRODUCTS)
+            and p.relative_to(folder).parts[0] not in codegen.STUDY_OUTPUTS}
 
 
 @pytest.mark.parametrize("name", DESIGNS)
@@ -198,7 +200,7 @@ def test_atomic_write_leaves_old_folder_intact_on_failure(folders, tmp_path, mon
     assert {p.name: p.read_bytes() for p in target.iterdir()} == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["cart_pendulum"]  # no staging left
     codegen.write(folder, target)
-    assert set(p.name for p in target.iterdir()) == set(folder.files)
+    assert _tracked_files(target) == set(folder.files)
 
 
 def test_refuses_to_replace_a_folder_it_did_not_generate(folders, tmp_path):

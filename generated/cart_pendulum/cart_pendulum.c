@@ -25,6 +25,25 @@ extern "C" {
 #define casadi_real double
 #endif
 
+/* Single precision (pjnn_sym.single): the math functions follow casadi_real, sin when it is
+   double, sinf when it is float (detected when casadi_real is the single token float; define
+   CASADI_REAL_IS_FLOAT to 1 or 0 to decide otherwise). Constants are cast to casadi_real. */
+#ifndef CASADI_REAL_IS_FLOAT
+#define CASADI_REAL_IS_float 1
+#define CASADI_REAL_PASTE(a, b) a ## b
+#define CASADI_REAL_IS(type) CASADI_REAL_PASTE(CASADI_REAL_IS_, type)
+#if CASADI_REAL_IS(casadi_real)
+#define CASADI_REAL_IS_FLOAT 1
+#else
+#define CASADI_REAL_IS_FLOAT 0
+#endif
+#endif
+#if CASADI_REAL_IS_FLOAT
+#define CASADI_REAL_FN(name) name ## f
+#else
+#define CASADI_REAL_FN(name) name
+#endif
+
 #ifndef casadi_int
 #define casadi_int long long int
 #endif
@@ -218,7 +237,7 @@ casadi_real casadi_fmax(casadi_real x, casadi_real y) {
 #if __STDC_VERSION__ < 199901L
   return x>y ? x : y;
 #else
-  return fmax(x, y);
+  return CASADI_REAL_FN(fmax)(x, y);
 #endif
 }
 
@@ -228,7 +247,7 @@ casadi_real casadi_fmin(casadi_real x, casadi_real y) {
 #if __STDC_VERSION__ < 199901L
   return x<y ? x : y;
 #else
-  return fmin(x, y);
+  return CASADI_REAL_FN(fmin)(x, y);
 #endif
 }
 
@@ -239,7 +258,7 @@ void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
     if (x) {
       for (i=0; i<n; ++i) *y++ = *x++;
     } else {
-      for (i=0; i<n; ++i) *y++ = 0.;
+      for (i=0; i<n; ++i) *y++ = (casadi_real)0.;
     }
   }
 }
@@ -4125,15 +4144,15 @@ static const casadi_real casadi_zeros[152] =
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1;
-  a0=2.6299999999999999e+00;
+  a0=(casadi_real)2.6299999999999999e+00;
   if (res[0]!=0) res[0][0]=a0;
-  a0=4.1399999999999999e-02;
+  a0=(casadi_real)4.1399999999999999e-02;
   a1=arg[0]? arg[0][1] : 0;
-  a1=cos(a1);
+  a1=CASADI_REAL_FN(cos)(a1);
   a0=(a0*a1);
   if (res[0]!=0) res[0][1]=a0;
   if (res[0]!=0) res[0][2]=a0;
-  a0=9.9360000000000004e-03;
+  a0=(casadi_real)9.9360000000000004e-03;
   if (res[0]!=0) res[0][3]=a0;
   return 0;
 }
@@ -4221,12 +4240,12 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_mass_matrix_work_bytes(casadi_int *sz_arg
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2;
-  a0=0.;
+  a0=(casadi_real)0.;
   if (res[0]!=0) res[0][0]=a0;
   if (res[0]!=0) res[0][1]=a0;
-  a1=4.1399999999999999e-02;
+  a1=(casadi_real)4.1399999999999999e-02;
   a2=arg[0]? arg[0][1] : 0;
-  a2=sin(a2);
+  a2=CASADI_REAL_FN(sin)(a2);
   a1=(a1*a2);
   a2=arg[1]? arg[1][1] : 0;
   a1=(a1*a2);
@@ -4321,11 +4340,11 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_coriolis_work_bytes(casadi_int *sz_arg, c
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1;
-  a0=0.;
+  a0=(casadi_real)0.;
   if (res[0]!=0) res[0][0]=a0;
-  a0=4.0613400000000005e-01;
+  a0=(casadi_real)4.0613400000000005e-01;
   a1=arg[0]? arg[0][1] : 0;
-  a1=sin(a1);
+  a1=CASADI_REAL_FN(sin)(a1);
   a0=(a0*a1);
   a0=(-a0);
   if (res[0]!=0) res[0][1]=a0;
@@ -4416,25 +4435,25 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[2]? arg[2][0] : 0;
-  a1=4.1399999999999999e-02;
+  a1=(casadi_real)4.1399999999999999e-02;
   a2=arg[0]? arg[0][1] : 0;
-  a3=sin(a2);
+  a3=CASADI_REAL_FN(sin)(a2);
   a3=(a1*a3);
   a4=arg[1]? arg[1][1] : 0;
   a3=(a3*a4);
   a3=(a3*a4);
   a0=(a0+a3);
-  a3=2.6299999999999999e+00;
+  a3=(casadi_real)2.6299999999999999e+00;
   a4=(a0/a3);
-  a5=cos(a2);
+  a5=CASADI_REAL_FN(cos)(a2);
   a1=(a1*a5);
   a3=(a1/a3);
-  a5=4.0613400000000005e-01;
-  a2=sin(a2);
+  a5=(casadi_real)4.0613400000000005e-01;
+  a2=CASADI_REAL_FN(sin)(a2);
   a5=(a5*a2);
   a0=(a3*a0);
   a5=(a5-a0);
-  a0=9.9360000000000004e-03;
+  a0=(casadi_real)9.9360000000000004e-03;
   a1=(a1*a3);
   a0=(a0-a1);
   a5=(a5/a0);
@@ -4532,13 +4551,13 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_forward_dynamics_work_bytes(casadi_int *s
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6;
-  a0=2.6299999999999999e+00;
-  a1=4.1399999999999999e-02;
+  a0=(casadi_real)2.6299999999999999e+00;
+  a1=(casadi_real)4.1399999999999999e-02;
   a2=arg[0]? arg[0][1] : 0;
-  a3=cos(a2);
+  a3=CASADI_REAL_FN(cos)(a2);
   a3=(a1*a3);
   a4=casadi_sq(a3);
-  a5=9.9360000000000004e-03;
+  a5=(casadi_real)9.9360000000000004e-03;
   a4=(a4/a5);
   a0=(a0-a4);
   a4=arg[3]? arg[3][0] : 0;
@@ -4552,9 +4571,9 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a4=(a0*a4);
   a4=(-a4);
   if (res[0]!=0) res[0][1]=a4;
-  a4=0.;
+  a4=(casadi_real)0.;
   if (res[1]!=0) res[1][0]=a4;
-  a4=sin(a2);
+  a4=CASADI_REAL_FN(sin)(a2);
   a1=(a1*a4);
   a4=arg[1]? arg[1][1] : 0;
   a1=(a1*a4);
@@ -4563,8 +4582,8 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a0=(a0/a6);
   if (res[2]!=0) res[2][0]=a0;
   a3=(a3/a5);
-  a5=4.0613400000000005e-01;
-  a2=sin(a2);
+  a5=(casadi_real)4.0613400000000005e-01;
+  a2=CASADI_REAL_FN(sin)(a2);
   a5=(a5*a2);
   a3=(a3*a5);
   if (res[3]!=0) res[3][0]=a3;
@@ -4679,9 +4698,9 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real **res1=res+1, w0, w1, w2, *w3=w+2;
   const casadi_real **arg1=arg+1;
   /* #0: @0 = 22 */
-  w0 = 22.;
+  w0 = (casadi_real)22.;
   /* #1: @1 = 0 */
-  w1 = 0.;
+  w1 = (casadi_real)0.;
   /* #2: @2 = input[0][0] */
   w2 = arg[0] ? arg[0][0] : 0;
   /* #3: @1 = fmax(@1,@2) */
@@ -4810,72 +4829,72 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_reference_gains_work_bytes(casadi_int *sz
 static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1;
-  a0=0.;
+  a0=(casadi_real)0.;
   if (res[0]!=0) res[0][0]=a0;
   if (res[0]!=0) res[0][1]=a0;
   if (res[0]!=0) res[0][2]=a0;
   if (res[0]!=0) res[0][3]=a0;
   if (res[0]!=0) res[0][4]=a0;
   if (res[0]!=0) res[0][5]=a0;
-  a1=-7.7713102500000005e+01;
+  a1=-(casadi_real)7.7713102500000005e+01;
   if (res[0]!=0) res[0][6]=a1;
-  a1=3.4990000000000002e-05;
+  a1=(casadi_real)3.4990000000000002e-05;
   if (res[0]!=0) res[0][7]=a1;
-  a1=-1.1010000000000000e-05;
+  a1=-(casadi_real)1.1010000000000000e-05;
   if (res[0]!=0) res[0][8]=a1;
-  a1=-9.4564299000000007e-01;
+  a1=-(casadi_real)9.4564299000000007e-01;
   if (res[0]!=0) res[0][9]=a1;
-  a1=-1.3720000000000001e-05;
+  a1=-(casadi_real)1.3720000000000001e-05;
   if (res[0]!=0) res[0][10]=a1;
-  a1=1.3707000000000001e-04;
+  a1=(casadi_real)1.3707000000000001e-04;
   if (res[0]!=0) res[0][11]=a1;
-  a1=-9.3100000000000000e-05;
+  a1=-(casadi_real)9.3100000000000000e-05;
   if (res[0]!=0) res[0][12]=a1;
-  a1=-3.0700000000000001e-05;
+  a1=-(casadi_real)3.0700000000000001e-05;
   if (res[0]!=0) res[0][13]=a1;
-  a1=-3.9125000000000000e-04;
+  a1=-(casadi_real)3.9125000000000000e-04;
   if (res[0]!=0) res[0][14]=a1;
-  a1=4.8690000000000003e-05;
+  a1=(casadi_real)4.8690000000000003e-05;
   if (res[0]!=0) res[0][15]=a1;
-  a1=-7.3068188000000001e-01;
+  a1=-(casadi_real)7.3068188000000001e-01;
   if (res[0]!=0) res[0][16]=a1;
-  a1=6.7606000000000003e-04;
+  a1=(casadi_real)6.7606000000000003e-04;
   if (res[0]!=0) res[0][17]=a1;
-  a1=-1.1249700000000001e-03;
+  a1=-(casadi_real)1.1249700000000001e-03;
   if (res[0]!=0) res[0][18]=a1;
-  a1=-3.5733000000000000e-04;
+  a1=-(casadi_real)3.5733000000000000e-04;
   if (res[0]!=0) res[0][19]=a1;
-  a1=-2.4077000000000001e-04;
+  a1=-(casadi_real)2.4077000000000001e-04;
   if (res[0]!=0) res[0][20]=a1;
-  a1=-1.9543810600000000e+01;
+  a1=-(casadi_real)1.9543810600000000e+01;
   if (res[0]!=0) res[0][21]=a1;
-  a1=8.8000000000000004e-06;
+  a1=(casadi_real)8.8000000000000004e-06;
   if (res[0]!=0) res[0][22]=a1;
-  a1=-2.7700000000000002e-06;
+  a1=-(casadi_real)2.7700000000000002e-06;
   if (res[0]!=0) res[0][23]=a1;
-  a1=-2.3781662000000001e-01;
+  a1=-(casadi_real)2.3781662000000001e-01;
   if (res[0]!=0) res[0][24]=a1;
-  a1=-3.4500000000000000e-06;
+  a1=-(casadi_real)3.4500000000000000e-06;
   if (res[0]!=0) res[0][25]=a1;
-  a1=3.4470000000000000e-05;
+  a1=(casadi_real)3.4470000000000000e-05;
   if (res[0]!=0) res[0][26]=a1;
-  a1=-2.3410000000000001e-05;
+  a1=-(casadi_real)2.3410000000000001e-05;
   if (res[0]!=0) res[0][27]=a1;
-  a1=-7.7200000000000006e-06;
+  a1=-(casadi_real)7.7200000000000006e-06;
   if (res[0]!=0) res[0][28]=a1;
-  a1=-9.8389999999999998e-05;
+  a1=-(casadi_real)9.8389999999999998e-05;
   if (res[0]!=0) res[0][29]=a1;
-  a1=1.2240000000000000e-05;
+  a1=(casadi_real)1.2240000000000000e-05;
   if (res[0]!=0) res[0][30]=a1;
-  a1=-1.8375677000000001e-01;
+  a1=-(casadi_real)1.8375677000000001e-01;
   if (res[0]!=0) res[0][31]=a1;
-  a1=1.7002000000000000e-04;
+  a1=(casadi_real)1.7002000000000000e-04;
   if (res[0]!=0) res[0][32]=a1;
-  a1=-2.8291999999999998e-04;
+  a1=-(casadi_real)2.8291999999999998e-04;
   if (res[0]!=0) res[0][33]=a1;
-  a1=-8.9859999999999997e-05;
+  a1=-(casadi_real)8.9859999999999997e-05;
   if (res[0]!=0) res[0][34]=a1;
-  a1=-6.0550000000000001e-05;
+  a1=-(casadi_real)6.0550000000000001e-05;
   if (res[0]!=0) res[0][35]=a1;
   if (res[0]!=0) res[0][36]=a0;
   if (res[0]!=0) res[0][37]=a0;
@@ -4892,207 +4911,207 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][48]=a0;
   if (res[0]!=0) res[0][49]=a0;
   if (res[0]!=0) res[0][50]=a0;
-  a0=-8.6019999999999999e-08;
+  a0=-(casadi_real)8.6019999999999999e-08;
   if (res[0]!=0) res[0][51]=a0;
-  a0=-4.5310999999999996e-07;
+  a0=-(casadi_real)4.5310999999999996e-07;
   if (res[0]!=0) res[0][52]=a0;
-  a0=5.2896999999999995e-07;
+  a0=(casadi_real)5.2896999999999995e-07;
   if (res[0]!=0) res[0][53]=a0;
-  a0=1.6021599999999998e-06;
+  a0=(casadi_real)1.6021599999999998e-06;
   if (res[0]!=0) res[0][54]=a0;
-  a0=-2.1200198559999998e-02;
+  a0=-(casadi_real)2.1200198559999998e-02;
   if (res[0]!=0) res[0][55]=a0;
-  a0=2.7559400000000000e-06;
+  a0=(casadi_real)2.7559400000000000e-06;
   if (res[0]!=0) res[0][56]=a0;
-  a0=3.5172999999999998e-06;
+  a0=(casadi_real)3.5172999999999998e-06;
   if (res[0]!=0) res[0][57]=a0;
-  a0=-2.8427699999999997e-06;
+  a0=-(casadi_real)2.8427699999999997e-06;
   if (res[0]!=0) res[0][58]=a0;
-  a0=-1.4468200000000000e-06;
+  a0=-(casadi_real)1.4468200000000000e-06;
   if (res[0]!=0) res[0][59]=a0;
-  a0=-3.9383699999999999e-06;
+  a0=-(casadi_real)3.9383699999999999e-06;
   if (res[0]!=0) res[0][60]=a0;
-  a0=-6.0161699999999997e-06;
+  a0=-(casadi_real)6.0161699999999997e-06;
   if (res[0]!=0) res[0][61]=a0;
-  a0=-7.8972355899999992e-03;
+  a0=-(casadi_real)7.8972355899999992e-03;
   if (res[0]!=0) res[0][62]=a0;
-  a0=-1.0578259999999999e-05;
+  a0=-(casadi_real)1.0578259999999999e-05;
   if (res[0]!=0) res[0][63]=a0;
-  a0=-8.6976604999999992e-03;
+  a0=-(casadi_real)8.6976604999999992e-03;
   if (res[0]!=0) res[0][64]=a0;
-  a0=-1.4499759999999999e-05;
+  a0=-(casadi_real)1.4499759999999999e-05;
   if (res[0]!=0) res[0][65]=a0;
-  a0=2.4575040790000000e+00;
+  a0=(casadi_real)2.4575040790000000e+00;
   if (res[0]!=0) res[0][66]=a0;
-  a0=-1.1060000000000001e-06;
+  a0=-(casadi_real)1.1060000000000001e-06;
   if (res[0]!=0) res[0][67]=a0;
-  a0=3.4800000000000005e-07;
+  a0=(casadi_real)3.4800000000000005e-07;
   if (res[0]!=0) res[0][68]=a0;
-  a0=2.9903857000000002e-02;
+  a0=(casadi_real)2.9903857000000002e-02;
   if (res[0]!=0) res[0][69]=a0;
-  a0=4.3400000000000005e-07;
+  a0=(casadi_real)4.3400000000000005e-07;
   if (res[0]!=0) res[0][70]=a0;
-  a0=-4.3350000000000000e-06;
+  a0=-(casadi_real)4.3350000000000000e-06;
   if (res[0]!=0) res[0][71]=a0;
-  a0=2.9440000000000001e-06;
+  a0=(casadi_real)2.9440000000000001e-06;
   if (res[0]!=0) res[0][72]=a0;
-  a0=9.7100000000000011e-07;
+  a0=(casadi_real)9.7100000000000011e-07;
   if (res[0]!=0) res[0][73]=a0;
-  a0=1.2372000000000001e-05;
+  a0=(casadi_real)1.2372000000000001e-05;
   if (res[0]!=0) res[0][74]=a0;
-  a0=-1.5400000000000001e-06;
+  a0=-(casadi_real)1.5400000000000001e-06;
   if (res[0]!=0) res[0][75]=a0;
-  a0=2.3106190000000002e-02;
+  a0=(casadi_real)2.3106190000000002e-02;
   if (res[0]!=0) res[0][76]=a0;
-  a0=-2.1379000000000000e-05;
+  a0=-(casadi_real)2.1379000000000000e-05;
   if (res[0]!=0) res[0][77]=a0;
-  a0=3.5575000000000004e-05;
+  a0=(casadi_real)3.5575000000000004e-05;
   if (res[0]!=0) res[0][78]=a0;
-  a0=1.1300000000000000e-05;
+  a0=(casadi_real)1.1300000000000000e-05;
   if (res[0]!=0) res[0][79]=a0;
-  a0=7.6140000000000003e-06;
+  a0=(casadi_real)7.6140000000000003e-06;
   if (res[0]!=0) res[0][80]=a0;
-  a0=8.6000000000000009e-09;
+  a0=(casadi_real)8.6000000000000009e-09;
   if (res[0]!=0) res[0][81]=a0;
-  a0=7.0804062580000005e-01;
+  a0=(casadi_real)7.0804062580000005e-01;
   if (res[0]!=0) res[0][82]=a0;
-  a0=-6.4046000000000005e-06;
+  a0=-(casadi_real)6.4046000000000005e-06;
   if (res[0]!=0) res[0][83]=a0;
-  a0=-8.5920099999999998e-05;
+  a0=-(casadi_real)8.5920099999999998e-05;
   if (res[0]!=0) res[0][84]=a0;
-  a0=2.6260200000000000e-05;
+  a0=(casadi_real)2.6260200000000000e-05;
   if (res[0]!=0) res[0][85]=a0;
-  a0=1.2359500000000001e-05;
+  a0=(casadi_real)1.2359500000000001e-05;
   if (res[0]!=0) res[0][86]=a0;
-  a0=1.6975019760000001e-01;
+  a0=(casadi_real)1.6975019760000001e-01;
   if (res[0]!=0) res[0][87]=a0;
-  a0=-1.1822870000000000e-04;
+  a0=-(casadi_real)1.1822870000000000e-04;
   if (res[0]!=0) res[0][88]=a0;
-  a0=1.2301020000000002e-04;
+  a0=(casadi_real)1.2301020000000002e-04;
   if (res[0]!=0) res[0][89]=a0;
-  a0=1.1195340000000000e-04;
+  a0=(casadi_real)1.1195340000000000e-04;
   if (res[0]!=0) res[0][90]=a0;
-  a0=2.7540010000000001e-04;
+  a0=(casadi_real)2.7540010000000001e-04;
   if (res[0]!=0) res[0][91]=a0;
-  a0=4.1754900000000002e-05;
+  a0=(casadi_real)4.1754900000000002e-05;
   if (res[0]!=0) res[0][92]=a0;
-  a0=6.2889140000000005e-04;
+  a0=(casadi_real)6.2889140000000005e-04;
   if (res[0]!=0) res[0][93]=a0;
-  a0=-7.9216200000000009e-05;
+  a0=-(casadi_real)7.9216200000000009e-05;
   if (res[0]!=0) res[0][94]=a0;
-  a0=-2.1688800000000001e-05;
+  a0=-(casadi_real)2.1688800000000001e-05;
   if (res[0]!=0) res[0][95]=a0;
-  a0=4.3600000000000003e-05;
+  a0=(casadi_real)4.3600000000000003e-05;
   if (res[0]!=0) res[0][96]=a0;
-  a0=-6.4103860299999997e+00;
+  a0=-(casadi_real)6.4103860299999997e+00;
   if (res[0]!=0) res[0][97]=a0;
-  a0=-4.6284416799999999e+00;
+  a0=-(casadi_real)4.6284416799999999e+00;
   if (res[0]!=0) res[0][98]=a0;
-  a0=-2.8791317999999999e-01;
+  a0=-(casadi_real)2.8791317999999999e-01;
   if (res[0]!=0) res[0][99]=a0;
-  a0=1.0501005150000001e+01;
+  a0=(casadi_real)1.0501005150000001e+01;
   if (res[0]!=0) res[0][100]=a0;
-  a0=4.7142698200000002e+00;
+  a0=(casadi_real)4.7142698200000002e+00;
   if (res[0]!=0) res[0][101]=a0;
-  a0=-6.0979000000000003e-04;
+  a0=-(casadi_real)6.0979000000000003e-04;
   if (res[0]!=0) res[0][102]=a0;
-  a0=-4.7657000000000000e-04;
+  a0=-(casadi_real)4.7657000000000000e-04;
   if (res[0]!=0) res[0][103]=a0;
-  a0=-9.9259999999999995e-04;
+  a0=-(casadi_real)9.9259999999999995e-04;
   if (res[0]!=0) res[0][104]=a0;
-  a0=1.7193200000000001e-03;
+  a0=(casadi_real)1.7193200000000001e-03;
   if (res[0]!=0) res[0][105]=a0;
-  a0=-2.3037000000000001e-04;
+  a0=-(casadi_real)2.3037000000000001e-04;
   if (res[0]!=0) res[0][106]=a0;
-  a0=3.4979999999999999e-04;
+  a0=(casadi_real)3.4979999999999999e-04;
   if (res[0]!=0) res[0][107]=a0;
-  a0=1.8664000000000002e-04;
+  a0=(casadi_real)1.8664000000000002e-04;
   if (res[0]!=0) res[0][108]=a0;
-  a0=-6.4740000000000002e-04;
+  a0=-(casadi_real)6.4740000000000002e-04;
   if (res[0]!=0) res[0][109]=a0;
-  a0=-1.7739000000000001e-04;
+  a0=-(casadi_real)1.7739000000000001e-04;
   if (res[0]!=0) res[0][110]=a0;
-  a0=1.6917000000000001e-04;
+  a0=(casadi_real)1.6917000000000001e-04;
   if (res[0]!=0) res[0][111]=a0;
-  a0=1.5295700000000001e-03;
+  a0=(casadi_real)1.5295700000000001e-03;
   if (res[0]!=0) res[0][112]=a0;
-  a0=-7.9934000000000005e-04;
+  a0=-(casadi_real)7.9934000000000005e-04;
   if (res[0]!=0) res[0][113]=a0;
-  a0=-3.8119000000000000e-04;
+  a0=-(casadi_real)3.8119000000000000e-04;
   if (res[0]!=0) res[0][114]=a0;
-  a0=4.1239000000000000e-04;
+  a0=(casadi_real)4.1239000000000000e-04;
   if (res[0]!=0) res[0][115]=a0;
-  a0=-2.1030000000000000e-05;
+  a0=-(casadi_real)2.1030000000000000e-05;
   if (res[0]!=0) res[0][116]=a0;
-  a0=-2.5286329200000002e+00;
+  a0=-(casadi_real)2.5286329200000002e+00;
   if (res[0]!=0) res[0][117]=a0;
-  a0=3.4038800000000002e-03;
+  a0=(casadi_real)3.4038800000000002e-03;
   if (res[0]!=0) res[0][118]=a0;
-  a0=-5.1593100000000003e-03;
+  a0=-(casadi_real)5.1593100000000003e-03;
   if (res[0]!=0) res[0][119]=a0;
-  a0=-7.5120500000000002e-03;
+  a0=-(casadi_real)7.5120500000000002e-03;
   if (res[0]!=0) res[0][120]=a0;
-  a0=4.9118700000000005e-03;
+  a0=(casadi_real)4.9118700000000005e-03;
   if (res[0]!=0) res[0][121]=a0;
-  a0=-1.3363000000000001e-04;
+  a0=-(casadi_real)1.3363000000000001e-04;
   if (res[0]!=0) res[0][122]=a0;
-  a0=-1.8373300000000001e-03;
+  a0=-(casadi_real)1.8373300000000001e-03;
   if (res[0]!=0) res[0][123]=a0;
-  a0=-1.1760200000000001e-03;
+  a0=-(casadi_real)1.1760200000000001e-03;
   if (res[0]!=0) res[0][124]=a0;
-  a0=4.8296999999999999e-04;
+  a0=(casadi_real)4.8296999999999999e-04;
   if (res[0]!=0) res[0][125]=a0;
-  a0=2.6787800000000000e-03;
+  a0=(casadi_real)2.6787800000000000e-03;
   if (res[0]!=0) res[0][126]=a0;
-  a0=1.1382899999999999e-03;
+  a0=(casadi_real)1.1382899999999999e-03;
   if (res[0]!=0) res[0][127]=a0;
-  a0=-7.1053000000000002e-04;
+  a0=-(casadi_real)7.1053000000000002e-04;
   if (res[0]!=0) res[0][128]=a0;
-  a0=-6.9730625000000002e-01;
+  a0=-(casadi_real)6.9730625000000002e-01;
   if (res[0]!=0) res[0][129]=a0;
-  a0=2.6145700000000001e-03;
+  a0=(casadi_real)2.6145700000000001e-03;
   if (res[0]!=0) res[0][130]=a0;
-  a0=-9.7060000000000007e-04;
+  a0=-(casadi_real)9.7060000000000007e-04;
   if (res[0]!=0) res[0][131]=a0;
-  a0=-1.8221076500000000e+00;
+  a0=-(casadi_real)1.8221076500000000e+00;
   if (res[0]!=0) res[0][132]=a0;
-  a0=-6.7007000000000004e-04;
+  a0=-(casadi_real)6.7007000000000004e-04;
   if (res[0]!=0) res[0][133]=a0;
-  a0=-6.5282999999999997e-04;
+  a0=-(casadi_real)6.5282999999999997e-04;
   if (res[0]!=0) res[0][134]=a0;
-  a0=-2.3571700000000000e-03;
+  a0=-(casadi_real)2.3571700000000000e-03;
   if (res[0]!=0) res[0][135]=a0;
-  a0=2.0478400000000000e-03;
+  a0=(casadi_real)2.0478400000000000e-03;
   if (res[0]!=0) res[0][136]=a0;
-  a0=-2.1524000000000001e-03;
+  a0=-(casadi_real)2.1524000000000001e-03;
   if (res[0]!=0) res[0][137]=a0;
-  a0=5.8175900000000001e-03;
+  a0=(casadi_real)5.8175900000000001e-03;
   if (res[0]!=0) res[0][138]=a0;
-  a0=-5.0027915000000001e-01;
+  a0=-(casadi_real)5.0027915000000001e-01;
   if (res[0]!=0) res[0][139]=a0;
-  a0=-6.5131000000000000e-04;
+  a0=-(casadi_real)6.5131000000000000e-04;
   if (res[0]!=0) res[0][140]=a0;
-  a0=2.5519300000000000e-03;
+  a0=(casadi_real)2.5519300000000000e-03;
   if (res[0]!=0) res[0][141]=a0;
-  a0=-1.1766978000000000e-01;
+  a0=-(casadi_real)1.1766978000000000e-01;
   if (res[0]!=0) res[0][142]=a0;
-  a0=3.2438400000000000e-03;
+  a0=(casadi_real)3.2438400000000000e-03;
   if (res[0]!=0) res[0][143]=a0;
-  a0=-7.2372499999999998e-03;
+  a0=-(casadi_real)7.2372499999999998e-03;
   if (res[0]!=0) res[0][144]=a0;
-  a0=-3.1030090000000000e-02;
+  a0=-(casadi_real)3.1030090000000000e-02;
   if (res[0]!=0) res[0][145]=a0;
-  a0=5.1719999999999999e-05;
+  a0=(casadi_real)5.1719999999999999e-05;
   if (res[0]!=0) res[0][146]=a0;
-  a0=-2.7903100000000003e-03;
+  a0=-(casadi_real)2.7903100000000003e-03;
   if (res[0]!=0) res[0][147]=a0;
-  a0=5.1752815100000005e+00;
+  a0=(casadi_real)5.1752815100000005e+00;
   if (res[0]!=0) res[0][148]=a0;
-  a0=5.0452472000000004e-01;
+  a0=(casadi_real)5.0452472000000004e-01;
   if (res[0]!=0) res[0][149]=a0;
-  a0=-2.4481099999999999e-03;
+  a0=-(casadi_real)2.4481099999999999e-03;
   if (res[0]!=0) res[0][150]=a0;
-  a0=1.8537969000000001e+00;
+  a0=(casadi_real)1.8537969000000001e+00;
   if (res[0]!=0) res[0][151]=a0;
   return 0;
 }
@@ -5189,9 +5208,9 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_real **res1=res+1, w0, w1, w2, *w3=w+2;
   const casadi_real **arg1=arg+1;
   /* #0: @0 = 22 */
-  w0 = 22.;
+  w0 = (casadi_real)22.;
   /* #1: @1 = 0 */
-  w1 = 0.;
+  w1 = (casadi_real)0.;
   /* #2: @2 = input[0][0] */
   w2 = arg[0] ? arg[0][0] : 0;
   /* #3: @1 = fmax(@1,@2) */
@@ -5236,11 +5255,11 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   casadi_real a276, a277, a278, a279, a280, a281, a282, a283, a284, a285, a286, a287;
   casadi_real a288, a289, a290;
   a000=arg[0]? arg[0][0] : 0;
-  a001=1.0000000000000000e-03;
+  a001=(casadi_real)1.0000000000000000e-03;
   a002=arg[0]? arg[0][1] : 0;
   a003=(a001*a002);
   a003=(a000+a003);
-  a004=4.9999999999999998e-07;
+  a004=(casadi_real)4.9999999999999998e-07;
   a005=arg[3]? arg[3][0] : 0;
   a006=arg[0]? arg[0][2] : 0;
   a007=arg[3]? arg[3][3] : 0;
@@ -5256,43 +5275,43 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a007=(a007+a010);
   a010=arg[0]? arg[0][96] : 0;
   a011=arg[0]? arg[0][97] : 0;
-  a012=1.0471975511965977e-01;
+  a012=(casadi_real)1.0471975511965977e-01;
   a013=arg[2]? arg[2][0] : 0;
-  a014=sin(a013);
+  a014=CASADI_REAL_FN(sin)(a013);
   a014=(a012*a014);
-  a015=4.1887898379999999e-01;
+  a015=(casadi_real)4.1887898379999999e-01;
   a016=(a014/a015);
-  a016=tanh(a016);
+  a016=CASADI_REAL_FN(tanh)(a016);
   a017=(a011*a016);
   a017=(a010+a017);
   a018=arg[0]? arg[0][98] : 0;
-  a019=cos(a013);
+  a019=CASADI_REAL_FN(cos)(a013);
   a019=(a012*a019);
-  a020=1.2094395099999999e+00;
+  a020=(casadi_real)1.2094395099999999e+00;
   a020=(a019/a020);
-  a020=tanh(a020);
+  a020=CASADI_REAL_FN(tanh)(a020);
   a021=(a018*a020);
   a017=(a017+a021);
   a021=arg[0]? arg[0][99] : 0;
-  a013=sin(a013);
+  a013=CASADI_REAL_FN(sin)(a013);
   a012=(a012*a013);
-  a013=1.2094394970000000e+00;
+  a013=(casadi_real)1.2094394970000000e+00;
   a013=(a012/a013);
   a013=(-a013);
-  a013=tanh(a013);
+  a013=CASADI_REAL_FN(tanh)(a013);
   a022=(a021*a013);
   a017=(a017+a022);
   a022=arg[0]? arg[0][100] : 0;
   a023=arg[1]? arg[1][1] : 0;
   a024=(a023/a015);
-  a024=tanh(a024);
+  a024=CASADI_REAL_FN(tanh)(a024);
   a025=(a022*a024);
   a017=(a017+a025);
   a025=arg[0]? arg[0][101] : 0;
   a026=arg[1]? arg[1][3] : 0;
-  a027=1.2318648340000000e+00;
+  a027=(casadi_real)1.2318648340000000e+00;
   a028=(a026/a027);
-  a028=tanh(a028);
+  a028=CASADI_REAL_FN(tanh)(a028);
   a029=(a025*a028);
   a017=(a017+a029);
   a029=arg[0]? arg[0][102] : 0;
@@ -5555,10 +5574,10 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a006=arg[0]? arg[0][5] : 0;
   a005=(a001*a006);
   a005=(a009+a005);
-  a003=-64.;
+  a003=-(casadi_real)64.;
   a008=(a009-a014);
   a003=(a003*a008);
-  a008=16.;
+  a008=(casadi_real)16.;
   a019=(a006-a019);
   a008=(a008*a019);
   a003=(a003-a008);
@@ -5569,20 +5588,20 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a003=(a001*a003);
   a003=(a006+a003);
   if (res[0]!=0) res[0][5]=a003;
-  a003=-7.7713102500000005e+01;
+  a003=-(casadi_real)7.7713102500000005e+01;
   a005=arg[0]? arg[0][6] : 0;
-  a004=-1000000.;
-  a012=1.5811388000000003e-02;
+  a004=-(casadi_real)1000000.;
+  a012=(casadi_real)1.5811388000000003e-02;
   a008=arg[1]? arg[1][0] : 0;
   a000=(a008-a000);
   a019=(a012*a000);
-  a129=6.4859847999999998e-02;
+  a129=(casadi_real)6.4859847999999998e-02;
   a130=arg[1]? arg[1][2] : 0;
   a002=(a130-a002);
   a129=(a129*a002);
   a019=(a019+a129);
   a129=(a019*a008);
-  a131=2.1767918360000000e+00;
+  a131=(casadi_real)2.1767918360000000e+00;
   a131=(a131*a000);
   a012=(a012*a002);
   a131=(a131+a012);
@@ -5591,21 +5610,21 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a131=(a131+a012);
   a129=(a129*a131);
   a012=(a004*a129);
-  a132=10.;
+  a132=(casadi_real)10.;
   a133=(a005-a003);
   a133=(a132*a133);
   a012=(a012-a133);
   a012=(a001*a012);
   a012=(a005+a012);
   a012=(a012-a003);
-  a133=100.;
+  a133=(casadi_real)100.;
   a134=casadi_sq(a012);
   a135=arg[0]? arg[0][7] : 0;
   a015=(a023/a015);
-  a015=tanh(a015);
+  a015=CASADI_REAL_FN(tanh)(a015);
   a136=(a015*a129);
   a136=(a004*a136);
-  a137=3.4990000000000002e-05;
+  a137=(casadi_real)3.4990000000000002e-05;
   a138=(a135-a137);
   a138=(a132*a138);
   a136=(a136-a138);
@@ -5616,10 +5635,10 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a134=(a134+a138);
   a138=arg[0]? arg[0][8] : 0;
   a027=(a026/a027);
-  a027=tanh(a027);
+  a027=CASADI_REAL_FN(tanh)(a027);
   a139=(a027*a129);
   a139=(a004*a139);
-  a140=-1.1010000000000000e-05;
+  a140=-(casadi_real)1.1010000000000000e-05;
   a141=(a138-a140);
   a141=(a132*a141);
   a139=(a139-a141);
@@ -5632,7 +5651,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a142=casadi_sq(a015);
   a143=(a142*a129);
   a143=(a004*a143);
-  a144=-9.4564299000000007e-01;
+  a144=-(casadi_real)9.4564299000000007e-01;
   a145=(a141-a144);
   a145=(a132*a145);
   a143=(a143-a145);
@@ -5645,7 +5664,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a146=(a015*a027);
   a147=(a146*a129);
   a147=(a004*a147);
-  a148=-1.3720000000000001e-05;
+  a148=-(casadi_real)1.3720000000000001e-05;
   a149=(a145-a148);
   a149=(a132*a149);
   a147=(a147-a149);
@@ -5658,7 +5677,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a150=casadi_sq(a027);
   a151=(a150*a129);
   a151=(a004*a151);
-  a152=1.3707000000000001e-04;
+  a152=(casadi_real)1.3707000000000001e-04;
   a153=(a149-a152);
   a153=(a132*a153);
   a151=(a151-a153);
@@ -5672,7 +5691,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a154=(a015*a154);
   a155=(a154*a129);
   a155=(a004*a155);
-  a156=-9.3100000000000000e-05;
+  a156=-(casadi_real)9.3100000000000000e-05;
   a157=(a153-a156);
   a157=(a132*a157);
   a155=(a155-a157);
@@ -5686,7 +5705,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a158=(a158*a027);
   a159=(a158*a129);
   a159=(a004*a159);
-  a160=-3.0700000000000001e-05;
+  a160=-(casadi_real)3.0700000000000001e-05;
   a161=(a157-a160);
   a161=(a132*a161);
   a159=(a159-a161);
@@ -5700,7 +5719,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a162=(a015*a162);
   a163=(a162*a129);
   a163=(a004*a163);
-  a164=-3.9125000000000000e-04;
+  a164=-(casadi_real)3.9125000000000000e-04;
   a165=(a161-a164);
   a165=(a132*a165);
   a163=(a163-a165);
@@ -5714,7 +5733,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a166=(a027*a166);
   a167=(a166*a129);
   a167=(a004*a167);
-  a168=4.8690000000000003e-05;
+  a168=(casadi_real)4.8690000000000003e-05;
   a169=(a165-a168);
   a169=(a132*a169);
   a167=(a167-a169);
@@ -5728,7 +5747,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a170=casadi_sq(a170);
   a171=(a170*a129);
   a171=(a004*a171);
-  a172=-7.3068188000000001e-01;
+  a172=-(casadi_real)7.3068188000000001e-01;
   a173=(a169-a172);
   a173=(a132*a173);
   a171=(a171-a173);
@@ -5743,7 +5762,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a174=(a174*a027);
   a175=(a174*a129);
   a175=(a004*a175);
-  a176=6.7606000000000003e-04;
+  a176=(casadi_real)6.7606000000000003e-04;
   a177=(a173-a176);
   a177=(a132*a177);
   a175=(a175-a177);
@@ -5758,7 +5777,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a178=(a178*a179);
   a179=(a178*a129);
   a179=(a004*a179);
-  a180=-1.1249700000000001e-03;
+  a180=-(casadi_real)1.1249700000000001e-03;
   a181=(a177-a180);
   a181=(a132*a181);
   a179=(a179-a181);
@@ -5773,7 +5792,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a182=(a015*a182);
   a183=(a182*a129);
   a183=(a004*a183);
-  a184=-3.5733000000000000e-04;
+  a184=-(casadi_real)3.5733000000000000e-04;
   a185=(a181-a184);
   a185=(a132*a185);
   a183=(a183-a185);
@@ -5787,7 +5806,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a186=casadi_sq(a186);
   a129=(a186*a129);
   a129=(a004*a129);
-  a187=-2.4077000000000001e-04;
+  a187=-(casadi_real)2.4077000000000001e-04;
   a188=(a185-a187);
   a188=(a132*a188);
   a129=(a129-a188);
@@ -5800,7 +5819,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a189=(a019*a130);
   a189=(a189*a131);
   a190=(a004*a189);
-  a191=-1.9543810600000000e+01;
+  a191=-(casadi_real)1.9543810600000000e+01;
   a192=(a188-a191);
   a192=(a132*a192);
   a190=(a190-a192);
@@ -5812,7 +5831,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a192=arg[0]? arg[0][22] : 0;
   a193=(a015*a189);
   a193=(a004*a193);
-  a194=8.8000000000000004e-06;
+  a194=(casadi_real)8.8000000000000004e-06;
   a195=(a192-a194);
   a195=(a132*a195);
   a193=(a193-a195);
@@ -5824,7 +5843,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a195=arg[0]? arg[0][23] : 0;
   a196=(a027*a189);
   a196=(a004*a196);
-  a197=-2.7700000000000002e-06;
+  a197=-(casadi_real)2.7700000000000002e-06;
   a198=(a195-a197);
   a198=(a132*a198);
   a196=(a196-a198);
@@ -5836,7 +5855,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a198=arg[0]? arg[0][24] : 0;
   a199=(a142*a189);
   a199=(a004*a199);
-  a200=-2.3781662000000001e-01;
+  a200=-(casadi_real)2.3781662000000001e-01;
   a201=(a198-a200);
   a201=(a132*a201);
   a199=(a199-a201);
@@ -5848,7 +5867,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a201=arg[0]? arg[0][25] : 0;
   a202=(a146*a189);
   a202=(a004*a202);
-  a203=-3.4500000000000000e-06;
+  a203=-(casadi_real)3.4500000000000000e-06;
   a204=(a201-a203);
   a204=(a132*a204);
   a202=(a202-a204);
@@ -5860,7 +5879,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a204=arg[0]? arg[0][26] : 0;
   a205=(a150*a189);
   a205=(a004*a205);
-  a206=3.4470000000000000e-05;
+  a206=(casadi_real)3.4470000000000000e-05;
   a207=(a204-a206);
   a207=(a132*a207);
   a205=(a205-a207);
@@ -5872,7 +5891,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a207=arg[0]? arg[0][27] : 0;
   a208=(a154*a189);
   a208=(a004*a208);
-  a209=-2.3410000000000001e-05;
+  a209=-(casadi_real)2.3410000000000001e-05;
   a210=(a207-a209);
   a210=(a132*a210);
   a208=(a208-a210);
@@ -5884,7 +5903,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a210=arg[0]? arg[0][28] : 0;
   a211=(a158*a189);
   a211=(a004*a211);
-  a212=-7.7200000000000006e-06;
+  a212=-(casadi_real)7.7200000000000006e-06;
   a213=(a210-a212);
   a213=(a132*a213);
   a211=(a211-a213);
@@ -5896,7 +5915,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a213=arg[0]? arg[0][29] : 0;
   a214=(a162*a189);
   a214=(a004*a214);
-  a215=-9.8389999999999998e-05;
+  a215=-(casadi_real)9.8389999999999998e-05;
   a216=(a213-a215);
   a216=(a132*a216);
   a214=(a214-a216);
@@ -5908,7 +5927,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a216=arg[0]? arg[0][30] : 0;
   a217=(a166*a189);
   a217=(a004*a217);
-  a218=1.2240000000000000e-05;
+  a218=(casadi_real)1.2240000000000000e-05;
   a219=(a216-a218);
   a219=(a132*a219);
   a217=(a217-a219);
@@ -5920,7 +5939,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a219=arg[0]? arg[0][31] : 0;
   a220=(a170*a189);
   a220=(a004*a220);
-  a221=-1.8375677000000001e-01;
+  a221=-(casadi_real)1.8375677000000001e-01;
   a222=(a219-a221);
   a222=(a132*a222);
   a220=(a220-a222);
@@ -5932,7 +5951,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a222=arg[0]? arg[0][32] : 0;
   a223=(a174*a189);
   a223=(a004*a223);
-  a224=1.7002000000000000e-04;
+  a224=(casadi_real)1.7002000000000000e-04;
   a225=(a222-a224);
   a225=(a132*a225);
   a223=(a223-a225);
@@ -5944,7 +5963,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a225=arg[0]? arg[0][33] : 0;
   a226=(a178*a189);
   a226=(a004*a226);
-  a227=-2.8291999999999998e-04;
+  a227=-(casadi_real)2.8291999999999998e-04;
   a228=(a225-a227);
   a228=(a132*a228);
   a226=(a226-a228);
@@ -5956,7 +5975,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a228=arg[0]? arg[0][34] : 0;
   a229=(a182*a189);
   a229=(a004*a229);
-  a230=-8.9859999999999997e-05;
+  a230=-(casadi_real)8.9859999999999997e-05;
   a231=(a228-a230);
   a231=(a132*a231);
   a229=(a229-a231);
@@ -5968,7 +5987,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a231=arg[0]? arg[0][35] : 0;
   a189=(a186*a189);
   a189=(a004*a189);
-  a232=-6.0550000000000001e-05;
+  a232=-(casadi_real)6.0550000000000001e-05;
   a233=(a231-a232);
   a233=(a132*a233);
   a189=(a189-a233);
@@ -5977,7 +5996,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a189=(a189-a232);
   a233=casadi_sq(a189);
   a134=(a134+a233);
-  a134=sqrt(a134);
+  a134=CASADI_REAL_FN(sqrt)(a134);
   a134=casadi_fmax(a134,a133);
   a134=(a133/a134);
   a012=(a012*a134);
@@ -6209,7 +6228,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a129=(a019*a026);
   a129=(a129*a131);
   a184=(a004*a129);
-  a183=-8.6019999999999999e-08;
+  a183=-(casadi_real)8.6019999999999999e-08;
   a180=(a187-a183);
   a180=(a132*a180);
   a184=(a184-a180);
@@ -6221,7 +6240,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a180=arg[0]? arg[0][52] : 0;
   a179=(a015*a129);
   a179=(a004*a179);
-  a176=-4.5310999999999996e-07;
+  a176=-(casadi_real)4.5310999999999996e-07;
   a175=(a180-a176);
   a175=(a132*a175);
   a179=(a179-a175);
@@ -6233,7 +6252,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a175=arg[0]? arg[0][53] : 0;
   a172=(a027*a129);
   a172=(a004*a172);
-  a171=5.2896999999999995e-07;
+  a171=(casadi_real)5.2896999999999995e-07;
   a168=(a175-a171);
   a168=(a132*a168);
   a172=(a172-a168);
@@ -6245,7 +6264,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a168=arg[0]? arg[0][54] : 0;
   a167=(a142*a129);
   a167=(a004*a167);
-  a164=1.6021599999999998e-06;
+  a164=(casadi_real)1.6021599999999998e-06;
   a163=(a168-a164);
   a163=(a132*a163);
   a167=(a167-a163);
@@ -6257,7 +6276,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a163=arg[0]? arg[0][55] : 0;
   a160=(a146*a129);
   a160=(a004*a160);
-  a159=-2.1200198559999998e-02;
+  a159=-(casadi_real)2.1200198559999998e-02;
   a156=(a163-a159);
   a156=(a132*a156);
   a160=(a160-a156);
@@ -6269,7 +6288,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a156=arg[0]? arg[0][56] : 0;
   a155=(a150*a129);
   a155=(a004*a155);
-  a152=2.7559400000000000e-06;
+  a152=(casadi_real)2.7559400000000000e-06;
   a151=(a156-a152);
   a151=(a132*a151);
   a155=(a155-a151);
@@ -6281,7 +6300,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a151=arg[0]? arg[0][57] : 0;
   a148=(a154*a129);
   a148=(a004*a148);
-  a147=3.5172999999999998e-06;
+  a147=(casadi_real)3.5172999999999998e-06;
   a144=(a151-a147);
   a144=(a132*a144);
   a148=(a148-a144);
@@ -6293,7 +6312,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a144=arg[0]? arg[0][58] : 0;
   a143=(a158*a129);
   a143=(a004*a143);
-  a140=-2.8427699999999997e-06;
+  a140=-(casadi_real)2.8427699999999997e-06;
   a139=(a144-a140);
   a139=(a132*a139);
   a143=(a143-a139);
@@ -6305,7 +6324,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a139=arg[0]? arg[0][59] : 0;
   a137=(a162*a129);
   a137=(a004*a137);
-  a136=-1.4468200000000000e-06;
+  a136=-(casadi_real)1.4468200000000000e-06;
   a003=(a139-a136);
   a003=(a132*a003);
   a137=(a137-a003);
@@ -6317,7 +6336,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a003=arg[0]? arg[0][60] : 0;
   a012=(a166*a129);
   a012=(a004*a012);
-  a233=-3.9383699999999999e-06;
+  a233=-(casadi_real)3.9383699999999999e-06;
   a234=(a003-a233);
   a234=(a132*a234);
   a012=(a012-a234);
@@ -6329,7 +6348,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a234=arg[0]? arg[0][61] : 0;
   a235=(a170*a129);
   a235=(a004*a235);
-  a236=-6.0161699999999997e-06;
+  a236=-(casadi_real)6.0161699999999997e-06;
   a237=(a234-a236);
   a237=(a132*a237);
   a235=(a235-a237);
@@ -6341,7 +6360,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a237=arg[0]? arg[0][62] : 0;
   a238=(a174*a129);
   a238=(a004*a238);
-  a239=-7.8972355899999992e-03;
+  a239=-(casadi_real)7.8972355899999992e-03;
   a240=(a237-a239);
   a240=(a132*a240);
   a238=(a238-a240);
@@ -6353,7 +6372,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a240=arg[0]? arg[0][63] : 0;
   a241=(a178*a129);
   a241=(a004*a241);
-  a242=-1.0578259999999999e-05;
+  a242=-(casadi_real)1.0578259999999999e-05;
   a243=(a240-a242);
   a243=(a132*a243);
   a241=(a241-a243);
@@ -6365,7 +6384,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a243=arg[0]? arg[0][64] : 0;
   a244=(a182*a129);
   a244=(a004*a244);
-  a245=-8.6976604999999992e-03;
+  a245=-(casadi_real)8.6976604999999992e-03;
   a246=(a243-a245);
   a246=(a132*a246);
   a244=(a244-a246);
@@ -6377,7 +6396,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a246=arg[0]? arg[0][65] : 0;
   a129=(a186*a129);
   a129=(a004*a129);
-  a247=-1.4499759999999999e-05;
+  a247=-(casadi_real)1.4499759999999999e-05;
   a248=(a246-a247);
   a248=(a132*a248);
   a129=(a129-a248);
@@ -6386,7 +6405,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a129=(a129-a247);
   a248=casadi_sq(a129);
   a230=(a230+a248);
-  a230=sqrt(a230);
+  a230=CASADI_REAL_FN(sqrt)(a230);
   a230=casadi_fmax(a230,a133);
   a230=(a133/a230);
   a134=(a134*a230);
@@ -6464,7 +6483,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a129=(a129*a230);
   a247=(a247+a129);
   if (res[0]!=0) res[0][65]=a247;
-  a247=2.4575040790000000e+00;
+  a247=(casadi_real)2.4575040790000000e+00;
   a129=arg[0]? arg[0][66] : 0;
   a230=(a019*a007);
   a230=(a230*a131);
@@ -6479,7 +6498,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a242=arg[0]? arg[0][67] : 0;
   a241=(a015*a230);
   a241=(a004*a241);
-  a239=-1.1060000000000001e-06;
+  a239=-(casadi_real)1.1060000000000001e-06;
   a238=(a242-a239);
   a238=(a132*a238);
   a241=(a241-a238);
@@ -6491,7 +6510,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a238=arg[0]? arg[0][68] : 0;
   a236=(a027*a230);
   a236=(a004*a236);
-  a235=3.4800000000000005e-07;
+  a235=(casadi_real)3.4800000000000005e-07;
   a233=(a238-a235);
   a233=(a132*a233);
   a236=(a236-a233);
@@ -6503,7 +6522,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a233=arg[0]? arg[0][69] : 0;
   a012=(a142*a230);
   a012=(a004*a012);
-  a136=2.9903857000000002e-02;
+  a136=(casadi_real)2.9903857000000002e-02;
   a137=(a233-a136);
   a137=(a132*a137);
   a012=(a012-a137);
@@ -6515,7 +6534,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a137=arg[0]? arg[0][70] : 0;
   a140=(a146*a230);
   a140=(a004*a140);
-  a143=4.3400000000000005e-07;
+  a143=(casadi_real)4.3400000000000005e-07;
   a147=(a137-a143);
   a147=(a132*a147);
   a140=(a140-a147);
@@ -6527,7 +6546,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a147=arg[0]? arg[0][71] : 0;
   a148=(a150*a230);
   a148=(a004*a148);
-  a152=-4.3350000000000000e-06;
+  a152=-(casadi_real)4.3350000000000000e-06;
   a155=(a147-a152);
   a155=(a132*a155);
   a148=(a148-a155);
@@ -6539,7 +6558,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a155=arg[0]? arg[0][72] : 0;
   a159=(a154*a230);
   a159=(a004*a159);
-  a160=2.9440000000000001e-06;
+  a160=(casadi_real)2.9440000000000001e-06;
   a164=(a155-a160);
   a164=(a132*a164);
   a159=(a159-a164);
@@ -6551,7 +6570,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a164=arg[0]? arg[0][73] : 0;
   a167=(a158*a230);
   a167=(a004*a167);
-  a171=9.7100000000000011e-07;
+  a171=(casadi_real)9.7100000000000011e-07;
   a172=(a164-a171);
   a172=(a132*a172);
   a167=(a167-a172);
@@ -6563,7 +6582,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a172=arg[0]? arg[0][74] : 0;
   a176=(a162*a230);
   a176=(a004*a176);
-  a179=1.2372000000000001e-05;
+  a179=(casadi_real)1.2372000000000001e-05;
   a183=(a172-a179);
   a183=(a132*a183);
   a176=(a176-a183);
@@ -6575,7 +6594,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a183=arg[0]? arg[0][75] : 0;
   a184=(a166*a230);
   a184=(a004*a184);
-  a189=-1.5400000000000001e-06;
+  a189=-(casadi_real)1.5400000000000001e-06;
   a191=(a183-a189);
   a191=(a132*a191);
   a184=(a184-a191);
@@ -6587,7 +6606,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a191=arg[0]? arg[0][76] : 0;
   a194=(a170*a230);
   a194=(a004*a194);
-  a197=2.3106190000000002e-02;
+  a197=(casadi_real)2.3106190000000002e-02;
   a200=(a191-a197);
   a200=(a132*a200);
   a194=(a194-a200);
@@ -6599,7 +6618,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a200=arg[0]? arg[0][77] : 0;
   a203=(a174*a230);
   a203=(a004*a203);
-  a206=-2.1379000000000000e-05;
+  a206=-(casadi_real)2.1379000000000000e-05;
   a209=(a200-a206);
   a209=(a132*a209);
   a203=(a203-a209);
@@ -6611,7 +6630,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a209=arg[0]? arg[0][78] : 0;
   a212=(a178*a230);
   a212=(a004*a212);
-  a215=3.5575000000000004e-05;
+  a215=(casadi_real)3.5575000000000004e-05;
   a218=(a209-a215);
   a218=(a132*a218);
   a212=(a212-a218);
@@ -6623,7 +6642,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a218=arg[0]? arg[0][79] : 0;
   a221=(a182*a230);
   a221=(a004*a221);
-  a224=1.1300000000000000e-05;
+  a224=(casadi_real)1.1300000000000000e-05;
   a227=(a218-a224);
   a227=(a132*a227);
   a221=(a221-a227);
@@ -6635,7 +6654,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a227=arg[0]? arg[0][80] : 0;
   a230=(a186*a230);
   a230=(a004*a230);
-  a134=7.6140000000000003e-06;
+  a134=(casadi_real)7.6140000000000003e-06;
   a248=(a227-a134);
   a248=(a132*a248);
   a230=(a230-a248);
@@ -6644,7 +6663,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a230=(a230-a134);
   a248=casadi_sq(a230);
   a244=(a244+a248);
-  a244=sqrt(a244);
+  a244=CASADI_REAL_FN(sqrt)(a244);
   a244=casadi_fmax(a244,a133);
   a244=(a133/a244);
   a245=(a245*a244);
@@ -6692,7 +6711,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a230=(a230*a244);
   a134=(a134+a230);
   if (res[0]!=0) res[0][80]=a134;
-  a134=8.6000000000000009e-09;
+  a134=(casadi_real)8.6000000000000009e-09;
   a230=arg[0]? arg[0][81] : 0;
   a244=(a019*a131);
   a224=(a004*a244);
@@ -6706,7 +6725,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a215=arg[0]? arg[0][82] : 0;
   a212=(a015*a244);
   a212=(a004*a212);
-  a206=7.0804062580000005e-01;
+  a206=(casadi_real)7.0804062580000005e-01;
   a203=(a215-a206);
   a203=(a132*a203);
   a212=(a212-a203);
@@ -6718,7 +6737,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a203=arg[0]? arg[0][83] : 0;
   a197=(a027*a244);
   a197=(a004*a197);
-  a194=-6.4046000000000005e-06;
+  a194=-(casadi_real)6.4046000000000005e-06;
   a189=(a203-a194);
   a189=(a132*a189);
   a197=(a197-a189);
@@ -6730,7 +6749,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a189=arg[0]? arg[0][84] : 0;
   a184=(a142*a244);
   a184=(a004*a184);
-  a179=-8.5920099999999998e-05;
+  a179=-(casadi_real)8.5920099999999998e-05;
   a176=(a189-a179);
   a176=(a132*a176);
   a184=(a184-a176);
@@ -6742,7 +6761,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a176=arg[0]? arg[0][85] : 0;
   a171=(a146*a244);
   a171=(a004*a171);
-  a167=2.6260200000000000e-05;
+  a167=(casadi_real)2.6260200000000000e-05;
   a160=(a176-a167);
   a160=(a132*a160);
   a171=(a171-a160);
@@ -6754,7 +6773,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a160=arg[0]? arg[0][86] : 0;
   a159=(a150*a244);
   a159=(a004*a159);
-  a152=1.2359500000000001e-05;
+  a152=(casadi_real)1.2359500000000001e-05;
   a148=(a160-a152);
   a148=(a132*a148);
   a159=(a159-a148);
@@ -6766,7 +6785,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a148=arg[0]? arg[0][87] : 0;
   a143=(a154*a244);
   a143=(a004*a143);
-  a140=1.6975019760000001e-01;
+  a140=(casadi_real)1.6975019760000001e-01;
   a136=(a148-a140);
   a136=(a132*a136);
   a143=(a143-a136);
@@ -6778,7 +6797,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a136=arg[0]? arg[0][88] : 0;
   a012=(a158*a244);
   a012=(a004*a012);
-  a235=-1.1822870000000000e-04;
+  a235=-(casadi_real)1.1822870000000000e-04;
   a236=(a136-a235);
   a236=(a132*a236);
   a012=(a012-a236);
@@ -6790,7 +6809,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a236=arg[0]? arg[0][89] : 0;
   a239=(a162*a244);
   a239=(a004*a239);
-  a241=1.2301020000000002e-04;
+  a241=(casadi_real)1.2301020000000002e-04;
   a247=(a236-a241);
   a247=(a132*a247);
   a239=(a239-a247);
@@ -6802,7 +6821,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a247=arg[0]? arg[0][90] : 0;
   a245=(a166*a244);
   a245=(a004*a245);
-  a248=1.1195340000000000e-04;
+  a248=(casadi_real)1.1195340000000000e-04;
   a249=(a247-a248);
   a249=(a132*a249);
   a245=(a245-a249);
@@ -6814,7 +6833,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a249=arg[0]? arg[0][91] : 0;
   a250=(a170*a244);
   a250=(a004*a250);
-  a251=2.7540010000000001e-04;
+  a251=(casadi_real)2.7540010000000001e-04;
   a252=(a249-a251);
   a252=(a132*a252);
   a250=(a250-a252);
@@ -6826,7 +6845,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a252=arg[0]? arg[0][92] : 0;
   a253=(a174*a244);
   a253=(a004*a253);
-  a254=4.1754900000000002e-05;
+  a254=(casadi_real)4.1754900000000002e-05;
   a255=(a252-a254);
   a255=(a132*a255);
   a253=(a253-a255);
@@ -6838,7 +6857,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a255=arg[0]? arg[0][93] : 0;
   a256=(a178*a244);
   a256=(a004*a256);
-  a257=6.2889140000000005e-04;
+  a257=(casadi_real)6.2889140000000005e-04;
   a258=(a255-a257);
   a258=(a132*a258);
   a256=(a256-a258);
@@ -6850,7 +6869,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a258=arg[0]? arg[0][94] : 0;
   a259=(a182*a244);
   a259=(a004*a259);
-  a260=-7.9216200000000009e-05;
+  a260=-(casadi_real)7.9216200000000009e-05;
   a261=(a258-a260);
   a261=(a132*a261);
   a259=(a259-a261);
@@ -6862,7 +6881,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a261=arg[0]? arg[0][95] : 0;
   a244=(a186*a244);
   a004=(a004*a244);
-  a244=-2.1688800000000001e-05;
+  a244=-(casadi_real)2.1688800000000001e-05;
   a262=(a261-a244);
   a262=(a132*a262);
   a004=(a004-a262);
@@ -6871,7 +6890,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a004=(a004-a244);
   a262=casadi_sq(a004);
   a221=(a221+a262);
-  a221=sqrt(a221);
+  a221=CASADI_REAL_FN(sqrt)(a221);
   a221=casadi_fmax(a221,a133);
   a221=(a133/a221);
   a224=(a224*a221);
@@ -6919,12 +6938,12 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a004=(a004*a221);
   a244=(a244+a004);
   if (res[0]!=0) res[0][95]=a244;
-  a244=4.3600000000000003e-05;
-  a004=10000.;
-  a221=7.8125000000000000e-03;
+  a244=(casadi_real)4.3600000000000003e-05;
+  a004=(casadi_real)10000.;
+  a221=(casadi_real)7.8125000000000000e-03;
   a009=(a023-a009);
   a221=(a221*a009);
-  a260=3.1738281000000000e-02;
+  a260=(casadi_real)3.1738281000000000e-02;
   a006=(a026-a006);
   a260=(a260*a006);
   a221=(a221+a260);
@@ -6938,7 +6957,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=casadi_sq(a260);
   a016=(a016*a221);
   a016=(a004*a016);
-  a257=-6.4103860299999997e+00;
+  a257=-(casadi_real)6.4103860299999997e+00;
   a256=(a011-a257);
   a256=(a132*a256);
   a016=(a016-a256);
@@ -6949,7 +6968,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a256);
   a020=(a020*a221);
   a020=(a004*a020);
-  a256=-4.6284416799999999e+00;
+  a256=-(casadi_real)4.6284416799999999e+00;
   a254=(a018-a256);
   a254=(a132*a254);
   a020=(a020-a254);
@@ -6960,7 +6979,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a254);
   a013=(a013*a221);
   a013=(a004*a013);
-  a254=-2.8791317999999999e-01;
+  a254=-(casadi_real)2.8791317999999999e-01;
   a253=(a021-a254);
   a253=(a132*a253);
   a013=(a013-a253);
@@ -6971,7 +6990,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a253);
   a024=(a024*a221);
   a024=(a004*a024);
-  a253=1.0501005150000001e+01;
+  a253=(casadi_real)1.0501005150000001e+01;
   a251=(a022-a253);
   a251=(a132*a251);
   a024=(a024-a251);
@@ -6982,7 +7001,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a251);
   a028=(a028*a221);
   a028=(a004*a028);
-  a251=4.7142698200000002e+00;
+  a251=(casadi_real)4.7142698200000002e+00;
   a250=(a025-a251);
   a250=(a132*a250);
   a028=(a028-a250);
@@ -6993,7 +7012,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a250);
   a030=(a030*a221);
   a030=(a004*a030);
-  a250=-6.0979000000000003e-04;
+  a250=-(casadi_real)6.0979000000000003e-04;
   a248=(a029-a250);
   a248=(a132*a248);
   a030=(a030-a248);
@@ -7004,7 +7023,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a248);
   a032=(a032*a221);
   a032=(a004*a032);
-  a248=-4.7657000000000000e-04;
+  a248=-(casadi_real)4.7657000000000000e-04;
   a245=(a031-a248);
   a245=(a132*a245);
   a032=(a032-a245);
@@ -7015,7 +7034,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a245);
   a034=(a034*a221);
   a034=(a004*a034);
-  a245=-9.9259999999999995e-04;
+  a245=-(casadi_real)9.9259999999999995e-04;
   a241=(a033-a245);
   a241=(a132*a241);
   a034=(a034-a241);
@@ -7026,7 +7045,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a241);
   a036=(a036*a221);
   a036=(a004*a036);
-  a241=1.7193200000000001e-03;
+  a241=(casadi_real)1.7193200000000001e-03;
   a239=(a035-a241);
   a239=(a132*a239);
   a036=(a036-a239);
@@ -7037,7 +7056,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a239);
   a038=(a038*a221);
   a038=(a004*a038);
-  a239=-2.3037000000000001e-04;
+  a239=-(casadi_real)2.3037000000000001e-04;
   a235=(a037-a239);
   a235=(a132*a235);
   a038=(a038-a235);
@@ -7048,7 +7067,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a235);
   a040=(a040*a221);
   a040=(a004*a040);
-  a235=3.4979999999999999e-04;
+  a235=(casadi_real)3.4979999999999999e-04;
   a012=(a039-a235);
   a012=(a132*a012);
   a040=(a040-a012);
@@ -7059,7 +7078,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a012);
   a042=(a042*a221);
   a042=(a004*a042);
-  a012=1.8664000000000002e-04;
+  a012=(casadi_real)1.8664000000000002e-04;
   a140=(a041-a012);
   a140=(a132*a140);
   a042=(a042-a140);
@@ -7070,7 +7089,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a140);
   a044=(a044*a221);
   a044=(a004*a044);
-  a140=-6.4740000000000002e-04;
+  a140=-(casadi_real)6.4740000000000002e-04;
   a143=(a043-a140);
   a143=(a132*a143);
   a044=(a044-a143);
@@ -7081,7 +7100,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a143);
   a046=(a046*a221);
   a046=(a004*a046);
-  a143=-1.7739000000000001e-04;
+  a143=-(casadi_real)1.7739000000000001e-04;
   a152=(a045-a143);
   a152=(a132*a152);
   a046=(a046-a152);
@@ -7092,7 +7111,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a152);
   a048=(a048*a221);
   a048=(a004*a048);
-  a152=1.6917000000000001e-04;
+  a152=(casadi_real)1.6917000000000001e-04;
   a159=(a047-a152);
   a159=(a132*a159);
   a048=(a048-a159);
@@ -7103,7 +7122,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a159);
   a050=(a050*a221);
   a050=(a004*a050);
-  a159=1.5295700000000001e-03;
+  a159=(casadi_real)1.5295700000000001e-03;
   a167=(a049-a159);
   a167=(a132*a167);
   a050=(a050-a167);
@@ -7114,7 +7133,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a167);
   a052=(a052*a221);
   a052=(a004*a052);
-  a167=-7.9934000000000005e-04;
+  a167=-(casadi_real)7.9934000000000005e-04;
   a171=(a051-a167);
   a171=(a132*a171);
   a052=(a052-a171);
@@ -7125,7 +7144,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a171);
   a054=(a054*a221);
   a054=(a004*a054);
-  a171=-3.8119000000000000e-04;
+  a171=-(casadi_real)3.8119000000000000e-04;
   a179=(a053-a171);
   a179=(a132*a179);
   a054=(a054-a179);
@@ -7136,7 +7155,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a179);
   a056=(a056*a221);
   a056=(a004*a056);
-  a179=4.1239000000000000e-04;
+  a179=(casadi_real)4.1239000000000000e-04;
   a184=(a055-a179);
   a184=(a132*a184);
   a056=(a056-a184);
@@ -7147,7 +7166,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a184);
   a058=(a058*a221);
   a058=(a004*a058);
-  a184=-2.1030000000000000e-05;
+  a184=-(casadi_real)2.1030000000000000e-05;
   a194=(a057-a184);
   a194=(a132*a194);
   a058=(a058-a194);
@@ -7158,7 +7177,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a194);
   a060=(a060*a221);
   a060=(a004*a060);
-  a194=-2.5286329200000002e+00;
+  a194=-(casadi_real)2.5286329200000002e+00;
   a197=(a059-a194);
   a197=(a132*a197);
   a060=(a060-a197);
@@ -7169,7 +7188,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a197);
   a062=(a062*a221);
   a062=(a004*a062);
-  a197=3.4038800000000002e-03;
+  a197=(casadi_real)3.4038800000000002e-03;
   a206=(a061-a197);
   a206=(a132*a206);
   a062=(a062-a206);
@@ -7180,7 +7199,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a206);
   a064=(a064*a221);
   a064=(a004*a064);
-  a206=-5.1593100000000003e-03;
+  a206=-(casadi_real)5.1593100000000003e-03;
   a212=(a063-a206);
   a212=(a132*a212);
   a064=(a064-a212);
@@ -7191,7 +7210,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a212);
   a066=(a066*a221);
   a066=(a004*a066);
-  a212=-7.5120500000000002e-03;
+  a212=-(casadi_real)7.5120500000000002e-03;
   a134=(a065-a212);
   a134=(a132*a134);
   a066=(a066-a134);
@@ -7202,7 +7221,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a134);
   a068=(a068*a221);
   a068=(a004*a068);
-  a134=4.9118700000000005e-03;
+  a134=(casadi_real)4.9118700000000005e-03;
   a224=(a067-a134);
   a224=(a132*a224);
   a068=(a068-a224);
@@ -7213,7 +7232,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a224);
   a070=(a070*a221);
   a070=(a004*a070);
-  a224=-1.3363000000000001e-04;
+  a224=-(casadi_real)1.3363000000000001e-04;
   a262=(a069-a224);
   a262=(a132*a262);
   a070=(a070-a262);
@@ -7224,7 +7243,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a262);
   a072=(a072*a221);
   a072=(a004*a072);
-  a262=-1.8373300000000001e-03;
+  a262=-(casadi_real)1.8373300000000001e-03;
   a263=(a071-a262);
   a263=(a132*a263);
   a072=(a072-a263);
@@ -7235,7 +7254,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a263);
   a074=(a074*a221);
   a074=(a004*a074);
-  a263=-1.1760200000000001e-03;
+  a263=-(casadi_real)1.1760200000000001e-03;
   a264=(a073-a263);
   a264=(a132*a264);
   a074=(a074-a264);
@@ -7246,7 +7265,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a264);
   a076=(a076*a221);
   a076=(a004*a076);
-  a264=4.8296999999999999e-04;
+  a264=(casadi_real)4.8296999999999999e-04;
   a265=(a075-a264);
   a265=(a132*a265);
   a076=(a076-a265);
@@ -7257,7 +7276,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a265);
   a078=(a078*a221);
   a078=(a004*a078);
-  a265=2.6787800000000000e-03;
+  a265=(casadi_real)2.6787800000000000e-03;
   a266=(a077-a265);
   a266=(a132*a266);
   a078=(a078-a266);
@@ -7268,7 +7287,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a266);
   a080=(a080*a221);
   a080=(a004*a080);
-  a266=1.1382899999999999e-03;
+  a266=(casadi_real)1.1382899999999999e-03;
   a267=(a079-a266);
   a267=(a132*a267);
   a080=(a080-a267);
@@ -7279,7 +7298,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a267);
   a082=(a082*a221);
   a082=(a004*a082);
-  a267=-7.1053000000000002e-04;
+  a267=-(casadi_real)7.1053000000000002e-04;
   a268=(a081-a267);
   a268=(a132*a268);
   a082=(a082-a268);
@@ -7290,7 +7309,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a268);
   a084=(a084*a221);
   a084=(a004*a084);
-  a268=-6.9730625000000002e-01;
+  a268=-(casadi_real)6.9730625000000002e-01;
   a269=(a083-a268);
   a269=(a132*a269);
   a084=(a084-a269);
@@ -7301,7 +7320,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a269);
   a086=(a086*a221);
   a086=(a004*a086);
-  a269=2.6145700000000001e-03;
+  a269=(casadi_real)2.6145700000000001e-03;
   a270=(a085-a269);
   a270=(a132*a270);
   a086=(a086-a270);
@@ -7312,7 +7331,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a270);
   a088=(a088*a221);
   a088=(a004*a088);
-  a270=-9.7060000000000007e-04;
+  a270=-(casadi_real)9.7060000000000007e-04;
   a271=(a087-a270);
   a271=(a132*a271);
   a088=(a088-a271);
@@ -7323,7 +7342,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a271);
   a090=(a090*a221);
   a090=(a004*a090);
-  a271=-1.8221076500000000e+00;
+  a271=-(casadi_real)1.8221076500000000e+00;
   a272=(a089-a271);
   a272=(a132*a272);
   a090=(a090-a272);
@@ -7334,7 +7353,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a272);
   a092=(a092*a221);
   a092=(a004*a092);
-  a272=-6.7007000000000004e-04;
+  a272=-(casadi_real)6.7007000000000004e-04;
   a273=(a091-a272);
   a273=(a132*a273);
   a092=(a092-a273);
@@ -7345,7 +7364,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a273);
   a094=(a094*a221);
   a094=(a004*a094);
-  a273=-6.5282999999999997e-04;
+  a273=-(casadi_real)6.5282999999999997e-04;
   a274=(a093-a273);
   a274=(a132*a274);
   a094=(a094-a274);
@@ -7356,7 +7375,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a274);
   a096=(a096*a221);
   a096=(a004*a096);
-  a274=-2.3571700000000000e-03;
+  a274=-(casadi_real)2.3571700000000000e-03;
   a275=(a095-a274);
   a275=(a132*a275);
   a096=(a096-a275);
@@ -7367,7 +7386,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a275);
   a098=(a098*a221);
   a098=(a004*a098);
-  a275=2.0478400000000000e-03;
+  a275=(casadi_real)2.0478400000000000e-03;
   a276=(a097-a275);
   a276=(a132*a276);
   a098=(a098-a276);
@@ -7378,7 +7397,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a276);
   a100=(a100*a221);
   a100=(a004*a100);
-  a276=-2.1524000000000001e-03;
+  a276=-(casadi_real)2.1524000000000001e-03;
   a277=(a099-a276);
   a277=(a132*a277);
   a100=(a100-a277);
@@ -7389,7 +7408,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a277);
   a102=(a102*a221);
   a102=(a004*a102);
-  a277=5.8175900000000001e-03;
+  a277=(casadi_real)5.8175900000000001e-03;
   a278=(a101-a277);
   a278=(a132*a278);
   a102=(a102-a278);
@@ -7400,7 +7419,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a278);
   a104=(a104*a221);
   a104=(a004*a104);
-  a278=-5.0027915000000001e-01;
+  a278=-(casadi_real)5.0027915000000001e-01;
   a279=(a103-a278);
   a279=(a132*a279);
   a104=(a104-a279);
@@ -7411,7 +7430,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a279);
   a106=(a106*a221);
   a106=(a004*a106);
-  a279=-6.5131000000000000e-04;
+  a279=-(casadi_real)6.5131000000000000e-04;
   a280=(a105-a279);
   a280=(a132*a280);
   a106=(a106-a280);
@@ -7422,7 +7441,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a280);
   a108=(a108*a221);
   a108=(a004*a108);
-  a280=2.5519300000000000e-03;
+  a280=(casadi_real)2.5519300000000000e-03;
   a281=(a107-a280);
   a281=(a132*a281);
   a108=(a108-a281);
@@ -7433,7 +7452,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a281);
   a110=(a110*a221);
   a110=(a004*a110);
-  a281=-1.1766978000000000e-01;
+  a281=-(casadi_real)1.1766978000000000e-01;
   a282=(a109-a281);
   a282=(a132*a282);
   a110=(a110-a282);
@@ -7444,7 +7463,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a282);
   a112=(a112*a221);
   a112=(a004*a112);
-  a282=3.2438400000000000e-03;
+  a282=(casadi_real)3.2438400000000000e-03;
   a283=(a111-a282);
   a283=(a132*a283);
   a112=(a112-a283);
@@ -7455,7 +7474,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a283);
   a114=(a114*a221);
   a114=(a004*a114);
-  a283=-7.2372499999999998e-03;
+  a283=-(casadi_real)7.2372499999999998e-03;
   a284=(a113-a283);
   a284=(a132*a284);
   a114=(a114-a284);
@@ -7466,7 +7485,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a284);
   a116=(a116*a221);
   a116=(a004*a116);
-  a284=-3.1030090000000000e-02;
+  a284=-(casadi_real)3.1030090000000000e-02;
   a285=(a115-a284);
   a285=(a132*a285);
   a116=(a116-a285);
@@ -7477,7 +7496,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a285);
   a118=(a118*a221);
   a118=(a004*a118);
-  a285=5.1719999999999999e-05;
+  a285=(casadi_real)5.1719999999999999e-05;
   a286=(a117-a285);
   a286=(a132*a286);
   a118=(a118-a286);
@@ -7488,7 +7507,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a286);
   a120=(a120*a221);
   a120=(a004*a120);
-  a286=-2.7903100000000003e-03;
+  a286=-(casadi_real)2.7903100000000003e-03;
   a287=(a119-a286);
   a287=(a132*a287);
   a120=(a120-a287);
@@ -7499,7 +7518,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a287);
   a122=(a122*a221);
   a122=(a004*a122);
-  a287=5.1752815100000005e+00;
+  a287=(casadi_real)5.1752815100000005e+00;
   a288=(a121-a287);
   a288=(a132*a288);
   a122=(a122-a288);
@@ -7510,7 +7529,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a288);
   a124=(a124*a221);
   a124=(a004*a124);
-  a288=5.0452472000000004e-01;
+  a288=(casadi_real)5.0452472000000004e-01;
   a289=(a123-a288);
   a289=(a132*a289);
   a124=(a124-a289);
@@ -7521,7 +7540,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a289);
   a126=(a126*a221);
   a126=(a004*a126);
-  a289=-2.4481099999999999e-03;
+  a289=-(casadi_real)2.4481099999999999e-03;
   a290=(a125-a289);
   a290=(a132*a290);
   a126=(a126-a290);
@@ -7532,7 +7551,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a259=(a259+a290);
   a128=(a128*a221);
   a004=(a004*a128);
-  a128=1.8537969000000001e+00;
+  a128=(casadi_real)1.8537969000000001e+00;
   a221=(a127-a128);
   a132=(a132*a221);
   a004=(a004-a132);
@@ -7541,7 +7560,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a001=(a001-a128);
   a004=casadi_sq(a001);
   a259=(a259+a004);
-  a259=sqrt(a259);
+  a259=CASADI_REAL_FN(sqrt)(a259);
   a259=casadi_fmax(a259,a133);
   a133=(a133/a259);
   a260=(a260*a133);
@@ -7890,24 +7909,24 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a186=(a261*a186);
   a015=(a015+a186);
   a128=(a128+a015);
-  a015=2.8653780940000000e-04;
-  a186=2.1769102039999999e+00;
+  a015=(casadi_real)2.8653780940000000e-04;
+  a186=(casadi_real)2.1769102039999999e+00;
   a182=casadi_sq(a000);
   a178=casadi_sq(a002);
   a182=(a182+a178);
-  a182=sqrt(a182);
+  a182=CASADI_REAL_FN(sqrt)(a182);
   a186=(a186*a182);
   a186=casadi_sq(a186);
   a015=(a015*a186);
   a015=(a131+a015);
-  a186=5.0000000000000003e-02;
+  a186=(casadi_real)5.0000000000000003e-02;
   a186=(a019/a186);
-  a182=-1.;
+  a182=-(casadi_real)1.;
   a186=casadi_fmax(a186,a182);
-  a182=1.;
+  a182=(casadi_real)1.;
   a186=casadi_fmin(a186,a182);
   a015=(a015*a186);
-  a186=3000.;
+  a186=(casadi_real)3000.;
   a186=(a186*a019);
   a015=(a015+a186);
   a128=(a128-a015);
@@ -7981,7 +8000,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a005=(a005+a228);
   a231=casadi_sq(a231);
   a005=(a005+a231);
-  a005=sqrt(a005);
+  a005=CASADI_REAL_FN(sqrt)(a005);
   if (res[2]!=0) res[2][9]=a005;
   a232=casadi_sq(a232);
   a229=casadi_sq(a229);
@@ -8042,7 +8061,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a232=(a232+a243);
   a246=casadi_sq(a246);
   a232=(a232+a246);
-  a232=sqrt(a232);
+  a232=CASADI_REAL_FN(sqrt)(a232);
   if (res[2]!=0) res[2][10]=a232;
   a129=casadi_sq(a129);
   a242=casadi_sq(a242);
@@ -8073,7 +8092,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a129=(a129+a218);
   a227=casadi_sq(a227);
   a129=(a129+a227);
-  a129=sqrt(a129);
+  a129=CASADI_REAL_FN(sqrt)(a129);
   if (res[2]!=0) res[2][11]=a129;
   a230=casadi_sq(a230);
   a215=casadi_sq(a215);
@@ -8104,7 +8123,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a230=(a230+a258);
   a261=casadi_sq(a261);
   a230=(a230+a261);
-  a230=sqrt(a230);
+  a230=CASADI_REAL_FN(sqrt)(a230);
   if (res[2]!=0) res[2][12]=a230;
   a010=casadi_sq(a010);
   a011=casadi_sq(a011);
@@ -8217,7 +8236,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a010=(a010+a125);
   a127=casadi_sq(a127);
   a010=(a010+a127);
-  a010=sqrt(a010);
+  a010=CASADI_REAL_FN(sqrt)(a010);
   if (res[2]!=0) res[2][13]=a010;
   if (res[2]!=0) res[2][14]=a128;
   return 0;
@@ -8344,7 +8363,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
   a0=arg[0]? arg[0][0] : 0;
-  a1=1.0000000000000000e-03;
+  a1=(casadi_real)1.0000000000000000e-03;
   a2=arg[0]? arg[0][2] : 0;
   a3=(a1*a2);
   a0=(a0+a3);
@@ -8355,31 +8374,31 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a4=(a0+a4);
   if (res[0]!=0) res[0][1]=a4;
   a4=arg[1]? arg[1][0] : 0;
-  a5=4.1399999999999999e-02;
-  a6=sin(a0);
+  a5=(casadi_real)4.1399999999999999e-02;
+  a6=CASADI_REAL_FN(sin)(a0);
   a6=(a5*a6);
   a6=(a6*a3);
   a6=(a6*a3);
   a4=(a4+a6);
   a4=(a1*a4);
-  a6=1.0000000000000000e-02;
+  a6=(casadi_real)1.0000000000000000e-02;
   a7=arg[2]? arg[2][0] : 0;
   a6=(a6*a7);
   a4=(a4+a6);
-  a6=2.6299999999999999e+00;
+  a6=(casadi_real)2.6299999999999999e+00;
   a7=(a4/a6);
-  a8=cos(a0);
+  a8=CASADI_REAL_FN(cos)(a0);
   a5=(a5*a8);
   a6=(a5/a6);
-  a8=4.0613400000000005e-04;
-  a0=sin(a0);
+  a8=(casadi_real)4.0613400000000005e-04;
+  a0=CASADI_REAL_FN(sin)(a0);
   a8=(a8*a0);
   a0=arg[2]? arg[2][1] : 0;
   a1=(a1*a0);
   a8=(a8+a1);
   a4=(a6*a4);
   a8=(a8-a4);
-  a4=9.9360000000000004e-03;
+  a4=(casadi_real)9.9360000000000004e-03;
   a5=(a5*a6);
   a4=(a4-a5);
   a8=(a8/a4);

@@ -25,6 +25,25 @@ extern "C" {
 #define casadi_real double
 #endif
 
+/* Single precision (pjnn_sym.single): the math functions follow casadi_real, sin when it is
+   double, sinf when it is float (detected when casadi_real is the single token float; define
+   CASADI_REAL_IS_FLOAT to 1 or 0 to decide otherwise). Constants are cast to casadi_real. */
+#ifndef CASADI_REAL_IS_FLOAT
+#define CASADI_REAL_IS_float 1
+#define CASADI_REAL_PASTE(a, b) a ## b
+#define CASADI_REAL_IS(type) CASADI_REAL_PASTE(CASADI_REAL_IS_, type)
+#if CASADI_REAL_IS(casadi_real)
+#define CASADI_REAL_IS_FLOAT 1
+#else
+#define CASADI_REAL_IS_FLOAT 0
+#endif
+#endif
+#if CASADI_REAL_IS_FLOAT
+#define CASADI_REAL_FN(name) name ## f
+#else
+#define CASADI_REAL_FN(name) name
+#endif
+
 #ifndef casadi_int
 #define casadi_int long long int
 #endif
@@ -77,29 +96,29 @@ static const casadi_int casadi_s3[3] = {1, 2, 1};
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5;
-  a0=2.6500000000000000e-03;
-  a1=1.2619047619047619e-01;
-  a2=6.3000000000000000e-02;
-  a3=7.5283018867924531e-02;
+  a0=(casadi_real)2.6500000000000000e-03;
+  a1=(casadi_real)1.2619047619047619e-01;
+  a2=(casadi_real)6.3000000000000000e-02;
+  a3=(casadi_real)7.5283018867924531e-02;
   a4=arg[0]? arg[0][1] : 0;
-  a4=cos(a4);
+  a4=CASADI_REAL_FN(cos)(a4);
   a5=(a3*a4);
   a5=(a2+a5);
   a1=(a1*a5);
   a0=(a0+a1);
-  a1=1.5079365079365079e-01;
+  a1=(casadi_real)1.5079365079365079e-01;
   a2=(a2*a4);
   a2=(a2+a3);
   a1=(a1*a2);
   a0=(a0+a1);
-  a1=4.6980607966457047e-03;
+  a1=(casadi_real)4.6980607966457047e-03;
   a0=(a0+a1);
   a0=(a0+a1);
-  a1=1.0051677148846959e-02;
+  a1=(casadi_real)1.0051677148846959e-02;
   a0=(a0+a1);
   if (res[0]!=0) res[0][0]=a0;
-  a0=1.0600000000000000e-02;
-  a1=9.4999999999999998e-03;
+  a0=(casadi_real)1.0600000000000000e-02;
+  a1=(casadi_real)9.4999999999999998e-03;
   a1=(a1*a4);
   a1=(a0+a1);
   if (res[0]!=0) res[0][1]=a1;
@@ -191,10 +210,10 @@ CASADI_SYMBOL_EXPORT int pendubot_mass_matrix_work_bytes(casadi_int *sz_arg, cas
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4;
-  a0=5.0000000000000000e-01;
-  a1=1.9000000000000000e-02;
+  a0=(casadi_real)5.0000000000000000e-01;
+  a1=(casadi_real)1.9000000000000000e-02;
   a2=arg[0]? arg[0][1] : 0;
-  a2=sin(a2);
+  a2=CASADI_REAL_FN(sin)(a2);
   a1=(a1*a2);
   a3=arg[1]? arg[1][1] : 0;
   a4=(a1*a3);
@@ -205,7 +224,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a1=(a1*a4);
   a4=(a0*a1);
   if (res[0]!=0) res[0][1]=a4;
-  a4=9.4999999999999998e-03;
+  a4=(casadi_real)9.4999999999999998e-03;
   a4=(a4*a2);
   a2=(a4*a3);
   a4=(a4*a3);
@@ -214,7 +233,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a0=(a0*a2);
   a0=(-a0);
   if (res[0]!=0) res[0][2]=a0;
-  a0=0.;
+  a0=(casadi_real)0.;
   if (res[0]!=0) res[0][3]=a0;
   return 0;
 }
@@ -305,28 +324,28 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[0]? arg[0][0] : 0;
-  a1=cos(a0);
-  a2=6.1803000000000008e-01;
+  a1=CASADI_REAL_FN(cos)(a0);
+  a2=(casadi_real)6.1803000000000008e-01;
   a3=arg[0]? arg[0][1] : 0;
-  a4=cos(a3);
+  a4=CASADI_REAL_FN(cos)(a3);
   a4=(a2*a4);
-  a5=7.3852641509433969e-01;
+  a5=(casadi_real)7.3852641509433969e-01;
   a4=(a4+a5);
-  a5=1.3078395849056603e+00;
+  a5=(casadi_real)1.3078395849056603e+00;
   a4=(a4+a5);
   a1=(a1*a4);
-  a4=sin(a0);
-  a5=sin(a3);
+  a4=CASADI_REAL_FN(sin)(a0);
+  a5=CASADI_REAL_FN(sin)(a3);
   a5=(a2*a5);
   a4=(a4*a5);
   a1=(a1-a4);
   if (res[0]!=0) res[0][0]=a1;
-  a1=cos(a3);
-  a4=cos(a0);
+  a1=CASADI_REAL_FN(cos)(a3);
+  a4=CASADI_REAL_FN(cos)(a0);
   a4=(a2*a4);
   a1=(a1*a4);
-  a3=sin(a3);
-  a0=sin(a0);
+  a3=CASADI_REAL_FN(sin)(a3);
+  a0=CASADI_REAL_FN(sin)(a0);
   a2=(a2*a0);
   a3=(a3*a2);
   a1=(a1-a3);
@@ -419,17 +438,17 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13;
   a00=arg[2]? arg[2][0] : 0;
-  a01=5.0000000000000000e-01;
-  a02=1.9000000000000000e-02;
+  a01=(casadi_real)5.0000000000000000e-01;
+  a02=(casadi_real)1.9000000000000000e-02;
   a03=arg[0]? arg[0][1] : 0;
-  a04=sin(a03);
+  a04=CASADI_REAL_FN(sin)(a03);
   a02=(a02*a04);
   a05=arg[1]? arg[1][1] : 0;
   a06=(a02*a05);
   a06=(a01*a06);
   a07=arg[1]? arg[1][0] : 0;
   a06=(a06*a07);
-  a08=9.4999999999999998e-03;
+  a08=(casadi_real)9.4999999999999998e-03;
   a04=(a08*a04);
   a09=(a04*a05);
   a02=(a02*a07);
@@ -441,52 +460,52 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a06=(a06+a09);
   a00=(a00+a06);
   a06=arg[0]? arg[0][0] : 0;
-  a09=cos(a06);
-  a05=6.1803000000000008e-01;
-  a04=cos(a03);
+  a09=CASADI_REAL_FN(cos)(a06);
+  a05=(casadi_real)6.1803000000000008e-01;
+  a04=CASADI_REAL_FN(cos)(a03);
   a10=(a05*a04);
-  a11=7.3852641509433969e-01;
+  a11=(casadi_real)7.3852641509433969e-01;
   a10=(a10+a11);
-  a11=1.3078395849056603e+00;
+  a11=(casadi_real)1.3078395849056603e+00;
   a10=(a10+a11);
   a09=(a09*a10);
-  a10=sin(a06);
-  a11=sin(a03);
+  a10=CASADI_REAL_FN(sin)(a06);
+  a11=CASADI_REAL_FN(sin)(a03);
   a11=(a05*a11);
   a10=(a10*a11);
   a09=(a09-a10);
   a00=(a00-a09);
-  a09=2.6500000000000000e-03;
-  a10=1.2619047619047619e-01;
-  a11=6.3000000000000000e-02;
-  a12=7.5283018867924531e-02;
+  a09=(casadi_real)2.6500000000000000e-03;
+  a10=(casadi_real)1.2619047619047619e-01;
+  a11=(casadi_real)6.3000000000000000e-02;
+  a12=(casadi_real)7.5283018867924531e-02;
   a13=(a12*a04);
   a13=(a11+a13);
   a10=(a10*a13);
   a09=(a09+a10);
-  a10=1.5079365079365079e-01;
+  a10=(casadi_real)1.5079365079365079e-01;
   a11=(a11*a04);
   a11=(a11+a12);
   a10=(a10*a11);
   a09=(a09+a10);
-  a10=4.6980607966457047e-03;
+  a10=(casadi_real)4.6980607966457047e-03;
   a09=(a09+a10);
   a09=(a09+a10);
-  a10=1.0051677148846959e-02;
+  a10=(casadi_real)1.0051677148846959e-02;
   a09=(a09+a10);
   a10=(a00/a09);
-  a11=1.0600000000000000e-02;
+  a11=(casadi_real)1.0600000000000000e-02;
   a08=(a08*a04);
   a08=(a11+a08);
   a09=(a08/a09);
   a01=(a01*a02);
   a01=(a01*a07);
-  a07=cos(a03);
-  a02=cos(a06);
+  a07=CASADI_REAL_FN(cos)(a03);
+  a02=CASADI_REAL_FN(cos)(a06);
   a02=(a05*a02);
   a07=(a07*a02);
-  a03=sin(a03);
-  a06=sin(a06);
+  a03=CASADI_REAL_FN(sin)(a03);
+  a06=CASADI_REAL_FN(sin)(a06);
   a05=(a05*a06);
   a03=(a03*a05);
   a07=(a07-a03);
@@ -592,28 +611,28 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12;
-  a00=2.6500000000000000e-03;
-  a01=1.2619047619047619e-01;
-  a02=6.3000000000000000e-02;
-  a03=7.5283018867924531e-02;
+  a00=(casadi_real)2.6500000000000000e-03;
+  a01=(casadi_real)1.2619047619047619e-01;
+  a02=(casadi_real)6.3000000000000000e-02;
+  a03=(casadi_real)7.5283018867924531e-02;
   a04=arg[0]? arg[0][1] : 0;
-  a05=cos(a04);
+  a05=CASADI_REAL_FN(cos)(a04);
   a06=(a03*a05);
   a06=(a02+a06);
   a01=(a01*a06);
   a00=(a00+a01);
-  a01=1.5079365079365079e-01;
+  a01=(casadi_real)1.5079365079365079e-01;
   a02=(a02*a05);
   a02=(a02+a03);
   a01=(a01*a02);
   a00=(a00+a01);
-  a01=4.6980607966457047e-03;
+  a01=(casadi_real)4.6980607966457047e-03;
   a00=(a00+a01);
   a00=(a00+a01);
-  a01=1.0051677148846959e-02;
+  a01=(casadi_real)1.0051677148846959e-02;
   a00=(a00+a01);
-  a01=1.0600000000000000e-02;
-  a02=9.4999999999999998e-03;
+  a01=(casadi_real)1.0600000000000000e-02;
+  a02=(casadi_real)9.4999999999999998e-03;
   a03=(a02*a05);
   a03=(a01+a03);
   a06=casadi_sq(a03);
@@ -627,9 +646,9 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][0]=a06;
   a06=arg[4]? arg[4][0] : 0;
   a06=(a06/a07);
-  a08=5.0000000000000000e-01;
-  a09=1.9000000000000000e-02;
-  a10=sin(a04);
+  a08=(casadi_real)5.0000000000000000e-01;
+  a09=(casadi_real)1.9000000000000000e-02;
+  a10=CASADI_REAL_FN(sin)(a04);
   a09=(a09*a10);
   a11=arg[1]? arg[1][1] : 0;
   a12=(a09*a11);
@@ -645,7 +664,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a06=(a00*a06);
   a06=(-a06);
   if (res[0]!=0) res[0][1]=a06;
-  a06=0.;
+  a06=(casadi_real)0.;
   if (res[1]!=0) res[1][0]=a06;
   a02=(a02*a10);
   a10=(a02*a11);
@@ -658,25 +677,25 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a00=(a00/a07);
   if (res[2]!=0) res[2][0]=a00;
   a00=arg[0]? arg[0][0] : 0;
-  a07=cos(a00);
-  a08=6.1803000000000008e-01;
+  a07=CASADI_REAL_FN(cos)(a00);
+  a08=(casadi_real)6.1803000000000008e-01;
   a05=(a08*a05);
-  a10=7.3852641509433969e-01;
+  a10=(casadi_real)7.3852641509433969e-01;
   a05=(a05+a10);
-  a10=1.3078395849056603e+00;
+  a10=(casadi_real)1.3078395849056603e+00;
   a05=(a05+a10);
   a07=(a07*a05);
-  a05=sin(a00);
-  a10=sin(a04);
+  a05=CASADI_REAL_FN(sin)(a00);
+  a10=CASADI_REAL_FN(sin)(a04);
   a10=(a08*a10);
   a05=(a05*a10);
   a07=(a07-a05);
-  a05=cos(a04);
-  a10=cos(a00);
+  a05=CASADI_REAL_FN(cos)(a04);
+  a10=CASADI_REAL_FN(cos)(a00);
   a10=(a08*a10);
   a05=(a05*a10);
-  a04=sin(a04);
-  a00=sin(a00);
+  a04=CASADI_REAL_FN(sin)(a04);
+  a00=CASADI_REAL_FN(sin)(a00);
   a08=(a08*a00);
   a04=(a04*a08);
   a05=(a05-a04);
