@@ -42,10 +42,17 @@ CONTROLLERS = {
 }
 MISMATCH_KEYS = ("mass", "length")
 TARGETS = {"rms": 1.0e-2, "force": 100.0}  # issue 4: pole RMS (rad), actuator bound (N)
-# the LQR peer's weights: the best pole RMS with |F| < 100 N over a sweep of six weightings
-# (diag(1,100,1,1)/1 … diag(1e3,1e6,10,10)/1e-3) on this study's plant and noise, 4 seeds
-LQR_PEER_Q = (100.0, 1.0e4, 10.0, 10.0)
-LQR_PEER_R = 0.01
+# the LQR peer's weights, per actuated position, passive position, velocity, and effort: the best
+# pole RMS with |F| < 100 N over a sweep of six weightings (diag(1,100,1,1)/1 …
+# diag(1e3,1e6,10,10)/1e-3) on the cart-pendulum study's plant and noise, 4 seeds
+LQR_PEER_WEIGHTS = {"q_a": 100.0, "q_b": 1.0e4, "dq": 10.0, "effort": 0.01}
+
+
+def lqr_peer_weights(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """``Q = diag(q_a…, q_b, dq…)`` and ``R = effort I`` of the LQR peer for ``n`` joints."""
+    w = LQR_PEER_WEIGHTS
+    Q = np.diag([w["q_a"]] * (n - 1) + [w["q_b"]] + [w["dq"]] * n)
+    return Q, w["effort"] * np.eye(n - 1)
 
 
 def parse_mismatch(text: str, robot: Robot) -> tuple[tuple[str, float], ...]:
@@ -320,7 +327,7 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
             ctrl = model_based(b, partition(true_dynamics))
             P_m = ctrl.P_m
         else:
-            ctrl = infinite_horizon_lqr(b, np.diag(LQR_PEER_Q), np.array([[LQR_PEER_R]]))
+            ctrl = infinite_horizon_lqr(b, *lqr_peer_weights(n))
             P_m = None
         paths = simulate(ctrl.step, ctrl.xc0, stepper, x0s, seeds, config.dt, t0,
                          t0 + scenario.t_end, monitor=ctrl.monitor,

@@ -334,3 +334,20 @@ def test_cmake_add_subdirectory(folder, tmp_path):
     test = subprocess.run(["ctest", "--test-dir", str(build / NAME), "--output-on-failure"],
                           capture_output=True, text=True)
     assert test.returncode == 0, test.stdout[-2000:]
+
+
+@pytest.mark.parametrize("name", ["cart_pendulum", "gantry_pendulum"])
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_every_design_with_a_controller_passes_make_check(builds, tmp_path, name, real):
+    """The deployment files are generic: the gantry (n - 1 = 2 actuated joints) builds strictly
+    and its C demo tracks too, in double and in float."""
+    path = codegen.write(codegen.generate(builds[name]), tmp_path / name)
+    flags = "-O2 " + STRICT + (" -Dcasadi_real=float" if real == "float" else "")
+    result = _make(path, "check", cflags=flags)
+    assert result.returncode == 0 and "warning" not in result.stderr, result.stderr
+    data = _demo_csv(path / f"{name}_demo.csv")
+    n = builds[name].dynamics.n
+    t, pole = data[:, 0], data[:, n]
+    window = (t >= 5) & (t <= 18)
+    rms = np.sqrt(np.mean((pole[window] - np.pi / 30 * np.sin(t[window])) ** 2))
+    assert rms < 2e-3, rms  # nominal plant, the design's noise: measured ~6e-4 rad
