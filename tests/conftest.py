@@ -34,3 +34,19 @@ def relative_error(actual, expected) -> float:
     scale = float(np.max(np.abs(expected))) if expected.size else 0.0
     error = float(np.max(np.abs(actual - expected))) if expected.size else 0.0
     return error / scale if scale > 0.0 else error
+
+
+def random_inputs(fn, rng, q, dq) -> list:
+    """Seeded inputs of a generated Function: the given state for ``q``, ``dq``; an SPD ``Md``;
+    ``t`` inside and beyond the LQR horizon; N(0, 10²) entries otherwise."""
+    values = []
+    for i in range(fn.n_in()):
+        arg, shape = fn.name_in(i), fn.size_in(i)
+        if arg == "Md":
+            A = rng.normal(size=shape)
+            values.append(A @ A.T + 0.5 * np.eye(shape[0]))
+        elif arg == "t":
+            values.append(rng.uniform(-1.0, 23.0))
+        else:
+            values.append({"q": q, "dq": dq}.get(arg, rng.normal(0.0, 10.0, shape)))
+    return values

@@ -14,7 +14,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from conftest import DESIGNS, ROOT, design_path, relative_error
+from conftest import DESIGNS, ROOT, design_path, random_inputs, relative_error
 from pjnn_sym import ValidationError, codegen
 from pjnn_sym.fileio import write_tree_atomically
 from pjnn_sym.sampling import sample_states
@@ -93,18 +93,6 @@ def test_no_heap_and_no_writable_globals(folders, name):
     assert kinds  # nm listed something
 
 
-def _random_inputs(fn: ca.Function, dyn, rng, q, dq):
-    values = []
-    for i in range(fn.n_in()):
-        arg, shape = fn.name_in(i), fn.size_in(i)
-        if arg == "Md":
-            A = rng.normal(size=shape)
-            values.append(A @ A.T + 0.5 * np.eye(shape[0]))
-        elif arg == "t":
-            values.append(rng.uniform(-1.0, 23.0))  # inside and beyond the horizon
-        else:
-            values.append({"q": q, "dq": dq}.get(arg, rng.normal(0.0, 10.0, shape)))
-    return values
 
 
 @pytest.mark.parametrize("name", DESIGNS)
@@ -118,7 +106,7 @@ def test_compiled_c_equals_casadi_function(builds, folders, name):
         assert compiled.n_in() == fn.n_in() and compiled.n_out() == fn.n_out()
         worst = 0.0
         for q, dq in zip(qs, dqs):
-            args = _random_inputs(fn, dyn, rng, q, dq)
+            args = random_inputs(fn, rng, q, dq)
             for expected, actual in zip(fn.call(args), compiled.call(args)):
                 worst = max(worst, relative_error(actual, expected))
         assert worst < 1e-12, (fn.name(), worst)

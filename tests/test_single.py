@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from conftest import DESIGNS, relative_error
+from conftest import DESIGNS, random_inputs, relative_error
 from pjnn_sym import codegen
 from pjnn_sym.sampling import sample_states
 from pjnn_sym.single import MATH_FUNCTIONS, single_precision
@@ -148,20 +148,6 @@ def test_float_build_has_no_double_operation(sources, tmp_path, name):
         assert original_warnings
 
 
-def _random_inputs(fn: ca.Function, rng, q, dq):
-    """As tests/test_codegen.py: states from the design's sampler, SPD ``Md``, ``t`` inside
-    and beyond the horizon, N(0, 10^2) otherwise."""
-    values = []
-    for i in range(fn.n_in()):
-        arg, shape = fn.name_in(i), fn.size_in(i)
-        if arg == "Md":
-            A = rng.normal(size=shape)
-            values.append(A @ A.T + 0.5 * np.eye(shape[0]))
-        elif arg == "t":
-            values.append(rng.uniform(-1.0, 23.0))
-        else:
-            values.append({"q": q, "dq": dq}.get(arg, rng.normal(0.0, 10.0, shape)))
-    return values
 
 
 def _shared_library(tmp_path, name, single, header, flags):
@@ -182,7 +168,7 @@ def test_double_build_equals_casadi_function(builds, sources, tmp_path, name):
         compiled = ca.external(fn.name(), str(library))
         worst = 0.0
         for q, dq in zip(qs, dqs):
-            args = _random_inputs(fn, rng, q, dq)
+            args = random_inputs(fn, rng, q, dq)
             for expected, actual in zip(fn.call(args), compiled.call(args)):
                 worst = max(worst, relative_error(actual, expected))
         assert worst < 1e-12, (fn.name(), worst)
