@@ -129,8 +129,10 @@ def _silence_unused_parameters(source: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def emit_c(name: str, functions: tuple[ca.Function, ...], banner: str) -> tuple[str, str]:
-    """CasADi C source and header for ``functions``, post-processed for ``-Wextra``."""
+def emit_c(name: str, functions: tuple[ca.Function, ...], banner: str, single: bool = True
+           ) -> tuple[str, str]:
+    """CasADi C source and header for ``functions``, post-processed for ``-Wextra`` and (unless
+    ``single=False``, which tests use to compare with CasADi's own C) for single precision."""
     generator = ca.CodeGenerator(f"{name}.c", {"with_header": True, "verbose": True})
     for fn in functions:
         generator.add(fn)
@@ -140,7 +142,8 @@ def emit_c(name: str, functions: tuple[ca.Function, ...], banner: str) -> tuple[
         header = Path(scratch, f"{name}.h").read_text()
     # single_precision: literals cast to casadi_real and math calls typed, so that the float
     # build has no double operation (the double build compiles to the same object code)
-    return banner + single_precision(_silence_unused_parameters(source)), banner + header
+    source = _silence_unused_parameters(source)
+    return banner + (single_precision(source) if single else source), banner + header
 
 
 def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Function, ...]
@@ -203,9 +206,10 @@ def controller_manifest(c, weights) -> dict:
             for key, fit in c.fits.items()}
     return {
         "dt": cfg.dt,
-        "valid_for_t": {"range": [weights.t0, weights.tf],
-                        "note": "the LQR horizon: past tf the tables hold P(tf) = Qf and the "
-                                "reference model loses its gains; do not run beyond it"},
+        "valid_for_t": {"range": [weights.t0, c.t_end],
+                        "note": "where the LQR gains K_d, C_d are within 1e-3 of their CARE "
+                                "values; towards tf they fade to Qf and the controller is not "
+                                "designed to run (ctrl_step returns E_TIME outside)"},
         "noise": {"gains": list(cfg.noise), "units": "N/sqrt(s) (prismatic), N m/sqrt(s) "
                   "(revolute)", "model": "M dq' = (tau - C dq - g) dt + diag(noise) dW"},
         "honn": {"gains_basis": c.basis.as_dict() if c.basis else None,

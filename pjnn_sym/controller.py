@@ -251,6 +251,7 @@ class Controller:
     k3: float
     coupling_sign: np.ndarray
     region: dict
+    t_end: float
     step: ca.Function
     monitor: ca.Function
     init: ca.Function
@@ -636,7 +637,8 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
                           ["xc", "x", "t"], ["signals"])
     init = ca.Function(f"{name}_controller_init", [], [ca.DM(xc0)], [], ["xc"])
     return Controller(mode, config, tuple(layout), xc0, basis, basis_v, fits, P_m, P_W, A_m,
-                      m_bar, k3, coupling_sign, region, step, monitor, init, tuple(signal_names))
+                      m_bar, k3, coupling_sign, region, usable_end(b.lqr), step, monitor, init,
+                      tuple(signal_names))
 
 
 def _project(W, W0: ca.DM, config: ControllerConfig):
@@ -647,6 +649,25 @@ def _project(W, W0: ca.DM, config: ControllerConfig):
     offset = W - W0
     size = ca.norm_2(offset)
     return W0 + offset * (R / ca.fmax(size, R))
+
+
+STEADY_TOLERANCE = 1e-3  # relative departure of [K_d, C_d](t) from the CARE gains
+
+
+def usable_end(lqr) -> float:
+    """The end of the time range the controller is designed for: the last time, rounded down to
+    0.1 s, up to which the tabulated ``[K_d, C_d]`` stay within :data:`STEADY_TOLERANCE` of their
+    CARE values. Towards ``tf`` the finite-horizon gains fade to ``Qf`` (zero by default); the
+    networks were fitted at the CARE gains and the adaptation then runs away (measured on the
+    cart-pendulum: the gains leave 1e-3 at 20.99 s, the pole falls at 21.4 s)."""
+    n_a = lqr.weights.n_a
+    count = len(lqr.t)
+    gains = np.hstack([lqr.K_d.reshape(count, -1), lqr.C_d.reshape(count, -1)])
+    steady = np.concatenate([lqr.P_inf[n_a:, :n_a].ravel(), lqr.P_inf[n_a:, n_a:].ravel()])
+    departure = np.linalg.norm(gains - steady, axis=1) / np.linalg.norm(steady)
+    outside = np.nonzero(departure > STEADY_TOLERANCE)[0]
+    last = lqr.t[outside[0] - 1] if outside.size else lqr.t[-1]
+    return float(max(lqr.t[0], np.floor(round(last * 10.0, 6)) / 10.0))
 
 
 def _block(layout, name: str) -> Block:

@@ -51,14 +51,19 @@ def api_header(b) -> str:
     ctrl_work = _work([c.step, c.init])
     plant_work = _work([b.plant_step])
     w = b.design.reference.weights
+    real = "((casadi_real){!r})".format
     return f"""/* Typed C API of the pjnn_sym design '{name}' (C99, no heap, no global state).
  *
  * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
- * One call of {name}_ctrl_step per control period {N}_DT, at times t in [{N}_T0, {N}_TF].
+ * One call of {name}_ctrl_step per control period {N}_DT, at times t = {N}_T0 + k {N}_DT in
+ * [{N}_T0, {N}_T_END]: the range where the tabulated LQR gains equal their steady state (to
+ * 1e-3); towards the LQR's end {N}_TF they fade and the controller is not designed to run.
  * Return codes: {N}_OK = 0; {N}_E_INPUT: x or t not finite; {N}_E_TIME: t outside
- * [{N}_T0, {N}_TF] (the LQR horizon the controller was designed for); {N}_E_OUTPUT: the step
- * would produce a non-finite value. On any nonzero code tau_a is set to 0 and the controller
- * state is left untouched. Several {name}_ctrl in one process are independent.
+ * [{N}_T0, {N}_T_END]; {N}_E_OUTPUT: the step would produce a non-finite value. On any nonzero
+ * code tau_a is set to 0 and the controller state is left untouched (past {N}_T_END every call
+ * returns {N}_E_TIME and zero effort). Several {name}_ctrl in one process are independent.
+ * Every translation unit must see the same casadi_real and casadi_int (the struct layout
+ * depends on them); {name}_api.c must not be compiled with -ffinite-math-only (-ffast-math).
  */
 #ifndef {N}_API_H
 #define {N}_API_H
@@ -73,9 +78,10 @@ extern "C" {{
 #define {N}_NU {n - 1}
 #define {N}_NX {2 * n}
 #define {N}_NXC {c.nxc}
-#define {N}_DT {c.config.dt!r}
-#define {N}_T0 {w.t0!r}
-#define {N}_TF {w.tf!r}
+#define {N}_DT {real(c.config.dt)}
+#define {N}_T0 {real(w.t0)}
+#define {N}_T_END {real(c.t_end)}
+#define {N}_TF {real(w.tf)}
 
 #define {N}_OK 0
 #define {N}_E_INPUT 1
@@ -86,6 +92,8 @@ extern "C" {{
 #define {N}_CTRL_SZ_RES {ctrl_work["res"]}
 #define {N}_CTRL_SZ_IW {ctrl_work["iw"]}
 #define {N}_CTRL_SZ_W {ctrl_work["w"]}
+#define {N}_PLANT_SZ_ARG {plant_work["arg"]}
+#define {N}_PLANT_SZ_RES {plant_work["res"]}
 #define {N}_PLANT_SZ_IW {plant_work["iw"]}
 #define {N}_PLANT_SZ_W {plant_work["w"]}
 
@@ -134,6 +142,10 @@ def api_source(b) -> str:
 
 #include "{name}_api.h"
 
+#if defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__
+#error "{name}_api.c needs IEEE semantics for its non-finite checks: compile it without -ffinite-math-only / -ffast-math"
+#endif
+
 static int all_finite(const casadi_real *v, int n) {{
   int i;
   for (i = 0; i < n; ++i) {{
@@ -143,8 +155,8 @@ static int all_finite(const casadi_real *v, int n) {{
 }}
 
 void {name}_ctrl_reset({name}_ctrl *c) {{
-  const casadi_real *arg[1];
-  casadi_real *res[1];
+  const casadi_real *arg[{N}_CTRL_SZ_ARG];
+  casadi_real *res[{N}_CTRL_SZ_RES];
   arg[0] = 0;
   res[0] = c->xc;
   {name}_controller_init(arg, res, c->iw, c->w, 0);
@@ -158,7 +170,7 @@ int {name}_ctrl_step({name}_ctrl *c, const casadi_real x[], casadi_real t, casad
   int i, rc = {N}_OK;
   if (!all_finite(x, {N}_NX) || !isfinite(t)) {{
     rc = {N}_E_INPUT;
-  }} else if (t < {N}_T0 || t > {N}_TF) {{
+  }} else if (t < {N}_T0 || t > {N}_T_END) {{
     rc = {N}_E_TIME;
   }} else {{
     arg[0] = c->xc;
@@ -182,8 +194,8 @@ int {name}_ctrl_step({name}_ctrl *c, const casadi_real x[], casadi_real t, casad
 
 int {name}_plant_advance({name}_plant *p, const casadi_real x[], const casadi_real tau_a[],
                          const casadi_real dW[], casadi_real x_next[]) {{
-  const casadi_real *arg[3];
-  casadi_real *res[1];
+  const casadi_real *arg[{N}_PLANT_SZ_ARG];
+  casadi_real *res[{N}_PLANT_SZ_RES];
   casadi_real out[{N}_NX];
   if (!all_finite(x, {N}_NX) || !all_finite(tau_a, {N}_NU) || !all_finite(dW, {N}_NQ)) {{
     return {N}_E_INPUT;
@@ -208,7 +220,8 @@ def demo_source(b) -> str:
     ref = b.design.reference
     n = b.dynamics.n
     x0 = ", ".join(repr(float(v)) for v in list(ref.q0) + list(ref.dq0))
-    steps = int(round(min(DEMO_SECONDS, ref.weights.tf - ref.weights.t0) / b.design.controller.dt))
+    steps = int(round(min(DEMO_SECONDS, b.controller.t_end - ref.weights.t0)
+                      / b.design.controller.dt))
     return f"""/* Closed-loop demo of the pjnn_sym design '{name}': the plant ({name}_plant_advance) under
  * the controller ({name}_ctrl_step), noise dW ~ N(0, dt I) from a built-in PRNG (xorshift64*
  * and Box-Muller, in double so that the sequence is the same in every build).
@@ -258,8 +271,9 @@ int main(int argc, char **argv) {{
   long k;
   int i, have = 0, rc;
   FILE *csv;
-  if (steps < 1 || steps > (long)(({N}_TF - {N}_T0) / {N}_DT + 0.5)) {{
-    fprintf(stderr, "{name}_demo: STEPS must be in [1, %ld]\\n", (long)(({N}_TF - {N}_T0) / {N}_DT + 0.5));
+  long last = (long)(((double){N}_T_END - (double){N}_T0) / (double){N}_DT) + 1;
+  if (steps < 1 || steps > last) {{
+    fprintf(stderr, "{name}_demo: STEPS must be in [1, %ld]\\n", last);
     return 2;
   }}
   if (state == 0) state = 1;
@@ -273,7 +287,7 @@ int main(int argc, char **argv) {{
   fprintf(csv, "t{''.join(f',x{i}' for i in range(2 * n))}{''.join(f',tau{i}' for i in range(n - 1))}\\n");
   {name}_ctrl_reset(&ctrl);
   for (k = 0; k < steps; ++k) {{
-    casadi_real t = (casadi_real)({N}_T0 + (double)k * {N}_DT);
+    casadi_real t = (casadi_real)((double){N}_T0 + (double)k * (double){N}_DT);
     rc = {name}_ctrl_step(&ctrl, x, t, tau);
     if (rc != {N}_OK) {{
       fprintf(stderr, "{name}_demo: ctrl_step returned %d at t = %g s\\n", rc, (double)t);
@@ -285,7 +299,7 @@ int main(int argc, char **argv) {{
         gaussian_pair(&state, pair);
         have = 2;
       }}
-      dW[i] = (casadi_real)(sqrt({N}_DT) * pair[2 - have]);
+      dW[i] = (casadi_real)(sqrt((double){N}_DT) * pair[2 - have]);
       --have;
     }}
     fprintf(csv, "%.17g", (double)t);
@@ -349,22 +363,29 @@ def cmakelists(name: str) -> str:
     return f"""# Generated by pjnn_sym for design '{name}'. Use it standalone or from a firmware project:
 #   add_subdirectory(path/to/{name})
 #   target_link_libraries(your_target PRIVATE {name})
-# Single precision: set CASADI_REAL_FLOAT=ON (adds -Dcasadi_real=float to users of {name}).
+# Single precision: set CASADI_REAL_FLOAT=ON (casadi_real = float and casadi_int = int for {name}
+# and its users: CasADi's table lookup converts a real to casadi_int, which for long long goes
+# through double arithmetic on a single-precision FPU). The demo is built only when this folder
+# is the top-level project and not cross-compiling.
 cmake_minimum_required(VERSION 3.13)
 project({name} C)
 
-option({_macro(name)}_BUILD_DEMO "build the closed-loop demo {name}_demo" ON)
-option(CASADI_REAL_FLOAT "compile {name} with casadi_real = float" OFF)
+if(CMAKE_CURRENT_SOURCE_DIR STREQUAL CMAKE_SOURCE_DIR AND NOT CMAKE_CROSSCOMPILING)
+  set(_{name}_demo_default ON)
+else()
+  set(_{name}_demo_default OFF)
+endif()
+option({_macro(name)}_BUILD_DEMO "build the closed-loop demo {name}_demo" ${{_{name}_demo_default}})
+option(CASADI_REAL_FLOAT "compile {name} with casadi_real = float, casadi_int = int" OFF)
 
 add_library({name} STATIC {name}.c {name}_api.c)
 target_include_directories({name} PUBLIC ${{CMAKE_CURRENT_SOURCE_DIR}})
 set_target_properties({name} PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 if(CASADI_REAL_FLOAT)
-  target_compile_definitions({name} PUBLIC casadi_real=float)
+  target_compile_definitions({name} PUBLIC casadi_real=float casadi_int=int)
 endif()
-find_library(MATH_LIBRARY m)
-if(MATH_LIBRARY)
-  target_link_libraries({name} PUBLIC ${{MATH_LIBRARY}})
+if(NOT MSVC)
+  target_link_libraries({name} PUBLIC m)
 endif()
 
 if({_macro(name)}_BUILD_DEMO)

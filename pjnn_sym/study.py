@@ -298,11 +298,12 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
     d = b.dynamics
     n = d.n
     weights = b.design.reference.weights
-    if scenario.t_end > weights.tf - weights.t0 + 1e-12:
-        raise ValidationError("--t-end", f"{scenario.t_end:g} s runs past the LQR horizon "
-                              f"[{weights.t0:g}, {weights.tf:g}] s, where K_d, C_d, F_η fade to "
-                              "Qf and the controller is not designed to run",
-                              f"t_end <= {weights.tf - weights.t0:g} s (or a longer lqr.tf)")
+    usable = b.controller.t_end - weights.t0
+    if scenario.t_end > usable + 1e-12:
+        raise ValidationError("--t-end", f"{scenario.t_end:g} s runs past the controller's time "
+                              f"range [{weights.t0:g}, {b.controller.t_end:g}] s: towards the "
+                              f"LQR's tf = {weights.tf:g} s the gains K_d, C_d fade to Qf",
+                              f"t_end <= {usable:g} s (or a longer lqr.tf)")
     noise = config.noise if scenario.noise is None else check_noise(scenario.noise, n)
     plant_robot = perturbed_robot(b.design.robot, scenario.mismatch)
     true_dynamics = derive(plant_robot)

@@ -20,7 +20,7 @@ from pjnn_sym.fileio import write_tree_atomically
 from pjnn_sym.sampling import sample_states
 
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
-BUILD_PRODUCTS = (".o", ".a", ".so")
+BUILD_PRODUCTS = (".o", ".a", ".so", ".elf", "_demo.csv", "_demo", "demo_host")  # make check, mcu
 
 
 @pytest.fixture(scope="session")

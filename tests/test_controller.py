@@ -296,7 +296,7 @@ def test_two_actuated_joints_with_negative_coupling():
         Link("pole", "revolute", axis=(half, -half, 0), mass=0.3, com=(0, 0, 0.2),
              inertia=rod_inertia(0.3, 0.4, along="z"), actuated=False)), gravity=(0, 0, -9.81))
     design = make_design(
-        "gantry", robot, lqr=dict(Q=np.diag([1000.0, 1000.0]), M_d=np.eye(2), t0=0.0, tf=8.0,
+        "gantry", robot, lqr=dict(Q=np.diag([1000.0, 1000.0]), M_d=np.eye(2), t0=0.0, tf=10.0,
                                   step=0.005),
         plan=dict(q_bd="0.05*sin(t)", k1=25.0, k2=10.0),
         controller=dict(dt=0.001, noise=[0, 0, 0], order=3, order_v=2, sigma=1e-5, sigma_v=1e-3,

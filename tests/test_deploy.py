@@ -38,6 +38,8 @@ def folder(cart, tmp_path_factory):
     path = codegen.write(codegen.generate(cart), tmp_path_factory.mktemp("deploy") / NAME)
     result = _make(path, "all")
     assert result.returncode == 0 and result.stderr == "", result.stderr
+    check = _make(path, "check")  # writes the demo's CSV, which several tests read
+    assert check.returncode == 0, check.stderr
     return path
 
 
@@ -87,8 +89,8 @@ def test_api_header_and_source_compile_strictly(folder, tmp_path):
                                      str(tmp_path / "api.o")], capture_output=True, text=True)
             assert result.returncode == 0 and result.stderr == "", (compiler, real, result.stderr)
     header = (folder / f"{NAME}_api.h").read_text()
-    for macro in ("NQ 2", "NU 1", "NX 4", "NXC ", "DT 0.001", "OK 0", "E_INPUT 1", "E_TIME 2",
-                  "E_OUTPUT 3"):
+    for macro in ("NQ 2", "NU 1", "NX 4", "NXC ", "DT ((casadi_real)0.001)", "T_END ", "OK 0",
+                  "E_INPUT 1", "E_TIME 2", "E_OUTPUT 3"):
         assert f"#define CART_PENDULUM_{macro}" in header, macro
 
 
@@ -101,7 +103,7 @@ def test_typed_step_equals_the_casadi_function(cart, api):
     worst = 0.0
     for _ in range(200):
         x = rng.normal(0, [1.0, 0.1, 1.0, 0.5])
-        t = rng.uniform(0.0, 22.0)
+        t = rng.uniform(0.0, cart.controller.t_end)
         before = ctrl.xc
         rc, tau = ctrl.step(x, t)
         xc_next, tau_ref = (np.array(v).ravel() for v in c.step(before, x, t))
@@ -114,7 +116,8 @@ def test_typed_step_equals_the_casadi_function(cart, api):
 @pytest.mark.parametrize("bad, code", [
     (dict(x=(0, math.nan, 0, 0)), 1), (dict(x=(math.inf, 0, 0, 0)), 1),
     (dict(x=(0, 0, 0, -math.inf)), 1), (dict(t=math.nan), 1), (dict(t=math.inf), 1),
-    (dict(t=-0.5), 2), (dict(t=22.5), 2), (dict(x=(1e300, 0.1, 1e300, 1e300)), 3),
+    (dict(t=-0.5), 2), (dict(t=21.0), 2), (dict(t=22.5), 2),
+    (dict(x=(1e300, 0.1, 1e300, 1e300)), 3),
 ])
 def test_bad_sample_leaves_the_state_untouched(cart, api, bad, code):
     ctrl = Ctrl(api, cart.controller.nxc)
@@ -159,6 +162,40 @@ def test_make_check_runs_the_closed_loop(folder):
     window = (t >= 5) & (t <= 18)
     rms = np.sqrt(np.mean((pole[window] - np.pi / 30 * np.sin(t[window])) ** 2))
     assert data.shape == (20000, 6) and rms < 2e-3, rms  # measured 5.8e-4 rad (nominal plant)
+
+
+def test_demo_runs_the_whole_usable_range(folder):
+    """Every period of [T0, T_END] (the range where the LQR gains are at steady state) tracks
+    with bounded effort; one period more is refused (towards TF the gains fade and the pole
+    fell at 21.4 s before T_END existed)."""
+    header = (folder / f"{NAME}_api.h").read_text()
+    t_end = float(header.split("#define CART_PENDULUM_T_END ((casadi_real)")[1].split(")")[0])
+    steps = int((t_end - 0.0) / 0.001) + 1
+    result = subprocess.run([str(folder / f"{NAME}_demo"), str(folder / "full.csv"), str(steps)],
+                            capture_output=True, text=True)
+    assert result.returncode == 0, result.stderr
+    data = _demo_csv(folder / "full.csv")
+    assert np.max(np.abs(data[:, 5])) < 10.0 and np.max(np.abs(data[:, 2])) < 0.2
+    more = subprocess.run([str(folder / f"{NAME}_demo"), str(folder / "x.csv"), str(steps + 1)],
+                          capture_output=True, text=True)
+    assert more.returncode == 2 and "STEPS must be in" in more.stderr
+
+
+def test_api_is_single_precision_in_the_float_build(folder, tmp_path):
+    """The API's own arithmetic follows casadi_real: no double promotion in the float build."""
+    result = subprocess.run(["gcc", *STRICT.split(), "-O2", "-Dcasadi_real=float",
+                             "-Wdouble-promotion", "-Wfloat-conversion", "-c",
+                             str(folder / f"{NAME}_api.c"), "-o", str(tmp_path / "api.o")],
+                            capture_output=True, text=True)
+    assert result.returncode == 0 and result.stderr == "", result.stderr
+
+
+def test_api_refuses_fast_math(folder, tmp_path):
+    """-ffast-math would remove the non-finite checks that protect the weights: refused."""
+    result = subprocess.run(["gcc", "-std=c99", "-O2", "-ffast-math", "-c",
+                             str(folder / f"{NAME}_api.c"), "-o", str(tmp_path / "api.o")],
+                            capture_output=True, text=True)
+    assert result.returncode != 0 and "IEEE semantics" in result.stderr
 
 
 def test_demo_fails_when_the_pole_falls(folder):
@@ -255,7 +292,7 @@ int main(void) {
       if (!isfinite(x[i])) nonfinite = 1;
       if (!(fabs(x[i]) <= lim[i])) inside = 0;
     }
-    t = CART_PENDULUM_T0 + unit() * (CART_PENDULUM_TF - CART_PENDULUM_T0);
+    t = CART_PENDULUM_T0 + unit() * (CART_PENDULUM_T_END - CART_PENDULUM_T0);
     if (kind == 7) t = (next() % 2) ? special() : (next() % 2 ? -1.0 : 1e9);
     if (!isfinite(t)) nonfinite = 1;
     memcpy(before, c.xc, sizeof c.xc);
@@ -274,7 +311,7 @@ int main(void) {
       }
     }
     if (nonfinite && rc != CART_PENDULUM_E_INPUT) { ++fail; printf("non-finite accepted %ld\n", k); }
-    if (!nonfinite && inside && t >= CART_PENDULUM_T0 && t <= CART_PENDULUM_TF && rc != 0) {
+    if (!nonfinite && inside && t >= CART_PENDULUM_T0 && t <= CART_PENDULUM_T_END && rc != 0) {
       ++fail; printf("in-envelope case %ld rejected with %d\n", k, rc);
     }
   }
@@ -289,7 +326,7 @@ def test_fuzz_ctrl_step(folder, tmp_path):
     """10^5 random and extreme samples (NaN, ±Inf, ±1e300, denormals, times outside the horizon)
     under ASan + UBSan: no crash; a code for every non-finite input with tau = 0 and the state
     untouched; finite outputs for every finite input inside the documented envelope
-    (|x| <= 1 m, |θ| <= 0.45 rad, |ẋ|, |θ̇| <= 5, t in [T0, TF]), from states reached through
+    (|x| <= 1 m, |θ| <= 0.45 rad, |ẋ|, |θ̇| <= 5, t in [T0, T_END]), from states reached through
     sequences of 200 such steps."""
     (tmp_path / "fuzz.c").write_text(textwrap.dedent(FUZZ))
     exe = tmp_path / "fuzz"

@@ -26,13 +26,16 @@ FLOAT_FUNCTIONS = {f + "f" for f in DOUBLE_FUNCTIONS} | {"memset", "memcpy", "me
 
 @pytest.fixture(scope="module")
 def sources(builds):
-    """name -> (CasADi's C, the single-precision C, header, functions)."""
+    """name -> (CasADi's C, the single-precision C, header, functions); the generated folder's C
+    is the single-precision one."""
     out = {}
     for name, b in builds.items():
         folder = codegen.generate(b)
-        source = folder.files[f"{name}.c"].decode()
-        out[name] = (source, single_precision(source), folder.files[f"{name}.h"].decode(),
-                     folder.functions)
+        source, header = codegen.emit_c(name, folder.functions, "", single=False)
+        single = single_precision(source)
+        assert single != source
+        assert folder.files[f"{name}.c"].decode().endswith(single)
+        out[name] = (source, single, header, folder.functions)
     return out
 
 

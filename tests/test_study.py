@@ -96,7 +96,7 @@ def test_mismatch_scales_mass_and_length_like_a_rod(cart):
 def test_study_refuses_to_run_past_the_lqr_horizon(cart):
     """Beyond tf the tables hold P(tf) = Qf = 0: K_d, C_d, F_η vanish and the controller is not
     designed to run there (the pole falls at about 21.5 s if one lets it)."""
-    with pytest.raises(ValidationError, match=r"--t-end: 30 s runs past the LQR horizon"):
+    with pytest.raises(ValidationError, match=r"--t-end: 30 s runs past the controller.s time range"):
         run_study(cart, Scenario(seeds=1, starts=(0.0,), t_end=30.0), progress=False)
 
 

@@ -5,6 +5,10 @@
 
 #include "cart_pendulum_api.h"
 
+#if defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__
+#error "cart_pendulum_api.c needs IEEE semantics for its non-finite checks: compile it without -ffinite-math-only / -ffast-math"
+#endif
+
 static int all_finite(const casadi_real *v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -14,8 +18,8 @@ static int all_finite(const casadi_real *v, int n) {
 }
 
 void cart_pendulum_ctrl_reset(cart_pendulum_ctrl *c) {
-  const casadi_real *arg[1];
-  casadi_real *res[1];
+  const casadi_real *arg[CART_PENDULUM_CTRL_SZ_ARG];
+  casadi_real *res[CART_PENDULUM_CTRL_SZ_RES];
   arg[0] = 0;
   res[0] = c->xc;
   cart_pendulum_controller_init(arg, res, c->iw, c->w, 0);
@@ -29,7 +33,7 @@ int cart_pendulum_ctrl_step(cart_pendulum_ctrl *c, const casadi_real x[], casadi
   int i, rc = CART_PENDULUM_OK;
   if (!all_finite(x, CART_PENDULUM_NX) || !isfinite(t)) {
     rc = CART_PENDULUM_E_INPUT;
-  } else if (t < CART_PENDULUM_T0 || t > CART_PENDULUM_TF) {
+  } else if (t < CART_PENDULUM_T0 || t > CART_PENDULUM_T_END) {
     rc = CART_PENDULUM_E_TIME;
   } else {
     arg[0] = c->xc;
@@ -53,8 +57,8 @@ int cart_pendulum_ctrl_step(cart_pendulum_ctrl *c, const casadi_real x[], casadi
 
 int cart_pendulum_plant_advance(cart_pendulum_plant *p, const casadi_real x[], const casadi_real tau_a[],
                          const casadi_real dW[], casadi_real x_next[]) {
-  const casadi_real *arg[3];
-  casadi_real *res[1];
+  const casadi_real *arg[CART_PENDULUM_PLANT_SZ_ARG];
+  casadi_real *res[CART_PENDULUM_PLANT_SZ_RES];
   casadi_real out[CART_PENDULUM_NX];
   if (!all_finite(x, CART_PENDULUM_NX) || !all_finite(tau_a, CART_PENDULUM_NU) || !all_finite(dW, CART_PENDULUM_NQ)) {
     return CART_PENDULUM_E_INPUT;

@@ -2,11 +2,15 @@
 /* Typed C API of the pjnn_sym design 'cart_pendulum' (C99, no heap, no global state).
  *
  * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
- * One call of cart_pendulum_ctrl_step per control period CART_PENDULUM_DT, at times t in [CART_PENDULUM_T0, CART_PENDULUM_TF].
+ * One call of cart_pendulum_ctrl_step per control period CART_PENDULUM_DT, at times t = CART_PENDULUM_T0 + k CART_PENDULUM_DT in
+ * [CART_PENDULUM_T0, CART_PENDULUM_T_END]: the range where the tabulated LQR gains equal their steady state (to
+ * 1e-3); towards the LQR's end CART_PENDULUM_TF they fade and the controller is not designed to run.
  * Return codes: CART_PENDULUM_OK = 0; CART_PENDULUM_E_INPUT: x or t not finite; CART_PENDULUM_E_TIME: t outside
- * [CART_PENDULUM_T0, CART_PENDULUM_TF] (the LQR horizon the controller was designed for); CART_PENDULUM_E_OUTPUT: the step
- * would produce a non-finite value. On any nonzero code tau_a is set to 0 and the controller
- * state is left untouched. Several cart_pendulum_ctrl in one process are independent.
+ * [CART_PENDULUM_T0, CART_PENDULUM_T_END]; CART_PENDULUM_E_OUTPUT: the step would produce a non-finite value. On any nonzero
+ * code tau_a is set to 0 and the controller state is left untouched (past CART_PENDULUM_T_END every call
+ * returns CART_PENDULUM_E_TIME and zero effort). Several cart_pendulum_ctrl in one process are independent.
+ * Every translation unit must see the same casadi_real and casadi_int (the struct layout
+ * depends on them); cart_pendulum_api.c must not be compiled with -ffinite-math-only (-ffast-math).
  */
 #ifndef CART_PENDULUM_API_H
 #define CART_PENDULUM_API_H
@@ -21,9 +25,10 @@ extern "C" {
 #define CART_PENDULUM_NU 1
 #define CART_PENDULUM_NX 4
 #define CART_PENDULUM_NXC 152
-#define CART_PENDULUM_DT 0.001
-#define CART_PENDULUM_T0 0.0
-#define CART_PENDULUM_TF 22.0
+#define CART_PENDULUM_DT ((casadi_real)0.001)
+#define CART_PENDULUM_T0 ((casadi_real)0.0)
+#define CART_PENDULUM_T_END ((casadi_real)20.9)
+#define CART_PENDULUM_TF ((casadi_real)22.0)
 
 #define CART_PENDULUM_OK 0
 #define CART_PENDULUM_E_INPUT 1
@@ -34,6 +39,8 @@ extern "C" {
 #define CART_PENDULUM_CTRL_SZ_RES 5
 #define CART_PENDULUM_CTRL_SZ_IW 4
 #define CART_PENDULUM_CTRL_SZ_W 607
+#define CART_PENDULUM_PLANT_SZ_ARG 3
+#define CART_PENDULUM_PLANT_SZ_RES 1
 #define CART_PENDULUM_PLANT_SZ_IW 1
 #define CART_PENDULUM_PLANT_SZ_W 9
 

@@ -48,8 +48,9 @@ int main(int argc, char **argv) {
   long k;
   int i, have = 0, rc;
   FILE *csv;
-  if (steps < 1 || steps > (long)((CART_PENDULUM_TF - CART_PENDULUM_T0) / CART_PENDULUM_DT + 0.5)) {
-    fprintf(stderr, "cart_pendulum_demo: STEPS must be in [1, %ld]\n", (long)((CART_PENDULUM_TF - CART_PENDULUM_T0) / CART_PENDULUM_DT + 0.5));
+  long last = (long)(((double)CART_PENDULUM_T_END - (double)CART_PENDULUM_T0) / (double)CART_PENDULUM_DT) + 1;
+  if (steps < 1 || steps > last) {
+    fprintf(stderr, "cart_pendulum_demo: STEPS must be in [1, %ld]\n", last);
     return 2;
   }
   if (state == 0) state = 1;
@@ -63,7 +64,7 @@ int main(int argc, char **argv) {
   fprintf(csv, "t,x0,x1,x2,x3,tau0\n");
   cart_pendulum_ctrl_reset(&ctrl);
   for (k = 0; k < steps; ++k) {
-    casadi_real t = (casadi_real)(CART_PENDULUM_T0 + (double)k * CART_PENDULUM_DT);
+    casadi_real t = (casadi_real)((double)CART_PENDULUM_T0 + (double)k * (double)CART_PENDULUM_DT);
     rc = cart_pendulum_ctrl_step(&ctrl, x, t, tau);
     if (rc != CART_PENDULUM_OK) {
       fprintf(stderr, "cart_pendulum_demo: ctrl_step returned %d at t = %g s\n", rc, (double)t);
@@ -75,7 +76,7 @@ int main(int argc, char **argv) {
         gaussian_pair(&state, pair);
         have = 2;
       }
-      dW[i] = (casadi_real)(sqrt(CART_PENDULUM_DT) * pair[2 - have]);
+      dW[i] = (casadi_real)(sqrt((double)CART_PENDULUM_DT) * pair[2 - have]);
       --have;
     }
     fprintf(csv, "%.17g", (double)t);

@@ -5,6 +5,10 @@
 
 #include "gantry_pendulum_api.h"
 
+#if defined(__FINITE_MATH_ONLY__) && __FINITE_MATH_ONLY__
+#error "gantry_pendulum_api.c needs IEEE semantics for its non-finite checks: compile it without -ffinite-math-only / -ffast-math"
+#endif
+
 static int all_finite(const casadi_real *v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -14,8 +18,8 @@ static int all_finite(const casadi_real *v, int n) {
 }
 
 void gantry_pendulum_ctrl_reset(gantry_pendulum_ctrl *c) {
-  const casadi_real *arg[1];
-  casadi_real *res[1];
+  const casadi_real *arg[GANTRY_PENDULUM_CTRL_SZ_ARG];
+  casadi_real *res[GANTRY_PENDULUM_CTRL_SZ_RES];
   arg[0] = 0;
   res[0] = c->xc;
   gantry_pendulum_controller_init(arg, res, c->iw, c->w, 0);
@@ -29,7 +33,7 @@ int gantry_pendulum_ctrl_step(gantry_pendulum_ctrl *c, const casadi_real x[], ca
   int i, rc = GANTRY_PENDULUM_OK;
   if (!all_finite(x, GANTRY_PENDULUM_NX) || !isfinite(t)) {
     rc = GANTRY_PENDULUM_E_INPUT;
-  } else if (t < GANTRY_PENDULUM_T0 || t > GANTRY_PENDULUM_TF) {
+  } else if (t < GANTRY_PENDULUM_T0 || t > GANTRY_PENDULUM_T_END) {
     rc = GANTRY_PENDULUM_E_TIME;
   } else {
     arg[0] = c->xc;
@@ -53,8 +57,8 @@ int gantry_pendulum_ctrl_step(gantry_pendulum_ctrl *c, const casadi_real x[], ca
 
 int gantry_pendulum_plant_advance(gantry_pendulum_plant *p, const casadi_real x[], const casadi_real tau_a[],
                          const casadi_real dW[], casadi_real x_next[]) {
-  const casadi_real *arg[3];
-  casadi_real *res[1];
+  const casadi_real *arg[GANTRY_PENDULUM_PLANT_SZ_ARG];
+  casadi_real *res[GANTRY_PENDULUM_PLANT_SZ_RES];
   casadi_real out[GANTRY_PENDULUM_NX];
   if (!all_finite(x, GANTRY_PENDULUM_NX) || !all_finite(tau_a, GANTRY_PENDULUM_NU) || !all_finite(dW, GANTRY_PENDULUM_NQ)) {
     return GANTRY_PENDULUM_E_INPUT;

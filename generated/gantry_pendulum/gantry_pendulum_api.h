@@ -2,11 +2,15 @@
 /* Typed C API of the pjnn_sym design 'gantry_pendulum' (C99, no heap, no global state).
  *
  * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
- * One call of gantry_pendulum_ctrl_step per control period GANTRY_PENDULUM_DT, at times t in [GANTRY_PENDULUM_T0, GANTRY_PENDULUM_TF].
+ * One call of gantry_pendulum_ctrl_step per control period GANTRY_PENDULUM_DT, at times t = GANTRY_PENDULUM_T0 + k GANTRY_PENDULUM_DT in
+ * [GANTRY_PENDULUM_T0, GANTRY_PENDULUM_T_END]: the range where the tabulated LQR gains equal their steady state (to
+ * 1e-3); towards the LQR's end GANTRY_PENDULUM_TF they fade and the controller is not designed to run.
  * Return codes: GANTRY_PENDULUM_OK = 0; GANTRY_PENDULUM_E_INPUT: x or t not finite; GANTRY_PENDULUM_E_TIME: t outside
- * [GANTRY_PENDULUM_T0, GANTRY_PENDULUM_TF] (the LQR horizon the controller was designed for); GANTRY_PENDULUM_E_OUTPUT: the step
- * would produce a non-finite value. On any nonzero code tau_a is set to 0 and the controller
- * state is left untouched. Several gantry_pendulum_ctrl in one process are independent.
+ * [GANTRY_PENDULUM_T0, GANTRY_PENDULUM_T_END]; GANTRY_PENDULUM_E_OUTPUT: the step would produce a non-finite value. On any nonzero
+ * code tau_a is set to 0 and the controller state is left untouched (past GANTRY_PENDULUM_T_END every call
+ * returns GANTRY_PENDULUM_E_TIME and zero effort). Several gantry_pendulum_ctrl in one process are independent.
+ * Every translation unit must see the same casadi_real and casadi_int (the struct layout
+ * depends on them); gantry_pendulum_api.c must not be compiled with -ffinite-math-only (-ffast-math).
  */
 #ifndef GANTRY_PENDULUM_API_H
 #define GANTRY_PENDULUM_API_H
@@ -21,9 +25,10 @@ extern "C" {
 #define GANTRY_PENDULUM_NU 2
 #define GANTRY_PENDULUM_NX 6
 #define GANTRY_PENDULUM_NXC 392
-#define GANTRY_PENDULUM_DT 0.001
-#define GANTRY_PENDULUM_T0 0.0
-#define GANTRY_PENDULUM_TF 22.0
+#define GANTRY_PENDULUM_DT ((casadi_real)0.001)
+#define GANTRY_PENDULUM_T0 ((casadi_real)0.0)
+#define GANTRY_PENDULUM_T_END ((casadi_real)20.9)
+#define GANTRY_PENDULUM_TF ((casadi_real)22.0)
 
 #define GANTRY_PENDULUM_OK 0
 #define GANTRY_PENDULUM_E_INPUT 1
@@ -34,6 +39,8 @@ extern "C" {
 #define GANTRY_PENDULUM_CTRL_SZ_RES 5
 #define GANTRY_PENDULUM_CTRL_SZ_IW 4
 #define GANTRY_PENDULUM_CTRL_SZ_W 1400
+#define GANTRY_PENDULUM_PLANT_SZ_ARG 3
+#define GANTRY_PENDULUM_PLANT_SZ_RES 1
 #define GANTRY_PENDULUM_PLANT_SZ_IW 1
 #define GANTRY_PENDULUM_PLANT_SZ_W 19
 

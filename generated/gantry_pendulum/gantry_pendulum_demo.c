@@ -48,8 +48,9 @@ int main(int argc, char **argv) {
   long k;
   int i, have = 0, rc;
   FILE *csv;
-  if (steps < 1 || steps > (long)((GANTRY_PENDULUM_TF - GANTRY_PENDULUM_T0) / GANTRY_PENDULUM_DT + 0.5)) {
-    fprintf(stderr, "gantry_pendulum_demo: STEPS must be in [1, %ld]\n", (long)((GANTRY_PENDULUM_TF - GANTRY_PENDULUM_T0) / GANTRY_PENDULUM_DT + 0.5));
+  long last = (long)(((double)GANTRY_PENDULUM_T_END - (double)GANTRY_PENDULUM_T0) / (double)GANTRY_PENDULUM_DT) + 1;
+  if (steps < 1 || steps > last) {
+    fprintf(stderr, "gantry_pendulum_demo: STEPS must be in [1, %ld]\n", last);
     return 2;
   }
   if (state == 0) state = 1;
@@ -63,7 +64,7 @@ int main(int argc, char **argv) {
   fprintf(csv, "t,x0,x1,x2,x3,x4,x5,tau0,tau1\n");
   gantry_pendulum_ctrl_reset(&ctrl);
   for (k = 0; k < steps; ++k) {
-    casadi_real t = (casadi_real)(GANTRY_PENDULUM_T0 + (double)k * GANTRY_PENDULUM_DT);
+    casadi_real t = (casadi_real)((double)GANTRY_PENDULUM_T0 + (double)k * (double)GANTRY_PENDULUM_DT);
     rc = gantry_pendulum_ctrl_step(&ctrl, x, t, tau);
     if (rc != GANTRY_PENDULUM_OK) {
       fprintf(stderr, "gantry_pendulum_demo: ctrl_step returned %d at t = %g s\n", rc, (double)t);
@@ -75,7 +76,7 @@ int main(int argc, char **argv) {
         gaussian_pair(&state, pair);
         have = 2;
       }
-      dW[i] = (casadi_real)(sqrt(GANTRY_PENDULUM_DT) * pair[2 - have]);
+      dW[i] = (casadi_real)(sqrt((double)GANTRY_PENDULUM_DT) * pair[2 - have]);
       --have;
     }
     fprintf(csv, "%.17g", (double)t);
