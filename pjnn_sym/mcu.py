@@ -627,8 +627,9 @@ HOSTCC ?= cc
 QEMU ?= qemu-system-arm
 ARCH := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 WARN := -std=c99 -Wall -Wextra -Werror -pedantic -Wdouble-promotion
-# -ffp-contract=off: no fused multiply-add, so MCU and PC round the same operations
-REAL := -Dcasadi_real=float -Dcasadi_int=int -ffp-contract=off
+# -ffp-contract=off: no fused multiply-add, so MCU and PC round the same operations;
+# -fno-math-errno: sqrtf becomes the VSQRT instruction and libm keeps no errno in RAM
+REAL := -Dcasadi_real=float -Dcasadi_int=int -ffp-contract=off -fno-math-errno
 CFLAGS ?= -O2
 MCUFLAGS := $(ARCH) $(WARN) $(REAL) -ffunction-sections -fdata-sections -I. -I$(GENERATED) $(CFLAGS)
 LDFLAGS_MCU := $(ARCH) -nostartfiles -T mps2_an386.ld -Wl,--gc-sections
