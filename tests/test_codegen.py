@@ -51,7 +51,8 @@ def test_c_compiles_warning_free(folders, tmp_path, name, compiler, real):
     if shutil.which(compiler) is None:
         pytest.skip(f"{compiler} is not installed on this machine")
     _, path = folders[name]
-    flags = STRICT + ([] if real == "double" else ["-Dcasadi_real=float"])
+    # the float build must not promote to double anywhere (pjnn_sym.single)
+    flags = STRICT + ([] if real == "double" else ["-Dcasadi_real=float", "-Wdouble-promotion"])
     sources = sorted(path.glob("*.c"))
     assert path / f"{name}.c" in sources
     for source in sources:  # the CasADi functions, and the typed API and demo where present

@@ -111,19 +111,6 @@ def test_double_build_is_the_same_object_code(sources, tmp_path, name):
     assert objects[0] == objects[1], f"{name}: the double build's object code changed"
 
 
-@pytest.mark.parametrize("name", DESIGNS)
-@pytest.mark.parametrize("compiler", ["gcc", "clang"])
-@pytest.mark.parametrize("real", ["double", "float"])
-def test_compiles_warning_free(sources, tmp_path, name, compiler, real):
-    if shutil.which(compiler) is None:
-        pytest.skip(f"{compiler} is not installed on this machine")
-    _, single, header, _ = sources[name]
-    path = _write(tmp_path, name, single, header)
-    flags = STRICT + ["-O2"] + ([] if real == "double" else FLOAT + ["-Wdouble-promotion"])
-    result = _compile(path, flags, tmp_path / "x.o", compiler)
-    assert result.returncode == 0 and result.stderr == "", result.stderr
-
-
 _TABLE = re.compile(r"^(static const casadi_real \w+\[\d+\] =\s*)\{[^{}]*\};", re.MULTILINE)
 
 
