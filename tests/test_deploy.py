@@ -282,18 +282,19 @@ int main(void) {
   long k, ok = 0, input = 0, time = 0, output = 0, fail = 0;
   cart_pendulum_ctrl_reset(&c);
   for (k = 0; k < 100000; ++k) {
-    double x[4], t, tau[1] = {42.0};
+    casadi_real x[4], t, tau[1] = {42.0};
     int i, kind = (int)(next() % 8), rc, nonfinite = 0, inside = 1;
     if (k % 200 == 0) cart_pendulum_ctrl_reset(&c);
     for (i = 0; i < 4; ++i) {
-      x[i] = (2.0 * unit() - 1.0) * lim[i];
-      if (kind == 5) x[i] = extreme();
-      if (kind == 6 && next() % 2) { x[i] = special(); }
+      x[i] = (casadi_real)((2.0 * unit() - 1.0) * lim[i]);
+      if (kind == 5) x[i] = (casadi_real)extreme();
+      if (kind == 6 && next() % 2) { x[i] = (casadi_real)special(); }
       if (!isfinite(x[i])) nonfinite = 1;
-      if (!(fabs(x[i]) <= lim[i])) inside = 0;
+      if (!(fabs((double)x[i]) <= lim[i])) inside = 0;
     }
-    t = CART_PENDULUM_T0 + unit() * (CART_PENDULUM_T_END - CART_PENDULUM_T0);
-    if (kind == 7) t = (next() % 2) ? special() : (next() % 2 ? -1.0 : 1e9);
+    t = (casadi_real)((double)CART_PENDULUM_T0
+                      + unit() * ((double)CART_PENDULUM_T_END - (double)CART_PENDULUM_T0));
+    if (kind == 7) t = (casadi_real)((next() % 2) ? special() : (next() % 2 ? -1.0 : 1e9));
     if (!isfinite(t)) nonfinite = 1;
     memcpy(before, c.xc, sizeof c.xc);
     rc = cart_pendulum_ctrl_step(&c, x, t, tau);
@@ -322,7 +323,8 @@ int main(void) {
 """
 
 
-def test_fuzz_ctrl_step(folder, tmp_path):
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_fuzz_ctrl_step(folder, tmp_path, real):
     """10^5 random and extreme samples (NaN, ±Inf, ±1e300, denormals, times outside the horizon)
     under ASan + UBSan: no crash; a code for every non-finite input with tau = 0 and the state
     untouched; finite outputs for every finite input inside the documented envelope
@@ -331,7 +333,8 @@ def test_fuzz_ctrl_step(folder, tmp_path):
     (tmp_path / "fuzz.c").write_text(textwrap.dedent(FUZZ))
     exe = tmp_path / "fuzz"
     sources = [str(tmp_path / "fuzz.c"), str(folder / f"{NAME}_api.c"), str(folder / f"{NAME}.c")]
-    build = subprocess.run(["gcc", *STRICT.split(), "-O1", "-g", *SANITIZE.split(),
+    single = ["-Dcasadi_real=float"] if real == "float" else []
+    build = subprocess.run(["gcc", *STRICT.split(), "-O1", "-g", *SANITIZE.split(), *single,
                             f"-I{folder}", *sources, "-o", str(exe), "-lm"],
                            capture_output=True, text=True)
     assert build.returncode == 0, build.stderr
