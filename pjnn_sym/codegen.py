@@ -215,7 +215,9 @@ def controller_manifest(c, weights) -> dict:
         "honn": {"gains_basis": c.basis.as_dict() if c.basis else None,
                  "generator_basis": c.basis_v.as_dict() if c.basis_v else None,
                  "neuron": "prod_j tanh(z_j / scale_j)^d_j, total degree <= order",
-                 "init": cfg.init, "fits": fits},
+                 "init": cfg.init, "fits": fits,
+                 "fit_region": {kind: {k: list(v) for k, v in box.items()}
+                                for kind, box in c.region.items()}},
         "adaptation": {"gamma": dict(cfg.gamma), "sigma": cfg.sigma, "sigma_v": cfg.sigma_v,
                        "leak": "sigma-modification toward the initial weights",
                        "projection": {"radius": cfg.radius, "radius_floor": cfg.radius_floor,

@@ -155,10 +155,8 @@ def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
         raise ValidationError("controller.dt", "is missing", "the control period in s, e.g. 0.001")
     n_a = n - 1
     dt = validate.check_positive("controller.dt", options["dt"], "s")
-    noise = validate.check_array("controller.noise", options.get("noise", np.zeros(n)), (n,))
-    if np.any(noise < 0):
-        raise ValidationError("controller.noise", f"{noise.tolist()} has negative entries",
-                              "one diffusion gain >= 0 per joint (N/√s or N·m/√s)")
+    noise = validate.check_gains("controller.noise", options.get("noise", np.zeros(n)), n,
+                                 "N/√s or N·m/√s")
     orders = {}
     for key in ("order", "order_v"):
         value = options.get(key, 2)

@@ -74,13 +74,12 @@ def design_plots(b: Build, folder: str | os.PathLike) -> list[Path]:
 COLOURS = {"honn": "C0", "honn_zero": "C3", "model": "C2", "lqr": "C1"}
 
 
-def _band(axis, t, values, key, label, median=True):
+def _band(axis, t, values, key, label):
     """Median and 5–95 % band over the paths (rows) of ``values``."""
     with np.errstate(invalid="ignore"):
         lo, mid, hi = np.nanpercentile(values, [5, 50, 95], axis=0)
     axis.fill_between(t, lo, hi, color=COLOURS.get(key, "C4"), alpha=0.25, linewidth=0)
-    if median:
-        axis.plot(t, mid, color=COLOURS.get(key, "C4"), linewidth=1.0, label=f"{label} (median, 5-95 %)")
+    axis.plot(t, mid, color=COLOURS.get(key, "C4"), linewidth=1.0, label=f"{label} (median, 5-95 %)")
 
 
 def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:

@@ -102,10 +102,7 @@ def perturbed_robot(robot: Robot, mismatch: tuple[tuple[str, float], ...]) -> Ro
 
 def check_noise(noise, n: int) -> tuple:
     """Noise gains: one value >= 0 per joint."""
-    noise = validate.check_array("--noise", noise, (n,))
-    if np.any(noise < 0):
-        raise ValidationError("--noise", f"{noise.tolist()}", "one gain >= 0 per joint")
-    return tuple(noise.tolist())
+    return tuple(validate.check_gains("--noise", noise, n, "N/√s or N·m/√s").tolist())
 
 
 @dataclass(frozen=True)

@@ -110,3 +110,12 @@ def check_options(name: str, options: Mapping[str, object], allowed: Iterable[st
         raise ValidationError(name, "unknown option(s) " + ", ".join(map(repr, unknown)),
                               "options among " + ", ".join(map(repr, allowed)))
     return dict(options)
+
+
+def check_gains(name: str, value: object, n: int, unit: str) -> np.ndarray:
+    """``n`` finite gains >= 0 (e.g. the per-joint noise gains of the plant stepper)."""
+    gains = check_array(name, value, (n,))
+    if np.any(gains < 0):
+        raise ValidationError(name, f"{gains.tolist()} has negative entries",
+                              f"{n} values >= 0 ({unit}), one per joint")
+    return gains

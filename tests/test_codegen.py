@@ -98,6 +98,8 @@ def test_no_heap_and_no_writable_globals(folders, name):
 
 @pytest.mark.parametrize("name", DESIGNS)
 def test_compiled_c_equals_casadi_function(builds, folders, name):
+    """The generated (single-precision-rewritten) C, built in double, equals every CasADi
+    Function at 1000 seeded inputs."""
     folder, path = folders[name]
     dyn = builds[name].dynamics
     rng = np.random.default_rng(12)

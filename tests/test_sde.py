@@ -188,4 +188,5 @@ def test_compiled_closed_loop_equals_python(cart_pendulum, compiled):
                       compiled["plant_step"], dW, dt)
     assert np.all(np.isfinite(py[0])) and np.max(np.abs(py[0][:, 1])) < 0.5  # a sane path
     errors = [relative_error(actual, expected) for actual, expected in zip(cc, py)]
+    print(f"compiled C vs Python, relative differences x, tau, xc: {errors}")
     assert max(errors) < 1e-10, f"relative differences x, tau, xc: {errors}"

@@ -5,16 +5,14 @@ from __future__ import annotations
 
 import ctypes
 import re
-import shutil
 import subprocess
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from conftest import DESIGNS, random_inputs, relative_error
+from conftest import DESIGNS
 from pjnn_sym import codegen
-from pjnn_sym.sampling import sample_states
 from pjnn_sym.single import MATH_FUNCTIONS, single_precision
 
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
@@ -146,22 +144,6 @@ def _shared_library(tmp_path, name, single, header, flags):
     subprocess.run(["gcc", *STRICT, "-O2", "-fPIC", "-shared", *flags, path.name, "-o",
                     library.name, "-lm"], cwd=tmp_path, check=True, capture_output=True)
     return library
-
-
-@pytest.mark.parametrize("name", DESIGNS)
-def test_double_build_equals_casadi_function(builds, sources, tmp_path, name):
-    _, single, header, functions = sources[name]
-    library = _shared_library(tmp_path, name, single, header, [])
-    rng = np.random.default_rng(12)
-    qs, dqs = sample_states(builds[name].dynamics.robot, 200, seed=12)
-    for fn in functions:
-        compiled = ca.external(fn.name(), str(library))
-        worst = 0.0
-        for q, dq in zip(qs, dqs):
-            args = random_inputs(fn, rng, q, dq)
-            for expected, actual in zip(fn.call(args), compiled.call(args)):
-                worst = max(worst, relative_error(actual, expected))
-        assert worst < 1e-12, (fn.name(), worst)
 
 
 class _CFunction:
