@@ -1,0 +1,464 @@
+"""Import a robot from a URDF file (``pjnn-sym urdf`` and :func:`robot_from_urdf`).
+
+The URDF is parsed by ``yourdfpy`` (no scene graph, no meshes: missing mesh files do not
+matter) and turned into a :class:`~pjnn_sym.robot.Robot` with these conventions:
+
+* **Chain.** The root is the link that is no joint's child; the base frame of the robot is the
+  root link's frame. The movable joints (revolute, continuous, prismatic) must form one serial
+  path from the root; fixed joints may appear anywhere, including side branches (sensor and
+  tool frames), because they only glue links into rigid bodies.
+* **Rigid bodies.** The links joined by fixed joints form one body. The body a movable joint
+  moves starts at the joint's child link, whose frame is the body frame (our link frame). The
+  body holding the root is the fixed base; its inertia does not enter the dynamics. Bodies fixed
+  after the passive joint belong to the passive link.
+* **Inertia.** The inertial of every link of a body is moved into the body frame: the masses
+  add, the centre of mass is the mass-weighted mean, and the inertia tensors about it follow from
+  rotating each link's tensor (``R I Rᵀ`` with ``R`` the rotation of its ``<inertial>`` frame)
+  and the parallel-axis theorem. A moving body needs a positive mass.
+* **Joint placement.** The transforms of the fixed joints between a body frame and the parent
+  link of the next movable joint are composed with that joint's ``<origin>``; the composed
+  rotation becomes ``origin_rpy`` (``R = Rz(yaw) Ry(pitch) Rx(roll)``, the URDF convention) by
+  :func:`rpy_from_matrix`, which stays exact at gimbal lock. The joint ``<axis>`` (default
+  ``(1, 0, 0)``) is kept in the joint frame and normalised.
+* **Coordinates.** ``revolute`` and ``continuous`` joints become ``"revolute"`` (angle in rad),
+  ``prismatic`` stays ``"prismatic"`` (displacement in m); zero is the URDF's zero
+  configuration. ``floating`` and ``planar`` joints and movable joints with ``<mimic>`` are
+  rejected (a ``<mimic>`` on a fixed joint changes nothing and is ignored, as Pinocchio does).
+  Joint limits, ``<dynamics>`` (damping, friction) and ``<calibration>`` are ignored.
+* **Names.** Each of our links is named after the URDF joint that moves it, made into an
+  identifier (characters outside ``[A-Za-z0-9_]`` become ``_``, a leading digit gets the prefix
+  ``j_``, a Python keyword the suffix ``_``, and a clash the suffix ``_2``, ``_3``, ...). The
+  robot name defaults to the URDF robot name made into an identifier the same way (prefix
+  ``r_``). :func:`chain_from_urdf` also returns the URDF names of the joints and merged links.
+* **Gravity** is given in the base (root link) frame; the default ``(0, 0, -9.81)`` m/s² is
+  that of ROS and Pinocchio.
+
+Every rejection is a :class:`~pjnn_sym.errors.ValidationError` naming the file and the joint or
+link concerned.
+"""
+
+from __future__ import annotations
+
+import io
+import keyword
+import re
+import xml.etree.ElementTree as ElementTree
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from .errors import ValidationError
+from .robot import Link, Robot
+
+if TYPE_CHECKING:
+    import yourdfpy
+
+JOINT_TYPES = {"revolute": "revolute", "continuous": "revolute", "prismatic": "prismatic"}
+SUPPORTED = "revolute, continuous or prismatic joints (fixed joints are merged)"
+DEFAULT_GRAVITY = (0.0, 0.0, -9.81)
+
+
+@dataclass(frozen=True)
+class UrdfChain:
+    """A robot imported from a URDF, with the URDF names behind it.
+
+    Attributes
+    ----------
+    robot : Robot
+        The imported robot, passive joint last.
+    source : str
+        The URDF's path, or ``"URDF text"``.
+    urdf_name : str
+        The ``<robot name>`` of the URDF.
+    urdf_joints : tuple of str
+        The URDF joint behind each link of ``robot`` (same order).
+    bodies : tuple of tuple of str
+        The URDF links merged into each link of ``robot`` (the moving link first, then those
+        fixed to it).
+    base : tuple of str
+        The URDF links of the fixed base (the root first).
+    """
+
+    robot: Robot
+    source: str
+    urdf_name: str
+    urdf_joints: tuple[str, ...]
+    bodies: tuple[tuple[str, ...], ...]
+    base: tuple[str, ...]
+
+    @property
+    def joint_map(self) -> dict[str, str]:
+        """Our link name -> the URDF joint name."""
+        return dict(zip(self.robot.joint_names, self.urdf_joints))
+
+
+def rpy_from_matrix(rotation: object) -> tuple[float, float, float]:
+    """Roll, pitch, yaw (rad) with ``R = Rz(yaw) Ry(pitch) Rx(roll)`` for a rotation matrix.
+
+    Yaw is taken from the first column, then roll and pitch from ``Rz(yaw)ᵀ R = Ry(pitch)
+    Rx(roll)``, whose entries stay well conditioned at every pitch: at gimbal lock
+    (``pitch = ±π/2``) the first column's horizontal part vanishes, yaw becomes arbitrary and
+    roll absorbs the rest, so the round trip ``R -> rpy -> R`` is exact to rounding everywhere.
+
+    Parameters
+    ----------
+    rotation : 3x3 array
+        A rotation matrix (orthonormal, determinant +1).
+
+    Returns
+    -------
+    tuple of float
+        ``(roll, pitch, yaw)``; pitch in ``[-π/2, π/2]``.
+    """
+    r = np.asarray(rotation, dtype=float)
+    yaw = float(np.arctan2(r[1, 0], r[0, 0]))
+    cy, sy = np.cos(yaw), np.sin(yaw)
+    unyawed = np.array([[cy, sy, 0.0], [-sy, cy, 0.0], [0.0, 0.0, 1.0]]) @ r
+    pitch = float(np.arctan2(-unyawed[2, 0], unyawed[0, 0]))
+    roll = float(np.arctan2(-unyawed[1, 2], unyawed[1, 1]))
+    return roll + 0.0, pitch + 0.0, yaw + 0.0  # no negative zeros
+
+
+def make_identifier(text: str, prefix: str = "j_") -> str:
+    """``text`` as an identifier: non-``[A-Za-z0-9_]`` characters become ``_``, a leading
+    digit (or an empty name) gets ``prefix``, a Python keyword the suffix ``_``."""
+    name = re.sub(r"[^A-Za-z0-9_]", "_", text)
+    if not name or name[0].isdigit():
+        name = prefix + name
+    return name + "_" if keyword.iskeyword(name) else name
+
+
+def _unique(names: list[str]) -> list[str]:
+    """Suffix ``_2``, ``_3``, ... to repeated names (in order), never taking another's name."""
+    reserved, used, out = set(names), set(), []
+    for name in names:
+        candidate, k = name, 1
+        while candidate in used or (candidate != name and candidate in reserved):
+            k += 1
+            candidate = f"{name}_{k}"
+        used.add(candidate)
+        out.append(candidate)
+    return out
+
+
+def _load(data: bytes, source: str) -> yourdfpy.URDF:
+    """Parse URDF bytes with yourdfpy, turning every parse failure into a ValidationError."""
+    import yourdfpy  # imported here: it loads trimesh, which doubles `import pjnn_sym`
+
+    valid = "a URDF file (XML with a <robot name=...> root)"
+    # yourdfpy falls back to lxml's recover mode on malformed XML and would silently read a
+    # truncated file, so well-formedness is checked strictly first
+    try:
+        root = ElementTree.fromstring(data)
+    except ElementTree.ParseError as error:
+        raise ValidationError("URDF", f"{source!r} is not well-formed XML ({error})",
+                              valid) from None
+    if root.tag != "robot":
+        raise ValidationError("URDF", f"{source!r} has root element <{root.tag}>, not <robot>",
+                              valid)
+    try:
+        return yourdfpy.URDF.load(io.BytesIO(data), build_scene_graph=False,
+                                  build_collision_scene_graph=False, load_meshes=False,
+                                  load_collision_meshes=False)
+    # yourdfpy reports missing attributes or elements as whatever Python error they cause
+    except Exception as error:
+        raise ValidationError(
+            "URDF", f"{source!r} could not be parsed by yourdfpy ({type(error).__name__}: "
+            f"{error})", "a URDF whose <robot>, <link> and <joint> elements have names and "
+            "whose joints have <parent link> and <child link>; numeric attributes") from None
+
+
+def _origin(matrix: np.ndarray | None) -> np.ndarray:
+    return np.eye(4) if matrix is None else np.asarray(matrix, dtype=float)
+
+
+@dataclass(frozen=True, eq=False)
+class _Body:
+    """A rigid body: its URDF links with their poses in the body frame."""
+
+    links: tuple[str, ...]
+    poses: tuple[np.ndarray, ...]
+
+
+@dataclass(frozen=True, eq=False)
+class _Movable:
+    """A movable joint, the body it hangs on, and its placed frame in that body's frame."""
+
+    body: int
+    joint: yourdfpy.Joint
+    placement: np.ndarray
+
+
+def _merged_inertia(model: yourdfpy.URDF, body: _Body, source: str
+                    ) -> tuple[float, np.ndarray, np.ndarray]:
+    """Mass, centre of mass and inertia about it of ``body``, in the body frame."""
+    masses, coms, inertias = [], [], []
+    for name, pose in zip(body.links, body.poses):
+        inertial = model.link_map[name].inertial
+        if inertial is None:
+            continue
+        # yourdfpy fills a missing ixx/iyy/izz with 1.0 and ixy/ixz/iyz with 0.0 (URDF requires
+        # all six), and a <mass> without value with 0.0; its parsed links cannot tell these apart
+        where = f"{source} link {name!r}"
+        if inertial.mass is None or inertial.inertia is None:
+            missing = "<mass value>" if inertial.mass is None else "<inertia>"
+            raise ValidationError(where, f"has an <inertial> without {missing}",
+                                  "an <inertial> with <mass value> and <inertia>")
+        if not np.isfinite(inertial.mass) or inertial.mass < 0.0:
+            raise ValidationError(where, f"has mass {inertial.mass!r} kg", "a mass >= 0 kg")
+        frame = pose @ _origin(inertial.origin)
+        rotation = frame[:3, :3]
+        masses.append(float(inertial.mass))
+        coms.append(frame[:3, 3])
+        inertias.append(rotation @ np.asarray(inertial.inertia, dtype=float) @ rotation.T)
+    mass = float(sum(masses))
+    if mass <= 0.0:
+        return 0.0, np.zeros(3), np.zeros((3, 3))
+    com = sum(m * c for m, c in zip(masses, coms)) / mass
+    inertia = np.zeros((3, 3))
+    for m, c, tensor in zip(masses, coms, inertias):
+        d = c - com
+        inertia += tensor + m * (float(d @ d) * np.eye(3) - np.outer(d, d))
+    return mass, com, 0.5 * (inertia + inertia.T)
+
+
+def _tree(model: yourdfpy.URDF, source: str) -> tuple[str, dict[str, list]]:
+    """The root link and each link's child joints (URDF order), after the structural checks."""
+    links = [link.name for link in model.robot.links]
+    for kind, names in (("link", links), ("joint", [j.name for j in model.robot.joints])):
+        repeated = sorted({name for name in names if names.count(name) > 1})
+        if repeated:
+            raise ValidationError(f"{source} {kind} {repeated[0]!r}", "is defined twice",
+                                  f"unique {kind} names")
+    children: dict[str, list] = {name: [] for name in links}
+    parent_joint: dict[str, str] = {}
+    for joint in model.robot.joints:
+        for role, link in (("parent", joint.parent), ("child", joint.child)):
+            if link not in children:
+                raise ValidationError(f"{source} joint {joint.name!r}",
+                                      f"has {role} link {link!r}, which is not defined",
+                                      "links defined by <link> elements")
+        if joint.child in parent_joint:
+            raise ValidationError(f"{source} joint {joint.name!r}",
+                                  f"has child link {joint.child!r}, already the child of joint "
+                                  f"{parent_joint[joint.child]!r}",
+                                  "a tree (each link the child of at most one joint)")
+        parent_joint[joint.child] = joint.name
+        children[joint.parent].append(joint)
+    roots = [name for name in links if name not in parent_joint]
+    if len(roots) != 1:
+        raise ValidationError(f"{source}", f"has root links {roots} (links that are no joint's "
+                              "child)", "exactly one root link")
+    reached, stack = set(), [roots[0]]
+    while stack:
+        link = stack.pop()
+        reached.add(link)
+        stack.extend(joint.child for joint in children[link])
+    if len(reached) != len(links):
+        loose = [name for name in links if name not in reached]
+        raise ValidationError(f"{source}", f"links {loose} are not connected to the root "
+                              f"{roots[0]!r} (a loop of joints)", "a tree of links")
+    for joint in model.robot.joints:
+        where = f"{source} joint {joint.name!r}"
+        if joint.type != "fixed" and joint.type not in JOINT_TYPES:
+            raise ValidationError(where, f"has type {joint.type!r}, which pjnn_sym cannot model",
+                                  SUPPORTED)
+        # a fixed joint cannot move, so a <mimic> on it changes nothing
+        if joint.mimic is not None and joint.type != "fixed":
+            raise ValidationError(where, f"mimics joint {joint.mimic.joint!r} (<mimic>), a "
+                                  "coupling pjnn_sym cannot model",
+                                  f"independent {SUPPORTED}; remove the <mimic> or the joint")
+    return roots[0], children
+
+
+def _bodies(root: str, children: dict[str, list]) -> tuple[list[_Body], list[_Movable]]:
+    """Split the tree into rigid bodies (the root's first); return them and the movable
+    joints."""
+    bodies: list[tuple[list[str], list[np.ndarray]]] = []
+    movable: list[_Movable] = []
+    stack = [(root, np.eye(4), None)]
+    while stack:
+        link, pose, body = stack.pop()
+        if body is None:
+            bodies.append(([], []))
+            body = len(bodies) - 1
+        bodies[body][0].append(link)
+        bodies[body][1].append(pose)
+        pending = []
+        for joint in children[link]:
+            placed = pose @ _origin(joint.origin)
+            if joint.type == "fixed":
+                pending.append((joint.child, placed, body))
+            else:
+                movable.append(_Movable(body, joint, placed))
+                pending.append((joint.child, np.eye(4), None))
+        stack.extend(reversed(pending))  # depth first, in URDF order
+    return [_Body(tuple(links), tuple(poses)) for links, poses in bodies], movable
+
+
+def _serial(bodies: list[_Body], movable: list[_Movable], order: dict[str, int],
+            source: str) -> list[_Movable]:
+    """The movable joints from the base outwards, rejecting a branching chain (naming the
+    first two branches in URDF order)."""
+    starts = {b.links[0]: i for i, b in enumerate(bodies)}
+    chain, body = [], 0
+    while True:
+        out = sorted((m for m in movable if m.body == body), key=lambda m: order[m.joint.name])
+        if not out:
+            return chain
+        if len(out) > 1:
+            first, second = out[0].joint, out[1].joint
+            raise ValidationError(
+                f"{source} link {bodies[body].links[0]!r}",
+                f"the chain branches here: movable joints {first.name!r} (on link "
+                f"{first.parent!r}) and {second.name!r} (on link {second.parent!r}) both hang on "
+                "this rigid body", "a serial chain of movable joints (side branches of fixed "
+                "joints only are merged)")
+        chain.append(out[0])
+        body = starts[out[0].joint.child]
+
+
+def _check_passive(passive: object, chain: list[_Movable], model: yourdfpy.URDF,
+                   source: str) -> None:
+    names = [m.joint.name for m in chain]
+    listed = ", ".join(repr(n) for n in names)
+    if len(names) < 2:
+        raise ValidationError(f"{source}", f"has {len(names)} movable joint(s) "
+                              f"({listed or 'none'})",
+                              "at least two movable joints (actuated ones and the passive one)")
+    if not isinstance(passive, str) or passive not in names:
+        fixed = isinstance(passive, str) and passive in model.joint_map
+        raise ValidationError(
+            "passive", f"{passive!r} is {'a fixed joint' if fixed else 'not a joint'} of "
+            f"{source} (its movable joints, base first: {listed})",
+            "the URDF name of the last movable joint")
+    after = names[names.index(passive) + 1:]
+    if after:
+        raise ValidationError(
+            "passive", f"{passive!r} is followed by the movable joint(s) "
+            + ", ".join(repr(n) for n in after) + f" in {source}",
+            f"the last movable joint of the chain ({names[-1]!r}): pjnn_sym needs the passive "
+            "joint last")
+
+
+def _chain(model: yourdfpy.URDF, source: str, passive: str, name: str | None,
+           gravity: object) -> UrdfChain:
+    root, children = _tree(model, source)
+    bodies, movable = _bodies(root, children)
+    order = {joint.name: i for i, joint in enumerate(model.robot.joints)}
+    chain = _serial(bodies, movable, order, source)
+    _check_passive(passive, chain, model, source)
+    names = _unique([make_identifier(m.joint.name) for m in chain])
+    starts = {b.links[0]: b for b in bodies}
+    links, merged = [], []
+    for ours, mounted in zip(names, chain):
+        joint, placement = mounted.joint, mounted.placement
+        body = starts[joint.child]
+        mass, com, inertia = _merged_inertia(model, body, source)
+        where = f"{source} joint {joint.name!r}"
+        if mass <= 0.0:
+            raise ValidationError(where, f"moves link {joint.child!r}, whose mass (with the "
+                                  "links fixed to it) is 0 kg (no <inertial> with a mass)",
+                                  f"an <inertial> with mass > 0 on link {joint.child!r} "
+                                  "(pjnn_sym needs every moving link to have mass)")
+        try:
+            link = Link(ours, JOINT_TYPES[joint.type], axis=tuple(joint.axis), mass=mass,
+                        com=tuple(com), inertia=inertia, origin_xyz=tuple(placement[:3, 3]),
+                        origin_rpy=rpy_from_matrix(placement[:3, :3]),
+                        actuated=joint.name != passive)
+        except ValidationError as error:
+            raise ValidationError(f"{where} (URDF link {joint.child!r}), {error.field}",
+                                  error.problem, error.valid) from None
+        links.append(link)
+        merged.append(body.links)
+    robot_name = make_identifier(model.robot.name, "r_") if name is None else name
+    robot = Robot(robot_name, tuple(links), gravity=gravity)
+    return UrdfChain(robot, source, model.robot.name, tuple(m.joint.name for m in chain),
+                     tuple(merged), bodies[0].links)
+
+
+def chain_from_urdf(path: str | Path, passive: str, name: str | None = None,
+                    gravity: object = DEFAULT_GRAVITY) -> UrdfChain:
+    """Import a URDF file as a robot, keeping the URDF names (see the module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+        The URDF file.
+    passive : str
+        URDF name of the passive joint; it must be the last movable joint of the chain.
+    name : str, optional
+        Robot name (an identifier); default the URDF robot name made into one.
+    gravity : 3-vector
+        Gravitational acceleration in the root link's frame, m/s².
+
+    Returns
+    -------
+    UrdfChain
+
+    Raises
+    ------
+    ValidationError
+        The file is missing, not URDF, or not a serial chain pjnn_sym can model.
+    """
+    file = Path(path)
+    if not file.is_file():
+        raise ValidationError("URDF", f"{str(file)!r} is not a file", "the path of a URDF file")
+    try:
+        data = file.read_bytes()
+    except OSError as error:
+        raise ValidationError("URDF", f"{str(file)!r} cannot be read ({error.strerror})",
+                              "a readable URDF file") from None
+    return _chain(_load(data, str(file)), str(file), passive, name, gravity)
+
+
+def chain_from_urdf_string(text: str | bytes, passive: str, name: str | None = None,
+                           gravity: object = DEFAULT_GRAVITY) -> UrdfChain:
+    """:func:`chain_from_urdf` for URDF text instead of a file."""
+    if not isinstance(text, (str, bytes)):
+        raise ValidationError("URDF", f"{type(text).__name__} is not URDF text", "str or bytes")
+    data = text.encode() if isinstance(text, str) else text
+    return _chain(_load(data, "URDF text"), "URDF text", passive, name, gravity)
+
+
+def robot_from_urdf(path: str | Path, passive: str, name: str | None = None,
+                    gravity: object = DEFAULT_GRAVITY) -> Robot:
+    """Import a URDF file as a :class:`~pjnn_sym.robot.Robot` (passive joint last).
+
+    Parameters
+    ----------
+    path : str or Path
+        The URDF file.
+    passive : str
+        URDF name of the passive joint; it must be the last movable joint of the chain.
+    name : str, optional
+        Robot name (an identifier); default the URDF robot name made into one.
+    gravity : 3-vector
+        Gravitational acceleration in the root link's frame, m/s² (default ``(0, 0, -9.81)``).
+
+    Returns
+    -------
+    Robot
+
+    Raises
+    ------
+    ValidationError
+        The file is missing, not URDF, or not a serial chain pjnn_sym can model.
+
+    See Also
+    --------
+    chain_from_urdf : the same, with the URDF joint and link names.
+    """
+    return chain_from_urdf(path, passive, name, gravity).robot
+
+
+def robot_from_urdf_string(text: str | bytes, passive: str, name: str | None = None,
+                           gravity: object = DEFAULT_GRAVITY) -> Robot:
+    """:func:`robot_from_urdf` for URDF text instead of a file."""
+    return chain_from_urdf_string(text, passive, name, gravity).robot
+
+
+__all__ = ["UrdfChain", "chain_from_urdf", "chain_from_urdf_string", "robot_from_urdf",
+           "robot_from_urdf_string", "rpy_from_matrix", "make_identifier"]
