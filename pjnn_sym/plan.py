@@ -10,6 +10,10 @@ The reference model (45) is ``φ̈_m = f_m = -k1 (φ_1m - q_bd) - k2 (φ_2m - q�
 the ideal ``v*`` of (46) solves ``f(φ, ϕ, v*) = f_m(q_bd, q̇_bd, φ)``. For one actuated joint
 ``v* = -(M_b f_m + C_b φ_2 + g_b + C_ba ϕ_2) / M_ba``; for several, the minimum-norm solution
 ``v* = -M_baᵀ (M_b f_m + …) / (M_ba M_baᵀ)`` is adopted (the paper leaves the choice open).
+With several actuated joints a design may also give a *posture*: a home position for some of
+them, held by a PD acceleration ``v_0`` projected onto the null space of ``M_ba``,
+``v* = v_0 + M_baᵀ (r - M_ba v_0) / (M_ba M_baᵀ)``; it still solves (46) exactly (``M_ba v* = r``)
+and keeps the joints the passive one does not need from drifting (a SCARA's elbow, say).
 
 The nominal plan (ERRATA, "what the paper leaves open") simulates the nominal, noise-free
 robot with ``q̈_a = v*`` from the design's initial state; the LQR is then solved for the planned
@@ -78,9 +82,60 @@ def parse_expression(text: str, name: str = "plan.q_bd") -> ca.SX:
     return t, build(tree)
 
 
+@dataclass(frozen=True)
+class Posture:
+    """The null-space posture of the generator (several actuated joints only).
+
+    ``v_0,i = -kp (q_a,i - home_i) - kd q̇_a,i`` for every actuated joint ``i`` whose ``home_i`` is
+    given (``None``: that joint gets no posture term); ``kp`` in 1/s², ``kd`` in 1/s.
+    """
+
+    home: tuple
+    kp: float
+    kd: float
+
+    def v_0(self, q_a: ca.SX, dq_a: ca.SX) -> ca.SX:
+        terms = [0.0 if h is None else -self.kp * (q_a[i] - h) - self.kd * dq_a[i]
+                 for i, h in enumerate(self.home)]
+        return ca.vertcat(*terms)
+
+    def as_dict(self) -> dict:
+        return {"home": list(self.home), "kp": self.kp, "kd": self.kd,
+                "law": "v_0 = -kp (q_a - home) - kd dq_a, projected on the null space of M_ba"}
+
+
+def make_posture(value: object, n_a: int) -> Posture | None:
+    """Validate ``plan.posture = {"home": [...], "kp": .., "kd": ..}`` (``None``: no posture)."""
+    if value is None:
+        return None
+    options = validate.check_options("plan.posture", value, ("home", "kp", "kd"))
+    if n_a < 2:
+        raise ValidationError("plan.posture", "is given for a robot with one actuated joint",
+                              "no posture: with one actuated joint (46) fixes v* completely")
+    for key in ("home", "kp", "kd"):
+        if key not in options:
+            raise ValidationError(f"plan.posture.{key}", "is missing",
+                                  "home (n-1 values or None), kp > 0 (1/s²), kd > 0 (1/s)")
+    home = options["home"]
+    if isinstance(home, (str, bytes)) or not hasattr(home, "__len__") or len(home) != n_a:
+        raise ValidationError("plan.posture.home", f"{home!r}",
+                              f"{n_a} entries, one per actuated joint (a number or None)")
+    values = tuple(None if h is None else validate.check_real(f"plan.posture.home[{i}]", h)
+                   for i, h in enumerate(home))
+    if all(h is None for h in values):
+        raise ValidationError("plan.posture.home", "holds no joint", "at least one number")
+    if all(h is not None for h in values):
+        raise ValidationError("plan.posture.home", "holds every actuated joint",
+                              "None for at least one joint (the null space of M_ba has "
+                              f"dimension {n_a - 1}, so holding all {n_a} fights (46))")
+    return Posture(values, validate.check_positive("plan.posture.kp", options["kp"], "1/s²"),
+                   validate.check_positive("plan.posture.kd", options["kd"], "1/s"))
+
+
 @dataclass(frozen=True, eq=False)
 class PassiveTarget:
-    """``q_bd(t)`` and its exact derivatives, with the reference-model gains of (45)."""
+    """``q_bd(t)`` and its exact derivatives, with the reference-model gains of (45) and the
+    optional null-space posture of the generator."""
 
     text: str
     k1: float
@@ -89,20 +144,21 @@ class PassiveTarget:
     q_bd: ca.SX
     dq_bd: ca.SX
     ddq_bd: ca.SX
+    posture: Posture | None = None
 
     def function(self) -> ca.Function:
         return ca.Function("passive_target", [self.t], [self.q_bd, self.dq_bd, self.ddq_bd],
                            ["t"], ["q_bd", "dq_bd", "ddq_bd"])
 
 
-def make_target(text: str, k1: float, k2: float) -> PassiveTarget:
+def make_target(text: str, k1: float, k2: float, posture: Posture | None = None) -> PassiveTarget:
     """Validate ``q_bd(t)`` (text) and the gains ``k1, k2 > 0`` of (45)."""
     t, q_bd = parse_expression(text)
     k1 = validate.check_positive("plan.k1", k1, "1/s²")
     k2 = validate.check_positive("plan.k2", k2, "1/s")
     dq_bd = ca.jacobian(q_bd, t)
     ddq_bd = ca.jacobian(dq_bd, t)
-    return PassiveTarget(text, k1, k2, t, q_bd, dq_bd, ddq_bd)
+    return PassiveTarget(text, k1, k2, t, q_bd, dq_bd, ddq_bd, posture)
 
 
 @dataclass(frozen=True, eq=False)
@@ -121,24 +177,28 @@ class IdealGenerator:
                            ["q", "dq", "t"], ["v_star", "f_m"])
 
 
-def v_star_expression(part: Partition, k1: float, k2: float, q_bd, dq_bd, ddq_bd
+def v_star_expression(part: Partition, target: PassiveTarget, q_bd, dq_bd, ddq_bd
                       ) -> tuple[ca.SX, ca.SX]:
     """``v*`` of (46) and ``f_m`` of (45) in the robot's ``(q, q̇)`` for given target values
-    (symbols or expressions) ``q_bd, q̇_bd, q̈_bd``."""
+    (symbols or expressions) ``q_bd, q̇_bd, q̈_bd``; ``target`` gives ``k1, k2`` and the posture."""
     d = part.dynamics
     n_a = part.n_a
     phi_1, phi_2 = d.q[n_a], d.dq[n_a]
-    f_m = -k1 * (phi_1 - q_bd) - k2 * (phi_2 - dq_bd) + ddq_bd  # (45)
+    f_m = -target.k1 * (phi_1 - q_bd) - target.k2 * (phi_2 - dq_bd) + ddq_bd  # (45)
     # f(φ, ϕ, v) = f_m  ⇔  M_ba v = -(M_b f_m + C_b φ_2 + g_b + C_ba ϕ_2)   (ERRATA (44))
     rhs = -(part.M_b * f_m + part.C_b * phi_2 + part.g_b + part.C_ba @ d.dq[:n_a])
-    v_star = part.M_ba.T * rhs / ca.dot(part.M_ba, part.M_ba)  # (46), minimum norm
+    if target.posture is None:
+        v_star = part.M_ba.T * rhs / ca.dot(part.M_ba, part.M_ba)  # (46), minimum norm
+    else:
+        v_0 = target.posture.v_0(d.q[:n_a], d.dq[:n_a])
+        # (46) with the posture in the null space of M_ba: M_ba v* = rhs still holds exactly
+        v_star = v_0 + part.M_ba.T * (rhs - part.M_ba @ v_0) / ca.dot(part.M_ba, part.M_ba)
     return v_star, f_m
 
 
 def ideal_generator(part: Partition, target: PassiveTarget) -> IdealGenerator:
     """``v*`` solving ``f(φ, ϕ, v*) = f_m`` (46) on the symbolic model."""
-    v_star, f_m = v_star_expression(part, target.k1, target.k2, target.q_bd, target.dq_bd,
-                                    target.ddq_bd)
+    v_star, f_m = v_star_expression(part, target, target.q_bd, target.dq_bd, target.ddq_bd)
     return IdealGenerator(part, target, v_star, f_m, target.t)
 
 

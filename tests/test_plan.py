@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 
@@ -104,3 +105,62 @@ def test_design_options_are_validated(designs, kwargs, message):
     robot = designs["cart_pendulum"].robot
     with pytest.raises(ValidationError, match=message):
         make_design("x", robot, **kwargs)
+
+
+def test_posture_still_solves_46_and_moves_only_the_null_space(builds):
+    """With a posture, ``M_ba v* = r`` still holds (so (44) gives ``f_m``), and ``v* - v_0`` lies
+    along ``M_baᵀ``: the posture acts only where the passive joint does not feel it."""
+    from pjnn_sym.plan import make_posture, v_star_expression
+
+    b = builds["rail_arm"]
+    part, dyn = b.partition, b.dynamics
+    posture = b.design.reference.target.posture
+    assert posture == make_posture(dict(home=[None, 0.6, -0.6], kp=100.0, kd=20.0), 3)
+    plain = make_target("0.1*sin(2*t)", 9.0, 6.0)
+    held = make_target("0.1*sin(2*t)", 9.0, 6.0, posture)
+    n_a = part.n_a
+    fns = {}
+    for label, target in (("plain", plain), ("held", held)):
+        v, f_m = v_star_expression(part, target, target.q_bd, target.dq_bd, target.ddq_bd)
+        fns[label] = ca.Function(label, [dyn.q, dyn.dq, target.t], [v, f_m])
+    coupling = ca.Function("M_ba", [dyn.q], [part.M_ba])
+    qs, dqs = sample_states(dyn.robot, 30, seed=5)
+    qs[:, -1] *= 0.3
+    for q, dq in zip(qs, dqs):
+        v_plain = np.array(fns["plain"](q, dq, 0.7)[0]).ravel()
+        v_held = np.array(fns["held"](q, dq, 0.7)[0]).ravel()
+        row = np.array(coupling(q)).ravel()
+        assert abs(row @ v_held - row @ v_plain) <= 1e-12 * (1 + abs(row @ v_plain))
+        v_0 = np.array([0.0] + [-100.0 * (q[i] - h) - 20.0 * dq[i]
+                                for i, h in ((1, 0.6), (2, -0.6))])
+        along = v_held - v_0
+        assert np.linalg.norm(along - row * (row @ along) / (row @ row)) <= 1e-10 * (
+            1 + np.linalg.norm(along))
+    assert n_a == 3
+
+
+def test_posture_holds_the_rail_arm_at_home(builds):
+    """The shipped rail arm's plan: shoulder and elbow within 0.02 rad of home over 22 s, while
+    the pole follows its target (the minimum-norm plan folded the arm, README)."""
+    plan = builds["rail_arm"].plan
+    assert np.max(np.abs(plan.q_ad[:, 1] - 0.6)) <= 0.02
+    assert np.max(np.abs(plan.q_ad[:, 2] + 0.6)) <= 0.02
+    after = plan.t >= 5.0
+    assert np.sqrt(np.mean((plan.q_b[after] - plan.q_bd[after]) ** 2)) <= 1e-6
+
+
+@pytest.mark.parametrize("posture, n_a, field", [
+    (dict(home=[None, 0.6], kp=1.0, kd=1.0), 1, "plan.posture"),
+    (dict(home=[0.1, 0.6, 0.0], kp=1.0, kd=1.0), 3, "plan.posture.home"),
+    (dict(home=[None, None, None], kp=1.0, kd=1.0), 3, "plan.posture.home"),
+    (dict(home=[None, 0.6], kp=1.0, kd=1.0), 3, "plan.posture.home"),
+    (dict(home=[None, 0.6, 0.0], kp=-1.0, kd=1.0), 3, "plan.posture.kp"),
+    (dict(home=[None, 0.6, 0.0], kp=1.0), 3, "plan.posture.kd"),
+    (dict(home=[None, 0.6, 0.0], kp=1.0, kd=1.0, ki=2.0), 3, "plan.posture"),
+    (dict(home=[None, "a", 0.0], kp=1.0, kd=1.0), 3, r"plan.posture.home\[1\]"),
+])
+def test_bad_posture_is_rejected(posture, n_a, field):
+    from pjnn_sym.plan import make_posture
+
+    with pytest.raises(ValidationError, match=rf"^{field}"):
+        make_posture(posture, n_a)
