@@ -5,9 +5,11 @@
   and ``v*`` (46) of a given (true) model, the same reference model and generator as the HONN
   controller (:func:`~pjnn_sym.controller.design_controller` with ``mode="model"``).
 * :func:`infinite_horizon_lqr` — the textbook alternative: the robot linearised at the plan's
-  start (upright for the cart-pendulum), an infinite-horizon LQR gain from the CARE (scipy),
+  start (upright for the cart-pendulum) with the plan's effort there, discretised for the
+  controller's period (zero-order hold), an infinite-horizon LQR gain from the DARE (scipy),
   tracking the same nominal plan with its inverse-dynamics feedforward,
-  ``τ_a = τ_plan(t) - K (x - x_plan(t))``.
+  ``τ_a = τ_plan(t) - K (x - x_plan(t))``. The discrete gain matters on light links, whose
+  continuous-time LQR modes are faster than the sampling (5300 1/s on the rail arm's elbow).
 """
 
 from __future__ import annotations
@@ -16,11 +18,11 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+import scipy.linalg as sla
 
 from . import validate
 from .controller import Controller, design_controller
 from .fileio import quantized
-from .lqr import care
 from .partition import Partition
 
 
@@ -62,8 +64,17 @@ def plan_force(b) -> np.ndarray:
     return np.array(tau)
 
 
+def zero_order_hold(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """``A_d = e^{A dt}``, ``B_d = ∫_0^dt e^{A s} ds B`` from one exponential of ``[[A, B], [0, 0]]``."""
+    n, m = B.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = A * dt, B * dt
+    exp = sla.expm(block)
+    return exp[:n, :n], exp[:n, n:]
+
+
 def infinite_horizon_lqr(b, Q, R) -> LqrPeer:
-    """LQR on the nominal robot linearised at the plan's start, tracking the plan.
+    """Discrete LQR on the nominal robot linearised at the plan's start, tracking the plan.
 
     Parameters
     ----------
@@ -80,11 +91,14 @@ def infinite_horizon_lqr(b, Q, R) -> LqrPeer:
     f = ca.vertcat(d.dq, d.ddq)
     lin = ca.Function("linearisation", [x, d.tau_a], [ca.jacobian(f, x), ca.jacobian(f, d.tau_a)])
     ref = b.design.reference
-    A, B = (np.array(m) for m in lin(np.concatenate([ref.q0, ref.dq0]), np.zeros(n - 1)))
-    P = care(A, B, Q, R)
-    K = np.linalg.solve(R, B.T @ P)
     plan = b.plan
-    rows = np.column_stack([plan.q_ad, plan.q_b, plan.dq_ad, plan.dq_b, plan_force(b)])
+    effort = plan_force(b)
+    # linearised about the plan's start with its effort (the gravity load of an arm), not τ = 0
+    A, B = (np.array(m) for m in lin(np.concatenate([ref.q0, ref.dq0]), effort[0]))
+    A_d, B_d = zero_order_hold(A, B, b.design.controller.dt)
+    P = sla.solve_discrete_are(A_d, B_d, Q, R)
+    K = np.linalg.solve(R + B_d.T @ P @ B_d, B_d.T @ P @ A_d)
+    rows = np.column_stack([plan.q_ad, plan.q_b, plan.dq_ad, plan.dq_b, effort])
     table = ca.interpolant("lqr_peer_table", "linear", [plan.t.tolist()],
                            quantized(rows, axis=0).ravel().tolist())
     xc, xs, t = ca.MX.sym("xc", 0), ca.MX.sym("x", 2 * n), ca.MX.sym("t")
