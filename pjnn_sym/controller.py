@@ -284,13 +284,13 @@ def candidates(part: Partition) -> tuple[tuple[str, ...], tuple[str, ...]]:
     return state, generator
 
 
-def _generator_symbols(part: Partition, k1: float, k2: float) -> tuple[ca.SX, ca.SX]:
+def _generator_symbols(part: Partition, target) -> tuple[ca.SX, ca.SX]:
     """``z`` (all generator candidates) as symbols and ``v*`` of (46) as an expression of them:
     the actuated joints enter through the generator state ``ϕ`` as in the paper's ``z``."""
     d = part.dynamics
     n_a = part.n_a
     z = ca.SX.sym("z", 5 + 2 * n_a)
-    v_star, _ = v_star_expression(part, k1, k2, z[0], z[1], z[2])
+    v_star, _ = v_star_expression(part, target, z[0], z[1], z[2])
     q_sub = ca.vertcat(z[5:5 + n_a], z[3])
     dq_sub = ca.vertcat(z[5 + n_a:], z[4])
     return z, ca.substitute(v_star, ca.vertcat(d.q, d.dq), ca.vertcat(q_sub, dq_sub))
@@ -431,7 +431,7 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
                                                    Cd_inf.ravel("F")])))
                for g in (gains.K, gains.L, gains.T, gains.G)]
     gain_vector = ca.vertcat(*[ca.vec(g) for g in numeric])
-    z_sym, v_star_z = _generator_symbols(part, target.k1, target.k2)
+    z_sym, v_star_z = _generator_symbols(part, target)
     calM = ca.Function("calM", [xs], [part.calM])
     # m̄ = max ‖𝓜⁻¹‖ = max 1/λ_min(𝓜) over the region (𝓜 = S_b is SPD)
     m_bar = max(1.0 / float(np.min(np.linalg.eigvalsh(np.array(calM(x)))))
@@ -539,10 +539,13 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
 
     table, columns = reference_table(name, b)
     ncols = sum(length for _, length in columns)
-    xc = ca.SX.sym("xc", nxc)
-    x = ca.SX.sym("x", 2 * n)
-    t = ca.SX.sym("t")
-    tab = ca.SX.sym("tab", ncols)
+    # The core is an MX graph: the weight laws act on whole blocks (generated as loops over the
+    # weights, so the C grows with the number of blocks, not of weights), the bases and the
+    # model's expressions are SX functions called from it (generated unrolled)
+    xc = ca.MX.sym("xc", nxc)
+    x = ca.MX.sym("x", 2 * n)
+    t = ca.MX.sym("t")
+    tab = ca.MX.sym("tab", ncols)
     st = _split(xc, [(blk.name, blk.length) for blk in layout])
     tv = _split(tab, columns)
     Kd, Cd = ca.reshape(tv["Kd"], n_a, n_a), ca.reshape(tv["Cd"], n_a, n_a)
@@ -554,21 +557,23 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
     state_names, generator_names = candidates(part)
     norms = []
     if mode == "honn":
-        S_v = basis_v.expression(z_all[[generator_names.index(c) for c in basis_v.inputs]])
+        S_v = _basis_function(f"{name}_basis_v", basis_v)(
+            z_all[[generator_names.index(c) for c in basis_v.inputs]])
         v_hat = blockwise(st["W_v"], S_v, n_a, 1)  # (47)
-        S = basis.expression(x[[state_names.index(c) for c in basis.inputs]])
+        S = _basis_function(f"{name}_basis", basis)(
+            x[[state_names.index(c) for c in basis.inputs]])
         estimate = {}
         for key, rows, cols, _ in gain_blocks:
             estimate[key] = blockwise(st[f"W_{key}"], S, rows, cols)  # (30)-(31)
             norms.append(ca.norm_2(st[f"W_{key}"]))
         norms.append(ca.norm_2(st["W_v"]))
     else:
-        z_sym, v_model = _generator_symbols(model, target.k1, target.k2)
+        z_sym, v_model = _generator_symbols(model, target)
         v_hat = ca.Function("v_star_model", [z_sym], [v_model])(z_all)  # (46) on the model
         ideal = ideal_gains(model).function()
         K, L, T, G = ideal(q, dq, ca.DM(Md), Kd, Cd)  # (26)-(27) on the model
         estimate = {"K": K, "L": L, "T": T, "G": G}
-        norms = [ca.SX(0.0)] * 5
+        norms = [ca.MX(0.0)] * 5
     delta_q = st["q_ad"] - tv["q_ad"]
     delta_dq = st["dq_ad"] - tv["dq_ad"]
     delta_v = v_hat - tv["v"]
@@ -585,7 +590,7 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
         tau_r = -(config.k_r * rho + k3 * (norm_P * ca.norm_2(e)) ** 2) * direction \
             - config.k2 * bvec
     else:
-        tau_r = ca.SX.zeros(n_a)
+        tau_r = ca.MX.zeros(n_a)
     tau = estimate["K"] @ qbar_a + estimate["L"] @ qbar_b + estimate["T"] @ r_m \
         + estimate["G"] + tau_r  # (32) (with the model's gains: (23))
 
@@ -601,7 +606,7 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
     phi_tilde = ca.vertcat(q[n_a] - st["q_bm"], dq[n_a] - st["dq_bm"])  # (49): φ̃ = φ - φ_m
     if mode == "honn":
         gamma, sigma = config.gamma, config.sigma
-        multipliers = {"K": qbar_a, "L": qbar_b, "T": r_m, "G": ca.SX.ones(1)}
+        multipliers = {"K": qbar_a, "L": qbar_b, "T": r_m, "G": ca.MX.ones(1)}
         for key, rows, cols, _ in gain_blocks:
             blk = _block(layout, f"W_{key}")
             W0 = ca.DM(xc0[blk.offset:blk.offset + blk.length])
@@ -633,10 +638,16 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
                        ["xc", "x", "t"], ["xc_next", "tau_a"])
     monitor = ca.Function(f"{name}_controller_monitor", [mxc, mx, mt], [out[2]],
                           ["xc", "x", "t"], ["signals"])
-    init = ca.Function(f"{name}_controller_init", [], [ca.DM(xc0)], [], ["xc"])
+    init = ca.Function(f"{name}_controller_init", [], [ca.MX(ca.DM(xc0))], [], ["xc"])
     return Controller(mode, config, tuple(layout), xc0, basis, basis_v, fits, P_m, P_W, A_m,
                       m_bar, k3, coupling_sign, region, usable_end(b.lqr), step, monitor, init,
                       tuple(signal_names))
+
+
+def _basis_function(name: str, basis: Basis) -> ca.Function:
+    """``S(z)`` as an SX Function (called from the MX core, generated as its own C function)."""
+    z = ca.SX.sym("z", len(basis.inputs))
+    return ca.Function(name, [z], [basis.expression(z)], ["z"], ["S"])
 
 
 def _project(W, W0: ca.DM, config: ControllerConfig):
