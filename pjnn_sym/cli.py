@@ -17,13 +17,15 @@ from pathlib import Path
 import numpy as np
 
 from . import codegen
-from .design import Design
+from .design import Design, make_design
 from .errors import PjnnSymError, ValidationError
 from .pipeline import Build, build
 from .fileio import write_file_atomically
 from .plots import demo_plot, design_plots, study_plots
-from .report import model_summary, study_checks, study_report, study_table, verification_summary
+from .report import (STUDY_MARKER, design_report, model_summary, study_checks, study_report,
+                     study_table, verification_summary)
 from .study import CONTROLLERS, TARGETS, Scenario, check_noise, parse_mismatch, run_study
+from .urdf import DEFAULT_GRAVITY, chain_from_urdf
 
 
 def load_design(script: str | Path) -> Design:
@@ -77,19 +79,63 @@ def _print_build(b: Build, at: str | None) -> None:
     print(verification_summary(b))
 
 
+def _existing_study(target: Path, manifest: bytes) -> str:
+    """The tracking-study section of ``target/report.md``, if it was written for ``manifest``."""
+    report, current = target / "report.md", target / "manifest.json"
+    if not report.is_file() or not current.is_file() or current.read_bytes() != manifest:
+        return ""
+    text = report.read_text()
+    return text[text.index(STUDY_MARKER):] if STUDY_MARKER in text else ""
+
+
+def closed_loop_scenario(b: Build) -> Scenario:
+    """The design run's own closed loop: nominal plant, the design's noise, seed 0, passive
+    starts 0 and 0.05 rad, HONN against the model-based and LQR peers, up to 20 s."""
+    t_end = float(min(20.0, b.controller.t_end - b.lqr.weights.t0))
+    return Scenario(seeds=1, starts=(0.0, 0.05), t_end=t_end, window=evaluation_window(t_end),
+                    controllers=("honn", "model", "lqr"))
+
+
+def write_report(b: Build, folder: codegen.GeneratedFolder, target: Path, command: str,
+                 study_section: str = "", closed_loop: bool = True, progress: bool = False
+                 ) -> Path:
+    """The design's plots and ``report.md`` into ``target`` (already written from ``folder``).
+
+    The closed loop (:func:`closed_loop_scenario`) is simulated when the design has a controller
+    and ``closed_loop`` is true.
+    """
+    figures = design_plots(b, target / "plots")
+    loop, loop_figures = None, []
+    if b.controller is not None and closed_loop:
+        loop = run_study(b, closed_loop_scenario(b), progress=progress)
+        loop_figures = study_plots(loop, b, target / "plots", prefix="closed_loop",
+                                   title="closed loop, nominal plant, seed 0")
+    sha = hashlib.sha256(folder.files["manifest.json"]).hexdigest()
+    text = design_report(b, command, sha, figures, loop, loop_figures, study_section)
+    path = target / "report.md"
+    write_file_atomically(path, text.encode())
+    return path
+
+
 def run_design(design: Design, out: str | Path | None = None, quiet: bool = False,
-               at: str | None = None) -> Path:
-    """Build, verify and generate ``design`` into ``out`` (default ``generated/<name>``)."""
+               at: str | None = None, closed_loop: bool = True, command: str | None = None
+               ) -> Path:
+    """Build, verify and generate ``design`` into ``out`` (default ``generated/<name>``), with
+    its plots and ``report.md`` (a tracking study already in the report is kept while the
+    design is unchanged)."""
     target = Path(out) if out is not None else Path("generated") / design.name
     b = build(design)
     folder = codegen.generate(b)
     if not quiet:
         _print_build(b, at)
+    study = _existing_study(target, folder.files["manifest.json"])
     path = codegen.write(folder, target)
-    plots = design_plots(b, path / "plots")
+    report = write_report(b, folder, path, command or f"python designs/{design.name}.py", study,
+                          closed_loop, progress=not quiet)
     if not quiet:
-        print(f"\nwrote {path}/: " + ", ".join(sorted(folder.files)
-                                                + [f"plots/{p.name}" for p in plots]))
+        plots = sorted(p.name for p in (path / "plots").glob("*.png"))
+        print(f"\nwrote {path}/: " + ", ".join(sorted(folder.files) + [report.name]
+                                                + [f"plots/{p}" for p in plots]))
     return path
 
 
@@ -133,14 +179,17 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
     folder = codegen.generate(b)
     manifest = folder.files["manifest.json"]
     current = target / "manifest.json"
-    if not current.is_file() or current.read_bytes() != manifest:
+    if not current.is_file() or current.read_bytes() != manifest \
+            or not (target / "report.md").is_file():
         codegen.write(folder, target)
-        design_plots(b, target / "plots")
+        write_report(b, folder, target, f"python designs/{design.name}.py")
     study = run_study(b, scenario, progress=not quiet)
     figures = study_plots(study, b, target / "plots")
     sha = hashlib.sha256(manifest).hexdigest()
-    text = study_report(study, b, command, sha, figures, TARGETS)
-    write_file_atomically(target / "report.md", text.encode())
+    section = study_report(study, b, command, sha, figures, TARGETS)
+    text = (target / "report.md").read_text()
+    head = text[:text.index(STUDY_MARKER)].rstrip("\n") + "\n" if STUDY_MARKER in text else text
+    write_file_atomically(target / "report.md", (head + "\n" + section).encode())
     if not quiet:
         print(study_table(study))
         print()
@@ -148,6 +197,22 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
             print(f"{'PASS' if passed else 'FAIL'}: {name} (measured {measured})")
         print(f"\nwrote {target}/report.md and " + ", ".join(f"plots/{p.name}" for p in figures))
     return target
+
+
+def run_urdf(urdf: str | Path, passive: str, name: str, out: str | Path | None = None,
+             gravity: str | None = None, quiet: bool = False) -> Path:
+    """Import ``urdf`` with ``passive`` as its passive joint and generate it as design ``name``
+    (dynamics only: no plan, LQR or controller) into ``out`` (default ``generated/<name>``)."""
+    vector = DEFAULT_GRAVITY if gravity is None else _numbers("--gravity", gravity)
+    if len(vector) != 3:
+        raise ValidationError("--gravity", f"{gravity!r} has {len(vector)} value(s)",
+                              "three comma-separated numbers gx,gy,gz in m/s², in the root "
+                              "link's frame")
+    chain = chain_from_urdf(urdf, passive, gravity=vector)
+    design = make_design(name, chain.robot, description=f"imported from {Path(urdf).name}, "
+                         f"passive joint {passive}", source=chain.summary())
+    command = f"pjnn-sym urdf {Path(urdf).name} --passive {passive} --name {name}"
+    return run_design(design, out, quiet, command=command)
 
 
 def _fail(error: PjnnSymError) -> int:
@@ -199,8 +264,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     plot.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
     plot.add_argument("csv", help="the demo's CSV, e.g. generated/cart_pendulum/cart_pendulum_demo.csv")
     plot.add_argument("--out", help="PNG (default plots/c_demo.png beside the CSV)")
+    imp = commands.add_parser("urdf", help="import a URDF serial chain (passive joint last) and "
+                              "derive, verify and write generated/<name>/")
+    imp.add_argument("urdf", help="URDF file, e.g. ur5_robot.urdf")
+    imp.add_argument("--passive", required=True, help="URDF name of the passive joint (the "
+                     "last movable joint)")
+    imp.add_argument("--name", required=True, help="design name (an identifier)")
+    imp.add_argument("--out", help="output folder (default generated/<name>)")
+    imp.add_argument("--gravity", help="gravity in the root link's frame, m/s² (default "
+                     "0,0,-9.81; write --gravity=-9.81,0,0 when gx is negative)")
+    imp.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     try:
+        if args.command == "urdf":
+            run_urdf(args.urdf, args.passive, args.name, args.out, args.gravity, args.quiet)
+            return 0
         design = load_design(args.design)
         if args.command == "plot-demo":
             csv = Path(args.csv)

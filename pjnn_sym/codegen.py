@@ -194,6 +194,9 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
         data["plan"] = {"q_bd": target.text, "k1": target.k1, "k2": target.k2,
                         "q0": list(b.design.reference.q0), "dq0": list(b.design.reference.dq0),
                         "file": "plan.csv", "v_star": "minimum-norm solution of (46)"}
+        if target.posture is not None:
+            data["plan"]["posture"] = target.posture.as_dict()
+            data["plan"]["v_star"] = "solution of (46) with the posture in the null space of M_ba"
     if b.controller is not None:
         data["controller"] = controller_manifest(b.controller, b.lqr.weights)
     return data

@@ -18,11 +18,11 @@ from . import validate
 from .errors import ValidationError
 from .controller import ControllerConfig, make_controller_config
 from .lqr import LqrWeights, make_weights, time_grid
-from .plan import PassiveTarget, make_target
+from .plan import PassiveTarget, make_posture, make_target
 from .robot import Robot
 
 LQR_OPTIONS = ("Q", "M_d", "t0", "tf", "step", "Qf")
-PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0")
+PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0", "posture")
 
 
 @dataclass(frozen=True, eq=False)
@@ -56,6 +56,9 @@ class Design:
         The offline reference design (built by ``make_design`` from its ``lqr`` and ``plan``).
     controller : ControllerConfig or None
         The online controller (needs the reference design).
+    source : str
+        Where the robot description came from (markdown, shown in ``report.md``), e.g.
+        :meth:`pjnn_sym.urdf.UrdfChain.summary`.
     """
 
     name: str
@@ -63,6 +66,7 @@ class Design:
     description: str = ""
     reference: Reference | None = None
     controller: ControllerConfig | None = None
+    source: str = ""
 
     def __post_init__(self) -> None:
         validate.check_identifier("design.name", self.name)
@@ -72,6 +76,8 @@ class Design:
         if not isinstance(self.description, str) or "\n" in self.description:
             raise ValidationError("design.description", f"{self.description!r}",
                                   "a one-line string")
+        if not isinstance(self.source, str):
+            raise ValidationError("design.source", f"{self.source!r}", "a string (markdown)")
         if self.reference is not None and not isinstance(self.reference, Reference):
             raise ValidationError("design.reference", f"{self.reference!r}",
                                   "None or a Reference (pass lqr= and plan= to make_design)")
@@ -97,7 +103,8 @@ def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
     weights = make_weights(lqr["Q"], lqr["M_d"], lqr["t0"], lqr["tf"], lqr.get("Qf"), n_a=n_a)
     time_grid(weights, lqr["step"])  # validates the step before anything is solved
     step = float(lqr["step"])
-    target = make_target(plan["q_bd"], plan["k1"], plan["k2"])
+    target = make_target(plan["q_bd"], plan["k1"], plan["k2"],
+                         make_posture(plan.get("posture"), n_a))
     q0 = validate.check_array("plan.q0", plan.get("q0", np.zeros(n)), (n,))
     dq0 = validate.check_array("plan.dq0", plan.get("dq0", np.zeros(n)), (n,))
     return Reference(target, tuple(q0.tolist()), tuple(dq0.tolist()), weights, step)
@@ -105,7 +112,7 @@ def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
 
 def make_design(name: str, robot: Robot, *, description: str = "",
                 lqr: Mapping | None = None, plan: Mapping | None = None,
-                controller: Mapping | None = None) -> Design:
+                controller: Mapping | None = None, source: str = "") -> Design:
     """Build a validated :class:`Design` (the factory design scripts call).
 
     Parameters
@@ -115,10 +122,14 @@ def make_design(name: str, robot: Robot, *, description: str = "",
         grid) and optionally ``Qf`` (2(n-1)×2(n-1) PSD, default zero).
     plan : mapping, optional
         ``q_bd`` (text, an expression of ``t``), ``k1``, ``k2`` (> 0) of (45), and the plan's
-        initial state ``q0``, ``dq0`` (default zero).
+        initial state ``q0``, ``dq0`` (default zero); with several actuated joints optionally
+        ``posture = {"home": [...], "kp": .., "kd": ..}``, a PD to a home position of the joints
+        whose ``home`` is a number, in the null space of ``M_ba`` (:class:`~pjnn_sym.plan.Posture`).
     controller : mapping, optional
         The online controller's options (:class:`~pjnn_sym.controller.ControllerConfig`;
         ``dt`` is required); needs ``lqr`` and ``plan``.
+    source : str, optional
+        Where the robot came from (markdown for ``report.md``).
     """
     if (lqr is None) != (plan is None):
         missing = "plan" if plan is None else "lqr"
@@ -132,4 +143,4 @@ def make_design(name: str, robot: Robot, *, description: str = "",
         raise ValidationError("controller", "needs the reference design", "lqr= and plan= too")
     config = None if controller is None else make_controller_config(robot.n, controller)
     return Design(name=name, robot=robot, description=description, reference=reference,
-                  controller=config)
+                  controller=config, source=source)

@@ -82,11 +82,12 @@ def _band(axis, t, values, key, label):
     axis.plot(t, mid, color=COLOURS.get(key, "C4"), linewidth=1.0, label=f"{label} (median, 5-95 %)")
 
 
-def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
-    """The tracking study's figures (``study_*.png``) into ``folder``; returns their paths.
+def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study",
+                title: str = "tracking study") -> list[Path]:
+    """The tracking study's figures (``<prefix>_*.png``) into ``folder``; returns their paths.
 
     ``study_pole.png``: the passive joint against its target (HONN paths, median and 5–95 %
-    band); ``study_cart.png``, ``study_force.png``: every actuated joint and its effort;
+    band); ``study_actuated.png``, ``study_force.png``: every actuated joint and its effort;
     ``study_matching_error.png``: ``‖e‖_{P_m}`` with the settling band; ``study_weights.png``:
     weight norms relative to their start; ``study_tracking_band.png``: the tracking error band of
     every controller; ``study_settling.png``: the matching error's settling times. Only the paths
@@ -112,12 +113,12 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
     def rows(key, values):
         return values[standing[key]]
 
-    def figure_for(title, ylabel, draw, name):
+    def figure_for(heading, ylabel, draw, name):
         figure, axis = plt.subplots(figsize=(8, 3.6))
         draw(axis)
         axis.set_ylabel(ylabel)
-        _finish(figure, [axis], [title], f"{b.design.name}: tracking study")
-        path = folder / name
+        _finish(figure, [axis], [heading], f"{b.design.name}: {title}")
+        path = folder / f"{prefix}_{name}"
         _save(figure, path)
         out.append(path)
 
@@ -127,7 +128,7 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
                       label=f"target q_bd = {b.design.reference.target.text}")
             _band(axis, ts, rows("honn", study.paths["honn"].x[:, ::step, n_a]), "honn",
                   study.labels["honn"])
-        figure_for(f"{names[-1]} against its target", "rad", pole, "study_pole.png")
+        figure_for(f"{names[-1]} against its target", "rad", pole, "pole.png")
 
     def actuated(values_of, times):
         def draw(axis):
@@ -141,9 +142,9 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
     units = ", ".join("m" if link.joint == "prismatic" else "rad"
                       for link in b.design.robot.links[:-1])
     figure_for("actuated joints", units, actuated(lambda p, j: p.x[:, ::step, j], ts),
-               "study_cart.png")
+               "actuated.png")
     figure_for("actuator effort", "N or N·m", actuated(lambda p, j: p.tau[:, ::step, j], tp),
-               "study_force.png")
+               "force.png")
 
     matched = [k for k in ("honn", "model") if k in standing
                and study.paths[k].signals is not None]
@@ -156,7 +157,7 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
             axis.axhline(study.scenario.band, color="k", linestyle=":", linewidth=1.0,
                          label=f"settling band {study.scenario.band:g}")
             axis.set_yscale("log")
-        figure_for("matching error ‖e‖_Pm of (33)", "", matching, "study_matching_error.png")
+        figure_for("matching error ‖e‖_Pm of (33)", "", matching, "matching_error.png")
 
     if "honn" in standing and study.paths["honn"].signals is not None:
         def weights(axis):
@@ -166,7 +167,7 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
                 axis.plot(tp, np.median(change, axis=0), label=f"|‖{label}‖ - ‖{label}(0)‖|")
             axis.set_yscale("symlog", linthresh=1e-6)
         figure_for("weight norms: change from the initial weights (median)", "", weights,
-                   "study_weights.png")
+                   "weights.png")
 
     figure, axes = plt.subplots(len(standing), 1, sharex=True, sharey=True,
                                 figsize=(8, 1.8 + 1.6 * len(standing)), squeeze=False)
@@ -178,9 +179,9 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
         axis.axvspan(t[0] + lo, t[0] + hi, color="k", alpha=0.05)
         axis.set_ylabel("rad")
     _finish(figure, list(axes), [study.labels[k] for k in standing],
-            f"{b.design.name}: tracking error q_b - q_bd, paths that stayed up "
+            f"{b.design.name}: {title}, tracking error q_b - q_bd, paths that stayed up "
             "(grey: evaluation window)")
-    path = folder / "study_tracking_band.png"
+    path = folder / f"{prefix}_tracking_band.png"
     _save(figure, path)
     out.append(path)
 
@@ -196,9 +197,9 @@ def study_plots(study, b: Build, folder: str | os.PathLike) -> list[Path]:
         axis.set_ylabel("paths")
         axis.grid(True, alpha=0.3)
         axis.legend(fontsize=8)
-        figure.suptitle(f"{b.design.name}: finite-time attractiveness, measured")
+        figure.suptitle(f"{b.design.name}: {title}, finite-time attractiveness, measured")
         figure.tight_layout()
-        path = folder / "study_settling.png"
+        path = folder / f"{prefix}_settling.png"
         _save(figure, path)
         out.append(path)
     return out

@@ -50,11 +50,14 @@ _NUMBER = re.compile(r"^-?\d+(\.\d*)?(e[-+]?\d+)?$")
 
 def _inline_constants(definitions: list[str], body: str) -> tuple[list[str], str]:
     """Put back subexpressions that are bare numbers (CasADi names repeated constants too)."""
-    kept = []
+    kept, numbers = [], []
     for definition in definitions:
+        for token, value in numbers:  # a later definition may use an inlined number
+            definition = token.sub(value, definition)
         name, _, value = definition.partition("=")
         if _NUMBER.match(value.strip()):
             token = re.compile(re.escape(name.strip()) + r"(?!\d)")
+            numbers.append((token, value.strip()))
             body = token.sub(value.strip(), body)
             kept = [token.sub(value.strip(), d) for d in kept]
         else:
@@ -117,11 +120,32 @@ def model_summary(b: Build, q: np.ndarray | None = None, dq: np.ndarray | None =
     return "\n".join(out)
 
 
-def verification_summary(b: Build) -> str:
-    """The measured residual of every check, with its bound."""
+def _riccati_second_method(lqr) -> float:
+    """``P(t0)`` of the table against scipy's DOP853 on the plain Riccati ODE
+    ``-Ṗ = AᵀP + PA - P B M_d⁻¹ Bᵀ P + Q̄`` from ``P(t_f) = Q_f`` (rtol 1e-11), relative."""
+    from scipy.integrate import solve_ivp
+
+    from .lqr import Q_bar, reference_model
+
+    w = lqr.weights
+    A, B = reference_model(w.n_a)
+    S, Qb, size = B @ np.linalg.solve(w.M_d, B.T), Q_bar(w.Q), 2 * w.n_a
+
+    def rhs(_t, p):
+        P = p.reshape(size, size)
+        return -(A.T @ P + P @ A - P @ S @ P + Qb).ravel()
+
+    solution = solve_ivp(rhs, (w.tf, w.t0), np.asarray(w.Qf, dtype=float).ravel(),
+                         method="DOP853", rtol=1e-11, atol=1e-12)
+    P0 = solution.y[:, -1].reshape(size, size)
+    return float(np.max(np.abs(lqr.P[0] - P0)) / np.max(np.abs(P0)))
+
+
+def verification_rows(b: Build) -> list[tuple[str, str, float, str]]:
+    """``(stage, check, measured, bound)`` for every check of every stage of ``b``."""
     p, r = b.properties, b.partition_report
     t = p.tolerances
-    rows = [
+    rows = [("model", *row) for row in (
         ("M symmetric", p.symmetry, f"<= {t['symmetry']:g}"),
         ("M positive definite (min λmin/λmax)", p.definiteness, "> 0"),
         ("Ṁ - 2C skew-symmetric", p.skew, f"<= {t['skew']:g}"),
@@ -132,16 +156,44 @@ def verification_summary(b: Build) -> str:
         ("(9)+(10) reproduce (5)", r.subsystems, f"<= {r.tolerance:g}"),
         ("state space (11) vs (5)", r.state_space, f"<= {r.tolerance:g}"),
         ("ideal gains (26)-(27): (23) into (5) gives (13)", b.matching, "<= 1e-09"),
-    ]
+    )]
+    for index in (5, 6, 7, 8):
+        rows[index] = ("partition",) + rows[index][1:]
+    rows[9] = ("gains",) + rows[9][1:]
     if b.plan is not None:
-        after = b.plan.t >= b.plan.t[0] + 5.0
-        rms = float(np.sqrt(np.mean((b.plan.q_b[after] - b.plan.q_bd[after]) ** 2)))
-        care_gap = float(np.max(np.abs(b.lqr.P[0] - b.lqr.P_inf)) / np.max(np.abs(b.lqr.P_inf)))
-        rows += [("plan: RMS(q_b - q_bd) after 5 s (rad)", rms, "nominal, noise-free"),
-                 ("LQR: |P(t0) - P_CARE| / |P_CARE|", care_gap, "long-horizon limit")]
-    width = max(len(name) for name, _, _ in rows)
-    lines = [f"-- verification ({p.samples} seeded states) --"]
-    lines += [f"  {name:<{width}}  {value:9.2e}  ({bound})" for name, value, bound in rows]
+        plan, lqr = b.plan, b.lqr
+        after = plan.t >= plan.t[0] + 5.0
+        rms = float(np.sqrt(np.mean((plan.q_b[after] - plan.q_bd[after]) ** 2)))
+        care_gap = float(np.max(np.abs(lqr.P[0] - lqr.P_inf)) / np.max(np.abs(lqr.P_inf)))
+        coupling = float(np.min(np.abs(plan.coupling)) / np.abs(plan.coupling[0]))
+        rows += [("plan", "RMS(q_b - q_bd) after 5 s (rad)", rms, "nominal, noise-free"),
+                 ("plan", "min |M_b⁻¹ M_ba| / its initial value", coupling, ">= 0.01"),
+                 ("LQR", "P(t0): table vs DOP853 on the Riccati ODE", _riccati_second_method(lqr),
+                  "<= 1e-08"),
+                 ("LQR", "|P(t0) - P_CARE| / |P_CARE|", care_gap, "long-horizon limit")]
+    if b.controller is not None:
+        c = b.controller
+        cfg = c.config
+        W = np.array([[0.0, 1.0], [-b.design.reference.target.k1, -b.design.reference.target.k2]])
+        for label, A, P, Q in (("(35): A_mᵀP_m + P_m A_m + Q_m", c.A_m, c.P_m, cfg.Q_m),
+                               ("Theorem 2: A_WᵀP_W + P_W A_W + Q_W", W, c.P_W, cfg.Q_W)):
+            residual = A.T @ P + P @ A + np.asarray(Q)
+            rows.append(("controller", f"Lyapunov {label}, relative",
+                         float(np.max(np.abs(residual)) / np.max(np.abs(Q))), "<= 1e-06 (P on a "
+                         "10-digit grid)"))
+        for key, fit in c.fits.items():
+            rows.append(("controller", f"HONN fit of the {'ideal gains' if key == 'gains' else 'v*'}"
+                         ", held-out RMS / RMS", fit.relative(), f"{fit.samples} points"))
+    return rows
+
+
+def verification_summary(b: Build) -> str:
+    """The measured residual of every check, with its bound."""
+    rows = verification_rows(b)
+    width = max(len(f"{stage}: {name}") for stage, name, _, _ in rows)
+    lines = [f"-- verification ({b.properties.samples} seeded states) --"]
+    lines += [f"  {stage + ': ' + name:<{width}}  {value:9.2e}  ({bound})"
+              for stage, name, value, bound in rows]
     return "\n".join(lines)
 
 
@@ -190,20 +242,25 @@ def study_checks(study, targets: dict) -> list[tuple[str, bool, str]]:
     ]
 
 
+STUDY_MARKER = "<!-- tracking study: written by pjnn-sym simulate, kept while the design is -->"
+
+
 def study_report(study, b: Build, command: str, manifest_sha256: str, figures: list,
                  targets: dict) -> str:
-    """``report.md`` of the tracking study (numbers to 3 significant digits)."""
+    """The tracking-study section of ``report.md`` (numbers to 3 significant digits), starting
+    with :data:`STUDY_MARKER`."""
     sc = study.scenario
     cfg = b.design.controller
     c = b.controller
     mismatch = ", ".join(f"{k} {v * 100:+g} %" for k, v in sc.mismatch) or "none (nominal plant)"
     lines = [
-        f"# {b.design.name}: tracking study",
+        STUDY_MARKER,
+        "## Tracking study",
         "",
         f"Written by `{command}` for the design whose `manifest.json` has SHA-256 "
-        f"`{manifest_sha256}` (a test fails when this report is stale).",
+        f"`{manifest_sha256}`.",
         "",
-        "## Scenario",
+        "### Scenario",
         "",
         f"- plant: the design's robot mis-modelled by {mismatch}",
         f"- noise gains (generalised force, per joint): {', '.join(_g(v) for v in study.noise)} "
@@ -220,11 +277,11 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         "plateau: the median ‖e‖_Pm over the second half of the window) and the noise enters "
         "(34) directly",
         "",
-        "## Results",
+        "### Results",
         "",
         study_table(study),
         "",
-        "## Targets (HONN controller, fitted weights)",
+        "### Targets (HONN controller, fitted weights)",
         "",
     ]
     for name, passed, measured in study_checks(study, targets):
@@ -241,7 +298,7 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
             verdict = "the measured time is within the bound"
         lines += [
             "",
-            "## Lemma 1",
+            "### Lemma 1",
             "",
             f"From the largest matching error of the HONN paths that stayed up (‖e‖_Pm = "
             f"{_g(lemma['peak'])} at t = {_g(lemma['t_peak'])} s, path {lemma['path']}), Lemma 1 "
@@ -262,7 +319,7 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
     fits = {k: _g(f.relative()) for k, f in c.fits.items()}
     lines += [
         "",
-        "## Controller",
+        "### Controller",
         "",
         f"- HONN gains network: inputs {', '.join(c.basis.inputs)}, order {c.basis.order}, "
         f"{c.basis.size} neurons; generator network: inputs {', '.join(c.basis_v.inputs)}, "
@@ -273,8 +330,153 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         f"{_g(cfg.sigma)}, σ_v = {_g(cfg.sigma_v)}; robust term k_r = {_g(cfg.k_r)}, "
         f"k_2 = {_g(cfg.k2)}, k_3 = {_g(c.k3)}, {cfg.robust} with boundary layer {_g(cfg.boundary)}",
         "",
-        "## Figures",
+        "### Figures",
         "",
     ]
     lines += [f"![{p.stem}](plots/{p.name})" for p in figures]
     return "\n".join(lines) + "\n"
+
+
+def _cell(text: str) -> str:
+    """Text safe inside a markdown table cell."""
+    return text.replace("|", "\\|")
+
+
+def _vector(values, digits: int = 4) -> str:
+    return "(" + ", ".join(f"{v:.{digits}g}" for v in values) + ")"
+
+
+def robot_table(robot) -> str:
+    """The robot's parameters as a markdown table (SI units)."""
+    rows = ["| joint | type | axis | origin xyz, m | origin rpy, rad | mass, kg | com, m | "
+            "inertia about the com (xx, yy, zz, xy, xz, yz), kg·m² |",
+            "|---|---|---|---|---|---|---|---|"]
+    for link in robot.links:
+        I = np.array(link.inertia)
+        kind = link.joint + ("" if link.actuated else ", passive")
+        rows.append(f"| {link.name} | {kind} | {_vector(link.axis)} | {_vector(link.origin_xyz)} | "
+                    f"{_vector(link.origin_rpy)} | {link.mass:.4g} | {_vector(link.com)} | "
+                    f"{_vector([I[0, 0], I[1, 1], I[2, 2], I[0, 1], I[0, 2], I[1, 2]])} |")
+    return "\n".join(rows)
+
+
+def _symbolic_blocks(b: Build) -> list[str]:
+    """Every derived matrix as text with its common subexpressions named (``@k``)."""
+    d, part, gains = b.dynamics, b.partition, b.gains
+    symbolic = {"M": d.M, "C": d.C, "g": d.g}
+    symbolic.update({k: getattr(part, k) for k in BLOCK_NAMES})
+    blocks = [format_symbolic(*_DISPLAY[key], expr) for key, expr in symbolic.items()]
+    blocks += [format_symbolic(label, note, expr) for label, note, expr in (
+        ("K", "(26)", gains.K), ("L", "(27)", gains.L), ("T", "(27)", gains.T),
+        ("G", "(26)", gains.G))]
+    return blocks
+
+
+def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
+                  closed_loop=None, closed_loop_figures: list = (), study_section: str = ""
+                  ) -> str:
+    """``report.md`` of a design: parameters, derived matrices, the verification of every stage,
+    the offline design's plots, a short closed loop, and the tracking study if one was run.
+
+    Parameters
+    ----------
+    closed_loop : study.Study or None
+        The design run's own closed loop (nominal plant, the design's noise, one seed).
+    study_section : str
+        The section ``pjnn-sym simulate`` wrote (kept while the manifest is the same).
+    """
+    design, robot = b.design, b.design.robot
+    lines = [
+        f"# {design.name}: design report",
+        "",
+        f"{design.description}." if design.description else "",
+        "",
+        f"Written by `{command}` for the design whose `manifest.json` has SHA-256 "
+        f"`{manifest_sha256}` (a test fails when this report is stale). The generated C is "
+        "checked against the same CasADi Functions by the test suite (`tests/test_codegen.py`, "
+        "`tests/test_deploy.py`).",
+        "",
+        "## Robot",
+        "",
+    ]
+    if design.source:
+        lines += [design.source, ""]
+    lines += [
+        f"n = {robot.n} joints, q = [{', '.join(robot.joint_names)}]; the last is passive. "
+        f"Gravity {_vector(robot.gravity)} m/s² in the base frame. Each joint is placed in the "
+        "previous link's frame by its origin (URDF convention, R = Rz(yaw) Ry(pitch) Rx(roll)); "
+        "the centre of mass and inertia are in the joint's link frame.",
+        "",
+        robot_table(robot),
+        "",
+        "## Derived model",
+        "",
+        "M, C (Christoffel form) and g of (5), the blocks of (4), the subsystem matrices of "
+        "(6)–(12) and the ideal gains (26)–(27) in the reference model's symbols Md, Kd, Cd. "
+        "`@k` names a common subexpression of one matrix, defined under it (`where`).",
+        "",
+        "<details><summary>symbolic matrices</summary>",
+        "",
+        "```text",
+    ]
+    lines += "\n\n".join(_symbolic_blocks(b)).splitlines()
+    lines += ["```", "", "</details>", "", "## Verification", "",
+              f"Measured at {b.properties.samples} seeded states (dynamics) and "
+              f"{b.partition_report.samples} (partition); a failed check stops the pipeline.",
+              "", "| stage | check | measured | bound |", "|---|---|---|---|"]
+    lines += [f"| {stage} | {_cell(name)} | {value:.2g} | {_cell(bound)} |"
+              for stage, name, value, bound in verification_rows(b)]
+    lines += [""]
+    if b.lqr is None:
+        lines += ["## Reference design", "",
+                  "This design has no reference design (no `lqr=`/`plan=`): the generated folder "
+                  "holds the dynamics functions only, and there is no plan, LQR or closed loop "
+                  "to show.", ""]
+    else:
+        ref, lqr = design.reference, b.lqr
+        w = lqr.weights
+        posture = ref.target.posture
+        lines += [
+            "## Reference design",
+            "",
+            f"- passive target q_bd = `{ref.target.text}`, reference model (45) k1 = "
+            f"{ref.target.k1:g} 1/s², k2 = {ref.target.k2:g} 1/s; plan from q0 = "
+            f"{_vector(ref.q0)}, dq0 = {_vector(ref.dq0)}",
+            "- v* of (46): " + ("the minimum-norm solution" if posture is None else
+                                f"with the posture home = {list(posture.home)}, kp = "
+                                f"{posture.kp:g} 1/s², kd = {posture.kd:g} 1/s in the null space "
+                                "of M_ba"),
+            f"- LQR (19): Q = {np.array2string(w.Q, precision=4, separator=', ')}, M_d = "
+            f"{np.array2string(w.M_d, precision=4, separator=', ')}, horizon [{w.t0:g}, "
+            f"{w.tf:g}] s, table step {ref.step:g} s",
+            "",
+        ]
+        lines += [f"![{p.stem}](plots/{p.name})" for p in figures]
+        lines += [""]
+    if b.controller is not None and closed_loop is not None:
+        c, cfg = b.controller, b.controller.config
+        sc = closed_loop.scenario
+        fits = ", ".join(f"{'gains' if k == 'gains' else 'v*'} {_g(f.relative())}"
+                         for k, f in c.fits.items())
+        lines += [
+            "## Closed loop",
+            "",
+            f"The generated controller on the nominal plant with the design's noise "
+            f"({', '.join(_g(v) for v in closed_loop.noise)}), seed 0, passive starts "
+            f"{', '.join(_g(v) for v in sc.starts)} rad, {_g(sc.t_end)} s at dt = {_g(cfg.dt)} s, "
+            f"against the ideal model-based controller and a discrete LQR (the peers of "
+            f"`pjnn-sym simulate`). HONN: inputs {', '.join(c.basis.inputs)} (order "
+            f"{c.basis.order}, {c.basis.size} neurons) and {', '.join(c.basis_v.inputs)} "
+            f"(order {c.basis_v.order}, {c.basis_v.size} neurons); {c.nxc} numbers of state; "
+            f"initial weights {cfg.init} (held-out fit error {fits}); valid for t in "
+            f"[{_g(w.t0)}, {_g(c.t_end)}] s.",
+            "",
+            study_table(closed_loop),
+            "",
+        ]
+        lines += [f"![{p.stem}](plots/{p.name})" for p in closed_loop_figures]
+        lines += [""]
+    text = "\n".join(lines).rstrip("\n") + "\n"
+    if study_section:
+        text += "\n" + study_section
+    return text

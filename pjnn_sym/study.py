@@ -38,7 +38,7 @@ CONTROLLERS = {
     "honn": "HONN, the design's initial weights",
     "honn_zero": "HONN, zero initial weights (paper)",
     "model": "ideal model-based, true plant (23), (26)-(27), v*",
-    "lqr": "infinite-horizon LQR at upright + plan feedforward",
+    "lqr": "discrete infinite-horizon LQR at the plan start + plan feedforward",
 }
 MISMATCH_KEYS = ("mass", "length")
 TARGETS = {"rms": 1.0e-2, "force": 100.0}  # issue 4: pole RMS (rad), actuator bound (N)

@@ -93,6 +93,15 @@ class UrdfChain:
         """Our link name -> the URDF joint name."""
         return dict(zip(self.robot.joint_names, self.urdf_joints))
 
+    def summary(self) -> str:
+        """One markdown paragraph: the file, and the URDF joint and links behind every link."""
+        links = "; ".join(
+            f"`{ours}` ← joint `{joint}` moving " + " + ".join(f"`{b}`" for b in body)
+            for ours, joint, body in zip(self.robot.joint_names, self.urdf_joints, self.bodies))
+        return (f"Imported from `{Path(self.source).name}` (URDF robot `{self.urdf_name}`) by "
+                f"`pjnn_sym.urdf`, fixed joints merged: {links}; fixed base "
+                + " + ".join(f"`{b}`" for b in self.base) + ".")
+
 
 def rpy_from_matrix(rotation: object) -> tuple[float, float, float]:
     """Roll, pitch, yaw (rad) with ``R = Rz(yaw) Ry(pitch) Rx(roll)`` for a rotation matrix.

@@ -29,8 +29,12 @@ def test_design_script_prints_model_and_writes_folder(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == [
         "CMakeLists.txt", "Makefile", "cart_pendulum.c", "cart_pendulum.h", "cart_pendulum_api.c",
         "cart_pendulum_api.h", "cart_pendulum_demo.c", "manifest.json", "mcu", "plan.csv",
-        "plots"]
-    assert sorted(p.name for p in (out / "plots").iterdir()) == ["lqr_gains.png", "plan.png"]
+        "plots", "report.md"]
+    assert sorted(p.name for p in (out / "plots").iterdir()) == sorted(
+        ["lqr_gains.png", "plan.png"] + [f"closed_loop_{k}.png" for k in (
+            "pole", "actuated", "force", "matching_error", "weights", "tracking_band", "settling")])
+    report = (out / "report.md").read_text()
+    assert "## Closed loop" in report and "wrote " in text and "report.md" in text
 
 
 def test_inspect_command(capsys, tmp_path):

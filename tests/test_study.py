@@ -14,6 +14,7 @@ from conftest import ROOT, design_path
 from pjnn_sym import ValidationError
 from pjnn_sym.cli import main
 from pjnn_sym.dynamics import derive
+from pjnn_sym.report import STUDY_MARKER
 from pjnn_sym.sampling import sample_states
 from pjnn_sym.study import Scenario, parse_mismatch, perturbed_robot, run_study
 
@@ -114,7 +115,8 @@ def test_readme_table_is_the_reports():
     """The README's results table is the one report.md was written with (no hand edits)."""
     report = (ROOT / "generated" / "cart_pendulum" / "report.md").read_text()
     readme = (ROOT / "README.md").read_text()
-    table = [line for line in report.split("## Results")[1].splitlines() if line.startswith("|")]
+    study = report[report.index(STUDY_MARKER):]
+    table = [line for line in study.split("### Results")[1].splitlines() if line.startswith("|")]
     assert len(table) >= 6
     for line in table:
         assert line in readme, line
@@ -145,7 +147,7 @@ def test_simulate_command_writes_report_and_plots(tmp_path, capsys):
     report = (out / "report.md").read_text()
     assert "| HONN, fitted initial weights (the design's) | 1 | 0 |" in report
     assert {p.name for p in (out / "plots").glob("study_*.png")} >= {
-        "study_pole.png", "study_cart.png", "study_force.png", "study_tracking_band.png"}
+        "study_pole.png", "study_actuated.png", "study_force.png", "study_tracking_band.png"}
     assert (out / "manifest.json").is_file()  # the folder was generated first
 
 
@@ -163,3 +165,29 @@ def test_simulate_rejects_bad_options_before_writing(tmp_path, capsys, args, fie
     assert code == 2
     assert field in capsys.readouterr().err
     assert not out.exists()
+
+
+def test_lqr_peer_is_the_dare_gain_of_the_zero_order_hold_model(builds):
+    """The peer's discretisation equals scipy's ``cont2discrete`` (ZOH), its gain solves the
+    DARE, and the sampled loop is stable at the controller's period on every shipped design
+    with a controller (the continuous gain put a 5300 1/s mode on the rail arm's elbow)."""
+    from scipy.linalg import solve_discrete_are
+    from scipy.signal import cont2discrete
+
+    from pjnn_sym.peers import infinite_horizon_lqr, zero_order_hold
+    from pjnn_sym.study import lqr_peer_weights
+
+    rng = np.random.default_rng(2)
+    A, B = rng.normal(size=(4, 4)), rng.normal(size=(4, 2))
+    A_d, B_d = zero_order_hold(A, B, 0.01)
+    reference = cont2discrete((A, B, np.eye(4), np.zeros((4, 2))), 0.01, method="zoh")
+    assert np.allclose(A_d, reference[0], atol=1e-13) and np.allclose(B_d, reference[1], atol=1e-13)
+    for name in ("cart_pendulum", "gantry_pendulum", "rail_arm"):
+        b = builds[name]
+        Q, R = lqr_peer_weights(b.dynamics.n)
+        peer = infinite_horizon_lqr(b, Q, R)
+        A_d, B_d = zero_order_hold(peer.A, peer.B, b.design.controller.dt)
+        P = solve_discrete_are(A_d, B_d, Q, R)
+        assert np.allclose(peer.K, np.linalg.solve(R + B_d.T @ P @ B_d, B_d.T @ P @ A_d),
+                           rtol=1e-9), name
+        assert np.max(np.abs(np.linalg.eigvals(A_d - B_d @ peer.K))) < 1.0, name

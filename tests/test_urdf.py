@@ -19,6 +19,7 @@ from pjnn_sym.urdf import (chain_from_urdf, chain_from_urdf_string, make_identif
 
 DATA = ROOT / "tests" / "data" / "urdf"
 ARM4, GANTRY3 = DATA / "arm4.urdf", DATA / "gantry3.urdf"
+RAIL_ARM = Path(__file__).resolve().parent.parent / "designs" / "urdf" / "rail_arm.urdf"
 TOL = 1e-10
 STATES = 50
 OTHER_GRAVITY = (1.5, -2.0, -9.0)
@@ -109,8 +110,9 @@ def _cross_check(path, chain, dynamics, gravity, label):
 
 
 @pytest.mark.parametrize("gravity", [None, OTHER_GRAVITY], ids=["default_gravity", "gravity"])
-@pytest.mark.parametrize("path, passive", [(ARM4, "wrist-roll"), (GANTRY3, "swing")],
-                         ids=["arm4", "gantry3"])
+@pytest.mark.parametrize("path, passive", [(ARM4, "wrist-roll"), (GANTRY3, "swing"),
+                                           (RAIL_ARM, "pole")],
+                         ids=["arm4", "gantry3", "rail_arm (the shipped design)"])
 def test_hand_written_urdfs_match_pinocchio(derived, path, passive, gravity):
     chain, dynamics = derived(path, passive, gravity)
     _cross_check(path, chain, dynamics, gravity, f"{path.name} (gravity {gravity or 'default'})")

@@ -141,7 +141,7 @@ const casadi_int* gantry_pendulum_controller_init_sparsity_out(casadi_int i);
 int gantry_pendulum_controller_init_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int gantry_pendulum_controller_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define gantry_pendulum_controller_init_SZ_ARG 0
-#define gantry_pendulum_controller_init_SZ_RES 1
+#define gantry_pendulum_controller_init_SZ_RES 2
 #define gantry_pendulum_controller_init_SZ_IW 0
 #define gantry_pendulum_controller_init_SZ_W 0
 int gantry_pendulum_controller_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
@@ -158,10 +158,10 @@ const casadi_int* gantry_pendulum_controller_step_sparsity_in(casadi_int i);
 const casadi_int* gantry_pendulum_controller_step_sparsity_out(casadi_int i);
 int gantry_pendulum_controller_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int gantry_pendulum_controller_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define gantry_pendulum_controller_step_SZ_ARG 7
-#define gantry_pendulum_controller_step_SZ_RES 5
+#define gantry_pendulum_controller_step_SZ_ARG 15
+#define gantry_pendulum_controller_step_SZ_RES 8
 #define gantry_pendulum_controller_step_SZ_IW 4
-#define gantry_pendulum_controller_step_SZ_W 1007
+#define gantry_pendulum_controller_step_SZ_W 2387
 int gantry_pendulum_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int gantry_pendulum_plant_step_checkout(void);
 void gantry_pendulum_plant_step_release(int mem);
