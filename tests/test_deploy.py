@@ -376,11 +376,16 @@ def test_cmake_add_subdirectory(folder, tmp_path):
     assert test.returncode == 0, test.stdout[-2000:]
 
 
-@pytest.mark.parametrize("name", ["cart_pendulum", "gantry_pendulum"])
+# the C demo's pole RMS over [5, 18] s on the nominal plant with the design's noise, rad: measured
+# 5.8e-4 (cart), 3.2e-4 (gantry) and 1.9e-3 (rail arm, where adaptation is nearly off, README)
+DEMO_RMS_BOUND = {"cart_pendulum": 2e-3, "gantry_pendulum": 2e-3, "rail_arm": 5e-3}
+
+
+@pytest.mark.parametrize("name", sorted(DEMO_RMS_BOUND))
 @pytest.mark.parametrize("real", ["double", "float"])
 def test_every_design_with_a_controller_passes_make_check(builds, tmp_path, name, real):
-    """The deployment files are generic: the gantry (n - 1 = 2 actuated joints) builds strictly
-    and its C demo tracks too, in double and in float."""
+    """The deployment files are generic: the gantry (n - 1 = 2 actuated joints) and the rail arm
+    (n - 1 = 3, from URDF) build strictly and their C demos track too, in double and in float."""
     path = codegen.write(codegen.generate(builds[name]), tmp_path / name)
     flags = "-O2 " + STRICT + (" -Dcasadi_real=float" if real == "float" else "")
     result = _make(path, "check", cflags=flags)
@@ -390,4 +395,5 @@ def test_every_design_with_a_controller_passes_make_check(builds, tmp_path, name
     t, pole = data[:, 0], data[:, n]
     window = (t >= 5) & (t <= 18)
     rms = np.sqrt(np.mean((pole[window] - np.pi / 30 * np.sin(t[window])) ** 2))
-    assert rms < 2e-3, rms  # nominal plant, the design's noise: measured ~6e-4 rad
+    print(f"\n{name} ({real}) C demo pole RMS over [5, 18] s: {rms:.3g} rad")
+    assert rms < DEMO_RMS_BOUND[name], rms
