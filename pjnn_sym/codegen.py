@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from . import __version__, deploy, mcu
+from .aba import METHODS, forward_dynamics
 from .single import single_precision
 from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
 from .controller import reference_table
@@ -70,6 +71,7 @@ class GeneratedFolder:
 def function_specs(b: Build) -> tuple[FunctionSpec, ...]:
     """The functions of DESIGN.md's table that this stage of the pipeline provides."""
     d = b.dynamics
+    ddq, method = forward_dynamics(d, d.q, d.dq, ca.vertcat(d.tau_a, 0))
     return (
         FunctionSpec("mass_matrix", (("q", d.q),), (("M", d.M),),
                      "M(q), the mass matrix of (5), n x n"),
@@ -77,7 +79,7 @@ def function_specs(b: Build) -> tuple[FunctionSpec, ...]:
                      "C(q, dq), Christoffel form, n x n"),
         FunctionSpec("gravity", (("q", d.q),), (("g", d.g),), "g(q) of (5), n"),
         FunctionSpec("forward_dynamics", (("q", d.q), ("dq", d.dq), ("tau_a", d.tau_a)),
-                     (("ddq", d.ddq),), "noise-free ddq of (5) by an LDL^T solve"),
+                     (("ddq", ddq),), f"noise-free ddq of (5) by the {METHODS[method]}"),
         FunctionSpec("ideal_gains", (("q", d.q), ("dq", d.dq), ("Md", b.gains.M_d),
                                      ("Kd", b.gains.K_d), ("Cd", b.gains.C_d)),
                      (("K", b.gains.K), ("L", b.gains.L), ("T", b.gains.T), ("G", b.gains.G)),

@@ -8,7 +8,11 @@ The robot with generalised-force noise is the Itô SDE
 ``dW ~ N(0, dt I)`` an input, so a path is reproducible from its increments. One step is
 
     q_{k+1} = q_k + dt q̇_k,
-    q̇_{k+1} = q̇_k + M(q_k)⁻¹ [dt (τ - C q̇_k - g) + Σ ΔW_k]      (one LDLᵀ solve, no inverse).
+    q̇_{k+1} = q̇_k + M(q_k)⁻¹ [dt (τ - C q̇_k - g) + Σ ΔW_k]
+             = q̇_k + dt q̈(q_k, q̇_k, τ + Σ ΔW_k / dt),
+
+one forward-dynamics evaluation with the noise as a generalised force (no inverse; the
+articulated-body algorithm or an ``LDLᵀ`` solve, whichever is cheaper, :func:`~pjnn_sym.aba.forward_dynamics`).
 
 The diffusion ``[0; M(q)⁻¹ Σ]`` depends on ``q`` only and acts on ``q̇`` only, so the Milstein
 correction ``Σ_j (∂b/∂x) b_j`` vanishes (``∂b/∂q̇ = 0`` and ``b`` has no ``q`` rows): here
@@ -21,7 +25,8 @@ import casadi as ca
 import numpy as np
 
 from . import validate
-from .dynamics import Dynamics, spd_solve
+from .aba import forward_dynamics
+from .dynamics import Dynamics
 
 
 def plant_step(dynamics: Dynamics, dt: float, noise, name: str = "plant_step") -> ca.Function:
@@ -40,12 +45,9 @@ def plant_step(dynamics: Dynamics, dt: float, noise, name: str = "plant_step") -
     tau_a = ca.SX.sym("tau_a", n - 1)
     dW = ca.SX.sym("dW", n)
     q, dq = x[:n], x[n:]
-    subs = ca.Function("parts", [d.q, d.dq], [d.M, d.C, d.g])
-    M, C, g = subs(q, dq)
-    tau = ca.vertcat(tau_a, 0)
-    impulse = dt * (tau - C @ dq - g) + ca.DM(np.diag(noise)) @ dW
-    dq_next = dq + spd_solve(M, impulse)
-    x_next = ca.vertcat(q + dt * dq, dq_next)
+    force = ca.vertcat(tau_a, 0) + ca.DM(np.diag(noise / dt)) @ dW  # τ + Σ ΔW / dt
+    ddq, _ = forward_dynamics(d, q, dq, force)
+    x_next = ca.vertcat(q + dt * dq, dq + dt * ddq)
     return ca.Function(name, [x, tau_a, dW], [x_next], ["x", "tau_a", "dW"], ["x_next"])
 
 
