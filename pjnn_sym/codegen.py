@@ -28,6 +28,7 @@ from .aba import METHODS, forward_dynamics
 from .single import single_precision
 from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
 from .controller import reference_table
+from .gains import gains_from_parts
 from .pipeline import Build
 
 _FUNCTION_DEFINITION = re.compile(
@@ -90,11 +91,22 @@ def function_specs(b: Build) -> tuple[FunctionSpec, ...]:
 def casadi_functions(b: Build, specs: tuple[FunctionSpec, ...]) -> tuple[ca.Function, ...]:
     """CasADi Functions named ``<name>_<fn>`` with dense outputs (and the reference tables)."""
     name = b.design.name
-    functions = tuple(
-        ca.Function(f"{name}_{spec.name}", [expr for _, expr in spec.inputs],
-                    [ca.densify(expr) for _, expr in spec.outputs],
-                    [arg for arg, _ in spec.inputs], [out for out, _ in spec.outputs])
-        for spec in specs)
+    built = {spec.name: ca.Function(f"{name}_{spec.name}", [expr for _, expr in spec.inputs],
+                                    [ca.densify(expr) for _, expr in spec.outputs],
+                                    [arg for arg, _ in spec.inputs],
+                                    [out for out, _ in spec.outputs])
+             for spec in specs if spec.name != "ideal_gains"}
+    if any(spec.name == "ideal_gains" for spec in specs):
+        # (26)-(27) on the outputs of the generated mass_matrix, coriolis and gravity (shared C)
+        n, n_a = b.dynamics.n, b.dynamics.n - 1
+        q, dq = ca.MX.sym("q", n), ca.MX.sym("dq", n)
+        Md, Kd, Cd = (ca.MX.sym(label, n_a, n_a) for label in ("Md", "Kd", "Cd"))
+        outputs = gains_from_parts(n_a)(built["mass_matrix"](q), built["coriolis"](q, dq),
+                                        built["gravity"](q), Md, Kd, Cd)
+        built["ideal_gains"] = ca.Function(f"{name}_ideal_gains", [q, dq, Md, Kd, Cd],
+                                           list(outputs), ["q", "dq", "Md", "Kd", "Cd"],
+                                           ["K", "L", "T", "G"])
+    functions = tuple(built[spec.name] for spec in specs)
     if b.lqr is not None:
         functions += (reference_gains_function(name, b),)
     if b.controller is not None:
@@ -270,7 +282,7 @@ lib$(NAME).so: $(OBJECTS)
 \t$(CC) $(CFLAGS) $(LDFLAGS) -shared -o $@ $^ $(LDLIBS)
 """
     if controller:
-        rules += f"""
+        rules += """
 $(NAME)_demo: $(NAME)_demo.o lib$(NAME).a
 \t$(CC) $(CFLAGS) $(LDFLAGS) -o $@ $^ $(LDLIBS)
 

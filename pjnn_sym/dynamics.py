@@ -193,7 +193,6 @@ def derive(robot: Robot, samples: int = 64, seed: int = 0) -> Dynamics:
     ModelError
         If ``M`` is singular (a joint that moves no mass or inertia) at a sampled state.
     """
-    n = robot.n
     names = robot.joint_names
     q = ca.vertcat(*[ca.SX.sym(f"q_{name}") for name in names])
     dq = ca.vertcat(*[ca.SX.sym(f"dq_{name}") for name in names])

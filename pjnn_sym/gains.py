@@ -90,3 +90,29 @@ def matching_residual(gains: IdealGains, samples: int = 32, seed: int = 4) -> fl
         worst = max(worst, float(np.max(np.abs(ddq_a - ddq_m))
                                  / max(np.max(np.abs(ddq_m)), 1e-300)))
     return worst
+
+
+def gains_from_parts(n_a: int) -> ca.Function:
+    """``(M, C, g, Md, Kd, Cd) -> (K, L, T, G)`` by the closed forms of (26)–(27) (module
+    docstring), for numeric or symbolic ``M``, ``C``, ``g`` of ``n = n_a + 1`` joints.
+
+    The generated ``ideal_gains`` calls this after the generated ``mass_matrix``, ``coriolis``
+    and ``gravity``, so the C shares their code instead of repeating the whole model (for a
+    planar 8-link chain 193 KiB of C less); the tests check it against :func:`ideal_gains`.
+    """
+    n = n_a + 1
+    M, C = ca.SX.sym("M", n, n), ca.SX.sym("C", n, n)
+    g = ca.SX.sym("g", n)
+    M_d, K_d, C_d = (ca.SX.sym(label, n_a, n_a) for label in ("Md", "Kd", "Cd"))
+    M_a, M_ab, M_ba, M_b = M[:n_a, :n_a], M[:n_a, n_a], M[n_a, :n_a], M[n_a, n_a]
+    calM = M_a - M_ab @ M_ba / M_b  # (6), (8): 𝓜 = S_b
+    calS = ca.horzcat(ca.SX.eye(n_a), -M_ab / M_b)  # (8), ERRATA: 𝓢 = [I, -M_ab/M_b]
+    calC = calS @ C  # (8)
+    A_m = spd_solve(M_d, ca.horzcat(K_d, C_d))  # -[A_m1, A_m2] of (14)
+    K = ca.horzcat(-calM @ A_m[:, :n_a], calC[:, :n_a] - calM @ A_m[:, n_a:])  # (26)
+    L = ca.horzcat(ca.SX.zeros(n_a, 1), calC[:, n_a])  # (27)
+    T = spd_solve(M_d, calM).T  # (27): 𝓜 M_d⁻¹
+    G = calS @ g  # (26): 𝓖
+    return ca.Function("ideal_gains_from_parts", [M, C, g, M_d, K_d, C_d],
+                       [ca.densify(x) for x in (K, L, T, G)],
+                       ["M", "C", "g", "Md", "Kd", "Cd"], ["K", "L", "T", "G"])

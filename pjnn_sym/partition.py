@@ -218,7 +218,7 @@ def _relative(a: np.ndarray, b: np.ndarray) -> float:
 def verify_partition(part: Partition, samples: int = 32, seed: int = 3) -> PartitionReport:
     """Check every partition identity at seeded random states (independent numpy formulas)."""
     d = part.dynamics
-    n, n_a = d.n, d.n - 1
+    n_a = d.n - 1
     fddq = d.function("ddq")
     rng = np.random.default_rng(seed)
     qs, dqs = sample_states(d.robot, samples, seed)

@@ -42,3 +42,24 @@ def test_identity_fails_for_wrong_gains(builds):
     gains = ideal_gains(builds["pendubot"].partition)
     broken = dataclasses.replace(gains, L=0 * gains.L)
     assert matching_residual(broken) > 1e-3
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_generated_gains_from_the_model_functions_equal_the_symbolic_ones(builds, name):
+    """The generated ideal_gains (closed forms of (26)-(27) on the outputs of mass_matrix,
+    coriolis, gravity) equals the general form built from (12) and (14), to 1e-10 relative."""
+    from pjnn_sym.codegen import casadi_functions, function_specs
+
+    b = builds[name]
+    functions = {fn.name(): fn for fn in casadi_functions(b, function_specs(b))}
+    generated = functions[f"{name}_ideal_gains"]
+    symbolic = b.gains.function()
+    rng = np.random.default_rng(8)
+    n, n_a = b.dynamics.n, b.dynamics.n - 1
+    for _ in range(20):
+        q, dq = rng.uniform(-1, 1, n), rng.normal(size=n)
+        A = rng.normal(size=(n_a, n_a))
+        Md = A @ A.T + 0.5 * np.eye(n_a)
+        Kd, Cd = rng.normal(0, 10, (n_a, n_a)), rng.normal(0, 5, (n_a, n_a))
+        for ours, theirs in zip(generated(q, dq, Md, Kd, Cd), symbolic(q, dq, Md, Kd, Cd)):
+            assert relative_error(np.array(ours), np.array(theirs)) <= 1e-10
