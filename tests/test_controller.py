@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
+from numpy_reference import reference_step
 from pjnn_sym import Link, Robot, ValidationError, make_design, rod_inertia
 from pjnn_sym.controller import design_controller, make_controller_config
 from pjnn_sym import controller as controller_module
-from pjnn_sym.fileio import quantized
 from pjnn_sym.cli import main
 from pjnn_sym.pipeline import build
 from pjnn_sym.study import Scenario, run_study
@@ -24,77 +24,6 @@ from pjnn_sym.study import Scenario, run_study
 @pytest.fixture(scope="module")
 def cart(builds):
     return builds["cart_pendulum"]
-
-
-def _table(b, t):
-    """K_d, C_d, F_η and the plan at t, by numpy interpolation of the (rounded) tables."""
-    lqr, plan = b.lqr, b.plan
-    tc = min(max(t, lqr.t[0]), lqr.t[-1])
-    rows = quantized(np.column_stack([lqr.K_d[:, 0, 0], lqr.C_d[:, 0, 0], lqr.F_eta[:, 0],
-                                      plan.q_ad[:, 0], plan.dq_ad[:, 0], plan.v[:, 0]]), axis=0)
-    return [np.interp(tc, lqr.t, rows[:, j]) for j in range(rows.shape[1])]
-
-
-def _reference_step(b, c, xc, x, t):
-    """One period of the HONN controller of the cart-pendulum (n = 2), written from the paper."""
-    cfg = c.config
-    target = b.design.reference.target
-    q_bd, dq_bd, ddq_bd = (float(v) for v in target.function()(t))
-    Kd, Cd, F_eta, q_p, dq_p, v_p = _table(b, t)
-    Md = float(b.design.reference.weights.M_d[0, 0])
-    blk = {blk.name: xc[blk.offset:blk.offset + blk.length] for blk in c.layout}
-    l, l_v = c.basis.size, c.basis_v.size
-    state = dict(q_cart=x[0], q_pole=x[1], dq_cart=x[2], dq_pole=x[3])
-    S = c.basis.expression(np.array([[state[k]] for k in c.basis.inputs]))[:, 0]
-    zvals = dict(q_bd=q_bd, dq_bd=dq_bd, ddq_bd=ddq_bd, q_pole=x[1], dq_pole=x[3],
-                 q_ad_cart=blk["q_ad"][0], dq_ad_cart=blk["dq_ad"][0])
-    S_v = c.basis_v.expression(np.array([[zvals[k]] for k in c.basis_v.inputs]))[:, 0]
-    W = {k: blk[f"W_{k}"].reshape(-1, l) for k in "KLTG"}  # rows: gain entries (row-major)
-    K_hat, L_hat, T_hat, G_hat = W["K"] @ S, W["L"] @ S, W["T"] @ S, W["G"] @ S
-    v_hat = float(blk["W_v"] @ S_v)  # (47), n-1 = 1
-    r_m = -F_eta + Kd * (blk["q_ad"][0] - q_p) + Cd * (blk["dq_ad"][0] - dq_p) \
-        + Md * (v_hat - v_p)  # ERRATA: online reference model
-    qbar_a, qbar_b = np.array([x[0], x[2]]), np.array([x[1], x[3]])
-    e = qbar_a - np.array([blk["q_m"][0], blk["dq_m"][0]])  # (33)
-    rho = e @ c.P_m @ e
-    b_ = (c.P_m @ e)[1]
-    sat = np.sign(b_) if cfg.robust == "sgn" else np.clip(b_ / cfg.boundary, -1, 1)
-    tau_r = -(cfg.k_r * rho + c.k3 * (np.linalg.norm(c.P_m, 2) * np.linalg.norm(e)) ** 2) * sat \
-        - cfg.k2 * b_  # (37), corrected
-    tau = float(K_hat @ qbar_a + L_hat @ qbar_b + (T_hat * r_m)[0] + G_hat[0] + tau_r)  # (32)
-    dt = cfg.dt
-    W0 = {k: c.xc0[c.block(f"W_{k}").offset:][:c.block(f"W_{k}").length].reshape(-1, l)
-          for k in "KLTG"}
-    nxt = {}
-    for k, mult in (("K", qbar_a), ("L", qbar_b), ("T", np.array([r_m])), ("G", np.ones(1))):
-        law = -cfg.gamma[k] * np.outer(b_ * mult * rho, S)  # (36), W_G without q̄_b (ERRATA)
-        nxt[k] = _projected(W[k] + dt * (law - cfg.sigma * cfg.gamma[k] * (W[k] - W0[k])), W0[k],
-                            cfg)
-    phi_t = np.array([x[1] - blk["q_bm"][0], x[3] - blk["dq_bm"][0]])
-    W0_v = c.xc0[c.block("W_v").offset:][:l_v]
-    W_v = _projected(blk["W_v"] + dt * (cfg.gamma["v"] * S_v * (phi_t @ c.P_W[:, 1])
-                                        * c.coupling_sign[0]
-                                        - cfg.sigma_v * cfg.gamma["v"] * (blk["W_v"] - W0_v)),
-                     W0_v, cfg)  # (50)
-    ddq_m = (-Kd * blk["q_m"][0] - Cd * blk["dq_m"][0] + r_m) / Md  # (13)
-    f_m = -target.k1 * (blk["q_bm"][0] - q_bd) - target.k2 * (blk["dq_bm"][0] - dq_bd) + ddq_bd
-
-    def hold(p, v, a):
-        return p + dt * v + 0.5 * dt * dt * a, v + dt * a
-
-    q_m, dq_m = hold(blk["q_m"][0], blk["dq_m"][0], ddq_m)
-    q_ad, dq_ad = hold(blk["q_ad"][0], blk["dq_ad"][0], v_hat)
-    q_bm, dq_bm = hold(blk["q_bm"][0], blk["dq_bm"][0], f_m)
-    xc_next = np.concatenate([[q_m, dq_m, q_ad, dq_ad, q_bm, dq_bm]]
-                             + [nxt[k].ravel() for k in "KLTG"] + [W_v])
-    return xc_next, tau
-
-
-def _projected(W, W0, cfg):
-    """The radial projection onto ‖W - W0‖ <= radius · max(‖W0‖, radius_floor)."""
-    R = cfg.radius * max(np.linalg.norm(W0), cfg.radius_floor)
-    offset = W - W0
-    return W0 + offset * min(1.0, R / max(np.linalg.norm(offset), R))
 
 
 def _random_controller_state(c, rng):
@@ -115,7 +44,7 @@ def test_step_equals_independent_implementation(cart, robust):
         x = rng.normal(0, [1.0, 0.15, 1.0, 0.5])
         t = rng.uniform(-1, 23)
         xc_next, tau = (np.array(v).ravel() for v in c.step(xc, x, t))
-        ref_xc, ref_tau = _reference_step(cart, c, xc, x, t)
+        ref_xc, ref_tau = reference_step(cart, c, xc, x, t)
         worst_x = max(worst_x, np.max(np.abs(xc_next - ref_xc) / (1 + np.abs(ref_xc))))
         worst_tau = max(worst_tau, float(np.abs(tau[0] - ref_tau) / (1 + abs(ref_tau))))
     assert worst_x < 1e-12 and worst_tau < 1e-12, (worst_x, worst_tau)

@@ -1,0 +1,472 @@
+"""pjnn_sym benchmarks, side by side with the peers, in one run: writes benchmarks/RESULTS.md.
+
+    python benchmarks/run.py [--quick] [--out benchmarks/RESULTS.md] [--work build/benchmarks]
+
+``--quick`` (under 3 minutes here) uses fewer repeats, shorter timing loops and fewer chain
+lengths; the full run is what RESULTS.md in the repository shows. Every figure is the median of
+repeated runs with its range (min–max); every comparison is a ratio of two medians measured in
+this run. Timed asserts belong here, not in the tests (the machines are noisy): the targets of
+issue 7 are printed with PASS/FAIL beside the measured ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE.parent))
+
+from harness import (calibration_function, compile_program, function_harness,  # noqa: E402
+                     operation_count, run_ns, SETS)
+from peers import (cart_numpy_loop, pinocchio_harness, planar_chain,  # noqa: E402
+                   sympy_lagrange_seconds)
+
+from pjnn_sym import make_design  # noqa: E402
+from pjnn_sym.aba import articulated_body, forward_dynamics  # noqa: E402
+from pjnn_sym.cli import load_design  # noqa: E402
+from pjnn_sym.codegen import emit_c, generate  # noqa: E402
+from pjnn_sym.dynamics import derive, spd_solve  # noqa: E402
+from pjnn_sym.lqr import Q_bar, care, reference_model, riccati_at  # noqa: E402
+from pjnn_sym.partition import partition  # noqa: E402
+from pjnn_sym.pipeline import build  # noqa: E402
+
+
+@dataclass(frozen=True)
+class Settings:
+    repeats: int
+    calls: int
+    chains: tuple
+    sympy_timeout: float
+    loop_steps: int
+    numpy_steps: int
+    python_seeds: int
+
+
+FULL = Settings(repeats=7, calls=1_000_000, chains=(2, 3, 4, 5, 6, 8), sympy_timeout=120.0,
+                loop_steps=1_000_000, numpy_steps=4000, python_seeds=8)
+QUICK = Settings(repeats=3, calls=200_000, chains=(2, 4, 6, 8), sympy_timeout=30.0,
+                 loop_steps=200_000, numpy_steps=1000, python_seeds=4)
+
+
+def spread(values) -> tuple[float, float, float]:
+    values = np.asarray(values, dtype=float)
+    return float(np.median(values)), float(values.min()), float(values.max())
+
+
+def fmt(values, unit: str, scale: float = 1.0, digits: int = 3) -> str:
+    mid, lo, hi = (v * scale for v in spread(values))
+    return f"{mid:.{digits}g} {unit} ({lo:.{digits}g}–{hi:.{digits}g})"
+
+
+def timed(fn, repeats: int) -> list[float]:
+    out = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        out.append(time.perf_counter() - start)
+    return out
+
+
+def verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def machine() -> list[str]:
+    cpu = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()
+    packages = []
+    for name in ("casadi", "numpy", "scipy", "sympy", "pin", "yourdfpy"):
+        try:
+            packages.append(f"{name} {metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            packages.append(f"{name} (not installed)")
+    return [f"- CPU: {cpu}, {os.cpu_count()} cores (every figure is single-threaded)",
+            f"- Python {platform.python_version()}, {gcc[0] if gcc else 'gcc ?'}, C at "
+            "`-std=c99 -O2`, C++ at `-std=c++17 -O2 -DNDEBUG`",
+            "- " + ", ".join(packages)]
+
+
+def chain_functions(robot, d):
+    """The dynamics functions of a chain: M, C, g, and q̈ three ways."""
+    tau = ca.SX.sym("tau", robot.n)
+    chosen, method = forward_dynamics(d, d.q, d.dq, tau)
+    ldl = spd_solve(d.M, tau - d.C @ d.dq - d.g)
+    aba = articulated_body(robot, d.q, d.dq, tau)
+    fns = {key: ca.Function(f"{robot.name}_{key}", [d.q, d.dq, tau], [expr])
+           for key, expr in (("forward_dynamics", chosen), ("ldl", ldl), ("aba", aba))}
+    return fns, method
+
+
+def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
+    rows = ["| n | robot → M, C, g | + partition | + code generation | + compile (gcc -O2) | "
+            "sympy LagrangesMethod | sympy / (M, C, g + partition) |",
+            "|---|---|---|---|---|---|---|"]
+    result = {}
+    for n in s.chains:
+        robot = planar_chain(n)
+        t_derive, t_part, t_code, t_comp = [], [], [], []
+        folder = work / f"derive{n}"
+        folder.mkdir(parents=True, exist_ok=True)
+        for _ in range(s.repeats):
+            start = time.perf_counter()
+            d = derive(robot)
+            t_derive.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            partition(d)
+            t_part.append(time.perf_counter() - start)
+            start = time.perf_counter()
+            tau = ca.SX.sym("tau", n)
+            ddq, _ = forward_dynamics(d, d.q, d.dq, tau)
+            fns = (ca.Function(f"c{n}_mass_matrix", [d.q], [d.M]),
+                   ca.Function(f"c{n}_coriolis", [d.q, d.dq], [d.C]),
+                   ca.Function(f"c{n}_gravity", [d.q], [d.g]),
+                   ca.Function(f"c{n}_forward_dynamics", [d.q, d.dq, tau], [ddq]))
+            source, _ = emit_c(f"c{n}", fns, "")
+            t_code.append(time.perf_counter() - start)
+            (folder / f"c{n}.c").write_text(source)
+            start = time.perf_counter()
+            subprocess.run(["gcc", "-std=c99", "-O2", "-c", str(folder / f"c{n}.c"), "-o",
+                            str(folder / f"c{n}.o")], check=True)
+            t_comp.append(time.perf_counter() - start)
+        sympy = sympy_lagrange_seconds(n, s.sympy_timeout)
+        ours = np.median(t_derive) + np.median(t_part)
+        ratio = "—" if sympy is None else f"{sympy / ours:.0f}×"
+        shown = f"timeout > {s.sympy_timeout:g} s" if sympy is None else f"{sympy:.3g} s"
+        rows.append(f"| {n} | {fmt(t_derive, 'ms', 1e3)} | {fmt(t_part, 'ms', 1e3)} | "
+                    f"{fmt(t_code, 'ms', 1e3)} | {fmt(t_comp, 's')} | {shown} | {ratio} |")
+        result[n] = (sympy, ours)
+    return rows, result
+
+
+def _state_inputs(n: int, rng) -> list[np.ndarray]:
+    return [rng.uniform(-np.pi, np.pi, (SETS, n)), rng.normal(size=(SETS, n)),
+            rng.normal(size=(SETS, n))]
+
+
+def _python_us(fn: ca.Function, inputs: list[np.ndarray], calls: int) -> float:
+    """µs per call of a CasADi Function from Python with numpy inputs (varied every call)."""
+    sets = [[x[k] for x in inputs] for k in range(SETS)]
+    start = time.perf_counter()
+    for k in range(calls):
+        fn(*sets[k % SETS])
+    return 1e6 * (time.perf_counter() - start) / calls
+
+
+def evaluation(s: Settings, work: Path) -> tuple[list[str], dict]:
+    rng = np.random.default_rng(1)
+    calib, calib_ops = calibration_function()
+    exe = function_harness(work / "calibration", calib, [rng.normal(size=(SETS, 32))])
+    calib_ns = [run_ns(exe, s.calls) for _ in range(s.repeats)]
+    ns_per_op = float(np.median(calib_ns)) / calib_ops
+    pin = pinocchio_harness(work / "pinocchio")
+    lines = [f"Calibration kernel: CasADi's C of `y = A x + 1` for a fixed dense 32×32 `A` "
+             f"({calib_ops} operations): {fmt(calib_ns, 'ns')} per call, so "
+             f"**{ns_per_op:.3g} ns per operation**; the floor of a function is its operation "
+             "count (arithmetic and elementary functions of its SX form) times that.", "",
+             "| n | generated forward_dynamics (method) | LDLᵀ of the Lagrangian M | "
+             "articulated-body (ours) | same Function from Python | Pinocchio C++ aba | "
+             "operations → floor | generated / floor | Pinocchio / generated |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    result = {"ns_per_op": ns_per_op}
+    for n in s.chains:
+        robot = planar_chain(n)
+        d = derive(robot)
+        fns, method = chain_functions(robot, d)
+        inputs = _state_inputs(n, rng)
+        measured = {}
+        for key, fn in fns.items():
+            harness = function_harness(work / f"eval{n}_{key}", fn, inputs)
+            measured[key] = [run_ns(harness, s.calls) for _ in range(s.repeats)]
+        python = [_python_us(fns["forward_dynamics"], inputs, max(2000, s.calls // 100))
+                  for _ in range(s.repeats)]
+        pin_ns = None
+        if pin is not None:
+            pin_ns = [float(subprocess.run([str(pin), str(n), str(s.calls)], capture_output=True,
+                                           text=True, check=True).stdout.split()[0])
+                      for _ in range(s.repeats)]
+        ops = operation_count(fns["forward_dynamics"])
+        ours = float(np.median(measured["forward_dynamics"]))
+        floor = ops * ns_per_op
+        rows_pin = "not built" if pin_ns is None else fmt(pin_ns, "ns")
+        ratio_pin = "—" if pin_ns is None else f"{np.median(pin_ns) / ours:.2g}×"
+        lines.append(f"| {n} | {fmt(measured['forward_dynamics'], 'ns')} ({method}) | "
+                     f"{fmt(measured['ldl'], 'ns')} | {fmt(measured['aba'], 'ns')} | "
+                     f"{fmt(python, 'µs')} | {rows_pin} | {ops} → {floor:.3g} ns | "
+                     f"{ours / floor:.2g}× | {ratio_pin} |")
+        result[n] = dict(ours=ours, aba=float(np.median(measured["aba"])),
+                         ldl=float(np.median(measured["ldl"])),
+                         pin=None if pin_ns is None else float(np.median(pin_ns)))
+    b = build(load_design(HERE.parent / "designs" / "cart_pendulum.py"))
+    step = b.controller.step
+    c = b.controller
+    xc = c.xc0 + np.zeros((SETS, c.nxc))
+    xc[:, :6] += rng.normal(0, [0.05, 0.05, 0.05, 0.05, 0.01, 0.03], (SETS, 6))
+    x = np.column_stack([rng.uniform(0, 1, SETS), rng.normal(0, 0.05, SETS),
+                         rng.normal(0, 0.2, SETS), rng.normal(0, 0.2, SETS)])
+    t = rng.uniform(0, 20, (SETS, 1))
+    harness = function_harness(work / "controller_step", step, [xc, x, t])
+    ctrl = [run_ns(harness, s.calls) for _ in range(s.repeats)]
+    python = [_python_us(step, [xc, x, t], max(2000, s.calls // 100)) for _ in range(s.repeats)]
+    ops = controller_operations(b)
+    floor = ops * ns_per_op
+    median = float(np.median(ctrl))
+    lines += ["", "| cart-pendulum | generated C | same Function from Python | operations → floor "
+              "| generated / floor | Python / generated |", "|---|---|---|---|---|---|",
+              f"| controller_step | {fmt(ctrl, 'ns')} | {fmt(python, 'µs')} | {ops} → "
+              f"{floor:.3g} ns | {median / floor:.2g}× | {np.median(python) * 1e3 / median:.0f}× |"]
+    result["controller"] = dict(ns=median, floor=floor, python_us=float(np.median(python)))
+    return lines, result
+
+
+def controller_operations(b) -> int:
+    """Operations of one controller period: the SX form of ``controller_step`` (its MX core and
+    table lookup expanded)."""
+    return operation_count(b.controller.step)
+
+
+def lqr_table(s: Settings) -> tuple[list[str], dict]:
+    from scipy.integrate import solve_ivp
+
+    rows = ["| states 2(n-1) | ours: P(t0) (CARE + one Van Loan exponential) | error vs CARE | "
+            "scipy solve_ivp (RK45, rtol 1e-8) on the Riccati ODE | error vs CARE | scipy / ours |",
+            "|---|---|---|---|---|---|"]
+    result = {}
+    horizon = 20.0
+    for n_a in range(1, 6):
+        A, B = reference_model(n_a)
+        Qb = Q_bar(100.0 * np.eye(n_a))
+        R = np.eye(n_a)
+        Qf = np.zeros((2 * n_a, 2 * n_a))
+        P_care = care(A, B, Qb, R)
+        ours = timed(lambda: riccati_at(A, B, Qb, R, Qf, horizon), s.repeats * 3)
+        P0 = riccati_at(A, B, Qb, R, Qf, horizon)
+        S = B @ B.T
+        size = 2 * n_a
+
+        def rhs(_t, p):
+            P = p.reshape(size, size)
+            return -(A.T @ P + P @ A - P @ S @ P + Qb).ravel()
+
+        def scipy_solve():
+            return solve_ivp(rhs, (horizon, 0.0), Qf.ravel(), rtol=1e-8, atol=1e-10)
+
+        theirs = timed(scipy_solve, s.repeats)
+        P_ivp = scipy_solve().y[:, -1].reshape(size, size)
+        scale = np.max(np.abs(P_care))
+        e_ours = float(np.max(np.abs(P0 - P_care)) / scale)
+        e_ivp = float(np.max(np.abs(P_ivp - P_care)) / scale)
+        rows.append(f"| {size} | {fmt(ours, 'ms', 1e3)} | {e_ours:.1e} | {fmt(theirs, 'ms', 1e3)} "
+                    f"| {e_ivp:.1e} | {np.median(theirs) / np.median(ours):.0f}× |")
+        result[size] = (float(np.median(ours)), e_ours, float(np.median(theirs)), e_ivp)
+    return rows, result
+
+
+CLOSED_LOOP = r"""
+#define _POSIX_C_SOURCE 199309L
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <time.h>
+#include "cart_pendulum.h"
+/* the compiled closed loop: controller_step, plant_step and Gaussian dW (xorshift64* and
+   Box-Muller), restarted from xc0 every RESTART periods so that t stays in the design's range */
+#define RESTART 20000
+static double now(void) { struct timespec s; clock_gettime(CLOCK_MONOTONIC, &s);
+  return s.tv_sec + 1e-9 * s.tv_nsec; }
+static unsigned long long state = 88172645463325252ULL;
+static double uniform(void) { state ^= state >> 12; state ^= state << 25; state ^= state >> 27;
+  return ((state * 2685821657736338717ULL) >> 11) * (1.0 / 9007199254740992.0); }
+int main(int argc, char** argv) {
+  long steps = atol(argv[1]), k;
+  static casadi_real xc[NXC], xc_next[NXC], w[WORK];
+  casadi_real x[4] = {0, 0, 0, 0}, x_next[4], tau[1], dW[2], t, sum = 0;
+  const casadi_real* arg[16]; casadi_real* res[16]; casadi_int iw[16];
+  double t0 = now();
+  for (k = 0; k < steps; ++k) {
+    int i;
+    if (k % RESTART == 0) {
+      res[0] = xc; cart_pendulum_controller_init(arg, res, iw, w, 0);
+      x[0] = x[1] = x[2] = x[3] = 0;
+    }
+    t = (k % RESTART) * DT;
+    arg[0] = xc; arg[1] = x; arg[2] = &t; res[0] = xc_next; res[1] = tau;
+    cart_pendulum_controller_step(arg, res, iw, w, 0);
+    for (i = 0; i < 2; ++i) {
+      double u1 = uniform(), u2 = uniform();
+      dW[i] = sqrt(DT) * sqrt(-2.0 * log(u1 + 1e-300)) * cos(6.283185307179586 * u2);
+    }
+    arg[0] = x; arg[1] = tau; arg[2] = dW; res[0] = x_next;
+    cart_pendulum_plant_step(arg, res, iw, w, 0);
+    for (i = 0; i < NXC; ++i) xc[i] = xc_next[i];
+    for (i = 0; i < 4; ++i) x[i] = x_next[i];
+    sum += x[1];
+  }
+  printf("%.6f %.17g\n", now() - t0, sum);
+  return 0;
+}
+"""
+
+
+def closed_loop(s: Settings, work: Path) -> tuple[list[str], dict]:
+    from pjnn_sym.simulate import simulate
+
+    b = build(load_design(HERE.parent / "designs" / "cart_pendulum.py"))
+    folder = work / "closed_loop"
+    folder.mkdir(parents=True, exist_ok=True)
+    work_size = max(f.sz_w() for f in (b.controller.init, b.controller.step, b.plant_step))
+    source = CLOSED_LOOP.replace("NXC", str(b.controller.nxc)).replace("WORK", str(work_size)) \
+        .replace("DT", repr(b.design.controller.dt))
+    (folder / "loop.c").write_text(source)
+    generated = HERE.parent / "generated" / "cart_pendulum" / "cart_pendulum.c"
+    exe = compile_program(folder, "loop", [folder / "loop.c", generated],
+                          [f"-I{generated.parent}"])
+    compiled = []
+    for _ in range(s.repeats):
+        out = subprocess.run([str(exe), str(s.loop_steps)], capture_output=True, text=True,
+                             check=True)
+        compiled.append(s.loop_steps / float(out.stdout.split()[0]))
+    steps = 2000
+    python = []
+    for _ in range(max(1, s.repeats // 2)):
+        start = time.perf_counter()
+        simulate(b.controller.step, b.controller.xc0, b.plant_step, np.zeros(4),
+                 list(range(s.python_seeds)), b.design.controller.dt, 0.0,
+                 steps * b.design.controller.dt, progress=False)
+        python.append(s.python_seeds * steps / (time.perf_counter() - start))
+    numpy_rate = [s.numpy_steps / cart_numpy_loop(b, s.numpy_steps, seed) for seed in range(
+        max(1, s.repeats // 2))]
+    ratio = float(np.median(compiled) / np.median(numpy_rate))
+    lines = ["| loop (cart-pendulum, one core) | steps per second | against numpy |",
+             "|---|---|---|",
+             f"| compiled C: controller_step + plant_step + Box–Muller dW | "
+             f"{fmt(compiled, 'steps/s', digits=3)} | {ratio:.0f}× |",
+             f"| Python: the same CasADi Functions, mapaccum × map over {s.python_seeds} seeds | "
+             f"{fmt(python, 'steps/s')} | {np.median(python) / np.median(numpy_rate):.1f}× |",
+             f"| numpy: the controller period and an Euler–Maruyama step written with numpy | "
+             f"{fmt(numpy_rate, 'steps/s')} | 1× |"]
+    return lines, dict(ratio=ratio)
+
+
+def code_size(s: Settings, work: Path) -> tuple[list[str], dict]:
+    rows = ["| design | C size | compile, every function (gcc -O2) | forward_dynamics alone | "
+            "ratio |", "|---|---|---|---|---|"]
+    result = {}
+    designs = [(f"chain{n}", make_design(f"chain{n}", planar_chain(n))) for n in s.chains]
+    designs += [(name, load_design(HERE.parent / "designs" / f"{name}.py"))
+                for name in ("cart_pendulum", "rail_arm")]
+    for label, design in designs:
+        b = build(design)
+        folder = generate(b)
+        out = work / f"size_{label}"
+        out.mkdir(parents=True, exist_ok=True)
+        name = design.name
+        (out / f"{name}.c").write_bytes(folder.files[f"{name}.c"])
+        d = b.dynamics
+        tau = ca.SX.sym("tau", d.n)
+        ddq, _ = forward_dynamics(d, d.q, d.dq, tau)
+        alone, _ = emit_c(f"{name}_fd", (ca.Function(f"{name}_forward_dynamics",
+                                                     [d.q, d.dq, tau], [ddq]),), "")
+        (out / f"{name}_fd.c").write_text(alone)
+
+        def compile_once(path):
+            return subprocess.run(["gcc", "-std=c99", "-O2", "-c", str(path), "-o",
+                                   str(path.with_suffix(".o"))], check=True)
+
+        full = timed(lambda: compile_once(out / f"{name}.c"), s.repeats)
+        fd = timed(lambda: compile_once(out / f"{name}_fd.c"), s.repeats)
+        size = len(folder.files[f"{name}.c"])
+        ratio = float(np.median(full) / np.median(fd))
+        rows.append(f"| {label} | {size / 1024:.0f} KiB | {fmt(full, 's')} | {fmt(fd, 's')} | "
+                    f"{ratio:.1f}× |")
+        result[label] = ratio
+    return rows, result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="a run under 3 minutes")
+    parser.add_argument("--out", default=str(HERE / "RESULTS.md"))
+    parser.add_argument("--work", default=str(HERE.parent / "build" / "benchmarks"))
+    args = parser.parse_args(argv)
+    s = QUICK if args.quick else FULL
+    work = Path(args.work)
+    work.mkdir(parents=True, exist_ok=True)
+    start = time.perf_counter()
+    sections = []
+    derivation_rows, derived = derivation(s, work)
+    sections.append(("Derivation: planar n-link chains", derivation_rows))
+    evaluation_rows, evaluated = evaluation(s, work)
+    sections.append(("Evaluation, ns per call (10^6 calls with inputs varied every call)"
+                     if not args.quick else "Evaluation, ns per call", evaluation_rows))
+    lqr_rows, lqr = lqr_table(s)
+    sections.append(("Finite-horizon LQR of the reference model over 20 s", lqr_rows))
+    loop_rows, loop = closed_loop(s, work)
+    sections.append(("Closed loop", loop_rows))
+    size_rows, sizes = code_size(s, work)
+    sections.append(("Generated code size and compile time", size_rows))
+    targets = []
+    if 6 in derived and derived[6][0] is not None:
+        ratio = derived[6][0] / derived[6][1]
+        targets.append((f"derivation M, C, g + partition at n = 6 ≥ 1000× sympy: {ratio:.0f}×",
+                        ratio >= 1000))
+    if 8 in evaluated:
+        e = evaluated[8]
+        targets.append((f"generated forward dynamics at n = 8 within 1.5× of the code-generated "
+                        f"articulated-body algorithm: {e['ours'] / e['aba']:.2f}× "
+                        f"({e['ours']:.0f} ns)", e["ours"] <= 1.5 * e["aba"]))
+        if e["pin"] is not None:
+            targets.append((f"… and ≥ 8× faster than Pinocchio's C++ aba: "
+                            f"{e['pin'] / e['ours']:.1f}×", e["pin"] >= 8 * e["ours"]))
+    if 10 in lqr:
+        t_ours, e_ours, t_ivp, _ = lqr[10]
+        targets.append((f"finite-horizon LQR, 10 states, 20 s: {t_ours * 1e3:.2f} ms (< 2 ms), "
+                        f"P(t0) within {e_ours:.1e} of CARE (≤ 1e-10)",
+                        t_ours < 2e-3 and e_ours <= 1e-10))
+    ctrl = evaluated["controller"]
+    targets.append((f"cart-pendulum controller_step within 3× of its floor: "
+                    f"{ctrl['ns'] / ctrl['floor']:.2f}×", ctrl["ns"] <= 3 * ctrl["floor"]))
+    targets.append((f"… and ≥ 100× faster than the CasADi Function from Python: "
+                    f"{ctrl['python_us'] * 1e3 / ctrl['ns']:.0f}×",
+                    ctrl["python_us"] * 1e3 >= 100 * ctrl["ns"]))
+    targets.append((f"compiled closed loop ≥ 1000× the steps/s of the numpy loop: "
+                    f"{loop['ratio']:.0f}×", loop["ratio"] >= 1000))
+    if "chain8" in sizes:
+        targets.append((f"complete n = 8 design compiles in ≤ 3× its forward dynamics alone: "
+                        f"{sizes['chain8']:.1f}×", sizes["chain8"] <= 3.0))
+    elapsed = time.perf_counter() - start
+    lines = ["# pjnn_sym benchmarks", "",
+             f"Written by `python benchmarks/run.py{' --quick' if args.quick else ''}` "
+             f"({elapsed:.0f} s, {time.strftime('%Y-%m-%d')}). Medians of {s.repeats} runs with "
+             "their range (min–max); ratios of medians from this one run.", "", "## Machine", ""]
+    lines += machine()
+    lines += ["", "## Targets of issue 7", ""]
+    lines += [f"- {verdict(ok)}: {text}" for text, ok in targets]
+    for title, rows in sections:
+        lines += ["", f"## {title}", ""] + rows
+    text = "\n".join(lines) + "\n"
+    Path(args.out).write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
