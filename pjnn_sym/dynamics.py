@@ -117,49 +117,86 @@ class Dynamics:
         return self._cache[label]
 
 
+_LINK_STEPS: dict[str, ca.Function] = {}
+
+
+def _link_step(joint: str) -> ca.Function:
+    """One link of the energy recursion of :func:`_kinematics` as an SX Function whose link
+    constants are inputs; built once per joint type and called with each link's numbers (the
+    call substitutes them and CasADi's SX drops the products with structural zeros and ones,
+    so the expressions are those of writing every link out, at a fraction of the Python work).
+    """
+    if joint in _LINK_STEPS:
+        return _LINK_STEPS[joint]
+    sym = ca.SX.sym
+    omega, velocity, speed2 = sym("omega", 3), sym("v", 3), sym("speed2")
+    rotation, position = sym("R", 3, 3), sym("p", 3)
+    q, dq = sym("q"), sym("dq")
+    xyz, placement, axis = sym("xyz", 3), sym("placement", 3, 3), sym("axis", 3)
+    com, inertia, mass, gravity = sym("com", 3), sym("inertia", 3, 3), sym("mass"), sym("g", 3)
+    # velocity of the joint origin, in the parent frame, and its squared norm
+    lever = ca.cross(omega, xyz)
+    speed2_j = speed2 + 2.0 * ca.dot(velocity, lever) + ca.dot(lever, lever)
+    velocity_j = placement.T @ (velocity + lever)
+    omega_j = placement.T @ omega
+    position_j = position + rotation @ xyz
+    rotation_j = rotation @ placement
+    if joint == "revolute":
+        c, s = ca.cos(q), ca.sin(q)
+        skew = ca.vertcat(ca.horzcat(0, -axis[2], axis[1]), ca.horzcat(axis[2], 0, -axis[0]),
+                          ca.horzcat(-axis[1], axis[0], 0))
+        turn = c * (ca.SX.eye(3) - axis @ axis.T) + axis @ axis.T + s * skew  # Rodrigues
+        velocity_l = turn.T @ velocity_j
+        omega_l = turn.T @ omega_j + axis * dq
+        rotation_l, position_l, speed2_l = rotation_j @ turn, position_j, speed2_j
+    else:
+        slide = ca.cross(omega_j, axis * q)
+        speed2_l = speed2_j + 2.0 * ca.dot(velocity_j, slide) + ca.dot(slide, slide)
+        velocity_l = velocity_j + slide
+        speed2_l = speed2_l + 2.0 * dq * ca.dot(velocity_l, axis) + dq ** 2
+        velocity_l = velocity_l + axis * dq
+        omega_l, rotation_l = omega_j, rotation_j
+        position_l = position_j + rotation_j @ (axis * q)
+    lever = ca.cross(omega_l, com)
+    com_speed2 = speed2_l + 2.0 * ca.dot(velocity_l, lever) + ca.dot(lever, lever)
+    kinetic = 0.5 * mass * com_speed2 + 0.5 * ca.dot(omega_l, inertia @ omega_l)
+    potential = -mass * ca.dot(gravity, position_l + rotation_l @ com)
+    step = ca.Function(f"link_step_{joint}",
+                       [omega, velocity, speed2, rotation, position, q, dq, xyz, placement, axis,
+                        com, inertia, mass, gravity],
+                       [omega_l, velocity_l, speed2_l, rotation_l, position_l, kinetic,
+                        potential])
+    _LINK_STEPS[joint] = step
+    return step
+
+
+def _clean(matrix) -> np.ndarray:
+    """Exact zeros and ones kept exact (cleaner expressions, see :func:`_constant`)."""
+    matrix = np.array(matrix, dtype=float)
+    matrix = np.where(np.abs(matrix) < 1e-15, 0.0, matrix)
+    matrix = np.where(np.abs(matrix - 1.0) < 1e-15, 1.0, matrix)
+    return np.where(np.abs(matrix + 1.0) < 1e-15, -1.0, matrix)
+
+
 def _kinematics(robot: Robot, q: ca.SX, dq: ca.SX) -> tuple[ca.SX, ca.SX]:
     """Kinetic and potential energy of the chain.
 
     Velocities are propagated in body frames (``ω_i``, ``v_i`` of each frame origin) together
     with ``|v_i|²`` computed rotation-invariantly (``|Rᵀu|² = |u|²``), so that the kinetic energy
     has no ``sin² + cos²`` left for CasADi, which does not simplify trigonometry, to carry. The
-    potential energy uses the world-frame centres of mass.
+    potential energy uses the world-frame centres of mass. One call of :func:`_link_step` per link.
     """
-    zero = ca.SX.zeros(3, 1)
-    omega, velocity, speed2 = zero, zero, ca.SX(0)  # base: at rest
-    rotation, position = ca.SX.eye(3), zero  # world pose of the parent frame
-    kinetic = ca.SX(0)
-    potential = ca.SX(0)
-    gravity = _constant(np.array(robot.gravity).reshape(3, 1))
+    omega, velocity, speed2 = ca.SX.zeros(3, 1), ca.SX.zeros(3, 1), ca.SX(0)  # base: at rest
+    rotation, position = ca.SX.eye(3), ca.SX.zeros(3, 1)  # world pose of the parent frame
+    kinetic, potential = ca.SX(0), ca.SX(0)
+    gravity = _clean(robot.gravity)
     for i, link in enumerate(robot.links):
-        xyz = _constant(np.array(link.origin_xyz).reshape(3, 1))
-        placement = _constant(rpy_matrix(link.origin_rpy))
-        axis = _constant(np.array(link.axis).reshape(3, 1))
-        # velocity of the joint origin, in the parent frame, and its squared norm
-        lever = ca.cross(omega, xyz)
-        speed2 = speed2 + 2.0 * ca.dot(velocity, lever) + ca.dot(lever, lever)
-        velocity = placement.T @ (velocity + lever)
-        omega = placement.T @ omega
-        position = position + rotation @ xyz
-        rotation = rotation @ placement
-        if link.is_revolute:
-            joint = axis_angle_rotation(np.array(link.axis), q[i])
-            velocity = joint.T @ velocity
-            omega = joint.T @ omega + axis * dq[i]
-            rotation = rotation @ joint
-        else:
-            lever = ca.cross(omega, axis * q[i])
-            speed2 = speed2 + 2.0 * ca.dot(velocity, lever) + ca.dot(lever, lever)
-            velocity = velocity + lever
-            speed2 = speed2 + 2.0 * dq[i] * ca.dot(velocity, axis) + dq[i] ** 2
-            velocity = velocity + axis * dq[i]
-            position = position + rotation @ (axis * q[i])
-        com = _constant(np.array(link.com).reshape(3, 1))
-        lever = ca.cross(omega, com)
-        com_speed2 = speed2 + 2.0 * ca.dot(velocity, lever) + ca.dot(lever, lever)
-        inertia = _constant(np.array(link.inertia))
-        kinetic = kinetic + 0.5 * link.mass * com_speed2 + 0.5 * ca.dot(omega, inertia @ omega)
-        potential = potential - link.mass * ca.dot(gravity, position + rotation @ com)
+        omega, velocity, speed2, rotation, position, k_i, v_i = _link_step(link.joint)(
+            omega, velocity, speed2, rotation, position, q[i], dq[i], _clean(link.origin_xyz),
+            _clean(rpy_matrix(link.origin_rpy)), _clean(link.axis), _clean(link.com),
+            _clean(link.inertia), float(link.mass), gravity)
+        kinetic = kinetic + k_i
+        potential = potential + v_i
     return kinetic, potential
 
 
@@ -173,7 +210,8 @@ def christoffel(M: ca.SX, q: ca.SX, dq: ca.SX) -> ca.SX:
     n = q.numel()
     dvec = ca.jacobian(ca.vec(M), q)
     mdot = ca.reshape(dvec @ dq, n, n)
-    jac = ca.horzcat(*[ca.reshape(dvec[:, j], n, n) @ dq for j in range(n)])
+    # J[i, j] = Σ_k ∂M[i, k]/∂q_j q̇_k: one product with the block diagonal kron(I, q̇)
+    jac = ca.reshape(dvec, n, n * n) @ ca.kron(ca.SX.eye(n), dq)
     return 0.5 * (mdot + jac - jac.T)
 
 
@@ -210,11 +248,13 @@ def derive(robot: Robot, samples: int = 64, seed: int = 0) -> Dynamics:
 
 def _require_nonsingular(dynamics: Dynamics, samples: int, seed: int) -> None:
     robot = dynamics.robot
-    mass_matrix = dynamics.function("M")
+    n = robot.n
     qs, _ = sample_states(robot, samples, seed)
-    for qk in qs:
-        M = np.array(mass_matrix(qk))
-        eigenvalues, vectors = np.linalg.eigh(0.5 * (M + M.T))
+    # every sample in one call (map) and one batched eigendecomposition
+    stacked = np.array(dynamics.function("M").map(len(qs))(qs.T)).reshape(n, len(qs), n)
+    matrices = np.transpose(stacked, (1, 0, 2))
+    spectra, bases = np.linalg.eigh(0.5 * (matrices + np.transpose(matrices, (0, 2, 1))))
+    for qk, eigenvalues, vectors in zip(qs, spectra, bases):
         if eigenvalues[0] <= 1e-12 * max(eigenvalues[-1], 1e-300):
             joint = robot.joint_names[int(np.argmax(np.abs(vectors[:, 0])))]
             raise ModelError(

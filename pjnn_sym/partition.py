@@ -130,12 +130,11 @@ def _require_coupling(d: Dynamics, M_ba: ca.SX, M_b: ca.SX, samples: int, seed: 
             "(M_ba is identically zero), so no actuated motion can drive it and the method "
             "cannot control it. Move its link's centre of mass off the joint axis, or tilt the "
             "axis so that the actuated motion accelerates the passive link.")
-    coupling = ca.Function("coupling", [d.q], [M_ba, M_b, d.M])
     qs, _ = sample_states(robot, samples, seed)
-    worst = 0.0
-    for qk in qs:
-        m_ba, _, full = (np.array(v) for v in coupling(qk))
-        worst = max(worst, float(np.max(np.abs(m_ba))) / float(np.max(np.abs(full))))
+    # every sample in one call: max |M_ba| and max |M| per configuration
+    size = ca.Function("coupling", [d.q], [ca.mmax(ca.fabs(M_ba)), ca.mmax(ca.fabs(d.M))])
+    m_ba, full = (np.array(v).ravel() for v in size.map(len(qs))(qs.T))
+    worst = float(np.max(m_ba / full))
     if worst <= COUPLING_RTOL:
         raise ModelError(
             f"{where}: the passive joint has no inertial coupling to the actuated joints "
