@@ -297,12 +297,13 @@ static double uniform(void) { state ^= state >> 12; state ^= state << 25; state 
   return ((state * 2685821657736338717ULL) >> 11) * (1.0 / 9007199254740992.0); }
 int main(int argc, char** argv) {
   long steps = atol(argv[1]), k;
-  static casadi_real xc[NXC], xc_next[NXC], w[WORK];
-  casadi_real x[4] = {0, 0, 0, 0}, x_next[4], tau[1], dW[2], t, sum = 0;
+  static casadi_real xc_a[NXC], xc_b[NXC], w[WORK];
+  casadi_real *xc = xc_a, *xc_next = xc_b, *swap;
+  casadi_real x_a[4], x_b[4], *x = x_a, *x_next = x_b, tau[1], dW[2], t, sum = 0;
   const casadi_real* arg[16]; casadi_real* res[16]; casadi_int iw[16];
   double t0 = now();
   for (k = 0; k < steps; ++k) {
-    int i;
+    double u1, u2, radius;
     if (k % RESTART == 0) {
       res[0] = xc; cart_pendulum_controller_init(arg, res, iw, w, 0);
       x[0] = x[1] = x[2] = x[3] = 0;
@@ -310,14 +311,14 @@ int main(int argc, char** argv) {
     t = (k % RESTART) * DT;
     arg[0] = xc; arg[1] = x; arg[2] = &t; res[0] = xc_next; res[1] = tau;
     cart_pendulum_controller_step(arg, res, iw, w, 0);
-    for (i = 0; i < 2; ++i) {
-      double u1 = uniform(), u2 = uniform();
-      dW[i] = sqrt(DT) * sqrt(-2.0 * log(u1 + 1e-300)) * cos(6.283185307179586 * u2);
-    }
+    u1 = uniform(); u2 = uniform();  /* one Box-Muller pair: both normals */
+    radius = sqrt(DT) * sqrt(-2.0 * log(u1 + 1e-300));
+    dW[0] = radius * cos(6.283185307179586 * u2);
+    dW[1] = radius * sin(6.283185307179586 * u2);
     arg[0] = x; arg[1] = tau; arg[2] = dW; res[0] = x_next;
     cart_pendulum_plant_step(arg, res, iw, w, 0);
-    for (i = 0; i < NXC; ++i) xc[i] = xc_next[i];
-    for (i = 0; i < 4; ++i) x[i] = x_next[i];
+    swap = xc; xc = xc_next; xc_next = swap;  /* no copies: the buffers alternate */
+    swap = x; x = x_next; x_next = swap;
     sum += x[1];
   }
   printf("%.6f %.17g\n", now() - t0, sum);
