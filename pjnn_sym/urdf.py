@@ -167,6 +167,7 @@ def _load(data: bytes, source: str) -> yourdfpy.URDF:
     if root.tag != "robot":
         raise ValidationError("URDF", f"{source!r} has root element <{root.tag}>, not <robot>",
                               valid)
+    _check_inertials(root, source)
     try:
         return yourdfpy.URDF.load(io.BytesIO(data), build_scene_graph=False,
                                   build_collision_scene_graph=False, load_meshes=False,
@@ -177,6 +178,33 @@ def _load(data: bytes, source: str) -> yourdfpy.URDF:
             "URDF", f"{source!r} could not be parsed by yourdfpy ({type(error).__name__}: "
             f"{error})", "a URDF whose <robot>, <link> and <joint> elements have names and "
             "whose joints have <parent link> and <child link>; numeric attributes") from None
+
+
+INERTIA_ATTRIBUTES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+def _check_inertials(root: ElementTree.Element, source: str) -> None:
+    """Every ``<inertial>`` has a numeric ``<mass value>`` and an ``<inertia>`` with all six
+    attributes (yourdfpy silently fills a missing ``ixx``/``iyy``/``izz`` with 1 and a missing
+    mass with 0; Pinocchio's parser rejects such files too)."""
+    for link in root.iter("link"):
+        inertial = link.find("inertial")
+        if inertial is None:
+            continue
+        where = f"{source} link {link.get('name')!r}"
+        valid = ("an <inertial> with <mass value=\"kg\"/> and <inertia> giving all of "
+                 + ", ".join(INERTIA_ATTRIBUTES) + " (kg·m², about the centre of mass)")
+        mass = inertial.find("mass")
+        try:
+            float(mass.get("value"))
+        except (AttributeError, TypeError, ValueError):
+            raise ValidationError(where, "has an <inertial> without <mass value>", valid) from None
+        inertia = inertial.find("inertia")
+        if inertia is None:
+            raise ValidationError(where, "has an <inertial> without <inertia>", valid)
+        missing = [a for a in INERTIA_ATTRIBUTES if inertia.get(a) is None]
+        if missing:
+            raise ValidationError(where, "has an <inertia> without " + ", ".join(missing), valid)
 
 
 def _origin(matrix: np.ndarray | None) -> np.ndarray:
@@ -208,8 +236,7 @@ def _merged_inertia(model: yourdfpy.URDF, body: _Body, source: str
         inertial = model.link_map[name].inertial
         if inertial is None:
             continue
-        # yourdfpy fills a missing ixx/iyy/izz with 1.0 and ixy/ixz/iyz with 0.0 (URDF requires
-        # all six), and a <mass> without value with 0.0; its parsed links cannot tell these apart
+        # missing mass values and inertia attributes were rejected on the XML (_check_inertials)
         where = f"{source} link {name!r}"
         if inertial.mass is None or inertial.inertia is None:
             missing = "<mass value>" if inertial.mass is None else "<inertia>"

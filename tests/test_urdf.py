@@ -301,6 +301,12 @@ def test_fixed_side_branch_is_merged_not_rejected():
      "is defined twice"),
     ((_joint("j3", "revolute", "l2", "l3"), '<link name="l3"><inertial><mass value="1"/>'
       "</inertial></link>"), "URDF text link 'l3'", "has an <inertial> without <inertia>"),
+    ((_joint("j3", "revolute", "l2", "l3"), '<link name="l3"><inertial><mass value="1"/>'
+      '<inertia ixx="0.6" iyy="0.6"/></inertial></link>'), "URDF text link 'l3'",
+     "has an <inertia> without ixy, ixz, iyz, izz"),
+    ((_joint("j3", "revolute", "l2", "l3"), '<link name="l3"><inertial><mass/><inertia '
+      'ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>'),
+     "URDF text link 'l3'", "has an <inertial> without <mass value>"),
 ])
 def test_malformed_trees_and_inertials_are_rejected(elements, field, problem):
     assert problem in _rejected(_two_links_then(*elements), "j3", field)

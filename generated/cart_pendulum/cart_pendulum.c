@@ -52,26 +52,14 @@ extern "C" {
 #define casadi_c0 CASADI_PREFIX(c0)
 #define casadi_c1 CASADI_PREFIX(c1)
 #define casadi_c2 CASADI_PREFIX(c2)
-#define casadi_c3 CASADI_PREFIX(c3)
-#define casadi_c4 CASADI_PREFIX(c4)
-#define casadi_c5 CASADI_PREFIX(c5)
-#define casadi_c6 CASADI_PREFIX(c6)
-#define casadi_c7 CASADI_PREFIX(c7)
-#define casadi_c8 CASADI_PREFIX(c8)
-#define casadi_c9 CASADI_PREFIX(c9)
 #define casadi_clear CASADI_PREFIX(clear)
 #define casadi_clear_casadi_int CASADI_PREFIX(clear_casadi_int)
 #define casadi_copy CASADI_PREFIX(copy)
-#define casadi_dot CASADI_PREFIX(dot)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
-#define casadi_f13 CASADI_PREFIX(f13)
-#define casadi_f14 CASADI_PREFIX(f14)
-#define casadi_f15 CASADI_PREFIX(f15)
-#define casadi_f16 CASADI_PREFIX(f16)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -87,8 +75,6 @@ extern "C" {
 #define casadi_interpn_interpolate CASADI_PREFIX(interpn_interpolate)
 #define casadi_interpn_weights CASADI_PREFIX(interpn_weights)
 #define casadi_low CASADI_PREFIX(low)
-#define casadi_mtimes_dense CASADI_PREFIX(mtimes_dense)
-#define casadi_norm_2 CASADI_PREFIX(norm_2)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
@@ -98,7 +84,6 @@ extern "C" {
 #define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_s7 CASADI_PREFIX(s7)
 #define casadi_sq CASADI_PREFIX(sq)
-#define casadi_zeros CASADI_PREFIX(zeros)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -115,7 +100,17 @@ extern "C" {
   #endif
 #endif
 
-casadi_real casadi_sq(casadi_real x) { return x*x;}
+void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+  (void)x; (void)n; (void)y;
+  casadi_int i;
+  if (y) {
+    if (x) {
+      for (i=0; i<n; ++i) *y++ = *x++;
+    } else {
+      for (i=0; i<n; ++i) *y++ = (casadi_real)0.;
+    }
+  }
+}
 
 casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int ng, casadi_int lookup_mode) {
   (void)x; (void)grid; (void)ng; (void)lookup_mode;
@@ -265,52 +260,7 @@ casadi_real casadi_fmin(casadi_real x, casadi_real y) {
 #endif
 }
 
-void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
-  (void)x; (void)n; (void)y;
-  casadi_int i;
-  if (y) {
-    if (x) {
-      for (i=0; i<n; ++i) *y++ = *x++;
-    } else {
-      for (i=0; i<n; ++i) *y++ = (casadi_real)0.;
-    }
-  }
-}
-
-void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
-    const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
-  casadi_int i, j, k;
-  if (tr) {
-    for (i=0; i<ncol_y; ++i) {
-      for (j=0; j<ncol_x; ++j) {
-        for (k=0; k<nrow_x; ++k) {
-          z[j + i*ncol_x] += x[k + j*nrow_x] * y[k + i*nrow_x];
-        }
-      }
-    }
-  } else {
-    for (i=0; i<ncol_y; ++i) {
-      for (j=0; j<nrow_x; ++j) {
-        for (k=0; k<ncol_x; ++k) {
-          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
-        }
-      }
-    }
-  }
-}
-
-casadi_real casadi_dot(casadi_int n, const casadi_real* x, const casadi_real* y) {
-  (void)n; (void)x; (void)y;
-  casadi_int i;
-  casadi_real r = 0;
-  for (i=0; i<n; ++i) r += *x++ * *y++;
-  return r;
-}
-
-casadi_real casadi_norm_2(casadi_int n, const casadi_real* x) {
-  (void)n; (void)x;
-  return CASADI_REAL_FN(sqrt)(casadi_dot(n, x, x));
-}
+casadi_real casadi_sq(casadi_real x) { return x*x;}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void cart_pendulum_casadi_version(int* major, int* minor, int* patch) {
@@ -326,7 +276,7 @@ static const casadi_int casadi_s0[3] = {2, 1, 1};
 static const casadi_int casadi_s1[3] = {2, 2, 1};
 static const casadi_int casadi_s2[3] = {1, 1, 1};
 static const casadi_int casadi_s3[3] = {1, 2, 1};
-static const casadi_int casadi_s4[1] = {2};
+static const casadi_int casadi_s4[1] = {1};
 static const casadi_int casadi_s5[2] = {0, 4401};
 static const casadi_int casadi_s6[3] = {152, 1, 1};
 static const casadi_int casadi_s7[3] = {4, 1, 1};
@@ -4205,35 +4155,6 @@ static const casadi_real casadi_c2[152] =
   -7.1053000000000002e-04, -6.9730625000000002e-01, 2.6145700000000001e-03, -9.7060000000000007e-04, -1.8221076500000000e+00, -6.7007000000000004e-04, -6.5282999999999997e-04, -2.3571700000000000e-03,
   2.0478400000000000e-03, -2.1524000000000001e-03, 5.8175900000000001e-03, -5.0027915000000001e-01, -6.5131000000000000e-04, 2.5519300000000000e-03, -1.1766978000000000e-01, 3.2438400000000000e-03,
   -7.2372499999999998e-03, -3.1030090000000000e-02, 5.1719999999999999e-05, -2.7903100000000003e-03, 5.1752815100000005e+00, 5.0452472000000004e-01, -2.4481099999999999e-03, 1.8537969000000001e+00};
-static const casadi_real casadi_c3[30] = 
-  {-7.7713102500000005e+01, 3.4990000000000002e-05, -1.1010000000000000e-05, -9.4564299000000007e-01, -1.3720000000000001e-05, 1.3707000000000001e-04, -9.3100000000000000e-05, -3.0700000000000001e-05,
-  -3.9125000000000000e-04, 4.8690000000000003e-05, -7.3068188000000001e-01, 6.7606000000000003e-04, -1.1249700000000001e-03, -3.5733000000000000e-04, -2.4077000000000001e-04, -1.9543810600000000e+01,
-  8.8000000000000004e-06, -2.7700000000000002e-06, -2.3781662000000001e-01, -3.4500000000000000e-06, 3.4470000000000000e-05, -2.3410000000000001e-05, -7.7200000000000006e-06, -9.8389999999999998e-05,
-  1.2240000000000000e-05, -1.8375677000000001e-01, 1.7002000000000000e-04, -2.8291999999999998e-04, -8.9859999999999997e-05, -6.0550000000000001e-05};
-static const casadi_real casadi_c4[4] = {2.1767918360000000e+00, 1.5811388000000003e-02, 1.5811388000000003e-02, 6.4859847999999998e-02};
-static const casadi_real casadi_c5[30] = 
-  {0., 0., 0., 0., 0., 0., 0., 0.,
-  0., 0., 0., 0., 0., 0., 0., -8.6019999999999999e-08,
-  -4.5310999999999996e-07, 5.2896999999999995e-07, 1.6021599999999998e-06, -2.1200198559999998e-02, 2.7559400000000000e-06, 3.5172999999999998e-06, -2.8427699999999997e-06, -1.4468200000000000e-06,
-  -3.9383699999999999e-06, -6.0161699999999997e-06, -7.8972355899999992e-03, -1.0578259999999999e-05, -8.6976604999999992e-03, -1.4499759999999999e-05};
-static const casadi_real casadi_c6[15] = 
-  {2.4575040790000000e+00, -1.1060000000000001e-06, 3.4800000000000005e-07, 2.9903857000000002e-02, 4.3400000000000005e-07, -4.3350000000000000e-06, 2.9440000000000001e-06, 9.7100000000000011e-07,
-  1.2372000000000001e-05, -1.5400000000000001e-06, 2.3106190000000002e-02, -2.1379000000000000e-05, 3.5575000000000004e-05, 1.1300000000000000e-05, 7.6140000000000003e-06};
-static const casadi_real casadi_c7[15] = 
-  {8.6000000000000009e-09, 7.0804062580000005e-01, -6.4046000000000005e-06, -8.5920099999999998e-05, 2.6260200000000000e-05, 1.2359500000000001e-05, 1.6975019760000001e-01, -1.1822870000000000e-04,
-  1.2301020000000002e-04, 1.1195340000000000e-04, 2.7540010000000001e-04, 4.1754900000000002e-05, 6.2889140000000005e-04, -7.9216200000000009e-05, -2.1688800000000001e-05};
-static const casadi_real casadi_c8[56] = 
-  {4.3600000000000003e-05, -6.4103860299999997e+00, -4.6284416799999999e+00, -2.8791317999999999e-01, 1.0501005150000001e+01, 4.7142698200000002e+00, -6.0979000000000003e-04, -4.7657000000000000e-04,
-  -9.9259999999999995e-04, 1.7193200000000001e-03, -2.3037000000000001e-04, 3.4979999999999999e-04, 1.8664000000000002e-04, -6.4740000000000002e-04, -1.7739000000000001e-04, 1.6917000000000001e-04,
-  1.5295700000000001e-03, -7.9934000000000005e-04, -3.8119000000000000e-04, 4.1239000000000000e-04, -2.1030000000000000e-05, -2.5286329200000002e+00, 3.4038800000000002e-03, -5.1593100000000003e-03,
-  -7.5120500000000002e-03, 4.9118700000000005e-03, -1.3363000000000001e-04, -1.8373300000000001e-03, -1.1760200000000001e-03, 4.8296999999999999e-04, 2.6787800000000000e-03, 1.1382899999999999e-03,
-  -7.1053000000000002e-04, -6.9730625000000002e-01, 2.6145700000000001e-03, -9.7060000000000007e-04, -1.8221076500000000e+00, -6.7007000000000004e-04, -6.5282999999999997e-04, -2.3571700000000000e-03,
-  2.0478400000000000e-03, -2.1524000000000001e-03, 5.8175900000000001e-03, -5.0027915000000001e-01, -6.5131000000000000e-04, 2.5519300000000000e-03, -1.1766978000000000e-01, 3.2438400000000000e-03,
-  -7.2372499999999998e-03, -3.1030090000000000e-02, 5.1719999999999999e-05, -2.7903100000000003e-03, 5.1752815100000005e+00, 5.0452472000000004e-01, -2.4481099999999999e-03, 1.8537969000000001e+00};
-static const casadi_real casadi_c9[2] = {7.8125000000000000e-03, 3.1738281000000000e-02};
-
-static const casadi_real casadi_zeros[152] = 
-  {0.};
 
 /* cart_pendulum_mass_matrix:(q[2])->(M[2x2]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -4642,46 +4563,98 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_forward_dynamics_work_bytes(casadi_int *s
   return 0;
 }
 
+/* ideal_gains_from_parts:(M[2x2],C[2x2],g[2],Md,Kd,Cd)->(K[1x2],L[1x2],T,G) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a0, a1, a2, a3, a4;
+  a0=arg[0]? arg[0][0] : 0;
+  a1=arg[0]? arg[0][2] : 0;
+  a2=arg[0]? arg[0][1] : 0;
+  a2=(a1*a2);
+  a3=arg[0]? arg[0][3] : 0;
+  a2=(a2/a3);
+  a0=(a0-a2);
+  a2=arg[4]? arg[4][0] : 0;
+  a4=arg[3]? arg[3][0] : 0;
+  a2=(a2/a4);
+  a2=(a0*a2);
+  a2=(-a2);
+  if (res[0]!=0) res[0][0]=a2;
+  a2=arg[1]? arg[1][0] : 0;
+  a1=(a1/a3);
+  a3=arg[1]? arg[1][1] : 0;
+  a3=(a1*a3);
+  a2=(a2-a3);
+  a3=arg[5]? arg[5][0] : 0;
+  a3=(a3/a4);
+  a3=(a0*a3);
+  a2=(a2-a3);
+  if (res[0]!=0) res[0][1]=a2;
+  a2=(casadi_real)0.;
+  if (res[1]!=0) res[1][0]=a2;
+  a2=arg[1]? arg[1][2] : 0;
+  a3=arg[1]? arg[1][3] : 0;
+  a3=(a1*a3);
+  a2=(a2-a3);
+  if (res[1]!=0) res[1][1]=a2;
+  a0=(a0/a4);
+  if (res[2]!=0) res[2][0]=a0;
+  a0=arg[2]? arg[2][0] : 0;
+  a4=arg[2]? arg[2][1] : 0;
+  a1=(a1*a4);
+  a0=(a0-a1);
+  if (res[3]!=0) res[3][0]=a0;
+  return 0;
+}
+
 /* cart_pendulum_ideal_gains:(q[2],dq[2],Md,Kd,Cd)->(K[1x2],L[1x2],T,G) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5, a6;
-  a0=(casadi_real)2.6299999999999999e+00;
-  a1=(casadi_real)4.1399999999999999e-02;
-  a2=arg[0]? arg[0][1] : 0;
-  a3=CASADI_REAL_FN(cos)(a2);
-  a3=(a1*a3);
-  a4=casadi_sq(a3);
-  a5=(casadi_real)9.9360000000000004e-03;
-  a4=(a4/a5);
-  a0=(a0-a4);
-  a4=arg[3]? arg[3][0] : 0;
-  a6=arg[2]? arg[2][0] : 0;
-  a4=(a4/a6);
-  a4=(a0*a4);
-  a4=(-a4);
-  if (res[0]!=0) res[0][0]=a4;
-  a4=arg[4]? arg[4][0] : 0;
-  a4=(a4/a6);
-  a4=(a0*a4);
-  a4=(-a4);
-  if (res[0]!=0) res[0][1]=a4;
-  a4=(casadi_real)0.;
-  if (res[1]!=0) res[1][0]=a4;
-  a4=CASADI_REAL_FN(sin)(a2);
-  a1=(a1*a4);
-  a4=arg[1]? arg[1][1] : 0;
-  a1=(a1*a4);
-  a1=(-a1);
-  if (res[1]!=0) res[1][1]=a1;
-  a0=(a0/a6);
-  if (res[2]!=0) res[2][0]=a0;
-  a3=(a3/a5);
-  a5=(casadi_real)4.0613400000000005e-01;
-  a2=CASADI_REAL_FN(sin)(a2);
-  a5=(a5*a2);
-  a3=(a3*a5);
-  if (res[3]!=0) res[3][0]=a3;
+  casadi_real **res1=res+4, *w0=w+5, *w1=w+7, *w2=w+11, *w3=w+13, w4, w5, w6, *w7=w+17, w8, w9;
+  const casadi_real **arg1=arg+5;
+  /* #0: @0 = input[0][0] */
+  casadi_copy(arg[0], 2, w0);
+  /* #1: @1 = cart_pendulum_mass_matrix(@0) */
+  arg1[0]=w0;
+  res1[0]=w1;
+  if (casadi_f0(arg1, res1, iw, w, 0)) return 1;
+  /* #2: @2 = input[1][0] */
+  casadi_copy(arg[1], 2, w2);
+  /* #3: @3 = cart_pendulum_coriolis(@0, @2) */
+  arg1[0]=w0;
+  arg1[1]=w2;
+  res1[0]=w3;
+  if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
+  /* #4: @2 = cart_pendulum_gravity(@0) */
+  arg1[0]=w0;
+  res1[0]=w2;
+  if (casadi_f2(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @4 = input[2][0] */
+  w4 = arg[2] ? arg[2][0] : 0;
+  /* #6: @5 = input[3][0] */
+  w5 = arg[3] ? arg[3][0] : 0;
+  /* #7: @6 = input[4][0] */
+  w6 = arg[4] ? arg[4][0] : 0;
+  /* #8: {@0, @7, @8, @9} = ideal_gains_from_parts(@1, @3, @2, @4, @5, @6) */
+  arg1[0]=w1;
+  arg1[1]=w3;
+  arg1[2]=w2;
+  arg1[3]=(&w4);
+  arg1[4]=(&w5);
+  arg1[5]=(&w6);
+  res1[0]=w0;
+  res1[1]=w7;
+  res1[2]=(&w8);
+  res1[3]=(&w9);
+  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][0] = @0 */
+  casadi_copy(w0, 2, res[0]);
+  /* #10: output[1][0] = @7 */
+  casadi_copy(w7, 2, res[1]);
+  /* #11: output[2][0] = @8 */
+  if (res[2]) res[2][0] = w8;
+  /* #12: output[3][0] = @9 */
+  if (res[3]) res[3][0] = w9;
   return 0;
 }
 
@@ -4762,24 +4735,24 @@ CASADI_SYMBOL_EXPORT const casadi_int* cart_pendulum_ideal_gains_sparsity_out(ca
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
-  if (sz_res) *sz_res = 4;
+  if (sz_arg) *sz_arg = 11;
+  if (sz_res) *sz_res = 8;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 19;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 11*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 8*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  if (sz_w) *sz_w = 19*sizeof(casadi_real);
   return 0;
 }
 
 /* cart_pendulum_reference_table:(x)->(f[6]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
     if (res[0]) {
         casadi_interpn(res[0], 1, casadi_c1, casadi_s5, casadi_c0, arg[0], casadi_s4, 6, iw, w);
@@ -4788,7 +4761,7 @@ static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 /* cart_pendulum_reference_values:(t)->(values[6]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real **res1=res+1, w0, w1, w2, *w3=w+2;
   const casadi_real **arg1=arg+1;
@@ -4805,14 +4778,14 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   /* #5: @3 = cart_pendulum_reference_table(@0) */
   arg1[0]=(&w0);
   res1[0]=w3;
-  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
   /* #6: output[0][0] = @3 */
   casadi_copy(w3, 6, res[0]);
   return 0;
 }
 
 /* cart_pendulum_reference_gains:(t)->(Kd,Cd,F_eta) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real **res1=res+3, *rr, w0, *w1=w+11;
   const casadi_real **arg1=arg+1, *cs;
@@ -4821,7 +4794,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   /* #1: @1 = cart_pendulum_reference_values(@0) */
   arg1[0]=(&w0);
   res1[0]=w1;
-  if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
   /* #2: @0 = @1[0] */
   for (rr=(&w0), cs=w1+0; cs!=w1+1; cs+=1) *rr++ = *cs;
   /* #3: output[0][0] = @0 */
@@ -4838,7 +4811,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_reference_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_reference_gains_checkout(void) {
@@ -4921,7 +4894,7 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_reference_gains_work_bytes(casadi_int *sz
 }
 
 /* cart_pendulum_controller_init:()->(xc[152]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real *wr0;
   /* #0: @0 = [0, 0, 0, 0, 0, 0, -77.7131, 3.499e-05, -1.101e-05, -0.945643, -1.372e-05, 0.00013707, -9.31e-05, -3.07e-05, -0.00039125, 4.869e-05, -0.730682, 0.00067606, -0.00112497, -0.00035733, -0.00024077, -19.5438, 8.8e-06, -2.77e-06, -0.237817, -3.45e-06, 3.447e-05, -2.341e-05, -7.72e-06, -9.839e-05, 1.224e-05, -0.183757, 0.00017002, -0.00028292, -8.986e-05, -6.055e-05, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, -8.602e-08, -4.5311e-07, 5.2897e-07, 1.60216e-06, -0.0212002, 2.75594e-06, 3.5173e-06, -2.84277e-06, -1.44682e-06, -3.93837e-06, -6.01617e-06, -0.00789724, -1.05783e-05, -0.00869766, -1.44998e-05, 2.4575, -1.106e-06, 3.48e-07, 0.0299039, 4.34e-07, -4.335e-06, 2.944e-06, 9.71e-07, 1.2372e-05, -1.54e-06, 0.0231062, -2.1379e-05, 3.5575e-05, 1.13e-05, 7.614e-06, 8.6e-09, 0.708041, -6.4046e-06, -8.59201e-05, 2.62602e-05, 1.23595e-05, 0.16975, -0.000118229, 0.00012301, 0.000111953, 0.0002754, 4.17549e-05, 0.000628891, -7.92162e-05, -2.16888e-05, 4.36e-05, -6.41039, -4.62844, -0.287913, 10.501, 4.71427, -0.00060979, -0.00047657, -0.0009926, 0.00171932, -0.00023037, 0.0003498, 0.00018664, -0.0006474, -0.00017739, 0.00016917, 0.00152957, -0.00079934, -0.00038119, 0.00041239, -2.103e-05, -2.52863, 0.00340388, -0.00515931, -0.00751205, 0.00491187, -0.00013363, -0.00183733, -0.00117602, 0.00048297, 0.00267878, 0.00113829, -0.00071053, -0.697306, 0.00261457, -0.0009706, -1.82211, -0.00067007, -0.00065283, -0.00235717, 0.00204784, -0.0021524, 0.00581759, -0.500279, -0.00065131, 0.00255193, -0.11767, 0.00324384, -0.00723725, -0.0310301, 5.172e-05, -0.00279031, 5.17528, 0.504525, -0.00244811, 1.8538] */
@@ -4932,7 +4905,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_controller_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_controller_init_checkout(void) {
@@ -5017,951 +4990,2159 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
   return 0;
 }
 
-/* cart_pendulum_reference_values:(t)->(values[6]) */
+/* cart_pendulum_controller_step:(xc[152],x[4],t)->(xc_next[152],tau_a) */
 static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, w0, w1, w2, *w3=w+2;
-  const casadi_real **arg1=arg+1;
-  /* #0: @0 = 22 */
-  w0 = (casadi_real)22.;
-  /* #1: @1 = 0 */
-  w1 = (casadi_real)0.;
-  /* #2: @2 = input[0][0] */
-  w2 = arg[0] ? arg[0][0] : 0;
-  /* #3: @1 = fmax(@1,@2) */
-  w1  = casadi_fmax(w1,w2);
-  /* #4: @0 = fmin(@0,@1) */
-  w0  = casadi_fmin(w0,w1);
-  /* #5: @3 = cart_pendulum_reference_table(@0) */
-  arg1[0]=(&w0);
-  res1[0]=w3;
-  if (casadi_f11(arg1, res1, iw, w, 0)) return 1;
-  /* #6: output[0][0] = @3 */
-  casadi_copy(w3, 6, res[0]);
-  return 0;
-}
-
-/* passive_target:(t)->(q_bd,dq_bd,ddq_bd) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2;
-  a0=(casadi_real)1.0471975511965977e-01;
-  a1=arg[0]? arg[0][0] : 0;
-  a2=CASADI_REAL_FN(sin)(a1);
-  a2=(a0*a2);
-  if (res[0]!=0) res[0][0]=a2;
-  a2=CASADI_REAL_FN(cos)(a1);
-  a2=(a0*a2);
-  if (res[1]!=0) res[1][0]=a2;
-  a1=CASADI_REAL_FN(sin)(a1);
-  a0=(a0*a1);
-  a0=(-a0);
-  if (res[2]!=0) res[2][0]=a0;
-  return 0;
-}
-
-/* cart_pendulum_basis_v:(z[5])->(S[56]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5;
-  a0=(casadi_real)1.;
-  if (res[0]!=0) res[0][0]=a0;
-  a0=arg[0]? arg[0][0] : 0;
-  a1=(casadi_real)4.1887898379999999e-01;
-  a0=(a0/a1);
-  a0=CASADI_REAL_FN(tanh)(a0);
-  if (res[0]!=0) res[0][1]=a0;
-  a2=arg[0]? arg[0][1] : 0;
-  a3=(casadi_real)1.2094395099999999e+00;
-  a2=(a2/a3);
-  a2=CASADI_REAL_FN(tanh)(a2);
-  if (res[0]!=0) res[0][2]=a2;
-  a3=arg[0]? arg[0][2] : 0;
-  a4=(casadi_real)1.2094394970000000e+00;
-  a3=(a3/a4);
-  a3=CASADI_REAL_FN(tanh)(a3);
-  if (res[0]!=0) res[0][3]=a3;
-  a4=arg[0]? arg[0][3] : 0;
-  a4=(a4/a1);
-  a4=CASADI_REAL_FN(tanh)(a4);
-  if (res[0]!=0) res[0][4]=a4;
-  a1=arg[0]? arg[0][4] : 0;
-  a5=(casadi_real)1.2318648340000000e+00;
-  a1=(a1/a5);
-  a1=CASADI_REAL_FN(tanh)(a1);
-  if (res[0]!=0) res[0][5]=a1;
-  a5=casadi_sq(a0);
-  if (res[0]!=0) res[0][6]=a5;
-  a5=(a0*a2);
-  if (res[0]!=0) res[0][7]=a5;
-  a5=(a0*a3);
-  if (res[0]!=0) res[0][8]=a5;
-  a5=(a0*a4);
-  if (res[0]!=0) res[0][9]=a5;
-  a5=(a0*a1);
-  if (res[0]!=0) res[0][10]=a5;
-  a5=casadi_sq(a2);
-  if (res[0]!=0) res[0][11]=a5;
-  a5=(a2*a3);
-  if (res[0]!=0) res[0][12]=a5;
-  a5=(a2*a4);
-  if (res[0]!=0) res[0][13]=a5;
-  a5=(a2*a1);
-  if (res[0]!=0) res[0][14]=a5;
-  a5=casadi_sq(a3);
-  if (res[0]!=0) res[0][15]=a5;
-  a5=(a3*a4);
-  if (res[0]!=0) res[0][16]=a5;
-  a5=(a3*a1);
-  if (res[0]!=0) res[0][17]=a5;
-  a5=casadi_sq(a4);
-  if (res[0]!=0) res[0][18]=a5;
-  a5=(a4*a1);
-  if (res[0]!=0) res[0][19]=a5;
-  a5=casadi_sq(a1);
-  if (res[0]!=0) res[0][20]=a5;
-  a5=casadi_sq(a0);
-  a5=(a0*a5);
-  if (res[0]!=0) res[0][21]=a5;
-  a5=casadi_sq(a0);
-  a5=(a5*a2);
-  if (res[0]!=0) res[0][22]=a5;
-  a5=casadi_sq(a0);
-  a5=(a5*a3);
-  if (res[0]!=0) res[0][23]=a5;
-  a5=casadi_sq(a0);
-  a5=(a5*a4);
-  if (res[0]!=0) res[0][24]=a5;
-  a5=casadi_sq(a0);
-  a5=(a5*a1);
-  if (res[0]!=0) res[0][25]=a5;
-  a5=casadi_sq(a2);
-  a5=(a0*a5);
-  if (res[0]!=0) res[0][26]=a5;
-  a5=(a0*a2);
-  a5=(a5*a3);
-  if (res[0]!=0) res[0][27]=a5;
-  a5=(a0*a2);
-  a5=(a5*a4);
-  if (res[0]!=0) res[0][28]=a5;
-  a5=(a0*a2);
-  a5=(a5*a1);
-  if (res[0]!=0) res[0][29]=a5;
-  a5=casadi_sq(a3);
-  a5=(a0*a5);
-  if (res[0]!=0) res[0][30]=a5;
-  a5=(a0*a3);
-  a5=(a5*a4);
-  if (res[0]!=0) res[0][31]=a5;
-  a5=(a0*a3);
-  a5=(a5*a1);
-  if (res[0]!=0) res[0][32]=a5;
-  a5=casadi_sq(a4);
-  a5=(a0*a5);
-  if (res[0]!=0) res[0][33]=a5;
-  a5=(a0*a4);
-  a5=(a5*a1);
-  if (res[0]!=0) res[0][34]=a5;
-  a5=casadi_sq(a1);
-  a0=(a0*a5);
-  if (res[0]!=0) res[0][35]=a0;
-  a0=casadi_sq(a2);
-  a0=(a2*a0);
-  if (res[0]!=0) res[0][36]=a0;
-  a0=casadi_sq(a2);
-  a0=(a0*a3);
-  if (res[0]!=0) res[0][37]=a0;
-  a0=casadi_sq(a2);
-  a0=(a0*a4);
-  if (res[0]!=0) res[0][38]=a0;
-  a0=casadi_sq(a2);
-  a0=(a0*a1);
-  if (res[0]!=0) res[0][39]=a0;
-  a0=casadi_sq(a3);
-  a0=(a2*a0);
-  if (res[0]!=0) res[0][40]=a0;
-  a0=(a2*a3);
-  a0=(a0*a4);
-  if (res[0]!=0) res[0][41]=a0;
-  a0=(a2*a3);
-  a0=(a0*a1);
-  if (res[0]!=0) res[0][42]=a0;
-  a0=casadi_sq(a4);
-  a0=(a2*a0);
-  if (res[0]!=0) res[0][43]=a0;
-  a0=(a2*a4);
-  a0=(a0*a1);
-  if (res[0]!=0) res[0][44]=a0;
-  a0=casadi_sq(a1);
-  a2=(a2*a0);
-  if (res[0]!=0) res[0][45]=a2;
-  a2=casadi_sq(a3);
-  a2=(a3*a2);
-  if (res[0]!=0) res[0][46]=a2;
-  a2=casadi_sq(a3);
-  a2=(a2*a4);
-  if (res[0]!=0) res[0][47]=a2;
-  a2=casadi_sq(a3);
-  a2=(a2*a1);
-  if (res[0]!=0) res[0][48]=a2;
-  a2=casadi_sq(a4);
-  a2=(a3*a2);
-  if (res[0]!=0) res[0][49]=a2;
-  a2=(a3*a4);
-  a2=(a2*a1);
-  if (res[0]!=0) res[0][50]=a2;
-  a2=casadi_sq(a1);
-  a3=(a3*a2);
-  if (res[0]!=0) res[0][51]=a3;
-  a3=casadi_sq(a4);
-  a3=(a4*a3);
-  if (res[0]!=0) res[0][52]=a3;
-  a3=casadi_sq(a4);
-  a3=(a3*a1);
-  if (res[0]!=0) res[0][53]=a3;
-  a3=casadi_sq(a1);
-  a4=(a4*a3);
-  if (res[0]!=0) res[0][54]=a4;
-  a4=casadi_sq(a1);
-  a1=(a1*a4);
-  if (res[0]!=0) res[0][55]=a1;
-  return 0;
-}
-
-/* cart_pendulum_basis:(z[2])->(S[15]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3;
-  a0=(casadi_real)1.;
-  if (res[0]!=0) res[0][0]=a0;
-  a0=arg[0]? arg[0][0] : 0;
-  a1=(casadi_real)4.1887898379999999e-01;
-  a0=(a0/a1);
-  a0=CASADI_REAL_FN(tanh)(a0);
-  if (res[0]!=0) res[0][1]=a0;
-  a1=arg[0]? arg[0][1] : 0;
-  a2=(casadi_real)1.2318648340000000e+00;
-  a1=(a1/a2);
-  a1=CASADI_REAL_FN(tanh)(a1);
-  if (res[0]!=0) res[0][2]=a1;
-  a2=casadi_sq(a0);
-  if (res[0]!=0) res[0][3]=a2;
-  a2=(a0*a1);
-  if (res[0]!=0) res[0][4]=a2;
-  a2=casadi_sq(a1);
-  if (res[0]!=0) res[0][5]=a2;
-  a2=casadi_sq(a0);
-  a2=(a0*a2);
-  if (res[0]!=0) res[0][6]=a2;
-  a2=casadi_sq(a0);
-  a2=(a2*a1);
-  if (res[0]!=0) res[0][7]=a2;
-  a2=casadi_sq(a1);
-  a2=(a0*a2);
-  if (res[0]!=0) res[0][8]=a2;
-  a2=casadi_sq(a1);
-  a2=(a1*a2);
-  if (res[0]!=0) res[0][9]=a2;
-  a2=casadi_sq(a0);
-  a2=casadi_sq(a2);
-  if (res[0]!=0) res[0][10]=a2;
-  a2=casadi_sq(a0);
-  a2=(a0*a2);
-  a2=(a2*a1);
-  if (res[0]!=0) res[0][11]=a2;
-  a2=casadi_sq(a0);
-  a3=casadi_sq(a1);
-  a2=(a2*a3);
-  if (res[0]!=0) res[0][12]=a2;
-  a2=casadi_sq(a1);
-  a2=(a1*a2);
-  a0=(a0*a2);
-  if (res[0]!=0) res[0][13]=a0;
-  a1=casadi_sq(a1);
-  a1=casadi_sq(a1);
-  if (res[0]!=0) res[0][14]=a1;
-  return 0;
-}
-
-/* cart_pendulum_controller_core:(xc[152],x[4],t,tab[6])->(xc_next[152],tau_a,signals[15]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_int i, j;
-  casadi_real **res1=res+3, *rr, w01, w02, w03, w04, *w05=w+15, w06, w07, w08, w09, w10;
-  casadi_real w11, *w13=w+21, w14, w15, w16, w17, *w18=w+77, w19, *w20=w+81, *w21=w+88, *w22=w+93, *w23=w+149;
-  casadi_real *w25=w+179, *w26=w+209, *w27=w+211, *w28=w+226, *w29=w+230, *w30=w+232, *w31=w+234, *w32=w+236, *w33=w+266, *w34=w+296, *w36=w+311, *w37=w+326;
-  casadi_real *w38=w+341, *w39=w+356, *w40=w+358;
-  const casadi_real **arg1=arg+4, *cr, *cs, *wr00, *wr12, *wr13, *wr23, *wr24, *wr25, *wr32, *wr33, *wr34;
-  const casadi_real *wr35, *wr36, *wr37, *wr38, *wr40;
-  /* #0: @0 = input[0][0] */
-  wr00 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = @0[0] */
-  w01 = wr00[0];
-  /* #2: @2 = 0.001 */
-  w02 = (casadi_real)1.0000000000000000e-03;
-  /* #3: @3 = @0[1] */
-  w03 = wr00[1];
-  /* #4: @2 = (@2*@3) */
-  w02 *= w03;
-  /* #5: @2 = (@1+@2) */
-  w02  = (w01+w02);
-  /* #6: @4 = 5e-07 */
-  w04 = (casadi_real)4.9999999999999998e-07;
-  /* #7: @5 = input[3][0] */
-  casadi_copy(arg[3], 6, w05);
-  /* #8: @6 = @5[0] */
-  for (rr=(&w06), cs=w05+0; cs!=w05+1; cs+=1) *rr++ = *cs;
-  /* #9: @7 = @0[2] */
-  w07 = wr00[2];
-  /* #10: @8 = @5[3] */
-  for (rr=(&w08), cs=w05+3; cs!=w05+4; cs+=1) *rr++ = *cs;
-  /* #11: @8 = (@7-@8) */
-  w08  = (w07-w08);
-  /* #12: @8 = (@6*@8) */
-  w08  = (w06*w08);
-  /* #13: @9 = @5[2] */
-  for (rr=(&w09), cs=w05+2; cs!=w05+3; cs+=1) *rr++ = *cs;
-  /* #14: @8 = (@8-@9) */
-  w08 -= w09;
-  /* #15: @9 = @5[1] */
-  for (rr=(&w09), cs=w05+1; cs!=w05+2; cs+=1) *rr++ = *cs;
-  /* #16: @10 = @0[3] */
-  w10 = wr00[3];
-  /* #17: @11 = @5[4] */
-  for (rr=(&w11), cs=w05+4; cs!=w05+5; cs+=1) *rr++ = *cs;
-  /* #18: @11 = (@10-@11) */
-  w11  = (w10-w11);
-  /* #19: @11 = (@9*@11) */
-  w11  = (w09*w11);
-  /* #20: @8 = (@8+@11) */
-  w08 += w11;
-  /* #21: @11 = 0 */
-  w11 = (casadi_real)0.;
-  /* #22: @12 = @0[96:152] */
-  wr12 = wr00+96;
-  /* #23: @13 = @12' */
-  wr13 = wr12;
-  /* #24: @14 = input[2][0] */
-  w14 = arg[2] ? arg[2][0] : 0;
-  /* #25: {@15, @16, @17} = passive_target(@14) */
-  arg1[0]=(&w14);
-  res1[0]=(&w15);
-  res1[1]=(&w16);
-  res1[2]=(&w17);
-  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
-  /* #26: @18 = input[1][0] */
-  casadi_copy(arg[1], 4, w18);
-  /* #27: @14 = @18[1] */
-  for (rr=(&w14), cs=w18+1; cs!=w18+2; cs+=1) *rr++ = *cs;
-  /* #28: @19 = @18[3] */
-  for (rr=(&w19), cs=w18+3; cs!=w18+4; cs+=1) *rr++ = *cs;
-  /* #29: @20 = vertcat(@15, @16, @17, @14, @19, @7, @10) */
-  rr=w20;
-  *rr++ = w15;
-  *rr++ = w16;
-  *rr++ = w17;
-  *rr++ = w14;
-  *rr++ = w19;
-  *rr++ = w07;
-  *rr++ = w10;
-  /* #30: @21 = @20[:5] */
-  for (rr=w21, cs=w20+0; cs!=w20+5; cs+=1) *rr++ = *cs;
-  /* #31: @22 = cart_pendulum_basis_v(@21) */
-  arg1[0]=w21;
-  res1[0]=w22;
-  if (casadi_f14(arg1, res1, iw, w, 0)) return 1;
-  /* #32: @11 = mac(@13,@22,@11) */
-  casadi_mtimes_dense(wr13, 1, 56, w22, 1, (&w11), 0);
-  /* #33: @14 = @5[5] */
-  for (rr=(&w14), cs=w05+5; cs!=w05+6; cs+=1) *rr++ = *cs;
-  /* #34: @14 = (@11-@14) */
-  w14  = (w11-w14);
-  /* #35: @8 = (@8+@14) */
-  w08 += w14;
-  /* #36: @6 = (@6*@1) */
-  w06 *= w01;
-  /* #37: @9 = (@9*@3) */
-  w09 *= w03;
-  /* #38: @6 = (@6+@9) */
-  w06 += w09;
-  /* #39: @6 = (@8-@6) */
-  w06  = (w08-w06);
-  /* #40: @4 = (@4*@6) */
-  w04 *= w06;
-  /* #41: @2 = (@2+@4) */
-  w02 += w04;
-  /* #42: output[0][0] = @2 */
-  if (res[0]) res[0][0] = w02;
-  /* #43: @2 = 0.001 */
-  w02 = (casadi_real)1.0000000000000000e-03;
-  /* #44: @2 = (@2*@6) */
-  w02 *= w06;
-  /* #45: @2 = (@3+@2) */
-  w02  = (w03+w02);
-  /* #46: output[0][1] = @2 */
-  if (res[0]) res[0][1] = w02;
-  /* #47: @2 = 0.001 */
-  w02 = (casadi_real)1.0000000000000000e-03;
-  /* #48: @2 = (@2*@10) */
-  w02 *= w10;
-  /* #49: @7 = (@7+@2) */
-  w07 += w02;
-  /* #50: @2 = 5e-07 */
-  w02 = (casadi_real)4.9999999999999998e-07;
-  /* #51: @2 = (@2*@11) */
-  w02 *= w11;
-  /* #52: @7 = (@7+@2) */
-  w07 += w02;
-  /* #53: output[0][2] = @7 */
-  if (res[0]) res[0][2] = w07;
-  /* #54: @7 = 0.001 */
-  w07 = (casadi_real)1.0000000000000000e-03;
-  /* #55: @7 = (@7*@11) */
-  w07 *= w11;
-  /* #56: @10 = (@10+@7) */
-  w10 += w07;
-  /* #57: output[0][3] = @10 */
-  if (res[0]) res[0][3] = w10;
-  /* #58: @10 = @0[4] */
-  w10 = wr00[4];
-  /* #59: @7 = 0.001 */
-  w07 = (casadi_real)1.0000000000000000e-03;
-  /* #60: @2 = @0[5] */
-  w02 = wr00[5];
-  /* #61: @7 = (@7*@2) */
-  w07 *= w02;
-  /* #62: @7 = (@10+@7) */
-  w07  = (w10+w07);
-  /* #63: @6 = 5e-07 */
-  w06 = (casadi_real)4.9999999999999998e-07;
-  /* #64: @4 = -64 */
-  w04 = -(casadi_real)64.;
-  /* #65: @9 = (@10-@15) */
-  w09  = (w10-w15);
-  /* #66: @4 = (@4*@9) */
-  w04 *= w09;
-  /* #67: @9 = 16 */
-  w09 = (casadi_real)16.;
-  /* #68: @16 = (@2-@16) */
-  w16  = (w02-w16);
-  /* #69: @9 = (@9*@16) */
-  w09 *= w16;
-  /* #70: @4 = (@4-@9) */
-  w04 -= w09;
-  /* #71: @4 = (@4+@17) */
-  w04 += w17;
-  /* #72: @6 = (@6*@4) */
-  w06 *= w04;
-  /* #73: @7 = (@7+@6) */
-  w07 += w06;
-  /* #74: output[0][4] = @7 */
-  if (res[0]) res[0][4] = w07;
-  /* #75: @7 = 0.001 */
-  w07 = (casadi_real)1.0000000000000000e-03;
-  /* #76: @7 = (@7*@4) */
-  w07 *= w04;
-  /* #77: @7 = (@2+@7) */
-  w07  = (w02+w07);
-  /* #78: output[0][5] = @7 */
-  if (res[0]) res[0][5] = w07;
-  /* #79: @23 = [-77.7131, 3.499e-05, -1.101e-05, -0.945643, -1.372e-05, 0.00013707, -9.31e-05, -3.07e-05, -0.00039125, 4.869e-05, -0.730682, 0.00067606, -0.00112497, -0.00035733, -0.00024077, -19.5438, 8.8e-06, -2.77e-06, -0.237817, -3.45e-06, 3.447e-05, -2.341e-05, -7.72e-06, -9.839e-05, 1.224e-05, -0.183757, 0.00017002, -0.00028292, -8.986e-05, -6.055e-05] */
-  wr23 = casadi_c3;
-  /* #80: @24 = @0[6:36] */
-  wr24 = wr00+6;
-  /* #81: @7 = 0.001 */
-  w07 = (casadi_real)1.0000000000000000e-03;
-  /* #82: @4 = -1000000 */
-  w04 = -(casadi_real)1000000.;
-  /* #83: @25 = zeros(15x2) */
-  casadi_clear(w25, 30);
-  /* #84: @26 = @18[1:5:2] */
-  for (rr=w26, cs=w18+1; cs!=w18+5; cs+=2) *rr++ = *cs;
-  /* #85: @27 = cart_pendulum_basis(@26) */
-  arg1[0]=w26;
-  res1[0]=w27;
-  if (casadi_f15(arg1, res1, iw, w, 0)) return 1;
-  /* #86: @26 = zeros(2x1) */
-  casadi_clear(w26, 2);
-  /* #87: @28 = 
-  [[2.17679, 0.0158114], 
-   [0.0158114, 0.0648598]] */
-  casadi_copy(casadi_c4, 4, w28);
-  /* #88: @6 = @18[0] */
-  for (rr=(&w06), cs=w18+0; cs!=w18+1; cs+=1) *rr++ = *cs;
-  /* #89: @17 = @18[2] */
-  for (rr=(&w17), cs=w18+2; cs!=w18+3; cs+=1) *rr++ = *cs;
-  /* #90: @29 = vertcat(@6, @17) */
-  rr=w29;
-  *rr++ = w06;
-  *rr++ = w17;
-  /* #91: @30 = vertcat(@1, @3) */
-  rr=w30;
-  *rr++ = w01;
-  *rr++ = w03;
-  /* #92: @30 = (@29-@30) */
-  for (i=0, rr=w30, cr=w29, cs=w30; i<2; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #93: @26 = mac(@28,@30,@26) */
-  casadi_mtimes_dense(w28, 2, 2, w30, 1, w26, 0);
-  /* #94: @1 = @26[1] */
-  for (rr=(&w01), cs=w26+1; cs!=w26+2; cs+=1) *rr++ = *cs;
-  /* #95: @3 = @18[0] */
-  for (rr=(&w03), cs=w18+0; cs!=w18+1; cs+=1) *rr++ = *cs;
-  /* #96: @1 = (@1*@3) */
-  w01 *= w03;
-  /* #97: @3 = @26[1] */
-  for (rr=(&w03), cs=w26+1; cs!=w26+2; cs+=1) *rr++ = *cs;
-  /* #98: @6 = @18[2] */
-  for (rr=(&w06), cs=w18+2; cs!=w18+3; cs+=1) *rr++ = *cs;
-  /* #99: @3 = (@3*@6) */
-  w03 *= w06;
-  /* #100: @31 = vertcat(@1, @3) */
-  rr=w31;
-  *rr++ = w01;
-  *rr++ = w03;
-  /* #101: @1 = dot(@30, @26) */
-  w01 = casadi_dot(2, w30, w26);
-  /* #102: @31 = (@31*@1) */
-  for (i=0, rr=w31; i<2; ++i) (*rr++) *= w01;
-  /* #103: @31 = @31' */
-  /* #104: @25 = mac(@27,@31,@25) */
-  casadi_mtimes_dense(w27, 15, 1, w31, 2, w25, 0);
-  /* #105: @25 = vec(@25) */
-  /* #106: @25 = (@4*@25) */
-  for (i=0, rr=w25, cs=w25; i<30; ++i) (*rr++)  = (w04*(*cs++));
-  /* #107: @4 = 10 */
-  w04 = (casadi_real)10.;
-  /* #108: @32 = [-77.7131, 3.499e-05, -1.101e-05, -0.945643, -1.372e-05, 0.00013707, -9.31e-05, -3.07e-05, -0.00039125, 4.869e-05, -0.730682, 0.00067606, -0.00112497, -0.00035733, -0.00024077, -19.5438, 8.8e-06, -2.77e-06, -0.237817, -3.45e-06, 3.447e-05, -2.341e-05, -7.72e-06, -9.839e-05, 1.224e-05, -0.183757, 0.00017002, -0.00028292, -8.986e-05, -6.055e-05] */
-  wr32 = casadi_c3;
-  /* #109: @32 = (@24-@32) */
-  for (i=0, rr=w32, cr=wr24, cs=wr32; i<30; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #110: @32 = (@4*@32) */
-  for (i=0, rr=w32, cs=w32; i<30; ++i) (*rr++)  = (w04*(*cs++));
-  /* #111: @25 = (@25-@32) */
-  for (i=0, rr=w25, cs=w32; i<30; ++i) (*rr++) -= (*cs++);
-  /* #112: @25 = (@7*@25) */
-  for (i=0, rr=w25, cs=w25; i<30; ++i) (*rr++)  = (w07*(*cs++));
-  /* #113: @25 = (@24+@25) */
-  for (i=0, rr=w25, cr=wr24, cs=w25; i<30; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #114: @32 = [-77.7131, 3.499e-05, -1.101e-05, -0.945643, -1.372e-05, 0.00013707, -9.31e-05, -3.07e-05, -0.00039125, 4.869e-05, -0.730682, 0.00067606, -0.00112497, -0.00035733, -0.00024077, -19.5438, 8.8e-06, -2.77e-06, -0.237817, -3.45e-06, 3.447e-05, -2.341e-05, -7.72e-06, -9.839e-05, 1.224e-05, -0.183757, 0.00017002, -0.00028292, -8.986e-05, -6.055e-05] */
-  wr32 = casadi_c3;
-  /* #115: @25 = (@25-@32) */
-  for (i=0, rr=w25, cs=wr32; i<30; ++i) (*rr++) -= (*cs++);
-  /* #116: @7 = 100 */
-  w07 = (casadi_real)100.;
-  /* #117: @4 = 100 */
-  w04 = (casadi_real)100.;
-  /* #118: @3 = ||@25||_F */
-  w03 = casadi_norm_2(30, w25);
-  /* #119: @4 = fmax(@4,@3) */
-  w04  = casadi_fmax(w04,w03);
-  /* #120: @7 = (@7/@4) */
-  w07 /= w04;
-  /* #121: @25 = (@25*@7) */
-  for (i=0, rr=w25; i<30; ++i) (*rr++) *= w07;
-  /* #122: @23 = (@23+@25) */
-  for (i=0, rr=w23, cr=wr23, cs=w25; i<30; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #123: output[0][6] = @23 */
-  if (res[0]) casadi_copy(w23, 30, res[0]+6);
-  /* #124: @23 = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, -8.602e-08, -4.5311e-07, 5.2897e-07, 1.60216e-06, -0.0212002, 2.75594e-06, 3.5173e-06, -2.84277e-06, -1.44682e-06, -3.93837e-06, -6.01617e-06, -0.00789724, -1.05783e-05, -0.00869766, -1.44998e-05] */
-  wr23 = casadi_c5;
-  /* #125: @25 = @0[36:66] */
-  wr25 = wr00+36;
-  /* #126: @7 = 0.001 */
-  w07 = (casadi_real)1.0000000000000000e-03;
-  /* #127: @4 = -1000000 */
-  w04 = -(casadi_real)1000000.;
-  /* #128: @32 = zeros(15x2) */
-  casadi_clear(w32, 30);
-  /* #129: @3 = @26[1] */
-  for (rr=(&w03), cs=w26+1; cs!=w26+2; cs+=1) *rr++ = *cs;
-  /* #130: @6 = @18[1] */
-  for (rr=(&w06), cs=w18+1; cs!=w18+2; cs+=1) *rr++ = *cs;
-  /* #131: @3 = (@3*@6) */
-  w03 *= w06;
-  /* #132: @6 = @26[1] */
-  for (rr=(&w06), cs=w26+1; cs!=w26+2; cs+=1) *rr++ = *cs;
-  /* #133: @17 = @18[3] */
-  for (rr=(&w17), cs=w18+3; cs!=w18+4; cs+=1) *rr++ = *cs;
-  /* #134: @6 = (@6*@17) */
-  w06 *= w17;
-  /* #135: @31 = vertcat(@3, @6) */
-  rr=w31;
-  *rr++ = w03;
-  *rr++ = w06;
-  /* #136: @31 = (@31*@1) */
-  for (i=0, rr=w31; i<2; ++i) (*rr++) *= w01;
-  /* #137: @31 = @31' */
-  /* #138: @32 = mac(@27,@31,@32) */
-  casadi_mtimes_dense(w27, 15, 1, w31, 2, w32, 0);
-  /* #139: @32 = vec(@32) */
-  /* #140: @32 = (@4*@32) */
-  for (i=0, rr=w32, cs=w32; i<30; ++i) (*rr++)  = (w04*(*cs++));
-  /* #141: @4 = 10 */
-  w04 = (casadi_real)10.;
-  /* #142: @33 = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, -8.602e-08, -4.5311e-07, 5.2897e-07, 1.60216e-06, -0.0212002, 2.75594e-06, 3.5173e-06, -2.84277e-06, -1.44682e-06, -3.93837e-06, -6.01617e-06, -0.00789724, -1.05783e-05, -0.00869766, -1.44998e-05] */
-  wr33 = casadi_c5;
-  /* #143: @33 = (@25-@33) */
-  for (i=0, rr=w33, cr=wr25, cs=wr33; i<30; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #144: @33 = (@4*@33) */
-  for (i=0, rr=w33, cs=w33; i<30; ++i) (*rr++)  = (w04*(*cs++));
-  /* #145: @32 = (@32-@33) */
-  for (i=0, rr=w32, cs=w33; i<30; ++i) (*rr++) -= (*cs++);
-  /* #146: @32 = (@7*@32) */
-  for (i=0, rr=w32, cs=w32; i<30; ++i) (*rr++)  = (w07*(*cs++));
-  /* #147: @32 = (@25+@32) */
-  for (i=0, rr=w32, cr=wr25, cs=w32; i<30; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #148: @33 = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, -8.602e-08, -4.5311e-07, 5.2897e-07, 1.60216e-06, -0.0212002, 2.75594e-06, 3.5173e-06, -2.84277e-06, -1.44682e-06, -3.93837e-06, -6.01617e-06, -0.00789724, -1.05783e-05, -0.00869766, -1.44998e-05] */
-  wr33 = casadi_c5;
-  /* #149: @32 = (@32-@33) */
-  for (i=0, rr=w32, cs=wr33; i<30; ++i) (*rr++) -= (*cs++);
-  /* #150: @7 = 100 */
-  w07 = (casadi_real)100.;
-  /* #151: @4 = 100 */
-  w04 = (casadi_real)100.;
-  /* #152: @3 = ||@32||_F */
-  w03 = casadi_norm_2(30, w32);
-  /* #153: @4 = fmax(@4,@3) */
-  w04  = casadi_fmax(w04,w03);
-  /* #154: @7 = (@7/@4) */
-  w07 /= w04;
-  /* #155: @32 = (@32*@7) */
-  for (i=0, rr=w32; i<30; ++i) (*rr++) *= w07;
-  /* #156: @23 = (@23+@32) */
-  for (i=0, rr=w23, cr=wr23, cs=w32; i<30; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #157: output[0][7] = @23 */
-  if (res[0]) casadi_copy(w23, 30, res[0]+36);
-  /* #158: @34 = [2.4575, -1.106e-06, 3.48e-07, 0.0299039, 4.34e-07, -4.335e-06, 2.944e-06, 9.71e-07, 1.2372e-05, -1.54e-06, 0.0231062, -2.1379e-05, 3.5575e-05, 1.13e-05, 7.614e-06] */
-  wr34 = casadi_c6;
-  /* #159: @35 = @0[66:81] */
-  wr35 = wr00+66;
-  /* #160: @7 = 0.001 */
-  w07 = (casadi_real)1.0000000000000000e-03;
-  /* #161: @4 = -1000000 */
-  w04 = -(casadi_real)1000000.;
-  /* #162: @3 = @26[1] */
-  for (rr=(&w03), cs=w26+1; cs!=w26+2; cs+=1) *rr++ = *cs;
-  /* #163: @3 = (@3*@8) */
-  w03 *= w08;
-  /* #164: @3 = (@3*@1) */
-  w03 *= w01;
-  /* #165: @36 = (@27*@3) */
-  for (i=0, rr=w36, cr=w27; i<15; ++i) (*rr++)  = ((*cr++)*w03);
-  /* #166: @36 = (@4*@36) */
-  for (i=0, rr=w36, cs=w36; i<15; ++i) (*rr++)  = (w04*(*cs++));
-  /* #167: @4 = 10 */
-  w04 = (casadi_real)10.;
-  /* #168: @37 = [2.4575, -1.106e-06, 3.48e-07, 0.0299039, 4.34e-07, -4.335e-06, 2.944e-06, 9.71e-07, 1.2372e-05, -1.54e-06, 0.0231062, -2.1379e-05, 3.5575e-05, 1.13e-05, 7.614e-06] */
-  wr37 = casadi_c6;
-  /* #169: @37 = (@35-@37) */
-  for (i=0, rr=w37, cr=wr35, cs=wr37; i<15; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #170: @37 = (@4*@37) */
-  for (i=0, rr=w37, cs=w37; i<15; ++i) (*rr++)  = (w04*(*cs++));
-  /* #171: @36 = (@36-@37) */
-  for (i=0, rr=w36, cs=w37; i<15; ++i) (*rr++) -= (*cs++);
-  /* #172: @36 = (@7*@36) */
-  for (i=0, rr=w36, cs=w36; i<15; ++i) (*rr++)  = (w07*(*cs++));
-  /* #173: @36 = (@35+@36) */
-  for (i=0, rr=w36, cr=wr35, cs=w36; i<15; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #174: @37 = [2.4575, -1.106e-06, 3.48e-07, 0.0299039, 4.34e-07, -4.335e-06, 2.944e-06, 9.71e-07, 1.2372e-05, -1.54e-06, 0.0231062, -2.1379e-05, 3.5575e-05, 1.13e-05, 7.614e-06] */
-  wr37 = casadi_c6;
-  /* #175: @36 = (@36-@37) */
-  for (i=0, rr=w36, cs=wr37; i<15; ++i) (*rr++) -= (*cs++);
-  /* #176: @7 = 100 */
-  w07 = (casadi_real)100.;
-  /* #177: @4 = 100 */
-  w04 = (casadi_real)100.;
-  /* #178: @3 = ||@36||_F */
-  w03 = casadi_norm_2(15, w36);
-  /* #179: @4 = fmax(@4,@3) */
-  w04  = casadi_fmax(w04,w03);
-  /* #180: @7 = (@7/@4) */
-  w07 /= w04;
-  /* #181: @36 = (@36*@7) */
-  for (i=0, rr=w36; i<15; ++i) (*rr++) *= w07;
-  /* #182: @34 = (@34+@36) */
-  for (i=0, rr=w34, cr=wr34, cs=w36; i<15; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #183: output[0][8] = @34 */
-  if (res[0]) casadi_copy(w34, 15, res[0]+66);
-  /* #184: @34 = [8.6e-09, 0.708041, -6.4046e-06, -8.59201e-05, 2.62602e-05, 1.23595e-05, 0.16975, -0.000118229, 0.00012301, 0.000111953, 0.0002754, 4.17549e-05, 0.000628891, -7.92162e-05, -2.16888e-05] */
-  wr34 = casadi_c7;
-  /* #185: @36 = @0[81:96] */
-  wr36 = wr00+81;
-  /* #186: @7 = 0.001 */
-  w07 = (casadi_real)1.0000000000000000e-03;
-  /* #187: @4 = -1000000 */
-  w04 = -(casadi_real)1000000.;
-  /* #188: @3 = @26[1] */
-  for (rr=(&w03), cs=w26+1; cs!=w26+2; cs+=1) *rr++ = *cs;
-  /* #189: @3 = (@3*@1) */
-  w03 *= w01;
-  /* #190: @37 = (@27*@3) */
-  for (i=0, rr=w37, cr=w27; i<15; ++i) (*rr++)  = ((*cr++)*w03);
-  /* #191: @37 = (@4*@37) */
-  for (i=0, rr=w37, cs=w37; i<15; ++i) (*rr++)  = (w04*(*cs++));
-  /* #192: @4 = 10 */
-  w04 = (casadi_real)10.;
-  /* #193: @38 = [8.6e-09, 0.708041, -6.4046e-06, -8.59201e-05, 2.62602e-05, 1.23595e-05, 0.16975, -0.000118229, 0.00012301, 0.000111953, 0.0002754, 4.17549e-05, 0.000628891, -7.92162e-05, -2.16888e-05] */
-  wr38 = casadi_c7;
-  /* #194: @38 = (@36-@38) */
-  for (i=0, rr=w38, cr=wr36, cs=wr38; i<15; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #195: @38 = (@4*@38) */
-  for (i=0, rr=w38, cs=w38; i<15; ++i) (*rr++)  = (w04*(*cs++));
-  /* #196: @37 = (@37-@38) */
-  for (i=0, rr=w37, cs=w38; i<15; ++i) (*rr++) -= (*cs++);
-  /* #197: @37 = (@7*@37) */
-  for (i=0, rr=w37, cs=w37; i<15; ++i) (*rr++)  = (w07*(*cs++));
-  /* #198: @37 = (@36+@37) */
-  for (i=0, rr=w37, cr=wr36, cs=w37; i<15; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #199: @38 = [8.6e-09, 0.708041, -6.4046e-06, -8.59201e-05, 2.62602e-05, 1.23595e-05, 0.16975, -0.000118229, 0.00012301, 0.000111953, 0.0002754, 4.17549e-05, 0.000628891, -7.92162e-05, -2.16888e-05] */
-  wr38 = casadi_c7;
-  /* #200: @37 = (@37-@38) */
-  for (i=0, rr=w37, cs=wr38; i<15; ++i) (*rr++) -= (*cs++);
-  /* #201: @7 = 100 */
-  w07 = (casadi_real)100.;
-  /* #202: @4 = 100 */
-  w04 = (casadi_real)100.;
-  /* #203: @3 = ||@37||_F */
-  w03 = casadi_norm_2(15, w37);
-  /* #204: @4 = fmax(@4,@3) */
-  w04  = casadi_fmax(w04,w03);
-  /* #205: @7 = (@7/@4) */
-  w07 /= w04;
-  /* #206: @37 = (@37*@7) */
-  for (i=0, rr=w37; i<15; ++i) (*rr++) *= w07;
-  /* #207: @34 = (@34+@37) */
-  for (i=0, rr=w34, cr=wr34, cs=w37; i<15; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #208: output[0][9] = @34 */
-  if (res[0]) casadi_copy(w34, 15, res[0]+81);
-  /* #209: @13 = [4.36e-05, -6.41039, -4.62844, -0.287913, 10.501, 4.71427, -0.00060979, -0.00047657, -0.0009926, 0.00171932, -0.00023037, 0.0003498, 0.00018664, -0.0006474, -0.00017739, 0.00016917, 0.00152957, -0.00079934, -0.00038119, 0.00041239, -2.103e-05, -2.52863, 0.00340388, -0.00515931, -0.00751205, 0.00491187, -0.00013363, -0.00183733, -0.00117602, 0.00048297, 0.00267878, 0.00113829, -0.00071053, -0.697306, 0.00261457, -0.0009706, -1.82211, -0.00067007, -0.00065283, -0.00235717, 0.00204784, -0.0021524, 0.00581759, -0.500279, -0.00065131, 0.00255193, -0.11767, 0.00324384, -0.00723725, -0.0310301, 5.172e-05, -0.00279031, 5.17528, 0.504525, -0.00244811, 1.8538] */
-  wr13 = casadi_c8;
-  /* #210: @7 = 0.001 */
-  w07 = (casadi_real)1.0000000000000000e-03;
-  /* #211: @4 = 10000 */
-  w04 = (casadi_real)10000.;
-  /* #212: @3 = @18[1] */
-  for (rr=(&w03), cs=w18+1; cs!=w18+2; cs+=1) *rr++ = *cs;
-  /* #213: @3 = (@3-@10) */
-  w03 -= w10;
-  /* #214: @10 = @18[3] */
-  for (rr=(&w10), cs=w18+3; cs!=w18+4; cs+=1) *rr++ = *cs;
-  /* #215: @10 = (@10-@2) */
-  w10 -= w02;
-  /* #216: @31 = vertcat(@3, @10) */
-  rr=w31;
-  *rr++ = w03;
-  *rr++ = w10;
-  /* #217: @39 = [0.0078125, 0.0317383] */
-  casadi_copy(casadi_c9, 2, w39);
-  /* #218: @2 = dot(@31, @39) */
-  w02 = casadi_dot(2, w31, w39);
-  /* #219: @22 = (@22*@2) */
-  for (i=0, rr=w22; i<56; ++i) (*rr++) *= w02;
-  /* #220: @22 = (@4*@22) */
-  for (i=0, rr=w22, cs=w22; i<56; ++i) (*rr++)  = (w04*(*cs++));
-  /* #221: @4 = 10 */
-  w04 = (casadi_real)10.;
-  /* #222: @40 = [4.36e-05, -6.41039, -4.62844, -0.287913, 10.501, 4.71427, -0.00060979, -0.00047657, -0.0009926, 0.00171932, -0.00023037, 0.0003498, 0.00018664, -0.0006474, -0.00017739, 0.00016917, 0.00152957, -0.00079934, -0.00038119, 0.00041239, -2.103e-05, -2.52863, 0.00340388, -0.00515931, -0.00751205, 0.00491187, -0.00013363, -0.00183733, -0.00117602, 0.00048297, 0.00267878, 0.00113829, -0.00071053, -0.697306, 0.00261457, -0.0009706, -1.82211, -0.00067007, -0.00065283, -0.00235717, 0.00204784, -0.0021524, 0.00581759, -0.500279, -0.00065131, 0.00255193, -0.11767, 0.00324384, -0.00723725, -0.0310301, 5.172e-05, -0.00279031, 5.17528, 0.504525, -0.00244811, 1.8538] */
-  wr40 = casadi_c8;
-  /* #223: @40 = (@12-@40) */
-  for (i=0, rr=w40, cr=wr12, cs=wr40; i<56; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #224: @40 = (@4*@40) */
-  for (i=0, rr=w40, cs=w40; i<56; ++i) (*rr++)  = (w04*(*cs++));
-  /* #225: @22 = (@22-@40) */
-  for (i=0, rr=w22, cs=w40; i<56; ++i) (*rr++) -= (*cs++);
-  /* #226: @22 = (@7*@22) */
-  for (i=0, rr=w22, cs=w22; i<56; ++i) (*rr++)  = (w07*(*cs++));
-  /* #227: @22 = (@12+@22) */
-  for (i=0, rr=w22, cr=wr12, cs=w22; i<56; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #228: @40 = [4.36e-05, -6.41039, -4.62844, -0.287913, 10.501, 4.71427, -0.00060979, -0.00047657, -0.0009926, 0.00171932, -0.00023037, 0.0003498, 0.00018664, -0.0006474, -0.00017739, 0.00016917, 0.00152957, -0.00079934, -0.00038119, 0.00041239, -2.103e-05, -2.52863, 0.00340388, -0.00515931, -0.00751205, 0.00491187, -0.00013363, -0.00183733, -0.00117602, 0.00048297, 0.00267878, 0.00113829, -0.00071053, -0.697306, 0.00261457, -0.0009706, -1.82211, -0.00067007, -0.00065283, -0.00235717, 0.00204784, -0.0021524, 0.00581759, -0.500279, -0.00065131, 0.00255193, -0.11767, 0.00324384, -0.00723725, -0.0310301, 5.172e-05, -0.00279031, 5.17528, 0.504525, -0.00244811, 1.8538] */
-  wr40 = casadi_c8;
-  /* #229: @22 = (@22-@40) */
-  for (i=0, rr=w22, cs=wr40; i<56; ++i) (*rr++) -= (*cs++);
-  /* #230: @7 = 100 */
-  w07 = (casadi_real)100.;
-  /* #231: @4 = 100 */
-  w04 = (casadi_real)100.;
-  /* #232: @2 = ||@22||_F */
-  w02 = casadi_norm_2(56, w22);
-  /* #233: @4 = fmax(@4,@2) */
-  w04  = casadi_fmax(w04,w02);
-  /* #234: @7 = (@7/@4) */
-  w07 /= w04;
-  /* #235: @22 = (@22*@7) */
-  for (i=0, rr=w22; i<56; ++i) (*rr++) *= w07;
-  /* #236: @13 = (@13+@22) */
-  for (i=0, rr=w13, cr=wr13, cs=w22; i<56; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #237: output[0][10] = @13 */
-  if (res[0]) casadi_copy(w13, 56, res[0]+96);
-  /* #238: @7 = 0 */
-  w07 = (casadi_real)0.;
-  /* #239: @31 = zeros(2x1) */
-  casadi_clear(w31, 2);
-  /* #240: @23 = reshape(@24) */
-  wr23 = wr24;
-  /* #241: @32 = @23' */
-  for (i=0, rr=w32, cs=wr23; i<2; ++i) for (j=0; j<15; ++j) rr[i+j*2] = *cs++;
-  /* #242: @31 = mac(@32,@27,@31) */
-  casadi_mtimes_dense(w32, 2, 15, w27, 1, w31, 0);
-  /* #243: @31 = @31' */
-  /* #244: @7 = mac(@31,@29,@7) */
-  casadi_mtimes_dense(w31, 1, 2, w29, 1, (&w07), 0);
-  /* #245: @4 = 0 */
-  w04 = (casadi_real)0.;
-  /* #246: @31 = zeros(2x1) */
-  casadi_clear(w31, 2);
-  /* #247: @32 = reshape(@25) */
-  wr32 = wr25;
-  /* #248: @23 = @32' */
-  for (i=0, rr=w23, cs=wr32; i<2; ++i) for (j=0; j<15; ++j) rr[i+j*2] = *cs++;
-  /* #249: @31 = mac(@23,@27,@31) */
-  casadi_mtimes_dense(w23, 2, 15, w27, 1, w31, 0);
-  /* #250: @31 = @31' */
-  /* #251: @2 = @18[1] */
-  for (rr=(&w02), cs=w18+1; cs!=w18+2; cs+=1) *rr++ = *cs;
-  /* #252: @6 = @18[3] */
-  for (rr=(&w06), cs=w18+3; cs!=w18+4; cs+=1) *rr++ = *cs;
-  /* #253: @29 = vertcat(@2, @6) */
-  rr=w29;
-  *rr++ = w02;
-  *rr++ = w06;
-  /* #254: @4 = mac(@31,@29,@4) */
-  casadi_mtimes_dense(w31, 1, 2, w29, 1, (&w04), 0);
-  /* #255: @7 = (@7+@4) */
-  w07 += w04;
-  /* #256: @4 = 0 */
-  w04 = (casadi_real)0.;
-  /* #257: @34 = @35' */
-  wr34 = wr35;
-  /* #258: @4 = mac(@34,@27,@4) */
-  casadi_mtimes_dense(wr34, 1, 15, w27, 1, (&w04), 0);
-  /* #259: @4 = (@4*@8) */
-  w04 *= w08;
-  /* #260: @7 = (@7+@4) */
-  w07 += w04;
-  /* #261: @4 = 0 */
-  w04 = (casadi_real)0.;
-  /* #262: @34 = @36' */
-  wr34 = wr36;
-  /* #263: @4 = mac(@34,@27,@4) */
-  casadi_mtimes_dense(wr34, 1, 15, w27, 1, (&w04), 0);
-  /* #264: @7 = (@7+@4) */
-  w07 += w04;
-  /* #265: @4 = 0.000286538 */
-  w04 = (casadi_real)2.8653780940000000e-04;
-  /* #266: @2 = 2.17691 */
-  w02 = (casadi_real)2.1769102039999999e+00;
-  /* #267: @6 = ||@30||_F */
-  w06 = casadi_norm_2(2, w30);
-  /* #268: @2 = (@2*@6) */
-  w02 *= w06;
-  /* #269: @2 = sq(@2) */
-  w02 = casadi_sq( w02 );
-  /* #270: @4 = (@4*@2) */
-  w04 *= w02;
-  /* #271: @4 = (@1+@4) */
-  w04  = (w01+w04);
-  /* #272: @2 = 1 */
-  w02 = (casadi_real)1.;
-  /* #273: @6 = -1 */
-  w06 = -(casadi_real)1.;
-  /* #274: @17 = @26[1] */
-  for (rr=(&w17), cs=w26+1; cs!=w26+2; cs+=1) *rr++ = *cs;
-  /* #275: @9 = 0.05 */
-  w09 = (casadi_real)5.0000000000000003e-02;
-  /* #276: @9 = (@17/@9) */
-  w09  = (w17/w09);
-  /* #277: @6 = fmax(@6,@9) */
-  w06  = casadi_fmax(w06,w09);
-  /* #278: @2 = fmin(@2,@6) */
-  w02  = casadi_fmin(w02,w06);
-  /* #279: @4 = (@4*@2) */
-  w04 *= w02;
-  /* #280: @2 = 3000 */
-  w02 = (casadi_real)3000.;
-  /* #281: @2 = (@2*@17) */
-  w02 *= w17;
-  /* #282: @4 = (@4+@2) */
-  w04 += w02;
-  /* #283: @7 = (@7-@4) */
-  w07 -= w04;
-  /* #284: output[1][0] = @7 */
-  if (res[1]) res[1][0] = w07;
-  /* #285: output[2][0] = @30 */
-  casadi_copy(w30, 2, res[2]);
-  /* #286: output[2][1] = @1 */
-  if (res[2]) res[2][2] = w01;
-  /* #287: output[2][2] = @11 */
-  if (res[2]) res[2][3] = w11;
-  /* #288: output[2][3] = @8 */
-  if (res[2]) res[2][4] = w08;
-  /* #289: @4 = (-@4) */
-  w04 = (- w04 );
-  /* #290: output[2][4] = @4 */
-  if (res[2]) res[2][5] = w04;
-  /* #291: output[2][5] = @3 */
-  if (res[2]) res[2][6] = w03;
-  /* #292: output[2][6] = @10 */
-  if (res[2]) res[2][7] = w10;
-  /* #293: output[2][7] = @15 */
-  if (res[2]) res[2][8] = w15;
-  /* #294: @15 = ||@24||_F */
-  w15 = casadi_norm_2(30, wr24);
-  /* #295: output[2][8] = @15 */
-  if (res[2]) res[2][9] = w15;
-  /* #296: @15 = ||@25||_F */
-  w15 = casadi_norm_2(30, wr25);
-  /* #297: output[2][9] = @15 */
-  if (res[2]) res[2][10] = w15;
-  /* #298: @15 = ||@35||_F */
-  w15 = casadi_norm_2(15, wr35);
-  /* #299: output[2][10] = @15 */
-  if (res[2]) res[2][11] = w15;
-  /* #300: @15 = ||@36||_F */
-  w15 = casadi_norm_2(15, wr36);
-  /* #301: output[2][11] = @15 */
-  if (res[2]) res[2][12] = w15;
-  /* #302: @15 = ||@12||_F */
-  w15 = casadi_norm_2(56, wr12);
-  /* #303: output[2][12] = @15 */
-  if (res[2]) res[2][13] = w15;
-  /* #304: output[2][13] = @7 */
-  if (res[2]) res[2][14] = w07;
-  return 0;
-}
-
-/* cart_pendulum_controller_step:(xc[152],x[4],t)->(xc_next[152],tau_a) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+2, *w1=w+682, w2, *w3=w+686, *w4=w+692, w5;
-  const casadi_real **arg1=arg+3, *wr0;
-  /* #0: @0 = input[0][0] */
-  wr0 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = input[1][0] */
-  casadi_copy(arg[1], 4, w1);
-  /* #2: @2 = input[2][0] */
-  w2 = arg[2] ? arg[2][0] : 0;
-  /* #3: @3 = cart_pendulum_reference_values(@2) */
-  arg1[0]=(&w2);
-  res1[0]=w3;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #4: {@4, @5, NULL} = cart_pendulum_controller_core(@0, @1, @2, @3) */
-  arg1[0]=wr0;
-  arg1[1]=w1;
-  arg1[2]=(&w2);
-  arg1[3]=w3;
-  res1[0]=w4;
-  res1[1]=(&w5);
-  res1[2]=0;
-  if (casadi_f12(arg1, res1, iw, w, 0)) return 1;
-  /* #5: output[0][0] = @4 */
-  casadi_copy(w4, 152, res[0]);
-  /* #6: output[1][0] = @5 */
-  if (res[1]) res[1][0] = w5;
+  casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
+  casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
+  casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
+  casadi_real a036, a037, a038, a039, a040, a041, a042, a043, a044, a045, a046, a047;
+  casadi_real a048, a049, a050, a051, a052, a053, a054, a055, a056, a057, a058, a059;
+  casadi_real a060, a061, a062, a063, a064, a065, a066, a067, a068, a069, a070, a071;
+  casadi_real a072, a073, a074, a075, a076, a077, a078, a079, a080, a081, a082, a083;
+  casadi_real a084, a085, a086, a087, a088, a089, a090, a091, a092, a093, a094, a095;
+  casadi_real a096, a097, a098, a099, a100, a101, a102, a103, a104, a105, a106, a107;
+  casadi_real a108, a109, a110, a111, a112, a113, a114, a115, a116, a117, a118, a119;
+  casadi_real a120, a121, a122, a123, a124, a125, a126, a127, a128, a129, a130, a131;
+  casadi_real a132, a133, a134, a135, a136, a137, a138, a139, a140, a141, a142, a143;
+  casadi_real a144, a145, a146, a147, a148, a149, a150, a151, a152, a153, a154, a155;
+  casadi_real a156, a157, a158, a159, a160, a161, a162, a163, a164, a165, a166, a167;
+  casadi_real a168, a169, a170, a171, a172, a173, a174, a175, a176, a177, a178, a179;
+  casadi_real a180, a181, a182, a183, a184, a185, a186, a187, a188, a189, a190, a191;
+  casadi_real a192, a193, a194, a195, a196, a197, a198, a199, a200, a201, a202, a203;
+  casadi_real a204, a205, a206, a207, a208, a209, a210, a211, a212, a213, a214, a215;
+  casadi_real a216, a217, a218, a219, a220, a221, a222, a223, a224, a225, a226, a227;
+  casadi_real a228, a229, a230, a231, a232, a233, a234, a235, a236, a237, a238, a239;
+  casadi_real a240, a241, a242, a243, a244, a245, a246, a247, a248, a249, a250, a251;
+  casadi_real a252, a253, a254, a255, a256, a257, a258, a259, a260;
+  a000=arg[0]? arg[0][0] : 0;
+  a001=(casadi_real)1.0000000000000000e-03;
+  a002=arg[0]? arg[0][1] : 0;
+  a003=(a001*a002);
+  a003=(a000+a003);
+  a004=(casadi_real)4.9999999999999998e-07;
+  a005=(casadi_real)22.;
+  a006=(casadi_real)0.;
+  a007=arg[2]? arg[2][0] : 0;
+  a006=casadi_fmax(a006,a007);
+  a005=casadi_fmin(a005,a006);
+  arg[3]=w+0;
+  res[2]=w+1;
+  w[0] = a005;
+  if (casadi_f11(arg+3, res+2, iw, w+7, 0)) return 1;
+  a005 = w[1];
+  a006 = w[2];
+  a008 = w[3];
+  a009 = w[4];
+  a010 = w[5];
+  a011 = w[6];
+  a012=arg[0]? arg[0][2] : 0;
+  a009=(a012-a009);
+  a009=(a005*a009);
+  a009=(a009-a008);
+  a008=arg[0]? arg[0][3] : 0;
+  a010=(a008-a010);
+  a010=(a006*a010);
+  a009=(a009+a010);
+  a010=arg[0]? arg[0][96] : 0;
+  a013=arg[0]? arg[0][97] : 0;
+  a014=(casadi_real)1.0471975511965977e-01;
+  a015=CASADI_REAL_FN(sin)(a007);
+  a015=(a014*a015);
+  a016=(casadi_real)4.1887898379999999e-01;
+  a017=(a015/a016);
+  a017=CASADI_REAL_FN(tanh)(a017);
+  a018=(a013*a017);
+  a018=(a010+a018);
+  a019=arg[0]? arg[0][98] : 0;
+  a020=CASADI_REAL_FN(cos)(a007);
+  a020=(a014*a020);
+  a021=(casadi_real)1.2094395099999999e+00;
+  a021=(a020/a021);
+  a021=CASADI_REAL_FN(tanh)(a021);
+  a022=(a019*a021);
+  a018=(a018+a022);
+  a022=arg[0]? arg[0][99] : 0;
+  a007=CASADI_REAL_FN(sin)(a007);
+  a014=(a014*a007);
+  a007=(casadi_real)1.2094394970000000e+00;
+  a007=(a014/a007);
+  a007=(-a007);
+  a007=CASADI_REAL_FN(tanh)(a007);
+  a023=(a022*a007);
+  a018=(a018+a023);
+  a023=arg[0]? arg[0][100] : 0;
+  a024=arg[1]? arg[1][1] : 0;
+  a025=(a024/a016);
+  a025=CASADI_REAL_FN(tanh)(a025);
+  a026=(a023*a025);
+  a018=(a018+a026);
+  a026=arg[0]? arg[0][101] : 0;
+  a027=arg[1]? arg[1][3] : 0;
+  a028=(casadi_real)1.2318648340000000e+00;
+  a029=(a027/a028);
+  a029=CASADI_REAL_FN(tanh)(a029);
+  a030=(a026*a029);
+  a018=(a018+a030);
+  a030=arg[0]? arg[0][102] : 0;
+  a031=casadi_sq(a017);
+  a032=(a030*a031);
+  a018=(a018+a032);
+  a032=arg[0]? arg[0][103] : 0;
+  a033=(a017*a021);
+  a034=(a032*a033);
+  a018=(a018+a034);
+  a034=arg[0]? arg[0][104] : 0;
+  a035=(a017*a007);
+  a036=(a034*a035);
+  a018=(a018+a036);
+  a036=arg[0]? arg[0][105] : 0;
+  a037=(a017*a025);
+  a038=(a036*a037);
+  a018=(a018+a038);
+  a038=arg[0]? arg[0][106] : 0;
+  a039=(a017*a029);
+  a040=(a038*a039);
+  a018=(a018+a040);
+  a040=arg[0]? arg[0][107] : 0;
+  a041=casadi_sq(a021);
+  a042=(a040*a041);
+  a018=(a018+a042);
+  a042=arg[0]? arg[0][108] : 0;
+  a043=(a021*a007);
+  a044=(a042*a043);
+  a018=(a018+a044);
+  a044=arg[0]? arg[0][109] : 0;
+  a045=(a021*a025);
+  a046=(a044*a045);
+  a018=(a018+a046);
+  a046=arg[0]? arg[0][110] : 0;
+  a047=(a021*a029);
+  a048=(a046*a047);
+  a018=(a018+a048);
+  a048=arg[0]? arg[0][111] : 0;
+  a049=casadi_sq(a007);
+  a050=(a048*a049);
+  a018=(a018+a050);
+  a050=arg[0]? arg[0][112] : 0;
+  a051=(a007*a025);
+  a052=(a050*a051);
+  a018=(a018+a052);
+  a052=arg[0]? arg[0][113] : 0;
+  a053=(a007*a029);
+  a054=(a052*a053);
+  a018=(a018+a054);
+  a054=arg[0]? arg[0][114] : 0;
+  a055=casadi_sq(a025);
+  a056=(a054*a055);
+  a018=(a018+a056);
+  a056=arg[0]? arg[0][115] : 0;
+  a057=(a025*a029);
+  a058=(a056*a057);
+  a018=(a018+a058);
+  a058=arg[0]? arg[0][116] : 0;
+  a059=casadi_sq(a029);
+  a060=(a058*a059);
+  a018=(a018+a060);
+  a060=arg[0]? arg[0][117] : 0;
+  a061=casadi_sq(a017);
+  a061=(a017*a061);
+  a062=(a060*a061);
+  a018=(a018+a062);
+  a062=arg[0]? arg[0][118] : 0;
+  a063=casadi_sq(a017);
+  a063=(a063*a021);
+  a064=(a062*a063);
+  a018=(a018+a064);
+  a064=arg[0]? arg[0][119] : 0;
+  a065=casadi_sq(a017);
+  a065=(a065*a007);
+  a066=(a064*a065);
+  a018=(a018+a066);
+  a066=arg[0]? arg[0][120] : 0;
+  a067=casadi_sq(a017);
+  a067=(a067*a025);
+  a068=(a066*a067);
+  a018=(a018+a068);
+  a068=arg[0]? arg[0][121] : 0;
+  a069=casadi_sq(a017);
+  a069=(a069*a029);
+  a070=(a068*a069);
+  a018=(a018+a070);
+  a070=arg[0]? arg[0][122] : 0;
+  a071=casadi_sq(a021);
+  a071=(a017*a071);
+  a072=(a070*a071);
+  a018=(a018+a072);
+  a072=arg[0]? arg[0][123] : 0;
+  a073=(a017*a021);
+  a073=(a073*a007);
+  a074=(a072*a073);
+  a018=(a018+a074);
+  a074=arg[0]? arg[0][124] : 0;
+  a075=(a017*a021);
+  a075=(a075*a025);
+  a076=(a074*a075);
+  a018=(a018+a076);
+  a076=arg[0]? arg[0][125] : 0;
+  a077=(a017*a021);
+  a077=(a077*a029);
+  a078=(a076*a077);
+  a018=(a018+a078);
+  a078=arg[0]? arg[0][126] : 0;
+  a079=casadi_sq(a007);
+  a079=(a017*a079);
+  a080=(a078*a079);
+  a018=(a018+a080);
+  a080=arg[0]? arg[0][127] : 0;
+  a081=(a017*a007);
+  a081=(a081*a025);
+  a082=(a080*a081);
+  a018=(a018+a082);
+  a082=arg[0]? arg[0][128] : 0;
+  a083=(a017*a007);
+  a083=(a083*a029);
+  a084=(a082*a083);
+  a018=(a018+a084);
+  a084=arg[0]? arg[0][129] : 0;
+  a085=casadi_sq(a025);
+  a085=(a017*a085);
+  a086=(a084*a085);
+  a018=(a018+a086);
+  a086=arg[0]? arg[0][130] : 0;
+  a087=(a017*a025);
+  a087=(a087*a029);
+  a088=(a086*a087);
+  a018=(a018+a088);
+  a088=arg[0]? arg[0][131] : 0;
+  a089=casadi_sq(a029);
+  a089=(a017*a089);
+  a090=(a088*a089);
+  a018=(a018+a090);
+  a090=arg[0]? arg[0][132] : 0;
+  a091=casadi_sq(a021);
+  a091=(a021*a091);
+  a092=(a090*a091);
+  a018=(a018+a092);
+  a092=arg[0]? arg[0][133] : 0;
+  a093=casadi_sq(a021);
+  a093=(a093*a007);
+  a094=(a092*a093);
+  a018=(a018+a094);
+  a094=arg[0]? arg[0][134] : 0;
+  a095=casadi_sq(a021);
+  a095=(a095*a025);
+  a096=(a094*a095);
+  a018=(a018+a096);
+  a096=arg[0]? arg[0][135] : 0;
+  a097=casadi_sq(a021);
+  a097=(a097*a029);
+  a098=(a096*a097);
+  a018=(a018+a098);
+  a098=arg[0]? arg[0][136] : 0;
+  a099=casadi_sq(a007);
+  a099=(a021*a099);
+  a100=(a098*a099);
+  a018=(a018+a100);
+  a100=arg[0]? arg[0][137] : 0;
+  a101=(a021*a007);
+  a101=(a101*a025);
+  a102=(a100*a101);
+  a018=(a018+a102);
+  a102=arg[0]? arg[0][138] : 0;
+  a103=(a021*a007);
+  a103=(a103*a029);
+  a104=(a102*a103);
+  a018=(a018+a104);
+  a104=arg[0]? arg[0][139] : 0;
+  a105=casadi_sq(a025);
+  a105=(a021*a105);
+  a106=(a104*a105);
+  a018=(a018+a106);
+  a106=arg[0]? arg[0][140] : 0;
+  a107=(a021*a025);
+  a107=(a107*a029);
+  a108=(a106*a107);
+  a018=(a018+a108);
+  a108=arg[0]? arg[0][141] : 0;
+  a109=casadi_sq(a029);
+  a109=(a021*a109);
+  a110=(a108*a109);
+  a018=(a018+a110);
+  a110=arg[0]? arg[0][142] : 0;
+  a111=casadi_sq(a007);
+  a111=(a007*a111);
+  a112=(a110*a111);
+  a018=(a018+a112);
+  a112=arg[0]? arg[0][143] : 0;
+  a113=casadi_sq(a007);
+  a113=(a113*a025);
+  a114=(a112*a113);
+  a018=(a018+a114);
+  a114=arg[0]? arg[0][144] : 0;
+  a115=casadi_sq(a007);
+  a115=(a115*a029);
+  a116=(a114*a115);
+  a018=(a018+a116);
+  a116=arg[0]? arg[0][145] : 0;
+  a117=casadi_sq(a025);
+  a117=(a007*a117);
+  a118=(a116*a117);
+  a018=(a018+a118);
+  a118=arg[0]? arg[0][146] : 0;
+  a119=(a007*a025);
+  a119=(a119*a029);
+  a120=(a118*a119);
+  a018=(a018+a120);
+  a120=arg[0]? arg[0][147] : 0;
+  a121=casadi_sq(a029);
+  a121=(a007*a121);
+  a122=(a120*a121);
+  a018=(a018+a122);
+  a122=arg[0]? arg[0][148] : 0;
+  a123=casadi_sq(a025);
+  a123=(a025*a123);
+  a124=(a122*a123);
+  a018=(a018+a124);
+  a124=arg[0]? arg[0][149] : 0;
+  a125=casadi_sq(a025);
+  a125=(a125*a029);
+  a126=(a124*a125);
+  a018=(a018+a126);
+  a126=arg[0]? arg[0][150] : 0;
+  a127=casadi_sq(a029);
+  a127=(a025*a127);
+  a128=(a126*a127);
+  a018=(a018+a128);
+  a128=arg[0]? arg[0][151] : 0;
+  a129=casadi_sq(a029);
+  a129=(a029*a129);
+  a130=(a128*a129);
+  a018=(a018+a130);
+  a011=(a018-a011);
+  a009=(a009+a011);
+  a005=(a005*a000);
+  a006=(a006*a002);
+  a005=(a005+a006);
+  a005=(a009-a005);
+  a006=(a004*a005);
+  a003=(a003+a006);
+  if (res[0]!=0) res[0][0]=a003;
+  a005=(a001*a005);
+  a005=(a002+a005);
+  if (res[0]!=0) res[0][1]=a005;
+  a005=(a001*a008);
+  a012=(a012+a005);
+  a005=(a004*a018);
+  a012=(a012+a005);
+  if (res[0]!=0) res[0][2]=a012;
+  a018=(a001*a018);
+  a008=(a008+a018);
+  if (res[0]!=0) res[0][3]=a008;
+  a008=arg[0]? arg[0][4] : 0;
+  a018=arg[0]? arg[0][5] : 0;
+  a012=(a001*a018);
+  a012=(a008+a012);
+  a005=-(casadi_real)64.;
+  a015=(a008-a015);
+  a005=(a005*a015);
+  a015=(casadi_real)16.;
+  a020=(a018-a020);
+  a015=(a015*a020);
+  a005=(a005-a015);
+  a005=(a005-a014);
+  a004=(a004*a005);
+  a012=(a012+a004);
+  if (res[0]!=0) res[0][4]=a012;
+  a001=(a001*a005);
+  a001=(a018+a001);
+  if (res[0]!=0) res[0][5]=a001;
+  a001=-(casadi_real)7.7713102500000005e+01;
+  a005=(casadi_real)9.8999999999999999e-01;
+  a012=arg[0]? arg[0][6] : 0;
+  a004=(a012-a001);
+  a004=(a005*a004);
+  a014=-(casadi_real)1000.;
+  a015=(casadi_real)1.5811388000000003e-02;
+  a020=arg[1]? arg[1][0] : 0;
+  a003=(a020-a000);
+  a006=(a015*a003);
+  a011=(casadi_real)6.4859847999999998e-02;
+  a130=arg[1]? arg[1][2] : 0;
+  a002=(a130-a002);
+  a011=(a011*a002);
+  a006=(a006+a011);
+  a011=(a006*a020);
+  a131=(casadi_real)2.1767918360000000e+00;
+  a131=(a131*a003);
+  a015=(a015*a002);
+  a131=(a131+a015);
+  a131=(a003*a131);
+  a015=(a002*a006);
+  a131=(a131+a015);
+  a011=(a011*a131);
+  a011=(a014*a011);
+  a004=(a004+a011);
+  a015=(casadi_real)100.;
+  a132=casadi_sq(a004);
+  a133=arg[0]? arg[0][7] : 0;
+  a134=(casadi_real)3.4990000000000002e-05;
+  a135=(a133-a134);
+  a135=(a005*a135);
+  a016=(a024/a016);
+  a016=CASADI_REAL_FN(tanh)(a016);
+  a136=(a016*a011);
+  a135=(a135+a136);
+  a136=casadi_sq(a135);
+  a132=(a132+a136);
+  a136=arg[0]? arg[0][8] : 0;
+  a137=-(casadi_real)1.1010000000000000e-05;
+  a138=(a136-a137);
+  a138=(a005*a138);
+  a028=(a027/a028);
+  a028=CASADI_REAL_FN(tanh)(a028);
+  a139=(a028*a011);
+  a138=(a138+a139);
+  a139=casadi_sq(a138);
+  a132=(a132+a139);
+  a139=arg[0]? arg[0][9] : 0;
+  a140=-(casadi_real)9.4564299000000007e-01;
+  a141=(a139-a140);
+  a141=(a005*a141);
+  a142=casadi_sq(a016);
+  a143=(a142*a011);
+  a141=(a141+a143);
+  a143=casadi_sq(a141);
+  a132=(a132+a143);
+  a143=arg[0]? arg[0][10] : 0;
+  a144=-(casadi_real)1.3720000000000001e-05;
+  a145=(a143-a144);
+  a145=(a005*a145);
+  a146=(a016*a028);
+  a147=(a146*a011);
+  a145=(a145+a147);
+  a147=casadi_sq(a145);
+  a132=(a132+a147);
+  a147=arg[0]? arg[0][11] : 0;
+  a148=(casadi_real)1.3707000000000001e-04;
+  a149=(a147-a148);
+  a149=(a005*a149);
+  a150=casadi_sq(a028);
+  a151=(a150*a011);
+  a149=(a149+a151);
+  a151=casadi_sq(a149);
+  a132=(a132+a151);
+  a151=arg[0]? arg[0][12] : 0;
+  a152=-(casadi_real)9.3100000000000000e-05;
+  a153=(a151-a152);
+  a153=(a005*a153);
+  a154=casadi_sq(a016);
+  a154=(a016*a154);
+  a155=(a154*a011);
+  a153=(a153+a155);
+  a155=casadi_sq(a153);
+  a132=(a132+a155);
+  a155=arg[0]? arg[0][13] : 0;
+  a156=-(casadi_real)3.0700000000000001e-05;
+  a157=(a155-a156);
+  a157=(a005*a157);
+  a158=casadi_sq(a016);
+  a158=(a158*a028);
+  a159=(a158*a011);
+  a157=(a157+a159);
+  a159=casadi_sq(a157);
+  a132=(a132+a159);
+  a159=arg[0]? arg[0][14] : 0;
+  a160=-(casadi_real)3.9125000000000000e-04;
+  a161=(a159-a160);
+  a161=(a005*a161);
+  a162=casadi_sq(a028);
+  a162=(a016*a162);
+  a163=(a162*a011);
+  a161=(a161+a163);
+  a163=casadi_sq(a161);
+  a132=(a132+a163);
+  a163=arg[0]? arg[0][15] : 0;
+  a164=(casadi_real)4.8690000000000003e-05;
+  a165=(a163-a164);
+  a165=(a005*a165);
+  a166=casadi_sq(a028);
+  a166=(a028*a166);
+  a167=(a166*a011);
+  a165=(a165+a167);
+  a167=casadi_sq(a165);
+  a132=(a132+a167);
+  a167=arg[0]? arg[0][16] : 0;
+  a168=-(casadi_real)7.3068188000000001e-01;
+  a169=(a167-a168);
+  a169=(a005*a169);
+  a170=casadi_sq(a016);
+  a170=casadi_sq(a170);
+  a171=(a170*a011);
+  a169=(a169+a171);
+  a171=casadi_sq(a169);
+  a132=(a132+a171);
+  a171=arg[0]? arg[0][17] : 0;
+  a172=(casadi_real)6.7606000000000003e-04;
+  a173=(a171-a172);
+  a173=(a005*a173);
+  a174=casadi_sq(a016);
+  a174=(a016*a174);
+  a174=(a174*a028);
+  a175=(a174*a011);
+  a173=(a173+a175);
+  a175=casadi_sq(a173);
+  a132=(a132+a175);
+  a175=arg[0]? arg[0][18] : 0;
+  a176=-(casadi_real)1.1249700000000001e-03;
+  a177=(a175-a176);
+  a177=(a005*a177);
+  a178=casadi_sq(a016);
+  a179=casadi_sq(a028);
+  a178=(a178*a179);
+  a179=(a178*a011);
+  a177=(a177+a179);
+  a179=casadi_sq(a177);
+  a132=(a132+a179);
+  a179=arg[0]? arg[0][19] : 0;
+  a180=-(casadi_real)3.5733000000000000e-04;
+  a181=(a179-a180);
+  a181=(a005*a181);
+  a182=casadi_sq(a028);
+  a182=(a028*a182);
+  a182=(a016*a182);
+  a183=(a182*a011);
+  a181=(a181+a183);
+  a183=casadi_sq(a181);
+  a132=(a132+a183);
+  a183=arg[0]? arg[0][20] : 0;
+  a184=-(casadi_real)2.4077000000000001e-04;
+  a185=(a183-a184);
+  a185=(a005*a185);
+  a186=casadi_sq(a028);
+  a186=casadi_sq(a186);
+  a011=(a186*a011);
+  a185=(a185+a011);
+  a011=casadi_sq(a185);
+  a132=(a132+a011);
+  a011=arg[0]? arg[0][21] : 0;
+  a187=-(casadi_real)1.9543810600000000e+01;
+  a188=(a011-a187);
+  a188=(a005*a188);
+  a189=(a006*a130);
+  a189=(a189*a131);
+  a189=(a014*a189);
+  a188=(a188+a189);
+  a190=casadi_sq(a188);
+  a132=(a132+a190);
+  a190=arg[0]? arg[0][22] : 0;
+  a191=(casadi_real)8.8000000000000004e-06;
+  a192=(a190-a191);
+  a192=(a005*a192);
+  a193=(a016*a189);
+  a192=(a192+a193);
+  a193=casadi_sq(a192);
+  a132=(a132+a193);
+  a193=arg[0]? arg[0][23] : 0;
+  a194=-(casadi_real)2.7700000000000002e-06;
+  a195=(a193-a194);
+  a195=(a005*a195);
+  a196=(a028*a189);
+  a195=(a195+a196);
+  a196=casadi_sq(a195);
+  a132=(a132+a196);
+  a196=arg[0]? arg[0][24] : 0;
+  a197=-(casadi_real)2.3781662000000001e-01;
+  a198=(a196-a197);
+  a198=(a005*a198);
+  a199=(a142*a189);
+  a198=(a198+a199);
+  a199=casadi_sq(a198);
+  a132=(a132+a199);
+  a199=arg[0]? arg[0][25] : 0;
+  a200=-(casadi_real)3.4500000000000000e-06;
+  a201=(a199-a200);
+  a201=(a005*a201);
+  a202=(a146*a189);
+  a201=(a201+a202);
+  a202=casadi_sq(a201);
+  a132=(a132+a202);
+  a202=arg[0]? arg[0][26] : 0;
+  a203=(casadi_real)3.4470000000000000e-05;
+  a204=(a202-a203);
+  a204=(a005*a204);
+  a205=(a150*a189);
+  a204=(a204+a205);
+  a205=casadi_sq(a204);
+  a132=(a132+a205);
+  a205=arg[0]? arg[0][27] : 0;
+  a206=-(casadi_real)2.3410000000000001e-05;
+  a207=(a205-a206);
+  a207=(a005*a207);
+  a208=(a154*a189);
+  a207=(a207+a208);
+  a208=casadi_sq(a207);
+  a132=(a132+a208);
+  a208=arg[0]? arg[0][28] : 0;
+  a209=-(casadi_real)7.7200000000000006e-06;
+  a210=(a208-a209);
+  a210=(a005*a210);
+  a211=(a158*a189);
+  a210=(a210+a211);
+  a211=casadi_sq(a210);
+  a132=(a132+a211);
+  a211=arg[0]? arg[0][29] : 0;
+  a212=-(casadi_real)9.8389999999999998e-05;
+  a213=(a211-a212);
+  a213=(a005*a213);
+  a214=(a162*a189);
+  a213=(a213+a214);
+  a214=casadi_sq(a213);
+  a132=(a132+a214);
+  a214=arg[0]? arg[0][30] : 0;
+  a215=(casadi_real)1.2240000000000000e-05;
+  a216=(a214-a215);
+  a216=(a005*a216);
+  a217=(a166*a189);
+  a216=(a216+a217);
+  a217=casadi_sq(a216);
+  a132=(a132+a217);
+  a217=arg[0]? arg[0][31] : 0;
+  a218=-(casadi_real)1.8375677000000001e-01;
+  a219=(a217-a218);
+  a219=(a005*a219);
+  a220=(a170*a189);
+  a219=(a219+a220);
+  a220=casadi_sq(a219);
+  a132=(a132+a220);
+  a220=arg[0]? arg[0][32] : 0;
+  a221=(casadi_real)1.7002000000000000e-04;
+  a222=(a220-a221);
+  a222=(a005*a222);
+  a223=(a174*a189);
+  a222=(a222+a223);
+  a223=casadi_sq(a222);
+  a132=(a132+a223);
+  a223=arg[0]? arg[0][33] : 0;
+  a224=-(casadi_real)2.8291999999999998e-04;
+  a225=(a223-a224);
+  a225=(a005*a225);
+  a226=(a178*a189);
+  a225=(a225+a226);
+  a226=casadi_sq(a225);
+  a132=(a132+a226);
+  a226=arg[0]? arg[0][34] : 0;
+  a227=-(casadi_real)8.9859999999999997e-05;
+  a228=(a226-a227);
+  a228=(a005*a228);
+  a229=(a182*a189);
+  a228=(a228+a229);
+  a229=casadi_sq(a228);
+  a132=(a132+a229);
+  a229=arg[0]? arg[0][35] : 0;
+  a230=-(casadi_real)6.0550000000000001e-05;
+  a231=(a229-a230);
+  a231=(a005*a231);
+  a189=(a186*a189);
+  a231=(a231+a189);
+  a189=casadi_sq(a231);
+  a132=(a132+a189);
+  a132=CASADI_REAL_FN(sqrt)(a132);
+  a132=casadi_fmax(a015,a132);
+  a132=(a015/a132);
+  a004=(a004*a132);
+  a001=(a001+a004);
+  if (res[0]!=0) res[0][6]=a001;
+  a135=(a135*a132);
+  a134=(a134+a135);
+  if (res[0]!=0) res[0][7]=a134;
+  a138=(a138*a132);
+  a137=(a137+a138);
+  if (res[0]!=0) res[0][8]=a137;
+  a141=(a141*a132);
+  a140=(a140+a141);
+  if (res[0]!=0) res[0][9]=a140;
+  a145=(a145*a132);
+  a144=(a144+a145);
+  if (res[0]!=0) res[0][10]=a144;
+  a149=(a149*a132);
+  a148=(a148+a149);
+  if (res[0]!=0) res[0][11]=a148;
+  a153=(a153*a132);
+  a152=(a152+a153);
+  if (res[0]!=0) res[0][12]=a152;
+  a157=(a157*a132);
+  a156=(a156+a157);
+  if (res[0]!=0) res[0][13]=a156;
+  a161=(a161*a132);
+  a160=(a160+a161);
+  if (res[0]!=0) res[0][14]=a160;
+  a165=(a165*a132);
+  a164=(a164+a165);
+  if (res[0]!=0) res[0][15]=a164;
+  a169=(a169*a132);
+  a168=(a168+a169);
+  if (res[0]!=0) res[0][16]=a168;
+  a173=(a173*a132);
+  a172=(a172+a173);
+  if (res[0]!=0) res[0][17]=a172;
+  a177=(a177*a132);
+  a176=(a176+a177);
+  if (res[0]!=0) res[0][18]=a176;
+  a181=(a181*a132);
+  a180=(a180+a181);
+  if (res[0]!=0) res[0][19]=a180;
+  a185=(a185*a132);
+  a184=(a184+a185);
+  if (res[0]!=0) res[0][20]=a184;
+  a188=(a188*a132);
+  a187=(a187+a188);
+  if (res[0]!=0) res[0][21]=a187;
+  a192=(a192*a132);
+  a191=(a191+a192);
+  if (res[0]!=0) res[0][22]=a191;
+  a195=(a195*a132);
+  a194=(a194+a195);
+  if (res[0]!=0) res[0][23]=a194;
+  a198=(a198*a132);
+  a197=(a197+a198);
+  if (res[0]!=0) res[0][24]=a197;
+  a201=(a201*a132);
+  a200=(a200+a201);
+  if (res[0]!=0) res[0][25]=a200;
+  a204=(a204*a132);
+  a203=(a203+a204);
+  if (res[0]!=0) res[0][26]=a203;
+  a207=(a207*a132);
+  a206=(a206+a207);
+  if (res[0]!=0) res[0][27]=a206;
+  a210=(a210*a132);
+  a209=(a209+a210);
+  if (res[0]!=0) res[0][28]=a209;
+  a213=(a213*a132);
+  a212=(a212+a213);
+  if (res[0]!=0) res[0][29]=a212;
+  a216=(a216*a132);
+  a215=(a215+a216);
+  if (res[0]!=0) res[0][30]=a215;
+  a219=(a219*a132);
+  a218=(a218+a219);
+  if (res[0]!=0) res[0][31]=a218;
+  a222=(a222*a132);
+  a221=(a221+a222);
+  if (res[0]!=0) res[0][32]=a221;
+  a225=(a225*a132);
+  a224=(a224+a225);
+  if (res[0]!=0) res[0][33]=a224;
+  a228=(a228*a132);
+  a227=(a227+a228);
+  if (res[0]!=0) res[0][34]=a227;
+  a231=(a231*a132);
+  a230=(a230+a231);
+  if (res[0]!=0) res[0][35]=a230;
+  a230=arg[0]? arg[0][36] : 0;
+  a231=(a005*a230);
+  a132=(a006*a024);
+  a132=(a132*a131);
+  a132=(a014*a132);
+  a231=(a231+a132);
+  a227=casadi_sq(a231);
+  a228=arg[0]? arg[0][37] : 0;
+  a224=(a005*a228);
+  a225=(a016*a132);
+  a224=(a224+a225);
+  a225=casadi_sq(a224);
+  a227=(a227+a225);
+  a225=arg[0]? arg[0][38] : 0;
+  a221=(a005*a225);
+  a222=(a028*a132);
+  a221=(a221+a222);
+  a222=casadi_sq(a221);
+  a227=(a227+a222);
+  a222=arg[0]? arg[0][39] : 0;
+  a218=(a005*a222);
+  a219=(a142*a132);
+  a218=(a218+a219);
+  a219=casadi_sq(a218);
+  a227=(a227+a219);
+  a219=arg[0]? arg[0][40] : 0;
+  a215=(a005*a219);
+  a216=(a146*a132);
+  a215=(a215+a216);
+  a216=casadi_sq(a215);
+  a227=(a227+a216);
+  a216=arg[0]? arg[0][41] : 0;
+  a212=(a005*a216);
+  a213=(a150*a132);
+  a212=(a212+a213);
+  a213=casadi_sq(a212);
+  a227=(a227+a213);
+  a213=arg[0]? arg[0][42] : 0;
+  a209=(a005*a213);
+  a210=(a154*a132);
+  a209=(a209+a210);
+  a210=casadi_sq(a209);
+  a227=(a227+a210);
+  a210=arg[0]? arg[0][43] : 0;
+  a206=(a005*a210);
+  a207=(a158*a132);
+  a206=(a206+a207);
+  a207=casadi_sq(a206);
+  a227=(a227+a207);
+  a207=arg[0]? arg[0][44] : 0;
+  a203=(a005*a207);
+  a204=(a162*a132);
+  a203=(a203+a204);
+  a204=casadi_sq(a203);
+  a227=(a227+a204);
+  a204=arg[0]? arg[0][45] : 0;
+  a200=(a005*a204);
+  a201=(a166*a132);
+  a200=(a200+a201);
+  a201=casadi_sq(a200);
+  a227=(a227+a201);
+  a201=arg[0]? arg[0][46] : 0;
+  a197=(a005*a201);
+  a198=(a170*a132);
+  a197=(a197+a198);
+  a198=casadi_sq(a197);
+  a227=(a227+a198);
+  a198=arg[0]? arg[0][47] : 0;
+  a194=(a005*a198);
+  a195=(a174*a132);
+  a194=(a194+a195);
+  a195=casadi_sq(a194);
+  a227=(a227+a195);
+  a195=arg[0]? arg[0][48] : 0;
+  a191=(a005*a195);
+  a192=(a178*a132);
+  a191=(a191+a192);
+  a192=casadi_sq(a191);
+  a227=(a227+a192);
+  a192=arg[0]? arg[0][49] : 0;
+  a187=(a005*a192);
+  a188=(a182*a132);
+  a187=(a187+a188);
+  a188=casadi_sq(a187);
+  a227=(a227+a188);
+  a188=arg[0]? arg[0][50] : 0;
+  a184=(a005*a188);
+  a132=(a186*a132);
+  a184=(a184+a132);
+  a132=casadi_sq(a184);
+  a227=(a227+a132);
+  a132=arg[0]? arg[0][51] : 0;
+  a185=-(casadi_real)8.6019999999999999e-08;
+  a180=(a132-a185);
+  a180=(a005*a180);
+  a181=(a006*a027);
+  a181=(a181*a131);
+  a181=(a014*a181);
+  a180=(a180+a181);
+  a176=casadi_sq(a180);
+  a227=(a227+a176);
+  a176=arg[0]? arg[0][52] : 0;
+  a177=-(casadi_real)4.5310999999999996e-07;
+  a172=(a176-a177);
+  a172=(a005*a172);
+  a173=(a016*a181);
+  a172=(a172+a173);
+  a173=casadi_sq(a172);
+  a227=(a227+a173);
+  a173=arg[0]? arg[0][53] : 0;
+  a168=(casadi_real)5.2896999999999995e-07;
+  a169=(a173-a168);
+  a169=(a005*a169);
+  a164=(a028*a181);
+  a169=(a169+a164);
+  a164=casadi_sq(a169);
+  a227=(a227+a164);
+  a164=arg[0]? arg[0][54] : 0;
+  a165=(casadi_real)1.6021599999999998e-06;
+  a160=(a164-a165);
+  a160=(a005*a160);
+  a161=(a142*a181);
+  a160=(a160+a161);
+  a161=casadi_sq(a160);
+  a227=(a227+a161);
+  a161=arg[0]? arg[0][55] : 0;
+  a156=-(casadi_real)2.1200198559999998e-02;
+  a157=(a161-a156);
+  a157=(a005*a157);
+  a152=(a146*a181);
+  a157=(a157+a152);
+  a152=casadi_sq(a157);
+  a227=(a227+a152);
+  a152=arg[0]? arg[0][56] : 0;
+  a153=(casadi_real)2.7559400000000000e-06;
+  a148=(a152-a153);
+  a148=(a005*a148);
+  a149=(a150*a181);
+  a148=(a148+a149);
+  a149=casadi_sq(a148);
+  a227=(a227+a149);
+  a149=arg[0]? arg[0][57] : 0;
+  a144=(casadi_real)3.5172999999999998e-06;
+  a145=(a149-a144);
+  a145=(a005*a145);
+  a140=(a154*a181);
+  a145=(a145+a140);
+  a140=casadi_sq(a145);
+  a227=(a227+a140);
+  a140=arg[0]? arg[0][58] : 0;
+  a141=-(casadi_real)2.8427699999999997e-06;
+  a137=(a140-a141);
+  a137=(a005*a137);
+  a138=(a158*a181);
+  a137=(a137+a138);
+  a138=casadi_sq(a137);
+  a227=(a227+a138);
+  a138=arg[0]? arg[0][59] : 0;
+  a134=-(casadi_real)1.4468200000000000e-06;
+  a135=(a138-a134);
+  a135=(a005*a135);
+  a001=(a162*a181);
+  a135=(a135+a001);
+  a001=casadi_sq(a135);
+  a227=(a227+a001);
+  a001=arg[0]? arg[0][60] : 0;
+  a004=-(casadi_real)3.9383699999999999e-06;
+  a189=(a001-a004);
+  a189=(a005*a189);
+  a232=(a166*a181);
+  a189=(a189+a232);
+  a232=casadi_sq(a189);
+  a227=(a227+a232);
+  a232=arg[0]? arg[0][61] : 0;
+  a233=-(casadi_real)6.0161699999999997e-06;
+  a234=(a232-a233);
+  a234=(a005*a234);
+  a235=(a170*a181);
+  a234=(a234+a235);
+  a235=casadi_sq(a234);
+  a227=(a227+a235);
+  a235=arg[0]? arg[0][62] : 0;
+  a236=-(casadi_real)7.8972355899999992e-03;
+  a237=(a235-a236);
+  a237=(a005*a237);
+  a238=(a174*a181);
+  a237=(a237+a238);
+  a238=casadi_sq(a237);
+  a227=(a227+a238);
+  a238=arg[0]? arg[0][63] : 0;
+  a239=-(casadi_real)1.0578259999999999e-05;
+  a240=(a238-a239);
+  a240=(a005*a240);
+  a241=(a178*a181);
+  a240=(a240+a241);
+  a241=casadi_sq(a240);
+  a227=(a227+a241);
+  a241=arg[0]? arg[0][64] : 0;
+  a242=-(casadi_real)8.6976604999999992e-03;
+  a243=(a241-a242);
+  a243=(a005*a243);
+  a244=(a182*a181);
+  a243=(a243+a244);
+  a244=casadi_sq(a243);
+  a227=(a227+a244);
+  a244=arg[0]? arg[0][65] : 0;
+  a245=-(casadi_real)1.4499759999999999e-05;
+  a246=(a244-a245);
+  a246=(a005*a246);
+  a181=(a186*a181);
+  a246=(a246+a181);
+  a181=casadi_sq(a246);
+  a227=(a227+a181);
+  a227=CASADI_REAL_FN(sqrt)(a227);
+  a227=casadi_fmax(a015,a227);
+  a227=(a015/a227);
+  a231=(a231*a227);
+  if (res[0]!=0) res[0][36]=a231;
+  a224=(a224*a227);
+  if (res[0]!=0) res[0][37]=a224;
+  a221=(a221*a227);
+  if (res[0]!=0) res[0][38]=a221;
+  a218=(a218*a227);
+  if (res[0]!=0) res[0][39]=a218;
+  a215=(a215*a227);
+  if (res[0]!=0) res[0][40]=a215;
+  a212=(a212*a227);
+  if (res[0]!=0) res[0][41]=a212;
+  a209=(a209*a227);
+  if (res[0]!=0) res[0][42]=a209;
+  a206=(a206*a227);
+  if (res[0]!=0) res[0][43]=a206;
+  a203=(a203*a227);
+  if (res[0]!=0) res[0][44]=a203;
+  a200=(a200*a227);
+  if (res[0]!=0) res[0][45]=a200;
+  a197=(a197*a227);
+  if (res[0]!=0) res[0][46]=a197;
+  a194=(a194*a227);
+  if (res[0]!=0) res[0][47]=a194;
+  a191=(a191*a227);
+  if (res[0]!=0) res[0][48]=a191;
+  a187=(a187*a227);
+  if (res[0]!=0) res[0][49]=a187;
+  a184=(a184*a227);
+  if (res[0]!=0) res[0][50]=a184;
+  a180=(a180*a227);
+  a185=(a185+a180);
+  if (res[0]!=0) res[0][51]=a185;
+  a172=(a172*a227);
+  a177=(a177+a172);
+  if (res[0]!=0) res[0][52]=a177;
+  a169=(a169*a227);
+  a168=(a168+a169);
+  if (res[0]!=0) res[0][53]=a168;
+  a160=(a160*a227);
+  a165=(a165+a160);
+  if (res[0]!=0) res[0][54]=a165;
+  a157=(a157*a227);
+  a156=(a156+a157);
+  if (res[0]!=0) res[0][55]=a156;
+  a148=(a148*a227);
+  a153=(a153+a148);
+  if (res[0]!=0) res[0][56]=a153;
+  a145=(a145*a227);
+  a144=(a144+a145);
+  if (res[0]!=0) res[0][57]=a144;
+  a137=(a137*a227);
+  a141=(a141+a137);
+  if (res[0]!=0) res[0][58]=a141;
+  a135=(a135*a227);
+  a134=(a134+a135);
+  if (res[0]!=0) res[0][59]=a134;
+  a189=(a189*a227);
+  a004=(a004+a189);
+  if (res[0]!=0) res[0][60]=a004;
+  a234=(a234*a227);
+  a233=(a233+a234);
+  if (res[0]!=0) res[0][61]=a233;
+  a237=(a237*a227);
+  a236=(a236+a237);
+  if (res[0]!=0) res[0][62]=a236;
+  a240=(a240*a227);
+  a239=(a239+a240);
+  if (res[0]!=0) res[0][63]=a239;
+  a243=(a243*a227);
+  a242=(a242+a243);
+  if (res[0]!=0) res[0][64]=a242;
+  a246=(a246*a227);
+  a245=(a245+a246);
+  if (res[0]!=0) res[0][65]=a245;
+  a245=(casadi_real)2.4575040790000000e+00;
+  a246=arg[0]? arg[0][66] : 0;
+  a227=(a246-a245);
+  a227=(a005*a227);
+  a242=(a006*a009);
+  a242=(a242*a131);
+  a242=(a014*a242);
+  a227=(a227+a242);
+  a243=casadi_sq(a227);
+  a239=arg[0]? arg[0][67] : 0;
+  a240=-(casadi_real)1.1060000000000001e-06;
+  a236=(a239-a240);
+  a236=(a005*a236);
+  a237=(a016*a242);
+  a236=(a236+a237);
+  a237=casadi_sq(a236);
+  a243=(a243+a237);
+  a237=arg[0]? arg[0][68] : 0;
+  a233=(casadi_real)3.4800000000000005e-07;
+  a234=(a237-a233);
+  a234=(a005*a234);
+  a004=(a028*a242);
+  a234=(a234+a004);
+  a004=casadi_sq(a234);
+  a243=(a243+a004);
+  a004=arg[0]? arg[0][69] : 0;
+  a189=(casadi_real)2.9903857000000002e-02;
+  a134=(a004-a189);
+  a134=(a005*a134);
+  a135=(a142*a242);
+  a134=(a134+a135);
+  a135=casadi_sq(a134);
+  a243=(a243+a135);
+  a135=arg[0]? arg[0][70] : 0;
+  a141=(casadi_real)4.3400000000000005e-07;
+  a137=(a135-a141);
+  a137=(a005*a137);
+  a144=(a146*a242);
+  a137=(a137+a144);
+  a144=casadi_sq(a137);
+  a243=(a243+a144);
+  a144=arg[0]? arg[0][71] : 0;
+  a145=-(casadi_real)4.3350000000000000e-06;
+  a153=(a144-a145);
+  a153=(a005*a153);
+  a148=(a150*a242);
+  a153=(a153+a148);
+  a148=casadi_sq(a153);
+  a243=(a243+a148);
+  a148=arg[0]? arg[0][72] : 0;
+  a156=(casadi_real)2.9440000000000001e-06;
+  a157=(a148-a156);
+  a157=(a005*a157);
+  a165=(a154*a242);
+  a157=(a157+a165);
+  a165=casadi_sq(a157);
+  a243=(a243+a165);
+  a165=arg[0]? arg[0][73] : 0;
+  a160=(casadi_real)9.7100000000000011e-07;
+  a168=(a165-a160);
+  a168=(a005*a168);
+  a169=(a158*a242);
+  a168=(a168+a169);
+  a169=casadi_sq(a168);
+  a243=(a243+a169);
+  a169=arg[0]? arg[0][74] : 0;
+  a177=(casadi_real)1.2372000000000001e-05;
+  a172=(a169-a177);
+  a172=(a005*a172);
+  a185=(a162*a242);
+  a172=(a172+a185);
+  a185=casadi_sq(a172);
+  a243=(a243+a185);
+  a185=arg[0]? arg[0][75] : 0;
+  a180=-(casadi_real)1.5400000000000001e-06;
+  a184=(a185-a180);
+  a184=(a005*a184);
+  a187=(a166*a242);
+  a184=(a184+a187);
+  a187=casadi_sq(a184);
+  a243=(a243+a187);
+  a187=arg[0]? arg[0][76] : 0;
+  a191=(casadi_real)2.3106190000000002e-02;
+  a194=(a187-a191);
+  a194=(a005*a194);
+  a197=(a170*a242);
+  a194=(a194+a197);
+  a197=casadi_sq(a194);
+  a243=(a243+a197);
+  a197=arg[0]? arg[0][77] : 0;
+  a200=-(casadi_real)2.1379000000000000e-05;
+  a203=(a197-a200);
+  a203=(a005*a203);
+  a206=(a174*a242);
+  a203=(a203+a206);
+  a206=casadi_sq(a203);
+  a243=(a243+a206);
+  a206=arg[0]? arg[0][78] : 0;
+  a209=(casadi_real)3.5575000000000004e-05;
+  a212=(a206-a209);
+  a212=(a005*a212);
+  a215=(a178*a242);
+  a212=(a212+a215);
+  a215=casadi_sq(a212);
+  a243=(a243+a215);
+  a215=arg[0]? arg[0][79] : 0;
+  a218=(casadi_real)1.1300000000000000e-05;
+  a221=(a215-a218);
+  a221=(a005*a221);
+  a224=(a182*a242);
+  a221=(a221+a224);
+  a224=casadi_sq(a221);
+  a243=(a243+a224);
+  a224=arg[0]? arg[0][80] : 0;
+  a231=(casadi_real)7.6140000000000003e-06;
+  a181=(a224-a231);
+  a181=(a005*a181);
+  a242=(a186*a242);
+  a181=(a181+a242);
+  a242=casadi_sq(a181);
+  a243=(a243+a242);
+  a243=CASADI_REAL_FN(sqrt)(a243);
+  a243=casadi_fmax(a015,a243);
+  a243=(a015/a243);
+  a227=(a227*a243);
+  a245=(a245+a227);
+  if (res[0]!=0) res[0][66]=a245;
+  a236=(a236*a243);
+  a240=(a240+a236);
+  if (res[0]!=0) res[0][67]=a240;
+  a234=(a234*a243);
+  a233=(a233+a234);
+  if (res[0]!=0) res[0][68]=a233;
+  a134=(a134*a243);
+  a189=(a189+a134);
+  if (res[0]!=0) res[0][69]=a189;
+  a137=(a137*a243);
+  a141=(a141+a137);
+  if (res[0]!=0) res[0][70]=a141;
+  a153=(a153*a243);
+  a145=(a145+a153);
+  if (res[0]!=0) res[0][71]=a145;
+  a157=(a157*a243);
+  a156=(a156+a157);
+  if (res[0]!=0) res[0][72]=a156;
+  a168=(a168*a243);
+  a160=(a160+a168);
+  if (res[0]!=0) res[0][73]=a160;
+  a172=(a172*a243);
+  a177=(a177+a172);
+  if (res[0]!=0) res[0][74]=a177;
+  a184=(a184*a243);
+  a180=(a180+a184);
+  if (res[0]!=0) res[0][75]=a180;
+  a194=(a194*a243);
+  a191=(a191+a194);
+  if (res[0]!=0) res[0][76]=a191;
+  a203=(a203*a243);
+  a200=(a200+a203);
+  if (res[0]!=0) res[0][77]=a200;
+  a212=(a212*a243);
+  a209=(a209+a212);
+  if (res[0]!=0) res[0][78]=a209;
+  a221=(a221*a243);
+  a218=(a218+a221);
+  if (res[0]!=0) res[0][79]=a218;
+  a181=(a181*a243);
+  a231=(a231+a181);
+  if (res[0]!=0) res[0][80]=a231;
+  a231=(casadi_real)8.6000000000000009e-09;
+  a181=arg[0]? arg[0][81] : 0;
+  a243=(a181-a231);
+  a243=(a005*a243);
+  a218=(a006*a131);
+  a014=(a014*a218);
+  a243=(a243+a014);
+  a218=casadi_sq(a243);
+  a221=arg[0]? arg[0][82] : 0;
+  a209=(casadi_real)7.0804062580000005e-01;
+  a212=(a221-a209);
+  a212=(a005*a212);
+  a200=(a016*a014);
+  a212=(a212+a200);
+  a200=casadi_sq(a212);
+  a218=(a218+a200);
+  a200=arg[0]? arg[0][83] : 0;
+  a203=-(casadi_real)6.4046000000000005e-06;
+  a191=(a200-a203);
+  a191=(a005*a191);
+  a194=(a028*a014);
+  a191=(a191+a194);
+  a194=casadi_sq(a191);
+  a218=(a218+a194);
+  a194=arg[0]? arg[0][84] : 0;
+  a180=-(casadi_real)8.5920099999999998e-05;
+  a184=(a194-a180);
+  a184=(a005*a184);
+  a177=(a142*a014);
+  a184=(a184+a177);
+  a177=casadi_sq(a184);
+  a218=(a218+a177);
+  a177=arg[0]? arg[0][85] : 0;
+  a172=(casadi_real)2.6260200000000000e-05;
+  a160=(a177-a172);
+  a160=(a005*a160);
+  a168=(a146*a014);
+  a160=(a160+a168);
+  a168=casadi_sq(a160);
+  a218=(a218+a168);
+  a168=arg[0]? arg[0][86] : 0;
+  a156=(casadi_real)1.2359500000000001e-05;
+  a157=(a168-a156);
+  a157=(a005*a157);
+  a145=(a150*a014);
+  a157=(a157+a145);
+  a145=casadi_sq(a157);
+  a218=(a218+a145);
+  a145=arg[0]? arg[0][87] : 0;
+  a153=(casadi_real)1.6975019760000001e-01;
+  a141=(a145-a153);
+  a141=(a005*a141);
+  a137=(a154*a014);
+  a141=(a141+a137);
+  a137=casadi_sq(a141);
+  a218=(a218+a137);
+  a137=arg[0]? arg[0][88] : 0;
+  a189=-(casadi_real)1.1822870000000000e-04;
+  a134=(a137-a189);
+  a134=(a005*a134);
+  a233=(a158*a014);
+  a134=(a134+a233);
+  a233=casadi_sq(a134);
+  a218=(a218+a233);
+  a233=arg[0]? arg[0][89] : 0;
+  a234=(casadi_real)1.2301020000000002e-04;
+  a240=(a233-a234);
+  a240=(a005*a240);
+  a236=(a162*a014);
+  a240=(a240+a236);
+  a236=casadi_sq(a240);
+  a218=(a218+a236);
+  a236=arg[0]? arg[0][90] : 0;
+  a245=(casadi_real)1.1195340000000000e-04;
+  a227=(a236-a245);
+  a227=(a005*a227);
+  a242=(a166*a014);
+  a227=(a227+a242);
+  a242=casadi_sq(a227);
+  a218=(a218+a242);
+  a242=arg[0]? arg[0][91] : 0;
+  a247=(casadi_real)2.7540010000000001e-04;
+  a248=(a242-a247);
+  a248=(a005*a248);
+  a249=(a170*a014);
+  a248=(a248+a249);
+  a249=casadi_sq(a248);
+  a218=(a218+a249);
+  a249=arg[0]? arg[0][92] : 0;
+  a250=(casadi_real)4.1754900000000002e-05;
+  a251=(a249-a250);
+  a251=(a005*a251);
+  a252=(a174*a014);
+  a251=(a251+a252);
+  a252=casadi_sq(a251);
+  a218=(a218+a252);
+  a252=arg[0]? arg[0][93] : 0;
+  a253=(casadi_real)6.2889140000000005e-04;
+  a254=(a252-a253);
+  a254=(a005*a254);
+  a255=(a178*a014);
+  a254=(a254+a255);
+  a255=casadi_sq(a254);
+  a218=(a218+a255);
+  a255=arg[0]? arg[0][94] : 0;
+  a256=-(casadi_real)7.9216200000000009e-05;
+  a257=(a255-a256);
+  a257=(a005*a257);
+  a258=(a182*a014);
+  a257=(a257+a258);
+  a258=casadi_sq(a257);
+  a218=(a218+a258);
+  a258=arg[0]? arg[0][95] : 0;
+  a259=-(casadi_real)2.1688800000000001e-05;
+  a260=(a258-a259);
+  a260=(a005*a260);
+  a014=(a186*a014);
+  a260=(a260+a014);
+  a014=casadi_sq(a260);
+  a218=(a218+a014);
+  a218=CASADI_REAL_FN(sqrt)(a218);
+  a218=casadi_fmax(a015,a218);
+  a218=(a015/a218);
+  a243=(a243*a218);
+  a231=(a231+a243);
+  if (res[0]!=0) res[0][81]=a231;
+  a212=(a212*a218);
+  a209=(a209+a212);
+  if (res[0]!=0) res[0][82]=a209;
+  a191=(a191*a218);
+  a203=(a203+a191);
+  if (res[0]!=0) res[0][83]=a203;
+  a184=(a184*a218);
+  a180=(a180+a184);
+  if (res[0]!=0) res[0][84]=a180;
+  a160=(a160*a218);
+  a172=(a172+a160);
+  if (res[0]!=0) res[0][85]=a172;
+  a157=(a157*a218);
+  a156=(a156+a157);
+  if (res[0]!=0) res[0][86]=a156;
+  a141=(a141*a218);
+  a153=(a153+a141);
+  if (res[0]!=0) res[0][87]=a153;
+  a134=(a134*a218);
+  a189=(a189+a134);
+  if (res[0]!=0) res[0][88]=a189;
+  a240=(a240*a218);
+  a234=(a234+a240);
+  if (res[0]!=0) res[0][89]=a234;
+  a227=(a227*a218);
+  a245=(a245+a227);
+  if (res[0]!=0) res[0][90]=a245;
+  a248=(a248*a218);
+  a247=(a247+a248);
+  if (res[0]!=0) res[0][91]=a247;
+  a251=(a251*a218);
+  a250=(a250+a251);
+  if (res[0]!=0) res[0][92]=a250;
+  a254=(a254*a218);
+  a253=(a253+a254);
+  if (res[0]!=0) res[0][93]=a253;
+  a257=(a257*a218);
+  a256=(a256+a257);
+  if (res[0]!=0) res[0][94]=a256;
+  a260=(a260*a218);
+  a259=(a259+a260);
+  if (res[0]!=0) res[0][95]=a259;
+  a259=(casadi_real)4.3600000000000003e-05;
+  a010=(a010-a259);
+  a010=(a005*a010);
+  a260=(casadi_real)10.;
+  a218=(casadi_real)7.8125000000000000e-03;
+  a008=(a024-a008);
+  a218=(a218*a008);
+  a008=(casadi_real)3.1738281000000000e-02;
+  a018=(a027-a018);
+  a008=(a008*a018);
+  a218=(a218+a008);
+  a260=(a260*a218);
+  a010=(a010+a260);
+  a218=casadi_sq(a010);
+  a008=-(casadi_real)6.4103860299999997e+00;
+  a013=(a013-a008);
+  a013=(a005*a013);
+  a017=(a017*a260);
+  a013=(a013+a017);
+  a017=casadi_sq(a013);
+  a218=(a218+a017);
+  a017=-(casadi_real)4.6284416799999999e+00;
+  a019=(a019-a017);
+  a019=(a005*a019);
+  a021=(a021*a260);
+  a019=(a019+a021);
+  a021=casadi_sq(a019);
+  a218=(a218+a021);
+  a021=-(casadi_real)2.8791317999999999e-01;
+  a022=(a022-a021);
+  a022=(a005*a022);
+  a007=(a007*a260);
+  a022=(a022+a007);
+  a007=casadi_sq(a022);
+  a218=(a218+a007);
+  a007=(casadi_real)1.0501005150000001e+01;
+  a023=(a023-a007);
+  a023=(a005*a023);
+  a025=(a025*a260);
+  a023=(a023+a025);
+  a025=casadi_sq(a023);
+  a218=(a218+a025);
+  a025=(casadi_real)4.7142698200000002e+00;
+  a026=(a026-a025);
+  a026=(a005*a026);
+  a029=(a029*a260);
+  a026=(a026+a029);
+  a029=casadi_sq(a026);
+  a218=(a218+a029);
+  a029=-(casadi_real)6.0979000000000003e-04;
+  a030=(a030-a029);
+  a030=(a005*a030);
+  a031=(a031*a260);
+  a030=(a030+a031);
+  a031=casadi_sq(a030);
+  a218=(a218+a031);
+  a031=-(casadi_real)4.7657000000000000e-04;
+  a032=(a032-a031);
+  a032=(a005*a032);
+  a033=(a033*a260);
+  a032=(a032+a033);
+  a033=casadi_sq(a032);
+  a218=(a218+a033);
+  a033=-(casadi_real)9.9259999999999995e-04;
+  a034=(a034-a033);
+  a034=(a005*a034);
+  a035=(a035*a260);
+  a034=(a034+a035);
+  a035=casadi_sq(a034);
+  a218=(a218+a035);
+  a035=(casadi_real)1.7193200000000001e-03;
+  a036=(a036-a035);
+  a036=(a005*a036);
+  a037=(a037*a260);
+  a036=(a036+a037);
+  a037=casadi_sq(a036);
+  a218=(a218+a037);
+  a037=-(casadi_real)2.3037000000000001e-04;
+  a038=(a038-a037);
+  a038=(a005*a038);
+  a039=(a039*a260);
+  a038=(a038+a039);
+  a039=casadi_sq(a038);
+  a218=(a218+a039);
+  a039=(casadi_real)3.4979999999999999e-04;
+  a040=(a040-a039);
+  a040=(a005*a040);
+  a041=(a041*a260);
+  a040=(a040+a041);
+  a041=casadi_sq(a040);
+  a218=(a218+a041);
+  a041=(casadi_real)1.8664000000000002e-04;
+  a042=(a042-a041);
+  a042=(a005*a042);
+  a043=(a043*a260);
+  a042=(a042+a043);
+  a043=casadi_sq(a042);
+  a218=(a218+a043);
+  a043=-(casadi_real)6.4740000000000002e-04;
+  a044=(a044-a043);
+  a044=(a005*a044);
+  a045=(a045*a260);
+  a044=(a044+a045);
+  a045=casadi_sq(a044);
+  a218=(a218+a045);
+  a045=-(casadi_real)1.7739000000000001e-04;
+  a046=(a046-a045);
+  a046=(a005*a046);
+  a047=(a047*a260);
+  a046=(a046+a047);
+  a047=casadi_sq(a046);
+  a218=(a218+a047);
+  a047=(casadi_real)1.6917000000000001e-04;
+  a048=(a048-a047);
+  a048=(a005*a048);
+  a049=(a049*a260);
+  a048=(a048+a049);
+  a049=casadi_sq(a048);
+  a218=(a218+a049);
+  a049=(casadi_real)1.5295700000000001e-03;
+  a050=(a050-a049);
+  a050=(a005*a050);
+  a051=(a051*a260);
+  a050=(a050+a051);
+  a051=casadi_sq(a050);
+  a218=(a218+a051);
+  a051=-(casadi_real)7.9934000000000005e-04;
+  a052=(a052-a051);
+  a052=(a005*a052);
+  a053=(a053*a260);
+  a052=(a052+a053);
+  a053=casadi_sq(a052);
+  a218=(a218+a053);
+  a053=-(casadi_real)3.8119000000000000e-04;
+  a054=(a054-a053);
+  a054=(a005*a054);
+  a055=(a055*a260);
+  a054=(a054+a055);
+  a055=casadi_sq(a054);
+  a218=(a218+a055);
+  a055=(casadi_real)4.1239000000000000e-04;
+  a056=(a056-a055);
+  a056=(a005*a056);
+  a057=(a057*a260);
+  a056=(a056+a057);
+  a057=casadi_sq(a056);
+  a218=(a218+a057);
+  a057=-(casadi_real)2.1030000000000000e-05;
+  a058=(a058-a057);
+  a058=(a005*a058);
+  a059=(a059*a260);
+  a058=(a058+a059);
+  a059=casadi_sq(a058);
+  a218=(a218+a059);
+  a059=-(casadi_real)2.5286329200000002e+00;
+  a060=(a060-a059);
+  a060=(a005*a060);
+  a061=(a061*a260);
+  a060=(a060+a061);
+  a061=casadi_sq(a060);
+  a218=(a218+a061);
+  a061=(casadi_real)3.4038800000000002e-03;
+  a062=(a062-a061);
+  a062=(a005*a062);
+  a063=(a063*a260);
+  a062=(a062+a063);
+  a063=casadi_sq(a062);
+  a218=(a218+a063);
+  a063=-(casadi_real)5.1593100000000003e-03;
+  a064=(a064-a063);
+  a064=(a005*a064);
+  a065=(a065*a260);
+  a064=(a064+a065);
+  a065=casadi_sq(a064);
+  a218=(a218+a065);
+  a065=-(casadi_real)7.5120500000000002e-03;
+  a066=(a066-a065);
+  a066=(a005*a066);
+  a067=(a067*a260);
+  a066=(a066+a067);
+  a067=casadi_sq(a066);
+  a218=(a218+a067);
+  a067=(casadi_real)4.9118700000000005e-03;
+  a068=(a068-a067);
+  a068=(a005*a068);
+  a069=(a069*a260);
+  a068=(a068+a069);
+  a069=casadi_sq(a068);
+  a218=(a218+a069);
+  a069=-(casadi_real)1.3363000000000001e-04;
+  a070=(a070-a069);
+  a070=(a005*a070);
+  a071=(a071*a260);
+  a070=(a070+a071);
+  a071=casadi_sq(a070);
+  a218=(a218+a071);
+  a071=-(casadi_real)1.8373300000000001e-03;
+  a072=(a072-a071);
+  a072=(a005*a072);
+  a073=(a073*a260);
+  a072=(a072+a073);
+  a073=casadi_sq(a072);
+  a218=(a218+a073);
+  a073=-(casadi_real)1.1760200000000001e-03;
+  a074=(a074-a073);
+  a074=(a005*a074);
+  a075=(a075*a260);
+  a074=(a074+a075);
+  a075=casadi_sq(a074);
+  a218=(a218+a075);
+  a075=(casadi_real)4.8296999999999999e-04;
+  a076=(a076-a075);
+  a076=(a005*a076);
+  a077=(a077*a260);
+  a076=(a076+a077);
+  a077=casadi_sq(a076);
+  a218=(a218+a077);
+  a077=(casadi_real)2.6787800000000000e-03;
+  a078=(a078-a077);
+  a078=(a005*a078);
+  a079=(a079*a260);
+  a078=(a078+a079);
+  a079=casadi_sq(a078);
+  a218=(a218+a079);
+  a079=(casadi_real)1.1382899999999999e-03;
+  a080=(a080-a079);
+  a080=(a005*a080);
+  a081=(a081*a260);
+  a080=(a080+a081);
+  a081=casadi_sq(a080);
+  a218=(a218+a081);
+  a081=-(casadi_real)7.1053000000000002e-04;
+  a082=(a082-a081);
+  a082=(a005*a082);
+  a083=(a083*a260);
+  a082=(a082+a083);
+  a083=casadi_sq(a082);
+  a218=(a218+a083);
+  a083=-(casadi_real)6.9730625000000002e-01;
+  a084=(a084-a083);
+  a084=(a005*a084);
+  a085=(a085*a260);
+  a084=(a084+a085);
+  a085=casadi_sq(a084);
+  a218=(a218+a085);
+  a085=(casadi_real)2.6145700000000001e-03;
+  a086=(a086-a085);
+  a086=(a005*a086);
+  a087=(a087*a260);
+  a086=(a086+a087);
+  a087=casadi_sq(a086);
+  a218=(a218+a087);
+  a087=-(casadi_real)9.7060000000000007e-04;
+  a088=(a088-a087);
+  a088=(a005*a088);
+  a089=(a089*a260);
+  a088=(a088+a089);
+  a089=casadi_sq(a088);
+  a218=(a218+a089);
+  a089=-(casadi_real)1.8221076500000000e+00;
+  a090=(a090-a089);
+  a090=(a005*a090);
+  a091=(a091*a260);
+  a090=(a090+a091);
+  a091=casadi_sq(a090);
+  a218=(a218+a091);
+  a091=-(casadi_real)6.7007000000000004e-04;
+  a092=(a092-a091);
+  a092=(a005*a092);
+  a093=(a093*a260);
+  a092=(a092+a093);
+  a093=casadi_sq(a092);
+  a218=(a218+a093);
+  a093=-(casadi_real)6.5282999999999997e-04;
+  a094=(a094-a093);
+  a094=(a005*a094);
+  a095=(a095*a260);
+  a094=(a094+a095);
+  a095=casadi_sq(a094);
+  a218=(a218+a095);
+  a095=-(casadi_real)2.3571700000000000e-03;
+  a096=(a096-a095);
+  a096=(a005*a096);
+  a097=(a097*a260);
+  a096=(a096+a097);
+  a097=casadi_sq(a096);
+  a218=(a218+a097);
+  a097=(casadi_real)2.0478400000000000e-03;
+  a098=(a098-a097);
+  a098=(a005*a098);
+  a099=(a099*a260);
+  a098=(a098+a099);
+  a099=casadi_sq(a098);
+  a218=(a218+a099);
+  a099=-(casadi_real)2.1524000000000001e-03;
+  a100=(a100-a099);
+  a100=(a005*a100);
+  a101=(a101*a260);
+  a100=(a100+a101);
+  a101=casadi_sq(a100);
+  a218=(a218+a101);
+  a101=(casadi_real)5.8175900000000001e-03;
+  a102=(a102-a101);
+  a102=(a005*a102);
+  a103=(a103*a260);
+  a102=(a102+a103);
+  a103=casadi_sq(a102);
+  a218=(a218+a103);
+  a103=-(casadi_real)5.0027915000000001e-01;
+  a104=(a104-a103);
+  a104=(a005*a104);
+  a105=(a105*a260);
+  a104=(a104+a105);
+  a105=casadi_sq(a104);
+  a218=(a218+a105);
+  a105=-(casadi_real)6.5131000000000000e-04;
+  a106=(a106-a105);
+  a106=(a005*a106);
+  a107=(a107*a260);
+  a106=(a106+a107);
+  a107=casadi_sq(a106);
+  a218=(a218+a107);
+  a107=(casadi_real)2.5519300000000000e-03;
+  a108=(a108-a107);
+  a108=(a005*a108);
+  a109=(a109*a260);
+  a108=(a108+a109);
+  a109=casadi_sq(a108);
+  a218=(a218+a109);
+  a109=-(casadi_real)1.1766978000000000e-01;
+  a110=(a110-a109);
+  a110=(a005*a110);
+  a111=(a111*a260);
+  a110=(a110+a111);
+  a111=casadi_sq(a110);
+  a218=(a218+a111);
+  a111=(casadi_real)3.2438400000000000e-03;
+  a112=(a112-a111);
+  a112=(a005*a112);
+  a113=(a113*a260);
+  a112=(a112+a113);
+  a113=casadi_sq(a112);
+  a218=(a218+a113);
+  a113=-(casadi_real)7.2372499999999998e-03;
+  a114=(a114-a113);
+  a114=(a005*a114);
+  a115=(a115*a260);
+  a114=(a114+a115);
+  a115=casadi_sq(a114);
+  a218=(a218+a115);
+  a115=-(casadi_real)3.1030090000000000e-02;
+  a116=(a116-a115);
+  a116=(a005*a116);
+  a117=(a117*a260);
+  a116=(a116+a117);
+  a117=casadi_sq(a116);
+  a218=(a218+a117);
+  a117=(casadi_real)5.1719999999999999e-05;
+  a118=(a118-a117);
+  a118=(a005*a118);
+  a119=(a119*a260);
+  a118=(a118+a119);
+  a119=casadi_sq(a118);
+  a218=(a218+a119);
+  a119=-(casadi_real)2.7903100000000003e-03;
+  a120=(a120-a119);
+  a120=(a005*a120);
+  a121=(a121*a260);
+  a120=(a120+a121);
+  a121=casadi_sq(a120);
+  a218=(a218+a121);
+  a121=(casadi_real)5.1752815100000005e+00;
+  a122=(a122-a121);
+  a122=(a005*a122);
+  a123=(a123*a260);
+  a122=(a122+a123);
+  a123=casadi_sq(a122);
+  a218=(a218+a123);
+  a123=(casadi_real)5.0452472000000004e-01;
+  a124=(a124-a123);
+  a124=(a005*a124);
+  a125=(a125*a260);
+  a124=(a124+a125);
+  a125=casadi_sq(a124);
+  a218=(a218+a125);
+  a125=-(casadi_real)2.4481099999999999e-03;
+  a126=(a126-a125);
+  a126=(a005*a126);
+  a127=(a127*a260);
+  a126=(a126+a127);
+  a127=casadi_sq(a126);
+  a218=(a218+a127);
+  a127=(casadi_real)1.8537969000000001e+00;
+  a128=(a128-a127);
+  a005=(a005*a128);
+  a129=(a129*a260);
+  a005=(a005+a129);
+  a129=casadi_sq(a005);
+  a218=(a218+a129);
+  a218=CASADI_REAL_FN(sqrt)(a218);
+  a218=casadi_fmax(a015,a218);
+  a015=(a015/a218);
+  a010=(a010*a015);
+  a259=(a259+a010);
+  if (res[0]!=0) res[0][96]=a259;
+  a013=(a013*a015);
+  a008=(a008+a013);
+  if (res[0]!=0) res[0][97]=a008;
+  a019=(a019*a015);
+  a017=(a017+a019);
+  if (res[0]!=0) res[0][98]=a017;
+  a022=(a022*a015);
+  a021=(a021+a022);
+  if (res[0]!=0) res[0][99]=a021;
+  a023=(a023*a015);
+  a007=(a007+a023);
+  if (res[0]!=0) res[0][100]=a007;
+  a026=(a026*a015);
+  a025=(a025+a026);
+  if (res[0]!=0) res[0][101]=a025;
+  a030=(a030*a015);
+  a029=(a029+a030);
+  if (res[0]!=0) res[0][102]=a029;
+  a032=(a032*a015);
+  a031=(a031+a032);
+  if (res[0]!=0) res[0][103]=a031;
+  a034=(a034*a015);
+  a033=(a033+a034);
+  if (res[0]!=0) res[0][104]=a033;
+  a036=(a036*a015);
+  a035=(a035+a036);
+  if (res[0]!=0) res[0][105]=a035;
+  a038=(a038*a015);
+  a037=(a037+a038);
+  if (res[0]!=0) res[0][106]=a037;
+  a040=(a040*a015);
+  a039=(a039+a040);
+  if (res[0]!=0) res[0][107]=a039;
+  a042=(a042*a015);
+  a041=(a041+a042);
+  if (res[0]!=0) res[0][108]=a041;
+  a044=(a044*a015);
+  a043=(a043+a044);
+  if (res[0]!=0) res[0][109]=a043;
+  a046=(a046*a015);
+  a045=(a045+a046);
+  if (res[0]!=0) res[0][110]=a045;
+  a048=(a048*a015);
+  a047=(a047+a048);
+  if (res[0]!=0) res[0][111]=a047;
+  a050=(a050*a015);
+  a049=(a049+a050);
+  if (res[0]!=0) res[0][112]=a049;
+  a052=(a052*a015);
+  a051=(a051+a052);
+  if (res[0]!=0) res[0][113]=a051;
+  a054=(a054*a015);
+  a053=(a053+a054);
+  if (res[0]!=0) res[0][114]=a053;
+  a056=(a056*a015);
+  a055=(a055+a056);
+  if (res[0]!=0) res[0][115]=a055;
+  a058=(a058*a015);
+  a057=(a057+a058);
+  if (res[0]!=0) res[0][116]=a057;
+  a060=(a060*a015);
+  a059=(a059+a060);
+  if (res[0]!=0) res[0][117]=a059;
+  a062=(a062*a015);
+  a061=(a061+a062);
+  if (res[0]!=0) res[0][118]=a061;
+  a064=(a064*a015);
+  a063=(a063+a064);
+  if (res[0]!=0) res[0][119]=a063;
+  a066=(a066*a015);
+  a065=(a065+a066);
+  if (res[0]!=0) res[0][120]=a065;
+  a068=(a068*a015);
+  a067=(a067+a068);
+  if (res[0]!=0) res[0][121]=a067;
+  a070=(a070*a015);
+  a069=(a069+a070);
+  if (res[0]!=0) res[0][122]=a069;
+  a072=(a072*a015);
+  a071=(a071+a072);
+  if (res[0]!=0) res[0][123]=a071;
+  a074=(a074*a015);
+  a073=(a073+a074);
+  if (res[0]!=0) res[0][124]=a073;
+  a076=(a076*a015);
+  a075=(a075+a076);
+  if (res[0]!=0) res[0][125]=a075;
+  a078=(a078*a015);
+  a077=(a077+a078);
+  if (res[0]!=0) res[0][126]=a077;
+  a080=(a080*a015);
+  a079=(a079+a080);
+  if (res[0]!=0) res[0][127]=a079;
+  a082=(a082*a015);
+  a081=(a081+a082);
+  if (res[0]!=0) res[0][128]=a081;
+  a084=(a084*a015);
+  a083=(a083+a084);
+  if (res[0]!=0) res[0][129]=a083;
+  a086=(a086*a015);
+  a085=(a085+a086);
+  if (res[0]!=0) res[0][130]=a085;
+  a088=(a088*a015);
+  a087=(a087+a088);
+  if (res[0]!=0) res[0][131]=a087;
+  a090=(a090*a015);
+  a089=(a089+a090);
+  if (res[0]!=0) res[0][132]=a089;
+  a092=(a092*a015);
+  a091=(a091+a092);
+  if (res[0]!=0) res[0][133]=a091;
+  a094=(a094*a015);
+  a093=(a093+a094);
+  if (res[0]!=0) res[0][134]=a093;
+  a096=(a096*a015);
+  a095=(a095+a096);
+  if (res[0]!=0) res[0][135]=a095;
+  a098=(a098*a015);
+  a097=(a097+a098);
+  if (res[0]!=0) res[0][136]=a097;
+  a100=(a100*a015);
+  a099=(a099+a100);
+  if (res[0]!=0) res[0][137]=a099;
+  a102=(a102*a015);
+  a101=(a101+a102);
+  if (res[0]!=0) res[0][138]=a101;
+  a104=(a104*a015);
+  a103=(a103+a104);
+  if (res[0]!=0) res[0][139]=a103;
+  a106=(a106*a015);
+  a105=(a105+a106);
+  if (res[0]!=0) res[0][140]=a105;
+  a108=(a108*a015);
+  a107=(a107+a108);
+  if (res[0]!=0) res[0][141]=a107;
+  a110=(a110*a015);
+  a109=(a109+a110);
+  if (res[0]!=0) res[0][142]=a109;
+  a112=(a112*a015);
+  a111=(a111+a112);
+  if (res[0]!=0) res[0][143]=a111;
+  a114=(a114*a015);
+  a113=(a113+a114);
+  if (res[0]!=0) res[0][144]=a113;
+  a116=(a116*a015);
+  a115=(a115+a116);
+  if (res[0]!=0) res[0][145]=a115;
+  a118=(a118*a015);
+  a117=(a117+a118);
+  if (res[0]!=0) res[0][146]=a117;
+  a120=(a120*a015);
+  a119=(a119+a120);
+  if (res[0]!=0) res[0][147]=a119;
+  a122=(a122*a015);
+  a121=(a121+a122);
+  if (res[0]!=0) res[0][148]=a121;
+  a124=(a124*a015);
+  a123=(a123+a124);
+  if (res[0]!=0) res[0][149]=a123;
+  a126=(a126*a015);
+  a125=(a125+a126);
+  if (res[0]!=0) res[0][150]=a125;
+  a005=(a005*a015);
+  a127=(a127+a005);
+  if (res[0]!=0) res[0][151]=a127;
+  a133=(a133*a016);
+  a012=(a012+a133);
+  a136=(a136*a028);
+  a012=(a012+a136);
+  a139=(a139*a142);
+  a012=(a012+a139);
+  a143=(a143*a146);
+  a012=(a012+a143);
+  a147=(a147*a150);
+  a012=(a012+a147);
+  a151=(a151*a154);
+  a012=(a012+a151);
+  a155=(a155*a158);
+  a012=(a012+a155);
+  a159=(a159*a162);
+  a012=(a012+a159);
+  a163=(a163*a166);
+  a012=(a012+a163);
+  a167=(a167*a170);
+  a012=(a012+a167);
+  a171=(a171*a174);
+  a012=(a012+a171);
+  a175=(a175*a178);
+  a012=(a012+a175);
+  a179=(a179*a182);
+  a012=(a012+a179);
+  a183=(a183*a186);
+  a012=(a012+a183);
+  a012=(a012*a020);
+  a190=(a190*a016);
+  a011=(a011+a190);
+  a193=(a193*a028);
+  a011=(a011+a193);
+  a196=(a196*a142);
+  a011=(a011+a196);
+  a199=(a199*a146);
+  a011=(a011+a199);
+  a202=(a202*a150);
+  a011=(a011+a202);
+  a205=(a205*a154);
+  a011=(a011+a205);
+  a208=(a208*a158);
+  a011=(a011+a208);
+  a211=(a211*a162);
+  a011=(a011+a211);
+  a214=(a214*a166);
+  a011=(a011+a214);
+  a217=(a217*a170);
+  a011=(a011+a217);
+  a220=(a220*a174);
+  a011=(a011+a220);
+  a223=(a223*a178);
+  a011=(a011+a223);
+  a226=(a226*a182);
+  a011=(a011+a226);
+  a229=(a229*a186);
+  a011=(a011+a229);
+  a011=(a011*a130);
+  a012=(a012+a011);
+  a228=(a228*a016);
+  a230=(a230+a228);
+  a225=(a225*a028);
+  a230=(a230+a225);
+  a222=(a222*a142);
+  a230=(a230+a222);
+  a219=(a219*a146);
+  a230=(a230+a219);
+  a216=(a216*a150);
+  a230=(a230+a216);
+  a213=(a213*a154);
+  a230=(a230+a213);
+  a210=(a210*a158);
+  a230=(a230+a210);
+  a207=(a207*a162);
+  a230=(a230+a207);
+  a204=(a204*a166);
+  a230=(a230+a204);
+  a201=(a201*a170);
+  a230=(a230+a201);
+  a198=(a198*a174);
+  a230=(a230+a198);
+  a195=(a195*a178);
+  a230=(a230+a195);
+  a192=(a192*a182);
+  a230=(a230+a192);
+  a188=(a188*a186);
+  a230=(a230+a188);
+  a230=(a230*a024);
+  a176=(a176*a016);
+  a132=(a132+a176);
+  a173=(a173*a028);
+  a132=(a132+a173);
+  a164=(a164*a142);
+  a132=(a132+a164);
+  a161=(a161*a146);
+  a132=(a132+a161);
+  a152=(a152*a150);
+  a132=(a132+a152);
+  a149=(a149*a154);
+  a132=(a132+a149);
+  a140=(a140*a158);
+  a132=(a132+a140);
+  a138=(a138*a162);
+  a132=(a132+a138);
+  a001=(a001*a166);
+  a132=(a132+a001);
+  a232=(a232*a170);
+  a132=(a132+a232);
+  a235=(a235*a174);
+  a132=(a132+a235);
+  a238=(a238*a178);
+  a132=(a132+a238);
+  a241=(a241*a182);
+  a132=(a132+a241);
+  a244=(a244*a186);
+  a132=(a132+a244);
+  a132=(a132*a027);
+  a230=(a230+a132);
+  a012=(a012+a230);
+  a239=(a239*a016);
+  a246=(a246+a239);
+  a237=(a237*a028);
+  a246=(a246+a237);
+  a004=(a004*a142);
+  a246=(a246+a004);
+  a135=(a135*a146);
+  a246=(a246+a135);
+  a144=(a144*a150);
+  a246=(a246+a144);
+  a148=(a148*a154);
+  a246=(a246+a148);
+  a165=(a165*a158);
+  a246=(a246+a165);
+  a169=(a169*a162);
+  a246=(a246+a169);
+  a185=(a185*a166);
+  a246=(a246+a185);
+  a187=(a187*a170);
+  a246=(a246+a187);
+  a197=(a197*a174);
+  a246=(a246+a197);
+  a206=(a206*a178);
+  a246=(a246+a206);
+  a215=(a215*a182);
+  a246=(a246+a215);
+  a224=(a224*a186);
+  a246=(a246+a224);
+  a246=(a246*a009);
+  a012=(a012+a246);
+  a221=(a221*a016);
+  a181=(a181+a221);
+  a200=(a200*a028);
+  a181=(a181+a200);
+  a194=(a194*a142);
+  a181=(a181+a194);
+  a177=(a177*a146);
+  a181=(a181+a177);
+  a168=(a168*a150);
+  a181=(a181+a168);
+  a145=(a145*a154);
+  a181=(a181+a145);
+  a137=(a137*a158);
+  a181=(a181+a137);
+  a233=(a233*a162);
+  a181=(a181+a233);
+  a236=(a236*a166);
+  a181=(a181+a236);
+  a242=(a242*a170);
+  a181=(a181+a242);
+  a249=(a249*a174);
+  a181=(a181+a249);
+  a252=(a252*a178);
+  a181=(a181+a252);
+  a255=(a255*a182);
+  a181=(a181+a255);
+  a258=(a258*a186);
+  a181=(a181+a258);
+  a012=(a012+a181);
+  a181=(casadi_real)2.8653780940000000e-04;
+  a258=(casadi_real)2.1769102039999999e+00;
+  a003=casadi_sq(a003);
+  a002=casadi_sq(a002);
+  a003=(a003+a002);
+  a003=CASADI_REAL_FN(sqrt)(a003);
+  a258=(a258*a003);
+  a258=casadi_sq(a258);
+  a181=(a181*a258);
+  a131=(a131+a181);
+  a181=(casadi_real)1.;
+  a258=-(casadi_real)1.;
+  a003=(casadi_real)5.0000000000000003e-02;
+  a003=(a006/a003);
+  a258=casadi_fmax(a258,a003);
+  a181=casadi_fmin(a181,a258);
+  a131=(a131*a181);
+  a181=(casadi_real)3000.;
+  a181=(a181*a006);
+  a131=(a131+a181);
+  a012=(a012-a131);
+  if (res[1]!=0) res[1][0]=a012;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_controller_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_controller_step_checkout(void) {
@@ -6029,26 +7210,26 @@ CASADI_SYMBOL_EXPORT const casadi_int* cart_pendulum_controller_step_sparsity_ou
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_controller_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 14;
-  if (sz_res) *sz_res = 8;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 3;
   if (sz_iw) *sz_iw = 4;
-  if (sz_w) *sz_w = 844;
+  if (sz_w) *sz_w = 9;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_controller_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 8*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 4*sizeof(casadi_int);
-  if (sz_w) *sz_w = 844*sizeof(casadi_real);
+  if (sz_w) *sz_w = 9*sizeof(casadi_real);
   return 0;
 }
 
 /* cart_pendulum_plant_step:(x[4],tau_a,dW[2])->(x_next[4]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[0]? arg[0][0] : 0;
   a1=(casadi_real)1.0000000000000000e-03;
   a2=arg[0]? arg[0][2] : 0;
@@ -6061,28 +7242,26 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a4=(a0+a4);
   if (res[0]!=0) res[0][1]=a4;
   a4=arg[1]? arg[1][0] : 0;
+  a5=(casadi_real)10.;
+  a6=arg[2]? arg[2][0] : 0;
+  a5=(a5*a6);
+  a4=(a4+a5);
   a5=(casadi_real)4.1399999999999999e-02;
   a6=CASADI_REAL_FN(sin)(a0);
   a6=(a5*a6);
   a6=(a6*a3);
   a6=(a6*a3);
   a4=(a4+a6);
-  a4=(a1*a4);
-  a6=(casadi_real)1.0000000000000000e-02;
-  a7=arg[2]? arg[2][0] : 0;
-  a6=(a6*a7);
-  a4=(a4+a6);
   a6=(casadi_real)2.6299999999999999e+00;
   a7=(a4/a6);
   a8=CASADI_REAL_FN(cos)(a0);
   a5=(a5*a8);
   a6=(a5/a6);
-  a8=(casadi_real)4.0613400000000005e-04;
+  a8=arg[2]? arg[2][1] : 0;
+  a9=(casadi_real)4.0613400000000005e-01;
   a0=CASADI_REAL_FN(sin)(a0);
-  a8=(a8*a0);
-  a0=arg[2]? arg[2][1] : 0;
-  a1=(a1*a0);
-  a8=(a8+a1);
+  a9=(a9*a0);
+  a8=(a8+a9);
   a4=(a6*a4);
   a8=(a8-a4);
   a4=(casadi_real)9.9360000000000004e-03;
@@ -6091,15 +7270,17 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a8=(a8/a4);
   a6=(a6*a8);
   a7=(a7-a6);
+  a7=(a1*a7);
   a2=(a2+a7);
   if (res[0]!=0) res[0][2]=a2;
-  a3=(a3+a8);
+  a1=(a1*a8);
+  a3=(a3+a1);
   if (res[0]!=0) res[0][3]=a3;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f16(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step_checkout(void) {

@@ -35,14 +35,14 @@ extern "C" {
 #define CART_PENDULUM_E_TIME 2
 #define CART_PENDULUM_E_OUTPUT 3
 
-#define CART_PENDULUM_CTRL_SZ_ARG 14
-#define CART_PENDULUM_CTRL_SZ_RES 8
+#define CART_PENDULUM_CTRL_SZ_ARG 4
+#define CART_PENDULUM_CTRL_SZ_RES 3
 #define CART_PENDULUM_CTRL_SZ_IW 4
-#define CART_PENDULUM_CTRL_SZ_W 998
+#define CART_PENDULUM_CTRL_SZ_W 270
 #define CART_PENDULUM_PLANT_SZ_ARG 3
 #define CART_PENDULUM_PLANT_SZ_RES 1
 #define CART_PENDULUM_PLANT_SZ_IW 1
-#define CART_PENDULUM_PLANT_SZ_W 9
+#define CART_PENDULUM_PLANT_SZ_W 10
 
 /* One controller: its state xc (layout in manifest.json, "xc_layout") and work space. */
 typedef struct {
