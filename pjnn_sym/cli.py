@@ -10,19 +10,21 @@ import argparse
 import hashlib
 import re
 import runpy
+import shlex
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from . import codegen
+from . import codegen, validate
 from .design import Design, make_design
 from .errors import PjnnSymError, ValidationError
 from .pipeline import Build, build
-from .fileio import write_file_atomically
 from .plots import demo_plot, design_plots, study_plots
-from .report import (STUDY_MARKER, design_report, model_summary, study_checks, study_report,
+from .report import (design_report, generated_c_row, require_bounds, study_marker,
+                     verification_rows, model_summary, study_checks, study_report,
                      study_table, verification_summary)
 from .study import CONTROLLERS, TARGETS, Scenario, check_noise, parse_mismatch, run_study
 from .urdf import DEFAULT_GRAVITY, chain_from_urdf
@@ -79,72 +81,103 @@ def _print_build(b: Build, at: str | None) -> None:
     print(verification_summary(b))
 
 
-def _existing_study(target: Path, manifest: bytes) -> str:
-    """The tracking-study section of ``target/report.md``, if it was written for ``manifest``."""
+def _existing_study(target: Path, manifest: bytes) -> tuple[str, dict]:
+    """The tracking-study section of ``target/report.md`` and its figures, if they were written
+    for ``manifest`` by this toolchain (:func:`~pjnn_sym.report.study_marker`); else nothing."""
     report, current = target / "report.md", target / "manifest.json"
     if not report.is_file() or not current.is_file() or current.read_bytes() != manifest:
-        return ""
+        return "", {}
     text = report.read_text()
-    return text[text.index(STUDY_MARKER):] if STUDY_MARKER in text else ""
+    marker = study_marker()
+    if marker not in text:
+        return "", {}
+    figures = {f"plots/{p.name}": p.read_bytes() for p in sorted((target / "plots").glob(
+        "study_*.png"))}
+    return text[text.index(marker):], figures
 
 
 def closed_loop_scenario(b: Build) -> Scenario:
     """The design run's own closed loop: nominal plant, the design's noise, seed 0, passive
-    starts 0 and 0.05 rad, HONN against the model-based and LQR peers, up to 20 s."""
+    starts 0 and 0.05 rad, HONN against the model-based and LQR peers, up to 20 s.
+
+    Parameters
+    ----------
+    b : Build
+        A build with a controller.
+
+    Returns
+    -------
+    Scenario
+    """
     t_end = float(min(20.0, b.controller.t_end - b.lqr.weights.t0))
     return Scenario(seeds=1, starts=(0.0, 0.05), t_end=t_end, window=evaluation_window(t_end),
                     controllers=("honn", "model", "lqr"))
 
 
-def write_report(b: Build, folder: codegen.GeneratedFolder, target: Path, command: str,
-                 study_section: str = "", closed_loop: bool = True, progress: bool = False
-                 ) -> Path:
-    """The design's plots and ``report.md`` into ``target`` (already written from ``folder``).
+def report_files(b: Build, files: dict, functions, command: str, study_section: str = "",
+                 closed_loop: bool = True, progress: bool = False) -> None:
+    """Add the design's plots (``plots/*.png``) and ``report.md`` to ``files``, the contents of
+    a generated folder that is then written in one atomic swap.
 
-    The closed loop (:func:`closed_loop_scenario`) is simulated when the design has a controller
-    and ``closed_loop`` is true.
+    Parameters
+    ----------
+    files : dict
+        Relative path → bytes; holds ``manifest.json`` (the report names its SHA-256) and the
+        generated C, which is compiled and compared with ``functions`` (the exported Functions).
+
+    Raises
+    ------
+    VerificationError
+        A check with a numeric bound fails (nothing is written).
+    command : str
+        The command line the report says it was written by.
+    study_section : str
+        A tracking-study section to append (its figures must already be in ``files``).
+    closed_loop : bool
+        Simulate the closed loop of :func:`closed_loop_scenario` (designs with a controller).
     """
-    figures = design_plots(b, target / "plots")
+    figures = design_plots(b, Path("plots"), files)
     loop, loop_figures = None, []
     if b.controller is not None and closed_loop:
         loop = run_study(b, closed_loop_scenario(b), progress=progress)
-        loop_figures = study_plots(loop, b, target / "plots", prefix="closed_loop",
-                                   title="closed loop, nominal plant, seed 0")
-    sha = hashlib.sha256(folder.files["manifest.json"]).hexdigest()
-    text = design_report(b, command, sha, figures, loop, loop_figures, study_section)
-    path = target / "report.md"
-    write_file_atomically(path, text.encode())
-    return path
+        loop_figures = study_plots(loop, b, Path("plots"), prefix="closed_loop",
+                                   title="closed loop, nominal plant, seed 0", files=files)
+    sha = hashlib.sha256(files["manifest.json"]).hexdigest()
+    rows = verification_rows(b) + [generated_c_row(b.design.name, files, functions)]
+    require_bounds(rows)
+    files["report.md"] = design_report(b, command, sha, figures, loop, loop_figures,
+                                       study_section, rows).encode()
 
 
 def run_design(design: Design, out: str | Path | None = None, quiet: bool = False,
                at: str | None = None, closed_loop: bool = True, command: str | None = None
                ) -> Path:
     """Build, verify and generate ``design`` into ``out`` (default ``generated/<name>``), with
-    its plots and ``report.md`` (a tracking study already in the report is kept while the
-    design is unchanged)."""
+    its plots and ``report.md``, all in one atomic write (a tracking study already in the
+    report is kept while the design and the toolchain are unchanged)."""
     target = Path(out) if out is not None else Path("generated") / design.name
     b = build(design)
     folder = codegen.generate(b)
     if not quiet:
         _print_build(b, at)
-    study = _existing_study(target, folder.files["manifest.json"])
-    path = codegen.write(folder, target)
-    report = write_report(b, folder, path, command or f"python designs/{design.name}.py", study,
-                          closed_loop, progress=not quiet)
+    study, study_figures = _existing_study(target, folder.files["manifest.json"])
+    files = dict(folder.files)
+    files.update(study_figures)
+    report_files(b, files, folder.functions, command or f"python designs/{design.name}.py",
+                 study, closed_loop, progress=not quiet)
+    path = codegen.write(replace(folder, files=files), target)
     if not quiet:
-        plots = sorted(p.name for p in (path / "plots").glob("*.png"))
-        print(f"\nwrote {path}/: " + ", ".join(sorted(folder.files) + [report.name]
-                                                + [f"plots/{p}" for p in plots]))
+        print(f"\nwrote {path}/: " + ", ".join(sorted(files)))
     return path
 
 
 def _numbers(option: str, text: str) -> tuple[float, ...]:
+    """Comma-separated finite numbers (no empty fields) for the option named ``option``."""
     try:
-        values = tuple(float(v) for v in text.split(",") if v.strip())
+        values = tuple(float(v) for v in text.split(","))
     except ValueError:
         raise ValidationError(option, f"{text!r} is not a list of numbers",
-                              "comma-separated numbers, e.g. 0,0.05") from None
+                              "comma-separated numbers without empty fields") from None
     if not values or not all(np.isfinite(values)):
         raise ValidationError(option, f"{text!r}", "finite comma-separated numbers")
     return values
@@ -177,19 +210,14 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
     target = Path(out) if out is not None else Path("generated") / design.name
     b = build(design)
     folder = codegen.generate(b)
-    manifest = folder.files["manifest.json"]
-    current = target / "manifest.json"
-    if not current.is_file() or current.read_bytes() != manifest \
-            or not (target / "report.md").is_file():
-        codegen.write(folder, target)
-        write_report(b, folder, target, f"python designs/{design.name}.py")
     study = run_study(b, scenario, progress=not quiet)
-    figures = study_plots(study, b, target / "plots")
-    sha = hashlib.sha256(manifest).hexdigest()
+    files = dict(folder.files)
+    figures = study_plots(study, b, Path("plots"), files=files)
+    sha = hashlib.sha256(files["manifest.json"]).hexdigest()
     section = study_report(study, b, command, sha, figures, TARGETS)
-    text = (target / "report.md").read_text()
-    head = text[:text.index(STUDY_MARKER)].rstrip("\n") + "\n" if STUDY_MARKER in text else text
-    write_file_atomically(target / "report.md", (head + "\n" + section).encode())
+    # the whole report is rewritten with the study (head and closed loop of this toolchain)
+    report_files(b, files, folder.functions, command, section, progress=not quiet)
+    codegen.write(replace(folder, files=files), target)
     if not quiet:
         print(study_table(study))
         print()
@@ -200,19 +228,44 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
 
 
 def run_urdf(urdf: str | Path, passive: str, name: str, out: str | Path | None = None,
-             gravity: str | None = None, quiet: bool = False) -> Path:
+             gravity: str | None = None, quiet: bool = False, command: str | None = None
+             ) -> Path:
     """Import ``urdf`` with ``passive`` as its passive joint and generate it as design ``name``
-    (dynamics only: no plan, LQR or controller) into ``out`` (default ``generated/<name>``)."""
-    vector = DEFAULT_GRAVITY if gravity is None else _numbers("--gravity", gravity)
-    if len(vector) != 3:
-        raise ValidationError("--gravity", f"{gravity!r} has {len(vector)} value(s)",
-                              "three comma-separated numbers gx,gy,gz in m/s², in the root "
-                              "link's frame")
+    (dynamics only: no plan, LQR or controller) into ``out`` (default ``generated/<name>``).
+
+    Parameters
+    ----------
+    gravity : str, optional
+        ``"gx,gy,gz"`` in m/s², in the root link's frame (default ``0,0,-9.81``).
+    command : str, optional
+        The command line recorded in ``report.md``.
+
+    Returns
+    -------
+    Path
+        The generated folder.
+    """
+    valid = "three comma-separated numbers gx,gy,gz in m/s², in the root link's frame"
+    vector = DEFAULT_GRAVITY
+    if gravity is not None:
+        fields = gravity.split(",")
+        try:
+            vector = tuple(float(v) for v in fields)
+        except ValueError:
+            raise ValidationError("--gravity", f"{gravity!r} is not a list of numbers",
+                                  valid) from None
+        if len(vector) != 3 or not all(np.isfinite(vector)):
+            raise ValidationError("--gravity", f"{gravity!r} has {len(fields)} field(s)", valid)
+    try:
+        validate.check_identifier("--name", name)
+    except ValidationError as error:
+        raise ValidationError("--name", f"{name!r} is not a valid identifier", "an identifier (letters, digits and '_', "
+                              "not starting with a digit, not a Python keyword)") from error
     chain = chain_from_urdf(urdf, passive, gravity=vector)
     design = make_design(name, chain.robot, description=f"imported from {Path(urdf).name}, "
                          f"passive joint {passive}", source=chain.summary())
-    command = f"pjnn-sym urdf {Path(urdf).name} --passive {passive} --name {name}"
-    return run_design(design, out, quiet, command=command)
+    return run_design(design, out, quiet, command=command or "pjnn-sym " + shlex.join(
+        ["urdf", str(urdf), "--passive", passive, "--name", name]))
 
 
 def _fail(error: PjnnSymError) -> int:
@@ -227,8 +280,10 @@ def design_main(factory: Callable[[], Design], argv: Sequence[str] | None = None
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     parser.add_argument("--at", help="also print the model at a state, e.g. 'q=0,0.1,dq=0,0'")
     args = parser.parse_args(argv)
+    words = list(sys.argv[1:] if argv is None else argv)
+    command = "python " + shlex.join([Path(sys.argv[0]).as_posix()] + words)
     try:
-        run_design(factory(), args.out, args.quiet, args.at)
+        run_design(factory(), args.out, args.quiet, args.at, command=command)
     except PjnnSymError as error:
         sys.exit(_fail(error))
     return 0
@@ -275,9 +330,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                      "0,0,-9.81; write --gravity=-9.81,0,0 when gx is negative)")
     imp.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
+    command = "pjnn-sym " + shlex.join(sys.argv[1:] if argv is None else list(argv))
     try:
         if args.command == "urdf":
-            run_urdf(args.urdf, args.passive, args.name, args.out, args.gravity, args.quiet)
+            run_urdf(args.urdf, args.passive, args.name, args.out, args.gravity, args.quiet,
+                     command)
             return 0
         design = load_design(args.design)
         if args.command == "plot-demo":
@@ -289,7 +346,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"wrote {demo_plot(csv, build(design), out)}")
             return 0
         if args.command == "generate":
-            run_design(design, args.out, args.quiet)
+            run_design(design, args.out, args.quiet, command=command)
         elif args.command == "simulate":
             command = (f"pjnn-sym simulate {Path(args.design).as_posix()} --seeds {args.seeds} "
                        f"--starts {args.starts} --t-end {args.t_end:g}"

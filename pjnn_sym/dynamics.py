@@ -132,8 +132,10 @@ def _link_step(joint: str) -> ca.Function:
     omega, velocity, speed2 = sym("omega", 3), sym("v", 3), sym("speed2")
     rotation, position = sym("R", 3, 3), sym("p", 3)
     q, dq = sym("q"), sym("dq")
-    xyz, placement, axis = sym("xyz", 3), sym("placement", 3, 3), sym("axis", 3)
-    com, inertia, mass, gravity = sym("com", 3), sym("inertia", 3, 3), sym("mass"), sym("g", 3)
+    constants = sym("constants", 31)  # one input: converting one vector per link is the cheap part
+    xyz, axis, com, gravity = constants[0:3], constants[12:15], constants[15:18], constants[28:31]
+    placement = ca.reshape(constants[3:12], 3, 3)
+    inertia, mass = ca.reshape(constants[18:27], 3, 3), constants[27]
     # velocity of the joint origin, in the parent frame, and its squared norm
     lever = ca.cross(omega, xyz)
     speed2_j = speed2 + 2.0 * ca.dot(velocity, lever) + ca.dot(lever, lever)
@@ -162,8 +164,7 @@ def _link_step(joint: str) -> ca.Function:
     kinetic = 0.5 * mass * com_speed2 + 0.5 * ca.dot(omega_l, inertia @ omega_l)
     potential = -mass * ca.dot(gravity, position_l + rotation_l @ com)
     step = ca.Function(f"link_step_{joint}",
-                       [omega, velocity, speed2, rotation, position, q, dq, xyz, placement, axis,
-                        com, inertia, mass, gravity],
+                       [omega, velocity, speed2, rotation, position, q, dq, constants],
                        [omega_l, velocity_l, speed2_l, rotation_l, position_l, kinetic,
                         potential])
     _LINK_STEPS[joint] = step
@@ -189,12 +190,12 @@ def _kinematics(robot: Robot, q: ca.SX, dq: ca.SX) -> tuple[ca.SX, ca.SX]:
     omega, velocity, speed2 = ca.SX.zeros(3, 1), ca.SX.zeros(3, 1), ca.SX(0)  # base: at rest
     rotation, position = ca.SX.eye(3), ca.SX.zeros(3, 1)  # world pose of the parent frame
     kinetic, potential = ca.SX(0), ca.SX(0)
-    gravity = _clean(robot.gravity)
     for i, link in enumerate(robot.links):
+        constants = _clean(np.concatenate([
+            link.origin_xyz, rpy_matrix(link.origin_rpy).ravel(order="F"), link.axis, link.com,
+            np.array(link.inertia).ravel(order="F"), [link.mass], robot.gravity]))
         omega, velocity, speed2, rotation, position, k_i, v_i = _link_step(link.joint)(
-            omega, velocity, speed2, rotation, position, q[i], dq[i], _clean(link.origin_xyz),
-            _clean(rpy_matrix(link.origin_rpy)), _clean(link.axis), _clean(link.com),
-            _clean(link.inertia), float(link.mass), gravity)
+            omega, velocity, speed2, rotation, position, q[i], dq[i], constants)
         kinetic = kinetic + k_i
         potential = potential + v_i
     return kinetic, potential

@@ -101,17 +101,18 @@ def gains_from_parts(n_a: int) -> ca.Function:
     planar 8-link chain 193 KiB of C less); the tests check it against :func:`ideal_gains`.
     """
     n = n_a + 1
-    M, C = ca.SX.sym("M", n, n), ca.SX.sym("C", n, n)
-    g = ca.SX.sym("g", n)
-    M_d, K_d, C_d = (ca.SX.sym(label, n_a, n_a) for label in ("Md", "Kd", "Cd"))
+    # MX: the products and the LDLᵀ solves by M_d are generated as loops, not unrolled
+    M, C = ca.MX.sym("M", n, n), ca.MX.sym("C", n, n)
+    g = ca.MX.sym("g", n)
+    M_d, K_d, C_d = (ca.MX.sym(label, n_a, n_a) for label in ("Md", "Kd", "Cd"))
     M_a, M_ab, M_ba, M_b = M[:n_a, :n_a], M[:n_a, n_a], M[n_a, :n_a], M[n_a, n_a]
     calM = M_a - M_ab @ M_ba / M_b  # (6), (8): 𝓜 = S_b
-    calS = ca.horzcat(ca.SX.eye(n_a), -M_ab / M_b)  # (8), ERRATA: 𝓢 = [I, -M_ab/M_b]
+    calS = ca.horzcat(ca.MX.eye(n_a), -M_ab / M_b)  # (8), ERRATA: 𝓢 = [I, -M_ab/M_b]
     calC = calS @ C  # (8)
-    A_m = spd_solve(M_d, ca.horzcat(K_d, C_d))  # -[A_m1, A_m2] of (14)
+    A_m = ca.solve(M_d, ca.horzcat(K_d, C_d), "ldl")  # -[A_m1, A_m2] of (14)
     K = ca.horzcat(-calM @ A_m[:, :n_a], calC[:, :n_a] - calM @ A_m[:, n_a:])  # (26)
-    L = ca.horzcat(ca.SX.zeros(n_a, 1), calC[:, n_a])  # (27)
-    T = spd_solve(M_d, calM).T  # (27): 𝓜 M_d⁻¹
+    L = ca.horzcat(ca.MX.zeros(n_a, 1), calC[:, n_a])  # (27)
+    T = ca.solve(M_d, calM, "ldl").T  # (27): 𝓜 M_d⁻¹
     G = calS @ g  # (26): 𝓖
     return ca.Function("ideal_gains_from_parts", [M, C, g, M_d, K_d, C_d],
                        [ca.densify(x) for x in (K, L, T, G)],

@@ -109,10 +109,10 @@ def partition(dynamics: Dynamics, samples: int = 64, seed: int = 2) -> Partition
     calC_a, calC_b = calC[:, a], calC[:, n - 1]
     calG = calS @ g  # (8)
     zero_a, eye_a = ca.SX.zeros(n - 1, n - 1), ca.SX.eye(n - 1)
-    A_a = ca.vertcat(ca.horzcat(zero_a, eye_a),
-                     ca.horzcat(zero_a, -spd_solve(calM, calC_a)))  # (12)
+    solved = spd_solve(calM, ca.horzcat(calC_a, calC_b))  # 𝓜⁻¹ [𝓒_a, 𝓒_b], one factorisation
+    A_a = ca.vertcat(ca.horzcat(zero_a, eye_a), ca.horzcat(zero_a, -solved[:, :n - 1]))  # (12)
     A_b = ca.vertcat(ca.SX.zeros(n - 1, 2),
-                     ca.horzcat(ca.SX.zeros(n - 1, 1), -spd_solve(calM, calC_b)))  # (12)
+                     ca.horzcat(ca.SX.zeros(n - 1, 1), -solved[:, n - 1]))  # (12)
     B = ca.vertcat(zero_a, eye_a)  # (12)
     qbar_a = ca.vertcat(d.q[a], d.dq[a])
     qbar_b = ca.vertcat(d.q[n - 1], d.dq[n - 1])

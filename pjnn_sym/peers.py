@@ -65,7 +65,21 @@ def plan_force(b) -> np.ndarray:
 
 
 def zero_order_hold(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
-    """``A_d = e^{A dt}``, ``B_d = ∫_0^dt e^{A s} ds B`` from one exponential of ``[[A, B], [0, 0]]``."""
+    """The zero-order-hold discretisation of ``ẋ = A x + B u`` over ``dt``.
+
+    Parameters
+    ----------
+    A : (n, n) array
+    B : (n, m) array
+    dt : float
+        Sampling period (s).
+
+    Returns
+    -------
+    A_d, B_d : arrays
+        ``A_d = e^{A dt}``, ``B_d = ∫_0^dt e^{A s} ds B``, from one exponential of
+        ``[[A, B], [0, 0]] dt``.
+    """
     n, m = B.shape
     block = np.zeros((n + m, n + m))
     block[:n, :n], block[:n, n:] = A * dt, B * dt

@@ -95,6 +95,18 @@ class Posture:
     kd: float
 
     def v_0(self, q_a: ca.SX, dq_a: ca.SX) -> ca.SX:
+        """The posture acceleration ``v_0`` (before the projection of (46)).
+
+        Parameters
+        ----------
+        q_a, dq_a : SX ((n-1)×1)
+            Actuated positions and velocities.
+
+        Returns
+        -------
+        SX ((n-1)×1)
+            ``-kp (q_a,i - home_i) - kd q̇_a,i`` where ``home_i`` is given, else 0.
+        """
         terms = [0.0 if h is None else -self.kp * (q_a[i] - h) - self.kd * dq_a[i]
                  for i, h in enumerate(self.home)]
         return ca.vertcat(*terms)

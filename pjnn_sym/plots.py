@@ -17,14 +17,19 @@ from .fileio import write_file_atomically  # noqa: E402
 from .pipeline import Build  # noqa: E402
 
 
-def _save(figure, path: Path) -> None:
-    """Write a PNG atomically (rendered in memory, then written by a rename)."""
+def _save(figure, path: Path, files: dict | None = None) -> None:
+    """Render a PNG in memory; store it in ``files`` under ``plots/<name>`` (to be written with
+    the rest of a generated folder, atomically) or, without ``files``, write it to ``path`` by a
+    rename."""
     buffer = io.BytesIO()
     try:
         figure.savefig(buffer, format="png", dpi=110, metadata={"Software": None})
     finally:
         plt.close(figure)
-    write_file_atomically(path, buffer.getvalue())
+    if files is None:
+        write_file_atomically(path, buffer.getvalue())
+    else:
+        files[f"plots/{Path(path).name}"] = buffer.getvalue()
 
 
 def _finish(figure, axes, titles, suptitle: str) -> None:
@@ -38,8 +43,9 @@ def _finish(figure, axes, titles, suptitle: str) -> None:
     figure.tight_layout()
 
 
-def design_plots(b: Build, folder: str | os.PathLike) -> list[Path]:
-    """``lqr_gains.png`` (K_d, C_d, F_η against t) and ``plan.png`` into ``folder``."""
+def design_plots(b: Build, folder: str | os.PathLike, files: dict | None = None) -> list[Path]:
+    """``lqr_gains.png`` (K_d, C_d, F_η against t) and ``plan.png`` into ``folder`` (or into
+    ``files`` as ``plots/<name>``, see :func:`_save`)."""
     if b.lqr is None:
         return []
     folder = Path(folder)
@@ -55,7 +61,7 @@ def design_plots(b: Build, folder: str | os.PathLike) -> list[Path]:
     _finish(figure, axes, ("K_d(t)  (22)", "C_d(t)  (22)", "F_η(t)  (22)"),
             f"{b.design.name}: finite-horizon LQR of the reference model")
     lqr_path = folder / "lqr_gains.png"
-    _save(figure, lqr_path)
+    _save(figure, lqr_path, files)
 
     figure, axes = plt.subplots(3, 1, sharex=True, figsize=(7, 7))
     axes[0].plot(plan.t, plan.q_bd, "k--", label=f"q_bd (target of {names[-1]})")
@@ -67,7 +73,7 @@ def design_plots(b: Build, folder: str | os.PathLike) -> list[Path]:
                            "planned accelerations v* (46)"),
             f"{b.design.name}: nominal noise-free plan")
     plan_path = folder / "plan.png"
-    _save(figure, plan_path)
+    _save(figure, plan_path, files)
     return [lqr_path, plan_path]
 
 
@@ -83,7 +89,7 @@ def _band(axis, t, values, key, label):
 
 
 def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study",
-                title: str = "tracking study") -> list[Path]:
+                title: str = "tracking study", files: dict | None = None) -> list[Path]:
     """The tracking study's figures (``<prefix>_*.png``) into ``folder``; returns their paths.
 
     ``study_pole.png``: the passive joint against its target (HONN paths, median and 5–95 %
@@ -119,7 +125,7 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
         axis.set_ylabel(ylabel)
         _finish(figure, [axis], [heading], f"{b.design.name}: {title}")
         path = folder / f"{prefix}_{name}"
-        _save(figure, path)
+        _save(figure, path, files)
         out.append(path)
 
     if "honn" in standing:
@@ -182,7 +188,7 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
             f"{b.design.name}: {title}, tracking error q_b - q_bd, paths that stayed up "
             "(grey: evaluation window)")
     path = folder / f"{prefix}_tracking_band.png"
-    _save(figure, path)
+    _save(figure, path, files)
     out.append(path)
 
     settling = {k: rows(k, study.metrics[k].settling) for k in matched
@@ -200,7 +206,7 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
         figure.suptitle(f"{b.design.name}: {title}, finite-time attractiveness, measured")
         figure.tight_layout()
         path = folder / f"{prefix}_settling.png"
-        _save(figure, path)
+        _save(figure, path, files)
         out.append(path)
     return out
 

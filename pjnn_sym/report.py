@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import hashlib
 import re
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
+from .errors import VerificationError
 from .partition import BLOCK_NAMES
 from .pipeline import Build
 
@@ -67,7 +70,7 @@ def _inline_constants(definitions: list[str], body: str) -> tuple[list[str], str
 
 def format_symbolic(label: str, note: str, expr: ca.SX) -> str:
     """One matrix as text: its named common subexpressions, then the matrix."""
-    definitions, body = _inline_constants(*_split_definitions(str(expr)))
+    definitions, body = _inline_constants(*_split_definitions(str(ca.cse(expr))))
     lines = [f"{label}  [{note}]  ({expr.size1()}x{expr.size2()})"]
     lines += [f"    {line}" for line in _STRUCTURAL_ZERO.sub("0", body).splitlines()]
     if definitions:
@@ -139,6 +142,53 @@ def _riccati_second_method(lqr) -> float:
                          method="DOP853", rtol=1e-11, atol=1e-12)
     P0 = solution.y[:, -1].reshape(size, size)
     return float(np.max(np.abs(lqr.P[0] - P0)) / np.max(np.abs(P0)))
+
+
+def require_bounds(rows: list[tuple[str, str, float, str]]) -> None:
+    """Raise :class:`~pjnn_sym.errors.VerificationError` if a row with a numeric bound
+    (``<= x`` or ``>= x``) is outside it."""
+    for stage, check, value, bound in rows:
+        match = re.match(r"(<=|>=) ([0-9.e+-]+)", bound)
+        if match and not (value <= float(match.group(2)) if match.group(1) == "<="
+                          else value >= float(match.group(2))):
+            raise VerificationError(f"{stage}: {check} is {value:.3g}, outside its bound {bound}; "
+                                    "nothing was written")
+
+
+def generated_c_row(name: str, files: dict, functions, samples: int = 20, seed: int = 6
+                    ) -> tuple[str, str, float, str]:
+    """The code-generation row: the generated C (``files[<name>.c]``) compiled with the C
+    compiler (``$CC`` or ``cc``) into a shared library, loaded by ``casadi.external`` and
+    compared with every exported CasADi Function at ``samples`` seeded inputs (worst relative
+    difference). Without a compiler the row says so (measured NaN, not checked)."""
+    import os
+    import shutil
+    import subprocess
+    import tempfile
+
+    compiler = os.environ.get("CC", "cc")
+    if shutil.which(compiler) is None:
+        return ("codegen", "generated C vs the CasADi Functions", float("nan"),
+                f"not checked: no C compiler {compiler!r}")
+    rng = np.random.default_rng(seed)
+    worst = 0.0
+    with tempfile.TemporaryDirectory() as scratch:
+        source, library = Path(scratch, f"{name}.c"), Path(scratch, f"lib{name}.so")
+        source.write_bytes(files[f"{name}.c"])
+        subprocess.run([compiler, "-O1", "-fPIC", "-shared", str(source), "-o", str(library),
+                        "-lm"], check=True, capture_output=True)
+        for fn in functions:
+            compiled = ca.external(fn.name(), str(library))
+            for _ in range(samples):
+                args = [rng.normal(size=fn.size_in(i)) for i in range(fn.n_in())]
+                args = [ca.DM(a) for a in args]
+                for ours, theirs in zip(compiled.call(args), fn.call(args)):
+                    ours, theirs = np.array(ours), np.array(theirs)
+                    scale = max(float(np.max(np.abs(theirs))), 1e-300) if theirs.size else 1.0
+                    if theirs.size and np.all(np.isfinite(theirs)):
+                        worst = max(worst, float(np.max(np.abs(ours - theirs))) / scale)
+    return ("codegen", f"generated C vs the CasADi Functions ({len(functions)} functions, "
+            f"{samples} seeded inputs each)", worst, "<= 1e-12")
 
 
 def verification_rows(b: Build) -> list[tuple[str, str, float, str]]:
@@ -242,19 +292,34 @@ def study_checks(study, targets: dict) -> list[tuple[str, bool, str]]:
     ]
 
 
-STUDY_MARKER = "<!-- tracking study: written by pjnn-sym simulate, kept while the design is -->"
+STUDY_MARKER = "<!-- tracking study:"  # the start of the study section's first line
+
+
+def toolchain_id() -> str:
+    """The first 12 hex digits of the SHA-256 of pjnn_sym's sources: a study written by other
+    code (a changed peer, say) is not kept, even for the same manifest."""
+    digest = hashlib.sha256()
+    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
+        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:12]
+
+
+def study_marker() -> str:
+    """The first line of a tracking-study section written by this toolchain."""
+    return (f"{STUDY_MARKER} written by pjnn-sym simulate with pjnn_sym sources "
+            f"{toolchain_id()}; kept while the design and the sources are unchanged -->")
 
 
 def study_report(study, b: Build, command: str, manifest_sha256: str, figures: list,
                  targets: dict) -> str:
     """The tracking-study section of ``report.md`` (numbers to 3 significant digits), starting
-    with :data:`STUDY_MARKER`."""
+    with :func:`study_marker`."""
     sc = study.scenario
     cfg = b.design.controller
     c = b.controller
     mismatch = ", ".join(f"{k} {v * 100:+g} %" for k, v in sc.mismatch) or "none (nominal plant)"
     lines = [
-        STUDY_MARKER,
+        study_marker(),
         "## Tracking study",
         "",
         f"Written by `{command}` for the design whose `manifest.json` has SHA-256 "
@@ -373,8 +438,8 @@ def _symbolic_blocks(b: Build) -> list[str]:
 
 
 def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
-                  closed_loop=None, closed_loop_figures: list = (), study_section: str = ""
-                  ) -> str:
+                  closed_loop=None, closed_loop_figures: list = (), study_section: str = "",
+                  rows: list | None = None) -> str:
     """``report.md`` of a design: parameters, derived matrices, the verification of every stage,
     the offline design's plots, a short closed loop, and the tracking study if one was run.
 
@@ -384,6 +449,9 @@ def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
         The design run's own closed loop (nominal plant, the design's noise, one seed).
     study_section : str
         The section ``pjnn-sym simulate`` wrote (kept while the manifest is the same).
+    rows : list, optional
+        The verification rows (default :func:`verification_rows`; the design run adds the
+        generated C's, :func:`generated_c_row`).
     """
     design, robot = b.design, b.design.robot
     lines = [
@@ -392,9 +460,8 @@ def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
         f"{design.description}." if design.description else "",
         "",
         f"Written by `{command}` for the design whose `manifest.json` has SHA-256 "
-        f"`{manifest_sha256}` (a test fails when this report is stale). The generated C is "
-        "checked against the same CasADi Functions by the test suite (`tests/test_codegen.py`, "
-        "`tests/test_deploy.py`).",
+        f"`{manifest_sha256}`; for the designs shipped with pjnn_sym a test fails when the "
+        "report is stale.",
         "",
         "## Robot",
         "",
@@ -422,10 +489,11 @@ def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
     lines += "\n\n".join(_symbolic_blocks(b)).splitlines()
     lines += ["```", "", "</details>", "", "## Verification", "",
               f"Measured at {b.properties.samples} seeded states (dynamics) and "
-              f"{b.partition_report.samples} (partition); a failed check stops the pipeline.",
+              f"{b.partition_report.samples} (partition). A check with a numeric bound that "
+              "fails stops the run before anything is written; the others are measurements.",
               "", "| stage | check | measured | bound |", "|---|---|---|---|"]
     lines += [f"| {stage} | {_cell(name)} | {value:.2g} | {_cell(bound)} |"
-              for stage, name, value, bound in verification_rows(b)]
+              for stage, name, value, bound in (verification_rows(b) if rows is None else rows)]
     lines += [""]
     if b.lqr is None:
         lines += ["## Reference design", "",

@@ -22,7 +22,8 @@ def check_identifier(name: str, value: object) -> str:
     """A C- and Python-safe identifier (used for design, link and joint names)."""
     if not isinstance(value, str) or not _IDENTIFIER.match(value) or keyword.iskeyword(value):
         raise ValidationError(name, f"{value!r} is not a valid identifier",
-                              "letters, digits and '_', not starting with a digit")
+                              "letters, digits and '_', not starting with a digit, not a "
+                              "Python keyword")
     return value
 
 

@@ -160,12 +160,13 @@ def test_regeneration_reproduces_committed_folder(builds, name):
 def test_design_script_is_deterministic_across_processes(tmp_path):
     """Two runs of a design script, with different hash seeds, write identical bytes."""
     outputs = []
+    out = tmp_path / "run"  # the same command line both times (report.md records it)
     for seed in ("1", "2"):
-        out = tmp_path / f"run{seed}"
         env = dict(os.environ, PYTHONHASHSEED=seed)
         subprocess.run([sys.executable, str(design_path("pendubot")), "--out", str(out),
                         "--quiet"], check=True, env=env, cwd=tmp_path)
-        outputs.append({p.name: p.read_bytes() for p in sorted(out.iterdir())})
+        outputs.append({p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.is_file()})
+        shutil.rmtree(out)
     assert outputs[0] == outputs[1]
 
 

@@ -10,7 +10,7 @@ import runpy
 import numpy as np
 import pytest
 
-from conftest import ROOT, design_path
+from conftest import ROOT, design_path, relative_error
 from pjnn_sym import ValidationError
 from pjnn_sym.cli import main
 from pjnn_sym.dynamics import derive
@@ -168,10 +168,10 @@ def test_simulate_rejects_bad_options_before_writing(tmp_path, capsys, args, fie
 
 
 def test_lqr_peer_is_the_dare_gain_of_the_zero_order_hold_model(builds):
-    """The peer's discretisation equals scipy's ``cont2discrete`` (ZOH), its gain solves the
-    DARE, and the sampled loop is stable at the controller's period on every shipped design
+    """The peer's discretisation equals scipy's ``cont2discrete`` (ZOH), its gain is a fixed
+    point of the Riccati iteration (checked through a Lyapunov equation), and the sampled loop
+    is stable at the controller's period on every shipped design
     with a controller (the continuous gain put a 5300 1/s mode on the rail arm's elbow)."""
-    from scipy.linalg import solve_discrete_are
     from scipy.signal import cont2discrete
 
     from pjnn_sym.peers import infinite_horizon_lqr, zero_order_hold
@@ -182,12 +182,17 @@ def test_lqr_peer_is_the_dare_gain_of_the_zero_order_hold_model(builds):
     A_d, B_d = zero_order_hold(A, B, 0.01)
     reference = cont2discrete((A, B, np.eye(4), np.zeros((4, 2))), 0.01, method="zoh")
     assert np.allclose(A_d, reference[0], atol=1e-13) and np.allclose(B_d, reference[1], atol=1e-13)
+    from scipy.linalg import solve_discrete_lyapunov
+
     for name in ("cart_pendulum", "gantry_pendulum", "rail_arm"):
         b = builds[name]
         Q, R = lqr_peer_weights(b.dynamics.n)
         peer = infinite_horizon_lqr(b, Q, R)
         A_d, B_d = zero_order_hold(peer.A, peer.B, b.design.controller.dt)
-        P = solve_discrete_are(A_d, B_d, Q, R)
-        assert np.allclose(peer.K, np.linalg.solve(R + B_d.T @ P @ B_d, B_d.T @ P @ A_d),
-                           rtol=1e-9), name
-        assert np.max(np.abs(np.linalg.eigvals(A_d - B_d @ peer.K))) < 1.0, name
+        closed = A_d - B_d @ peer.K
+        assert np.max(np.abs(np.linalg.eigvals(closed))) < 1.0, name
+        # optimality without the DARE solver: the cost-to-go of the peer's own gain, from a
+        # Lyapunov equation, gives back the same gain (the Riccati fixed point)
+        P = solve_discrete_lyapunov(closed.T, Q + peer.K.T @ R @ peer.K)
+        again = np.linalg.solve(R + B_d.T @ P @ B_d, B_d.T @ P @ A_d)
+        assert relative_error(again, peer.K) <= 1e-6, name

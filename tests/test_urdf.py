@@ -393,7 +393,7 @@ def test_urdf_command_writes_the_generated_folder(tmp_path):
 @pytest.mark.parametrize("arguments, message", [
     (["--passive", "bob_joint"], "pjnn-sym: error: passive: 'bob_joint' is a fixed joint of"),
     (["--passive", "swing", "--gravity", "0,-9.81"],
-     "pjnn-sym: error: --gravity: '0,-9.81' has 2 value(s)"),
+     "pjnn-sym: error: --gravity: '0,-9.81' has 2 field(s)"),
 ])
 def test_urdf_command_errors_are_one_line_messages(tmp_path, capsys, arguments, message):
     assert main(["urdf", str(GANTRY3), *arguments, "--name", "urdf_test",

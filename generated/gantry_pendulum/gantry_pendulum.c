@@ -51,28 +51,15 @@ extern "C" {
 /* Add prefix to internal symbols */
 #define casadi_c0 CASADI_PREFIX(c0)
 #define casadi_c1 CASADI_PREFIX(c1)
-#define casadi_c10 CASADI_PREFIX(c10)
 #define casadi_c2 CASADI_PREFIX(c2)
-#define casadi_c3 CASADI_PREFIX(c3)
-#define casadi_c4 CASADI_PREFIX(c4)
-#define casadi_c5 CASADI_PREFIX(c5)
-#define casadi_c6 CASADI_PREFIX(c6)
-#define casadi_c7 CASADI_PREFIX(c7)
-#define casadi_c8 CASADI_PREFIX(c8)
-#define casadi_c9 CASADI_PREFIX(c9)
 #define casadi_clear CASADI_PREFIX(clear)
 #define casadi_clear_casadi_int CASADI_PREFIX(clear_casadi_int)
 #define casadi_copy CASADI_PREFIX(copy)
-#define casadi_dot CASADI_PREFIX(dot)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
-#define casadi_f13 CASADI_PREFIX(f13)
-#define casadi_f14 CASADI_PREFIX(f14)
-#define casadi_f15 CASADI_PREFIX(f15)
-#define casadi_f16 CASADI_PREFIX(f16)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -81,18 +68,29 @@ extern "C" {
 #define casadi_f7 CASADI_PREFIX(f7)
 #define casadi_f8 CASADI_PREFIX(f8)
 #define casadi_f9 CASADI_PREFIX(f9)
+#define casadi_fill CASADI_PREFIX(fill)
 #define casadi_flip CASADI_PREFIX(flip)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_fmin CASADI_PREFIX(fmin)
 #define casadi_interpn CASADI_PREFIX(interpn)
 #define casadi_interpn_interpolate CASADI_PREFIX(interpn_interpolate)
 #define casadi_interpn_weights CASADI_PREFIX(interpn_weights)
+#define casadi_ldl CASADI_PREFIX(ldl)
+#define casadi_ldl_solve CASADI_PREFIX(ldl_solve)
+#define casadi_ldl_trs CASADI_PREFIX(ldl_trs)
 #define casadi_low CASADI_PREFIX(low)
+#define casadi_mtimes CASADI_PREFIX(mtimes)
 #define casadi_mtimes_dense CASADI_PREFIX(mtimes_dense)
-#define casadi_norm_2 CASADI_PREFIX(norm_2)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s10 CASADI_PREFIX(s10)
+#define casadi_s11 CASADI_PREFIX(s11)
+#define casadi_s12 CASADI_PREFIX(s12)
+#define casadi_s13 CASADI_PREFIX(s13)
+#define casadi_s14 CASADI_PREFIX(s14)
+#define casadi_s15 CASADI_PREFIX(s15)
+#define casadi_s16 CASADI_PREFIX(s16)
+#define casadi_s17 CASADI_PREFIX(s17)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -119,7 +117,161 @@ extern "C" {
   #endif
 #endif
 
-casadi_real casadi_sq(casadi_real x) { return x*x;}
+void casadi_clear(casadi_real* x, casadi_int n) {
+  (void)x; (void)n;
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = 0;
+  }
+}
+
+void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
+    const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
+  casadi_int i, j, k;
+  if (tr) {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<ncol_x; ++j) {
+        for (k=0; k<nrow_x; ++k) {
+          z[j + i*ncol_x] += x[k + j*nrow_x] * y[k + i*nrow_x];
+        }
+      }
+    }
+  } else {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<nrow_x; ++j) {
+        for (k=0; k<ncol_x; ++k) {
+          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
+        }
+      }
+    }
+  }
+}
+
+void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+  (void)x; (void)n; (void)y;
+  casadi_int i;
+  if (y) {
+    if (x) {
+      for (i=0; i<n; ++i) *y++ = *x++;
+    } else {
+      for (i=0; i<n; ++i) *y++ = (casadi_real)0.;
+    }
+  }
+}
+
+void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
+                const casadi_int* sp_lt, casadi_real* lt, casadi_real* d, const casadi_int* p, casadi_real* w) {
+  const casadi_int *lt_colind, *lt_row, *a_colind, *a_row;
+  casadi_int n, r, c, c1, k, k2;
+  n=sp_lt[1];
+  lt_colind=sp_lt+2; lt_row=sp_lt+2+n+1;
+  a_colind=sp_a+2; a_row=sp_a+2+n+1;
+  for (r=0; r<n; ++r) w[r] = 0;
+  for (c=0; c<n; ++c) {
+    c1 = p[c];
+    for (k=a_colind[c1]; k<a_colind[c1+1]; ++k) w[a_row[k]] = a[k];
+    for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) lt[k] = w[p[lt_row[k]]];
+    d[c] = w[p[c]];
+    for (k=a_colind[c1]; k<a_colind[c1+1]; ++k) w[a_row[k]] = 0;
+  }
+  for (c=0; c<n; ++c) {
+    for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) {
+      r = lt_row[k];
+      for (k2=lt_colind[r]; k2<lt_colind[r+1]; ++k2) {
+        lt[k] -= lt[k2] * w[lt_row[k2]];
+      }
+      w[r] = lt[k];
+      lt[k] /= d[r];
+      d[c] -= w[r]*lt[k];
+    }
+    for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) w[lt_row[k]] = 0;
+  }
+}
+void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casadi_real* x, casadi_int tr) {
+  (void)sp_r; (void)nz_r; (void)x; (void)tr;
+  casadi_int ncol, c, k;
+  const casadi_int *colind, *row;
+  ncol=sp_r[1];
+  colind=sp_r+2; row=sp_r+2+ncol+1;
+  if (tr) {
+    for (c=0; c<ncol; ++c) {
+      for (k=colind[c]; k<colind[c+1]; ++k) {
+        x[c] -= nz_r[k]*x[row[k]];
+      }
+    }
+  } else {
+    for (c=ncol-1; c>=0; --c) {
+      for (k=colind[c+1]-1; k>=colind[c]; --k) {
+        x[row[k]] -= nz_r[k]*x[c];
+      }
+    }
+  }
+}
+void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* sp_lt, const casadi_real* lt,
+                      const casadi_real* d, const casadi_int* p, casadi_real* w) {
+  casadi_int i, k;
+  casadi_int n = sp_lt[1];
+  for (k=0; k<nrhs; ++k) {
+    for (i=0; i<n; ++i) w[i] = x[p[i]];
+    casadi_ldl_trs(sp_lt, lt, w, 1);
+    for (i=0; i<n; ++i) w[i] /= d[i];
+    casadi_ldl_trs(sp_lt, lt, w, 0);
+    for (i=0; i<n; ++i) x[p[i]] = w[i];
+    x += n;
+  }
+}
+
+void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
+  (void)x; (void)n; (void)alpha;
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = alpha;
+  }
+}
+
+void casadi_mtimes(const casadi_real* x, const casadi_int* sp_x, const casadi_real* y, const casadi_int* sp_y, casadi_real* z, const casadi_int* sp_z, casadi_real* w, casadi_int tr) {
+  (void)x; (void)sp_x; (void)y; (void)sp_y; (void)z; (void)sp_z; (void)w; (void)tr;
+  casadi_int ncol_x, ncol_y, ncol_z, cc;
+  const casadi_int *colind_x, *row_x, *colind_y, *row_y, *colind_z, *row_z;
+  ncol_x = sp_x[1];
+  colind_x = sp_x+2; row_x = sp_x + 2 + ncol_x+1;
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2; row_y = sp_y + 2 + ncol_y+1;
+  ncol_z = sp_z[1];
+  colind_z = sp_z+2; row_z = sp_z + 2 + ncol_z+1;
+  if (tr) {
+    for (cc=0; cc<ncol_z; ++cc) {
+      casadi_int kk;
+      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
+        w[row_y[kk]] = y[kk];
+      }
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        casadi_int kk1;
+        casadi_int rr = row_z[kk];
+        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
+          z[kk] += x[kk1] * w[row_x[kk1]];
+        }
+      }
+    }
+  } else {
+    for (cc=0; cc<ncol_y; ++cc) {
+      casadi_int kk;
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        w[row_z[kk]] = z[kk];
+      }
+      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
+        casadi_int kk1;
+        casadi_int rr = row_y[kk];
+        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
+          w[row_x[kk1]] += x[kk1]*y[kk];
+        }
+      }
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        z[kk] = w[row_z[kk]];
+      }
+    }
+  }
+}
 
 casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int ng, casadi_int lookup_mode) {
   (void)x; (void)grid; (void)ng; (void)lookup_mode;
@@ -216,14 +368,6 @@ casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
   return 0;
 }
 
-void casadi_clear(casadi_real* x, casadi_int n) {
-  (void)x; (void)n;
-  casadi_int i;
-  if (x) {
-    for (i=0; i<n; ++i) *x++ = 0;
-  }
-}
-
 void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
   (void)x; (void)n;
   casadi_int i;
@@ -269,52 +413,7 @@ casadi_real casadi_fmin(casadi_real x, casadi_real y) {
 #endif
 }
 
-void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
-  (void)x; (void)n; (void)y;
-  casadi_int i;
-  if (y) {
-    if (x) {
-      for (i=0; i<n; ++i) *y++ = *x++;
-    } else {
-      for (i=0; i<n; ++i) *y++ = (casadi_real)0.;
-    }
-  }
-}
-
-void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
-    const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
-  casadi_int i, j, k;
-  if (tr) {
-    for (i=0; i<ncol_y; ++i) {
-      for (j=0; j<ncol_x; ++j) {
-        for (k=0; k<nrow_x; ++k) {
-          z[j + i*ncol_x] += x[k + j*nrow_x] * y[k + i*nrow_x];
-        }
-      }
-    }
-  } else {
-    for (i=0; i<ncol_y; ++i) {
-      for (j=0; j<nrow_x; ++j) {
-        for (k=0; k<ncol_x; ++k) {
-          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
-        }
-      }
-    }
-  }
-}
-
-casadi_real casadi_dot(casadi_int n, const casadi_real* x, const casadi_real* y) {
-  (void)n; (void)x; (void)y;
-  casadi_int i;
-  casadi_real r = 0;
-  for (i=0; i<n; ++i) r += *x++ * *y++;
-  return r;
-}
-
-casadi_real casadi_norm_2(casadi_int n, const casadi_real* x) {
-  (void)n; (void)x;
-  return CASADI_REAL_FN(sqrt)(casadi_dot(n, x, x));
-}
+casadi_real casadi_sq(casadi_real x) { return x*x;}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void gantry_pendulum_casadi_version(int* major, int* minor, int* patch) {
@@ -329,14 +428,29 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_casadi_real_size(void) { return (int) s
 static const casadi_int casadi_s0[3] = {3, 1, 1};
 static const casadi_int casadi_s1[3] = {3, 3, 1};
 static const casadi_int casadi_s2[3] = {2, 1, 1};
-static const casadi_int casadi_s3[3] = {2, 2, 1};
-static const casadi_int casadi_s4[3] = {2, 4, 1};
-static const casadi_int casadi_s5[1] = {2};
-static const casadi_int casadi_s6[2] = {0, 4401};
-static const casadi_int casadi_s7[3] = {1, 1, 1};
-static const casadi_int casadi_s8[3] = {392, 1, 1};
-static const casadi_int casadi_s9[2] = {0};
-static const casadi_int casadi_s10[3] = {6, 1, 1};
+static const casadi_int casadi_s3[9] = 
+  {2, 2, 0, 2, 4, 0, 1, 0,
+  1};
+static const casadi_int casadi_s4[6] = {2, 2, 0, 0, 1, 0};
+static const casadi_int casadi_s5[2] = {0, 1};
+static const casadi_int casadi_s6[12] = 
+  {2, 3, 0, 2, 4, 6, 0, 1,
+  0, 1, 0, 1};
+static const casadi_int casadi_s7[15] = 
+  {3, 3, 0, 3, 6, 9, 0, 1,
+  2, 0, 1, 2, 0, 1, 2};
+static const casadi_int casadi_s8[10] = 
+  {2, 3, 0, 1, 2, 4, 0, 1,
+  0, 1};
+static const casadi_int casadi_s9[6] = {2, 1, 0, 2, 0, 1};
+static const casadi_int casadi_s10[7] = {3, 1, 0, 3, 0, 1, 2};
+static const casadi_int casadi_s11[3] = {2, 2, 1};
+static const casadi_int casadi_s12[3] = {2, 4, 1};
+static const casadi_int casadi_s13[1] = {1};
+static const casadi_int casadi_s14[2] = {0, 4401};
+static const casadi_int casadi_s15[3] = {1, 1, 1};
+static const casadi_int casadi_s16[3] = {392, 1, 1};
+static const casadi_int casadi_s17[3] = {6, 1, 1};
 
 static const casadi_real casadi_c0[70416] = 
   {3.1622776600000002e+01, 0., 0., 3.1622776600000002e+01, 7.9527072880000009e+00, 0., 0., 7.9527072880000009e+00,
@@ -9743,106 +9857,41 @@ static const casadi_real casadi_c2[392] =
   -4.1169000000000005e-05, 5.4701295599999999e-01, -3.7851710000000004e-03, -2.4836160000000001e-03, 1.4346331170000002e+00, -3.6135210000000002e-03, -2.0568070000000003e-03, 7.0187420000000006e-03,
   5.2875680000000003e-03, -1.6249720000000001e-03, -4.5003290000000000e-03, 3.8936042200000004e-01, -3.6010000000000003e-06, -3.2118010000000002e-03, 9.0080793000000006e-02, 1.1235210000000002e-03,
   3.1616390000000004e-03, 2.0948340000000003e-02, 3.1941690000000002e-03, 5.8949100000000004e-04, -3.9135751420000005e+00, -3.9489307200000001e-01, 9.3396100000000008e-04, -1.4571594660000000e+00};
-static const casadi_real casadi_c3[4] = {1., 0., 0., 1.};
-static const casadi_real casadi_c4[120] = 
-  {-1.1660906410000000e+02, -9.0999999999999993e-06, -8.1000000000000004e-06, -6.1682139999999996e-01, -5.1600000000000001e-05, -8.5300000000000000e-05, 8.2299999999999995e-05, 4.3500000000000000e-05,
-  -3.6099999999999997e-05, -2.7600000000000000e-05, -4.7634250000000000e-01, 8.1859999999999995e-04, 2.2840000000000000e-04, -2.9480000000000001e-04, 4.0249999999999997e-04, 3.5574867999999999e+00,
-  -9.0999999999999993e-06, -8.1000000000000004e-06, -6.1682009999999998e-01, -5.1600000000000001e-05, -8.4099999999999998e-05, 8.2299999999999995e-05, 4.3500000000000000e-05, -3.6099999999999997e-05,
-  -2.7699999999999999e-05, -4.7634650000000001e-01, 8.1859999999999995e-04, 2.2439999999999998e-04, -2.9480000000000001e-04, 3.9839999999999998e-04, -2.9325627099999998e+01, -2.3000000000000000e-06,
-  -1.9999999999999999e-06, -1.5512239999999999e-01, -1.2999999999999999e-05, -2.1499999999999997e-05, 2.0699999999999998e-05, 1.0899999999999999e-05, -9.0999999999999993e-06, -6.9999999999999999e-06,
-  -1.1979379999999999e-01, 2.0589999999999999e-04, 5.7399999999999999e-05, -7.4099999999999999e-05, 1.0119999999999999e-04, 8.9466059999999992e-01, -2.3000000000000000e-06, -1.9999999999999999e-06,
-  -1.5512209999999998e-01, -1.2999999999999999e-05, -2.1099999999999998e-05, 2.0699999999999998e-05, 1.0899999999999999e-05, -9.0999999999999993e-06, -6.9999999999999999e-06, -1.1979479999999999e-01,
-  2.0589999999999999e-04, 5.6399999999999995e-05, -7.4099999999999999e-05, 1.0020000000000000e-04, 3.5574867999999999e+00, -9.0999999999999993e-06, -8.1000000000000004e-06, -6.1682009999999998e-01,
-  -5.1600000000000001e-05, -8.4099999999999998e-05, 8.2299999999999995e-05, 4.3500000000000000e-05, -3.6099999999999997e-05, -2.7699999999999999e-05, -4.7634650000000001e-01, 8.1859999999999995e-04,
-  2.2439999999999998e-04, -2.9480000000000001e-04, 3.9839999999999998e-04, -5.3363510999999995e+01, -9.0999999999999993e-06, -8.1000000000000004e-06, -6.1682070000000000e-01, -5.1600000000000001e-05,
-  -8.4699999999999999e-05, 8.2299999999999995e-05, 4.3500000000000000e-05, -3.6099999999999997e-05, -2.7699999999999999e-05, -4.7634459999999995e-01, 8.1859999999999995e-04, 2.2630000000000000e-04,
-  -2.9480000000000001e-04, 4.0029999999999997e-04, 8.9466059999999992e-01, -2.3000000000000000e-06, -1.9999999999999999e-06, -1.5512209999999998e-01, -1.2999999999999999e-05, -2.1099999999999998e-05,
-  2.0699999999999998e-05, 1.0899999999999999e-05, -9.0999999999999993e-06, -6.9999999999999999e-06, -1.1979479999999999e-01, 2.0589999999999999e-04, 5.6399999999999995e-05, -7.4099999999999999e-05,
-  1.0020000000000000e-04, -1.3420212500000000e+01, -2.3000000000000000e-06, -1.9999999999999999e-06, -1.5512219999999999e-01, -1.2999999999999999e-05, -2.1299999999999999e-05, 2.0699999999999998e-05,
-  1.0899999999999999e-05, -9.0999999999999993e-06, -6.9999999999999999e-06, -1.1979429999999999e-01, 2.0589999999999999e-04, 5.6900000000000001e-05, -7.4099999999999999e-05, 1.0069999999999999e-04};
-static const casadi_real casadi_c5[16] = 
-  {2.1767918360000000e+00, 0., 1.5811388000000003e-02, 0., 0., 2.1767918360000000e+00, 0., 1.5811388000000003e-02,
-  1.5811388000000003e-02, 0., 6.4859847999999998e-02, 0., 0., 1.5811388000000003e-02, 0., 6.4859847999999998e-02};
-static const casadi_real casadi_c6[60] = 
-  {0., 0., 0., 0., 0., 0., 0., 0.,
-  0., 0., 0., 0., 0., 0., 0., 2.5319999999999998e-08,
-  -1.2369999999999999e-08, 6.6373999999999993e-07, 1.6156000000000000e-07, 2.1731604990000000e-02, 2.2659999999999998e-07, -8.6502999999999996e-07, -4.8507799999999997e-06, 2.9978199999999996e-06,
-  -2.1153099999999997e-06, -2.9763700000000000e-06, 8.0714093699999993e-03, 1.0358209999999999e-05, 8.8767079899999997e-03, -7.3542499999999999e-06, 0., 0.,
-  0., 0., 0., 0., 0., 0., 0., 0.,
-  0., 0., 0., 0., 0., 2.5319999999999998e-08, -1.2369999999999999e-08, 6.6373999999999993e-07,
-  1.6156000000000000e-07, 2.1731604990000000e-02, 2.2659999999999998e-07, -8.6502999999999996e-07, -4.8507799999999997e-06, 2.9978199999999996e-06, -2.1153099999999997e-06, -2.9763700000000000e-06,
-  8.0714093699999993e-03, 1.0358209999999999e-05, 8.8767079899999997e-03, -7.3542499999999999e-06};
-static const casadi_real casadi_c7[60] = 
-  {3.6875023850000002e+00, 2.8700000000000002e-07, 2.5600000000000002e-07, 1.9505605000000002e-02, 1.6320000000000000e-06, 2.6990000000000003e-06, -2.6020000000000002e-06, -1.3760000000000000e-06,
-  1.1410000000000002e-06, 8.7400000000000002e-07, 1.5063274000000001e-02, -2.5886000000000003e-05, -7.2210000000000008e-06, 9.3230000000000004e-06, -1.2729000000000001e-05, -1.1249761200000001e-01,
-  2.8700000000000002e-07, 2.5600000000000002e-07, 1.9505565000000002e-02, 1.6320000000000000e-06, 2.6580000000000002e-06, -2.6020000000000002e-06, -1.3760000000000000e-06, 1.1420000000000000e-06,
-  8.7500000000000009e-07, 1.5063398000000000e-02, -2.5886000000000003e-05, -7.0950000000000007e-06, 9.3230000000000004e-06, -1.2597000000000002e-05, -1.1249761200000001e-01, 2.8700000000000002e-07,
-  2.5600000000000002e-07, 1.9505565000000002e-02, 1.6320000000000000e-06, 2.6580000000000002e-06, -2.6020000000000002e-06, -1.3760000000000000e-06, 1.1420000000000000e-06, 8.7500000000000009e-07,
-  1.5063398000000000e-02, -2.5886000000000003e-05, -7.0950000000000007e-06, 9.3230000000000004e-06, -1.2597000000000002e-05, 1.6875023870000001e+00, 2.8700000000000002e-07, 2.5600000000000002e-07,
-  1.9505584000000003e-02, 1.6320000000000000e-06, 2.6770000000000004e-06, -2.6020000000000002e-06, -1.3760000000000000e-06, 1.1420000000000000e-06, 8.7500000000000009e-07, 1.5063339000000000e-02,
-  -2.5886000000000003e-05, -7.1550000000000001e-06, 9.3230000000000004e-06, -1.2660000000000001e-05};
-static const casadi_real casadi_c8[30] = 
-  {1.4878000000000000e-06, -6.5302425790000007e-01, -9.1910000000000006e-06, -3.2674099999999999e-05, -7.3918000000000006e-05, -5.4957100000000003e-05, -1.5662925140000000e-01, 7.1151199999999997e-05,
-  -1.7565700000000000e-05, 6.0749600000000005e-05, 8.4153900000000001e-05, 3.6190340000000004e-04, 3.6469490000000002e-04, 1.8977950000000001e-04, 4.6103700000000004e-05, 1.4878000000000000e-06,
-  -6.5302425790000007e-01, -9.1910000000000006e-06, -3.2674099999999999e-05, -7.3918000000000006e-05, -5.4957100000000003e-05, -1.5662925140000000e-01, 7.1151199999999997e-05, -1.7565700000000000e-05,
-  6.0749600000000005e-05, 8.4153900000000001e-05, 3.6190340000000004e-04, 3.6469490000000002e-04, 1.8977950000000001e-04, 4.6103700000000004e-05};
-static const casadi_real casadi_c9[112] = 
-  {-4.7427000000000005e-05, 5.0378972150000001e+00, 3.6360305890000002e+00, 2.2724490500000002e-01, -7.9283237540000009e+00, -3.7041714200000002e+00, -3.5148400000000000e-04, 1.7775140000000000e-03,
-  9.4058100000000001e-04, 7.2886000000000007e-05, -1.3325180000000000e-03, -9.8538900000000014e-04, -5.2329000000000000e-05, -1.7256500000000001e-04, 1.5579120000000001e-03, -1.3290800000000000e-04,
-  -7.5860900000000004e-04, 1.0773600000000001e-04, 2.2579190000000002e-03, 4.3905000000000001e-05, -1.0066190000000000e-03, 1.9823275270000000e+00, -1.6061310000000000e-03, 1.5850130000000001e-03,
-  -3.7311870000000004e-03, -4.2890340000000006e-03, -4.7686780000000002e-03, -6.8061700000000001e-04, -2.5072200000000001e-03, 3.6935710000000001e-03, -1.1402770000000001e-03, -2.3817920000000002e-03,
-  -4.1169000000000005e-05, 5.4701295599999999e-01, -3.7851710000000004e-03, -2.4836160000000001e-03, 1.4346331170000002e+00, -3.6135210000000002e-03, -2.0568070000000003e-03, 7.0187420000000006e-03,
-  5.2875680000000003e-03, -1.6249720000000001e-03, -4.5003290000000000e-03, 3.8936042200000004e-01, -3.6010000000000003e-06, -3.2118010000000002e-03, 9.0080793000000006e-02, 1.1235210000000002e-03,
-  3.1616390000000004e-03, 2.0948340000000003e-02, 3.1941690000000002e-03, 5.8949100000000004e-04, -3.9135751420000005e+00, -3.9489307200000001e-01, 9.3396100000000008e-04, -1.4571594660000000e+00,
-  -4.7427000000000005e-05, 5.0378972150000001e+00, 3.6360305890000002e+00, 2.2724490500000002e-01, -7.9283237540000009e+00, -3.7041714200000002e+00, -3.5148400000000000e-04, 1.7775140000000000e-03,
-  9.4058100000000001e-04, 7.2886000000000007e-05, -1.3325180000000000e-03, -9.8538900000000014e-04, -5.2329000000000000e-05, -1.7256500000000001e-04, 1.5579120000000001e-03, -1.3290800000000000e-04,
-  -7.5860900000000004e-04, 1.0773600000000001e-04, 2.2579190000000002e-03, 4.3905000000000001e-05, -1.0066190000000000e-03, 1.9823275270000000e+00, -1.6061310000000000e-03, 1.5850130000000001e-03,
-  -3.7311870000000004e-03, -4.2890340000000006e-03, -4.7686780000000002e-03, -6.8061700000000001e-04, -2.5072200000000001e-03, 3.6935710000000001e-03, -1.1402770000000001e-03, -2.3817920000000002e-03,
-  -4.1169000000000005e-05, 5.4701295599999999e-01, -3.7851710000000004e-03, -2.4836160000000001e-03, 1.4346331170000002e+00, -3.6135210000000002e-03, -2.0568070000000003e-03, 7.0187420000000006e-03,
-  5.2875680000000003e-03, -1.6249720000000001e-03, -4.5003290000000000e-03, 3.8936042200000004e-01, -3.6010000000000003e-06, -3.2118010000000002e-03, 9.0080793000000006e-02, 1.1235210000000002e-03,
-  3.1616390000000004e-03, 2.0948340000000003e-02, 3.1941690000000002e-03, 5.8949100000000004e-04, -3.9135751420000005e+00, -3.9489307200000001e-01, 9.3396100000000008e-04, -1.4571594660000000e+00};
-static const casadi_real casadi_c10[2] = {7.8125000000000000e-03, 3.1738281000000000e-02};
 
-static const casadi_real casadi_zeros[392] = 
+static const casadi_real casadi_zeros[9] = 
   {0.};
 
 /* gantry_pendulum_mass_matrix:(q[3])->(M[3x3]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
+  casadi_real a0, a1, a2, a3, a4;
   a0=(casadi_real)3.7999999999999998e+00;
   if (res[0]!=0) res[0][0]=a0;
   a0=(casadi_real)0.;
   if (res[0]!=0) res[0][1]=a0;
   a1=-(casadi_real)4.2426406871192861e-02;
-  a2=(casadi_real)5.0000000000000011e-01;
+  a2=-(casadi_real)5.0000000000000011e-01;
   a3=arg[0]? arg[0][2] : 0;
   a3=CASADI_REAL_FN(cos)(a3);
   a4=(a2*a3);
-  a5=-(casadi_real)5.0000000000000011e-01;
-  a4=(a4+a5);
-  a4=(a1*a4);
-  a6=(casadi_real)4.9999999999999989e-01;
-  a7=(a6*a3);
-  a7=(a7+a2);
-  a7=(a1*a7);
-  a4=(a4+a7);
+  a2=(a2-a4);
+  a2=(a1*a2);
+  a4=(casadi_real)4.9999999999999989e-01;
+  a4=(a4*a3);
+  a3=(casadi_real)5.0000000000000011e-01;
+  a4=(a4+a3);
+  a1=(a1*a4);
+  a4=(a2+a1);
   if (res[0]!=0) res[0][2]=a4;
   if (res[0]!=0) res[0][3]=a0;
   a0=(casadi_real)1.8000000000000000e+00;
   if (res[0]!=0) res[0][4]=a0;
-  a6=(a6*a3);
-  a6=(a6+a2);
-  a6=(a1*a6);
-  a2=(a2*a3);
-  a2=(a2+a5);
-  a1=(a1*a2);
-  a6=(a6+a1);
-  if (res[0]!=0) res[0][5]=a6;
+  a1=(a1+a2);
+  if (res[0]!=0) res[0][5]=a1;
   if (res[0]!=0) res[0][6]=a4;
-  if (res[0]!=0) res[0][7]=a6;
-  a6=(casadi_real)1.6000000000000007e-02;
-  if (res[0]!=0) res[0][8]=a6;
+  if (res[0]!=0) res[0][7]=a1;
+  a1=(casadi_real)1.6000000000000007e-02;
+  if (res[0]!=0) res[0][8]=a1;
   return 0;
 }
 
@@ -9928,7 +9977,7 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_mass_matrix_work_bytes(casadi_int *sz_a
 /* gantry_pendulum_coriolis:(q[3],dq[3])->(C[3x3]) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5;
+  casadi_real a0, a1, a2, a3;
   a0=(casadi_real)0.;
   if (res[0]!=0) res[0][0]=a0;
   if (res[0]!=0) res[0][1]=a0;
@@ -9936,23 +9985,17 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][3]=a0;
   if (res[0]!=0) res[0][4]=a0;
   if (res[0]!=0) res[0][5]=a0;
-  a1=-(casadi_real)2.1213203435596434e-02;
+  a1=(casadi_real)2.1213203435596434e-02;
   a2=arg[0]? arg[0][2] : 0;
   a2=CASADI_REAL_FN(sin)(a2);
-  a3=(a1*a2);
-  a4=-(casadi_real)2.1213203435596427e-02;
-  a5=(a4*a2);
-  a3=(a3+a5);
-  a5=arg[1]? arg[1][2] : 0;
-  a3=(a3*a5);
-  a3=(-a3);
-  if (res[0]!=0) res[0][6]=a3;
-  a4=(a4*a2);
   a1=(a1*a2);
-  a4=(a4+a1);
-  a4=(a4*a5);
-  a4=(-a4);
-  if (res[0]!=0) res[0][7]=a4;
+  a3=-(casadi_real)2.1213203435596427e-02;
+  a3=(a3*a2);
+  a1=(a1-a3);
+  a3=arg[1]? arg[1][2] : 0;
+  a1=(a1*a3);
+  if (res[0]!=0) res[0][6]=a1;
+  if (res[0]!=0) res[0][7]=a1;
   if (res[0]!=0) res[0][8]=a0;
   return 0;
 }
@@ -10136,72 +10179,59 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_gravity_work_bytes(casadi_int *sz_arg, 
 /* gantry_pendulum_forward_dynamics:(q[3],dq[3],tau_a[2])->(ddq[3]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14;
-  a00=arg[2]? arg[2][0] : 0;
-  a01=-(casadi_real)2.1213203435596434e-02;
-  a02=arg[0]? arg[0][2] : 0;
-  a03=CASADI_REAL_FN(sin)(a02);
-  a04=(a01*a03);
-  a05=-(casadi_real)2.1213203435596427e-02;
-  a06=(a05*a03);
-  a04=(a04+a06);
-  a06=arg[1]? arg[1][2] : 0;
-  a04=(a04*a06);
-  a04=(a04*a06);
-  a00=(a00+a04);
-  a04=(casadi_real)3.7999999999999998e+00;
-  a07=(a00/a04);
-  a08=-(casadi_real)4.2426406871192861e-02;
-  a09=(casadi_real)5.0000000000000011e-01;
-  a10=CASADI_REAL_FN(cos)(a02);
-  a11=(a09*a10);
-  a12=-(casadi_real)5.0000000000000011e-01;
-  a11=(a11+a12);
-  a11=(a08*a11);
-  a13=(casadi_real)4.9999999999999989e-01;
-  a14=(a13*a10);
-  a14=(a14+a09);
-  a14=(a08*a14);
-  a11=(a11+a14);
-  a04=(a11/a04);
-  a14=(casadi_real)5.8860000000000001e-01;
-  a02=CASADI_REAL_FN(sin)(a02);
-  a14=(a14*a02);
-  a00=(a04*a00);
-  a14=(a14-a00);
-  a13=(a13*a10);
-  a13=(a13+a09);
-  a13=(a08*a13);
-  a09=(a09*a10);
-  a09=(a09+a12);
-  a08=(a08*a09);
-  a13=(a13+a08);
-  a08=(casadi_real)1.8000000000000000e+00;
-  a09=(a13/a08);
-  a12=arg[2]? arg[2][1] : 0;
-  a05=(a05*a03);
-  a01=(a01*a03);
-  a05=(a05+a01);
-  a05=(a05*a06);
-  a05=(a05*a06);
-  a12=(a12+a05);
-  a05=(a09*a12);
-  a14=(a14-a05);
-  a05=(casadi_real)1.6000000000000007e-02;
-  a11=(a11*a04);
-  a05=(a05-a11);
-  a13=(a13*a09);
-  a05=(a05-a13);
-  a14=(a14/a05);
-  a04=(a04*a14);
-  a07=(a07-a04);
-  if (res[0]!=0) res[0][0]=a07;
-  a12=(a12/a08);
-  a09=(a09*a14);
-  a12=(a12-a09);
-  if (res[0]!=0) res[0][1]=a12;
-  if (res[0]!=0) res[0][2]=a14;
+  casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8;
+  a0=arg[2]? arg[2][0] : 0;
+  a1=(casadi_real)2.1213203435596434e-02;
+  a2=arg[0]? arg[0][2] : 0;
+  a3=CASADI_REAL_FN(sin)(a2);
+  a1=(a1*a3);
+  a4=-(casadi_real)2.1213203435596427e-02;
+  a4=(a4*a3);
+  a1=(a1-a4);
+  a4=arg[1]? arg[1][2] : 0;
+  a1=(a1*a4);
+  a1=(a1*a4);
+  a0=(a0-a1);
+  a4=(casadi_real)3.7999999999999998e+00;
+  a5=(a0/a4);
+  a6=-(casadi_real)4.2426406871192861e-02;
+  a7=-(casadi_real)5.0000000000000011e-01;
+  a2=CASADI_REAL_FN(cos)(a2);
+  a8=(a7*a2);
+  a7=(a7-a8);
+  a7=(a6*a7);
+  a8=(casadi_real)4.9999999999999989e-01;
+  a8=(a8*a2);
+  a2=(casadi_real)5.0000000000000011e-01;
+  a8=(a8+a2);
+  a6=(a6*a8);
+  a8=(a7+a6);
+  a4=(a8/a4);
+  a2=(casadi_real)5.8860000000000001e-01;
+  a2=(a2*a3);
+  a0=(a4*a0);
+  a2=(a2-a0);
+  a6=(a6+a7);
+  a7=(casadi_real)1.8000000000000000e+00;
+  a0=(a6/a7);
+  a3=arg[2]? arg[2][1] : 0;
+  a3=(a3-a1);
+  a1=(a0*a3);
+  a2=(a2-a1);
+  a1=(casadi_real)1.6000000000000007e-02;
+  a8=(a8*a4);
+  a1=(a1-a8);
+  a6=(a6*a0);
+  a1=(a1-a6);
+  a2=(a2/a1);
+  a4=(a4*a2);
+  a5=(a5-a4);
+  if (res[0]!=0) res[0][0]=a5;
+  a3=(a3/a7);
+  a0=(a0*a2);
+  a3=(a3-a0);
+  if (res[0]!=0) res[0][1]=a3;
+  if (res[0]!=0) res[0][2]=a2;
   return 0;
 }
 
@@ -10288,176 +10318,168 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_forward_dynamics_work_bytes(casadi_int 
   return 0;
 }
 
+/* ideal_gains_from_parts:(M[3x3],C[3x3],g[3],Md[2x2],Kd[2x2],Cd[2x2])->(K[2x4],L[2x2],T[2x2],G[2]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_int i, j;
+  casadi_real *rr, *w00=w+2, *w02=w+6, *w03=w+10, *w04=w+14, *w05=w+16, w06, *w07=w+18, *w08=w+22, *w09=w+26, *w10=w+34, *w11=w+40;
+  casadi_real *w12=w+44;
+  const casadi_real *cr, *cs, *ct, *ss, *wr01, *wr04;
+  /* #0: @0 = zeros(2x2) */
+  casadi_clear(w00, 4);
+  /* #1: @1 = input[0][0] */
+  wr01 = arg[0] ? arg[0] : casadi_zeros;
+  /* #2: @2 = @1[:6:3;:2] */
+  for (rr=w02, cs=wr01+0; cs!=wr01+6; cs+=3) for (ct=cs+0; ct!=cs+2; ct+=1) *rr++ = *ct;
+  /* #3: @3 = zeros(2x2) */
+  casadi_clear(w03, 4);
+  /* #4: @4 = @1[6:8] */
+  wr04 = wr01+6;
+  /* #5: @5 = @1[2:8:3] */
+  for (rr=w05, cs=wr01+2; cs!=wr01+8; cs+=3) *rr++ = *cs;
+  /* #6: @3 = mac(@4,@5,@3) */
+  casadi_mtimes_dense(wr04, 2, 1, w05, 2, w03, 0);
+  /* #7: @6 = @1[8] */
+  w06 = wr01[8];
+  /* #8: @3 = (@3/@6) */
+  for (i=0, rr=w03; i<4; ++i) (*rr++) /= w06;
+  /* #9: @2 = (@2-@3) */
+  for (i=0, rr=w02, cs=w03; i<4; ++i) (*rr++) -= (*cs++);
+  /* #10: @3 = (-@2) */
+  for (i=0, rr=w03, cs=w02; i<4; ++i) *rr++ = (- *cs++ );
+  /* #11: @7 = input[4][0] */
+  casadi_copy(arg[4], 4, w07);
+  /* #12: @8 = input[5][0] */
+  casadi_copy(arg[5], 4, w08);
+  /* #13: @9 = horzcat(@7, @8) */
+  rr=w09;
+  for (i=0, cs=w07; i<4; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<4; ++i) *rr++ = *cs++;
+  /* #14: @7 = input[3][0] */
+  casadi_copy(arg[3], 4, w07);
+  /* #15: @9 = (@7\@9) */
+  rr = w09;
+  ss = w07;
+  {
+    /* FIXME(@jaeandersson): Memory allocation can be avoided */
+    casadi_real lt[1], d[2], w[2];
+    casadi_ldl(casadi_s3, ss, casadi_s4, lt, d, casadi_s5, w);
+    casadi_ldl_solve(rr, 4, casadi_s4, lt, d, casadi_s5, w);
+  }
+  /* #16: @8 = @9[:4] */
+  for (rr=w08, cs=w09+0; cs!=w09+4; cs+=1) *rr++ = *cs;
+  /* #17: @0 = mac(@3,@8,@0) */
+  casadi_mtimes_dense(w03, 2, 2, w08, 2, w00, 0);
+  /* #18: output[0][0] = @0 */
+  casadi_copy(w00, 4, res[0]);
+  /* #19: @10 = zeros(2x3) */
+  casadi_clear(w10, 6);
+  /* #20: @5 = ones(2x2,2nz) */
+  casadi_fill(w05, 2, (casadi_real)1.);
+  /* #21: @4 = (@4/@6) */
+  for (i=0, rr=w04, cr=wr04; i<2; ++i) (*rr++)  = ((*cr++)/w06);
+  /* #22: @4 = (-@4) */
+  for (i=0, rr=w04, cs=w04; i<2; ++i) *rr++ = (- *cs++ );
+  /* #23: @0 = horzcat(@5, @4) */
+  rr=w00;
+  for (i=0, cs=w05; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w04; i<2; ++i) *rr++ = *cs++;
+  /* #24: @1 = input[1][0] */
+  wr01 = arg[1] ? arg[1] : casadi_zeros;
+  /* #25: @10 = mac(@0,@1,@10) */
+  casadi_mtimes(w00, casadi_s8, wr01, casadi_s7, w10, casadi_s6, w, 0);
+  /* #26: @3 = @10[:4] */
+  for (rr=w03, cs=w10+0; cs!=w10+4; cs+=1) *rr++ = *cs;
+  /* #27: @8 = zeros(2x2) */
+  casadi_clear(w08, 4);
+  /* #28: @11 = @9[4:8] */
+  for (rr=w11, cs=w09+4; cs!=w09+8; cs+=1) *rr++ = *cs;
+  /* #29: @8 = mac(@2,@11,@8) */
+  casadi_mtimes_dense(w02, 2, 2, w11, 2, w08, 0);
+  /* #30: @3 = (@3-@8) */
+  for (i=0, rr=w03, cs=w08; i<4; ++i) (*rr++) -= (*cs++);
+  /* #31: output[0][1] = @3 */
+  if (res[0]) casadi_copy(w03, 4, res[0]+4);
+  /* #32: @5 = zeros(2x1) */
+  casadi_clear(w05, 2);
+  /* #33: output[1][0] = @5 */
+  casadi_copy(w05, 2, res[1]);
+  /* #34: @5 = @10[4:6] */
+  for (rr=w05, cs=w10+4; cs!=w10+6; cs+=1) *rr++ = *cs;
+  /* #35: output[1][1] = @5 */
+  if (res[1]) casadi_copy(w05, 2, res[1]+2);
+  /* #36: @2 = (@7\@2) */
+  rr = w02;
+  ss = w07;
+  {
+    /* FIXME(@jaeandersson): Memory allocation can be avoided */
+    casadi_real lt[1], d[2], w[2];
+    casadi_ldl(casadi_s3, ss, casadi_s4, lt, d, casadi_s5, w);
+    casadi_ldl_solve(rr, 2, casadi_s4, lt, d, casadi_s5, w);
+  }
+  /* #37: @7 = @2' */
+  for (i=0, rr=w07, cs=w02; i<2; ++i) for (j=0; j<2; ++j) rr[i+j*2] = *cs++;
+  /* #38: output[2][0] = @7 */
+  casadi_copy(w07, 4, res[2]);
+  /* #39: @5 = zeros(2x1) */
+  casadi_clear(w05, 2);
+  /* #40: @12 = input[2][0] */
+  casadi_copy(arg[2], 3, w12);
+  /* #41: @5 = mac(@0,@12,@5) */
+  casadi_mtimes(w00, casadi_s8, w12, casadi_s10, w05, casadi_s9, w, 0);
+  /* #42: output[3][0] = @5 */
+  casadi_copy(w05, 2, res[3]);
+  return 0;
+}
+
 /* gantry_pendulum_ideal_gains:(q[3],dq[3],Md[2x2],Kd[2x2],Cd[2x2])->(K[2x4],L[2x2],T[2x2],G[2]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16;
-  a00=-(casadi_real)4.2426406871192861e-02;
-  a01=(casadi_real)5.0000000000000011e-01;
-  a02=arg[0]? arg[0][2] : 0;
-  a03=CASADI_REAL_FN(cos)(a02);
-  a04=(a01*a03);
-  a05=-(casadi_real)5.0000000000000011e-01;
-  a04=(a04+a05);
-  a04=(a00*a04);
-  a06=(casadi_real)4.9999999999999989e-01;
-  a07=(a06*a03);
-  a07=(a07+a01);
-  a07=(a00*a07);
-  a04=(a04+a07);
-  a06=(a06*a03);
-  a06=(a06+a01);
-  a06=(a00*a06);
-  a01=(a01*a03);
-  a01=(a01+a05);
-  a00=(a00*a01);
-  a06=(a06+a00);
-  a00=(a04*a06);
-  a01=(casadi_real)1.6000000000000007e-02;
-  a00=(a00/a01);
-  a05=arg[3]? arg[3][1] : 0;
-  a03=arg[2]? arg[2][2] : 0;
-  a07=arg[2]? arg[2][0] : 0;
-  a08=(a03/a07);
-  a09=arg[3]? arg[3][0] : 0;
-  a10=(a08*a09);
-  a05=(a05-a10);
-  a10=arg[2]? arg[2][3] : 0;
-  a11=(a03*a08);
-  a11=(a10-a11);
-  a05=(a05/a11);
-  a12=(a00*a05);
-  a13=(casadi_real)3.7999999999999998e+00;
-  a14=casadi_sq(a04);
-  a14=(a14/a01);
-  a13=(a13-a14);
-  a09=(a09/a07);
-  a14=(a08*a05);
-  a09=(a09-a14);
-  a14=(a13*a09);
-  a12=(a12-a14);
-  if (res[0]!=0) res[0][0]=a12;
-  a12=(a06*a04);
-  a12=(a12/a01);
-  a09=(a12*a09);
-  a14=(casadi_real)1.8000000000000000e+00;
-  a15=casadi_sq(a06);
-  a15=(a15/a01);
-  a14=(a14-a15);
-  a05=(a14*a05);
-  a09=(a09-a05);
-  if (res[0]!=0) res[0][1]=a09;
-  a09=arg[3]? arg[3][3] : 0;
-  a05=arg[3]? arg[3][2] : 0;
-  a15=(a08*a05);
-  a09=(a09-a15);
-  a09=(a09/a11);
-  a15=(a00*a09);
-  a05=(a05/a07);
-  a16=(a08*a09);
-  a05=(a05-a16);
-  a16=(a13*a05);
-  a15=(a15-a16);
-  if (res[0]!=0) res[0][2]=a15;
-  a05=(a12*a05);
-  a09=(a14*a09);
-  a05=(a05-a09);
-  if (res[0]!=0) res[0][3]=a05;
-  a05=arg[4]? arg[4][1] : 0;
-  a09=arg[4]? arg[4][0] : 0;
-  a15=(a08*a09);
-  a05=(a05-a15);
-  a05=(a05/a11);
-  a15=(a00*a05);
-  a09=(a09/a07);
-  a16=(a08*a05);
-  a09=(a09-a16);
-  a16=(a13*a09);
-  a15=(a15-a16);
-  if (res[0]!=0) res[0][4]=a15;
-  a09=(a12*a09);
-  a05=(a14*a05);
-  a09=(a09-a05);
-  if (res[0]!=0) res[0][5]=a09;
-  a09=arg[4]? arg[4][3] : 0;
-  a05=arg[4]? arg[4][2] : 0;
-  a15=(a08*a05);
-  a09=(a09-a15);
-  a09=(a09/a11);
-  a11=(a00*a09);
-  a05=(a05/a07);
-  a08=(a08*a09);
-  a05=(a05-a08);
-  a08=(a13*a05);
-  a11=(a11-a08);
-  if (res[0]!=0) res[0][6]=a11;
-  a05=(a12*a05);
-  a09=(a14*a09);
-  a05=(a05-a09);
-  if (res[0]!=0) res[0][7]=a05;
-  a05=(casadi_real)0.;
-  if (res[1]!=0) res[1][0]=a05;
-  if (res[1]!=0) res[1][1]=a05;
-  a05=-(casadi_real)2.1213203435596427e-02;
-  a09=CASADI_REAL_FN(sin)(a02);
-  a11=(a05*a09);
-  a08=-(casadi_real)2.1213203435596434e-02;
-  a15=(a08*a09);
-  a11=(a11+a15);
-  a15=arg[1]? arg[1][2] : 0;
-  a11=(a11*a15);
-  a16=(a00/a13);
-  a08=(a08*a09);
-  a05=(a05*a09);
-  a08=(a08+a05);
-  a08=(a08*a15);
-  a15=(a16*a08);
-  a11=(a11+a15);
-  a15=(a00*a16);
-  a15=(a14-a15);
-  a11=(a11/a15);
-  a15=(a00*a11);
-  a08=(a08/a13);
-  a16=(a16*a11);
-  a08=(a08+a16);
-  a16=(a13*a08);
-  a15=(a15-a16);
-  if (res[1]!=0) res[1][2]=a15;
-  a08=(a12*a08);
-  a11=(a14*a11);
-  a08=(a08-a11);
-  if (res[1]!=0) res[1][3]=a08;
-  a08=(a13/a07);
-  a11=(a03/a07);
-  a13=(a11*a13);
-  a12=(a12+a13);
-  a03=(a03*a11);
-  a10=(a10-a03);
-  a12=(a12/a10);
-  a03=(a11*a12);
-  a08=(a08+a03);
-  if (res[2]!=0) res[2][0]=a08;
-  a07=(a00/a07);
-  a00=(a11*a00);
-  a14=(a14+a00);
-  a14=(a14/a10);
-  a11=(a11*a14);
-  a07=(a07+a11);
-  a07=(-a07);
-  if (res[2]!=0) res[2][1]=a07;
-  a12=(-a12);
-  if (res[2]!=0) res[2][2]=a12;
-  if (res[2]!=0) res[2][3]=a14;
-  a04=(a04/a01);
-  a14=(casadi_real)5.8860000000000001e-01;
-  a02=CASADI_REAL_FN(sin)(a02);
-  a14=(a14*a02);
-  a04=(a04*a14);
-  if (res[3]!=0) res[3][0]=a04;
-  a06=(a06/a01);
-  a06=(a06*a14);
-  if (res[3]!=0) res[3][1]=a06;
+  casadi_real **res1=res+4, *w00=w+57, *w01=w+60, *w02=w+69, *w03=w+72, *w04=w+81, *w05=w+85, *w06=w+89, *w07=w+93, *w08=w+101, *w09=w+105, *w10=w+109;
+  const casadi_real **arg1=arg+5;
+  /* #0: @0 = input[0][0] */
+  casadi_copy(arg[0], 3, w00);
+  /* #1: @1 = gantry_pendulum_mass_matrix(@0) */
+  arg1[0]=w00;
+  res1[0]=w01;
+  if (casadi_f0(arg1, res1, iw, w, 0)) return 1;
+  /* #2: @2 = input[1][0] */
+  casadi_copy(arg[1], 3, w02);
+  /* #3: @3 = gantry_pendulum_coriolis(@0, @2) */
+  arg1[0]=w00;
+  arg1[1]=w02;
+  res1[0]=w03;
+  if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
+  /* #4: @2 = gantry_pendulum_gravity(@0) */
+  arg1[0]=w00;
+  res1[0]=w02;
+  if (casadi_f2(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @4 = input[2][0] */
+  casadi_copy(arg[2], 4, w04);
+  /* #6: @5 = input[3][0] */
+  casadi_copy(arg[3], 4, w05);
+  /* #7: @6 = input[4][0] */
+  casadi_copy(arg[4], 4, w06);
+  /* #8: {@7, @8, @9, @10} = ideal_gains_from_parts(@1, @3, @2, @4, @5, @6) */
+  arg1[0]=w01;
+  arg1[1]=w03;
+  arg1[2]=w02;
+  arg1[3]=w04;
+  arg1[4]=w05;
+  arg1[5]=w06;
+  res1[0]=w07;
+  res1[1]=w08;
+  res1[2]=w09;
+  res1[3]=w10;
+  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][0] = @7 */
+  casadi_copy(w07, 8, res[0]);
+  /* #10: output[1][0] = @8 */
+  casadi_copy(w08, 4, res[1]);
+  /* #11: output[2][0] = @9 */
+  casadi_copy(w09, 4, res[2]);
+  /* #12: output[3][0] = @10 */
+  casadi_copy(w10, 2, res[3]);
   return 0;
 }
 
@@ -10518,9 +10540,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_ideal_gains_sparsity_in(c
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
-    case 2: return casadi_s3;
-    case 3: return casadi_s3;
-    case 4: return casadi_s3;
+    case 2: return casadi_s11;
+    case 3: return casadi_s11;
+    case 4: return casadi_s11;
     default: return 0;
   }
 }
@@ -10528,9 +10550,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_ideal_gains_sparsity_in(c
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_ideal_gains_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s3;
-    case 2: return casadi_s3;
+    case 0: return casadi_s12;
+    case 1: return casadi_s11;
+    case 2: return casadi_s11;
     case 3: return casadi_s2;
     default: return 0;
   }
@@ -10538,33 +10560,33 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_ideal_gains_sparsity_out(
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
-  if (sz_res) *sz_res = 4;
+  if (sz_arg) *sz_arg = 14;
+  if (sz_res) *sz_res = 9;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 111;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  if (sz_w) *sz_w = 111*sizeof(casadi_real);
   return 0;
 }
 
 /* gantry_pendulum_reference_table:(x)->(f[16]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
     if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s6, casadi_c0, arg[0], casadi_s5, 16, iw, w);
+        casadi_interpn(res[0], 1, casadi_c1, casadi_s14, casadi_c0, arg[0], casadi_s13, 16, iw, w);
       }
   return 0;
 }
 
 /* gantry_pendulum_reference_values:(t)->(values[16]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real **res1=res+1, w0, w1, w2, *w3=w+2;
   const casadi_real **arg1=arg+1;
@@ -10581,14 +10603,14 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   /* #5: @3 = gantry_pendulum_reference_table(@0) */
   arg1[0]=(&w0);
   res1[0]=w3;
-  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
   /* #6: output[0][0] = @3 */
   casadi_copy(w3, 16, res[0]);
   return 0;
 }
 
 /* gantry_pendulum_reference_gains:(t)->(Kd[2x2],Cd[2x2],F_eta[2]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real **res1=res+3, *rr, w0, *w1=w+21, *w2=w+37, *w3=w+41;
   const casadi_real **arg1=arg+1, *cs;
@@ -10597,7 +10619,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   /* #1: @1 = gantry_pendulum_reference_values(@0) */
   arg1[0]=(&w0);
   res1[0]=w1;
-  if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
   /* #2: @2 = @1[:4] */
   for (rr=w2, cs=w1+0; cs!=w1+4; cs+=1) *rr++ = *cs;
   /* #3: output[0][0] = @2 */
@@ -10614,7 +10636,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_reference_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_reference_gains_checkout(void) {
@@ -10663,7 +10685,7 @@ CASADI_SYMBOL_EXPORT const char* gantry_pendulum_reference_gains_name_out(casadi
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_reference_gains_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s7;
+    case 0: return casadi_s15;
     default: return 0;
   }
 }
@@ -10671,8 +10693,8 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_reference_gains_sparsity_
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_reference_gains_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s3;
-    case 1: return casadi_s3;
+    case 0: return casadi_s11;
+    case 1: return casadi_s11;
     case 2: return casadi_s2;
     default: return 0;
   }
@@ -10697,7 +10719,7 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_reference_gains_work_bytes(casadi_int *
 }
 
 /* gantry_pendulum_controller_init:()->(xc[392]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real *wr0;
   /* #0: @0 = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, -116.609, -9.1e-06, -8.1e-06, -0.616821, -5.16e-05, -8.53e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.76e-05, -0.476343, 0.0008186, 0.0002284, -0.0002948, 0.0004025, 3.55749, -9.1e-06, -8.1e-06, -0.61682, -5.16e-05, -8.41e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476347, 0.0008186, 0.0002244, -0.0002948, 0.0003984, -29.3256, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.15e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119794, 0.0002059, 5.74e-05, -7.41e-05, 0.0001012, 0.894661, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.11e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119795, 0.0002059, 5.64e-05, -7.41e-05, 0.0001002, 3.55749, -9.1e-06, -8.1e-06, -0.61682, -5.16e-05, -8.41e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476347, 0.0008186, 0.0002244, -0.0002948, 0.0003984, -53.3635, -9.1e-06, -8.1e-06, -0.616821, -5.16e-05, -8.47e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476345, 0.0008186, 0.0002263, -0.0002948, 0.0004003, 0.894661, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.11e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119795, 0.0002059, 5.64e-05, -7.41e-05, 0.0001002, -13.4202, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.13e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119794, 0.0002059, 5.69e-05, -7.41e-05, 0.0001007, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2.532e-08, -1.237e-08, 6.6374e-07, 1.6156e-07, 0.0217316, 2.266e-07, -8.6503e-07, -4.85078e-06, 2.99782e-06, -2.11531e-06, -2.97637e-06, 0.00807141, 1.03582e-05, 0.00887671, -7.35425e-06, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2.532e-08, -1.237e-08, 6.6374e-07, 1.6156e-07, 0.0217316, 2.266e-07, -8.6503e-07, -4.85078e-06, 2.99782e-06, -2.11531e-06, -2.97637e-06, 0.00807141, 1.03582e-05, 0.00887671, -7.35425e-06, 3.6875, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.699e-06, -2.602e-06, -1.376e-06, 1.141e-06, 8.74e-07, 0.0150633, -2.5886e-05, -7.221e-06, 9.323e-06, -1.2729e-05, -0.112498, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.658e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150634, -2.5886e-05, -7.095e-06, 9.323e-06, -1.2597e-05, -0.112498, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.658e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150634, -2.5886e-05, -7.095e-06, 9.323e-06, -1.2597e-05, 1.6875, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.677e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150633, -2.5886e-05, -7.155e-06, 9.323e-06, -1.266e-05, 1.4878e-06, -0.653024, -9.191e-06, -3.26741e-05, -7.3918e-05, -5.49571e-05, -0.156629, 7.11512e-05, -1.75657e-05, 6.07496e-05, 8.41539e-05, 0.000361903, 0.000364695, 0.00018978, 4.61037e-05, 1.4878e-06, -0.653024, -9.191e-06, -3.26741e-05, -7.3918e-05, -5.49571e-05, -0.156629, 7.11512e-05, -1.75657e-05, 6.07496e-05, 8.41539e-05, 0.000361903, 0.000364695, 0.00018978, 4.61037e-05, -4.7427e-05, 5.0379, 3.63603, 0.227245, -7.92832, -3.70417, -0.000351484, 0.00177751, 0.000940581, 7.2886e-05, -0.00133252, -0.000985389, -5.2329e-05, -0.000172565, 0.00155791, -0.000132908, -0.000758609, 0.000107736, 0.00225792, 4.3905e-05, -0.00100662, 1.98233, -0.00160613, 0.00158501, -0.00373119, -0.00428903, -0.00476868, -0.000680617, -0.00250722, 0.00369357, -0.00114028, -0.00238179, -4.1169e-05, 0.547013, -0.00378517, -0.00248362, 1.43463, -0.00361352, -0.00205681, 0.00701874, 0.00528757, -0.00162497, -0.00450033, 0.38936, -3.601e-06, -0.0032118, 0.0900808, 0.00112352, 0.00316164, 0.0209483, 0.00319417, 0.000589491, -3.91358, -0.394893, 0.000933961, -1.45716, -4.7427e-05, 5.0379, 3.63603, 0.227245, -7.92832, -3.70417, -0.000351484, 0.00177751, 0.000940581, 7.2886e-05, -0.00133252, -0.000985389, -5.2329e-05, -0.000172565, 0.00155791, -0.000132908, -0.000758609, 0.000107736, 0.00225792, 4.3905e-05, -0.00100662, 1.98233, -0.00160613, 0.00158501, -0.00373119, -0.00428903, -0.00476868, -0.000680617, -0.00250722, 0.00369357, -0.00114028, -0.00238179, -4.1169e-05, 0.547013, -0.00378517, -0.00248362, 1.43463, -0.00361352, -0.00205681, 0.00701874, 0.00528757, -0.00162497, -0.00450033, 0.38936, -3.601e-06, -0.0032118, 0.0900808, 0.00112352, 0.00316164, 0.0209483, 0.00319417, 0.000589491, -3.91358, -0.394893, 0.000933961, -1.45716] */
@@ -10708,7 +10730,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_controller_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_controller_init_checkout(void) {
@@ -10761,7 +10783,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_controller_init_sparsity_
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_controller_init_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s8;
+    case 0: return casadi_s16;
     default: return 0;
   }
 }
@@ -10788,1108 +10810,5131 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_controller_init_work_bytes(casadi_int *
 static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
     if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s6, casadi_c0, arg[0], casadi_s5, 16, iw, w);
+        casadi_interpn(res[0], 1, casadi_c1, casadi_s14, casadi_c0, arg[0], casadi_s13, 16, iw, w);
       }
   return 0;
 }
 
-/* gantry_pendulum_reference_values:(t)->(values[16]) */
+/* gantry_pendulum_controller_step:(xc[392],x[6],t)->(xc_next[392],tau_a[2]) */
 static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, w0, w1, w2, *w3=w+2;
-  const casadi_real **arg1=arg+1;
-  /* #0: @0 = 22 */
-  w0 = (casadi_real)22.;
-  /* #1: @1 = 0 */
-  w1 = (casadi_real)0.;
-  /* #2: @2 = input[0][0] */
-  w2 = arg[0] ? arg[0][0] : 0;
-  /* #3: @1 = fmax(@1,@2) */
-  w1  = casadi_fmax(w1,w2);
-  /* #4: @0 = fmin(@0,@1) */
-  w0  = casadi_fmin(w0,w1);
-  /* #5: @3 = gantry_pendulum_reference_table(@0) */
-  arg1[0]=(&w0);
-  res1[0]=w3;
-  if (casadi_f11(arg1, res1, iw, w, 0)) return 1;
-  /* #6: output[0][0] = @3 */
-  casadi_copy(w3, 16, res[0]);
-  return 0;
-}
-
-/* passive_target:(t)->(q_bd,dq_bd,ddq_bd) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2;
-  a0=(casadi_real)1.0471975511965977e-01;
-  a1=arg[0]? arg[0][0] : 0;
-  a2=CASADI_REAL_FN(sin)(a1);
-  a2=(a0*a2);
-  if (res[0]!=0) res[0][0]=a2;
-  a2=CASADI_REAL_FN(cos)(a1);
-  a2=(a0*a2);
-  if (res[1]!=0) res[1][0]=a2;
-  a1=CASADI_REAL_FN(sin)(a1);
-  a0=(a0*a1);
-  a0=(-a0);
-  if (res[2]!=0) res[2][0]=a0;
-  return 0;
-}
-
-/* gantry_pendulum_basis_v:(z[5])->(S[56]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5;
-  a0=(casadi_real)1.;
-  if (res[0]!=0) res[0][0]=a0;
-  a0=arg[0]? arg[0][0] : 0;
-  a1=(casadi_real)4.1887898379999999e-01;
-  a0=(a0/a1);
-  a0=CASADI_REAL_FN(tanh)(a0);
-  if (res[0]!=0) res[0][1]=a0;
-  a2=arg[0]? arg[0][1] : 0;
-  a3=(casadi_real)1.2094395099999999e+00;
-  a2=(a2/a3);
-  a2=CASADI_REAL_FN(tanh)(a2);
-  if (res[0]!=0) res[0][2]=a2;
-  a3=arg[0]? arg[0][2] : 0;
-  a4=(casadi_real)1.2094394970000000e+00;
-  a3=(a3/a4);
-  a3=CASADI_REAL_FN(tanh)(a3);
-  if (res[0]!=0) res[0][3]=a3;
-  a4=arg[0]? arg[0][3] : 0;
-  a4=(a4/a1);
-  a4=CASADI_REAL_FN(tanh)(a4);
-  if (res[0]!=0) res[0][4]=a4;
-  a1=arg[0]? arg[0][4] : 0;
-  a5=(casadi_real)1.2318648340000000e+00;
-  a1=(a1/a5);
-  a1=CASADI_REAL_FN(tanh)(a1);
-  if (res[0]!=0) res[0][5]=a1;
-  a5=casadi_sq(a0);
-  if (res[0]!=0) res[0][6]=a5;
-  a5=(a0*a2);
-  if (res[0]!=0) res[0][7]=a5;
-  a5=(a0*a3);
-  if (res[0]!=0) res[0][8]=a5;
-  a5=(a0*a4);
-  if (res[0]!=0) res[0][9]=a5;
-  a5=(a0*a1);
-  if (res[0]!=0) res[0][10]=a5;
-  a5=casadi_sq(a2);
-  if (res[0]!=0) res[0][11]=a5;
-  a5=(a2*a3);
-  if (res[0]!=0) res[0][12]=a5;
-  a5=(a2*a4);
-  if (res[0]!=0) res[0][13]=a5;
-  a5=(a2*a1);
-  if (res[0]!=0) res[0][14]=a5;
-  a5=casadi_sq(a3);
-  if (res[0]!=0) res[0][15]=a5;
-  a5=(a3*a4);
-  if (res[0]!=0) res[0][16]=a5;
-  a5=(a3*a1);
-  if (res[0]!=0) res[0][17]=a5;
-  a5=casadi_sq(a4);
-  if (res[0]!=0) res[0][18]=a5;
-  a5=(a4*a1);
-  if (res[0]!=0) res[0][19]=a5;
-  a5=casadi_sq(a1);
-  if (res[0]!=0) res[0][20]=a5;
-  a5=casadi_sq(a0);
-  a5=(a0*a5);
-  if (res[0]!=0) res[0][21]=a5;
-  a5=casadi_sq(a0);
-  a5=(a5*a2);
-  if (res[0]!=0) res[0][22]=a5;
-  a5=casadi_sq(a0);
-  a5=(a5*a3);
-  if (res[0]!=0) res[0][23]=a5;
-  a5=casadi_sq(a0);
-  a5=(a5*a4);
-  if (res[0]!=0) res[0][24]=a5;
-  a5=casadi_sq(a0);
-  a5=(a5*a1);
-  if (res[0]!=0) res[0][25]=a5;
-  a5=casadi_sq(a2);
-  a5=(a0*a5);
-  if (res[0]!=0) res[0][26]=a5;
-  a5=(a0*a2);
-  a5=(a5*a3);
-  if (res[0]!=0) res[0][27]=a5;
-  a5=(a0*a2);
-  a5=(a5*a4);
-  if (res[0]!=0) res[0][28]=a5;
-  a5=(a0*a2);
-  a5=(a5*a1);
-  if (res[0]!=0) res[0][29]=a5;
-  a5=casadi_sq(a3);
-  a5=(a0*a5);
-  if (res[0]!=0) res[0][30]=a5;
-  a5=(a0*a3);
-  a5=(a5*a4);
-  if (res[0]!=0) res[0][31]=a5;
-  a5=(a0*a3);
-  a5=(a5*a1);
-  if (res[0]!=0) res[0][32]=a5;
-  a5=casadi_sq(a4);
-  a5=(a0*a5);
-  if (res[0]!=0) res[0][33]=a5;
-  a5=(a0*a4);
-  a5=(a5*a1);
-  if (res[0]!=0) res[0][34]=a5;
-  a5=casadi_sq(a1);
-  a0=(a0*a5);
-  if (res[0]!=0) res[0][35]=a0;
-  a0=casadi_sq(a2);
-  a0=(a2*a0);
-  if (res[0]!=0) res[0][36]=a0;
-  a0=casadi_sq(a2);
-  a0=(a0*a3);
-  if (res[0]!=0) res[0][37]=a0;
-  a0=casadi_sq(a2);
-  a0=(a0*a4);
-  if (res[0]!=0) res[0][38]=a0;
-  a0=casadi_sq(a2);
-  a0=(a0*a1);
-  if (res[0]!=0) res[0][39]=a0;
-  a0=casadi_sq(a3);
-  a0=(a2*a0);
-  if (res[0]!=0) res[0][40]=a0;
-  a0=(a2*a3);
-  a0=(a0*a4);
-  if (res[0]!=0) res[0][41]=a0;
-  a0=(a2*a3);
-  a0=(a0*a1);
-  if (res[0]!=0) res[0][42]=a0;
-  a0=casadi_sq(a4);
-  a0=(a2*a0);
-  if (res[0]!=0) res[0][43]=a0;
-  a0=(a2*a4);
-  a0=(a0*a1);
-  if (res[0]!=0) res[0][44]=a0;
-  a0=casadi_sq(a1);
-  a2=(a2*a0);
-  if (res[0]!=0) res[0][45]=a2;
-  a2=casadi_sq(a3);
-  a2=(a3*a2);
-  if (res[0]!=0) res[0][46]=a2;
-  a2=casadi_sq(a3);
-  a2=(a2*a4);
-  if (res[0]!=0) res[0][47]=a2;
-  a2=casadi_sq(a3);
-  a2=(a2*a1);
-  if (res[0]!=0) res[0][48]=a2;
-  a2=casadi_sq(a4);
-  a2=(a3*a2);
-  if (res[0]!=0) res[0][49]=a2;
-  a2=(a3*a4);
-  a2=(a2*a1);
-  if (res[0]!=0) res[0][50]=a2;
-  a2=casadi_sq(a1);
-  a3=(a3*a2);
-  if (res[0]!=0) res[0][51]=a3;
-  a3=casadi_sq(a4);
-  a3=(a4*a3);
-  if (res[0]!=0) res[0][52]=a3;
-  a3=casadi_sq(a4);
-  a3=(a3*a1);
-  if (res[0]!=0) res[0][53]=a3;
-  a3=casadi_sq(a1);
-  a4=(a4*a3);
-  if (res[0]!=0) res[0][54]=a4;
-  a4=casadi_sq(a1);
-  a1=(a1*a4);
-  if (res[0]!=0) res[0][55]=a1;
-  return 0;
-}
-
-/* gantry_pendulum_basis:(z[2])->(S[15]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3;
-  a0=(casadi_real)1.;
-  if (res[0]!=0) res[0][0]=a0;
-  a0=arg[0]? arg[0][0] : 0;
-  a1=(casadi_real)4.1887898379999999e-01;
-  a0=(a0/a1);
-  a0=CASADI_REAL_FN(tanh)(a0);
-  if (res[0]!=0) res[0][1]=a0;
-  a1=arg[0]? arg[0][1] : 0;
-  a2=(casadi_real)1.2318648340000000e+00;
-  a1=(a1/a2);
-  a1=CASADI_REAL_FN(tanh)(a1);
-  if (res[0]!=0) res[0][2]=a1;
-  a2=casadi_sq(a0);
-  if (res[0]!=0) res[0][3]=a2;
-  a2=(a0*a1);
-  if (res[0]!=0) res[0][4]=a2;
-  a2=casadi_sq(a1);
-  if (res[0]!=0) res[0][5]=a2;
-  a2=casadi_sq(a0);
-  a2=(a0*a2);
-  if (res[0]!=0) res[0][6]=a2;
-  a2=casadi_sq(a0);
-  a2=(a2*a1);
-  if (res[0]!=0) res[0][7]=a2;
-  a2=casadi_sq(a1);
-  a2=(a0*a2);
-  if (res[0]!=0) res[0][8]=a2;
-  a2=casadi_sq(a1);
-  a2=(a1*a2);
-  if (res[0]!=0) res[0][9]=a2;
-  a2=casadi_sq(a0);
-  a2=casadi_sq(a2);
-  if (res[0]!=0) res[0][10]=a2;
-  a2=casadi_sq(a0);
-  a2=(a0*a2);
-  a2=(a2*a1);
-  if (res[0]!=0) res[0][11]=a2;
-  a2=casadi_sq(a0);
-  a3=casadi_sq(a1);
-  a2=(a2*a3);
-  if (res[0]!=0) res[0][12]=a2;
-  a2=casadi_sq(a1);
-  a2=(a1*a2);
-  a0=(a0*a2);
-  if (res[0]!=0) res[0][13]=a0;
-  a1=casadi_sq(a1);
-  a1=casadi_sq(a1);
-  if (res[0]!=0) res[0][14]=a1;
-  return 0;
-}
-
-/* gantry_pendulum_controller_core:(xc[392],x[6],t,tab[16])->(xc_next[392],tau_a[2],signals[21]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_int i, j;
-  casadi_real **res1=res+3, *rr, *w01=w+56, w02, *w03=w+58, *w04=w+60, *w05=w+62, *w06=w+64, *w07=w+68, *w09=w+70, *w10=w+74, *w11=w+78;
-  casadi_real *w12=w+80, *w13=w+82, *w14=w+84, *w15=w+86, *w17=w+88, *w18=w+200, w19, w20, w21, w22, *w23=w+312, w24;
-  casadi_real *w25=w+318, *w26=w+327, *w27=w+332, *w28=w+388, w29, w30, w31, *w32=w+390, *w34=w+510, *w35=w+630, w36, w37;
-  casadi_real w38, w39, w40, *w41=w+645, *w42=w+653, *w43=w+773, *w45=w+833, *w46=w+893, *w47=w+897, *w48=w+957, *w49=w+1017, *w51=w+1047;
-  casadi_real *w52=w+1077, *w53=w+1107, *w54=w+1219;
-  const casadi_int *cii;
-  const casadi_real **arg1=arg+4, *cr, *cs, *wr00, *wr01, *wr03, *wr08, *wr09, *wr10, *wr12, *wr13, *wr14;
-  const casadi_real *wr15, *wr16, *wr17, *wr18, *wr28, *wr32, *wr33, *wr42, *wr43, *wr44, *wr45, *wr47;
-  const casadi_real *wr48, *wr49, *wr50, *wr52, *wr53;
-  /* #0: @0 = input[0][0] */
-  wr00 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = @0[:2] */
-  wr01 = wr00+0;
-  /* #2: @2 = 0.001 */
-  w02 = (casadi_real)1.0000000000000000e-03;
-  /* #3: @3 = @0[2:4] */
-  wr03 = wr00+2;
-  /* #4: @4 = (@2*@3) */
-  for (i=0, rr=w04, cs=wr03; i<2; ++i) (*rr++)  = (w02*(*cs++));
-  /* #5: @4 = (@1+@4) */
-  for (i=0, rr=w04, cr=wr01, cs=w04; i<2; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #6: @2 = 5e-07 */
-  w02 = (casadi_real)4.9999999999999998e-07;
-  /* #7: @5 = zeros(2x1) */
-  casadi_clear(w05, 2);
-  /* #8: @6 = 
-  [[1, 0], 
-   [0, 1]] */
-  casadi_copy(casadi_c3, 4, w06);
-  /* #9: @7 = zeros(2x1) */
-  casadi_clear(w07, 2);
-  /* #10: @8 = input[3][0] */
-  wr08 = arg[3] ? arg[3] : casadi_zeros;
-  /* #11: @9 = @8[:4] */
-  wr09 = wr08+0;
-  /* #12: @9 = reshape(@9) */
-  /* #13: @10 = (-@9) */
-  for (i=0, rr=w10, cs=wr09; i<4; ++i) *rr++ = (- *cs++ );
-  /* #14: @7 = mac(@10,@1,@7) */
-  casadi_mtimes_dense(w10, 2, 2, wr01, 1, w07, 0);
-  /* #15: @11 = zeros(2x1) */
-  casadi_clear(w11, 2);
-  /* #16: @10 = @8[4:8] */
-  wr10 = wr08+4;
-  /* #17: @10 = reshape(@10) */
-  /* #18: @11 = mac(@10,@3,@11) */
-  casadi_mtimes_dense(wr10, 2, 2, wr03, 1, w11, 0);
-  /* #19: @7 = (@7-@11) */
-  for (i=0, rr=w07, cs=w11; i<2; ++i) (*rr++) -= (*cs++);
-  /* #20: @11 = zeros(2x1) */
-  casadi_clear(w11, 2);
-  /* #21: @12 = @0[4:6] */
-  wr12 = wr00+4;
-  /* #22: @13 = @8[10:12] */
-  wr13 = wr08+10;
-  /* #23: @13 = (@12-@13) */
-  for (i=0, rr=w13, cr=wr12, cs=wr13; i<2; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #24: @11 = mac(@9,@13,@11) */
-  casadi_mtimes_dense(wr09, 2, 2, w13, 1, w11, 0);
-  /* #25: @13 = @8[8:10] */
-  wr13 = wr08+8;
-  /* #26: @11 = (@11-@13) */
-  for (i=0, rr=w11, cs=wr13; i<2; ++i) (*rr++) -= (*cs++);
-  /* #27: @13 = zeros(2x1) */
-  casadi_clear(w13, 2);
-  /* #28: @14 = @0[6:8] */
-  wr14 = wr00+6;
-  /* #29: @15 = @8[12:14] */
-  wr15 = wr08+12;
-  /* #30: @15 = (@14-@15) */
-  for (i=0, rr=w15, cr=wr14, cs=wr15; i<2; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #31: @13 = mac(@10,@15,@13) */
-  casadi_mtimes_dense(wr10, 2, 2, w15, 1, w13, 0);
-  /* #32: @11 = (@11+@13) */
-  for (i=0, rr=w11, cs=w13; i<2; ++i) (*rr++) += (*cs++);
-  /* #33: @13 = zeros(2x1) */
-  casadi_clear(w13, 2);
-  /* #34: @10 = 
-  [[1, 0], 
-   [0, 1]] */
-  casadi_copy(casadi_c3, 4, w10);
-  /* #35: @15 = zeros(2x1) */
-  casadi_clear(w15, 2);
-  /* #36: @16 = @0[280:392] */
-  wr16 = wr00+280;
-  /* #37: @17 = reshape(@16) */
-  wr17 = wr16;
-  /* #38: @18 = @17' */
-  for (i=0, rr=w18, cs=wr17; i<2; ++i) for (j=0; j<56; ++j) rr[i+j*2] = *cs++;
-  /* #39: @19 = input[2][0] */
-  w19 = arg[2] ? arg[2][0] : 0;
-  /* #40: {@20, @21, @22} = passive_target(@19) */
-  arg1[0]=(&w19);
-  res1[0]=(&w20);
-  res1[1]=(&w21);
-  res1[2]=(&w22);
-  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
-  /* #41: @23 = input[1][0] */
-  casadi_copy(arg[1], 6, w23);
-  /* #42: @19 = @23[2] */
-  for (rr=(&w19), cs=w23+2; cs!=w23+3; cs+=1) *rr++ = *cs;
-  /* #43: @24 = @23[5] */
-  for (rr=(&w24), cs=w23+5; cs!=w23+6; cs+=1) *rr++ = *cs;
-  /* #44: @25 = vertcat(@20, @21, @22, @19, @24, @12, @14) */
-  rr=w25;
-  *rr++ = w20;
-  *rr++ = w21;
-  *rr++ = w22;
-  *rr++ = w19;
-  *rr++ = w24;
-  for (i=0, cs=wr12; i<2; ++i) *rr++ = *cs++;
-  for (i=0, cs=wr14; i<2; ++i) *rr++ = *cs++;
-  /* #45: @26 = @25[:5] */
-  for (rr=w26, cs=w25+0; cs!=w25+5; cs+=1) *rr++ = *cs;
-  /* #46: @27 = gantry_pendulum_basis_v(@26) */
-  arg1[0]=w26;
-  res1[0]=w27;
-  if (casadi_f14(arg1, res1, iw, w, 0)) return 1;
-  /* #47: @15 = mac(@18,@27,@15) */
-  casadi_mtimes_dense(w18, 2, 56, w27, 1, w15, 0);
-  /* #48: @28 = @8[14:16] */
-  wr28 = wr08+14;
-  /* #49: @28 = (@15-@28) */
-  for (i=0, rr=w28, cr=w15, cs=wr28; i<2; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #50: @13 = mac(@10,@28,@13) */
-  casadi_mtimes_dense(w10, 2, 2, w28, 1, w13, 0);
-  /* #51: @11 = (@11+@13) */
-  for (i=0, rr=w11, cs=w13; i<2; ++i) (*rr++) += (*cs++);
-  /* #52: @7 = (@7+@11) */
-  for (i=0, rr=w07, cs=w11; i<2; ++i) (*rr++) += (*cs++);
-  /* #53: @5 = mac(@6,@7,@5) */
-  casadi_mtimes_dense(w06, 2, 2, w07, 1, w05, 0);
-  /* #54: @7 = (@2*@5) */
-  for (i=0, rr=w07, cs=w05; i<2; ++i) (*rr++)  = (w02*(*cs++));
-  /* #55: @4 = (@4+@7) */
-  for (i=0, rr=w04, cs=w07; i<2; ++i) (*rr++) += (*cs++);
-  /* #56: output[0][0] = @4 */
-  casadi_copy(w04, 2, res[0]);
-  /* #57: @2 = 0.001 */
-  w02 = (casadi_real)1.0000000000000000e-03;
-  /* #58: @5 = (@2*@5) */
-  for (i=0, rr=w05, cs=w05; i<2; ++i) (*rr++)  = (w02*(*cs++));
-  /* #59: @5 = (@3+@5) */
-  for (i=0, rr=w05, cr=wr03, cs=w05; i<2; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #60: output[0][1] = @5 */
-  if (res[0]) casadi_copy(w05, 2, res[0]+2);
-  /* #61: @2 = 0.001 */
-  w02 = (casadi_real)1.0000000000000000e-03;
-  /* #62: @5 = (@2*@14) */
-  for (i=0, rr=w05, cs=wr14; i<2; ++i) (*rr++)  = (w02*(*cs++));
-  /* #63: @12 = (@12+@5) */
-  for (i=0, rr=w12, cr=wr12, cs=w05; i<2; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #64: @2 = 5e-07 */
-  w02 = (casadi_real)4.9999999999999998e-07;
-  /* #65: @5 = (@2*@15) */
-  for (i=0, rr=w05, cs=w15; i<2; ++i) (*rr++)  = (w02*(*cs++));
-  /* #66: @12 = (@12+@5) */
-  for (i=0, rr=w12, cs=w05; i<2; ++i) (*rr++) += (*cs++);
-  /* #67: output[0][2] = @12 */
-  if (res[0]) casadi_copy(w12, 2, res[0]+4);
-  /* #68: @2 = 0.001 */
-  w02 = (casadi_real)1.0000000000000000e-03;
-  /* #69: @12 = (@2*@15) */
-  for (i=0, rr=w12, cs=w15; i<2; ++i) (*rr++)  = (w02*(*cs++));
-  /* #70: @14 = (@14+@12) */
-  for (i=0, rr=w14, cr=wr14, cs=w12; i<2; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #71: output[0][3] = @14 */
-  if (res[0]) casadi_copy(w14, 2, res[0]+6);
-  /* #72: @2 = @0[8] */
-  w02 = wr00[8];
-  /* #73: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #74: @24 = @0[9] */
-  w24 = wr00[9];
-  /* #75: @19 = (@19*@24) */
-  w19 *= w24;
-  /* #76: @19 = (@2+@19) */
-  w19  = (w02+w19);
-  /* #77: @29 = 5e-07 */
-  w29 = (casadi_real)4.9999999999999998e-07;
-  /* #78: @30 = -64 */
-  w30 = -(casadi_real)64.;
-  /* #79: @31 = (@2-@20) */
-  w31  = (w02-w20);
-  /* #80: @30 = (@30*@31) */
-  w30 *= w31;
-  /* #81: @31 = 16 */
-  w31 = (casadi_real)16.;
-  /* #82: @21 = (@24-@21) */
-  w21  = (w24-w21);
-  /* #83: @31 = (@31*@21) */
-  w31 *= w21;
-  /* #84: @30 = (@30-@31) */
-  w30 -= w31;
-  /* #85: @30 = (@30+@22) */
-  w30 += w22;
-  /* #86: @29 = (@29*@30) */
-  w29 *= w30;
-  /* #87: @19 = (@19+@29) */
-  w19 += w29;
-  /* #88: output[0][4] = @19 */
-  if (res[0]) res[0][8] = w19;
-  /* #89: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #90: @19 = (@19*@30) */
-  w19 *= w30;
-  /* #91: @19 = (@24+@19) */
-  w19  = (w24+w19);
-  /* #92: output[0][5] = @19 */
-  if (res[0]) res[0][9] = w19;
-  /* #93: @32 = [-116.609, -9.1e-06, -8.1e-06, -0.616821, -5.16e-05, -8.53e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.76e-05, -0.476343, 0.0008186, 0.0002284, -0.0002948, 0.0004025, 3.55749, -9.1e-06, -8.1e-06, -0.61682, -5.16e-05, -8.41e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476347, 0.0008186, 0.0002244, -0.0002948, 0.0003984, -29.3256, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.15e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119794, 0.0002059, 5.74e-05, -7.41e-05, 0.0001012, 0.894661, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.11e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119795, 0.0002059, 5.64e-05, -7.41e-05, 0.0001002, 3.55749, -9.1e-06, -8.1e-06, -0.61682, -5.16e-05, -8.41e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476347, 0.0008186, 0.0002244, -0.0002948, 0.0003984, -53.3635, -9.1e-06, -8.1e-06, -0.616821, -5.16e-05, -8.47e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476345, 0.0008186, 0.0002263, -0.0002948, 0.0004003, 0.894661, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.11e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119795, 0.0002059, 5.64e-05, -7.41e-05, 0.0001002, -13.4202, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.13e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119794, 0.0002059, 5.69e-05, -7.41e-05, 0.0001007] */
-  wr32 = casadi_c4;
-  /* #94: @33 = @0[10:130] */
-  wr33 = wr00+10;
-  /* #95: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #96: @30 = -1000000 */
-  w30 = -(casadi_real)1000000.;
-  /* #97: @34 = zeros(15x8) */
-  casadi_clear(w34, 120);
-  /* #98: @14 = @23[2:8:3] */
-  for (rr=w14, cs=w23+2; cs!=w23+8; cs+=3) *rr++ = *cs;
-  /* #99: @35 = gantry_pendulum_basis(@14) */
-  arg1[0]=w14;
-  res1[0]=w35;
-  if (casadi_f15(arg1, res1, iw, w, 0)) return 1;
-  /* #100: @6 = zeros(4x1) */
-  casadi_clear(w06, 4);
-  /* #101: @8 = 
-  [[2.17679, 0, 0.0158114, 0], 
-   [0, 2.17679, 0, 0.0158114], 
-   [0.0158114, 0, 0.0648598, 0], 
-   [0, 0.0158114, 0, 0.0648598]] */
-  wr08 = casadi_c5;
-  /* #102: @14 = @23[:2] */
-  for (rr=w14, cs=w23+0; cs!=w23+2; cs+=1) *rr++ = *cs;
-  /* #103: @12 = @23[3:5] */
-  for (rr=w12, cs=w23+3; cs!=w23+5; cs+=1) *rr++ = *cs;
-  /* #104: @10 = vertcat(@14, @12) */
-  rr=w10;
-  for (i=0, cs=w14; i<2; ++i) *rr++ = *cs++;
-  for (i=0, cs=w12; i<2; ++i) *rr++ = *cs++;
-  /* #105: @9 = vertcat(@1, @3) */
-  rr=w09;
-  for (i=0, cs=wr01; i<2; ++i) *rr++ = *cs++;
-  for (i=0, cs=wr03; i<2; ++i) *rr++ = *cs++;
-  /* #106: @9 = (@10-@9) */
-  for (i=0, rr=w09, cr=w10, cs=w09; i<4; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #107: @6 = mac(@8,@9,@6) */
-  casadi_mtimes_dense(wr08, 4, 4, w09, 1, w06, 0);
-  /* #108: @29 = @6[2] */
-  for (rr=(&w29), cs=w06+2; cs!=w06+3; cs+=1) *rr++ = *cs;
-  /* #109: @22 = @23[0] */
-  for (rr=(&w22), cs=w23+0; cs!=w23+1; cs+=1) *rr++ = *cs;
-  /* #110: @29 = (@29*@22) */
-  w29 *= w22;
-  /* #111: @22 = @6[2] */
-  for (rr=(&w22), cs=w06+2; cs!=w06+3; cs+=1) *rr++ = *cs;
-  /* #112: @31 = @23[1] */
-  for (rr=(&w31), cs=w23+1; cs!=w23+2; cs+=1) *rr++ = *cs;
-  /* #113: @22 = (@22*@31) */
-  w22 *= w31;
-  /* #114: @31 = @6[2] */
-  for (rr=(&w31), cs=w06+2; cs!=w06+3; cs+=1) *rr++ = *cs;
-  /* #115: @21 = @23[3] */
-  for (rr=(&w21), cs=w23+3; cs!=w23+4; cs+=1) *rr++ = *cs;
-  /* #116: @31 = (@31*@21) */
-  w31 *= w21;
-  /* #117: @21 = @6[2] */
-  for (rr=(&w21), cs=w06+2; cs!=w06+3; cs+=1) *rr++ = *cs;
-  /* #118: @36 = @23[4] */
-  for (rr=(&w36), cs=w23+4; cs!=w23+5; cs+=1) *rr++ = *cs;
-  /* #119: @21 = (@21*@36) */
-  w21 *= w36;
-  /* #120: @36 = @6[3] */
-  for (rr=(&w36), cs=w06+3; cs!=w06+4; cs+=1) *rr++ = *cs;
-  /* #121: @37 = @23[0] */
-  for (rr=(&w37), cs=w23+0; cs!=w23+1; cs+=1) *rr++ = *cs;
-  /* #122: @36 = (@36*@37) */
-  w36 *= w37;
-  /* #123: @37 = @6[3] */
-  for (rr=(&w37), cs=w06+3; cs!=w06+4; cs+=1) *rr++ = *cs;
-  /* #124: @38 = @23[1] */
-  for (rr=(&w38), cs=w23+1; cs!=w23+2; cs+=1) *rr++ = *cs;
-  /* #125: @37 = (@37*@38) */
-  w37 *= w38;
-  /* #126: @38 = @6[3] */
-  for (rr=(&w38), cs=w06+3; cs!=w06+4; cs+=1) *rr++ = *cs;
-  /* #127: @39 = @23[3] */
-  for (rr=(&w39), cs=w23+3; cs!=w23+4; cs+=1) *rr++ = *cs;
-  /* #128: @38 = (@38*@39) */
-  w38 *= w39;
-  /* #129: @39 = @6[3] */
-  for (rr=(&w39), cs=w06+3; cs!=w06+4; cs+=1) *rr++ = *cs;
-  /* #130: @40 = @23[4] */
-  for (rr=(&w40), cs=w23+4; cs!=w23+5; cs+=1) *rr++ = *cs;
-  /* #131: @39 = (@39*@40) */
-  w39 *= w40;
-  /* #132: @41 = vertcat(@29, @22, @31, @21, @36, @37, @38, @39) */
-  rr=w41;
-  *rr++ = w29;
-  *rr++ = w22;
-  *rr++ = w31;
-  *rr++ = w21;
-  *rr++ = w36;
-  *rr++ = w37;
-  *rr++ = w38;
-  *rr++ = w39;
-  /* #133: @29 = dot(@9, @6) */
-  w29 = casadi_dot(4, w09, w06);
-  /* #134: @41 = (@41*@29) */
-  for (i=0, rr=w41; i<8; ++i) (*rr++) *= w29;
-  /* #135: @41 = @41' */
-  /* #136: @34 = mac(@35,@41,@34) */
-  casadi_mtimes_dense(w35, 15, 1, w41, 8, w34, 0);
-  /* #137: @34 = vec(@34) */
-  /* #138: @34 = (@30*@34) */
-  for (i=0, rr=w34, cs=w34; i<120; ++i) (*rr++)  = (w30*(*cs++));
-  /* #139: @30 = 10 */
-  w30 = (casadi_real)10.;
-  /* #140: @42 = [-116.609, -9.1e-06, -8.1e-06, -0.616821, -5.16e-05, -8.53e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.76e-05, -0.476343, 0.0008186, 0.0002284, -0.0002948, 0.0004025, 3.55749, -9.1e-06, -8.1e-06, -0.61682, -5.16e-05, -8.41e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476347, 0.0008186, 0.0002244, -0.0002948, 0.0003984, -29.3256, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.15e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119794, 0.0002059, 5.74e-05, -7.41e-05, 0.0001012, 0.894661, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.11e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119795, 0.0002059, 5.64e-05, -7.41e-05, 0.0001002, 3.55749, -9.1e-06, -8.1e-06, -0.61682, -5.16e-05, -8.41e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476347, 0.0008186, 0.0002244, -0.0002948, 0.0003984, -53.3635, -9.1e-06, -8.1e-06, -0.616821, -5.16e-05, -8.47e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476345, 0.0008186, 0.0002263, -0.0002948, 0.0004003, 0.894661, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.11e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119795, 0.0002059, 5.64e-05, -7.41e-05, 0.0001002, -13.4202, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.13e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119794, 0.0002059, 5.69e-05, -7.41e-05, 0.0001007] */
-  wr42 = casadi_c4;
-  /* #141: @42 = (@33-@42) */
-  for (i=0, rr=w42, cr=wr33, cs=wr42; i<120; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #142: @42 = (@30*@42) */
-  for (i=0, rr=w42, cs=w42; i<120; ++i) (*rr++)  = (w30*(*cs++));
-  /* #143: @34 = (@34-@42) */
-  for (i=0, rr=w34, cs=w42; i<120; ++i) (*rr++) -= (*cs++);
-  /* #144: @34 = (@19*@34) */
-  for (i=0, rr=w34, cs=w34; i<120; ++i) (*rr++)  = (w19*(*cs++));
-  /* #145: @34 = (@33+@34) */
-  for (i=0, rr=w34, cr=wr33, cs=w34; i<120; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #146: @42 = [-116.609, -9.1e-06, -8.1e-06, -0.616821, -5.16e-05, -8.53e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.76e-05, -0.476343, 0.0008186, 0.0002284, -0.0002948, 0.0004025, 3.55749, -9.1e-06, -8.1e-06, -0.61682, -5.16e-05, -8.41e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476347, 0.0008186, 0.0002244, -0.0002948, 0.0003984, -29.3256, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.15e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119794, 0.0002059, 5.74e-05, -7.41e-05, 0.0001012, 0.894661, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.11e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119795, 0.0002059, 5.64e-05, -7.41e-05, 0.0001002, 3.55749, -9.1e-06, -8.1e-06, -0.61682, -5.16e-05, -8.41e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476347, 0.0008186, 0.0002244, -0.0002948, 0.0003984, -53.3635, -9.1e-06, -8.1e-06, -0.616821, -5.16e-05, -8.47e-05, 8.23e-05, 4.35e-05, -3.61e-05, -2.77e-05, -0.476345, 0.0008186, 0.0002263, -0.0002948, 0.0004003, 0.894661, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.11e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119795, 0.0002059, 5.64e-05, -7.41e-05, 0.0001002, -13.4202, -2.3e-06, -2e-06, -0.155122, -1.3e-05, -2.13e-05, 2.07e-05, 1.09e-05, -9.1e-06, -7e-06, -0.119794, 0.0002059, 5.69e-05, -7.41e-05, 0.0001007] */
-  wr42 = casadi_c4;
-  /* #147: @34 = (@34-@42) */
-  for (i=0, rr=w34, cs=wr42; i<120; ++i) (*rr++) -= (*cs++);
-  /* #148: @19 = 132.344 */
-  w19 = (casadi_real)1.3234397625940159e+02;
-  /* #149: @30 = 132.344 */
-  w30 = (casadi_real)1.3234397625940159e+02;
-  /* #150: @22 = ||@34||_F */
-  w22 = casadi_norm_2(120, w34);
-  /* #151: @30 = fmax(@30,@22) */
-  w30  = casadi_fmax(w30,w22);
-  /* #152: @19 = (@19/@30) */
-  w19 /= w30;
-  /* #153: @34 = (@34*@19) */
-  for (i=0, rr=w34; i<120; ++i) (*rr++) *= w19;
-  /* #154: @32 = (@32+@34) */
-  for (i=0, rr=w32, cr=wr32, cs=w34; i<120; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #155: output[0][6] = @32 */
-  if (res[0]) casadi_copy(w32, 120, res[0]+10);
-  /* #156: @43 = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2.532e-08, -1.237e-08, 6.6374e-07, 1.6156e-07, 0.0217316, 2.266e-07, -8.6503e-07, -4.85078e-06, 2.99782e-06, -2.11531e-06, -2.97637e-06, 0.00807141, 1.03582e-05, 0.00887671, -7.35425e-06, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2.532e-08, -1.237e-08, 6.6374e-07, 1.6156e-07, 0.0217316, 2.266e-07, -8.6503e-07, -4.85078e-06, 2.99782e-06, -2.11531e-06, -2.97637e-06, 0.00807141, 1.03582e-05, 0.00887671, -7.35425e-06] */
-  wr43 = casadi_c6;
-  /* #157: @44 = @0[130:190] */
-  wr44 = wr00+130;
-  /* #158: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #159: @30 = -1000000 */
-  w30 = -(casadi_real)1000000.;
-  /* #160: @45 = zeros(15x4) */
-  casadi_clear(w45, 60);
-  /* #161: @22 = @6[2] */
-  for (rr=(&w22), cs=w06+2; cs!=w06+3; cs+=1) *rr++ = *cs;
-  /* #162: @31 = @23[2] */
-  for (rr=(&w31), cs=w23+2; cs!=w23+3; cs+=1) *rr++ = *cs;
-  /* #163: @22 = (@22*@31) */
-  w22 *= w31;
-  /* #164: @31 = @6[2] */
-  for (rr=(&w31), cs=w06+2; cs!=w06+3; cs+=1) *rr++ = *cs;
-  /* #165: @21 = @23[5] */
-  for (rr=(&w21), cs=w23+5; cs!=w23+6; cs+=1) *rr++ = *cs;
-  /* #166: @31 = (@31*@21) */
-  w31 *= w21;
-  /* #167: @21 = @6[3] */
-  for (rr=(&w21), cs=w06+3; cs!=w06+4; cs+=1) *rr++ = *cs;
-  /* #168: @36 = @23[2] */
-  for (rr=(&w36), cs=w23+2; cs!=w23+3; cs+=1) *rr++ = *cs;
-  /* #169: @21 = (@21*@36) */
-  w21 *= w36;
-  /* #170: @36 = @6[3] */
-  for (rr=(&w36), cs=w06+3; cs!=w06+4; cs+=1) *rr++ = *cs;
-  /* #171: @37 = @23[5] */
-  for (rr=(&w37), cs=w23+5; cs!=w23+6; cs+=1) *rr++ = *cs;
-  /* #172: @36 = (@36*@37) */
-  w36 *= w37;
-  /* #173: @46 = vertcat(@22, @31, @21, @36) */
-  rr=w46;
-  *rr++ = w22;
-  *rr++ = w31;
-  *rr++ = w21;
-  *rr++ = w36;
-  /* #174: @46 = (@46*@29) */
-  for (i=0, rr=w46; i<4; ++i) (*rr++) *= w29;
-  /* #175: @46 = @46' */
-  /* #176: @45 = mac(@35,@46,@45) */
-  casadi_mtimes_dense(w35, 15, 1, w46, 4, w45, 0);
-  /* #177: @45 = vec(@45) */
-  /* #178: @45 = (@30*@45) */
-  for (i=0, rr=w45, cs=w45; i<60; ++i) (*rr++)  = (w30*(*cs++));
-  /* #179: @30 = 10 */
-  w30 = (casadi_real)10.;
-  /* #180: @47 = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2.532e-08, -1.237e-08, 6.6374e-07, 1.6156e-07, 0.0217316, 2.266e-07, -8.6503e-07, -4.85078e-06, 2.99782e-06, -2.11531e-06, -2.97637e-06, 0.00807141, 1.03582e-05, 0.00887671, -7.35425e-06, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2.532e-08, -1.237e-08, 6.6374e-07, 1.6156e-07, 0.0217316, 2.266e-07, -8.6503e-07, -4.85078e-06, 2.99782e-06, -2.11531e-06, -2.97637e-06, 0.00807141, 1.03582e-05, 0.00887671, -7.35425e-06] */
-  wr47 = casadi_c6;
-  /* #181: @47 = (@44-@47) */
-  for (i=0, rr=w47, cr=wr44, cs=wr47; i<60; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #182: @47 = (@30*@47) */
-  for (i=0, rr=w47, cs=w47; i<60; ++i) (*rr++)  = (w30*(*cs++));
-  /* #183: @45 = (@45-@47) */
-  for (i=0, rr=w45, cs=w47; i<60; ++i) (*rr++) -= (*cs++);
-  /* #184: @45 = (@19*@45) */
-  for (i=0, rr=w45, cs=w45; i<60; ++i) (*rr++)  = (w19*(*cs++));
-  /* #185: @45 = (@44+@45) */
-  for (i=0, rr=w45, cr=wr44, cs=w45; i<60; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #186: @47 = [0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2.532e-08, -1.237e-08, 6.6374e-07, 1.6156e-07, 0.0217316, 2.266e-07, -8.6503e-07, -4.85078e-06, 2.99782e-06, -2.11531e-06, -2.97637e-06, 0.00807141, 1.03582e-05, 0.00887671, -7.35425e-06, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 2.532e-08, -1.237e-08, 6.6374e-07, 1.6156e-07, 0.0217316, 2.266e-07, -8.6503e-07, -4.85078e-06, 2.99782e-06, -2.11531e-06, -2.97637e-06, 0.00807141, 1.03582e-05, 0.00887671, -7.35425e-06] */
-  wr47 = casadi_c6;
-  /* #187: @45 = (@45-@47) */
-  for (i=0, rr=w45, cs=wr47; i<60; ++i) (*rr++) -= (*cs++);
-  /* #188: @19 = 100 */
-  w19 = (casadi_real)100.;
-  /* #189: @30 = 100 */
-  w30 = (casadi_real)100.;
-  /* #190: @22 = ||@45||_F */
-  w22 = casadi_norm_2(60, w45);
-  /* #191: @30 = fmax(@30,@22) */
-  w30  = casadi_fmax(w30,w22);
-  /* #192: @19 = (@19/@30) */
-  w19 /= w30;
-  /* #193: @45 = (@45*@19) */
-  for (i=0, rr=w45; i<60; ++i) (*rr++) *= w19;
-  /* #194: @43 = (@43+@45) */
-  for (i=0, rr=w43, cr=wr43, cs=w45; i<60; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #195: output[0][7] = @43 */
-  if (res[0]) casadi_copy(w43, 60, res[0]+130);
-  /* #196: @43 = [3.6875, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.699e-06, -2.602e-06, -1.376e-06, 1.141e-06, 8.74e-07, 0.0150633, -2.5886e-05, -7.221e-06, 9.323e-06, -1.2729e-05, -0.112498, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.658e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150634, -2.5886e-05, -7.095e-06, 9.323e-06, -1.2597e-05, -0.112498, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.658e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150634, -2.5886e-05, -7.095e-06, 9.323e-06, -1.2597e-05, 1.6875, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.677e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150633, -2.5886e-05, -7.155e-06, 9.323e-06, -1.266e-05] */
-  wr43 = casadi_c7;
-  /* #197: @45 = @0[190:250] */
-  wr45 = wr00+190;
-  /* #198: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #199: @30 = -1000000 */
-  w30 = -(casadi_real)1000000.;
-  /* #200: @47 = zeros(15x4) */
-  casadi_clear(w47, 60);
-  /* #201: @22 = @6[2] */
-  for (rr=(&w22), cs=w06+2; cs!=w06+3; cs+=1) *rr++ = *cs;
-  /* #202: @31 = @11[0] */
-  for (rr=(&w31), cs=w11+0; cs!=w11+1; cs+=1) *rr++ = *cs;
-  /* #203: @22 = (@22*@31) */
-  w22 *= w31;
-  /* #204: @31 = @6[2] */
-  for (rr=(&w31), cs=w06+2; cs!=w06+3; cs+=1) *rr++ = *cs;
-  /* #205: @21 = @11[1] */
-  for (rr=(&w21), cs=w11+1; cs!=w11+2; cs+=1) *rr++ = *cs;
-  /* #206: @31 = (@31*@21) */
-  w31 *= w21;
-  /* #207: @21 = @6[3] */
-  for (rr=(&w21), cs=w06+3; cs!=w06+4; cs+=1) *rr++ = *cs;
-  /* #208: @36 = @11[0] */
-  for (rr=(&w36), cs=w11+0; cs!=w11+1; cs+=1) *rr++ = *cs;
-  /* #209: @21 = (@21*@36) */
-  w21 *= w36;
-  /* #210: @36 = @6[3] */
-  for (rr=(&w36), cs=w06+3; cs!=w06+4; cs+=1) *rr++ = *cs;
-  /* #211: @37 = @11[1] */
-  for (rr=(&w37), cs=w11+1; cs!=w11+2; cs+=1) *rr++ = *cs;
-  /* #212: @36 = (@36*@37) */
-  w36 *= w37;
-  /* #213: @46 = vertcat(@22, @31, @21, @36) */
-  rr=w46;
-  *rr++ = w22;
-  *rr++ = w31;
-  *rr++ = w21;
-  *rr++ = w36;
-  /* #214: @46 = (@46*@29) */
-  for (i=0, rr=w46; i<4; ++i) (*rr++) *= w29;
-  /* #215: @46 = @46' */
-  /* #216: @47 = mac(@35,@46,@47) */
-  casadi_mtimes_dense(w35, 15, 1, w46, 4, w47, 0);
-  /* #217: @47 = vec(@47) */
-  /* #218: @47 = (@30*@47) */
-  for (i=0, rr=w47, cs=w47; i<60; ++i) (*rr++)  = (w30*(*cs++));
-  /* #219: @30 = 10 */
-  w30 = (casadi_real)10.;
-  /* #220: @48 = [3.6875, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.699e-06, -2.602e-06, -1.376e-06, 1.141e-06, 8.74e-07, 0.0150633, -2.5886e-05, -7.221e-06, 9.323e-06, -1.2729e-05, -0.112498, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.658e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150634, -2.5886e-05, -7.095e-06, 9.323e-06, -1.2597e-05, -0.112498, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.658e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150634, -2.5886e-05, -7.095e-06, 9.323e-06, -1.2597e-05, 1.6875, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.677e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150633, -2.5886e-05, -7.155e-06, 9.323e-06, -1.266e-05] */
-  wr48 = casadi_c7;
-  /* #221: @48 = (@45-@48) */
-  for (i=0, rr=w48, cr=wr45, cs=wr48; i<60; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #222: @48 = (@30*@48) */
-  for (i=0, rr=w48, cs=w48; i<60; ++i) (*rr++)  = (w30*(*cs++));
-  /* #223: @47 = (@47-@48) */
-  for (i=0, rr=w47, cs=w48; i<60; ++i) (*rr++) -= (*cs++);
-  /* #224: @47 = (@19*@47) */
-  for (i=0, rr=w47, cs=w47; i<60; ++i) (*rr++)  = (w19*(*cs++));
-  /* #225: @47 = (@45+@47) */
-  for (i=0, rr=w47, cr=wr45, cs=w47; i<60; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #226: @48 = [3.6875, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.699e-06, -2.602e-06, -1.376e-06, 1.141e-06, 8.74e-07, 0.0150633, -2.5886e-05, -7.221e-06, 9.323e-06, -1.2729e-05, -0.112498, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.658e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150634, -2.5886e-05, -7.095e-06, 9.323e-06, -1.2597e-05, -0.112498, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.658e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150634, -2.5886e-05, -7.095e-06, 9.323e-06, -1.2597e-05, 1.6875, 2.87e-07, 2.56e-07, 0.0195056, 1.632e-06, 2.677e-06, -2.602e-06, -1.376e-06, 1.142e-06, 8.75e-07, 0.0150633, -2.5886e-05, -7.155e-06, 9.323e-06, -1.266e-05] */
-  wr48 = casadi_c7;
-  /* #227: @47 = (@47-@48) */
-  for (i=0, rr=w47, cs=wr48; i<60; ++i) (*rr++) -= (*cs++);
-  /* #228: @19 = 100 */
-  w19 = (casadi_real)100.;
-  /* #229: @30 = 100 */
-  w30 = (casadi_real)100.;
-  /* #230: @22 = ||@47||_F */
-  w22 = casadi_norm_2(60, w47);
-  /* #231: @30 = fmax(@30,@22) */
-  w30  = casadi_fmax(w30,w22);
-  /* #232: @19 = (@19/@30) */
-  w19 /= w30;
-  /* #233: @47 = (@47*@19) */
-  for (i=0, rr=w47; i<60; ++i) (*rr++) *= w19;
-  /* #234: @43 = (@43+@47) */
-  for (i=0, rr=w43, cr=wr43, cs=w47; i<60; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #235: output[0][8] = @43 */
-  if (res[0]) casadi_copy(w43, 60, res[0]+190);
-  /* #236: @49 = [1.4878e-06, -0.653024, -9.191e-06, -3.26741e-05, -7.3918e-05, -5.49571e-05, -0.156629, 7.11512e-05, -1.75657e-05, 6.07496e-05, 8.41539e-05, 0.000361903, 0.000364695, 0.00018978, 4.61037e-05, 1.4878e-06, -0.653024, -9.191e-06, -3.26741e-05, -7.3918e-05, -5.49571e-05, -0.156629, 7.11512e-05, -1.75657e-05, 6.07496e-05, 8.41539e-05, 0.000361903, 0.000364695, 0.00018978, 4.61037e-05] */
-  wr49 = casadi_c8;
-  /* #237: @50 = @0[250:280] */
-  wr50 = wr00+250;
-  /* #238: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #239: @30 = -1000000 */
-  w30 = -(casadi_real)1000000.;
-  /* #240: @51 = zeros(15x2) */
-  casadi_clear(w51, 30);
-  /* #241: @22 = @6[2] */
-  for (rr=(&w22), cs=w06+2; cs!=w06+3; cs+=1) *rr++ = *cs;
-  /* #242: @31 = @6[3] */
-  for (rr=(&w31), cs=w06+3; cs!=w06+4; cs+=1) *rr++ = *cs;
-  /* #243: @1 = vertcat(@22, @31) */
-  rr=w01;
-  *rr++ = w22;
-  *rr++ = w31;
-  /* #244: @1 = (@1*@29) */
-  for (i=0, rr=w01; i<2; ++i) (*rr++) *= w29;
-  /* #245: @1 = @1' */
-  /* #246: @51 = mac(@35,@1,@51) */
-  casadi_mtimes_dense(w35, 15, 1, w01, 2, w51, 0);
-  /* #247: @51 = vec(@51) */
-  /* #248: @51 = (@30*@51) */
-  for (i=0, rr=w51, cs=w51; i<30; ++i) (*rr++)  = (w30*(*cs++));
-  /* #249: @30 = 10 */
-  w30 = (casadi_real)10.;
-  /* #250: @52 = [1.4878e-06, -0.653024, -9.191e-06, -3.26741e-05, -7.3918e-05, -5.49571e-05, -0.156629, 7.11512e-05, -1.75657e-05, 6.07496e-05, 8.41539e-05, 0.000361903, 0.000364695, 0.00018978, 4.61037e-05, 1.4878e-06, -0.653024, -9.191e-06, -3.26741e-05, -7.3918e-05, -5.49571e-05, -0.156629, 7.11512e-05, -1.75657e-05, 6.07496e-05, 8.41539e-05, 0.000361903, 0.000364695, 0.00018978, 4.61037e-05] */
-  wr52 = casadi_c8;
-  /* #251: @52 = (@50-@52) */
-  for (i=0, rr=w52, cr=wr50, cs=wr52; i<30; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #252: @52 = (@30*@52) */
-  for (i=0, rr=w52, cs=w52; i<30; ++i) (*rr++)  = (w30*(*cs++));
-  /* #253: @51 = (@51-@52) */
-  for (i=0, rr=w51, cs=w52; i<30; ++i) (*rr++) -= (*cs++);
-  /* #254: @51 = (@19*@51) */
-  for (i=0, rr=w51, cs=w51; i<30; ++i) (*rr++)  = (w19*(*cs++));
-  /* #255: @51 = (@50+@51) */
-  for (i=0, rr=w51, cr=wr50, cs=w51; i<30; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #256: @52 = [1.4878e-06, -0.653024, -9.191e-06, -3.26741e-05, -7.3918e-05, -5.49571e-05, -0.156629, 7.11512e-05, -1.75657e-05, 6.07496e-05, 8.41539e-05, 0.000361903, 0.000364695, 0.00018978, 4.61037e-05, 1.4878e-06, -0.653024, -9.191e-06, -3.26741e-05, -7.3918e-05, -5.49571e-05, -0.156629, 7.11512e-05, -1.75657e-05, 6.07496e-05, 8.41539e-05, 0.000361903, 0.000364695, 0.00018978, 4.61037e-05] */
-  wr52 = casadi_c8;
-  /* #257: @51 = (@51-@52) */
-  for (i=0, rr=w51, cs=wr52; i<30; ++i) (*rr++) -= (*cs++);
-  /* #258: @19 = 100 */
-  w19 = (casadi_real)100.;
-  /* #259: @30 = 100 */
-  w30 = (casadi_real)100.;
-  /* #260: @22 = ||@51||_F */
-  w22 = casadi_norm_2(30, w51);
-  /* #261: @30 = fmax(@30,@22) */
-  w30  = casadi_fmax(w30,w22);
-  /* #262: @19 = (@19/@30) */
-  w19 /= w30;
-  /* #263: @51 = (@51*@19) */
-  for (i=0, rr=w51; i<30; ++i) (*rr++) *= w19;
-  /* #264: @49 = (@49+@51) */
-  for (i=0, rr=w49, cr=wr49, cs=w51; i<30; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #265: output[0][9] = @49 */
-  if (res[0]) casadi_copy(w49, 30, res[0]+250);
-  /* #266: @18 = [-4.7427e-05, 5.0379, 3.63603, 0.227245, -7.92832, -3.70417, -0.000351484, 0.00177751, 0.000940581, 7.2886e-05, -0.00133252, -0.000985389, -5.2329e-05, -0.000172565, 0.00155791, -0.000132908, -0.000758609, 0.000107736, 0.00225792, 4.3905e-05, -0.00100662, 1.98233, -0.00160613, 0.00158501, -0.00373119, -0.00428903, -0.00476868, -0.000680617, -0.00250722, 0.00369357, -0.00114028, -0.00238179, -4.1169e-05, 0.547013, -0.00378517, -0.00248362, 1.43463, -0.00361352, -0.00205681, 0.00701874, 0.00528757, -0.00162497, -0.00450033, 0.38936, -3.601e-06, -0.0032118, 0.0900808, 0.00112352, 0.00316164, 0.0209483, 0.00319417, 0.000589491, -3.91358, -0.394893, 0.000933961, -1.45716, -4.7427e-05, 5.0379, 3.63603, 0.227245, -7.92832, -3.70417, -0.000351484, 0.00177751, 0.000940581, 7.2886e-05, -0.00133252, -0.000985389, -5.2329e-05, -0.000172565, 0.00155791, -0.000132908, -0.000758609, 0.000107736, 0.00225792, 4.3905e-05, -0.00100662, 1.98233, -0.00160613, 0.00158501, -0.00373119, -0.00428903, -0.00476868, -0.000680617, -0.00250722, 0.00369357, -0.00114028, -0.00238179, -4.1169e-05, 0.547013, -0.00378517, -0.00248362, 1.43463, -0.00361352, -0.00205681, 0.00701874, 0.00528757, -0.00162497, -0.00450033, 0.38936, -3.601e-06, -0.0032118, 0.0900808, 0.00112352, 0.00316164, 0.0209483, 0.00319417, 0.000589491, -3.91358, -0.394893, 0.000933961, -1.45716] */
-  wr18 = casadi_c9;
-  /* #267: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #268: @30 = 10000 */
-  w30 = (casadi_real)10000.;
-  /* #269: @17 = zeros(56x2) */
-  casadi_clear(w17, 112);
-  /* #270: @22 = @23[2] */
-  for (rr=(&w22), cs=w23+2; cs!=w23+3; cs+=1) *rr++ = *cs;
-  /* #271: @22 = (@22-@2) */
-  w22 -= w02;
-  /* #272: @2 = @23[5] */
-  for (rr=(&w02), cs=w23+5; cs!=w23+6; cs+=1) *rr++ = *cs;
-  /* #273: @2 = (@2-@24) */
-  w02 -= w24;
-  /* #274: @1 = vertcat(@22, @2) */
-  rr=w01;
-  *rr++ = w22;
-  *rr++ = w02;
-  /* #275: @3 = [0.0078125, 0.0317383] */
-  casadi_copy(casadi_c10, 2, w03);
-  /* #276: @24 = dot(@1, @3) */
-  w24 = casadi_dot(2, w01, w03);
-  /* #277: @24 = (-@24) */
-  w24 = (- w24 );
-  /* #278: @1 = @24[0, 0] */
-  for (cii=casadi_s9, rr=w01, cs=(&w24); cii!=casadi_s9+2; ++cii) *rr++ = cs[*cii];
-  /* #279: @1 = @1' */
-  /* #280: @17 = mac(@27,@1,@17) */
-  casadi_mtimes_dense(w27, 56, 1, w01, 2, w17, 0);
-  /* #281: @17 = vec(@17) */
-  /* #282: @17 = (@30*@17) */
-  for (i=0, rr=w17, cs=w17; i<112; ++i) (*rr++)  = (w30*(*cs++));
-  /* #283: @30 = 10 */
-  w30 = (casadi_real)10.;
-  /* #284: @53 = [-4.7427e-05, 5.0379, 3.63603, 0.227245, -7.92832, -3.70417, -0.000351484, 0.00177751, 0.000940581, 7.2886e-05, -0.00133252, -0.000985389, -5.2329e-05, -0.000172565, 0.00155791, -0.000132908, -0.000758609, 0.000107736, 0.00225792, 4.3905e-05, -0.00100662, 1.98233, -0.00160613, 0.00158501, -0.00373119, -0.00428903, -0.00476868, -0.000680617, -0.00250722, 0.00369357, -0.00114028, -0.00238179, -4.1169e-05, 0.547013, -0.00378517, -0.00248362, 1.43463, -0.00361352, -0.00205681, 0.00701874, 0.00528757, -0.00162497, -0.00450033, 0.38936, -3.601e-06, -0.0032118, 0.0900808, 0.00112352, 0.00316164, 0.0209483, 0.00319417, 0.000589491, -3.91358, -0.394893, 0.000933961, -1.45716, -4.7427e-05, 5.0379, 3.63603, 0.227245, -7.92832, -3.70417, -0.000351484, 0.00177751, 0.000940581, 7.2886e-05, -0.00133252, -0.000985389, -5.2329e-05, -0.000172565, 0.00155791, -0.000132908, -0.000758609, 0.000107736, 0.00225792, 4.3905e-05, -0.00100662, 1.98233, -0.00160613, 0.00158501, -0.00373119, -0.00428903, -0.00476868, -0.000680617, -0.00250722, 0.00369357, -0.00114028, -0.00238179, -4.1169e-05, 0.547013, -0.00378517, -0.00248362, 1.43463, -0.00361352, -0.00205681, 0.00701874, 0.00528757, -0.00162497, -0.00450033, 0.38936, -3.601e-06, -0.0032118, 0.0900808, 0.00112352, 0.00316164, 0.0209483, 0.00319417, 0.000589491, -3.91358, -0.394893, 0.000933961, -1.45716] */
-  wr53 = casadi_c9;
-  /* #285: @53 = (@16-@53) */
-  for (i=0, rr=w53, cr=wr16, cs=wr53; i<112; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #286: @53 = (@30*@53) */
-  for (i=0, rr=w53, cs=w53; i<112; ++i) (*rr++)  = (w30*(*cs++));
-  /* #287: @17 = (@17-@53) */
-  for (i=0, rr=w17, cs=w53; i<112; ++i) (*rr++) -= (*cs++);
-  /* #288: @17 = (@19*@17) */
-  for (i=0, rr=w17, cs=w17; i<112; ++i) (*rr++)  = (w19*(*cs++));
-  /* #289: @17 = (@16+@17) */
-  for (i=0, rr=w17, cr=wr16, cs=w17; i<112; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #290: @53 = [-4.7427e-05, 5.0379, 3.63603, 0.227245, -7.92832, -3.70417, -0.000351484, 0.00177751, 0.000940581, 7.2886e-05, -0.00133252, -0.000985389, -5.2329e-05, -0.000172565, 0.00155791, -0.000132908, -0.000758609, 0.000107736, 0.00225792, 4.3905e-05, -0.00100662, 1.98233, -0.00160613, 0.00158501, -0.00373119, -0.00428903, -0.00476868, -0.000680617, -0.00250722, 0.00369357, -0.00114028, -0.00238179, -4.1169e-05, 0.547013, -0.00378517, -0.00248362, 1.43463, -0.00361352, -0.00205681, 0.00701874, 0.00528757, -0.00162497, -0.00450033, 0.38936, -3.601e-06, -0.0032118, 0.0900808, 0.00112352, 0.00316164, 0.0209483, 0.00319417, 0.000589491, -3.91358, -0.394893, 0.000933961, -1.45716, -4.7427e-05, 5.0379, 3.63603, 0.227245, -7.92832, -3.70417, -0.000351484, 0.00177751, 0.000940581, 7.2886e-05, -0.00133252, -0.000985389, -5.2329e-05, -0.000172565, 0.00155791, -0.000132908, -0.000758609, 0.000107736, 0.00225792, 4.3905e-05, -0.00100662, 1.98233, -0.00160613, 0.00158501, -0.00373119, -0.00428903, -0.00476868, -0.000680617, -0.00250722, 0.00369357, -0.00114028, -0.00238179, -4.1169e-05, 0.547013, -0.00378517, -0.00248362, 1.43463, -0.00361352, -0.00205681, 0.00701874, 0.00528757, -0.00162497, -0.00450033, 0.38936, -3.601e-06, -0.0032118, 0.0900808, 0.00112352, 0.00316164, 0.0209483, 0.00319417, 0.000589491, -3.91358, -0.394893, 0.000933961, -1.45716] */
-  wr53 = casadi_c9;
-  /* #291: @17 = (@17-@53) */
-  for (i=0, rr=w17, cs=wr53; i<112; ++i) (*rr++) -= (*cs++);
-  /* #292: @19 = 100 */
-  w19 = (casadi_real)100.;
-  /* #293: @30 = 100 */
-  w30 = (casadi_real)100.;
-  /* #294: @24 = ||@17||_F */
-  w24 = casadi_norm_2(112, w17);
-  /* #295: @30 = fmax(@30,@24) */
-  w30  = casadi_fmax(w30,w24);
-  /* #296: @19 = (@19/@30) */
-  w19 /= w30;
-  /* #297: @17 = (@17*@19) */
-  for (i=0, rr=w17; i<112; ++i) (*rr++) *= w19;
-  /* #298: @18 = (@18+@17) */
-  for (i=0, rr=w18, cr=wr18, cs=w17; i<112; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #299: output[0][10] = @18 */
-  if (res[0]) casadi_copy(w18, 112, res[0]+280);
-  /* #300: @1 = zeros(2x1) */
-  casadi_clear(w01, 2);
-  /* #301: @41 = zeros(8x1) */
-  casadi_clear(w41, 8);
-  /* #302: @32 = reshape(@33) */
-  wr32 = wr33;
-  /* #303: @34 = @32' */
-  for (i=0, rr=w34, cs=wr32; i<8; ++i) for (j=0; j<15; ++j) rr[i+j*8] = *cs++;
-  /* #304: @41 = mac(@34,@35,@41) */
-  casadi_mtimes_dense(w34, 8, 15, w35, 1, w41, 0);
-  /* #305: @41 = reshape(@41) */
-  /* #306: @54 = @41' */
-  for (i=0, rr=w54, cs=w41; i<2; ++i) for (j=0; j<4; ++j) rr[i+j*2] = *cs++;
-  /* #307: @1 = mac(@54,@10,@1) */
-  casadi_mtimes_dense(w54, 2, 4, w10, 1, w01, 0);
-  /* #308: @3 = zeros(2x1) */
-  casadi_clear(w03, 2);
-  /* #309: @10 = zeros(4x1) */
-  casadi_clear(w10, 4);
-  /* #310: @43 = reshape(@44) */
-  wr43 = wr44;
-  /* #311: @47 = @43' */
-  for (i=0, rr=w47, cs=wr43; i<4; ++i) for (j=0; j<15; ++j) rr[i+j*4] = *cs++;
-  /* #312: @10 = mac(@47,@35,@10) */
-  casadi_mtimes_dense(w47, 4, 15, w35, 1, w10, 0);
-  /* #313: @10 = reshape(@10) */
-  /* #314: @46 = @10' */
-  for (i=0, rr=w46, cs=w10; i<2; ++i) for (j=0; j<2; ++j) rr[i+j*2] = *cs++;
-  /* #315: @19 = @23[2] */
-  for (rr=(&w19), cs=w23+2; cs!=w23+3; cs+=1) *rr++ = *cs;
-  /* #316: @30 = @23[5] */
-  for (rr=(&w30), cs=w23+5; cs!=w23+6; cs+=1) *rr++ = *cs;
-  /* #317: @14 = vertcat(@19, @30) */
-  rr=w14;
-  *rr++ = w19;
-  *rr++ = w30;
-  /* #318: @3 = mac(@46,@14,@3) */
-  casadi_mtimes_dense(w46, 2, 2, w14, 1, w03, 0);
-  /* #319: @1 = (@1+@3) */
-  for (i=0, rr=w01, cs=w03; i<2; ++i) (*rr++) += (*cs++);
-  /* #320: @3 = zeros(2x1) */
-  casadi_clear(w03, 2);
-  /* #321: @46 = zeros(4x1) */
-  casadi_clear(w46, 4);
-  /* #322: @47 = reshape(@45) */
-  wr47 = wr45;
-  /* #323: @43 = @47' */
-  for (i=0, rr=w43, cs=wr47; i<4; ++i) for (j=0; j<15; ++j) rr[i+j*4] = *cs++;
-  /* #324: @46 = mac(@43,@35,@46) */
-  casadi_mtimes_dense(w43, 4, 15, w35, 1, w46, 0);
-  /* #325: @46 = reshape(@46) */
-  /* #326: @10 = @46' */
-  for (i=0, rr=w10, cs=w46; i<2; ++i) for (j=0; j<2; ++j) rr[i+j*2] = *cs++;
-  /* #327: @3 = mac(@10,@11,@3) */
-  casadi_mtimes_dense(w10, 2, 2, w11, 1, w03, 0);
-  /* #328: @1 = (@1+@3) */
-  for (i=0, rr=w01, cs=w03; i<2; ++i) (*rr++) += (*cs++);
-  /* #329: @3 = zeros(2x1) */
-  casadi_clear(w03, 2);
-  /* #330: @49 = reshape(@50) */
-  wr49 = wr50;
-  /* #331: @51 = @49' */
-  for (i=0, rr=w51, cs=wr49; i<2; ++i) for (j=0; j<15; ++j) rr[i+j*2] = *cs++;
-  /* #332: @3 = mac(@51,@35,@3) */
-  casadi_mtimes_dense(w51, 2, 15, w35, 1, w03, 0);
-  /* #333: @1 = (@1+@3) */
-  for (i=0, rr=w01, cs=w03; i<2; ++i) (*rr++) += (*cs++);
-  /* #334: @19 = 0.000407077 */
-  w19 = (casadi_real)4.0707724109999998e-04;
-  /* #335: @30 = 2.17691 */
-  w30 = (casadi_real)2.1769102039999999e+00;
-  /* #336: @24 = ||@9||_F */
-  w24 = casadi_norm_2(4, w09);
-  /* #337: @30 = (@30*@24) */
-  w30 *= w24;
-  /* #338: @30 = sq(@30) */
-  w30 = casadi_sq( w30 );
-  /* #339: @19 = (@19*@30) */
-  w19 *= w30;
-  /* #340: @19 = (@29+@19) */
-  w19  = (w29+w19);
-  /* #341: @30 = 1 */
-  w30 = (casadi_real)1.;
-  /* #342: @24 = -1 */
-  w24 = -(casadi_real)1.;
-  /* #343: @3 = @6[2:4] */
-  for (rr=w03, cs=w06+2; cs!=w06+4; cs+=1) *rr++ = *cs;
-  /* #344: @31 = 0.05 */
-  w31 = (casadi_real)5.0000000000000003e-02;
-  /* #345: @14 = (@3/@31) */
-  for (i=0, rr=w14, cr=w03; i<2; ++i) (*rr++)  = ((*cr++)/w31);
-  /* #346: @14 = fmax(@24,@14) */
-  for (i=0, rr=w14, cs=w14; i<2; ++i) (*rr++)  = casadi_fmax(w24,(*cs++));
-  /* #347: @14 = fmin(@30,@14) */
-  for (i=0, rr=w14, cs=w14; i<2; ++i) (*rr++)  = casadi_fmin(w30,(*cs++));
-  /* #348: @14 = (@19*@14) */
-  for (i=0, rr=w14, cs=w14; i<2; ++i) (*rr++)  = (w19*(*cs++));
-  /* #349: @14 = (-@14) */
-  for (i=0, rr=w14, cs=w14; i<2; ++i) *rr++ = (- *cs++ );
-  /* #350: @19 = 3000 */
-  w19 = (casadi_real)3000.;
-  /* #351: @3 = (@19*@3) */
-  for (i=0, rr=w03, cs=w03; i<2; ++i) (*rr++)  = (w19*(*cs++));
-  /* #352: @14 = (@14-@3) */
-  for (i=0, rr=w14, cs=w03; i<2; ++i) (*rr++) -= (*cs++);
-  /* #353: @1 = (@1+@14) */
-  for (i=0, rr=w01, cs=w14; i<2; ++i) (*rr++) += (*cs++);
-  /* #354: output[1][0] = @1 */
-  casadi_copy(w01, 2, res[1]);
-  /* #355: output[2][0] = @9 */
-  casadi_copy(w09, 4, res[2]);
-  /* #356: output[2][1] = @29 */
-  if (res[2]) res[2][4] = w29;
-  /* #357: output[2][2] = @15 */
-  if (res[2]) casadi_copy(w15, 2, res[2]+5);
-  /* #358: output[2][3] = @11 */
-  if (res[2]) casadi_copy(w11, 2, res[2]+7);
-  /* #359: output[2][4] = @14 */
-  if (res[2]) casadi_copy(w14, 2, res[2]+9);
-  /* #360: output[2][5] = @22 */
-  if (res[2]) res[2][11] = w22;
-  /* #361: output[2][6] = @2 */
-  if (res[2]) res[2][12] = w02;
-  /* #362: output[2][7] = @20 */
-  if (res[2]) res[2][13] = w20;
-  /* #363: @20 = ||@33||_F */
-  w20 = casadi_norm_2(120, wr33);
-  /* #364: output[2][8] = @20 */
-  if (res[2]) res[2][14] = w20;
-  /* #365: @20 = ||@44||_F */
-  w20 = casadi_norm_2(60, wr44);
-  /* #366: output[2][9] = @20 */
-  if (res[2]) res[2][15] = w20;
-  /* #367: @20 = ||@45||_F */
-  w20 = casadi_norm_2(60, wr45);
-  /* #368: output[2][10] = @20 */
-  if (res[2]) res[2][16] = w20;
-  /* #369: @20 = ||@50||_F */
-  w20 = casadi_norm_2(30, wr50);
-  /* #370: output[2][11] = @20 */
-  if (res[2]) res[2][17] = w20;
-  /* #371: @20 = ||@16||_F */
-  w20 = casadi_norm_2(112, wr16);
-  /* #372: output[2][12] = @20 */
-  if (res[2]) res[2][18] = w20;
-  /* #373: output[2][13] = @1 */
-  if (res[2]) casadi_copy(w01, 2, res[2]+19);
-  return 0;
-}
-
-/* gantry_pendulum_controller_step:(xc[392],x[6],t)->(xc_next[392],tau_a[2]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+2, *w1=w+1971, w2, *w3=w+1977, *w4=w+1993, *w5=w+2385;
-  const casadi_real **arg1=arg+3, *wr0;
-  /* #0: @0 = input[0][0] */
-  wr0 = arg[0] ? arg[0] : casadi_zeros;
-  /* #1: @1 = input[1][0] */
-  casadi_copy(arg[1], 6, w1);
-  /* #2: @2 = input[2][0] */
-  w2 = arg[2] ? arg[2][0] : 0;
-  /* #3: @3 = gantry_pendulum_reference_values(@2) */
-  arg1[0]=(&w2);
-  res1[0]=w3;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
-  /* #4: {@4, @5, NULL} = gantry_pendulum_controller_core(@0, @1, @2, @3) */
-  arg1[0]=wr0;
-  arg1[1]=w1;
-  arg1[2]=(&w2);
-  arg1[3]=w3;
-  res1[0]=w4;
-  res1[1]=w5;
-  res1[2]=0;
-  if (casadi_f12(arg1, res1, iw, w, 0)) return 1;
-  /* #5: output[0][0] = @4 */
-  casadi_copy(w4, 392, res[0]);
-  /* #6: output[1][0] = @5 */
-  casadi_copy(w5, 2, res[1]);
+  casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
+  casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
+  casadi_real a024, a025, a026, a027, a028, a029, a030, a031, a032, a033, a034, a035;
+  casadi_real a036, a037, a038, a039, a040, a041, a042, a043, a044, a045, a046, a047;
+  casadi_real a048, a049, a050, a051, a052, a053, a054, a055, a056, a057, a058, a059;
+  casadi_real a060, a061, a062, a063, a064, a065, a066, a067, a068, a069, a070, a071;
+  casadi_real a072, a073, a074, a075, a076, a077, a078, a079, a080, a081, a082, a083;
+  casadi_real a084, a085, a086, a087, a088, a089, a090, a091, a092, a093, a094, a095;
+  casadi_real a096, a097, a098, a099, a100, a101, a102, a103, a104, a105, a106, a107;
+  casadi_real a108, a109, a110, a111, a112, a113, a114, a115, a116, a117, a118, a119;
+  casadi_real a120, a121, a122, a123, a124, a125, a126, a127, a128, a129, a130, a131;
+  casadi_real a132, a133, a134, a135, a136, a137, a138, a139, a140, a141, a142, a143;
+  casadi_real a144, a145, a146, a147, a148, a149, a150, a151, a152, a153, a154, a155;
+  casadi_real a156, a157, a158, a159, a160, a161, a162, a163, a164, a165, a166, a167;
+  casadi_real a168, a169, a170, a171, a172, a173, a174, a175, a176, a177, a178, a179;
+  casadi_real a180, a181, a182, a183, a184, a185, a186, a187, a188, a189, a190, a191;
+  casadi_real a192, a193, a194, a195, a196, a197, a198, a199, a200, a201, a202, a203;
+  casadi_real a204, a205, a206, a207, a208, a209, a210, a211, a212, a213, a214, a215;
+  casadi_real a216, a217, a218, a219, a220, a221, a222, a223, a224, a225, a226, a227;
+  casadi_real a228, a229, a230, a231, a232, a233, a234, a235, a236, a237, a238, a239;
+  casadi_real a240, a241, a242, a243, a244, a245, a246, a247, a248, a249, a250, a251;
+  casadi_real a252, a253, a254, a255, a256, a257, a258, a259, a260, a261, a262, a263;
+  casadi_real a264, a265, a266, a267, a268, a269, a270, a271, a272, a273, a274, a275;
+  casadi_real a276, a277, a278, a279, a280, a281, a282, a283, a284, a285, a286, a287;
+  casadi_real a288, a289, a290, a291, a292, a293, a294, a295, a296, a297, a298, a299;
+  casadi_real a300, a301, a302, a303, a304, a305, a306, a307, a308, a309, a310, a311;
+  casadi_real a312, a313, a314, a315, a316, a317, a318, a319, a320, a321, a322, a323;
+  casadi_real a324, a325, a326, a327, a328, a329, a330, a331, a332, a333, a334, a335;
+  casadi_real a336, a337, a338, a339, a340, a341, a342, a343, a344, a345, a346, a347;
+  casadi_real a348, a349, a350, a351, a352, a353, a354, a355, a356, a357, a358, a359;
+  casadi_real a360, a361, a362, a363, a364, a365, a366, a367, a368, a369, a370, a371;
+  casadi_real a372, a373, a374, a375, a376, a377, a378, a379, a380, a381, a382, a383;
+  casadi_real a384, a385, a386, a387, a388, a389, a390, a391, a392, a393, a394, a395;
+  casadi_real a396, a397, a398, a399, a400, a401, a402, a403, a404, a405, a406, a407;
+  casadi_real a408, a409, a410, a411, a412, a413, a414, a415, a416, a417, a418, a419;
+  casadi_real a420, a421, a422, a423, a424, a425, a426, a427, a428, a429, a430, a431;
+  casadi_real a432, a433, a434, a435, a436, a437, a438, a439, a440, a441, a442, a443;
+  casadi_real a444, a445, a446, a447, a448, a449, a450, a451, a452, a453, a454, a455;
+  casadi_real a456, a457, a458, a459, a460, a461, a462, a463, a464, a465, a466, a467;
+  casadi_real a468, a469, a470, a471, a472, a473, a474, a475, a476, a477, a478, a479;
+  casadi_real a480, a481, a482, a483, a484, a485, a486, a487, a488, a489, a490, a491;
+  casadi_real a492, a493, a494, a495, a496, a497, a498, a499, a500, a501, a502, a503;
+  casadi_real a504, a505, a506, a507, a508, a509, a510, a511, a512, a513, a514, a515;
+  casadi_real a516, a517, a518, a519, a520, a521, a522, a523, a524, a525, a526, a527;
+  casadi_real a528, a529, a530, a531, a532;
+  a000=arg[0]? arg[0][0] : 0;
+  a001=(casadi_real)1.0000000000000000e-03;
+  a002=arg[0]? arg[0][2] : 0;
+  a003=(a001*a002);
+  a003=(a000+a003);
+  a004=(casadi_real)4.9999999999999998e-07;
+  a005=(casadi_real)22.;
+  a006=(casadi_real)0.;
+  a007=arg[2]? arg[2][0] : 0;
+  a006=casadi_fmax(a006,a007);
+  a005=casadi_fmin(a005,a006);
+  arg[3]=w+0;
+  res[2]=w+1;
+  w[0] = a005;
+  if (casadi_f11(arg+3, res+2, iw, w+17, 0)) return 1;
+  a005 = w[1];
+  a006 = w[2];
+  a008 = w[3];
+  a009 = w[4];
+  a010 = w[5];
+  a011 = w[6];
+  a012 = w[7];
+  a013 = w[8];
+  a014 = w[9];
+  a015 = w[10];
+  a016 = w[11];
+  a017 = w[12];
+  a018 = w[13];
+  a019 = w[14];
+  a020 = w[15];
+  a021 = w[16];
+  a022=arg[0]? arg[0][4] : 0;
+  a016=(a022-a016);
+  a023=(a005*a016);
+  a024=arg[0]? arg[0][5] : 0;
+  a017=(a024-a017);
+  a025=(a008*a017);
+  a023=(a023+a025);
+  a023=(a023-a014);
+  a014=arg[0]? arg[0][6] : 0;
+  a018=(a014-a018);
+  a025=(a010*a018);
+  a026=arg[0]? arg[0][7] : 0;
+  a019=(a026-a019);
+  a027=(a012*a019);
+  a025=(a025+a027);
+  a023=(a023+a025);
+  a025=arg[0]? arg[0][280] : 0;
+  a027=arg[0]? arg[0][281] : 0;
+  a028=(casadi_real)1.0471975511965977e-01;
+  a029=CASADI_REAL_FN(sin)(a007);
+  a029=(a028*a029);
+  a030=(casadi_real)4.1887898379999999e-01;
+  a031=(a029/a030);
+  a031=CASADI_REAL_FN(tanh)(a031);
+  a032=(a027*a031);
+  a032=(a025+a032);
+  a033=arg[0]? arg[0][282] : 0;
+  a034=CASADI_REAL_FN(cos)(a007);
+  a034=(a028*a034);
+  a035=(casadi_real)1.2094395099999999e+00;
+  a035=(a034/a035);
+  a035=CASADI_REAL_FN(tanh)(a035);
+  a036=(a033*a035);
+  a032=(a032+a036);
+  a036=arg[0]? arg[0][283] : 0;
+  a007=CASADI_REAL_FN(sin)(a007);
+  a028=(a028*a007);
+  a007=(casadi_real)1.2094394970000000e+00;
+  a007=(a028/a007);
+  a007=(-a007);
+  a007=CASADI_REAL_FN(tanh)(a007);
+  a037=(a036*a007);
+  a032=(a032+a037);
+  a037=arg[0]? arg[0][284] : 0;
+  a038=arg[1]? arg[1][2] : 0;
+  a039=(a038/a030);
+  a039=CASADI_REAL_FN(tanh)(a039);
+  a040=(a037*a039);
+  a032=(a032+a040);
+  a040=arg[0]? arg[0][285] : 0;
+  a041=arg[1]? arg[1][5] : 0;
+  a042=(casadi_real)1.2318648340000000e+00;
+  a043=(a041/a042);
+  a043=CASADI_REAL_FN(tanh)(a043);
+  a044=(a040*a043);
+  a032=(a032+a044);
+  a044=arg[0]? arg[0][286] : 0;
+  a045=casadi_sq(a031);
+  a046=(a044*a045);
+  a032=(a032+a046);
+  a046=arg[0]? arg[0][287] : 0;
+  a047=(a031*a035);
+  a048=(a046*a047);
+  a032=(a032+a048);
+  a048=arg[0]? arg[0][288] : 0;
+  a049=(a031*a007);
+  a050=(a048*a049);
+  a032=(a032+a050);
+  a050=arg[0]? arg[0][289] : 0;
+  a051=(a031*a039);
+  a052=(a050*a051);
+  a032=(a032+a052);
+  a052=arg[0]? arg[0][290] : 0;
+  a053=(a031*a043);
+  a054=(a052*a053);
+  a032=(a032+a054);
+  a054=arg[0]? arg[0][291] : 0;
+  a055=casadi_sq(a035);
+  a056=(a054*a055);
+  a032=(a032+a056);
+  a056=arg[0]? arg[0][292] : 0;
+  a057=(a035*a007);
+  a058=(a056*a057);
+  a032=(a032+a058);
+  a058=arg[0]? arg[0][293] : 0;
+  a059=(a035*a039);
+  a060=(a058*a059);
+  a032=(a032+a060);
+  a060=arg[0]? arg[0][294] : 0;
+  a061=(a035*a043);
+  a062=(a060*a061);
+  a032=(a032+a062);
+  a062=arg[0]? arg[0][295] : 0;
+  a063=casadi_sq(a007);
+  a064=(a062*a063);
+  a032=(a032+a064);
+  a064=arg[0]? arg[0][296] : 0;
+  a065=(a007*a039);
+  a066=(a064*a065);
+  a032=(a032+a066);
+  a066=arg[0]? arg[0][297] : 0;
+  a067=(a007*a043);
+  a068=(a066*a067);
+  a032=(a032+a068);
+  a068=arg[0]? arg[0][298] : 0;
+  a069=casadi_sq(a039);
+  a070=(a068*a069);
+  a032=(a032+a070);
+  a070=arg[0]? arg[0][299] : 0;
+  a071=(a039*a043);
+  a072=(a070*a071);
+  a032=(a032+a072);
+  a072=arg[0]? arg[0][300] : 0;
+  a073=casadi_sq(a043);
+  a074=(a072*a073);
+  a032=(a032+a074);
+  a074=arg[0]? arg[0][301] : 0;
+  a075=casadi_sq(a031);
+  a075=(a031*a075);
+  a076=(a074*a075);
+  a032=(a032+a076);
+  a076=arg[0]? arg[0][302] : 0;
+  a077=casadi_sq(a031);
+  a077=(a077*a035);
+  a078=(a076*a077);
+  a032=(a032+a078);
+  a078=arg[0]? arg[0][303] : 0;
+  a079=casadi_sq(a031);
+  a079=(a079*a007);
+  a080=(a078*a079);
+  a032=(a032+a080);
+  a080=arg[0]? arg[0][304] : 0;
+  a081=casadi_sq(a031);
+  a081=(a081*a039);
+  a082=(a080*a081);
+  a032=(a032+a082);
+  a082=arg[0]? arg[0][305] : 0;
+  a083=casadi_sq(a031);
+  a083=(a083*a043);
+  a084=(a082*a083);
+  a032=(a032+a084);
+  a084=arg[0]? arg[0][306] : 0;
+  a085=casadi_sq(a035);
+  a085=(a031*a085);
+  a086=(a084*a085);
+  a032=(a032+a086);
+  a086=arg[0]? arg[0][307] : 0;
+  a087=(a031*a035);
+  a087=(a087*a007);
+  a088=(a086*a087);
+  a032=(a032+a088);
+  a088=arg[0]? arg[0][308] : 0;
+  a089=(a031*a035);
+  a089=(a089*a039);
+  a090=(a088*a089);
+  a032=(a032+a090);
+  a090=arg[0]? arg[0][309] : 0;
+  a091=(a031*a035);
+  a091=(a091*a043);
+  a092=(a090*a091);
+  a032=(a032+a092);
+  a092=arg[0]? arg[0][310] : 0;
+  a093=casadi_sq(a007);
+  a093=(a031*a093);
+  a094=(a092*a093);
+  a032=(a032+a094);
+  a094=arg[0]? arg[0][311] : 0;
+  a095=(a031*a007);
+  a095=(a095*a039);
+  a096=(a094*a095);
+  a032=(a032+a096);
+  a096=arg[0]? arg[0][312] : 0;
+  a097=(a031*a007);
+  a097=(a097*a043);
+  a098=(a096*a097);
+  a032=(a032+a098);
+  a098=arg[0]? arg[0][313] : 0;
+  a099=casadi_sq(a039);
+  a099=(a031*a099);
+  a100=(a098*a099);
+  a032=(a032+a100);
+  a100=arg[0]? arg[0][314] : 0;
+  a101=(a031*a039);
+  a101=(a101*a043);
+  a102=(a100*a101);
+  a032=(a032+a102);
+  a102=arg[0]? arg[0][315] : 0;
+  a103=casadi_sq(a043);
+  a103=(a031*a103);
+  a104=(a102*a103);
+  a032=(a032+a104);
+  a104=arg[0]? arg[0][316] : 0;
+  a105=casadi_sq(a035);
+  a105=(a035*a105);
+  a106=(a104*a105);
+  a032=(a032+a106);
+  a106=arg[0]? arg[0][317] : 0;
+  a107=casadi_sq(a035);
+  a107=(a107*a007);
+  a108=(a106*a107);
+  a032=(a032+a108);
+  a108=arg[0]? arg[0][318] : 0;
+  a109=casadi_sq(a035);
+  a109=(a109*a039);
+  a110=(a108*a109);
+  a032=(a032+a110);
+  a110=arg[0]? arg[0][319] : 0;
+  a111=casadi_sq(a035);
+  a111=(a111*a043);
+  a112=(a110*a111);
+  a032=(a032+a112);
+  a112=arg[0]? arg[0][320] : 0;
+  a113=casadi_sq(a007);
+  a113=(a035*a113);
+  a114=(a112*a113);
+  a032=(a032+a114);
+  a114=arg[0]? arg[0][321] : 0;
+  a115=(a035*a007);
+  a115=(a115*a039);
+  a116=(a114*a115);
+  a032=(a032+a116);
+  a116=arg[0]? arg[0][322] : 0;
+  a117=(a035*a007);
+  a117=(a117*a043);
+  a118=(a116*a117);
+  a032=(a032+a118);
+  a118=arg[0]? arg[0][323] : 0;
+  a119=casadi_sq(a039);
+  a119=(a035*a119);
+  a120=(a118*a119);
+  a032=(a032+a120);
+  a120=arg[0]? arg[0][324] : 0;
+  a121=(a035*a039);
+  a121=(a121*a043);
+  a122=(a120*a121);
+  a032=(a032+a122);
+  a122=arg[0]? arg[0][325] : 0;
+  a123=casadi_sq(a043);
+  a123=(a035*a123);
+  a124=(a122*a123);
+  a032=(a032+a124);
+  a124=arg[0]? arg[0][326] : 0;
+  a125=casadi_sq(a007);
+  a125=(a007*a125);
+  a126=(a124*a125);
+  a032=(a032+a126);
+  a126=arg[0]? arg[0][327] : 0;
+  a127=casadi_sq(a007);
+  a127=(a127*a039);
+  a128=(a126*a127);
+  a032=(a032+a128);
+  a128=arg[0]? arg[0][328] : 0;
+  a129=casadi_sq(a007);
+  a129=(a129*a043);
+  a130=(a128*a129);
+  a032=(a032+a130);
+  a130=arg[0]? arg[0][329] : 0;
+  a131=casadi_sq(a039);
+  a131=(a007*a131);
+  a132=(a130*a131);
+  a032=(a032+a132);
+  a132=arg[0]? arg[0][330] : 0;
+  a133=(a007*a039);
+  a133=(a133*a043);
+  a134=(a132*a133);
+  a032=(a032+a134);
+  a134=arg[0]? arg[0][331] : 0;
+  a135=casadi_sq(a043);
+  a135=(a007*a135);
+  a136=(a134*a135);
+  a032=(a032+a136);
+  a136=arg[0]? arg[0][332] : 0;
+  a137=casadi_sq(a039);
+  a137=(a039*a137);
+  a138=(a136*a137);
+  a032=(a032+a138);
+  a138=arg[0]? arg[0][333] : 0;
+  a139=casadi_sq(a039);
+  a139=(a139*a043);
+  a140=(a138*a139);
+  a032=(a032+a140);
+  a140=arg[0]? arg[0][334] : 0;
+  a141=casadi_sq(a043);
+  a141=(a039*a141);
+  a142=(a140*a141);
+  a032=(a032+a142);
+  a142=arg[0]? arg[0][335] : 0;
+  a143=casadi_sq(a043);
+  a143=(a043*a143);
+  a144=(a142*a143);
+  a032=(a032+a144);
+  a020=(a032-a020);
+  a023=(a023+a020);
+  a005=(a005*a000);
+  a020=arg[0]? arg[0][1] : 0;
+  a008=(a008*a020);
+  a005=(a005+a008);
+  a010=(a010*a002);
+  a008=arg[0]? arg[0][3] : 0;
+  a012=(a012*a008);
+  a010=(a010+a012);
+  a005=(a005+a010);
+  a005=(a023-a005);
+  a010=(a004*a005);
+  a003=(a003+a010);
+  if (res[0]!=0) res[0][0]=a003;
+  a003=(a001*a008);
+  a003=(a020+a003);
+  a016=(a006*a016);
+  a017=(a009*a017);
+  a016=(a016+a017);
+  a016=(a016-a015);
+  a018=(a011*a018);
+  a019=(a013*a019);
+  a018=(a018+a019);
+  a016=(a016+a018);
+  a018=arg[0]? arg[0][336] : 0;
+  a019=arg[0]? arg[0][337] : 0;
+  a015=(a019*a031);
+  a015=(a018+a015);
+  a017=arg[0]? arg[0][338] : 0;
+  a010=(a017*a035);
+  a015=(a015+a010);
+  a010=arg[0]? arg[0][339] : 0;
+  a012=(a010*a007);
+  a015=(a015+a012);
+  a012=arg[0]? arg[0][340] : 0;
+  a144=(a012*a039);
+  a015=(a015+a144);
+  a144=arg[0]? arg[0][341] : 0;
+  a145=(a144*a043);
+  a015=(a015+a145);
+  a145=arg[0]? arg[0][342] : 0;
+  a146=(a145*a045);
+  a015=(a015+a146);
+  a146=arg[0]? arg[0][343] : 0;
+  a147=(a146*a047);
+  a015=(a015+a147);
+  a147=arg[0]? arg[0][344] : 0;
+  a148=(a147*a049);
+  a015=(a015+a148);
+  a148=arg[0]? arg[0][345] : 0;
+  a149=(a148*a051);
+  a015=(a015+a149);
+  a149=arg[0]? arg[0][346] : 0;
+  a150=(a149*a053);
+  a015=(a015+a150);
+  a150=arg[0]? arg[0][347] : 0;
+  a151=(a150*a055);
+  a015=(a015+a151);
+  a151=arg[0]? arg[0][348] : 0;
+  a152=(a151*a057);
+  a015=(a015+a152);
+  a152=arg[0]? arg[0][349] : 0;
+  a153=(a152*a059);
+  a015=(a015+a153);
+  a153=arg[0]? arg[0][350] : 0;
+  a154=(a153*a061);
+  a015=(a015+a154);
+  a154=arg[0]? arg[0][351] : 0;
+  a155=(a154*a063);
+  a015=(a015+a155);
+  a155=arg[0]? arg[0][352] : 0;
+  a156=(a155*a065);
+  a015=(a015+a156);
+  a156=arg[0]? arg[0][353] : 0;
+  a157=(a156*a067);
+  a015=(a015+a157);
+  a157=arg[0]? arg[0][354] : 0;
+  a158=(a157*a069);
+  a015=(a015+a158);
+  a158=arg[0]? arg[0][355] : 0;
+  a159=(a158*a071);
+  a015=(a015+a159);
+  a159=arg[0]? arg[0][356] : 0;
+  a160=(a159*a073);
+  a015=(a015+a160);
+  a160=arg[0]? arg[0][357] : 0;
+  a161=(a160*a075);
+  a015=(a015+a161);
+  a161=arg[0]? arg[0][358] : 0;
+  a162=(a161*a077);
+  a015=(a015+a162);
+  a162=arg[0]? arg[0][359] : 0;
+  a163=(a162*a079);
+  a015=(a015+a163);
+  a163=arg[0]? arg[0][360] : 0;
+  a164=(a163*a081);
+  a015=(a015+a164);
+  a164=arg[0]? arg[0][361] : 0;
+  a165=(a164*a083);
+  a015=(a015+a165);
+  a165=arg[0]? arg[0][362] : 0;
+  a166=(a165*a085);
+  a015=(a015+a166);
+  a166=arg[0]? arg[0][363] : 0;
+  a167=(a166*a087);
+  a015=(a015+a167);
+  a167=arg[0]? arg[0][364] : 0;
+  a168=(a167*a089);
+  a015=(a015+a168);
+  a168=arg[0]? arg[0][365] : 0;
+  a169=(a168*a091);
+  a015=(a015+a169);
+  a169=arg[0]? arg[0][366] : 0;
+  a170=(a169*a093);
+  a015=(a015+a170);
+  a170=arg[0]? arg[0][367] : 0;
+  a171=(a170*a095);
+  a015=(a015+a171);
+  a171=arg[0]? arg[0][368] : 0;
+  a172=(a171*a097);
+  a015=(a015+a172);
+  a172=arg[0]? arg[0][369] : 0;
+  a173=(a172*a099);
+  a015=(a015+a173);
+  a173=arg[0]? arg[0][370] : 0;
+  a174=(a173*a101);
+  a015=(a015+a174);
+  a174=arg[0]? arg[0][371] : 0;
+  a175=(a174*a103);
+  a015=(a015+a175);
+  a175=arg[0]? arg[0][372] : 0;
+  a176=(a175*a105);
+  a015=(a015+a176);
+  a176=arg[0]? arg[0][373] : 0;
+  a177=(a176*a107);
+  a015=(a015+a177);
+  a177=arg[0]? arg[0][374] : 0;
+  a178=(a177*a109);
+  a015=(a015+a178);
+  a178=arg[0]? arg[0][375] : 0;
+  a179=(a178*a111);
+  a015=(a015+a179);
+  a179=arg[0]? arg[0][376] : 0;
+  a180=(a179*a113);
+  a015=(a015+a180);
+  a180=arg[0]? arg[0][377] : 0;
+  a181=(a180*a115);
+  a015=(a015+a181);
+  a181=arg[0]? arg[0][378] : 0;
+  a182=(a181*a117);
+  a015=(a015+a182);
+  a182=arg[0]? arg[0][379] : 0;
+  a183=(a182*a119);
+  a015=(a015+a183);
+  a183=arg[0]? arg[0][380] : 0;
+  a184=(a183*a121);
+  a015=(a015+a184);
+  a184=arg[0]? arg[0][381] : 0;
+  a185=(a184*a123);
+  a015=(a015+a185);
+  a185=arg[0]? arg[0][382] : 0;
+  a186=(a185*a125);
+  a015=(a015+a186);
+  a186=arg[0]? arg[0][383] : 0;
+  a187=(a186*a127);
+  a015=(a015+a187);
+  a187=arg[0]? arg[0][384] : 0;
+  a188=(a187*a129);
+  a015=(a015+a188);
+  a188=arg[0]? arg[0][385] : 0;
+  a189=(a188*a131);
+  a015=(a015+a189);
+  a189=arg[0]? arg[0][386] : 0;
+  a190=(a189*a133);
+  a015=(a015+a190);
+  a190=arg[0]? arg[0][387] : 0;
+  a191=(a190*a135);
+  a015=(a015+a191);
+  a191=arg[0]? arg[0][388] : 0;
+  a192=(a191*a137);
+  a015=(a015+a192);
+  a192=arg[0]? arg[0][389] : 0;
+  a193=(a192*a139);
+  a015=(a015+a193);
+  a193=arg[0]? arg[0][390] : 0;
+  a194=(a193*a141);
+  a015=(a015+a194);
+  a194=arg[0]? arg[0][391] : 0;
+  a195=(a194*a143);
+  a015=(a015+a195);
+  a021=(a015-a021);
+  a016=(a016+a021);
+  a006=(a006*a000);
+  a009=(a009*a020);
+  a006=(a006+a009);
+  a011=(a011*a002);
+  a013=(a013*a008);
+  a011=(a011+a013);
+  a006=(a006+a011);
+  a006=(a016-a006);
+  a011=(a004*a006);
+  a003=(a003+a011);
+  if (res[0]!=0) res[0][1]=a003;
+  a005=(a001*a005);
+  a005=(a002+a005);
+  if (res[0]!=0) res[0][2]=a005;
+  a006=(a001*a006);
+  a006=(a008+a006);
+  if (res[0]!=0) res[0][3]=a006;
+  a006=(a001*a014);
+  a022=(a022+a006);
+  a006=(a004*a032);
+  a022=(a022+a006);
+  if (res[0]!=0) res[0][4]=a022;
+  a022=(a001*a026);
+  a024=(a024+a022);
+  a022=(a004*a015);
+  a024=(a024+a022);
+  if (res[0]!=0) res[0][5]=a024;
+  a032=(a001*a032);
+  a014=(a014+a032);
+  if (res[0]!=0) res[0][6]=a014;
+  a015=(a001*a015);
+  a026=(a026+a015);
+  if (res[0]!=0) res[0][7]=a026;
+  a026=arg[0]? arg[0][8] : 0;
+  a015=arg[0]? arg[0][9] : 0;
+  a014=(a001*a015);
+  a014=(a026+a014);
+  a032=-(casadi_real)64.;
+  a029=(a026-a029);
+  a032=(a032*a029);
+  a029=(casadi_real)16.;
+  a034=(a015-a034);
+  a029=(a029*a034);
+  a032=(a032-a029);
+  a032=(a032-a028);
+  a004=(a004*a032);
+  a014=(a014+a004);
+  if (res[0]!=0) res[0][8]=a014;
+  a001=(a001*a032);
+  a001=(a015+a001);
+  if (res[0]!=0) res[0][9]=a001;
+  a001=-(casadi_real)1.1660906410000000e+02;
+  a032=(casadi_real)9.8999999999999999e-01;
+  a014=arg[0]? arg[0][10] : 0;
+  a004=(a014-a001);
+  a004=(a032*a004);
+  a028=-(casadi_real)1000.;
+  a029=(casadi_real)1.5811388000000003e-02;
+  a034=arg[1]? arg[1][0] : 0;
+  a024=(a034-a000);
+  a022=(a029*a024);
+  a006=(casadi_real)6.4859847999999998e-02;
+  a005=arg[1]? arg[1][3] : 0;
+  a002=(a005-a002);
+  a003=(a006*a002);
+  a022=(a022+a003);
+  a003=(a022*a034);
+  a011=(casadi_real)2.1767918360000000e+00;
+  a013=(a011*a024);
+  a009=(a029*a002);
+  a013=(a013+a009);
+  a013=(a024*a013);
+  a009=arg[1]? arg[1][1] : 0;
+  a020=(a009-a020);
+  a011=(a011*a020);
+  a021=arg[1]? arg[1][4] : 0;
+  a008=(a021-a008);
+  a195=(a029*a008);
+  a011=(a011+a195);
+  a011=(a020*a011);
+  a013=(a013+a011);
+  a011=(a002*a022);
+  a013=(a013+a011);
+  a029=(a029*a020);
+  a006=(a006*a008);
+  a029=(a029+a006);
+  a006=(a008*a029);
+  a013=(a013+a006);
+  a003=(a003*a013);
+  a003=(a028*a003);
+  a004=(a004+a003);
+  a006=(casadi_real)1.3234397625940159e+02;
+  a011=casadi_sq(a004);
+  a195=arg[0]? arg[0][11] : 0;
+  a196=-(casadi_real)9.0999999999999993e-06;
+  a197=(a195-a196);
+  a197=(a032*a197);
+  a030=(a038/a030);
+  a030=CASADI_REAL_FN(tanh)(a030);
+  a198=(a030*a003);
+  a197=(a197+a198);
+  a198=casadi_sq(a197);
+  a011=(a011+a198);
+  a198=arg[0]? arg[0][12] : 0;
+  a199=-(casadi_real)8.1000000000000004e-06;
+  a200=(a198-a199);
+  a200=(a032*a200);
+  a042=(a041/a042);
+  a042=CASADI_REAL_FN(tanh)(a042);
+  a201=(a042*a003);
+  a200=(a200+a201);
+  a201=casadi_sq(a200);
+  a011=(a011+a201);
+  a201=arg[0]? arg[0][13] : 0;
+  a202=-(casadi_real)6.1682139999999996e-01;
+  a203=(a201-a202);
+  a203=(a032*a203);
+  a204=casadi_sq(a030);
+  a205=(a204*a003);
+  a203=(a203+a205);
+  a205=casadi_sq(a203);
+  a011=(a011+a205);
+  a205=arg[0]? arg[0][14] : 0;
+  a206=-(casadi_real)5.1600000000000001e-05;
+  a207=(a205-a206);
+  a207=(a032*a207);
+  a208=(a030*a042);
+  a209=(a208*a003);
+  a207=(a207+a209);
+  a209=casadi_sq(a207);
+  a011=(a011+a209);
+  a209=arg[0]? arg[0][15] : 0;
+  a210=-(casadi_real)8.5300000000000000e-05;
+  a211=(a209-a210);
+  a211=(a032*a211);
+  a212=casadi_sq(a042);
+  a213=(a212*a003);
+  a211=(a211+a213);
+  a213=casadi_sq(a211);
+  a011=(a011+a213);
+  a213=arg[0]? arg[0][16] : 0;
+  a214=(casadi_real)8.2299999999999995e-05;
+  a215=(a213-a214);
+  a215=(a032*a215);
+  a216=casadi_sq(a030);
+  a216=(a030*a216);
+  a217=(a216*a003);
+  a215=(a215+a217);
+  a217=casadi_sq(a215);
+  a011=(a011+a217);
+  a217=arg[0]? arg[0][17] : 0;
+  a218=(casadi_real)4.3500000000000000e-05;
+  a219=(a217-a218);
+  a219=(a032*a219);
+  a220=casadi_sq(a030);
+  a220=(a220*a042);
+  a221=(a220*a003);
+  a219=(a219+a221);
+  a221=casadi_sq(a219);
+  a011=(a011+a221);
+  a221=arg[0]? arg[0][18] : 0;
+  a222=-(casadi_real)3.6099999999999997e-05;
+  a223=(a221-a222);
+  a223=(a032*a223);
+  a224=casadi_sq(a042);
+  a224=(a030*a224);
+  a225=(a224*a003);
+  a223=(a223+a225);
+  a225=casadi_sq(a223);
+  a011=(a011+a225);
+  a225=arg[0]? arg[0][19] : 0;
+  a226=-(casadi_real)2.7600000000000000e-05;
+  a227=(a225-a226);
+  a227=(a032*a227);
+  a228=casadi_sq(a042);
+  a228=(a042*a228);
+  a229=(a228*a003);
+  a227=(a227+a229);
+  a229=casadi_sq(a227);
+  a011=(a011+a229);
+  a229=arg[0]? arg[0][20] : 0;
+  a230=-(casadi_real)4.7634250000000000e-01;
+  a231=(a229-a230);
+  a231=(a032*a231);
+  a232=casadi_sq(a030);
+  a232=casadi_sq(a232);
+  a233=(a232*a003);
+  a231=(a231+a233);
+  a233=casadi_sq(a231);
+  a011=(a011+a233);
+  a233=arg[0]? arg[0][21] : 0;
+  a234=(casadi_real)8.1859999999999995e-04;
+  a235=(a233-a234);
+  a235=(a032*a235);
+  a236=casadi_sq(a030);
+  a236=(a030*a236);
+  a236=(a236*a042);
+  a237=(a236*a003);
+  a235=(a235+a237);
+  a237=casadi_sq(a235);
+  a011=(a011+a237);
+  a237=arg[0]? arg[0][22] : 0;
+  a238=(casadi_real)2.2840000000000000e-04;
+  a239=(a237-a238);
+  a239=(a032*a239);
+  a240=casadi_sq(a030);
+  a241=casadi_sq(a042);
+  a240=(a240*a241);
+  a241=(a240*a003);
+  a239=(a239+a241);
+  a241=casadi_sq(a239);
+  a011=(a011+a241);
+  a241=arg[0]? arg[0][23] : 0;
+  a242=-(casadi_real)2.9480000000000001e-04;
+  a243=(a241-a242);
+  a243=(a032*a243);
+  a244=casadi_sq(a042);
+  a244=(a042*a244);
+  a244=(a030*a244);
+  a245=(a244*a003);
+  a243=(a243+a245);
+  a245=casadi_sq(a243);
+  a011=(a011+a245);
+  a245=arg[0]? arg[0][24] : 0;
+  a246=(casadi_real)4.0249999999999997e-04;
+  a247=(a245-a246);
+  a247=(a032*a247);
+  a248=casadi_sq(a042);
+  a248=casadi_sq(a248);
+  a003=(a248*a003);
+  a247=(a247+a003);
+  a003=casadi_sq(a247);
+  a011=(a011+a003);
+  a003=arg[0]? arg[0][25] : 0;
+  a249=(casadi_real)3.5574867999999999e+00;
+  a250=(a003-a249);
+  a250=(a032*a250);
+  a251=(a022*a009);
+  a251=(a251*a013);
+  a251=(a028*a251);
+  a250=(a250+a251);
+  a252=casadi_sq(a250);
+  a011=(a011+a252);
+  a252=arg[0]? arg[0][26] : 0;
+  a253=(a252-a196);
+  a253=(a032*a253);
+  a254=(a030*a251);
+  a253=(a253+a254);
+  a254=casadi_sq(a253);
+  a011=(a011+a254);
+  a254=arg[0]? arg[0][27] : 0;
+  a255=(a254-a199);
+  a255=(a032*a255);
+  a256=(a042*a251);
+  a255=(a255+a256);
+  a256=casadi_sq(a255);
+  a011=(a011+a256);
+  a256=arg[0]? arg[0][28] : 0;
+  a257=-(casadi_real)6.1682009999999998e-01;
+  a258=(a256-a257);
+  a258=(a032*a258);
+  a259=(a204*a251);
+  a258=(a258+a259);
+  a259=casadi_sq(a258);
+  a011=(a011+a259);
+  a259=arg[0]? arg[0][29] : 0;
+  a260=(a259-a206);
+  a260=(a032*a260);
+  a261=(a208*a251);
+  a260=(a260+a261);
+  a261=casadi_sq(a260);
+  a011=(a011+a261);
+  a261=arg[0]? arg[0][30] : 0;
+  a262=-(casadi_real)8.4099999999999998e-05;
+  a263=(a261-a262);
+  a263=(a032*a263);
+  a264=(a212*a251);
+  a263=(a263+a264);
+  a264=casadi_sq(a263);
+  a011=(a011+a264);
+  a264=arg[0]? arg[0][31] : 0;
+  a265=(a264-a214);
+  a265=(a032*a265);
+  a266=(a216*a251);
+  a265=(a265+a266);
+  a266=casadi_sq(a265);
+  a011=(a011+a266);
+  a266=arg[0]? arg[0][32] : 0;
+  a267=(a266-a218);
+  a267=(a032*a267);
+  a268=(a220*a251);
+  a267=(a267+a268);
+  a268=casadi_sq(a267);
+  a011=(a011+a268);
+  a268=arg[0]? arg[0][33] : 0;
+  a269=(a268-a222);
+  a269=(a032*a269);
+  a270=(a224*a251);
+  a269=(a269+a270);
+  a270=casadi_sq(a269);
+  a011=(a011+a270);
+  a270=arg[0]? arg[0][34] : 0;
+  a271=-(casadi_real)2.7699999999999999e-05;
+  a272=(a270-a271);
+  a272=(a032*a272);
+  a273=(a228*a251);
+  a272=(a272+a273);
+  a273=casadi_sq(a272);
+  a011=(a011+a273);
+  a273=arg[0]? arg[0][35] : 0;
+  a274=-(casadi_real)4.7634650000000001e-01;
+  a275=(a273-a274);
+  a275=(a032*a275);
+  a276=(a232*a251);
+  a275=(a275+a276);
+  a276=casadi_sq(a275);
+  a011=(a011+a276);
+  a276=arg[0]? arg[0][36] : 0;
+  a277=(a276-a234);
+  a277=(a032*a277);
+  a278=(a236*a251);
+  a277=(a277+a278);
+  a278=casadi_sq(a277);
+  a011=(a011+a278);
+  a278=arg[0]? arg[0][37] : 0;
+  a279=(casadi_real)2.2439999999999998e-04;
+  a280=(a278-a279);
+  a280=(a032*a280);
+  a281=(a240*a251);
+  a280=(a280+a281);
+  a281=casadi_sq(a280);
+  a011=(a011+a281);
+  a281=arg[0]? arg[0][38] : 0;
+  a282=(a281-a242);
+  a282=(a032*a282);
+  a283=(a244*a251);
+  a282=(a282+a283);
+  a283=casadi_sq(a282);
+  a011=(a011+a283);
+  a283=arg[0]? arg[0][39] : 0;
+  a284=(casadi_real)3.9839999999999998e-04;
+  a285=(a283-a284);
+  a285=(a032*a285);
+  a251=(a248*a251);
+  a285=(a285+a251);
+  a251=casadi_sq(a285);
+  a011=(a011+a251);
+  a251=arg[0]? arg[0][40] : 0;
+  a286=-(casadi_real)2.9325627099999998e+01;
+  a287=(a251-a286);
+  a287=(a032*a287);
+  a288=(a022*a005);
+  a288=(a288*a013);
+  a288=(a028*a288);
+  a287=(a287+a288);
+  a289=casadi_sq(a287);
+  a011=(a011+a289);
+  a289=arg[0]? arg[0][41] : 0;
+  a290=-(casadi_real)2.3000000000000000e-06;
+  a291=(a289-a290);
+  a291=(a032*a291);
+  a292=(a030*a288);
+  a291=(a291+a292);
+  a292=casadi_sq(a291);
+  a011=(a011+a292);
+  a292=arg[0]? arg[0][42] : 0;
+  a293=-(casadi_real)1.9999999999999999e-06;
+  a294=(a292-a293);
+  a294=(a032*a294);
+  a295=(a042*a288);
+  a294=(a294+a295);
+  a295=casadi_sq(a294);
+  a011=(a011+a295);
+  a295=arg[0]? arg[0][43] : 0;
+  a296=-(casadi_real)1.5512239999999999e-01;
+  a297=(a295-a296);
+  a297=(a032*a297);
+  a298=(a204*a288);
+  a297=(a297+a298);
+  a298=casadi_sq(a297);
+  a011=(a011+a298);
+  a298=arg[0]? arg[0][44] : 0;
+  a299=-(casadi_real)1.2999999999999999e-05;
+  a300=(a298-a299);
+  a300=(a032*a300);
+  a301=(a208*a288);
+  a300=(a300+a301);
+  a301=casadi_sq(a300);
+  a011=(a011+a301);
+  a301=arg[0]? arg[0][45] : 0;
+  a302=-(casadi_real)2.1499999999999997e-05;
+  a303=(a301-a302);
+  a303=(a032*a303);
+  a304=(a212*a288);
+  a303=(a303+a304);
+  a304=casadi_sq(a303);
+  a011=(a011+a304);
+  a304=arg[0]? arg[0][46] : 0;
+  a305=(casadi_real)2.0699999999999998e-05;
+  a306=(a304-a305);
+  a306=(a032*a306);
+  a307=(a216*a288);
+  a306=(a306+a307);
+  a307=casadi_sq(a306);
+  a011=(a011+a307);
+  a307=arg[0]? arg[0][47] : 0;
+  a308=(casadi_real)1.0899999999999999e-05;
+  a309=(a307-a308);
+  a309=(a032*a309);
+  a310=(a220*a288);
+  a309=(a309+a310);
+  a310=casadi_sq(a309);
+  a011=(a011+a310);
+  a310=arg[0]? arg[0][48] : 0;
+  a311=(a310-a196);
+  a311=(a032*a311);
+  a312=(a224*a288);
+  a311=(a311+a312);
+  a312=casadi_sq(a311);
+  a011=(a011+a312);
+  a312=arg[0]? arg[0][49] : 0;
+  a313=-(casadi_real)6.9999999999999999e-06;
+  a314=(a312-a313);
+  a314=(a032*a314);
+  a315=(a228*a288);
+  a314=(a314+a315);
+  a315=casadi_sq(a314);
+  a011=(a011+a315);
+  a315=arg[0]? arg[0][50] : 0;
+  a316=-(casadi_real)1.1979379999999999e-01;
+  a317=(a315-a316);
+  a317=(a032*a317);
+  a318=(a232*a288);
+  a317=(a317+a318);
+  a318=casadi_sq(a317);
+  a011=(a011+a318);
+  a318=arg[0]? arg[0][51] : 0;
+  a319=(casadi_real)2.0589999999999999e-04;
+  a320=(a318-a319);
+  a320=(a032*a320);
+  a321=(a236*a288);
+  a320=(a320+a321);
+  a321=casadi_sq(a320);
+  a011=(a011+a321);
+  a321=arg[0]? arg[0][52] : 0;
+  a322=(casadi_real)5.7399999999999999e-05;
+  a323=(a321-a322);
+  a323=(a032*a323);
+  a324=(a240*a288);
+  a323=(a323+a324);
+  a324=casadi_sq(a323);
+  a011=(a011+a324);
+  a324=arg[0]? arg[0][53] : 0;
+  a325=-(casadi_real)7.4099999999999999e-05;
+  a326=(a324-a325);
+  a326=(a032*a326);
+  a327=(a244*a288);
+  a326=(a326+a327);
+  a327=casadi_sq(a326);
+  a011=(a011+a327);
+  a327=arg[0]? arg[0][54] : 0;
+  a328=(casadi_real)1.0119999999999999e-04;
+  a329=(a327-a328);
+  a329=(a032*a329);
+  a288=(a248*a288);
+  a329=(a329+a288);
+  a288=casadi_sq(a329);
+  a011=(a011+a288);
+  a288=arg[0]? arg[0][55] : 0;
+  a330=(casadi_real)8.9466059999999992e-01;
+  a331=(a288-a330);
+  a331=(a032*a331);
+  a332=(a022*a021);
+  a332=(a332*a013);
+  a332=(a028*a332);
+  a331=(a331+a332);
+  a333=casadi_sq(a331);
+  a011=(a011+a333);
+  a333=arg[0]? arg[0][56] : 0;
+  a334=(a333-a290);
+  a334=(a032*a334);
+  a335=(a030*a332);
+  a334=(a334+a335);
+  a335=casadi_sq(a334);
+  a011=(a011+a335);
+  a335=arg[0]? arg[0][57] : 0;
+  a336=(a335-a293);
+  a336=(a032*a336);
+  a337=(a042*a332);
+  a336=(a336+a337);
+  a337=casadi_sq(a336);
+  a011=(a011+a337);
+  a337=arg[0]? arg[0][58] : 0;
+  a338=-(casadi_real)1.5512209999999998e-01;
+  a339=(a337-a338);
+  a339=(a032*a339);
+  a340=(a204*a332);
+  a339=(a339+a340);
+  a340=casadi_sq(a339);
+  a011=(a011+a340);
+  a340=arg[0]? arg[0][59] : 0;
+  a341=(a340-a299);
+  a341=(a032*a341);
+  a342=(a208*a332);
+  a341=(a341+a342);
+  a342=casadi_sq(a341);
+  a011=(a011+a342);
+  a342=arg[0]? arg[0][60] : 0;
+  a343=-(casadi_real)2.1099999999999998e-05;
+  a344=(a342-a343);
+  a344=(a032*a344);
+  a345=(a212*a332);
+  a344=(a344+a345);
+  a345=casadi_sq(a344);
+  a011=(a011+a345);
+  a345=arg[0]? arg[0][61] : 0;
+  a346=(a345-a305);
+  a346=(a032*a346);
+  a347=(a216*a332);
+  a346=(a346+a347);
+  a347=casadi_sq(a346);
+  a011=(a011+a347);
+  a347=arg[0]? arg[0][62] : 0;
+  a348=(a347-a308);
+  a348=(a032*a348);
+  a349=(a220*a332);
+  a348=(a348+a349);
+  a349=casadi_sq(a348);
+  a011=(a011+a349);
+  a349=arg[0]? arg[0][63] : 0;
+  a350=(a349-a196);
+  a350=(a032*a350);
+  a351=(a224*a332);
+  a350=(a350+a351);
+  a351=casadi_sq(a350);
+  a011=(a011+a351);
+  a351=arg[0]? arg[0][64] : 0;
+  a352=(a351-a313);
+  a352=(a032*a352);
+  a353=(a228*a332);
+  a352=(a352+a353);
+  a353=casadi_sq(a352);
+  a011=(a011+a353);
+  a353=arg[0]? arg[0][65] : 0;
+  a354=-(casadi_real)1.1979479999999999e-01;
+  a355=(a353-a354);
+  a355=(a032*a355);
+  a356=(a232*a332);
+  a355=(a355+a356);
+  a356=casadi_sq(a355);
+  a011=(a011+a356);
+  a356=arg[0]? arg[0][66] : 0;
+  a357=(a356-a319);
+  a357=(a032*a357);
+  a358=(a236*a332);
+  a357=(a357+a358);
+  a358=casadi_sq(a357);
+  a011=(a011+a358);
+  a358=arg[0]? arg[0][67] : 0;
+  a359=(casadi_real)5.6399999999999995e-05;
+  a360=(a358-a359);
+  a360=(a032*a360);
+  a361=(a240*a332);
+  a360=(a360+a361);
+  a361=casadi_sq(a360);
+  a011=(a011+a361);
+  a361=arg[0]? arg[0][68] : 0;
+  a362=(a361-a325);
+  a362=(a032*a362);
+  a363=(a244*a332);
+  a362=(a362+a363);
+  a363=casadi_sq(a362);
+  a011=(a011+a363);
+  a363=arg[0]? arg[0][69] : 0;
+  a364=(casadi_real)1.0020000000000000e-04;
+  a365=(a363-a364);
+  a365=(a032*a365);
+  a332=(a248*a332);
+  a365=(a365+a332);
+  a332=casadi_sq(a365);
+  a011=(a011+a332);
+  a332=arg[0]? arg[0][70] : 0;
+  a366=(a332-a249);
+  a366=(a032*a366);
+  a367=(a029*a034);
+  a367=(a367*a013);
+  a367=(a028*a367);
+  a366=(a366+a367);
+  a368=casadi_sq(a366);
+  a011=(a011+a368);
+  a368=arg[0]? arg[0][71] : 0;
+  a369=(a368-a196);
+  a369=(a032*a369);
+  a370=(a030*a367);
+  a369=(a369+a370);
+  a370=casadi_sq(a369);
+  a011=(a011+a370);
+  a370=arg[0]? arg[0][72] : 0;
+  a371=(a370-a199);
+  a371=(a032*a371);
+  a372=(a042*a367);
+  a371=(a371+a372);
+  a372=casadi_sq(a371);
+  a011=(a011+a372);
+  a372=arg[0]? arg[0][73] : 0;
+  a373=(a372-a257);
+  a373=(a032*a373);
+  a374=(a204*a367);
+  a373=(a373+a374);
+  a374=casadi_sq(a373);
+  a011=(a011+a374);
+  a374=arg[0]? arg[0][74] : 0;
+  a375=(a374-a206);
+  a375=(a032*a375);
+  a376=(a208*a367);
+  a375=(a375+a376);
+  a376=casadi_sq(a375);
+  a011=(a011+a376);
+  a376=arg[0]? arg[0][75] : 0;
+  a377=(a376-a262);
+  a377=(a032*a377);
+  a378=(a212*a367);
+  a377=(a377+a378);
+  a378=casadi_sq(a377);
+  a011=(a011+a378);
+  a378=arg[0]? arg[0][76] : 0;
+  a379=(a378-a214);
+  a379=(a032*a379);
+  a380=(a216*a367);
+  a379=(a379+a380);
+  a380=casadi_sq(a379);
+  a011=(a011+a380);
+  a380=arg[0]? arg[0][77] : 0;
+  a381=(a380-a218);
+  a381=(a032*a381);
+  a382=(a220*a367);
+  a381=(a381+a382);
+  a382=casadi_sq(a381);
+  a011=(a011+a382);
+  a382=arg[0]? arg[0][78] : 0;
+  a383=(a382-a222);
+  a383=(a032*a383);
+  a384=(a224*a367);
+  a383=(a383+a384);
+  a384=casadi_sq(a383);
+  a011=(a011+a384);
+  a384=arg[0]? arg[0][79] : 0;
+  a385=(a384-a271);
+  a385=(a032*a385);
+  a386=(a228*a367);
+  a385=(a385+a386);
+  a386=casadi_sq(a385);
+  a011=(a011+a386);
+  a386=arg[0]? arg[0][80] : 0;
+  a387=(a386-a274);
+  a387=(a032*a387);
+  a388=(a232*a367);
+  a387=(a387+a388);
+  a388=casadi_sq(a387);
+  a011=(a011+a388);
+  a388=arg[0]? arg[0][81] : 0;
+  a389=(a388-a234);
+  a389=(a032*a389);
+  a390=(a236*a367);
+  a389=(a389+a390);
+  a390=casadi_sq(a389);
+  a011=(a011+a390);
+  a390=arg[0]? arg[0][82] : 0;
+  a391=(a390-a279);
+  a391=(a032*a391);
+  a392=(a240*a367);
+  a391=(a391+a392);
+  a392=casadi_sq(a391);
+  a011=(a011+a392);
+  a392=arg[0]? arg[0][83] : 0;
+  a393=(a392-a242);
+  a393=(a032*a393);
+  a394=(a244*a367);
+  a393=(a393+a394);
+  a394=casadi_sq(a393);
+  a011=(a011+a394);
+  a394=arg[0]? arg[0][84] : 0;
+  a395=(a394-a284);
+  a395=(a032*a395);
+  a367=(a248*a367);
+  a395=(a395+a367);
+  a367=casadi_sq(a395);
+  a011=(a011+a367);
+  a367=arg[0]? arg[0][85] : 0;
+  a396=-(casadi_real)5.3363510999999995e+01;
+  a397=(a367-a396);
+  a397=(a032*a397);
+  a398=(a029*a009);
+  a398=(a398*a013);
+  a398=(a028*a398);
+  a397=(a397+a398);
+  a399=casadi_sq(a397);
+  a011=(a011+a399);
+  a399=arg[0]? arg[0][86] : 0;
+  a400=(a399-a196);
+  a400=(a032*a400);
+  a401=(a030*a398);
+  a400=(a400+a401);
+  a401=casadi_sq(a400);
+  a011=(a011+a401);
+  a401=arg[0]? arg[0][87] : 0;
+  a402=(a401-a199);
+  a402=(a032*a402);
+  a403=(a042*a398);
+  a402=(a402+a403);
+  a403=casadi_sq(a402);
+  a011=(a011+a403);
+  a403=arg[0]? arg[0][88] : 0;
+  a404=-(casadi_real)6.1682070000000000e-01;
+  a405=(a403-a404);
+  a405=(a032*a405);
+  a406=(a204*a398);
+  a405=(a405+a406);
+  a406=casadi_sq(a405);
+  a011=(a011+a406);
+  a406=arg[0]? arg[0][89] : 0;
+  a407=(a406-a206);
+  a407=(a032*a407);
+  a408=(a208*a398);
+  a407=(a407+a408);
+  a408=casadi_sq(a407);
+  a011=(a011+a408);
+  a408=arg[0]? arg[0][90] : 0;
+  a409=-(casadi_real)8.4699999999999999e-05;
+  a410=(a408-a409);
+  a410=(a032*a410);
+  a411=(a212*a398);
+  a410=(a410+a411);
+  a411=casadi_sq(a410);
+  a011=(a011+a411);
+  a411=arg[0]? arg[0][91] : 0;
+  a412=(a411-a214);
+  a412=(a032*a412);
+  a413=(a216*a398);
+  a412=(a412+a413);
+  a413=casadi_sq(a412);
+  a011=(a011+a413);
+  a413=arg[0]? arg[0][92] : 0;
+  a414=(a413-a218);
+  a414=(a032*a414);
+  a415=(a220*a398);
+  a414=(a414+a415);
+  a415=casadi_sq(a414);
+  a011=(a011+a415);
+  a415=arg[0]? arg[0][93] : 0;
+  a416=(a415-a222);
+  a416=(a032*a416);
+  a417=(a224*a398);
+  a416=(a416+a417);
+  a417=casadi_sq(a416);
+  a011=(a011+a417);
+  a417=arg[0]? arg[0][94] : 0;
+  a418=(a417-a271);
+  a418=(a032*a418);
+  a419=(a228*a398);
+  a418=(a418+a419);
+  a419=casadi_sq(a418);
+  a011=(a011+a419);
+  a419=arg[0]? arg[0][95] : 0;
+  a420=-(casadi_real)4.7634459999999995e-01;
+  a421=(a419-a420);
+  a421=(a032*a421);
+  a422=(a232*a398);
+  a421=(a421+a422);
+  a422=casadi_sq(a421);
+  a011=(a011+a422);
+  a422=arg[0]? arg[0][96] : 0;
+  a423=(a422-a234);
+  a423=(a032*a423);
+  a424=(a236*a398);
+  a423=(a423+a424);
+  a424=casadi_sq(a423);
+  a011=(a011+a424);
+  a424=arg[0]? arg[0][97] : 0;
+  a425=(casadi_real)2.2630000000000000e-04;
+  a426=(a424-a425);
+  a426=(a032*a426);
+  a427=(a240*a398);
+  a426=(a426+a427);
+  a427=casadi_sq(a426);
+  a011=(a011+a427);
+  a427=arg[0]? arg[0][98] : 0;
+  a428=(a427-a242);
+  a428=(a032*a428);
+  a429=(a244*a398);
+  a428=(a428+a429);
+  a429=casadi_sq(a428);
+  a011=(a011+a429);
+  a429=arg[0]? arg[0][99] : 0;
+  a430=(casadi_real)4.0029999999999997e-04;
+  a431=(a429-a430);
+  a431=(a032*a431);
+  a398=(a248*a398);
+  a431=(a431+a398);
+  a398=casadi_sq(a431);
+  a011=(a011+a398);
+  a398=arg[0]? arg[0][100] : 0;
+  a432=(a398-a330);
+  a432=(a032*a432);
+  a433=(a029*a005);
+  a433=(a433*a013);
+  a433=(a028*a433);
+  a432=(a432+a433);
+  a434=casadi_sq(a432);
+  a011=(a011+a434);
+  a434=arg[0]? arg[0][101] : 0;
+  a435=(a434-a290);
+  a435=(a032*a435);
+  a436=(a030*a433);
+  a435=(a435+a436);
+  a436=casadi_sq(a435);
+  a011=(a011+a436);
+  a436=arg[0]? arg[0][102] : 0;
+  a437=(a436-a293);
+  a437=(a032*a437);
+  a438=(a042*a433);
+  a437=(a437+a438);
+  a438=casadi_sq(a437);
+  a011=(a011+a438);
+  a438=arg[0]? arg[0][103] : 0;
+  a439=(a438-a338);
+  a439=(a032*a439);
+  a440=(a204*a433);
+  a439=(a439+a440);
+  a440=casadi_sq(a439);
+  a011=(a011+a440);
+  a440=arg[0]? arg[0][104] : 0;
+  a441=(a440-a299);
+  a441=(a032*a441);
+  a442=(a208*a433);
+  a441=(a441+a442);
+  a442=casadi_sq(a441);
+  a011=(a011+a442);
+  a442=arg[0]? arg[0][105] : 0;
+  a443=(a442-a343);
+  a443=(a032*a443);
+  a444=(a212*a433);
+  a443=(a443+a444);
+  a444=casadi_sq(a443);
+  a011=(a011+a444);
+  a444=arg[0]? arg[0][106] : 0;
+  a445=(a444-a305);
+  a445=(a032*a445);
+  a446=(a216*a433);
+  a445=(a445+a446);
+  a446=casadi_sq(a445);
+  a011=(a011+a446);
+  a446=arg[0]? arg[0][107] : 0;
+  a447=(a446-a308);
+  a447=(a032*a447);
+  a448=(a220*a433);
+  a447=(a447+a448);
+  a448=casadi_sq(a447);
+  a011=(a011+a448);
+  a448=arg[0]? arg[0][108] : 0;
+  a449=(a448-a196);
+  a449=(a032*a449);
+  a450=(a224*a433);
+  a449=(a449+a450);
+  a450=casadi_sq(a449);
+  a011=(a011+a450);
+  a450=arg[0]? arg[0][109] : 0;
+  a451=(a450-a313);
+  a451=(a032*a451);
+  a452=(a228*a433);
+  a451=(a451+a452);
+  a452=casadi_sq(a451);
+  a011=(a011+a452);
+  a452=arg[0]? arg[0][110] : 0;
+  a453=(a452-a354);
+  a453=(a032*a453);
+  a454=(a232*a433);
+  a453=(a453+a454);
+  a454=casadi_sq(a453);
+  a011=(a011+a454);
+  a454=arg[0]? arg[0][111] : 0;
+  a455=(a454-a319);
+  a455=(a032*a455);
+  a456=(a236*a433);
+  a455=(a455+a456);
+  a456=casadi_sq(a455);
+  a011=(a011+a456);
+  a456=arg[0]? arg[0][112] : 0;
+  a457=(a456-a359);
+  a457=(a032*a457);
+  a458=(a240*a433);
+  a457=(a457+a458);
+  a458=casadi_sq(a457);
+  a011=(a011+a458);
+  a458=arg[0]? arg[0][113] : 0;
+  a459=(a458-a325);
+  a459=(a032*a459);
+  a460=(a244*a433);
+  a459=(a459+a460);
+  a460=casadi_sq(a459);
+  a011=(a011+a460);
+  a460=arg[0]? arg[0][114] : 0;
+  a461=(a460-a364);
+  a461=(a032*a461);
+  a433=(a248*a433);
+  a461=(a461+a433);
+  a433=casadi_sq(a461);
+  a011=(a011+a433);
+  a433=arg[0]? arg[0][115] : 0;
+  a462=-(casadi_real)1.3420212500000000e+01;
+  a463=(a433-a462);
+  a463=(a032*a463);
+  a464=(a029*a021);
+  a464=(a464*a013);
+  a464=(a028*a464);
+  a463=(a463+a464);
+  a465=casadi_sq(a463);
+  a011=(a011+a465);
+  a465=arg[0]? arg[0][116] : 0;
+  a466=(a465-a290);
+  a466=(a032*a466);
+  a467=(a030*a464);
+  a466=(a466+a467);
+  a467=casadi_sq(a466);
+  a011=(a011+a467);
+  a467=arg[0]? arg[0][117] : 0;
+  a468=(a467-a293);
+  a468=(a032*a468);
+  a469=(a042*a464);
+  a468=(a468+a469);
+  a469=casadi_sq(a468);
+  a011=(a011+a469);
+  a469=arg[0]? arg[0][118] : 0;
+  a470=-(casadi_real)1.5512219999999999e-01;
+  a471=(a469-a470);
+  a471=(a032*a471);
+  a472=(a204*a464);
+  a471=(a471+a472);
+  a472=casadi_sq(a471);
+  a011=(a011+a472);
+  a472=arg[0]? arg[0][119] : 0;
+  a473=(a472-a299);
+  a473=(a032*a473);
+  a474=(a208*a464);
+  a473=(a473+a474);
+  a474=casadi_sq(a473);
+  a011=(a011+a474);
+  a474=arg[0]? arg[0][120] : 0;
+  a475=-(casadi_real)2.1299999999999999e-05;
+  a476=(a474-a475);
+  a476=(a032*a476);
+  a477=(a212*a464);
+  a476=(a476+a477);
+  a477=casadi_sq(a476);
+  a011=(a011+a477);
+  a477=arg[0]? arg[0][121] : 0;
+  a478=(a477-a305);
+  a478=(a032*a478);
+  a479=(a216*a464);
+  a478=(a478+a479);
+  a479=casadi_sq(a478);
+  a011=(a011+a479);
+  a479=arg[0]? arg[0][122] : 0;
+  a480=(a479-a308);
+  a480=(a032*a480);
+  a481=(a220*a464);
+  a480=(a480+a481);
+  a481=casadi_sq(a480);
+  a011=(a011+a481);
+  a481=arg[0]? arg[0][123] : 0;
+  a482=(a481-a196);
+  a482=(a032*a482);
+  a483=(a224*a464);
+  a482=(a482+a483);
+  a483=casadi_sq(a482);
+  a011=(a011+a483);
+  a483=arg[0]? arg[0][124] : 0;
+  a484=(a483-a313);
+  a484=(a032*a484);
+  a485=(a228*a464);
+  a484=(a484+a485);
+  a485=casadi_sq(a484);
+  a011=(a011+a485);
+  a485=arg[0]? arg[0][125] : 0;
+  a486=-(casadi_real)1.1979429999999999e-01;
+  a487=(a485-a486);
+  a487=(a032*a487);
+  a488=(a232*a464);
+  a487=(a487+a488);
+  a488=casadi_sq(a487);
+  a011=(a011+a488);
+  a488=arg[0]? arg[0][126] : 0;
+  a489=(a488-a319);
+  a489=(a032*a489);
+  a490=(a236*a464);
+  a489=(a489+a490);
+  a490=casadi_sq(a489);
+  a011=(a011+a490);
+  a490=arg[0]? arg[0][127] : 0;
+  a491=(casadi_real)5.6900000000000001e-05;
+  a492=(a490-a491);
+  a492=(a032*a492);
+  a493=(a240*a464);
+  a492=(a492+a493);
+  a493=casadi_sq(a492);
+  a011=(a011+a493);
+  a493=arg[0]? arg[0][128] : 0;
+  a494=(a493-a325);
+  a494=(a032*a494);
+  a495=(a244*a464);
+  a494=(a494+a495);
+  a495=casadi_sq(a494);
+  a011=(a011+a495);
+  a495=arg[0]? arg[0][129] : 0;
+  a496=(casadi_real)1.0069999999999999e-04;
+  a497=(a495-a496);
+  a497=(a032*a497);
+  a464=(a248*a464);
+  a497=(a497+a464);
+  a464=casadi_sq(a497);
+  a011=(a011+a464);
+  a011=CASADI_REAL_FN(sqrt)(a011);
+  a011=casadi_fmax(a006,a011);
+  a006=(a006/a011);
+  a004=(a004*a006);
+  a001=(a001+a004);
+  if (res[0]!=0) res[0][10]=a001;
+  a197=(a197*a006);
+  a197=(a196+a197);
+  if (res[0]!=0) res[0][11]=a197;
+  a200=(a200*a006);
+  a200=(a199+a200);
+  if (res[0]!=0) res[0][12]=a200;
+  a203=(a203*a006);
+  a202=(a202+a203);
+  if (res[0]!=0) res[0][13]=a202;
+  a207=(a207*a006);
+  a207=(a206+a207);
+  if (res[0]!=0) res[0][14]=a207;
+  a211=(a211*a006);
+  a210=(a210+a211);
+  if (res[0]!=0) res[0][15]=a210;
+  a215=(a215*a006);
+  a215=(a214+a215);
+  if (res[0]!=0) res[0][16]=a215;
+  a219=(a219*a006);
+  a219=(a218+a219);
+  if (res[0]!=0) res[0][17]=a219;
+  a223=(a223*a006);
+  a223=(a222+a223);
+  if (res[0]!=0) res[0][18]=a223;
+  a227=(a227*a006);
+  a226=(a226+a227);
+  if (res[0]!=0) res[0][19]=a226;
+  a231=(a231*a006);
+  a230=(a230+a231);
+  if (res[0]!=0) res[0][20]=a230;
+  a235=(a235*a006);
+  a235=(a234+a235);
+  if (res[0]!=0) res[0][21]=a235;
+  a239=(a239*a006);
+  a238=(a238+a239);
+  if (res[0]!=0) res[0][22]=a238;
+  a243=(a243*a006);
+  a243=(a242+a243);
+  if (res[0]!=0) res[0][23]=a243;
+  a247=(a247*a006);
+  a246=(a246+a247);
+  if (res[0]!=0) res[0][24]=a246;
+  a250=(a250*a006);
+  a250=(a249+a250);
+  if (res[0]!=0) res[0][25]=a250;
+  a253=(a253*a006);
+  a253=(a196+a253);
+  if (res[0]!=0) res[0][26]=a253;
+  a255=(a255*a006);
+  a255=(a199+a255);
+  if (res[0]!=0) res[0][27]=a255;
+  a258=(a258*a006);
+  a258=(a257+a258);
+  if (res[0]!=0) res[0][28]=a258;
+  a260=(a260*a006);
+  a260=(a206+a260);
+  if (res[0]!=0) res[0][29]=a260;
+  a263=(a263*a006);
+  a263=(a262+a263);
+  if (res[0]!=0) res[0][30]=a263;
+  a265=(a265*a006);
+  a265=(a214+a265);
+  if (res[0]!=0) res[0][31]=a265;
+  a267=(a267*a006);
+  a267=(a218+a267);
+  if (res[0]!=0) res[0][32]=a267;
+  a269=(a269*a006);
+  a269=(a222+a269);
+  if (res[0]!=0) res[0][33]=a269;
+  a272=(a272*a006);
+  a272=(a271+a272);
+  if (res[0]!=0) res[0][34]=a272;
+  a275=(a275*a006);
+  a275=(a274+a275);
+  if (res[0]!=0) res[0][35]=a275;
+  a277=(a277*a006);
+  a277=(a234+a277);
+  if (res[0]!=0) res[0][36]=a277;
+  a280=(a280*a006);
+  a280=(a279+a280);
+  if (res[0]!=0) res[0][37]=a280;
+  a282=(a282*a006);
+  a282=(a242+a282);
+  if (res[0]!=0) res[0][38]=a282;
+  a285=(a285*a006);
+  a285=(a284+a285);
+  if (res[0]!=0) res[0][39]=a285;
+  a287=(a287*a006);
+  a286=(a286+a287);
+  if (res[0]!=0) res[0][40]=a286;
+  a291=(a291*a006);
+  a291=(a290+a291);
+  if (res[0]!=0) res[0][41]=a291;
+  a294=(a294*a006);
+  a294=(a293+a294);
+  if (res[0]!=0) res[0][42]=a294;
+  a297=(a297*a006);
+  a296=(a296+a297);
+  if (res[0]!=0) res[0][43]=a296;
+  a300=(a300*a006);
+  a300=(a299+a300);
+  if (res[0]!=0) res[0][44]=a300;
+  a303=(a303*a006);
+  a302=(a302+a303);
+  if (res[0]!=0) res[0][45]=a302;
+  a306=(a306*a006);
+  a306=(a305+a306);
+  if (res[0]!=0) res[0][46]=a306;
+  a309=(a309*a006);
+  a309=(a308+a309);
+  if (res[0]!=0) res[0][47]=a309;
+  a311=(a311*a006);
+  a311=(a196+a311);
+  if (res[0]!=0) res[0][48]=a311;
+  a314=(a314*a006);
+  a314=(a313+a314);
+  if (res[0]!=0) res[0][49]=a314;
+  a317=(a317*a006);
+  a316=(a316+a317);
+  if (res[0]!=0) res[0][50]=a316;
+  a320=(a320*a006);
+  a320=(a319+a320);
+  if (res[0]!=0) res[0][51]=a320;
+  a323=(a323*a006);
+  a322=(a322+a323);
+  if (res[0]!=0) res[0][52]=a322;
+  a326=(a326*a006);
+  a326=(a325+a326);
+  if (res[0]!=0) res[0][53]=a326;
+  a329=(a329*a006);
+  a328=(a328+a329);
+  if (res[0]!=0) res[0][54]=a328;
+  a331=(a331*a006);
+  a331=(a330+a331);
+  if (res[0]!=0) res[0][55]=a331;
+  a334=(a334*a006);
+  a334=(a290+a334);
+  if (res[0]!=0) res[0][56]=a334;
+  a336=(a336*a006);
+  a336=(a293+a336);
+  if (res[0]!=0) res[0][57]=a336;
+  a339=(a339*a006);
+  a339=(a338+a339);
+  if (res[0]!=0) res[0][58]=a339;
+  a341=(a341*a006);
+  a341=(a299+a341);
+  if (res[0]!=0) res[0][59]=a341;
+  a344=(a344*a006);
+  a344=(a343+a344);
+  if (res[0]!=0) res[0][60]=a344;
+  a346=(a346*a006);
+  a346=(a305+a346);
+  if (res[0]!=0) res[0][61]=a346;
+  a348=(a348*a006);
+  a348=(a308+a348);
+  if (res[0]!=0) res[0][62]=a348;
+  a350=(a350*a006);
+  a350=(a196+a350);
+  if (res[0]!=0) res[0][63]=a350;
+  a352=(a352*a006);
+  a352=(a313+a352);
+  if (res[0]!=0) res[0][64]=a352;
+  a355=(a355*a006);
+  a355=(a354+a355);
+  if (res[0]!=0) res[0][65]=a355;
+  a357=(a357*a006);
+  a357=(a319+a357);
+  if (res[0]!=0) res[0][66]=a357;
+  a360=(a360*a006);
+  a360=(a359+a360);
+  if (res[0]!=0) res[0][67]=a360;
+  a362=(a362*a006);
+  a362=(a325+a362);
+  if (res[0]!=0) res[0][68]=a362;
+  a365=(a365*a006);
+  a365=(a364+a365);
+  if (res[0]!=0) res[0][69]=a365;
+  a366=(a366*a006);
+  a249=(a249+a366);
+  if (res[0]!=0) res[0][70]=a249;
+  a369=(a369*a006);
+  a369=(a196+a369);
+  if (res[0]!=0) res[0][71]=a369;
+  a371=(a371*a006);
+  a371=(a199+a371);
+  if (res[0]!=0) res[0][72]=a371;
+  a373=(a373*a006);
+  a257=(a257+a373);
+  if (res[0]!=0) res[0][73]=a257;
+  a375=(a375*a006);
+  a375=(a206+a375);
+  if (res[0]!=0) res[0][74]=a375;
+  a377=(a377*a006);
+  a262=(a262+a377);
+  if (res[0]!=0) res[0][75]=a262;
+  a379=(a379*a006);
+  a379=(a214+a379);
+  if (res[0]!=0) res[0][76]=a379;
+  a381=(a381*a006);
+  a381=(a218+a381);
+  if (res[0]!=0) res[0][77]=a381;
+  a383=(a383*a006);
+  a383=(a222+a383);
+  if (res[0]!=0) res[0][78]=a383;
+  a385=(a385*a006);
+  a385=(a271+a385);
+  if (res[0]!=0) res[0][79]=a385;
+  a387=(a387*a006);
+  a274=(a274+a387);
+  if (res[0]!=0) res[0][80]=a274;
+  a389=(a389*a006);
+  a389=(a234+a389);
+  if (res[0]!=0) res[0][81]=a389;
+  a391=(a391*a006);
+  a279=(a279+a391);
+  if (res[0]!=0) res[0][82]=a279;
+  a393=(a393*a006);
+  a393=(a242+a393);
+  if (res[0]!=0) res[0][83]=a393;
+  a395=(a395*a006);
+  a284=(a284+a395);
+  if (res[0]!=0) res[0][84]=a284;
+  a397=(a397*a006);
+  a396=(a396+a397);
+  if (res[0]!=0) res[0][85]=a396;
+  a400=(a400*a006);
+  a400=(a196+a400);
+  if (res[0]!=0) res[0][86]=a400;
+  a402=(a402*a006);
+  a199=(a199+a402);
+  if (res[0]!=0) res[0][87]=a199;
+  a405=(a405*a006);
+  a404=(a404+a405);
+  if (res[0]!=0) res[0][88]=a404;
+  a407=(a407*a006);
+  a206=(a206+a407);
+  if (res[0]!=0) res[0][89]=a206;
+  a410=(a410*a006);
+  a409=(a409+a410);
+  if (res[0]!=0) res[0][90]=a409;
+  a412=(a412*a006);
+  a214=(a214+a412);
+  if (res[0]!=0) res[0][91]=a214;
+  a414=(a414*a006);
+  a218=(a218+a414);
+  if (res[0]!=0) res[0][92]=a218;
+  a416=(a416*a006);
+  a222=(a222+a416);
+  if (res[0]!=0) res[0][93]=a222;
+  a418=(a418*a006);
+  a271=(a271+a418);
+  if (res[0]!=0) res[0][94]=a271;
+  a421=(a421*a006);
+  a420=(a420+a421);
+  if (res[0]!=0) res[0][95]=a420;
+  a423=(a423*a006);
+  a234=(a234+a423);
+  if (res[0]!=0) res[0][96]=a234;
+  a426=(a426*a006);
+  a425=(a425+a426);
+  if (res[0]!=0) res[0][97]=a425;
+  a428=(a428*a006);
+  a242=(a242+a428);
+  if (res[0]!=0) res[0][98]=a242;
+  a431=(a431*a006);
+  a430=(a430+a431);
+  if (res[0]!=0) res[0][99]=a430;
+  a432=(a432*a006);
+  a330=(a330+a432);
+  if (res[0]!=0) res[0][100]=a330;
+  a435=(a435*a006);
+  a435=(a290+a435);
+  if (res[0]!=0) res[0][101]=a435;
+  a437=(a437*a006);
+  a437=(a293+a437);
+  if (res[0]!=0) res[0][102]=a437;
+  a439=(a439*a006);
+  a338=(a338+a439);
+  if (res[0]!=0) res[0][103]=a338;
+  a441=(a441*a006);
+  a441=(a299+a441);
+  if (res[0]!=0) res[0][104]=a441;
+  a443=(a443*a006);
+  a343=(a343+a443);
+  if (res[0]!=0) res[0][105]=a343;
+  a445=(a445*a006);
+  a445=(a305+a445);
+  if (res[0]!=0) res[0][106]=a445;
+  a447=(a447*a006);
+  a447=(a308+a447);
+  if (res[0]!=0) res[0][107]=a447;
+  a449=(a449*a006);
+  a449=(a196+a449);
+  if (res[0]!=0) res[0][108]=a449;
+  a451=(a451*a006);
+  a451=(a313+a451);
+  if (res[0]!=0) res[0][109]=a451;
+  a453=(a453*a006);
+  a354=(a354+a453);
+  if (res[0]!=0) res[0][110]=a354;
+  a455=(a455*a006);
+  a455=(a319+a455);
+  if (res[0]!=0) res[0][111]=a455;
+  a457=(a457*a006);
+  a359=(a359+a457);
+  if (res[0]!=0) res[0][112]=a359;
+  a459=(a459*a006);
+  a459=(a325+a459);
+  if (res[0]!=0) res[0][113]=a459;
+  a461=(a461*a006);
+  a364=(a364+a461);
+  if (res[0]!=0) res[0][114]=a364;
+  a463=(a463*a006);
+  a462=(a462+a463);
+  if (res[0]!=0) res[0][115]=a462;
+  a466=(a466*a006);
+  a290=(a290+a466);
+  if (res[0]!=0) res[0][116]=a290;
+  a468=(a468*a006);
+  a293=(a293+a468);
+  if (res[0]!=0) res[0][117]=a293;
+  a471=(a471*a006);
+  a470=(a470+a471);
+  if (res[0]!=0) res[0][118]=a470;
+  a473=(a473*a006);
+  a299=(a299+a473);
+  if (res[0]!=0) res[0][119]=a299;
+  a476=(a476*a006);
+  a475=(a475+a476);
+  if (res[0]!=0) res[0][120]=a475;
+  a478=(a478*a006);
+  a305=(a305+a478);
+  if (res[0]!=0) res[0][121]=a305;
+  a480=(a480*a006);
+  a308=(a308+a480);
+  if (res[0]!=0) res[0][122]=a308;
+  a482=(a482*a006);
+  a196=(a196+a482);
+  if (res[0]!=0) res[0][123]=a196;
+  a484=(a484*a006);
+  a313=(a313+a484);
+  if (res[0]!=0) res[0][124]=a313;
+  a487=(a487*a006);
+  a486=(a486+a487);
+  if (res[0]!=0) res[0][125]=a486;
+  a489=(a489*a006);
+  a319=(a319+a489);
+  if (res[0]!=0) res[0][126]=a319;
+  a492=(a492*a006);
+  a491=(a491+a492);
+  if (res[0]!=0) res[0][127]=a491;
+  a494=(a494*a006);
+  a325=(a325+a494);
+  if (res[0]!=0) res[0][128]=a325;
+  a497=(a497*a006);
+  a496=(a496+a497);
+  if (res[0]!=0) res[0][129]=a496;
+  a496=arg[0]? arg[0][130] : 0;
+  a497=(a032*a496);
+  a006=(a022*a038);
+  a006=(a006*a013);
+  a006=(a028*a006);
+  a497=(a497+a006);
+  a325=(casadi_real)100.;
+  a494=casadi_sq(a497);
+  a491=arg[0]? arg[0][131] : 0;
+  a492=(a032*a491);
+  a319=(a030*a006);
+  a492=(a492+a319);
+  a319=casadi_sq(a492);
+  a494=(a494+a319);
+  a319=arg[0]? arg[0][132] : 0;
+  a489=(a032*a319);
+  a486=(a042*a006);
+  a489=(a489+a486);
+  a486=casadi_sq(a489);
+  a494=(a494+a486);
+  a486=arg[0]? arg[0][133] : 0;
+  a487=(a032*a486);
+  a313=(a204*a006);
+  a487=(a487+a313);
+  a313=casadi_sq(a487);
+  a494=(a494+a313);
+  a313=arg[0]? arg[0][134] : 0;
+  a484=(a032*a313);
+  a196=(a208*a006);
+  a484=(a484+a196);
+  a196=casadi_sq(a484);
+  a494=(a494+a196);
+  a196=arg[0]? arg[0][135] : 0;
+  a482=(a032*a196);
+  a308=(a212*a006);
+  a482=(a482+a308);
+  a308=casadi_sq(a482);
+  a494=(a494+a308);
+  a308=arg[0]? arg[0][136] : 0;
+  a480=(a032*a308);
+  a305=(a216*a006);
+  a480=(a480+a305);
+  a305=casadi_sq(a480);
+  a494=(a494+a305);
+  a305=arg[0]? arg[0][137] : 0;
+  a478=(a032*a305);
+  a475=(a220*a006);
+  a478=(a478+a475);
+  a475=casadi_sq(a478);
+  a494=(a494+a475);
+  a475=arg[0]? arg[0][138] : 0;
+  a476=(a032*a475);
+  a299=(a224*a006);
+  a476=(a476+a299);
+  a299=casadi_sq(a476);
+  a494=(a494+a299);
+  a299=arg[0]? arg[0][139] : 0;
+  a473=(a032*a299);
+  a470=(a228*a006);
+  a473=(a473+a470);
+  a470=casadi_sq(a473);
+  a494=(a494+a470);
+  a470=arg[0]? arg[0][140] : 0;
+  a471=(a032*a470);
+  a293=(a232*a006);
+  a471=(a471+a293);
+  a293=casadi_sq(a471);
+  a494=(a494+a293);
+  a293=arg[0]? arg[0][141] : 0;
+  a468=(a032*a293);
+  a290=(a236*a006);
+  a468=(a468+a290);
+  a290=casadi_sq(a468);
+  a494=(a494+a290);
+  a290=arg[0]? arg[0][142] : 0;
+  a466=(a032*a290);
+  a462=(a240*a006);
+  a466=(a466+a462);
+  a462=casadi_sq(a466);
+  a494=(a494+a462);
+  a462=arg[0]? arg[0][143] : 0;
+  a463=(a032*a462);
+  a364=(a244*a006);
+  a463=(a463+a364);
+  a364=casadi_sq(a463);
+  a494=(a494+a364);
+  a364=arg[0]? arg[0][144] : 0;
+  a461=(a032*a364);
+  a006=(a248*a006);
+  a461=(a461+a006);
+  a006=casadi_sq(a461);
+  a494=(a494+a006);
+  a006=arg[0]? arg[0][145] : 0;
+  a459=(casadi_real)2.5319999999999998e-08;
+  a359=(a006-a459);
+  a359=(a032*a359);
+  a457=(a022*a041);
+  a457=(a457*a013);
+  a457=(a028*a457);
+  a359=(a359+a457);
+  a455=casadi_sq(a359);
+  a494=(a494+a455);
+  a455=arg[0]? arg[0][146] : 0;
+  a354=-(casadi_real)1.2369999999999999e-08;
+  a453=(a455-a354);
+  a453=(a032*a453);
+  a451=(a030*a457);
+  a453=(a453+a451);
+  a451=casadi_sq(a453);
+  a494=(a494+a451);
+  a451=arg[0]? arg[0][147] : 0;
+  a449=(casadi_real)6.6373999999999993e-07;
+  a447=(a451-a449);
+  a447=(a032*a447);
+  a445=(a042*a457);
+  a447=(a447+a445);
+  a445=casadi_sq(a447);
+  a494=(a494+a445);
+  a445=arg[0]? arg[0][148] : 0;
+  a343=(casadi_real)1.6156000000000000e-07;
+  a443=(a445-a343);
+  a443=(a032*a443);
+  a441=(a204*a457);
+  a443=(a443+a441);
+  a441=casadi_sq(a443);
+  a494=(a494+a441);
+  a441=arg[0]? arg[0][149] : 0;
+  a338=(casadi_real)2.1731604990000000e-02;
+  a439=(a441-a338);
+  a439=(a032*a439);
+  a437=(a208*a457);
+  a439=(a439+a437);
+  a437=casadi_sq(a439);
+  a494=(a494+a437);
+  a437=arg[0]? arg[0][150] : 0;
+  a435=(casadi_real)2.2659999999999998e-07;
+  a330=(a437-a435);
+  a330=(a032*a330);
+  a432=(a212*a457);
+  a330=(a330+a432);
+  a432=casadi_sq(a330);
+  a494=(a494+a432);
+  a432=arg[0]? arg[0][151] : 0;
+  a430=-(casadi_real)8.6502999999999996e-07;
+  a431=(a432-a430);
+  a431=(a032*a431);
+  a242=(a216*a457);
+  a431=(a431+a242);
+  a242=casadi_sq(a431);
+  a494=(a494+a242);
+  a242=arg[0]? arg[0][152] : 0;
+  a428=-(casadi_real)4.8507799999999997e-06;
+  a425=(a242-a428);
+  a425=(a032*a425);
+  a426=(a220*a457);
+  a425=(a425+a426);
+  a426=casadi_sq(a425);
+  a494=(a494+a426);
+  a426=arg[0]? arg[0][153] : 0;
+  a234=(casadi_real)2.9978199999999996e-06;
+  a423=(a426-a234);
+  a423=(a032*a423);
+  a420=(a224*a457);
+  a423=(a423+a420);
+  a420=casadi_sq(a423);
+  a494=(a494+a420);
+  a420=arg[0]? arg[0][154] : 0;
+  a421=-(casadi_real)2.1153099999999997e-06;
+  a271=(a420-a421);
+  a271=(a032*a271);
+  a418=(a228*a457);
+  a271=(a271+a418);
+  a418=casadi_sq(a271);
+  a494=(a494+a418);
+  a418=arg[0]? arg[0][155] : 0;
+  a222=-(casadi_real)2.9763700000000000e-06;
+  a416=(a418-a222);
+  a416=(a032*a416);
+  a218=(a232*a457);
+  a416=(a416+a218);
+  a218=casadi_sq(a416);
+  a494=(a494+a218);
+  a218=arg[0]? arg[0][156] : 0;
+  a414=(casadi_real)8.0714093699999993e-03;
+  a214=(a218-a414);
+  a214=(a032*a214);
+  a412=(a236*a457);
+  a214=(a214+a412);
+  a412=casadi_sq(a214);
+  a494=(a494+a412);
+  a412=arg[0]? arg[0][157] : 0;
+  a409=(casadi_real)1.0358209999999999e-05;
+  a410=(a412-a409);
+  a410=(a032*a410);
+  a206=(a240*a457);
+  a410=(a410+a206);
+  a206=casadi_sq(a410);
+  a494=(a494+a206);
+  a206=arg[0]? arg[0][158] : 0;
+  a407=(casadi_real)8.8767079899999997e-03;
+  a404=(a206-a407);
+  a404=(a032*a404);
+  a405=(a244*a457);
+  a404=(a404+a405);
+  a405=casadi_sq(a404);
+  a494=(a494+a405);
+  a405=arg[0]? arg[0][159] : 0;
+  a199=-(casadi_real)7.3542499999999999e-06;
+  a402=(a405-a199);
+  a402=(a032*a402);
+  a457=(a248*a457);
+  a402=(a402+a457);
+  a457=casadi_sq(a402);
+  a494=(a494+a457);
+  a457=arg[0]? arg[0][160] : 0;
+  a400=(a032*a457);
+  a396=(a029*a038);
+  a396=(a396*a013);
+  a396=(a028*a396);
+  a400=(a400+a396);
+  a397=casadi_sq(a400);
+  a494=(a494+a397);
+  a397=arg[0]? arg[0][161] : 0;
+  a284=(a032*a397);
+  a395=(a030*a396);
+  a284=(a284+a395);
+  a395=casadi_sq(a284);
+  a494=(a494+a395);
+  a395=arg[0]? arg[0][162] : 0;
+  a393=(a032*a395);
+  a279=(a042*a396);
+  a393=(a393+a279);
+  a279=casadi_sq(a393);
+  a494=(a494+a279);
+  a279=arg[0]? arg[0][163] : 0;
+  a391=(a032*a279);
+  a389=(a204*a396);
+  a391=(a391+a389);
+  a389=casadi_sq(a391);
+  a494=(a494+a389);
+  a389=arg[0]? arg[0][164] : 0;
+  a274=(a032*a389);
+  a387=(a208*a396);
+  a274=(a274+a387);
+  a387=casadi_sq(a274);
+  a494=(a494+a387);
+  a387=arg[0]? arg[0][165] : 0;
+  a385=(a032*a387);
+  a383=(a212*a396);
+  a385=(a385+a383);
+  a383=casadi_sq(a385);
+  a494=(a494+a383);
+  a383=arg[0]? arg[0][166] : 0;
+  a381=(a032*a383);
+  a379=(a216*a396);
+  a381=(a381+a379);
+  a379=casadi_sq(a381);
+  a494=(a494+a379);
+  a379=arg[0]? arg[0][167] : 0;
+  a262=(a032*a379);
+  a377=(a220*a396);
+  a262=(a262+a377);
+  a377=casadi_sq(a262);
+  a494=(a494+a377);
+  a377=arg[0]? arg[0][168] : 0;
+  a375=(a032*a377);
+  a257=(a224*a396);
+  a375=(a375+a257);
+  a257=casadi_sq(a375);
+  a494=(a494+a257);
+  a257=arg[0]? arg[0][169] : 0;
+  a373=(a032*a257);
+  a371=(a228*a396);
+  a373=(a373+a371);
+  a371=casadi_sq(a373);
+  a494=(a494+a371);
+  a371=arg[0]? arg[0][170] : 0;
+  a369=(a032*a371);
+  a249=(a232*a396);
+  a369=(a369+a249);
+  a249=casadi_sq(a369);
+  a494=(a494+a249);
+  a249=arg[0]? arg[0][171] : 0;
+  a366=(a032*a249);
+  a365=(a236*a396);
+  a366=(a366+a365);
+  a365=casadi_sq(a366);
+  a494=(a494+a365);
+  a365=arg[0]? arg[0][172] : 0;
+  a362=(a032*a365);
+  a360=(a240*a396);
+  a362=(a362+a360);
+  a360=casadi_sq(a362);
+  a494=(a494+a360);
+  a360=arg[0]? arg[0][173] : 0;
+  a357=(a032*a360);
+  a355=(a244*a396);
+  a357=(a357+a355);
+  a355=casadi_sq(a357);
+  a494=(a494+a355);
+  a355=arg[0]? arg[0][174] : 0;
+  a352=(a032*a355);
+  a396=(a248*a396);
+  a352=(a352+a396);
+  a396=casadi_sq(a352);
+  a494=(a494+a396);
+  a396=arg[0]? arg[0][175] : 0;
+  a350=(a396-a459);
+  a350=(a032*a350);
+  a348=(a029*a041);
+  a348=(a348*a013);
+  a348=(a028*a348);
+  a350=(a350+a348);
+  a346=casadi_sq(a350);
+  a494=(a494+a346);
+  a346=arg[0]? arg[0][176] : 0;
+  a344=(a346-a354);
+  a344=(a032*a344);
+  a341=(a030*a348);
+  a344=(a344+a341);
+  a341=casadi_sq(a344);
+  a494=(a494+a341);
+  a341=arg[0]? arg[0][177] : 0;
+  a339=(a341-a449);
+  a339=(a032*a339);
+  a336=(a042*a348);
+  a339=(a339+a336);
+  a336=casadi_sq(a339);
+  a494=(a494+a336);
+  a336=arg[0]? arg[0][178] : 0;
+  a334=(a336-a343);
+  a334=(a032*a334);
+  a331=(a204*a348);
+  a334=(a334+a331);
+  a331=casadi_sq(a334);
+  a494=(a494+a331);
+  a331=arg[0]? arg[0][179] : 0;
+  a328=(a331-a338);
+  a328=(a032*a328);
+  a329=(a208*a348);
+  a328=(a328+a329);
+  a329=casadi_sq(a328);
+  a494=(a494+a329);
+  a329=arg[0]? arg[0][180] : 0;
+  a326=(a329-a435);
+  a326=(a032*a326);
+  a322=(a212*a348);
+  a326=(a326+a322);
+  a322=casadi_sq(a326);
+  a494=(a494+a322);
+  a322=arg[0]? arg[0][181] : 0;
+  a323=(a322-a430);
+  a323=(a032*a323);
+  a320=(a216*a348);
+  a323=(a323+a320);
+  a320=casadi_sq(a323);
+  a494=(a494+a320);
+  a320=arg[0]? arg[0][182] : 0;
+  a316=(a320-a428);
+  a316=(a032*a316);
+  a317=(a220*a348);
+  a316=(a316+a317);
+  a317=casadi_sq(a316);
+  a494=(a494+a317);
+  a317=arg[0]? arg[0][183] : 0;
+  a314=(a317-a234);
+  a314=(a032*a314);
+  a311=(a224*a348);
+  a314=(a314+a311);
+  a311=casadi_sq(a314);
+  a494=(a494+a311);
+  a311=arg[0]? arg[0][184] : 0;
+  a309=(a311-a421);
+  a309=(a032*a309);
+  a306=(a228*a348);
+  a309=(a309+a306);
+  a306=casadi_sq(a309);
+  a494=(a494+a306);
+  a306=arg[0]? arg[0][185] : 0;
+  a302=(a306-a222);
+  a302=(a032*a302);
+  a303=(a232*a348);
+  a302=(a302+a303);
+  a303=casadi_sq(a302);
+  a494=(a494+a303);
+  a303=arg[0]? arg[0][186] : 0;
+  a300=(a303-a414);
+  a300=(a032*a300);
+  a296=(a236*a348);
+  a300=(a300+a296);
+  a296=casadi_sq(a300);
+  a494=(a494+a296);
+  a296=arg[0]? arg[0][187] : 0;
+  a297=(a296-a409);
+  a297=(a032*a297);
+  a294=(a240*a348);
+  a297=(a297+a294);
+  a294=casadi_sq(a297);
+  a494=(a494+a294);
+  a294=arg[0]? arg[0][188] : 0;
+  a291=(a294-a407);
+  a291=(a032*a291);
+  a286=(a244*a348);
+  a291=(a291+a286);
+  a286=casadi_sq(a291);
+  a494=(a494+a286);
+  a286=arg[0]? arg[0][189] : 0;
+  a287=(a286-a199);
+  a287=(a032*a287);
+  a348=(a248*a348);
+  a287=(a287+a348);
+  a348=casadi_sq(a287);
+  a494=(a494+a348);
+  a494=CASADI_REAL_FN(sqrt)(a494);
+  a494=casadi_fmax(a325,a494);
+  a494=(a325/a494);
+  a497=(a497*a494);
+  if (res[0]!=0) res[0][130]=a497;
+  a492=(a492*a494);
+  if (res[0]!=0) res[0][131]=a492;
+  a489=(a489*a494);
+  if (res[0]!=0) res[0][132]=a489;
+  a487=(a487*a494);
+  if (res[0]!=0) res[0][133]=a487;
+  a484=(a484*a494);
+  if (res[0]!=0) res[0][134]=a484;
+  a482=(a482*a494);
+  if (res[0]!=0) res[0][135]=a482;
+  a480=(a480*a494);
+  if (res[0]!=0) res[0][136]=a480;
+  a478=(a478*a494);
+  if (res[0]!=0) res[0][137]=a478;
+  a476=(a476*a494);
+  if (res[0]!=0) res[0][138]=a476;
+  a473=(a473*a494);
+  if (res[0]!=0) res[0][139]=a473;
+  a471=(a471*a494);
+  if (res[0]!=0) res[0][140]=a471;
+  a468=(a468*a494);
+  if (res[0]!=0) res[0][141]=a468;
+  a466=(a466*a494);
+  if (res[0]!=0) res[0][142]=a466;
+  a463=(a463*a494);
+  if (res[0]!=0) res[0][143]=a463;
+  a461=(a461*a494);
+  if (res[0]!=0) res[0][144]=a461;
+  a359=(a359*a494);
+  a359=(a459+a359);
+  if (res[0]!=0) res[0][145]=a359;
+  a453=(a453*a494);
+  a453=(a354+a453);
+  if (res[0]!=0) res[0][146]=a453;
+  a447=(a447*a494);
+  a447=(a449+a447);
+  if (res[0]!=0) res[0][147]=a447;
+  a443=(a443*a494);
+  a443=(a343+a443);
+  if (res[0]!=0) res[0][148]=a443;
+  a439=(a439*a494);
+  a439=(a338+a439);
+  if (res[0]!=0) res[0][149]=a439;
+  a330=(a330*a494);
+  a330=(a435+a330);
+  if (res[0]!=0) res[0][150]=a330;
+  a431=(a431*a494);
+  a431=(a430+a431);
+  if (res[0]!=0) res[0][151]=a431;
+  a425=(a425*a494);
+  a425=(a428+a425);
+  if (res[0]!=0) res[0][152]=a425;
+  a423=(a423*a494);
+  a423=(a234+a423);
+  if (res[0]!=0) res[0][153]=a423;
+  a271=(a271*a494);
+  a271=(a421+a271);
+  if (res[0]!=0) res[0][154]=a271;
+  a416=(a416*a494);
+  a416=(a222+a416);
+  if (res[0]!=0) res[0][155]=a416;
+  a214=(a214*a494);
+  a214=(a414+a214);
+  if (res[0]!=0) res[0][156]=a214;
+  a410=(a410*a494);
+  a410=(a409+a410);
+  if (res[0]!=0) res[0][157]=a410;
+  a404=(a404*a494);
+  a404=(a407+a404);
+  if (res[0]!=0) res[0][158]=a404;
+  a402=(a402*a494);
+  a402=(a199+a402);
+  if (res[0]!=0) res[0][159]=a402;
+  a400=(a400*a494);
+  if (res[0]!=0) res[0][160]=a400;
+  a284=(a284*a494);
+  if (res[0]!=0) res[0][161]=a284;
+  a393=(a393*a494);
+  if (res[0]!=0) res[0][162]=a393;
+  a391=(a391*a494);
+  if (res[0]!=0) res[0][163]=a391;
+  a274=(a274*a494);
+  if (res[0]!=0) res[0][164]=a274;
+  a385=(a385*a494);
+  if (res[0]!=0) res[0][165]=a385;
+  a381=(a381*a494);
+  if (res[0]!=0) res[0][166]=a381;
+  a262=(a262*a494);
+  if (res[0]!=0) res[0][167]=a262;
+  a375=(a375*a494);
+  if (res[0]!=0) res[0][168]=a375;
+  a373=(a373*a494);
+  if (res[0]!=0) res[0][169]=a373;
+  a369=(a369*a494);
+  if (res[0]!=0) res[0][170]=a369;
+  a366=(a366*a494);
+  if (res[0]!=0) res[0][171]=a366;
+  a362=(a362*a494);
+  if (res[0]!=0) res[0][172]=a362;
+  a357=(a357*a494);
+  if (res[0]!=0) res[0][173]=a357;
+  a352=(a352*a494);
+  if (res[0]!=0) res[0][174]=a352;
+  a350=(a350*a494);
+  a459=(a459+a350);
+  if (res[0]!=0) res[0][175]=a459;
+  a344=(a344*a494);
+  a354=(a354+a344);
+  if (res[0]!=0) res[0][176]=a354;
+  a339=(a339*a494);
+  a449=(a449+a339);
+  if (res[0]!=0) res[0][177]=a449;
+  a334=(a334*a494);
+  a343=(a343+a334);
+  if (res[0]!=0) res[0][178]=a343;
+  a328=(a328*a494);
+  a338=(a338+a328);
+  if (res[0]!=0) res[0][179]=a338;
+  a326=(a326*a494);
+  a435=(a435+a326);
+  if (res[0]!=0) res[0][180]=a435;
+  a323=(a323*a494);
+  a430=(a430+a323);
+  if (res[0]!=0) res[0][181]=a430;
+  a316=(a316*a494);
+  a428=(a428+a316);
+  if (res[0]!=0) res[0][182]=a428;
+  a314=(a314*a494);
+  a234=(a234+a314);
+  if (res[0]!=0) res[0][183]=a234;
+  a309=(a309*a494);
+  a421=(a421+a309);
+  if (res[0]!=0) res[0][184]=a421;
+  a302=(a302*a494);
+  a222=(a222+a302);
+  if (res[0]!=0) res[0][185]=a222;
+  a300=(a300*a494);
+  a414=(a414+a300);
+  if (res[0]!=0) res[0][186]=a414;
+  a297=(a297*a494);
+  a409=(a409+a297);
+  if (res[0]!=0) res[0][187]=a409;
+  a291=(a291*a494);
+  a407=(a407+a291);
+  if (res[0]!=0) res[0][188]=a407;
+  a287=(a287*a494);
+  a199=(a199+a287);
+  if (res[0]!=0) res[0][189]=a199;
+  a199=(casadi_real)3.6875023850000002e+00;
+  a287=arg[0]? arg[0][190] : 0;
+  a494=(a287-a199);
+  a494=(a032*a494);
+  a407=(a022*a023);
+  a407=(a407*a013);
+  a407=(a028*a407);
+  a494=(a494+a407);
+  a291=casadi_sq(a494);
+  a409=arg[0]? arg[0][191] : 0;
+  a297=(casadi_real)2.8700000000000002e-07;
+  a414=(a409-a297);
+  a414=(a032*a414);
+  a300=(a030*a407);
+  a414=(a414+a300);
+  a300=casadi_sq(a414);
+  a291=(a291+a300);
+  a300=arg[0]? arg[0][192] : 0;
+  a222=(casadi_real)2.5600000000000002e-07;
+  a302=(a300-a222);
+  a302=(a032*a302);
+  a421=(a042*a407);
+  a302=(a302+a421);
+  a421=casadi_sq(a302);
+  a291=(a291+a421);
+  a421=arg[0]? arg[0][193] : 0;
+  a309=(casadi_real)1.9505605000000002e-02;
+  a234=(a421-a309);
+  a234=(a032*a234);
+  a314=(a204*a407);
+  a234=(a234+a314);
+  a314=casadi_sq(a234);
+  a291=(a291+a314);
+  a314=arg[0]? arg[0][194] : 0;
+  a428=(casadi_real)1.6320000000000000e-06;
+  a316=(a314-a428);
+  a316=(a032*a316);
+  a430=(a208*a407);
+  a316=(a316+a430);
+  a430=casadi_sq(a316);
+  a291=(a291+a430);
+  a430=arg[0]? arg[0][195] : 0;
+  a323=(casadi_real)2.6990000000000003e-06;
+  a435=(a430-a323);
+  a435=(a032*a435);
+  a326=(a212*a407);
+  a435=(a435+a326);
+  a326=casadi_sq(a435);
+  a291=(a291+a326);
+  a326=arg[0]? arg[0][196] : 0;
+  a338=-(casadi_real)2.6020000000000002e-06;
+  a328=(a326-a338);
+  a328=(a032*a328);
+  a343=(a216*a407);
+  a328=(a328+a343);
+  a343=casadi_sq(a328);
+  a291=(a291+a343);
+  a343=arg[0]? arg[0][197] : 0;
+  a334=-(casadi_real)1.3760000000000000e-06;
+  a449=(a343-a334);
+  a449=(a032*a449);
+  a339=(a220*a407);
+  a449=(a449+a339);
+  a339=casadi_sq(a449);
+  a291=(a291+a339);
+  a339=arg[0]? arg[0][198] : 0;
+  a354=(casadi_real)1.1410000000000002e-06;
+  a344=(a339-a354);
+  a344=(a032*a344);
+  a459=(a224*a407);
+  a344=(a344+a459);
+  a459=casadi_sq(a344);
+  a291=(a291+a459);
+  a459=arg[0]? arg[0][199] : 0;
+  a350=(casadi_real)8.7400000000000002e-07;
+  a352=(a459-a350);
+  a352=(a032*a352);
+  a357=(a228*a407);
+  a352=(a352+a357);
+  a357=casadi_sq(a352);
+  a291=(a291+a357);
+  a357=arg[0]? arg[0][200] : 0;
+  a362=(casadi_real)1.5063274000000001e-02;
+  a366=(a357-a362);
+  a366=(a032*a366);
+  a369=(a232*a407);
+  a366=(a366+a369);
+  a369=casadi_sq(a366);
+  a291=(a291+a369);
+  a369=arg[0]? arg[0][201] : 0;
+  a373=-(casadi_real)2.5886000000000003e-05;
+  a375=(a369-a373);
+  a375=(a032*a375);
+  a262=(a236*a407);
+  a375=(a375+a262);
+  a262=casadi_sq(a375);
+  a291=(a291+a262);
+  a262=arg[0]? arg[0][202] : 0;
+  a381=-(casadi_real)7.2210000000000008e-06;
+  a385=(a262-a381);
+  a385=(a032*a385);
+  a274=(a240*a407);
+  a385=(a385+a274);
+  a274=casadi_sq(a385);
+  a291=(a291+a274);
+  a274=arg[0]? arg[0][203] : 0;
+  a391=(casadi_real)9.3230000000000004e-06;
+  a393=(a274-a391);
+  a393=(a032*a393);
+  a284=(a244*a407);
+  a393=(a393+a284);
+  a284=casadi_sq(a393);
+  a291=(a291+a284);
+  a284=arg[0]? arg[0][204] : 0;
+  a400=-(casadi_real)1.2729000000000001e-05;
+  a402=(a284-a400);
+  a402=(a032*a402);
+  a407=(a248*a407);
+  a402=(a402+a407);
+  a407=casadi_sq(a402);
+  a291=(a291+a407);
+  a407=arg[0]? arg[0][205] : 0;
+  a404=-(casadi_real)1.1249761200000001e-01;
+  a410=(a407-a404);
+  a410=(a032*a410);
+  a214=(a022*a016);
+  a214=(a214*a013);
+  a214=(a028*a214);
+  a410=(a410+a214);
+  a416=casadi_sq(a410);
+  a291=(a291+a416);
+  a416=arg[0]? arg[0][206] : 0;
+  a271=(a416-a297);
+  a271=(a032*a271);
+  a423=(a030*a214);
+  a271=(a271+a423);
+  a423=casadi_sq(a271);
+  a291=(a291+a423);
+  a423=arg[0]? arg[0][207] : 0;
+  a425=(a423-a222);
+  a425=(a032*a425);
+  a431=(a042*a214);
+  a425=(a425+a431);
+  a431=casadi_sq(a425);
+  a291=(a291+a431);
+  a431=arg[0]? arg[0][208] : 0;
+  a330=(casadi_real)1.9505565000000002e-02;
+  a439=(a431-a330);
+  a439=(a032*a439);
+  a443=(a204*a214);
+  a439=(a439+a443);
+  a443=casadi_sq(a439);
+  a291=(a291+a443);
+  a443=arg[0]? arg[0][209] : 0;
+  a447=(a443-a428);
+  a447=(a032*a447);
+  a453=(a208*a214);
+  a447=(a447+a453);
+  a453=casadi_sq(a447);
+  a291=(a291+a453);
+  a453=arg[0]? arg[0][210] : 0;
+  a359=(casadi_real)2.6580000000000002e-06;
+  a461=(a453-a359);
+  a461=(a032*a461);
+  a463=(a212*a214);
+  a461=(a461+a463);
+  a463=casadi_sq(a461);
+  a291=(a291+a463);
+  a463=arg[0]? arg[0][211] : 0;
+  a466=(a463-a338);
+  a466=(a032*a466);
+  a468=(a216*a214);
+  a466=(a466+a468);
+  a468=casadi_sq(a466);
+  a291=(a291+a468);
+  a468=arg[0]? arg[0][212] : 0;
+  a471=(a468-a334);
+  a471=(a032*a471);
+  a473=(a220*a214);
+  a471=(a471+a473);
+  a473=casadi_sq(a471);
+  a291=(a291+a473);
+  a473=arg[0]? arg[0][213] : 0;
+  a476=(casadi_real)1.1420000000000000e-06;
+  a478=(a473-a476);
+  a478=(a032*a478);
+  a480=(a224*a214);
+  a478=(a478+a480);
+  a480=casadi_sq(a478);
+  a291=(a291+a480);
+  a480=arg[0]? arg[0][214] : 0;
+  a482=(casadi_real)8.7500000000000009e-07;
+  a484=(a480-a482);
+  a484=(a032*a484);
+  a487=(a228*a214);
+  a484=(a484+a487);
+  a487=casadi_sq(a484);
+  a291=(a291+a487);
+  a487=arg[0]? arg[0][215] : 0;
+  a489=(casadi_real)1.5063398000000000e-02;
+  a492=(a487-a489);
+  a492=(a032*a492);
+  a497=(a232*a214);
+  a492=(a492+a497);
+  a497=casadi_sq(a492);
+  a291=(a291+a497);
+  a497=arg[0]? arg[0][216] : 0;
+  a348=(a497-a373);
+  a348=(a032*a348);
+  a285=(a236*a214);
+  a348=(a348+a285);
+  a285=casadi_sq(a348);
+  a291=(a291+a285);
+  a285=arg[0]? arg[0][217] : 0;
+  a282=-(casadi_real)7.0950000000000007e-06;
+  a280=(a285-a282);
+  a280=(a032*a280);
+  a277=(a240*a214);
+  a280=(a280+a277);
+  a277=casadi_sq(a280);
+  a291=(a291+a277);
+  a277=arg[0]? arg[0][218] : 0;
+  a275=(a277-a391);
+  a275=(a032*a275);
+  a272=(a244*a214);
+  a275=(a275+a272);
+  a272=casadi_sq(a275);
+  a291=(a291+a272);
+  a272=arg[0]? arg[0][219] : 0;
+  a269=-(casadi_real)1.2597000000000002e-05;
+  a267=(a272-a269);
+  a267=(a032*a267);
+  a214=(a248*a214);
+  a267=(a267+a214);
+  a214=casadi_sq(a267);
+  a291=(a291+a214);
+  a214=arg[0]? arg[0][220] : 0;
+  a265=(a214-a404);
+  a265=(a032*a265);
+  a263=(a029*a023);
+  a263=(a263*a013);
+  a263=(a028*a263);
+  a265=(a265+a263);
+  a260=casadi_sq(a265);
+  a291=(a291+a260);
+  a260=arg[0]? arg[0][221] : 0;
+  a258=(a260-a297);
+  a258=(a032*a258);
+  a255=(a030*a263);
+  a258=(a258+a255);
+  a255=casadi_sq(a258);
+  a291=(a291+a255);
+  a255=arg[0]? arg[0][222] : 0;
+  a253=(a255-a222);
+  a253=(a032*a253);
+  a250=(a042*a263);
+  a253=(a253+a250);
+  a250=casadi_sq(a253);
+  a291=(a291+a250);
+  a250=arg[0]? arg[0][223] : 0;
+  a246=(a250-a330);
+  a246=(a032*a246);
+  a247=(a204*a263);
+  a246=(a246+a247);
+  a247=casadi_sq(a246);
+  a291=(a291+a247);
+  a247=arg[0]? arg[0][224] : 0;
+  a243=(a247-a428);
+  a243=(a032*a243);
+  a238=(a208*a263);
+  a243=(a243+a238);
+  a238=casadi_sq(a243);
+  a291=(a291+a238);
+  a238=arg[0]? arg[0][225] : 0;
+  a239=(a238-a359);
+  a239=(a032*a239);
+  a235=(a212*a263);
+  a239=(a239+a235);
+  a235=casadi_sq(a239);
+  a291=(a291+a235);
+  a235=arg[0]? arg[0][226] : 0;
+  a230=(a235-a338);
+  a230=(a032*a230);
+  a231=(a216*a263);
+  a230=(a230+a231);
+  a231=casadi_sq(a230);
+  a291=(a291+a231);
+  a231=arg[0]? arg[0][227] : 0;
+  a226=(a231-a334);
+  a226=(a032*a226);
+  a227=(a220*a263);
+  a226=(a226+a227);
+  a227=casadi_sq(a226);
+  a291=(a291+a227);
+  a227=arg[0]? arg[0][228] : 0;
+  a223=(a227-a476);
+  a223=(a032*a223);
+  a219=(a224*a263);
+  a223=(a223+a219);
+  a219=casadi_sq(a223);
+  a291=(a291+a219);
+  a219=arg[0]? arg[0][229] : 0;
+  a215=(a219-a482);
+  a215=(a032*a215);
+  a210=(a228*a263);
+  a215=(a215+a210);
+  a210=casadi_sq(a215);
+  a291=(a291+a210);
+  a210=arg[0]? arg[0][230] : 0;
+  a211=(a210-a489);
+  a211=(a032*a211);
+  a207=(a232*a263);
+  a211=(a211+a207);
+  a207=casadi_sq(a211);
+  a291=(a291+a207);
+  a207=arg[0]? arg[0][231] : 0;
+  a202=(a207-a373);
+  a202=(a032*a202);
+  a203=(a236*a263);
+  a202=(a202+a203);
+  a203=casadi_sq(a202);
+  a291=(a291+a203);
+  a203=arg[0]? arg[0][232] : 0;
+  a200=(a203-a282);
+  a200=(a032*a200);
+  a197=(a240*a263);
+  a200=(a200+a197);
+  a197=casadi_sq(a200);
+  a291=(a291+a197);
+  a197=arg[0]? arg[0][233] : 0;
+  a001=(a197-a391);
+  a001=(a032*a001);
+  a004=(a244*a263);
+  a001=(a001+a004);
+  a004=casadi_sq(a001);
+  a291=(a291+a004);
+  a004=arg[0]? arg[0][234] : 0;
+  a011=(a004-a269);
+  a011=(a032*a011);
+  a263=(a248*a263);
+  a011=(a011+a263);
+  a263=casadi_sq(a011);
+  a291=(a291+a263);
+  a263=arg[0]? arg[0][235] : 0;
+  a464=(casadi_real)1.6875023870000001e+00;
+  a498=(a263-a464);
+  a498=(a032*a498);
+  a499=(a029*a016);
+  a499=(a499*a013);
+  a499=(a028*a499);
+  a498=(a498+a499);
+  a500=casadi_sq(a498);
+  a291=(a291+a500);
+  a500=arg[0]? arg[0][236] : 0;
+  a501=(a500-a297);
+  a501=(a032*a501);
+  a502=(a030*a499);
+  a501=(a501+a502);
+  a502=casadi_sq(a501);
+  a291=(a291+a502);
+  a502=arg[0]? arg[0][237] : 0;
+  a503=(a502-a222);
+  a503=(a032*a503);
+  a504=(a042*a499);
+  a503=(a503+a504);
+  a504=casadi_sq(a503);
+  a291=(a291+a504);
+  a504=arg[0]? arg[0][238] : 0;
+  a505=(casadi_real)1.9505584000000003e-02;
+  a506=(a504-a505);
+  a506=(a032*a506);
+  a507=(a204*a499);
+  a506=(a506+a507);
+  a507=casadi_sq(a506);
+  a291=(a291+a507);
+  a507=arg[0]? arg[0][239] : 0;
+  a508=(a507-a428);
+  a508=(a032*a508);
+  a509=(a208*a499);
+  a508=(a508+a509);
+  a509=casadi_sq(a508);
+  a291=(a291+a509);
+  a509=arg[0]? arg[0][240] : 0;
+  a510=(casadi_real)2.6770000000000004e-06;
+  a511=(a509-a510);
+  a511=(a032*a511);
+  a512=(a212*a499);
+  a511=(a511+a512);
+  a512=casadi_sq(a511);
+  a291=(a291+a512);
+  a512=arg[0]? arg[0][241] : 0;
+  a513=(a512-a338);
+  a513=(a032*a513);
+  a514=(a216*a499);
+  a513=(a513+a514);
+  a514=casadi_sq(a513);
+  a291=(a291+a514);
+  a514=arg[0]? arg[0][242] : 0;
+  a515=(a514-a334);
+  a515=(a032*a515);
+  a516=(a220*a499);
+  a515=(a515+a516);
+  a516=casadi_sq(a515);
+  a291=(a291+a516);
+  a516=arg[0]? arg[0][243] : 0;
+  a517=(a516-a476);
+  a517=(a032*a517);
+  a518=(a224*a499);
+  a517=(a517+a518);
+  a518=casadi_sq(a517);
+  a291=(a291+a518);
+  a518=arg[0]? arg[0][244] : 0;
+  a519=(a518-a482);
+  a519=(a032*a519);
+  a520=(a228*a499);
+  a519=(a519+a520);
+  a520=casadi_sq(a519);
+  a291=(a291+a520);
+  a520=arg[0]? arg[0][245] : 0;
+  a521=(casadi_real)1.5063339000000000e-02;
+  a522=(a520-a521);
+  a522=(a032*a522);
+  a523=(a232*a499);
+  a522=(a522+a523);
+  a523=casadi_sq(a522);
+  a291=(a291+a523);
+  a523=arg[0]? arg[0][246] : 0;
+  a524=(a523-a373);
+  a524=(a032*a524);
+  a525=(a236*a499);
+  a524=(a524+a525);
+  a525=casadi_sq(a524);
+  a291=(a291+a525);
+  a525=arg[0]? arg[0][247] : 0;
+  a526=-(casadi_real)7.1550000000000001e-06;
+  a527=(a525-a526);
+  a527=(a032*a527);
+  a528=(a240*a499);
+  a527=(a527+a528);
+  a528=casadi_sq(a527);
+  a291=(a291+a528);
+  a528=arg[0]? arg[0][248] : 0;
+  a529=(a528-a391);
+  a529=(a032*a529);
+  a530=(a244*a499);
+  a529=(a529+a530);
+  a530=casadi_sq(a529);
+  a291=(a291+a530);
+  a530=arg[0]? arg[0][249] : 0;
+  a531=-(casadi_real)1.2660000000000001e-05;
+  a532=(a530-a531);
+  a532=(a032*a532);
+  a499=(a248*a499);
+  a532=(a532+a499);
+  a499=casadi_sq(a532);
+  a291=(a291+a499);
+  a291=CASADI_REAL_FN(sqrt)(a291);
+  a291=casadi_fmax(a325,a291);
+  a291=(a325/a291);
+  a494=(a494*a291);
+  a199=(a199+a494);
+  if (res[0]!=0) res[0][190]=a199;
+  a414=(a414*a291);
+  a414=(a297+a414);
+  if (res[0]!=0) res[0][191]=a414;
+  a302=(a302*a291);
+  a302=(a222+a302);
+  if (res[0]!=0) res[0][192]=a302;
+  a234=(a234*a291);
+  a309=(a309+a234);
+  if (res[0]!=0) res[0][193]=a309;
+  a316=(a316*a291);
+  a316=(a428+a316);
+  if (res[0]!=0) res[0][194]=a316;
+  a435=(a435*a291);
+  a323=(a323+a435);
+  if (res[0]!=0) res[0][195]=a323;
+  a328=(a328*a291);
+  a328=(a338+a328);
+  if (res[0]!=0) res[0][196]=a328;
+  a449=(a449*a291);
+  a449=(a334+a449);
+  if (res[0]!=0) res[0][197]=a449;
+  a344=(a344*a291);
+  a354=(a354+a344);
+  if (res[0]!=0) res[0][198]=a354;
+  a352=(a352*a291);
+  a350=(a350+a352);
+  if (res[0]!=0) res[0][199]=a350;
+  a366=(a366*a291);
+  a362=(a362+a366);
+  if (res[0]!=0) res[0][200]=a362;
+  a375=(a375*a291);
+  a375=(a373+a375);
+  if (res[0]!=0) res[0][201]=a375;
+  a385=(a385*a291);
+  a381=(a381+a385);
+  if (res[0]!=0) res[0][202]=a381;
+  a393=(a393*a291);
+  a393=(a391+a393);
+  if (res[0]!=0) res[0][203]=a393;
+  a402=(a402*a291);
+  a400=(a400+a402);
+  if (res[0]!=0) res[0][204]=a400;
+  a410=(a410*a291);
+  a410=(a404+a410);
+  if (res[0]!=0) res[0][205]=a410;
+  a271=(a271*a291);
+  a271=(a297+a271);
+  if (res[0]!=0) res[0][206]=a271;
+  a425=(a425*a291);
+  a425=(a222+a425);
+  if (res[0]!=0) res[0][207]=a425;
+  a439=(a439*a291);
+  a439=(a330+a439);
+  if (res[0]!=0) res[0][208]=a439;
+  a447=(a447*a291);
+  a447=(a428+a447);
+  if (res[0]!=0) res[0][209]=a447;
+  a461=(a461*a291);
+  a461=(a359+a461);
+  if (res[0]!=0) res[0][210]=a461;
+  a466=(a466*a291);
+  a466=(a338+a466);
+  if (res[0]!=0) res[0][211]=a466;
+  a471=(a471*a291);
+  a471=(a334+a471);
+  if (res[0]!=0) res[0][212]=a471;
+  a478=(a478*a291);
+  a478=(a476+a478);
+  if (res[0]!=0) res[0][213]=a478;
+  a484=(a484*a291);
+  a484=(a482+a484);
+  if (res[0]!=0) res[0][214]=a484;
+  a492=(a492*a291);
+  a492=(a489+a492);
+  if (res[0]!=0) res[0][215]=a492;
+  a348=(a348*a291);
+  a348=(a373+a348);
+  if (res[0]!=0) res[0][216]=a348;
+  a280=(a280*a291);
+  a280=(a282+a280);
+  if (res[0]!=0) res[0][217]=a280;
+  a275=(a275*a291);
+  a275=(a391+a275);
+  if (res[0]!=0) res[0][218]=a275;
+  a267=(a267*a291);
+  a267=(a269+a267);
+  if (res[0]!=0) res[0][219]=a267;
+  a265=(a265*a291);
+  a404=(a404+a265);
+  if (res[0]!=0) res[0][220]=a404;
+  a258=(a258*a291);
+  a258=(a297+a258);
+  if (res[0]!=0) res[0][221]=a258;
+  a253=(a253*a291);
+  a253=(a222+a253);
+  if (res[0]!=0) res[0][222]=a253;
+  a246=(a246*a291);
+  a330=(a330+a246);
+  if (res[0]!=0) res[0][223]=a330;
+  a243=(a243*a291);
+  a243=(a428+a243);
+  if (res[0]!=0) res[0][224]=a243;
+  a239=(a239*a291);
+  a359=(a359+a239);
+  if (res[0]!=0) res[0][225]=a359;
+  a230=(a230*a291);
+  a230=(a338+a230);
+  if (res[0]!=0) res[0][226]=a230;
+  a226=(a226*a291);
+  a226=(a334+a226);
+  if (res[0]!=0) res[0][227]=a226;
+  a223=(a223*a291);
+  a223=(a476+a223);
+  if (res[0]!=0) res[0][228]=a223;
+  a215=(a215*a291);
+  a215=(a482+a215);
+  if (res[0]!=0) res[0][229]=a215;
+  a211=(a211*a291);
+  a489=(a489+a211);
+  if (res[0]!=0) res[0][230]=a489;
+  a202=(a202*a291);
+  a202=(a373+a202);
+  if (res[0]!=0) res[0][231]=a202;
+  a200=(a200*a291);
+  a282=(a282+a200);
+  if (res[0]!=0) res[0][232]=a282;
+  a001=(a001*a291);
+  a001=(a391+a001);
+  if (res[0]!=0) res[0][233]=a001;
+  a011=(a011*a291);
+  a269=(a269+a011);
+  if (res[0]!=0) res[0][234]=a269;
+  a498=(a498*a291);
+  a464=(a464+a498);
+  if (res[0]!=0) res[0][235]=a464;
+  a501=(a501*a291);
+  a297=(a297+a501);
+  if (res[0]!=0) res[0][236]=a297;
+  a503=(a503*a291);
+  a222=(a222+a503);
+  if (res[0]!=0) res[0][237]=a222;
+  a506=(a506*a291);
+  a505=(a505+a506);
+  if (res[0]!=0) res[0][238]=a505;
+  a508=(a508*a291);
+  a428=(a428+a508);
+  if (res[0]!=0) res[0][239]=a428;
+  a511=(a511*a291);
+  a510=(a510+a511);
+  if (res[0]!=0) res[0][240]=a510;
+  a513=(a513*a291);
+  a338=(a338+a513);
+  if (res[0]!=0) res[0][241]=a338;
+  a515=(a515*a291);
+  a334=(a334+a515);
+  if (res[0]!=0) res[0][242]=a334;
+  a517=(a517*a291);
+  a476=(a476+a517);
+  if (res[0]!=0) res[0][243]=a476;
+  a519=(a519*a291);
+  a482=(a482+a519);
+  if (res[0]!=0) res[0][244]=a482;
+  a522=(a522*a291);
+  a521=(a521+a522);
+  if (res[0]!=0) res[0][245]=a521;
+  a524=(a524*a291);
+  a373=(a373+a524);
+  if (res[0]!=0) res[0][246]=a373;
+  a527=(a527*a291);
+  a526=(a526+a527);
+  if (res[0]!=0) res[0][247]=a526;
+  a529=(a529*a291);
+  a391=(a391+a529);
+  if (res[0]!=0) res[0][248]=a391;
+  a532=(a532*a291);
+  a531=(a531+a532);
+  if (res[0]!=0) res[0][249]=a531;
+  a531=(casadi_real)1.4878000000000000e-06;
+  a532=arg[0]? arg[0][250] : 0;
+  a291=(a532-a531);
+  a291=(a032*a291);
+  a391=(a022*a013);
+  a391=(a028*a391);
+  a291=(a291+a391);
+  a529=casadi_sq(a291);
+  a526=arg[0]? arg[0][251] : 0;
+  a527=-(casadi_real)6.5302425790000007e-01;
+  a373=(a526-a527);
+  a373=(a032*a373);
+  a524=(a030*a391);
+  a373=(a373+a524);
+  a524=casadi_sq(a373);
+  a529=(a529+a524);
+  a524=arg[0]? arg[0][252] : 0;
+  a521=-(casadi_real)9.1910000000000006e-06;
+  a522=(a524-a521);
+  a522=(a032*a522);
+  a482=(a042*a391);
+  a522=(a522+a482);
+  a482=casadi_sq(a522);
+  a529=(a529+a482);
+  a482=arg[0]? arg[0][253] : 0;
+  a519=-(casadi_real)3.2674099999999999e-05;
+  a476=(a482-a519);
+  a476=(a032*a476);
+  a517=(a204*a391);
+  a476=(a476+a517);
+  a517=casadi_sq(a476);
+  a529=(a529+a517);
+  a517=arg[0]? arg[0][254] : 0;
+  a334=-(casadi_real)7.3918000000000006e-05;
+  a515=(a517-a334);
+  a515=(a032*a515);
+  a338=(a208*a391);
+  a515=(a515+a338);
+  a338=casadi_sq(a515);
+  a529=(a529+a338);
+  a338=arg[0]? arg[0][255] : 0;
+  a513=-(casadi_real)5.4957100000000003e-05;
+  a510=(a338-a513);
+  a510=(a032*a510);
+  a511=(a212*a391);
+  a510=(a510+a511);
+  a511=casadi_sq(a510);
+  a529=(a529+a511);
+  a511=arg[0]? arg[0][256] : 0;
+  a428=-(casadi_real)1.5662925140000000e-01;
+  a508=(a511-a428);
+  a508=(a032*a508);
+  a505=(a216*a391);
+  a508=(a508+a505);
+  a505=casadi_sq(a508);
+  a529=(a529+a505);
+  a505=arg[0]? arg[0][257] : 0;
+  a506=(casadi_real)7.1151199999999997e-05;
+  a222=(a505-a506);
+  a222=(a032*a222);
+  a503=(a220*a391);
+  a222=(a222+a503);
+  a503=casadi_sq(a222);
+  a529=(a529+a503);
+  a503=arg[0]? arg[0][258] : 0;
+  a297=-(casadi_real)1.7565700000000000e-05;
+  a501=(a503-a297);
+  a501=(a032*a501);
+  a464=(a224*a391);
+  a501=(a501+a464);
+  a464=casadi_sq(a501);
+  a529=(a529+a464);
+  a464=arg[0]? arg[0][259] : 0;
+  a498=(casadi_real)6.0749600000000005e-05;
+  a269=(a464-a498);
+  a269=(a032*a269);
+  a011=(a228*a391);
+  a269=(a269+a011);
+  a011=casadi_sq(a269);
+  a529=(a529+a011);
+  a011=arg[0]? arg[0][260] : 0;
+  a001=(casadi_real)8.4153900000000001e-05;
+  a282=(a011-a001);
+  a282=(a032*a282);
+  a200=(a232*a391);
+  a282=(a282+a200);
+  a200=casadi_sq(a282);
+  a529=(a529+a200);
+  a200=arg[0]? arg[0][261] : 0;
+  a202=(casadi_real)3.6190340000000004e-04;
+  a489=(a200-a202);
+  a489=(a032*a489);
+  a211=(a236*a391);
+  a489=(a489+a211);
+  a211=casadi_sq(a489);
+  a529=(a529+a211);
+  a211=arg[0]? arg[0][262] : 0;
+  a215=(casadi_real)3.6469490000000002e-04;
+  a223=(a211-a215);
+  a223=(a032*a223);
+  a226=(a240*a391);
+  a223=(a223+a226);
+  a226=casadi_sq(a223);
+  a529=(a529+a226);
+  a226=arg[0]? arg[0][263] : 0;
+  a230=(casadi_real)1.8977950000000001e-04;
+  a359=(a226-a230);
+  a359=(a032*a359);
+  a239=(a244*a391);
+  a359=(a359+a239);
+  a239=casadi_sq(a359);
+  a529=(a529+a239);
+  a239=arg[0]? arg[0][264] : 0;
+  a243=(casadi_real)4.6103700000000004e-05;
+  a330=(a239-a243);
+  a330=(a032*a330);
+  a391=(a248*a391);
+  a330=(a330+a391);
+  a391=casadi_sq(a330);
+  a529=(a529+a391);
+  a391=arg[0]? arg[0][265] : 0;
+  a246=(a391-a531);
+  a246=(a032*a246);
+  a253=(a029*a013);
+  a028=(a028*a253);
+  a246=(a246+a028);
+  a253=casadi_sq(a246);
+  a529=(a529+a253);
+  a253=arg[0]? arg[0][266] : 0;
+  a258=(a253-a527);
+  a258=(a032*a258);
+  a404=(a030*a028);
+  a258=(a258+a404);
+  a404=casadi_sq(a258);
+  a529=(a529+a404);
+  a404=arg[0]? arg[0][267] : 0;
+  a265=(a404-a521);
+  a265=(a032*a265);
+  a267=(a042*a028);
+  a265=(a265+a267);
+  a267=casadi_sq(a265);
+  a529=(a529+a267);
+  a267=arg[0]? arg[0][268] : 0;
+  a275=(a267-a519);
+  a275=(a032*a275);
+  a280=(a204*a028);
+  a275=(a275+a280);
+  a280=casadi_sq(a275);
+  a529=(a529+a280);
+  a280=arg[0]? arg[0][269] : 0;
+  a348=(a280-a334);
+  a348=(a032*a348);
+  a492=(a208*a028);
+  a348=(a348+a492);
+  a492=casadi_sq(a348);
+  a529=(a529+a492);
+  a492=arg[0]? arg[0][270] : 0;
+  a484=(a492-a513);
+  a484=(a032*a484);
+  a478=(a212*a028);
+  a484=(a484+a478);
+  a478=casadi_sq(a484);
+  a529=(a529+a478);
+  a478=arg[0]? arg[0][271] : 0;
+  a471=(a478-a428);
+  a471=(a032*a471);
+  a466=(a216*a028);
+  a471=(a471+a466);
+  a466=casadi_sq(a471);
+  a529=(a529+a466);
+  a466=arg[0]? arg[0][272] : 0;
+  a461=(a466-a506);
+  a461=(a032*a461);
+  a447=(a220*a028);
+  a461=(a461+a447);
+  a447=casadi_sq(a461);
+  a529=(a529+a447);
+  a447=arg[0]? arg[0][273] : 0;
+  a439=(a447-a297);
+  a439=(a032*a439);
+  a425=(a224*a028);
+  a439=(a439+a425);
+  a425=casadi_sq(a439);
+  a529=(a529+a425);
+  a425=arg[0]? arg[0][274] : 0;
+  a271=(a425-a498);
+  a271=(a032*a271);
+  a410=(a228*a028);
+  a271=(a271+a410);
+  a410=casadi_sq(a271);
+  a529=(a529+a410);
+  a410=arg[0]? arg[0][275] : 0;
+  a400=(a410-a001);
+  a400=(a032*a400);
+  a402=(a232*a028);
+  a400=(a400+a402);
+  a402=casadi_sq(a400);
+  a529=(a529+a402);
+  a402=arg[0]? arg[0][276] : 0;
+  a393=(a402-a202);
+  a393=(a032*a393);
+  a381=(a236*a028);
+  a393=(a393+a381);
+  a381=casadi_sq(a393);
+  a529=(a529+a381);
+  a381=arg[0]? arg[0][277] : 0;
+  a385=(a381-a215);
+  a385=(a032*a385);
+  a375=(a240*a028);
+  a385=(a385+a375);
+  a375=casadi_sq(a385);
+  a529=(a529+a375);
+  a375=arg[0]? arg[0][278] : 0;
+  a362=(a375-a230);
+  a362=(a032*a362);
+  a366=(a244*a028);
+  a362=(a362+a366);
+  a366=casadi_sq(a362);
+  a529=(a529+a366);
+  a366=arg[0]? arg[0][279] : 0;
+  a350=(a366-a243);
+  a350=(a032*a350);
+  a028=(a248*a028);
+  a350=(a350+a028);
+  a028=casadi_sq(a350);
+  a529=(a529+a028);
+  a529=CASADI_REAL_FN(sqrt)(a529);
+  a529=casadi_fmax(a325,a529);
+  a529=(a325/a529);
+  a291=(a291*a529);
+  a291=(a531+a291);
+  if (res[0]!=0) res[0][250]=a291;
+  a373=(a373*a529);
+  a373=(a527+a373);
+  if (res[0]!=0) res[0][251]=a373;
+  a522=(a522*a529);
+  a522=(a521+a522);
+  if (res[0]!=0) res[0][252]=a522;
+  a476=(a476*a529);
+  a476=(a519+a476);
+  if (res[0]!=0) res[0][253]=a476;
+  a515=(a515*a529);
+  a515=(a334+a515);
+  if (res[0]!=0) res[0][254]=a515;
+  a510=(a510*a529);
+  a510=(a513+a510);
+  if (res[0]!=0) res[0][255]=a510;
+  a508=(a508*a529);
+  a508=(a428+a508);
+  if (res[0]!=0) res[0][256]=a508;
+  a222=(a222*a529);
+  a222=(a506+a222);
+  if (res[0]!=0) res[0][257]=a222;
+  a501=(a501*a529);
+  a501=(a297+a501);
+  if (res[0]!=0) res[0][258]=a501;
+  a269=(a269*a529);
+  a269=(a498+a269);
+  if (res[0]!=0) res[0][259]=a269;
+  a282=(a282*a529);
+  a282=(a001+a282);
+  if (res[0]!=0) res[0][260]=a282;
+  a489=(a489*a529);
+  a489=(a202+a489);
+  if (res[0]!=0) res[0][261]=a489;
+  a223=(a223*a529);
+  a223=(a215+a223);
+  if (res[0]!=0) res[0][262]=a223;
+  a359=(a359*a529);
+  a359=(a230+a359);
+  if (res[0]!=0) res[0][263]=a359;
+  a330=(a330*a529);
+  a330=(a243+a330);
+  if (res[0]!=0) res[0][264]=a330;
+  a246=(a246*a529);
+  a531=(a531+a246);
+  if (res[0]!=0) res[0][265]=a531;
+  a258=(a258*a529);
+  a527=(a527+a258);
+  if (res[0]!=0) res[0][266]=a527;
+  a265=(a265*a529);
+  a521=(a521+a265);
+  if (res[0]!=0) res[0][267]=a521;
+  a275=(a275*a529);
+  a519=(a519+a275);
+  if (res[0]!=0) res[0][268]=a519;
+  a348=(a348*a529);
+  a334=(a334+a348);
+  if (res[0]!=0) res[0][269]=a334;
+  a484=(a484*a529);
+  a513=(a513+a484);
+  if (res[0]!=0) res[0][270]=a513;
+  a471=(a471*a529);
+  a428=(a428+a471);
+  if (res[0]!=0) res[0][271]=a428;
+  a461=(a461*a529);
+  a506=(a506+a461);
+  if (res[0]!=0) res[0][272]=a506;
+  a439=(a439*a529);
+  a297=(a297+a439);
+  if (res[0]!=0) res[0][273]=a297;
+  a271=(a271*a529);
+  a498=(a498+a271);
+  if (res[0]!=0) res[0][274]=a498;
+  a400=(a400*a529);
+  a001=(a001+a400);
+  if (res[0]!=0) res[0][275]=a001;
+  a393=(a393*a529);
+  a202=(a202+a393);
+  if (res[0]!=0) res[0][276]=a202;
+  a385=(a385*a529);
+  a215=(a215+a385);
+  if (res[0]!=0) res[0][277]=a215;
+  a362=(a362*a529);
+  a230=(a230+a362);
+  if (res[0]!=0) res[0][278]=a230;
+  a350=(a350*a529);
+  a243=(a243+a350);
+  if (res[0]!=0) res[0][279]=a243;
+  a243=-(casadi_real)4.7427000000000005e-05;
+  a025=(a025-a243);
+  a025=(a032*a025);
+  a350=-(casadi_real)10.;
+  a529=(casadi_real)7.8125000000000000e-03;
+  a026=(a038-a026);
+  a529=(a529*a026);
+  a026=(casadi_real)3.1738281000000000e-02;
+  a015=(a041-a015);
+  a026=(a026*a015);
+  a529=(a529+a026);
+  a026=(a350*a529);
+  a025=(a025+a026);
+  a015=casadi_sq(a025);
+  a230=(casadi_real)5.0378972150000001e+00;
+  a027=(a027-a230);
+  a027=(a032*a027);
+  a362=(a031*a026);
+  a027=(a027+a362);
+  a362=casadi_sq(a027);
+  a015=(a015+a362);
+  a362=(casadi_real)3.6360305890000002e+00;
+  a033=(a033-a362);
+  a033=(a032*a033);
+  a215=(a035*a026);
+  a033=(a033+a215);
+  a215=casadi_sq(a033);
+  a015=(a015+a215);
+  a215=(casadi_real)2.2724490500000002e-01;
+  a036=(a036-a215);
+  a036=(a032*a036);
+  a385=(a007*a026);
+  a036=(a036+a385);
+  a385=casadi_sq(a036);
+  a015=(a015+a385);
+  a385=-(casadi_real)7.9283237540000009e+00;
+  a037=(a037-a385);
+  a037=(a032*a037);
+  a202=(a039*a026);
+  a037=(a037+a202);
+  a202=casadi_sq(a037);
+  a015=(a015+a202);
+  a202=-(casadi_real)3.7041714200000002e+00;
+  a040=(a040-a202);
+  a040=(a032*a040);
+  a393=(a043*a026);
+  a040=(a040+a393);
+  a393=casadi_sq(a040);
+  a015=(a015+a393);
+  a393=-(casadi_real)3.5148400000000000e-04;
+  a044=(a044-a393);
+  a044=(a032*a044);
+  a001=(a045*a026);
+  a044=(a044+a001);
+  a001=casadi_sq(a044);
+  a015=(a015+a001);
+  a001=(casadi_real)1.7775140000000000e-03;
+  a046=(a046-a001);
+  a046=(a032*a046);
+  a400=(a047*a026);
+  a046=(a046+a400);
+  a400=casadi_sq(a046);
+  a015=(a015+a400);
+  a400=(casadi_real)9.4058100000000001e-04;
+  a048=(a048-a400);
+  a048=(a032*a048);
+  a498=(a049*a026);
+  a048=(a048+a498);
+  a498=casadi_sq(a048);
+  a015=(a015+a498);
+  a498=(casadi_real)7.2886000000000007e-05;
+  a050=(a050-a498);
+  a050=(a032*a050);
+  a271=(a051*a026);
+  a050=(a050+a271);
+  a271=casadi_sq(a050);
+  a015=(a015+a271);
+  a271=-(casadi_real)1.3325180000000000e-03;
+  a052=(a052-a271);
+  a052=(a032*a052);
+  a297=(a053*a026);
+  a052=(a052+a297);
+  a297=casadi_sq(a052);
+  a015=(a015+a297);
+  a297=-(casadi_real)9.8538900000000014e-04;
+  a054=(a054-a297);
+  a054=(a032*a054);
+  a439=(a055*a026);
+  a054=(a054+a439);
+  a439=casadi_sq(a054);
+  a015=(a015+a439);
+  a439=-(casadi_real)5.2329000000000000e-05;
+  a056=(a056-a439);
+  a056=(a032*a056);
+  a506=(a057*a026);
+  a056=(a056+a506);
+  a506=casadi_sq(a056);
+  a015=(a015+a506);
+  a506=-(casadi_real)1.7256500000000001e-04;
+  a058=(a058-a506);
+  a058=(a032*a058);
+  a461=(a059*a026);
+  a058=(a058+a461);
+  a461=casadi_sq(a058);
+  a015=(a015+a461);
+  a461=(casadi_real)1.5579120000000001e-03;
+  a060=(a060-a461);
+  a060=(a032*a060);
+  a428=(a061*a026);
+  a060=(a060+a428);
+  a428=casadi_sq(a060);
+  a015=(a015+a428);
+  a428=-(casadi_real)1.3290800000000000e-04;
+  a062=(a062-a428);
+  a062=(a032*a062);
+  a471=(a063*a026);
+  a062=(a062+a471);
+  a471=casadi_sq(a062);
+  a015=(a015+a471);
+  a471=-(casadi_real)7.5860900000000004e-04;
+  a064=(a064-a471);
+  a064=(a032*a064);
+  a513=(a065*a026);
+  a064=(a064+a513);
+  a513=casadi_sq(a064);
+  a015=(a015+a513);
+  a513=(casadi_real)1.0773600000000001e-04;
+  a066=(a066-a513);
+  a066=(a032*a066);
+  a484=(a067*a026);
+  a066=(a066+a484);
+  a484=casadi_sq(a066);
+  a015=(a015+a484);
+  a484=(casadi_real)2.2579190000000002e-03;
+  a068=(a068-a484);
+  a068=(a032*a068);
+  a334=(a069*a026);
+  a068=(a068+a334);
+  a334=casadi_sq(a068);
+  a015=(a015+a334);
+  a334=(casadi_real)4.3905000000000001e-05;
+  a070=(a070-a334);
+  a070=(a032*a070);
+  a348=(a071*a026);
+  a070=(a070+a348);
+  a348=casadi_sq(a070);
+  a015=(a015+a348);
+  a348=-(casadi_real)1.0066190000000000e-03;
+  a072=(a072-a348);
+  a072=(a032*a072);
+  a519=(a073*a026);
+  a072=(a072+a519);
+  a519=casadi_sq(a072);
+  a015=(a015+a519);
+  a519=(casadi_real)1.9823275270000000e+00;
+  a074=(a074-a519);
+  a074=(a032*a074);
+  a275=(a075*a026);
+  a074=(a074+a275);
+  a275=casadi_sq(a074);
+  a015=(a015+a275);
+  a275=-(casadi_real)1.6061310000000000e-03;
+  a076=(a076-a275);
+  a076=(a032*a076);
+  a521=(a077*a026);
+  a076=(a076+a521);
+  a521=casadi_sq(a076);
+  a015=(a015+a521);
+  a521=(casadi_real)1.5850130000000001e-03;
+  a078=(a078-a521);
+  a078=(a032*a078);
+  a265=(a079*a026);
+  a078=(a078+a265);
+  a265=casadi_sq(a078);
+  a015=(a015+a265);
+  a265=-(casadi_real)3.7311870000000004e-03;
+  a080=(a080-a265);
+  a080=(a032*a080);
+  a527=(a081*a026);
+  a080=(a080+a527);
+  a527=casadi_sq(a080);
+  a015=(a015+a527);
+  a527=-(casadi_real)4.2890340000000006e-03;
+  a082=(a082-a527);
+  a082=(a032*a082);
+  a258=(a083*a026);
+  a082=(a082+a258);
+  a258=casadi_sq(a082);
+  a015=(a015+a258);
+  a258=-(casadi_real)4.7686780000000002e-03;
+  a084=(a084-a258);
+  a084=(a032*a084);
+  a531=(a085*a026);
+  a084=(a084+a531);
+  a531=casadi_sq(a084);
+  a015=(a015+a531);
+  a531=-(casadi_real)6.8061700000000001e-04;
+  a086=(a086-a531);
+  a086=(a032*a086);
+  a246=(a087*a026);
+  a086=(a086+a246);
+  a246=casadi_sq(a086);
+  a015=(a015+a246);
+  a246=-(casadi_real)2.5072200000000001e-03;
+  a088=(a088-a246);
+  a088=(a032*a088);
+  a330=(a089*a026);
+  a088=(a088+a330);
+  a330=casadi_sq(a088);
+  a015=(a015+a330);
+  a330=(casadi_real)3.6935710000000001e-03;
+  a090=(a090-a330);
+  a090=(a032*a090);
+  a359=(a091*a026);
+  a090=(a090+a359);
+  a359=casadi_sq(a090);
+  a015=(a015+a359);
+  a359=-(casadi_real)1.1402770000000001e-03;
+  a092=(a092-a359);
+  a092=(a032*a092);
+  a223=(a093*a026);
+  a092=(a092+a223);
+  a223=casadi_sq(a092);
+  a015=(a015+a223);
+  a223=-(casadi_real)2.3817920000000002e-03;
+  a094=(a094-a223);
+  a094=(a032*a094);
+  a489=(a095*a026);
+  a094=(a094+a489);
+  a489=casadi_sq(a094);
+  a015=(a015+a489);
+  a489=-(casadi_real)4.1169000000000005e-05;
+  a096=(a096-a489);
+  a096=(a032*a096);
+  a282=(a097*a026);
+  a096=(a096+a282);
+  a282=casadi_sq(a096);
+  a015=(a015+a282);
+  a282=(casadi_real)5.4701295599999999e-01;
+  a098=(a098-a282);
+  a098=(a032*a098);
+  a269=(a099*a026);
+  a098=(a098+a269);
+  a269=casadi_sq(a098);
+  a015=(a015+a269);
+  a269=-(casadi_real)3.7851710000000004e-03;
+  a100=(a100-a269);
+  a100=(a032*a100);
+  a501=(a101*a026);
+  a100=(a100+a501);
+  a501=casadi_sq(a100);
+  a015=(a015+a501);
+  a501=-(casadi_real)2.4836160000000001e-03;
+  a102=(a102-a501);
+  a102=(a032*a102);
+  a222=(a103*a026);
+  a102=(a102+a222);
+  a222=casadi_sq(a102);
+  a015=(a015+a222);
+  a222=(casadi_real)1.4346331170000002e+00;
+  a104=(a104-a222);
+  a104=(a032*a104);
+  a508=(a105*a026);
+  a104=(a104+a508);
+  a508=casadi_sq(a104);
+  a015=(a015+a508);
+  a508=-(casadi_real)3.6135210000000002e-03;
+  a106=(a106-a508);
+  a106=(a032*a106);
+  a510=(a107*a026);
+  a106=(a106+a510);
+  a510=casadi_sq(a106);
+  a015=(a015+a510);
+  a510=-(casadi_real)2.0568070000000003e-03;
+  a108=(a108-a510);
+  a108=(a032*a108);
+  a515=(a109*a026);
+  a108=(a108+a515);
+  a515=casadi_sq(a108);
+  a015=(a015+a515);
+  a515=(casadi_real)7.0187420000000006e-03;
+  a110=(a110-a515);
+  a110=(a032*a110);
+  a476=(a111*a026);
+  a110=(a110+a476);
+  a476=casadi_sq(a110);
+  a015=(a015+a476);
+  a476=(casadi_real)5.2875680000000003e-03;
+  a112=(a112-a476);
+  a112=(a032*a112);
+  a522=(a113*a026);
+  a112=(a112+a522);
+  a522=casadi_sq(a112);
+  a015=(a015+a522);
+  a522=-(casadi_real)1.6249720000000001e-03;
+  a114=(a114-a522);
+  a114=(a032*a114);
+  a373=(a115*a026);
+  a114=(a114+a373);
+  a373=casadi_sq(a114);
+  a015=(a015+a373);
+  a373=-(casadi_real)4.5003290000000000e-03;
+  a116=(a116-a373);
+  a116=(a032*a116);
+  a291=(a117*a026);
+  a116=(a116+a291);
+  a291=casadi_sq(a116);
+  a015=(a015+a291);
+  a291=(casadi_real)3.8936042200000004e-01;
+  a118=(a118-a291);
+  a118=(a032*a118);
+  a028=(a119*a026);
+  a118=(a118+a028);
+  a028=casadi_sq(a118);
+  a015=(a015+a028);
+  a028=-(casadi_real)3.6010000000000003e-06;
+  a120=(a120-a028);
+  a120=(a032*a120);
+  a352=(a121*a026);
+  a120=(a120+a352);
+  a352=casadi_sq(a120);
+  a015=(a015+a352);
+  a352=-(casadi_real)3.2118010000000002e-03;
+  a122=(a122-a352);
+  a122=(a032*a122);
+  a354=(a123*a026);
+  a122=(a122+a354);
+  a354=casadi_sq(a122);
+  a015=(a015+a354);
+  a354=(casadi_real)9.0080793000000006e-02;
+  a124=(a124-a354);
+  a124=(a032*a124);
+  a344=(a125*a026);
+  a124=(a124+a344);
+  a344=casadi_sq(a124);
+  a015=(a015+a344);
+  a344=(casadi_real)1.1235210000000002e-03;
+  a126=(a126-a344);
+  a126=(a032*a126);
+  a449=(a127*a026);
+  a126=(a126+a449);
+  a449=casadi_sq(a126);
+  a015=(a015+a449);
+  a449=(casadi_real)3.1616390000000004e-03;
+  a128=(a128-a449);
+  a128=(a032*a128);
+  a328=(a129*a026);
+  a128=(a128+a328);
+  a328=casadi_sq(a128);
+  a015=(a015+a328);
+  a328=(casadi_real)2.0948340000000003e-02;
+  a130=(a130-a328);
+  a130=(a032*a130);
+  a323=(a131*a026);
+  a130=(a130+a323);
+  a323=casadi_sq(a130);
+  a015=(a015+a323);
+  a323=(casadi_real)3.1941690000000002e-03;
+  a132=(a132-a323);
+  a132=(a032*a132);
+  a435=(a133*a026);
+  a132=(a132+a435);
+  a435=casadi_sq(a132);
+  a015=(a015+a435);
+  a435=(casadi_real)5.8949100000000004e-04;
+  a134=(a134-a435);
+  a134=(a032*a134);
+  a316=(a135*a026);
+  a134=(a134+a316);
+  a316=casadi_sq(a134);
+  a015=(a015+a316);
+  a316=-(casadi_real)3.9135751420000005e+00;
+  a136=(a136-a316);
+  a136=(a032*a136);
+  a309=(a137*a026);
+  a136=(a136+a309);
+  a309=casadi_sq(a136);
+  a015=(a015+a309);
+  a309=-(casadi_real)3.9489307200000001e-01;
+  a138=(a138-a309);
+  a138=(a032*a138);
+  a234=(a139*a026);
+  a138=(a138+a234);
+  a234=casadi_sq(a138);
+  a015=(a015+a234);
+  a234=(casadi_real)9.3396100000000008e-04;
+  a140=(a140-a234);
+  a140=(a032*a140);
+  a302=(a141*a026);
+  a140=(a140+a302);
+  a302=casadi_sq(a140);
+  a015=(a015+a302);
+  a302=-(casadi_real)1.4571594660000000e+00;
+  a142=(a142-a302);
+  a142=(a032*a142);
+  a026=(a143*a026);
+  a142=(a142+a026);
+  a026=casadi_sq(a142);
+  a015=(a015+a026);
+  a018=(a018-a243);
+  a018=(a032*a018);
+  a350=(a350*a529);
+  a018=(a018+a350);
+  a529=casadi_sq(a018);
+  a015=(a015+a529);
+  a019=(a019-a230);
+  a019=(a032*a019);
+  a031=(a031*a350);
+  a019=(a019+a031);
+  a031=casadi_sq(a019);
+  a015=(a015+a031);
+  a017=(a017-a362);
+  a017=(a032*a017);
+  a035=(a035*a350);
+  a017=(a017+a035);
+  a035=casadi_sq(a017);
+  a015=(a015+a035);
+  a010=(a010-a215);
+  a010=(a032*a010);
+  a007=(a007*a350);
+  a010=(a010+a007);
+  a007=casadi_sq(a010);
+  a015=(a015+a007);
+  a012=(a012-a385);
+  a012=(a032*a012);
+  a039=(a039*a350);
+  a012=(a012+a039);
+  a039=casadi_sq(a012);
+  a015=(a015+a039);
+  a144=(a144-a202);
+  a144=(a032*a144);
+  a043=(a043*a350);
+  a144=(a144+a043);
+  a043=casadi_sq(a144);
+  a015=(a015+a043);
+  a145=(a145-a393);
+  a145=(a032*a145);
+  a045=(a045*a350);
+  a145=(a145+a045);
+  a045=casadi_sq(a145);
+  a015=(a015+a045);
+  a146=(a146-a001);
+  a146=(a032*a146);
+  a047=(a047*a350);
+  a146=(a146+a047);
+  a047=casadi_sq(a146);
+  a015=(a015+a047);
+  a147=(a147-a400);
+  a147=(a032*a147);
+  a049=(a049*a350);
+  a147=(a147+a049);
+  a049=casadi_sq(a147);
+  a015=(a015+a049);
+  a148=(a148-a498);
+  a148=(a032*a148);
+  a051=(a051*a350);
+  a148=(a148+a051);
+  a051=casadi_sq(a148);
+  a015=(a015+a051);
+  a149=(a149-a271);
+  a149=(a032*a149);
+  a053=(a053*a350);
+  a149=(a149+a053);
+  a053=casadi_sq(a149);
+  a015=(a015+a053);
+  a150=(a150-a297);
+  a150=(a032*a150);
+  a055=(a055*a350);
+  a150=(a150+a055);
+  a055=casadi_sq(a150);
+  a015=(a015+a055);
+  a151=(a151-a439);
+  a151=(a032*a151);
+  a057=(a057*a350);
+  a151=(a151+a057);
+  a057=casadi_sq(a151);
+  a015=(a015+a057);
+  a152=(a152-a506);
+  a152=(a032*a152);
+  a059=(a059*a350);
+  a152=(a152+a059);
+  a059=casadi_sq(a152);
+  a015=(a015+a059);
+  a153=(a153-a461);
+  a153=(a032*a153);
+  a061=(a061*a350);
+  a153=(a153+a061);
+  a061=casadi_sq(a153);
+  a015=(a015+a061);
+  a154=(a154-a428);
+  a154=(a032*a154);
+  a063=(a063*a350);
+  a154=(a154+a063);
+  a063=casadi_sq(a154);
+  a015=(a015+a063);
+  a155=(a155-a471);
+  a155=(a032*a155);
+  a065=(a065*a350);
+  a155=(a155+a065);
+  a065=casadi_sq(a155);
+  a015=(a015+a065);
+  a156=(a156-a513);
+  a156=(a032*a156);
+  a067=(a067*a350);
+  a156=(a156+a067);
+  a067=casadi_sq(a156);
+  a015=(a015+a067);
+  a157=(a157-a484);
+  a157=(a032*a157);
+  a069=(a069*a350);
+  a157=(a157+a069);
+  a069=casadi_sq(a157);
+  a015=(a015+a069);
+  a158=(a158-a334);
+  a158=(a032*a158);
+  a071=(a071*a350);
+  a158=(a158+a071);
+  a071=casadi_sq(a158);
+  a015=(a015+a071);
+  a159=(a159-a348);
+  a159=(a032*a159);
+  a073=(a073*a350);
+  a159=(a159+a073);
+  a073=casadi_sq(a159);
+  a015=(a015+a073);
+  a160=(a160-a519);
+  a160=(a032*a160);
+  a075=(a075*a350);
+  a160=(a160+a075);
+  a075=casadi_sq(a160);
+  a015=(a015+a075);
+  a161=(a161-a275);
+  a161=(a032*a161);
+  a077=(a077*a350);
+  a161=(a161+a077);
+  a077=casadi_sq(a161);
+  a015=(a015+a077);
+  a162=(a162-a521);
+  a162=(a032*a162);
+  a079=(a079*a350);
+  a162=(a162+a079);
+  a079=casadi_sq(a162);
+  a015=(a015+a079);
+  a163=(a163-a265);
+  a163=(a032*a163);
+  a081=(a081*a350);
+  a163=(a163+a081);
+  a081=casadi_sq(a163);
+  a015=(a015+a081);
+  a164=(a164-a527);
+  a164=(a032*a164);
+  a083=(a083*a350);
+  a164=(a164+a083);
+  a083=casadi_sq(a164);
+  a015=(a015+a083);
+  a165=(a165-a258);
+  a165=(a032*a165);
+  a085=(a085*a350);
+  a165=(a165+a085);
+  a085=casadi_sq(a165);
+  a015=(a015+a085);
+  a166=(a166-a531);
+  a166=(a032*a166);
+  a087=(a087*a350);
+  a166=(a166+a087);
+  a087=casadi_sq(a166);
+  a015=(a015+a087);
+  a167=(a167-a246);
+  a167=(a032*a167);
+  a089=(a089*a350);
+  a167=(a167+a089);
+  a089=casadi_sq(a167);
+  a015=(a015+a089);
+  a168=(a168-a330);
+  a168=(a032*a168);
+  a091=(a091*a350);
+  a168=(a168+a091);
+  a091=casadi_sq(a168);
+  a015=(a015+a091);
+  a169=(a169-a359);
+  a169=(a032*a169);
+  a093=(a093*a350);
+  a169=(a169+a093);
+  a093=casadi_sq(a169);
+  a015=(a015+a093);
+  a170=(a170-a223);
+  a170=(a032*a170);
+  a095=(a095*a350);
+  a170=(a170+a095);
+  a095=casadi_sq(a170);
+  a015=(a015+a095);
+  a171=(a171-a489);
+  a171=(a032*a171);
+  a097=(a097*a350);
+  a171=(a171+a097);
+  a097=casadi_sq(a171);
+  a015=(a015+a097);
+  a172=(a172-a282);
+  a172=(a032*a172);
+  a099=(a099*a350);
+  a172=(a172+a099);
+  a099=casadi_sq(a172);
+  a015=(a015+a099);
+  a173=(a173-a269);
+  a173=(a032*a173);
+  a101=(a101*a350);
+  a173=(a173+a101);
+  a101=casadi_sq(a173);
+  a015=(a015+a101);
+  a174=(a174-a501);
+  a174=(a032*a174);
+  a103=(a103*a350);
+  a174=(a174+a103);
+  a103=casadi_sq(a174);
+  a015=(a015+a103);
+  a175=(a175-a222);
+  a175=(a032*a175);
+  a105=(a105*a350);
+  a175=(a175+a105);
+  a105=casadi_sq(a175);
+  a015=(a015+a105);
+  a176=(a176-a508);
+  a176=(a032*a176);
+  a107=(a107*a350);
+  a176=(a176+a107);
+  a107=casadi_sq(a176);
+  a015=(a015+a107);
+  a177=(a177-a510);
+  a177=(a032*a177);
+  a109=(a109*a350);
+  a177=(a177+a109);
+  a109=casadi_sq(a177);
+  a015=(a015+a109);
+  a178=(a178-a515);
+  a178=(a032*a178);
+  a111=(a111*a350);
+  a178=(a178+a111);
+  a111=casadi_sq(a178);
+  a015=(a015+a111);
+  a179=(a179-a476);
+  a179=(a032*a179);
+  a113=(a113*a350);
+  a179=(a179+a113);
+  a113=casadi_sq(a179);
+  a015=(a015+a113);
+  a180=(a180-a522);
+  a180=(a032*a180);
+  a115=(a115*a350);
+  a180=(a180+a115);
+  a115=casadi_sq(a180);
+  a015=(a015+a115);
+  a181=(a181-a373);
+  a181=(a032*a181);
+  a117=(a117*a350);
+  a181=(a181+a117);
+  a117=casadi_sq(a181);
+  a015=(a015+a117);
+  a182=(a182-a291);
+  a182=(a032*a182);
+  a119=(a119*a350);
+  a182=(a182+a119);
+  a119=casadi_sq(a182);
+  a015=(a015+a119);
+  a183=(a183-a028);
+  a183=(a032*a183);
+  a121=(a121*a350);
+  a183=(a183+a121);
+  a121=casadi_sq(a183);
+  a015=(a015+a121);
+  a184=(a184-a352);
+  a184=(a032*a184);
+  a123=(a123*a350);
+  a184=(a184+a123);
+  a123=casadi_sq(a184);
+  a015=(a015+a123);
+  a185=(a185-a354);
+  a185=(a032*a185);
+  a125=(a125*a350);
+  a185=(a185+a125);
+  a125=casadi_sq(a185);
+  a015=(a015+a125);
+  a186=(a186-a344);
+  a186=(a032*a186);
+  a127=(a127*a350);
+  a186=(a186+a127);
+  a127=casadi_sq(a186);
+  a015=(a015+a127);
+  a187=(a187-a449);
+  a187=(a032*a187);
+  a129=(a129*a350);
+  a187=(a187+a129);
+  a129=casadi_sq(a187);
+  a015=(a015+a129);
+  a188=(a188-a328);
+  a188=(a032*a188);
+  a131=(a131*a350);
+  a188=(a188+a131);
+  a131=casadi_sq(a188);
+  a015=(a015+a131);
+  a189=(a189-a323);
+  a189=(a032*a189);
+  a133=(a133*a350);
+  a189=(a189+a133);
+  a133=casadi_sq(a189);
+  a015=(a015+a133);
+  a190=(a190-a435);
+  a190=(a032*a190);
+  a135=(a135*a350);
+  a190=(a190+a135);
+  a135=casadi_sq(a190);
+  a015=(a015+a135);
+  a191=(a191-a316);
+  a191=(a032*a191);
+  a137=(a137*a350);
+  a191=(a191+a137);
+  a137=casadi_sq(a191);
+  a015=(a015+a137);
+  a192=(a192-a309);
+  a192=(a032*a192);
+  a139=(a139*a350);
+  a192=(a192+a139);
+  a139=casadi_sq(a192);
+  a015=(a015+a139);
+  a193=(a193-a234);
+  a193=(a032*a193);
+  a141=(a141*a350);
+  a193=(a193+a141);
+  a141=casadi_sq(a193);
+  a015=(a015+a141);
+  a194=(a194-a302);
+  a032=(a032*a194);
+  a143=(a143*a350);
+  a032=(a032+a143);
+  a143=casadi_sq(a032);
+  a015=(a015+a143);
+  a015=CASADI_REAL_FN(sqrt)(a015);
+  a015=casadi_fmax(a325,a015);
+  a325=(a325/a015);
+  a025=(a025*a325);
+  a025=(a243+a025);
+  if (res[0]!=0) res[0][280]=a025;
+  a027=(a027*a325);
+  a027=(a230+a027);
+  if (res[0]!=0) res[0][281]=a027;
+  a033=(a033*a325);
+  a033=(a362+a033);
+  if (res[0]!=0) res[0][282]=a033;
+  a036=(a036*a325);
+  a036=(a215+a036);
+  if (res[0]!=0) res[0][283]=a036;
+  a037=(a037*a325);
+  a037=(a385+a037);
+  if (res[0]!=0) res[0][284]=a037;
+  a040=(a040*a325);
+  a040=(a202+a040);
+  if (res[0]!=0) res[0][285]=a040;
+  a044=(a044*a325);
+  a044=(a393+a044);
+  if (res[0]!=0) res[0][286]=a044;
+  a046=(a046*a325);
+  a046=(a001+a046);
+  if (res[0]!=0) res[0][287]=a046;
+  a048=(a048*a325);
+  a048=(a400+a048);
+  if (res[0]!=0) res[0][288]=a048;
+  a050=(a050*a325);
+  a050=(a498+a050);
+  if (res[0]!=0) res[0][289]=a050;
+  a052=(a052*a325);
+  a052=(a271+a052);
+  if (res[0]!=0) res[0][290]=a052;
+  a054=(a054*a325);
+  a054=(a297+a054);
+  if (res[0]!=0) res[0][291]=a054;
+  a056=(a056*a325);
+  a056=(a439+a056);
+  if (res[0]!=0) res[0][292]=a056;
+  a058=(a058*a325);
+  a058=(a506+a058);
+  if (res[0]!=0) res[0][293]=a058;
+  a060=(a060*a325);
+  a060=(a461+a060);
+  if (res[0]!=0) res[0][294]=a060;
+  a062=(a062*a325);
+  a062=(a428+a062);
+  if (res[0]!=0) res[0][295]=a062;
+  a064=(a064*a325);
+  a064=(a471+a064);
+  if (res[0]!=0) res[0][296]=a064;
+  a066=(a066*a325);
+  a066=(a513+a066);
+  if (res[0]!=0) res[0][297]=a066;
+  a068=(a068*a325);
+  a068=(a484+a068);
+  if (res[0]!=0) res[0][298]=a068;
+  a070=(a070*a325);
+  a070=(a334+a070);
+  if (res[0]!=0) res[0][299]=a070;
+  a072=(a072*a325);
+  a072=(a348+a072);
+  if (res[0]!=0) res[0][300]=a072;
+  a074=(a074*a325);
+  a074=(a519+a074);
+  if (res[0]!=0) res[0][301]=a074;
+  a076=(a076*a325);
+  a076=(a275+a076);
+  if (res[0]!=0) res[0][302]=a076;
+  a078=(a078*a325);
+  a078=(a521+a078);
+  if (res[0]!=0) res[0][303]=a078;
+  a080=(a080*a325);
+  a080=(a265+a080);
+  if (res[0]!=0) res[0][304]=a080;
+  a082=(a082*a325);
+  a082=(a527+a082);
+  if (res[0]!=0) res[0][305]=a082;
+  a084=(a084*a325);
+  a084=(a258+a084);
+  if (res[0]!=0) res[0][306]=a084;
+  a086=(a086*a325);
+  a086=(a531+a086);
+  if (res[0]!=0) res[0][307]=a086;
+  a088=(a088*a325);
+  a088=(a246+a088);
+  if (res[0]!=0) res[0][308]=a088;
+  a090=(a090*a325);
+  a090=(a330+a090);
+  if (res[0]!=0) res[0][309]=a090;
+  a092=(a092*a325);
+  a092=(a359+a092);
+  if (res[0]!=0) res[0][310]=a092;
+  a094=(a094*a325);
+  a094=(a223+a094);
+  if (res[0]!=0) res[0][311]=a094;
+  a096=(a096*a325);
+  a096=(a489+a096);
+  if (res[0]!=0) res[0][312]=a096;
+  a098=(a098*a325);
+  a098=(a282+a098);
+  if (res[0]!=0) res[0][313]=a098;
+  a100=(a100*a325);
+  a100=(a269+a100);
+  if (res[0]!=0) res[0][314]=a100;
+  a102=(a102*a325);
+  a102=(a501+a102);
+  if (res[0]!=0) res[0][315]=a102;
+  a104=(a104*a325);
+  a104=(a222+a104);
+  if (res[0]!=0) res[0][316]=a104;
+  a106=(a106*a325);
+  a106=(a508+a106);
+  if (res[0]!=0) res[0][317]=a106;
+  a108=(a108*a325);
+  a108=(a510+a108);
+  if (res[0]!=0) res[0][318]=a108;
+  a110=(a110*a325);
+  a110=(a515+a110);
+  if (res[0]!=0) res[0][319]=a110;
+  a112=(a112*a325);
+  a112=(a476+a112);
+  if (res[0]!=0) res[0][320]=a112;
+  a114=(a114*a325);
+  a114=(a522+a114);
+  if (res[0]!=0) res[0][321]=a114;
+  a116=(a116*a325);
+  a116=(a373+a116);
+  if (res[0]!=0) res[0][322]=a116;
+  a118=(a118*a325);
+  a118=(a291+a118);
+  if (res[0]!=0) res[0][323]=a118;
+  a120=(a120*a325);
+  a120=(a028+a120);
+  if (res[0]!=0) res[0][324]=a120;
+  a122=(a122*a325);
+  a122=(a352+a122);
+  if (res[0]!=0) res[0][325]=a122;
+  a124=(a124*a325);
+  a124=(a354+a124);
+  if (res[0]!=0) res[0][326]=a124;
+  a126=(a126*a325);
+  a126=(a344+a126);
+  if (res[0]!=0) res[0][327]=a126;
+  a128=(a128*a325);
+  a128=(a449+a128);
+  if (res[0]!=0) res[0][328]=a128;
+  a130=(a130*a325);
+  a130=(a328+a130);
+  if (res[0]!=0) res[0][329]=a130;
+  a132=(a132*a325);
+  a132=(a323+a132);
+  if (res[0]!=0) res[0][330]=a132;
+  a134=(a134*a325);
+  a134=(a435+a134);
+  if (res[0]!=0) res[0][331]=a134;
+  a136=(a136*a325);
+  a136=(a316+a136);
+  if (res[0]!=0) res[0][332]=a136;
+  a138=(a138*a325);
+  a138=(a309+a138);
+  if (res[0]!=0) res[0][333]=a138;
+  a140=(a140*a325);
+  a140=(a234+a140);
+  if (res[0]!=0) res[0][334]=a140;
+  a142=(a142*a325);
+  a142=(a302+a142);
+  if (res[0]!=0) res[0][335]=a142;
+  a018=(a018*a325);
+  a243=(a243+a018);
+  if (res[0]!=0) res[0][336]=a243;
+  a019=(a019*a325);
+  a230=(a230+a019);
+  if (res[0]!=0) res[0][337]=a230;
+  a017=(a017*a325);
+  a362=(a362+a017);
+  if (res[0]!=0) res[0][338]=a362;
+  a010=(a010*a325);
+  a215=(a215+a010);
+  if (res[0]!=0) res[0][339]=a215;
+  a012=(a012*a325);
+  a385=(a385+a012);
+  if (res[0]!=0) res[0][340]=a385;
+  a144=(a144*a325);
+  a202=(a202+a144);
+  if (res[0]!=0) res[0][341]=a202;
+  a145=(a145*a325);
+  a393=(a393+a145);
+  if (res[0]!=0) res[0][342]=a393;
+  a146=(a146*a325);
+  a001=(a001+a146);
+  if (res[0]!=0) res[0][343]=a001;
+  a147=(a147*a325);
+  a400=(a400+a147);
+  if (res[0]!=0) res[0][344]=a400;
+  a148=(a148*a325);
+  a498=(a498+a148);
+  if (res[0]!=0) res[0][345]=a498;
+  a149=(a149*a325);
+  a271=(a271+a149);
+  if (res[0]!=0) res[0][346]=a271;
+  a150=(a150*a325);
+  a297=(a297+a150);
+  if (res[0]!=0) res[0][347]=a297;
+  a151=(a151*a325);
+  a439=(a439+a151);
+  if (res[0]!=0) res[0][348]=a439;
+  a152=(a152*a325);
+  a506=(a506+a152);
+  if (res[0]!=0) res[0][349]=a506;
+  a153=(a153*a325);
+  a461=(a461+a153);
+  if (res[0]!=0) res[0][350]=a461;
+  a154=(a154*a325);
+  a428=(a428+a154);
+  if (res[0]!=0) res[0][351]=a428;
+  a155=(a155*a325);
+  a471=(a471+a155);
+  if (res[0]!=0) res[0][352]=a471;
+  a156=(a156*a325);
+  a513=(a513+a156);
+  if (res[0]!=0) res[0][353]=a513;
+  a157=(a157*a325);
+  a484=(a484+a157);
+  if (res[0]!=0) res[0][354]=a484;
+  a158=(a158*a325);
+  a334=(a334+a158);
+  if (res[0]!=0) res[0][355]=a334;
+  a159=(a159*a325);
+  a348=(a348+a159);
+  if (res[0]!=0) res[0][356]=a348;
+  a160=(a160*a325);
+  a519=(a519+a160);
+  if (res[0]!=0) res[0][357]=a519;
+  a161=(a161*a325);
+  a275=(a275+a161);
+  if (res[0]!=0) res[0][358]=a275;
+  a162=(a162*a325);
+  a521=(a521+a162);
+  if (res[0]!=0) res[0][359]=a521;
+  a163=(a163*a325);
+  a265=(a265+a163);
+  if (res[0]!=0) res[0][360]=a265;
+  a164=(a164*a325);
+  a527=(a527+a164);
+  if (res[0]!=0) res[0][361]=a527;
+  a165=(a165*a325);
+  a258=(a258+a165);
+  if (res[0]!=0) res[0][362]=a258;
+  a166=(a166*a325);
+  a531=(a531+a166);
+  if (res[0]!=0) res[0][363]=a531;
+  a167=(a167*a325);
+  a246=(a246+a167);
+  if (res[0]!=0) res[0][364]=a246;
+  a168=(a168*a325);
+  a330=(a330+a168);
+  if (res[0]!=0) res[0][365]=a330;
+  a169=(a169*a325);
+  a359=(a359+a169);
+  if (res[0]!=0) res[0][366]=a359;
+  a170=(a170*a325);
+  a223=(a223+a170);
+  if (res[0]!=0) res[0][367]=a223;
+  a171=(a171*a325);
+  a489=(a489+a171);
+  if (res[0]!=0) res[0][368]=a489;
+  a172=(a172*a325);
+  a282=(a282+a172);
+  if (res[0]!=0) res[0][369]=a282;
+  a173=(a173*a325);
+  a269=(a269+a173);
+  if (res[0]!=0) res[0][370]=a269;
+  a174=(a174*a325);
+  a501=(a501+a174);
+  if (res[0]!=0) res[0][371]=a501;
+  a175=(a175*a325);
+  a222=(a222+a175);
+  if (res[0]!=0) res[0][372]=a222;
+  a176=(a176*a325);
+  a508=(a508+a176);
+  if (res[0]!=0) res[0][373]=a508;
+  a177=(a177*a325);
+  a510=(a510+a177);
+  if (res[0]!=0) res[0][374]=a510;
+  a178=(a178*a325);
+  a515=(a515+a178);
+  if (res[0]!=0) res[0][375]=a515;
+  a179=(a179*a325);
+  a476=(a476+a179);
+  if (res[0]!=0) res[0][376]=a476;
+  a180=(a180*a325);
+  a522=(a522+a180);
+  if (res[0]!=0) res[0][377]=a522;
+  a181=(a181*a325);
+  a373=(a373+a181);
+  if (res[0]!=0) res[0][378]=a373;
+  a182=(a182*a325);
+  a291=(a291+a182);
+  if (res[0]!=0) res[0][379]=a291;
+  a183=(a183*a325);
+  a028=(a028+a183);
+  if (res[0]!=0) res[0][380]=a028;
+  a184=(a184*a325);
+  a352=(a352+a184);
+  if (res[0]!=0) res[0][381]=a352;
+  a185=(a185*a325);
+  a354=(a354+a185);
+  if (res[0]!=0) res[0][382]=a354;
+  a186=(a186*a325);
+  a344=(a344+a186);
+  if (res[0]!=0) res[0][383]=a344;
+  a187=(a187*a325);
+  a449=(a449+a187);
+  if (res[0]!=0) res[0][384]=a449;
+  a188=(a188*a325);
+  a328=(a328+a188);
+  if (res[0]!=0) res[0][385]=a328;
+  a189=(a189*a325);
+  a323=(a323+a189);
+  if (res[0]!=0) res[0][386]=a323;
+  a190=(a190*a325);
+  a435=(a435+a190);
+  if (res[0]!=0) res[0][387]=a435;
+  a191=(a191*a325);
+  a316=(a316+a191);
+  if (res[0]!=0) res[0][388]=a316;
+  a192=(a192*a325);
+  a309=(a309+a192);
+  if (res[0]!=0) res[0][389]=a309;
+  a193=(a193*a325);
+  a234=(a234+a193);
+  if (res[0]!=0) res[0][390]=a234;
+  a032=(a032*a325);
+  a302=(a302+a032);
+  if (res[0]!=0) res[0][391]=a302;
+  a195=(a195*a030);
+  a014=(a014+a195);
+  a198=(a198*a042);
+  a014=(a014+a198);
+  a201=(a201*a204);
+  a014=(a014+a201);
+  a205=(a205*a208);
+  a014=(a014+a205);
+  a209=(a209*a212);
+  a014=(a014+a209);
+  a213=(a213*a216);
+  a014=(a014+a213);
+  a217=(a217*a220);
+  a014=(a014+a217);
+  a221=(a221*a224);
+  a014=(a014+a221);
+  a225=(a225*a228);
+  a014=(a014+a225);
+  a229=(a229*a232);
+  a014=(a014+a229);
+  a233=(a233*a236);
+  a014=(a014+a233);
+  a237=(a237*a240);
+  a014=(a014+a237);
+  a241=(a241*a244);
+  a014=(a014+a241);
+  a245=(a245*a248);
+  a014=(a014+a245);
+  a014=(a014*a034);
+  a252=(a252*a030);
+  a003=(a003+a252);
+  a254=(a254*a042);
+  a003=(a003+a254);
+  a256=(a256*a204);
+  a003=(a003+a256);
+  a259=(a259*a208);
+  a003=(a003+a259);
+  a261=(a261*a212);
+  a003=(a003+a261);
+  a264=(a264*a216);
+  a003=(a003+a264);
+  a266=(a266*a220);
+  a003=(a003+a266);
+  a268=(a268*a224);
+  a003=(a003+a268);
+  a270=(a270*a228);
+  a003=(a003+a270);
+  a273=(a273*a232);
+  a003=(a003+a273);
+  a276=(a276*a236);
+  a003=(a003+a276);
+  a278=(a278*a240);
+  a003=(a003+a278);
+  a281=(a281*a244);
+  a003=(a003+a281);
+  a283=(a283*a248);
+  a003=(a003+a283);
+  a003=(a003*a009);
+  a014=(a014+a003);
+  a289=(a289*a030);
+  a251=(a251+a289);
+  a292=(a292*a042);
+  a251=(a251+a292);
+  a295=(a295*a204);
+  a251=(a251+a295);
+  a298=(a298*a208);
+  a251=(a251+a298);
+  a301=(a301*a212);
+  a251=(a251+a301);
+  a304=(a304*a216);
+  a251=(a251+a304);
+  a307=(a307*a220);
+  a251=(a251+a307);
+  a310=(a310*a224);
+  a251=(a251+a310);
+  a312=(a312*a228);
+  a251=(a251+a312);
+  a315=(a315*a232);
+  a251=(a251+a315);
+  a318=(a318*a236);
+  a251=(a251+a318);
+  a321=(a321*a240);
+  a251=(a251+a321);
+  a324=(a324*a244);
+  a251=(a251+a324);
+  a327=(a327*a248);
+  a251=(a251+a327);
+  a251=(a251*a005);
+  a014=(a014+a251);
+  a333=(a333*a030);
+  a288=(a288+a333);
+  a335=(a335*a042);
+  a288=(a288+a335);
+  a337=(a337*a204);
+  a288=(a288+a337);
+  a340=(a340*a208);
+  a288=(a288+a340);
+  a342=(a342*a212);
+  a288=(a288+a342);
+  a345=(a345*a216);
+  a288=(a288+a345);
+  a347=(a347*a220);
+  a288=(a288+a347);
+  a349=(a349*a224);
+  a288=(a288+a349);
+  a351=(a351*a228);
+  a288=(a288+a351);
+  a353=(a353*a232);
+  a288=(a288+a353);
+  a356=(a356*a236);
+  a288=(a288+a356);
+  a358=(a358*a240);
+  a288=(a288+a358);
+  a361=(a361*a244);
+  a288=(a288+a361);
+  a363=(a363*a248);
+  a288=(a288+a363);
+  a288=(a288*a021);
+  a014=(a014+a288);
+  a491=(a491*a030);
+  a496=(a496+a491);
+  a319=(a319*a042);
+  a496=(a496+a319);
+  a486=(a486*a204);
+  a496=(a496+a486);
+  a313=(a313*a208);
+  a496=(a496+a313);
+  a196=(a196*a212);
+  a496=(a496+a196);
+  a308=(a308*a216);
+  a496=(a496+a308);
+  a305=(a305*a220);
+  a496=(a496+a305);
+  a475=(a475*a224);
+  a496=(a496+a475);
+  a299=(a299*a228);
+  a496=(a496+a299);
+  a470=(a470*a232);
+  a496=(a496+a470);
+  a293=(a293*a236);
+  a496=(a496+a293);
+  a290=(a290*a240);
+  a496=(a496+a290);
+  a462=(a462*a244);
+  a496=(a496+a462);
+  a364=(a364*a248);
+  a496=(a496+a364);
+  a496=(a496*a038);
+  a455=(a455*a030);
+  a006=(a006+a455);
+  a451=(a451*a042);
+  a006=(a006+a451);
+  a445=(a445*a204);
+  a006=(a006+a445);
+  a441=(a441*a208);
+  a006=(a006+a441);
+  a437=(a437*a212);
+  a006=(a006+a437);
+  a432=(a432*a216);
+  a006=(a006+a432);
+  a242=(a242*a220);
+  a006=(a006+a242);
+  a426=(a426*a224);
+  a006=(a006+a426);
+  a420=(a420*a228);
+  a006=(a006+a420);
+  a418=(a418*a232);
+  a006=(a006+a418);
+  a218=(a218*a236);
+  a006=(a006+a218);
+  a412=(a412*a240);
+  a006=(a006+a412);
+  a206=(a206*a244);
+  a006=(a006+a206);
+  a405=(a405*a248);
+  a006=(a006+a405);
+  a006=(a006*a041);
+  a496=(a496+a006);
+  a014=(a014+a496);
+  a409=(a409*a030);
+  a287=(a287+a409);
+  a300=(a300*a042);
+  a287=(a287+a300);
+  a421=(a421*a204);
+  a287=(a287+a421);
+  a314=(a314*a208);
+  a287=(a287+a314);
+  a430=(a430*a212);
+  a287=(a287+a430);
+  a326=(a326*a216);
+  a287=(a287+a326);
+  a343=(a343*a220);
+  a287=(a287+a343);
+  a339=(a339*a224);
+  a287=(a287+a339);
+  a459=(a459*a228);
+  a287=(a287+a459);
+  a357=(a357*a232);
+  a287=(a287+a357);
+  a369=(a369*a236);
+  a287=(a287+a369);
+  a262=(a262*a240);
+  a287=(a287+a262);
+  a274=(a274*a244);
+  a287=(a287+a274);
+  a284=(a284*a248);
+  a287=(a287+a284);
+  a287=(a287*a023);
+  a416=(a416*a030);
+  a407=(a407+a416);
+  a423=(a423*a042);
+  a407=(a407+a423);
+  a431=(a431*a204);
+  a407=(a407+a431);
+  a443=(a443*a208);
+  a407=(a407+a443);
+  a453=(a453*a212);
+  a407=(a407+a453);
+  a463=(a463*a216);
+  a407=(a407+a463);
+  a468=(a468*a220);
+  a407=(a407+a468);
+  a473=(a473*a224);
+  a407=(a407+a473);
+  a480=(a480*a228);
+  a407=(a407+a480);
+  a487=(a487*a232);
+  a407=(a407+a487);
+  a497=(a497*a236);
+  a407=(a407+a497);
+  a285=(a285*a240);
+  a407=(a407+a285);
+  a277=(a277*a244);
+  a407=(a407+a277);
+  a272=(a272*a248);
+  a407=(a407+a272);
+  a407=(a407*a016);
+  a287=(a287+a407);
+  a014=(a014+a287);
+  a526=(a526*a030);
+  a532=(a532+a526);
+  a524=(a524*a042);
+  a532=(a532+a524);
+  a482=(a482*a204);
+  a532=(a532+a482);
+  a517=(a517*a208);
+  a532=(a532+a517);
+  a338=(a338*a212);
+  a532=(a532+a338);
+  a511=(a511*a216);
+  a532=(a532+a511);
+  a505=(a505*a220);
+  a532=(a532+a505);
+  a503=(a503*a224);
+  a532=(a532+a503);
+  a464=(a464*a228);
+  a532=(a532+a464);
+  a011=(a011*a232);
+  a532=(a532+a011);
+  a200=(a200*a236);
+  a532=(a532+a200);
+  a211=(a211*a240);
+  a532=(a532+a211);
+  a226=(a226*a244);
+  a532=(a532+a226);
+  a239=(a239*a248);
+  a532=(a532+a239);
+  a014=(a014+a532);
+  a532=(casadi_real)4.0707724109999998e-04;
+  a239=(casadi_real)2.1769102039999999e+00;
+  a024=casadi_sq(a024);
+  a020=casadi_sq(a020);
+  a024=(a024+a020);
+  a002=casadi_sq(a002);
+  a024=(a024+a002);
+  a008=casadi_sq(a008);
+  a024=(a024+a008);
+  a024=CASADI_REAL_FN(sqrt)(a024);
+  a239=(a239*a024);
+  a239=casadi_sq(a239);
+  a532=(a532*a239);
+  a013=(a013+a532);
+  a532=(casadi_real)1.;
+  a239=-(casadi_real)1.;
+  a024=(casadi_real)5.0000000000000003e-02;
+  a008=(a022/a024);
+  a008=casadi_fmax(a239,a008);
+  a008=casadi_fmin(a532,a008);
+  a008=(a013*a008);
+  a002=(casadi_real)3000.;
+  a022=(a002*a022);
+  a008=(a008+a022);
+  a014=(a014-a008);
+  if (res[1]!=0) res[1][0]=a014;
+  a368=(a368*a030);
+  a332=(a332+a368);
+  a370=(a370*a042);
+  a332=(a332+a370);
+  a372=(a372*a204);
+  a332=(a332+a372);
+  a374=(a374*a208);
+  a332=(a332+a374);
+  a376=(a376*a212);
+  a332=(a332+a376);
+  a378=(a378*a216);
+  a332=(a332+a378);
+  a380=(a380*a220);
+  a332=(a332+a380);
+  a382=(a382*a224);
+  a332=(a332+a382);
+  a384=(a384*a228);
+  a332=(a332+a384);
+  a386=(a386*a232);
+  a332=(a332+a386);
+  a388=(a388*a236);
+  a332=(a332+a388);
+  a390=(a390*a240);
+  a332=(a332+a390);
+  a392=(a392*a244);
+  a332=(a332+a392);
+  a394=(a394*a248);
+  a332=(a332+a394);
+  a332=(a332*a034);
+  a399=(a399*a030);
+  a367=(a367+a399);
+  a401=(a401*a042);
+  a367=(a367+a401);
+  a403=(a403*a204);
+  a367=(a367+a403);
+  a406=(a406*a208);
+  a367=(a367+a406);
+  a408=(a408*a212);
+  a367=(a367+a408);
+  a411=(a411*a216);
+  a367=(a367+a411);
+  a413=(a413*a220);
+  a367=(a367+a413);
+  a415=(a415*a224);
+  a367=(a367+a415);
+  a417=(a417*a228);
+  a367=(a367+a417);
+  a419=(a419*a232);
+  a367=(a367+a419);
+  a422=(a422*a236);
+  a367=(a367+a422);
+  a424=(a424*a240);
+  a367=(a367+a424);
+  a427=(a427*a244);
+  a367=(a367+a427);
+  a429=(a429*a248);
+  a367=(a367+a429);
+  a367=(a367*a009);
+  a332=(a332+a367);
+  a434=(a434*a030);
+  a398=(a398+a434);
+  a436=(a436*a042);
+  a398=(a398+a436);
+  a438=(a438*a204);
+  a398=(a398+a438);
+  a440=(a440*a208);
+  a398=(a398+a440);
+  a442=(a442*a212);
+  a398=(a398+a442);
+  a444=(a444*a216);
+  a398=(a398+a444);
+  a446=(a446*a220);
+  a398=(a398+a446);
+  a448=(a448*a224);
+  a398=(a398+a448);
+  a450=(a450*a228);
+  a398=(a398+a450);
+  a452=(a452*a232);
+  a398=(a398+a452);
+  a454=(a454*a236);
+  a398=(a398+a454);
+  a456=(a456*a240);
+  a398=(a398+a456);
+  a458=(a458*a244);
+  a398=(a398+a458);
+  a460=(a460*a248);
+  a398=(a398+a460);
+  a398=(a398*a005);
+  a332=(a332+a398);
+  a465=(a465*a030);
+  a433=(a433+a465);
+  a467=(a467*a042);
+  a433=(a433+a467);
+  a469=(a469*a204);
+  a433=(a433+a469);
+  a472=(a472*a208);
+  a433=(a433+a472);
+  a474=(a474*a212);
+  a433=(a433+a474);
+  a477=(a477*a216);
+  a433=(a433+a477);
+  a479=(a479*a220);
+  a433=(a433+a479);
+  a481=(a481*a224);
+  a433=(a433+a481);
+  a483=(a483*a228);
+  a433=(a433+a483);
+  a485=(a485*a232);
+  a433=(a433+a485);
+  a488=(a488*a236);
+  a433=(a433+a488);
+  a490=(a490*a240);
+  a433=(a433+a490);
+  a493=(a493*a244);
+  a433=(a433+a493);
+  a495=(a495*a248);
+  a433=(a433+a495);
+  a433=(a433*a021);
+  a332=(a332+a433);
+  a397=(a397*a030);
+  a457=(a457+a397);
+  a395=(a395*a042);
+  a457=(a457+a395);
+  a279=(a279*a204);
+  a457=(a457+a279);
+  a389=(a389*a208);
+  a457=(a457+a389);
+  a387=(a387*a212);
+  a457=(a457+a387);
+  a383=(a383*a216);
+  a457=(a457+a383);
+  a379=(a379*a220);
+  a457=(a457+a379);
+  a377=(a377*a224);
+  a457=(a457+a377);
+  a257=(a257*a228);
+  a457=(a457+a257);
+  a371=(a371*a232);
+  a457=(a457+a371);
+  a249=(a249*a236);
+  a457=(a457+a249);
+  a365=(a365*a240);
+  a457=(a457+a365);
+  a360=(a360*a244);
+  a457=(a457+a360);
+  a355=(a355*a248);
+  a457=(a457+a355);
+  a457=(a457*a038);
+  a346=(a346*a030);
+  a396=(a396+a346);
+  a341=(a341*a042);
+  a396=(a396+a341);
+  a336=(a336*a204);
+  a396=(a396+a336);
+  a331=(a331*a208);
+  a396=(a396+a331);
+  a329=(a329*a212);
+  a396=(a396+a329);
+  a322=(a322*a216);
+  a396=(a396+a322);
+  a320=(a320*a220);
+  a396=(a396+a320);
+  a317=(a317*a224);
+  a396=(a396+a317);
+  a311=(a311*a228);
+  a396=(a396+a311);
+  a306=(a306*a232);
+  a396=(a396+a306);
+  a303=(a303*a236);
+  a396=(a396+a303);
+  a296=(a296*a240);
+  a396=(a396+a296);
+  a294=(a294*a244);
+  a396=(a396+a294);
+  a286=(a286*a248);
+  a396=(a396+a286);
+  a396=(a396*a041);
+  a457=(a457+a396);
+  a332=(a332+a457);
+  a260=(a260*a030);
+  a214=(a214+a260);
+  a255=(a255*a042);
+  a214=(a214+a255);
+  a250=(a250*a204);
+  a214=(a214+a250);
+  a247=(a247*a208);
+  a214=(a214+a247);
+  a238=(a238*a212);
+  a214=(a214+a238);
+  a235=(a235*a216);
+  a214=(a214+a235);
+  a231=(a231*a220);
+  a214=(a214+a231);
+  a227=(a227*a224);
+  a214=(a214+a227);
+  a219=(a219*a228);
+  a214=(a214+a219);
+  a210=(a210*a232);
+  a214=(a214+a210);
+  a207=(a207*a236);
+  a214=(a214+a207);
+  a203=(a203*a240);
+  a214=(a214+a203);
+  a197=(a197*a244);
+  a214=(a214+a197);
+  a004=(a004*a248);
+  a214=(a214+a004);
+  a214=(a214*a023);
+  a500=(a500*a030);
+  a263=(a263+a500);
+  a502=(a502*a042);
+  a263=(a263+a502);
+  a504=(a504*a204);
+  a263=(a263+a504);
+  a507=(a507*a208);
+  a263=(a263+a507);
+  a509=(a509*a212);
+  a263=(a263+a509);
+  a512=(a512*a216);
+  a263=(a263+a512);
+  a514=(a514*a220);
+  a263=(a263+a514);
+  a516=(a516*a224);
+  a263=(a263+a516);
+  a518=(a518*a228);
+  a263=(a263+a518);
+  a520=(a520*a232);
+  a263=(a263+a520);
+  a523=(a523*a236);
+  a263=(a263+a523);
+  a525=(a525*a240);
+  a263=(a263+a525);
+  a528=(a528*a244);
+  a263=(a263+a528);
+  a530=(a530*a248);
+  a263=(a263+a530);
+  a263=(a263*a016);
+  a214=(a214+a263);
+  a332=(a332+a214);
+  a253=(a253*a030);
+  a391=(a391+a253);
+  a404=(a404*a042);
+  a391=(a391+a404);
+  a267=(a267*a204);
+  a391=(a391+a267);
+  a280=(a280*a208);
+  a391=(a391+a280);
+  a492=(a492*a212);
+  a391=(a391+a492);
+  a478=(a478*a216);
+  a391=(a391+a478);
+  a466=(a466*a220);
+  a391=(a391+a466);
+  a447=(a447*a224);
+  a391=(a391+a447);
+  a425=(a425*a228);
+  a391=(a391+a425);
+  a410=(a410*a232);
+  a391=(a391+a410);
+  a402=(a402*a236);
+  a391=(a391+a402);
+  a381=(a381*a240);
+  a391=(a391+a381);
+  a375=(a375*a244);
+  a391=(a391+a375);
+  a366=(a366*a248);
+  a391=(a391+a366);
+  a332=(a332+a391);
+  a024=(a029/a024);
+  a239=casadi_fmax(a239,a024);
+  a532=casadi_fmin(a532,a239);
+  a013=(a013*a532);
+  a002=(a002*a029);
+  a013=(a013+a002);
+  a332=(a332-a013);
+  if (res[1]!=0) res[1][1]=a332;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_controller_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_controller_step_checkout(void) {
@@ -11939,9 +15984,9 @@ CASADI_SYMBOL_EXPORT const char* gantry_pendulum_controller_step_name_out(casadi
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_controller_step_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s8;
-    case 1: return casadi_s10;
-    case 2: return casadi_s7;
+    case 0: return casadi_s16;
+    case 1: return casadi_s17;
+    case 2: return casadi_s15;
     default: return 0;
   }
 }
@@ -11949,7 +15994,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_controller_step_sparsity_
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_controller_step_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s8;
+    case 0: return casadi_s16;
     case 1: return casadi_s2;
     default: return 0;
   }
@@ -11957,27 +16002,27 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_controller_step_sparsity_
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_controller_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 15;
-  if (sz_res) *sz_res = 8;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 3;
   if (sz_iw) *sz_iw = 4;
-  if (sz_w) *sz_w = 2387;
+  if (sz_w) *sz_w = 19;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_controller_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 15*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 8*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 4*sizeof(casadi_int);
-  if (sz_w) *sz_w = 2387*sizeof(casadi_real);
+  if (sz_w) *sz_w = 19*sizeof(casadi_real);
   return 0;
 }
 
 /* gantry_pendulum_plant_step:(x[6],tau_a[2],dW[3])->(x_next[6]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19;
   a00=arg[0]? arg[0][0] : 0;
   a01=(casadi_real)1.0000000000000000e-03;
   a02=arg[0]? arg[0][3] : 0;
@@ -11995,87 +16040,87 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a05=(a00+a05);
   if (res[0]!=0) res[0][2]=a05;
   a05=arg[1]? arg[1][0] : 0;
-  a06=-(casadi_real)2.1213203435596434e-02;
-  a07=CASADI_REAL_FN(sin)(a00);
-  a08=(a06*a07);
-  a09=-(casadi_real)2.1213203435596427e-02;
-  a10=(a09*a07);
-  a08=(a08+a10);
-  a08=(a08*a04);
-  a08=(a08*a04);
-  a05=(a05+a08);
-  a05=(a01*a05);
-  a08=(casadi_real)1.0000000000000000e-02;
-  a10=arg[2]? arg[2][0] : 0;
-  a10=(a08*a10);
-  a05=(a05+a10);
-  a10=(casadi_real)3.7999999999999998e+00;
-  a11=(a05/a10);
+  a06=(casadi_real)10.;
+  a07=arg[2]? arg[2][0] : 0;
+  a07=(a06*a07);
+  a05=(a05+a07);
+  a07=(casadi_real)2.1213203435596434e-02;
+  a08=CASADI_REAL_FN(sin)(a00);
+  a09=(a07*a08);
+  a10=-(casadi_real)2.1213203435596427e-02;
+  a11=(a10*a08);
+  a09=(a09-a11);
+  a09=(a09*a04);
+  a09=(a09*a04);
+  a05=(a05-a09);
+  a09=(casadi_real)3.7999999999999998e+00;
+  a11=(a05/a09);
   a12=-(casadi_real)4.2426406871192861e-02;
-  a13=(casadi_real)5.0000000000000011e-01;
+  a13=-(casadi_real)5.0000000000000011e-01;
   a14=CASADI_REAL_FN(cos)(a00);
   a15=(a13*a14);
-  a16=-(casadi_real)5.0000000000000011e-01;
-  a15=(a15+a16);
+  a15=(a13-a15);
   a15=(a12*a15);
-  a17=(casadi_real)4.9999999999999989e-01;
-  a18=(a17*a14);
-  a18=(a18+a13);
-  a18=(a12*a18);
-  a15=(a15+a18);
-  a10=(a15/a10);
-  a18=(casadi_real)5.8860000000000000e-04;
-  a00=CASADI_REAL_FN(sin)(a00);
-  a18=(a18*a00);
-  a00=arg[2]? arg[2][2] : 0;
-  a00=(a01*a00);
-  a18=(a18+a00);
-  a05=(a10*a05);
-  a18=(a18-a05);
-  a17=(a17*a14);
-  a17=(a17+a13);
+  a16=(casadi_real)4.9999999999999989e-01;
+  a17=(a16*a14);
+  a18=(casadi_real)5.0000000000000011e-01;
+  a17=(a17+a18);
   a17=(a12*a17);
-  a13=(a13*a14);
-  a13=(a13+a16);
+  a15=(a15+a17);
+  a09=(a15/a09);
+  a17=arg[2]? arg[2][2] : 0;
+  a19=(casadi_real)5.8860000000000001e-01;
+  a00=CASADI_REAL_FN(sin)(a00);
+  a19=(a19*a00);
+  a17=(a17+a19);
+  a05=(a09*a05);
+  a17=(a17-a05);
+  a16=(a16*a14);
+  a16=(a16+a18);
+  a16=(a12*a16);
+  a14=(a13*a14);
+  a13=(a13-a14);
   a12=(a12*a13);
-  a17=(a17+a12);
+  a16=(a16+a12);
   a12=(casadi_real)1.8000000000000000e+00;
-  a13=(a17/a12);
-  a16=arg[1]? arg[1][1] : 0;
-  a09=(a09*a07);
-  a06=(a06*a07);
-  a09=(a09+a06);
-  a09=(a09*a04);
-  a09=(a09*a04);
-  a16=(a16+a09);
-  a01=(a01*a16);
-  a16=arg[2]? arg[2][1] : 0;
-  a08=(a08*a16);
-  a01=(a01+a08);
-  a08=(a13*a01);
-  a18=(a18-a08);
-  a08=(casadi_real)1.6000000000000007e-02;
-  a15=(a15*a10);
-  a08=(a08-a15);
-  a17=(a17*a13);
-  a08=(a08-a17);
-  a18=(a18/a08);
-  a10=(a10*a18);
-  a11=(a11-a10);
+  a13=(a16/a12);
+  a14=arg[1]? arg[1][1] : 0;
+  a18=arg[2]? arg[2][1] : 0;
+  a06=(a06*a18);
+  a14=(a14+a06);
+  a07=(a07*a08);
+  a10=(a10*a08);
+  a07=(a07-a10);
+  a07=(a07*a04);
+  a07=(a07*a04);
+  a14=(a14-a07);
+  a07=(a13*a14);
+  a17=(a17-a07);
+  a07=(casadi_real)1.6000000000000007e-02;
+  a15=(a15*a09);
+  a07=(a07-a15);
+  a16=(a16*a13);
+  a07=(a07-a16);
+  a17=(a17/a07);
+  a09=(a09*a17);
+  a11=(a11-a09);
+  a11=(a01*a11);
   a02=(a02+a11);
   if (res[0]!=0) res[0][3]=a02;
-  a01=(a01/a12);
-  a13=(a13*a18);
-  a01=(a01-a13);
-  a03=(a03+a01);
+  a14=(a14/a12);
+  a13=(a13*a17);
+  a14=(a14-a13);
+  a14=(a01*a14);
+  a03=(a03+a14);
   if (res[0]!=0) res[0][4]=a03;
-  a04=(a04+a18);
+  a01=(a01*a17);
+  a04=(a04+a01);
   if (res[0]!=0) res[0][5]=a04;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f16(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int gantry_pendulum_plant_step_checkout(void) {
@@ -12124,7 +16169,7 @@ CASADI_SYMBOL_EXPORT const char* gantry_pendulum_plant_step_name_out(casadi_int 
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_plant_step_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s10;
+    case 0: return casadi_s17;
     case 1: return casadi_s2;
     case 2: return casadi_s0;
     default: return 0;
@@ -12134,7 +16179,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_plant_step_sparsity_in(ca
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_plant_step_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s10;
+    case 0: return casadi_s17;
     default: return 0;
   }
 }

@@ -104,10 +104,10 @@ const casadi_int* gantry_pendulum_ideal_gains_sparsity_in(casadi_int i);
 const casadi_int* gantry_pendulum_ideal_gains_sparsity_out(casadi_int i);
 int gantry_pendulum_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int gantry_pendulum_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define gantry_pendulum_ideal_gains_SZ_ARG 5
-#define gantry_pendulum_ideal_gains_SZ_RES 4
+#define gantry_pendulum_ideal_gains_SZ_ARG 14
+#define gantry_pendulum_ideal_gains_SZ_RES 9
 #define gantry_pendulum_ideal_gains_SZ_IW 0
-#define gantry_pendulum_ideal_gains_SZ_W 0
+#define gantry_pendulum_ideal_gains_SZ_W 111
 int gantry_pendulum_reference_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int gantry_pendulum_reference_gains_checkout(void);
 void gantry_pendulum_reference_gains_release(int mem);
@@ -158,10 +158,10 @@ const casadi_int* gantry_pendulum_controller_step_sparsity_in(casadi_int i);
 const casadi_int* gantry_pendulum_controller_step_sparsity_out(casadi_int i);
 int gantry_pendulum_controller_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int gantry_pendulum_controller_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define gantry_pendulum_controller_step_SZ_ARG 15
-#define gantry_pendulum_controller_step_SZ_RES 8
+#define gantry_pendulum_controller_step_SZ_ARG 4
+#define gantry_pendulum_controller_step_SZ_RES 3
 #define gantry_pendulum_controller_step_SZ_IW 4
-#define gantry_pendulum_controller_step_SZ_W 2387
+#define gantry_pendulum_controller_step_SZ_W 19
 int gantry_pendulum_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int gantry_pendulum_plant_step_checkout(void);
 void gantry_pendulum_plant_step_release(int mem);

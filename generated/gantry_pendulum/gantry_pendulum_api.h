@@ -35,14 +35,14 @@ extern "C" {
 #define GANTRY_PENDULUM_E_TIME 2
 #define GANTRY_PENDULUM_E_OUTPUT 3
 
-#define GANTRY_PENDULUM_CTRL_SZ_ARG 15
-#define GANTRY_PENDULUM_CTRL_SZ_RES 8
+#define GANTRY_PENDULUM_CTRL_SZ_ARG 4
+#define GANTRY_PENDULUM_CTRL_SZ_RES 3
 #define GANTRY_PENDULUM_CTRL_SZ_IW 4
-#define GANTRY_PENDULUM_CTRL_SZ_W 2780
+#define GANTRY_PENDULUM_CTRL_SZ_W 552
 #define GANTRY_PENDULUM_PLANT_SZ_ARG 3
 #define GANTRY_PENDULUM_PLANT_SZ_RES 1
 #define GANTRY_PENDULUM_PLANT_SZ_IW 1
-#define GANTRY_PENDULUM_PLANT_SZ_W 19
+#define GANTRY_PENDULUM_PLANT_SZ_W 20
 
 /* One controller: its state xc (layout in manifest.json, "xc_layout") and work space. */
 typedef struct {

@@ -49,16 +49,19 @@ extern "C" {
 #endif
 
 /* Add prefix to internal symbols */
+#define casadi_clear CASADI_PREFIX(clear)
+#define casadi_copy CASADI_PREFIX(copy)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
+#define casadi_f5 CASADI_PREFIX(f5)
+#define casadi_mtimes_dense CASADI_PREFIX(mtimes_dense)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
-#define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -75,7 +78,47 @@ extern "C" {
   #endif
 #endif
 
-casadi_real casadi_sq(casadi_real x) { return x*x;}
+void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+  (void)x; (void)n; (void)y;
+  casadi_int i;
+  if (y) {
+    if (x) {
+      for (i=0; i<n; ++i) *y++ = *x++;
+    } else {
+      for (i=0; i<n; ++i) *y++ = (casadi_real)0.;
+    }
+  }
+}
+
+void casadi_clear(casadi_real* x, casadi_int n) {
+  (void)x; (void)n;
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = 0;
+  }
+}
+
+void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
+    const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
+  casadi_int i, j, k;
+  if (tr) {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<ncol_x; ++j) {
+        for (k=0; k<nrow_x; ++k) {
+          z[j + i*ncol_x] += x[k + j*nrow_x] * y[k + i*nrow_x];
+        }
+      }
+    }
+  } else {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<nrow_x; ++j) {
+        for (k=0; k<ncol_x; ++k) {
+          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
+        }
+      }
+    }
+  }
+}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void pendubot_casadi_version(int* major, int* minor, int* patch) {
@@ -226,11 +269,10 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   if (res[0]!=0) res[0][1]=a4;
   a4=(casadi_real)9.4999999999999998e-03;
   a4=(a4*a2);
-  a2=(a4*a3);
   a4=(a4*a3);
   a1=(a1+a4);
-  a2=(a2+a1);
-  a0=(a0*a2);
+  a4=(a4+a1);
+  a0=(a0*a4);
   a0=(-a0);
   if (res[0]!=0) res[0][2]=a0;
   a0=(casadi_real)0.;
@@ -322,34 +364,30 @@ CASADI_SYMBOL_EXPORT int pendubot_coriolis_work_bytes(casadi_int *sz_arg, casadi
 /* pendubot_gravity:(q[2])->(g[2]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a0, a1, a2, a3, a4, a5;
+  casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=arg[0]? arg[0][0] : 0;
   a1=CASADI_REAL_FN(cos)(a0);
   a2=(casadi_real)6.1803000000000008e-01;
   a3=arg[0]? arg[0][1] : 0;
   a4=CASADI_REAL_FN(cos)(a3);
-  a4=(a2*a4);
-  a5=(casadi_real)7.3852641509433969e-01;
-  a4=(a4+a5);
-  a5=(casadi_real)1.3078395849056603e+00;
-  a4=(a4+a5);
-  a1=(a1*a4);
-  a4=CASADI_REAL_FN(sin)(a0);
-  a5=CASADI_REAL_FN(sin)(a3);
-  a5=(a2*a5);
-  a4=(a4*a5);
-  a1=(a1-a4);
-  if (res[0]!=0) res[0][0]=a1;
-  a1=CASADI_REAL_FN(cos)(a3);
-  a4=CASADI_REAL_FN(cos)(a0);
-  a4=(a2*a4);
-  a1=(a1*a4);
-  a3=CASADI_REAL_FN(sin)(a3);
+  a5=(a2*a4);
+  a6=(casadi_real)7.3852641509433969e-01;
+  a5=(a5+a6);
+  a6=(casadi_real)1.3078395849056603e+00;
+  a5=(a5+a6);
+  a5=(a1*a5);
   a0=CASADI_REAL_FN(sin)(a0);
+  a3=CASADI_REAL_FN(sin)(a3);
+  a6=(a2*a3);
+  a6=(a0*a6);
+  a5=(a5-a6);
+  if (res[0]!=0) res[0][0]=a5;
+  a1=(a2*a1);
+  a4=(a4*a1);
   a2=(a2*a0);
   a3=(a3*a2);
-  a1=(a1-a3);
-  if (res[0]!=0) res[0][1]=a1;
+  a4=(a4-a3);
+  if (res[0]!=0) res[0][1]=a4;
   return 0;
 }
 
@@ -436,7 +474,7 @@ CASADI_SYMBOL_EXPORT int pendubot_gravity_work_bytes(casadi_int *sz_arg, casadi_
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13;
+  casadi_real a12, a13, a14;
   a00=arg[2]? arg[2][0] : 0;
   a01=(casadi_real)5.0000000000000000e-01;
   a02=(casadi_real)1.9000000000000000e-02;
@@ -449,12 +487,11 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a07=arg[1]? arg[1][0] : 0;
   a06=(a06*a07);
   a08=(casadi_real)9.4999999999999998e-03;
-  a04=(a08*a04);
-  a09=(a04*a05);
+  a09=(a08*a04);
+  a09=(a09*a05);
   a02=(a02*a07);
-  a04=(a04*a05);
-  a04=(a02+a04);
-  a09=(a09+a04);
+  a10=(a02+a09);
+  a09=(a09+a10);
   a09=(a01*a09);
   a09=(a09*a05);
   a06=(a06+a09);
@@ -462,62 +499,57 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a06=arg[0]? arg[0][0] : 0;
   a09=CASADI_REAL_FN(cos)(a06);
   a05=(casadi_real)6.1803000000000008e-01;
-  a04=CASADI_REAL_FN(cos)(a03);
-  a10=(a05*a04);
+  a03=CASADI_REAL_FN(cos)(a03);
+  a10=(a05*a03);
   a11=(casadi_real)7.3852641509433969e-01;
   a10=(a10+a11);
   a11=(casadi_real)1.3078395849056603e+00;
   a10=(a10+a11);
-  a09=(a09*a10);
-  a10=CASADI_REAL_FN(sin)(a06);
-  a11=CASADI_REAL_FN(sin)(a03);
-  a11=(a05*a11);
-  a10=(a10*a11);
-  a09=(a09-a10);
-  a00=(a00-a09);
-  a09=(casadi_real)2.6500000000000000e-03;
-  a10=(casadi_real)1.2619047619047619e-01;
-  a11=(casadi_real)6.3000000000000000e-02;
-  a12=(casadi_real)7.5283018867924531e-02;
-  a13=(a12*a04);
-  a13=(a11+a13);
-  a10=(a10*a13);
-  a09=(a09+a10);
-  a10=(casadi_real)1.5079365079365079e-01;
-  a11=(a11*a04);
-  a11=(a11+a12);
-  a10=(a10*a11);
-  a09=(a09+a10);
-  a10=(casadi_real)4.6980607966457047e-03;
-  a09=(a09+a10);
-  a09=(a09+a10);
-  a10=(casadi_real)1.0051677148846959e-02;
-  a09=(a09+a10);
-  a10=(a00/a09);
-  a11=(casadi_real)1.0600000000000000e-02;
-  a08=(a08*a04);
-  a08=(a11+a08);
-  a09=(a08/a09);
+  a10=(a09*a10);
+  a06=CASADI_REAL_FN(sin)(a06);
+  a11=(a05*a04);
+  a11=(a06*a11);
+  a10=(a10-a11);
+  a00=(a00-a10);
+  a10=(casadi_real)2.6500000000000000e-03;
+  a11=(casadi_real)1.2619047619047619e-01;
+  a12=(casadi_real)6.3000000000000000e-02;
+  a13=(casadi_real)7.5283018867924531e-02;
+  a14=(a13*a03);
+  a14=(a12+a14);
+  a11=(a11*a14);
+  a10=(a10+a11);
+  a11=(casadi_real)1.5079365079365079e-01;
+  a12=(a12*a03);
+  a12=(a12+a13);
+  a11=(a11*a12);
+  a10=(a10+a11);
+  a11=(casadi_real)4.6980607966457047e-03;
+  a10=(a10+a11);
+  a10=(a10+a11);
+  a11=(casadi_real)1.0051677148846959e-02;
+  a10=(a10+a11);
+  a11=(a00/a10);
+  a12=(casadi_real)1.0600000000000000e-02;
+  a08=(a08*a03);
+  a08=(a12+a08);
+  a10=(a08/a10);
   a01=(a01*a02);
   a01=(a01*a07);
-  a07=CASADI_REAL_FN(cos)(a03);
-  a02=CASADI_REAL_FN(cos)(a06);
-  a02=(a05*a02);
-  a07=(a07*a02);
-  a03=CASADI_REAL_FN(sin)(a03);
-  a06=CASADI_REAL_FN(sin)(a06);
+  a09=(a05*a09);
+  a03=(a03*a09);
   a05=(a05*a06);
-  a03=(a03*a05);
-  a07=(a07-a03);
-  a01=(a01+a07);
-  a00=(a09*a00);
+  a04=(a04*a05);
+  a03=(a03-a04);
+  a01=(a01+a03);
+  a00=(a10*a00);
   a01=(a01+a00);
-  a08=(a08*a09);
-  a11=(a11-a08);
-  a01=(a01/a11);
-  a09=(a09*a01);
-  a10=(a10+a09);
-  if (res[0]!=0) res[0][0]=a10;
+  a08=(a08*a10);
+  a12=(a12-a08);
+  a01=(a01/a12);
+  a10=(a10*a01);
+  a11=(a11+a10);
+  if (res[0]!=0) res[0][0]=a11;
   a01=(-a01);
   if (res[0]!=0) res[0][1]=a01;
   return 0;
@@ -606,102 +638,145 @@ CASADI_SYMBOL_EXPORT int pendubot_forward_dynamics_work_bytes(casadi_int *sz_arg
   return 0;
 }
 
+/* ideal_gains_from_parts:(M[2x2],C[2x2],g[2],Md,Kd,Cd)->(K[1x2],L[1x2],T,G) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_int i;
+  casadi_real *rr, *w0=w+1, w1, w2, w3, w4, w5, *w6=w+5, *w7=w+7, *w8=w+9;
+  const casadi_real *cs;
+  /* #0: @0 = input[0][0] */
+  casadi_copy(arg[0], 4, w0);
+  /* #1: @1 = @0[0] */
+  for (rr=(&w1), cs=w0+0; cs!=w0+1; cs+=1) *rr++ = *cs;
+  /* #2: @2 = @0[2] */
+  for (rr=(&w2), cs=w0+2; cs!=w0+3; cs+=1) *rr++ = *cs;
+  /* #3: @3 = @0[1] */
+  for (rr=(&w3), cs=w0+1; cs!=w0+2; cs+=1) *rr++ = *cs;
+  /* #4: @3 = (@2*@3) */
+  w3  = (w2*w3);
+  /* #5: @4 = @0[3] */
+  for (rr=(&w4), cs=w0+3; cs!=w0+4; cs+=1) *rr++ = *cs;
+  /* #6: @3 = (@3/@4) */
+  w3 /= w4;
+  /* #7: @1 = (@1-@3) */
+  w1 -= w3;
+  /* #8: @3 = input[4][0] */
+  w3 = arg[4] ? arg[4][0] : 0;
+  /* #9: @5 = input[5][0] */
+  w5 = arg[5] ? arg[5][0] : 0;
+  /* #10: @6 = horzcat(@3, @5) */
+  rr=w6;
+  *rr++ = w3;
+  *rr++ = w5;
+  /* #11: @3 = input[3][0] */
+  w3 = arg[3] ? arg[3][0] : 0;
+  /* #12: @6 = (@6/@3) */
+  for (i=0, rr=w6; i<2; ++i) (*rr++) /= w3;
+  /* #13: @5 = @6[0] */
+  for (rr=(&w5), cs=w6+0; cs!=w6+1; cs+=1) *rr++ = *cs;
+  /* #14: @5 = (@1*@5) */
+  w5  = (w1*w5);
+  /* #15: @5 = (-@5) */
+  w5 = (- w5 );
+  /* #16: output[0][0] = @5 */
+  if (res[0]) res[0][0] = w5;
+  /* #17: @7 = zeros(1x2) */
+  casadi_clear(w7, 2);
+  /* #18: @5 = 1 */
+  w5 = (casadi_real)1.;
+  /* #19: @2 = (@2/@4) */
+  w2 /= w4;
+  /* #20: @2 = (-@2) */
+  w2 = (- w2 );
+  /* #21: @8 = horzcat(@5, @2) */
+  rr=w8;
+  *rr++ = w5;
+  *rr++ = w2;
+  /* #22: @0 = input[1][0] */
+  casadi_copy(arg[1], 4, w0);
+  /* #23: @7 = mac(@8,@0,@7) */
+  casadi_mtimes_dense(w8, 1, 2, w0, 2, w7, 0);
+  /* #24: @5 = @7[0] */
+  for (rr=(&w5), cs=w7+0; cs!=w7+1; cs+=1) *rr++ = *cs;
+  /* #25: @2 = @6[1] */
+  for (rr=(&w2), cs=w6+1; cs!=w6+2; cs+=1) *rr++ = *cs;
+  /* #26: @2 = (@1*@2) */
+  w2  = (w1*w2);
+  /* #27: @5 = (@5-@2) */
+  w5 -= w2;
+  /* #28: output[0][1] = @5 */
+  if (res[0]) res[0][1] = w5;
+  /* #29: @5 = 0 */
+  w5 = (casadi_real)0.;
+  /* #30: output[1][0] = @5 */
+  if (res[1]) res[1][0] = w5;
+  /* #31: @5 = @7[1] */
+  for (rr=(&w5), cs=w7+1; cs!=w7+2; cs+=1) *rr++ = *cs;
+  /* #32: output[1][1] = @5 */
+  if (res[1]) res[1][1] = w5;
+  /* #33: @1 = (@1/@3) */
+  w1 /= w3;
+  /* #34: output[2][0] = @1 */
+  if (res[2]) res[2][0] = w1;
+  /* #35: @1 = 0 */
+  w1 = (casadi_real)0.;
+  /* #36: @7 = input[2][0] */
+  casadi_copy(arg[2], 2, w7);
+  /* #37: @1 = mac(@8,@7,@1) */
+  casadi_mtimes_dense(w8, 1, 2, w7, 1, (&w1), 0);
+  /* #38: output[3][0] = @1 */
+  if (res[3]) res[3][0] = w1;
+  return 0;
+}
+
 /* pendubot_ideal_gains:(q[2],dq[2],Md,Kd,Cd)->(K[1x2],L[1x2],T,G) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12;
-  a00=(casadi_real)2.6500000000000000e-03;
-  a01=(casadi_real)1.2619047619047619e-01;
-  a02=(casadi_real)6.3000000000000000e-02;
-  a03=(casadi_real)7.5283018867924531e-02;
-  a04=arg[0]? arg[0][1] : 0;
-  a05=CASADI_REAL_FN(cos)(a04);
-  a06=(a03*a05);
-  a06=(a02+a06);
-  a01=(a01*a06);
-  a00=(a00+a01);
-  a01=(casadi_real)1.5079365079365079e-01;
-  a02=(a02*a05);
-  a02=(a02+a03);
-  a01=(a01*a02);
-  a00=(a00+a01);
-  a01=(casadi_real)4.6980607966457047e-03;
-  a00=(a00+a01);
-  a00=(a00+a01);
-  a01=(casadi_real)1.0051677148846959e-02;
-  a00=(a00+a01);
-  a01=(casadi_real)1.0600000000000000e-02;
-  a02=(casadi_real)9.4999999999999998e-03;
-  a03=(a02*a05);
-  a03=(a01+a03);
-  a06=casadi_sq(a03);
-  a06=(a06/a01);
-  a00=(a00-a06);
-  a06=arg[3]? arg[3][0] : 0;
-  a07=arg[2]? arg[2][0] : 0;
-  a06=(a06/a07);
-  a06=(a00*a06);
-  a06=(-a06);
-  if (res[0]!=0) res[0][0]=a06;
-  a06=arg[4]? arg[4][0] : 0;
-  a06=(a06/a07);
-  a08=(casadi_real)5.0000000000000000e-01;
-  a09=(casadi_real)1.9000000000000000e-02;
-  a10=CASADI_REAL_FN(sin)(a04);
-  a09=(a09*a10);
-  a11=arg[1]? arg[1][1] : 0;
-  a12=(a09*a11);
-  a12=(a08*a12);
-  a03=(a03/a01);
-  a01=arg[1]? arg[1][0] : 0;
-  a09=(a09*a01);
-  a01=(a08*a09);
-  a01=(a03*a01);
-  a12=(a12+a01);
-  a12=(a12/a00);
-  a06=(a06+a12);
-  a06=(a00*a06);
-  a06=(-a06);
-  if (res[0]!=0) res[0][1]=a06;
-  a06=(casadi_real)0.;
-  if (res[1]!=0) res[1][0]=a06;
-  a02=(a02*a10);
-  a10=(a02*a11);
-  a02=(a02*a11);
-  a09=(a09+a02);
-  a10=(a10+a09);
-  a08=(a08*a10);
-  a08=(-a08);
-  if (res[1]!=0) res[1][1]=a08;
-  a00=(a00/a07);
-  if (res[2]!=0) res[2][0]=a00;
-  a00=arg[0]? arg[0][0] : 0;
-  a07=CASADI_REAL_FN(cos)(a00);
-  a08=(casadi_real)6.1803000000000008e-01;
-  a05=(a08*a05);
-  a10=(casadi_real)7.3852641509433969e-01;
-  a05=(a05+a10);
-  a10=(casadi_real)1.3078395849056603e+00;
-  a05=(a05+a10);
-  a07=(a07*a05);
-  a05=CASADI_REAL_FN(sin)(a00);
-  a10=CASADI_REAL_FN(sin)(a04);
-  a10=(a08*a10);
-  a05=(a05*a10);
-  a07=(a07-a05);
-  a05=CASADI_REAL_FN(cos)(a04);
-  a10=CASADI_REAL_FN(cos)(a00);
-  a10=(a08*a10);
-  a05=(a05*a10);
-  a04=CASADI_REAL_FN(sin)(a04);
-  a00=CASADI_REAL_FN(sin)(a00);
-  a08=(a08*a00);
-  a04=(a04*a08);
-  a05=(a05-a04);
-  a03=(a03*a05);
-  a07=(a07-a03);
-  if (res[3]!=0) res[3][0]=a07;
+  casadi_real **res1=res+4, *w0=w+16, *w1=w+18, *w2=w+22, *w3=w+24, w4, w5, w6, *w7=w+28, w8, w9;
+  const casadi_real **arg1=arg+5;
+  /* #0: @0 = input[0][0] */
+  casadi_copy(arg[0], 2, w0);
+  /* #1: @1 = pendubot_mass_matrix(@0) */
+  arg1[0]=w0;
+  res1[0]=w1;
+  if (casadi_f0(arg1, res1, iw, w, 0)) return 1;
+  /* #2: @2 = input[1][0] */
+  casadi_copy(arg[1], 2, w2);
+  /* #3: @3 = pendubot_coriolis(@0, @2) */
+  arg1[0]=w0;
+  arg1[1]=w2;
+  res1[0]=w3;
+  if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
+  /* #4: @2 = pendubot_gravity(@0) */
+  arg1[0]=w0;
+  res1[0]=w2;
+  if (casadi_f2(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @4 = input[2][0] */
+  w4 = arg[2] ? arg[2][0] : 0;
+  /* #6: @5 = input[3][0] */
+  w5 = arg[3] ? arg[3][0] : 0;
+  /* #7: @6 = input[4][0] */
+  w6 = arg[4] ? arg[4][0] : 0;
+  /* #8: {@0, @7, @8, @9} = ideal_gains_from_parts(@1, @3, @2, @4, @5, @6) */
+  arg1[0]=w1;
+  arg1[1]=w3;
+  arg1[2]=w2;
+  arg1[3]=(&w4);
+  arg1[4]=(&w5);
+  arg1[5]=(&w6);
+  res1[0]=w0;
+  res1[1]=w7;
+  res1[2]=(&w8);
+  res1[3]=(&w9);
+  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][0] = @0 */
+  casadi_copy(w0, 2, res[0]);
+  /* #10: output[1][0] = @7 */
+  casadi_copy(w7, 2, res[1]);
+  /* #11: output[2][0] = @8 */
+  if (res[2]) res[2][0] = w8;
+  /* #12: output[3][0] = @9 */
+  if (res[3]) res[3][0] = w9;
   return 0;
 }
 
@@ -782,19 +857,19 @@ CASADI_SYMBOL_EXPORT const casadi_int* pendubot_ideal_gains_sparsity_out(casadi_
 
 CASADI_SYMBOL_EXPORT int pendubot_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
-  if (sz_res) *sz_res = 4;
+  if (sz_arg) *sz_arg = 14;
+  if (sz_res) *sz_res = 9;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 30;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  if (sz_w) *sz_w = 30*sizeof(casadi_real);
   return 0;
 }
 

@@ -73,6 +73,7 @@ extern "C" {
 #define casadi_f14 CASADI_PREFIX(f14)
 #define casadi_f15 CASADI_PREFIX(f15)
 #define casadi_f16 CASADI_PREFIX(f16)
+#define casadi_f17 CASADI_PREFIX(f17)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -81,13 +82,18 @@ extern "C" {
 #define casadi_f7 CASADI_PREFIX(f7)
 #define casadi_f8 CASADI_PREFIX(f8)
 #define casadi_f9 CASADI_PREFIX(f9)
+#define casadi_fill CASADI_PREFIX(fill)
 #define casadi_flip CASADI_PREFIX(flip)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_fmin CASADI_PREFIX(fmin)
 #define casadi_interpn CASADI_PREFIX(interpn)
 #define casadi_interpn_interpolate CASADI_PREFIX(interpn_interpolate)
 #define casadi_interpn_weights CASADI_PREFIX(interpn_weights)
+#define casadi_ldl CASADI_PREFIX(ldl)
+#define casadi_ldl_solve CASADI_PREFIX(ldl_solve)
+#define casadi_ldl_trs CASADI_PREFIX(ldl_trs)
 #define casadi_low CASADI_PREFIX(low)
+#define casadi_mtimes CASADI_PREFIX(mtimes)
 #define casadi_mtimes_dense CASADI_PREFIX(mtimes_dense)
 #define casadi_norm_2 CASADI_PREFIX(norm_2)
 #define casadi_s0 CASADI_PREFIX(s0)
@@ -95,6 +101,13 @@ extern "C" {
 #define casadi_s10 CASADI_PREFIX(s10)
 #define casadi_s11 CASADI_PREFIX(s11)
 #define casadi_s12 CASADI_PREFIX(s12)
+#define casadi_s13 CASADI_PREFIX(s13)
+#define casadi_s14 CASADI_PREFIX(s14)
+#define casadi_s15 CASADI_PREFIX(s15)
+#define casadi_s16 CASADI_PREFIX(s16)
+#define casadi_s17 CASADI_PREFIX(s17)
+#define casadi_s18 CASADI_PREFIX(s18)
+#define casadi_s19 CASADI_PREFIX(s19)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -122,6 +135,162 @@ extern "C" {
 #endif
 
 casadi_real casadi_sq(casadi_real x) { return x*x;}
+
+void casadi_clear(casadi_real* x, casadi_int n) {
+  (void)x; (void)n;
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = 0;
+  }
+}
+
+void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
+    const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
+  casadi_int i, j, k;
+  if (tr) {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<ncol_x; ++j) {
+        for (k=0; k<nrow_x; ++k) {
+          z[j + i*ncol_x] += x[k + j*nrow_x] * y[k + i*nrow_x];
+        }
+      }
+    }
+  } else {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<nrow_x; ++j) {
+        for (k=0; k<ncol_x; ++k) {
+          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
+        }
+      }
+    }
+  }
+}
+
+void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
+                const casadi_int* sp_lt, casadi_real* lt, casadi_real* d, const casadi_int* p, casadi_real* w) {
+  const casadi_int *lt_colind, *lt_row, *a_colind, *a_row;
+  casadi_int n, r, c, c1, k, k2;
+  n=sp_lt[1];
+  lt_colind=sp_lt+2; lt_row=sp_lt+2+n+1;
+  a_colind=sp_a+2; a_row=sp_a+2+n+1;
+  for (r=0; r<n; ++r) w[r] = 0;
+  for (c=0; c<n; ++c) {
+    c1 = p[c];
+    for (k=a_colind[c1]; k<a_colind[c1+1]; ++k) w[a_row[k]] = a[k];
+    for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) lt[k] = w[p[lt_row[k]]];
+    d[c] = w[p[c]];
+    for (k=a_colind[c1]; k<a_colind[c1+1]; ++k) w[a_row[k]] = 0;
+  }
+  for (c=0; c<n; ++c) {
+    for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) {
+      r = lt_row[k];
+      for (k2=lt_colind[r]; k2<lt_colind[r+1]; ++k2) {
+        lt[k] -= lt[k2] * w[lt_row[k2]];
+      }
+      w[r] = lt[k];
+      lt[k] /= d[r];
+      d[c] -= w[r]*lt[k];
+    }
+    for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) w[lt_row[k]] = 0;
+  }
+}
+void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casadi_real* x, casadi_int tr) {
+  (void)sp_r; (void)nz_r; (void)x; (void)tr;
+  casadi_int ncol, c, k;
+  const casadi_int *colind, *row;
+  ncol=sp_r[1];
+  colind=sp_r+2; row=sp_r+2+ncol+1;
+  if (tr) {
+    for (c=0; c<ncol; ++c) {
+      for (k=colind[c]; k<colind[c+1]; ++k) {
+        x[c] -= nz_r[k]*x[row[k]];
+      }
+    }
+  } else {
+    for (c=ncol-1; c>=0; --c) {
+      for (k=colind[c+1]-1; k>=colind[c]; --k) {
+        x[row[k]] -= nz_r[k]*x[c];
+      }
+    }
+  }
+}
+void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* sp_lt, const casadi_real* lt,
+                      const casadi_real* d, const casadi_int* p, casadi_real* w) {
+  casadi_int i, k;
+  casadi_int n = sp_lt[1];
+  for (k=0; k<nrhs; ++k) {
+    for (i=0; i<n; ++i) w[i] = x[p[i]];
+    casadi_ldl_trs(sp_lt, lt, w, 1);
+    for (i=0; i<n; ++i) w[i] /= d[i];
+    casadi_ldl_trs(sp_lt, lt, w, 0);
+    for (i=0; i<n; ++i) x[p[i]] = w[i];
+    x += n;
+  }
+}
+
+void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+  (void)x; (void)n; (void)y;
+  casadi_int i;
+  if (y) {
+    if (x) {
+      for (i=0; i<n; ++i) *y++ = *x++;
+    } else {
+      for (i=0; i<n; ++i) *y++ = (casadi_real)0.;
+    }
+  }
+}
+
+void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
+  (void)x; (void)n; (void)alpha;
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = alpha;
+  }
+}
+
+void casadi_mtimes(const casadi_real* x, const casadi_int* sp_x, const casadi_real* y, const casadi_int* sp_y, casadi_real* z, const casadi_int* sp_z, casadi_real* w, casadi_int tr) {
+  (void)x; (void)sp_x; (void)y; (void)sp_y; (void)z; (void)sp_z; (void)w; (void)tr;
+  casadi_int ncol_x, ncol_y, ncol_z, cc;
+  const casadi_int *colind_x, *row_x, *colind_y, *row_y, *colind_z, *row_z;
+  ncol_x = sp_x[1];
+  colind_x = sp_x+2; row_x = sp_x + 2 + ncol_x+1;
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2; row_y = sp_y + 2 + ncol_y+1;
+  ncol_z = sp_z[1];
+  colind_z = sp_z+2; row_z = sp_z + 2 + ncol_z+1;
+  if (tr) {
+    for (cc=0; cc<ncol_z; ++cc) {
+      casadi_int kk;
+      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
+        w[row_y[kk]] = y[kk];
+      }
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        casadi_int kk1;
+        casadi_int rr = row_z[kk];
+        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
+          z[kk] += x[kk1] * w[row_x[kk1]];
+        }
+      }
+    }
+  } else {
+    for (cc=0; cc<ncol_y; ++cc) {
+      casadi_int kk;
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        w[row_z[kk]] = z[kk];
+      }
+      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
+        casadi_int kk1;
+        casadi_int rr = row_y[kk];
+        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
+          w[row_x[kk1]] += x[kk1]*y[kk];
+        }
+      }
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        z[kk] = w[row_z[kk]];
+      }
+    }
+  }
+}
 
 casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int ng, casadi_int lookup_mode) {
   (void)x; (void)grid; (void)ng; (void)lookup_mode;
@@ -218,14 +387,6 @@ casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
   return 0;
 }
 
-void casadi_clear(casadi_real* x, casadi_int n) {
-  (void)x; (void)n;
-  casadi_int i;
-  if (x) {
-    for (i=0; i<n; ++i) *x++ = 0;
-  }
-}
-
 void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
   (void)x; (void)n;
   casadi_int i;
@@ -271,40 +432,6 @@ casadi_real casadi_fmin(casadi_real x, casadi_real y) {
 #endif
 }
 
-void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
-  (void)x; (void)n; (void)y;
-  casadi_int i;
-  if (y) {
-    if (x) {
-      for (i=0; i<n; ++i) *y++ = *x++;
-    } else {
-      for (i=0; i<n; ++i) *y++ = (casadi_real)0.;
-    }
-  }
-}
-
-void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
-    const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
-  casadi_int i, j, k;
-  if (tr) {
-    for (i=0; i<ncol_y; ++i) {
-      for (j=0; j<ncol_x; ++j) {
-        for (k=0; k<nrow_x; ++k) {
-          z[j + i*ncol_x] += x[k + j*nrow_x] * y[k + i*nrow_x];
-        }
-      }
-    }
-  } else {
-    for (i=0; i<ncol_y; ++i) {
-      for (j=0; j<nrow_x; ++j) {
-        for (k=0; k<ncol_x; ++k) {
-          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
-        }
-      }
-    }
-  }
-}
-
 casadi_real casadi_dot(casadi_int n, const casadi_real* x, const casadi_real* y) {
   (void)n; (void)x; (void)y;
   casadi_int i;
@@ -331,18 +458,37 @@ CASADI_SYMBOL_EXPORT int rail_arm_casadi_real_size(void) { return (int) sizeof(c
 static const casadi_int casadi_s0[3] = {4, 1, 1};
 static const casadi_int casadi_s1[3] = {4, 4, 1};
 static const casadi_int casadi_s2[3] = {3, 1, 1};
-static const casadi_int casadi_s3[3] = {3, 3, 1};
-static const casadi_int casadi_s4[3] = {3, 6, 1};
-static const casadi_int casadi_s5[3] = {3, 2, 1};
-static const casadi_int casadi_s6[1] = {2};
-static const casadi_int casadi_s7[2] = {0, 4401};
-static const casadi_int casadi_s8[3] = {1, 1, 1};
-static const casadi_int casadi_s9[3] = {8234, 1, 1};
-static const casadi_int casadi_s10[9] = 
+static const casadi_int casadi_s3[15] = 
+  {3, 3, 0, 3, 6, 9, 0, 1,
+  2, 0, 1, 2, 0, 1, 2};
+static const casadi_int casadi_s4[9] = 
+  {3, 3, 0, 0, 1, 3, 0, 0,
+  1};
+static const casadi_int casadi_s5[3] = {0, 1, 2};
+static const casadi_int casadi_s6[19] = 
+  {3, 4, 0, 3, 6, 9, 12, 0,
+  1, 2, 0, 1, 2, 0, 1, 2,
+  0, 1, 2};
+static const casadi_int casadi_s7[23] = 
+  {4, 4, 0, 4, 8, 12, 16, 0,
+  1, 2, 3, 0, 1, 2, 3, 0,
+  1, 2, 3, 0, 1, 2, 3};
+static const casadi_int casadi_s8[13] = 
+  {3, 4, 0, 1, 2, 3, 6, 0,
+  1, 2, 0, 1, 2};
+static const casadi_int casadi_s9[7] = {3, 1, 0, 3, 0, 1, 2};
+static const casadi_int casadi_s10[8] = {4, 1, 0, 4, 0, 1, 2, 3};
+static const casadi_int casadi_s11[3] = {3, 3, 1};
+static const casadi_int casadi_s12[3] = {3, 6, 1};
+static const casadi_int casadi_s13[3] = {3, 2, 1};
+static const casadi_int casadi_s14[1] = {1};
+static const casadi_int casadi_s15[2] = {0, 4401};
+static const casadi_int casadi_s16[3] = {1, 1, 1};
+static const casadi_int casadi_s17[3] = {8234, 1, 1};
+static const casadi_int casadi_s18[9] = 
   {0, 1, 2, 3, 4, 6, 7, 9,
   10};
-static const casadi_int casadi_s11[3] = {0};
-static const casadi_int casadi_s12[3] = {8, 1, 1};
+static const casadi_int casadi_s19[3] = {8, 1, 1};
 
 static const casadi_real casadi_c0[132030] = 
   {3.1622776600000002e+01, 0., 0., 0., 3.1622776600000002e+01, 0., 0., 0.,
@@ -19485,7 +19631,7 @@ static const casadi_real casadi_zeros[8234] =
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19;
   a00=(casadi_real)5.7000000000000002e+00;
   if (res[0]!=0) res[0][0]=a00;
   a00=arg[0]? arg[0][1] : 0;
@@ -19499,117 +19645,99 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a08=(casadi_real)5.0000000000000003e-02;
   a09=(a07+a08);
   a10=(casadi_real)1.3600000000000001e-01;
-  a09=(a09+a10);
-  a11=(a03*a09);
+  a11=(a09+a10);
+  a12=(a03*a11);
   a02=CASADI_REAL_FN(sin)(a02);
   a05=CASADI_REAL_FN(sin)(a05);
-  a12=(a04*a05);
-  a13=(a02*a12);
-  a11=(a11-a13);
-  a13=(casadi_real)3.5999999999999999e-01;
-  a14=(a11+a13);
-  a15=(casadi_real)2.2499999999999998e-01;
-  a14=(a14+a15);
-  a14=(a01*a14);
+  a13=(a04*a05);
+  a14=(a02*a13);
+  a12=(a12-a14);
+  a15=(casadi_real)3.5999999999999999e-01;
+  a15=(a12+a15);
+  a16=(casadi_real)2.2499999999999998e-01;
+  a16=(a15+a16);
+  a16=(a01*a16);
   a00=CASADI_REAL_FN(sin)(a00);
-  a12=(a03*a12);
-  a09=(a02*a09);
-  a12=(a12+a09);
-  a12=(a00*a12);
-  a14=(a14-a12);
-  if (res[0]!=0) res[0][1]=a14;
-  a12=(a04*a06);
-  a09=(a12+a08);
-  a09=(a09+a10);
-  a15=(a03*a09);
-  a16=(a04*a05);
-  a17=(a02*a16);
-  a15=(a15-a17);
-  a17=(a01*a15);
-  a16=(a03*a16);
-  a09=(a02*a09);
-  a16=(a16+a09);
-  a16=(a00*a16);
-  a17=(a17-a16);
+  a13=(a03*a13);
+  a11=(a02*a11);
+  a11=(a13+a11);
+  a11=(a00*a11);
+  a16=(a16-a11);
+  if (res[0]!=0) res[0][1]=a16;
+  a17=(a01*a12);
+  a17=(a17-a11);
   if (res[0]!=0) res[0][2]=a17;
-  a16=(a04*a06);
-  a09=(a03*a16);
-  a18=(a04*a05);
-  a19=(a02*a18);
-  a09=(a09-a19);
-  a01=(a01*a09);
-  a18=(a03*a18);
-  a16=(a02*a16);
-  a18=(a18+a16);
-  a00=(a00*a18);
+  a11=(a03*a07);
+  a11=(a11-a14);
+  a01=(a01*a11);
+  a07=(a02*a07);
+  a13=(a13+a07);
+  a00=(a00*a13);
   a01=(a01-a00);
   if (res[0]!=0) res[0][3]=a01;
-  if (res[0]!=0) res[0][4]=a14;
-  a14=(casadi_real)2.6900000000000001e-03;
+  if (res[0]!=0) res[0][4]=a16;
+  a16=(casadi_real)2.6900000000000001e-03;
   a00=(casadi_real)2.0000000000000004e-01;
-  a18=(casadi_real)2.0000000000000001e-01;
-  a16=(casadi_real)2.9999999999999999e-01;
-  a19=(a16*a03);
-  a20=(casadi_real)2.5000000000000000e-01;
-  a21=(a19+a20);
-  a21=(a06*a21);
-  a02=(a16*a02);
+  a13=(casadi_real)2.0000000000000001e-01;
+  a07=(casadi_real)2.9999999999999999e-01;
+  a14=(a07*a03);
+  a18=(casadi_real)2.5000000000000000e-01;
+  a19=(a14+a18);
+  a19=(a06*a19);
+  a02=(a07*a02);
   a05=(a05*a02);
-  a21=(a21-a05);
-  a18=(a18*a21);
-  a18=(a04+a18);
-  a18=(a00*a18);
-  a18=(a14+a18);
-  a07=(a07+a08);
-  a21=(casadi_real)5.9999999999999998e-02;
-  a21=(a21*a03);
-  a07=(a07+a21);
-  a07=(a20*a07);
-  a18=(a18+a07);
-  a07=(casadi_real)3.0219999999999999e-03;
-  a18=(a18+a07);
-  a18=(a18+a07);
-  a19=(a10+a19);
-  a10=(a10*a19);
-  a18=(a18+a10);
-  a11=(a11+a13);
-  a11=(a16*a11);
-  a18=(a18+a11);
-  a11=(casadi_real)5.7000000000000002e-03;
-  a18=(a18+a11);
-  a18=(a18+a11);
-  a11=(casadi_real)3.3749999999999995e-02;
-  a18=(a18+a11);
-  if (res[0]!=0) res[0][5]=a18;
-  a18=(a08*a06);
-  a04=(a04+a18);
+  a19=(a19-a05);
+  a13=(a13*a19);
+  a13=(a04+a13);
+  a13=(a00*a13);
+  a13=(a16+a13);
+  a19=(casadi_real)5.9999999999999998e-02;
+  a19=(a19*a03);
+  a19=(a09+a19);
+  a19=(a18*a19);
+  a13=(a13+a19);
+  a19=(casadi_real)3.0219999999999999e-03;
+  a13=(a13+a19);
+  a13=(a13+a19);
+  a14=(a10+a14);
+  a10=(a10*a14);
+  a13=(a13+a10);
+  a15=(a07*a15);
+  a13=(a13+a15);
+  a15=(casadi_real)5.7000000000000002e-03;
+  a13=(a13+a15);
+  a13=(a13+a15);
+  a15=(casadi_real)3.3749999999999995e-02;
+  a13=(a13+a15);
+  if (res[0]!=0) res[0][5]=a13;
+  a08=(a08*a06);
+  a04=(a04+a08);
   a00=(a00*a04);
-  a14=(a14+a00);
-  a12=(a12+a08);
-  a20=(a20*a12);
-  a14=(a14+a20);
-  a14=(a14+a07);
-  a14=(a14+a07);
-  a07=(casadi_real)1.8496000000000002e-02;
-  a14=(a14+a07);
-  a15=(a16*a15);
-  a15=(a14+a15);
-  if (res[0]!=0) res[0][6]=a15;
-  a07=(casadi_real)1.0690000000000003e-02;
-  a20=(casadi_real)1.0000000000000002e-02;
-  a20=(a20*a06);
-  a20=(a07+a20);
-  a16=(a16*a09);
-  a16=(a20+a16);
-  if (res[0]!=0) res[0][7]=a16;
+  a16=(a16+a00);
+  a18=(a18*a09);
+  a16=(a16+a18);
+  a16=(a16+a19);
+  a16=(a16+a19);
+  a19=(casadi_real)1.8496000000000002e-02;
+  a16=(a16+a19);
+  a12=(a07*a12);
+  a12=(a16+a12);
+  if (res[0]!=0) res[0][6]=a12;
+  a19=(casadi_real)1.0690000000000003e-02;
+  a18=(casadi_real)1.0000000000000002e-02;
+  a18=(a18*a06);
+  a18=(a19+a18);
+  a07=(a07*a11);
+  a07=(a18+a07);
+  if (res[0]!=0) res[0][7]=a07;
   if (res[0]!=0) res[0][8]=a17;
-  if (res[0]!=0) res[0][9]=a15;
-  if (res[0]!=0) res[0][10]=a14;
-  if (res[0]!=0) res[0][11]=a20;
+  if (res[0]!=0) res[0][9]=a12;
+  if (res[0]!=0) res[0][10]=a16;
+  if (res[0]!=0) res[0][11]=a18;
   if (res[0]!=0) res[0][12]=a01;
-  if (res[0]!=0) res[0][13]=a16;
-  if (res[0]!=0) res[0][14]=a20;
-  if (res[0]!=0) res[0][15]=a07;
+  if (res[0]!=0) res[0][13]=a07;
+  if (res[0]!=0) res[0][14]=a18;
+  if (res[0]!=0) res[0][15]=a19;
   return 0;
 }
 
@@ -19697,7 +19825,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a24, a25, a26;
   a00=(casadi_real)0.;
   if (res[0]!=0) res[0][0]=a00;
   a01=(casadi_real)5.0000000000000000e-01;
@@ -19708,298 +19836,198 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a06=CASADI_REAL_FN(cos)(a05);
   a07=(a04*a06);
   a08=(casadi_real)5.0000000000000003e-02;
-  a07=(a07+a08);
+  a08=(a07+a08);
   a09=(casadi_real)1.3600000000000001e-01;
-  a07=(a07+a09);
-  a10=(a03*a07);
-  a11=CASADI_REAL_FN(sin)(a02);
-  a12=CASADI_REAL_FN(sin)(a05);
-  a13=(a04*a12);
-  a14=(a11*a13);
-  a10=(a10-a14);
-  a14=(casadi_real)3.5999999999999999e-01;
-  a10=(a10+a14);
-  a14=(casadi_real)2.2499999999999998e-01;
-  a10=(a10+a14);
-  a14=arg[0]? arg[0][1] : 0;
-  a15=CASADI_REAL_FN(sin)(a14);
-  a10=(a10*a15);
-  a16=(a03*a13);
-  a17=(a11*a07);
-  a16=(a16+a17);
-  a17=CASADI_REAL_FN(cos)(a14);
-  a16=(a16*a17);
-  a10=(a10+a16);
-  a16=arg[1]? arg[1][1] : 0;
-  a18=(a10*a16);
-  a19=(a04*a06);
-  a19=(a19+a08);
-  a19=(a19+a09);
-  a09=(a03*a19);
-  a08=(a04*a12);
-  a20=(a11*a08);
-  a09=(a09-a20);
-  a09=(a09*a15);
-  a20=(a03*a08);
-  a21=(a11*a19);
-  a20=(a20+a21);
-  a20=(a20*a17);
-  a09=(a09+a20);
-  a20=arg[1]? arg[1][2] : 0;
-  a21=(a09*a20);
+  a08=(a08+a09);
+  a09=(a03*a08);
+  a02=CASADI_REAL_FN(sin)(a02);
+  a05=CASADI_REAL_FN(sin)(a05);
+  a10=(a04*a05);
+  a11=(a02*a10);
+  a09=(a09-a11);
+  a12=(casadi_real)3.5999999999999999e-01;
+  a12=(a09+a12);
+  a13=(casadi_real)2.2499999999999998e-01;
+  a12=(a12+a13);
+  a13=arg[0]? arg[0][1] : 0;
+  a14=CASADI_REAL_FN(sin)(a13);
+  a12=(a12*a14);
+  a15=(a03*a10);
+  a16=(a02*a08);
+  a16=(a15+a16);
+  a13=CASADI_REAL_FN(cos)(a13);
+  a16=(a16*a13);
+  a12=(a12+a16);
+  a17=arg[1]? arg[1][1] : 0;
+  a12=(a12*a17);
+  a09=(a09*a14);
+  a09=(a09+a16);
+  a16=arg[1]? arg[1][2] : 0;
+  a18=(a09*a16);
+  a18=(a12+a18);
+  a19=(a03*a07);
+  a19=(a19-a11);
+  a11=(a19*a14);
+  a20=(a02*a07);
+  a15=(a15+a20);
+  a20=(a15*a13);
+  a11=(a11+a20);
+  a20=arg[1]? arg[1][3] : 0;
+  a21=(a11*a20);
   a18=(a18+a21);
-  a21=(a04*a06);
-  a22=(a03*a21);
-  a23=(a04*a12);
-  a24=(a11*a23);
-  a22=(a22-a24);
-  a22=(a22*a15);
-  a15=(a03*a23);
-  a24=(a11*a21);
-  a15=(a15+a24);
-  a15=(a15*a17);
-  a22=(a22+a15);
-  a15=arg[1]? arg[1][3] : 0;
-  a17=(a22*a15);
-  a18=(a18+a17);
-  a17=(a10*a16);
-  a24=CASADI_REAL_FN(cos)(a14);
-  a25=CASADI_REAL_FN(sin)(a02);
-  a26=(a07*a25);
-  a02=CASADI_REAL_FN(cos)(a02);
-  a27=(a13*a02);
-  a26=(a26+a27);
-  a27=(a24*a26);
-  a14=CASADI_REAL_FN(sin)(a14);
-  a07=(a07*a02);
-  a13=(a13*a25);
-  a07=(a07-a13);
-  a07=(a14*a07);
-  a27=(a27+a07);
-  a07=(a27*a20);
-  a17=(a17+a07);
-  a07=CASADI_REAL_FN(sin)(a05);
-  a13=(a04*a07);
-  a28=(a03*a13);
-  a05=CASADI_REAL_FN(cos)(a05);
-  a29=(a04*a05);
-  a30=(a11*a29);
-  a28=(a28+a30);
-  a30=(a24*a28);
-  a29=(a03*a29);
-  a13=(a11*a13);
-  a29=(a29-a13);
-  a29=(a14*a29);
-  a30=(a30+a29);
-  a29=(a30*a15);
-  a17=(a17+a29);
-  a17=(a18-a17);
-  a17=(a01*a17);
-  if (res[0]!=0) res[0][1]=a17;
-  a17=(a27*a16);
-  a29=(a19*a25);
-  a13=(a08*a02);
-  a29=(a29+a13);
-  a13=(a24*a29);
-  a19=(a19*a02);
-  a08=(a08*a25);
-  a19=(a19-a08);
+  a21=(a08*a02);
+  a22=(a10*a03);
+  a21=(a21+a22);
+  a23=(a13*a21);
+  a08=(a08*a03);
+  a10=(a10*a02);
+  a08=(a08-a10);
+  a08=(a14*a08);
+  a23=(a23+a08);
+  a08=(a23*a16);
+  a12=(a12+a08);
+  a24=(a13*a15);
   a19=(a14*a19);
-  a13=(a13+a19);
-  a19=(a13*a20);
-  a17=(a17+a19);
-  a19=(a21*a25);
-  a08=(a23*a02);
-  a19=(a19+a08);
-  a08=(a24*a19);
-  a21=(a21*a02);
-  a23=(a23*a25);
-  a21=(a21-a23);
-  a21=(a14*a21);
-  a08=(a08+a21);
-  a21=(a08*a15);
-  a17=(a17+a21);
-  a21=(a09*a16);
-  a23=(a13*a20);
-  a21=(a21+a23);
-  a23=(a04*a07);
-  a31=(a03*a23);
-  a32=(a04*a05);
-  a33=(a11*a32);
-  a31=(a31+a33);
-  a33=(a24*a31);
-  a32=(a03*a32);
-  a23=(a11*a23);
-  a32=(a32-a23);
-  a32=(a14*a32);
-  a33=(a33+a32);
-  a32=(a33*a15);
-  a21=(a21+a32);
-  a21=(a17-a21);
-  a21=(a01*a21);
-  if (res[0]!=0) res[0][2]=a21;
-  a21=(a30*a16);
-  a32=(a33*a20);
-  a21=(a21+a32);
-  a32=(a04*a07);
-  a23=(a03*a32);
-  a34=(a04*a05);
-  a35=(a11*a34);
-  a23=(a23+a35);
-  a24=(a24*a23);
-  a34=(a03*a34);
-  a32=(a11*a32);
-  a34=(a34-a32);
-  a14=(a14*a34);
-  a24=(a24+a14);
-  a14=(a24*a15);
-  a21=(a21+a14);
-  a14=(a22*a16);
-  a34=(a08*a20);
-  a14=(a14+a34);
-  a34=(a24*a15);
-  a14=(a14+a34);
-  a14=(a21-a14);
-  a14=(a01*a14);
-  if (res[0]!=0) res[0][3]=a14;
-  a10=(a10*a16);
-  a14=(a27*a20);
-  a10=(a10+a14);
-  a14=(a30*a15);
-  a10=(a10+a14);
+  a24=(a24+a19);
+  a19=(a24*a20);
+  a12=(a12+a19);
+  a25=(a18-a12);
+  a25=(a01*a25);
+  if (res[0]!=0) res[0][1]=a25;
+  a25=(a23*a17);
+  a25=(a25+a08);
+  a26=(a07*a02);
+  a26=(a26+a22);
+  a13=(a13*a26);
+  a07=(a07*a03);
+  a07=(a07-a10);
+  a14=(a14*a07);
+  a13=(a13+a14);
+  a14=(a13*a20);
+  a25=(a25+a14);
+  a14=(a09*a17);
+  a14=(a14+a08);
+  a14=(a14+a19);
+  a08=(a25-a14);
+  a08=(a01*a08);
+  if (res[0]!=0) res[0][2]=a08;
+  a08=(a24*a17);
+  a07=(a24*a16);
+  a08=(a08+a07);
+  a08=(a08+a19);
+  a07=(a11*a17);
+  a10=(a13*a16);
+  a07=(a07+a10);
+  a07=(a07+a19);
+  a19=(a08-a07);
+  a19=(a01*a19);
+  if (res[0]!=0) res[0][3]=a19;
+  a12=(a12+a18);
+  a12=(a01*a12);
+  a12=(-a12);
+  if (res[0]!=0) res[0][4]=a12;
+  a12=(casadi_real)2.9999999999999999e-01;
+  a18=(a12*a02);
+  a19=(a06*a18);
+  a03=(a12*a03);
+  a10=(a05*a03);
+  a19=(a19+a10);
+  a19=(a04*a19);
+  a10=(casadi_real)1.4999999999999999e-02;
+  a10=(a10*a02);
+  a19=(a19+a10);
+  a10=(casadi_real)4.0800000000000003e-02;
+  a10=(a10*a02);
+  a19=(a19+a10);
+  a21=(a12*a21);
+  a19=(a19+a21);
+  a10=(a19*a16);
+  a02=(casadi_real)2.5000000000000000e-01;
+  a03=(a03+a02);
+  a03=(a03*a05);
+  a18=(a18*a06);
+  a03=(a03+a18);
+  a04=(a04*a03);
+  a03=(casadi_real)1.0000000000000002e-02;
+  a03=(a03*a05);
+  a04=(a04+a03);
+  a15=(a12*a15);
+  a04=(a04+a15);
+  a18=(a04*a20);
   a10=(a10+a18);
   a10=(a01*a10);
   a10=(-a10);
-  if (res[0]!=0) res[0][4]=a10;
-  a10=(casadi_real)2.9999999999999999e-01;
-  a18=(a10*a25);
-  a06=(a06*a18);
-  a02=(a10*a02);
-  a12=(a12*a02);
-  a06=(a06+a12);
-  a06=(a04*a06);
-  a12=(casadi_real)1.4999999999999999e-02;
-  a12=(a12*a25);
-  a06=(a06+a12);
-  a12=(casadi_real)4.0800000000000003e-02;
-  a12=(a12*a25);
-  a06=(a06+a12);
-  a26=(a10*a26);
-  a06=(a06+a26);
-  a26=(a06*a20);
-  a03=(a10*a03);
-  a12=(casadi_real)2.5000000000000000e-01;
-  a03=(a03+a12);
-  a03=(a03*a07);
-  a11=(a10*a11);
-  a11=(a11*a05);
-  a03=(a03+a11);
-  a04=(a04*a03);
-  a03=(casadi_real)1.0000000000000002e-02;
-  a11=(a03*a07);
-  a04=(a04+a11);
-  a28=(a10*a28);
-  a04=(a04+a28);
-  a28=(a04*a15);
-  a26=(a26+a28);
-  a26=(a01*a26);
-  a26=(-a26);
-  if (res[0]!=0) res[0][5]=a26;
-  a26=arg[1]? arg[1][0] : 0;
-  a27=(a27*a26);
-  a06=(a06*a16);
-  a27=(a27+a06);
-  a29=(a10*a29);
-  a06=(a29*a20);
-  a27=(a27+a06);
-  a19=(a10*a19);
-  a06=(a19*a15);
-  a27=(a27+a06);
-  a06=(a29*a20);
-  a28=(casadi_real)2.0000000000000004e-02;
-  a28=(a28*a07);
-  a31=(a10*a31);
-  a31=(a28+a31);
-  a11=(a31*a15);
-  a06=(a06+a11);
-  a11=(a09*a26);
-  a06=(a06+a11);
-  a06=(a27-a06);
-  a06=(a01*a06);
-  if (res[0]!=0) res[0][6]=a06;
-  a30=(a30*a26);
-  a04=(a04*a16);
-  a30=(a30+a04);
-  a04=(a31*a20);
-  a30=(a30+a04);
-  a03=(a03*a07);
-  a10=(a10*a23);
-  a10=(a03+a10);
-  a23=(a10*a15);
-  a30=(a30+a23);
-  a23=(a19*a20);
-  a07=(a10*a15);
-  a23=(a23+a07);
-  a07=(a22*a26);
-  a23=(a23+a07);
-  a23=(a30-a23);
-  a23=(a01*a23);
-  if (res[0]!=0) res[0][7]=a23;
-  a09=(a09*a16);
-  a13=(a13*a20);
-  a09=(a09+a13);
-  a13=(a33*a15);
-  a09=(a09+a13);
-  a09=(a09+a17);
+  if (res[0]!=0) res[0][5]=a10;
+  a10=arg[1]? arg[1][0] : 0;
+  a23=(a23*a10);
+  a19=(a19*a17);
+  a23=(a23+a19);
+  a21=(a21*a16);
+  a23=(a23+a21);
+  a12=(a12*a26);
+  a26=(a12*a20);
+  a23=(a23+a26);
+  a26=(casadi_real)2.0000000000000004e-02;
+  a26=(a26*a05);
+  a05=(a26+a15);
+  a19=(a05*a20);
+  a21=(a21+a19);
+  a09=(a09*a10);
+  a19=(a21+a09);
+  a19=(a23-a19);
+  a19=(a01*a19);
+  if (res[0]!=0) res[0][6]=a19;
+  a24=(a24*a10);
+  a04=(a04*a17);
+  a04=(a24+a04);
+  a19=(a05*a16);
+  a04=(a04+a19);
+  a15=(a03+a15);
+  a15=(a15*a20);
+  a04=(a04+a15);
+  a19=(a12*a16);
+  a19=(a19+a15);
+  a11=(a11*a10);
+  a15=(a19+a11);
+  a15=(a04-a15);
+  a15=(a01*a15);
+  if (res[0]!=0) res[0][7]=a15;
+  a14=(a14+a25);
+  a14=(a01*a14);
+  a14=(-a14);
+  if (res[0]!=0) res[0][8]=a14;
+  a21=(a21+a23);
+  a09=(a09-a21);
+  a09=(a01*a09);
+  if (res[0]!=0) res[0][9]=a09;
+  a09=(a26*a20);
   a09=(a01*a09);
   a09=(-a09);
-  if (res[0]!=0) res[0][8]=a09;
-  a29=(a29*a20);
-  a09=(a31*a15);
-  a29=(a29+a09);
-  a29=(a29+a27);
-  a11=(a11-a29);
-  a11=(a01*a11);
-  if (res[0]!=0) res[0][9]=a11;
-  a11=(a28*a15);
-  a11=(a01*a11);
-  a11=(-a11);
-  if (res[0]!=0) res[0][10]=a11;
-  a33=(a33*a26);
-  a31=(a31*a16);
-  a33=(a33+a31);
-  a28=(a28*a20);
-  a33=(a33+a28);
-  a28=(a03*a15);
-  a33=(a33+a28);
-  a28=(a03*a15);
-  a26=(a08*a26);
-  a31=(a19*a16);
-  a26=(a26+a31);
-  a28=(a28+a26);
-  a28=(a33-a28);
-  a28=(a01*a28);
-  if (res[0]!=0) res[0][11]=a28;
-  a22=(a22*a16);
-  a08=(a08*a20);
-  a22=(a22+a08);
-  a24=(a24*a15);
-  a22=(a22+a24);
-  a22=(a22+a21);
-  a22=(a01*a22);
-  a22=(-a22);
-  if (res[0]!=0) res[0][12]=a22;
-  a19=(a19*a20);
-  a10=(a10*a15);
-  a19=(a19+a10);
-  a19=(a19+a30);
-  a07=(a07-a19);
+  if (res[0]!=0) res[0][10]=a09;
+  a05=(a05*a17);
+  a24=(a24+a05);
+  a26=(a26*a16);
+  a24=(a24+a26);
+  a03=(a03*a20);
+  a24=(a24+a03);
+  a13=(a13*a10);
+  a12=(a12*a17);
+  a13=(a13+a12);
+  a12=(a03+a13);
+  a12=(a24-a12);
+  a12=(a01*a12);
+  if (res[0]!=0) res[0][11]=a12;
+  a07=(a07+a08);
   a07=(a01*a07);
-  if (res[0]!=0) res[0][13]=a07;
-  a03=(a03*a15);
-  a03=(a03+a33);
-  a26=(a26-a03);
-  a01=(a01*a26);
+  a07=(-a07);
+  if (res[0]!=0) res[0][12]=a07;
+  a19=(a19+a04);
+  a11=(a11-a19);
+  a11=(a01*a11);
+  if (res[0]!=0) res[0][13]=a11;
+  a03=(a03+a24);
+  a13=(a13-a03);
+  a01=(a01*a13);
   if (res[0]!=0) res[0][14]=a01;
   if (res[0]!=0) res[0][15]=a00;
   return 0;
@@ -20100,58 +20128,52 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a04=-(casadi_real)3.9240000000000014e-01;
   a05=arg[0]? arg[0][3] : 0;
   a06=CASADI_REAL_FN(sin)(a05);
-  a06=(a04*a06);
-  a07=(a03*a06);
-  a08=CASADI_REAL_FN(sin)(a02);
+  a07=(a04*a06);
+  a08=(a03*a07);
+  a02=CASADI_REAL_FN(sin)(a02);
   a09=(casadi_real)3.9240000000000014e-01;
-  a10=CASADI_REAL_FN(cos)(a05);
-  a10=(a09*a10);
+  a05=CASADI_REAL_FN(cos)(a05);
+  a10=(a09*a05);
   a11=(casadi_real)4.9050000000000005e-01;
   a10=(a10+a11);
   a11=(casadi_real)1.3341600000000002e+00;
   a10=(a10+a11);
-  a11=(a08*a10);
-  a07=(a07-a11);
-  a01=(a01*a07);
-  a07=CASADI_REAL_FN(sin)(a00);
-  a11=(a08*a06);
+  a11=(a02*a10);
+  a08=(a08-a11);
+  a08=(a01*a08);
+  a00=CASADI_REAL_FN(sin)(a00);
+  a11=(a02*a07);
   a12=(a03*a10);
   a11=(a11+a12);
   a12=(casadi_real)3.5316000000000001e+00;
   a11=(a11+a12);
   a12=(casadi_real)2.2072499999999997e+00;
   a11=(a11+a12);
-  a07=(a07*a11);
-  a01=(a01-a07);
-  if (res[0]!=0) res[0][1]=a01;
-  a01=CASADI_REAL_FN(cos)(a02);
-  a07=CASADI_REAL_FN(cos)(a00);
-  a11=(a07*a06);
-  a00=CASADI_REAL_FN(sin)(a00);
-  a12=(a00*a10);
-  a11=(a11-a12);
-  a01=(a01*a11);
-  a02=CASADI_REAL_FN(sin)(a02);
-  a06=(a00*a06);
-  a10=(a07*a10);
-  a06=(a06+a10);
-  a02=(a02*a06);
-  a01=(a01-a02);
-  if (res[0]!=0) res[0][2]=a01;
-  a01=CASADI_REAL_FN(cos)(a05);
-  a02=(a00*a03);
-  a06=(a07*a08);
-  a02=(a02+a06);
-  a04=(a04*a02);
-  a01=(a01*a04);
-  a05=CASADI_REAL_FN(sin)(a05);
-  a07=(a07*a03);
-  a00=(a00*a08);
-  a07=(a07-a00);
-  a09=(a09*a07);
-  a05=(a05*a09);
-  a01=(a01-a05);
-  if (res[0]!=0) res[0][3]=a01;
+  a11=(a00*a11);
+  a08=(a08-a11);
+  if (res[0]!=0) res[0][1]=a08;
+  a08=(a01*a07);
+  a11=(a00*a10);
+  a08=(a08-a11);
+  a08=(a03*a08);
+  a07=(a00*a07);
+  a10=(a01*a10);
+  a07=(a07+a10);
+  a07=(a02*a07);
+  a08=(a08-a07);
+  if (res[0]!=0) res[0][2]=a08;
+  a08=(a00*a03);
+  a07=(a01*a02);
+  a08=(a08+a07);
+  a04=(a04*a08);
+  a05=(a05*a04);
+  a01=(a01*a03);
+  a00=(a00*a02);
+  a01=(a01-a00);
+  a09=(a09*a01);
+  a06=(a06*a09);
+  a05=(a05-a06);
+  if (res[0]!=0) res[0][3]=a05;
   return 0;
 }
 
@@ -20241,487 +20263,351 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
-  casadi_real a60, a61, a62, a63, a64;
+  casadi_real a48;
   a00=arg[2]? arg[2][0] : 0;
-  a01=(casadi_real)5.0000000000000000e-01;
-  a02=arg[0]? arg[0][2] : 0;
-  a03=CASADI_REAL_FN(cos)(a02);
-  a04=(casadi_real)4.0000000000000008e-02;
-  a05=arg[0]? arg[0][3] : 0;
-  a06=CASADI_REAL_FN(cos)(a05);
+  a01=arg[0]? arg[0][1] : 0;
+  a02=CASADI_REAL_FN(cos)(a01);
+  a03=arg[1]? arg[1][1] : 0;
+  a04=(casadi_real)1.5000000000000000e+00;
+  a01=CASADI_REAL_FN(sin)(a01);
+  a05=arg[1]? arg[1][0] : 0;
+  a06=(a01*a05);
   a07=(a04*a06);
-  a08=(casadi_real)5.0000000000000003e-02;
-  a09=(a07+a08);
-  a10=(casadi_real)1.3600000000000001e-01;
-  a09=(a09+a10);
-  a11=(a03*a09);
-  a12=CASADI_REAL_FN(sin)(a02);
-  a13=CASADI_REAL_FN(sin)(a05);
-  a14=(a04*a13);
-  a15=(a12*a14);
-  a11=(a11-a15);
-  a15=(casadi_real)3.5999999999999999e-01;
-  a16=(a11+a15);
-  a17=(casadi_real)2.2499999999999998e-01;
-  a16=(a16+a17);
-  a17=arg[0]? arg[0][1] : 0;
-  a18=CASADI_REAL_FN(sin)(a17);
-  a19=(a16*a18);
-  a20=(a03*a14);
-  a21=(a12*a09);
-  a20=(a20+a21);
-  a21=CASADI_REAL_FN(cos)(a17);
-  a22=(a20*a21);
-  a19=(a19+a22);
-  a22=arg[1]? arg[1][1] : 0;
-  a23=(a19*a22);
-  a24=CASADI_REAL_FN(cos)(a17);
-  a25=CASADI_REAL_FN(sin)(a02);
-  a26=(a09*a25);
-  a27=CASADI_REAL_FN(cos)(a02);
-  a28=(a14*a27);
-  a26=(a26+a28);
-  a28=(a24*a26);
-  a29=CASADI_REAL_FN(sin)(a17);
-  a09=(a09*a27);
-  a14=(a14*a25);
-  a09=(a09-a14);
-  a09=(a29*a09);
-  a28=(a28+a09);
-  a09=arg[1]? arg[1][2] : 0;
-  a14=(a28*a09);
-  a23=(a23+a14);
-  a14=CASADI_REAL_FN(sin)(a05);
-  a30=(a04*a14);
-  a31=(a03*a30);
-  a32=CASADI_REAL_FN(cos)(a05);
-  a33=(a04*a32);
-  a34=(a12*a33);
-  a31=(a31+a34);
-  a34=(a24*a31);
-  a33=(a03*a33);
-  a30=(a12*a30);
-  a33=(a33-a30);
-  a33=(a29*a33);
-  a34=(a34+a33);
-  a33=arg[1]? arg[1][3] : 0;
-  a30=(a34*a33);
-  a23=(a23+a30);
-  a30=(a19*a22);
-  a35=(a04*a06);
-  a36=(a35+a08);
-  a36=(a36+a10);
-  a37=(a03*a36);
-  a38=(a04*a13);
-  a39=(a12*a38);
-  a37=(a37-a39);
-  a39=(a37*a18);
-  a40=(a03*a38);
-  a41=(a12*a36);
-  a40=(a40+a41);
-  a41=(a40*a21);
-  a39=(a39+a41);
-  a41=(a39*a09);
-  a30=(a30+a41);
-  a41=(a04*a06);
-  a42=(a03*a41);
-  a43=(a04*a13);
-  a44=(a12*a43);
-  a42=(a42-a44);
-  a18=(a42*a18);
-  a44=(a03*a43);
-  a45=(a12*a41);
-  a44=(a44+a45);
-  a21=(a44*a21);
-  a18=(a18+a21);
-  a21=(a18*a33);
-  a30=(a30+a21);
-  a23=(a23+a30);
-  a23=(a01*a23);
-  a23=(a23*a22);
-  a21=(a39*a22);
-  a45=(a36*a25);
-  a46=(a38*a27);
-  a45=(a45+a46);
-  a46=(a24*a45);
-  a36=(a36*a27);
-  a38=(a38*a25);
-  a36=(a36-a38);
-  a36=(a29*a36);
-  a46=(a46+a36);
-  a36=(a46*a09);
-  a21=(a21+a36);
-  a36=(a04*a14);
-  a38=(a03*a36);
-  a47=(a04*a32);
-  a48=(a12*a47);
-  a38=(a38+a48);
-  a48=(a24*a38);
-  a47=(a03*a47);
-  a36=(a12*a36);
-  a47=(a47-a36);
-  a47=(a29*a47);
-  a48=(a48+a47);
-  a47=(a48*a33);
-  a21=(a21+a47);
-  a47=(a28*a22);
-  a36=(a46*a09);
-  a47=(a47+a36);
-  a36=(a41*a25);
-  a49=(a43*a27);
-  a36=(a36+a49);
-  a49=(a24*a36);
-  a41=(a41*a27);
-  a43=(a43*a25);
-  a41=(a41-a43);
-  a41=(a29*a41);
-  a49=(a49+a41);
-  a41=(a49*a33);
-  a47=(a47+a41);
-  a21=(a21+a47);
-  a21=(a01*a21);
-  a21=(a21*a09);
-  a23=(a23+a21);
-  a21=(a18*a22);
-  a41=(a49*a09);
-  a21=(a21+a41);
-  a41=(a04*a14);
-  a43=(a03*a41);
-  a50=(a04*a32);
-  a51=(a12*a50);
-  a43=(a43+a51);
-  a51=(a24*a43);
-  a50=(a03*a50);
-  a41=(a12*a41);
-  a50=(a50-a41);
-  a50=(a29*a50);
-  a51=(a51+a50);
-  a50=(a51*a33);
-  a21=(a21+a50);
-  a50=(a34*a22);
-  a41=(a48*a09);
-  a50=(a50+a41);
-  a41=(a51*a33);
-  a50=(a50+a41);
-  a21=(a21+a50);
-  a21=(a01*a21);
-  a21=(a21*a33);
-  a23=(a23+a21);
-  a00=(a00+a23);
-  a23=(casadi_real)5.7000000000000002e+00;
-  a21=(a00/a23);
-  a41=(a24*a42);
-  a44=(a29*a44);
-  a41=(a41-a44);
-  a44=(a41/a23);
-  a52=(a18*a22);
-  a53=(a49*a09);
-  a52=(a52+a53);
-  a51=(a51*a33);
-  a52=(a52+a51);
-  a50=(a50-a52);
-  a50=(a01*a50);
-  a52=arg[1]? arg[1][0] : 0;
-  a50=(a50*a52);
-  a51=(a34*a52);
-  a53=(casadi_real)2.9999999999999999e-01;
-  a54=(a53*a03);
-  a55=(casadi_real)2.5000000000000000e-01;
-  a56=(a54+a55);
-  a57=(a56*a14);
-  a58=(a53*a12);
-  a32=(a58*a32);
-  a57=(a57+a32);
-  a57=(a04*a57);
-  a32=(casadi_real)1.0000000000000002e-02;
-  a59=(a32*a14);
-  a57=(a57+a59);
-  a31=(a53*a31);
-  a57=(a57+a31);
-  a31=(a57*a22);
-  a51=(a51+a31);
-  a31=(casadi_real)2.0000000000000004e-02;
-  a31=(a31*a14);
-  a38=(a53*a38);
-  a38=(a31+a38);
-  a59=(a38*a09);
-  a51=(a51+a59);
-  a14=(a32*a14);
-  a43=(a53*a43);
-  a43=(a14+a43);
-  a59=(a43*a33);
-  a51=(a51+a59);
-  a36=(a53*a36);
-  a59=(a36*a09);
-  a60=(a43*a33);
-  a59=(a59+a60);
-  a18=(a18*a52);
-  a59=(a59+a18);
-  a59=(a51-a59);
-  a59=(a01*a59);
-  a59=(a59*a22);
-  a50=(a50+a59);
-  a59=(a48*a52);
-  a60=(a38*a22);
-  a59=(a59+a60);
-  a60=(a31*a09);
-  a59=(a59+a60);
-  a60=(a14*a33);
-  a59=(a59+a60);
-  a60=(a14*a33);
-  a49=(a49*a52);
-  a61=(a36*a22);
-  a49=(a49+a61);
-  a60=(a60+a49);
-  a60=(a59-a60);
-  a60=(a01*a60);
-  a60=(a60*a09);
-  a50=(a50+a60);
-  a60=CASADI_REAL_FN(cos)(a05);
-  a61=-(casadi_real)3.9240000000000014e-01;
-  a62=(a29*a03);
-  a63=(a24*a12);
-  a62=(a62+a63);
-  a62=(a61*a62);
-  a60=(a60*a62);
-  a05=CASADI_REAL_FN(sin)(a05);
-  a62=(casadi_real)3.9240000000000014e-01;
-  a63=(a24*a03);
-  a64=(a29*a12);
-  a63=(a63-a64);
-  a63=(a62*a63);
-  a05=(a05*a63);
-  a60=(a60-a05);
-  a50=(a50+a60);
-  a60=(a44*a00);
-  a50=(a50+a60);
-  a60=(casadi_real)1.0690000000000003e-02;
-  a32=(a32*a06);
-  a32=(a60+a32);
-  a42=(a53*a42);
-  a42=(a32+a42);
-  a16=(a24*a16);
-  a20=(a29*a20);
-  a16=(a16-a20);
-  a20=(a16/a23);
-  a05=(a20*a41);
-  a42=(a42-a05);
-  a05=(casadi_real)2.6900000000000001e-03;
-  a63=(casadi_real)2.0000000000000004e-01;
-  a64=(casadi_real)2.0000000000000001e-01;
-  a56=(a06*a56);
-  a58=(a13*a58);
-  a56=(a56-a58);
-  a64=(a64*a56);
-  a64=(a04+a64);
-  a64=(a63*a64);
-  a64=(a05+a64);
-  a07=(a07+a08);
-  a56=(casadi_real)5.9999999999999998e-02;
-  a56=(a56*a03);
-  a07=(a07+a56);
-  a07=(a55*a07);
-  a64=(a64+a07);
-  a07=(casadi_real)3.0219999999999999e-03;
-  a64=(a64+a07);
-  a64=(a64+a07);
-  a54=(a10+a54);
-  a10=(a10*a54);
-  a64=(a64+a10);
-  a11=(a11+a15);
-  a11=(a53*a11);
-  a64=(a64+a11);
-  a11=(casadi_real)5.7000000000000002e-03;
-  a64=(a64+a11);
-  a64=(a64+a11);
-  a11=(casadi_real)3.3749999999999995e-02;
-  a64=(a64+a11);
-  a16=(a16*a20);
-  a64=(a64-a16);
-  a16=(a42/a64);
-  a11=arg[2]? arg[2][1] : 0;
-  a19=(a19*a22);
-  a15=(a28*a09);
-  a19=(a19+a15);
-  a34=(a34*a33);
-  a19=(a19+a34);
-  a30=(a30-a19);
-  a30=(a01*a30);
-  a30=(a30*a52);
-  a19=(a53*a25);
-  a19=(a06*a19);
-  a27=(a53*a27);
-  a27=(a13*a27);
-  a19=(a19+a27);
-  a19=(a04*a19);
-  a27=(casadi_real)1.4999999999999999e-02;
-  a27=(a27*a25);
-  a19=(a19+a27);
-  a27=(casadi_real)4.0800000000000003e-02;
-  a27=(a27*a25);
-  a19=(a19+a27);
-  a26=(a53*a26);
-  a19=(a19+a26);
-  a26=(a19*a09);
-  a57=(a57*a33);
-  a26=(a26+a57);
-  a26=(a01*a26);
-  a26=(a26*a22);
-  a30=(a30-a26);
-  a26=(a39*a52);
-  a45=(a53*a45);
-  a57=(a45*a09);
-  a27=(a38*a33);
-  a57=(a57+a27);
-  a28=(a28*a52);
-  a19=(a19*a22);
-  a28=(a28+a19);
-  a19=(a45*a09);
-  a28=(a28+a19);
-  a19=(a36*a33);
-  a28=(a28+a19);
-  a57=(a57+a28);
-  a57=(a26-a57);
-  a57=(a01*a57);
-  a57=(a57*a09);
-  a30=(a30+a57);
-  a36=(a36*a09);
-  a43=(a43*a33);
-  a36=(a36+a43);
-  a36=(a36+a51);
-  a18=(a18-a36);
-  a18=(a01*a18);
-  a18=(a18*a33);
-  a30=(a30+a18);
-  a11=(a11-a30);
-  a30=CASADI_REAL_FN(cos)(a17);
-  a61=(a61*a13);
-  a13=(a03*a61);
-  a62=(a62*a06);
-  a18=(casadi_real)4.9050000000000005e-01;
-  a62=(a62+a18);
-  a18=(casadi_real)1.3341600000000002e+00;
-  a62=(a62+a18);
-  a18=(a12*a62);
-  a13=(a13-a18);
-  a30=(a30*a13);
+  a08=(a03*a07);
+  a09=arg[0]? arg[0][2] : 0;
+  a10=CASADI_REAL_FN(cos)(a09);
+  a11=arg[1]? arg[1][2] : 0;
+  a12=(a03+a11);
+  a09=CASADI_REAL_FN(sin)(a09);
+  a05=(a02*a05);
+  a13=(a09*a05);
+  a14=-(casadi_real)2.9999999999999999e-01;
+  a15=(a14*a09);
+  a16=(a15*a03);
+  a13=(a13-a16);
+  a16=(a10*a06);
+  a13=(a13+a16);
+  a16=(a12*a13);
+  a17=arg[0]? arg[0][3] : 0;
+  a18=CASADI_REAL_FN(cos)(a17);
+  a19=arg[1]? arg[1][3] : 0;
+  a20=(a12+a19);
+  a21=(casadi_real)2.0000000000000001e-01;
   a17=CASADI_REAL_FN(sin)(a17);
-  a12=(a12*a61);
-  a03=(a03*a62);
-  a12=(a12+a03);
-  a03=(casadi_real)3.5316000000000001e+00;
-  a12=(a12+a03);
-  a03=(casadi_real)2.2072499999999997e+00;
-  a12=(a12+a03);
-  a17=(a17*a12);
-  a30=(a30-a17);
-  a11=(a11-a30);
-  a30=(a20*a00);
-  a11=(a11-a30);
-  a30=(a16*a11);
-  a50=(a50+a30);
-  a30=(a24*a37);
-  a40=(a29*a40);
-  a30=(a30-a40);
-  a23=(a30/a23);
-  a40=(a23*a41);
-  a32=(a32-a40);
-  a06=(a08*a06);
-  a04=(a04+a06);
-  a63=(a63*a04);
-  a05=(a05+a63);
-  a35=(a35+a08);
-  a55=(a55*a35);
-  a05=(a05+a55);
-  a05=(a05+a07);
-  a05=(a05+a07);
-  a07=(casadi_real)1.8496000000000002e-02;
-  a05=(a05+a07);
-  a53=(a53*a37);
-  a53=(a05+a53);
-  a37=(a20*a30);
-  a53=(a53-a37);
-  a37=(a53/a64);
-  a07=(a37*a42);
-  a32=(a32-a07);
-  a30=(a30*a23);
-  a05=(a05-a30);
-  a53=(a53*a37);
-  a05=(a05-a53);
-  a53=(a32/a05);
-  a30=arg[2]? arg[2][2] : 0;
-  a39=(a39*a22);
-  a46=(a46*a09);
-  a39=(a39+a46);
-  a48=(a48*a33);
-  a39=(a39+a48);
-  a47=(a47-a39);
-  a47=(a01*a47);
-  a47=(a47*a52);
-  a45=(a45*a09);
-  a38=(a38*a33);
-  a45=(a45+a38);
-  a45=(a45+a26);
-  a28=(a28-a45);
-  a28=(a01*a28);
-  a28=(a28*a22);
-  a47=(a47+a28);
-  a31=(a31*a33);
-  a31=(a01*a31);
-  a31=(a31*a09);
-  a47=(a47-a31);
-  a14=(a14*a33);
-  a14=(a14+a59);
-  a49=(a49-a14);
-  a01=(a01*a49);
-  a01=(a01*a33);
-  a47=(a47+a01);
-  a30=(a30-a47);
-  a47=CASADI_REAL_FN(cos)(a02);
-  a01=(a24*a61);
-  a33=(a29*a62);
-  a01=(a01-a33);
-  a47=(a47*a01);
-  a02=CASADI_REAL_FN(sin)(a02);
-  a29=(a29*a61);
-  a24=(a24*a62);
-  a29=(a29+a24);
-  a02=(a02*a29);
-  a47=(a47-a02);
-  a30=(a30-a47);
-  a00=(a23*a00);
-  a30=(a30-a00);
-  a00=(a37*a11);
-  a30=(a30-a00);
-  a00=(a53*a30);
-  a50=(a50+a00);
-  a41=(a41*a44);
-  a60=(a60-a41);
-  a42=(a42*a16);
-  a60=(a60-a42);
-  a32=(a32*a53);
-  a60=(a60-a32);
-  a50=(a50/a60);
-  a44=(a44*a50);
-  a21=(a21+a44);
-  a30=(a30/a05);
-  a53=(a53*a50);
-  a30=(a30+a53);
-  a23=(a23*a30);
-  a21=(a21-a23);
-  a11=(a11/a64);
-  a16=(a16*a50);
-  a11=(a11+a16);
-  a37=(a37*a30);
-  a11=(a11-a37);
-  a20=(a20*a11);
-  a21=(a21-a20);
-  if (res[0]!=0) res[0][0]=a21;
-  if (res[0]!=0) res[0][1]=a11;
-  if (res[0]!=0) res[0][2]=a30;
-  a50=(-a50);
-  if (res[0]!=0) res[0][3]=a50;
+  a22=(a10*a05);
+  a14=(a14*a10);
+  a23=(a14*a03);
+  a22=(a22-a23);
+  a23=(a09*a06);
+  a22=(a22-a23);
+  a23=(a17*a22);
+  a24=-(casadi_real)2.5000000000000000e-01;
+  a25=(a24*a17);
+  a26=(a25*a12);
+  a23=(a23-a26);
+  a26=(a18*a13);
+  a23=(a23+a26);
+  a26=(a21*a23);
+  a27=(a20*a26);
+  a28=(casadi_real)5.0327408793264722e-02;
+  a29=(a23*a19);
+  a30=(a28*a29);
+  a27=(a27-a30);
+  a30=(casadi_real)4.0000000000000008e-02;
+  a31=(a30*a20);
+  a32=(a18*a22);
+  a24=(a24*a18);
+  a33=(a24*a12);
+  a32=(a32-a33);
+  a33=(a17*a13);
+  a32=(a32-a33);
+  a33=(a21*a32);
+  a31=(a31+a33);
+  a23=(a23*a31);
+  a26=(a32*a26);
+  a23=(a23-a26);
+  a26=(casadi_real)1.0690000000000003e-02;
+  a33=(a23/a26);
+  a33=(a30*a33);
+  a27=(a27-a33);
+  a33=(a18*a27);
+  a32=(a32*a19);
+  a32=(a21*a32);
+  a20=(a20*a31);
+  a32=(a32-a20);
+  a20=(a17*a32);
+  a33=(a33+a20);
+  a16=(a16+a33);
+  a33=(a21*a17);
+  a20=(a33*a18);
+  a31=(a28*a18);
+  a19=(a31*a17);
+  a20=(a20-a19);
+  a19=(casadi_real)1.3600000000000001e-01;
+  a34=(a31*a24);
+  a35=(a33*a25);
+  a34=(a34+a35);
+  a34=(a19-a34);
+  a28=(a28*a17);
+  a35=(a28*a24);
+  a21=(a21*a18);
+  a36=(a21*a25);
+  a35=(a35-a36);
+  a36=(a34*a35);
+  a37=(casadi_real)2.4540000000000003e-02;
+  a38=-(casadi_real)1.2581852198316180e-02;
+  a38=(a38*a18);
+  a39=(a38*a24);
+  a40=-(casadi_real)5.0000000000000003e-02;
+  a40=(a40*a17);
+  a41=(a40*a25);
+  a39=(a39+a41);
+  a37=(a37+a39);
+  a36=(a36/a37);
+  a20=(a20-a36);
+  a36=(a22*a11);
+  a39=(a20*a36);
+  a41=(casadi_real)1.;
+  a31=(a31*a18);
+  a33=(a33*a17);
+  a31=(a31+a33);
+  a31=(a41+a31);
+  a33=casadi_sq(a34);
+  a33=(a33/a37);
+  a31=(a31-a33);
+  a11=(a13*a11);
+  a33=(a31*a11);
+  a39=(a39-a33);
+  a16=(a16+a39);
+  a39=arg[2]? arg[2][2] : 0;
+  a33=(a19*a12);
+  a33=(a33+a22);
+  a42=(a13*a33);
+  a22=(a22*a13);
+  a42=(a42-a22);
+  a22=(a24*a27);
+  a25=(a25*a32);
+  a22=(a22+a25);
+  a42=(a42-a22);
+  a39=(a39-a42);
+  a22=(a39/a37);
+  a25=(a34*a22);
+  a16=(a16+a25);
+  a25=(a10*a16);
+  a32=(a18*a32);
+  a27=(a17*a27);
+  a32=(a32-a27);
+  a12=(a12*a33);
+  a32=(a32-a12);
+  a12=(a28*a17);
+  a33=(a21*a18);
+  a12=(a12+a33);
+  a41=(a41+a12);
+  a12=casadi_sq(a35);
+  a12=(a12/a37);
+  a41=(a41-a12);
+  a12=(a41*a36);
+  a21=(a21*a17);
+  a28=(a28*a18);
+  a21=(a21-a28);
+  a28=(a35*a34);
+  a28=(a28/a37);
+  a21=(a21-a28);
+  a28=(a21*a11);
+  a12=(a12-a28);
+  a32=(a32+a12);
+  a22=(a35*a22);
+  a32=(a32+a22);
+  a22=(a09*a32);
+  a25=(a25+a22);
+  a08=(a08+a25);
+  a25=(a10*a20);
+  a22=(a09*a41);
+  a25=(a25+a22);
+  a22=(a25*a10);
+  a12=(a10*a31);
+  a28=(a09*a21);
+  a12=(a12+a28);
+  a28=(a12*a09);
+  a22=(a22-a28);
+  a28=(casadi_real)2.2499999999999998e-01;
+  a33=(a12*a14);
+  a27=(a25*a15);
+  a33=(a33+a27);
+  a33=(a28-a33);
+  a27=(a10*a21);
+  a13=(a09*a31);
+  a27=(a27-a13);
+  a13=(a27*a14);
+  a43=(a10*a41);
+  a44=(a09*a20);
+  a43=(a43-a44);
+  a44=(a43*a15);
+  a13=(a13+a44);
+  a44=(a33*a13);
+  a45=(casadi_real)4.5149999999999996e-02;
+  a46=casadi_sq(a37);
+  a46=(a46/a37);
+  a46=(a37-a46);
+  a47=(a38*a18);
+  a48=(a40*a17);
+  a47=(a47+a48);
+  a19=(a19-a47);
+  a19=(a19-a34);
+  a31=(a14*a31);
+  a31=(a19-a31);
+  a21=(a15*a21);
+  a31=(a31-a21);
+  a31=(a31*a14);
+  a46=(a46-a31);
+  a38=(a38*a17);
+  a40=(a40*a18);
+  a38=(a38-a40);
+  a38=(a38-a35);
+  a20=(a14*a20);
+  a20=(a38-a20);
+  a41=(a15*a41);
+  a20=(a20-a41);
+  a20=(a20*a15);
+  a46=(a46-a20);
+  a45=(a45+a46);
+  a44=(a44/a45);
+  a22=(a22+a44);
+  a44=(a05*a03);
+  a46=(a22*a44);
+  a12=(a12*a10);
+  a25=(a25*a09);
+  a12=(a12+a25);
+  a12=(a04+a12);
+  a25=casadi_sq(a33);
+  a25=(a25/a45);
+  a12=(a12-a25);
+  a25=(a06*a03);
+  a20=(a12*a25);
+  a46=(a46-a20);
+  a08=(a08+a46);
+  a46=arg[2]? arg[2][1] : 0;
+  a28=(a28*a03);
+  a20=(a04*a05);
+  a28=(a28+a20);
+  a06=(a06*a28);
+  a05=(a05*a07);
+  a06=(a06-a05);
+  a38=(a38*a36);
+  a19=(a19*a11);
+  a38=(a38-a19);
+  a42=(a42+a38);
+  a42=(a42+a39);
+  a38=(a14*a16);
+  a42=(a42-a38);
+  a38=(a15*a32);
+  a42=(a42-a38);
+  a06=(a06+a42);
+  a46=(a46-a06);
+  a06=(a46/a45);
+  a42=(a33*a06);
+  a08=(a08+a42);
+  a08=(a02*a08);
+  a32=(a10*a32);
+  a16=(a09*a16);
+  a32=(a32-a16);
+  a03=(a03*a28);
+  a32=(a32-a03);
+  a03=(a43*a10);
+  a28=(a27*a09);
+  a03=(a03-a28);
+  a04=(a04+a03);
+  a03=casadi_sq(a13);
+  a03=(a03/a45);
+  a04=(a04-a03);
+  a03=(a04*a44);
+  a27=(a27*a10);
+  a43=(a43*a09);
+  a27=(a27+a43);
+  a43=(a13*a33);
+  a43=(a43/a45);
+  a27=(a27+a43);
+  a43=(a27*a25);
+  a03=(a03-a43);
+  a32=(a32+a03);
+  a06=(a13*a06);
+  a32=(a32-a06);
+  a32=(a01*a32);
+  a08=(a08+a32);
+  a00=(a00-a08);
+  a08=(casadi_real)9.8100000000000005e+00;
+  a32=(a02*a27);
+  a06=(a01*a12);
+  a32=(a32-a06);
+  a32=(a32*a02);
+  a06=(a02*a04);
+  a03=(a01*a22);
+  a06=(a06-a03);
+  a06=(a06*a01);
+  a32=(a32+a06);
+  a32=(a08*a32);
+  a00=(a00-a32);
+  a32=(casadi_real)3.;
+  a12=(a02*a12);
+  a27=(a01*a27);
+  a12=(a12+a27);
+  a12=(a12*a02);
+  a22=(a02*a22);
+  a04=(a01*a04);
+  a22=(a22+a04);
+  a22=(a22*a01);
+  a12=(a12+a22);
+  a32=(a32+a12);
+  a00=(a00/a32);
+  if (res[0]!=0) res[0][0]=a00;
+  a32=(a02*a00);
+  a12=(a08*a01);
+  a32=(a32-a12);
+  a32=(a32-a25);
+  a33=(a33*a32);
+  a01=(a01*a00);
+  a08=(a08*a02);
+  a01=(a01+a08);
+  a01=(a01+a44);
+  a13=(a13*a01);
+  a33=(a33-a13);
+  a46=(a46-a33);
+  a46=(a46/a45);
+  if (res[0]!=0) res[0][1]=a46;
+  a45=(a37*a46);
+  a33=(a10*a32);
+  a14=(a14*a46);
+  a33=(a33-a14);
+  a14=(a09*a01);
+  a33=(a33-a14);
+  a33=(a33-a11);
+  a34=(a34*a33);
+  a45=(a45+a34);
+  a09=(a09*a32);
+  a15=(a15*a46);
+  a09=(a09-a15);
+  a10=(a10*a01);
+  a09=(a09+a10);
+  a09=(a09+a36);
+  a35=(a35*a09);
+  a45=(a45+a35);
+  a39=(a39-a45);
+  a39=(a39/a37);
+  if (res[0]!=0) res[0][2]=a39;
+  a46=(a46+a39);
+  a39=(a26*a46);
+  a18=(a18*a33);
+  a24=(a24*a46);
+  a18=(a18-a24);
+  a17=(a17*a09);
+  a18=(a18-a17);
+  a18=(a18-a29);
+  a30=(a30*a18);
+  a39=(a39+a30);
+  a23=(a23+a39);
+  a23=(a23/a26);
+  a23=(-a23);
+  if (res[0]!=0) res[0][3]=a23;
   return 0;
 }
 
@@ -20808,879 +20694,168 @@ CASADI_SYMBOL_EXPORT int rail_arm_forward_dynamics_work_bytes(casadi_int *sz_arg
   return 0;
 }
 
+/* ideal_gains_from_parts:(M[4x4],C[4x4],g[4],Md[3x3],Kd[3x3],Cd[3x3])->(K[3x6],L[3x2],T[3x3],G[3]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_int i, j;
+  casadi_real *rr, *w00=w+3, *w02=w+12, *w03=w+21, *w04=w+30, *w05=w+33, w06, *w07=w+36, *w08=w+45, *w09=w+54, *w10=w+72, *w11=w+84;
+  casadi_real *w12=w+90;
+  const casadi_real *cr, *cs, *ct, *ss, *wr01, *wr04, *wr07, *wr08;
+  /* #0: @0 = zeros(3x3) */
+  casadi_clear(w00, 9);
+  /* #1: @1 = input[0][0] */
+  wr01 = arg[0] ? arg[0] : casadi_zeros;
+  /* #2: @2 = @1[:12:4;:3] */
+  for (rr=w02, cs=wr01+0; cs!=wr01+12; cs+=4) for (ct=cs+0; ct!=cs+3; ct+=1) *rr++ = *ct;
+  /* #3: @3 = zeros(3x3) */
+  casadi_clear(w03, 9);
+  /* #4: @4 = @1[12:15] */
+  wr04 = wr01+12;
+  /* #5: @5 = @1[3:15:4] */
+  for (rr=w05, cs=wr01+3; cs!=wr01+15; cs+=4) *rr++ = *cs;
+  /* #6: @3 = mac(@4,@5,@3) */
+  casadi_mtimes_dense(wr04, 3, 1, w05, 3, w03, 0);
+  /* #7: @6 = @1[15] */
+  w06 = wr01[15];
+  /* #8: @3 = (@3/@6) */
+  for (i=0, rr=w03; i<9; ++i) (*rr++) /= w06;
+  /* #9: @2 = (@2-@3) */
+  for (i=0, rr=w02, cs=w03; i<9; ++i) (*rr++) -= (*cs++);
+  /* #10: @3 = (-@2) */
+  for (i=0, rr=w03, cs=w02; i<9; ++i) *rr++ = (- *cs++ );
+  /* #11: @7 = input[4][0] */
+  wr07 = arg[4] ? arg[4] : casadi_zeros;
+  /* #12: @8 = input[5][0] */
+  wr08 = arg[5] ? arg[5] : casadi_zeros;
+  /* #13: @9 = horzcat(@7, @8) */
+  rr=w09;
+  for (i=0, cs=wr07; i<9; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr08; i<9; ++i) *rr++ = *cs++;
+  /* #14: @7 = input[3][0] */
+  wr07 = arg[3] ? arg[3] : casadi_zeros;
+  /* #15: @9 = (@7\@9) */
+  rr = w09;
+  ss = wr07;
+  {
+    /* FIXME(@jaeandersson): Memory allocation can be avoided */
+    casadi_real lt[3], d[3], w[3];
+    casadi_ldl(casadi_s3, ss, casadi_s4, lt, d, casadi_s5, w);
+    casadi_ldl_solve(rr, 6, casadi_s4, lt, d, casadi_s5, w);
+  }
+  /* #16: @8 = @9[:9] */
+  for (rr=w08, cs=w09+0; cs!=w09+9; cs+=1) *rr++ = *cs;
+  /* #17: @0 = mac(@3,@8,@0) */
+  casadi_mtimes_dense(w03, 3, 3, w08, 3, w00, 0);
+  /* #18: output[0][0] = @0 */
+  casadi_copy(w00, 9, res[0]);
+  /* #19: @10 = zeros(3x4) */
+  casadi_clear(w10, 12);
+  /* #20: @5 = ones(3x3,3nz) */
+  casadi_fill(w05, 3, (casadi_real)1.);
+  /* #21: @4 = (@4/@6) */
+  for (i=0, rr=w04, cr=wr04; i<3; ++i) (*rr++)  = ((*cr++)/w06);
+  /* #22: @4 = (-@4) */
+  for (i=0, rr=w04, cs=w04; i<3; ++i) *rr++ = (- *cs++ );
+  /* #23: @11 = horzcat(@5, @4) */
+  rr=w11;
+  for (i=0, cs=w05; i<3; ++i) *rr++ = *cs++;
+  for (i=0, cs=w04; i<3; ++i) *rr++ = *cs++;
+  /* #24: @1 = input[1][0] */
+  wr01 = arg[1] ? arg[1] : casadi_zeros;
+  /* #25: @10 = mac(@11,@1,@10) */
+  casadi_mtimes(w11, casadi_s8, wr01, casadi_s7, w10, casadi_s6, w, 0);
+  /* #26: @0 = @10[:9] */
+  for (rr=w00, cs=w10+0; cs!=w10+9; cs+=1) *rr++ = *cs;
+  /* #27: @3 = zeros(3x3) */
+  casadi_clear(w03, 9);
+  /* #28: @8 = @9[9:18] */
+  for (rr=w08, cs=w09+9; cs!=w09+18; cs+=1) *rr++ = *cs;
+  /* #29: @3 = mac(@2,@8,@3) */
+  casadi_mtimes_dense(w02, 3, 3, w08, 3, w03, 0);
+  /* #30: @0 = (@0-@3) */
+  for (i=0, rr=w00, cs=w03; i<9; ++i) (*rr++) -= (*cs++);
+  /* #31: output[0][1] = @0 */
+  if (res[0]) casadi_copy(w00, 9, res[0]+9);
+  /* #32: @5 = zeros(3x1) */
+  casadi_clear(w05, 3);
+  /* #33: output[1][0] = @5 */
+  casadi_copy(w05, 3, res[1]);
+  /* #34: @5 = @10[9:12] */
+  for (rr=w05, cs=w10+9; cs!=w10+12; cs+=1) *rr++ = *cs;
+  /* #35: output[1][1] = @5 */
+  if (res[1]) casadi_copy(w05, 3, res[1]+3);
+  /* #36: @2 = (@7\@2) */
+  rr = w02;
+  ss = wr07;
+  {
+    /* FIXME(@jaeandersson): Memory allocation can be avoided */
+    casadi_real lt[3], d[3], w[3];
+    casadi_ldl(casadi_s3, ss, casadi_s4, lt, d, casadi_s5, w);
+    casadi_ldl_solve(rr, 3, casadi_s4, lt, d, casadi_s5, w);
+  }
+  /* #37: @7 = @2' */
+  for (i=0, rr=w07, cs=w02; i<3; ++i) for (j=0; j<3; ++j) rr[i+j*3] = *cs++;
+  /* #38: output[2][0] = @7 */
+  casadi_copy(w07, 9, res[2]);
+  /* #39: @5 = zeros(3x1) */
+  casadi_clear(w05, 3);
+  /* #40: @12 = input[2][0] */
+  casadi_copy(arg[2], 4, w12);
+  /* #41: @5 = mac(@11,@12,@5) */
+  casadi_mtimes(w11, casadi_s8, w12, casadi_s10, w05, casadi_s9, w, 0);
+  /* #42: output[3][0] = @5 */
+  casadi_copy(w05, 3, res[3]);
+  return 0;
+}
+
 /* rail_arm_ideal_gains:(q[4],dq[4],Md[3x3],Kd[3x3],Cd[3x3])->(K[3x6],L[3x2],T[3x3],G[3]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
-  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
-  casadi_real a72, a73, a74, a75, a76;
-  a00=(casadi_real)5.7000000000000002e+00;
-  a01=arg[0]? arg[0][1] : 0;
-  a02=CASADI_REAL_FN(cos)(a01);
-  a03=arg[0]? arg[0][2] : 0;
-  a04=CASADI_REAL_FN(cos)(a03);
-  a05=(casadi_real)4.0000000000000008e-02;
-  a06=arg[0]? arg[0][3] : 0;
-  a07=CASADI_REAL_FN(cos)(a06);
-  a08=(a05*a07);
-  a09=(a04*a08);
-  a10=CASADI_REAL_FN(sin)(a03);
-  a11=CASADI_REAL_FN(sin)(a06);
-  a12=(a05*a11);
-  a13=(a10*a12);
-  a09=(a09-a13);
-  a13=(a02*a09);
-  a14=CASADI_REAL_FN(sin)(a01);
-  a15=(a04*a12);
-  a16=(a10*a08);
-  a15=(a15+a16);
-  a16=(a14*a15);
-  a13=(a13-a16);
-  a16=casadi_sq(a13);
-  a17=(casadi_real)1.0690000000000003e-02;
-  a16=(a16/a17);
-  a00=(a00-a16);
-  a16=arg[3]? arg[3][0] : 0;
-  a18=arg[2]? arg[2][0] : 0;
-  a19=(a16/a18);
-  a20=arg[2]? arg[2][6] : 0;
-  a21=(a20/a18);
-  a22=arg[3]? arg[3][2] : 0;
-  a23=(a21*a16);
-  a22=(a22-a23);
-  a23=arg[2]? arg[2][7] : 0;
-  a24=arg[2]? arg[2][3] : 0;
-  a25=(a24/a18);
-  a26=(a25*a20);
-  a26=(a23-a26);
-  a27=arg[2]? arg[2][4] : 0;
-  a28=(a24*a25);
-  a28=(a27-a28);
-  a29=(a26/a28);
-  a30=arg[3]? arg[3][1] : 0;
-  a16=(a25*a16);
-  a30=(a30-a16);
-  a16=(a29*a30);
-  a22=(a22-a16);
-  a16=arg[2]? arg[2][8] : 0;
-  a31=(a20*a21);
-  a31=(a16-a31);
-  a26=(a26*a29);
-  a31=(a31-a26);
-  a22=(a22/a31);
-  a26=(a21*a22);
-  a19=(a19-a26);
-  a30=(a30/a28);
-  a26=(a29*a22);
-  a30=(a30-a26);
-  a26=(a25*a30);
-  a19=(a19-a26);
-  a26=(a00*a19);
-  a32=(a05*a07);
-  a33=(casadi_real)5.0000000000000003e-02;
-  a34=(a32+a33);
-  a35=(casadi_real)1.3600000000000001e-01;
-  a34=(a34+a35);
-  a36=(a04*a34);
-  a37=(a05*a11);
-  a38=(a10*a37);
-  a36=(a36-a38);
-  a38=(casadi_real)3.5999999999999999e-01;
-  a39=(a36+a38);
-  a40=(casadi_real)2.2499999999999998e-01;
-  a39=(a39+a40);
-  a40=(a02*a39);
-  a41=(a04*a37);
-  a42=(a10*a34);
-  a41=(a41+a42);
-  a42=(a14*a41);
-  a40=(a40-a42);
-  a42=(casadi_real)1.0000000000000002e-02;
-  a43=(a42*a07);
-  a43=(a17+a43);
-  a44=(casadi_real)2.9999999999999999e-01;
-  a45=(a44*a09);
-  a45=(a43+a45);
-  a46=(a13*a45);
-  a46=(a46/a17);
-  a46=(a40-a46);
-  a47=(a46*a30);
-  a26=(a26+a47);
-  a47=(a05*a07);
-  a48=(a47+a33);
-  a48=(a48+a35);
-  a49=(a04*a48);
-  a50=(a05*a11);
-  a51=(a10*a50);
-  a49=(a49-a51);
-  a51=(a02*a49);
-  a52=(a04*a50);
-  a53=(a10*a48);
-  a52=(a52+a53);
-  a53=(a14*a52);
-  a51=(a51-a53);
-  a53=(a13*a43);
-  a53=(a53/a17);
-  a53=(a51-a53);
-  a54=(a53*a22);
-  a26=(a26+a54);
-  a26=(-a26);
-  if (res[0]!=0) res[0][0]=a26;
-  a26=(a45*a13);
-  a26=(a26/a17);
-  a40=(a40-a26);
-  a26=(a40*a19);
-  a54=(casadi_real)2.6900000000000001e-03;
-  a55=(casadi_real)2.0000000000000004e-01;
-  a56=(casadi_real)2.0000000000000001e-01;
-  a57=(a44*a04);
-  a58=(casadi_real)2.5000000000000000e-01;
-  a59=(a57+a58);
-  a60=(a07*a59);
-  a61=(a44*a10);
-  a62=(a11*a61);
-  a60=(a60-a62);
-  a56=(a56*a60);
-  a56=(a05+a56);
-  a56=(a55*a56);
-  a56=(a54+a56);
-  a32=(a32+a33);
-  a60=(casadi_real)5.9999999999999998e-02;
-  a60=(a60*a04);
-  a32=(a32+a60);
-  a32=(a58*a32);
-  a56=(a56+a32);
-  a32=(casadi_real)3.0219999999999999e-03;
-  a56=(a56+a32);
-  a56=(a56+a32);
-  a57=(a35+a57);
-  a35=(a35*a57);
-  a56=(a56+a35);
-  a36=(a36+a38);
-  a36=(a44*a36);
-  a56=(a56+a36);
-  a36=(casadi_real)5.7000000000000002e-03;
-  a56=(a56+a36);
-  a56=(a56+a36);
-  a36=(casadi_real)3.3749999999999995e-02;
-  a56=(a56+a36);
-  a36=casadi_sq(a45);
-  a36=(a36/a17);
-  a56=(a56-a36);
-  a36=(a56*a30);
-  a26=(a26+a36);
-  a36=(a33*a07);
-  a36=(a05+a36);
-  a55=(a55*a36);
-  a54=(a54+a55);
-  a47=(a47+a33);
-  a58=(a58*a47);
-  a54=(a54+a58);
-  a54=(a54+a32);
-  a54=(a54+a32);
-  a32=(casadi_real)1.8496000000000002e-02;
-  a54=(a54+a32);
-  a32=(a44*a49);
-  a32=(a54+a32);
-  a58=(a45*a43);
-  a58=(a58/a17);
-  a58=(a32-a58);
-  a47=(a58*a22);
-  a26=(a26+a47);
-  a26=(-a26);
-  if (res[0]!=0) res[0][1]=a26;
-  a26=(a43*a13);
-  a26=(a26/a17);
-  a51=(a51-a26);
-  a19=(a51*a19);
-  a26=(a43*a45);
-  a26=(a26/a17);
-  a32=(a32-a26);
-  a30=(a32*a30);
-  a19=(a19+a30);
-  a30=casadi_sq(a43);
-  a30=(a30/a17);
-  a54=(a54-a30);
-  a22=(a54*a22);
-  a19=(a19+a22);
-  a19=(-a19);
-  if (res[0]!=0) res[0][2]=a19;
-  a19=arg[3]? arg[3][3] : 0;
-  a22=(a19/a18);
-  a30=arg[3]? arg[3][5] : 0;
-  a26=(a21*a19);
-  a30=(a30-a26);
-  a26=arg[3]? arg[3][4] : 0;
-  a19=(a25*a19);
-  a26=(a26-a19);
-  a19=(a29*a26);
-  a30=(a30-a19);
-  a30=(a30/a31);
-  a19=(a21*a30);
-  a22=(a22-a19);
-  a26=(a26/a28);
-  a19=(a29*a30);
-  a26=(a26-a19);
-  a19=(a25*a26);
-  a22=(a22-a19);
-  a19=(a00*a22);
-  a47=(a46*a26);
-  a19=(a19+a47);
-  a47=(a53*a30);
-  a19=(a19+a47);
-  a19=(-a19);
-  if (res[0]!=0) res[0][3]=a19;
-  a19=(a40*a22);
-  a47=(a56*a26);
-  a19=(a19+a47);
-  a47=(a58*a30);
-  a19=(a19+a47);
-  a19=(-a19);
-  if (res[0]!=0) res[0][4]=a19;
-  a22=(a51*a22);
-  a26=(a32*a26);
-  a22=(a22+a26);
-  a30=(a54*a30);
-  a22=(a22+a30);
-  a22=(-a22);
-  if (res[0]!=0) res[0][5]=a22;
-  a22=arg[3]? arg[3][6] : 0;
-  a30=(a22/a18);
-  a26=arg[3]? arg[3][8] : 0;
-  a19=(a21*a22);
-  a26=(a26-a19);
-  a19=arg[3]? arg[3][7] : 0;
-  a22=(a25*a22);
-  a19=(a19-a22);
-  a22=(a29*a19);
-  a26=(a26-a22);
-  a26=(a26/a31);
-  a22=(a21*a26);
-  a30=(a30-a22);
-  a19=(a19/a28);
-  a22=(a29*a26);
-  a19=(a19-a22);
-  a22=(a25*a19);
-  a30=(a30-a22);
-  a22=(a00*a30);
-  a47=(a46*a19);
-  a22=(a22+a47);
-  a47=(a53*a26);
-  a22=(a22+a47);
-  a22=(-a22);
-  if (res[0]!=0) res[0][6]=a22;
-  a22=(a40*a30);
-  a47=(a56*a19);
-  a22=(a22+a47);
-  a47=(a58*a26);
-  a22=(a22+a47);
-  a22=(-a22);
-  if (res[0]!=0) res[0][7]=a22;
-  a30=(a51*a30);
-  a19=(a32*a19);
-  a30=(a30+a19);
-  a26=(a54*a26);
-  a30=(a30+a26);
-  a30=(-a30);
-  if (res[0]!=0) res[0][8]=a30;
-  a30=(casadi_real)5.0000000000000000e-01;
-  a26=CASADI_REAL_FN(sin)(a01);
-  a39=(a39*a26);
-  a19=CASADI_REAL_FN(cos)(a01);
-  a41=(a41*a19);
-  a39=(a39+a41);
-  a41=arg[1]? arg[1][1] : 0;
-  a22=(a39*a41);
-  a49=(a49*a26);
-  a52=(a52*a19);
-  a49=(a49+a52);
-  a52=arg[1]? arg[1][2] : 0;
-  a47=(a49*a52);
-  a22=(a22+a47);
-  a09=(a09*a26);
-  a15=(a15*a19);
-  a09=(a09+a15);
-  a15=arg[1]? arg[1][3] : 0;
-  a19=(a09*a15);
-  a22=(a22+a19);
-  a19=(a39*a41);
-  a26=CASADI_REAL_FN(sin)(a03);
-  a47=(a34*a26);
-  a33=CASADI_REAL_FN(cos)(a03);
-  a55=(a37*a33);
-  a47=(a47+a55);
-  a55=(a02*a47);
-  a34=(a34*a33);
-  a37=(a37*a26);
-  a34=(a34-a37);
-  a34=(a14*a34);
-  a55=(a55+a34);
-  a34=(a55*a52);
-  a19=(a19+a34);
-  a34=CASADI_REAL_FN(sin)(a06);
-  a37=(a05*a34);
-  a36=(a04*a37);
-  a38=CASADI_REAL_FN(cos)(a06);
-  a35=(a05*a38);
-  a57=(a10*a35);
-  a36=(a36+a57);
-  a57=(a02*a36);
-  a35=(a04*a35);
-  a37=(a10*a37);
-  a35=(a35-a37);
-  a35=(a14*a35);
-  a57=(a57+a35);
-  a35=(a57*a15);
-  a19=(a19+a35);
-  a19=(a22-a19);
-  a19=(a30*a19);
-  a45=(a45/a17);
-  a35=(a57*a41);
-  a37=(a05*a34);
-  a60=(a04*a37);
-  a62=(a05*a38);
-  a63=(a10*a62);
-  a60=(a60+a63);
-  a63=(a02*a60);
-  a62=(a04*a62);
-  a37=(a10*a37);
-  a62=(a62-a37);
-  a62=(a14*a62);
-  a63=(a63+a62);
-  a62=(a63*a52);
-  a35=(a35+a62);
-  a62=(a05*a34);
-  a37=(a04*a62);
-  a64=(a05*a38);
-  a65=(a10*a64);
-  a37=(a37+a65);
-  a65=(a02*a37);
-  a64=(a04*a64);
-  a62=(a10*a62);
-  a64=(a64-a62);
-  a64=(a14*a64);
-  a65=(a65+a64);
-  a64=(a65*a15);
-  a35=(a35+a64);
-  a64=(a09*a41);
-  a62=(a08*a26);
-  a66=(a12*a33);
-  a62=(a62+a66);
-  a66=(a02*a62);
-  a08=(a08*a33);
-  a12=(a12*a26);
-  a08=(a08-a12);
-  a08=(a14*a08);
-  a66=(a66+a08);
-  a08=(a66*a52);
-  a64=(a64+a08);
-  a08=(a65*a15);
-  a64=(a64+a08);
-  a64=(a35-a64);
-  a64=(a30*a64);
-  a08=(a45*a64);
-  a19=(a19-a08);
-  a08=(a46/a00);
-  a13=(a13/a17);
-  a12=(a13*a64);
-  a67=(a08*a12);
-  a19=(a19+a67);
-  a67=(a46*a08);
-  a67=(a56-a67);
-  a68=(a19/a67);
-  a69=(a08*a53);
-  a69=(a58-a69);
-  a70=(a69/a67);
-  a71=(a55*a41);
-  a72=(a48*a26);
-  a73=(a50*a33);
-  a72=(a72+a73);
-  a73=(a02*a72);
-  a48=(a48*a33);
-  a50=(a50*a26);
-  a48=(a48-a50);
-  a48=(a14*a48);
-  a73=(a73+a48);
-  a48=(a73*a52);
-  a71=(a71+a48);
-  a48=(a66*a15);
-  a71=(a71+a48);
-  a48=(a49*a41);
-  a50=(a73*a52);
-  a48=(a48+a50);
-  a50=(a63*a15);
-  a48=(a48+a50);
-  a48=(a71-a48);
-  a48=(a30*a48);
-  a43=(a43/a17);
-  a64=(a43*a64);
-  a48=(a48-a64);
-  a64=(a53/a00);
-  a17=(a64*a12);
-  a48=(a48+a17);
-  a19=(a70*a19);
-  a48=(a48-a19);
-  a19=(a53*a64);
-  a19=(a54-a19);
-  a69=(a69*a70);
-  a19=(a19-a69);
-  a48=(a48/a19);
-  a69=(a70*a48);
-  a68=(a68-a69);
-  a69=arg[4]? arg[4][1] : 0;
-  a17=arg[4]? arg[4][0] : 0;
-  a50=(a25*a17);
-  a69=(a69-a50);
-  a50=(a69/a28);
-  a74=arg[4]? arg[4][2] : 0;
-  a75=(a21*a17);
-  a74=(a74-a75);
-  a69=(a29*a69);
-  a74=(a74-a69);
-  a74=(a74/a31);
-  a69=(a29*a74);
-  a50=(a50-a69);
-  a69=(a68-a50);
-  a75=(a46*a69);
-  a17=(a17/a18);
-  a76=(a21*a74);
-  a17=(a17-a76);
-  a50=(a25*a50);
-  a17=(a17-a50);
-  a12=(a12/a00);
-  a50=(a64*a48);
-  a12=(a12+a50);
-  a68=(a08*a68);
-  a12=(a12+a68);
-  a17=(a17+a12);
-  a12=(a00*a17);
-  a75=(a75-a12);
-  a48=(a48-a74);
-  a74=(a53*a48);
-  a75=(a75+a74);
-  if (res[0]!=0) res[0][9]=a75;
-  a75=(a56*a69);
-  a74=(a40*a17);
-  a75=(a75-a74);
-  a74=(a58*a48);
-  a75=(a75+a74);
-  if (res[0]!=0) res[0][10]=a75;
-  a69=(a32*a69);
-  a17=(a51*a17);
-  a69=(a69-a17);
-  a48=(a54*a48);
-  a69=(a69+a48);
-  if (res[0]!=0) res[0][11]=a69;
-  a39=(a39*a41);
-  a69=(a55*a52);
-  a39=(a39+a69);
-  a69=(a57*a15);
-  a39=(a39+a69);
-  a39=(a39+a22);
-  a39=(a30*a39);
-  a22=arg[1]? arg[1][0] : 0;
-  a57=(a57*a22);
-  a59=(a59*a34);
-  a61=(a61*a38);
-  a59=(a59+a61);
-  a59=(a05*a59);
-  a61=(a42*a34);
-  a59=(a59+a61);
-  a36=(a44*a36);
-  a59=(a59+a36);
-  a36=(a59*a41);
-  a57=(a57+a36);
-  a36=(casadi_real)2.0000000000000004e-02;
-  a36=(a36*a34);
-  a60=(a44*a60);
-  a60=(a36+a60);
-  a61=(a60*a52);
-  a57=(a57+a61);
-  a42=(a42*a34);
-  a37=(a44*a37);
-  a37=(a42+a37);
-  a34=(a37*a15);
-  a57=(a57+a34);
-  a62=(a44*a62);
-  a34=(a62*a52);
-  a61=(a37*a15);
-  a34=(a34+a61);
-  a61=(a09*a22);
-  a34=(a34+a61);
-  a34=(a57-a34);
-  a34=(a30*a34);
-  a38=(a13*a34);
-  a39=(a39+a38);
-  a38=(a08*a39);
-  a69=(a44*a26);
-  a69=(a07*a69);
-  a33=(a44*a33);
-  a33=(a11*a33);
-  a69=(a69+a33);
-  a05=(a05*a69);
-  a69=(casadi_real)1.4999999999999999e-02;
-  a69=(a69*a26);
-  a05=(a05+a69);
-  a69=(casadi_real)4.0800000000000003e-02;
-  a69=(a69*a26);
-  a05=(a05+a69);
-  a47=(a44*a47);
-  a05=(a05+a47);
-  a47=(a05*a52);
-  a59=(a59*a15);
-  a47=(a47+a59);
-  a47=(a30*a47);
-  a59=(a45*a34);
-  a47=(a47+a59);
-  a38=(a38-a47);
-  a47=(a38/a67);
-  a55=(a55*a22);
-  a05=(a05*a41);
-  a55=(a55+a05);
-  a44=(a44*a72);
-  a72=(a44*a52);
-  a55=(a55+a72);
-  a72=(a62*a15);
-  a55=(a55+a72);
-  a72=(a44*a52);
-  a05=(a60*a15);
-  a72=(a72+a05);
-  a05=(a49*a22);
-  a72=(a72+a05);
-  a72=(a55-a72);
-  a72=(a30*a72);
-  a34=(a43*a34);
-  a72=(a72-a34);
-  a34=(a64*a39);
-  a72=(a72+a34);
-  a38=(a70*a38);
-  a72=(a72-a38);
-  a72=(a72/a19);
-  a38=(a70*a72);
-  a47=(a47-a38);
-  a38=arg[4]? arg[4][4] : 0;
-  a34=arg[4]? arg[4][3] : 0;
-  a59=(a25*a34);
-  a38=(a38-a59);
-  a59=(a38/a28);
-  a69=arg[4]? arg[4][5] : 0;
-  a26=(a21*a34);
-  a69=(a69-a26);
-  a38=(a29*a38);
-  a69=(a69-a38);
-  a69=(a69/a31);
-  a38=(a29*a69);
-  a59=(a59-a38);
-  a38=(a47-a59);
-  a26=(a46*a38);
-  a34=(a34/a18);
-  a33=(a21*a69);
-  a34=(a34-a33);
-  a59=(a25*a59);
-  a34=(a34-a59);
-  a39=(a39/a00);
-  a59=(a64*a72);
-  a39=(a39+a59);
-  a47=(a08*a47);
-  a39=(a39+a47);
-  a34=(a34+a39);
-  a39=(a00*a34);
-  a26=(a26-a39);
-  a72=(a72-a69);
-  a69=(a53*a72);
-  a26=(a26+a69);
-  if (res[0]!=0) res[0][12]=a26;
-  a26=(a56*a38);
-  a69=(a40*a34);
-  a26=(a26-a69);
-  a69=(a58*a72);
-  a26=(a26+a69);
-  if (res[0]!=0) res[0][13]=a26;
-  a38=(a32*a38);
-  a34=(a51*a34);
-  a38=(a38-a34);
-  a72=(a54*a72);
-  a38=(a38+a72);
-  if (res[0]!=0) res[0][14]=a38;
-  a44=(a44*a52);
-  a38=(a60*a15);
-  a44=(a44+a38);
-  a44=(a44+a55);
-  a05=(a05-a44);
-  a05=(a30*a05);
-  a44=(a63*a22);
-  a60=(a60*a41);
-  a44=(a44+a60);
-  a60=(a36*a52);
-  a44=(a44+a60);
-  a60=(a42*a15);
-  a44=(a44+a60);
-  a60=(a42*a15);
-  a22=(a66*a22);
-  a55=(a62*a41);
-  a22=(a22+a55);
-  a60=(a60+a22);
-  a60=(a44-a60);
-  a60=(a30*a60);
-  a55=(a45*a60);
-  a05=(a05-a55);
-  a49=(a49*a41);
-  a73=(a73*a52);
-  a49=(a49+a73);
-  a63=(a63*a15);
-  a49=(a49+a63);
-  a49=(a49+a71);
-  a49=(a30*a49);
-  a71=(a13*a60);
-  a49=(a49+a71);
-  a71=(a08*a49);
-  a05=(a05+a71);
-  a67=(a05/a67);
-  a71=(a64*a49);
-  a36=(a36*a15);
-  a36=(a30*a36);
-  a60=(a43*a60);
-  a36=(a36+a60);
-  a71=(a71-a36);
-  a05=(a70*a05);
-  a71=(a71-a05);
-  a71=(a71/a19);
-  a70=(a70*a71);
-  a67=(a67-a70);
-  a70=arg[4]? arg[4][7] : 0;
-  a19=arg[4]? arg[4][6] : 0;
-  a05=(a25*a19);
-  a70=(a70-a05);
-  a28=(a70/a28);
-  a05=arg[4]? arg[4][8] : 0;
-  a36=(a21*a19);
-  a05=(a05-a36);
-  a70=(a29*a70);
-  a05=(a05-a70);
-  a05=(a05/a31);
-  a29=(a29*a05);
-  a28=(a28-a29);
-  a29=(a67-a28);
-  a31=(a46*a29);
-  a19=(a19/a18);
-  a21=(a21*a05);
-  a19=(a19-a21);
-  a25=(a25*a28);
-  a19=(a19-a25);
-  a49=(a49/a00);
-  a64=(a64*a71);
-  a49=(a49+a64);
-  a08=(a08*a67);
-  a49=(a49+a08);
-  a19=(a19+a49);
-  a49=(a00*a19);
-  a31=(a31-a49);
-  a71=(a71-a05);
-  a05=(a53*a71);
-  a31=(a31+a05);
-  if (res[0]!=0) res[0][15]=a31;
-  a31=(a56*a29);
-  a05=(a40*a19);
-  a31=(a31-a05);
-  a05=(a58*a71);
-  a31=(a31+a05);
-  if (res[0]!=0) res[0][16]=a31;
-  a29=(a32*a29);
-  a19=(a51*a19);
-  a29=(a29-a19);
-  a71=(a54*a71);
-  a29=(a29+a71);
-  if (res[0]!=0) res[0][17]=a29;
-  a29=(casadi_real)0.;
-  if (res[1]!=0) res[1][0]=a29;
-  if (res[1]!=0) res[1][1]=a29;
-  if (res[1]!=0) res[1][2]=a29;
-  a62=(a62*a52);
-  a37=(a37*a15);
-  a62=(a62+a37);
-  a62=(a62+a57);
-  a61=(a61-a62);
-  a61=(a30*a61);
-  a62=(a46/a00);
-  a09=(a09*a41);
-  a66=(a66*a52);
-  a09=(a09+a66);
-  a65=(a65*a15);
-  a09=(a09+a65);
-  a09=(a09+a35);
-  a09=(a30*a09);
-  a35=(a62*a09);
-  a61=(a61+a35);
-  a35=(a46*a62);
-  a35=(a56-a35);
-  a65=(a61/a35);
-  a66=(a62*a53);
-  a66=(a58-a66);
-  a35=(a66/a35);
-  a42=(a42*a15);
-  a42=(a42+a44);
-  a22=(a22-a42);
-  a30=(a30*a22);
-  a22=(a53/a00);
-  a42=(a22*a09);
-  a30=(a30+a42);
-  a61=(a35*a61);
-  a30=(a30-a61);
-  a61=(a53*a22);
-  a61=(a54-a61);
-  a66=(a66*a35);
-  a61=(a61-a66);
-  a30=(a30/a61);
-  a35=(a35*a30);
-  a65=(a65-a35);
-  a35=(a46*a65);
-  a09=(a09/a00);
-  a22=(a22*a30);
-  a09=(a09+a22);
-  a62=(a62*a65);
-  a09=(a09+a62);
-  a62=(a00*a09);
-  a35=(a35-a62);
-  a62=(a53*a30);
-  a35=(a35+a62);
-  if (res[1]!=0) res[1][3]=a35;
-  a35=(a56*a65);
-  a62=(a40*a09);
-  a35=(a35-a62);
-  a62=(a58*a30);
-  a35=(a35+a62);
-  if (res[1]!=0) res[1][4]=a35;
-  a65=(a32*a65);
-  a09=(a51*a09);
-  a65=(a65-a09);
-  a30=(a54*a30);
-  a65=(a65+a30);
-  if (res[1]!=0) res[1][5]=a65;
-  a65=(a00/a18);
-  a30=(a20/a18);
-  a09=(a30*a00);
-  a51=(a51-a09);
-  a09=(a24/a18);
-  a35=(a09*a20);
-  a23=(a23-a35);
-  a24=(a24*a09);
-  a27=(a27-a24);
-  a24=(a23/a27);
-  a00=(a09*a00);
-  a40=(a40-a00);
-  a00=(a24*a40);
-  a51=(a51-a00);
-  a20=(a20*a30);
-  a16=(a16-a20);
-  a23=(a23*a24);
-  a16=(a16-a23);
-  a51=(a51/a16);
-  a23=(a30*a51);
-  a65=(a65-a23);
-  a40=(a40/a27);
-  a23=(a24*a51);
-  a40=(a40-a23);
-  a23=(a09*a40);
-  a65=(a65-a23);
-  if (res[2]!=0) res[2][0]=a65;
-  a65=(a46/a18);
-  a23=(a30*a46);
-  a32=(a32-a23);
-  a46=(a09*a46);
-  a56=(a56-a46);
-  a46=(a24*a56);
-  a32=(a32-a46);
-  a32=(a32/a16);
-  a46=(a30*a32);
-  a65=(a65-a46);
-  a56=(a56/a27);
-  a46=(a24*a32);
-  a56=(a56-a46);
-  a46=(a09*a56);
-  a65=(a65-a46);
-  if (res[2]!=0) res[2][1]=a65;
-  a18=(a53/a18);
-  a65=(a30*a53);
-  a54=(a54-a65);
-  a53=(a09*a53);
-  a58=(a58-a53);
-  a53=(a24*a58);
-  a54=(a54-a53);
-  a54=(a54/a16);
-  a30=(a30*a54);
-  a18=(a18-a30);
-  a58=(a58/a27);
-  a24=(a24*a54);
-  a58=(a58-a24);
-  a09=(a09*a58);
-  a18=(a18-a09);
-  if (res[2]!=0) res[2][2]=a18;
-  if (res[2]!=0) res[2][3]=a40;
-  if (res[2]!=0) res[2][4]=a56;
-  if (res[2]!=0) res[2][5]=a58;
-  if (res[2]!=0) res[2][6]=a51;
-  if (res[2]!=0) res[2][7]=a32;
-  if (res[2]!=0) res[2][8]=a54;
-  a54=CASADI_REAL_FN(cos)(a06);
-  a32=-(casadi_real)3.9240000000000014e-01;
-  a51=(a14*a04);
-  a58=(a02*a10);
-  a51=(a51+a58);
-  a51=(a32*a51);
-  a54=(a54*a51);
-  a06=CASADI_REAL_FN(sin)(a06);
-  a51=(casadi_real)3.9240000000000014e-01;
-  a58=(a02*a04);
-  a56=(a14*a10);
-  a58=(a58-a56);
-  a58=(a51*a58);
-  a06=(a06*a58);
-  a54=(a54-a06);
-  a13=(a13*a54);
-  a13=(-a13);
-  if (res[3]!=0) res[3][0]=a13;
-  a13=CASADI_REAL_FN(cos)(a01);
-  a32=(a32*a11);
-  a11=(a04*a32);
-  a51=(a51*a07);
-  a07=(casadi_real)4.9050000000000005e-01;
-  a51=(a51+a07);
-  a07=(casadi_real)1.3341600000000002e+00;
-  a51=(a51+a07);
-  a07=(a10*a51);
-  a11=(a11-a07);
-  a13=(a13*a11);
-  a01=CASADI_REAL_FN(sin)(a01);
-  a10=(a10*a32);
-  a04=(a04*a51);
-  a10=(a10+a04);
-  a04=(casadi_real)3.5316000000000001e+00;
-  a10=(a10+a04);
-  a04=(casadi_real)2.2072499999999997e+00;
-  a10=(a10+a04);
-  a01=(a01*a10);
-  a13=(a13-a01);
-  a45=(a45*a54);
-  a13=(a13-a45);
-  if (res[3]!=0) res[3][1]=a13;
-  a13=CASADI_REAL_FN(cos)(a03);
-  a45=(a02*a32);
-  a01=(a14*a51);
-  a45=(a45-a01);
-  a13=(a13*a45);
-  a03=CASADI_REAL_FN(sin)(a03);
-  a14=(a14*a32);
-  a02=(a02*a51);
-  a14=(a14+a02);
-  a03=(a03*a14);
-  a13=(a13-a03);
-  a43=(a43*a54);
-  a13=(a13-a43);
-  if (res[3]!=0) res[3][2]=a13;
+  casadi_real **res1=res+4, *w00=w+111, *w01=w+115, *w02=w+131, *w03=w+135, *w07=w+151, *w08=w+169, *w09=w+175, *w10=w+184;
+  const casadi_real **arg1=arg+5, *wr04, *wr05, *wr06;
+  /* #0: @0 = input[0][0] */
+  casadi_copy(arg[0], 4, w00);
+  /* #1: @1 = rail_arm_mass_matrix(@0) */
+  arg1[0]=w00;
+  res1[0]=w01;
+  if (casadi_f0(arg1, res1, iw, w, 0)) return 1;
+  /* #2: @2 = input[1][0] */
+  casadi_copy(arg[1], 4, w02);
+  /* #3: @3 = rail_arm_coriolis(@0, @2) */
+  arg1[0]=w00;
+  arg1[1]=w02;
+  res1[0]=w03;
+  if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
+  /* #4: @2 = rail_arm_gravity(@0) */
+  arg1[0]=w00;
+  res1[0]=w02;
+  if (casadi_f2(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @4 = input[2][0] */
+  wr04 = arg[2] ? arg[2] : casadi_zeros;
+  /* #6: @5 = input[3][0] */
+  wr05 = arg[3] ? arg[3] : casadi_zeros;
+  /* #7: @6 = input[4][0] */
+  wr06 = arg[4] ? arg[4] : casadi_zeros;
+  /* #8: {@7, @8, @9, @10} = ideal_gains_from_parts(@1, @3, @2, @4, @5, @6) */
+  arg1[0]=w01;
+  arg1[1]=w03;
+  arg1[2]=w02;
+  arg1[3]=wr04;
+  arg1[4]=wr05;
+  arg1[5]=wr06;
+  res1[0]=w07;
+  res1[1]=w08;
+  res1[2]=w09;
+  res1[3]=w10;
+  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][0] = @7 */
+  casadi_copy(w07, 18, res[0]);
+  /* #10: output[1][0] = @8 */
+  casadi_copy(w08, 6, res[1]);
+  /* #11: output[2][0] = @9 */
+  casadi_copy(w09, 9, res[2]);
+  /* #12: output[3][0] = @10 */
+  casadi_copy(w10, 3, res[3]);
   return 0;
 }
 
@@ -21741,9 +20916,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_ideal_gains_sparsity_in(casadi_i
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
-    case 2: return casadi_s3;
-    case 3: return casadi_s3;
-    case 4: return casadi_s3;
+    case 2: return casadi_s11;
+    case 3: return casadi_s11;
+    case 4: return casadi_s11;
     default: return 0;
   }
 }
@@ -21751,9 +20926,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_ideal_gains_sparsity_in(casadi_i
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_ideal_gains_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s5;
-    case 2: return casadi_s3;
+    case 0: return casadi_s12;
+    case 1: return casadi_s13;
+    case 2: return casadi_s11;
     case 3: return casadi_s2;
     default: return 0;
   }
@@ -21761,33 +20936,33 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_ideal_gains_sparsity_out(casadi_
 
 CASADI_SYMBOL_EXPORT int rail_arm_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
-  if (sz_res) *sz_res = 4;
+  if (sz_arg) *sz_arg = 14;
+  if (sz_res) *sz_res = 9;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 187;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  if (sz_w) *sz_w = 187*sizeof(casadi_real);
   return 0;
 }
 
 /* rail_arm_reference_table:(x)->(f[30]) */
-static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
     if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s7, casadi_c0, arg[0], casadi_s6, 30, iw, w);
+        casadi_interpn(res[0], 1, casadi_c1, casadi_s15, casadi_c0, arg[0], casadi_s14, 30, iw, w);
       }
   return 0;
 }
 
 /* rail_arm_reference_values:(t)->(values[30]) */
-static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real **res1=res+1, w0, w1, w2, *w3=w+2;
   const casadi_real **arg1=arg+1;
@@ -21804,14 +20979,14 @@ static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   /* #5: @3 = rail_arm_reference_table(@0) */
   arg1[0]=(&w0);
   res1[0]=w3;
-  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f8(arg1, res1, iw, w, 0)) return 1;
   /* #6: output[0][0] = @3 */
   casadi_copy(w3, 30, res[0]);
   return 0;
 }
 
 /* rail_arm_reference_gains:(t)->(Kd[3x3],Cd[3x3],F_eta[3]) */
-static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f6(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real **res1=res+3, *rr, w0, *w1=w+35, *w2=w+65, *w3=w+74;
   const casadi_real **arg1=arg+1, *cs;
@@ -21820,7 +20995,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   /* #1: @1 = rail_arm_reference_values(@0) */
   arg1[0]=(&w0);
   res1[0]=w1;
-  if (casadi_f6(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
   /* #2: @2 = @1[:9] */
   for (rr=w2, cs=w1+0; cs!=w1+9; cs+=1) *rr++ = *cs;
   /* #3: output[0][0] = @2 */
@@ -21837,7 +21012,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_reference_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f5(arg, res, iw, w, mem);
+  return casadi_f6(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_reference_gains_checkout(void) {
@@ -21886,7 +21061,7 @@ CASADI_SYMBOL_EXPORT const char* rail_arm_reference_gains_name_out(casadi_int i)
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_reference_gains_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s8;
+    case 0: return casadi_s16;
     default: return 0;
   }
 }
@@ -21894,8 +21069,8 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_reference_gains_sparsity_in(casa
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_reference_gains_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s3;
-    case 1: return casadi_s3;
+    case 0: return casadi_s11;
+    case 1: return casadi_s11;
     case 2: return casadi_s2;
     default: return 0;
   }
@@ -21920,7 +21095,7 @@ CASADI_SYMBOL_EXPORT int rail_arm_reference_gains_work_bytes(casadi_int *sz_arg,
 }
 
 /* rail_arm_controller_init:()->(xc[8234]) */
-static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   const casadi_real *wr0;
   /* #0: @0 = [0, 0.6, -0.6, ..., -0.0042105, -0.005311, -6.76429] */
@@ -21931,7 +21106,7 @@ static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_controller_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f8(arg, res, iw, w, mem);
+  return casadi_f9(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_controller_init_checkout(void) {
@@ -21984,7 +21159,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_controller_init_sparsity_in(casa
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_controller_init_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s9;
+    case 0: return casadi_s17;
     default: return 0;
   }
 }
@@ -22008,16 +21183,16 @@ CASADI_SYMBOL_EXPORT int rail_arm_controller_init_work_bytes(casadi_int *sz_arg,
 }
 
 /* rail_arm_reference_table:(x)->(f[30]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
     if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s7, casadi_c0, arg[0], casadi_s6, 30, iw, w);
+        casadi_interpn(res[0], 1, casadi_c1, casadi_s15, casadi_c0, arg[0], casadi_s14, 30, iw, w);
       }
   return 0;
 }
 
 /* rail_arm_reference_values:(t)->(values[30]) */
-static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real **res1=res+1, w0, w1, w2, *w3=w+2;
   const casadi_real **arg1=arg+1;
@@ -22034,14 +21209,14 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   /* #5: @3 = rail_arm_reference_table(@0) */
   arg1[0]=(&w0);
   res1[0]=w3;
-  if (casadi_f11(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f12(arg1, res1, iw, w, 0)) return 1;
   /* #6: output[0][0] = @3 */
   casadi_copy(w3, 30, res[0]);
   return 0;
 }
 
 /* passive_target:(t)->(q_bd,dq_bd,ddq_bd) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2;
   a0=(casadi_real)1.0471975511965977e-01;
@@ -22060,7 +21235,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* rail_arm_basis_v:(z[9])->(S[220]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=(casadi_real)1.;
@@ -22698,7 +21873,7 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* rail_arm_basis:(z[6])->(S[210]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
   a0=(casadi_real)1.;
@@ -23445,19 +22620,19 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* rail_arm_controller_core:(xc[8234],x[8],t,tab[30])->(xc_next[8234],tau_a[3],signals[27]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i, j;
   casadi_real **res1=res+3, *rr, *w01=w+220, w02, *w03=w+223, *w04=w+226, *w05=w+229, *w06=w+232, *w07=w+241, *w09=w+244, *w10=w+253, *w11=w+262;
   casadi_real *w12=w+265, *w13=w+268, *w14=w+271, *w15=w+274, *w17=w+277, *w18=w+937, w19, w20, w21, w22, w24, *w25=w+1597;
-  casadi_real *w26=w+1608, *w27=w+1828, w28, w29, w30, *w31=w+1831, *w33=w+5611, *w34=w+9391, *w35=w+9397, *w37=w+9607, *w38=w+9613, w39;
+  casadi_real *w26=w+1608, *w27=w+1828, w28, w29, w30, *w31=w+1831, *w33=w+5611, *w34=w+9391, *w35=w+13171, *w36=w+13177, *w38=w+13387, *w39=w+13393;
   casadi_real w40, w41, w42, w43, w44, w45, w46, w47, w48, w49, w50, w51;
-  casadi_real w52, w53, *w54=w+9619, *w55=w+9637, *w56=w+13417, *w58=w+14677, *w59=w+15937, *w60=w+15943, *w61=w+17203, *w63=w+19093, *w64=w+20983, *w65=w+22873;
-  casadi_real *w67=w+23503, *w68=w+24133, *w69=w+24763, *w70=w+24765, *w71=w+24767, *w72=w+25427;
+  casadi_real w52, w53, *w54=w+13399, *w55=w+13417, *w57=w+14677, *w58=w+15937, *w59=w+17197, *w60=w+17203, *w62=w+19093, *w63=w+20983, *w64=w+22873, *w66=w+23503;
+  casadi_real *w67=w+24133, *w68=w+24763, *w69=w+25423, *w70=w+25425, *w71=w+25427;
   const casadi_int *cii;
   const casadi_real **arg1=arg+4, *cr, *cs, *ct, *wr00, *wr01, *wr03, *wr06, *wr08, *wr09, *wr10, *wr12;
-  const casadi_real *wr13, *wr14, *wr15, *wr16, *wr17, *wr18, *wr23, *wr27, *wr31, *wr32, *wr36, *wr55;
-  const casadi_real *wr56, *wr57, *wr60, *wr61, *wr62, *wr64, *wr65, *wr66, *wr68, *wr71;
+  const casadi_real *wr13, *wr14, *wr15, *wr16, *wr17, *wr18, *wr23, *wr27, *wr31, *wr32, *wr33, *wr37;
+  const casadi_real *wr55, *wr56, *wr57, *wr60, *wr61, *wr62, *wr64, *wr65, *wr66;
   /* #0: @0 = input[0][0] */
   wr00 = arg[0] ? arg[0] : casadi_zeros;
   /* #1: @1 = @0[:3] */
@@ -23547,7 +22722,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[0]=(&w20);
   res1[1]=(&w21);
   res1[2]=(&w22);
-  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f14(arg1, res1, iw, w, 0)) return 1;
   /* #41: @23 = input[1][0] */
   wr23 = arg[1] ? arg[1] : casadi_zeros;
   /* #42: @19 = @23[3] */
@@ -23564,11 +22739,11 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   for (i=0, cs=wr12; i<3; ++i) *rr++ = *cs++;
   for (i=0, cs=wr14; i<3; ++i) *rr++ = *cs++;
   /* #45: @9 = @25[0, 1, 2, 3, 4, 6, 7, 9, 10] */
-  for (cii=casadi_s10, rr=w09, cs=w25; cii!=casadi_s10+9; ++cii) *rr++ = cs[*cii];
+  for (cii=casadi_s18, rr=w09, cs=w25; cii!=casadi_s18+9; ++cii) *rr++ = cs[*cii];
   /* #46: @26 = rail_arm_basis_v(@9) */
   arg1[0]=w09;
   res1[0]=w26;
-  if (casadi_f14(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f15(arg1, res1, iw, w, 0)) return 1;
   /* #47: @15 = mac(@18,@26,@15) */
   casadi_mtimes_dense(w18, 3, 220, w26, 1, w15, 0);
   /* #48: @27 = @8[27:30] */
@@ -23663,161 +22838,167 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   if (res[0]) res[0][13] = w19;
   /* #93: @31 = [-175.291, -0.878101, 0.923161, ..., 6.9e-06, -5.9e-06, -1.98e-05] */
   wr31 = casadi_c4;
-  /* #94: @32 = @0[14:3794] */
+  /* #94: @19 = 1 */
+  w19 = (casadi_real)9.9999990000000005e-01;
+  /* #95: @32 = @0[14:3794] */
   wr32 = wr00+14;
-  /* #95: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #96: @29 = -10 */
-  w29 = -(casadi_real)10.;
-  /* #97: @33 = zeros(210x18) */
-  casadi_clear(w33, 3780);
-  /* #98: @34 = @23[:8:4;1:4] */
-  for (rr=w34, cs=wr23+0; cs!=wr23+8; cs+=4) for (ct=cs+1; ct!=cs+4; ct+=1) *rr++ = *ct;
-  /* #99: @35 = rail_arm_basis(@34) */
-  arg1[0]=w34;
-  res1[0]=w35;
-  if (casadi_f15(arg1, res1, iw, w, 0)) return 1;
-  /* #100: @34 = zeros(6x1) */
-  casadi_clear(w34, 6);
-  /* #101: @36 = 
+  /* #96: @33 = [-175.291, -0.878101, 0.923161, ..., 6.9e-06, -5.9e-06, -1.98e-05] */
+  wr33 = casadi_c4;
+  /* #97: @33 = (@32-@33) */
+  for (i=0, rr=w33, cr=wr32, cs=wr33; i<3780; ++i) (*rr++)  = ((*cr++)-(*cs++));
+  /* #98: @33 = (@19*@33) */
+  for (i=0, rr=w33, cs=w33; i<3780; ++i) (*rr++)  = (w19*(*cs++));
+  /* #99: @34 = zeros(210x18) */
+  casadi_clear(w34, 3780);
+  /* #100: @35 = @23[:8:4;1:4] */
+  for (rr=w35, cs=wr23+0; cs!=wr23+8; cs+=4) for (ct=cs+1; ct!=cs+4; ct+=1) *rr++ = *ct;
+  /* #101: @36 = rail_arm_basis(@35) */
+  arg1[0]=w35;
+  res1[0]=w36;
+  if (casadi_f16(arg1, res1, iw, w, 0)) return 1;
+  /* #102: @19 = -0.01 */
+  w19 = -(casadi_real)1.0000000000000000e-02;
+  /* #103: @35 = zeros(6x1) */
+  casadi_clear(w35, 6);
+  /* #104: @37 = 
   [[2.17679, 0, 0, 0.0158114, 0, 0], 
    [0, 2.17679, 0, 0, 0.0158114, 0], 
    [0, 0, 2.17679, 0, 0, 0.0158114], 
    [0.0158114, 0, 0, 0.0648598, 0, 0], 
    [0, 0.0158114, 0, 0, 0.0648598, 0], 
    [0, 0, 0.0158114, 0, 0, 0.0648598]] */
-  wr36 = casadi_c5;
-  /* #102: @14 = @23[:3] */
+  wr37 = casadi_c5;
+  /* #105: @14 = @23[:3] */
   wr14 = wr23+0;
-  /* #103: @12 = @23[4:7] */
+  /* #106: @12 = @23[4:7] */
   wr12 = wr23+4;
-  /* #104: @37 = vertcat(@14, @12) */
-  rr=w37;
+  /* #107: @38 = vertcat(@14, @12) */
+  rr=w38;
   for (i=0, cs=wr14; i<3; ++i) *rr++ = *cs++;
   for (i=0, cs=wr12; i<3; ++i) *rr++ = *cs++;
-  /* #105: @38 = vertcat(@1, @3) */
-  rr=w38;
+  /* #108: @39 = vertcat(@1, @3) */
+  rr=w39;
   for (i=0, cs=wr01; i<3; ++i) *rr++ = *cs++;
   for (i=0, cs=wr03; i<3; ++i) *rr++ = *cs++;
-  /* #106: @38 = (@37-@38) */
-  for (i=0, rr=w38, cr=w37, cs=w38; i<6; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #107: @34 = mac(@36,@38,@34) */
-  casadi_mtimes_dense(wr36, 6, 6, w38, 1, w34, 0);
-  /* #108: @28 = @34[3] */
-  for (rr=(&w28), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #109: @22 = @23[0] */
-  w22 = wr23[0];
-  /* #110: @28 = (@28*@22) */
+  /* #109: @39 = (@38-@39) */
+  for (i=0, rr=w39, cr=w38, cs=w39; i<6; ++i) (*rr++)  = ((*cr++)-(*cs++));
+  /* #110: @35 = mac(@37,@39,@35) */
+  casadi_mtimes_dense(wr37, 6, 6, w39, 1, w35, 0);
+  /* #111: @29 = @35[3] */
+  for (rr=(&w29), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #112: @28 = @23[0] */
+  w28 = wr23[0];
+  /* #113: @29 = (@29*@28) */
+  w29 *= w28;
+  /* #114: @28 = @35[3] */
+  for (rr=(&w28), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #115: @22 = @23[1] */
+  w22 = wr23[1];
+  /* #116: @28 = (@28*@22) */
   w28 *= w22;
-  /* #111: @22 = @34[3] */
-  for (rr=(&w22), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #112: @30 = @23[1] */
-  w30 = wr23[1];
-  /* #113: @22 = (@22*@30) */
+  /* #117: @22 = @35[3] */
+  for (rr=(&w22), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #118: @30 = @23[2] */
+  w30 = wr23[2];
+  /* #119: @22 = (@22*@30) */
   w22 *= w30;
-  /* #114: @30 = @34[3] */
-  for (rr=(&w30), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #115: @21 = @23[2] */
-  w21 = wr23[2];
-  /* #116: @30 = (@30*@21) */
+  /* #120: @30 = @35[3] */
+  for (rr=(&w30), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #121: @21 = @23[4] */
+  w21 = wr23[4];
+  /* #122: @30 = (@30*@21) */
   w30 *= w21;
-  /* #117: @21 = @34[3] */
-  for (rr=(&w21), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #118: @39 = @23[4] */
-  w39 = wr23[4];
-  /* #119: @21 = (@21*@39) */
-  w21 *= w39;
-  /* #120: @39 = @34[3] */
-  for (rr=(&w39), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #121: @40 = @23[5] */
+  /* #123: @21 = @35[3] */
+  for (rr=(&w21), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #124: @40 = @23[5] */
   w40 = wr23[5];
-  /* #122: @39 = (@39*@40) */
-  w39 *= w40;
-  /* #123: @40 = @34[3] */
-  for (rr=(&w40), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #124: @41 = @23[6] */
+  /* #125: @21 = (@21*@40) */
+  w21 *= w40;
+  /* #126: @40 = @35[3] */
+  for (rr=(&w40), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #127: @41 = @23[6] */
   w41 = wr23[6];
-  /* #125: @40 = (@40*@41) */
+  /* #128: @40 = (@40*@41) */
   w40 *= w41;
-  /* #126: @41 = @34[4] */
-  for (rr=(&w41), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #127: @42 = @23[0] */
+  /* #129: @41 = @35[4] */
+  for (rr=(&w41), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #130: @42 = @23[0] */
   w42 = wr23[0];
-  /* #128: @41 = (@41*@42) */
+  /* #131: @41 = (@41*@42) */
   w41 *= w42;
-  /* #129: @42 = @34[4] */
-  for (rr=(&w42), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #130: @43 = @23[1] */
+  /* #132: @42 = @35[4] */
+  for (rr=(&w42), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #133: @43 = @23[1] */
   w43 = wr23[1];
-  /* #131: @42 = (@42*@43) */
+  /* #134: @42 = (@42*@43) */
   w42 *= w43;
-  /* #132: @43 = @34[4] */
-  for (rr=(&w43), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #133: @44 = @23[2] */
+  /* #135: @43 = @35[4] */
+  for (rr=(&w43), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #136: @44 = @23[2] */
   w44 = wr23[2];
-  /* #134: @43 = (@43*@44) */
+  /* #137: @43 = (@43*@44) */
   w43 *= w44;
-  /* #135: @44 = @34[4] */
-  for (rr=(&w44), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #136: @45 = @23[4] */
+  /* #138: @44 = @35[4] */
+  for (rr=(&w44), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #139: @45 = @23[4] */
   w45 = wr23[4];
-  /* #137: @44 = (@44*@45) */
+  /* #140: @44 = (@44*@45) */
   w44 *= w45;
-  /* #138: @45 = @34[4] */
-  for (rr=(&w45), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #139: @46 = @23[5] */
+  /* #141: @45 = @35[4] */
+  for (rr=(&w45), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #142: @46 = @23[5] */
   w46 = wr23[5];
-  /* #140: @45 = (@45*@46) */
+  /* #143: @45 = (@45*@46) */
   w45 *= w46;
-  /* #141: @46 = @34[4] */
-  for (rr=(&w46), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #142: @47 = @23[6] */
+  /* #144: @46 = @35[4] */
+  for (rr=(&w46), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #145: @47 = @23[6] */
   w47 = wr23[6];
-  /* #143: @46 = (@46*@47) */
+  /* #146: @46 = (@46*@47) */
   w46 *= w47;
-  /* #144: @47 = @34[5] */
-  for (rr=(&w47), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #145: @48 = @23[0] */
+  /* #147: @47 = @35[5] */
+  for (rr=(&w47), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #148: @48 = @23[0] */
   w48 = wr23[0];
-  /* #146: @47 = (@47*@48) */
+  /* #149: @47 = (@47*@48) */
   w47 *= w48;
-  /* #147: @48 = @34[5] */
-  for (rr=(&w48), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #148: @49 = @23[1] */
+  /* #150: @48 = @35[5] */
+  for (rr=(&w48), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #151: @49 = @23[1] */
   w49 = wr23[1];
-  /* #149: @48 = (@48*@49) */
+  /* #152: @48 = (@48*@49) */
   w48 *= w49;
-  /* #150: @49 = @34[5] */
-  for (rr=(&w49), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #151: @50 = @23[2] */
+  /* #153: @49 = @35[5] */
+  for (rr=(&w49), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #154: @50 = @23[2] */
   w50 = wr23[2];
-  /* #152: @49 = (@49*@50) */
+  /* #155: @49 = (@49*@50) */
   w49 *= w50;
-  /* #153: @50 = @34[5] */
-  for (rr=(&w50), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #154: @51 = @23[4] */
+  /* #156: @50 = @35[5] */
+  for (rr=(&w50), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #157: @51 = @23[4] */
   w51 = wr23[4];
-  /* #155: @50 = (@50*@51) */
+  /* #158: @50 = (@50*@51) */
   w50 *= w51;
-  /* #156: @51 = @34[5] */
-  for (rr=(&w51), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #157: @52 = @23[5] */
+  /* #159: @51 = @35[5] */
+  for (rr=(&w51), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #160: @52 = @23[5] */
   w52 = wr23[5];
-  /* #158: @51 = (@51*@52) */
+  /* #161: @51 = (@51*@52) */
   w51 *= w52;
-  /* #159: @52 = @34[5] */
-  for (rr=(&w52), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #160: @53 = @23[6] */
+  /* #162: @52 = @35[5] */
+  for (rr=(&w52), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #163: @53 = @23[6] */
   w53 = wr23[6];
-  /* #161: @52 = (@52*@53) */
+  /* #164: @52 = (@52*@53) */
   w52 *= w53;
-  /* #162: @54 = vertcat(@28, @22, @30, @21, @39, @40, @41, @42, @43, @44, @45, @46, @47, @48, @49, @50, @51, @52) */
+  /* #165: @54 = vertcat(@29, @28, @22, @30, @21, @40, @41, @42, @43, @44, @45, @46, @47, @48, @49, @50, @51, @52) */
   rr=w54;
+  *rr++ = w29;
   *rr++ = w28;
   *rr++ = w22;
   *rr++ = w30;
   *rr++ = w21;
-  *rr++ = w39;
   *rr++ = w40;
   *rr++ = w41;
   *rr++ = w42;
@@ -23831,546 +23012,488 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
   *rr++ = w50;
   *rr++ = w51;
   *rr++ = w52;
-  /* #163: @28 = dot(@38, @34) */
-  w28 = casadi_dot(6, w38, w34);
-  /* #164: @54 = (@54*@28) */
-  for (i=0, rr=w54; i<18; ++i) (*rr++) *= w28;
-  /* #165: @54 = @54' */
-  /* #166: @33 = mac(@35,@54,@33) */
-  casadi_mtimes_dense(w35, 210, 1, w54, 18, w33, 0);
-  /* #167: @33 = vec(@33) */
-  /* #168: @33 = (@29*@33) */
-  for (i=0, rr=w33, cs=w33; i<3780; ++i) (*rr++)  = (w29*(*cs++));
-  /* #169: @29 = 0.0001 */
-  w29 = (casadi_real)1.0000000000000000e-04;
-  /* #170: @55 = [-175.291, -0.878101, 0.923161, ..., 6.9e-06, -5.9e-06, -1.98e-05] */
-  wr55 = casadi_c4;
-  /* #171: @55 = (@32-@55) */
-  for (i=0, rr=w55, cr=wr32, cs=wr55; i<3780; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #172: @55 = (@29*@55) */
-  for (i=0, rr=w55, cs=w55; i<3780; ++i) (*rr++)  = (w29*(*cs++));
-  /* #173: @33 = (@33-@55) */
-  for (i=0, rr=w33, cs=w55; i<3780; ++i) (*rr++) -= (*cs++);
-  /* #174: @33 = (@19*@33) */
-  for (i=0, rr=w33, cs=w33; i<3780; ++i) (*rr++)  = (w19*(*cs++));
-  /* #175: @33 = (@32+@33) */
-  for (i=0, rr=w33, cr=wr32, cs=w33; i<3780; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #176: @55 = [-175.291, -0.878101, 0.923161, ..., 6.9e-06, -5.9e-06, -1.98e-05] */
-  wr55 = casadi_c4;
-  /* #177: @33 = (@33-@55) */
-  for (i=0, rr=w33, cs=wr55; i<3780; ++i) (*rr++) -= (*cs++);
-  /* #178: @19 = 191.478 */
+  /* #166: @29 = dot(@39, @35) */
+  w29 = casadi_dot(6, w39, w35);
+  /* #167: @54 = (@54*@29) */
+  for (i=0, rr=w54; i<18; ++i) (*rr++) *= w29;
+  /* #168: @54 = (@19*@54) */
+  for (i=0, rr=w54, cs=w54; i<18; ++i) (*rr++)  = (w19*(*cs++));
+  /* #169: @54 = @54' */
+  /* #170: @34 = mac(@36,@54,@34) */
+  casadi_mtimes_dense(w36, 210, 1, w54, 18, w34, 0);
+  /* #171: @34 = vec(@34) */
+  /* #172: @33 = (@33+@34) */
+  for (i=0, rr=w33, cs=w34; i<3780; ++i) (*rr++) += (*cs++);
+  /* #173: @19 = 191.478 */
   w19 = (casadi_real)1.9147831717446999e+02;
-  /* #179: @29 = 191.478 */
-  w29 = (casadi_real)1.9147831717446999e+02;
-  /* #180: @22 = ||@33||_F */
+  /* #174: @28 = 191.478 */
+  w28 = (casadi_real)1.9147831717446999e+02;
+  /* #175: @22 = ||@33||_F */
   w22 = casadi_norm_2(3780, w33);
-  /* #181: @29 = fmax(@29,@22) */
-  w29  = casadi_fmax(w29,w22);
-  /* #182: @19 = (@19/@29) */
-  w19 /= w29;
-  /* #183: @33 = (@33*@19) */
+  /* #176: @28 = fmax(@28,@22) */
+  w28  = casadi_fmax(w28,w22);
+  /* #177: @19 = (@19/@28) */
+  w19 /= w28;
+  /* #178: @33 = (@33*@19) */
   for (i=0, rr=w33; i<3780; ++i) (*rr++) *= w19;
-  /* #184: @31 = (@31+@33) */
+  /* #179: @31 = (@31+@33) */
   for (i=0, rr=w31, cr=wr31, cs=w33; i<3780; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #185: output[0][6] = @31 */
+  /* #180: output[0][6] = @31 */
   if (res[0]) casadi_copy(w31, 3780, res[0]+14);
-  /* #186: @56 = [0, 0, 0, ..., 5.45077e-06, -2.80462e-06, -8.30587e-06] */
-  wr56 = casadi_c6;
-  /* #187: @57 = @0[3794:5054] */
-  wr57 = wr00+3794;
-  /* #188: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #189: @29 = -10 */
-  w29 = -(casadi_real)10.;
-  /* #190: @58 = zeros(210x6) */
+  /* #181: @55 = [0, 0, 0, ..., 5.45077e-06, -2.80462e-06, -8.30587e-06] */
+  wr55 = casadi_c6;
+  /* #182: @19 = 1 */
+  w19 = (casadi_real)9.9999990000000005e-01;
+  /* #183: @56 = @0[3794:5054] */
+  wr56 = wr00+3794;
+  /* #184: @57 = [0, 0, 0, ..., 5.45077e-06, -2.80462e-06, -8.30587e-06] */
+  wr57 = casadi_c6;
+  /* #185: @57 = (@56-@57) */
+  for (i=0, rr=w57, cr=wr56, cs=wr57; i<1260; ++i) (*rr++)  = ((*cr++)-(*cs++));
+  /* #186: @57 = (@19*@57) */
+  for (i=0, rr=w57, cs=w57; i<1260; ++i) (*rr++)  = (w19*(*cs++));
+  /* #187: @58 = zeros(210x6) */
   casadi_clear(w58, 1260);
-  /* #191: @22 = @34[3] */
-  for (rr=(&w22), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #192: @30 = @23[3] */
-  w30 = wr23[3];
-  /* #193: @22 = (@22*@30) */
+  /* #188: @19 = -0.01 */
+  w19 = -(casadi_real)1.0000000000000000e-02;
+  /* #189: @28 = @35[3] */
+  for (rr=(&w28), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #190: @22 = @23[3] */
+  w22 = wr23[3];
+  /* #191: @28 = (@28*@22) */
+  w28 *= w22;
+  /* #192: @22 = @35[3] */
+  for (rr=(&w22), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #193: @30 = @23[7] */
+  w30 = wr23[7];
+  /* #194: @22 = (@22*@30) */
   w22 *= w30;
-  /* #194: @30 = @34[3] */
-  for (rr=(&w30), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #195: @21 = @23[7] */
-  w21 = wr23[7];
-  /* #196: @30 = (@30*@21) */
+  /* #195: @30 = @35[4] */
+  for (rr=(&w30), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #196: @21 = @23[3] */
+  w21 = wr23[3];
+  /* #197: @30 = (@30*@21) */
   w30 *= w21;
-  /* #197: @21 = @34[4] */
-  for (rr=(&w21), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #198: @39 = @23[3] */
-  w39 = wr23[3];
-  /* #199: @21 = (@21*@39) */
-  w21 *= w39;
-  /* #200: @39 = @34[4] */
-  for (rr=(&w39), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #201: @40 = @23[7] */
+  /* #198: @21 = @35[4] */
+  for (rr=(&w21), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #199: @40 = @23[7] */
   w40 = wr23[7];
-  /* #202: @39 = (@39*@40) */
-  w39 *= w40;
-  /* #203: @40 = @34[5] */
-  for (rr=(&w40), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #204: @41 = @23[3] */
+  /* #200: @21 = (@21*@40) */
+  w21 *= w40;
+  /* #201: @40 = @35[5] */
+  for (rr=(&w40), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #202: @41 = @23[3] */
   w41 = wr23[3];
-  /* #205: @40 = (@40*@41) */
+  /* #203: @40 = (@40*@41) */
   w40 *= w41;
-  /* #206: @41 = @34[5] */
-  for (rr=(&w41), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #207: @42 = @23[7] */
+  /* #204: @41 = @35[5] */
+  for (rr=(&w41), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #205: @42 = @23[7] */
   w42 = wr23[7];
-  /* #208: @41 = (@41*@42) */
+  /* #206: @41 = (@41*@42) */
   w41 *= w42;
-  /* #209: @59 = vertcat(@22, @30, @21, @39, @40, @41) */
+  /* #207: @59 = vertcat(@28, @22, @30, @21, @40, @41) */
   rr=w59;
+  *rr++ = w28;
   *rr++ = w22;
   *rr++ = w30;
   *rr++ = w21;
-  *rr++ = w39;
   *rr++ = w40;
   *rr++ = w41;
-  /* #210: @59 = (@59*@28) */
-  for (i=0, rr=w59; i<6; ++i) (*rr++) *= w28;
-  /* #211: @59 = @59' */
-  /* #212: @58 = mac(@35,@59,@58) */
-  casadi_mtimes_dense(w35, 210, 1, w59, 6, w58, 0);
-  /* #213: @58 = vec(@58) */
-  /* #214: @58 = (@29*@58) */
-  for (i=0, rr=w58, cs=w58; i<1260; ++i) (*rr++)  = (w29*(*cs++));
-  /* #215: @29 = 0.0001 */
-  w29 = (casadi_real)1.0000000000000000e-04;
-  /* #216: @60 = [0, 0, 0, ..., 5.45077e-06, -2.80462e-06, -8.30587e-06] */
-  wr60 = casadi_c6;
-  /* #217: @60 = (@57-@60) */
-  for (i=0, rr=w60, cr=wr57, cs=wr60; i<1260; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #218: @60 = (@29*@60) */
-  for (i=0, rr=w60, cs=w60; i<1260; ++i) (*rr++)  = (w29*(*cs++));
-  /* #219: @58 = (@58-@60) */
-  for (i=0, rr=w58, cs=w60; i<1260; ++i) (*rr++) -= (*cs++);
-  /* #220: @58 = (@19*@58) */
-  for (i=0, rr=w58, cs=w58; i<1260; ++i) (*rr++)  = (w19*(*cs++));
-  /* #221: @58 = (@57+@58) */
-  for (i=0, rr=w58, cr=wr57, cs=w58; i<1260; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #222: @60 = [0, 0, 0, ..., 5.45077e-06, -2.80462e-06, -8.30587e-06] */
-  wr60 = casadi_c6;
-  /* #223: @58 = (@58-@60) */
-  for (i=0, rr=w58, cs=wr60; i<1260; ++i) (*rr++) -= (*cs++);
-  /* #224: @19 = 100 */
+  /* #208: @59 = (@59*@29) */
+  for (i=0, rr=w59; i<6; ++i) (*rr++) *= w29;
+  /* #209: @59 = (@19*@59) */
+  for (i=0, rr=w59, cs=w59; i<6; ++i) (*rr++)  = (w19*(*cs++));
+  /* #210: @59 = @59' */
+  /* #211: @58 = mac(@36,@59,@58) */
+  casadi_mtimes_dense(w36, 210, 1, w59, 6, w58, 0);
+  /* #212: @58 = vec(@58) */
+  /* #213: @57 = (@57+@58) */
+  for (i=0, rr=w57, cs=w58; i<1260; ++i) (*rr++) += (*cs++);
+  /* #214: @19 = 100 */
   w19 = (casadi_real)100.;
-  /* #225: @29 = 100 */
-  w29 = (casadi_real)100.;
-  /* #226: @22 = ||@58||_F */
-  w22 = casadi_norm_2(1260, w58);
-  /* #227: @29 = fmax(@29,@22) */
-  w29  = casadi_fmax(w29,w22);
-  /* #228: @19 = (@19/@29) */
-  w19 /= w29;
-  /* #229: @58 = (@58*@19) */
-  for (i=0, rr=w58; i<1260; ++i) (*rr++) *= w19;
-  /* #230: @56 = (@56+@58) */
-  for (i=0, rr=w56, cr=wr56, cs=w58; i<1260; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #231: output[0][7] = @56 */
-  if (res[0]) casadi_copy(w56, 1260, res[0]+3794);
-  /* #232: @61 = [5.5432, 0.027768, -0.0291929, ..., 1.19e-07, 2.83e-07, 1.296e-06] */
-  wr61 = casadi_c7;
-  /* #233: @62 = @0[5054:6944] */
-  wr62 = wr00+5054;
-  /* #234: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #235: @29 = -10 */
-  w29 = -(casadi_real)10.;
-  /* #236: @63 = zeros(210x9) */
+  /* #215: @28 = 100 */
+  w28 = (casadi_real)100.;
+  /* #216: @22 = ||@57||_F */
+  w22 = casadi_norm_2(1260, w57);
+  /* #217: @28 = fmax(@28,@22) */
+  w28  = casadi_fmax(w28,w22);
+  /* #218: @19 = (@19/@28) */
+  w19 /= w28;
+  /* #219: @57 = (@57*@19) */
+  for (i=0, rr=w57; i<1260; ++i) (*rr++) *= w19;
+  /* #220: @55 = (@55+@57) */
+  for (i=0, rr=w55, cr=wr55, cs=w57; i<1260; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #221: output[0][7] = @55 */
+  if (res[0]) casadi_copy(w55, 1260, res[0]+3794);
+  /* #222: @60 = [5.5432, 0.027768, -0.0291929, ..., 1.19e-07, 2.83e-07, 1.296e-06] */
+  wr60 = casadi_c7;
+  /* #223: @19 = 1 */
+  w19 = (casadi_real)9.9999990000000005e-01;
+  /* #224: @61 = @0[5054:6944] */
+  wr61 = wr00+5054;
+  /* #225: @62 = [5.5432, 0.027768, -0.0291929, ..., 1.19e-07, 2.83e-07, 1.296e-06] */
+  wr62 = casadi_c7;
+  /* #226: @62 = (@61-@62) */
+  for (i=0, rr=w62, cr=wr61, cs=wr62; i<1890; ++i) (*rr++)  = ((*cr++)-(*cs++));
+  /* #227: @62 = (@19*@62) */
+  for (i=0, rr=w62, cs=w62; i<1890; ++i) (*rr++)  = (w19*(*cs++));
+  /* #228: @63 = zeros(210x9) */
   casadi_clear(w63, 1890);
-  /* #237: @22 = @34[3] */
-  for (rr=(&w22), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #238: @30 = @11[0] */
-  for (rr=(&w30), cs=w11+0; cs!=w11+1; cs+=1) *rr++ = *cs;
-  /* #239: @22 = (@22*@30) */
+  /* #229: @19 = -0.01 */
+  w19 = -(casadi_real)1.0000000000000000e-02;
+  /* #230: @28 = @35[3] */
+  for (rr=(&w28), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #231: @22 = @11[0] */
+  for (rr=(&w22), cs=w11+0; cs!=w11+1; cs+=1) *rr++ = *cs;
+  /* #232: @28 = (@28*@22) */
+  w28 *= w22;
+  /* #233: @22 = @35[3] */
+  for (rr=(&w22), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #234: @30 = @11[1] */
+  for (rr=(&w30), cs=w11+1; cs!=w11+2; cs+=1) *rr++ = *cs;
+  /* #235: @22 = (@22*@30) */
   w22 *= w30;
-  /* #240: @30 = @34[3] */
-  for (rr=(&w30), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #241: @21 = @11[1] */
-  for (rr=(&w21), cs=w11+1; cs!=w11+2; cs+=1) *rr++ = *cs;
-  /* #242: @30 = (@30*@21) */
+  /* #236: @30 = @35[3] */
+  for (rr=(&w30), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #237: @21 = @11[2] */
+  for (rr=(&w21), cs=w11+2; cs!=w11+3; cs+=1) *rr++ = *cs;
+  /* #238: @30 = (@30*@21) */
   w30 *= w21;
-  /* #243: @21 = @34[3] */
-  for (rr=(&w21), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #244: @39 = @11[2] */
-  for (rr=(&w39), cs=w11+2; cs!=w11+3; cs+=1) *rr++ = *cs;
-  /* #245: @21 = (@21*@39) */
-  w21 *= w39;
-  /* #246: @39 = @34[4] */
-  for (rr=(&w39), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #247: @40 = @11[0] */
+  /* #239: @21 = @35[4] */
+  for (rr=(&w21), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #240: @40 = @11[0] */
   for (rr=(&w40), cs=w11+0; cs!=w11+1; cs+=1) *rr++ = *cs;
-  /* #248: @39 = (@39*@40) */
-  w39 *= w40;
-  /* #249: @40 = @34[4] */
-  for (rr=(&w40), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #250: @41 = @11[1] */
+  /* #241: @21 = (@21*@40) */
+  w21 *= w40;
+  /* #242: @40 = @35[4] */
+  for (rr=(&w40), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #243: @41 = @11[1] */
   for (rr=(&w41), cs=w11+1; cs!=w11+2; cs+=1) *rr++ = *cs;
-  /* #251: @40 = (@40*@41) */
+  /* #244: @40 = (@40*@41) */
   w40 *= w41;
-  /* #252: @41 = @34[4] */
-  for (rr=(&w41), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #253: @42 = @11[2] */
+  /* #245: @41 = @35[4] */
+  for (rr=(&w41), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #246: @42 = @11[2] */
   for (rr=(&w42), cs=w11+2; cs!=w11+3; cs+=1) *rr++ = *cs;
-  /* #254: @41 = (@41*@42) */
+  /* #247: @41 = (@41*@42) */
   w41 *= w42;
-  /* #255: @42 = @34[5] */
-  for (rr=(&w42), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #256: @43 = @11[0] */
+  /* #248: @42 = @35[5] */
+  for (rr=(&w42), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #249: @43 = @11[0] */
   for (rr=(&w43), cs=w11+0; cs!=w11+1; cs+=1) *rr++ = *cs;
-  /* #257: @42 = (@42*@43) */
+  /* #250: @42 = (@42*@43) */
   w42 *= w43;
-  /* #258: @43 = @34[5] */
-  for (rr=(&w43), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #259: @44 = @11[1] */
+  /* #251: @43 = @35[5] */
+  for (rr=(&w43), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #252: @44 = @11[1] */
   for (rr=(&w44), cs=w11+1; cs!=w11+2; cs+=1) *rr++ = *cs;
-  /* #260: @43 = (@43*@44) */
+  /* #253: @43 = (@43*@44) */
   w43 *= w44;
-  /* #261: @44 = @34[5] */
-  for (rr=(&w44), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #262: @45 = @11[2] */
+  /* #254: @44 = @35[5] */
+  for (rr=(&w44), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #255: @45 = @11[2] */
   for (rr=(&w45), cs=w11+2; cs!=w11+3; cs+=1) *rr++ = *cs;
-  /* #263: @44 = (@44*@45) */
+  /* #256: @44 = (@44*@45) */
   w44 *= w45;
-  /* #264: @6 = vertcat(@22, @30, @21, @39, @40, @41, @42, @43, @44) */
+  /* #257: @6 = vertcat(@28, @22, @30, @21, @40, @41, @42, @43, @44) */
   rr=w06;
+  *rr++ = w28;
   *rr++ = w22;
   *rr++ = w30;
   *rr++ = w21;
-  *rr++ = w39;
   *rr++ = w40;
   *rr++ = w41;
   *rr++ = w42;
   *rr++ = w43;
   *rr++ = w44;
-  /* #265: @6 = (@6*@28) */
-  for (i=0, rr=w06; i<9; ++i) (*rr++) *= w28;
-  /* #266: @6 = @6' */
-  /* #267: @63 = mac(@35,@6,@63) */
-  casadi_mtimes_dense(w35, 210, 1, w06, 9, w63, 0);
-  /* #268: @63 = vec(@63) */
-  /* #269: @63 = (@29*@63) */
-  for (i=0, rr=w63, cs=w63; i<1890; ++i) (*rr++)  = (w29*(*cs++));
-  /* #270: @29 = 0.0001 */
-  w29 = (casadi_real)1.0000000000000000e-04;
-  /* #271: @64 = [5.5432, 0.027768, -0.0291929, ..., 1.19e-07, 2.83e-07, 1.296e-06] */
-  wr64 = casadi_c7;
-  /* #272: @64 = (@62-@64) */
-  for (i=0, rr=w64, cr=wr62, cs=wr64; i<1890; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #273: @64 = (@29*@64) */
-  for (i=0, rr=w64, cs=w64; i<1890; ++i) (*rr++)  = (w29*(*cs++));
-  /* #274: @63 = (@63-@64) */
-  for (i=0, rr=w63, cs=w64; i<1890; ++i) (*rr++) -= (*cs++);
-  /* #275: @63 = (@19*@63) */
-  for (i=0, rr=w63, cs=w63; i<1890; ++i) (*rr++)  = (w19*(*cs++));
-  /* #276: @63 = (@62+@63) */
-  for (i=0, rr=w63, cr=wr62, cs=w63; i<1890; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #277: @64 = [5.5432, 0.027768, -0.0291929, ..., 1.19e-07, 2.83e-07, 1.296e-06] */
-  wr64 = casadi_c7;
-  /* #278: @63 = (@63-@64) */
-  for (i=0, rr=w63, cs=wr64; i<1890; ++i) (*rr++) -= (*cs++);
-  /* #279: @19 = 100 */
+  /* #258: @6 = (@6*@29) */
+  for (i=0, rr=w06; i<9; ++i) (*rr++) *= w29;
+  /* #259: @6 = (@19*@6) */
+  for (i=0, rr=w06, cs=w06; i<9; ++i) (*rr++)  = (w19*(*cs++));
+  /* #260: @6 = @6' */
+  /* #261: @63 = mac(@36,@6,@63) */
+  casadi_mtimes_dense(w36, 210, 1, w06, 9, w63, 0);
+  /* #262: @63 = vec(@63) */
+  /* #263: @62 = (@62+@63) */
+  for (i=0, rr=w62, cs=w63; i<1890; ++i) (*rr++) += (*cs++);
+  /* #264: @19 = 100 */
   w19 = (casadi_real)100.;
-  /* #280: @29 = 100 */
-  w29 = (casadi_real)100.;
-  /* #281: @22 = ||@63||_F */
-  w22 = casadi_norm_2(1890, w63);
-  /* #282: @29 = fmax(@29,@22) */
-  w29  = casadi_fmax(w29,w22);
-  /* #283: @19 = (@19/@29) */
-  w19 /= w29;
-  /* #284: @63 = (@63*@19) */
-  for (i=0, rr=w63; i<1890; ++i) (*rr++) *= w19;
-  /* #285: @61 = (@61+@63) */
-  for (i=0, rr=w61, cr=wr61, cs=w63; i<1890; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #286: output[0][8] = @61 */
-  if (res[0]) casadi_copy(w61, 1890, res[0]+5054);
-  /* #287: @65 = [-0.00084551, 2.08219, 2.06586, 0.611605, -0.00388132, -0.00439873, -0.00587477, 0.109569, 0.00909432, 0.0751536, 0.0379227, -0.0012882, 0.0410896, -0.114467, 0.0368236, 0.0139254, -0.0358189, -0.00750629, -0.0140217, -0.011537, 0.00487506, -0.0029492, -0.00314722, 0.00357108, 0.0101408, -0.0018328, -0.0152693, -0.00217703, -1.6896, -5.59182, -1.6943, -0.0500798, 0.0024799, -0.0648268, -5.56949, -2.97106, 0.0673167, -0.00611454, 0.0880501, -0.586795, 0.0339388, -0.0207581, 0.00125842, -0.0245528, 0.0163296, -0.0190823, 0.00331756, 0.0119921, 0.0227228, -1.66745, -1.40193, 0.0701053, -0.100112, 0.0217943, -0.652774, -0.0253672, 0.002263, -0.0143044, -0.038643, 0.0301282, 0.0328943, -0.00500578, -0.0644132, 0.0118381, 0.141055, -2.9593e-05, 0.000181822, 0.00199173, 0.00172498, -0.000521442, -0.000478869, -0.00444411, 0.0033213, -0.0014665, 0.00155949, -0.00364824, -0.00212276, -0.000854535, 0.00150635, 0.00118335, 0.00242317, -0.000232531, 0.00121511, -0.000843294, -2.30176, -6.32753, -2.42047, -0.0309732, -0.0369346, 0.0977988, 0.0248885, -2.54263, -0.186837, -0.101347, 0.10513, -0.476327, -0.0380198, 0.0492717, 0.01972, 0.0507742, 0.000222756, 0.00590491, -0.0240494, -0.0310693, 0.0265561, 6.2705, 2.65327, -0.0986606, -0.10327, 0.191409, 0.00746781, 0.00766502, 0.0507725, 0.0440757, 0.0382065, 0.0407834, -0.0322934, -0.0422557, -0.0289139, 0.103999, 0.0120929, 0.00459143, 0.00418965, -0.000511856, 0.00658718, 0.00143053, -0.00359003, 0.00105833, -0.0117395, 0.00306793, 0.000932446, 0.00176091, 0.00934663, -0.00718862, -0.00514674, -0.00180032, -0.0105024, -6.3893e-05, -0.00265672, 0.00541972, 2.24338, 2.65595, 0.0280243, -0.11986, 0.0690477, 0.397531, -0.0296114, 0.0285759, 0.00536498, -0.028383, 0.0542932, 0.0269442, -0.0280647, -0.0932623, 0.0637842, 0.00241925, 0.0044551, 0.00441154, 0.00439312, 0.0108761, 0.000264272, -0.00427904, -0.0100522, -0.00314909, -0.000342905, 0.00431369, -0.00711692, 0.00371018, -0.0089801, -0.00116449, 0.0014784, -0.0047746, -0.000599003, -0.000419519, 0.00297712, -0.000444463, -0.000190589, 6.9328e-05, -0.000642141, -0.000142916, -3.7614e-05, 0.00110148, 0.000758297, 0.000499821, -0.000315139, -0.000315956, -0.000313187, 0.00020814, 9.6891e-05, -0.000234746, -0.000478656, -0.000448736, -0.000683131, 0.000199192, -0.00071682, 0.000240846, -0.00197331, -0.00106399, 0.000253512, 0.000396812, -0.000699675, 2.0203e-05, 0.0011138, -0.000234823, 0.000927815, 0.000236916, -0.000724645, -4.8894e-05, 0.000995873, 3.6689e-05, -0.074282, -9.05927, -1.53369, 0.338203, -0.00198363, -0.00194329, -0.000692427, -1.44832, 0.207604, 0.0388756, 0.0121503, 0.00233004, 0.00670653, -0.0823801, 0.0514112, 0.000479404, -0.0139313, 0.00213085, -0.00820296, -0.00305226, -0.000570087, -0.00625878, -0.000327021, -0.00224339, -0.000366748, -0.000185453, -0.00482031, 0.00411799, 1.18886, 0.787117, -0.306421, -0.0179495, -0.0105486, -0.0187644, 0.818159, -0.664695, 0.0168079, -0.0108353, -0.00678208, -0.20071, 0.0137822, -0.00343479, 0.010908, -0.0170458, 0.0132611, -0.00149712, -0.0112017, 0.00903587, -0.00978464, -0.191392, -0.461385, 0.0127629, -0.0453509, 0.0013359, -0.334545, -0.00162938, -0.00681138, -0.020871, -0.0179396, 0.000809784, -0.00289738, -0.0119051, -0.0148519, 0.011091, 0.0886445, 0.000895019, 0.000123108, 0.000805177, 0.000953928, 0.000800575, -0.000401489, -0.00197114, 0.00114189, 0.000744633, 0.00110292, -0.00124597, -0.00093023, -0.000740564, 0.000172424, 0.000648151, 0.00104305, 0.00104576, -9.048e-05, 0.000880702, 1.0528, 1.29773, -0.31165, -0.00651051, 0.00491573, 0.0330514, -0.56265, -0.802484, -0.051335, -0.0107126, 0.048772, -0.196285, -0.0186047, 0.018037, -0.00739385, 0.0250189, -0.00899051, 0.00223228, 0.0131054, -0.0119293, 0.0221081, -0.944955, 0.0359698, -0.0269136, -0.0222671, 0.03233, -0.28622, -0.00319013, 0.0283412, 0.0136087, 0.00718707, 0.0144131, -2.0898e-05, -0.00258304, 0.00051186, 0.0179942, 0.0464951, 0.000547755, 0.000837129, -0.00136698, 0.000593053, -0.00040203, -0.00136407, 0.000527022, -0.00353888, -0.000838737, 0.000337854, 0.000298386, 0.00174178, -0.0011378, -0.000896603, -0.000794341, -0.00356531, -0.00148145, -0.00153084, 3.3671e-05, 0.774341, 0.690574, 0.00476471, -0.0477547, 0.00795344, -0.106415, -0.00370402, 0.00539294, -0.0187278, -0.0183559, 0.00692037, -0.00382806, -0.0166178, -0.0172698, 0.0222089, 0.0859862, 0.00277796, 0.00096084, 0.000600404, 0.00308137, 0.0016909, -0.00222963, -0.00436443, -0.000634731, 0.00118348, 0.00284791, -0.00269539, -0.000819369, -0.00277972, -0.000359955, 0.000870177, -0.00102528, 0.00111909, -0.00199266, 0.00221853, 0.0329048, -3.8881e-05, 0.000185863, -0.000283341, -0.000292015, 5.3e-08, 0.0004089, 0.000504565, 0.000179421, -0.000100182, -6.7147e-05, -0.000284909, 0.000272734, 5.0329e-05, -8.9867e-05, -0.000163567, -0.000195384, -0.000266508, 4.9904e-05, -0.00020339, 0.000335617, -0.000591086, -0.000296944, 0.000254907, 0.000222255, -0.00034826, 1.0782e-05, 0.000371769, -0.000217855, 0.000174818, -5.4545e-05, -0.000265209, 0.000148897, 0.000427904, 5.962e-06, -3.934e-05, -2.07099, -2.06211, 0.153105, -0.00191027, -0.000545173, -0.000368086, -0.0887638, 0.00256826, 0.0107137, 0.00871795, -0.00226554, 0.00058027, 0.0891761, 0.00570476, -0.00530631, -0.00670191, -0.00224348, -0.00276779, -0.000668958, -0.000685243, -0.00198907, -0.00070964, -0.000546157, 0.000541987, -0.000188821, -0.0017421, 0.000227424, 0.254493, 1.32623, -0.116606, -0.0111065, 0.00411438, -0.000762498, 1.32172, -0.175603, 0.0207231, -0.0057866, -0.00020209, -0.0694911, 0.00395408, 0.00123467, 0.00385283, -0.00687997, 0.00346706, -0.00288276, -0.0034478, 0.00377897, -0.000455124, 0.250965, -0.0738249, -0.00282868, -0.0218212, -0.00717524, -0.0825913, 0.000591167, -0.00247815, -0.00617346, -0.0101974, 0.00025335, -7.7717e-05, -0.00443074, -0.0047964, 0.000671082, 0.0362574, 0.000142112, -0.000200639, 0.000246682, 0.000170175, 0.000154975, -5.4851e-05, -0.000892599, 0.000353417, 0.000366526, 0.000393144, -0.000442273, -0.000603656, -0.000210007, -8.6792e-05, 0.000215405, 0.000503213, 0.00030355, -0.000133704, 0.00078047, -0.0287399, 1.71784, -0.142387, -0.00022505, -0.00459507, 0.00555292, -0.0109748, -0.156375, -0.0241924, 0.000349237, 0.0139864, -0.0666691, -0.00536579, 0.00206453, -0.00480062, 0.0113692, -0.0017857, 0.00273297, 0.00457328, -0.0037073, 0.00531268, -1.72358, 0.184714, 0.0054835, -0.00520375, 0.011515, -0.000839778, -0.00123443, 0.00770569, 0.000625257, 0.00542357, 0.0047519, -0.00199907, 0.000323014, 0.00280292, 0.00910963, 0.00183687, 0.000385989, 0.00043365, -0.00039704, 0.000527237, -3.2944e-05, -0.000953722, 5.4664e-05, -0.00120502, -0.000833644, 7.3912e-05, 0.000224386, 0.000535253, -0.000617426, -0.000252167, -0.000232151, -0.00147257, -0.000551581, -0.000851477, -0.000976616, 0.0329335, 0.18515, 0.000533138, -0.0206746, -0.00425185, 0.0493207, 2.1664e-05, 0.000659651, -0.00702048, -0.00991576, 0.00217604, -0.00129084, -0.00561125, -0.00411306, 0.00523307, 0.000832926, 0.000731165, -0.000121873, 0.000201536, 0.000940647, 0.000435855, -0.0010434, -0.00217132, -0.000312832, 0.00014836, 0.000994027, -0.000823076, -0.00108058, -0.00105582, -0.000447312, 0.000323419, -0.000235558, 0.000228546, -0.00127601, 0.000927486, -2.4336e-05, -3.5305e-05, 7.888e-05, -7.2307e-05, -0.000100577, 6.351e-06, 0.000208319, 0.000155377, 7.4191e-05, -0.000119766, -4.9141e-05, -0.000112588, 0.00012191, 6.4451e-05, -6.7277e-05, -7.5343e-05, -8.7438e-05, -0.000105286, 2.9267e-05, -4.6314e-05, 0.000162877, -0.000230447, -0.000103264, 6.8951e-05, 0.000119253, -0.000202617, -8.524e-06, 0.000128405, -0.00014643, 7.8193e-05, -6.0961e-05, -6.9238e-05, 0.000104991, 0.000154681, 1.3815e-05] */
-  wr65 = casadi_c8;
-  /* #288: @66 = @0[6944:7574] */
-  wr66 = wr00+6944;
-  /* #289: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #290: @29 = -10 */
-  w29 = -(casadi_real)10.;
-  /* #291: @67 = zeros(210x3) */
+  /* #265: @28 = 100 */
+  w28 = (casadi_real)100.;
+  /* #266: @22 = ||@62||_F */
+  w22 = casadi_norm_2(1890, w62);
+  /* #267: @28 = fmax(@28,@22) */
+  w28  = casadi_fmax(w28,w22);
+  /* #268: @19 = (@19/@28) */
+  w19 /= w28;
+  /* #269: @62 = (@62*@19) */
+  for (i=0, rr=w62; i<1890; ++i) (*rr++) *= w19;
+  /* #270: @60 = (@60+@62) */
+  for (i=0, rr=w60, cr=wr60, cs=w62; i<1890; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #271: output[0][8] = @60 */
+  if (res[0]) casadi_copy(w60, 1890, res[0]+5054);
+  /* #272: @64 = [-0.00084551, 2.08219, 2.06586, 0.611605, -0.00388132, -0.00439873, -0.00587477, 0.109569, 0.00909432, 0.0751536, 0.0379227, -0.0012882, 0.0410896, -0.114467, 0.0368236, 0.0139254, -0.0358189, -0.00750629, -0.0140217, -0.011537, 0.00487506, -0.0029492, -0.00314722, 0.00357108, 0.0101408, -0.0018328, -0.0152693, -0.00217703, -1.6896, -5.59182, -1.6943, -0.0500798, 0.0024799, -0.0648268, -5.56949, -2.97106, 0.0673167, -0.00611454, 0.0880501, -0.586795, 0.0339388, -0.0207581, 0.00125842, -0.0245528, 0.0163296, -0.0190823, 0.00331756, 0.0119921, 0.0227228, -1.66745, -1.40193, 0.0701053, -0.100112, 0.0217943, -0.652774, -0.0253672, 0.002263, -0.0143044, -0.038643, 0.0301282, 0.0328943, -0.00500578, -0.0644132, 0.0118381, 0.141055, -2.9593e-05, 0.000181822, 0.00199173, 0.00172498, -0.000521442, -0.000478869, -0.00444411, 0.0033213, -0.0014665, 0.00155949, -0.00364824, -0.00212276, -0.000854535, 0.00150635, 0.00118335, 0.00242317, -0.000232531, 0.00121511, -0.000843294, -2.30176, -6.32753, -2.42047, -0.0309732, -0.0369346, 0.0977988, 0.0248885, -2.54263, -0.186837, -0.101347, 0.10513, -0.476327, -0.0380198, 0.0492717, 0.01972, 0.0507742, 0.000222756, 0.00590491, -0.0240494, -0.0310693, 0.0265561, 6.2705, 2.65327, -0.0986606, -0.10327, 0.191409, 0.00746781, 0.00766502, 0.0507725, 0.0440757, 0.0382065, 0.0407834, -0.0322934, -0.0422557, -0.0289139, 0.103999, 0.0120929, 0.00459143, 0.00418965, -0.000511856, 0.00658718, 0.00143053, -0.00359003, 0.00105833, -0.0117395, 0.00306793, 0.000932446, 0.00176091, 0.00934663, -0.00718862, -0.00514674, -0.00180032, -0.0105024, -6.3893e-05, -0.00265672, 0.00541972, 2.24338, 2.65595, 0.0280243, -0.11986, 0.0690477, 0.397531, -0.0296114, 0.0285759, 0.00536498, -0.028383, 0.0542932, 0.0269442, -0.0280647, -0.0932623, 0.0637842, 0.00241925, 0.0044551, 0.00441154, 0.00439312, 0.0108761, 0.000264272, -0.00427904, -0.0100522, -0.00314909, -0.000342905, 0.00431369, -0.00711692, 0.00371018, -0.0089801, -0.00116449, 0.0014784, -0.0047746, -0.000599003, -0.000419519, 0.00297712, -0.000444463, -0.000190589, 6.9328e-05, -0.000642141, -0.000142916, -3.7614e-05, 0.00110148, 0.000758297, 0.000499821, -0.000315139, -0.000315956, -0.000313187, 0.00020814, 9.6891e-05, -0.000234746, -0.000478656, -0.000448736, -0.000683131, 0.000199192, -0.00071682, 0.000240846, -0.00197331, -0.00106399, 0.000253512, 0.000396812, -0.000699675, 2.0203e-05, 0.0011138, -0.000234823, 0.000927815, 0.000236916, -0.000724645, -4.8894e-05, 0.000995873, 3.6689e-05, -0.074282, -9.05927, -1.53369, 0.338203, -0.00198363, -0.00194329, -0.000692427, -1.44832, 0.207604, 0.0388756, 0.0121503, 0.00233004, 0.00670653, -0.0823801, 0.0514112, 0.000479404, -0.0139313, 0.00213085, -0.00820296, -0.00305226, -0.000570087, -0.00625878, -0.000327021, -0.00224339, -0.000366748, -0.000185453, -0.00482031, 0.00411799, 1.18886, 0.787117, -0.306421, -0.0179495, -0.0105486, -0.0187644, 0.818159, -0.664695, 0.0168079, -0.0108353, -0.00678208, -0.20071, 0.0137822, -0.00343479, 0.010908, -0.0170458, 0.0132611, -0.00149712, -0.0112017, 0.00903587, -0.00978464, -0.191392, -0.461385, 0.0127629, -0.0453509, 0.0013359, -0.334545, -0.00162938, -0.00681138, -0.020871, -0.0179396, 0.000809784, -0.00289738, -0.0119051, -0.0148519, 0.011091, 0.0886445, 0.000895019, 0.000123108, 0.000805177, 0.000953928, 0.000800575, -0.000401489, -0.00197114, 0.00114189, 0.000744633, 0.00110292, -0.00124597, -0.00093023, -0.000740564, 0.000172424, 0.000648151, 0.00104305, 0.00104576, -9.048e-05, 0.000880702, 1.0528, 1.29773, -0.31165, -0.00651051, 0.00491573, 0.0330514, -0.56265, -0.802484, -0.051335, -0.0107126, 0.048772, -0.196285, -0.0186047, 0.018037, -0.00739385, 0.0250189, -0.00899051, 0.00223228, 0.0131054, -0.0119293, 0.0221081, -0.944955, 0.0359698, -0.0269136, -0.0222671, 0.03233, -0.28622, -0.00319013, 0.0283412, 0.0136087, 0.00718707, 0.0144131, -2.0898e-05, -0.00258304, 0.00051186, 0.0179942, 0.0464951, 0.000547755, 0.000837129, -0.00136698, 0.000593053, -0.00040203, -0.00136407, 0.000527022, -0.00353888, -0.000838737, 0.000337854, 0.000298386, 0.00174178, -0.0011378, -0.000896603, -0.000794341, -0.00356531, -0.00148145, -0.00153084, 3.3671e-05, 0.774341, 0.690574, 0.00476471, -0.0477547, 0.00795344, -0.106415, -0.00370402, 0.00539294, -0.0187278, -0.0183559, 0.00692037, -0.00382806, -0.0166178, -0.0172698, 0.0222089, 0.0859862, 0.00277796, 0.00096084, 0.000600404, 0.00308137, 0.0016909, -0.00222963, -0.00436443, -0.000634731, 0.00118348, 0.00284791, -0.00269539, -0.000819369, -0.00277972, -0.000359955, 0.000870177, -0.00102528, 0.00111909, -0.00199266, 0.00221853, 0.0329048, -3.8881e-05, 0.000185863, -0.000283341, -0.000292015, 5.3e-08, 0.0004089, 0.000504565, 0.000179421, -0.000100182, -6.7147e-05, -0.000284909, 0.000272734, 5.0329e-05, -8.9867e-05, -0.000163567, -0.000195384, -0.000266508, 4.9904e-05, -0.00020339, 0.000335617, -0.000591086, -0.000296944, 0.000254907, 0.000222255, -0.00034826, 1.0782e-05, 0.000371769, -0.000217855, 0.000174818, -5.4545e-05, -0.000265209, 0.000148897, 0.000427904, 5.962e-06, -3.934e-05, -2.07099, -2.06211, 0.153105, -0.00191027, -0.000545173, -0.000368086, -0.0887638, 0.00256826, 0.0107137, 0.00871795, -0.00226554, 0.00058027, 0.0891761, 0.00570476, -0.00530631, -0.00670191, -0.00224348, -0.00276779, -0.000668958, -0.000685243, -0.00198907, -0.00070964, -0.000546157, 0.000541987, -0.000188821, -0.0017421, 0.000227424, 0.254493, 1.32623, -0.116606, -0.0111065, 0.00411438, -0.000762498, 1.32172, -0.175603, 0.0207231, -0.0057866, -0.00020209, -0.0694911, 0.00395408, 0.00123467, 0.00385283, -0.00687997, 0.00346706, -0.00288276, -0.0034478, 0.00377897, -0.000455124, 0.250965, -0.0738249, -0.00282868, -0.0218212, -0.00717524, -0.0825913, 0.000591167, -0.00247815, -0.00617346, -0.0101974, 0.00025335, -7.7717e-05, -0.00443074, -0.0047964, 0.000671082, 0.0362574, 0.000142112, -0.000200639, 0.000246682, 0.000170175, 0.000154975, -5.4851e-05, -0.000892599, 0.000353417, 0.000366526, 0.000393144, -0.000442273, -0.000603656, -0.000210007, -8.6792e-05, 0.000215405, 0.000503213, 0.00030355, -0.000133704, 0.00078047, -0.0287399, 1.71784, -0.142387, -0.00022505, -0.00459507, 0.00555292, -0.0109748, -0.156375, -0.0241924, 0.000349237, 0.0139864, -0.0666691, -0.00536579, 0.00206453, -0.00480062, 0.0113692, -0.0017857, 0.00273297, 0.00457328, -0.0037073, 0.00531268, -1.72358, 0.184714, 0.0054835, -0.00520375, 0.011515, -0.000839778, -0.00123443, 0.00770569, 0.000625257, 0.00542357, 0.0047519, -0.00199907, 0.000323014, 0.00280292, 0.00910963, 0.00183687, 0.000385989, 0.00043365, -0.00039704, 0.000527237, -3.2944e-05, -0.000953722, 5.4664e-05, -0.00120502, -0.000833644, 7.3912e-05, 0.000224386, 0.000535253, -0.000617426, -0.000252167, -0.000232151, -0.00147257, -0.000551581, -0.000851477, -0.000976616, 0.0329335, 0.18515, 0.000533138, -0.0206746, -0.00425185, 0.0493207, 2.1664e-05, 0.000659651, -0.00702048, -0.00991576, 0.00217604, -0.00129084, -0.00561125, -0.00411306, 0.00523307, 0.000832926, 0.000731165, -0.000121873, 0.000201536, 0.000940647, 0.000435855, -0.0010434, -0.00217132, -0.000312832, 0.00014836, 0.000994027, -0.000823076, -0.00108058, -0.00105582, -0.000447312, 0.000323419, -0.000235558, 0.000228546, -0.00127601, 0.000927486, -2.4336e-05, -3.5305e-05, 7.888e-05, -7.2307e-05, -0.000100577, 6.351e-06, 0.000208319, 0.000155377, 7.4191e-05, -0.000119766, -4.9141e-05, -0.000112588, 0.00012191, 6.4451e-05, -6.7277e-05, -7.5343e-05, -8.7438e-05, -0.000105286, 2.9267e-05, -4.6314e-05, 0.000162877, -0.000230447, -0.000103264, 6.8951e-05, 0.000119253, -0.000202617, -8.524e-06, 0.000128405, -0.00014643, 7.8193e-05, -6.0961e-05, -6.9238e-05, 0.000104991, 0.000154681, 1.3815e-05] */
+  wr64 = casadi_c8;
+  /* #273: @19 = 1 */
+  w19 = (casadi_real)9.9999990000000005e-01;
+  /* #274: @65 = @0[6944:7574] */
+  wr65 = wr00+6944;
+  /* #275: @66 = [-0.00084551, 2.08219, 2.06586, 0.611605, -0.00388132, -0.00439873, -0.00587477, 0.109569, 0.00909432, 0.0751536, 0.0379227, -0.0012882, 0.0410896, -0.114467, 0.0368236, 0.0139254, -0.0358189, -0.00750629, -0.0140217, -0.011537, 0.00487506, -0.0029492, -0.00314722, 0.00357108, 0.0101408, -0.0018328, -0.0152693, -0.00217703, -1.6896, -5.59182, -1.6943, -0.0500798, 0.0024799, -0.0648268, -5.56949, -2.97106, 0.0673167, -0.00611454, 0.0880501, -0.586795, 0.0339388, -0.0207581, 0.00125842, -0.0245528, 0.0163296, -0.0190823, 0.00331756, 0.0119921, 0.0227228, -1.66745, -1.40193, 0.0701053, -0.100112, 0.0217943, -0.652774, -0.0253672, 0.002263, -0.0143044, -0.038643, 0.0301282, 0.0328943, -0.00500578, -0.0644132, 0.0118381, 0.141055, -2.9593e-05, 0.000181822, 0.00199173, 0.00172498, -0.000521442, -0.000478869, -0.00444411, 0.0033213, -0.0014665, 0.00155949, -0.00364824, -0.00212276, -0.000854535, 0.00150635, 0.00118335, 0.00242317, -0.000232531, 0.00121511, -0.000843294, -2.30176, -6.32753, -2.42047, -0.0309732, -0.0369346, 0.0977988, 0.0248885, -2.54263, -0.186837, -0.101347, 0.10513, -0.476327, -0.0380198, 0.0492717, 0.01972, 0.0507742, 0.000222756, 0.00590491, -0.0240494, -0.0310693, 0.0265561, 6.2705, 2.65327, -0.0986606, -0.10327, 0.191409, 0.00746781, 0.00766502, 0.0507725, 0.0440757, 0.0382065, 0.0407834, -0.0322934, -0.0422557, -0.0289139, 0.103999, 0.0120929, 0.00459143, 0.00418965, -0.000511856, 0.00658718, 0.00143053, -0.00359003, 0.00105833, -0.0117395, 0.00306793, 0.000932446, 0.00176091, 0.00934663, -0.00718862, -0.00514674, -0.00180032, -0.0105024, -6.3893e-05, -0.00265672, 0.00541972, 2.24338, 2.65595, 0.0280243, -0.11986, 0.0690477, 0.397531, -0.0296114, 0.0285759, 0.00536498, -0.028383, 0.0542932, 0.0269442, -0.0280647, -0.0932623, 0.0637842, 0.00241925, 0.0044551, 0.00441154, 0.00439312, 0.0108761, 0.000264272, -0.00427904, -0.0100522, -0.00314909, -0.000342905, 0.00431369, -0.00711692, 0.00371018, -0.0089801, -0.00116449, 0.0014784, -0.0047746, -0.000599003, -0.000419519, 0.00297712, -0.000444463, -0.000190589, 6.9328e-05, -0.000642141, -0.000142916, -3.7614e-05, 0.00110148, 0.000758297, 0.000499821, -0.000315139, -0.000315956, -0.000313187, 0.00020814, 9.6891e-05, -0.000234746, -0.000478656, -0.000448736, -0.000683131, 0.000199192, -0.00071682, 0.000240846, -0.00197331, -0.00106399, 0.000253512, 0.000396812, -0.000699675, 2.0203e-05, 0.0011138, -0.000234823, 0.000927815, 0.000236916, -0.000724645, -4.8894e-05, 0.000995873, 3.6689e-05, -0.074282, -9.05927, -1.53369, 0.338203, -0.00198363, -0.00194329, -0.000692427, -1.44832, 0.207604, 0.0388756, 0.0121503, 0.00233004, 0.00670653, -0.0823801, 0.0514112, 0.000479404, -0.0139313, 0.00213085, -0.00820296, -0.00305226, -0.000570087, -0.00625878, -0.000327021, -0.00224339, -0.000366748, -0.000185453, -0.00482031, 0.00411799, 1.18886, 0.787117, -0.306421, -0.0179495, -0.0105486, -0.0187644, 0.818159, -0.664695, 0.0168079, -0.0108353, -0.00678208, -0.20071, 0.0137822, -0.00343479, 0.010908, -0.0170458, 0.0132611, -0.00149712, -0.0112017, 0.00903587, -0.00978464, -0.191392, -0.461385, 0.0127629, -0.0453509, 0.0013359, -0.334545, -0.00162938, -0.00681138, -0.020871, -0.0179396, 0.000809784, -0.00289738, -0.0119051, -0.0148519, 0.011091, 0.0886445, 0.000895019, 0.000123108, 0.000805177, 0.000953928, 0.000800575, -0.000401489, -0.00197114, 0.00114189, 0.000744633, 0.00110292, -0.00124597, -0.00093023, -0.000740564, 0.000172424, 0.000648151, 0.00104305, 0.00104576, -9.048e-05, 0.000880702, 1.0528, 1.29773, -0.31165, -0.00651051, 0.00491573, 0.0330514, -0.56265, -0.802484, -0.051335, -0.0107126, 0.048772, -0.196285, -0.0186047, 0.018037, -0.00739385, 0.0250189, -0.00899051, 0.00223228, 0.0131054, -0.0119293, 0.0221081, -0.944955, 0.0359698, -0.0269136, -0.0222671, 0.03233, -0.28622, -0.00319013, 0.0283412, 0.0136087, 0.00718707, 0.0144131, -2.0898e-05, -0.00258304, 0.00051186, 0.0179942, 0.0464951, 0.000547755, 0.000837129, -0.00136698, 0.000593053, -0.00040203, -0.00136407, 0.000527022, -0.00353888, -0.000838737, 0.000337854, 0.000298386, 0.00174178, -0.0011378, -0.000896603, -0.000794341, -0.00356531, -0.00148145, -0.00153084, 3.3671e-05, 0.774341, 0.690574, 0.00476471, -0.0477547, 0.00795344, -0.106415, -0.00370402, 0.00539294, -0.0187278, -0.0183559, 0.00692037, -0.00382806, -0.0166178, -0.0172698, 0.0222089, 0.0859862, 0.00277796, 0.00096084, 0.000600404, 0.00308137, 0.0016909, -0.00222963, -0.00436443, -0.000634731, 0.00118348, 0.00284791, -0.00269539, -0.000819369, -0.00277972, -0.000359955, 0.000870177, -0.00102528, 0.00111909, -0.00199266, 0.00221853, 0.0329048, -3.8881e-05, 0.000185863, -0.000283341, -0.000292015, 5.3e-08, 0.0004089, 0.000504565, 0.000179421, -0.000100182, -6.7147e-05, -0.000284909, 0.000272734, 5.0329e-05, -8.9867e-05, -0.000163567, -0.000195384, -0.000266508, 4.9904e-05, -0.00020339, 0.000335617, -0.000591086, -0.000296944, 0.000254907, 0.000222255, -0.00034826, 1.0782e-05, 0.000371769, -0.000217855, 0.000174818, -5.4545e-05, -0.000265209, 0.000148897, 0.000427904, 5.962e-06, -3.934e-05, -2.07099, -2.06211, 0.153105, -0.00191027, -0.000545173, -0.000368086, -0.0887638, 0.00256826, 0.0107137, 0.00871795, -0.00226554, 0.00058027, 0.0891761, 0.00570476, -0.00530631, -0.00670191, -0.00224348, -0.00276779, -0.000668958, -0.000685243, -0.00198907, -0.00070964, -0.000546157, 0.000541987, -0.000188821, -0.0017421, 0.000227424, 0.254493, 1.32623, -0.116606, -0.0111065, 0.00411438, -0.000762498, 1.32172, -0.175603, 0.0207231, -0.0057866, -0.00020209, -0.0694911, 0.00395408, 0.00123467, 0.00385283, -0.00687997, 0.00346706, -0.00288276, -0.0034478, 0.00377897, -0.000455124, 0.250965, -0.0738249, -0.00282868, -0.0218212, -0.00717524, -0.0825913, 0.000591167, -0.00247815, -0.00617346, -0.0101974, 0.00025335, -7.7717e-05, -0.00443074, -0.0047964, 0.000671082, 0.0362574, 0.000142112, -0.000200639, 0.000246682, 0.000170175, 0.000154975, -5.4851e-05, -0.000892599, 0.000353417, 0.000366526, 0.000393144, -0.000442273, -0.000603656, -0.000210007, -8.6792e-05, 0.000215405, 0.000503213, 0.00030355, -0.000133704, 0.00078047, -0.0287399, 1.71784, -0.142387, -0.00022505, -0.00459507, 0.00555292, -0.0109748, -0.156375, -0.0241924, 0.000349237, 0.0139864, -0.0666691, -0.00536579, 0.00206453, -0.00480062, 0.0113692, -0.0017857, 0.00273297, 0.00457328, -0.0037073, 0.00531268, -1.72358, 0.184714, 0.0054835, -0.00520375, 0.011515, -0.000839778, -0.00123443, 0.00770569, 0.000625257, 0.00542357, 0.0047519, -0.00199907, 0.000323014, 0.00280292, 0.00910963, 0.00183687, 0.000385989, 0.00043365, -0.00039704, 0.000527237, -3.2944e-05, -0.000953722, 5.4664e-05, -0.00120502, -0.000833644, 7.3912e-05, 0.000224386, 0.000535253, -0.000617426, -0.000252167, -0.000232151, -0.00147257, -0.000551581, -0.000851477, -0.000976616, 0.0329335, 0.18515, 0.000533138, -0.0206746, -0.00425185, 0.0493207, 2.1664e-05, 0.000659651, -0.00702048, -0.00991576, 0.00217604, -0.00129084, -0.00561125, -0.00411306, 0.00523307, 0.000832926, 0.000731165, -0.000121873, 0.000201536, 0.000940647, 0.000435855, -0.0010434, -0.00217132, -0.000312832, 0.00014836, 0.000994027, -0.000823076, -0.00108058, -0.00105582, -0.000447312, 0.000323419, -0.000235558, 0.000228546, -0.00127601, 0.000927486, -2.4336e-05, -3.5305e-05, 7.888e-05, -7.2307e-05, -0.000100577, 6.351e-06, 0.000208319, 0.000155377, 7.4191e-05, -0.000119766, -4.9141e-05, -0.000112588, 0.00012191, 6.4451e-05, -6.7277e-05, -7.5343e-05, -8.7438e-05, -0.000105286, 2.9267e-05, -4.6314e-05, 0.000162877, -0.000230447, -0.000103264, 6.8951e-05, 0.000119253, -0.000202617, -8.524e-06, 0.000128405, -0.00014643, 7.8193e-05, -6.0961e-05, -6.9238e-05, 0.000104991, 0.000154681, 1.3815e-05] */
+  wr66 = casadi_c8;
+  /* #276: @66 = (@65-@66) */
+  for (i=0, rr=w66, cr=wr65, cs=wr66; i<630; ++i) (*rr++)  = ((*cr++)-(*cs++));
+  /* #277: @66 = (@19*@66) */
+  for (i=0, rr=w66, cs=w66; i<630; ++i) (*rr++)  = (w19*(*cs++));
+  /* #278: @67 = zeros(210x3) */
   casadi_clear(w67, 630);
-  /* #292: @22 = @34[3] */
-  for (rr=(&w22), cs=w34+3; cs!=w34+4; cs+=1) *rr++ = *cs;
-  /* #293: @30 = @34[4] */
-  for (rr=(&w30), cs=w34+4; cs!=w34+5; cs+=1) *rr++ = *cs;
-  /* #294: @21 = @34[5] */
-  for (rr=(&w21), cs=w34+5; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #295: @1 = vertcat(@22, @30, @21) */
+  /* #279: @19 = -0.01 */
+  w19 = -(casadi_real)1.0000000000000000e-02;
+  /* #280: @28 = @35[3] */
+  for (rr=(&w28), cs=w35+3; cs!=w35+4; cs+=1) *rr++ = *cs;
+  /* #281: @22 = @35[4] */
+  for (rr=(&w22), cs=w35+4; cs!=w35+5; cs+=1) *rr++ = *cs;
+  /* #282: @30 = @35[5] */
+  for (rr=(&w30), cs=w35+5; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #283: @1 = vertcat(@28, @22, @30) */
   rr=w01;
+  *rr++ = w28;
   *rr++ = w22;
   *rr++ = w30;
-  *rr++ = w21;
-  /* #296: @1 = (@1*@28) */
-  for (i=0, rr=w01; i<3; ++i) (*rr++) *= w28;
-  /* #297: @1 = @1' */
-  /* #298: @67 = mac(@35,@1,@67) */
-  casadi_mtimes_dense(w35, 210, 1, w01, 3, w67, 0);
-  /* #299: @67 = vec(@67) */
-  /* #300: @67 = (@29*@67) */
-  for (i=0, rr=w67, cs=w67; i<630; ++i) (*rr++)  = (w29*(*cs++));
-  /* #301: @29 = 0.0001 */
-  w29 = (casadi_real)1.0000000000000000e-04;
-  /* #302: @68 = [-0.00084551, 2.08219, 2.06586, 0.611605, -0.00388132, -0.00439873, -0.00587477, 0.109569, 0.00909432, 0.0751536, 0.0379227, -0.0012882, 0.0410896, -0.114467, 0.0368236, 0.0139254, -0.0358189, -0.00750629, -0.0140217, -0.011537, 0.00487506, -0.0029492, -0.00314722, 0.00357108, 0.0101408, -0.0018328, -0.0152693, -0.00217703, -1.6896, -5.59182, -1.6943, -0.0500798, 0.0024799, -0.0648268, -5.56949, -2.97106, 0.0673167, -0.00611454, 0.0880501, -0.586795, 0.0339388, -0.0207581, 0.00125842, -0.0245528, 0.0163296, -0.0190823, 0.00331756, 0.0119921, 0.0227228, -1.66745, -1.40193, 0.0701053, -0.100112, 0.0217943, -0.652774, -0.0253672, 0.002263, -0.0143044, -0.038643, 0.0301282, 0.0328943, -0.00500578, -0.0644132, 0.0118381, 0.141055, -2.9593e-05, 0.000181822, 0.00199173, 0.00172498, -0.000521442, -0.000478869, -0.00444411, 0.0033213, -0.0014665, 0.00155949, -0.00364824, -0.00212276, -0.000854535, 0.00150635, 0.00118335, 0.00242317, -0.000232531, 0.00121511, -0.000843294, -2.30176, -6.32753, -2.42047, -0.0309732, -0.0369346, 0.0977988, 0.0248885, -2.54263, -0.186837, -0.101347, 0.10513, -0.476327, -0.0380198, 0.0492717, 0.01972, 0.0507742, 0.000222756, 0.00590491, -0.0240494, -0.0310693, 0.0265561, 6.2705, 2.65327, -0.0986606, -0.10327, 0.191409, 0.00746781, 0.00766502, 0.0507725, 0.0440757, 0.0382065, 0.0407834, -0.0322934, -0.0422557, -0.0289139, 0.103999, 0.0120929, 0.00459143, 0.00418965, -0.000511856, 0.00658718, 0.00143053, -0.00359003, 0.00105833, -0.0117395, 0.00306793, 0.000932446, 0.00176091, 0.00934663, -0.00718862, -0.00514674, -0.00180032, -0.0105024, -6.3893e-05, -0.00265672, 0.00541972, 2.24338, 2.65595, 0.0280243, -0.11986, 0.0690477, 0.397531, -0.0296114, 0.0285759, 0.00536498, -0.028383, 0.0542932, 0.0269442, -0.0280647, -0.0932623, 0.0637842, 0.00241925, 0.0044551, 0.00441154, 0.00439312, 0.0108761, 0.000264272, -0.00427904, -0.0100522, -0.00314909, -0.000342905, 0.00431369, -0.00711692, 0.00371018, -0.0089801, -0.00116449, 0.0014784, -0.0047746, -0.000599003, -0.000419519, 0.00297712, -0.000444463, -0.000190589, 6.9328e-05, -0.000642141, -0.000142916, -3.7614e-05, 0.00110148, 0.000758297, 0.000499821, -0.000315139, -0.000315956, -0.000313187, 0.00020814, 9.6891e-05, -0.000234746, -0.000478656, -0.000448736, -0.000683131, 0.000199192, -0.00071682, 0.000240846, -0.00197331, -0.00106399, 0.000253512, 0.000396812, -0.000699675, 2.0203e-05, 0.0011138, -0.000234823, 0.000927815, 0.000236916, -0.000724645, -4.8894e-05, 0.000995873, 3.6689e-05, -0.074282, -9.05927, -1.53369, 0.338203, -0.00198363, -0.00194329, -0.000692427, -1.44832, 0.207604, 0.0388756, 0.0121503, 0.00233004, 0.00670653, -0.0823801, 0.0514112, 0.000479404, -0.0139313, 0.00213085, -0.00820296, -0.00305226, -0.000570087, -0.00625878, -0.000327021, -0.00224339, -0.000366748, -0.000185453, -0.00482031, 0.00411799, 1.18886, 0.787117, -0.306421, -0.0179495, -0.0105486, -0.0187644, 0.818159, -0.664695, 0.0168079, -0.0108353, -0.00678208, -0.20071, 0.0137822, -0.00343479, 0.010908, -0.0170458, 0.0132611, -0.00149712, -0.0112017, 0.00903587, -0.00978464, -0.191392, -0.461385, 0.0127629, -0.0453509, 0.0013359, -0.334545, -0.00162938, -0.00681138, -0.020871, -0.0179396, 0.000809784, -0.00289738, -0.0119051, -0.0148519, 0.011091, 0.0886445, 0.000895019, 0.000123108, 0.000805177, 0.000953928, 0.000800575, -0.000401489, -0.00197114, 0.00114189, 0.000744633, 0.00110292, -0.00124597, -0.00093023, -0.000740564, 0.000172424, 0.000648151, 0.00104305, 0.00104576, -9.048e-05, 0.000880702, 1.0528, 1.29773, -0.31165, -0.00651051, 0.00491573, 0.0330514, -0.56265, -0.802484, -0.051335, -0.0107126, 0.048772, -0.196285, -0.0186047, 0.018037, -0.00739385, 0.0250189, -0.00899051, 0.00223228, 0.0131054, -0.0119293, 0.0221081, -0.944955, 0.0359698, -0.0269136, -0.0222671, 0.03233, -0.28622, -0.00319013, 0.0283412, 0.0136087, 0.00718707, 0.0144131, -2.0898e-05, -0.00258304, 0.00051186, 0.0179942, 0.0464951, 0.000547755, 0.000837129, -0.00136698, 0.000593053, -0.00040203, -0.00136407, 0.000527022, -0.00353888, -0.000838737, 0.000337854, 0.000298386, 0.00174178, -0.0011378, -0.000896603, -0.000794341, -0.00356531, -0.00148145, -0.00153084, 3.3671e-05, 0.774341, 0.690574, 0.00476471, -0.0477547, 0.00795344, -0.106415, -0.00370402, 0.00539294, -0.0187278, -0.0183559, 0.00692037, -0.00382806, -0.0166178, -0.0172698, 0.0222089, 0.0859862, 0.00277796, 0.00096084, 0.000600404, 0.00308137, 0.0016909, -0.00222963, -0.00436443, -0.000634731, 0.00118348, 0.00284791, -0.00269539, -0.000819369, -0.00277972, -0.000359955, 0.000870177, -0.00102528, 0.00111909, -0.00199266, 0.00221853, 0.0329048, -3.8881e-05, 0.000185863, -0.000283341, -0.000292015, 5.3e-08, 0.0004089, 0.000504565, 0.000179421, -0.000100182, -6.7147e-05, -0.000284909, 0.000272734, 5.0329e-05, -8.9867e-05, -0.000163567, -0.000195384, -0.000266508, 4.9904e-05, -0.00020339, 0.000335617, -0.000591086, -0.000296944, 0.000254907, 0.000222255, -0.00034826, 1.0782e-05, 0.000371769, -0.000217855, 0.000174818, -5.4545e-05, -0.000265209, 0.000148897, 0.000427904, 5.962e-06, -3.934e-05, -2.07099, -2.06211, 0.153105, -0.00191027, -0.000545173, -0.000368086, -0.0887638, 0.00256826, 0.0107137, 0.00871795, -0.00226554, 0.00058027, 0.0891761, 0.00570476, -0.00530631, -0.00670191, -0.00224348, -0.00276779, -0.000668958, -0.000685243, -0.00198907, -0.00070964, -0.000546157, 0.000541987, -0.000188821, -0.0017421, 0.000227424, 0.254493, 1.32623, -0.116606, -0.0111065, 0.00411438, -0.000762498, 1.32172, -0.175603, 0.0207231, -0.0057866, -0.00020209, -0.0694911, 0.00395408, 0.00123467, 0.00385283, -0.00687997, 0.00346706, -0.00288276, -0.0034478, 0.00377897, -0.000455124, 0.250965, -0.0738249, -0.00282868, -0.0218212, -0.00717524, -0.0825913, 0.000591167, -0.00247815, -0.00617346, -0.0101974, 0.00025335, -7.7717e-05, -0.00443074, -0.0047964, 0.000671082, 0.0362574, 0.000142112, -0.000200639, 0.000246682, 0.000170175, 0.000154975, -5.4851e-05, -0.000892599, 0.000353417, 0.000366526, 0.000393144, -0.000442273, -0.000603656, -0.000210007, -8.6792e-05, 0.000215405, 0.000503213, 0.00030355, -0.000133704, 0.00078047, -0.0287399, 1.71784, -0.142387, -0.00022505, -0.00459507, 0.00555292, -0.0109748, -0.156375, -0.0241924, 0.000349237, 0.0139864, -0.0666691, -0.00536579, 0.00206453, -0.00480062, 0.0113692, -0.0017857, 0.00273297, 0.00457328, -0.0037073, 0.00531268, -1.72358, 0.184714, 0.0054835, -0.00520375, 0.011515, -0.000839778, -0.00123443, 0.00770569, 0.000625257, 0.00542357, 0.0047519, -0.00199907, 0.000323014, 0.00280292, 0.00910963, 0.00183687, 0.000385989, 0.00043365, -0.00039704, 0.000527237, -3.2944e-05, -0.000953722, 5.4664e-05, -0.00120502, -0.000833644, 7.3912e-05, 0.000224386, 0.000535253, -0.000617426, -0.000252167, -0.000232151, -0.00147257, -0.000551581, -0.000851477, -0.000976616, 0.0329335, 0.18515, 0.000533138, -0.0206746, -0.00425185, 0.0493207, 2.1664e-05, 0.000659651, -0.00702048, -0.00991576, 0.00217604, -0.00129084, -0.00561125, -0.00411306, 0.00523307, 0.000832926, 0.000731165, -0.000121873, 0.000201536, 0.000940647, 0.000435855, -0.0010434, -0.00217132, -0.000312832, 0.00014836, 0.000994027, -0.000823076, -0.00108058, -0.00105582, -0.000447312, 0.000323419, -0.000235558, 0.000228546, -0.00127601, 0.000927486, -2.4336e-05, -3.5305e-05, 7.888e-05, -7.2307e-05, -0.000100577, 6.351e-06, 0.000208319, 0.000155377, 7.4191e-05, -0.000119766, -4.9141e-05, -0.000112588, 0.00012191, 6.4451e-05, -6.7277e-05, -7.5343e-05, -8.7438e-05, -0.000105286, 2.9267e-05, -4.6314e-05, 0.000162877, -0.000230447, -0.000103264, 6.8951e-05, 0.000119253, -0.000202617, -8.524e-06, 0.000128405, -0.00014643, 7.8193e-05, -6.0961e-05, -6.9238e-05, 0.000104991, 0.000154681, 1.3815e-05] */
-  wr68 = casadi_c8;
-  /* #303: @68 = (@66-@68) */
-  for (i=0, rr=w68, cr=wr66, cs=wr68; i<630; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #304: @68 = (@29*@68) */
-  for (i=0, rr=w68, cs=w68; i<630; ++i) (*rr++)  = (w29*(*cs++));
-  /* #305: @67 = (@67-@68) */
-  for (i=0, rr=w67, cs=w68; i<630; ++i) (*rr++) -= (*cs++);
-  /* #306: @67 = (@19*@67) */
-  for (i=0, rr=w67, cs=w67; i<630; ++i) (*rr++)  = (w19*(*cs++));
-  /* #307: @67 = (@66+@67) */
-  for (i=0, rr=w67, cr=wr66, cs=w67; i<630; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #308: @68 = [-0.00084551, 2.08219, 2.06586, 0.611605, -0.00388132, -0.00439873, -0.00587477, 0.109569, 0.00909432, 0.0751536, 0.0379227, -0.0012882, 0.0410896, -0.114467, 0.0368236, 0.0139254, -0.0358189, -0.00750629, -0.0140217, -0.011537, 0.00487506, -0.0029492, -0.00314722, 0.00357108, 0.0101408, -0.0018328, -0.0152693, -0.00217703, -1.6896, -5.59182, -1.6943, -0.0500798, 0.0024799, -0.0648268, -5.56949, -2.97106, 0.0673167, -0.00611454, 0.0880501, -0.586795, 0.0339388, -0.0207581, 0.00125842, -0.0245528, 0.0163296, -0.0190823, 0.00331756, 0.0119921, 0.0227228, -1.66745, -1.40193, 0.0701053, -0.100112, 0.0217943, -0.652774, -0.0253672, 0.002263, -0.0143044, -0.038643, 0.0301282, 0.0328943, -0.00500578, -0.0644132, 0.0118381, 0.141055, -2.9593e-05, 0.000181822, 0.00199173, 0.00172498, -0.000521442, -0.000478869, -0.00444411, 0.0033213, -0.0014665, 0.00155949, -0.00364824, -0.00212276, -0.000854535, 0.00150635, 0.00118335, 0.00242317, -0.000232531, 0.00121511, -0.000843294, -2.30176, -6.32753, -2.42047, -0.0309732, -0.0369346, 0.0977988, 0.0248885, -2.54263, -0.186837, -0.101347, 0.10513, -0.476327, -0.0380198, 0.0492717, 0.01972, 0.0507742, 0.000222756, 0.00590491, -0.0240494, -0.0310693, 0.0265561, 6.2705, 2.65327, -0.0986606, -0.10327, 0.191409, 0.00746781, 0.00766502, 0.0507725, 0.0440757, 0.0382065, 0.0407834, -0.0322934, -0.0422557, -0.0289139, 0.103999, 0.0120929, 0.00459143, 0.00418965, -0.000511856, 0.00658718, 0.00143053, -0.00359003, 0.00105833, -0.0117395, 0.00306793, 0.000932446, 0.00176091, 0.00934663, -0.00718862, -0.00514674, -0.00180032, -0.0105024, -6.3893e-05, -0.00265672, 0.00541972, 2.24338, 2.65595, 0.0280243, -0.11986, 0.0690477, 0.397531, -0.0296114, 0.0285759, 0.00536498, -0.028383, 0.0542932, 0.0269442, -0.0280647, -0.0932623, 0.0637842, 0.00241925, 0.0044551, 0.00441154, 0.00439312, 0.0108761, 0.000264272, -0.00427904, -0.0100522, -0.00314909, -0.000342905, 0.00431369, -0.00711692, 0.00371018, -0.0089801, -0.00116449, 0.0014784, -0.0047746, -0.000599003, -0.000419519, 0.00297712, -0.000444463, -0.000190589, 6.9328e-05, -0.000642141, -0.000142916, -3.7614e-05, 0.00110148, 0.000758297, 0.000499821, -0.000315139, -0.000315956, -0.000313187, 0.00020814, 9.6891e-05, -0.000234746, -0.000478656, -0.000448736, -0.000683131, 0.000199192, -0.00071682, 0.000240846, -0.00197331, -0.00106399, 0.000253512, 0.000396812, -0.000699675, 2.0203e-05, 0.0011138, -0.000234823, 0.000927815, 0.000236916, -0.000724645, -4.8894e-05, 0.000995873, 3.6689e-05, -0.074282, -9.05927, -1.53369, 0.338203, -0.00198363, -0.00194329, -0.000692427, -1.44832, 0.207604, 0.0388756, 0.0121503, 0.00233004, 0.00670653, -0.0823801, 0.0514112, 0.000479404, -0.0139313, 0.00213085, -0.00820296, -0.00305226, -0.000570087, -0.00625878, -0.000327021, -0.00224339, -0.000366748, -0.000185453, -0.00482031, 0.00411799, 1.18886, 0.787117, -0.306421, -0.0179495, -0.0105486, -0.0187644, 0.818159, -0.664695, 0.0168079, -0.0108353, -0.00678208, -0.20071, 0.0137822, -0.00343479, 0.010908, -0.0170458, 0.0132611, -0.00149712, -0.0112017, 0.00903587, -0.00978464, -0.191392, -0.461385, 0.0127629, -0.0453509, 0.0013359, -0.334545, -0.00162938, -0.00681138, -0.020871, -0.0179396, 0.000809784, -0.00289738, -0.0119051, -0.0148519, 0.011091, 0.0886445, 0.000895019, 0.000123108, 0.000805177, 0.000953928, 0.000800575, -0.000401489, -0.00197114, 0.00114189, 0.000744633, 0.00110292, -0.00124597, -0.00093023, -0.000740564, 0.000172424, 0.000648151, 0.00104305, 0.00104576, -9.048e-05, 0.000880702, 1.0528, 1.29773, -0.31165, -0.00651051, 0.00491573, 0.0330514, -0.56265, -0.802484, -0.051335, -0.0107126, 0.048772, -0.196285, -0.0186047, 0.018037, -0.00739385, 0.0250189, -0.00899051, 0.00223228, 0.0131054, -0.0119293, 0.0221081, -0.944955, 0.0359698, -0.0269136, -0.0222671, 0.03233, -0.28622, -0.00319013, 0.0283412, 0.0136087, 0.00718707, 0.0144131, -2.0898e-05, -0.00258304, 0.00051186, 0.0179942, 0.0464951, 0.000547755, 0.000837129, -0.00136698, 0.000593053, -0.00040203, -0.00136407, 0.000527022, -0.00353888, -0.000838737, 0.000337854, 0.000298386, 0.00174178, -0.0011378, -0.000896603, -0.000794341, -0.00356531, -0.00148145, -0.00153084, 3.3671e-05, 0.774341, 0.690574, 0.00476471, -0.0477547, 0.00795344, -0.106415, -0.00370402, 0.00539294, -0.0187278, -0.0183559, 0.00692037, -0.00382806, -0.0166178, -0.0172698, 0.0222089, 0.0859862, 0.00277796, 0.00096084, 0.000600404, 0.00308137, 0.0016909, -0.00222963, -0.00436443, -0.000634731, 0.00118348, 0.00284791, -0.00269539, -0.000819369, -0.00277972, -0.000359955, 0.000870177, -0.00102528, 0.00111909, -0.00199266, 0.00221853, 0.0329048, -3.8881e-05, 0.000185863, -0.000283341, -0.000292015, 5.3e-08, 0.0004089, 0.000504565, 0.000179421, -0.000100182, -6.7147e-05, -0.000284909, 0.000272734, 5.0329e-05, -8.9867e-05, -0.000163567, -0.000195384, -0.000266508, 4.9904e-05, -0.00020339, 0.000335617, -0.000591086, -0.000296944, 0.000254907, 0.000222255, -0.00034826, 1.0782e-05, 0.000371769, -0.000217855, 0.000174818, -5.4545e-05, -0.000265209, 0.000148897, 0.000427904, 5.962e-06, -3.934e-05, -2.07099, -2.06211, 0.153105, -0.00191027, -0.000545173, -0.000368086, -0.0887638, 0.00256826, 0.0107137, 0.00871795, -0.00226554, 0.00058027, 0.0891761, 0.00570476, -0.00530631, -0.00670191, -0.00224348, -0.00276779, -0.000668958, -0.000685243, -0.00198907, -0.00070964, -0.000546157, 0.000541987, -0.000188821, -0.0017421, 0.000227424, 0.254493, 1.32623, -0.116606, -0.0111065, 0.00411438, -0.000762498, 1.32172, -0.175603, 0.0207231, -0.0057866, -0.00020209, -0.0694911, 0.00395408, 0.00123467, 0.00385283, -0.00687997, 0.00346706, -0.00288276, -0.0034478, 0.00377897, -0.000455124, 0.250965, -0.0738249, -0.00282868, -0.0218212, -0.00717524, -0.0825913, 0.000591167, -0.00247815, -0.00617346, -0.0101974, 0.00025335, -7.7717e-05, -0.00443074, -0.0047964, 0.000671082, 0.0362574, 0.000142112, -0.000200639, 0.000246682, 0.000170175, 0.000154975, -5.4851e-05, -0.000892599, 0.000353417, 0.000366526, 0.000393144, -0.000442273, -0.000603656, -0.000210007, -8.6792e-05, 0.000215405, 0.000503213, 0.00030355, -0.000133704, 0.00078047, -0.0287399, 1.71784, -0.142387, -0.00022505, -0.00459507, 0.00555292, -0.0109748, -0.156375, -0.0241924, 0.000349237, 0.0139864, -0.0666691, -0.00536579, 0.00206453, -0.00480062, 0.0113692, -0.0017857, 0.00273297, 0.00457328, -0.0037073, 0.00531268, -1.72358, 0.184714, 0.0054835, -0.00520375, 0.011515, -0.000839778, -0.00123443, 0.00770569, 0.000625257, 0.00542357, 0.0047519, -0.00199907, 0.000323014, 0.00280292, 0.00910963, 0.00183687, 0.000385989, 0.00043365, -0.00039704, 0.000527237, -3.2944e-05, -0.000953722, 5.4664e-05, -0.00120502, -0.000833644, 7.3912e-05, 0.000224386, 0.000535253, -0.000617426, -0.000252167, -0.000232151, -0.00147257, -0.000551581, -0.000851477, -0.000976616, 0.0329335, 0.18515, 0.000533138, -0.0206746, -0.00425185, 0.0493207, 2.1664e-05, 0.000659651, -0.00702048, -0.00991576, 0.00217604, -0.00129084, -0.00561125, -0.00411306, 0.00523307, 0.000832926, 0.000731165, -0.000121873, 0.000201536, 0.000940647, 0.000435855, -0.0010434, -0.00217132, -0.000312832, 0.00014836, 0.000994027, -0.000823076, -0.00108058, -0.00105582, -0.000447312, 0.000323419, -0.000235558, 0.000228546, -0.00127601, 0.000927486, -2.4336e-05, -3.5305e-05, 7.888e-05, -7.2307e-05, -0.000100577, 6.351e-06, 0.000208319, 0.000155377, 7.4191e-05, -0.000119766, -4.9141e-05, -0.000112588, 0.00012191, 6.4451e-05, -6.7277e-05, -7.5343e-05, -8.7438e-05, -0.000105286, 2.9267e-05, -4.6314e-05, 0.000162877, -0.000230447, -0.000103264, 6.8951e-05, 0.000119253, -0.000202617, -8.524e-06, 0.000128405, -0.00014643, 7.8193e-05, -6.0961e-05, -6.9238e-05, 0.000104991, 0.000154681, 1.3815e-05] */
-  wr68 = casadi_c8;
-  /* #309: @67 = (@67-@68) */
-  for (i=0, rr=w67, cs=wr68; i<630; ++i) (*rr++) -= (*cs++);
-  /* #310: @19 = 100 */
+  /* #284: @1 = (@1*@29) */
+  for (i=0, rr=w01; i<3; ++i) (*rr++) *= w29;
+  /* #285: @1 = (@19*@1) */
+  for (i=0, rr=w01, cs=w01; i<3; ++i) (*rr++)  = (w19*(*cs++));
+  /* #286: @1 = @1' */
+  /* #287: @67 = mac(@36,@1,@67) */
+  casadi_mtimes_dense(w36, 210, 1, w01, 3, w67, 0);
+  /* #288: @67 = vec(@67) */
+  /* #289: @66 = (@66+@67) */
+  for (i=0, rr=w66, cs=w67; i<630; ++i) (*rr++) += (*cs++);
+  /* #290: @19 = 100 */
   w19 = (casadi_real)100.;
-  /* #311: @29 = 100 */
-  w29 = (casadi_real)100.;
-  /* #312: @22 = ||@67||_F */
-  w22 = casadi_norm_2(630, w67);
-  /* #313: @29 = fmax(@29,@22) */
-  w29  = casadi_fmax(w29,w22);
-  /* #314: @19 = (@19/@29) */
-  w19 /= w29;
-  /* #315: @67 = (@67*@19) */
-  for (i=0, rr=w67; i<630; ++i) (*rr++) *= w19;
-  /* #316: @65 = (@65+@67) */
-  for (i=0, rr=w65, cr=wr65, cs=w67; i<630; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #317: output[0][9] = @65 */
-  if (res[0]) casadi_copy(w65, 630, res[0]+6944);
-  /* #318: @18 = [-8.62572, -3.70251, -2.79666, -0.143851, 6.83702, 2.77807, 69.732, 54.008, 8.52661, 5.45518, 0.0060552, 0.0242431, -0.0226567, -0.0260947, -0.0267217, 0.065446, -0.148943, -0.0120457, -0.0180132, 0.0225607, 0.030368, -0.0048857, 0.0069065, 0.186195, -0.598566, -0.008386, 0.0008212, 0.0309077, -0.012039, 0.0045673, -0.150942, -0.021262, 0.0037401, 0.0059743, 0.499101, 0.0020191, -2.3586, 8.44108, -0.136734, 0.0275838, -0.0016083, -0.0160596, 0.424216, -0.0078472, -0.0103285, -16.5718, -10.4633, -0.225462, 0.0090077, 34.083, -0.920606, 0.430999, 0.0144915, -0.0103517, 0.0020124, -1.50901, 0.0019796, 0.0122325, -0.0051213, 0.0041638, -0.0412905, -0.0290828, 0.0005541, -0.0064884, -0.0030685, 0.0056779, 0.0033025, -0.002716, -0.0408366, 0.0232184, -0.0097194, 0.0101146, 0.0025861, -0.0037427, -0.0008371, -0.0120993, -0.0705413, 0.006582, -0.0054303, -0.253458, 0.0039976, -0.169121, -0.865562, 0.0031997, -0.0051604, -0.0067379, 0.0390125, -0.0277566, 0.0034001, 0.0036093, -0.322667, -0.472365, 0.0055107, 0.018562, -1.6398, -0.0232724, -0.0266911, -0.0030394, 0.0056845, -0.0005382, -1.09506, -0.0019565, 0.0085085, -0.0026059, -0.0649799, -0.0047167, -0.0007075, 0.0033225, -0.0108025, -0.0022127, 0.0049952, -0.0497944, 0.0251923, -0.0016472, 0.0069016, -0.185029, -0.0009102, -0.191188, -0.66582, 0.0016621, 0.0019928, -0.0080421, -0.0162429, 0.0009265, 0.0038973, 0.0048942, -0.276457, -0.143341, 0.0304792, -0.0027695, -1.72603, 0.0095652, -0.0015177, 0.0007191, 0.0071493, -0.0029404, -0.069671, 0.0053372, 0.0150353, 0.0043229, 0.0846414, 0.0002971, 0.0055035, 0.0017757, 0.0117578, 0.0401319, -0.0164943, -0.0001079, 0.0027874, 0.0082659, -0.0093447, 0.0061809, -0.0027999, 0.0050693, 0.114581, -0.179552, 0.004183, 0.0079514, -0.173107, 0.013718, 0.0265758, 0.0025269, -0.00082, 0.0039015, 2.71721, 0.191905, -0.689648, 1.63205, -0.0794084, 0.0852485, 0.0069168, 0.155241, 0.6263, -0.0001923, -0.0093925, 1.45914, -7.54652, 0.45631, 0.237728, 13.1592, -0.66941, 1.23155, -0.147954, -0.142156, -0.0710393, 1.10529, 0.0428388, 0.0396302, 0.0001613, -0.0017357, 0.327856, 0.63322, 0.0110032, 0.0137433, 1.75044, -0.0077696, -0.0129978, 0.0016733, -0.0047171, -0.0048907, 47.6333, 8.396, 0.88406, 0.451957, -13.1087, 1.30935, 0.969003, 0.0148901, -0.0045073, -0.0148809, 57.8443, -1.98295, 2.80151, -0.223933, -0.0363732, -0.0113348, 3.2926, -0.0030833, -0.0042776, 2.1992, 53.4433, -2.93557, -2.06836, -0.192899, 4.91517, 2.03912, -96.9604, 38.9222, -13.4068, 4.21299, 0.0107591, 0.0033603, -0.0448727, 0.0252686, 0.0225769, 0.06595, 0.583158, 0.0344514, 0.0207411, 0.0464635, 0.0073594, 0.0287292, -0.0062315, -0.278649, 0.332527, -0.0208558, 0.0116596, -0.0351033, 0.0014954, -0.0110565, 0.321969, 0.0134633, -0.0499171, 7.4e-05, -0.128381, -0.0406204, -8.21979, -1.5017, -0.0623815, -0.0699089, -0.042623, 0.19862, -0.7735, 0.0115168, -0.0080701, 20.9906, -29.6438, -0.0545833, 0.459614, 4.83105, -0.790881, -0.701784, 0.0250965, -0.0074395, 0.0028479, -1.16641, 0.0075981, -0.0091046, -0.0070195, -0.0033975, -0.020354, -0.0013498, -0.0080578, 0.0093162, 0.0002904, -0.0001627, -0.0004056, -0.0016217, -0.0262431, -0.0176208, 0.0100431, -0.0029941, 0.0065843, -0.0006399, 0.0053544, 0.0689263, -0.0394868, 0.0068197, 0.0040113, -0.297141, -0.0065264, -2.45518, -2.1077, 0.0077505, 0.0058299, 0.0009815, -0.0032517, 0.0559822, -0.0014463, 0.0046893, -4.74648, -9.33434, -0.0281685, -0.0460196, -3.37672, 0.051443, 0.0038029, 0.0082717, 0.01434, -0.0043706, -0.832726, 0.0043346, -0.0040393, -0.0024945, -0.0412346, 0.0737437, 0.0001352, 0.0068626, -0.0020214, 0.0127478, 0.0028675, 0.0055064, 0.0197028, 0.0025502, 0.0010181, -0.211877, 0.0015229, -1.81925, -1.55051, 0.0007625, -0.0096484, 0.0080286, 0.0539264, 0.0356242, -0.0088171, -0.0022106, -3.2929, -7.25061, 0.111363, -0.0096004, -2.81517, 0.0541133, 0.0174451, 0.0044068, -0.0012506, 0.0004577, -0.056271, 0.0066946, -0.0027354, 0.0004139, -0.0937986, -0.0104902, 0.0014299, -0.0206137, -0.0094828, -0.149471, -0.13675, 0.0031837, 0.0100721, 0.0005197, -0.0260881, -0.0516878, -0.0033381, 0.0038139, -0.549005, -0.296416, 0.0441894, 0.0155964, -0.131338, -0.0816944, 0.0189156, -0.0139242, -0.0109003, 0.0074157, 2.30936, 0.226881, 5.94831, 5.13082, 0.221276, 0.209474, 0.0120342, 1.86939, 1.55212, 0.0117107, -0.0110535, 57.2509, 74.8399, 5.51361, 3.67785, 32.6293, 3.06346, 3.07603, -0.0981384, -0.103408, -0.0487738, 0.857442, 0.0460629, -0.060697, -0.0036428, -0.0128785, 3.25479, 7.02613, -0.0307605, 0.0052182, 2.14132, -0.0038055, -0.0197455, 0.0056685, 0.0036038, -0.0039743, 18.3135, 234.05, 10.5699, 7.04302, 160.478, 20.8232, 15.1746, 0.0057239, -0.0047182, -0.0016984, 69.7741, 5.02849, 5.90414, -0.138664, -0.0157647, 0.0009192, -5.43732, -0.001319, -0.0013571, 1.69677, -64.6724, -1.84416, -1.42174, -0.190875, 3.48202, 1.39621, 34.4018, -119.832, 4.33913, -17.3234, -0.0170082, -0.0099009, -0.0160944, -0.0102226, 0.0070281, -0.363622, -0.0980889, -0.0434779, 0.0452719, 0.0078277, 0.0074953, -0.0006203, 0.0315212, 0.152481, -0.139057, 0.0222263, 0.0078321, 0.0327264, -0.00255, 0.0004249, 0.104612, -0.400616, -0.0219127, -0.0467927, 0.0397849, -0.0102286, -4.7801, 0.714695, -0.0786717, 0.0114898, 0.0044506, -0.111412, -0.0730567, -0.0150852, -0.018103, -13.0634, -21.5792, 0.111474, -0.0433209, -19.155, -0.568072, 0.691388, 0.0177563, -0.0131728, 0.0168044, -0.793311, 0.0068102, 0.0097521, -0.0029805, 0.0091636, 0.0121179, -0.0351356, -0.0060532, -0.0112267, 0.0033037, -0.000113, -0.0004584, -0.0040523, 0.0165507, -0.0086336, -0.0080574, 0.0017951, -0.0014218, -0.0055594, -0.0084217, 0.0143042, -0.0273647, 0.0031065, 0.0032895, -0.245323, 0.0071114, -1.67424, -2.02332, 0.0018177, -0.0007962, 0.0036443, -0.0200935, 0.003006, -0.000982, -0.002199, -2.80322, -6.57492, 0.0921186, -0.0716955, -4.04515, -0.0167525, 0.0409334, -0.0007774, 0.0003582, 0.0063923, -0.571579, 0.0066628, 0.0029452, -0.0035824, -0.0128508, 0.0058994, -0.0020237, 0.0093257, -0.0076981, 0.0106695, 0.0016637, 0.0114893, 0.0263701, 0.0056874, 0.0081306, -0.184093, 0.001518, -1.28671, -1.52808, 0.0009434, -0.0003387, -0.0006363, -0.0054799, 0.0720518, 0.0003722, -0.0024043, -2.60828, -4.88296, -0.0124103, -0.009218, -3.09634, 0.0471385, 0.005605, 0.0042111, -0.0006342, -0.0099174, -0.0326051, 0.0112965, 0.0086122, -0.0596391, 0.0269988, -0.001461, 0.0011545, -0.0141398, 0.006235, -0.0583775, -0.0814067, -0.0073996, -0.0065288, 0.0087151, 0.0054312, 0.0108202, -0.0010617, 0.0074282, -0.248135, -0.248284, 0.0622041, 0.0504988, -0.636765, 0.0048641, -0.0662331, -0.0047209, -0.0035103, 0.0028612, 1.65111, 0.175346, 4.55539, 5.20094, 0.202076, 0.210945, 0.0068206, 1.26796, 1.48756, 0.0079289, -0.0034637, 37.2907, 59.9164, 3.72885, 2.49633, 34.1274, 3.11062, 3.00203, -0.0756583, -0.0758688, -0.0267996, 0.582436, 0.0371738, 0.0490748, 0.0086373, -0.0062735, 2.56881, 4.84534, 0.0651946, 0.0149203, 2.79888, 0.0244981, -0.0328506, 0.000245, -0.0074524, -0.0059274, 80.4068, 158.37, 7.19801, 4.86267, 126.516, 14.6056, 9.62649, -0.0298232, 0.0327317, -0.0496506, -23.002, 5.79837, 6.62924, -0.123203, 0.0009754, -0.0117205, 1.70595, -0.0042105, -0.005311, -6.76429] */
+  /* #291: @28 = 100 */
+  w28 = (casadi_real)100.;
+  /* #292: @22 = ||@66||_F */
+  w22 = casadi_norm_2(630, w66);
+  /* #293: @28 = fmax(@28,@22) */
+  w28  = casadi_fmax(w28,w22);
+  /* #294: @19 = (@19/@28) */
+  w19 /= w28;
+  /* #295: @66 = (@66*@19) */
+  for (i=0, rr=w66; i<630; ++i) (*rr++) *= w19;
+  /* #296: @64 = (@64+@66) */
+  for (i=0, rr=w64, cr=wr64, cs=w66; i<630; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #297: output[0][9] = @64 */
+  if (res[0]) casadi_copy(w64, 630, res[0]+6944);
+  /* #298: @18 = [-8.62572, -3.70251, -2.79666, -0.143851, 6.83702, 2.77807, 69.732, 54.008, 8.52661, 5.45518, 0.0060552, 0.0242431, -0.0226567, -0.0260947, -0.0267217, 0.065446, -0.148943, -0.0120457, -0.0180132, 0.0225607, 0.030368, -0.0048857, 0.0069065, 0.186195, -0.598566, -0.008386, 0.0008212, 0.0309077, -0.012039, 0.0045673, -0.150942, -0.021262, 0.0037401, 0.0059743, 0.499101, 0.0020191, -2.3586, 8.44108, -0.136734, 0.0275838, -0.0016083, -0.0160596, 0.424216, -0.0078472, -0.0103285, -16.5718, -10.4633, -0.225462, 0.0090077, 34.083, -0.920606, 0.430999, 0.0144915, -0.0103517, 0.0020124, -1.50901, 0.0019796, 0.0122325, -0.0051213, 0.0041638, -0.0412905, -0.0290828, 0.0005541, -0.0064884, -0.0030685, 0.0056779, 0.0033025, -0.002716, -0.0408366, 0.0232184, -0.0097194, 0.0101146, 0.0025861, -0.0037427, -0.0008371, -0.0120993, -0.0705413, 0.006582, -0.0054303, -0.253458, 0.0039976, -0.169121, -0.865562, 0.0031997, -0.0051604, -0.0067379, 0.0390125, -0.0277566, 0.0034001, 0.0036093, -0.322667, -0.472365, 0.0055107, 0.018562, -1.6398, -0.0232724, -0.0266911, -0.0030394, 0.0056845, -0.0005382, -1.09506, -0.0019565, 0.0085085, -0.0026059, -0.0649799, -0.0047167, -0.0007075, 0.0033225, -0.0108025, -0.0022127, 0.0049952, -0.0497944, 0.0251923, -0.0016472, 0.0069016, -0.185029, -0.0009102, -0.191188, -0.66582, 0.0016621, 0.0019928, -0.0080421, -0.0162429, 0.0009265, 0.0038973, 0.0048942, -0.276457, -0.143341, 0.0304792, -0.0027695, -1.72603, 0.0095652, -0.0015177, 0.0007191, 0.0071493, -0.0029404, -0.069671, 0.0053372, 0.0150353, 0.0043229, 0.0846414, 0.0002971, 0.0055035, 0.0017757, 0.0117578, 0.0401319, -0.0164943, -0.0001079, 0.0027874, 0.0082659, -0.0093447, 0.0061809, -0.0027999, 0.0050693, 0.114581, -0.179552, 0.004183, 0.0079514, -0.173107, 0.013718, 0.0265758, 0.0025269, -0.00082, 0.0039015, 2.71721, 0.191905, -0.689648, 1.63205, -0.0794084, 0.0852485, 0.0069168, 0.155241, 0.6263, -0.0001923, -0.0093925, 1.45914, -7.54652, 0.45631, 0.237728, 13.1592, -0.66941, 1.23155, -0.147954, -0.142156, -0.0710393, 1.10529, 0.0428388, 0.0396302, 0.0001613, -0.0017357, 0.327856, 0.63322, 0.0110032, 0.0137433, 1.75044, -0.0077696, -0.0129978, 0.0016733, -0.0047171, -0.0048907, 47.6333, 8.396, 0.88406, 0.451957, -13.1087, 1.30935, 0.969003, 0.0148901, -0.0045073, -0.0148809, 57.8443, -1.98295, 2.80151, -0.223933, -0.0363732, -0.0113348, 3.2926, -0.0030833, -0.0042776, 2.1992, 53.4433, -2.93557, -2.06836, -0.192899, 4.91517, 2.03912, -96.9604, 38.9222, -13.4068, 4.21299, 0.0107591, 0.0033603, -0.0448727, 0.0252686, 0.0225769, 0.06595, 0.583158, 0.0344514, 0.0207411, 0.0464635, 0.0073594, 0.0287292, -0.0062315, -0.278649, 0.332527, -0.0208558, 0.0116596, -0.0351033, 0.0014954, -0.0110565, 0.321969, 0.0134633, -0.0499171, 7.4e-05, -0.128381, -0.0406204, -8.21979, -1.5017, -0.0623815, -0.0699089, -0.042623, 0.19862, -0.7735, 0.0115168, -0.0080701, 20.9906, -29.6438, -0.0545833, 0.459614, 4.83105, -0.790881, -0.701784, 0.0250965, -0.0074395, 0.0028479, -1.16641, 0.0075981, -0.0091046, -0.0070195, -0.0033975, -0.020354, -0.0013498, -0.0080578, 0.0093162, 0.0002904, -0.0001627, -0.0004056, -0.0016217, -0.0262431, -0.0176208, 0.0100431, -0.0029941, 0.0065843, -0.0006399, 0.0053544, 0.0689263, -0.0394868, 0.0068197, 0.0040113, -0.297141, -0.0065264, -2.45518, -2.1077, 0.0077505, 0.0058299, 0.0009815, -0.0032517, 0.0559822, -0.0014463, 0.0046893, -4.74648, -9.33434, -0.0281685, -0.0460196, -3.37672, 0.051443, 0.0038029, 0.0082717, 0.01434, -0.0043706, -0.832726, 0.0043346, -0.0040393, -0.0024945, -0.0412346, 0.0737437, 0.0001352, 0.0068626, -0.0020214, 0.0127478, 0.0028675, 0.0055064, 0.0197028, 0.0025502, 0.0010181, -0.211877, 0.0015229, -1.81925, -1.55051, 0.0007625, -0.0096484, 0.0080286, 0.0539264, 0.0356242, -0.0088171, -0.0022106, -3.2929, -7.25061, 0.111363, -0.0096004, -2.81517, 0.0541133, 0.0174451, 0.0044068, -0.0012506, 0.0004577, -0.056271, 0.0066946, -0.0027354, 0.0004139, -0.0937986, -0.0104902, 0.0014299, -0.0206137, -0.0094828, -0.149471, -0.13675, 0.0031837, 0.0100721, 0.0005197, -0.0260881, -0.0516878, -0.0033381, 0.0038139, -0.549005, -0.296416, 0.0441894, 0.0155964, -0.131338, -0.0816944, 0.0189156, -0.0139242, -0.0109003, 0.0074157, 2.30936, 0.226881, 5.94831, 5.13082, 0.221276, 0.209474, 0.0120342, 1.86939, 1.55212, 0.0117107, -0.0110535, 57.2509, 74.8399, 5.51361, 3.67785, 32.6293, 3.06346, 3.07603, -0.0981384, -0.103408, -0.0487738, 0.857442, 0.0460629, -0.060697, -0.0036428, -0.0128785, 3.25479, 7.02613, -0.0307605, 0.0052182, 2.14132, -0.0038055, -0.0197455, 0.0056685, 0.0036038, -0.0039743, 18.3135, 234.05, 10.5699, 7.04302, 160.478, 20.8232, 15.1746, 0.0057239, -0.0047182, -0.0016984, 69.7741, 5.02849, 5.90414, -0.138664, -0.0157647, 0.0009192, -5.43732, -0.001319, -0.0013571, 1.69677, -64.6724, -1.84416, -1.42174, -0.190875, 3.48202, 1.39621, 34.4018, -119.832, 4.33913, -17.3234, -0.0170082, -0.0099009, -0.0160944, -0.0102226, 0.0070281, -0.363622, -0.0980889, -0.0434779, 0.0452719, 0.0078277, 0.0074953, -0.0006203, 0.0315212, 0.152481, -0.139057, 0.0222263, 0.0078321, 0.0327264, -0.00255, 0.0004249, 0.104612, -0.400616, -0.0219127, -0.0467927, 0.0397849, -0.0102286, -4.7801, 0.714695, -0.0786717, 0.0114898, 0.0044506, -0.111412, -0.0730567, -0.0150852, -0.018103, -13.0634, -21.5792, 0.111474, -0.0433209, -19.155, -0.568072, 0.691388, 0.0177563, -0.0131728, 0.0168044, -0.793311, 0.0068102, 0.0097521, -0.0029805, 0.0091636, 0.0121179, -0.0351356, -0.0060532, -0.0112267, 0.0033037, -0.000113, -0.0004584, -0.0040523, 0.0165507, -0.0086336, -0.0080574, 0.0017951, -0.0014218, -0.0055594, -0.0084217, 0.0143042, -0.0273647, 0.0031065, 0.0032895, -0.245323, 0.0071114, -1.67424, -2.02332, 0.0018177, -0.0007962, 0.0036443, -0.0200935, 0.003006, -0.000982, -0.002199, -2.80322, -6.57492, 0.0921186, -0.0716955, -4.04515, -0.0167525, 0.0409334, -0.0007774, 0.0003582, 0.0063923, -0.571579, 0.0066628, 0.0029452, -0.0035824, -0.0128508, 0.0058994, -0.0020237, 0.0093257, -0.0076981, 0.0106695, 0.0016637, 0.0114893, 0.0263701, 0.0056874, 0.0081306, -0.184093, 0.001518, -1.28671, -1.52808, 0.0009434, -0.0003387, -0.0006363, -0.0054799, 0.0720518, 0.0003722, -0.0024043, -2.60828, -4.88296, -0.0124103, -0.009218, -3.09634, 0.0471385, 0.005605, 0.0042111, -0.0006342, -0.0099174, -0.0326051, 0.0112965, 0.0086122, -0.0596391, 0.0269988, -0.001461, 0.0011545, -0.0141398, 0.006235, -0.0583775, -0.0814067, -0.0073996, -0.0065288, 0.0087151, 0.0054312, 0.0108202, -0.0010617, 0.0074282, -0.248135, -0.248284, 0.0622041, 0.0504988, -0.636765, 0.0048641, -0.0662331, -0.0047209, -0.0035103, 0.0028612, 1.65111, 0.175346, 4.55539, 5.20094, 0.202076, 0.210945, 0.0068206, 1.26796, 1.48756, 0.0079289, -0.0034637, 37.2907, 59.9164, 3.72885, 2.49633, 34.1274, 3.11062, 3.00203, -0.0756583, -0.0758688, -0.0267996, 0.582436, 0.0371738, 0.0490748, 0.0086373, -0.0062735, 2.56881, 4.84534, 0.0651946, 0.0149203, 2.79888, 0.0244981, -0.0328506, 0.000245, -0.0074524, -0.0059274, 80.4068, 158.37, 7.19801, 4.86267, 126.516, 14.6056, 9.62649, -0.0298232, 0.0327317, -0.0496506, -23.002, 5.79837, 6.62924, -0.123203, 0.0009754, -0.0117205, 1.70595, -0.0042105, -0.005311, -6.76429] */
   wr18 = casadi_c9;
-  /* #319: @19 = 0.001 */
-  w19 = (casadi_real)1.0000000000000000e-03;
-  /* #320: @29 = 10 */
-  w29 = (casadi_real)10.;
-  /* #321: @17 = zeros(220x3) */
-  casadi_clear(w17, 660);
-  /* #322: @22 = @23[3] */
-  w22 = wr23[3];
-  /* #323: @22 = (@22-@2) */
-  w22 -= w02;
-  /* #324: @2 = @23[7] */
-  w02 = wr23[7];
-  /* #325: @2 = (@2-@24) */
-  w02 -= w24;
-  /* #326: @69 = vertcat(@22, @2) */
-  rr=w69;
-  *rr++ = w22;
-  *rr++ = w02;
-  /* #327: @70 = [0.0078125, 0.0317383] */
-  casadi_copy(casadi_c10, 2, w70);
-  /* #328: @24 = dot(@69, @70) */
-  w24 = casadi_dot(2, w69, w70);
-  /* #329: @1 = @24[0, 0, 0] */
-  for (cii=casadi_s11, rr=w01, cs=(&w24); cii!=casadi_s11+3; ++cii) *rr++ = cs[*cii];
-  /* #330: @1 = @1' */
-  /* #331: @17 = mac(@26,@1,@17) */
-  casadi_mtimes_dense(w26, 220, 1, w01, 3, w17, 0);
-  /* #332: @17 = vec(@17) */
-  /* #333: @17 = (@29*@17) */
-  for (i=0, rr=w17, cs=w17; i<660; ++i) (*rr++)  = (w29*(*cs++));
-  /* #334: @29 = 0.01 */
-  w29 = (casadi_real)1.0000000000000000e-02;
-  /* #335: @71 = [-8.62572, -3.70251, -2.79666, -0.143851, 6.83702, 2.77807, 69.732, 54.008, 8.52661, 5.45518, 0.0060552, 0.0242431, -0.0226567, -0.0260947, -0.0267217, 0.065446, -0.148943, -0.0120457, -0.0180132, 0.0225607, 0.030368, -0.0048857, 0.0069065, 0.186195, -0.598566, -0.008386, 0.0008212, 0.0309077, -0.012039, 0.0045673, -0.150942, -0.021262, 0.0037401, 0.0059743, 0.499101, 0.0020191, -2.3586, 8.44108, -0.136734, 0.0275838, -0.0016083, -0.0160596, 0.424216, -0.0078472, -0.0103285, -16.5718, -10.4633, -0.225462, 0.0090077, 34.083, -0.920606, 0.430999, 0.0144915, -0.0103517, 0.0020124, -1.50901, 0.0019796, 0.0122325, -0.0051213, 0.0041638, -0.0412905, -0.0290828, 0.0005541, -0.0064884, -0.0030685, 0.0056779, 0.0033025, -0.002716, -0.0408366, 0.0232184, -0.0097194, 0.0101146, 0.0025861, -0.0037427, -0.0008371, -0.0120993, -0.0705413, 0.006582, -0.0054303, -0.253458, 0.0039976, -0.169121, -0.865562, 0.0031997, -0.0051604, -0.0067379, 0.0390125, -0.0277566, 0.0034001, 0.0036093, -0.322667, -0.472365, 0.0055107, 0.018562, -1.6398, -0.0232724, -0.0266911, -0.0030394, 0.0056845, -0.0005382, -1.09506, -0.0019565, 0.0085085, -0.0026059, -0.0649799, -0.0047167, -0.0007075, 0.0033225, -0.0108025, -0.0022127, 0.0049952, -0.0497944, 0.0251923, -0.0016472, 0.0069016, -0.185029, -0.0009102, -0.191188, -0.66582, 0.0016621, 0.0019928, -0.0080421, -0.0162429, 0.0009265, 0.0038973, 0.0048942, -0.276457, -0.143341, 0.0304792, -0.0027695, -1.72603, 0.0095652, -0.0015177, 0.0007191, 0.0071493, -0.0029404, -0.069671, 0.0053372, 0.0150353, 0.0043229, 0.0846414, 0.0002971, 0.0055035, 0.0017757, 0.0117578, 0.0401319, -0.0164943, -0.0001079, 0.0027874, 0.0082659, -0.0093447, 0.0061809, -0.0027999, 0.0050693, 0.114581, -0.179552, 0.004183, 0.0079514, -0.173107, 0.013718, 0.0265758, 0.0025269, -0.00082, 0.0039015, 2.71721, 0.191905, -0.689648, 1.63205, -0.0794084, 0.0852485, 0.0069168, 0.155241, 0.6263, -0.0001923, -0.0093925, 1.45914, -7.54652, 0.45631, 0.237728, 13.1592, -0.66941, 1.23155, -0.147954, -0.142156, -0.0710393, 1.10529, 0.0428388, 0.0396302, 0.0001613, -0.0017357, 0.327856, 0.63322, 0.0110032, 0.0137433, 1.75044, -0.0077696, -0.0129978, 0.0016733, -0.0047171, -0.0048907, 47.6333, 8.396, 0.88406, 0.451957, -13.1087, 1.30935, 0.969003, 0.0148901, -0.0045073, -0.0148809, 57.8443, -1.98295, 2.80151, -0.223933, -0.0363732, -0.0113348, 3.2926, -0.0030833, -0.0042776, 2.1992, 53.4433, -2.93557, -2.06836, -0.192899, 4.91517, 2.03912, -96.9604, 38.9222, -13.4068, 4.21299, 0.0107591, 0.0033603, -0.0448727, 0.0252686, 0.0225769, 0.06595, 0.583158, 0.0344514, 0.0207411, 0.0464635, 0.0073594, 0.0287292, -0.0062315, -0.278649, 0.332527, -0.0208558, 0.0116596, -0.0351033, 0.0014954, -0.0110565, 0.321969, 0.0134633, -0.0499171, 7.4e-05, -0.128381, -0.0406204, -8.21979, -1.5017, -0.0623815, -0.0699089, -0.042623, 0.19862, -0.7735, 0.0115168, -0.0080701, 20.9906, -29.6438, -0.0545833, 0.459614, 4.83105, -0.790881, -0.701784, 0.0250965, -0.0074395, 0.0028479, -1.16641, 0.0075981, -0.0091046, -0.0070195, -0.0033975, -0.020354, -0.0013498, -0.0080578, 0.0093162, 0.0002904, -0.0001627, -0.0004056, -0.0016217, -0.0262431, -0.0176208, 0.0100431, -0.0029941, 0.0065843, -0.0006399, 0.0053544, 0.0689263, -0.0394868, 0.0068197, 0.0040113, -0.297141, -0.0065264, -2.45518, -2.1077, 0.0077505, 0.0058299, 0.0009815, -0.0032517, 0.0559822, -0.0014463, 0.0046893, -4.74648, -9.33434, -0.0281685, -0.0460196, -3.37672, 0.051443, 0.0038029, 0.0082717, 0.01434, -0.0043706, -0.832726, 0.0043346, -0.0040393, -0.0024945, -0.0412346, 0.0737437, 0.0001352, 0.0068626, -0.0020214, 0.0127478, 0.0028675, 0.0055064, 0.0197028, 0.0025502, 0.0010181, -0.211877, 0.0015229, -1.81925, -1.55051, 0.0007625, -0.0096484, 0.0080286, 0.0539264, 0.0356242, -0.0088171, -0.0022106, -3.2929, -7.25061, 0.111363, -0.0096004, -2.81517, 0.0541133, 0.0174451, 0.0044068, -0.0012506, 0.0004577, -0.056271, 0.0066946, -0.0027354, 0.0004139, -0.0937986, -0.0104902, 0.0014299, -0.0206137, -0.0094828, -0.149471, -0.13675, 0.0031837, 0.0100721, 0.0005197, -0.0260881, -0.0516878, -0.0033381, 0.0038139, -0.549005, -0.296416, 0.0441894, 0.0155964, -0.131338, -0.0816944, 0.0189156, -0.0139242, -0.0109003, 0.0074157, 2.30936, 0.226881, 5.94831, 5.13082, 0.221276, 0.209474, 0.0120342, 1.86939, 1.55212, 0.0117107, -0.0110535, 57.2509, 74.8399, 5.51361, 3.67785, 32.6293, 3.06346, 3.07603, -0.0981384, -0.103408, -0.0487738, 0.857442, 0.0460629, -0.060697, -0.0036428, -0.0128785, 3.25479, 7.02613, -0.0307605, 0.0052182, 2.14132, -0.0038055, -0.0197455, 0.0056685, 0.0036038, -0.0039743, 18.3135, 234.05, 10.5699, 7.04302, 160.478, 20.8232, 15.1746, 0.0057239, -0.0047182, -0.0016984, 69.7741, 5.02849, 5.90414, -0.138664, -0.0157647, 0.0009192, -5.43732, -0.001319, -0.0013571, 1.69677, -64.6724, -1.84416, -1.42174, -0.190875, 3.48202, 1.39621, 34.4018, -119.832, 4.33913, -17.3234, -0.0170082, -0.0099009, -0.0160944, -0.0102226, 0.0070281, -0.363622, -0.0980889, -0.0434779, 0.0452719, 0.0078277, 0.0074953, -0.0006203, 0.0315212, 0.152481, -0.139057, 0.0222263, 0.0078321, 0.0327264, -0.00255, 0.0004249, 0.104612, -0.400616, -0.0219127, -0.0467927, 0.0397849, -0.0102286, -4.7801, 0.714695, -0.0786717, 0.0114898, 0.0044506, -0.111412, -0.0730567, -0.0150852, -0.018103, -13.0634, -21.5792, 0.111474, -0.0433209, -19.155, -0.568072, 0.691388, 0.0177563, -0.0131728, 0.0168044, -0.793311, 0.0068102, 0.0097521, -0.0029805, 0.0091636, 0.0121179, -0.0351356, -0.0060532, -0.0112267, 0.0033037, -0.000113, -0.0004584, -0.0040523, 0.0165507, -0.0086336, -0.0080574, 0.0017951, -0.0014218, -0.0055594, -0.0084217, 0.0143042, -0.0273647, 0.0031065, 0.0032895, -0.245323, 0.0071114, -1.67424, -2.02332, 0.0018177, -0.0007962, 0.0036443, -0.0200935, 0.003006, -0.000982, -0.002199, -2.80322, -6.57492, 0.0921186, -0.0716955, -4.04515, -0.0167525, 0.0409334, -0.0007774, 0.0003582, 0.0063923, -0.571579, 0.0066628, 0.0029452, -0.0035824, -0.0128508, 0.0058994, -0.0020237, 0.0093257, -0.0076981, 0.0106695, 0.0016637, 0.0114893, 0.0263701, 0.0056874, 0.0081306, -0.184093, 0.001518, -1.28671, -1.52808, 0.0009434, -0.0003387, -0.0006363, -0.0054799, 0.0720518, 0.0003722, -0.0024043, -2.60828, -4.88296, -0.0124103, -0.009218, -3.09634, 0.0471385, 0.005605, 0.0042111, -0.0006342, -0.0099174, -0.0326051, 0.0112965, 0.0086122, -0.0596391, 0.0269988, -0.001461, 0.0011545, -0.0141398, 0.006235, -0.0583775, -0.0814067, -0.0073996, -0.0065288, 0.0087151, 0.0054312, 0.0108202, -0.0010617, 0.0074282, -0.248135, -0.248284, 0.0622041, 0.0504988, -0.636765, 0.0048641, -0.0662331, -0.0047209, -0.0035103, 0.0028612, 1.65111, 0.175346, 4.55539, 5.20094, 0.202076, 0.210945, 0.0068206, 1.26796, 1.48756, 0.0079289, -0.0034637, 37.2907, 59.9164, 3.72885, 2.49633, 34.1274, 3.11062, 3.00203, -0.0756583, -0.0758688, -0.0267996, 0.582436, 0.0371738, 0.0490748, 0.0086373, -0.0062735, 2.56881, 4.84534, 0.0651946, 0.0149203, 2.79888, 0.0244981, -0.0328506, 0.000245, -0.0074524, -0.0059274, 80.4068, 158.37, 7.19801, 4.86267, 126.516, 14.6056, 9.62649, -0.0298232, 0.0327317, -0.0496506, -23.002, 5.79837, 6.62924, -0.123203, 0.0009754, -0.0117205, 1.70595, -0.0042105, -0.005311, -6.76429] */
-  wr71 = casadi_c9;
-  /* #336: @71 = (@16-@71) */
-  for (i=0, rr=w71, cr=wr16, cs=wr71; i<660; ++i) (*rr++)  = ((*cr++)-(*cs++));
-  /* #337: @71 = (@29*@71) */
-  for (i=0, rr=w71, cs=w71; i<660; ++i) (*rr++)  = (w29*(*cs++));
-  /* #338: @17 = (@17-@71) */
-  for (i=0, rr=w17, cs=w71; i<660; ++i) (*rr++) -= (*cs++);
-  /* #339: @17 = (@19*@17) */
+  /* #299: @19 = 0.99999 */
+  w19 = (casadi_real)9.9999000000000005e-01;
+  /* #300: @17 = [-8.62572, -3.70251, -2.79666, -0.143851, 6.83702, 2.77807, 69.732, 54.008, 8.52661, 5.45518, 0.0060552, 0.0242431, -0.0226567, -0.0260947, -0.0267217, 0.065446, -0.148943, -0.0120457, -0.0180132, 0.0225607, 0.030368, -0.0048857, 0.0069065, 0.186195, -0.598566, -0.008386, 0.0008212, 0.0309077, -0.012039, 0.0045673, -0.150942, -0.021262, 0.0037401, 0.0059743, 0.499101, 0.0020191, -2.3586, 8.44108, -0.136734, 0.0275838, -0.0016083, -0.0160596, 0.424216, -0.0078472, -0.0103285, -16.5718, -10.4633, -0.225462, 0.0090077, 34.083, -0.920606, 0.430999, 0.0144915, -0.0103517, 0.0020124, -1.50901, 0.0019796, 0.0122325, -0.0051213, 0.0041638, -0.0412905, -0.0290828, 0.0005541, -0.0064884, -0.0030685, 0.0056779, 0.0033025, -0.002716, -0.0408366, 0.0232184, -0.0097194, 0.0101146, 0.0025861, -0.0037427, -0.0008371, -0.0120993, -0.0705413, 0.006582, -0.0054303, -0.253458, 0.0039976, -0.169121, -0.865562, 0.0031997, -0.0051604, -0.0067379, 0.0390125, -0.0277566, 0.0034001, 0.0036093, -0.322667, -0.472365, 0.0055107, 0.018562, -1.6398, -0.0232724, -0.0266911, -0.0030394, 0.0056845, -0.0005382, -1.09506, -0.0019565, 0.0085085, -0.0026059, -0.0649799, -0.0047167, -0.0007075, 0.0033225, -0.0108025, -0.0022127, 0.0049952, -0.0497944, 0.0251923, -0.0016472, 0.0069016, -0.185029, -0.0009102, -0.191188, -0.66582, 0.0016621, 0.0019928, -0.0080421, -0.0162429, 0.0009265, 0.0038973, 0.0048942, -0.276457, -0.143341, 0.0304792, -0.0027695, -1.72603, 0.0095652, -0.0015177, 0.0007191, 0.0071493, -0.0029404, -0.069671, 0.0053372, 0.0150353, 0.0043229, 0.0846414, 0.0002971, 0.0055035, 0.0017757, 0.0117578, 0.0401319, -0.0164943, -0.0001079, 0.0027874, 0.0082659, -0.0093447, 0.0061809, -0.0027999, 0.0050693, 0.114581, -0.179552, 0.004183, 0.0079514, -0.173107, 0.013718, 0.0265758, 0.0025269, -0.00082, 0.0039015, 2.71721, 0.191905, -0.689648, 1.63205, -0.0794084, 0.0852485, 0.0069168, 0.155241, 0.6263, -0.0001923, -0.0093925, 1.45914, -7.54652, 0.45631, 0.237728, 13.1592, -0.66941, 1.23155, -0.147954, -0.142156, -0.0710393, 1.10529, 0.0428388, 0.0396302, 0.0001613, -0.0017357, 0.327856, 0.63322, 0.0110032, 0.0137433, 1.75044, -0.0077696, -0.0129978, 0.0016733, -0.0047171, -0.0048907, 47.6333, 8.396, 0.88406, 0.451957, -13.1087, 1.30935, 0.969003, 0.0148901, -0.0045073, -0.0148809, 57.8443, -1.98295, 2.80151, -0.223933, -0.0363732, -0.0113348, 3.2926, -0.0030833, -0.0042776, 2.1992, 53.4433, -2.93557, -2.06836, -0.192899, 4.91517, 2.03912, -96.9604, 38.9222, -13.4068, 4.21299, 0.0107591, 0.0033603, -0.0448727, 0.0252686, 0.0225769, 0.06595, 0.583158, 0.0344514, 0.0207411, 0.0464635, 0.0073594, 0.0287292, -0.0062315, -0.278649, 0.332527, -0.0208558, 0.0116596, -0.0351033, 0.0014954, -0.0110565, 0.321969, 0.0134633, -0.0499171, 7.4e-05, -0.128381, -0.0406204, -8.21979, -1.5017, -0.0623815, -0.0699089, -0.042623, 0.19862, -0.7735, 0.0115168, -0.0080701, 20.9906, -29.6438, -0.0545833, 0.459614, 4.83105, -0.790881, -0.701784, 0.0250965, -0.0074395, 0.0028479, -1.16641, 0.0075981, -0.0091046, -0.0070195, -0.0033975, -0.020354, -0.0013498, -0.0080578, 0.0093162, 0.0002904, -0.0001627, -0.0004056, -0.0016217, -0.0262431, -0.0176208, 0.0100431, -0.0029941, 0.0065843, -0.0006399, 0.0053544, 0.0689263, -0.0394868, 0.0068197, 0.0040113, -0.297141, -0.0065264, -2.45518, -2.1077, 0.0077505, 0.0058299, 0.0009815, -0.0032517, 0.0559822, -0.0014463, 0.0046893, -4.74648, -9.33434, -0.0281685, -0.0460196, -3.37672, 0.051443, 0.0038029, 0.0082717, 0.01434, -0.0043706, -0.832726, 0.0043346, -0.0040393, -0.0024945, -0.0412346, 0.0737437, 0.0001352, 0.0068626, -0.0020214, 0.0127478, 0.0028675, 0.0055064, 0.0197028, 0.0025502, 0.0010181, -0.211877, 0.0015229, -1.81925, -1.55051, 0.0007625, -0.0096484, 0.0080286, 0.0539264, 0.0356242, -0.0088171, -0.0022106, -3.2929, -7.25061, 0.111363, -0.0096004, -2.81517, 0.0541133, 0.0174451, 0.0044068, -0.0012506, 0.0004577, -0.056271, 0.0066946, -0.0027354, 0.0004139, -0.0937986, -0.0104902, 0.0014299, -0.0206137, -0.0094828, -0.149471, -0.13675, 0.0031837, 0.0100721, 0.0005197, -0.0260881, -0.0516878, -0.0033381, 0.0038139, -0.549005, -0.296416, 0.0441894, 0.0155964, -0.131338, -0.0816944, 0.0189156, -0.0139242, -0.0109003, 0.0074157, 2.30936, 0.226881, 5.94831, 5.13082, 0.221276, 0.209474, 0.0120342, 1.86939, 1.55212, 0.0117107, -0.0110535, 57.2509, 74.8399, 5.51361, 3.67785, 32.6293, 3.06346, 3.07603, -0.0981384, -0.103408, -0.0487738, 0.857442, 0.0460629, -0.060697, -0.0036428, -0.0128785, 3.25479, 7.02613, -0.0307605, 0.0052182, 2.14132, -0.0038055, -0.0197455, 0.0056685, 0.0036038, -0.0039743, 18.3135, 234.05, 10.5699, 7.04302, 160.478, 20.8232, 15.1746, 0.0057239, -0.0047182, -0.0016984, 69.7741, 5.02849, 5.90414, -0.138664, -0.0157647, 0.0009192, -5.43732, -0.001319, -0.0013571, 1.69677, -64.6724, -1.84416, -1.42174, -0.190875, 3.48202, 1.39621, 34.4018, -119.832, 4.33913, -17.3234, -0.0170082, -0.0099009, -0.0160944, -0.0102226, 0.0070281, -0.363622, -0.0980889, -0.0434779, 0.0452719, 0.0078277, 0.0074953, -0.0006203, 0.0315212, 0.152481, -0.139057, 0.0222263, 0.0078321, 0.0327264, -0.00255, 0.0004249, 0.104612, -0.400616, -0.0219127, -0.0467927, 0.0397849, -0.0102286, -4.7801, 0.714695, -0.0786717, 0.0114898, 0.0044506, -0.111412, -0.0730567, -0.0150852, -0.018103, -13.0634, -21.5792, 0.111474, -0.0433209, -19.155, -0.568072, 0.691388, 0.0177563, -0.0131728, 0.0168044, -0.793311, 0.0068102, 0.0097521, -0.0029805, 0.0091636, 0.0121179, -0.0351356, -0.0060532, -0.0112267, 0.0033037, -0.000113, -0.0004584, -0.0040523, 0.0165507, -0.0086336, -0.0080574, 0.0017951, -0.0014218, -0.0055594, -0.0084217, 0.0143042, -0.0273647, 0.0031065, 0.0032895, -0.245323, 0.0071114, -1.67424, -2.02332, 0.0018177, -0.0007962, 0.0036443, -0.0200935, 0.003006, -0.000982, -0.002199, -2.80322, -6.57492, 0.0921186, -0.0716955, -4.04515, -0.0167525, 0.0409334, -0.0007774, 0.0003582, 0.0063923, -0.571579, 0.0066628, 0.0029452, -0.0035824, -0.0128508, 0.0058994, -0.0020237, 0.0093257, -0.0076981, 0.0106695, 0.0016637, 0.0114893, 0.0263701, 0.0056874, 0.0081306, -0.184093, 0.001518, -1.28671, -1.52808, 0.0009434, -0.0003387, -0.0006363, -0.0054799, 0.0720518, 0.0003722, -0.0024043, -2.60828, -4.88296, -0.0124103, -0.009218, -3.09634, 0.0471385, 0.005605, 0.0042111, -0.0006342, -0.0099174, -0.0326051, 0.0112965, 0.0086122, -0.0596391, 0.0269988, -0.001461, 0.0011545, -0.0141398, 0.006235, -0.0583775, -0.0814067, -0.0073996, -0.0065288, 0.0087151, 0.0054312, 0.0108202, -0.0010617, 0.0074282, -0.248135, -0.248284, 0.0622041, 0.0504988, -0.636765, 0.0048641, -0.0662331, -0.0047209, -0.0035103, 0.0028612, 1.65111, 0.175346, 4.55539, 5.20094, 0.202076, 0.210945, 0.0068206, 1.26796, 1.48756, 0.0079289, -0.0034637, 37.2907, 59.9164, 3.72885, 2.49633, 34.1274, 3.11062, 3.00203, -0.0756583, -0.0758688, -0.0267996, 0.582436, 0.0371738, 0.0490748, 0.0086373, -0.0062735, 2.56881, 4.84534, 0.0651946, 0.0149203, 2.79888, 0.0244981, -0.0328506, 0.000245, -0.0074524, -0.0059274, 80.4068, 158.37, 7.19801, 4.86267, 126.516, 14.6056, 9.62649, -0.0298232, 0.0327317, -0.0496506, -23.002, 5.79837, 6.62924, -0.123203, 0.0009754, -0.0117205, 1.70595, -0.0042105, -0.005311, -6.76429] */
+  wr17 = casadi_c9;
+  /* #301: @17 = (@16-@17) */
+  for (i=0, rr=w17, cr=wr16, cs=wr17; i<660; ++i) (*rr++)  = ((*cr++)-(*cs++));
+  /* #302: @17 = (@19*@17) */
   for (i=0, rr=w17, cs=w17; i<660; ++i) (*rr++)  = (w19*(*cs++));
-  /* #340: @17 = (@16+@17) */
-  for (i=0, rr=w17, cr=wr16, cs=w17; i<660; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #341: @71 = [-8.62572, -3.70251, -2.79666, -0.143851, 6.83702, 2.77807, 69.732, 54.008, 8.52661, 5.45518, 0.0060552, 0.0242431, -0.0226567, -0.0260947, -0.0267217, 0.065446, -0.148943, -0.0120457, -0.0180132, 0.0225607, 0.030368, -0.0048857, 0.0069065, 0.186195, -0.598566, -0.008386, 0.0008212, 0.0309077, -0.012039, 0.0045673, -0.150942, -0.021262, 0.0037401, 0.0059743, 0.499101, 0.0020191, -2.3586, 8.44108, -0.136734, 0.0275838, -0.0016083, -0.0160596, 0.424216, -0.0078472, -0.0103285, -16.5718, -10.4633, -0.225462, 0.0090077, 34.083, -0.920606, 0.430999, 0.0144915, -0.0103517, 0.0020124, -1.50901, 0.0019796, 0.0122325, -0.0051213, 0.0041638, -0.0412905, -0.0290828, 0.0005541, -0.0064884, -0.0030685, 0.0056779, 0.0033025, -0.002716, -0.0408366, 0.0232184, -0.0097194, 0.0101146, 0.0025861, -0.0037427, -0.0008371, -0.0120993, -0.0705413, 0.006582, -0.0054303, -0.253458, 0.0039976, -0.169121, -0.865562, 0.0031997, -0.0051604, -0.0067379, 0.0390125, -0.0277566, 0.0034001, 0.0036093, -0.322667, -0.472365, 0.0055107, 0.018562, -1.6398, -0.0232724, -0.0266911, -0.0030394, 0.0056845, -0.0005382, -1.09506, -0.0019565, 0.0085085, -0.0026059, -0.0649799, -0.0047167, -0.0007075, 0.0033225, -0.0108025, -0.0022127, 0.0049952, -0.0497944, 0.0251923, -0.0016472, 0.0069016, -0.185029, -0.0009102, -0.191188, -0.66582, 0.0016621, 0.0019928, -0.0080421, -0.0162429, 0.0009265, 0.0038973, 0.0048942, -0.276457, -0.143341, 0.0304792, -0.0027695, -1.72603, 0.0095652, -0.0015177, 0.0007191, 0.0071493, -0.0029404, -0.069671, 0.0053372, 0.0150353, 0.0043229, 0.0846414, 0.0002971, 0.0055035, 0.0017757, 0.0117578, 0.0401319, -0.0164943, -0.0001079, 0.0027874, 0.0082659, -0.0093447, 0.0061809, -0.0027999, 0.0050693, 0.114581, -0.179552, 0.004183, 0.0079514, -0.173107, 0.013718, 0.0265758, 0.0025269, -0.00082, 0.0039015, 2.71721, 0.191905, -0.689648, 1.63205, -0.0794084, 0.0852485, 0.0069168, 0.155241, 0.6263, -0.0001923, -0.0093925, 1.45914, -7.54652, 0.45631, 0.237728, 13.1592, -0.66941, 1.23155, -0.147954, -0.142156, -0.0710393, 1.10529, 0.0428388, 0.0396302, 0.0001613, -0.0017357, 0.327856, 0.63322, 0.0110032, 0.0137433, 1.75044, -0.0077696, -0.0129978, 0.0016733, -0.0047171, -0.0048907, 47.6333, 8.396, 0.88406, 0.451957, -13.1087, 1.30935, 0.969003, 0.0148901, -0.0045073, -0.0148809, 57.8443, -1.98295, 2.80151, -0.223933, -0.0363732, -0.0113348, 3.2926, -0.0030833, -0.0042776, 2.1992, 53.4433, -2.93557, -2.06836, -0.192899, 4.91517, 2.03912, -96.9604, 38.9222, -13.4068, 4.21299, 0.0107591, 0.0033603, -0.0448727, 0.0252686, 0.0225769, 0.06595, 0.583158, 0.0344514, 0.0207411, 0.0464635, 0.0073594, 0.0287292, -0.0062315, -0.278649, 0.332527, -0.0208558, 0.0116596, -0.0351033, 0.0014954, -0.0110565, 0.321969, 0.0134633, -0.0499171, 7.4e-05, -0.128381, -0.0406204, -8.21979, -1.5017, -0.0623815, -0.0699089, -0.042623, 0.19862, -0.7735, 0.0115168, -0.0080701, 20.9906, -29.6438, -0.0545833, 0.459614, 4.83105, -0.790881, -0.701784, 0.0250965, -0.0074395, 0.0028479, -1.16641, 0.0075981, -0.0091046, -0.0070195, -0.0033975, -0.020354, -0.0013498, -0.0080578, 0.0093162, 0.0002904, -0.0001627, -0.0004056, -0.0016217, -0.0262431, -0.0176208, 0.0100431, -0.0029941, 0.0065843, -0.0006399, 0.0053544, 0.0689263, -0.0394868, 0.0068197, 0.0040113, -0.297141, -0.0065264, -2.45518, -2.1077, 0.0077505, 0.0058299, 0.0009815, -0.0032517, 0.0559822, -0.0014463, 0.0046893, -4.74648, -9.33434, -0.0281685, -0.0460196, -3.37672, 0.051443, 0.0038029, 0.0082717, 0.01434, -0.0043706, -0.832726, 0.0043346, -0.0040393, -0.0024945, -0.0412346, 0.0737437, 0.0001352, 0.0068626, -0.0020214, 0.0127478, 0.0028675, 0.0055064, 0.0197028, 0.0025502, 0.0010181, -0.211877, 0.0015229, -1.81925, -1.55051, 0.0007625, -0.0096484, 0.0080286, 0.0539264, 0.0356242, -0.0088171, -0.0022106, -3.2929, -7.25061, 0.111363, -0.0096004, -2.81517, 0.0541133, 0.0174451, 0.0044068, -0.0012506, 0.0004577, -0.056271, 0.0066946, -0.0027354, 0.0004139, -0.0937986, -0.0104902, 0.0014299, -0.0206137, -0.0094828, -0.149471, -0.13675, 0.0031837, 0.0100721, 0.0005197, -0.0260881, -0.0516878, -0.0033381, 0.0038139, -0.549005, -0.296416, 0.0441894, 0.0155964, -0.131338, -0.0816944, 0.0189156, -0.0139242, -0.0109003, 0.0074157, 2.30936, 0.226881, 5.94831, 5.13082, 0.221276, 0.209474, 0.0120342, 1.86939, 1.55212, 0.0117107, -0.0110535, 57.2509, 74.8399, 5.51361, 3.67785, 32.6293, 3.06346, 3.07603, -0.0981384, -0.103408, -0.0487738, 0.857442, 0.0460629, -0.060697, -0.0036428, -0.0128785, 3.25479, 7.02613, -0.0307605, 0.0052182, 2.14132, -0.0038055, -0.0197455, 0.0056685, 0.0036038, -0.0039743, 18.3135, 234.05, 10.5699, 7.04302, 160.478, 20.8232, 15.1746, 0.0057239, -0.0047182, -0.0016984, 69.7741, 5.02849, 5.90414, -0.138664, -0.0157647, 0.0009192, -5.43732, -0.001319, -0.0013571, 1.69677, -64.6724, -1.84416, -1.42174, -0.190875, 3.48202, 1.39621, 34.4018, -119.832, 4.33913, -17.3234, -0.0170082, -0.0099009, -0.0160944, -0.0102226, 0.0070281, -0.363622, -0.0980889, -0.0434779, 0.0452719, 0.0078277, 0.0074953, -0.0006203, 0.0315212, 0.152481, -0.139057, 0.0222263, 0.0078321, 0.0327264, -0.00255, 0.0004249, 0.104612, -0.400616, -0.0219127, -0.0467927, 0.0397849, -0.0102286, -4.7801, 0.714695, -0.0786717, 0.0114898, 0.0044506, -0.111412, -0.0730567, -0.0150852, -0.018103, -13.0634, -21.5792, 0.111474, -0.0433209, -19.155, -0.568072, 0.691388, 0.0177563, -0.0131728, 0.0168044, -0.793311, 0.0068102, 0.0097521, -0.0029805, 0.0091636, 0.0121179, -0.0351356, -0.0060532, -0.0112267, 0.0033037, -0.000113, -0.0004584, -0.0040523, 0.0165507, -0.0086336, -0.0080574, 0.0017951, -0.0014218, -0.0055594, -0.0084217, 0.0143042, -0.0273647, 0.0031065, 0.0032895, -0.245323, 0.0071114, -1.67424, -2.02332, 0.0018177, -0.0007962, 0.0036443, -0.0200935, 0.003006, -0.000982, -0.002199, -2.80322, -6.57492, 0.0921186, -0.0716955, -4.04515, -0.0167525, 0.0409334, -0.0007774, 0.0003582, 0.0063923, -0.571579, 0.0066628, 0.0029452, -0.0035824, -0.0128508, 0.0058994, -0.0020237, 0.0093257, -0.0076981, 0.0106695, 0.0016637, 0.0114893, 0.0263701, 0.0056874, 0.0081306, -0.184093, 0.001518, -1.28671, -1.52808, 0.0009434, -0.0003387, -0.0006363, -0.0054799, 0.0720518, 0.0003722, -0.0024043, -2.60828, -4.88296, -0.0124103, -0.009218, -3.09634, 0.0471385, 0.005605, 0.0042111, -0.0006342, -0.0099174, -0.0326051, 0.0112965, 0.0086122, -0.0596391, 0.0269988, -0.001461, 0.0011545, -0.0141398, 0.006235, -0.0583775, -0.0814067, -0.0073996, -0.0065288, 0.0087151, 0.0054312, 0.0108202, -0.0010617, 0.0074282, -0.248135, -0.248284, 0.0622041, 0.0504988, -0.636765, 0.0048641, -0.0662331, -0.0047209, -0.0035103, 0.0028612, 1.65111, 0.175346, 4.55539, 5.20094, 0.202076, 0.210945, 0.0068206, 1.26796, 1.48756, 0.0079289, -0.0034637, 37.2907, 59.9164, 3.72885, 2.49633, 34.1274, 3.11062, 3.00203, -0.0756583, -0.0758688, -0.0267996, 0.582436, 0.0371738, 0.0490748, 0.0086373, -0.0062735, 2.56881, 4.84534, 0.0651946, 0.0149203, 2.79888, 0.0244981, -0.0328506, 0.000245, -0.0074524, -0.0059274, 80.4068, 158.37, 7.19801, 4.86267, 126.516, 14.6056, 9.62649, -0.0298232, 0.0327317, -0.0496506, -23.002, 5.79837, 6.62924, -0.123203, 0.0009754, -0.0117205, 1.70595, -0.0042105, -0.005311, -6.76429] */
-  wr71 = casadi_c9;
-  /* #342: @17 = (@17-@71) */
-  for (i=0, rr=w17, cs=wr71; i<660; ++i) (*rr++) -= (*cs++);
-  /* #343: @19 = 452.019 */
-  w19 = (casadi_real)4.5201910492409814e+02;
-  /* #344: @29 = 452.019 */
-  w29 = (casadi_real)4.5201910492409814e+02;
-  /* #345: @24 = ||@17||_F */
-  w24 = casadi_norm_2(660, w17);
-  /* #346: @29 = fmax(@29,@24) */
-  w29  = casadi_fmax(w29,w24);
-  /* #347: @19 = (@19/@29) */
-  w19 /= w29;
-  /* #348: @17 = (@17*@19) */
-  for (i=0, rr=w17; i<660; ++i) (*rr++) *= w19;
-  /* #349: @18 = (@18+@17) */
-  for (i=0, rr=w18, cr=wr18, cs=w17; i<660; ++i) (*rr++)  = ((*cr++)+(*cs++));
-  /* #350: output[0][10] = @18 */
-  if (res[0]) casadi_copy(w18, 660, res[0]+7574);
-  /* #351: @1 = zeros(3x1) */
-  casadi_clear(w01, 3);
-  /* #352: @54 = zeros(18x1) */
-  casadi_clear(w54, 18);
-  /* #353: @31 = reshape(@32) */
-  wr31 = wr32;
-  /* #354: @33 = @31' */
-  for (i=0, rr=w33, cs=wr31; i<18; ++i) for (j=0; j<210; ++j) rr[i+j*18] = *cs++;
-  /* #355: @54 = mac(@33,@35,@54) */
-  casadi_mtimes_dense(w33, 18, 210, w35, 1, w54, 0);
-  /* #356: @54 = reshape(@54) */
-  /* #357: @72 = @54' */
-  for (i=0, rr=w72, cs=w54; i<3; ++i) for (j=0; j<6; ++j) rr[i+j*3] = *cs++;
-  /* #358: @1 = mac(@72,@37,@1) */
-  casadi_mtimes_dense(w72, 3, 6, w37, 1, w01, 0);
-  /* #359: @3 = zeros(3x1) */
-  casadi_clear(w03, 3);
-  /* #360: @37 = zeros(6x1) */
-  casadi_clear(w37, 6);
-  /* #361: @56 = reshape(@57) */
-  wr56 = wr57;
-  /* #362: @58 = @56' */
-  for (i=0, rr=w58, cs=wr56; i<6; ++i) for (j=0; j<210; ++j) rr[i+j*6] = *cs++;
-  /* #363: @37 = mac(@58,@35,@37) */
-  casadi_mtimes_dense(w58, 6, 210, w35, 1, w37, 0);
-  /* #364: @37 = reshape(@37) */
-  /* #365: @59 = @37' */
-  for (i=0, rr=w59, cs=w37; i<3; ++i) for (j=0; j<2; ++j) rr[i+j*3] = *cs++;
-  /* #366: @19 = @23[3] */
+  /* #303: @68 = zeros(220x3) */
+  casadi_clear(w68, 660);
+  /* #304: @1 = all_0.01(3x1) */
+  casadi_fill(w01, 3, (casadi_real)1.0000000000000000e-02);
+  /* #305: @19 = @23[3] */
   w19 = wr23[3];
-  /* #367: @29 = @23[7] */
-  w29 = wr23[7];
-  /* #368: @69 = vertcat(@19, @29) */
+  /* #306: @19 = (@19-@2) */
+  w19 -= w02;
+  /* #307: @2 = @23[7] */
+  w02 = wr23[7];
+  /* #308: @2 = (@2-@24) */
+  w02 -= w24;
+  /* #309: @69 = vertcat(@19, @2) */
   rr=w69;
   *rr++ = w19;
-  *rr++ = w29;
-  /* #369: @3 = mac(@59,@69,@3) */
+  *rr++ = w02;
+  /* #310: @70 = [0.0078125, 0.0317383] */
+  casadi_copy(casadi_c10, 2, w70);
+  /* #311: @24 = dot(@69, @70) */
+  w24 = casadi_dot(2, w69, w70);
+  /* #312: @1 = (@1*@24) */
+  for (i=0, rr=w01; i<3; ++i) (*rr++) *= w24;
+  /* #313: @1 = @1' */
+  /* #314: @68 = mac(@26,@1,@68) */
+  casadi_mtimes_dense(w26, 220, 1, w01, 3, w68, 0);
+  /* #315: @68 = vec(@68) */
+  /* #316: @17 = (@17+@68) */
+  for (i=0, rr=w17, cs=w68; i<660; ++i) (*rr++) += (*cs++);
+  /* #317: @24 = 452.019 */
+  w24 = (casadi_real)4.5201910492409814e+02;
+  /* #318: @28 = 452.019 */
+  w28 = (casadi_real)4.5201910492409814e+02;
+  /* #319: @22 = ||@17||_F */
+  w22 = casadi_norm_2(660, w17);
+  /* #320: @28 = fmax(@28,@22) */
+  w28  = casadi_fmax(w28,w22);
+  /* #321: @24 = (@24/@28) */
+  w24 /= w28;
+  /* #322: @17 = (@17*@24) */
+  for (i=0, rr=w17; i<660; ++i) (*rr++) *= w24;
+  /* #323: @18 = (@18+@17) */
+  for (i=0, rr=w18, cr=wr18, cs=w17; i<660; ++i) (*rr++)  = ((*cr++)+(*cs++));
+  /* #324: output[0][10] = @18 */
+  if (res[0]) casadi_copy(w18, 660, res[0]+7574);
+  /* #325: @1 = zeros(3x1) */
+  casadi_clear(w01, 3);
+  /* #326: @54 = zeros(18x1) */
+  casadi_clear(w54, 18);
+  /* #327: @31 = reshape(@32) */
+  wr31 = wr32;
+  /* #328: @33 = @31' */
+  for (i=0, rr=w33, cs=wr31; i<18; ++i) for (j=0; j<210; ++j) rr[i+j*18] = *cs++;
+  /* #329: @54 = mac(@33,@36,@54) */
+  casadi_mtimes_dense(w33, 18, 210, w36, 1, w54, 0);
+  /* #330: @54 = reshape(@54) */
+  /* #331: @71 = @54' */
+  for (i=0, rr=w71, cs=w54; i<3; ++i) for (j=0; j<6; ++j) rr[i+j*3] = *cs++;
+  /* #332: @1 = mac(@71,@38,@1) */
+  casadi_mtimes_dense(w71, 3, 6, w38, 1, w01, 0);
+  /* #333: @3 = zeros(3x1) */
+  casadi_clear(w03, 3);
+  /* #334: @38 = zeros(6x1) */
+  casadi_clear(w38, 6);
+  /* #335: @55 = reshape(@56) */
+  wr55 = wr56;
+  /* #336: @57 = @55' */
+  for (i=0, rr=w57, cs=wr55; i<6; ++i) for (j=0; j<210; ++j) rr[i+j*6] = *cs++;
+  /* #337: @38 = mac(@57,@36,@38) */
+  casadi_mtimes_dense(w57, 6, 210, w36, 1, w38, 0);
+  /* #338: @38 = reshape(@38) */
+  /* #339: @59 = @38' */
+  for (i=0, rr=w59, cs=w38; i<3; ++i) for (j=0; j<2; ++j) rr[i+j*3] = *cs++;
+  /* #340: @24 = @23[3] */
+  w24 = wr23[3];
+  /* #341: @28 = @23[7] */
+  w28 = wr23[7];
+  /* #342: @69 = vertcat(@24, @28) */
+  rr=w69;
+  *rr++ = w24;
+  *rr++ = w28;
+  /* #343: @3 = mac(@59,@69,@3) */
   casadi_mtimes_dense(w59, 3, 2, w69, 1, w03, 0);
-  /* #370: @1 = (@1+@3) */
+  /* #344: @1 = (@1+@3) */
   for (i=0, rr=w01, cs=w03; i<3; ++i) (*rr++) += (*cs++);
-  /* #371: @3 = zeros(3x1) */
+  /* #345: @3 = zeros(3x1) */
   casadi_clear(w03, 3);
-  /* #372: @6 = zeros(9x1) */
+  /* #346: @6 = zeros(9x1) */
   casadi_clear(w06, 9);
-  /* #373: @61 = reshape(@62) */
-  wr61 = wr62;
-  /* #374: @63 = @61' */
-  for (i=0, rr=w63, cs=wr61; i<9; ++i) for (j=0; j<210; ++j) rr[i+j*9] = *cs++;
-  /* #375: @6 = mac(@63,@35,@6) */
-  casadi_mtimes_dense(w63, 9, 210, w35, 1, w06, 0);
-  /* #376: @6 = reshape(@6) */
-  /* #377: @10 = @6' */
+  /* #347: @60 = reshape(@61) */
+  wr60 = wr61;
+  /* #348: @62 = @60' */
+  for (i=0, rr=w62, cs=wr60; i<9; ++i) for (j=0; j<210; ++j) rr[i+j*9] = *cs++;
+  /* #349: @6 = mac(@62,@36,@6) */
+  casadi_mtimes_dense(w62, 9, 210, w36, 1, w06, 0);
+  /* #350: @6 = reshape(@6) */
+  /* #351: @10 = @6' */
   for (i=0, rr=w10, cs=w06; i<3; ++i) for (j=0; j<3; ++j) rr[i+j*3] = *cs++;
-  /* #378: @3 = mac(@10,@11,@3) */
+  /* #352: @3 = mac(@10,@11,@3) */
   casadi_mtimes_dense(w10, 3, 3, w11, 1, w03, 0);
-  /* #379: @1 = (@1+@3) */
+  /* #353: @1 = (@1+@3) */
   for (i=0, rr=w01, cs=w03; i<3; ++i) (*rr++) += (*cs++);
-  /* #380: @3 = zeros(3x1) */
+  /* #354: @3 = zeros(3x1) */
   casadi_clear(w03, 3);
-  /* #381: @65 = reshape(@66) */
-  wr65 = wr66;
-  /* #382: @67 = @65' */
-  for (i=0, rr=w67, cs=wr65; i<3; ++i) for (j=0; j<210; ++j) rr[i+j*3] = *cs++;
-  /* #383: @3 = mac(@67,@35,@3) */
-  casadi_mtimes_dense(w67, 3, 210, w35, 1, w03, 0);
-  /* #384: @1 = (@1+@3) */
+  /* #355: @64 = reshape(@65) */
+  wr64 = wr65;
+  /* #356: @66 = @64' */
+  for (i=0, rr=w66, cs=wr64; i<3; ++i) for (j=0; j<210; ++j) rr[i+j*3] = *cs++;
+  /* #357: @3 = mac(@66,@36,@3) */
+  casadi_mtimes_dense(w66, 3, 210, w36, 1, w03, 0);
+  /* #358: @1 = (@1+@3) */
   for (i=0, rr=w01, cs=w03; i<3; ++i) (*rr++) += (*cs++);
-  /* #385: @19 = 0.0797882 */
-  w19 = (casadi_real)7.9788151060000007e-02;
-  /* #386: @29 = 2.17691 */
-  w29 = (casadi_real)2.1769102039999999e+00;
-  /* #387: @24 = ||@38||_F */
-  w24 = casadi_norm_2(6, w38);
-  /* #388: @29 = (@29*@24) */
-  w29 *= w24;
-  /* #389: @29 = sq(@29) */
-  w29 = casadi_sq( w29 );
-  /* #390: @19 = (@19*@29) */
-  w19 *= w29;
-  /* #391: @19 = (@28+@19) */
-  w19  = (w28+w19);
-  /* #392: @29 = 1 */
-  w29 = (casadi_real)1.;
-  /* #393: @24 = -1 */
-  w24 = -(casadi_real)1.;
-  /* #394: @3 = @34[3:6] */
-  for (rr=w03, cs=w34+3; cs!=w34+6; cs+=1) *rr++ = *cs;
-  /* #395: @30 = 0.05 */
+  /* #359: @24 = 0.0797882 */
+  w24 = (casadi_real)7.9788151060000007e-02;
+  /* #360: @28 = 2.17691 */
+  w28 = (casadi_real)2.1769102039999999e+00;
+  /* #361: @22 = ||@39||_F */
+  w22 = casadi_norm_2(6, w39);
+  /* #362: @28 = (@28*@22) */
+  w28 *= w22;
+  /* #363: @28 = sq(@28) */
+  w28 = casadi_sq( w28 );
+  /* #364: @24 = (@24*@28) */
+  w24 *= w28;
+  /* #365: @24 = (@29+@24) */
+  w24  = (w29+w24);
+  /* #366: @28 = 1 */
+  w28 = (casadi_real)1.;
+  /* #367: @22 = -1 */
+  w22 = -(casadi_real)1.;
+  /* #368: @3 = @35[3:6] */
+  for (rr=w03, cs=w35+3; cs!=w35+6; cs+=1) *rr++ = *cs;
+  /* #369: @30 = 0.05 */
   w30 = (casadi_real)5.0000000000000003e-02;
-  /* #396: @14 = (@3/@30) */
+  /* #370: @14 = (@3/@30) */
   for (i=0, rr=w14, cr=w03; i<3; ++i) (*rr++)  = ((*cr++)/w30);
-  /* #397: @14 = fmax(@24,@14) */
-  for (i=0, rr=w14, cs=w14; i<3; ++i) (*rr++)  = casadi_fmax(w24,(*cs++));
-  /* #398: @14 = fmin(@29,@14) */
-  for (i=0, rr=w14, cs=w14; i<3; ++i) (*rr++)  = casadi_fmin(w29,(*cs++));
-  /* #399: @14 = (@19*@14) */
-  for (i=0, rr=w14, cs=w14; i<3; ++i) (*rr++)  = (w19*(*cs++));
-  /* #400: @14 = (-@14) */
+  /* #371: @14 = fmax(@22,@14) */
+  for (i=0, rr=w14, cs=w14; i<3; ++i) (*rr++)  = casadi_fmax(w22,(*cs++));
+  /* #372: @14 = fmin(@28,@14) */
+  for (i=0, rr=w14, cs=w14; i<3; ++i) (*rr++)  = casadi_fmin(w28,(*cs++));
+  /* #373: @14 = (@24*@14) */
+  for (i=0, rr=w14, cs=w14; i<3; ++i) (*rr++)  = (w24*(*cs++));
+  /* #374: @14 = (-@14) */
   for (i=0, rr=w14, cs=w14; i<3; ++i) *rr++ = (- *cs++ );
-  /* #401: @19 = 15 */
-  w19 = (casadi_real)15.;
-  /* #402: @3 = (@19*@3) */
-  for (i=0, rr=w03, cs=w03; i<3; ++i) (*rr++)  = (w19*(*cs++));
-  /* #403: @14 = (@14-@3) */
+  /* #375: @24 = 15 */
+  w24 = (casadi_real)15.;
+  /* #376: @3 = (@24*@3) */
+  for (i=0, rr=w03, cs=w03; i<3; ++i) (*rr++)  = (w24*(*cs++));
+  /* #377: @14 = (@14-@3) */
   for (i=0, rr=w14, cs=w03; i<3; ++i) (*rr++) -= (*cs++);
-  /* #404: @1 = (@1+@14) */
+  /* #378: @1 = (@1+@14) */
   for (i=0, rr=w01, cs=w14; i<3; ++i) (*rr++) += (*cs++);
-  /* #405: output[1][0] = @1 */
+  /* #379: output[1][0] = @1 */
   casadi_copy(w01, 3, res[1]);
-  /* #406: output[2][0] = @38 */
-  casadi_copy(w38, 6, res[2]);
-  /* #407: output[2][1] = @28 */
-  if (res[2]) res[2][6] = w28;
-  /* #408: output[2][2] = @15 */
+  /* #380: output[2][0] = @39 */
+  casadi_copy(w39, 6, res[2]);
+  /* #381: output[2][1] = @29 */
+  if (res[2]) res[2][6] = w29;
+  /* #382: output[2][2] = @15 */
   if (res[2]) casadi_copy(w15, 3, res[2]+7);
-  /* #409: output[2][3] = @11 */
+  /* #383: output[2][3] = @11 */
   if (res[2]) casadi_copy(w11, 3, res[2]+10);
-  /* #410: output[2][4] = @14 */
+  /* #384: output[2][4] = @14 */
   if (res[2]) casadi_copy(w14, 3, res[2]+13);
-  /* #411: output[2][5] = @22 */
-  if (res[2]) res[2][16] = w22;
-  /* #412: output[2][6] = @2 */
+  /* #385: output[2][5] = @19 */
+  if (res[2]) res[2][16] = w19;
+  /* #386: output[2][6] = @2 */
   if (res[2]) res[2][17] = w02;
-  /* #413: output[2][7] = @20 */
+  /* #387: output[2][7] = @20 */
   if (res[2]) res[2][18] = w20;
-  /* #414: @20 = ||@32||_F */
+  /* #388: @20 = ||@32||_F */
   w20 = casadi_norm_2(3780, wr32);
-  /* #415: output[2][8] = @20 */
+  /* #389: output[2][8] = @20 */
   if (res[2]) res[2][19] = w20;
-  /* #416: @20 = ||@57||_F */
-  w20 = casadi_norm_2(1260, wr57);
-  /* #417: output[2][9] = @20 */
+  /* #390: @20 = ||@56||_F */
+  w20 = casadi_norm_2(1260, wr56);
+  /* #391: output[2][9] = @20 */
   if (res[2]) res[2][20] = w20;
-  /* #418: @20 = ||@62||_F */
-  w20 = casadi_norm_2(1890, wr62);
-  /* #419: output[2][10] = @20 */
+  /* #392: @20 = ||@61||_F */
+  w20 = casadi_norm_2(1890, wr61);
+  /* #393: output[2][10] = @20 */
   if (res[2]) res[2][21] = w20;
-  /* #420: @20 = ||@66||_F */
-  w20 = casadi_norm_2(630, wr66);
-  /* #421: output[2][11] = @20 */
+  /* #394: @20 = ||@65||_F */
+  w20 = casadi_norm_2(630, wr65);
+  /* #395: output[2][11] = @20 */
   if (res[2]) res[2][22] = w20;
-  /* #422: @20 = ||@16||_F */
+  /* #396: @20 = ||@16||_F */
   w20 = casadi_norm_2(660, wr16);
-  /* #423: output[2][12] = @20 */
+  /* #397: output[2][12] = @20 */
   if (res[2]) res[2][23] = w20;
-  /* #424: output[2][13] = @1 */
+  /* #398: output[2][13] = @1 */
   if (res[2]) casadi_copy(w01, 3, res[2]+24);
   return 0;
 }
 
 /* rail_arm_controller_step:(xc[8234],x[8],t)->(xc_next[8234],tau_a[3]) */
-static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+2, w2, *w3=w+41997, *w4=w+42027, *w5=w+50261;
+  casadi_real **res1=res+2, w2, *w3=w+41996, *w4=w+42026, *w5=w+50260;
   const casadi_real **arg1=arg+3, *wr0, *wr1;
   /* #0: @0 = input[0][0] */
   wr0 = arg[0] ? arg[0] : casadi_zeros;
@@ -24381,7 +23504,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   /* #3: @3 = rail_arm_reference_values(@2) */
   arg1[0]=(&w2);
   res1[0]=w3;
-  if (casadi_f10(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f11(arg1, res1, iw, w, 0)) return 1;
   /* #4: {@4, @5, NULL} = rail_arm_controller_core(@0, @1, @2, @3) */
   arg1[0]=wr0;
   arg1[1]=wr1;
@@ -24390,7 +23513,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   res1[0]=w4;
   res1[1]=w5;
   res1[2]=0;
-  if (casadi_f12(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
   /* #5: output[0][0] = @4 */
   casadi_copy(w4, 8234, res[0]);
   /* #6: output[1][0] = @5 */
@@ -24399,7 +23522,7 @@ static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_controller_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f9(arg, res, iw, w, mem);
+  return casadi_f10(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_controller_step_checkout(void) {
@@ -24449,9 +23572,9 @@ CASADI_SYMBOL_EXPORT const char* rail_arm_controller_step_name_out(casadi_int i)
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_controller_step_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s9;
-    case 1: return casadi_s12;
-    case 2: return casadi_s8;
+    case 0: return casadi_s17;
+    case 1: return casadi_s19;
+    case 2: return casadi_s16;
     default: return 0;
   }
 }
@@ -24459,7 +23582,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_controller_step_sparsity_in(casa
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_controller_step_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s9;
+    case 0: return casadi_s17;
     case 1: return casadi_s2;
     default: return 0;
   }
@@ -24470,7 +23593,7 @@ CASADI_SYMBOL_EXPORT int rail_arm_controller_step_work(casadi_int *sz_arg, casad
   if (sz_arg) *sz_arg = 25;
   if (sz_res) *sz_res = 8;
   if (sz_iw) *sz_iw = 4;
-  if (sz_w) *sz_w = 50264;
+  if (sz_w) *sz_w = 50263;
   return 0;
 }
 
@@ -24479,19 +23602,18 @@ CASADI_SYMBOL_EXPORT int rail_arm_controller_step_work_bytes(casadi_int *sz_arg,
   if (sz_arg) *sz_arg = 25*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 8*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 4*sizeof(casadi_int);
-  if (sz_w) *sz_w = 50264*sizeof(casadi_real);
+  if (sz_w) *sz_w = 50263*sizeof(casadi_real);
   return 0;
 }
 
 /* rail_arm_plant_step:(x[8],tau_a[3],dW[4])->(x_next[8]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
   casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
-  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
-  casadi_real a60, a61, a62, a63, a64, a65, a66;
+  casadi_real a48, a49, a50, a51, a52;
   a00=arg[0]? arg[0][0] : 0;
   a01=(casadi_real)1.0000000000000000e-03;
   a02=arg[0]? arg[0][4] : 0;
@@ -24514,503 +23636,366 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a08=(a06+a08);
   if (res[0]!=0) res[0][3]=a08;
   a08=arg[1]? arg[1][0] : 0;
-  a09=(casadi_real)5.0000000000000000e-01;
-  a10=CASADI_REAL_FN(cos)(a04);
-  a11=(casadi_real)4.0000000000000008e-02;
-  a12=CASADI_REAL_FN(cos)(a06);
-  a13=(a11*a12);
-  a14=(casadi_real)5.0000000000000003e-02;
-  a15=(a13+a14);
-  a16=(casadi_real)1.3600000000000001e-01;
-  a15=(a15+a16);
-  a17=(a10*a15);
-  a18=CASADI_REAL_FN(sin)(a04);
-  a19=CASADI_REAL_FN(sin)(a06);
-  a20=(a11*a19);
-  a21=(a18*a20);
-  a17=(a17-a21);
-  a21=(casadi_real)3.5999999999999999e-01;
-  a22=(a17+a21);
-  a23=(casadi_real)2.2499999999999998e-01;
-  a22=(a22+a23);
-  a23=CASADI_REAL_FN(sin)(a00);
-  a24=(a22*a23);
-  a25=(a10*a20);
-  a26=(a18*a15);
-  a25=(a25+a26);
-  a26=CASADI_REAL_FN(cos)(a00);
-  a27=(a25*a26);
-  a24=(a24+a27);
-  a27=(a24*a03);
-  a28=CASADI_REAL_FN(cos)(a00);
-  a29=CASADI_REAL_FN(sin)(a04);
-  a30=(a15*a29);
-  a31=CASADI_REAL_FN(cos)(a04);
-  a32=(a20*a31);
-  a30=(a30+a32);
-  a32=(a28*a30);
-  a33=CASADI_REAL_FN(sin)(a00);
-  a15=(a15*a31);
-  a20=(a20*a29);
-  a15=(a15-a20);
-  a15=(a33*a15);
-  a32=(a32+a15);
-  a15=(a32*a05);
-  a27=(a27+a15);
-  a15=CASADI_REAL_FN(sin)(a06);
-  a20=(a11*a15);
-  a34=(a10*a20);
-  a35=CASADI_REAL_FN(cos)(a06);
-  a36=(a11*a35);
-  a37=(a18*a36);
-  a34=(a34+a37);
-  a37=(a28*a34);
-  a36=(a10*a36);
-  a20=(a18*a20);
-  a36=(a36-a20);
-  a36=(a33*a36);
-  a37=(a37+a36);
-  a36=(a37*a07);
-  a27=(a27+a36);
-  a36=(a24*a03);
-  a20=(a11*a12);
-  a38=(a20+a14);
-  a38=(a38+a16);
-  a39=(a10*a38);
-  a40=(a11*a19);
-  a41=(a18*a40);
-  a39=(a39-a41);
-  a41=(a39*a23);
-  a42=(a10*a40);
-  a43=(a18*a38);
-  a42=(a42+a43);
-  a43=(a42*a26);
-  a41=(a41+a43);
-  a43=(a41*a05);
-  a36=(a36+a43);
-  a43=(a11*a12);
-  a44=(a10*a43);
-  a45=(a11*a19);
-  a46=(a18*a45);
-  a44=(a44-a46);
-  a23=(a44*a23);
-  a46=(a10*a45);
-  a47=(a18*a43);
-  a46=(a46+a47);
-  a26=(a46*a26);
-  a23=(a23+a26);
-  a26=(a23*a07);
-  a36=(a36+a26);
-  a27=(a27+a36);
-  a27=(a09*a27);
-  a27=(a27*a03);
-  a26=(a41*a03);
-  a47=(a38*a29);
-  a48=(a40*a31);
-  a47=(a47+a48);
-  a48=(a28*a47);
-  a38=(a38*a31);
-  a40=(a40*a29);
-  a38=(a38-a40);
-  a38=(a33*a38);
-  a48=(a48+a38);
-  a38=(a48*a05);
-  a26=(a26+a38);
-  a38=(a11*a15);
-  a40=(a10*a38);
-  a49=(a11*a35);
-  a50=(a18*a49);
-  a40=(a40+a50);
-  a50=(a28*a40);
-  a49=(a10*a49);
-  a38=(a18*a38);
-  a49=(a49-a38);
-  a49=(a33*a49);
-  a50=(a50+a49);
-  a49=(a50*a07);
-  a26=(a26+a49);
-  a49=(a32*a03);
-  a38=(a48*a05);
-  a49=(a49+a38);
-  a38=(a43*a29);
-  a51=(a45*a31);
-  a38=(a38+a51);
-  a51=(a28*a38);
-  a43=(a43*a31);
-  a45=(a45*a29);
-  a43=(a43-a45);
-  a43=(a33*a43);
-  a51=(a51+a43);
-  a43=(a51*a07);
-  a49=(a49+a43);
-  a26=(a26+a49);
-  a26=(a09*a26);
-  a26=(a26*a05);
-  a27=(a27+a26);
-  a26=(a23*a03);
-  a43=(a51*a05);
-  a26=(a26+a43);
-  a43=(a11*a15);
-  a45=(a10*a43);
-  a52=(a11*a35);
-  a53=(a18*a52);
-  a45=(a45+a53);
-  a53=(a28*a45);
-  a52=(a10*a52);
-  a43=(a18*a43);
-  a52=(a52-a43);
-  a52=(a33*a52);
-  a53=(a53+a52);
-  a52=(a53*a07);
-  a26=(a26+a52);
-  a52=(a37*a03);
-  a43=(a50*a05);
-  a52=(a52+a43);
-  a43=(a53*a07);
-  a52=(a52+a43);
-  a26=(a26+a52);
-  a26=(a09*a26);
-  a26=(a26*a07);
-  a27=(a27+a26);
-  a08=(a08+a27);
-  a08=(a01*a08);
-  a27=(casadi_real)1.0000000000000000e-02;
-  a26=arg[2]? arg[2][0] : 0;
-  a27=(a27*a26);
-  a08=(a08+a27);
-  a27=(casadi_real)5.7000000000000002e+00;
-  a26=(a08/a27);
-  a43=(a28*a44);
-  a46=(a33*a46);
-  a43=(a43-a46);
-  a46=(a43/a27);
-  a54=arg[2]? arg[2][3] : 0;
-  a54=(a01*a54);
-  a55=(a23*a03);
-  a56=(a51*a05);
-  a55=(a55+a56);
-  a53=(a53*a07);
-  a55=(a55+a53);
-  a52=(a52-a55);
-  a52=(a09*a52);
-  a52=(a52*a02);
-  a55=(a37*a02);
-  a53=(casadi_real)2.9999999999999999e-01;
-  a56=(a53*a10);
-  a57=(casadi_real)2.5000000000000000e-01;
-  a58=(a56+a57);
-  a59=(a58*a15);
-  a60=(a53*a18);
-  a35=(a60*a35);
-  a59=(a59+a35);
-  a59=(a11*a59);
-  a35=(casadi_real)1.0000000000000002e-02;
-  a61=(a35*a15);
-  a59=(a59+a61);
-  a34=(a53*a34);
-  a59=(a59+a34);
-  a34=(a59*a03);
-  a55=(a55+a34);
-  a34=(casadi_real)2.0000000000000004e-02;
-  a34=(a34*a15);
-  a40=(a53*a40);
-  a40=(a34+a40);
-  a61=(a40*a05);
-  a55=(a55+a61);
-  a15=(a35*a15);
-  a45=(a53*a45);
-  a45=(a15+a45);
-  a61=(a45*a07);
-  a55=(a55+a61);
-  a38=(a53*a38);
-  a61=(a38*a05);
-  a62=(a45*a07);
-  a61=(a61+a62);
-  a23=(a23*a02);
-  a61=(a61+a23);
-  a61=(a55-a61);
-  a61=(a09*a61);
-  a61=(a61*a03);
-  a52=(a52+a61);
-  a61=(a50*a02);
-  a62=(a40*a03);
-  a61=(a61+a62);
-  a62=(a34*a05);
-  a61=(a61+a62);
-  a62=(a15*a07);
-  a61=(a61+a62);
-  a62=(a15*a07);
-  a51=(a51*a02);
-  a63=(a38*a03);
-  a51=(a51+a63);
-  a62=(a62+a51);
-  a62=(a61-a62);
-  a62=(a09*a62);
-  a62=(a62*a05);
-  a52=(a52+a62);
-  a62=CASADI_REAL_FN(cos)(a06);
-  a63=-(casadi_real)3.9240000000000014e-01;
-  a64=(a33*a10);
-  a65=(a28*a18);
-  a64=(a64+a65);
-  a64=(a63*a64);
-  a62=(a62*a64);
-  a06=CASADI_REAL_FN(sin)(a06);
-  a64=(casadi_real)3.9240000000000014e-01;
-  a65=(a28*a10);
-  a66=(a33*a18);
-  a65=(a65-a66);
-  a65=(a64*a65);
-  a06=(a06*a65);
-  a62=(a62-a06);
-  a52=(a52+a62);
-  a52=(a01*a52);
-  a54=(a54-a52);
-  a52=(a46*a08);
-  a54=(a54-a52);
-  a52=(casadi_real)1.0690000000000003e-02;
-  a35=(a35*a12);
-  a35=(a52+a35);
-  a44=(a53*a44);
-  a44=(a35+a44);
-  a22=(a28*a22);
-  a25=(a33*a25);
-  a22=(a22-a25);
-  a25=(a22/a27);
-  a62=(a25*a43);
-  a44=(a44-a62);
-  a62=(casadi_real)2.6900000000000001e-03;
-  a06=(casadi_real)2.0000000000000004e-01;
-  a65=(casadi_real)2.0000000000000001e-01;
-  a58=(a12*a58);
-  a60=(a19*a60);
-  a58=(a58-a60);
-  a65=(a65*a58);
-  a65=(a11+a65);
-  a65=(a06*a65);
-  a65=(a62+a65);
-  a13=(a13+a14);
-  a58=(casadi_real)5.9999999999999998e-02;
-  a58=(a58*a10);
-  a13=(a13+a58);
-  a13=(a57*a13);
-  a65=(a65+a13);
-  a13=(casadi_real)3.0219999999999999e-03;
-  a65=(a65+a13);
-  a65=(a65+a13);
-  a56=(a16+a56);
-  a16=(a16*a56);
-  a65=(a65+a16);
-  a17=(a17+a21);
-  a17=(a53*a17);
-  a65=(a65+a17);
-  a17=(casadi_real)5.7000000000000002e-03;
-  a65=(a65+a17);
-  a65=(a65+a17);
-  a17=(casadi_real)3.3749999999999995e-02;
-  a65=(a65+a17);
-  a22=(a22*a25);
-  a65=(a65-a22);
-  a22=(a44/a65);
-  a17=arg[1]? arg[1][1] : 0;
-  a24=(a24*a03);
-  a21=(a32*a05);
-  a24=(a24+a21);
-  a37=(a37*a07);
-  a24=(a24+a37);
-  a36=(a36-a24);
-  a36=(a09*a36);
-  a36=(a36*a02);
-  a24=(a53*a29);
-  a24=(a12*a24);
-  a31=(a53*a31);
-  a31=(a19*a31);
-  a24=(a24+a31);
-  a24=(a11*a24);
-  a31=(casadi_real)1.4999999999999999e-02;
-  a31=(a31*a29);
-  a24=(a24+a31);
-  a31=(casadi_real)4.0800000000000003e-02;
-  a31=(a31*a29);
-  a24=(a24+a31);
-  a30=(a53*a30);
-  a24=(a24+a30);
-  a30=(a24*a05);
-  a59=(a59*a07);
-  a30=(a30+a59);
-  a30=(a09*a30);
-  a30=(a30*a03);
-  a36=(a36-a30);
-  a30=(a41*a02);
-  a47=(a53*a47);
-  a59=(a47*a05);
-  a31=(a40*a07);
-  a59=(a59+a31);
-  a32=(a32*a02);
-  a24=(a24*a03);
-  a32=(a32+a24);
-  a24=(a47*a05);
-  a32=(a32+a24);
-  a24=(a38*a07);
-  a32=(a32+a24);
-  a59=(a59+a32);
-  a59=(a30-a59);
-  a59=(a09*a59);
-  a59=(a59*a05);
-  a36=(a36+a59);
-  a38=(a38*a05);
-  a45=(a45*a07);
-  a38=(a38+a45);
-  a38=(a38+a55);
-  a23=(a23-a38);
-  a23=(a09*a23);
-  a23=(a23*a07);
-  a36=(a36+a23);
-  a17=(a17-a36);
-  a36=CASADI_REAL_FN(cos)(a00);
-  a63=(a63*a19);
-  a19=(a10*a63);
-  a64=(a64*a12);
-  a23=(casadi_real)4.9050000000000005e-01;
-  a64=(a64+a23);
-  a23=(casadi_real)1.3341600000000002e+00;
-  a64=(a64+a23);
-  a23=(a18*a64);
-  a19=(a19-a23);
-  a36=(a36*a19);
+  a09=(casadi_real)10.;
+  a10=arg[2]? arg[2][0] : 0;
+  a09=(a09*a10);
+  a08=(a08+a09);
+  a09=CASADI_REAL_FN(cos)(a00);
+  a10=(casadi_real)1.5000000000000000e+00;
   a00=CASADI_REAL_FN(sin)(a00);
-  a18=(a18*a63);
-  a10=(a10*a64);
-  a18=(a18+a10);
-  a10=(casadi_real)3.5316000000000001e+00;
-  a18=(a18+a10);
-  a10=(casadi_real)2.2072499999999997e+00;
-  a18=(a18+a10);
-  a00=(a00*a18);
-  a36=(a36-a00);
-  a17=(a17-a36);
-  a17=(a01*a17);
-  a36=(casadi_real)2.0000000000000000e-03;
-  a00=arg[2]? arg[2][1] : 0;
-  a36=(a36*a00);
-  a17=(a17+a36);
-  a36=(a25*a08);
-  a17=(a17-a36);
-  a36=(a22*a17);
-  a54=(a54-a36);
-  a36=(a28*a39);
-  a42=(a33*a42);
-  a36=(a36-a42);
-  a27=(a36/a27);
-  a42=(a27*a43);
-  a35=(a35-a42);
-  a12=(a14*a12);
-  a11=(a11+a12);
-  a06=(a06*a11);
-  a62=(a62+a06);
-  a20=(a20+a14);
-  a57=(a57*a20);
-  a62=(a62+a57);
-  a62=(a62+a13);
-  a62=(a62+a13);
-  a13=(casadi_real)1.8496000000000002e-02;
-  a62=(a62+a13);
-  a53=(a53*a39);
-  a53=(a62+a53);
-  a39=(a25*a36);
-  a53=(a53-a39);
-  a39=(a53/a65);
-  a13=(a39*a44);
-  a35=(a35-a13);
-  a36=(a36*a27);
-  a62=(a62-a36);
-  a53=(a53*a39);
-  a62=(a62-a53);
-  a53=(a35/a62);
-  a36=arg[1]? arg[1][2] : 0;
-  a41=(a41*a03);
-  a48=(a48*a05);
-  a41=(a41+a48);
-  a50=(a50*a07);
-  a41=(a41+a50);
-  a49=(a49-a41);
-  a49=(a09*a49);
-  a49=(a49*a02);
-  a47=(a47*a05);
-  a40=(a40*a07);
-  a47=(a47+a40);
-  a47=(a47+a30);
-  a32=(a32-a47);
-  a32=(a09*a32);
-  a32=(a32*a03);
-  a49=(a49+a32);
-  a34=(a34*a07);
-  a34=(a09*a34);
-  a34=(a34*a05);
-  a49=(a49-a34);
-  a15=(a15*a07);
-  a15=(a15+a61);
-  a51=(a51-a15);
-  a09=(a09*a51);
-  a09=(a09*a07);
-  a49=(a49+a09);
-  a36=(a36-a49);
-  a49=CASADI_REAL_FN(cos)(a04);
-  a09=(a28*a63);
-  a51=(a33*a64);
-  a09=(a09-a51);
-  a49=(a49*a09);
+  a11=(a00*a02);
+  a12=(a10*a11);
+  a13=(a03*a12);
+  a14=CASADI_REAL_FN(cos)(a04);
+  a15=(a03+a05);
   a04=CASADI_REAL_FN(sin)(a04);
-  a33=(a33*a63);
-  a28=(a28*a64);
-  a33=(a33+a28);
-  a04=(a04*a33);
-  a49=(a49-a04);
-  a36=(a36-a49);
-  a36=(a01*a36);
-  a49=arg[2]? arg[2][2] : 0;
-  a01=(a01*a49);
-  a36=(a36+a01);
-  a08=(a27*a08);
-  a36=(a36-a08);
-  a08=(a39*a17);
-  a36=(a36-a08);
-  a08=(a53*a36);
-  a54=(a54-a08);
-  a43=(a43*a46);
-  a52=(a52-a43);
-  a44=(a44*a22);
-  a52=(a52-a44);
-  a35=(a35*a53);
-  a52=(a52-a35);
-  a54=(a54/a52);
-  a46=(a46*a54);
-  a26=(a26-a46);
-  a36=(a36/a62);
-  a53=(a53*a54);
-  a36=(a36-a53);
-  a27=(a27*a36);
-  a26=(a26-a27);
-  a17=(a17/a65);
-  a22=(a22*a54);
-  a17=(a17-a22);
-  a39=(a39*a36);
-  a17=(a17-a39);
-  a25=(a25*a17);
-  a26=(a26-a25);
-  a02=(a02+a26);
+  a16=(a09*a02);
+  a17=(a04*a16);
+  a18=-(casadi_real)2.9999999999999999e-01;
+  a19=(a18*a04);
+  a20=(a19*a03);
+  a17=(a17-a20);
+  a20=(a14*a11);
+  a17=(a17+a20);
+  a20=(a15*a17);
+  a21=CASADI_REAL_FN(cos)(a06);
+  a22=(a15+a07);
+  a23=(casadi_real)2.0000000000000001e-01;
+  a06=CASADI_REAL_FN(sin)(a06);
+  a24=(a14*a16);
+  a18=(a18*a14);
+  a25=(a18*a03);
+  a24=(a24-a25);
+  a25=(a04*a11);
+  a24=(a24-a25);
+  a25=(a06*a24);
+  a26=-(casadi_real)2.5000000000000000e-01;
+  a27=(a26*a06);
+  a28=(a27*a15);
+  a25=(a25-a28);
+  a28=(a21*a17);
+  a25=(a25+a28);
+  a28=(a23*a25);
+  a29=(a22*a28);
+  a30=(casadi_real)5.0327408793264722e-02;
+  a31=(a25*a07);
+  a32=(a30*a31);
+  a29=(a29-a32);
+  a32=(casadi_real)4.0000000000000008e-02;
+  a33=arg[2]? arg[2][3] : 0;
+  a34=(a32*a22);
+  a35=(a21*a24);
+  a26=(a26*a21);
+  a36=(a26*a15);
+  a35=(a35-a36);
+  a36=(a06*a17);
+  a35=(a35-a36);
+  a36=(a23*a35);
+  a34=(a34+a36);
+  a25=(a25*a34);
+  a28=(a35*a28);
+  a25=(a25-a28);
+  a25=(a33-a25);
+  a28=(casadi_real)1.0690000000000003e-02;
+  a36=(a25/a28);
+  a36=(a32*a36);
+  a29=(a29+a36);
+  a36=(a21*a29);
+  a35=(a35*a07);
+  a35=(a23*a35);
+  a22=(a22*a34);
+  a35=(a35-a22);
+  a22=(a06*a35);
+  a36=(a36+a22);
+  a20=(a20+a36);
+  a36=(a23*a06);
+  a22=(a36*a21);
+  a34=(a30*a21);
+  a37=(a34*a06);
+  a22=(a22-a37);
+  a37=(casadi_real)1.3600000000000001e-01;
+  a38=(a34*a26);
+  a39=(a36*a27);
+  a38=(a38+a39);
+  a38=(a37-a38);
+  a30=(a30*a06);
+  a39=(a30*a26);
+  a23=(a23*a21);
+  a40=(a23*a27);
+  a39=(a39-a40);
+  a40=(a38*a39);
+  a41=(casadi_real)2.4540000000000003e-02;
+  a42=-(casadi_real)1.2581852198316180e-02;
+  a42=(a42*a21);
+  a43=(a42*a26);
+  a44=-(casadi_real)5.0000000000000003e-02;
+  a44=(a44*a06);
+  a45=(a44*a27);
+  a43=(a43+a45);
+  a41=(a41+a43);
+  a40=(a40/a41);
+  a22=(a22-a40);
+  a40=(a24*a05);
+  a43=(a22*a40);
+  a45=(casadi_real)1.;
+  a34=(a34*a21);
+  a36=(a36*a06);
+  a34=(a34+a36);
+  a34=(a45+a34);
+  a36=casadi_sq(a38);
+  a36=(a36/a41);
+  a34=(a34-a36);
+  a36=(a17*a05);
+  a46=(a34*a36);
+  a43=(a43-a46);
+  a20=(a20+a43);
+  a43=arg[1]? arg[1][2] : 0;
+  a46=arg[2]? arg[2][2] : 0;
+  a43=(a43+a46);
+  a46=(a37*a15);
+  a46=(a46+a24);
+  a47=(a17*a46);
+  a24=(a24*a17);
+  a47=(a47-a24);
+  a24=(a26*a29);
+  a33=(a33-a24);
+  a27=(a27*a35);
+  a33=(a33-a27);
+  a47=(a47+a33);
+  a43=(a43-a47);
+  a33=(a43/a41);
+  a27=(a38*a33);
+  a20=(a20+a27);
+  a27=(a14*a20);
+  a35=(a21*a35);
+  a29=(a06*a29);
+  a35=(a35-a29);
+  a15=(a15*a46);
+  a35=(a35-a15);
+  a15=(a30*a06);
+  a46=(a23*a21);
+  a15=(a15+a46);
+  a45=(a45+a15);
+  a15=casadi_sq(a39);
+  a15=(a15/a41);
+  a45=(a45-a15);
+  a15=(a45*a40);
+  a23=(a23*a06);
+  a30=(a30*a21);
+  a23=(a23-a30);
+  a30=(a39*a38);
+  a30=(a30/a41);
+  a23=(a23-a30);
+  a30=(a23*a36);
+  a15=(a15-a30);
+  a35=(a35+a15);
+  a33=(a39*a33);
+  a35=(a35+a33);
+  a33=(a04*a35);
+  a27=(a27+a33);
+  a13=(a13+a27);
+  a27=(a14*a22);
+  a33=(a04*a45);
+  a27=(a27+a33);
+  a33=(a27*a14);
+  a15=(a14*a34);
+  a30=(a04*a23);
+  a15=(a15+a30);
+  a30=(a15*a04);
+  a33=(a33-a30);
+  a30=(casadi_real)2.2499999999999998e-01;
+  a46=(a15*a18);
+  a29=(a27*a19);
+  a46=(a46+a29);
+  a46=(a30-a46);
+  a29=(a14*a23);
+  a24=(a04*a34);
+  a29=(a29-a24);
+  a24=(a29*a18);
+  a17=(a14*a45);
+  a48=(a04*a22);
+  a17=(a17-a48);
+  a48=(a17*a19);
+  a24=(a24+a48);
+  a48=(a46*a24);
+  a49=(casadi_real)4.5149999999999996e-02;
+  a50=casadi_sq(a41);
+  a50=(a50/a41);
+  a50=(a41-a50);
+  a51=(a42*a21);
+  a52=(a44*a06);
+  a51=(a51+a52);
+  a37=(a37-a51);
+  a37=(a37-a38);
+  a34=(a18*a34);
+  a34=(a37-a34);
+  a23=(a19*a23);
+  a34=(a34-a23);
+  a34=(a34*a18);
+  a50=(a50-a34);
+  a42=(a42*a06);
+  a44=(a44*a21);
+  a42=(a42-a44);
+  a42=(a42-a39);
+  a22=(a18*a22);
+  a22=(a42-a22);
+  a45=(a19*a45);
+  a22=(a22-a45);
+  a22=(a22*a19);
+  a50=(a50-a22);
+  a49=(a49+a50);
+  a48=(a48/a49);
+  a33=(a33+a48);
+  a48=(a16*a03);
+  a50=(a33*a48);
+  a15=(a15*a14);
+  a27=(a27*a04);
+  a15=(a15+a27);
+  a15=(a10+a15);
+  a27=casadi_sq(a46);
+  a27=(a27/a49);
+  a15=(a15-a27);
+  a27=(a11*a03);
+  a22=(a15*a27);
+  a50=(a50-a22);
+  a13=(a13+a50);
+  a50=arg[1]? arg[1][1] : 0;
+  a22=arg[2]? arg[2][1] : 0;
+  a22=((casadi_real)2.*a22);
+  a50=(a50+a22);
+  a30=(a30*a03);
+  a22=(a10*a16);
+  a30=(a30+a22);
+  a11=(a11*a30);
+  a16=(a16*a12);
+  a11=(a11-a16);
+  a42=(a42*a40);
+  a37=(a37*a36);
+  a42=(a42-a37);
+  a47=(a47+a42);
+  a47=(a47+a43);
+  a42=(a18*a20);
+  a47=(a47-a42);
+  a42=(a19*a35);
+  a47=(a47-a42);
+  a11=(a11+a47);
+  a50=(a50-a11);
+  a11=(a50/a49);
+  a47=(a46*a11);
+  a13=(a13+a47);
+  a13=(a09*a13);
+  a35=(a14*a35);
+  a20=(a04*a20);
+  a35=(a35-a20);
+  a30=(a03*a30);
+  a35=(a35-a30);
+  a30=(a17*a14);
+  a20=(a29*a04);
+  a30=(a30-a20);
+  a10=(a10+a30);
+  a30=casadi_sq(a24);
+  a30=(a30/a49);
+  a10=(a10-a30);
+  a30=(a10*a48);
+  a29=(a29*a14);
+  a17=(a17*a04);
+  a29=(a29+a17);
+  a17=(a24*a46);
+  a17=(a17/a49);
+  a29=(a29+a17);
+  a17=(a29*a27);
+  a30=(a30-a17);
+  a35=(a35+a30);
+  a11=(a24*a11);
+  a35=(a35-a11);
+  a35=(a00*a35);
+  a13=(a13+a35);
+  a08=(a08-a13);
+  a13=(casadi_real)9.8100000000000005e+00;
+  a35=(a09*a29);
+  a11=(a00*a15);
+  a35=(a35-a11);
+  a35=(a35*a09);
+  a11=(a09*a10);
+  a30=(a00*a33);
+  a11=(a11-a30);
+  a11=(a11*a00);
+  a35=(a35+a11);
+  a35=(a13*a35);
+  a08=(a08-a35);
+  a35=(casadi_real)3.;
+  a15=(a09*a15);
+  a29=(a00*a29);
+  a15=(a15+a29);
+  a15=(a15*a09);
+  a33=(a09*a33);
+  a10=(a00*a10);
+  a33=(a33+a10);
+  a33=(a33*a00);
+  a15=(a15+a33);
+  a35=(a35+a15);
+  a08=(a08/a35);
+  a35=(a01*a08);
+  a02=(a02+a35);
   if (res[0]!=0) res[0][4]=a02;
-  a03=(a03+a17);
+  a02=(a09*a08);
+  a35=(a13*a00);
+  a02=(a02-a35);
+  a02=(a02-a27);
+  a46=(a46*a02);
+  a00=(a00*a08);
+  a13=(a13*a09);
+  a00=(a00+a13);
+  a00=(a00+a48);
+  a24=(a24*a00);
+  a46=(a46-a24);
+  a50=(a50-a46);
+  a50=(a50/a49);
+  a49=(a01*a50);
+  a03=(a03+a49);
   if (res[0]!=0) res[0][5]=a03;
-  a05=(a05+a36);
+  a03=(a41*a50);
+  a49=(a14*a02);
+  a18=(a18*a50);
+  a49=(a49-a18);
+  a18=(a04*a00);
+  a49=(a49-a18);
+  a49=(a49-a36);
+  a38=(a38*a49);
+  a03=(a03+a38);
+  a04=(a04*a02);
+  a19=(a19*a50);
+  a04=(a04-a19);
+  a14=(a14*a00);
+  a04=(a04+a14);
+  a04=(a04+a40);
+  a39=(a39*a04);
+  a03=(a03+a39);
+  a43=(a43-a03);
+  a43=(a43/a41);
+  a41=(a01*a43);
+  a05=(a05+a41);
   if (res[0]!=0) res[0][6]=a05;
-  a07=(a07+a54);
+  a50=(a50+a43);
+  a43=(a28*a50);
+  a21=(a21*a49);
+  a26=(a26*a50);
+  a21=(a21-a26);
+  a06=(a06*a04);
+  a21=(a21-a06);
+  a21=(a21-a31);
+  a32=(a32*a21);
+  a43=(a43+a32);
+  a25=(a25-a43);
+  a25=(a25/a28);
+  a01=(a01*a25);
+  a07=(a07+a01);
   if (res[0]!=0) res[0][7]=a07;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f16(arg, res, iw, w, mem);
+  return casadi_f17(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_plant_step_checkout(void) {
@@ -25059,7 +24044,7 @@ CASADI_SYMBOL_EXPORT const char* rail_arm_plant_step_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_plant_step_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s12;
+    case 0: return casadi_s19;
     case 1: return casadi_s2;
     case 2: return casadi_s0;
     default: return 0;
@@ -25069,7 +24054,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_plant_step_sparsity_in(casadi_in
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_plant_step_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s12;
+    case 0: return casadi_s19;
     default: return 0;
   }
 }

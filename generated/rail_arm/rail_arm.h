@@ -104,10 +104,10 @@ const casadi_int* rail_arm_ideal_gains_sparsity_in(casadi_int i);
 const casadi_int* rail_arm_ideal_gains_sparsity_out(casadi_int i);
 int rail_arm_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int rail_arm_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define rail_arm_ideal_gains_SZ_ARG 5
-#define rail_arm_ideal_gains_SZ_RES 4
+#define rail_arm_ideal_gains_SZ_ARG 14
+#define rail_arm_ideal_gains_SZ_RES 9
 #define rail_arm_ideal_gains_SZ_IW 0
-#define rail_arm_ideal_gains_SZ_W 0
+#define rail_arm_ideal_gains_SZ_W 187
 int rail_arm_reference_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rail_arm_reference_gains_checkout(void);
 void rail_arm_reference_gains_release(int mem);
@@ -161,7 +161,7 @@ int rail_arm_controller_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define rail_arm_controller_step_SZ_ARG 25
 #define rail_arm_controller_step_SZ_RES 8
 #define rail_arm_controller_step_SZ_IW 4
-#define rail_arm_controller_step_SZ_W 50264
+#define rail_arm_controller_step_SZ_W 50263
 int rail_arm_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rail_arm_plant_step_checkout(void);
 void rail_arm_plant_step_release(int mem);

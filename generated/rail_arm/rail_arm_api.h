@@ -38,11 +38,11 @@ extern "C" {
 #define RAIL_ARM_CTRL_SZ_ARG 25
 #define RAIL_ARM_CTRL_SZ_RES 8
 #define RAIL_ARM_CTRL_SZ_IW 4
-#define RAIL_ARM_CTRL_SZ_W 58507
+#define RAIL_ARM_CTRL_SZ_W 58506
 #define RAIL_ARM_PLANT_SZ_ARG 3
 #define RAIL_ARM_PLANT_SZ_RES 1
 #define RAIL_ARM_PLANT_SZ_IW 1
-#define RAIL_ARM_PLANT_SZ_W 67
+#define RAIL_ARM_PLANT_SZ_W 53
 
 /* One controller: its state xc (layout in manifest.json, "xc_layout") and work space. */
 typedef struct {

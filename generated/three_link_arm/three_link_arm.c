@@ -49,17 +49,35 @@ extern "C" {
 #endif
 
 /* Add prefix to internal symbols */
+#define casadi_clear CASADI_PREFIX(clear)
+#define casadi_copy CASADI_PREFIX(copy)
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
+#define casadi_f5 CASADI_PREFIX(f5)
+#define casadi_fill CASADI_PREFIX(fill)
+#define casadi_ldl CASADI_PREFIX(ldl)
+#define casadi_ldl_solve CASADI_PREFIX(ldl_solve)
+#define casadi_ldl_trs CASADI_PREFIX(ldl_trs)
+#define casadi_mtimes CASADI_PREFIX(mtimes)
+#define casadi_mtimes_dense CASADI_PREFIX(mtimes_dense)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
+#define casadi_s10 CASADI_PREFIX(s10)
+#define casadi_s11 CASADI_PREFIX(s11)
+#define casadi_s12 CASADI_PREFIX(s12)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
+#define casadi_s5 CASADI_PREFIX(s5)
+#define casadi_s6 CASADI_PREFIX(s6)
+#define casadi_s7 CASADI_PREFIX(s7)
+#define casadi_s8 CASADI_PREFIX(s8)
+#define casadi_s9 CASADI_PREFIX(s9)
 #define casadi_sq CASADI_PREFIX(sq)
+#define casadi_zeros CASADI_PREFIX(zeros)
 
 /* Symbol visibility in DLLs */
 #ifndef CASADI_SYMBOL_EXPORT
@@ -78,6 +96,162 @@ extern "C" {
 
 casadi_real casadi_sq(casadi_real x) { return x*x;}
 
+void casadi_clear(casadi_real* x, casadi_int n) {
+  (void)x; (void)n;
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = 0;
+  }
+}
+
+void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
+    const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
+  casadi_int i, j, k;
+  if (tr) {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<ncol_x; ++j) {
+        for (k=0; k<nrow_x; ++k) {
+          z[j + i*ncol_x] += x[k + j*nrow_x] * y[k + i*nrow_x];
+        }
+      }
+    }
+  } else {
+    for (i=0; i<ncol_y; ++i) {
+      for (j=0; j<nrow_x; ++j) {
+        for (k=0; k<ncol_x; ++k) {
+          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
+        }
+      }
+    }
+  }
+}
+
+void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+  (void)x; (void)n; (void)y;
+  casadi_int i;
+  if (y) {
+    if (x) {
+      for (i=0; i<n; ++i) *y++ = *x++;
+    } else {
+      for (i=0; i<n; ++i) *y++ = (casadi_real)0.;
+    }
+  }
+}
+
+void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
+                const casadi_int* sp_lt, casadi_real* lt, casadi_real* d, const casadi_int* p, casadi_real* w) {
+  const casadi_int *lt_colind, *lt_row, *a_colind, *a_row;
+  casadi_int n, r, c, c1, k, k2;
+  n=sp_lt[1];
+  lt_colind=sp_lt+2; lt_row=sp_lt+2+n+1;
+  a_colind=sp_a+2; a_row=sp_a+2+n+1;
+  for (r=0; r<n; ++r) w[r] = 0;
+  for (c=0; c<n; ++c) {
+    c1 = p[c];
+    for (k=a_colind[c1]; k<a_colind[c1+1]; ++k) w[a_row[k]] = a[k];
+    for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) lt[k] = w[p[lt_row[k]]];
+    d[c] = w[p[c]];
+    for (k=a_colind[c1]; k<a_colind[c1+1]; ++k) w[a_row[k]] = 0;
+  }
+  for (c=0; c<n; ++c) {
+    for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) {
+      r = lt_row[k];
+      for (k2=lt_colind[r]; k2<lt_colind[r+1]; ++k2) {
+        lt[k] -= lt[k2] * w[lt_row[k2]];
+      }
+      w[r] = lt[k];
+      lt[k] /= d[r];
+      d[c] -= w[r]*lt[k];
+    }
+    for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) w[lt_row[k]] = 0;
+  }
+}
+void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casadi_real* x, casadi_int tr) {
+  (void)sp_r; (void)nz_r; (void)x; (void)tr;
+  casadi_int ncol, c, k;
+  const casadi_int *colind, *row;
+  ncol=sp_r[1];
+  colind=sp_r+2; row=sp_r+2+ncol+1;
+  if (tr) {
+    for (c=0; c<ncol; ++c) {
+      for (k=colind[c]; k<colind[c+1]; ++k) {
+        x[c] -= nz_r[k]*x[row[k]];
+      }
+    }
+  } else {
+    for (c=ncol-1; c>=0; --c) {
+      for (k=colind[c+1]-1; k>=colind[c]; --k) {
+        x[row[k]] -= nz_r[k]*x[c];
+      }
+    }
+  }
+}
+void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* sp_lt, const casadi_real* lt,
+                      const casadi_real* d, const casadi_int* p, casadi_real* w) {
+  casadi_int i, k;
+  casadi_int n = sp_lt[1];
+  for (k=0; k<nrhs; ++k) {
+    for (i=0; i<n; ++i) w[i] = x[p[i]];
+    casadi_ldl_trs(sp_lt, lt, w, 1);
+    for (i=0; i<n; ++i) w[i] /= d[i];
+    casadi_ldl_trs(sp_lt, lt, w, 0);
+    for (i=0; i<n; ++i) x[p[i]] = w[i];
+    x += n;
+  }
+}
+
+void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
+  (void)x; (void)n; (void)alpha;
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = alpha;
+  }
+}
+
+void casadi_mtimes(const casadi_real* x, const casadi_int* sp_x, const casadi_real* y, const casadi_int* sp_y, casadi_real* z, const casadi_int* sp_z, casadi_real* w, casadi_int tr) {
+  (void)x; (void)sp_x; (void)y; (void)sp_y; (void)z; (void)sp_z; (void)w; (void)tr;
+  casadi_int ncol_x, ncol_y, ncol_z, cc;
+  const casadi_int *colind_x, *row_x, *colind_y, *row_y, *colind_z, *row_z;
+  ncol_x = sp_x[1];
+  colind_x = sp_x+2; row_x = sp_x + 2 + ncol_x+1;
+  ncol_y = sp_y[1];
+  colind_y = sp_y+2; row_y = sp_y + 2 + ncol_y+1;
+  ncol_z = sp_z[1];
+  colind_z = sp_z+2; row_z = sp_z + 2 + ncol_z+1;
+  if (tr) {
+    for (cc=0; cc<ncol_z; ++cc) {
+      casadi_int kk;
+      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
+        w[row_y[kk]] = y[kk];
+      }
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        casadi_int kk1;
+        casadi_int rr = row_z[kk];
+        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
+          z[kk] += x[kk1] * w[row_x[kk1]];
+        }
+      }
+    }
+  } else {
+    for (cc=0; cc<ncol_y; ++cc) {
+      casadi_int kk;
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        w[row_z[kk]] = z[kk];
+      }
+      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
+        casadi_int kk1;
+        casadi_int rr = row_y[kk];
+        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
+          w[row_x[kk1]] += x[kk1]*y[kk];
+        }
+      }
+      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
+        z[kk] = w[row_z[kk]];
+      }
+    }
+  }
+}
+
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void three_link_arm_casadi_version(int* major, int* minor, int* patch) {
   (void)major; (void)minor; (void)patch;
@@ -91,14 +265,33 @@ CASADI_SYMBOL_EXPORT int three_link_arm_casadi_real_size(void) { return (int) si
 static const casadi_int casadi_s0[3] = {3, 1, 1};
 static const casadi_int casadi_s1[3] = {3, 3, 1};
 static const casadi_int casadi_s2[3] = {2, 1, 1};
-static const casadi_int casadi_s3[3] = {2, 2, 1};
-static const casadi_int casadi_s4[3] = {2, 4, 1};
+static const casadi_int casadi_s3[9] = 
+  {2, 2, 0, 2, 4, 0, 1, 0,
+  1};
+static const casadi_int casadi_s4[6] = {2, 2, 0, 0, 1, 0};
+static const casadi_int casadi_s5[2] = {0, 1};
+static const casadi_int casadi_s6[12] = 
+  {2, 3, 0, 2, 4, 6, 0, 1,
+  0, 1, 0, 1};
+static const casadi_int casadi_s7[15] = 
+  {3, 3, 0, 3, 6, 9, 0, 1,
+  2, 0, 1, 2, 0, 1, 2};
+static const casadi_int casadi_s8[10] = 
+  {2, 3, 0, 1, 2, 4, 0, 1,
+  0, 1};
+static const casadi_int casadi_s9[6] = {2, 1, 0, 2, 0, 1};
+static const casadi_int casadi_s10[7] = {3, 1, 0, 3, 0, 1, 2};
+static const casadi_int casadi_s11[3] = {2, 2, 1};
+static const casadi_int casadi_s12[3] = {2, 4, 1};
+
+static const casadi_real casadi_zeros[9] = 
+  {0.};
 
 /* three_link_arm_mass_matrix:(q[3])->(M[3x3]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15;
+  casadi_real a12, a13, a14, a15, a16;
   a00=(casadi_real)1.8229166666666665e-03;
   a01=(casadi_real)1.2500000000000000e-01;
   a02=(casadi_real)4.3749999999999997e-02;
@@ -125,73 +318,61 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a12=(a10+a11);
   a13=(casadi_real)1.3999999999999999e-01;
   a14=(a13*a08);
-  a12=(a12+a14);
-  a12=(a03*a12);
-  a09=(a09+a12);
-  a12=(casadi_real)4.0833333333333329e-03;
-  a09=(a09+a12);
-  a09=(a09+a12);
-  a14=(casadi_real)1.7499999999999999e-01;
-  a15=(casadi_real)3.2000000000000006e-01;
-  a15=(a15*a08);
-  a15=(a13+a15);
-  a14=(a14*a15);
+  a14=(a12+a14);
+  a14=(a03*a14);
   a09=(a09+a14);
-  a10=(a10+a11);
-  a10=(a10+a13);
-  a10=(a08*a10);
-  a14=(a02*a04);
-  a14=(a07*a14);
-  a10=(a10-a14);
-  a14=(casadi_real)4.5999999999999996e-01;
-  a10=(a10+a14);
-  a10=(a06*a10);
-  a09=(a09+a10);
-  a10=(casadi_real)8.0000000000000019e-03;
-  a09=(a09+a10);
-  a09=(a09+a10);
-  a10=(casadi_real)4.8000000000000001e-02;
-  a09=(a09+a10);
+  a14=(casadi_real)4.0833333333333329e-03;
+  a09=(a09+a14);
+  a09=(a09+a14);
+  a15=(casadi_real)1.7499999999999999e-01;
+  a16=(casadi_real)3.2000000000000006e-01;
+  a16=(a16*a08);
+  a16=(a13+a16);
+  a15=(a15*a16);
+  a09=(a09+a15);
+  a13=(a12+a13);
+  a13=(a08*a13);
+  a04=(a02*a04);
+  a07=(a07*a04);
+  a13=(a13-a07);
+  a04=(casadi_real)4.5999999999999996e-01;
+  a04=(a13+a04);
+  a04=(a06*a04);
+  a09=(a09+a04);
+  a04=(casadi_real)8.0000000000000019e-03;
+  a09=(a09+a04);
+  a09=(a09+a04);
+  a04=(casadi_real)4.8000000000000001e-02;
+  a09=(a09+a04);
   if (res[0]!=0) res[0][0]=a09;
-  a09=(a11*a05);
-  a09=(a02+a09);
-  a01=(a01*a09);
-  a00=(a00+a01);
-  a01=(a02*a05);
-  a09=(a01+a11);
-  a03=(a03*a09);
-  a00=(a00+a03);
-  a00=(a00+a12);
-  a00=(a00+a12);
-  a12=(casadi_real)2.4499999999999997e-02;
-  a00=(a00+a12);
-  a01=(a01+a11);
-  a01=(a01+a13);
-  a01=(a08*a01);
-  a13=(a02*a04);
-  a13=(a07*a13);
-  a01=(a01-a13);
-  a01=(a06*a01);
-  a01=(a00+a01);
-  if (res[0]!=0) res[0][1]=a01;
-  a13=(casadi_real)7.2916666666666659e-03;
-  a11=(casadi_real)1.5312499999999998e-02;
   a11=(a11*a05);
-  a11=(a13+a11);
-  a05=(a02*a05);
-  a08=(a08*a05);
-  a02=(a02*a04);
-  a07=(a07*a02);
+  a02=(a02+a11);
+  a01=(a01*a02);
+  a00=(a00+a01);
+  a03=(a03*a12);
+  a00=(a00+a03);
+  a00=(a00+a14);
+  a00=(a00+a14);
+  a14=(casadi_real)2.4499999999999997e-02;
+  a00=(a00+a14);
+  a13=(a06*a13);
+  a13=(a00+a13);
+  if (res[0]!=0) res[0][1]=a13;
+  a14=(casadi_real)7.2916666666666659e-03;
+  a03=(casadi_real)1.5312499999999998e-02;
+  a03=(a03*a05);
+  a03=(a14+a03);
+  a08=(a08*a10);
   a08=(a08-a07);
   a06=(a06*a08);
-  a06=(a11+a06);
+  a06=(a03+a06);
   if (res[0]!=0) res[0][2]=a06;
-  if (res[0]!=0) res[0][3]=a01;
+  if (res[0]!=0) res[0][3]=a13;
   if (res[0]!=0) res[0][4]=a00;
-  if (res[0]!=0) res[0][5]=a11;
+  if (res[0]!=0) res[0][5]=a03;
   if (res[0]!=0) res[0][6]=a06;
-  if (res[0]!=0) res[0][7]=a11;
-  if (res[0]!=0) res[0][8]=a13;
+  if (res[0]!=0) res[0][7]=a03;
+  if (res[0]!=0) res[0][8]=a14;
   return 0;
 }
 
@@ -278,7 +459,7 @@ CASADI_SYMBOL_EXPORT int three_link_arm_mass_matrix_work_bytes(casadi_int *sz_ar
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19;
+  casadi_real a12, a13, a14, a15, a16;
   a00=(casadi_real)5.0000000000000000e-01;
   a01=(casadi_real)4.3749999999999997e-02;
   a02=arg[0]? arg[0][2] : 0;
@@ -287,147 +468,105 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a05=arg[0]? arg[0][1] : 0;
   a06=CASADI_REAL_FN(sin)(a05);
   a07=(a04*a06);
-  a07=(a03*a07);
-  a08=CASADI_REAL_FN(sin)(a02);
-  a09=CASADI_REAL_FN(cos)(a05);
-  a10=(a04*a09);
-  a10=(a08*a10);
-  a07=(a07+a10);
-  a07=(a01*a07);
+  a08=(a03*a07);
+  a02=CASADI_REAL_FN(sin)(a02);
+  a05=CASADI_REAL_FN(cos)(a05);
+  a09=(a04*a05);
+  a10=(a02*a09);
+  a08=(a08+a10);
+  a08=(a01*a08);
   a10=(casadi_real)4.8999999999999995e-02;
   a10=(a10*a06);
-  a07=(a07+a10);
+  a08=(a08+a10);
   a10=(casadi_real)5.6000000000000008e-02;
   a10=(a10*a06);
-  a07=(a07+a10);
+  a08=(a08+a10);
   a10=(a01*a03);
   a11=(casadi_real)1.2249999999999998e-01;
-  a10=(a10+a11);
+  a11=(a10+a11);
   a12=(casadi_real)1.3999999999999999e-01;
-  a10=(a10+a12);
-  a10=(a10*a06);
-  a13=(a01*a08);
-  a13=(a13*a09);
-  a10=(a10+a13);
-  a10=(a04*a10);
-  a07=(a07+a10);
-  a10=arg[1]? arg[1][1] : 0;
-  a13=(a07*a10);
-  a14=CASADI_REAL_FN(cos)(a05);
-  a15=(a04*a14);
+  a11=(a11+a12);
+  a11=(a11*a06);
+  a12=(a01*a02);
+  a13=(a12*a05);
+  a11=(a11+a13);
+  a11=(a04*a11);
+  a08=(a08+a11);
+  a14=arg[1]? arg[1][1] : 0;
+  a15=(a08*a14);
   a16=(casadi_real)3.4999999999999998e-01;
-  a15=(a15+a16);
-  a16=CASADI_REAL_FN(sin)(a02);
-  a15=(a15*a16);
-  a05=CASADI_REAL_FN(sin)(a05);
-  a17=(a04*a05);
-  a02=CASADI_REAL_FN(cos)(a02);
-  a17=(a17*a02);
-  a15=(a15+a17);
-  a15=(a01*a15);
-  a17=(casadi_real)1.5312499999999998e-02;
-  a18=(a17*a16);
-  a15=(a15+a18);
-  a18=(a01*a16);
-  a18=(a14*a18);
-  a19=(a01*a02);
-  a19=(a05*a19);
-  a18=(a18+a19);
-  a18=(a04*a18);
-  a15=(a15+a18);
-  a18=arg[1]? arg[1][2] : 0;
-  a19=(a15*a18);
-  a13=(a13+a19);
+  a09=(a09+a16);
+  a09=(a09*a02);
+  a07=(a07*a03);
+  a09=(a09+a07);
+  a01=(a01*a09);
+  a09=(casadi_real)1.5312499999999998e-02;
+  a09=(a09*a02);
+  a01=(a01+a09);
+  a05=(a05*a12);
+  a12=(a06*a10);
+  a05=(a05+a12);
+  a05=(a04*a05);
+  a01=(a01+a05);
+  a12=arg[1]? arg[1][2] : 0;
+  a07=(a01*a12);
+  a15=(a15+a07);
+  a15=(a00*a15);
+  a15=(-a15);
+  if (res[0]!=0) res[0][0]=a15;
+  a15=arg[1]? arg[1][0] : 0;
+  a08=(a08*a15);
+  a11=(a11*a14);
+  a08=(a08+a11);
+  a10=(a10*a06);
+  a10=(a10+a13);
+  a04=(a04*a10);
+  a10=(a04*a12);
+  a08=(a08+a10);
+  a10=(casadi_real)3.0624999999999996e-02;
+  a10=(a10*a02);
+  a02=(a10+a05);
+  a13=(a02*a12);
+  a11=(a11+a13);
+  a13=(a08-a11);
+  a13=(a00*a13);
+  if (res[0]!=0) res[0][1]=a13;
+  a01=(a01*a15);
+  a13=(a02*a14);
+  a01=(a01+a13);
+  a05=(a09+a05);
+  a05=(a05*a12);
+  a01=(a01+a05);
+  a13=(a04*a14);
+  a13=(a13+a05);
+  a05=(a01-a13);
+  a05=(a00*a05);
+  if (res[0]!=0) res[0][2]=a05;
+  a11=(a11+a08);
+  a11=(a00*a11);
+  a11=(-a11);
+  if (res[0]!=0) res[0][3]=a11;
+  a11=(a10*a12);
+  a11=(a00*a11);
+  a11=(-a11);
+  if (res[0]!=0) res[0][4]=a11;
+  a02=(a02*a15);
+  a10=(a10*a14);
+  a02=(a02+a10);
+  a09=(a09*a12);
+  a02=(a02+a09);
+  a04=(a04*a15);
+  a15=(a09+a04);
+  a15=(a02-a15);
+  a15=(a00*a15);
+  if (res[0]!=0) res[0][5]=a15;
+  a13=(a13+a01);
   a13=(a00*a13);
   a13=(-a13);
-  if (res[0]!=0) res[0][0]=a13;
-  a13=arg[1]? arg[1][0] : 0;
-  a07=(a07*a13);
-  a19=(a01*a03);
-  a19=(a19+a11);
-  a19=(a19+a12);
-  a19=(a19*a06);
-  a12=(a01*a08);
-  a12=(a12*a09);
-  a19=(a19+a12);
-  a19=(a04*a19);
-  a12=(a19*a10);
-  a07=(a07+a12);
-  a03=(a01*a03);
-  a03=(a03*a06);
-  a08=(a01*a08);
-  a08=(a08*a09);
-  a03=(a03+a08);
-  a03=(a04*a03);
-  a08=(a03*a18);
-  a07=(a07+a08);
-  a08=(a19*a10);
-  a09=(casadi_real)3.0624999999999996e-02;
-  a09=(a09*a16);
-  a06=(a01*a16);
-  a06=(a14*a06);
-  a12=(a01*a02);
-  a12=(a05*a12);
-  a06=(a06+a12);
-  a06=(a04*a06);
-  a06=(a09+a06);
-  a12=(a06*a18);
-  a08=(a08+a12);
-  a08=(a07-a08);
-  a08=(a00*a08);
-  if (res[0]!=0) res[0][1]=a08;
-  a15=(a15*a13);
-  a08=(a06*a10);
-  a15=(a15+a08);
-  a17=(a17*a16);
-  a16=(a01*a16);
-  a14=(a14*a16);
-  a01=(a01*a02);
-  a05=(a05*a01);
-  a14=(a14+a05);
-  a04=(a04*a14);
-  a04=(a17+a04);
-  a14=(a04*a18);
-  a15=(a15+a14);
-  a14=(a03*a10);
-  a05=(a04*a18);
-  a14=(a14+a05);
-  a14=(a15-a14);
-  a14=(a00*a14);
-  if (res[0]!=0) res[0][2]=a14;
-  a19=(a19*a10);
-  a14=(a06*a18);
-  a19=(a19+a14);
-  a19=(a19+a07);
-  a19=(a00*a19);
-  a19=(-a19);
-  if (res[0]!=0) res[0][3]=a19;
-  a19=(a09*a18);
-  a19=(a00*a19);
-  a19=(-a19);
-  if (res[0]!=0) res[0][4]=a19;
-  a06=(a06*a13);
-  a09=(a09*a10);
-  a06=(a06+a09);
-  a09=(a17*a18);
-  a06=(a06+a09);
-  a09=(a17*a18);
-  a13=(a03*a13);
-  a09=(a09+a13);
-  a09=(a06-a09);
-  a09=(a00*a09);
-  if (res[0]!=0) res[0][5]=a09;
-  a03=(a03*a10);
-  a04=(a04*a18);
-  a03=(a03+a04);
-  a03=(a03+a15);
-  a03=(a00*a03);
-  a03=(-a03);
-  if (res[0]!=0) res[0][6]=a03;
-  a17=(a17*a18);
-  a17=(a17+a06);
-  a13=(a13-a17);
-  a00=(a00*a13);
+  if (res[0]!=0) res[0][6]=a13;
+  a09=(a09+a02);
+  a04=(a04-a09);
+  a00=(a00*a04);
   if (res[0]!=0) res[0][7]=a00;
   a00=(casadi_real)0.;
   if (res[0]!=0) res[0][8]=a00;
@@ -526,57 +665,51 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a04=(casadi_real)4.2918750000000000e-01;
   a05=arg[0]? arg[0][2] : 0;
   a06=CASADI_REAL_FN(cos)(a05);
-  a06=(a04*a06);
-  a07=(casadi_real)1.2017249999999999e+00;
-  a06=(a06+a07);
-  a07=(casadi_real)1.3734000000000000e+00;
-  a06=(a06+a07);
-  a07=(a03*a06);
-  a08=CASADI_REAL_FN(sin)(a02);
-  a09=CASADI_REAL_FN(sin)(a05);
-  a09=(a04*a09);
-  a10=(a08*a09);
-  a07=(a07-a10);
-  a10=(casadi_real)4.5126000000000008e+00;
-  a07=(a07+a10);
-  a10=(casadi_real)2.3544000000000000e+00;
-  a07=(a07+a10);
-  a01=(a01*a07);
-  a07=CASADI_REAL_FN(sin)(a00);
-  a10=(a03*a09);
-  a11=(a08*a06);
-  a10=(a10+a11);
-  a07=(a07*a10);
-  a01=(a01-a07);
-  if (res[0]!=0) res[0][0]=a01;
-  a01=CASADI_REAL_FN(cos)(a02);
-  a07=CASADI_REAL_FN(cos)(a00);
-  a10=(a07*a06);
-  a00=CASADI_REAL_FN(sin)(a00);
-  a11=(a00*a09);
-  a10=(a10-a11);
-  a01=(a01*a10);
+  a07=(a04*a06);
+  a08=(casadi_real)1.2017249999999999e+00;
+  a07=(a07+a08);
+  a08=(casadi_real)1.3734000000000000e+00;
+  a07=(a07+a08);
+  a08=(a03*a07);
   a02=CASADI_REAL_FN(sin)(a02);
-  a09=(a07*a09);
-  a06=(a00*a06);
-  a09=(a09+a06);
-  a02=(a02*a09);
-  a01=(a01-a02);
-  if (res[0]!=0) res[0][1]=a01;
-  a01=CASADI_REAL_FN(cos)(a05);
-  a02=(a07*a03);
-  a09=(a00*a08);
-  a02=(a02-a09);
-  a02=(a04*a02);
-  a01=(a01*a02);
   a05=CASADI_REAL_FN(sin)(a05);
+  a09=(a04*a05);
+  a10=(a02*a09);
+  a08=(a08-a10);
+  a10=(casadi_real)4.5126000000000008e+00;
+  a08=(a08+a10);
+  a10=(casadi_real)2.3544000000000000e+00;
+  a08=(a08+a10);
+  a08=(a01*a08);
+  a00=CASADI_REAL_FN(sin)(a00);
+  a10=(a03*a09);
+  a11=(a02*a07);
+  a10=(a10+a11);
+  a10=(a00*a10);
+  a08=(a08-a10);
+  if (res[0]!=0) res[0][0]=a08;
+  a08=(a01*a07);
+  a10=(a00*a09);
+  a08=(a08-a10);
+  a08=(a03*a08);
+  a09=(a01*a09);
+  a07=(a00*a07);
+  a09=(a09+a07);
+  a09=(a02*a09);
+  a08=(a08-a09);
+  if (res[0]!=0) res[0][1]=a08;
+  a08=(a01*a03);
+  a09=(a00*a02);
+  a08=(a08-a09);
+  a08=(a04*a08);
+  a06=(a06*a08);
   a00=(a00*a03);
-  a07=(a07*a08);
-  a00=(a00+a07);
+  a01=(a01*a02);
+  a00=(a00+a01);
   a04=(a04*a00);
   a05=(a05*a04);
-  a01=(a01-a05);
-  if (res[0]!=0) res[0][2]=a01;
+  a06=(a06-a05);
+  if (res[0]!=0) res[0][2]=a06;
   return 0;
 }
 
@@ -665,303 +798,247 @@ static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
   casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36, a37, a38, a39, a40, a41, a42;
+  casadi_real a36;
   a00=arg[2]? arg[2][0] : 0;
-  a01=(casadi_real)5.0000000000000000e-01;
-  a02=(casadi_real)4.3749999999999997e-02;
+  a01=(casadi_real)1.3999999999999999e-01;
+  a02=-(casadi_real)1.2249999999999998e-01;
   a03=arg[0]? arg[0][2] : 0;
-  a04=CASADI_REAL_FN(cos)(a03);
-  a05=(casadi_real)4.0000000000000002e-01;
-  a06=arg[0]? arg[0][1] : 0;
-  a07=CASADI_REAL_FN(sin)(a06);
-  a08=(a05*a07);
-  a08=(a04*a08);
-  a09=CASADI_REAL_FN(sin)(a03);
-  a10=CASADI_REAL_FN(cos)(a06);
-  a11=(a05*a10);
-  a11=(a09*a11);
-  a08=(a08+a11);
-  a08=(a02*a08);
-  a11=(casadi_real)4.8999999999999995e-02;
-  a11=(a11*a07);
-  a08=(a08+a11);
-  a11=(casadi_real)5.6000000000000008e-02;
-  a11=(a11*a07);
-  a08=(a08+a11);
-  a11=(a02*a04);
-  a12=(casadi_real)1.2249999999999998e-01;
-  a13=(a11+a12);
-  a14=(casadi_real)1.3999999999999999e-01;
-  a13=(a13+a14);
-  a15=(a13*a07);
-  a16=(a02*a09);
-  a17=(a16*a10);
-  a15=(a15+a17);
-  a15=(a05*a15);
-  a08=(a08+a15);
-  a15=arg[1]? arg[1][1] : 0;
-  a17=(a08*a15);
-  a18=CASADI_REAL_FN(cos)(a06);
-  a19=(a05*a18);
-  a20=(casadi_real)3.4999999999999998e-01;
-  a19=(a19+a20);
-  a21=CASADI_REAL_FN(sin)(a03);
-  a22=(a19*a21);
-  a23=CASADI_REAL_FN(sin)(a06);
-  a24=(a05*a23);
-  a25=CASADI_REAL_FN(cos)(a03);
-  a26=(a24*a25);
-  a22=(a22+a26);
-  a22=(a02*a22);
-  a26=(casadi_real)1.5312499999999998e-02;
-  a27=(a26*a21);
-  a22=(a22+a27);
-  a27=(a02*a21);
-  a27=(a18*a27);
-  a28=(a02*a25);
-  a28=(a23*a28);
-  a27=(a27+a28);
-  a27=(a05*a27);
-  a22=(a22+a27);
-  a27=arg[1]? arg[1][2] : 0;
-  a28=(a22*a27);
-  a17=(a17+a28);
-  a17=(a01*a17);
-  a28=arg[1]? arg[1][0] : 0;
-  a17=(a17*a28);
-  a29=(a02*a04);
-  a30=(a29+a12);
-  a30=(a30+a14);
-  a31=(a30*a07);
-  a32=(a02*a09);
-  a33=(a32*a10);
-  a31=(a31+a33);
-  a31=(a05*a31);
-  a33=(a31*a15);
-  a34=(casadi_real)3.0624999999999996e-02;
-  a34=(a34*a21);
-  a35=(a02*a21);
-  a35=(a18*a35);
-  a36=(a02*a25);
-  a36=(a23*a36);
+  a04=CASADI_REAL_FN(sin)(a03);
+  a02=(a02*a04);
+  a05=(a02*a04);
+  a06=-(casadi_real)3.0624999999999986e-02;
+  a03=CASADI_REAL_FN(cos)(a03);
+  a06=(a06*a03);
+  a07=(a06*a03);
+  a05=(a05+a07);
+  a05=(a01-a05);
+  a07=(casadi_real)3.4999999999999998e-01;
+  a08=(a07*a04);
+  a09=-(casadi_real)3.4999999999999998e-01;
+  a10=(a09*a04);
+  a11=(a08*a10);
+  a12=(casadi_real)8.7499999999999967e-02;
+  a13=(a12*a03);
+  a09=(a09*a03);
+  a14=(a13*a09);
+  a11=(a11+a14);
+  a11=(a01-a11);
+  a05=(a05-a11);
+  a14=-(casadi_real)4.0000000000000002e-01;
+  a15=arg[0]? arg[0][1] : 0;
+  a16=CASADI_REAL_FN(sin)(a15);
+  a17=(a14*a16);
+  a18=arg[1]? arg[1][0] : 0;
+  a19=(a17*a18);
+  a20=arg[1]? arg[1][1] : 0;
+  a21=(a19*a20);
+  a22=(a05*a21);
+  a23=(a06*a04);
+  a24=(a02*a03);
+  a23=(a23-a24);
+  a24=(a12*a04);
+  a25=(a24*a09);
+  a26=(a07*a03);
+  a27=(a26*a10);
+  a25=(a25-a27);
+  a23=(a23-a25);
+  a15=CASADI_REAL_FN(cos)(a15);
+  a14=(a14*a15);
+  a27=(a14*a18);
+  a28=(a27*a20);
+  a29=(a23*a28);
+  a22=(a22-a29);
+  a29=(a04*a19);
+  a18=(a18+a20);
+  a20=(a09*a18);
+  a29=(a29-a20);
+  a20=(a03*a27);
+  a29=(a29-a20);
+  a20=arg[1]? arg[1][2] : 0;
+  a30=(a29*a20);
+  a30=(a07*a30);
+  a31=(a18+a20);
+  a32=(casadi_real)4.3749999999999997e-02;
+  a33=(a32*a31);
+  a34=(a07*a29);
+  a33=(a33+a34);
+  a34=(a31*a33);
+  a30=(a30-a34);
+  a34=(a10*a30);
+  a35=(a10*a18);
+  a36=(a03*a19);
   a35=(a35+a36);
-  a35=(a05*a35);
-  a35=(a34+a35);
-  a36=(a35*a27);
-  a33=(a33+a36);
-  a08=(a08*a28);
-  a36=(a31*a15);
-  a08=(a08+a36);
-  a36=(a02*a04);
-  a07=(a36*a07);
-  a37=(a02*a09);
-  a10=(a37*a10);
-  a07=(a07+a10);
-  a07=(a05*a07);
-  a10=(a07*a27);
-  a08=(a08+a10);
-  a33=(a33+a08);
-  a33=(a01*a33);
-  a33=(a33*a15);
-  a17=(a17+a33);
-  a33=(a07*a15);
-  a10=(a26*a21);
-  a21=(a02*a21);
-  a21=(a18*a21);
-  a25=(a02*a25);
-  a25=(a23*a25);
-  a21=(a21+a25);
-  a21=(a05*a21);
-  a21=(a10+a21);
-  a25=(a21*a27);
-  a33=(a33+a25);
-  a22=(a22*a28);
-  a25=(a35*a15);
-  a22=(a22+a25);
-  a25=(a21*a27);
-  a22=(a22+a25);
-  a33=(a33+a22);
-  a33=(a01*a33);
-  a33=(a33*a27);
-  a17=(a17+a33);
-  a00=(a00+a17);
-  a17=arg[0]? arg[0][0] : 0;
-  a33=CASADI_REAL_FN(cos)(a17);
-  a25=(casadi_real)4.2918750000000000e-01;
-  a38=(a25*a04);
-  a39=(casadi_real)1.2017249999999999e+00;
-  a38=(a38+a39);
-  a39=(casadi_real)1.3734000000000000e+00;
-  a38=(a38+a39);
-  a39=(a18*a38);
-  a40=(a25*a09);
-  a41=(a23*a40);
-  a39=(a39-a41);
-  a41=(casadi_real)4.5126000000000008e+00;
-  a39=(a39+a41);
-  a41=(casadi_real)2.3544000000000000e+00;
-  a39=(a39+a41);
-  a33=(a33*a39);
-  a39=CASADI_REAL_FN(sin)(a17);
-  a41=(a18*a40);
-  a42=(a23*a38);
-  a41=(a41+a42);
-  a39=(a39*a41);
-  a33=(a33-a39);
-  a00=(a00-a33);
-  a33=(casadi_real)1.8229166666666665e-03;
-  a39=(casadi_real)1.2500000000000000e-01;
-  a19=(a04*a19);
-  a09=(a09*a24);
-  a19=(a19-a09);
-  a19=(a20*a19);
-  a19=(a02+a19);
-  a19=(a39*a19);
-  a19=(a33+a19);
-  a11=(a11+a12);
-  a09=(a14*a18);
-  a11=(a11+a09);
-  a11=(a20*a11);
-  a19=(a19+a11);
-  a11=(casadi_real)4.0833333333333329e-03;
-  a19=(a19+a11);
-  a19=(a19+a11);
-  a09=(casadi_real)1.7499999999999999e-01;
-  a24=(casadi_real)3.2000000000000006e-01;
-  a24=(a24*a18);
-  a14=(a14+a24);
-  a09=(a09*a14);
-  a19=(a19+a09);
-  a13=(a18*a13);
-  a16=(a23*a16);
-  a13=(a13-a16);
-  a16=(casadi_real)4.5999999999999996e-01;
-  a13=(a13+a16);
-  a13=(a05*a13);
-  a19=(a19+a13);
-  a13=(casadi_real)8.0000000000000019e-03;
-  a19=(a19+a13);
-  a19=(a19+a13);
-  a13=(casadi_real)4.8000000000000001e-02;
-  a19=(a19+a13);
-  a13=(a00/a19);
-  a16=(casadi_real)7.2916666666666659e-03;
-  a26=(a26*a04);
-  a26=(a16+a26);
-  a36=(a18*a36);
-  a37=(a23*a37);
-  a36=(a36-a37);
-  a36=(a05*a36);
-  a36=(a26+a36);
-  a37=(a36/a19);
-  a09=(a07*a15);
-  a21=(a21*a27);
-  a09=(a09+a21);
-  a22=(a22-a09);
-  a22=(a01*a22);
-  a22=(a22*a28);
-  a09=(a35*a28);
-  a21=(a34*a15);
-  a09=(a09+a21);
-  a21=(a10*a27);
-  a09=(a09+a21);
-  a21=(a10*a27);
-  a07=(a07*a28);
-  a21=(a21+a07);
-  a21=(a09-a21);
-  a21=(a01*a21);
-  a21=(a21*a15);
-  a22=(a22+a21);
-  a21=CASADI_REAL_FN(cos)(a03);
-  a14=CASADI_REAL_FN(cos)(a17);
-  a24=(a14*a18);
-  a17=CASADI_REAL_FN(sin)(a17);
-  a41=(a17*a23);
-  a24=(a24-a41);
-  a24=(a25*a24);
-  a21=(a21*a24);
-  a03=CASADI_REAL_FN(sin)(a03);
-  a24=(a17*a18);
-  a41=(a14*a23);
-  a24=(a24+a41);
-  a25=(a25*a24);
-  a03=(a03*a25);
-  a21=(a21-a03);
-  a22=(a22+a21);
-  a21=(a37*a00);
-  a22=(a22+a21);
-  a04=(a12*a04);
-  a02=(a02+a04);
-  a39=(a39*a02);
-  a33=(a33+a39);
-  a29=(a29+a12);
-  a20=(a20*a29);
-  a33=(a33+a20);
-  a33=(a33+a11);
-  a33=(a33+a11);
-  a11=(casadi_real)2.4499999999999997e-02;
-  a33=(a33+a11);
-  a18=(a18*a30);
-  a23=(a23*a32);
-  a18=(a18-a23);
-  a05=(a05*a18);
-  a05=(a33+a05);
-  a19=(a05/a19);
-  a18=(a19*a36);
-  a26=(a26-a18);
-  a05=(a05*a19);
-  a33=(a33-a05);
-  a05=(a26/a33);
-  a18=arg[2]? arg[2][1] : 0;
-  a31=(a31*a15);
-  a35=(a35*a27);
-  a31=(a31+a35);
-  a08=(a08-a31);
-  a08=(a01*a08);
-  a08=(a08*a28);
-  a34=(a34*a27);
-  a34=(a01*a34);
-  a34=(a34*a15);
-  a08=(a08-a34);
-  a10=(a10*a27);
-  a10=(a10+a09);
-  a07=(a07-a10);
-  a01=(a01*a07);
-  a01=(a01*a27);
-  a08=(a08+a01);
-  a18=(a18-a08);
-  a08=CASADI_REAL_FN(cos)(a06);
-  a01=(a14*a38);
-  a27=(a17*a40);
+  a36=(a04*a27);
+  a35=(a35+a36);
+  a20=(a35*a20);
+  a12=(a12*a20);
+  a07=(a07*a35);
+  a31=(a31*a07);
+  a12=(a12-a31);
+  a29=(a29*a07);
+  a35=(a35*a33);
+  a29=(a29-a35);
+  a35=(casadi_real)7.2916666666666659e-03;
+  a33=(a29/a35);
+  a33=(a32*a33);
+  a12=(a12-a33);
+  a33=(a09*a12);
+  a34=(a34+a33);
+  a01=(a01*a18);
+  a33=(casadi_real)8.0000000000000004e-01;
+  a07=(a33*a27);
+  a01=(a01-a07);
+  a07=(a19*a01);
+  a19=(a33*a19);
+  a27=(a27*a19);
+  a07=(a07+a27);
+  a34=(a34+a07);
+  a22=(a22-a34);
+  a07=arg[2]? arg[2][1] : 0;
+  a07=(a07+a34);
+  a22=(a22+a07);
+  a34=(a03*a30);
+  a27=(a04*a12);
+  a34=(a34-a27);
+  a01=(a18*a01);
+  a34=(a34-a01);
+  a01=(a26*a04);
+  a27=(a24*a03);
   a01=(a01-a27);
-  a08=(a08*a01);
-  a06=CASADI_REAL_FN(sin)(a06);
-  a14=(a14*a40);
-  a17=(a17*a38);
-  a14=(a14+a17);
-  a06=(a06*a14);
-  a08=(a08-a06);
-  a18=(a18-a08);
-  a00=(a19*a00);
-  a18=(a18-a00);
-  a00=(a05*a18);
-  a22=(a22+a00);
-  a36=(a36*a37);
-  a16=(a16-a36);
-  a26=(a26*a05);
-  a16=(a16-a26);
-  a22=(a22/a16);
-  a37=(a37*a22);
-  a13=(a13+a37);
-  a18=(a18/a33);
-  a05=(a05*a22);
-  a18=(a18+a05);
-  a19=(a19*a18);
+  a27=(a25*a11);
+  a31=(casadi_real)3.2666666666666663e-02;
+  a02=(a02*a10);
+  a06=(a06*a09);
+  a02=(a02+a06);
+  a31=(a31+a02);
+  a27=(a27/a31);
+  a01=(a01-a27);
+  a27=(a01*a21);
+  a26=(a26*a03);
+  a24=(a24*a04);
+  a26=(a26+a24);
+  a26=(a33+a26);
+  a24=casadi_sq(a25);
+  a24=(a24/a31);
+  a26=(a26-a24);
+  a24=(a26*a28);
+  a27=(a27-a24);
+  a34=(a34+a27);
+  a27=(a07/a31);
+  a24=(a25*a27);
+  a34=(a34+a24);
+  a34=(a17*a34);
+  a22=(a22-a34);
+  a30=(a04*a30);
+  a12=(a03*a12);
+  a30=(a30+a12);
+  a18=(a18*a19);
+  a30=(a30-a18);
+  a18=(a08*a04);
+  a19=(a13*a03);
+  a18=(a18+a19);
+  a33=(a33+a18);
+  a18=casadi_sq(a11);
+  a18=(a18/a31);
+  a33=(a33-a18);
+  a18=(a33*a21);
+  a08=(a08*a03);
+  a13=(a13*a04);
+  a08=(a08-a13);
+  a13=(a11*a25);
+  a13=(a13/a31);
+  a08=(a08-a13);
+  a13=(a08*a28);
+  a18=(a18-a13);
+  a30=(a30+a18);
+  a27=(a11*a27);
+  a30=(a30+a27);
+  a30=(a14*a30);
+  a22=(a22-a30);
+  a00=(a00-a22);
+  a22=(casadi_real)2.3999999999999999e-01;
+  a30=(a16*a26);
+  a27=(a15*a08);
+  a30=(a30+a27);
+  a30=(a30*a17);
+  a27=(a16*a01);
+  a18=(a15*a33);
+  a27=(a27+a18);
+  a27=(a27*a14);
+  a30=(a30+a27);
+  a22=(a22-a30);
+  a30=(casadi_real)9.8100000000000005e+00;
+  a27=arg[0]? arg[0][0] : 0;
+  a18=CASADI_REAL_FN(cos)(a27);
+  a18=(a30*a18);
+  a22=(a22*a18);
+  a13=(a15*a26);
+  a19=(a16*a08);
   a13=(a13-a19);
-  if (res[0]!=0) res[0][0]=a13;
-  if (res[0]!=0) res[0][1]=a18;
-  a22=(-a22);
-  if (res[0]!=0) res[0][2]=a22;
+  a13=(a13*a17);
+  a19=(a15*a01);
+  a12=(a16*a33);
+  a19=(a19-a12);
+  a19=(a19*a14);
+  a13=(a13+a19);
+  a27=CASADI_REAL_FN(sin)(a27);
+  a30=(a30*a27);
+  a13=(a13*a30);
+  a22=(a22-a13);
+  a00=(a00-a22);
+  a22=(casadi_real)6.4000000000000001e-02;
+  a13=casadi_sq(a31);
+  a13=(a13/a31);
+  a13=(a31-a13);
+  a26=(a17*a26);
+  a23=(a23-a26);
+  a08=(a14*a08);
+  a23=(a23-a08);
+  a23=(a23*a17);
+  a13=(a13-a23);
+  a01=(a17*a01);
+  a05=(a05-a01);
+  a33=(a14*a33);
+  a05=(a05-a33);
+  a05=(a05*a14);
+  a13=(a13-a05);
+  a22=(a22+a13);
+  a00=(a00/a22);
+  if (res[0]!=0) res[0][0]=a00;
+  a22=(a31*a00);
+  a13=(a15*a30);
+  a17=(a17*a00);
+  a13=(a13-a17);
+  a17=(a16*a18);
+  a13=(a13+a17);
+  a13=(a13-a28);
+  a25=(a25*a13);
+  a22=(a22+a25);
+  a15=(a15*a18);
+  a14=(a14*a00);
+  a16=(a16*a30);
+  a14=(a14+a16);
+  a15=(a15-a14);
+  a15=(a15+a21);
+  a11=(a11*a15);
+  a22=(a22+a11);
+  a07=(a07-a22);
+  a07=(a07/a31);
+  if (res[0]!=0) res[0][1]=a07;
+  a00=(a00+a07);
+  a07=(a35*a00);
+  a03=(a03*a15);
+  a09=(a09*a00);
+  a04=(a04*a13);
+  a09=(a09+a04);
+  a03=(a03-a09);
+  a03=(a03+a20);
+  a32=(a32*a03);
+  a07=(a07+a32);
+  a29=(a29+a07);
+  a29=(a29/a35);
+  a29=(-a29);
+  if (res[0]!=0) res[0][2]=a29;
   return 0;
 }
 
@@ -1048,419 +1125,168 @@ CASADI_SYMBOL_EXPORT int three_link_arm_forward_dynamics_work_bytes(casadi_int *
   return 0;
 }
 
+/* ideal_gains_from_parts:(M[3x3],C[3x3],g[3],Md[2x2],Kd[2x2],Cd[2x2])->(K[2x4],L[2x2],T[2x2],G[2]) */
+static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_int i, j;
+  casadi_real *rr, *w00=w+2, *w02=w+6, *w03=w+10, *w04=w+14, *w05=w+16, w06, *w07=w+18, *w08=w+22, *w09=w+26, *w10=w+34, *w11=w+40;
+  casadi_real *w12=w+44;
+  const casadi_real *cr, *cs, *ct, *ss, *wr01, *wr04;
+  /* #0: @0 = zeros(2x2) */
+  casadi_clear(w00, 4);
+  /* #1: @1 = input[0][0] */
+  wr01 = arg[0] ? arg[0] : casadi_zeros;
+  /* #2: @2 = @1[:6:3;:2] */
+  for (rr=w02, cs=wr01+0; cs!=wr01+6; cs+=3) for (ct=cs+0; ct!=cs+2; ct+=1) *rr++ = *ct;
+  /* #3: @3 = zeros(2x2) */
+  casadi_clear(w03, 4);
+  /* #4: @4 = @1[6:8] */
+  wr04 = wr01+6;
+  /* #5: @5 = @1[2:8:3] */
+  for (rr=w05, cs=wr01+2; cs!=wr01+8; cs+=3) *rr++ = *cs;
+  /* #6: @3 = mac(@4,@5,@3) */
+  casadi_mtimes_dense(wr04, 2, 1, w05, 2, w03, 0);
+  /* #7: @6 = @1[8] */
+  w06 = wr01[8];
+  /* #8: @3 = (@3/@6) */
+  for (i=0, rr=w03; i<4; ++i) (*rr++) /= w06;
+  /* #9: @2 = (@2-@3) */
+  for (i=0, rr=w02, cs=w03; i<4; ++i) (*rr++) -= (*cs++);
+  /* #10: @3 = (-@2) */
+  for (i=0, rr=w03, cs=w02; i<4; ++i) *rr++ = (- *cs++ );
+  /* #11: @7 = input[4][0] */
+  casadi_copy(arg[4], 4, w07);
+  /* #12: @8 = input[5][0] */
+  casadi_copy(arg[5], 4, w08);
+  /* #13: @9 = horzcat(@7, @8) */
+  rr=w09;
+  for (i=0, cs=w07; i<4; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<4; ++i) *rr++ = *cs++;
+  /* #14: @7 = input[3][0] */
+  casadi_copy(arg[3], 4, w07);
+  /* #15: @9 = (@7\@9) */
+  rr = w09;
+  ss = w07;
+  {
+    /* FIXME(@jaeandersson): Memory allocation can be avoided */
+    casadi_real lt[1], d[2], w[2];
+    casadi_ldl(casadi_s3, ss, casadi_s4, lt, d, casadi_s5, w);
+    casadi_ldl_solve(rr, 4, casadi_s4, lt, d, casadi_s5, w);
+  }
+  /* #16: @8 = @9[:4] */
+  for (rr=w08, cs=w09+0; cs!=w09+4; cs+=1) *rr++ = *cs;
+  /* #17: @0 = mac(@3,@8,@0) */
+  casadi_mtimes_dense(w03, 2, 2, w08, 2, w00, 0);
+  /* #18: output[0][0] = @0 */
+  casadi_copy(w00, 4, res[0]);
+  /* #19: @10 = zeros(2x3) */
+  casadi_clear(w10, 6);
+  /* #20: @5 = ones(2x2,2nz) */
+  casadi_fill(w05, 2, (casadi_real)1.);
+  /* #21: @4 = (@4/@6) */
+  for (i=0, rr=w04, cr=wr04; i<2; ++i) (*rr++)  = ((*cr++)/w06);
+  /* #22: @4 = (-@4) */
+  for (i=0, rr=w04, cs=w04; i<2; ++i) *rr++ = (- *cs++ );
+  /* #23: @0 = horzcat(@5, @4) */
+  rr=w00;
+  for (i=0, cs=w05; i<2; ++i) *rr++ = *cs++;
+  for (i=0, cs=w04; i<2; ++i) *rr++ = *cs++;
+  /* #24: @1 = input[1][0] */
+  wr01 = arg[1] ? arg[1] : casadi_zeros;
+  /* #25: @10 = mac(@0,@1,@10) */
+  casadi_mtimes(w00, casadi_s8, wr01, casadi_s7, w10, casadi_s6, w, 0);
+  /* #26: @3 = @10[:4] */
+  for (rr=w03, cs=w10+0; cs!=w10+4; cs+=1) *rr++ = *cs;
+  /* #27: @8 = zeros(2x2) */
+  casadi_clear(w08, 4);
+  /* #28: @11 = @9[4:8] */
+  for (rr=w11, cs=w09+4; cs!=w09+8; cs+=1) *rr++ = *cs;
+  /* #29: @8 = mac(@2,@11,@8) */
+  casadi_mtimes_dense(w02, 2, 2, w11, 2, w08, 0);
+  /* #30: @3 = (@3-@8) */
+  for (i=0, rr=w03, cs=w08; i<4; ++i) (*rr++) -= (*cs++);
+  /* #31: output[0][1] = @3 */
+  if (res[0]) casadi_copy(w03, 4, res[0]+4);
+  /* #32: @5 = zeros(2x1) */
+  casadi_clear(w05, 2);
+  /* #33: output[1][0] = @5 */
+  casadi_copy(w05, 2, res[1]);
+  /* #34: @5 = @10[4:6] */
+  for (rr=w05, cs=w10+4; cs!=w10+6; cs+=1) *rr++ = *cs;
+  /* #35: output[1][1] = @5 */
+  if (res[1]) casadi_copy(w05, 2, res[1]+2);
+  /* #36: @2 = (@7\@2) */
+  rr = w02;
+  ss = w07;
+  {
+    /* FIXME(@jaeandersson): Memory allocation can be avoided */
+    casadi_real lt[1], d[2], w[2];
+    casadi_ldl(casadi_s3, ss, casadi_s4, lt, d, casadi_s5, w);
+    casadi_ldl_solve(rr, 2, casadi_s4, lt, d, casadi_s5, w);
+  }
+  /* #37: @7 = @2' */
+  for (i=0, rr=w07, cs=w02; i<2; ++i) for (j=0; j<2; ++j) rr[i+j*2] = *cs++;
+  /* #38: output[2][0] = @7 */
+  casadi_copy(w07, 4, res[2]);
+  /* #39: @5 = zeros(2x1) */
+  casadi_clear(w05, 2);
+  /* #40: @12 = input[2][0] */
+  casadi_copy(arg[2], 3, w12);
+  /* #41: @5 = mac(@0,@12,@5) */
+  casadi_mtimes(w00, casadi_s8, w12, casadi_s10, w05, casadi_s9, w, 0);
+  /* #42: output[3][0] = @5 */
+  casadi_copy(w05, 2, res[3]);
+  return 0;
+}
+
 /* three_link_arm_ideal_gains:(q[3],dq[3],Md[2x2],Kd[2x2],Cd[2x2])->(K[2x4],L[2x2],T[2x2],G[2]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
-  casadi_real a36;
-  a00=(casadi_real)1.8229166666666665e-03;
-  a01=(casadi_real)1.2500000000000000e-01;
-  a02=(casadi_real)4.3749999999999997e-02;
-  a03=(casadi_real)3.4999999999999998e-01;
-  a04=arg[0]? arg[0][2] : 0;
-  a05=CASADI_REAL_FN(cos)(a04);
-  a06=(casadi_real)4.0000000000000002e-01;
-  a07=arg[0]? arg[0][1] : 0;
-  a08=CASADI_REAL_FN(cos)(a07);
-  a09=(a06*a08);
-  a09=(a09+a03);
-  a10=(a05*a09);
-  a11=CASADI_REAL_FN(sin)(a04);
-  a12=CASADI_REAL_FN(sin)(a07);
-  a13=(a06*a12);
-  a14=(a11*a13);
-  a10=(a10-a14);
-  a10=(a03*a10);
-  a10=(a02+a10);
-  a10=(a01*a10);
-  a10=(a00+a10);
-  a14=(a02*a05);
-  a15=(casadi_real)1.2249999999999998e-01;
-  a16=(a14+a15);
-  a17=(casadi_real)1.3999999999999999e-01;
-  a18=(a17*a08);
-  a16=(a16+a18);
-  a16=(a03*a16);
-  a10=(a10+a16);
-  a16=(casadi_real)4.0833333333333329e-03;
-  a10=(a10+a16);
-  a10=(a10+a16);
-  a18=(casadi_real)1.7499999999999999e-01;
-  a19=(casadi_real)3.2000000000000006e-01;
-  a19=(a19*a08);
-  a19=(a17+a19);
-  a18=(a18*a19);
-  a10=(a10+a18);
-  a14=(a14+a15);
-  a14=(a14+a17);
-  a18=(a08*a14);
-  a19=(a02*a11);
-  a20=(a12*a19);
-  a18=(a18-a20);
-  a20=(casadi_real)4.5999999999999996e-01;
-  a18=(a18+a20);
-  a18=(a06*a18);
-  a10=(a10+a18);
-  a18=(casadi_real)8.0000000000000019e-03;
-  a10=(a10+a18);
-  a10=(a10+a18);
-  a18=(casadi_real)4.8000000000000001e-02;
-  a10=(a10+a18);
-  a18=(casadi_real)7.2916666666666659e-03;
-  a20=(casadi_real)1.5312499999999998e-02;
-  a21=(a20*a05);
-  a21=(a18+a21);
-  a22=(a02*a05);
-  a23=(a08*a22);
-  a24=(a02*a11);
-  a25=(a12*a24);
-  a23=(a23-a25);
-  a23=(a06*a23);
-  a23=(a21+a23);
-  a25=casadi_sq(a23);
-  a25=(a25/a18);
-  a10=(a10-a25);
-  a25=arg[3]? arg[3][0] : 0;
-  a26=arg[2]? arg[2][0] : 0;
-  a27=(a25/a26);
-  a28=arg[2]? arg[2][2] : 0;
-  a29=(a28/a26);
-  a30=arg[3]? arg[3][1] : 0;
-  a25=(a29*a25);
-  a30=(a30-a25);
-  a25=arg[2]? arg[2][3] : 0;
-  a31=(a28*a29);
-  a31=(a25-a31);
-  a30=(a30/a31);
-  a32=(a29*a30);
-  a27=(a27-a32);
-  a32=(a10*a27);
-  a33=(a15*a05);
-  a33=(a02+a33);
-  a01=(a01*a33);
-  a00=(a00+a01);
-  a01=(a02*a05);
-  a33=(a01+a15);
-  a03=(a03*a33);
-  a00=(a00+a03);
-  a00=(a00+a16);
-  a00=(a00+a16);
-  a16=(casadi_real)2.4499999999999997e-02;
-  a00=(a00+a16);
-  a01=(a01+a15);
-  a01=(a01+a17);
-  a17=(a08*a01);
-  a15=(a02*a11);
-  a16=(a12*a15);
-  a17=(a17-a16);
-  a17=(a06*a17);
-  a17=(a00+a17);
-  a16=(a23*a21);
-  a16=(a16/a18);
-  a16=(a17-a16);
-  a03=(a16*a30);
-  a32=(a32+a03);
-  a32=(-a32);
-  if (res[0]!=0) res[0][0]=a32;
-  a32=(a21*a23);
-  a32=(a32/a18);
-  a17=(a17-a32);
-  a27=(a17*a27);
-  a32=casadi_sq(a21);
-  a32=(a32/a18);
-  a00=(a00-a32);
-  a30=(a00*a30);
-  a27=(a27+a30);
-  a27=(-a27);
-  if (res[0]!=0) res[0][1]=a27;
-  a27=arg[3]? arg[3][2] : 0;
-  a30=(a27/a26);
-  a32=arg[3]? arg[3][3] : 0;
-  a27=(a29*a27);
-  a32=(a32-a27);
-  a32=(a32/a31);
-  a27=(a29*a32);
-  a30=(a30-a27);
-  a27=(a10*a30);
-  a03=(a16*a32);
-  a27=(a27+a03);
-  a27=(-a27);
-  if (res[0]!=0) res[0][2]=a27;
-  a30=(a17*a30);
-  a32=(a00*a32);
-  a30=(a30+a32);
-  a30=(-a30);
-  if (res[0]!=0) res[0][3]=a30;
-  a30=(casadi_real)5.0000000000000000e-01;
-  a32=CASADI_REAL_FN(sin)(a07);
-  a27=(a06*a32);
-  a27=(a05*a27);
-  a03=CASADI_REAL_FN(cos)(a07);
-  a33=(a06*a03);
-  a33=(a11*a33);
-  a27=(a27+a33);
-  a27=(a02*a27);
-  a33=(casadi_real)4.8999999999999995e-02;
-  a33=(a33*a32);
-  a27=(a27+a33);
-  a33=(casadi_real)5.6000000000000008e-02;
-  a33=(a33*a32);
-  a27=(a27+a33);
-  a14=(a14*a32);
-  a19=(a19*a03);
-  a14=(a14+a19);
-  a14=(a06*a14);
-  a27=(a27+a14);
-  a14=arg[1]? arg[1][0] : 0;
-  a19=(a27*a14);
-  a01=(a01*a32);
-  a15=(a15*a03);
-  a01=(a01+a15);
-  a01=(a06*a01);
-  a15=arg[1]? arg[1][1] : 0;
-  a33=(a01*a15);
-  a19=(a19+a33);
-  a22=(a22*a32);
-  a24=(a24*a03);
-  a22=(a22+a24);
-  a22=(a06*a22);
-  a24=arg[1]? arg[1][2] : 0;
-  a03=(a22*a24);
-  a19=(a19+a03);
-  a03=(a01*a15);
-  a32=(casadi_real)3.0624999999999996e-02;
-  a33=CASADI_REAL_FN(sin)(a04);
-  a32=(a32*a33);
-  a34=(a02*a33);
-  a34=(a08*a34);
-  a35=CASADI_REAL_FN(cos)(a04);
-  a36=(a02*a35);
-  a36=(a12*a36);
-  a34=(a34+a36);
-  a34=(a06*a34);
-  a34=(a32+a34);
-  a36=(a34*a24);
-  a03=(a03+a36);
-  a03=(a19-a03);
-  a03=(a30*a03);
-  a21=(a21/a18);
-  a09=(a09*a33);
-  a13=(a13*a35);
-  a09=(a09+a13);
-  a09=(a02*a09);
-  a13=(a20*a33);
-  a09=(a09+a13);
-  a13=(a02*a33);
-  a13=(a08*a13);
-  a36=(a02*a35);
-  a36=(a12*a36);
-  a13=(a13+a36);
-  a13=(a06*a13);
-  a09=(a09+a13);
-  a13=(a09*a14);
-  a36=(a34*a15);
-  a13=(a13+a36);
-  a20=(a20*a33);
-  a33=(a02*a33);
-  a33=(a08*a33);
-  a02=(a02*a35);
-  a02=(a12*a02);
-  a33=(a33+a02);
-  a06=(a06*a33);
-  a06=(a20+a06);
-  a33=(a06*a24);
-  a13=(a13+a33);
-  a33=(a22*a15);
-  a02=(a06*a24);
-  a33=(a33+a02);
-  a33=(a13-a33);
-  a33=(a30*a33);
-  a02=(a21*a33);
-  a03=(a03-a02);
-  a02=(a16/a10);
-  a27=(a27*a15);
-  a09=(a09*a24);
-  a27=(a27+a09);
-  a27=(a30*a27);
-  a23=(a23/a18);
-  a33=(a23*a33);
-  a27=(a27+a33);
-  a33=(a02*a27);
-  a03=(a03+a33);
-  a33=(a16*a02);
-  a33=(a00-a33);
-  a03=(a03/a33);
-  a18=arg[4]? arg[4][1] : 0;
-  a09=arg[4]? arg[4][0] : 0;
-  a35=(a29*a09);
-  a18=(a18-a35);
-  a18=(a18/a31);
-  a35=(a03-a18);
-  a36=(a16*a35);
-  a09=(a09/a26);
-  a18=(a29*a18);
-  a09=(a09-a18);
-  a27=(a27/a10);
-  a03=(a02*a03);
-  a27=(a27+a03);
-  a09=(a09+a27);
-  a27=(a10*a09);
-  a36=(a36-a27);
-  if (res[0]!=0) res[0][4]=a36;
-  a35=(a00*a35);
-  a09=(a17*a09);
-  a35=(a35-a09);
-  if (res[0]!=0) res[0][5]=a35;
-  a01=(a01*a15);
-  a35=(a34*a24);
-  a01=(a01+a35);
-  a01=(a01+a19);
-  a01=(a30*a01);
-  a34=(a34*a14);
-  a19=(a32*a15);
-  a34=(a34+a19);
-  a19=(a20*a24);
-  a34=(a34+a19);
-  a19=(a20*a24);
-  a14=(a22*a14);
-  a19=(a19+a14);
-  a19=(a34-a19);
-  a19=(a30*a19);
-  a35=(a23*a19);
-  a01=(a01+a35);
-  a35=(a02*a01);
-  a32=(a32*a24);
-  a32=(a30*a32);
-  a19=(a21*a19);
-  a32=(a32+a19);
-  a35=(a35-a32);
-  a35=(a35/a33);
-  a33=arg[4]? arg[4][3] : 0;
-  a32=arg[4]? arg[4][2] : 0;
-  a19=(a29*a32);
-  a33=(a33-a19);
-  a33=(a33/a31);
-  a31=(a35-a33);
-  a19=(a16*a31);
-  a32=(a32/a26);
-  a29=(a29*a33);
-  a32=(a32-a29);
-  a01=(a01/a10);
-  a02=(a02*a35);
-  a01=(a01+a02);
-  a32=(a32+a01);
-  a01=(a10*a32);
-  a19=(a19-a01);
-  if (res[0]!=0) res[0][6]=a19;
-  a31=(a00*a31);
-  a32=(a17*a32);
-  a31=(a31-a32);
-  if (res[0]!=0) res[0][7]=a31;
-  a31=(casadi_real)0.;
-  if (res[1]!=0) res[1][0]=a31;
-  if (res[1]!=0) res[1][1]=a31;
-  a20=(a20*a24);
-  a20=(a20+a34);
-  a14=(a14-a20);
-  a14=(a30*a14);
-  a20=(a16/a10);
-  a22=(a22*a15);
-  a06=(a06*a24);
-  a22=(a22+a06);
-  a22=(a22+a13);
-  a30=(a30*a22);
-  a22=(a20*a30);
-  a14=(a14+a22);
-  a22=(a16*a20);
-  a22=(a00-a22);
-  a14=(a14/a22);
-  a22=(a16*a14);
-  a30=(a30/a10);
-  a20=(a20*a14);
-  a30=(a30+a20);
-  a20=(a10*a30);
-  a22=(a22-a20);
-  if (res[1]!=0) res[1][2]=a22;
-  a14=(a00*a14);
-  a30=(a17*a30);
-  a14=(a14-a30);
-  if (res[1]!=0) res[1][3]=a14;
-  a14=(a10/a26);
-  a30=(a28/a26);
-  a10=(a30*a10);
-  a17=(a17-a10);
-  a28=(a28*a30);
-  a25=(a25-a28);
-  a17=(a17/a25);
-  a28=(a30*a17);
-  a14=(a14-a28);
-  if (res[2]!=0) res[2][0]=a14;
-  a26=(a16/a26);
-  a16=(a30*a16);
-  a00=(a00-a16);
-  a00=(a00/a25);
-  a30=(a30*a00);
-  a26=(a26-a30);
-  if (res[2]!=0) res[2][1]=a26;
-  if (res[2]!=0) res[2][2]=a17;
-  if (res[2]!=0) res[2][3]=a00;
-  a00=arg[0]? arg[0][0] : 0;
-  a17=CASADI_REAL_FN(cos)(a00);
-  a26=(casadi_real)4.2918750000000000e-01;
-  a05=(a26*a05);
-  a30=(casadi_real)1.2017249999999999e+00;
-  a05=(a05+a30);
-  a30=(casadi_real)1.3734000000000000e+00;
-  a05=(a05+a30);
-  a30=(a08*a05);
-  a11=(a26*a11);
-  a25=(a12*a11);
-  a30=(a30-a25);
-  a25=(casadi_real)4.5126000000000008e+00;
-  a30=(a30+a25);
-  a25=(casadi_real)2.3544000000000000e+00;
-  a30=(a30+a25);
-  a17=(a17*a30);
-  a30=CASADI_REAL_FN(sin)(a00);
-  a25=(a08*a11);
-  a16=(a12*a05);
-  a25=(a25+a16);
-  a30=(a30*a25);
-  a17=(a17-a30);
-  a30=CASADI_REAL_FN(cos)(a04);
-  a25=CASADI_REAL_FN(cos)(a00);
-  a16=(a25*a08);
-  a00=CASADI_REAL_FN(sin)(a00);
-  a14=(a00*a12);
-  a16=(a16-a14);
-  a16=(a26*a16);
-  a30=(a30*a16);
-  a04=CASADI_REAL_FN(sin)(a04);
-  a08=(a00*a08);
-  a12=(a25*a12);
-  a08=(a08+a12);
-  a26=(a26*a08);
-  a04=(a04*a26);
-  a30=(a30-a04);
-  a23=(a23*a30);
-  a17=(a17-a23);
-  if (res[3]!=0) res[3][0]=a17;
-  a17=CASADI_REAL_FN(cos)(a07);
-  a23=(a25*a05);
-  a04=(a00*a11);
-  a23=(a23-a04);
-  a17=(a17*a23);
-  a07=CASADI_REAL_FN(sin)(a07);
-  a25=(a25*a11);
-  a00=(a00*a05);
-  a25=(a25+a00);
-  a07=(a07*a25);
-  a17=(a17-a07);
-  a21=(a21*a30);
-  a17=(a17-a21);
-  if (res[3]!=0) res[3][1]=a17;
+  casadi_real **res1=res+4, *w00=w+57, *w01=w+60, *w02=w+69, *w03=w+72, *w04=w+81, *w05=w+85, *w06=w+89, *w07=w+93, *w08=w+101, *w09=w+105, *w10=w+109;
+  const casadi_real **arg1=arg+5;
+  /* #0: @0 = input[0][0] */
+  casadi_copy(arg[0], 3, w00);
+  /* #1: @1 = three_link_arm_mass_matrix(@0) */
+  arg1[0]=w00;
+  res1[0]=w01;
+  if (casadi_f0(arg1, res1, iw, w, 0)) return 1;
+  /* #2: @2 = input[1][0] */
+  casadi_copy(arg[1], 3, w02);
+  /* #3: @3 = three_link_arm_coriolis(@0, @2) */
+  arg1[0]=w00;
+  arg1[1]=w02;
+  res1[0]=w03;
+  if (casadi_f1(arg1, res1, iw, w, 0)) return 1;
+  /* #4: @2 = three_link_arm_gravity(@0) */
+  arg1[0]=w00;
+  res1[0]=w02;
+  if (casadi_f2(arg1, res1, iw, w, 0)) return 1;
+  /* #5: @4 = input[2][0] */
+  casadi_copy(arg[2], 4, w04);
+  /* #6: @5 = input[3][0] */
+  casadi_copy(arg[3], 4, w05);
+  /* #7: @6 = input[4][0] */
+  casadi_copy(arg[4], 4, w06);
+  /* #8: {@7, @8, @9, @10} = ideal_gains_from_parts(@1, @3, @2, @4, @5, @6) */
+  arg1[0]=w01;
+  arg1[1]=w03;
+  arg1[2]=w02;
+  arg1[3]=w04;
+  arg1[4]=w05;
+  arg1[5]=w06;
+  res1[0]=w07;
+  res1[1]=w08;
+  res1[2]=w09;
+  res1[3]=w10;
+  if (casadi_f5(arg1, res1, iw, w, 0)) return 1;
+  /* #9: output[0][0] = @7 */
+  casadi_copy(w07, 8, res[0]);
+  /* #10: output[1][0] = @8 */
+  casadi_copy(w08, 4, res[1]);
+  /* #11: output[2][0] = @9 */
+  casadi_copy(w09, 4, res[2]);
+  /* #12: output[3][0] = @10 */
+  casadi_copy(w10, 2, res[3]);
   return 0;
 }
 
@@ -1521,9 +1347,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* three_link_arm_ideal_gains_sparsity_in(ca
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
-    case 2: return casadi_s3;
-    case 3: return casadi_s3;
-    case 4: return casadi_s3;
+    case 2: return casadi_s11;
+    case 3: return casadi_s11;
+    case 4: return casadi_s11;
     default: return 0;
   }
 }
@@ -1531,9 +1357,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* three_link_arm_ideal_gains_sparsity_in(ca
 CASADI_SYMBOL_EXPORT const casadi_int* three_link_arm_ideal_gains_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s3;
-    case 2: return casadi_s3;
+    case 0: return casadi_s12;
+    case 1: return casadi_s11;
+    case 2: return casadi_s11;
     case 3: return casadi_s2;
     default: return 0;
   }
@@ -1541,19 +1367,19 @@ CASADI_SYMBOL_EXPORT const casadi_int* three_link_arm_ideal_gains_sparsity_out(c
 
 CASADI_SYMBOL_EXPORT int three_link_arm_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5;
-  if (sz_res) *sz_res = 4;
+  if (sz_arg) *sz_arg = 14;
+  if (sz_res) *sz_res = 9;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
+  if (sz_w) *sz_w = 111;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int three_link_arm_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 5*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 4*sizeof(casadi_real*);
+  if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 9*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  if (sz_w) *sz_w = 111*sizeof(casadi_real);
   return 0;
 }
 

@@ -104,10 +104,10 @@ const casadi_int* three_link_arm_ideal_gains_sparsity_in(casadi_int i);
 const casadi_int* three_link_arm_ideal_gains_sparsity_out(casadi_int i);
 int three_link_arm_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int three_link_arm_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define three_link_arm_ideal_gains_SZ_ARG 5
-#define three_link_arm_ideal_gains_SZ_RES 4
+#define three_link_arm_ideal_gains_SZ_ARG 14
+#define three_link_arm_ideal_gains_SZ_RES 9
 #define three_link_arm_ideal_gains_SZ_IW 0
-#define three_link_arm_ideal_gains_SZ_W 0
+#define three_link_arm_ideal_gains_SZ_W 111
 void three_link_arm_casadi_version(int* major, int* minor, int* patch);
 int three_link_arm_casadi_int_size(void);
 int three_link_arm_casadi_real_size(void);

@@ -31,6 +31,6 @@
 #define DEMO_SZ_ARG 25
 #define DEMO_SZ_RES 8
 #define DEMO_SZ_IW 4
-#define DEMO_SZ_W 58507
+#define DEMO_SZ_W 58506
 
 #endif
