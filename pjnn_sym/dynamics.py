@@ -254,9 +254,11 @@ def _require_nonsingular(dynamics: Dynamics, samples: int, seed: int) -> None:
     # every sample in one call (map) and one batched eigendecomposition
     stacked = np.array(dynamics.function("M").map(len(qs))(qs.T)).reshape(n, len(qs), n)
     matrices = np.transpose(stacked, (1, 0, 2))
-    spectra, bases = np.linalg.eigh(0.5 * (matrices + np.transpose(matrices, (0, 2, 1))))
-    for qk, eigenvalues, vectors in zip(qs, spectra, bases):
+    matrices = 0.5 * (matrices + np.transpose(matrices, (0, 2, 1)))
+    spectra = np.linalg.eigvalsh(matrices)
+    for qk, eigenvalues, matrix in zip(qs, spectra, matrices):
         if eigenvalues[0] <= 1e-12 * max(eigenvalues[-1], 1e-300):
+            eigenvalues, vectors = np.linalg.eigh(matrix)
             joint = robot.joint_names[int(np.argmax(np.abs(vectors[:, 0])))]
             raise ModelError(
                 f"robot {robot.name!r}: the mass matrix is singular at q = {np.round(qk, 4)} "
