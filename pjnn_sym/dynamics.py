@@ -130,10 +130,11 @@ def _link_step(joint: str) -> ca.Function:
         return _LINK_STEPS[joint]
     sym = ca.SX.sym
     omega, velocity, speed2 = sym("omega", 3), sym("v", 3), sym("speed2")
-    rotation, position = sym("R", 3, 3), sym("p", 3)
+    # gravity in the parent frame, and g·p of the parent frame's origin (p in the world)
+    gravity, height = sym("g", 3), sym("h")
     q, dq = sym("q"), sym("dq")
-    constants = sym("constants", 31)  # one input: converting one vector per link is the cheap part
-    xyz, axis, com, gravity = constants[0:3], constants[12:15], constants[15:18], constants[28:31]
+    constants = sym("constants", 28)  # one input: converting one vector per link is the cheap part
+    xyz, axis, com = constants[0:3], constants[12:15], constants[15:18]
     placement = ca.reshape(constants[3:12], 3, 3)
     inertia, mass = ca.reshape(constants[18:27], 3, 3), constants[27]
     # velocity of the joint origin, in the parent frame, and its squared norm
@@ -141,8 +142,8 @@ def _link_step(joint: str) -> ca.Function:
     speed2_j = speed2 + 2.0 * ca.dot(velocity, lever) + ca.dot(lever, lever)
     velocity_j = placement.T @ (velocity + lever)
     omega_j = placement.T @ omega
-    position_j = position + rotation @ xyz
-    rotation_j = rotation @ placement
+    height_j = height + ca.dot(gravity, xyz)
+    gravity_j = placement.T @ gravity
     if joint == "revolute":
         c, s = ca.cos(q), ca.sin(q)
         skew = ca.vertcat(ca.horzcat(0, -axis[2], axis[1]), ca.horzcat(axis[2], 0, -axis[0]),
@@ -150,23 +151,22 @@ def _link_step(joint: str) -> ca.Function:
         turn = c * (ca.SX.eye(3) - axis @ axis.T) + axis @ axis.T + s * skew  # Rodrigues
         velocity_l = turn.T @ velocity_j
         omega_l = turn.T @ omega_j + axis * dq
-        rotation_l, position_l, speed2_l = rotation_j @ turn, position_j, speed2_j
+        gravity_l, height_l, speed2_l = turn.T @ gravity_j, height_j, speed2_j
     else:
         slide = ca.cross(omega_j, axis * q)
         speed2_l = speed2_j + 2.0 * ca.dot(velocity_j, slide) + ca.dot(slide, slide)
         velocity_l = velocity_j + slide
         speed2_l = speed2_l + 2.0 * dq * ca.dot(velocity_l, axis) + dq ** 2
         velocity_l = velocity_l + axis * dq
-        omega_l, rotation_l = omega_j, rotation_j
-        position_l = position_j + rotation_j @ (axis * q)
+        omega_l, gravity_l = omega_j, gravity_j
+        height_l = height_j + ca.dot(gravity_j, axis) * q
     lever = ca.cross(omega_l, com)
     com_speed2 = speed2_l + 2.0 * ca.dot(velocity_l, lever) + ca.dot(lever, lever)
     kinetic = 0.5 * mass * com_speed2 + 0.5 * ca.dot(omega_l, inertia @ omega_l)
-    potential = -mass * ca.dot(gravity, position_l + rotation_l @ com)
+    potential = -mass * (height_l + ca.dot(gravity_l, com))  # -m g·(p + R c)
     step = ca.Function(f"link_step_{joint}",
-                       [omega, velocity, speed2, rotation, position, q, dq, constants],
-                       [omega_l, velocity_l, speed2_l, rotation_l, position_l, kinetic,
-                        potential])
+                       [omega, velocity, speed2, gravity, height, q, dq, constants],
+                       [omega_l, velocity_l, speed2_l, gravity_l, height_l, kinetic, potential])
     _LINK_STEPS[joint] = step
     return step
 
@@ -185,17 +185,18 @@ def _kinematics(robot: Robot, q: ca.SX, dq: ca.SX) -> tuple[ca.SX, ca.SX]:
     Velocities are propagated in body frames (``ω_i``, ``v_i`` of each frame origin) together
     with ``|v_i|²`` computed rotation-invariantly (``|Rᵀu|² = |u|²``), so that the kinetic energy
     has no ``sin² + cos²`` left for CasADi, which does not simplify trigonometry, to carry. The
-    potential energy uses the world-frame centres of mass. One call of :func:`_link_step` per link.
+    potential energy ``-m g·(p + R c)`` carries gravity in the body frames (``Rᵀ g``) and the
+    scalar ``g·p`` instead of the world poses. One call of :func:`_link_step` per link.
     """
     omega, velocity, speed2 = ca.SX.zeros(3, 1), ca.SX.zeros(3, 1), ca.SX(0)  # base: at rest
-    rotation, position = ca.SX.eye(3), ca.SX.zeros(3, 1)  # world pose of the parent frame
+    gravity, height = ca.SX(_clean(robot.gravity)), ca.SX(0)  # g in the base frame, g·p = 0
     kinetic, potential = ca.SX(0), ca.SX(0)
     for i, link in enumerate(robot.links):
         constants = _clean(np.concatenate([
             link.origin_xyz, rpy_matrix(link.origin_rpy).ravel(order="F"), link.axis, link.com,
-            np.array(link.inertia).ravel(order="F"), [link.mass], robot.gravity]))
-        omega, velocity, speed2, rotation, position, k_i, v_i = _link_step(link.joint)(
-            omega, velocity, speed2, rotation, position, q[i], dq[i], constants)
+            np.array(link.inertia).ravel(order="F"), [link.mass]]))
+        omega, velocity, speed2, gravity, height, k_i, v_i = _link_step(link.joint)(
+            omega, velocity, speed2, gravity, height, q[i], dq[i], constants)
         kinetic = kinetic + k_i
         potential = potential + v_i
     return kinetic, potential
