@@ -126,20 +126,22 @@ def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
         t_derive, t_part, t_code, t_comp = [], [], [], []
         folder = work / f"derive{n}"
         folder.mkdir(parents=True, exist_ok=True)
-        for _ in range(s.repeats):
+        derive(robot)  # warm-up: the per-joint-type link function is built once per process
+        for _ in range(s.repeats):  # the symbolic stages in a loop of their own
             start = time.perf_counter()
             d = derive(robot)
             t_derive.append(time.perf_counter() - start)
             start = time.perf_counter()
             partition(d)
             t_part.append(time.perf_counter() - start)
+        for _ in range(s.repeats):
             start = time.perf_counter()
             tau = ca.SX.sym("tau", n)
             ddq, _ = forward_dynamics(d, d.q, d.dq, tau)
-            fns = (ca.Function(f"c{n}_mass_matrix", [d.q], [d.M]),
-                   ca.Function(f"c{n}_coriolis", [d.q, d.dq], [d.C]),
-                   ca.Function(f"c{n}_gravity", [d.q], [d.g]),
-                   ca.Function(f"c{n}_forward_dynamics", [d.q, d.dq, tau], [ddq]))
+            fns = (ca.Function(f"c{n}_mass_matrix", [d.q], [ca.cse(d.M)]),  # as codegen.py
+                   ca.Function(f"c{n}_coriolis", [d.q, d.dq], [ca.cse(d.C)]),
+                   ca.Function(f"c{n}_gravity", [d.q], [ca.cse(d.g)]),
+                   ca.Function(f"c{n}_forward_dynamics", [d.q, d.dq, tau], [ca.cse(ddq)]))
             source, _ = emit_c(f"c{n}", fns, "")
             t_code.append(time.perf_counter() - start)
             (folder / f"c{n}.c").write_text(source)
