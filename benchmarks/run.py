@@ -34,10 +34,10 @@ from peers import (cart_numpy_loop, pinocchio_harness, planar_chain,  # noqa: E4
                    sympy_lagrange_seconds)
 
 from pjnn_sym import make_design  # noqa: E402
-from pjnn_sym.aba import articulated_body, forward_dynamics  # noqa: E402
+from pjnn_sym.aba import forward_dynamics, forward_dynamics_candidates  # noqa: E402
 from pjnn_sym.cli import load_design  # noqa: E402
 from pjnn_sym.codegen import emit_c, generate  # noqa: E402
-from pjnn_sym.dynamics import derive, spd_solve  # noqa: E402
+from pjnn_sym.dynamics import derive  # noqa: E402
 from pjnn_sym.lqr import Q_bar, care, reference_model, riccati_at  # noqa: E402
 from pjnn_sym.partition import partition  # noqa: E402
 from pjnn_sym.pipeline import build  # noqa: E402
@@ -106,13 +106,14 @@ def machine() -> list[str]:
 
 
 def chain_functions(robot, d):
-    """The dynamics functions of a chain: M, C, g, and q̈ three ways."""
+    """q̈ of a chain three ways: the generated choice and both candidates."""
+    candidates = forward_dynamics_candidates(d)
     tau = ca.SX.sym("tau", robot.n)
     chosen, method = forward_dynamics(d, d.q, d.dq, tau)
-    ldl = spd_solve(d.M, tau - d.C @ d.dq - d.g)
-    aba = articulated_body(robot, d.q, d.dq, tau)
-    fns = {key: ca.Function(f"{robot.name}_{key}", [d.q, d.dq, tau], [expr])
-           for key, expr in (("forward_dynamics", chosen), ("ldl", ldl), ("aba", aba))}
+    fns = {key: ca.Function(f"{robot.name}_{key}", [d.q, d.dq, tau], [fn(d.q, d.dq, tau)])
+           for key, fn in (("ldl", candidates["ldl"]), ("aba", candidates["aba"]))}
+    fns = {"forward_dynamics": ca.Function(f"{robot.name}_forward_dynamics",
+                                           [d.q, d.dq, tau], [chosen]), **fns}
     return fns, method
 
 

@@ -117,14 +117,9 @@ def articulated_body(robot: Robot, q: ca.SX, dq: ca.SX, tau: ca.SX) -> ca.SX:
     return ca.vertcat(*ddq)
 
 
-def forward_dynamics(dynamics, q: ca.SX, dq: ca.SX, tau: ca.SX) -> tuple[ca.SX, str]:
-    """``q̈(q, q̇, τ)`` (``τ`` for every joint) by whichever of the articulated-body algorithm and
-    ``LDLᵀ`` of the Lagrangian ``M`` takes fewer operations, and the method's name.
-
-    Small chains favour ``LDLᵀ`` (the cart-pendulum: 27 operations against 61), longer ones the
-    recursion (a planar 8-link chain: 976 against 4918). Both give ``M⁻¹ (τ - C q̇ - g)``; the
-    tests check one against the other.
-    """
+def forward_dynamics_candidates(dynamics) -> dict[str, ca.Function]:
+    """``(q, dq, tau) -> q̈`` by each method: ``"ldl"`` (``LDLᵀ`` of the Lagrangian ``M``) and
+    ``"aba"`` (:func:`articulated_body`), ``tau`` for every joint."""
     from .dynamics import spd_solve
 
     n = dynamics.n
@@ -133,9 +128,21 @@ def forward_dynamics(dynamics, q: ca.SX, dq: ca.SX, tau: ca.SX) -> tuple[ca.SX, 
     M, C, g = subs(qs, dqs)
     candidates = {"ldl": spd_solve(M, taus - C @ dqs - g),
                   "aba": articulated_body(dynamics.robot, qs, dqs, taus)}
-    functions = {key: ca.Function(f"ddq_{key}", [qs, dqs, taus], [expr])
-                 for key, expr in candidates.items()}
+    return {key: ca.Function(f"ddq_{key}", [qs, dqs, taus], [expr], ["q", "dq", "tau"], ["ddq"])
+            for key, expr in candidates.items()}
+
+
+def forward_dynamics(dynamics, q: ca.SX, dq: ca.SX, tau: ca.SX) -> tuple[ca.SX, str]:
+    """``q̈(q, q̇, τ)`` (``τ`` for every joint) by whichever of the articulated-body algorithm and
+    ``LDLᵀ`` of the Lagrangian ``M`` takes fewer operations, and the method's name.
+
+    Small chains favour ``LDLᵀ`` (the cart-pendulum: 27 operations against 61), longer ones the
+    recursion (a planar 8-link chain: 976 against 4918). Both give ``M⁻¹ (τ - C q̇ - g)``; the
+    tests check one against the other.
+    """
+    functions = forward_dynamics_candidates(dynamics)
     method = min(functions, key=lambda key: (functions[key].n_instructions(), key))
     return functions[method](q, dq, tau), method
+
 
 METHODS = {"ldl": "LDL^T solve of the Lagrangian M", "aba": "articulated-body algorithm"}

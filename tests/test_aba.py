@@ -2,27 +2,22 @@
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from conftest import DESIGNS, relative_error
-from pjnn_sym import Link, Robot, rod_inertia
+from conftest import DESIGNS, ROOT, relative_error
+from pjnn_sym import Robot
 from pjnn_sym.aba import articulated_body, forward_dynamics
 from pjnn_sym.dynamics import derive
 from pjnn_sym.urdf import robot_from_urdf
 
 DATA = Path(__file__).resolve().parent / "data" / "urdf"
-
-
-def planar_chain(n: int) -> Robot:
-    """n uniform 0.5 m, 1 kg rods about parallel y axes, the last passive."""
-    return Robot(f"chain{n}", tuple(
-        Link(f"j{i}", "revolute", axis=(0, 1, 0), mass=1.0, com=(0, 0, 0.25),
-             inertia=rod_inertia(1.0, 0.5, "z"), origin_xyz=(0, 0, 0.5 if i else 0.0),
-             actuated=i < n - 1) for i in range(n)))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+from peers import planar_chain  # noqa: E402  (the benchmark's chain: one definition)
 
 
 def _against_lagrangian(robot: Robot, states: int = 60) -> float:
