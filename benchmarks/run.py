@@ -12,6 +12,7 @@ issue 7 are printed with PASS/FAIL beside the measured ratio.
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 import subprocess
@@ -34,7 +35,8 @@ from peers import (cart_numpy_loop, pinocchio_harness, planar_chain,  # noqa: E4
                    sympy_lagrange_seconds)
 
 from pjnn_sym import make_design  # noqa: E402
-from pjnn_sym.aba import forward_dynamics, forward_dynamics_candidates  # noqa: E402
+from pjnn_sym.aba import (forward_dynamics, forward_dynamics_candidates,  # noqa: E402
+                          model_functions)
 from pjnn_sym.cli import load_design  # noqa: E402
 from pjnn_sym.codegen import emit_c, generate  # noqa: E402
 from pjnn_sym.dynamics import derive  # noqa: E402
@@ -139,9 +141,8 @@ def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
             start = time.perf_counter()
             tau = ca.SX.sym("tau", n)
             ddq, _ = forward_dynamics(d, d.q, d.dq, tau)
-            fns = (ca.Function(f"c{n}_mass_matrix", [d.q], [ca.cse(d.M)]),  # as codegen.py
-                   ca.Function(f"c{n}_coriolis", [d.q, d.dq], [ca.cse(d.C)]),
-                   ca.Function(f"c{n}_gravity", [d.q], [ca.cse(d.g)]),
+            model, _ = model_functions(d, f"c{n}")  # as codegen.py
+            fns = (*model.values(),
                    ca.Function(f"c{n}_forward_dynamics", [d.q, d.dq, tau], [ca.cse(ddq)]))
             source, _ = emit_c(f"c{n}", fns, "")
             t_code.append(time.perf_counter() - start)
@@ -218,6 +219,22 @@ def evaluation(s: Settings, work: Path) -> tuple[list[str], dict]:
         result[n] = dict(ours=ours, aba=float(np.median(measured["aba"])),
                          ldl=float(np.median(measured["ldl"])),
                          pin=None if pin_ns is None else float(np.median(pin_ns)))
+    lines += ["", "What the recursive model functions cost when run (the price of their smaller C; "
+              "ns per call):", "",
+              "| n | mass_matrix: closed form | recursive | coriolis: closed form | recursive | "
+              "gravity: closed form | recursive |", "|---|---|---|---|---|---|---|"]
+    for n in (4, 8):
+        d = derive(planar_chain(n))
+        inputs = _state_inputs(n, rng)[:2]
+        cells = []
+        for key in ("mass_matrix", "coriolis", "gravity"):
+            for method in ("closed_form", "recursive"):
+                fn = model_functions(d, f"m{n}_{method}", method)[0][key]
+                harness = function_harness(work / f"model{n}_{method}_{key}", fn,
+                                           inputs[:fn.n_in()])
+                cells.append(fmt([run_ns(harness, s.calls // 10) for _ in range(s.repeats)],
+                                 "ns"))
+        lines.append(f"| {n} | " + " | ".join(cells) + " |")
     b = build(load_design(HERE.parent / "designs" / "cart_pendulum.py"))
     step = b.controller.step
     c = b.controller
@@ -370,17 +387,31 @@ def closed_loop(s: Settings, work: Path) -> tuple[list[str], dict]:
     return lines, dict(ratio=ratio)
 
 
+def compile_seconds(path: Path) -> float:
+    """CPU time (user + system, the compiler's processes) of one ``gcc -std=c99 -O2 -c``: the
+    compiler's work, not the wall clock, which on a shared machine also counts other tenants."""
+    process = subprocess.Popen(["gcc", "-std=c99", "-O2", "-c", str(path), "-o",
+                                str(path.with_suffix(".o"))])
+    _, status, usage = os.wait4(process.pid, 0)
+    if status != 0:
+        raise RuntimeError(f"gcc failed on {path}")
+    return usage.ru_utime + usage.ru_stime
+
+
 def code_size(s: Settings, work: Path) -> tuple[list[str], dict]:
-    rows = ["| design | C size | compile, every function (gcc -O2) | forward_dynamics alone | "
-            "ratio |", "|---|---|---|---|---|"]
+    rows = ["| design | model functions | C size | compile, every function (gcc -O2, CPU) | "
+            "forward_dynamics alone | ratio |", "|---|---|---|---|---|---|"]
     result = {}
     designs = [(f"chain{n}", make_design(f"chain{n}", planar_chain(n))) for n in s.chains]
+    # the 8-link chain once more with the closed forms, to show what the recursion saves
+    designs += [("chain8 (closed_form)", make_design("chain8", planar_chain(8),
+                                                     codegen={"model": "closed_form"}))]
     designs += [(name, load_design(HERE.parent / "designs" / f"{name}.py"))
                 for name in ("cart_pendulum", "rail_arm")]
     for label, design in designs:
         b = build(design)
         folder = generate(b)
-        out = work / f"size_{label}"
+        out = work / f"size_{label.split()[0]}_{design.codegen.model}"
         out.mkdir(parents=True, exist_ok=True)
         name = design.name
         (out / f"{name}.c").write_bytes(folder.files[f"{name}.c"])
@@ -390,17 +421,15 @@ def code_size(s: Settings, work: Path) -> tuple[list[str], dict]:
         alone, _ = emit_c(f"{name}_fd", (ca.Function(f"{name}_forward_dynamics",
                                                      [d.q, d.dq, tau], [ddq]),), "")
         (out / f"{name}_fd.c").write_text(alone)
-
-        def compile_once(path):
-            return subprocess.run(["gcc", "-std=c99", "-O2", "-c", str(path), "-o",
-                                   str(path.with_suffix(".o"))], check=True)
-
-        full = timed(lambda: compile_once(out / f"{name}.c"), s.repeats)
-        fd = timed(lambda: compile_once(out / f"{name}_fd.c"), s.repeats)
+        full, fd = [], []
+        for _ in range(s.repeats):  # interleaved, so that a slow spell hits both alike
+            full.append(compile_seconds(out / f"{name}.c"))
+            fd.append(compile_seconds(out / f"{name}_fd.c"))
         size = len(folder.files[f"{name}.c"])
+        method = json.loads(folder.files["manifest.json"])["codegen"]["model_functions"]
         ratio = float(np.median(full) / np.median(fd))
-        rows.append(f"| {label} | {size / 1024:.0f} KiB | {fmt(full, 's')} | {fmt(fd, 's')} | "
-                    f"{ratio:.1f}× |")
+        rows.append(f"| {label} | {method} | {size / 1024:.0f} KiB | {fmt(full, 's')} | "
+                    f"{fmt(fd, 's')} | {ratio:.1f}× |")
         result[label] = ratio
     return rows, result
 

@@ -62,19 +62,10 @@ def _transform(E: ca.SX, r: ca.SX) -> ca.SX:
     return ca.vertcat(ca.horzcat(E, ca.SX.zeros(3, 3)), ca.horzcat(-E @ _skew(r), E))
 
 
-def articulated_body(robot: Robot, q: ca.SX, dq: ca.SX, tau: ca.SX) -> ca.SX:
-    """``q̈ = M(q)⁻¹ (τ - C(q, q̇) q̇ - g(q))`` by the articulated-body algorithm.
-
-    Parameters
-    ----------
-    q, dq : SX (n×1)
-        Joint coordinates and velocities.
-    tau : SX (n×1)
-        Generalised force at every joint (the passive joint's entry included).
-    """
-    n = robot.n
-    X, S, I, v, c, pA = [], [], [], [], [], []
-    velocity = ca.SX.zeros(6, 1)
+def _link_models(robot: Robot, q: ca.SX) -> tuple[list, list, list]:
+    """Per link: the transform ``ⁱX_λ(q_i)``, the motion subspace ``S_i`` and the spatial
+    inertia ``I_i`` about the link origin."""
+    X, S, I = [], [], []
     for i, link in enumerate(robot.links):
         placement = rpy_matrix(link.origin_rpy)
         axis = np.array(link.axis)
@@ -87,15 +78,31 @@ def articulated_body(robot: Robot, q: ca.SX, dq: ca.SX, tau: ca.SX) -> ca.SX:
             rotation = _constant(placement)
             origin = xyz + _constant((placement @ axis).reshape(3, 1)) * q[i]
             subspace = ca.vertcat(ca.SX.zeros(3, 1), _constant(axis.reshape(3, 1)))
-        Xi = _transform(rotation.T, origin)
-        velocity = Xi @ velocity + subspace * dq[i]
-        Ii = spatial_inertia(link.mass, link.com, link.inertia)
-        X.append(Xi)
+        X.append(_transform(rotation.T, origin))
         S.append(subspace)
-        I.append(Ii)
+        I.append(spatial_inertia(link.mass, link.com, link.inertia))
+    return X, S, I
+
+
+def articulated_body(robot: Robot, q: ca.SX, dq: ca.SX, tau: ca.SX) -> ca.SX:
+    """``q̈ = M(q)⁻¹ (τ - C(q, q̇) q̇ - g(q))`` by the articulated-body algorithm.
+
+    Parameters
+    ----------
+    q, dq : SX (n×1)
+        Joint coordinates and velocities.
+    tau : SX (n×1)
+        Generalised force at every joint (the passive joint's entry included).
+    """
+    n = robot.n
+    X, S, I = _link_models(robot, q)
+    v, c, pA = [], [], []
+    velocity = ca.SX.zeros(6, 1)
+    for i in range(n):
+        velocity = X[i] @ velocity + S[i] * dq[i]
         v.append(velocity)
-        c.append(_cross_motion(velocity, subspace * dq[i]))
-        pA.append(_cross_force(velocity, Ii @ velocity))
+        c.append(_cross_motion(velocity, S[i] * dq[i]))
+        pA.append(_cross_force(velocity, I[i] @ velocity))
     IA = list(I)
     U, D, u = [None] * n, [None] * n, [None] * n
     for i in range(n - 1, -1, -1):
@@ -146,3 +153,131 @@ def forward_dynamics(dynamics, q: ca.SX, dq: ca.SX, tau: ca.SX) -> tuple[ca.SX, 
 
 
 METHODS = {"ldl": "LDL^T solve of the Lagrangian M", "aba": "articulated-body algorithm"}
+
+
+def inverse_dynamics_kernel(robot: Robot, name: str = "rnea") -> ca.Function:
+    """``(q, u, w, a, γ) -> B(q; u, w) + M(q) a + γ g(q)`` by the recursive Newton–Euler
+    algorithm (Featherstone 2008, Table 5.1) polarised in the velocity.
+
+    ``B`` is the symmetric bilinear form of the velocity terms, ``B(q; q̇, q̇) = C(q, q̇) q̇``:
+    ``B_i(u, w) = Σ_jk Γ_ijk u_j w_k`` with the Christoffel symbols ``Γ_ijk`` of
+    :mod:`pjnn_sym.dynamics`, symmetric in ``j, k``. So one kernel gives the whole model,
+
+        C(q, q̇) e_j = B(q; q̇, e_j),   M(q) e_j = kernel(q, 0, 0, e_j, 0),
+        g(q) = kernel(q, 0, 0, 0, 1),
+
+    from the recursion (``a_0 = -γ [0; g]``)
+
+        v_i = X_i v_λ + S_i u_i,   w_i = X_i w_λ + S_i w_i,
+        a_i = X_i a_λ + S_i a_i + ½ (v_i ×ₘ S_i w_i + w_i ×ₘ S_i u_i),
+        f_i = I_i a_i + ½ (v_i ×* I_i w_i + w_i ×* I_i v_i),
+        τ_i = S_iᵀ f_i,   f_λ += X_iᵀ f_i   (from the tip).
+
+    With ``u = w = q̇`` it is the plain RNEA ``M q̈ + C q̇ + γ g``.
+    """
+    n = robot.n
+    q, u, w, a = (ca.SX.sym(label, n) for label in ("q", "u", "w", "a"))
+    gamma = ca.SX.sym("gamma")
+    X, S, I = _link_models(robot, q)
+    v_u, v_w = ca.SX.zeros(6, 1), ca.SX.zeros(6, 1)
+    acceleration = -gamma * ca.vertcat(ca.SX.zeros(3, 1),
+                                       _constant(np.array(robot.gravity).reshape(3, 1)))
+    force = []
+    for i in range(n):
+        v_u = X[i] @ v_u + S[i] * u[i]
+        v_w = X[i] @ v_w + S[i] * w[i]
+        acceleration = (X[i] @ acceleration + S[i] * a[i]
+                        + 0.5 * (_cross_motion(v_u, S[i] * w[i]) + _cross_motion(v_w, S[i] * u[i])))
+        force.append(I[i] @ acceleration
+                     + 0.5 * (_cross_force(v_u, I[i] @ v_w) + _cross_force(v_w, I[i] @ v_u)))
+    tau = [None] * n
+    for i in range(n - 1, -1, -1):
+        tau[i] = ca.dot(S[i], force[i])
+        if i > 0:
+            force[i - 1] = force[i - 1] + X[i].T @ force[i]
+    return ca.Function(name, [q, u, w, a, gamma], [ca.cse(ca.vertcat(*tau))],
+                       ["q", "u", "w", "a", "gamma"], ["tau"])
+
+
+def recursive_model(robot: Robot, name: str) -> dict[str, ca.Function]:
+    """``M(q)``, ``C(q, q̇)`` and ``g(q)`` as MX Functions ``<name>_mass_matrix``,
+    ``<name>_coriolis``, ``<name>_gravity`` that all call one :func:`inverse_dynamics_kernel`,
+    column by column in a loop for ``M`` and ``C``.
+
+    The C holds the kernel once (``O(n)`` operations) instead of the three closed forms
+    (``O(n²)`` to ``O(n³)``), at ``n`` kernel calls per matrix when run.
+    """
+    n = robot.n
+    kernel = inverse_dynamics_kernel(robot, f"{name}_rnea")
+    # q, u and γ are the same for every column; w and a are the column's directions
+    columns = kernel.map(f"{name}_rnea_columns", "serial", n, [0, 1, 4], [])
+    q, dq = ca.MX.sym("q", n), ca.MX.sym("dq", n)
+    unit = ca.DM.eye(n)
+    return {
+        "mass_matrix": ca.Function(f"{name}_mass_matrix", [q], [columns(q, 0, 0, unit, 0)],
+                                   ["q"], ["M"]),
+        "coriolis": ca.Function(f"{name}_coriolis", [q, dq], [columns(q, dq, unit, 0, 0)],
+                                ["q", "dq"], ["C"]),
+        "gravity": ca.Function(f"{name}_gravity", [q], [kernel(q, 0, 0, 0, 1)], ["q"], ["g"]),
+    }
+
+
+MODEL_METHODS = {"closed_form": "closed form from the Lagrangian",
+                 "recursive": "recursive Newton-Euler kernel, one call per column"}
+
+
+def closed_form_model(dynamics, name: str) -> dict[str, ca.Function]:
+    """``M``, ``C``, ``g`` of :mod:`pjnn_sym.dynamics` as SX Functions with dense outputs."""
+    d = dynamics
+    # ca.cse merges the subexpressions that are equal but were built apart (the Coriolis matrix
+    # of a planar 8-link chain: 3982 -> 2568 operations)
+    return {"mass_matrix": ca.Function(f"{name}_mass_matrix", [d.q], [ca.cse(ca.densify(d.M))],
+                                       ["q"], ["M"]),
+            "coriolis": ca.Function(f"{name}_coriolis", [d.q, d.dq], [ca.cse(ca.densify(d.C))],
+                                    ["q", "dq"], ["C"]),
+            "gravity": ca.Function(f"{name}_gravity", [d.q], [ca.cse(ca.densify(d.g))],
+                                   ["q"], ["g"])}
+
+
+def model_functions(dynamics, name: str, method: str = "auto"
+                    ) -> tuple[dict[str, ca.Function], str]:
+    """``<name>_mass_matrix``, ``<name>_coriolis``, ``<name>_gravity`` and the method used.
+
+    ``"closed_form"`` generates the Lagrangian's ``M``, ``C``, ``g`` as straight-line code
+    (fewest operations when run); ``"recursive"`` generates the one
+    :func:`inverse_dynamics_kernel` they all call (:func:`recursive_model`: the least code, so
+    the least compile time and flash, at ``n`` kernel calls per matrix). ``"auto"`` takes the
+    recursion when its kernel has at most half the operations of the three closed forms
+    together: a planar 8-link chain (646 against 3446), not the shipped designs (the rail arm:
+    277 against 370). These functions are for inspection and verification; the real-time
+    functions (``forward_dynamics``, ``controller_step``, ``plant_step``) do not call them.
+    """
+    if method not in ("auto", *MODEL_METHODS):
+        raise ValueError(f"method {method!r}: expected 'auto' or one of {sorted(MODEL_METHODS)}")
+    closed = closed_form_model(dynamics, name)
+    if method == "closed_form":
+        return closed, method
+    recursive = recursive_model(dynamics.robot, name)
+    if method == "auto":
+        kernel = inverse_dynamics_kernel(dynamics.robot).n_instructions()
+        total = sum(fn.n_instructions() for fn in closed.values())
+        method = "recursive" if 2 * kernel <= total else "closed_form"
+    return (recursive if method == "recursive" else closed), method
+
+
+def model_mismatch(dynamics, functions: dict[str, ca.Function], samples: int = 32,
+                   seed: int = 3) -> float:
+    """Worst relative difference of ``functions`` (as from :func:`model_functions`) from the
+    Lagrangian ``M``, ``C``, ``g`` of ``dynamics`` at seeded states (each matrix relative to
+    its largest entry over the states)."""
+    from .sampling import sample_states
+
+    d = dynamics
+    closed = ca.Function("closed", [d.q, d.dq], [d.M, d.C, d.g])
+    qs, dqs = sample_states(d.robot, samples, seed)
+    theirs = [np.array(v) for v in closed.map(samples)(qs.T, dqs.T)]
+    ours = [np.array(functions["mass_matrix"].map(samples)(qs.T)),
+            np.array(functions["coriolis"].map(samples)(qs.T, dqs.T)),
+            np.array(functions["gravity"].map(samples)(qs.T))]
+    return max(float(np.max(np.abs(a - b)) / max(float(np.max(np.abs(b))), 1e-300))
+               for a, b in zip(ours, theirs))

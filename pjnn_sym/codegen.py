@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from . import __version__, deploy, mcu
-from .aba import METHODS, forward_dynamics
+from .aba import METHODS, MODEL_METHODS, forward_dynamics, model_functions
 from .single import single_precision
 from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
 from .controller import reference_table
@@ -39,12 +39,14 @@ _FUNCTION_DEFINITION = re.compile(
 
 @dataclass(frozen=True)
 class FunctionSpec:
-    """One exported function: CasADi name suffix, argument names/expressions, doc."""
+    """One exported function: CasADi name suffix, argument names/expressions, doc, and the
+    Function itself where it is not built from the expressions (``function``)."""
 
     name: str
     inputs: tuple[tuple[str, ca.SX], ...]
     outputs: tuple[tuple[str, ca.SX], ...]
     doc: str
+    function: ca.Function | None = None
 
 
 def reference_gains_function(name: str, b: Build) -> ca.Function:
@@ -73,12 +75,15 @@ def function_specs(b: Build) -> tuple[FunctionSpec, ...]:
     """The functions of DESIGN.md's table that this stage of the pipeline provides."""
     d = b.dynamics
     ddq, method = forward_dynamics(d, d.q, d.dq, ca.vertcat(d.tau_a, 0))
+    model, model_method = model_functions(d, b.design.name, b.design.codegen.model)
+    how = f" ({MODEL_METHODS[model_method]})"
     return (
         FunctionSpec("mass_matrix", (("q", d.q),), (("M", d.M),),
-                     "M(q), the mass matrix of (5), n x n"),
+                     "M(q), the mass matrix of (5), n x n" + how, model["mass_matrix"]),
         FunctionSpec("coriolis", (("q", d.q), ("dq", d.dq)), (("C", d.C),),
-                     "C(q, dq), Christoffel form, n x n"),
-        FunctionSpec("gravity", (("q", d.q),), (("g", d.g),), "g(q) of (5), n"),
+                     "C(q, dq), Christoffel form, n x n" + how, model["coriolis"]),
+        FunctionSpec("gravity", (("q", d.q),), (("g", d.g),), "g(q) of (5), n" + how,
+                     model["gravity"]),
         FunctionSpec("forward_dynamics", (("q", d.q), ("dq", d.dq), ("tau_a", d.tau_a)),
                      (("ddq", ddq),), f"noise-free ddq of (5) by the {METHODS[method]}"),
         FunctionSpec("ideal_gains", (("q", d.q), ("dq", d.dq), ("Md", b.gains.M_d),
@@ -91,12 +96,10 @@ def function_specs(b: Build) -> tuple[FunctionSpec, ...]:
 def casadi_functions(b: Build, specs: tuple[FunctionSpec, ...]) -> tuple[ca.Function, ...]:
     """CasADi Functions named ``<name>_<fn>`` with dense outputs (and the reference tables)."""
     name = b.design.name
-    # ca.cse merges the subexpressions that are equal but were built apart (the Coriolis matrix
-    # of a planar 8-link chain: 3982 -> 2568 operations)
-    built = {spec.name: ca.Function(f"{name}_{spec.name}", [expr for _, expr in spec.inputs],
-                                    [ca.cse(ca.densify(expr)) for _, expr in spec.outputs],
-                                    [arg for arg, _ in spec.inputs],
-                                    [out for out, _ in spec.outputs])
+    built = {spec.name: spec.function if spec.function is not None else
+             ca.Function(f"{name}_{spec.name}", [expr for _, expr in spec.inputs],
+                         [ca.cse(ca.densify(expr)) for _, expr in spec.outputs],
+                         [arg for arg, _ in spec.inputs], [out for out, _ in spec.outputs])
              for spec in specs if spec.name != "ideal_gains"}
     if any(spec.name == "ideal_gains" for spec in specs):
         # (26)-(27) on the outputs of the generated mass_matrix, coriolis and gravity (shared C)
@@ -199,6 +202,9 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
         },
         "functions": {fn.name(): dict(doc=docs.get(fn.name(), ""), **_signature(fn))
                       for fn in functions},
+        "codegen": {"model": design.codegen.model,
+                    "model_functions": "recursive" if functions[0].is_a("MXFunction")
+                    else "closed_form"},
     }
     if b.lqr is not None:
         w = b.lqr.weights

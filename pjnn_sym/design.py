@@ -23,6 +23,26 @@ from .robot import Robot
 
 LQR_OPTIONS = ("Q", "M_d", "t0", "tf", "step", "Qf")
 PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0", "posture")
+CODEGEN_OPTIONS = ("model",)
+MODEL_CODE = ("auto", "closed_form", "recursive")
+
+
+@dataclass(frozen=True)
+class CodegenConfig:
+    """How the C is generated where there is a choice.
+
+    ``model`` is the form of ``mass_matrix``, ``coriolis`` and ``gravity``
+    (:func:`pjnn_sym.aba.model_functions`): ``"closed_form"`` (fewest operations when run),
+    ``"recursive"`` (one inverse-dynamics kernel: the least code and compile time) or
+    ``"auto"`` (the recursion when it at least halves the operations in the C).
+    """
+
+    model: str = "auto"
+
+    def __post_init__(self) -> None:
+        if self.model not in MODEL_CODE:
+            raise ValidationError("codegen.model", f"{self.model!r}",
+                                  f"one of {', '.join(MODEL_CODE)}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -59,6 +79,8 @@ class Design:
     source : str
         Where the robot description came from (markdown, shown in ``report.md``), e.g.
         :meth:`pjnn_sym.urdf.UrdfChain.summary`.
+    codegen : CodegenConfig
+        Code-generation choices (the form of the model functions).
     """
 
     name: str
@@ -67,6 +89,7 @@ class Design:
     reference: Reference | None = None
     controller: ControllerConfig | None = None
     source: str = ""
+    codegen: CodegenConfig = CodegenConfig()
 
     def __post_init__(self) -> None:
         validate.check_identifier("design.name", self.name)
@@ -78,6 +101,9 @@ class Design:
                                   "a one-line string")
         if not isinstance(self.source, str):
             raise ValidationError("design.source", f"{self.source!r}", "a string (markdown)")
+        if not isinstance(self.codegen, CodegenConfig):
+            raise ValidationError("design.codegen", f"{self.codegen!r}",
+                                  "a CodegenConfig (pass codegen= to make_design)")
         if self.reference is not None and not isinstance(self.reference, Reference):
             raise ValidationError("design.reference", f"{self.reference!r}",
                                   "None or a Reference (pass lqr= and plan= to make_design)")
@@ -112,7 +138,8 @@ def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
 
 def make_design(name: str, robot: Robot, *, description: str = "",
                 lqr: Mapping | None = None, plan: Mapping | None = None,
-                controller: Mapping | None = None, source: str = "") -> Design:
+                controller: Mapping | None = None, source: str = "",
+                codegen: Mapping | None = None) -> Design:
     """Build a validated :class:`Design` (the factory design scripts call).
 
     Parameters
@@ -130,6 +157,9 @@ def make_design(name: str, robot: Robot, *, description: str = "",
         ``dt`` is required); needs ``lqr`` and ``plan``.
     source : str, optional
         Where the robot came from (markdown for ``report.md``).
+    codegen : mapping, optional
+        ``model``: ``"auto"`` (default), ``"closed_form"`` or ``"recursive"``
+        (:class:`CodegenConfig`).
     """
     if (lqr is None) != (plan is None):
         missing = "plan" if plan is None else "lqr"
@@ -142,5 +172,7 @@ def make_design(name: str, robot: Robot, *, description: str = "",
     if controller is not None and reference is None:
         raise ValidationError("controller", "needs the reference design", "lqr= and plan= too")
     config = None if controller is None else make_controller_config(robot.n, controller)
+    options = validate.check_options("codegen", {} if codegen is None else codegen,
+                                     CODEGEN_OPTIONS)
     return Design(name=name, robot=robot, description=description, reference=reference,
-                  controller=config, source=source)
+                  controller=config, source=source, codegen=CodegenConfig(**options))

@@ -96,24 +96,25 @@ def gains_from_parts(n_a: int) -> ca.Function:
     """``(M, C, g, Md, Kd, Cd) -> (K, L, T, G)`` by the closed forms of (26)–(27) (module
     docstring), for numeric or symbolic ``M``, ``C``, ``g`` of ``n = n_a + 1`` joints.
 
-    The generated ``ideal_gains`` calls this after the generated ``mass_matrix``, ``coriolis``
-    and ``gravity``, so the C shares their code instead of repeating the whole model (for a
-    planar 8-link chain 193 KiB of C less); the tests check it against :func:`ideal_gains`.
+    One ``LDLᵀ`` solve by ``M_d`` gives ``T = 𝓜 M_d⁻¹`` (both symmetric, so ``T = (M_d⁻¹ 𝓜)ᵀ``),
+    and ``K`` reuses it: ``𝓜 M_d⁻¹ K_d = T K_d``. The generated ``ideal_gains`` calls this after
+    the generated ``mass_matrix``, ``coriolis`` and ``gravity``, so the C shares their code
+    instead of repeating the whole model (for a planar 8-link chain 193 KiB of C less); the
+    tests check it against :func:`ideal_gains`, the general form.
     """
     n = n_a + 1
-    # MX: the products and the LDLᵀ solves by M_d are generated as loops, not unrolled
+    # MX: the products and the LDLᵀ solve by M_d are generated as loops, not unrolled
     M, C = ca.MX.sym("M", n, n), ca.MX.sym("C", n, n)
     g = ca.MX.sym("g", n)
     M_d, K_d, C_d = (ca.MX.sym(label, n_a, n_a) for label in ("Md", "Kd", "Cd"))
-    M_a, M_ab, M_ba, M_b = M[:n_a, :n_a], M[:n_a, n_a], M[n_a, :n_a], M[n_a, n_a]
-    calM = M_a - M_ab @ M_ba / M_b  # (6), (8): 𝓜 = S_b
-    calS = ca.horzcat(ca.MX.eye(n_a), -M_ab / M_b)  # (8), ERRATA: 𝓢 = [I, -M_ab/M_b]
-    calC = calS @ C  # (8)
-    A_m = ca.solve(M_d, ca.horzcat(K_d, C_d), "ldl")  # -[A_m1, A_m2] of (14)
-    K = ca.horzcat(-calM @ A_m[:, :n_a], calC[:, :n_a] - calM @ A_m[:, n_a:])  # (26)
+    s = -M[:n_a, n_a] / M[n_a, n_a]  # (8), ERRATA: 𝓢 = [I, s] with s = -M_ab/M_b
+    calM = M[:n_a, :n_a] + s @ M[n_a, :n_a]  # (6), (8): 𝓜 = S_b = M_a - M_ab M_ba / M_b
+    calC = C[:n_a, :] + s @ C[n_a, :]  # (8): 𝓒 = 𝓢 C
+    T = ca.solve(M_d, calM, "ldl").T  # (27): T = 𝓜 M_d⁻¹
+    TK = T @ ca.horzcat(K_d, C_d)  # 𝓜 M_d⁻¹ [K_d, C_d] = -𝓜 [A_m1, A_m2] of (14)
+    K = ca.horzcat(-TK[:, :n_a], calC[:, :n_a] - TK[:, n_a:])  # (26)
     L = ca.horzcat(ca.MX.zeros(n_a, 1), calC[:, n_a])  # (27)
-    T = ca.solve(M_d, calM, "ldl").T  # (27): 𝓜 M_d⁻¹
-    G = calS @ g  # (26): 𝓖
+    G = g[:n_a] + s * g[n_a]  # (26): 𝓖 = 𝓢 g
     return ca.Function("ideal_gains_from_parts", [M, C, g, M_d, K_d, C_d],
                        [ca.densify(x) for x in (K, L, T, G)],
                        ["M", "C", "g", "Md", "Kd", "Cd"], ["K", "L", "T", "G"])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import subprocess
 import sys
 from pathlib import Path
 
@@ -11,13 +12,15 @@ import pytest
 
 from conftest import DESIGNS, ROOT, relative_error
 from pjnn_sym import Robot
-from pjnn_sym.aba import articulated_body, forward_dynamics
+from pjnn_sym.aba import (articulated_body, forward_dynamics, inverse_dynamics_kernel,
+                          model_functions, recursive_model)
 from pjnn_sym.dynamics import derive
 from pjnn_sym.urdf import robot_from_urdf
 
 DATA = Path(__file__).resolve().parent / "data" / "urdf"
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from peers import planar_chain  # noqa: E402  (the benchmark's chain: one definition)
+from test_urdf import _pinocchio_q  # noqa: E402  (continuous joints as (cos, sin))
 
 
 def _against_lagrangian(robot: Robot, states: int = 60) -> float:
@@ -84,3 +87,118 @@ def test_forward_dynamics_picks_the_cheaper_method(designs):
         tau = ca.SX.sym("tau", robot.n)
         _, method = forward_dynamics(d, d.q, d.dq, tau)
         assert method == expected, (robot.name, method)
+
+
+def _model_against_closed_forms(robot: Robot, states: int = 40) -> dict:
+    """Worst relative difference of the recursive M, C, g from the Lagrangian closed forms."""
+    d = derive(robot, samples=4)
+    recursive = recursive_model(robot, "r")
+    closed = ca.Function("closed", [d.q, d.dq], [d.M, d.C, d.g])
+    rng = np.random.default_rng(12)
+    span = np.array([np.pi if link.is_revolute else 1.0 for link in robot.links])
+    ours = {"M": [], "C": [], "g": []}
+    theirs = {"M": [], "C": [], "g": []}
+    for _ in range(states):
+        q, dq = rng.uniform(-1, 1, robot.n) * span, rng.normal(0, 2, robot.n)
+        M, C, g = (np.array(v) for v in closed(q, dq))
+        theirs["M"].append(M)
+        theirs["C"].append(C)
+        theirs["g"].append(g.ravel())
+        ours["M"].append(np.array(recursive["mass_matrix"](q)))
+        ours["C"].append(np.array(recursive["coriolis"](q, dq)))
+        ours["g"].append(np.array(recursive["gravity"](q)).ravel())
+    return {key: relative_error(np.array(ours[key]), np.array(theirs[key])) for key in ours}
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_recursive_model_equals_the_lagrangian_closed_forms(designs, name):
+    """The kernel's columns are M and the Christoffel C of the Lagrangian (a second method:
+    spatial-vector recursion against ∂²T/∂q̇² and Christoffel symbols of ∂M/∂q)."""
+    errors = _model_against_closed_forms(designs[name].robot)
+    print(f"\n{name}: recursive vs closed form, " + ", ".join(f"{k} {v:.1e}"
+                                                           for k, v in errors.items()))
+    assert max(errors.values()) <= 1e-10, errors
+
+
+@pytest.mark.parametrize("robot", [robot_from_urdf(DATA / "arm4.urdf", "wrist-roll"),
+                                   robot_from_urdf(DATA / "gantry3.urdf", "swing"),
+                                   planar_chain(8)], ids=["arm4", "gantry3", "chain8"])
+def test_recursive_model_on_rotated_frames_prismatic_joints_and_chains(robot):
+    errors = _model_against_closed_forms(robot)
+    assert max(errors.values()) <= 1e-10, errors
+
+
+def test_kernel_is_pinocchios_rnea():
+    """kernel(q, q̇, q̇, q̈, 1) is the inverse dynamics M q̈ + C q̇ + g (against Pinocchio's rnea
+    on arm4.urdf: rotated frames, a continuous joint; independent code and parser)."""
+    pin = pytest.importorskip("pinocchio")
+    path = DATA / "arm4.urdf"
+    robot = robot_from_urdf(path, "wrist-roll")
+    kernel = inverse_dynamics_kernel(robot)
+    model = pin.buildModelFromUrdf(str(path))
+    data = model.createData()
+    assert model.nv == robot.n
+    rng = np.random.default_rng(13)
+    worst = 0.0
+    for _ in range(30):
+        q, dq, ddq = rng.uniform(-2, 2, robot.n), rng.normal(size=robot.n), rng.normal(size=robot.n)
+        ours = np.array(kernel(q, dq, dq, ddq, 1)).ravel()
+        theirs = pin.rnea(model, data, _pinocchio_q(model, q), dq, ddq)
+        worst = max(worst, relative_error(ours, theirs))
+    print(f"\narm4: kernel vs Pinocchio rnea {worst:.1e}")
+    assert worst <= 1e-10
+
+
+def test_model_functions_pick_the_recursion_only_where_it_halves_the_code(designs):
+    """auto: the shipped designs keep the closed forms, the 8-link chain takes the kernel;
+    an explicit choice is honoured either way."""
+    for name, design in designs.items():
+        d = derive(design.robot, samples=2)
+        assert model_functions(d, name)[1] == "closed_form", name
+    d = derive(planar_chain(8), samples=2)
+    functions, method = model_functions(d, "chain8")
+    assert method == "recursive"
+    assert all(fn.is_a("MXFunction") for fn in functions.values())
+    d = derive(designs["cart_pendulum"].robot, samples=2)
+    assert model_functions(d, "cart", "recursive")[1] == "recursive"
+    assert model_functions(d, "cart", "closed_form")[1] == "closed_form"
+
+
+def test_recursive_c_compiles_and_equals_the_closed_forms(tmp_path):
+    """The generated C of the recursive model (with the ideal gains that call it), compiled and
+    loaded by casadi.external, against the Lagrangian closed forms at seeded states; and the
+    C is smaller than the closed forms' for the 8-link chain."""
+    from pjnn_sym import make_design
+    from pjnn_sym.codegen import generate
+    from pjnn_sym.gains import gains_from_parts
+    from pjnn_sym.pipeline import build
+
+    robot = planar_chain(8)
+    folders = {model: generate(build(make_design("chain8", robot, codegen={"model": model})))
+               for model in ("recursive", "closed_form")}
+    assert len(folders["recursive"].files["chain8.c"]) < \
+        0.6 * len(folders["closed_form"].files["chain8.c"])
+    source = tmp_path / "chain8.c"
+    source.write_bytes(folders["recursive"].files["chain8.c"])
+    library = tmp_path / "libchain8.so"
+    subprocess.run(["cc", "-O1", "-fPIC", "-shared", str(source), "-o", str(library), "-lm"],
+                   check=True)
+    compiled = {fn: ca.external(f"chain8_{fn}", str(library))
+                for fn in ("mass_matrix", "coriolis", "gravity", "ideal_gains")}
+    d = derive(robot, samples=2)
+    closed = ca.Function("closed", [d.q, d.dq], [d.M, d.C, d.g])
+    gains = gains_from_parts(7)
+    rng = np.random.default_rng(14)
+    worst = 0.0
+    for _ in range(10):
+        q, dq = rng.uniform(-3, 3, 8), rng.normal(size=8)
+        M, C, g = closed(q, dq)
+        A = rng.normal(size=(7, 7))
+        Md, Kd, Cd = A @ A.T + np.eye(7), rng.normal(size=(7, 7)), rng.normal(size=(7, 7))
+        pairs = [(compiled["mass_matrix"](q), M), (compiled["coriolis"](q, dq), C),
+                 (compiled["gravity"](q), g)]
+        pairs += list(zip(compiled["ideal_gains"](q, dq, Md, Kd, Cd),
+                          gains(M, C, g, Md, Kd, Cd)))
+        worst = max(worst, *(relative_error(np.array(a), np.array(b)) for a, b in pairs))
+    print(f"\nchain8 recursive C vs closed forms: {worst:.1e}")
+    assert worst <= 1e-10

@@ -75,7 +75,6 @@ extern "C" {
 #define casadi_interpn_interpolate CASADI_PREFIX(interpn_interpolate)
 #define casadi_interpn_weights CASADI_PREFIX(interpn_weights)
 #define casadi_low CASADI_PREFIX(low)
-#define casadi_mtimes_dense CASADI_PREFIX(mtimes_dense)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s2 CASADI_PREFIX(s2)
@@ -109,36 +108,6 @@ void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
       for (i=0; i<n; ++i) *y++ = *x++;
     } else {
       for (i=0; i<n; ++i) *y++ = (casadi_real)0.;
-    }
-  }
-}
-
-void casadi_clear(casadi_real* x, casadi_int n) {
-  (void)x; (void)n;
-  casadi_int i;
-  if (x) {
-    for (i=0; i<n; ++i) *x++ = 0;
-  }
-}
-
-void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
-    const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
-  casadi_int i, j, k;
-  if (tr) {
-    for (i=0; i<ncol_y; ++i) {
-      for (j=0; j<ncol_x; ++j) {
-        for (k=0; k<nrow_x; ++k) {
-          z[j + i*ncol_x] += x[k + j*nrow_x] * y[k + i*nrow_x];
-        }
-      }
-    }
-  } else {
-    for (i=0; i<ncol_y; ++i) {
-      for (j=0; j<nrow_x; ++j) {
-        for (k=0; k<ncol_x; ++k) {
-          z[j + i*nrow_x] += x[j + k*nrow_x] * y[k + i*ncol_x];
-        }
-      }
     }
   }
 }
@@ -236,6 +205,14 @@ casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
     }
   }
   return 0;
+}
+
+void casadi_clear(casadi_real* x, casadi_int n) {
+  (void)x; (void)n;
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = 0;
+  }
 }
 
 void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
@@ -4589,7 +4566,7 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_forward_dynamics_work_bytes(casadi_int *s
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i;
-  casadi_real *rr, *w0=w+1, w1, w2, w3, w4, w5, *w6=w+5, *w7=w+7, *w8=w+9;
+  casadi_real *rr, *w0=w+0, w1, w2, w3, w4, *w5=w+4, *w6=w+6, *w7=w+8;
   const casadi_real *cs;
   /* #0: @0 = input[0][0] */
   casadi_copy(arg[0], 4, w0);
@@ -4597,81 +4574,75 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   for (rr=(&w1), cs=w0+0; cs!=w0+1; cs+=1) *rr++ = *cs;
   /* #2: @2 = @0[2] */
   for (rr=(&w2), cs=w0+2; cs!=w0+3; cs+=1) *rr++ = *cs;
-  /* #3: @3 = @0[1] */
+  /* #3: @3 = @0[3] */
+  for (rr=(&w3), cs=w0+3; cs!=w0+4; cs+=1) *rr++ = *cs;
+  /* #4: @2 = (@2/@3) */
+  w2 /= w3;
+  /* #5: @3 = @0[1] */
   for (rr=(&w3), cs=w0+1; cs!=w0+2; cs+=1) *rr++ = *cs;
-  /* #4: @3 = (@2*@3) */
+  /* #6: @3 = (@2*@3) */
   w3  = (w2*w3);
-  /* #5: @4 = @0[3] */
-  for (rr=(&w4), cs=w0+3; cs!=w0+4; cs+=1) *rr++ = *cs;
-  /* #6: @3 = (@3/@4) */
-  w3 /= w4;
   /* #7: @1 = (@1-@3) */
   w1 -= w3;
-  /* #8: @3 = input[4][0] */
-  w3 = arg[4] ? arg[4][0] : 0;
-  /* #9: @5 = input[5][0] */
-  w5 = arg[5] ? arg[5][0] : 0;
-  /* #10: @6 = horzcat(@3, @5) */
-  rr=w6;
-  *rr++ = w3;
-  *rr++ = w5;
-  /* #11: @3 = input[3][0] */
+  /* #8: @3 = input[3][0] */
   w3 = arg[3] ? arg[3][0] : 0;
-  /* #12: @6 = (@6/@3) */
-  for (i=0, rr=w6; i<2; ++i) (*rr++) /= w3;
-  /* #13: @5 = @6[0] */
-  for (rr=(&w5), cs=w6+0; cs!=w6+1; cs+=1) *rr++ = *cs;
-  /* #14: @5 = (@1*@5) */
-  w5  = (w1*w5);
-  /* #15: @5 = (-@5) */
-  w5 = (- w5 );
-  /* #16: output[0][0] = @5 */
-  if (res[0]) res[0][0] = w5;
-  /* #17: @7 = zeros(1x2) */
-  casadi_clear(w7, 2);
-  /* #18: @5 = 1 */
-  w5 = (casadi_real)1.;
-  /* #19: @2 = (@2/@4) */
-  w2 /= w4;
-  /* #20: @2 = (-@2) */
-  w2 = (- w2 );
-  /* #21: @8 = horzcat(@5, @2) */
-  rr=w8;
-  *rr++ = w5;
-  *rr++ = w2;
-  /* #22: @0 = input[1][0] */
-  casadi_copy(arg[1], 4, w0);
-  /* #23: @7 = mac(@8,@0,@7) */
-  casadi_mtimes_dense(w8, 1, 2, w0, 2, w7, 0);
-  /* #24: @5 = @7[0] */
-  for (rr=(&w5), cs=w7+0; cs!=w7+1; cs+=1) *rr++ = *cs;
-  /* #25: @2 = @6[1] */
-  for (rr=(&w2), cs=w6+1; cs!=w6+2; cs+=1) *rr++ = *cs;
-  /* #26: @2 = (@1*@2) */
-  w2  = (w1*w2);
-  /* #27: @5 = (@5-@2) */
-  w5 -= w2;
-  /* #28: output[0][1] = @5 */
-  if (res[0]) res[0][1] = w5;
-  /* #29: @5 = 0 */
-  w5 = (casadi_real)0.;
-  /* #30: output[1][0] = @5 */
-  if (res[1]) res[1][0] = w5;
-  /* #31: @5 = @7[1] */
-  for (rr=(&w5), cs=w7+1; cs!=w7+2; cs+=1) *rr++ = *cs;
-  /* #32: output[1][1] = @5 */
-  if (res[1]) res[1][1] = w5;
-  /* #33: @1 = (@1/@3) */
+  /* #9: @1 = (@1/@3) */
   w1 /= w3;
-  /* #34: output[2][0] = @1 */
+  /* #10: @3 = input[4][0] */
+  w3 = arg[4] ? arg[4][0] : 0;
+  /* #11: @4 = input[5][0] */
+  w4 = arg[5] ? arg[5][0] : 0;
+  /* #12: @5 = horzcat(@3, @4) */
+  rr=w5;
+  *rr++ = w3;
+  *rr++ = w4;
+  /* #13: @5 = (@1*@5) */
+  for (i=0, rr=w5, cs=w5; i<2; ++i) (*rr++)  = (w1*(*cs++));
+  /* #14: @3 = @5[0] */
+  for (rr=(&w3), cs=w5+0; cs!=w5+1; cs+=1) *rr++ = *cs;
+  /* #15: @3 = (-@3) */
+  w3 = (- w3 );
+  /* #16: output[0][0] = @3 */
+  if (res[0]) res[0][0] = w3;
+  /* #17: @0 = input[1][0] */
+  casadi_copy(arg[1], 4, w0);
+  /* #18: @6 = @0[:4:2] */
+  for (rr=w6, cs=w0+0; cs!=w0+4; cs+=2) *rr++ = *cs;
+  /* #19: @7 = @0[1:5:2] */
+  for (rr=w7, cs=w0+1; cs!=w0+5; cs+=2) *rr++ = *cs;
+  /* #20: @7 = (@2*@7) */
+  for (i=0, rr=w7, cs=w7; i<2; ++i) (*rr++)  = (w2*(*cs++));
+  /* #21: @6 = (@6-@7) */
+  for (i=0, rr=w6, cs=w7; i<2; ++i) (*rr++) -= (*cs++);
+  /* #22: @3 = @6[0] */
+  for (rr=(&w3), cs=w6+0; cs!=w6+1; cs+=1) *rr++ = *cs;
+  /* #23: @4 = @5[1] */
+  for (rr=(&w4), cs=w5+1; cs!=w5+2; cs+=1) *rr++ = *cs;
+  /* #24: @3 = (@3-@4) */
+  w3 -= w4;
+  /* #25: output[0][1] = @3 */
+  if (res[0]) res[0][1] = w3;
+  /* #26: @3 = 0 */
+  w3 = (casadi_real)0.;
+  /* #27: output[1][0] = @3 */
+  if (res[1]) res[1][0] = w3;
+  /* #28: @3 = @6[1] */
+  for (rr=(&w3), cs=w6+1; cs!=w6+2; cs+=1) *rr++ = *cs;
+  /* #29: output[1][1] = @3 */
+  if (res[1]) res[1][1] = w3;
+  /* #30: output[2][0] = @1 */
   if (res[2]) res[2][0] = w1;
-  /* #35: @1 = 0 */
-  w1 = (casadi_real)0.;
-  /* #36: @7 = input[2][0] */
-  casadi_copy(arg[2], 2, w7);
-  /* #37: @1 = mac(@8,@7,@1) */
-  casadi_mtimes_dense(w8, 1, 2, w7, 1, (&w1), 0);
-  /* #38: output[3][0] = @1 */
+  /* #31: @6 = input[2][0] */
+  casadi_copy(arg[2], 2, w6);
+  /* #32: @1 = @6[0] */
+  for (rr=(&w1), cs=w6+0; cs!=w6+1; cs+=1) *rr++ = *cs;
+  /* #33: @3 = @6[1] */
+  for (rr=(&w3), cs=w6+1; cs!=w6+2; cs+=1) *rr++ = *cs;
+  /* #34: @2 = (@2*@3) */
+  w2 *= w3;
+  /* #35: @1 = (@1-@2) */
+  w1 -= w2;
+  /* #36: output[3][0] = @1 */
   if (res[3]) res[3][0] = w1;
   return 0;
 }
@@ -4679,7 +4650,7 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
 /* cart_pendulum_ideal_gains:(q[2],dq[2],Md,Kd,Cd)->(K[1x2],L[1x2],T,G) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+4, *w0=w+16, *w1=w+18, *w2=w+22, *w3=w+24, w4, w5, w6, *w7=w+28, w8, w9;
+  casadi_real **res1=res+4, *w0=w+14, *w1=w+16, *w2=w+20, *w3=w+22, w4, w5, w6, *w7=w+26, w8, w9;
   const casadi_real **arg1=arg+5;
   /* #0: @0 = input[0][0] */
   casadi_copy(arg[0], 2, w0);
@@ -4804,19 +4775,19 @@ CASADI_SYMBOL_EXPORT const casadi_int* cart_pendulum_ideal_gains_sparsity_out(ca
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 14;
+  if (sz_arg) *sz_arg = 13;
   if (sz_res) *sz_res = 9;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 30;
+  if (sz_w) *sz_w = 28;
   return 0;
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
-  if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
+  if (sz_arg) *sz_arg = 13*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 9*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 30*sizeof(casadi_real);
+  if (sz_w) *sz_w = 28*sizeof(casadi_real);
   return 0;
 }
 

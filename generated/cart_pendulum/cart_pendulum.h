@@ -104,10 +104,10 @@ const casadi_int* cart_pendulum_ideal_gains_sparsity_in(casadi_int i);
 const casadi_int* cart_pendulum_ideal_gains_sparsity_out(casadi_int i);
 int cart_pendulum_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int cart_pendulum_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define cart_pendulum_ideal_gains_SZ_ARG 14
+#define cart_pendulum_ideal_gains_SZ_ARG 13
 #define cart_pendulum_ideal_gains_SZ_RES 9
 #define cart_pendulum_ideal_gains_SZ_IW 0
-#define cart_pendulum_ideal_gains_SZ_W 30
+#define cart_pendulum_ideal_gains_SZ_W 28
 int cart_pendulum_reference_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int cart_pendulum_reference_gains_checkout(void);
 void cart_pendulum_reference_gains_release(int mem);

@@ -68,7 +68,6 @@ extern "C" {
 #define casadi_f7 CASADI_PREFIX(f7)
 #define casadi_f8 CASADI_PREFIX(f8)
 #define casadi_f9 CASADI_PREFIX(f9)
-#define casadi_fill CASADI_PREFIX(fill)
 #define casadi_flip CASADI_PREFIX(flip)
 #define casadi_fmax CASADI_PREFIX(fmax)
 #define casadi_fmin CASADI_PREFIX(fmin)
@@ -79,18 +78,12 @@ extern "C" {
 #define casadi_ldl_solve CASADI_PREFIX(ldl_solve)
 #define casadi_ldl_trs CASADI_PREFIX(ldl_trs)
 #define casadi_low CASADI_PREFIX(low)
-#define casadi_mtimes CASADI_PREFIX(mtimes)
 #define casadi_mtimes_dense CASADI_PREFIX(mtimes_dense)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s10 CASADI_PREFIX(s10)
 #define casadi_s11 CASADI_PREFIX(s11)
 #define casadi_s12 CASADI_PREFIX(s12)
-#define casadi_s13 CASADI_PREFIX(s13)
-#define casadi_s14 CASADI_PREFIX(s14)
-#define casadi_s15 CASADI_PREFIX(s15)
-#define casadi_s16 CASADI_PREFIX(s16)
-#define casadi_s17 CASADI_PREFIX(s17)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -218,58 +211,6 @@ void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* sp_lt, 
     casadi_ldl_trs(sp_lt, lt, w, 0);
     for (i=0; i<n; ++i) x[p[i]] = w[i];
     x += n;
-  }
-}
-
-void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
-  (void)x; (void)n; (void)alpha;
-  casadi_int i;
-  if (x) {
-    for (i=0; i<n; ++i) *x++ = alpha;
-  }
-}
-
-void casadi_mtimes(const casadi_real* x, const casadi_int* sp_x, const casadi_real* y, const casadi_int* sp_y, casadi_real* z, const casadi_int* sp_z, casadi_real* w, casadi_int tr) {
-  (void)x; (void)sp_x; (void)y; (void)sp_y; (void)z; (void)sp_z; (void)w; (void)tr;
-  casadi_int ncol_x, ncol_y, ncol_z, cc;
-  const casadi_int *colind_x, *row_x, *colind_y, *row_y, *colind_z, *row_z;
-  ncol_x = sp_x[1];
-  colind_x = sp_x+2; row_x = sp_x + 2 + ncol_x+1;
-  ncol_y = sp_y[1];
-  colind_y = sp_y+2; row_y = sp_y + 2 + ncol_y+1;
-  ncol_z = sp_z[1];
-  colind_z = sp_z+2; row_z = sp_z + 2 + ncol_z+1;
-  if (tr) {
-    for (cc=0; cc<ncol_z; ++cc) {
-      casadi_int kk;
-      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
-        w[row_y[kk]] = y[kk];
-      }
-      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
-        casadi_int kk1;
-        casadi_int rr = row_z[kk];
-        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
-          z[kk] += x[kk1] * w[row_x[kk1]];
-        }
-      }
-    }
-  } else {
-    for (cc=0; cc<ncol_y; ++cc) {
-      casadi_int kk;
-      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
-        w[row_z[kk]] = z[kk];
-      }
-      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
-        casadi_int kk1;
-        casadi_int rr = row_y[kk];
-        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
-          w[row_x[kk1]] += x[kk1]*y[kk];
-        }
-      }
-      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
-        z[kk] = w[row_z[kk]];
-      }
-    }
   }
 }
 
@@ -433,24 +374,13 @@ static const casadi_int casadi_s3[9] =
   1};
 static const casadi_int casadi_s4[6] = {2, 2, 0, 0, 1, 0};
 static const casadi_int casadi_s5[2] = {0, 1};
-static const casadi_int casadi_s6[12] = 
-  {2, 3, 0, 2, 4, 6, 0, 1,
-  0, 1, 0, 1};
-static const casadi_int casadi_s7[15] = 
-  {3, 3, 0, 3, 6, 9, 0, 1,
-  2, 0, 1, 2, 0, 1, 2};
-static const casadi_int casadi_s8[10] = 
-  {2, 3, 0, 1, 2, 4, 0, 1,
-  0, 1};
-static const casadi_int casadi_s9[6] = {2, 1, 0, 2, 0, 1};
-static const casadi_int casadi_s10[7] = {3, 1, 0, 3, 0, 1, 2};
-static const casadi_int casadi_s11[3] = {2, 2, 1};
-static const casadi_int casadi_s12[3] = {2, 4, 1};
-static const casadi_int casadi_s13[1] = {1};
-static const casadi_int casadi_s14[2] = {0, 4401};
-static const casadi_int casadi_s15[3] = {1, 1, 1};
-static const casadi_int casadi_s16[3] = {392, 1, 1};
-static const casadi_int casadi_s17[3] = {6, 1, 1};
+static const casadi_int casadi_s6[3] = {2, 2, 1};
+static const casadi_int casadi_s7[3] = {2, 4, 1};
+static const casadi_int casadi_s8[1] = {1};
+static const casadi_int casadi_s9[2] = {0, 4401};
+static const casadi_int casadi_s10[3] = {1, 1, 1};
+static const casadi_int casadi_s11[3] = {392, 1, 1};
+static const casadi_int casadi_s12[3] = {6, 1, 1};
 
 static const casadi_real casadi_c0[70416] = 
   {3.1622776600000002e+01, 0., 0., 3.1622776600000002e+01, 7.9527072880000009e+00, 0., 0., 7.9527072880000009e+00,
@@ -10322,11 +10252,11 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_forward_dynamics_work_bytes(casadi_int 
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i, j;
-  casadi_real *rr, *w00=w+2, *w02=w+6, *w03=w+10, *w04=w+14, *w05=w+16, w06, *w07=w+18, *w08=w+22, *w09=w+26, *w10=w+34, *w11=w+40;
-  casadi_real *w12=w+44;
+  casadi_real *rr, *w00=w+2, *w02=w+10, *w03=w+14, *w04=w+18, w05, *w06=w+20, *w07=w+22, *w08=w+24, *w09=w+28, *w10=w+36, *w11=w+42;
+  casadi_real *w12=w+48;
   const casadi_real *cr, *cs, *ct, *ss, *wr01, *wr04;
-  /* #0: @0 = zeros(2x2) */
-  casadi_clear(w00, 4);
+  /* #0: @0 = zeros(2x4) */
+  casadi_clear(w00, 8);
   /* #1: @1 = input[0][0] */
   wr01 = arg[0] ? arg[0] : casadi_zeros;
   /* #2: @2 = @1[:6:3;:2] */
@@ -10335,107 +10265,96 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_clear(w03, 4);
   /* #4: @4 = @1[6:8] */
   wr04 = wr01+6;
-  /* #5: @5 = @1[2:8:3] */
-  for (rr=w05, cs=wr01+2; cs!=wr01+8; cs+=3) *rr++ = *cs;
-  /* #6: @3 = mac(@4,@5,@3) */
-  casadi_mtimes_dense(wr04, 2, 1, w05, 2, w03, 0);
-  /* #7: @6 = @1[8] */
-  w06 = wr01[8];
-  /* #8: @3 = (@3/@6) */
-  for (i=0, rr=w03; i<4; ++i) (*rr++) /= w06;
-  /* #9: @2 = (@2-@3) */
-  for (i=0, rr=w02, cs=w03; i<4; ++i) (*rr++) -= (*cs++);
-  /* #10: @3 = (-@2) */
-  for (i=0, rr=w03, cs=w02; i<4; ++i) *rr++ = (- *cs++ );
-  /* #11: @7 = input[4][0] */
-  casadi_copy(arg[4], 4, w07);
-  /* #12: @8 = input[5][0] */
-  casadi_copy(arg[5], 4, w08);
-  /* #13: @9 = horzcat(@7, @8) */
-  rr=w09;
-  for (i=0, cs=w07; i<4; ++i) *rr++ = *cs++;
-  for (i=0, cs=w08; i<4; ++i) *rr++ = *cs++;
-  /* #14: @7 = input[3][0] */
-  casadi_copy(arg[3], 4, w07);
-  /* #15: @9 = (@7\@9) */
-  rr = w09;
-  ss = w07;
-  {
-    /* FIXME(@jaeandersson): Memory allocation can be avoided */
-    casadi_real lt[1], d[2], w[2];
-    casadi_ldl(casadi_s3, ss, casadi_s4, lt, d, casadi_s5, w);
-    casadi_ldl_solve(rr, 4, casadi_s4, lt, d, casadi_s5, w);
-  }
-  /* #16: @8 = @9[:4] */
-  for (rr=w08, cs=w09+0; cs!=w09+4; cs+=1) *rr++ = *cs;
-  /* #17: @0 = mac(@3,@8,@0) */
-  casadi_mtimes_dense(w03, 2, 2, w08, 2, w00, 0);
-  /* #18: output[0][0] = @0 */
-  casadi_copy(w00, 4, res[0]);
-  /* #19: @10 = zeros(2x3) */
-  casadi_clear(w10, 6);
-  /* #20: @5 = ones(2x2,2nz) */
-  casadi_fill(w05, 2, (casadi_real)1.);
-  /* #21: @4 = (@4/@6) */
-  for (i=0, rr=w04, cr=wr04; i<2; ++i) (*rr++)  = ((*cr++)/w06);
-  /* #22: @4 = (-@4) */
-  for (i=0, rr=w04, cs=w04; i<2; ++i) *rr++ = (- *cs++ );
-  /* #23: @0 = horzcat(@5, @4) */
-  rr=w00;
-  for (i=0, cs=w05; i<2; ++i) *rr++ = *cs++;
-  for (i=0, cs=w04; i<2; ++i) *rr++ = *cs++;
-  /* #24: @1 = input[1][0] */
-  wr01 = arg[1] ? arg[1] : casadi_zeros;
-  /* #25: @10 = mac(@0,@1,@10) */
-  casadi_mtimes(w00, casadi_s8, wr01, casadi_s7, w10, casadi_s6, w, 0);
-  /* #26: @3 = @10[:4] */
-  for (rr=w03, cs=w10+0; cs!=w10+4; cs+=1) *rr++ = *cs;
-  /* #27: @8 = zeros(2x2) */
-  casadi_clear(w08, 4);
-  /* #28: @11 = @9[4:8] */
-  for (rr=w11, cs=w09+4; cs!=w09+8; cs+=1) *rr++ = *cs;
-  /* #29: @8 = mac(@2,@11,@8) */
-  casadi_mtimes_dense(w02, 2, 2, w11, 2, w08, 0);
-  /* #30: @3 = (@3-@8) */
-  for (i=0, rr=w03, cs=w08; i<4; ++i) (*rr++) -= (*cs++);
-  /* #31: output[0][1] = @3 */
-  if (res[0]) casadi_copy(w03, 4, res[0]+4);
-  /* #32: @5 = zeros(2x1) */
-  casadi_clear(w05, 2);
-  /* #33: output[1][0] = @5 */
-  casadi_copy(w05, 2, res[1]);
-  /* #34: @5 = @10[4:6] */
-  for (rr=w05, cs=w10+4; cs!=w10+6; cs+=1) *rr++ = *cs;
-  /* #35: output[1][1] = @5 */
-  if (res[1]) casadi_copy(w05, 2, res[1]+2);
-  /* #36: @2 = (@7\@2) */
+  /* #5: @5 = @1[8] */
+  w05 = wr01[8];
+  /* #6: @4 = (@4/@5) */
+  for (i=0, rr=w04, cr=wr04; i<2; ++i) (*rr++)  = ((*cr++)/w05);
+  /* #7: @6 = (-@4) */
+  for (i=0, rr=w06, cs=w04; i<2; ++i) *rr++ = (- *cs++ );
+  /* #8: @7 = @1[2:8:3] */
+  for (rr=w07, cs=wr01+2; cs!=wr01+8; cs+=3) *rr++ = *cs;
+  /* #9: @3 = mac(@6,@7,@3) */
+  casadi_mtimes_dense(w06, 2, 1, w07, 2, w03, 0);
+  /* #10: @2 = (@2+@3) */
+  for (i=0, rr=w02, cs=w03; i<4; ++i) (*rr++) += (*cs++);
+  /* #11: @3 = input[3][0] */
+  casadi_copy(arg[3], 4, w03);
+  /* #12: @2 = (@3\@2) */
   rr = w02;
-  ss = w07;
+  ss = w03;
   {
     /* FIXME(@jaeandersson): Memory allocation can be avoided */
     casadi_real lt[1], d[2], w[2];
     casadi_ldl(casadi_s3, ss, casadi_s4, lt, d, casadi_s5, w);
     casadi_ldl_solve(rr, 2, casadi_s4, lt, d, casadi_s5, w);
   }
-  /* #37: @7 = @2' */
-  for (i=0, rr=w07, cs=w02; i<2; ++i) for (j=0; j<2; ++j) rr[i+j*2] = *cs++;
-  /* #38: output[2][0] = @7 */
-  casadi_copy(w07, 4, res[2]);
-  /* #39: @5 = zeros(2x1) */
-  casadi_clear(w05, 2);
-  /* #40: @12 = input[2][0] */
+  /* #13: @3 = @2' */
+  for (i=0, rr=w03, cs=w02; i<2; ++i) for (j=0; j<2; ++j) rr[i+j*2] = *cs++;
+  /* #14: @2 = input[4][0] */
+  casadi_copy(arg[4], 4, w02);
+  /* #15: @8 = input[5][0] */
+  casadi_copy(arg[5], 4, w08);
+  /* #16: @9 = horzcat(@2, @8) */
+  rr=w09;
+  for (i=0, cs=w02; i<4; ++i) *rr++ = *cs++;
+  for (i=0, cs=w08; i<4; ++i) *rr++ = *cs++;
+  /* #17: @0 = mac(@3,@9,@0) */
+  casadi_mtimes_dense(w03, 2, 2, w09, 4, w00, 0);
+  /* #18: @2 = @0[:4] */
+  for (rr=w02, cs=w00+0; cs!=w00+4; cs+=1) *rr++ = *cs;
+  /* #19: @2 = (-@2) */
+  for (i=0, rr=w02, cs=w02; i<4; ++i) *rr++ = (- *cs++ );
+  /* #20: output[0][0] = @2 */
+  casadi_copy(w02, 4, res[0]);
+  /* #21: @1 = input[1][0] */
+  wr01 = arg[1] ? arg[1] : casadi_zeros;
+  /* #22: @10 = @1[:9:3;:2] */
+  for (rr=w10, cs=wr01+0; cs!=wr01+9; cs+=3) for (ct=cs+0; ct!=cs+2; ct+=1) *rr++ = *ct;
+  /* #23: @11 = zeros(2x3) */
+  casadi_clear(w11, 6);
+  /* #24: @12 = @1[2:11:3] */
+  for (rr=w12, cs=wr01+2; cs!=wr01+11; cs+=3) *rr++ = *cs;
+  /* #25: @11 = mac(@6,@12,@11) */
+  casadi_mtimes_dense(w06, 2, 1, w12, 3, w11, 0);
+  /* #26: @10 = (@10+@11) */
+  for (i=0, rr=w10, cs=w11; i<6; ++i) (*rr++) += (*cs++);
+  /* #27: @2 = @10[:4] */
+  for (rr=w02, cs=w10+0; cs!=w10+4; cs+=1) *rr++ = *cs;
+  /* #28: @8 = @0[4:8] */
+  for (rr=w08, cs=w00+4; cs!=w00+8; cs+=1) *rr++ = *cs;
+  /* #29: @2 = (@2-@8) */
+  for (i=0, rr=w02, cs=w08; i<4; ++i) (*rr++) -= (*cs++);
+  /* #30: output[0][1] = @2 */
+  if (res[0]) casadi_copy(w02, 4, res[0]+4);
+  /* #31: @6 = zeros(2x1) */
+  casadi_clear(w06, 2);
+  /* #32: output[1][0] = @6 */
+  casadi_copy(w06, 2, res[1]);
+  /* #33: @6 = @10[4:6] */
+  for (rr=w06, cs=w10+4; cs!=w10+6; cs+=1) *rr++ = *cs;
+  /* #34: output[1][1] = @6 */
+  if (res[1]) casadi_copy(w06, 2, res[1]+2);
+  /* #35: output[2][0] = @3 */
+  casadi_copy(w03, 4, res[2]);
+  /* #36: @12 = input[2][0] */
   casadi_copy(arg[2], 3, w12);
-  /* #41: @5 = mac(@0,@12,@5) */
-  casadi_mtimes(w00, casadi_s8, w12, casadi_s10, w05, casadi_s9, w, 0);
-  /* #42: output[3][0] = @5 */
-  casadi_copy(w05, 2, res[3]);
+  /* #37: @6 = @12[:2] */
+  for (rr=w06, cs=w12+0; cs!=w12+2; cs+=1) *rr++ = *cs;
+  /* #38: @5 = @12[2] */
+  for (rr=(&w05), cs=w12+2; cs!=w12+3; cs+=1) *rr++ = *cs;
+  /* #39: @4 = (@4*@5) */
+  for (i=0, rr=w04; i<2; ++i) (*rr++) *= w05;
+  /* #40: @6 = (@6-@4) */
+  for (i=0, rr=w06, cs=w04; i<2; ++i) (*rr++) -= (*cs++);
+  /* #41: output[3][0] = @6 */
+  casadi_copy(w06, 2, res[3]);
   return 0;
 }
 
 /* gantry_pendulum_ideal_gains:(q[3],dq[3],Md[2x2],Kd[2x2],Cd[2x2])->(K[2x4],L[2x2],T[2x2],G[2]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+4, *w00=w+57, *w01=w+60, *w02=w+69, *w03=w+72, *w04=w+81, *w05=w+85, *w06=w+89, *w07=w+93, *w08=w+101, *w09=w+105, *w10=w+109;
+  casadi_real **res1=res+4, *w00=w+61, *w01=w+64, *w02=w+73, *w03=w+76, *w04=w+85, *w05=w+89, *w06=w+93, *w07=w+97, *w08=w+105, *w09=w+109, *w10=w+113;
   const casadi_real **arg1=arg+5;
   /* #0: @0 = input[0][0] */
   casadi_copy(arg[0], 3, w00);
@@ -10540,9 +10459,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_ideal_gains_sparsity_in(c
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
-    case 2: return casadi_s11;
-    case 3: return casadi_s11;
-    case 4: return casadi_s11;
+    case 2: return casadi_s6;
+    case 3: return casadi_s6;
+    case 4: return casadi_s6;
     default: return 0;
   }
 }
@@ -10550,9 +10469,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_ideal_gains_sparsity_in(c
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_ideal_gains_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s12;
-    case 1: return casadi_s11;
-    case 2: return casadi_s11;
+    case 0: return casadi_s7;
+    case 1: return casadi_s6;
+    case 2: return casadi_s6;
     case 3: return casadi_s2;
     default: return 0;
   }
@@ -10563,7 +10482,7 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_ideal_gains_work(casadi_int *sz_arg, ca
   if (sz_arg) *sz_arg = 14;
   if (sz_res) *sz_res = 9;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 111;
+  if (sz_w) *sz_w = 115;
   return 0;
 }
 
@@ -10572,7 +10491,7 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_ideal_gains_work_bytes(casadi_int *sz_a
   if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 9*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 111*sizeof(casadi_real);
+  if (sz_w) *sz_w = 115*sizeof(casadi_real);
   return 0;
 }
 
@@ -10580,7 +10499,7 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_ideal_gains_work_bytes(casadi_int *sz_a
 static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
     if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s14, casadi_c0, arg[0], casadi_s13, 16, iw, w);
+        casadi_interpn(res[0], 1, casadi_c1, casadi_s9, casadi_c0, arg[0], casadi_s8, 16, iw, w);
       }
   return 0;
 }
@@ -10685,7 +10604,7 @@ CASADI_SYMBOL_EXPORT const char* gantry_pendulum_reference_gains_name_out(casadi
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_reference_gains_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s15;
+    case 0: return casadi_s10;
     default: return 0;
   }
 }
@@ -10693,8 +10612,8 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_reference_gains_sparsity_
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_reference_gains_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s11;
-    case 1: return casadi_s11;
+    case 0: return casadi_s6;
+    case 1: return casadi_s6;
     case 2: return casadi_s2;
     default: return 0;
   }
@@ -10783,7 +10702,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_controller_init_sparsity_
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_controller_init_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s16;
+    case 0: return casadi_s11;
     default: return 0;
   }
 }
@@ -10810,7 +10729,7 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_controller_init_work_bytes(casadi_int *
 static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
     if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s14, casadi_c0, arg[0], casadi_s13, 16, iw, w);
+        casadi_interpn(res[0], 1, casadi_c1, casadi_s9, casadi_c0, arg[0], casadi_s8, 16, iw, w);
       }
   return 0;
 }
@@ -15984,9 +15903,9 @@ CASADI_SYMBOL_EXPORT const char* gantry_pendulum_controller_step_name_out(casadi
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_controller_step_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s16;
-    case 1: return casadi_s17;
-    case 2: return casadi_s15;
+    case 0: return casadi_s11;
+    case 1: return casadi_s12;
+    case 2: return casadi_s10;
     default: return 0;
   }
 }
@@ -15994,7 +15913,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_controller_step_sparsity_
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_controller_step_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s16;
+    case 0: return casadi_s11;
     case 1: return casadi_s2;
     default: return 0;
   }
@@ -16169,7 +16088,7 @@ CASADI_SYMBOL_EXPORT const char* gantry_pendulum_plant_step_name_out(casadi_int 
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_plant_step_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s17;
+    case 0: return casadi_s12;
     case 1: return casadi_s2;
     case 2: return casadi_s0;
     default: return 0;
@@ -16179,7 +16098,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_plant_step_sparsity_in(ca
 CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_plant_step_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s17;
+    case 0: return casadi_s12;
     default: return 0;
   }
 }

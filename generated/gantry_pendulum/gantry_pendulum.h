@@ -107,7 +107,7 @@ int gantry_pendulum_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_re
 #define gantry_pendulum_ideal_gains_SZ_ARG 14
 #define gantry_pendulum_ideal_gains_SZ_RES 9
 #define gantry_pendulum_ideal_gains_SZ_IW 0
-#define gantry_pendulum_ideal_gains_SZ_W 111
+#define gantry_pendulum_ideal_gains_SZ_W 115
 int gantry_pendulum_reference_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int gantry_pendulum_reference_gains_checkout(void);
 void gantry_pendulum_reference_gains_release(int mem);

@@ -104,10 +104,10 @@ const casadi_int* pendubot_ideal_gains_sparsity_in(casadi_int i);
 const casadi_int* pendubot_ideal_gains_sparsity_out(casadi_int i);
 int pendubot_ideal_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int pendubot_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define pendubot_ideal_gains_SZ_ARG 14
+#define pendubot_ideal_gains_SZ_ARG 13
 #define pendubot_ideal_gains_SZ_RES 9
 #define pendubot_ideal_gains_SZ_IW 0
-#define pendubot_ideal_gains_SZ_W 30
+#define pendubot_ideal_gains_SZ_W 28
 void pendubot_casadi_version(int* major, int* minor, int* patch);
 int pendubot_casadi_int_size(void);
 int pendubot_casadi_real_size(void);

@@ -93,7 +93,6 @@ extern "C" {
 #define casadi_ldl_solve CASADI_PREFIX(ldl_solve)
 #define casadi_ldl_trs CASADI_PREFIX(ldl_trs)
 #define casadi_low CASADI_PREFIX(low)
-#define casadi_mtimes CASADI_PREFIX(mtimes)
 #define casadi_mtimes_dense CASADI_PREFIX(mtimes_dense)
 #define casadi_norm_2 CASADI_PREFIX(norm_2)
 #define casadi_s0 CASADI_PREFIX(s0)
@@ -103,11 +102,6 @@ extern "C" {
 #define casadi_s12 CASADI_PREFIX(s12)
 #define casadi_s13 CASADI_PREFIX(s13)
 #define casadi_s14 CASADI_PREFIX(s14)
-#define casadi_s15 CASADI_PREFIX(s15)
-#define casadi_s16 CASADI_PREFIX(s16)
-#define casadi_s17 CASADI_PREFIX(s17)
-#define casadi_s18 CASADI_PREFIX(s18)
-#define casadi_s19 CASADI_PREFIX(s19)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -236,58 +230,6 @@ void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
       for (i=0; i<n; ++i) *y++ = *x++;
     } else {
       for (i=0; i<n; ++i) *y++ = (casadi_real)0.;
-    }
-  }
-}
-
-void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
-  (void)x; (void)n; (void)alpha;
-  casadi_int i;
-  if (x) {
-    for (i=0; i<n; ++i) *x++ = alpha;
-  }
-}
-
-void casadi_mtimes(const casadi_real* x, const casadi_int* sp_x, const casadi_real* y, const casadi_int* sp_y, casadi_real* z, const casadi_int* sp_z, casadi_real* w, casadi_int tr) {
-  (void)x; (void)sp_x; (void)y; (void)sp_y; (void)z; (void)sp_z; (void)w; (void)tr;
-  casadi_int ncol_x, ncol_y, ncol_z, cc;
-  const casadi_int *colind_x, *row_x, *colind_y, *row_y, *colind_z, *row_z;
-  ncol_x = sp_x[1];
-  colind_x = sp_x+2; row_x = sp_x + 2 + ncol_x+1;
-  ncol_y = sp_y[1];
-  colind_y = sp_y+2; row_y = sp_y + 2 + ncol_y+1;
-  ncol_z = sp_z[1];
-  colind_z = sp_z+2; row_z = sp_z + 2 + ncol_z+1;
-  if (tr) {
-    for (cc=0; cc<ncol_z; ++cc) {
-      casadi_int kk;
-      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
-        w[row_y[kk]] = y[kk];
-      }
-      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
-        casadi_int kk1;
-        casadi_int rr = row_z[kk];
-        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
-          z[kk] += x[kk1] * w[row_x[kk1]];
-        }
-      }
-    }
-  } else {
-    for (cc=0; cc<ncol_y; ++cc) {
-      casadi_int kk;
-      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
-        w[row_z[kk]] = z[kk];
-      }
-      for (kk=colind_y[cc]; kk<colind_y[cc+1]; ++kk) {
-        casadi_int kk1;
-        casadi_int rr = row_y[kk];
-        for (kk1=colind_x[rr]; kk1<colind_x[rr+1]; ++kk1) {
-          w[row_x[kk1]] += x[kk1]*y[kk];
-        }
-      }
-      for (kk=colind_z[cc]; kk<colind_z[cc+1]; ++kk) {
-        z[kk] = w[row_z[kk]];
-      }
     }
   }
 }
@@ -445,6 +387,14 @@ casadi_real casadi_norm_2(casadi_int n, const casadi_real* x) {
   return CASADI_REAL_FN(sqrt)(casadi_dot(n, x, x));
 }
 
+void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
+  (void)x; (void)n; (void)alpha;
+  casadi_int i;
+  if (x) {
+    for (i=0; i<n; ++i) *x++ = alpha;
+  }
+}
+
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void rail_arm_casadi_version(int* major, int* minor, int* patch) {
   (void)major; (void)minor; (void)patch;
@@ -465,30 +415,17 @@ static const casadi_int casadi_s4[9] =
   {3, 3, 0, 0, 1, 3, 0, 0,
   1};
 static const casadi_int casadi_s5[3] = {0, 1, 2};
-static const casadi_int casadi_s6[19] = 
-  {3, 4, 0, 3, 6, 9, 12, 0,
-  1, 2, 0, 1, 2, 0, 1, 2,
-  0, 1, 2};
-static const casadi_int casadi_s7[23] = 
-  {4, 4, 0, 4, 8, 12, 16, 0,
-  1, 2, 3, 0, 1, 2, 3, 0,
-  1, 2, 3, 0, 1, 2, 3};
-static const casadi_int casadi_s8[13] = 
-  {3, 4, 0, 1, 2, 3, 6, 0,
-  1, 2, 0, 1, 2};
-static const casadi_int casadi_s9[7] = {3, 1, 0, 3, 0, 1, 2};
-static const casadi_int casadi_s10[8] = {4, 1, 0, 4, 0, 1, 2, 3};
-static const casadi_int casadi_s11[3] = {3, 3, 1};
-static const casadi_int casadi_s12[3] = {3, 6, 1};
-static const casadi_int casadi_s13[3] = {3, 2, 1};
-static const casadi_int casadi_s14[1] = {1};
-static const casadi_int casadi_s15[2] = {0, 4401};
-static const casadi_int casadi_s16[3] = {1, 1, 1};
-static const casadi_int casadi_s17[3] = {8234, 1, 1};
-static const casadi_int casadi_s18[9] = 
+static const casadi_int casadi_s6[3] = {3, 3, 1};
+static const casadi_int casadi_s7[3] = {3, 6, 1};
+static const casadi_int casadi_s8[3] = {3, 2, 1};
+static const casadi_int casadi_s9[1] = {1};
+static const casadi_int casadi_s10[2] = {0, 4401};
+static const casadi_int casadi_s11[3] = {1, 1, 1};
+static const casadi_int casadi_s12[3] = {8234, 1, 1};
+static const casadi_int casadi_s13[9] = 
   {0, 1, 2, 3, 4, 6, 7, 9,
   10};
-static const casadi_int casadi_s19[3] = {8, 1, 1};
+static const casadi_int casadi_s14[3] = {8, 1, 1};
 
 static const casadi_real casadi_c0[132030] = 
   {3.1622776600000002e+01, 0., 0., 0., 3.1622776600000002e+01, 0., 0., 0.,
@@ -20703,11 +20640,11 @@ CASADI_SYMBOL_EXPORT int rail_arm_forward_dynamics_work_bytes(casadi_int *sz_arg
 static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i, j;
-  casadi_real *rr, *w00=w+3, *w02=w+12, *w03=w+21, *w04=w+30, *w05=w+33, w06, *w07=w+36, *w08=w+45, *w09=w+54, *w10=w+72, *w11=w+84;
-  casadi_real *w12=w+90;
-  const casadi_real *cr, *cs, *ct, *ss, *wr01, *wr04, *wr07, *wr08;
-  /* #0: @0 = zeros(3x3) */
-  casadi_clear(w00, 9);
+  casadi_real *rr, *w00=w+3, *w02=w+21, *w03=w+30, *w04=w+39, w05, *w06=w+42, *w07=w+45, *w08=w+48, *w09=w+57, *w10=w+75, *w11=w+87;
+  casadi_real *w12=w+99;
+  const casadi_real *cr, *cs, *ct, *ss, *wr01, *wr02, *wr03, *wr04, *wr08;
+  /* #0: @0 = zeros(3x6) */
+  casadi_clear(w00, 18);
   /* #1: @1 = input[0][0] */
   wr01 = arg[0] ? arg[0] : casadi_zeros;
   /* #2: @2 = @1[:12:4;:3] */
@@ -20716,107 +20653,96 @@ static int casadi_f5(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_clear(w03, 9);
   /* #4: @4 = @1[12:15] */
   wr04 = wr01+12;
-  /* #5: @5 = @1[3:15:4] */
-  for (rr=w05, cs=wr01+3; cs!=wr01+15; cs+=4) *rr++ = *cs;
-  /* #6: @3 = mac(@4,@5,@3) */
-  casadi_mtimes_dense(wr04, 3, 1, w05, 3, w03, 0);
-  /* #7: @6 = @1[15] */
-  w06 = wr01[15];
-  /* #8: @3 = (@3/@6) */
-  for (i=0, rr=w03; i<9; ++i) (*rr++) /= w06;
-  /* #9: @2 = (@2-@3) */
-  for (i=0, rr=w02, cs=w03; i<9; ++i) (*rr++) -= (*cs++);
-  /* #10: @3 = (-@2) */
-  for (i=0, rr=w03, cs=w02; i<9; ++i) *rr++ = (- *cs++ );
-  /* #11: @7 = input[4][0] */
-  wr07 = arg[4] ? arg[4] : casadi_zeros;
-  /* #12: @8 = input[5][0] */
-  wr08 = arg[5] ? arg[5] : casadi_zeros;
-  /* #13: @9 = horzcat(@7, @8) */
-  rr=w09;
-  for (i=0, cs=wr07; i<9; ++i) *rr++ = *cs++;
-  for (i=0, cs=wr08; i<9; ++i) *rr++ = *cs++;
-  /* #14: @7 = input[3][0] */
-  wr07 = arg[3] ? arg[3] : casadi_zeros;
-  /* #15: @9 = (@7\@9) */
-  rr = w09;
-  ss = wr07;
-  {
-    /* FIXME(@jaeandersson): Memory allocation can be avoided */
-    casadi_real lt[3], d[3], w[3];
-    casadi_ldl(casadi_s3, ss, casadi_s4, lt, d, casadi_s5, w);
-    casadi_ldl_solve(rr, 6, casadi_s4, lt, d, casadi_s5, w);
-  }
-  /* #16: @8 = @9[:9] */
-  for (rr=w08, cs=w09+0; cs!=w09+9; cs+=1) *rr++ = *cs;
-  /* #17: @0 = mac(@3,@8,@0) */
-  casadi_mtimes_dense(w03, 3, 3, w08, 3, w00, 0);
-  /* #18: output[0][0] = @0 */
-  casadi_copy(w00, 9, res[0]);
-  /* #19: @10 = zeros(3x4) */
-  casadi_clear(w10, 12);
-  /* #20: @5 = ones(3x3,3nz) */
-  casadi_fill(w05, 3, (casadi_real)1.);
-  /* #21: @4 = (@4/@6) */
-  for (i=0, rr=w04, cr=wr04; i<3; ++i) (*rr++)  = ((*cr++)/w06);
-  /* #22: @4 = (-@4) */
-  for (i=0, rr=w04, cs=w04; i<3; ++i) *rr++ = (- *cs++ );
-  /* #23: @11 = horzcat(@5, @4) */
-  rr=w11;
-  for (i=0, cs=w05; i<3; ++i) *rr++ = *cs++;
-  for (i=0, cs=w04; i<3; ++i) *rr++ = *cs++;
-  /* #24: @1 = input[1][0] */
-  wr01 = arg[1] ? arg[1] : casadi_zeros;
-  /* #25: @10 = mac(@11,@1,@10) */
-  casadi_mtimes(w11, casadi_s8, wr01, casadi_s7, w10, casadi_s6, w, 0);
-  /* #26: @0 = @10[:9] */
-  for (rr=w00, cs=w10+0; cs!=w10+9; cs+=1) *rr++ = *cs;
-  /* #27: @3 = zeros(3x3) */
-  casadi_clear(w03, 9);
-  /* #28: @8 = @9[9:18] */
-  for (rr=w08, cs=w09+9; cs!=w09+18; cs+=1) *rr++ = *cs;
-  /* #29: @3 = mac(@2,@8,@3) */
-  casadi_mtimes_dense(w02, 3, 3, w08, 3, w03, 0);
-  /* #30: @0 = (@0-@3) */
-  for (i=0, rr=w00, cs=w03; i<9; ++i) (*rr++) -= (*cs++);
-  /* #31: output[0][1] = @0 */
-  if (res[0]) casadi_copy(w00, 9, res[0]+9);
-  /* #32: @5 = zeros(3x1) */
-  casadi_clear(w05, 3);
-  /* #33: output[1][0] = @5 */
-  casadi_copy(w05, 3, res[1]);
-  /* #34: @5 = @10[9:12] */
-  for (rr=w05, cs=w10+9; cs!=w10+12; cs+=1) *rr++ = *cs;
-  /* #35: output[1][1] = @5 */
-  if (res[1]) casadi_copy(w05, 3, res[1]+3);
-  /* #36: @2 = (@7\@2) */
+  /* #5: @5 = @1[15] */
+  w05 = wr01[15];
+  /* #6: @4 = (@4/@5) */
+  for (i=0, rr=w04, cr=wr04; i<3; ++i) (*rr++)  = ((*cr++)/w05);
+  /* #7: @6 = (-@4) */
+  for (i=0, rr=w06, cs=w04; i<3; ++i) *rr++ = (- *cs++ );
+  /* #8: @7 = @1[3:15:4] */
+  for (rr=w07, cs=wr01+3; cs!=wr01+15; cs+=4) *rr++ = *cs;
+  /* #9: @3 = mac(@6,@7,@3) */
+  casadi_mtimes_dense(w06, 3, 1, w07, 3, w03, 0);
+  /* #10: @2 = (@2+@3) */
+  for (i=0, rr=w02, cs=w03; i<9; ++i) (*rr++) += (*cs++);
+  /* #11: @3 = input[3][0] */
+  wr03 = arg[3] ? arg[3] : casadi_zeros;
+  /* #12: @2 = (@3\@2) */
   rr = w02;
-  ss = wr07;
+  ss = wr03;
   {
     /* FIXME(@jaeandersson): Memory allocation can be avoided */
     casadi_real lt[3], d[3], w[3];
     casadi_ldl(casadi_s3, ss, casadi_s4, lt, d, casadi_s5, w);
     casadi_ldl_solve(rr, 3, casadi_s4, lt, d, casadi_s5, w);
   }
-  /* #37: @7 = @2' */
-  for (i=0, rr=w07, cs=w02; i<3; ++i) for (j=0; j<3; ++j) rr[i+j*3] = *cs++;
-  /* #38: output[2][0] = @7 */
-  casadi_copy(w07, 9, res[2]);
-  /* #39: @5 = zeros(3x1) */
-  casadi_clear(w05, 3);
-  /* #40: @12 = input[2][0] */
+  /* #13: @3 = @2' */
+  for (i=0, rr=w03, cs=w02; i<3; ++i) for (j=0; j<3; ++j) rr[i+j*3] = *cs++;
+  /* #14: @2 = input[4][0] */
+  wr02 = arg[4] ? arg[4] : casadi_zeros;
+  /* #15: @8 = input[5][0] */
+  wr08 = arg[5] ? arg[5] : casadi_zeros;
+  /* #16: @9 = horzcat(@2, @8) */
+  rr=w09;
+  for (i=0, cs=wr02; i<9; ++i) *rr++ = *cs++;
+  for (i=0, cs=wr08; i<9; ++i) *rr++ = *cs++;
+  /* #17: @0 = mac(@3,@9,@0) */
+  casadi_mtimes_dense(w03, 3, 3, w09, 6, w00, 0);
+  /* #18: @2 = @0[:9] */
+  for (rr=w02, cs=w00+0; cs!=w00+9; cs+=1) *rr++ = *cs;
+  /* #19: @2 = (-@2) */
+  for (i=0, rr=w02, cs=w02; i<9; ++i) *rr++ = (- *cs++ );
+  /* #20: output[0][0] = @2 */
+  casadi_copy(w02, 9, res[0]);
+  /* #21: @1 = input[1][0] */
+  wr01 = arg[1] ? arg[1] : casadi_zeros;
+  /* #22: @10 = @1[:16:4;:3] */
+  for (rr=w10, cs=wr01+0; cs!=wr01+16; cs+=4) for (ct=cs+0; ct!=cs+3; ct+=1) *rr++ = *ct;
+  /* #23: @11 = zeros(3x4) */
+  casadi_clear(w11, 12);
+  /* #24: @12 = @1[3:19:4] */
+  for (rr=w12, cs=wr01+3; cs!=wr01+19; cs+=4) *rr++ = *cs;
+  /* #25: @11 = mac(@6,@12,@11) */
+  casadi_mtimes_dense(w06, 3, 1, w12, 4, w11, 0);
+  /* #26: @10 = (@10+@11) */
+  for (i=0, rr=w10, cs=w11; i<12; ++i) (*rr++) += (*cs++);
+  /* #27: @2 = @10[:9] */
+  for (rr=w02, cs=w10+0; cs!=w10+9; cs+=1) *rr++ = *cs;
+  /* #28: @8 = @0[9:18] */
+  for (rr=w08, cs=w00+9; cs!=w00+18; cs+=1) *rr++ = *cs;
+  /* #29: @2 = (@2-@8) */
+  for (i=0, rr=w02, cs=w08; i<9; ++i) (*rr++) -= (*cs++);
+  /* #30: output[0][1] = @2 */
+  if (res[0]) casadi_copy(w02, 9, res[0]+9);
+  /* #31: @6 = zeros(3x1) */
+  casadi_clear(w06, 3);
+  /* #32: output[1][0] = @6 */
+  casadi_copy(w06, 3, res[1]);
+  /* #33: @6 = @10[9:12] */
+  for (rr=w06, cs=w10+9; cs!=w10+12; cs+=1) *rr++ = *cs;
+  /* #34: output[1][1] = @6 */
+  if (res[1]) casadi_copy(w06, 3, res[1]+3);
+  /* #35: output[2][0] = @3 */
+  casadi_copy(w03, 9, res[2]);
+  /* #36: @12 = input[2][0] */
   casadi_copy(arg[2], 4, w12);
-  /* #41: @5 = mac(@11,@12,@5) */
-  casadi_mtimes(w11, casadi_s8, w12, casadi_s10, w05, casadi_s9, w, 0);
-  /* #42: output[3][0] = @5 */
-  casadi_copy(w05, 3, res[3]);
+  /* #37: @6 = @12[:3] */
+  for (rr=w06, cs=w12+0; cs!=w12+3; cs+=1) *rr++ = *cs;
+  /* #38: @5 = @12[3] */
+  for (rr=(&w05), cs=w12+3; cs!=w12+4; cs+=1) *rr++ = *cs;
+  /* #39: @4 = (@4*@5) */
+  for (i=0, rr=w04; i<3; ++i) (*rr++) *= w05;
+  /* #40: @6 = (@6-@4) */
+  for (i=0, rr=w06, cs=w04; i<3; ++i) (*rr++) -= (*cs++);
+  /* #41: output[3][0] = @6 */
+  casadi_copy(w06, 3, res[3]);
   return 0;
 }
 
 /* rail_arm_ideal_gains:(q[4],dq[4],Md[3x3],Kd[3x3],Cd[3x3])->(K[3x6],L[3x2],T[3x3],G[3]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+4, *w00=w+111, *w01=w+115, *w02=w+131, *w03=w+135, *w07=w+151, *w08=w+169, *w09=w+175, *w10=w+184;
+  casadi_real **res1=res+4, *w00=w+120, *w01=w+124, *w02=w+140, *w03=w+144, *w07=w+160, *w08=w+178, *w09=w+184, *w10=w+193;
   const casadi_real **arg1=arg+5, *wr04, *wr05, *wr06;
   /* #0: @0 = input[0][0] */
   casadi_copy(arg[0], 4, w00);
@@ -20921,9 +20847,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_ideal_gains_sparsity_in(casadi_i
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s0;
-    case 2: return casadi_s11;
-    case 3: return casadi_s11;
-    case 4: return casadi_s11;
+    case 2: return casadi_s6;
+    case 3: return casadi_s6;
+    case 4: return casadi_s6;
     default: return 0;
   }
 }
@@ -20931,9 +20857,9 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_ideal_gains_sparsity_in(casadi_i
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_ideal_gains_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s12;
-    case 1: return casadi_s13;
-    case 2: return casadi_s11;
+    case 0: return casadi_s7;
+    case 1: return casadi_s8;
+    case 2: return casadi_s6;
     case 3: return casadi_s2;
     default: return 0;
   }
@@ -20944,7 +20870,7 @@ CASADI_SYMBOL_EXPORT int rail_arm_ideal_gains_work(casadi_int *sz_arg, casadi_in
   if (sz_arg) *sz_arg = 14;
   if (sz_res) *sz_res = 9;
   if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 187;
+  if (sz_w) *sz_w = 196;
   return 0;
 }
 
@@ -20953,7 +20879,7 @@ CASADI_SYMBOL_EXPORT int rail_arm_ideal_gains_work_bytes(casadi_int *sz_arg, cas
   if (sz_arg) *sz_arg = 14*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 9*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 187*sizeof(casadi_real);
+  if (sz_w) *sz_w = 196*sizeof(casadi_real);
   return 0;
 }
 
@@ -20961,7 +20887,7 @@ CASADI_SYMBOL_EXPORT int rail_arm_ideal_gains_work_bytes(casadi_int *sz_arg, cas
 static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
     if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s15, casadi_c0, arg[0], casadi_s14, 30, iw, w);
+        casadi_interpn(res[0], 1, casadi_c1, casadi_s10, casadi_c0, arg[0], casadi_s9, 30, iw, w);
       }
   return 0;
 }
@@ -21066,7 +20992,7 @@ CASADI_SYMBOL_EXPORT const char* rail_arm_reference_gains_name_out(casadi_int i)
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_reference_gains_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s16;
+    case 0: return casadi_s11;
     default: return 0;
   }
 }
@@ -21074,8 +21000,8 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_reference_gains_sparsity_in(casa
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_reference_gains_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s11;
-    case 1: return casadi_s11;
+    case 0: return casadi_s6;
+    case 1: return casadi_s6;
     case 2: return casadi_s2;
     default: return 0;
   }
@@ -21164,7 +21090,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_controller_init_sparsity_in(casa
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_controller_init_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s17;
+    case 0: return casadi_s12;
     default: return 0;
   }
 }
@@ -21191,7 +21117,7 @@ CASADI_SYMBOL_EXPORT int rail_arm_controller_init_work_bytes(casadi_int *sz_arg,
 static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
     if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s15, casadi_c0, arg[0], casadi_s14, 30, iw, w);
+        casadi_interpn(res[0], 1, casadi_c1, casadi_s10, casadi_c0, arg[0], casadi_s9, 30, iw, w);
       }
   return 0;
 }
@@ -22744,7 +22670,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
   for (i=0, cs=wr12; i<3; ++i) *rr++ = *cs++;
   for (i=0, cs=wr14; i<3; ++i) *rr++ = *cs++;
   /* #45: @9 = @25[0, 1, 2, 3, 4, 6, 7, 9, 10] */
-  for (cii=casadi_s18, rr=w09, cs=w25; cii!=casadi_s18+9; ++cii) *rr++ = cs[*cii];
+  for (cii=casadi_s13, rr=w09, cs=w25; cii!=casadi_s13+9; ++cii) *rr++ = cs[*cii];
   /* #46: @26 = rail_arm_basis_v(@9) */
   arg1[0]=w09;
   res1[0]=w26;
@@ -23577,9 +23503,9 @@ CASADI_SYMBOL_EXPORT const char* rail_arm_controller_step_name_out(casadi_int i)
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_controller_step_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s17;
-    case 1: return casadi_s19;
-    case 2: return casadi_s16;
+    case 0: return casadi_s12;
+    case 1: return casadi_s14;
+    case 2: return casadi_s11;
     default: return 0;
   }
 }
@@ -23587,7 +23513,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_controller_step_sparsity_in(casa
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_controller_step_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s17;
+    case 0: return casadi_s12;
     case 1: return casadi_s2;
     default: return 0;
   }
@@ -24049,7 +23975,7 @@ CASADI_SYMBOL_EXPORT const char* rail_arm_plant_step_name_out(casadi_int i) {
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_plant_step_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s19;
+    case 0: return casadi_s14;
     case 1: return casadi_s2;
     case 2: return casadi_s0;
     default: return 0;
@@ -24059,7 +23985,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_plant_step_sparsity_in(casadi_in
 CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_plant_step_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s19;
+    case 0: return casadi_s14;
     default: return 0;
   }
 }

@@ -107,7 +107,7 @@ int rail_arm_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define rail_arm_ideal_gains_SZ_ARG 14
 #define rail_arm_ideal_gains_SZ_RES 9
 #define rail_arm_ideal_gains_SZ_IW 0
-#define rail_arm_ideal_gains_SZ_W 187
+#define rail_arm_ideal_gains_SZ_W 196
 int rail_arm_reference_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rail_arm_reference_gains_checkout(void);
 void rail_arm_reference_gains_release(int mem);

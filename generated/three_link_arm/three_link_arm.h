@@ -107,7 +107,7 @@ int three_link_arm_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res
 #define three_link_arm_ideal_gains_SZ_ARG 14
 #define three_link_arm_ideal_gains_SZ_RES 9
 #define three_link_arm_ideal_gains_SZ_IW 0
-#define three_link_arm_ideal_gains_SZ_W 111
+#define three_link_arm_ideal_gains_SZ_W 115
 void three_link_arm_casadi_version(int* major, int* minor, int* patch);
 int three_link_arm_casadi_int_size(void);
 int three_link_arm_casadi_real_size(void);
