@@ -35,7 +35,7 @@ SYMPY_SCRIPT = textwrap.dedent("""
     from sympy.physics.mechanics import (LagrangesMethod, Lagrangian, Point, ReferenceFrame,
                                          RigidBody, dynamicsymbols, inertia)
     n = int(sys.argv[1])
-    start = time.perf_counter()
+    start = time.process_time()
     q = dynamicsymbols(f"q0:{{n}}")
     N = ReferenceFrame("N")
     origin = Point("O")
@@ -56,7 +56,7 @@ SYMPY_SCRIPT = textwrap.dedent("""
     method = LagrangesMethod(Lagrangian(N, *bodies), q)
     method.form_lagranges_equations()
     M, forcing = method.mass_matrix, method.forcing
-    print(time.perf_counter() - start)
+    print(time.process_time() - start)
 """).format(mass=MASS_KG, length=LENGTH_M)
 
 

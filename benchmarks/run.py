@@ -120,8 +120,8 @@ def chain_functions(robot, d):
 
 
 def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
-    rows = ["| n | robot → M, C, g | + partition | + code generation | + compile (gcc -O2) | "
-            "sympy LagrangesMethod | sympy / (M, C, g + partition) |",
+    rows = ["| n | robot → M, C, g (CPU) | + partition (CPU) | + code generation | "
+            "+ compile (gcc -O2) | sympy LagrangesMethod (CPU) | sympy / (M, C, g + partition) |",
             "|---|---|---|---|---|---|---|"]
     result = {}
     for n in s.chains:
@@ -131,12 +131,14 @@ def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
         folder.mkdir(parents=True, exist_ok=True)
         derive(robot)  # warm-up: the per-joint-type link function is built once per process
         for _ in range(s.repeats):  # the symbolic stages in a loop of their own
-            start = time.perf_counter()
+            # CPU time, as the sympy peer measures itself: single-threaded work, and a shared
+            # machine's slow spells (other tenants) count less than on the wall clock
+            start = time.process_time()
             d = derive(robot)
-            t_derive.append(time.perf_counter() - start)
-            start = time.perf_counter()
+            t_derive.append(time.process_time() - start)
+            start = time.process_time()
             partition(d)
-            t_part.append(time.perf_counter() - start)
+            t_part.append(time.process_time() - start)
         for _ in range(s.repeats):
             start = time.perf_counter()
             tau = ca.SX.sym("tau", n)
@@ -422,7 +424,7 @@ def code_size(s: Settings, work: Path) -> tuple[list[str], dict]:
                                                      [d.q, d.dq, tau], [ddq]),), "")
         (out / f"{name}_fd.c").write_text(alone)
         full, fd = [], []
-        for _ in range(s.repeats):  # interleaved, so that a slow spell hits both alike
+        for _ in range(s.repeats + 4):  # interleaved, so that a slow spell hits both alike
             full.append(compile_seconds(out / f"{name}.c"))
             fd.append(compile_seconds(out / f"{name}_fd.c"))
         size = len(folder.files[f"{name}.c"])

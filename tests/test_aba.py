@@ -202,3 +202,16 @@ def test_recursive_c_compiles_and_equals_the_closed_forms(tmp_path):
         worst = max(worst, *(relative_error(np.array(a), np.array(b)) for a, b in pairs))
     print(f"\nchain8 recursive C vs closed forms: {worst:.1e}")
     assert worst <= 1e-10
+
+
+@pytest.mark.parametrize("codegen, message", [
+    (dict(model="fast"), r"codegen.model: 'fast'; expected one of auto, closed_form, recursive"),
+    (dict(models="auto"), r"codegen: unknown option\(s\) 'models'"),
+    ("recursive", r"codegen: 'recursive' is not a mapping"),
+])
+def test_codegen_option_is_validated(codegen, message):
+    from pjnn_sym import make_design
+    from pjnn_sym.errors import ValidationError
+
+    with pytest.raises(ValidationError, match=message):
+        make_design("chain3", planar_chain(3), codegen=codegen)
