@@ -1,5 +1,8 @@
-"""Forward dynamics by the articulated-body algorithm (Featherstone, *Rigid Body Dynamics
-Algorithms*, 2008, Table 7.1), symbolically in CasADi SX.
+"""Recursive (spatial-vector) dynamics in CasADi SX: forward dynamics by the articulated-body
+algorithm (Featherstone, *Rigid Body Dynamics Algorithms*, 2008, Table 7.1), and an
+inverse-dynamics kernel (Table 5.1, polarised in the velocity) from which the generated
+``mass_matrix``, ``coriolis`` and ``gravity`` of long chains are computed column by column
+(:func:`inverse_dynamics_kernel`, :func:`model_functions`).
 
 The same robot as :mod:`pjnn_sym.dynamics` (frame conventions of :mod:`pjnn_sym.robot`): for
 link ``i`` with parent frame ``λ``, the joint frame is placed by ``origin_xyz`` and the rotation
