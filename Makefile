@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test generate bench bench-quick clean
+.PHONY: demo test generate bench bench-quick bench-profile clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -40,6 +40,10 @@ bench: $(BENCH_STAMP)
 
 bench-quick: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/run.py --quick --out build/RESULTS_quick.md
+
+# where the n = 8 design's compile time goes, in gcc instructions (needs valgrind; ~2 minutes)
+bench-profile: $(STAMP)
+	$(BIN)/python benchmarks/compile_profile.py
 
 generate: $(STAMP)
 	for d in designs/*.py; do $(BIN)/python $$d --quiet || exit 1; done

@@ -30,11 +30,13 @@ def planar_chain(n: int) -> Robot:
 
 
 SYMPY_SCRIPT = textwrap.dedent("""
-    import sys, time
+    import gc, sys, time
     import sympy as sp
     from sympy.physics.mechanics import (LagrangesMethod, Lagrangian, Point, ReferenceFrame,
                                          RigidBody, dynamicsymbols, inertia)
     n = int(sys.argv[1])
+    gc.collect()
+    gc.disable()  # as the pjnn_sym side is timed (and timeit)
     start = time.process_time()
     q = dynamicsymbols(f"q0:{{n}}")
     N = ReferenceFrame("N")

@@ -12,6 +12,7 @@ issue 7 are printed with PASS/FAIL beside the measured ratio.
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import platform
@@ -120,8 +121,8 @@ def chain_functions(robot, d):
 
 
 def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
-    rows = ["| n | robot → M, C, g (CPU) | + partition (CPU) | + code generation | "
-            "+ compile (gcc -O2) | sympy LagrangesMethod (CPU) | sympy / (M, C, g + partition) |",
+    rows = ["| n | robot → M, C, g | + partition | + code generation | + compile (gcc -O2) | "
+            "sympy LagrangesMethod | sympy / (M, C, g + partition) |",
             "|---|---|---|---|---|---|---|"]
     result = {}
     for n in s.chains:
@@ -132,27 +133,28 @@ def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
         derive(robot)  # warm-up: the per-joint-type link function is built once per process
         for _ in range(s.repeats):  # the symbolic stages in a loop of their own
             # CPU time, as the sympy peer measures itself: single-threaded work, and a shared
-            # machine's slow spells (other tenants) count less than on the wall clock
+            # machine's slow spells (other tenants) count less than on the wall clock; the
+            # garbage collector off while timing, as timeit does (and the sympy script)
+            gc.collect()
+            gc.disable()
             start = time.process_time()
             d = derive(robot)
             t_derive.append(time.process_time() - start)
             start = time.process_time()
             partition(d)
             t_part.append(time.process_time() - start)
+            gc.enable()
         for _ in range(s.repeats):
-            start = time.perf_counter()
+            start = time.process_time()
             tau = ca.SX.sym("tau", n)
             ddq, _ = forward_dynamics(d, d.q, d.dq, tau)
             model, _ = model_functions(d, f"c{n}")  # as codegen.py
             fns = (*model.values(),
                    ca.Function(f"c{n}_forward_dynamics", [d.q, d.dq, tau], [ca.cse(ddq)]))
             source, _ = emit_c(f"c{n}", fns, "")
-            t_code.append(time.perf_counter() - start)
+            t_code.append(time.process_time() - start)
             (folder / f"c{n}.c").write_text(source)
-            start = time.perf_counter()
-            subprocess.run(["gcc", "-std=c99", "-O2", "-c", str(folder / f"c{n}.c"), "-o",
-                            str(folder / f"c{n}.o")], check=True)
-            t_comp.append(time.perf_counter() - start)
+            t_comp.append(compile_seconds(folder / f"c{n}.c"))
         sympy = sympy_lagrange_seconds(n, s.sympy_timeout)
         ours = np.median(t_derive) + np.median(t_part)
         ratio = "—" if sympy is None else f"{sympy / ours:.0f}×"
@@ -395,14 +397,22 @@ def compile_seconds(path: Path) -> float:
     process = subprocess.Popen(["gcc", "-std=c99", "-O2", "-c", str(path), "-o",
                                 str(path.with_suffix(".o"))])
     _, status, usage = os.wait4(process.pid, 0)
-    if status != 0:
+    process.returncode = os.waitstatus_to_exitcode(status)  # reaped here, not by Popen
+    if process.returncode != 0:
         raise RuntimeError(f"gcc failed on {path}")
     return usage.ru_utime + usage.ru_stime
 
 
 def code_size(s: Settings, work: Path) -> tuple[list[str], dict]:
+    """C size and compile time of every generated function against the forward dynamics alone.
+
+    The two files are compiled in turn, ``repeats + 4`` times each. The compiler's work is
+    deterministic, so the least disturbed run, the minimum, is its estimate; the ratio of
+    minima decides the target, the ratio of medians is shown beside it. Identical sources
+    (the chain's forward dynamics alone, in two rows) are compiled once."""
     rows = ["| design | model functions | C size | compile, every function (gcc -O2, CPU) | "
-            "forward_dynamics alone | ratio |", "|---|---|---|---|---|---|"]
+            "forward_dynamics alone | ratio of minima | ratio of medians |",
+            "|---|---|---|---|---|---|---|"]
     result = {}
     designs = [(f"chain{n}", make_design(f"chain{n}", planar_chain(n))) for n in s.chains]
     # the 8-link chain once more with the closed forms, to show what the recursion saves
@@ -410,6 +420,7 @@ def code_size(s: Settings, work: Path) -> tuple[list[str], dict]:
                                                      codegen={"model": "closed_form"}))]
     designs += [(name, load_design(HERE.parent / "designs" / f"{name}.py"))
                 for name in ("cart_pendulum", "rail_arm")]
+    measured: dict[bytes, list[float]] = {}
     for label, design in designs:
         b = build(design)
         folder = generate(b)
@@ -423,15 +434,18 @@ def code_size(s: Settings, work: Path) -> tuple[list[str], dict]:
         alone, _ = emit_c(f"{name}_fd", (ca.Function(f"{name}_forward_dynamics",
                                                      [d.q, d.dq, tau], [ddq]),), "")
         (out / f"{name}_fd.c").write_text(alone)
-        full, fd = [], []
+        full = []
+        fd = measured.setdefault(alone.encode(), [])
+        again = not fd
         for _ in range(s.repeats + 4):  # interleaved, so that a slow spell hits both alike
             full.append(compile_seconds(out / f"{name}.c"))
-            fd.append(compile_seconds(out / f"{name}_fd.c"))
+            if again:
+                fd.append(compile_seconds(out / f"{name}_fd.c"))
         size = len(folder.files[f"{name}.c"])
         method = json.loads(folder.files["manifest.json"])["codegen"]["model_functions"]
-        ratio = float(np.median(full) / np.median(fd))
+        ratio = float(np.min(full) / np.min(fd))
         rows.append(f"| {label} | {method} | {size / 1024:.0f} KiB | {fmt(full, 's')} | "
-                    f"{fmt(fd, 's')} | {ratio:.1f}× |")
+                    f"{fmt(fd, 's')} | {ratio:.1f}× | {np.median(full) / np.median(fd):.1f}× |")
         result[label] = ratio
     return rows, result
 
@@ -491,7 +505,10 @@ def main(argv=None) -> int:
     lines = ["# pjnn_sym benchmarks", "",
              f"Written by `python benchmarks/run.py{' --quick' if args.quick else ''}` "
              f"({elapsed:.0f} s, {time.strftime('%Y-%m-%d')}). Medians of {s.repeats} runs with "
-             "their range (min–max); ratios of medians from this one run.", "", "## Machine", ""]
+             "their range (min–max); ratios of medians from this one run, except the compile "
+             f"ratio ({s.repeats + 4} runs, ratio of minima: the compiler's work is "
+             "deterministic). The symbolic stages, sympy and the compiler in CPU time, the "
+             "generated code in wall time.", "", "## Machine", ""]
     lines += machine()
     lines += ["", "## Targets of issue 7", ""]
     lines += [f"- {verdict(ok)}: {text}" for text, ok in targets]

@@ -169,11 +169,12 @@ def inverse_dynamics_kernel(robot: Robot, name: str = "rnea") -> ca.Function:
         C(q, q̇) e_j = B(q; q̇, e_j),   M(q) e_j = kernel(q, 0, 0, e_j, 0),
         g(q) = kernel(q, 0, 0, 0, 1),
 
-    from the recursion (``a_0 = -γ [0; g]``)
+    from the recursion over the links, with the spatial velocities ``νᵘ_i``, ``νʷ_i`` of the joint
+    rates ``u``, ``w``, the spatial acceleration ``α_i`` (``α_0 = -γ [0; g]``) and force ``f_i``:
 
-        v_i = X_i v_λ + S_i u_i,   w_i = X_i w_λ + S_i w_i,
-        a_i = X_i a_λ + S_i a_i + ½ (v_i ×ₘ S_i w_i + w_i ×ₘ S_i u_i),
-        f_i = I_i a_i + ½ (v_i ×* I_i w_i + w_i ×* I_i v_i),
+        νᵘ_i = X_i νᵘ_λ + S_i u_i,   νʷ_i = X_i νʷ_λ + S_i w_i,
+        α_i = X_i α_λ + S_i a_i + ½ (νᵘ_i ×ₘ S_i w_i + νʷ_i ×ₘ S_i u_i),
+        f_i = I_i α_i + ½ (νᵘ_i ×* I_i νʷ_i + νʷ_i ×* I_i νᵘ_i),
         τ_i = S_iᵀ f_i,   f_λ += X_iᵀ f_i   (from the tip).
 
     With ``u = w = q̇`` it is the plain RNEA ``M q̈ + C q̇ + γ g``.
@@ -202,16 +203,19 @@ def inverse_dynamics_kernel(robot: Robot, name: str = "rnea") -> ca.Function:
                        ["q", "u", "w", "a", "gamma"], ["tau"])
 
 
-def recursive_model(robot: Robot, name: str) -> dict[str, ca.Function]:
+def recursive_model(robot: Robot, name: str, kernel: ca.Function | None = None
+                    ) -> dict[str, ca.Function]:
     """``M(q)``, ``C(q, q̇)`` and ``g(q)`` as MX Functions ``<name>_mass_matrix``,
     ``<name>_coriolis``, ``<name>_gravity`` that all call one :func:`inverse_dynamics_kernel`,
     column by column in a loop for ``M`` and ``C``.
 
     The C holds the kernel once (``O(n)`` operations) instead of the three closed forms
-    (``O(n²)`` to ``O(n³)``), at ``n`` kernel calls per matrix when run.
+    (``O(n²)`` to ``O(n³)``), at ``n`` kernel calls per matrix when run. ``kernel`` is
+    :func:`inverse_dynamics_kernel` of ``robot`` if already built.
     """
     n = robot.n
-    kernel = inverse_dynamics_kernel(robot, f"{name}_rnea")
+    if kernel is None:
+        kernel = inverse_dynamics_kernel(robot, f"{name}_rnea")
     # q, u and γ are the same for every column; w and a are the column's directions
     columns = kernel.map(f"{name}_rnea_columns", "serial", n, [0, 1, 4], [])
     q, dq = ca.MX.sym("q", n), ca.MX.sym("dq", n)
@@ -226,7 +230,8 @@ def recursive_model(robot: Robot, name: str) -> dict[str, ca.Function]:
 
 
 MODEL_METHODS = {"closed_form": "closed form from the Lagrangian",
-                 "recursive": "recursive Newton-Euler kernel, one call per column"}
+                 "recursive": "recursive Newton-Euler kernel"}
+MODEL_CODE = ("auto", *MODEL_METHODS)
 
 
 def closed_form_model(dynamics, name: str) -> dict[str, ca.Function]:
@@ -248,24 +253,25 @@ def model_functions(dynamics, name: str, method: str = "auto"
 
     ``"closed_form"`` generates the Lagrangian's ``M``, ``C``, ``g`` as straight-line code
     (fewest operations when run); ``"recursive"`` generates the one
-    :func:`inverse_dynamics_kernel` they all call (:func:`recursive_model`: the least code, so
-    the least compile time and flash, at ``n`` kernel calls per matrix). ``"auto"`` takes the
-    recursion when its kernel has at most half the operations of the three closed forms
-    together: a planar 8-link chain (646 against 3446), not the shipped designs (the rail arm:
-    277 against 370). These functions are for inspection and verification; the real-time
-    functions (``forward_dynamics``, ``controller_step``, ``plant_step``) do not call them.
+    :func:`inverse_dynamics_kernel` they all call (:func:`recursive_model`: ``O(n)`` code, so
+    for long chains less C, compile time and flash, at ``n`` kernel calls per matrix; for small
+    robots its C is larger). ``"auto"`` takes the recursion when its kernel has at most half the
+    SX instructions of the three closed forms together: planar chains from 5 links (8 links:
+    646 against 3446), not the shipped designs (the rail arm: 277 against 370). These functions
+    are for inspection and verification; the real-time functions (``forward_dynamics``,
+    ``controller_step``, ``plant_step``) do not call them.
     """
-    if method not in ("auto", *MODEL_METHODS):
-        raise ValueError(f"method {method!r}: expected 'auto' or one of {sorted(MODEL_METHODS)}")
-    closed = closed_form_model(dynamics, name)
+    if method not in MODEL_CODE:
+        raise ValueError(f"method {method!r}: expected one of {MODEL_CODE}")
     if method == "closed_form":
-        return closed, method
-    recursive = recursive_model(dynamics.robot, name)
+        return closed_form_model(dynamics, name), method
+    kernel = inverse_dynamics_kernel(dynamics.robot, f"{name}_rnea")
     if method == "auto":
-        kernel = inverse_dynamics_kernel(dynamics.robot).n_instructions()
+        closed = closed_form_model(dynamics, name)
         total = sum(fn.n_instructions() for fn in closed.values())
-        method = "recursive" if 2 * kernel <= total else "closed_form"
-    return (recursive if method == "recursive" else closed), method
+        if 2 * kernel.n_instructions() > total:
+            return closed, "closed_form"
+    return recursive_model(dynamics.robot, name, kernel), "recursive"
 
 
 def model_mismatch(dynamics, functions: dict[str, ca.Function], samples: int = 32,

@@ -47,6 +47,7 @@ class FunctionSpec:
     outputs: tuple[tuple[str, ca.SX], ...]
     doc: str
     function: ca.Function | None = None
+    method: str = ""
 
 
 def reference_gains_function(name: str, b: Build) -> ca.Function:
@@ -76,14 +77,17 @@ def function_specs(b: Build) -> tuple[FunctionSpec, ...]:
     d = b.dynamics
     ddq, method = forward_dynamics(d, d.q, d.dq, ca.vertcat(d.tau_a, 0))
     model, model_method = model_functions(d, b.design.name, b.design.codegen.model)
-    how = f" ({MODEL_METHODS[model_method]})"
+    how = f" ({MODEL_METHODS[model_method]}"
+    columns = ", one call per column)" if model_method == "recursive" else ")"
     return (
         FunctionSpec("mass_matrix", (("q", d.q),), (("M", d.M),),
-                     "M(q), the mass matrix of (5), n x n" + how, model["mass_matrix"]),
+                     "M(q), the mass matrix of (5), n x n" + how + columns, model["mass_matrix"],
+                     model_method),
         FunctionSpec("coriolis", (("q", d.q), ("dq", d.dq)), (("C", d.C),),
-                     "C(q, dq), Christoffel form, n x n" + how, model["coriolis"]),
-        FunctionSpec("gravity", (("q", d.q),), (("g", d.g),), "g(q) of (5), n" + how,
-                     model["gravity"]),
+                     "C(q, dq), Christoffel form, n x n" + how + columns, model["coriolis"],
+                     model_method),
+        FunctionSpec("gravity", (("q", d.q),), (("g", d.g),), "g(q) of (5), n" + how + ")",
+                     model["gravity"], model_method),
         FunctionSpec("forward_dynamics", (("q", d.q), ("dq", d.dq), ("tau_a", d.tau_a)),
                      (("ddq", ddq),), f"noise-free ddq of (5) by the {METHODS[method]}"),
         FunctionSpec("ideal_gains", (("q", d.q), ("dq", d.dq), ("Md", b.gains.M_d),
@@ -203,8 +207,8 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
         "functions": {fn.name(): dict(doc=docs.get(fn.name(), ""), **_signature(fn))
                       for fn in functions},
         "codegen": {"model": design.codegen.model,
-                    "model_functions": "recursive" if functions[0].is_a("MXFunction")
-                    else "closed_form"},
+                    "model_functions": next(spec.method for spec in specs
+                                            if spec.name == "mass_matrix")},
     }
     if b.lqr is not None:
         w = b.lqr.weights

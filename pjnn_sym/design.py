@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import validate
+from .aba import MODEL_CODE
 from .errors import ValidationError
 from .controller import ControllerConfig, make_controller_config
 from .lqr import LqrWeights, make_weights, time_grid
@@ -24,7 +25,6 @@ from .robot import Robot
 LQR_OPTIONS = ("Q", "M_d", "t0", "tf", "step", "Qf")
 PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0", "posture")
 CODEGEN_OPTIONS = ("model",)
-MODEL_CODE = ("auto", "closed_form", "recursive")
 
 
 @dataclass(frozen=True)
@@ -33,16 +33,17 @@ class CodegenConfig:
 
     ``model`` is the form of ``mass_matrix``, ``coriolis`` and ``gravity``
     (:func:`pjnn_sym.aba.model_functions`): ``"closed_form"`` (fewest operations when run),
-    ``"recursive"`` (one inverse-dynamics kernel: the least code and compile time) or
-    ``"auto"`` (the recursion when it at least halves the operations in the C).
+    ``"recursive"`` (one inverse-dynamics kernel: ``O(n)`` code, less C and compile time for
+    long chains) or ``"auto"`` (the recursion when it at least halves the code).
     """
 
     model: str = "auto"
 
     def __post_init__(self) -> None:
-        if self.model not in MODEL_CODE:
-            raise ValidationError("codegen.model", f"{self.model!r}",
-                                  f"one of {', '.join(MODEL_CODE)}")
+        if not isinstance(self.model, str):
+            raise ValidationError("codegen.model", f"{self.model!r} is not a string",
+                                  "one of " + ", ".join(repr(c) for c in MODEL_CODE))
+        validate.check_choice("codegen.model", self.model, MODEL_CODE)
 
 
 @dataclass(frozen=True, eq=False)

@@ -13,7 +13,7 @@ import pytest
 from conftest import DESIGNS, ROOT, relative_error
 from pjnn_sym import Robot
 from pjnn_sym.aba import (articulated_body, forward_dynamics, inverse_dynamics_kernel,
-                          model_functions, recursive_model)
+                          model_functions, model_mismatch, recursive_model)
 from pjnn_sym.dynamics import derive
 from pjnn_sym.urdf import robot_from_urdf
 
@@ -205,7 +205,9 @@ def test_recursive_c_compiles_and_equals_the_closed_forms(tmp_path):
 
 
 @pytest.mark.parametrize("codegen, message", [
-    (dict(model="fast"), r"codegen.model: 'fast'; expected one of auto, closed_form, recursive"),
+    (dict(model="fast"), r"codegen.model: 'fast' is not a known option; expected one of 'auto', "
+                         r"'closed_form', 'recursive'"),
+    (dict(model=1), r"codegen.model: 1 is not a string"),
     (dict(models="auto"), r"codegen: unknown option\(s\) 'models'"),
     ("recursive", r"codegen: 'recursive' is not a mapping"),
 ])
@@ -215,3 +217,36 @@ def test_codegen_option_is_validated(codegen, message):
 
     with pytest.raises(ValidationError, match=message):
         make_design("chain3", planar_chain(3), codegen=codegen)
+
+
+def test_model_mismatch_finds_a_wrong_model(designs):
+    """The report's check of the recursive model: ~0 for the kernel, large for a model of
+    another robot (the cart with 10 % more pole mass) or one matrix off by 1e-6."""
+    from dataclasses import replace
+
+    robot = designs["cart_pendulum"].robot
+    d = derive(robot, samples=2)
+    right = recursive_model(robot, "r")
+    assert model_mismatch(d, right) <= 1e-12
+    heavier = replace(robot, links=(robot.links[0],
+                                    replace(robot.links[1], mass=robot.links[1].mass * 1.1)))
+    assert model_mismatch(d, recursive_model(heavier, "r")) >= 1e-3
+    q, dq = ca.MX.sym("q", 2), ca.MX.sym("dq", 2)
+    nudged = dict(right, coriolis=ca.Function("c", [q, dq], [right["coriolis"](q, dq) * (1 + 1e-6)]))
+    assert 1e-7 <= model_mismatch(d, nudged) <= 1e-5
+
+
+def test_manifest_records_the_model_form():
+    from pjnn_sym import make_design
+    from pjnn_sym.codegen import generate
+    from pjnn_sym.pipeline import build
+    import json
+
+    for n, model, expected in ((8, "auto", "recursive"), (3, "auto", "closed_form"),
+                               (3, "recursive", "recursive"), (8, "closed_form", "closed_form")):
+        folder = generate(build(make_design(f"chain{n}", planar_chain(n),
+                                            codegen={"model": model})))
+        manifest = json.loads(folder.files["manifest.json"])
+        assert manifest["codegen"] == {"model": model, "model_functions": expected}, (n, model)
+        doc = manifest["functions"][f"chain{n}_coriolis"]["doc"]
+        assert ("Newton-Euler" in doc) == (expected == "recursive"), doc
