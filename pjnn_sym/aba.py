@@ -32,6 +32,7 @@ import numpy as np
 
 from .dynamics import _constant, axis_angle_rotation, rpy_matrix
 from .robot import Robot
+from .sampling import sample_states
 
 
 def _skew(v) -> ca.SX:
@@ -279,8 +280,6 @@ def model_mismatch(dynamics, functions: dict[str, ca.Function], samples: int = 3
     """Worst relative difference of ``functions`` (as from :func:`model_functions`) from the
     Lagrangian ``M``, ``C``, ``g`` of ``dynamics`` at seeded states (each matrix relative to
     its largest entry over the states)."""
-    from .sampling import sample_states
-
     d = dynamics
     closed = ca.Function("closed", [d.q, d.dq], [d.M, d.C, d.g])
     qs, dqs = sample_states(d.robot, samples, seed)

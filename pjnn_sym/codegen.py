@@ -24,7 +24,7 @@ import casadi as ca
 import numpy as np
 
 from . import __version__, deploy, mcu
-from .aba import METHODS, MODEL_METHODS, forward_dynamics, model_functions
+from .aba import METHODS, MODEL_METHODS, forward_dynamics
 from .single import single_precision
 from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
 from .controller import reference_table
@@ -76,7 +76,7 @@ def function_specs(b: Build) -> tuple[FunctionSpec, ...]:
     """The functions of DESIGN.md's table that this stage of the pipeline provides."""
     d = b.dynamics
     ddq, method = forward_dynamics(d, d.q, d.dq, ca.vertcat(d.tau_a, 0))
-    model, model_method = model_functions(d, b.design.name, b.design.codegen.model)
+    model, model_method = b.model, b.model_method
     how = f" ({MODEL_METHODS[model_method]}"
     columns = ", one call per column)" if model_method == "recursive" else ")"
     return (

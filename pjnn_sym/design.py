@@ -40,9 +40,6 @@ class CodegenConfig:
     model: str = "auto"
 
     def __post_init__(self) -> None:
-        if not isinstance(self.model, str):
-            raise ValidationError("codegen.model", f"{self.model!r} is not a string",
-                                  "one of " + ", ".join(repr(c) for c in MODEL_CODE))
         validate.check_choice("codegen.model", self.model, MODEL_CODE)
 
 

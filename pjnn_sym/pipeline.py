@@ -7,12 +7,13 @@ written if a check fails; ``codegen.generate`` then turns the result into the ge
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
 from scipy.interpolate import CubicSpline
 
+from .aba import model_functions, model_mismatch
 from .controller import Controller, design_controller
 from .design import Design, Reference
 from .dynamics import Dynamics, PropertyReport, check_properties, derive, require_properties
@@ -24,11 +25,17 @@ from .sde import plant_step
 from .plan import IdealGenerator, Plan, ideal_generator, nominal_plan
 
 MATCHING_TOLERANCE = 1e-9
+MODEL_TOLERANCE = 1e-10  # recursive M, C, g against the closed forms, relative
 
 
 @dataclass(frozen=True, eq=False)
 class Build:
-    """Every stage's result for one design, with the verification reports."""
+    """Every stage's result for one design, with the verification reports.
+
+    ``model`` holds the Functions generated as ``mass_matrix``, ``coriolis``, ``gravity`` in the
+    form ``model_method`` (:func:`pjnn_sym.aba.model_functions`); for the recursive form
+    ``model_error`` is its worst relative difference from the closed forms.
+    """
 
     design: Design
     dynamics: Dynamics
@@ -42,6 +49,9 @@ class Build:
     lqr: FiniteHorizonLqr | None = None
     controller: Controller | None = None
     plant_step: ca.Function | None = None
+    model: dict = field(default_factory=dict)
+    model_method: str = "closed_form"
+    model_error: float = 0.0
 
 
 def build(design: Design) -> Build:
@@ -67,11 +77,17 @@ def build(design: Design) -> Build:
     if not matching <= MATCHING_TOLERANCE:
         raise VerificationError(f"design {design.name!r}: the ideal gains (26)-(27) do not "
                                 f"reproduce the reference model (13) (residual {matching:.3g})")
+    model, model_method = model_functions(dynamics, design.name, design.codegen.model)
+    model_error = model_mismatch(dynamics, model) if model_method == "recursive" else 0.0
+    if not model_error <= MODEL_TOLERANCE:
+        raise VerificationError(f"design {design.name!r}: the recursive M, C, g differ from the "
+                                f"closed forms by {model_error:.3g} (relative)")
+    models = dict(model=model, model_method=model_method, model_error=model_error)
     if design.reference is None:
-        return Build(design, dynamics, properties, part, report, gains, matching)
+        return Build(design, dynamics, properties, part, report, gains, matching, **models)
     generator, plan, solution = reference_design(part, design.reference)
     result = Build(design, dynamics, properties, part, report, gains, matching, generator, plan,
-                   solution)
+                   solution, **models)
     if design.controller is None:
         return result
     config = design.controller

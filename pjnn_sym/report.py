@@ -9,7 +9,6 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from .aba import model_functions, model_mismatch
 from .errors import VerificationError
 from .partition import BLOCK_NAMES
 from .pipeline import Build
@@ -211,10 +210,9 @@ def verification_rows(b: Build) -> list[tuple[str, str, float, str]]:
     for index in (5, 6, 7, 8):
         rows[index] = ("partition",) + rows[index][1:]
     rows[9] = ("gains",) + rows[9][1:]
-    model, method = model_functions(b.dynamics, b.design.name, b.design.codegen.model)
-    if method == "recursive":
+    if b.model_method == "recursive":
         rows.append(("codegen", "recursive M, C, g vs the Lagrangian closed forms",
-                     model_mismatch(b.dynamics, model, p.samples), "<= 1e-10"))
+                     b.model_error, "<= 1e-10"))
     if b.plan is not None:
         plan, lqr = b.plan, b.lqr
         after = plan.t >= plan.t[0] + 5.0

@@ -94,6 +94,9 @@ def check_spd(name: str, value: object, n: int, semidefinite: bool = False,
 def check_choice(name: str, value: object, choices: Iterable[str]) -> str:
     """One of a fixed set of strings."""
     choices = tuple(choices)
+    if not isinstance(value, str):
+        raise ValidationError(name, f"{value!r} is not a string",
+                              "one of " + ", ".join(repr(c) for c in choices))
     if value not in choices:
         raise ValidationError(name, f"{value!r} is not a known option",
                               "one of " + ", ".join(repr(c) for c in choices))

@@ -250,3 +250,16 @@ def test_manifest_records_the_model_form():
         assert manifest["codegen"] == {"model": model, "model_functions": expected}, (n, model)
         doc = manifest["functions"][f"chain{n}_coriolis"]["doc"]
         assert ("Newton-Euler" in doc) == (expected == "recursive"), doc
+
+
+def test_build_refuses_a_recursive_model_that_disagrees(monkeypatch):
+    """The pipeline checks the recursive form before anything is generated from it."""
+    import pjnn_sym.pipeline as pipeline
+    from pjnn_sym import make_design
+    from pjnn_sym.errors import VerificationError
+
+    design = make_design("chain3", planar_chain(3), codegen={"model": "recursive"})
+    assert pipeline.build(design).model_error <= 1e-12
+    monkeypatch.setattr(pipeline, "model_mismatch", lambda *_: 1e-6)
+    with pytest.raises(VerificationError, match="recursive M, C, g differ from the closed forms"):
+        pipeline.build(design)
