@@ -4,11 +4,13 @@
 design and CasADi version (no timestamps, absolute paths or random names). ``write(folder,
 out)`` writes them atomically.
 
-The C is CasADi's code generator output, with two post-processing steps: CasADi leaves unused
+The C is CasADi's code generator output, with three post-processing steps: CasADi leaves unused
 parameters (``iw``, ``w``, ``mem``) in every function, which ``-Wextra -Werror`` rejects, so a
-``(void)`` cast of each parameter is inserted at the top of every function body; and
-:func:`~pjnn_sym.single.single_precision` casts floating literals to ``casadi_real`` and types the
-math calls, so that ``-Dcasadi_real=float`` computes in single precision throughout. Every output
+``(void)`` cast of each parameter is inserted at the top of every function body; CasADi's runtime
+helpers (``casadi_copy``, ``casadi_ldl``, ...) are made ``static``, so that the object defines no
+global symbol but the exported functions; and :func:`~pjnn_sym.single.single_precision` casts
+floating literals to ``casadi_real`` and types the math calls, so that ``-Dcasadi_real=float``
+computes in single precision throughout. Every output
 is densified, so each one fills a plain column-major array of its full shape.
 """
 
@@ -33,8 +35,9 @@ from .pipeline import Build
 
 _FUNCTION_DEFINITION = re.compile(
     r"^(?P<head>(?:CASADI_SYMBOL_EXPORT |static )?[A-Za-z_][\w \*]*?\b\w+\((?P<params>[^()]*)\)) \{$")
-
-
+# the definition of one of CasADi's runtime helpers (casadi_copy, casadi_ldl, ...), which CasADi
+# gives external linkage under the design's prefix (<name>_copy, ...)
+_HELPER_DEFINITION = re.compile(r"^(?=(?:void|casadi_real|casadi_int) casadi_\w+\()", re.M)
 
 
 @dataclass(frozen=True)
@@ -152,10 +155,19 @@ def _silence_unused_parameters(source: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _internal_helpers(source: str) -> str:
+    """CasADi's runtime helpers made ``static``: the object then defines no global symbol but
+    the exported functions and their entry points, and the compiler may drop a helper's
+    out-of-line copy once it is inlined (for a planar 8-link chain, 2.3 % fewer instructions
+    executed by gcc at ``-O2``: benchmarks/COMPILE_PROFILE.md)."""
+    return _HELPER_DEFINITION.sub("static ", source)
+
+
 def emit_c(name: str, functions: tuple[ca.Function, ...], banner: str, single: bool = True
            ) -> tuple[str, str]:
-    """CasADi C source and header for ``functions``, post-processed for ``-Wextra`` and (unless
-    ``single=False``, which tests use to compare with CasADi's own C) for single precision."""
+    """CasADi C source and header for ``functions``, post-processed for ``-Wextra``, with the
+    runtime helpers ``static``, and (unless ``single=False``, which tests use to compare with
+    CasADi's own C) for single precision."""
     generator = ca.CodeGenerator(f"{name}.c", {"with_header": True, "verbose": True})
     for fn in functions:
         generator.add(fn)
@@ -165,7 +177,7 @@ def emit_c(name: str, functions: tuple[ca.Function, ...], banner: str, single: b
         header = Path(scratch, f"{name}.h").read_text()
     # single_precision: literals cast to casadi_real and math calls typed, so that the float
     # build has no double operation (the double build compiles to the same object code)
-    source = _silence_unused_parameters(source)
+    source = _internal_helpers(_silence_unused_parameters(source))
     return banner + (single_precision(source) if single else source), banner + header
 
 

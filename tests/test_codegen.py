@@ -94,6 +94,25 @@ def test_no_heap_and_no_writable_globals(folders, name):
     assert kinds  # nm listed something
 
 
+# CasADi's entry points of an exported function f: f itself, then f_<suffix>
+ENTRY_SUFFIXES = ("", "_checkout", "_release", "_incref", "_decref", "_n_in", "_n_out",
+                  "_default_in", "_name_in", "_name_out", "_sparsity_in", "_sparsity_out",
+                  "_work", "_work_bytes")
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_object_defines_only_the_api(folders, name):
+    """The generated object's global symbols are the manifest's functions with CasADi's entry
+    points (and CasADi's version queries): its runtime helpers (``casadi_copy``, ``casadi_ldl``,
+    ...) are static, not ``<name>_copy`` in the user's link namespace."""
+    folder, path = folders[name]
+    lines = subprocess.run(["nm", "--defined-only", str(path / f"{name}.o")], capture_output=True,
+                           text=True, check=True).stdout.splitlines()
+    exported = {line.split()[-1] for line in lines if line.split()[-2] in "TDRB"}
+    api = {fn.name() + suffix for fn in folder.functions for suffix in ENTRY_SUFFIXES}
+    api |= {f"{name}_casadi_version", f"{name}_casadi_int_size", f"{name}_casadi_real_size"}
+    assert exported and exported <= api, sorted(exported - api)
+    assert {fn.name() for fn in folder.functions} <= exported
 
 
 @pytest.mark.parametrize("name", DESIGNS)
