@@ -4,11 +4,14 @@
 
 The clock on a shared machine drifts by tens of percent; the instructions the compiler proper
 (``cc1``) executes for a file are the same from run to run. This counts them with valgrind's
-callgrind (about 3 minutes) for the planar 8-link chain's generated C and for parts of it: the
+callgrind (about 5 minutes) for the planar 8-link chain's generated C and for parts of it: the
 forward dynamics alone (the issue's reference), an empty file, one trivial exported function
 (CasADi's calling convention: 13 entry points per function), the design without
 ``ideal_gains``, and the model functions' kernel alone. Differences between rows price each
-part. valgrind is a tool of this machine, not a Python package: without it the script says so.
+part. Rows marked ``…`` price one CasADi construct against the trivial function: an MX loop, a
+dense product, an LDLᵀ solve (the helpers ``ideal_gains`` needs), and an SX function with many
+inputs and outputs (CasADi reads and writes each entry behind a null-pointer test). valgrind is
+a tool of this machine, not a Python package: without it the script says so.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ from peers import planar_chain  # noqa: E402
 from pjnn_sym import make_design  # noqa: E402
 from pjnn_sym.aba import forward_dynamics, inverse_dynamics_kernel  # noqa: E402
 from pjnn_sym.codegen import casadi_functions, emit_c, function_specs  # noqa: E402
+from pjnn_sym.gains import gains_from_parts  # noqa: E402
 from pjnn_sym.pipeline import build  # noqa: E402
 
 FLAGS = ["-std=c99", "-O2"]
@@ -65,9 +69,20 @@ def sources() -> dict[str, str]:
     alone = ca.Function("chain8_forward_dynamics", [d.q, d.dq, tau], [ddq])
     x = ca.SX.sym("x", 8)
     model = [functions[f"chain8_{key}"] for key in ("mass_matrix", "coriolis", "gravity")]
+    # the price of CasADi's constructs, each in one exported function of 7x7 MX inputs
+    A, B = ca.MX.sym("A", 7, 7), ca.MX.sym("B", 7, 7)
+    wide = ca.SX.sym("wide", 8, 17)  # 135 of its entries read; 112 outputs, 224 operations
     rows = {
         "empty file (CasADi's preamble)": (),
         "one trivial exported function (y = 2x, 8 entries)": (ca.Function("f", [x], [2 * x]),),
+        "… one 7×7 MX sum instead (one loop)": (ca.Function("f", [A, B], [A + B]),),
+        "… one 7×7 MX product instead (casadi_mtimes_dense)": (ca.Function("f", [A, B], [A @ B]),),
+        "… one MX LDLᵀ solve by a 7×7 matrix instead (casadi_ldl, _ldl_solve, _ldl_trs)":
+            (ca.Function("f", [A, B], [ca.solve(A, B, "ldl")]),),
+        "… one SX function instead: 135 inputs, 112 outputs, 224 operations":
+            (ca.Function("f", [wide], [wide[:7, :16] + wide[:7, 16] @ wide[7, :16]]),),
+        "ideal_gains' linear algebra alone (gains_from_parts, one exported function)":
+            (gains_from_parts(d.n - 1),),
         "forward_dynamics alone (the reference)": (alone,),
         "model kernel alone (inverse_dynamics_kernel)": (inverse_dynamics_kernel(d.robot),),
         "mass_matrix, coriolis, gravity": tuple(model),

@@ -120,6 +120,25 @@ def chain_functions(robot, d):
     return fns, method
 
 
+def symbolic_stages(robot, repeats: int, t_derive: list, t_part: list) -> None:
+    """Append ``repeats`` timings (s) of :func:`derive` and :func:`partition` of ``robot``.
+
+    CPU time, as the sympy peer measures itself: single-threaded work, and a shared machine's
+    slow spells (other tenants) count less than on the wall clock; the garbage collector off
+    while timing, as timeit does (and the sympy script). Not gc.collect() before each run: its
+    walk over every Python object leaves the caches cold, and a 5 ms derivation then takes 11 %
+    longer (median of 30 interleaved runs)."""
+    for _ in range(repeats):
+        gc.disable()
+        start = time.process_time()
+        dynamics = derive(robot)
+        t_derive.append(time.process_time() - start)
+        start = time.process_time()
+        partition(dynamics)
+        t_part.append(time.process_time() - start)
+        gc.enable()
+
+
 def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
     rows = ["| n | robot → M, C, g | + partition | + code generation | + compile (gcc -O2) | "
             "sympy LagrangesMethod | sympy / (M, C, g + partition) |",
@@ -131,19 +150,15 @@ def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
         folder = work / f"derive{n}"
         folder.mkdir(parents=True, exist_ok=True)
         derive(robot)  # warm-up: the per-joint-type link function is built once per process
-        for _ in range(s.repeats):  # the symbolic stages in a loop of their own
-            # CPU time, as the sympy peer measures itself: single-threaded work, and a shared
-            # machine's slow spells (other tenants) count less than on the wall clock; the
-            # garbage collector off while timing, as timeit does (and the sympy script)
-            gc.collect()
-            gc.disable()
-            start = time.process_time()
-            d = derive(robot)
-            t_derive.append(time.process_time() - start)
-            start = time.process_time()
-            partition(d)
-            t_part.append(time.process_time() - start)
-            gc.enable()
+        # the peer in fresh interpreters, 3 runs where one takes seconds, 1 where it takes most
+        # of a minute (n = 8); ours before and after each of its runs, so that both sample the
+        # same stretch of time on a machine whose speed drifts over seconds
+        symbolic_stages(robot, s.repeats, t_derive, t_part)
+        runs = []
+        while len(runs) < 3 and (not runs or (runs[-1] is not None and runs[-1] < 10.0)):
+            runs.append(sympy_lagrange_seconds(n, s.sympy_timeout))
+            symbolic_stages(robot, s.repeats, t_derive, t_part)
+        d = derive(robot)
         for _ in range(s.repeats):
             start = time.process_time()
             tau = ca.SX.sym("tau", n)
@@ -155,10 +170,11 @@ def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
             t_code.append(time.process_time() - start)
             (folder / f"c{n}.c").write_text(source)
             t_comp.append(compile_seconds(folder / f"c{n}.c"))
-        sympy = sympy_lagrange_seconds(n, s.sympy_timeout)
+        sympy = None if None in runs else float(np.median(runs))
         ours = np.median(t_derive) + np.median(t_part)
         ratio = "—" if sympy is None else f"{sympy / ours:.0f}×"
-        shown = f"timeout > {s.sympy_timeout:g} s" if sympy is None else f"{sympy:.3g} s"
+        shown = (f"timeout > {s.sympy_timeout:g} s" if sympy is None else
+                 fmt(runs, "s") if len(runs) > 1 else f"{sympy:.3g} s (1 run)")
         rows.append(f"| {n} | {fmt(t_derive, 'ms', 1e3)} | {fmt(t_part, 'ms', 1e3)} | "
                     f"{fmt(t_code, 'ms', 1e3)} | {fmt(t_comp, 's')} | {shown} | {ratio} |")
         result[n] = (sympy, ours)
@@ -505,8 +521,10 @@ def main(argv=None) -> int:
     lines = ["# pjnn_sym benchmarks", "",
              f"Written by `python benchmarks/run.py{' --quick' if args.quick else ''}` "
              f"({elapsed:.0f} s, {time.strftime('%Y-%m-%d')}). Medians of {s.repeats} runs with "
-             "their range (min–max); ratios of medians from this one run, except the compile "
-             f"ratio ({s.repeats + 4} runs, ratio of minima: the compiler's work is "
+             "their range (min–max); sympy 3 times where a run takes under 10 s (else once), "
+             f"the symbolic stages {s.repeats} times before and after each sympy run; ratios of "
+             "medians from this one run, except the compile ratio "
+             f"({s.repeats + 4} runs, ratio of minima: the compiler's work is "
              "deterministic). The symbolic stages, sympy and the compiler in CPU time, the "
              "generated code in wall time.", "", "## Machine", ""]
     lines += machine()
