@@ -141,8 +141,9 @@ def symbolic_stages(robot, repeats: int, t_derive: list, t_part: list) -> None:
 
 def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
     rows = ["| n | robot → M, C, g | + partition | + code generation | + compile (gcc -O2) | "
-            "sympy LagrangesMethod | sympy / (M, C, g + partition) |",
-            "|---|---|---|---|---|---|---|"]
+            "sympy LagrangesMethod | sympy / (M, C, g + partition): ratio of minima | "
+            "ratio of medians |",
+            "|---|---|---|---|---|---|---|---|"]
     result = {}
     for n in s.chains:
         robot = planar_chain(n)
@@ -170,14 +171,18 @@ def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
             t_code.append(time.process_time() - start)
             (folder / f"c{n}.c").write_text(source)
             t_comp.append(compile_seconds(folder / f"c{n}.c"))
-        sympy = None if None in runs else float(np.median(runs))
-        ours = np.median(t_derive) + np.median(t_part)
-        ratio = "—" if sympy is None else f"{sympy / ours:.0f}×"
-        shown = (f"timeout > {s.sympy_timeout:g} s" if sympy is None else
-                 fmt(runs, "s") if len(runs) > 1 else f"{sympy:.3g} s (1 run)")
+        ours = np.add(t_derive, t_part)  # M, C, g + partition, run by run
+        if None in runs:
+            shown, by_median, by_minimum = f"timeout > {s.sympy_timeout:g} s", None, None
+        else:
+            shown = fmt(runs, "s") if len(runs) > 1 else f"{runs[0]:.3g} s (1 run)"
+            by_median = float(np.median(runs) / np.median(ours))
+            by_minimum = float(np.min(runs) / np.min(ours))
         rows.append(f"| {n} | {fmt(t_derive, 'ms', 1e3)} | {fmt(t_part, 'ms', 1e3)} | "
-                    f"{fmt(t_code, 'ms', 1e3)} | {fmt(t_comp, 's')} | {shown} | {ratio} |")
-        result[n] = (sympy, ours)
+                    f"{fmt(t_code, 'ms', 1e3)} | {fmt(t_comp, 's')} | {shown} | "
+                    + " | ".join("—" if r is None else f"{r:.0f}×" for r in (by_minimum, by_median))
+                    + " |")
+        result[n] = by_minimum
     return rows, result
 
 
@@ -489,10 +494,9 @@ def main(argv=None) -> int:
     size_rows, sizes = code_size(s, work)
     sections.append(("Generated code size and compile time", size_rows))
     targets = []
-    if 6 in derived and derived[6][0] is not None:
-        ratio = derived[6][0] / derived[6][1]
-        targets.append((f"derivation M, C, g + partition at n = 6 ≥ 1000× sympy: {ratio:.0f}×",
-                        ratio >= 1000))
+    if derived.get(6) is not None:
+        targets.append((f"derivation M, C, g + partition at n = 6 ≥ 1000× sympy: "
+                        f"{derived[6]:.0f}× (ratio of minima)", derived[6] >= 1000))
     if 8 in evaluated:
         e = evaluated[8]
         targets.append((f"generated forward dynamics at n = 8 within 1.5× of the code-generated "
@@ -523,9 +527,9 @@ def main(argv=None) -> int:
              f"({elapsed:.0f} s, {time.strftime('%Y-%m-%d')}). Medians of {s.repeats} runs with "
              "their range (min–max); sympy 3 times where a run takes under 10 s (else once), "
              f"the symbolic stages {s.repeats} times before and after each sympy run; ratios of "
-             "medians from this one run, except the compile ratio "
-             f"({s.repeats + 4} runs, ratio of minima: the compiler's work is "
-             "deterministic). The symbolic stages, sympy and the compiler in CPU time, the "
+             "medians from this one run, except the derivation and compile ratios, which "
+             "take the ratio of minima (the work is deterministic, so the least disturbed run "
+             f"estimates it; {s.repeats + 4} compiles of each file). The symbolic stages, sympy and the compiler in CPU time, the "
              "generated code in wall time.", "", "## Machine", ""]
     lines += machine()
     lines += ["", "## Targets of issue 7", ""]
