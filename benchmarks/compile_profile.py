@@ -4,7 +4,7 @@
 
 The clock on a shared machine drifts by tens of percent; the instructions the compiler proper
 (``cc1``) executes for a file are the same from run to run. This counts them with valgrind's
-callgrind (about 5 minutes) for the planar 8-link chain's generated C and for parts of it: the
+callgrind (about 3 minutes) for the planar 8-link chain's generated C and for parts of it: the
 forward dynamics alone (the issue's reference), an empty file, one trivial exported function
 (CasADi's calling convention: 13 entry points per function), the design without
 ``ideal_gains``, and the model functions' kernel alone. Differences between rows price each
@@ -69,7 +69,7 @@ def sources() -> dict[str, str]:
     alone = ca.Function("chain8_forward_dynamics", [d.q, d.dq, tau], [ddq])
     x = ca.SX.sym("x", 8)
     model = [functions[f"chain8_{key}"] for key in ("mass_matrix", "coriolis", "gravity")]
-    # the price of CasADi's constructs, each in one exported function of 7x7 MX inputs
+    # the price of CasADi's constructs, each in one exported function (7x7 MX inputs, or SX)
     A, B = ca.MX.sym("A", 7, 7), ca.MX.sym("B", 7, 7)
     wide = ca.SX.sym("wide", 8, 17)  # 135 of its entries read; 112 outputs, 224 operations
     rows = {

@@ -4,8 +4,9 @@
 
 ``--quick`` (under 3 minutes here) uses fewer repeats, shorter timing loops and fewer chain
 lengths; the full run is what RESULTS.md in the repository shows. Every figure is the median of
-repeated runs with its range (min–max); every comparison is a ratio of two medians measured in
-this run. Timed asserts belong here, not in the tests (the machines are noisy): the targets of
+repeated runs with its range (min–max); every comparison is a ratio measured in this run, of
+medians, except the derivation and compile-time targets, which take the ratio of minima of
+deterministic work interleaved with its peer (the ratio of medians beside it). Timed asserts belong here, not in the tests (the machines are noisy): the targets of
 issue 7 are printed with PASS/FAIL beside the measured ratio.
 """
 
@@ -172,17 +173,17 @@ def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
             (folder / f"c{n}.c").write_text(source)
             t_comp.append(compile_seconds(folder / f"c{n}.c"))
         ours = np.add(t_derive, t_part)  # M, C, g + partition, run by run
-        if None in runs:
-            shown, by_median, by_minimum = f"timeout > {s.sympy_timeout:g} s", None, None
-        else:
-            shown = fmt(runs, "s") if len(runs) > 1 else f"{runs[0]:.3g} s (1 run)"
-            by_median = float(np.median(runs) / np.median(ours))
-            by_minimum = float(np.min(runs) / np.min(ours))
+        timed_out = None in runs  # then the timeout bounds sympy's time from below
+        peer = [s.sympy_timeout] if timed_out else runs
+        shown = (f"timeout > {s.sympy_timeout:g} s" if timed_out else
+                 fmt(runs, "s") if len(runs) > 1 else f"{runs[0]:.3g} s (1 run)")
+        by_minimum = float(np.min(peer) / np.min(ours))
+        by_median = float(np.median(peer) / np.median(ours))
+        bound = "> " if timed_out else ""
         rows.append(f"| {n} | {fmt(t_derive, 'ms', 1e3)} | {fmt(t_part, 'ms', 1e3)} | "
                     f"{fmt(t_code, 'ms', 1e3)} | {fmt(t_comp, 's')} | {shown} | "
-                    + " | ".join("—" if r is None else f"{r:.0f}×" for r in (by_minimum, by_median))
-                    + " |")
-        result[n] = by_minimum
+                    f"{bound}{by_minimum:.0f}× | {bound}{by_median:.0f}× |")
+        result[n] = (by_minimum, by_median, timed_out)
     return rows, result
 
 
@@ -494,9 +495,12 @@ def main(argv=None) -> int:
     size_rows, sizes = code_size(s, work)
     sections.append(("Generated code size and compile time", size_rows))
     targets = []
-    if derived.get(6) is not None:
+    if 6 in derived:
+        by_minimum, by_median, timed_out = derived[6]
+        bound = "> " if timed_out else ""
         targets.append((f"derivation M, C, g + partition at n = 6 ≥ 1000× sympy: "
-                        f"{derived[6]:.0f}× (ratio of minima)", derived[6] >= 1000))
+                        f"{bound}{by_minimum:.0f}× by the ratio of minima (by medians "
+                        f"{bound}{by_median:.0f}×)", by_minimum >= 1000))
     if 8 in evaluated:
         e = evaluated[8]
         targets.append((f"generated forward dynamics at n = 8 within 1.5× of the code-generated "

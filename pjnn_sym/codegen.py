@@ -35,9 +35,21 @@ from .pipeline import Build
 
 _FUNCTION_DEFINITION = re.compile(
     r"^(?P<head>(?:CASADI_SYMBOL_EXPORT |static )?[A-Za-z_][\w \*]*?\b\w+\((?P<params>[^()]*)\)) \{$")
-# the definition of one of CasADi's runtime helpers (casadi_copy, casadi_ldl, ...), which CasADi
-# gives external linkage under the design's prefix (<name>_copy, ...)
-_HELPER_DEFINITION = re.compile(r"^(?=(?:void|casadi_real|casadi_int) casadi_\w+\()", re.M)
+# the definition of one of CasADi's runtime helpers (casadi_copy, casadi_ldl, casadi_qr_solve,
+# ...), which CasADi gives external linkage under the design's prefix (<name>_copy, ...): a
+# return type (``void``, ``casadi_real``, ``int``, ``const char*`` ...) at the start of a line
+_HELPER_DEFINITION = re.compile(r"^(?!(?:static|extern|return|CASADI_SYMBOL_EXPORT)\b)"
+                                r"(?=(?:const )?\w+(?:\s*\*+\s*|\s+)casadi_\w+\()", re.M)
+# CasADi also emits helpers that nothing in the file calls (casadi_qr_colcomb and
+# casadi_qr_singular with a QR solve, casadi_fmax with logsumexp): static and unused, they would
+# fail -Wunused-function, hence the attribute
+_HELPER_LINKAGE = """/* pjnn_sym: CasADi's runtime helpers are internal to this file */
+#if defined(__GNUC__)
+#define PJNN_SYM_HELPER static __attribute__((unused))
+#else
+#define PJNN_SYM_HELPER static
+#endif
+"""
 
 
 @dataclass(frozen=True)
@@ -160,7 +172,11 @@ def _internal_helpers(source: str) -> str:
     the exported functions and their entry points, and the compiler may drop a helper's
     out-of-line copy once it is inlined (for a planar 8-link chain, 2.3 % fewer instructions
     executed by gcc at ``-O2``: benchmarks/COMPILE_PROFILE.md)."""
-    return _HELPER_DEFINITION.sub("static ", source)
+    first = _HELPER_DEFINITION.search(source)
+    if first is None:
+        return source
+    head, helpers = source[:first.start()], source[first.start():]
+    return head + _HELPER_LINKAGE + _HELPER_DEFINITION.sub("PJNN_SYM_HELPER ", helpers)
 
 
 def emit_c(name: str, functions: tuple[ca.Function, ...], banner: str, single: bool = True

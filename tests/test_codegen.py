@@ -108,11 +108,52 @@ def test_object_defines_only_the_api(folders, name):
     folder, path = folders[name]
     lines = subprocess.run(["nm", "--defined-only", str(path / f"{name}.o")], capture_output=True,
                            text=True, check=True).stdout.splitlines()
-    exported = {line.split()[-1] for line in lines if line.split()[-2] in "TDRB"}
+    exported = {line.split()[-1] for line in lines if line.split()[-2] in "TDRBCGSVWu"}
     api = {fn.name() + suffix for fn in folder.functions for suffix in ENTRY_SUFFIXES}
     api |= {f"{name}_casadi_version", f"{name}_casadi_int_size", f"{name}_casadi_real_size"}
     assert exported and exported <= api, sorted(exported - api)
     assert {fn.name() for fn in folder.functions} <= exported
+
+
+def _helper_constructs() -> dict[str, ca.Function]:
+    """CasADi Functions whose C needs runtime helpers, some of which CasADi emits uncalled."""
+    A, b = ca.MX.sym("A", 4, 4), ca.MX.sym("b", 4)
+    x = ca.MX.sym("x")
+    table = ca.interpolant("table", "linear", [[0.0, 1.0, 2.0, 3.0]], [0.0, 1.0, 4.0, 9.0])
+    return {"solve_qr": ca.Function("solve_qr", [A, b], [ca.solve(A, b, "qr")]),
+            "solve_ldl": ca.Function("solve_ldl", [A, b], [ca.solve(A, b, "ldl")]),
+            "det": ca.Function("det", [A], [ca.det(A)]),
+            "logsumexp": ca.Function("logsumexp", [b], [ca.logsumexp(b)]),
+            "interpolant_slope": ca.Function("interpolant_slope", [x],
+                                             [ca.jacobian(table(x), x)]),
+            "norm_dot_max": ca.Function("norm_dot_max", [A, b],
+                                        [ca.norm_2(b) + ca.dot(b, A @ b) + ca.mmax(A)])}
+
+
+@pytest.mark.parametrize("construct", sorted(_helper_constructs()))
+def test_static_helpers_compile_warning_free(tmp_path, construct):
+    """Every runtime helper CasADi emits becomes static, the uncalled ones too, without a
+    -Wunused-function error in either precision or compiler; the object then defines only the
+    function's entry points."""
+    fn = _helper_constructs()[construct]
+    source, _ = codegen.emit_c(construct, (fn,), "")
+    assert "PJNN_SYM_HELPER" in source  # at least one helper
+    path = tmp_path / f"{construct}.c"
+    path.write_text(source)
+    compilers = [c for c in ("gcc", "clang") if shutil.which(c)]
+    for compiler in compilers:
+        for real in ([], ["-Dcasadi_real=float"]):
+            result = subprocess.run([compiler, *STRICT, *real, "-O2", "-c", str(path), "-o",
+                                     str(tmp_path / "x.o")], capture_output=True, text=True)
+            assert result.returncode == 0 and result.stderr == "", (compiler, real,
+                                                                    result.stderr[-2000:])
+    lines = subprocess.run(["nm", "--defined-only", str(tmp_path / "x.o")], capture_output=True,
+                           text=True, check=True).stdout.splitlines()
+    exported = {line.split()[-1] for line in lines if line.split()[-2] in "TDRBCGSVWu"}
+    api = {construct + suffix for suffix in ENTRY_SUFFIXES}
+    api |= {f"{construct}_casadi_version", f"{construct}_casadi_int_size",
+            f"{construct}_casadi_real_size"}
+    assert exported <= api, sorted(exported - api)
 
 
 @pytest.mark.parametrize("name", DESIGNS)

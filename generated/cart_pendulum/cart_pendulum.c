@@ -100,7 +100,13 @@ extern "C" {
   #endif
 #endif
 
-static void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+/* pjnn_sym: CasADi's runtime helpers are internal to this file */
+#if defined(__GNUC__)
+#define PJNN_SYM_HELPER static __attribute__((unused))
+#else
+#define PJNN_SYM_HELPER static
+#endif
+PJNN_SYM_HELPER void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
   (void)x; (void)n; (void)y;
   casadi_int i;
   if (y) {
@@ -112,7 +118,7 @@ static void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
   }
 }
 
-static casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int ng, casadi_int lookup_mode) {
+PJNN_SYM_HELPER casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int ng, casadi_int lookup_mode) {
   (void)x; (void)grid; (void)ng; (void)lookup_mode;
   switch (lookup_mode) {
     case 1:
@@ -155,7 +161,7 @@ static casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int 
   }
 }
 
-static void casadi_interpn_weights(casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* x, casadi_real* alpha, casadi_int* index, const casadi_int* lookup_mode) {
+PJNN_SYM_HELPER void casadi_interpn_weights(casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* x, casadi_real* alpha, casadi_int* index, const casadi_int* lookup_mode) {
   (void)ndim; (void)grid; (void)offset; (void)x; (void)alpha; (void)index; (void)lookup_mode;
   casadi_int i;
   for (i=0; i<ndim; ++i) {
@@ -170,7 +176,7 @@ static void casadi_interpn_weights(casadi_int ndim, const casadi_real* grid, con
   }
 }
 
-static void casadi_interpn_interpolate(casadi_real* res, casadi_int ndim, const casadi_int* offset, const casadi_real* values, const casadi_real* alpha, const casadi_int* index, const casadi_int* corner, casadi_real* coeff, casadi_int m) {
+PJNN_SYM_HELPER void casadi_interpn_interpolate(casadi_real* res, casadi_int ndim, const casadi_int* offset, const casadi_real* values, const casadi_real* alpha, const casadi_int* index, const casadi_int* corner, casadi_real* coeff, casadi_int m) {
   (void)res; (void)ndim; (void)offset; (void)values; (void)alpha; (void)index; (void)corner; (void)coeff; (void)m;
   casadi_real c;
   casadi_int ld, i;
@@ -193,7 +199,7 @@ static void casadi_interpn_interpolate(casadi_real* res, casadi_int ndim, const 
   }
 }
 
-static casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
+PJNN_SYM_HELPER casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
   (void)corner; (void)ndim;
   casadi_int i;
   for (i=0; i<ndim; ++i) {
@@ -207,7 +213,7 @@ static casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
   return 0;
 }
 
-static void casadi_clear(casadi_real* x, casadi_int n) {
+PJNN_SYM_HELPER void casadi_clear(casadi_real* x, casadi_int n) {
   (void)x; (void)n;
   casadi_int i;
   if (x) {
@@ -215,7 +221,7 @@ static void casadi_clear(casadi_real* x, casadi_int n) {
   }
 }
 
-static void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
+PJNN_SYM_HELPER void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
   (void)x; (void)n;
   casadi_int i;
   if (x) {
@@ -223,7 +229,7 @@ static void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
   }
 }
 
-static void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* values, const casadi_real* x, const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {
+PJNN_SYM_HELPER void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* values, const casadi_real* x, const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {
   (void)res; (void)ndim; (void)grid; (void)offset; (void)values; (void)x; (void)lookup_mode; (void)m; (void)iw; (void)w;
   casadi_real* alpha;
   casadi_int *index, *corner;
@@ -240,7 +246,7 @@ static void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real*
   } while (casadi_flip(corner, ndim));
 }
 
-static casadi_real casadi_fmax(casadi_real x, casadi_real y) {
+PJNN_SYM_HELPER casadi_real casadi_fmax(casadi_real x, casadi_real y) {
   (void)x; (void)y;
 /* Pre-c99 compatibility */
 #if __STDC_VERSION__ < 199901L
@@ -250,7 +256,7 @@ static casadi_real casadi_fmax(casadi_real x, casadi_real y) {
 #endif
 }
 
-static casadi_real casadi_fmin(casadi_real x, casadi_real y) {
+PJNN_SYM_HELPER casadi_real casadi_fmin(casadi_real x, casadi_real y) {
   (void)x; (void)y;
 /* Pre-c99 compatibility */
 #if __STDC_VERSION__ < 199901L
@@ -260,7 +266,7 @@ static casadi_real casadi_fmin(casadi_real x, casadi_real y) {
 #endif
 }
 
-static casadi_real casadi_sq(casadi_real x) { return x*x;}
+PJNN_SYM_HELPER casadi_real casadi_sq(casadi_real x) { return x*x;}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void cart_pendulum_casadi_version(int* major, int* minor, int* patch) {

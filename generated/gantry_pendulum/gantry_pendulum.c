@@ -110,7 +110,13 @@ extern "C" {
   #endif
 #endif
 
-static void casadi_clear(casadi_real* x, casadi_int n) {
+/* pjnn_sym: CasADi's runtime helpers are internal to this file */
+#if defined(__GNUC__)
+#define PJNN_SYM_HELPER static __attribute__((unused))
+#else
+#define PJNN_SYM_HELPER static
+#endif
+PJNN_SYM_HELPER void casadi_clear(casadi_real* x, casadi_int n) {
   (void)x; (void)n;
   casadi_int i;
   if (x) {
@@ -118,7 +124,7 @@ static void casadi_clear(casadi_real* x, casadi_int n) {
   }
 }
 
-static void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
+PJNN_SYM_HELPER void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
     const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
   casadi_int i, j, k;
   if (tr) {
@@ -140,7 +146,7 @@ static void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_
   }
 }
 
-static void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+PJNN_SYM_HELPER void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
   (void)x; (void)n; (void)y;
   casadi_int i;
   if (y) {
@@ -152,7 +158,7 @@ static void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
   }
 }
 
-static void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
+PJNN_SYM_HELPER void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
                 const casadi_int* sp_lt, casadi_real* lt, casadi_real* d, const casadi_int* p, casadi_real* w) {
   const casadi_int *lt_colind, *lt_row, *a_colind, *a_row;
   casadi_int n, r, c, c1, k, k2;
@@ -180,7 +186,7 @@ static void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
     for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) w[lt_row[k]] = 0;
   }
 }
-static void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casadi_real* x, casadi_int tr) {
+PJNN_SYM_HELPER void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casadi_real* x, casadi_int tr) {
   (void)sp_r; (void)nz_r; (void)x; (void)tr;
   casadi_int ncol, c, k;
   const casadi_int *colind, *row;
@@ -200,7 +206,7 @@ static void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casa
     }
   }
 }
-static void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* sp_lt, const casadi_real* lt,
+PJNN_SYM_HELPER void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* sp_lt, const casadi_real* lt,
                       const casadi_real* d, const casadi_int* p, casadi_real* w) {
   casadi_int i, k;
   casadi_int n = sp_lt[1];
@@ -214,7 +220,7 @@ static void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* 
   }
 }
 
-static casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int ng, casadi_int lookup_mode) {
+PJNN_SYM_HELPER casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int ng, casadi_int lookup_mode) {
   (void)x; (void)grid; (void)ng; (void)lookup_mode;
   switch (lookup_mode) {
     case 1:
@@ -257,7 +263,7 @@ static casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int 
   }
 }
 
-static void casadi_interpn_weights(casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* x, casadi_real* alpha, casadi_int* index, const casadi_int* lookup_mode) {
+PJNN_SYM_HELPER void casadi_interpn_weights(casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* x, casadi_real* alpha, casadi_int* index, const casadi_int* lookup_mode) {
   (void)ndim; (void)grid; (void)offset; (void)x; (void)alpha; (void)index; (void)lookup_mode;
   casadi_int i;
   for (i=0; i<ndim; ++i) {
@@ -272,7 +278,7 @@ static void casadi_interpn_weights(casadi_int ndim, const casadi_real* grid, con
   }
 }
 
-static void casadi_interpn_interpolate(casadi_real* res, casadi_int ndim, const casadi_int* offset, const casadi_real* values, const casadi_real* alpha, const casadi_int* index, const casadi_int* corner, casadi_real* coeff, casadi_int m) {
+PJNN_SYM_HELPER void casadi_interpn_interpolate(casadi_real* res, casadi_int ndim, const casadi_int* offset, const casadi_real* values, const casadi_real* alpha, const casadi_int* index, const casadi_int* corner, casadi_real* coeff, casadi_int m) {
   (void)res; (void)ndim; (void)offset; (void)values; (void)alpha; (void)index; (void)corner; (void)coeff; (void)m;
   casadi_real c;
   casadi_int ld, i;
@@ -295,7 +301,7 @@ static void casadi_interpn_interpolate(casadi_real* res, casadi_int ndim, const 
   }
 }
 
-static casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
+PJNN_SYM_HELPER casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
   (void)corner; (void)ndim;
   casadi_int i;
   for (i=0; i<ndim; ++i) {
@@ -309,7 +315,7 @@ static casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
   return 0;
 }
 
-static void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
+PJNN_SYM_HELPER void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
   (void)x; (void)n;
   casadi_int i;
   if (x) {
@@ -317,7 +323,7 @@ static void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
   }
 }
 
-static void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* values, const casadi_real* x, const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {
+PJNN_SYM_HELPER void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* values, const casadi_real* x, const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {
   (void)res; (void)ndim; (void)grid; (void)offset; (void)values; (void)x; (void)lookup_mode; (void)m; (void)iw; (void)w;
   casadi_real* alpha;
   casadi_int *index, *corner;
@@ -334,7 +340,7 @@ static void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real*
   } while (casadi_flip(corner, ndim));
 }
 
-static casadi_real casadi_fmax(casadi_real x, casadi_real y) {
+PJNN_SYM_HELPER casadi_real casadi_fmax(casadi_real x, casadi_real y) {
   (void)x; (void)y;
 /* Pre-c99 compatibility */
 #if __STDC_VERSION__ < 199901L
@@ -344,7 +350,7 @@ static casadi_real casadi_fmax(casadi_real x, casadi_real y) {
 #endif
 }
 
-static casadi_real casadi_fmin(casadi_real x, casadi_real y) {
+PJNN_SYM_HELPER casadi_real casadi_fmin(casadi_real x, casadi_real y) {
   (void)x; (void)y;
 /* Pre-c99 compatibility */
 #if __STDC_VERSION__ < 199901L
@@ -354,7 +360,7 @@ static casadi_real casadi_fmin(casadi_real x, casadi_real y) {
 #endif
 }
 
-static casadi_real casadi_sq(casadi_real x) { return x*x;}
+PJNN_SYM_HELPER casadi_real casadi_sq(casadi_real x) { return x*x;}
 
 /* Configuration this file was compiled with */
 CASADI_SYMBOL_EXPORT void gantry_pendulum_casadi_version(int* major, int* minor, int* patch) {

@@ -76,7 +76,13 @@ extern "C" {
   #endif
 #endif
 
-static void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+/* pjnn_sym: CasADi's runtime helpers are internal to this file */
+#if defined(__GNUC__)
+#define PJNN_SYM_HELPER static __attribute__((unused))
+#else
+#define PJNN_SYM_HELPER static
+#endif
+PJNN_SYM_HELPER void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
   (void)x; (void)n; (void)y;
   casadi_int i;
   if (y) {

@@ -128,9 +128,15 @@ extern "C" {
   #endif
 #endif
 
-static casadi_real casadi_sq(casadi_real x) { return x*x;}
+/* pjnn_sym: CasADi's runtime helpers are internal to this file */
+#if defined(__GNUC__)
+#define PJNN_SYM_HELPER static __attribute__((unused))
+#else
+#define PJNN_SYM_HELPER static
+#endif
+PJNN_SYM_HELPER casadi_real casadi_sq(casadi_real x) { return x*x;}
 
-static void casadi_clear(casadi_real* x, casadi_int n) {
+PJNN_SYM_HELPER void casadi_clear(casadi_real* x, casadi_int n) {
   (void)x; (void)n;
   casadi_int i;
   if (x) {
@@ -138,7 +144,7 @@ static void casadi_clear(casadi_real* x, casadi_int n) {
   }
 }
 
-static void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
+PJNN_SYM_HELPER void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
     const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
   casadi_int i, j, k;
   if (tr) {
@@ -160,7 +166,7 @@ static void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_
   }
 }
 
-static void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
+PJNN_SYM_HELPER void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
                 const casadi_int* sp_lt, casadi_real* lt, casadi_real* d, const casadi_int* p, casadi_real* w) {
   const casadi_int *lt_colind, *lt_row, *a_colind, *a_row;
   casadi_int n, r, c, c1, k, k2;
@@ -188,7 +194,7 @@ static void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
     for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) w[lt_row[k]] = 0;
   }
 }
-static void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casadi_real* x, casadi_int tr) {
+PJNN_SYM_HELPER void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casadi_real* x, casadi_int tr) {
   (void)sp_r; (void)nz_r; (void)x; (void)tr;
   casadi_int ncol, c, k;
   const casadi_int *colind, *row;
@@ -208,7 +214,7 @@ static void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casa
     }
   }
 }
-static void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* sp_lt, const casadi_real* lt,
+PJNN_SYM_HELPER void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* sp_lt, const casadi_real* lt,
                       const casadi_real* d, const casadi_int* p, casadi_real* w) {
   casadi_int i, k;
   casadi_int n = sp_lt[1];
@@ -222,7 +228,7 @@ static void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* 
   }
 }
 
-static void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+PJNN_SYM_HELPER void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
   (void)x; (void)n; (void)y;
   casadi_int i;
   if (y) {
@@ -234,7 +240,7 @@ static void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
   }
 }
 
-static casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int ng, casadi_int lookup_mode) {
+PJNN_SYM_HELPER casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int ng, casadi_int lookup_mode) {
   (void)x; (void)grid; (void)ng; (void)lookup_mode;
   switch (lookup_mode) {
     case 1:
@@ -277,7 +283,7 @@ static casadi_int casadi_low(casadi_real x, const casadi_real* grid, casadi_int 
   }
 }
 
-static void casadi_interpn_weights(casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* x, casadi_real* alpha, casadi_int* index, const casadi_int* lookup_mode) {
+PJNN_SYM_HELPER void casadi_interpn_weights(casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* x, casadi_real* alpha, casadi_int* index, const casadi_int* lookup_mode) {
   (void)ndim; (void)grid; (void)offset; (void)x; (void)alpha; (void)index; (void)lookup_mode;
   casadi_int i;
   for (i=0; i<ndim; ++i) {
@@ -292,7 +298,7 @@ static void casadi_interpn_weights(casadi_int ndim, const casadi_real* grid, con
   }
 }
 
-static void casadi_interpn_interpolate(casadi_real* res, casadi_int ndim, const casadi_int* offset, const casadi_real* values, const casadi_real* alpha, const casadi_int* index, const casadi_int* corner, casadi_real* coeff, casadi_int m) {
+PJNN_SYM_HELPER void casadi_interpn_interpolate(casadi_real* res, casadi_int ndim, const casadi_int* offset, const casadi_real* values, const casadi_real* alpha, const casadi_int* index, const casadi_int* corner, casadi_real* coeff, casadi_int m) {
   (void)res; (void)ndim; (void)offset; (void)values; (void)alpha; (void)index; (void)corner; (void)coeff; (void)m;
   casadi_real c;
   casadi_int ld, i;
@@ -315,7 +321,7 @@ static void casadi_interpn_interpolate(casadi_real* res, casadi_int ndim, const 
   }
 }
 
-static casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
+PJNN_SYM_HELPER casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
   (void)corner; (void)ndim;
   casadi_int i;
   for (i=0; i<ndim; ++i) {
@@ -329,7 +335,7 @@ static casadi_int casadi_flip(casadi_int* corner, casadi_int ndim) {
   return 0;
 }
 
-static void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
+PJNN_SYM_HELPER void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
   (void)x; (void)n;
   casadi_int i;
   if (x) {
@@ -337,7 +343,7 @@ static void casadi_clear_casadi_int(casadi_int* x, casadi_int n) {
   }
 }
 
-static void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* values, const casadi_real* x, const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {
+PJNN_SYM_HELPER void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real* grid, const casadi_int* offset, const casadi_real* values, const casadi_real* x, const casadi_int* lookup_mode, casadi_int m, casadi_int* iw, casadi_real* w) {
   (void)res; (void)ndim; (void)grid; (void)offset; (void)values; (void)x; (void)lookup_mode; (void)m; (void)iw; (void)w;
   casadi_real* alpha;
   casadi_int *index, *corner;
@@ -354,7 +360,7 @@ static void casadi_interpn(casadi_real* res, casadi_int ndim, const casadi_real*
   } while (casadi_flip(corner, ndim));
 }
 
-static casadi_real casadi_fmax(casadi_real x, casadi_real y) {
+PJNN_SYM_HELPER casadi_real casadi_fmax(casadi_real x, casadi_real y) {
   (void)x; (void)y;
 /* Pre-c99 compatibility */
 #if __STDC_VERSION__ < 199901L
@@ -364,7 +370,7 @@ static casadi_real casadi_fmax(casadi_real x, casadi_real y) {
 #endif
 }
 
-static casadi_real casadi_fmin(casadi_real x, casadi_real y) {
+PJNN_SYM_HELPER casadi_real casadi_fmin(casadi_real x, casadi_real y) {
   (void)x; (void)y;
 /* Pre-c99 compatibility */
 #if __STDC_VERSION__ < 199901L
@@ -374,7 +380,7 @@ static casadi_real casadi_fmin(casadi_real x, casadi_real y) {
 #endif
 }
 
-static casadi_real casadi_dot(casadi_int n, const casadi_real* x, const casadi_real* y) {
+PJNN_SYM_HELPER casadi_real casadi_dot(casadi_int n, const casadi_real* x, const casadi_real* y) {
   (void)n; (void)x; (void)y;
   casadi_int i;
   casadi_real r = 0;
@@ -382,12 +388,12 @@ static casadi_real casadi_dot(casadi_int n, const casadi_real* x, const casadi_r
   return r;
 }
 
-static casadi_real casadi_norm_2(casadi_int n, const casadi_real* x) {
+PJNN_SYM_HELPER casadi_real casadi_norm_2(casadi_int n, const casadi_real* x) {
   (void)n; (void)x;
   return CASADI_REAL_FN(sqrt)(casadi_dot(n, x, x));
 }
 
-static void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
+PJNN_SYM_HELPER void casadi_fill(casadi_real* x, casadi_int n, casadi_real alpha) {
   (void)x; (void)n; (void)alpha;
   casadi_int i;
   if (x) {

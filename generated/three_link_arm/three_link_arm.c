@@ -87,9 +87,15 @@ extern "C" {
   #endif
 #endif
 
-static casadi_real casadi_sq(casadi_real x) { return x*x;}
+/* pjnn_sym: CasADi's runtime helpers are internal to this file */
+#if defined(__GNUC__)
+#define PJNN_SYM_HELPER static __attribute__((unused))
+#else
+#define PJNN_SYM_HELPER static
+#endif
+PJNN_SYM_HELPER casadi_real casadi_sq(casadi_real x) { return x*x;}
 
-static void casadi_clear(casadi_real* x, casadi_int n) {
+PJNN_SYM_HELPER void casadi_clear(casadi_real* x, casadi_int n) {
   (void)x; (void)n;
   casadi_int i;
   if (x) {
@@ -97,7 +103,7 @@ static void casadi_clear(casadi_real* x, casadi_int n) {
   }
 }
 
-static void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
+PJNN_SYM_HELPER void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_int ncol_x,
     const casadi_real* y, casadi_int ncol_y, casadi_real* z, casadi_int tr) {
   casadi_int i, j, k;
   if (tr) {
@@ -119,7 +125,7 @@ static void casadi_mtimes_dense(const casadi_real* x, casadi_int nrow_x, casadi_
   }
 }
 
-static void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
+PJNN_SYM_HELPER void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
   (void)x; (void)n; (void)y;
   casadi_int i;
   if (y) {
@@ -131,7 +137,7 @@ static void casadi_copy(const casadi_real* x, casadi_int n, casadi_real* y) {
   }
 }
 
-static void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
+PJNN_SYM_HELPER void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
                 const casadi_int* sp_lt, casadi_real* lt, casadi_real* d, const casadi_int* p, casadi_real* w) {
   const casadi_int *lt_colind, *lt_row, *a_colind, *a_row;
   casadi_int n, r, c, c1, k, k2;
@@ -159,7 +165,7 @@ static void casadi_ldl(const casadi_int* sp_a, const casadi_real* a,
     for (k=lt_colind[c]; k<lt_colind[c+1]; ++k) w[lt_row[k]] = 0;
   }
 }
-static void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casadi_real* x, casadi_int tr) {
+PJNN_SYM_HELPER void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casadi_real* x, casadi_int tr) {
   (void)sp_r; (void)nz_r; (void)x; (void)tr;
   casadi_int ncol, c, k;
   const casadi_int *colind, *row;
@@ -179,7 +185,7 @@ static void casadi_ldl_trs(const casadi_int* sp_r, const casadi_real* nz_r, casa
     }
   }
 }
-static void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* sp_lt, const casadi_real* lt,
+PJNN_SYM_HELPER void casadi_ldl_solve(casadi_real* x, casadi_int nrhs, const casadi_int* sp_lt, const casadi_real* lt,
                       const casadi_real* d, const casadi_int* p, casadi_real* w) {
   casadi_int i, k;
   casadi_int n = sp_lt[1];
