@@ -53,15 +53,16 @@ class Settings:
     calls: int
     chains: tuple
     sympy_timeout: float
+    sympy_runs: int  # where one takes under 10 s (one run above)
     loop_steps: int
     numpy_steps: int
     python_seeds: int
 
 
 FULL = Settings(repeats=7, calls=1_000_000, chains=(2, 3, 4, 5, 6, 8), sympy_timeout=120.0,
-                loop_steps=1_000_000, numpy_steps=4000, python_seeds=8)
+                sympy_runs=3, loop_steps=1_000_000, numpy_steps=4000, python_seeds=8)
 QUICK = Settings(repeats=3, calls=200_000, chains=(2, 4, 6, 8), sympy_timeout=30.0,
-                 loop_steps=200_000, numpy_steps=1000, python_seeds=4)
+                 sympy_runs=1, loop_steps=200_000, numpy_steps=1000, python_seeds=4)
 
 
 def spread(values) -> tuple[float, float, float]:
@@ -152,12 +153,13 @@ def derivation(s: Settings, work: Path) -> tuple[list[str], dict]:
         folder = work / f"derive{n}"
         folder.mkdir(parents=True, exist_ok=True)
         derive(robot)  # warm-up: the per-joint-type link function is built once per process
-        # the peer in fresh interpreters, 3 runs where one takes seconds, 1 where it takes most
-        # of a minute (n = 8); ours before and after each of its runs, so that both sample the
+        # the peer in fresh interpreters, 3 runs (--quick: 1) where one takes seconds, 1 where it
+        # takes most of a minute (n = 8); ours before and after each of its runs, so that both sample the
         # same stretch of time on a machine whose speed drifts over seconds
         symbolic_stages(robot, s.repeats, t_derive, t_part)
         runs = []
-        while len(runs) < 3 and (not runs or (runs[-1] is not None and runs[-1] < 10.0)):
+        while len(runs) < s.sympy_runs and (not runs or (runs[-1] is not None
+                                                        and runs[-1] < 10.0)):
             runs.append(sympy_lagrange_seconds(n, s.sympy_timeout))
             symbolic_stages(robot, s.repeats, t_derive, t_part)
         d = derive(robot)
@@ -222,17 +224,18 @@ def evaluation(s: Settings, work: Path) -> tuple[list[str], dict]:
         d = derive(robot)
         fns, method = chain_functions(robot, d)
         inputs = _state_inputs(n, rng)
-        measured = {}
-        for key, fn in fns.items():
-            harness = function_harness(work / f"eval{n}_{key}", fn, inputs)
-            measured[key] = [run_ns(harness, s.calls) for _ in range(s.repeats)]
-        python = [_python_us(fns["forward_dynamics"], inputs, max(2000, s.calls // 100))
-                  for _ in range(s.repeats)]
-        pin_ns = None
-        if pin is not None:
-            pin_ns = [float(subprocess.run([str(pin), str(n), str(s.calls)], capture_output=True,
-                                           text=True, check=True).stdout.split()[0])
-                      for _ in range(s.repeats)]
+        harnesses = {key: function_harness(work / f"eval{n}_{key}", fn, inputs)
+                     for key, fn in fns.items()}
+        measured = {key: [] for key in fns}
+        python, pin_ns = [], None if pin is None else []
+        for _ in range(s.repeats):  # interleaved: a slow spell of the machine hits every column
+            for key, harness in harnesses.items():
+                measured[key].append(run_ns(harness, s.calls))
+            python.append(_python_us(fns["forward_dynamics"], inputs, max(2000, s.calls // 100)))
+            if pin is not None:
+                pin_ns.append(float(subprocess.run([str(pin), str(n), str(s.calls)],
+                                                   capture_output=True, text=True,
+                                                   check=True).stdout.split()[0]))
         ops = operation_count(fns["forward_dynamics"])
         ours = float(np.median(measured["forward_dynamics"]))
         floor = ops * ns_per_op
@@ -270,15 +273,21 @@ def evaluation(s: Settings, work: Path) -> tuple[list[str], dict]:
                          rng.normal(0, 0.2, SETS), rng.normal(0, 0.2, SETS)])
     t = rng.uniform(0, 20, (SETS, 1))
     harness = function_harness(work / "controller_step", step, [xc, x, t])
-    ctrl = [run_ns(harness, s.calls) for _ in range(s.repeats)]
-    python = [_python_us(step, [xc, x, t], max(2000, s.calls // 100)) for _ in range(s.repeats)]
+    ctrl, python, calib_step = [], [], []
+    for _ in range(s.repeats):  # interleaved with its floor's calibration and the Python call
+        calib_step.append(run_ns(exe, s.calls))
+        ctrl.append(run_ns(harness, s.calls))
+        python.append(_python_us(step, [xc, x, t], max(2000, s.calls // 100)))
     ops = controller_operations(b)
-    floor = ops * ns_per_op
+    floor = ops * float(np.median(calib_step)) / calib_ops
     median = float(np.median(ctrl))
     lines += ["", "| cart-pendulum | generated C | same Function from Python | operations → floor "
               "| generated / floor | Python / generated |", "|---|---|---|---|---|---|",
               f"| controller_step | {fmt(ctrl, 'ns')} | {fmt(python, 'µs')} | {ops} → "
-              f"{floor:.3g} ns | {median / floor:.2g}× | {np.median(python) * 1e3 / median:.0f}× |"]
+              f"{floor:.3g} ns | {median / floor:.2g}× | {np.median(python) * 1e3 / median:.0f}× |",
+              "", f"Its floor takes the calibration kernel timed in turn with it: "
+              f"{fmt(calib_step, 'ns')} per call, {np.median(calib_step) / calib_ops:.3g} ns per "
+              "operation."]
     result["controller"] = dict(ns=median, floor=floor, python_us=float(np.median(python)))
     return lines, result
 
@@ -386,21 +395,20 @@ def closed_loop(s: Settings, work: Path) -> tuple[list[str], dict]:
     generated = HERE.parent / "generated" / "cart_pendulum" / "cart_pendulum.c"
     exe = compile_program(folder, "loop", [folder / "loop.c", generated],
                           [f"-I{generated.parent}"])
-    compiled = []
-    for _ in range(s.repeats):
+    compiled, python, numpy_rate = [], [], []
+    steps = 2000
+    for k in range(s.repeats):  # interleaved; the two slow loops on every other round
         out = subprocess.run([str(exe), str(s.loop_steps)], capture_output=True, text=True,
                              check=True)
         compiled.append(s.loop_steps / float(out.stdout.split()[0]))
-    steps = 2000
-    python = []
-    for _ in range(max(1, s.repeats // 2)):
-        start = time.perf_counter()
-        simulate(b.controller.step, b.controller.xc0, b.plant_step, np.zeros(4),
-                 list(range(s.python_seeds)), b.design.controller.dt, 0.0,
-                 steps * b.design.controller.dt, progress=False)
-        python.append(s.python_seeds * steps / (time.perf_counter() - start))
-    numpy_rate = [s.numpy_steps / cart_numpy_loop(b, s.numpy_steps, seed) for seed in range(
-        max(1, s.repeats // 2))]
+        if k % 2 == 1 or s.repeats == 1:
+            start = time.perf_counter()
+            simulate(b.controller.step, b.controller.xc0, b.plant_step, np.zeros(4),
+                     list(range(s.python_seeds)), b.design.controller.dt, 0.0,
+                     steps * b.design.controller.dt, progress=False)
+            python.append(s.python_seeds * steps / (time.perf_counter() - start))
+            numpy_rate.append(s.numpy_steps / cart_numpy_loop(b, s.numpy_steps,
+                                                              len(numpy_rate)))
     ratio = float(np.median(compiled) / np.median(numpy_rate))
     lines = ["| loop (cart-pendulum, one core) | steps per second | against numpy |",
              "|---|---|---|",
@@ -529,12 +537,13 @@ def main(argv=None) -> int:
     lines = ["# pjnn_sym benchmarks", "",
              f"Written by `python benchmarks/run.py{' --quick' if args.quick else ''}` "
              f"({elapsed:.0f} s, {time.strftime('%Y-%m-%d')}). Medians of {s.repeats} runs with "
-             "their range (min–max); sympy 3 times where a run takes under 10 s (else once), "
-             f"the symbolic stages {s.repeats} times before and after each sympy run; ratios of "
-             "medians from this one run, except the derivation and compile ratios, which "
-             "take the ratio of minima (the work is deterministic, so the least disturbed run "
-             f"estimates it; {s.repeats + 4} compiles of each file). The symbolic stages, sympy and the compiler in CPU time, the "
-             "generated code in wall time.", "", "## Machine", ""]
+             f"their range (min–max), what is compared timed in turn; sympy {s.sympy_runs}× "
+             "where a run takes under 10 s (else once), the symbolic stages "
+             f"{s.repeats}× before and after each sympy run. Ratios of medians from this one "
+             "run, except the derivation and compile ratios, which take the ratio of minima "
+             "(the work is deterministic, so the least disturbed run estimates it; "
+             f"{s.repeats + 4} compiles of each file). The symbolic stages, sympy and the "
+             "compiler in CPU time, the generated code in wall time.", "", "## Machine", ""]
     lines += machine()
     lines += ["", "## Targets of issue 7", ""]
     lines += [f"- {verdict(ok)}: {text}" for text, ok in targets]
