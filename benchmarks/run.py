@@ -4,9 +4,10 @@
 
 ``--quick`` (under 3 minutes here) uses fewer repeats, shorter timing loops and fewer chain
 lengths; the full run is what RESULTS.md in the repository shows. Every figure is the median of
-repeated runs with its range (min–max); every comparison is a ratio measured in this run, of
-medians, except the derivation and compile-time targets, which take the ratio of minima of
-deterministic work interleaved with its peer (the ratio of medians beside it). Timed asserts belong here, not in the tests (the machines are noisy): the targets of
+repeated runs with its range (min–max); every comparison is a ratio measured in this run,
+what it compares timed in turn. The tables give ratios of medians; the targets take the ratio
+of minima (deterministic work: the least disturbed run estimates it, as timeit's documentation
+advises), with the ratio of medians beside it. Timed asserts belong here, not in the tests (the machines are noisy): the targets of
 issue 7 are printed with PASS/FAIL beside the measured ratio.
 """
 
@@ -120,6 +121,15 @@ def chain_functions(robot, d):
     fns = {"forward_dynamics": ca.Function(f"{robot.name}_forward_dynamics",
                                            [d.q, d.dq, tau], [chosen]), **fns}
     return fns, method
+
+
+def compared(slow, fast) -> str:
+    """``slow / fast`` of two timed samples as the ratio of minima (the least disturbed runs of
+    deterministic work), with the ratio of medians in brackets: ``"9.2× (medians 8.7×)"``."""
+    by_minimum = float(np.min(slow) / np.min(fast))
+    by_median = float(np.median(slow) / np.median(fast))
+    digits = 2 if by_minimum < 10 else 0
+    return f"{by_minimum:.{digits}f}× (medians {by_median:.{digits}f}×)"
 
 
 def symbolic_stages(robot, repeats: int, t_derive: list, t_part: list) -> None:
@@ -245,9 +255,7 @@ def evaluation(s: Settings, work: Path) -> tuple[list[str], dict]:
                      f"{fmt(measured['ldl'], 'ns')} | {fmt(measured['aba'], 'ns')} | "
                      f"{fmt(python, 'µs')} | {rows_pin} | {ops} → {floor:.3g} ns | "
                      f"{ours / floor:.2g}× | {ratio_pin} |")
-        result[n] = dict(ours=ours, aba=float(np.median(measured["aba"])),
-                         ldl=float(np.median(measured["ldl"])),
-                         pin=None if pin_ns is None else float(np.median(pin_ns)))
+        result[n] = dict(ours=measured["forward_dynamics"], aba=measured["aba"], pin=pin_ns)
     lines += ["", "What the recursive model functions cost when run (the price of their smaller C; "
               "ns per call):", "",
               "| n | mass_matrix: closed form | recursive | coriolis: closed form | recursive | "
@@ -288,7 +296,8 @@ def evaluation(s: Settings, work: Path) -> tuple[list[str], dict]:
               "", f"Its floor takes the calibration kernel timed in turn with it: "
               f"{fmt(calib_step, 'ns')} per call, {np.median(calib_step) / calib_ops:.3g} ns per "
               "operation."]
-    result["controller"] = dict(ns=median, floor=floor, python_us=float(np.median(python)))
+    result["controller"] = dict(ns=ctrl, floor=[ops * c / calib_ops for c in calib_step],
+                                python_ns=[1e3 * us for us in python])
     return lines, result
 
 
@@ -418,7 +427,7 @@ def closed_loop(s: Settings, work: Path) -> tuple[list[str], dict]:
              f"{fmt(python, 'steps/s')} | {np.median(python) / np.median(numpy_rate):.1f}× |",
              f"| numpy: the controller period and an Euler–Maruyama step written with numpy | "
              f"{fmt(numpy_rate, 'steps/s')} | 1× |"]
-    return lines, dict(ratio=ratio)
+    return lines, dict(compiled=compiled, numpy=numpy_rate)
 
 
 def compile_seconds(path: Path) -> float:
@@ -512,11 +521,13 @@ def main(argv=None) -> int:
     if 8 in evaluated:
         e = evaluated[8]
         targets.append((f"generated forward dynamics at n = 8 within 1.5× of the code-generated "
-                        f"articulated-body algorithm: {e['ours'] / e['aba']:.2f}× "
-                        f"({e['ours']:.0f} ns)", e["ours"] <= 1.5 * e["aba"]))
+                        f"articulated-body algorithm: {compared(e['ours'], e['aba'])} "
+                        f"({np.min(e['ours']):.0f} ns)",
+                        np.min(e["ours"]) <= 1.5 * np.min(e["aba"])))
         if e["pin"] is not None:
             targets.append((f"… and ≥ 8× faster than Pinocchio's C++ aba: "
-                            f"{e['pin'] / e['ours']:.1f}×", e["pin"] >= 8 * e["ours"]))
+                            f"{compared(e['pin'], e['ours'])}",
+                            np.min(e["pin"]) >= 8 * np.min(e["ours"])))
     if 10 in lqr:
         t_ours, e_ours, t_ivp, _ = lqr[10]
         targets.append((f"finite-horizon LQR, 10 states, 20 s: {t_ours * 1e3:.2f} ms (< 2 ms), "
@@ -524,15 +535,19 @@ def main(argv=None) -> int:
                         t_ours < 2e-3 and e_ours <= 1e-10))
     ctrl = evaluated["controller"]
     targets.append((f"cart-pendulum controller_step within 3× of its floor: "
-                    f"{ctrl['ns'] / ctrl['floor']:.2f}×", ctrl["ns"] <= 3 * ctrl["floor"]))
+                    f"{compared(ctrl['ns'], ctrl['floor'])}",
+                    np.min(ctrl["ns"]) <= 3 * np.min(ctrl["floor"])))
     targets.append((f"… and ≥ 100× faster than the CasADi Function from Python: "
-                    f"{ctrl['python_us'] * 1e3 / ctrl['ns']:.0f}×",
-                    ctrl["python_us"] * 1e3 >= 100 * ctrl["ns"]))
-    targets.append((f"compiled closed loop ≥ 1000× the steps/s of the numpy loop: "
-                    f"{loop['ratio']:.0f}×", loop["ratio"] >= 1000))
+                    f"{compared(ctrl['python_ns'], ctrl['ns'])}",
+                    np.min(ctrl["python_ns"]) >= 100 * np.min(ctrl["ns"])))
+    # rates: the least disturbed run is the fastest
+    rate = compared([1 / r for r in loop["numpy"]], [1 / r for r in loop["compiled"]])
+    targets.append((f"compiled closed loop ≥ 1000× the steps/s of the numpy loop: {rate}",
+                    np.max(loop["compiled"]) >= 1000 * np.max(loop["numpy"])))
     if "chain8" in sizes:
         targets.append((f"complete n = 8 design compiles in ≤ 3× its forward dynamics alone: "
-                        f"{sizes['chain8']:.1f}×", sizes["chain8"] <= 3.0))
+                        f"{sizes['chain8']:.1f}× (ratio of minima of {s.repeats + 4} compiles each)",
+                        sizes["chain8"] <= 3.0))
     elapsed = time.perf_counter() - start
     lines = ["# pjnn_sym benchmarks", "",
              f"Written by `python benchmarks/run.py{' --quick' if args.quick else ''}` "
@@ -540,8 +555,8 @@ def main(argv=None) -> int:
              f"their range (min–max), what is compared timed in turn; sympy {s.sympy_runs}× "
              "where a run takes under 10 s (else once), the symbolic stages "
              f"{s.repeats}× before and after each sympy run. Ratios of medians from this one "
-             "run, except the derivation and compile ratios, which take the ratio of minima "
-             "(the work is deterministic, so the least disturbed run estimates it; "
+             "run in the tables; the targets take the ratio of minima, with the ratio of medians "
+             "beside it (the work is deterministic, so the least disturbed run estimates it; "
              f"{s.repeats + 4} compiles of each file). The symbolic stages, sympy and the "
              "compiler in CPU time, the generated code in wall time.", "", "## Machine", ""]
     lines += machine()
