@@ -10,8 +10,8 @@ parameters (``iw``, ``w``, ``mem``) in every function, which ``-Wextra -Werror``
 helpers (``casadi_copy``, ``casadi_ldl``, ...) are made ``static``, so that the object defines no
 global symbol but the exported functions; and :func:`~pjnn_sym.single.single_precision` casts
 floating literals to ``casadi_real`` and types the math calls, so that ``-Dcasadi_real=float``
-computes in single precision throughout. Every output
-is densified, so each one fills a plain column-major array of its full shape.
+computes in single precision throughout. Every output is densified, so each one fills a plain
+column-major array of its full shape.
 """
 
 from __future__ import annotations

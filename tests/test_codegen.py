@@ -100,17 +100,28 @@ ENTRY_SUFFIXES = ("", "_checkout", "_release", "_incref", "_decref", "_n_in", "_
                   "_work", "_work_bytes")
 
 
+def _global_symbols(obj) -> set[str]:
+    """The global symbols an object file defines (``nm --defined-only``, upper-case kinds)."""
+    lines = subprocess.run(["nm", "--defined-only", str(obj)], capture_output=True, text=True,
+                           check=True).stdout.splitlines()
+    return {line.split()[-1] for line in lines if line.split()[-2] in "TDRBCGSVWu"}
+
+
+def _api(prefix: str, functions: list[str]) -> set[str]:
+    """The exported functions' CasADi entry points and CasADi's version queries."""
+    return ({fn + suffix for fn in functions for suffix in ENTRY_SUFFIXES}
+            | {f"{prefix}_casadi_version", f"{prefix}_casadi_int_size",
+               f"{prefix}_casadi_real_size"})
+
+
 @pytest.mark.parametrize("name", DESIGNS)
 def test_object_defines_only_the_api(folders, name):
     """The generated object's global symbols are the manifest's functions with CasADi's entry
     points (and CasADi's version queries): its runtime helpers (``casadi_copy``, ``casadi_ldl``,
     ...) are static, not ``<name>_copy`` in the user's link namespace."""
     folder, path = folders[name]
-    lines = subprocess.run(["nm", "--defined-only", str(path / f"{name}.o")], capture_output=True,
-                           text=True, check=True).stdout.splitlines()
-    exported = {line.split()[-1] for line in lines if line.split()[-2] in "TDRBCGSVWu"}
-    api = {fn.name() + suffix for fn in folder.functions for suffix in ENTRY_SUFFIXES}
-    api |= {f"{name}_casadi_version", f"{name}_casadi_int_size", f"{name}_casadi_real_size"}
+    exported = _global_symbols(path / f"{name}.o")
+    api = _api(name, [fn.name() for fn in folder.functions])
     assert exported and exported <= api, sorted(exported - api)
     assert {fn.name() for fn in folder.functions} <= exported
 
@@ -147,13 +158,9 @@ def test_static_helpers_compile_warning_free(tmp_path, construct):
                                      str(tmp_path / "x.o")], capture_output=True, text=True)
             assert result.returncode == 0 and result.stderr == "", (compiler, real,
                                                                     result.stderr[-2000:])
-    lines = subprocess.run(["nm", "--defined-only", str(tmp_path / "x.o")], capture_output=True,
-                           text=True, check=True).stdout.splitlines()
-    exported = {line.split()[-1] for line in lines if line.split()[-2] in "TDRBCGSVWu"}
-    api = {construct + suffix for suffix in ENTRY_SUFFIXES}
-    api |= {f"{construct}_casadi_version", f"{construct}_casadi_int_size",
-            f"{construct}_casadi_real_size"}
-    assert exported <= api, sorted(exported - api)
+    exported = _global_symbols(tmp_path / "x.o")
+    api = _api(construct, [construct])
+    assert exported and exported <= api, sorted(exported - api)
 
 
 @pytest.mark.parametrize("name", DESIGNS)
