@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test generate bench bench-quick bench-profile clean
+.PHONY: demo test generate study-paper bench bench-quick bench-profile clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -13,14 +13,14 @@ $(STAMP): pyproject.toml constraints.txt
 	$(BIN)/python -m pip install --quiet -c constraints.txt -e '.[test]'
 	touch $@
 
-# the paper's design, then issue 4's tracking study: a plant mis-modelled by +20 % cart mass,
+# the paper's design, then its tracking study with the ablation of the HONN controller: a plant mis-modelled by +20 % cart mass,
 # +15 % pole mass, -5 % pole half-length, the design's noise, 20 seeds, pole starts 0 and 0.05 rad
 MISMATCH := cart.mass=+20%,pole.mass=+15%,pole.length=-5%
 
 demo: $(STAMP)
 	$(BIN)/python designs/cart_pendulum.py
 	$(BIN)/pjnn-sym simulate designs/cart_pendulum.py --seeds 20 --starts 0,0.05 \
-		--mismatch "$(MISMATCH)"
+		--mismatch "$(MISMATCH)" --ablation
 	$(MAKE) -s -C generated/cart_pendulum check
 	$(BIN)/pjnn-sym plot-demo designs/cart_pendulum.py generated/cart_pendulum/cart_pendulum_demo.csv
 	$(MAKE) -s -C generated/cart_pendulum clean
@@ -47,6 +47,11 @@ bench-profile: $(STAMP)
 
 generate: $(STAMP)
 	for d in designs/*.py; do $(BIN)/python $$d --quiet || exit 1; done
+
+# the paper's own configuration (zero weights, the printed laws) on the same study
+study-paper: $(STAMP)
+	$(BIN)/pjnn-sym simulate designs/cart_pendulum_paper.py --seeds 20 --starts 0,0.05 \
+		--mismatch "$(MISMATCH)" --ablation
 
 clean:
 	rm -rf $(VENV) build .pytest_cache

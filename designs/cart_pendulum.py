@@ -22,6 +22,7 @@ POLE_TARGET_RAD = "pi/30*sin(t)"  # paper Section VI: θ tracks π/30 sin t
 # tracking study (mis-modelled plant, noise, 4 seeds): poles at -3 → 9.1e-3 rad RMS, -5 → 4.1e-3,
 # -8 → 2.1e-3, -10 → 1.6e-3 rad, at the same peak force (≈ 4.3 N).
 PASSIVE_K1, PASSIVE_K2 = 64.0, 16.0
+PLAN = dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2, q0=[0.0, 0.0], dq0=[0.0, 0.0])
 # (19): tracking weight on the cart (1/(m²·s)), acceleration weight (s³/m²). Q/M_d = 1000 makes
 # the reference model follow the plan to ~1e-3 m at 1 rad/s (Q = 100 lags by ~1 %, which
 # measured 3e-3 rad of pole error noise-free). The horizon covers the paper's run and the
@@ -40,6 +41,10 @@ CONTROLLER = dict(dt=0.001, noise=[0.01, 0.001], order=4, order_v=3, init="fit",
                   gamma=dict(K=1e6, L=1e6, T=1e6, G=1e6, v=1e4), sigma=1e-5, sigma_v=1e-3,
                   k_r=1.0, k2=3000.0, boundary=0.05, robust="sat")
 
+# the cart's drive: a lab cart-pendulum's belt drive gives about 20 N (issue of the adaptive
+# controller: at most 20 N); the controller clips its command there, with anti-windup
+LIMITS = dict(effort=[20.0])
+
 
 def cart_pendulum_robot(cart_mass: float = CART_MASS_KG, pole_mass: float = POLE_MASS_KG,
                         half_length: float = POLE_HALF_LENGTH_M) -> Robot:
@@ -55,9 +60,7 @@ def cart_pendulum_robot(cart_mass: float = CART_MASS_KG, pole_mass: float = POLE
 def design():
     return make_design("cart_pendulum", cart_pendulum_robot(),
                        description="cart-pendulum of the paper's Section VI, pole pivot passive",
-                       lqr=LQR, plan=dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2,
-                                          q0=[0.0, 0.0], dq0=[0.0, 0.0]),
-                       controller=CONTROLLER)
+                       lqr=LQR, plan=PLAN, controller=CONTROLLER, limits=LIMITS)
 
 
 if __name__ == "__main__":

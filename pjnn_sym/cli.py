@@ -26,7 +26,7 @@ from .plots import demo_plot, design_plots, study_plots
 from .report import (design_report, generated_c_row, require_bounds, study_marker,
                      verification_rows, model_summary, study_checks, study_report,
                      study_table, verification_summary)
-from .study import CONTROLLERS, TARGETS, Scenario, check_noise, parse_mismatch, run_study
+from .study import ABLATIONS, CONTROLLERS, TARGETS, Scenario, check_noise, parse_mismatch, run_study
 from .urdf import DEFAULT_GRAVITY, chain_from_urdf
 
 
@@ -36,7 +36,13 @@ def load_design(script: str | Path) -> Design:
     if not path.is_file():
         raise ValidationError("DESIGN", f"{str(path)!r} is not a file",
                               "the path of a design script such as designs/cart_pendulum.py")
-    namespace = runpy.run_path(str(path), run_name="pjnn_sym_design")
+    # the script's folder is importable while it runs, as under `python DESIGN.py`
+    folder = str(path.resolve().parent)
+    sys.path.insert(0, folder)
+    try:
+        namespace = runpy.run_path(str(path), run_name="pjnn_sym_design")
+    finally:
+        sys.path.remove(folder)
     factory = namespace.get("design")
     if not callable(factory):
         raise ValidationError("DESIGN", f"{str(path)!r} defines no design() function",
@@ -193,13 +199,18 @@ def evaluation_window(t_end: float) -> tuple[float, float]:
 def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 20,
                    mismatch: str = "", noise: str | None = None, starts: str = "0,0.05",
                    t_end: float = 20.0, controllers: str | None = None, quiet: bool = False,
-                   command: str = "pjnn-sym simulate") -> Path:
+                   command: str = "pjnn-sym simulate", ablation: bool = False) -> Path:
     """Run the tracking study of ``design`` and write ``report.md`` and ``plots/study_*.png``
-    into its generated folder (regenerated first if missing or stale)."""
+    into its generated folder (regenerated first if missing or stale); with ``ablation`` the
+    HONN controller's variants of :data:`~pjnn_sym.study.ABLATIONS` run beside it."""
     if design.controller is None:
         raise ValidationError("DESIGN", f"design {design.name!r} has no controller",
                               "a design made with make_design(..., controller=...)")
-    chosen = tuple(c.strip() for c in controllers.split(",")) if controllers else tuple(CONTROLLERS)
+    chosen = tuple(c.strip() for c in controllers.split(",")) if controllers else tuple(
+        c for c in CONTROLLERS if not (c == "honn_zero" and design.controller is not None
+                                       and design.controller.init == "zero"))  # no duplicate
+    if ablation:
+        chosen = tuple(dict.fromkeys(("honn",) + chosen + tuple(ABLATIONS)))
     scenario = Scenario(
         mismatch=parse_mismatch(mismatch, design.robot),
         noise=None if noise is None else _numbers("--noise", noise), seeds=seeds,
@@ -312,7 +323,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     sim.add_argument("--starts", default="0,0.05", help="passive-joint starts in rad "
                      "(default 0,0.05)")
     sim.add_argument("--t-end", type=float, default=20.0, help="horizon in s (default 20)")
-    sim.add_argument("--controllers", help="subset of " + ",".join(CONTROLLERS))
+    sim.add_argument("--controllers", help="subset of " + ",".join(CONTROLLERS)
+                     + " (and of the ablation variants " + ",".join(ABLATIONS) + ")")
+    sim.add_argument("--ablation", action="store_true", help="also run the HONN controller with "
+                     "each part switched off: " + ", ".join(ABLATIONS))
     sim.add_argument("--out", help="generated folder (default generated/<name>)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     plot = commands.add_parser("plot-demo", help="plot the CSV written by the generated C demo")
@@ -352,9 +366,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                        f"--starts {args.starts} --t-end {args.t_end:g}"
                        + (f" --mismatch {args.mismatch}" if args.mismatch else "")
                        + (f" --noise {args.noise}" if args.noise else "")
-                       + (f" --controllers {args.controllers}" if args.controllers else ""))
+                       + (f" --controllers {args.controllers}" if args.controllers else "")
+                       + (" --ablation" if args.ablation else ""))
             run_simulation(design, args.out, args.seeds, args.mismatch, args.noise, args.starts,
-                           args.t_end, args.controllers, args.quiet, command)
+                           args.t_end, args.controllers, args.quiet, command, args.ablation)
         else:
             b = build(design)
             _print_build(b, args.at)

@@ -225,6 +225,10 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
         "dimensions": {"n": n, "n_actuated": n - 1, "n_state": 2 * n},
         "joints": list(b.design.robot.joint_names),
         "robot": b.design.robot.as_dict(),
+        "limits": dict(b.design.limits.as_dict(), effort_units=[
+            "N m" if link.is_revolute else "N" for link in b.design.robot.links[:-1]],
+            effort_rule="controller_step clips tau_a to +-effort; the weight laws hold while "
+                        "an actuator saturates"),
         # residuals vary in their last bits between BLAS builds; the manifest records the
         # bounds that were checked (the design script prints the measured values)
         "verification": {

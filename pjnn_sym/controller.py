@@ -29,6 +29,11 @@ Within a period, with the measurement ``x = [q; q̇]`` and ``t``:
    acceleration held over the period, advanced exactly for that held acceleration
    (``p⁺ = p + dt·ṗ + dt²/2·a``, ``ṗ⁺ = ṗ + dt·a``), as a robot under a held force moves.
 
+With actuator limits (``make_design(..., limits=dict(effort=...))``) the effort of 6. is clipped
+to ``±τ_max`` and, in 7., the laws (36) of row ``i`` hold their weights while actuator ``i``
+saturates (``|τ_i| > τ_max,i`` before the clip), and (50) holds while any actuator saturates: the
+adaptation does not integrate an error that the actuators cannot remove (anti-windup).
+
 The weight laws carry a σ-modification toward the initial weights, ``-σ Γ (Ŵ - Ŵ_0)``: it is
 (50)'s own term for ``Ŵ_v`` (with ``Ŵ_0 = 0`` it is exactly (50)), and for (36) it keeps the
 weights from integrating noise forever. It does not bound the cubic laws under large errors (a
@@ -96,7 +101,8 @@ class ControllerConfig:
     init : {"fit", "zero"}
         Initial weights: least squares to the nominal ideal gains and ``v*``, or zero (paper).
     gamma : dict
-        Adaptation gains ``Γ = γ I`` of (36) (``K, L, T, G``) and (50) (``v``).
+        Adaptation gains ``Γ = γ I`` of (36) (``K, L, T, G``) and (50) (``v``), >= 0 (0 switches
+        a law off).
     sigma, sigma_v : float
         σ-modification of (36) and of (50) (1/s per unit γ).
     k_r, k2, k3 : float
@@ -167,8 +173,11 @@ def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
     robust = validate.check_choice("controller.robust", options.get("robust", "sat"),
                                    ("sat", "sgn"))
     gamma = validate.check_options("controller.gamma", options.get("gamma", {}), GAMMA_KEYS)
-    gamma = {k: validate.check_positive(f"controller.gamma.{k}", gamma.get(k, 1.0))
-             for k in GAMMA_KEYS}
+    gamma = {k: validate.check_real(f"controller.gamma.{k}", gamma.get(k, 1.0)) for k in GAMMA_KEYS}
+    for k, value in gamma.items():
+        if value < 0:
+            raise ValidationError(f"controller.gamma.{k}", f"{value!r}",
+                                  "a value >= 0 (0 switches the law off)")
     scalars = {}
     for key, default, positive in (("sigma", 0.1, False), ("sigma_v", 0.1, False),
                                    ("k_r", 1.0, False), ("k2", 10.0, False),
@@ -477,8 +486,9 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
         if not (np.all(np.isfinite(gain_values)) and np.all(np.isfinite(v_values))):
             raise ModelError(f"design {name!r}: the nominal ideal gains or v* are not finite on "
                              "the operating region (coupling lost?)")
-        fits["gains"] = fit_weights(basis, x_samples[:, pick], gain_values)
-        fits["v"] = fit_weights(basis_v, z_samples[:, pick_v], v_values)
+        if config.init == "fit":  # zero weights (the paper's start) need no fit
+            fits["gains"] = fit_weights(basis, x_samples[:, pick], gain_values)
+            fits["v"] = fit_weights(basis_v, z_samples[:, pick_v], v_values)
 
     return _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar, k3,
                      coupling_sign, region, name)
@@ -594,6 +604,7 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
         tau_r = ca.MX.zeros(n_a)
     tau = estimate["K"] @ qbar_a + estimate["L"] @ qbar_b + estimate["T"] @ r_m \
         + estimate["G"] + tau_r  # (32) (with the model's gains: (23))
+    tau, free = saturate(tau, b.design.limits.effort)
 
     # one period of the laws (module docstring, item 7)
     nxt = {}
@@ -613,18 +624,20 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
             W0 = ca.DM(xc0[blk.offset:blk.offset + blk.length])
             c = ca.vertcat(*[bvec[i] * multipliers[key][j] for i in range(rows)
                              for j in range(cols)]) * rho
-            # (36) (W_G without q̄_b, ERRATA) with the σ-modification toward Ŵ_0
-            # (36) with the σ-modification, one Euler period, written as the step of W - Ŵ_0:
-            # W + dt (-Γ S cᵀ - σΓ (W - Ŵ_0)) - Ŵ_0 = (1 - dt σΓ)(W - Ŵ_0) + S (-dt Γ c)ᵀ
-            offset = (1.0 - dt * sigma * gamma[key]) * (st[f"W_{key}"] - W0) \
-                + ca.vec(S @ (-dt * gamma[key] * c).T)
+            # (36) (W_G without q̄_b, ERRATA) with the σ-modification toward Ŵ_0, one Euler
+            # period as the step of W - Ŵ_0 (_law_step); row i holds while actuator i saturates
+            hold = None if free is None else ca.vec(ca.repmat(free.T, cols * S.numel(), 1))
+            offset = _law_step(st[f"W_{key}"] - W0, dt * sigma * gamma[key],
+                               ca.vec(S @ (-dt * gamma[key] * c).T), hold)
             nxt[f"W_{key}"] = _project_offset(offset, W0, config)
         blk = _block(layout, "W_v")
         W0_v = ca.DM(xc0[blk.offset:blk.offset + blk.length])
         drive = ca.dot(phi_tilde, ca.DM(P_W[:, 1]))  # φ̃ᵀ P_W [0 1]ᵀ
-        # (50) with its σ_v leak, one Euler period, as the step of W_v - Ŵ_v0 (as above)
-        offset_v = (1.0 - dt * config.sigma_v * gamma["v"]) * (st["W_v"] - W0_v) \
-            + ca.vec(S_v @ (dt * gamma["v"] * ca.DM(coupling_sign) * drive).T)
+        # (50) with its σ_v leak, one Euler period, as the step of W_v - Ŵ_v0 (as above); it
+        # holds while any actuator saturates
+        offset_v = _law_step(st["W_v"] - W0_v, dt * config.sigma_v * gamma["v"],
+                             ca.vec(S_v @ (dt * gamma["v"] * ca.DM(coupling_sign) * drive).T),
+                             None if free is None else ca.mmin(free))
         nxt["W_v"] = _project_offset(offset_v, W0_v, config)
     xc_next = ca.vertcat(*[nxt[blk.name] for blk in layout])
     signals = (("e", e), ("rho", rho), ("v_hat", v_hat), ("r_m", r_m), ("tau_r", tau_r),
@@ -656,6 +669,24 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
 
 
 EXPAND_LIMIT = 20000  # SX instructions up to which the controller is generated unrolled
+
+
+def _law_step(offset, leak: float, drive, hold=None):
+    """One explicit Euler period of a weight law written for ``W - Ŵ_0``:
+    ``W + dt(-σΓ(W - Ŵ_0) + ẇ) - Ŵ_0 = (1 - dt σΓ)(W - Ŵ_0) + dt ẇ`` with ``leak = dt σΓ`` and
+    ``drive = dt ẇ``; where the 0/1 ``hold`` is 0 the weights keep their value (anti-windup)."""
+    if hold is None:
+        return (1.0 - leak) * offset + drive if leak else offset + drive
+    return ((1.0 - leak * hold) * offset if leak else offset) + hold * drive
+
+
+def saturate(tau, limit: tuple | None):
+    """The actuator limit: ``clip(τ, -τ_max, τ_max)`` and the 0/1 vector of the actuators that
+    are not saturated (``|τ_i| <= τ_max,i``), or ``(τ, None)`` without a limit."""
+    if limit is None:
+        return tau, None
+    bound = ca.DM(list(limit))
+    return ca.fmin(ca.fmax(tau, -bound), bound), ca.le(ca.fabs(tau), bound)
 
 
 def _basis_function(name: str, basis: Basis) -> ca.Function:

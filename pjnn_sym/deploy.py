@@ -52,6 +52,18 @@ def api_header(b) -> str:
     plant_work = _work([b.plant_step])
     w = b.design.reference.weights
     real = "((casadi_real){!r})".format
+    effort = b.design.limits.effort
+    if effort is None:
+        limit_doc = " The actuators are not limited: tau_a is not clipped."
+        limit_macros = ""
+    else:
+        links = b.design.robot.links[:-1]
+        limit_doc = (f" Actuator limits {N}_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to\n"
+                     f" * [-{N}_TAU_MAX_<i>, {N}_TAU_MAX_<i>], and while an actuator saturates the "
+                     "weight laws hold\n * (anti-windup).")
+        limit_macros = "".join(
+            f"#define {N}_TAU_MAX_{i} {real(v)} /* {link.name}, {'N m' if link.is_revolute else 'N'} */\n"
+            for i, (v, link) in enumerate(zip(effort, links)))
     return f"""/* Typed C API of the pjnn_sym design '{name}' (C99, no heap, no global state).
  *
  * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
@@ -62,6 +74,7 @@ def api_header(b) -> str:
  * [{N}_T0, {N}_T_END]; {N}_E_OUTPUT: the step would produce a non-finite value. On any nonzero
  * code tau_a is set to 0 and the controller state is left untouched (past {N}_T_END every call
  * returns {N}_E_TIME and zero effort). Several {name}_ctrl in one process are independent.
+ *{limit_doc}
  * Every translation unit must see the same casadi_real and casadi_int (the struct layout
  * depends on them); {name}_api.c must not be compiled with -ffinite-math-only (-ffast-math).
  */
@@ -83,6 +96,7 @@ extern "C" {{
 #define {N}_T_END {real(c.t_end)}
 #define {N}_TF {real(w.tf)}
 
+{limit_macros}
 #define {N}_OK 0
 #define {N}_E_INPUT 1
 #define {N}_E_TIME 2

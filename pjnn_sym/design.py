@@ -25,6 +25,37 @@ from .robot import Robot
 LQR_OPTIONS = ("Q", "M_d", "t0", "tf", "step", "Qf")
 PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0", "posture")
 CODEGEN_OPTIONS = ("model",)
+LIMIT_OPTIONS = ("effort",)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The robot's physical limits.
+
+    ``effort`` is the actuator limit of each actuated joint (N for a prismatic joint, N·m for a
+    revolute one), or ``None`` for an unlimited actuator. The generated controller never commands
+    more, and its weight laws stop integrating while an actuator saturates (anti-windup).
+    """
+
+    effort: tuple | None = None
+
+    def as_dict(self) -> dict:
+        return {"effort": None if self.effort is None else list(self.effort)}
+
+
+def make_limits(robot: Robot, limits: Mapping | None) -> Limits:
+    """Validate ``make_design(..., limits=...)`` for ``robot``."""
+    options = validate.check_options("limits", {} if limits is None else limits, LIMIT_OPTIONS)
+    effort = options.get("effort")
+    if effort is None:
+        return Limits()
+    actuated = robot.links[:-1]
+    units = ", ".join(f"{link.name}: {'N·m' if link.is_revolute else 'N'}" for link in actuated)
+    values = validate.check_array("limits.effort", effort, (len(actuated),))
+    if not np.all(values > 0):
+        raise ValidationError("limits.effort", f"{values.tolist()}",
+                              f"{len(actuated)} finite values > 0, one per actuated joint ({units})")
+    return Limits(tuple(float(v) for v in values))
 
 
 @dataclass(frozen=True)
@@ -79,6 +110,8 @@ class Design:
         :meth:`pjnn_sym.urdf.UrdfChain.summary`.
     codegen : CodegenConfig
         Code-generation choices (the form of the model functions).
+    limits : Limits
+        The actuator limits (the controller saturates at them).
     """
 
     name: str
@@ -88,6 +121,7 @@ class Design:
     controller: ControllerConfig | None = None
     source: str = ""
     codegen: CodegenConfig = CodegenConfig()
+    limits: Limits = Limits()
 
     def __post_init__(self) -> None:
         validate.check_identifier("design.name", self.name)
@@ -102,6 +136,12 @@ class Design:
         if not isinstance(self.codegen, CodegenConfig):
             raise ValidationError("design.codegen", f"{self.codegen!r}",
                                   "a CodegenConfig (pass codegen= to make_design)")
+        if not isinstance(self.limits, Limits):
+            raise ValidationError("design.limits", f"{self.limits!r}",
+                                  "a Limits (pass limits= to make_design)")
+        if self.limits.effort is not None and len(self.limits.effort) != self.robot.n - 1:
+            raise ValidationError("design.limits.effort", f"{list(self.limits.effort)}",
+                                  f"{self.robot.n - 1} values, one per actuated joint")
         if self.reference is not None and not isinstance(self.reference, Reference):
             raise ValidationError("design.reference", f"{self.reference!r}",
                                   "None or a Reference (pass lqr= and plan= to make_design)")
@@ -137,7 +177,7 @@ def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
 def make_design(name: str, robot: Robot, *, description: str = "",
                 lqr: Mapping | None = None, plan: Mapping | None = None,
                 controller: Mapping | None = None, source: str = "",
-                codegen: Mapping | None = None) -> Design:
+                codegen: Mapping | None = None, limits: Mapping | None = None) -> Design:
     """Build a validated :class:`Design` (the factory design scripts call).
 
     Parameters
@@ -158,6 +198,9 @@ def make_design(name: str, robot: Robot, *, description: str = "",
     codegen : mapping, optional
         ``model``: ``"auto"`` (default), ``"closed_form"`` or ``"recursive"``
         (:class:`CodegenConfig`).
+    limits : mapping, optional
+        ``effort``: one actuator limit > 0 per actuated joint (N or N·m), the most the
+        controller ever commands (:class:`Limits`).
     """
     if (lqr is None) != (plan is None):
         missing = "plan" if plan is None else "lqr"
@@ -173,4 +216,5 @@ def make_design(name: str, robot: Robot, *, description: str = "",
     options = validate.check_options("codegen", {} if codegen is None else codegen,
                                      CODEGEN_OPTIONS)
     return Design(name=name, robot=robot, description=description, reference=reference,
-                  controller=config, source=source, codegen=CodegenConfig(**options))
+                  controller=config, source=source, codegen=CodegenConfig(**options),
+                  limits=make_limits(robot, limits))

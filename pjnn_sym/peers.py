@@ -8,7 +8,7 @@
   start (upright for the cart-pendulum) with the plan's effort there, discretised for the
   controller's period (zero-order hold), an infinite-horizon LQR gain from the DARE (scipy),
   tracking the same nominal plan with its inverse-dynamics feedforward,
-  ``τ_a = τ_plan(t) - K (x - x_plan(t))``. The discrete gain matters on light links, whose
+  ``τ_a = τ_plan(t) - K (x - x_plan(t))``, clipped to the design's actuator limits. The discrete gain matters on light links, whose
   continuous-time LQR modes are faster than the sampling (5300 1/s on the rail arm's elbow).
 """
 
@@ -21,7 +21,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from . import validate
-from .controller import Controller, design_controller
+from .controller import Controller, design_controller, saturate
 from .fileio import quantized
 from .partition import Partition
 
@@ -117,7 +117,7 @@ def infinite_horizon_lqr(b, Q, R) -> LqrPeer:
                            quantized(rows, axis=0).ravel().tolist())
     xc, xs, t = ca.MX.sym("xc", 0), ca.MX.sym("x", 2 * n), ca.MX.sym("t")
     values = table(ca.fmin(ca.fmax(t, float(plan.t[0])), float(plan.t[-1])))
-    tau = values[2 * n:] - ca.DM(K) @ (xs - values[:2 * n])
+    tau, _ = saturate(values[2 * n:] - ca.DM(K) @ (xs - values[:2 * n]), b.design.limits.effort)
     step = ca.Function("lqr_peer_step", [xc, xs, t], [xc, tau], ["xc", "x", "t"],
                        ["xc_next", "tau_a"])
     return LqrPeer(K, Q, R, A, B, step, np.zeros(0))

@@ -77,7 +77,7 @@ def design_plots(b: Build, folder: str | os.PathLike, files: dict | None = None)
     return [lqr_path, plan_path]
 
 
-COLOURS = {"honn": "C0", "honn_zero": "C3", "model": "C2", "lqr": "C1"}
+COLOURS = {"honn": "C0", "honn_zero": "C3", "model": "C2", "lqr": "C1", "nominal": "C5"}
 
 
 def _band(axis, t, values, key, label):
@@ -174,6 +174,19 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
             axis.set_yscale("symlog", linthresh=1e-6)
         figure_for("weight norms: change from the initial weights (median)", "", weights,
                    "weights.png")
+
+    if study.learning:
+        def learning(axis):
+            for key, le in study.learning.items():
+                for j, block in enumerate(("K", "L", "T", "G", "v")):
+                    axis.plot(le.t, le.median(block), color=f"C{j}",
+                              linestyle="-" if key == "honn" else ":",
+                              label=f"{block}̂, {study.labels[key]}")
+            axis.set_yscale("log")
+            axis.set_xlabel("t (s)")
+        figure_for("learned gains: relative RMS distance from the true plant's ideal gains over "
+                   "the operating region (median over paths)", "relative error (1 = zero weights)",
+                   learning, "learning.png")
 
     figure, axes = plt.subplots(len(standing), 1, sharex=True, sharey=True,
                                 figsize=(8, 1.8 + 1.6 * len(standing)), squeeze=False)

@@ -262,8 +262,9 @@ def study_table(study) -> str:
     lo, hi = study.scenario.window
     rows = ["| controller | paths | fell (first at) | pole RMS over "
             f"[{lo:g}, {hi:g}] s, mean (5–95 %) [max], rad | peak \\|q_b\\|, rad | "
-            "peak \\|τ\\|, N | e settled (median, 5–95 %), s | e plateau, ‖e‖_Pm |",
-            "|---|---|---|---|---|---|---|---|"]
+            "peak \\|τ\\|, N | τ RMS (window, median), N | dτ/dt RMS (window, median), N/s | "
+            "e settled (median, 5–95 %), s | e plateau, ‖e‖_Pm |",
+            "|---|---|---|---|---|---|---|---|---|---|"]
     for key, metrics in study.metrics.items():
         s = metrics.summary()
         fell = f"{s['fell']}" + (f" ({_g(s['first_fall'])} s)" if s["fell"] else "")
@@ -276,7 +277,26 @@ def study_table(study) -> str:
             if s["settled"] == s["paths"] - s["fell"] and s["settling_p95"] == s["t0"]:
                 settle = "inside throughout"
         rows.append(f"| {study.labels[key]} | {s['paths']} | {fell} | {rms} | "
-                    f"{_g(s['peak_angle'])} | {_g(s['peak_force'])} | {settle} | {plateau} |")
+                    f"{_g(s['peak_angle'])} | {_g(s['peak_force'])} | {_g(s['force_rms'])} | "
+                    f"{_g(s['force_rate'])} | {settle} | {plateau} |")
+    return "\n".join(rows)
+
+
+def learning_table(study) -> str:
+    """The learned gains' distance from the true plant's ideal gains (relative RMS over the
+    operating region, :mod:`pjnn_sym.learning`), median over the paths, at the start and the
+    end of the run, with the reduction factor; one row per adaptive controller."""
+    if not study.learning:
+        return ""
+    blocks = ("K", "L", "T", "G", "v")
+    head = " | ".join(f"{label} start → end (÷)" for label in ("K̂", "L̂", "T̂", "Ĝ", "v̂"))
+    rows = [f"| controller | {head} |", "|---|" + "---|" * len(blocks)]
+    for key, le in study.learning.items():
+        cells = []
+        for block in blocks:
+            median = le.median(block)
+            cells.append(f"{_g(median[0])} → {_g(median[-1])} (÷{_g(le.reduction(block))})")
+        rows.append(f"| {study.labels[key]} | " + " | ".join(cells) + " |")
     return "\n".join(rows)
 
 
@@ -349,7 +369,25 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         "",
         study_table(study),
         "",
-        "### Targets (HONN controller, fitted weights)",
+    ]
+    if study.learning:
+        le = next(iter(study.learning.values()))
+        lines += [
+            "### What the adaptation learns",
+            "",
+            "Distance of the learned networks from the ideal gains (26)–(27) and v* (46) of the "
+            "true (mis-modelled) plant: the relative RMS error over "
+            f"{le.samples} points of the operating region (1 = as far as zero weights, 0 = "
+            "learned), median over the paths that stayed up, at the start and at the end of the "
+            "run, and the "
+            "factor by which it fell:",
+            "",
+            learning_table(study),
+            "",
+        ]
+    lines += [
+        f"### Targets (HONN controller, {'fitted' if cfg.init == 'fit' else 'zero'} initial "
+        "weights)",
         "",
     ]
     for name, passed, measured in study_checks(study, targets):

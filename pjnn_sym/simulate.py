@@ -34,6 +34,10 @@ class Paths:
         Actuator effort of each period.
     signals : (paths, steps, m) or None
         The controller monitor's signals (named by ``signal_names``).
+    snapshot_t : (k,) or None
+        Times of the controller-state snapshots (``simulate(..., snapshot_every=...)``).
+    snapshots : (paths, k, nxc) or None
+        The controller state ``xc`` at ``snapshot_t`` (the initial state first).
     """
 
     t: np.ndarray
@@ -43,6 +47,8 @@ class Paths:
     signal_names: tuple
     seeds: tuple
     label: str
+    snapshot_t: np.ndarray | None = None
+    snapshots: np.ndarray | None = None
 
     def signal(self, name: str) -> np.ndarray:
         """All columns of signal ``name`` (``e`` → ``e[0]``, ``e[1]``, …), ``(paths, steps, k)``."""
@@ -81,7 +87,8 @@ def closed_loop_period(controller_step: ca.Function, plant_step: ca.Function,
 def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Function,
              x0: np.ndarray, seeds, dt: float, t0: float, t_end: float,
              monitor: ca.Function | None = None, signal_names: tuple = (), label: str = "",
-             progress: bool = True, increments: np.ndarray | None = None) -> Paths:
+             progress: bool = True, increments: np.ndarray | None = None,
+             snapshot_every: int | None = None) -> Paths:
     """Simulate one path per seed (and per row of ``x0``) from ``t0`` to ``t_end``.
 
     Parameters
@@ -92,6 +99,8 @@ def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Funct
         One seed per path (its ``dW``, :func:`~pjnn_sym.sde.brownian_increments`).
     increments : (paths, steps, n), optional
         Use these increments instead of drawing them from the seeds.
+    snapshot_every : int, optional
+        Keep the controller state every this many periods (and at the start).
     """
     dt = validate.check_positive("dt", dt, "s")
     if not t_end > t0:
@@ -131,6 +140,10 @@ def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Funct
     xs[:, 0] = x0
     taus = np.empty((paths, steps, controller_step.size1_out(1)))
     signals = np.empty((paths, steps, m)) if m else None
+    if snapshot_every is not None and (isinstance(snapshot_every, bool) or not isinstance(
+            snapshot_every, (int, np.integer)) or snapshot_every < 1):
+        raise ValidationError("snapshot_every", f"{snapshot_every!r}", "an integer >= 1 or None")
+    kept, kept_steps = [xc.T.copy()], [0]
     bar = _progress(steps, label) if progress else None
     k = 0
     while k < steps:
@@ -144,14 +157,23 @@ def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Funct
         taus[:, k:k + size] = np.array(tau_h).reshape(-1, paths, size).transpose(1, 2, 0)
         if m:
             signals[:, k:k + size] = np.array(sig_h).reshape(m, paths, size).transpose(1, 2, 0)
-        xc = np.array(xc_h).reshape(-1, paths, size)[:, :, -1]
+        xc_h = np.array(xc_h).reshape(-1, paths, size)
+        if snapshot_every is not None:
+            for j in range(size):
+                if (k + j + 1) % snapshot_every == 0:
+                    kept.append(xc_h[:, :, j].T.copy())
+                    kept_steps.append(k + j + 1)
+        xc = xc_h[:, :, -1]
         x = x_h[:, :, -1]
         k += size
         if bar is not None:
             bar.update(size)
     if bar is not None:
         bar.close()
-    return Paths(t, xs, taus, signals, tuple(signal_names), seeds, label)
+    if snapshot_every is None:
+        return Paths(t, xs, taus, signals, tuple(signal_names), seeds, label)
+    return Paths(t, xs, taus, signals, tuple(signal_names), seeds, label, t[kept_steps],
+                 np.stack(kept, axis=1))
 
 
 def _progress(total: int, label: str):

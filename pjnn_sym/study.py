@@ -5,11 +5,19 @@ Controllers compared (:data:`CONTROLLERS`):
 
 * ``honn`` — the design's HONN controller, weights fitted offline (the shipped setting);
 * ``honn_zero`` — the same with zero initial weights (the paper's setting);
-* ``model`` — the ideal model-based controller: (23) with (26)–(27) and ``v*`` of the *true* plant;
+* ``model`` — the ideal model-based controller: (23) with (26)–(27) and ``v*`` of the *true*
+  plant (an oracle: no user has the true plant);
+* ``nominal`` — the same on the design's *nominal* model: what a user without adaptation deploys;
 * ``lqr`` — an infinite-horizon LQR on the nominal robot linearised at upright, tracking the
   same plan with its feedforward (:func:`~pjnn_sym.peers.infinite_horizon_lqr`).
 
-Metrics per path: pole tracking RMS over the window, peak ``|q_b|`` and ``|τ|``, whether and
+The ablation variants of :data:`ABLATIONS` switch one part of the HONN controller off.
+Every controller is clipped at the design's actuator limits. For the adaptive controllers the
+distance of the learned gains from the true plant's ideal gains is measured once a second
+(:mod:`pjnn_sym.learning`).
+
+Metrics per path: pole tracking RMS over the window, the effort's RMS and the RMS of its rate
+over the window, peak ``|q_b|`` and ``|τ|``, whether and
 when the passive joint fell (``|q_b| ≥ fall_angle`` or a non-finite state), and the settling time
 of the matching error ``e`` of (33): the first time after which ``‖e‖_{P_m} = sqrt(eᵀ P_m e)``
 stays below ``band`` up to the end of the window. Under noise ``e`` cannot stay at 0 (the noise
@@ -28,6 +36,7 @@ from . import validate
 from .controller import design_controller
 from .dynamics import derive
 from .errors import ValidationError
+from .learning import learning_error
 from .partition import partition
 from .peers import infinite_horizon_lqr, model_based
 from .robot import Robot
@@ -36,10 +45,25 @@ from .simulate import Paths, simulate
 
 CONTROLLERS = {
     "honn": "HONN, the design's initial weights",
-    "honn_zero": "HONN, zero initial weights (paper)",
-    "model": "ideal model-based, true plant (23), (26)-(27), v*",
+    "honn_zero": "HONN, zero initial weights, the design's laws",
+    "model": "ideal model-based on the true plant (oracle): (23), (26)-(27), v*",
+    "nominal": "model-based on the nominal model (no adaptation): (23), (26)-(27), v*",
     "lqr": "discrete infinite-horizon LQR at the plan start + plan feedforward",
 }
+# the ablation of the design's HONN controller: each variant switches one part off
+# (``pjnn-sym simulate --ablation``); the changes are ControllerConfig fields
+ABLATIONS = {
+    "no_36": ("HONN without (36) (Γ_K = Γ_L = Γ_T = Γ_G = 0)",
+              {"gamma": dict(K=0.0, L=0.0, T=0.0, G=0.0)}),
+    "no_50": ("HONN without (50) (Γ_v = 0)", {"gamma": dict(v=0.0)}),
+    "no_laws": ("HONN without (36) and (50): the initial weights, fixed",
+                {"gamma": dict(K=0.0, L=0.0, T=0.0, G=0.0, v=0.0)}),
+    "no_tau_r": ("HONN without the robust term (37) (k_r = k_2 = k_3 = 0)",
+                 {"k_r": 0.0, "k2": 0.0, "k3": 0.0}),
+    "no_k2": ("HONN without the k_2 term of (37)", {"k2": 0.0}),
+}
+ADAPTIVE = ("honn", "honn_zero") + tuple(ABLATIONS)
+SNAPSHOT_PERIOD = 1.0  # s between the controller-state snapshots of the learning measurement
 MISMATCH_KEYS = ("mass", "length")
 TARGETS = {"rms": 1.0e-2, "force": 100.0}  # issue 4: pole RMS (rad), actuator bound (N)
 # the LQR peer's weights, per actuated position, passive position, velocity, and effort: the best
@@ -133,10 +157,10 @@ class Scenario:
                                       for v in self.starts):
             raise ValidationError("--starts", f"{self.starts!r}",
                                   f"one or more passive-joint starts with |q_b| < {self.fall_angle}")
-        unknown = [c for c in self.controllers if c not in CONTROLLERS]
+        unknown = [c for c in self.controllers if c not in CONTROLLERS and c not in ABLATIONS]
         if unknown or not self.controllers:
             raise ValidationError("controllers", f"{list(self.controllers)}",
-                                  f"one or more of {list(CONTROLLERS)}")
+                                  f"one or more of {list(CONTROLLERS) + list(ABLATIONS)}")
 
 
 @dataclass(frozen=True)
@@ -147,6 +171,8 @@ class Metrics:
     peak_angle: np.ndarray
     peak_force: np.ndarray
     fell_at: np.ndarray  # NaN where it did not fall
+    force_rms: np.ndarray  # RMS effort over the window
+    force_rate: np.ndarray  # RMS of the effort's rate dτ/dt over the window
     settling: np.ndarray | None  # NaN where e never settled into the band
     peak_e: np.ndarray | None
     plateau: np.ndarray | None = None  # median ‖e‖_Pm over the last half of the window
@@ -162,6 +188,9 @@ class Metrics:
                "rms_max": float(np.max(rms)) if rms.size else float("nan"),
                "peak_angle": float(np.max(self.peak_angle[stood])) if rms.size else float("nan"),
                "peak_force": float(np.max(self.peak_force[stood])) if rms.size else float("nan"),
+               "force_rms": float(np.median(self.force_rms[stood])) if rms.size else float("nan"),
+               "force_rate": float(np.median(self.force_rate[stood])) if rms.size
+               else float("nan"),
                "first_fall": float(np.nanmin(self.fell_at)) if (~stood).any() else None}
         if self.settling is not None and rms.size:
             settled = self.settling[stood]
@@ -183,6 +212,7 @@ class Study:
     metrics: dict
     lemma1: dict
     labels: dict
+    learning: dict = dataclasses.field(default_factory=dict)  # key -> LearningError
 
 
 def _metrics(paths: Paths, b, scenario: Scenario, P_m: np.ndarray | None) -> Metrics:
@@ -199,6 +229,10 @@ def _metrics(paths: Paths, b, scenario: Scenario, P_m: np.ndarray | None) -> Met
         rms = np.sqrt(np.mean((q_b - q_bd)[:, window] ** 2, axis=1))
         peak_angle = np.max(np.abs(q_b), axis=1)
         peak_force = np.max(np.abs(paths.tau), axis=(1, 2))
+        inner = window[:-1] & window[1:]  # periods with both ends in the window
+        force_rms = np.sqrt(np.mean(paths.tau[:, inner[:paths.tau.shape[1]]] ** 2, axis=(1, 2)))
+        rate = np.diff(paths.tau, axis=1) / (t[1] - t[0])
+        force_rate = np.sqrt(np.mean(rate[:, inner[1:paths.tau.shape[1]]] ** 2, axis=(1, 2)))
     settling = peak_e = plateau = None
     if paths.signals is not None and P_m is not None:
         e = paths.signal("e")
@@ -216,7 +250,8 @@ def _metrics(paths: Paths, b, scenario: Scenario, P_m: np.ndarray | None) -> Met
                 settling[i] = t_sig[0]
             elif not outside[-1]:
                 settling[i] = t_sig[inside][np.nonzero(outside)[0][-1] + 1]
-    return Metrics(rms, peak_angle, peak_force, fell_at, settling, peak_e, plateau, float(t[0]))
+    return Metrics(rms, peak_angle, peak_force, fell_at, force_rms, force_rate, settling, peak_e,
+                   plateau, float(t[0]))
 
 
 def lemma1_bound(controller, e: np.ndarray) -> float:
@@ -315,25 +350,50 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
             seeds.append(s)
     x0s = np.array(x0s)
     t0 = ref.weights.t0
-    results, metrics = {}, {}
+    results, metrics, learning = {}, {}, {}
+    true_part = partition(true_dynamics)
+    every = max(1, int(round(SNAPSHOT_PERIOD / config.dt)))
     for key in scenario.controllers:
-        if key in ("honn", "honn_zero"):
-            ctrl = b.controller if key == "honn" else design_controller(
-                b, dataclasses.replace(config, init="zero"))
-            P_m = ctrl.P_m
-        elif key == "model":
-            ctrl = model_based(b, partition(true_dynamics))
-            P_m = ctrl.P_m
-        else:
-            ctrl = infinite_horizon_lqr(b, *lqr_peer_weights(n))
-            P_m = None
+        ctrl = study_controller(b, key, true_part)
+        adaptive = key in ADAPTIVE
         paths = simulate(ctrl.step, ctrl.xc0, stepper, x0s, seeds, config.dt, t0,
                          t0 + scenario.t_end, monitor=ctrl.monitor,
-                         signal_names=ctrl.signal_names, label=key, progress=progress)
+                         signal_names=ctrl.signal_names, label=key, progress=progress,
+                         snapshot_every=every if adaptive else None)
         results[key] = paths
-        metrics[key] = _metrics(paths, b, scenario, P_m)
+        metrics[key] = _metrics(paths, b, scenario, None if key == "lqr" else ctrl.P_m)
+        stood = np.isnan(metrics[key].fell_at)
+        if adaptive and stood.any():  # what the paths that stayed up learned
+            learning[key] = learning_error(ctrl, b, true_part, paths.snapshot_t,
+                                           paths.snapshots[stood])
     lemma = lemma1_study(b.controller, results.get("honn"), metrics.get("honn")) \
         if "honn" in results else {}
     labels = dict(CONTROLLERS, honn=f"HONN, {'fitted' if config.init == 'fit' else 'zero'} "
-                  "initial weights (the design's)")
-    return Study(scenario, tuple(noise), plant_robot, results, metrics, lemma, labels)
+                  "initial weights (the design's)",
+                  **{key: label for key, (label, _) in ABLATIONS.items()})
+    return Study(scenario, tuple(noise), plant_robot, results, metrics, lemma, labels, learning)
+
+
+def ablated_config(config, key: str):
+    """The design's controller options with the part ``key`` of :data:`ABLATIONS` off."""
+    changes = dict(ABLATIONS[key][1])
+    if "gamma" in changes:
+        changes["gamma"] = dict(config.gamma, **changes["gamma"])
+    return dataclasses.replace(config, **changes)
+
+
+def study_controller(b, key: str, true_part):
+    """The controller ``key`` of :data:`CONTROLLERS` or :data:`ABLATIONS` for the build ``b``
+    and the true plant's partition."""
+    config = b.design.controller
+    if key == "honn":
+        return b.controller
+    if key == "honn_zero":
+        return design_controller(b, dataclasses.replace(config, init="zero"))
+    if key in ABLATIONS:
+        return design_controller(b, ablated_config(config, key))
+    if key == "model":
+        return model_based(b, true_part)
+    if key == "nominal":
+        return model_based(b, b.partition)
+    return infinite_horizon_lqr(b, *lqr_peer_weights(b.dynamics.n))

@@ -11,7 +11,8 @@ from pjnn_sym.cli import load_design
 from pjnn_sym.pipeline import build
 
 ROOT = Path(__file__).resolve().parent.parent
-DESIGNS = ("cart_pendulum", "pendubot", "three_link_arm", "gantry_pendulum", "rail_arm")
+DESIGNS = ("cart_pendulum", "cart_pendulum_paper", "pendubot", "three_link_arm", "gantry_pendulum",
+           "rail_arm")
 
 
 def design_path(name: str) -> Path:

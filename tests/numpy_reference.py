@@ -73,7 +73,11 @@ def _reference_step(b, c, xc, x, t, targets, table):
     tau_r = -(cfg.k_r * rho + c.k3 * (np.linalg.norm(c.P_m, 2) * np.linalg.norm(e)) ** 2) * sat \
         - cfg.k2 * b_  # (37), corrected
     tau = float(K_hat @ qbar_a + L_hat @ qbar_b + (T_hat * r_m)[0] + G_hat[0] + tau_r)  # (32)
-    dt = cfg.dt
+    limit = b.design.limits.effort
+    integrate = 1.0  # anti-windup: the laws hold while the actuator saturates
+    if limit is not None and abs(tau) > limit[0]:
+        tau, integrate = float(np.clip(tau, -limit[0], limit[0])), 0.0
+    dt = cfg.dt * integrate  # the weights' period (the models below use cfg.dt)
     W0 = {k: c.xc0[c.block(f"W_{k}").offset:][:c.block(f"W_{k}").length].reshape(-1, l)
           for k in "KLTG"}
     nxt = {}
@@ -87,6 +91,7 @@ def _reference_step(b, c, xc, x, t, targets, table):
                                         * c.coupling_sign[0]
                                         - cfg.sigma_v * cfg.gamma["v"] * (blk["W_v"] - W0_v)),
                      W0_v, cfg)  # (50)
+    dt = cfg.dt
     ddq_m = (-Kd * blk["q_m"][0] - Cd * blk["dq_m"][0] + r_m) / Md  # (13)
     f_m = -target.k1 * (blk["q_bm"][0] - q_bd) - target.k2 * (blk["dq_bm"][0] - dq_bd) + ddq_bd
 

@@ -32,7 +32,8 @@ def test_design_script_prints_model_and_writes_folder(tmp_path):
         "plots", "report.md"]
     assert sorted(p.name for p in (out / "plots").iterdir()) == sorted(
         ["lqr_gains.png", "plan.png"] + [f"closed_loop_{k}.png" for k in (
-            "pole", "actuated", "force", "matching_error", "weights", "tracking_band", "settling")])
+            "pole", "actuated", "force", "matching_error", "weights", "learning", "tracking_band",
+            "settling")])
     report = (out / "report.md").read_text()
     assert "## Closed loop" in report and "wrote " in text and "report.md" in text
 

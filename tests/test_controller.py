@@ -15,6 +15,7 @@ from conftest import ROOT
 from numpy_reference import reference_step
 from pjnn_sym import Link, Robot, ValidationError, make_design, rod_inertia
 from pjnn_sym.controller import design_controller, make_controller_config
+from pjnn_sym.design import Limits
 from pjnn_sym import controller as controller_module
 from pjnn_sym.cli import main
 from pjnn_sym.pipeline import build
@@ -50,10 +51,15 @@ def test_step_equals_independent_implementation(cart, robust):
     assert worst_x < 1e-12 and worst_tau < 1e-12, (worst_x, worst_tau)
 
 
+def _unlimited(b):
+    """The build with its actuators unlimited (the laws without anti-windup)."""
+    return dataclasses.replace(b, design=dataclasses.replace(b.design, limits=Limits()))
+
+
 def test_weight_laws_are_still_at_zero_error(cart):
     """e = 0 and φ̃ = 0 (and no leak): every weight keeps its value exactly."""
     cfg = dataclasses.replace(cart.design.controller, sigma=0.0, sigma_v=0.0)
-    c = design_controller(cart, cfg)
+    c = design_controller(_unlimited(cart), cfg)
     rng = np.random.default_rng(8)
     start = c.block("W_K").offset
     for _ in range(20):
@@ -70,6 +76,100 @@ def test_weight_laws_are_still_at_zero_error(cart):
             blk = c.block(name)
             assert np.any(moved[blk.offset:blk.offset + blk.length]
                           != xc[blk.offset:blk.offset + blk.length]), name
+
+
+def test_effort_is_clipped_and_the_laws_hold_while_saturated(cart):
+    """|τ| never exceeds the design's limit; where the unclipped command would, every weight
+    keeps its value (anti-windup) while the reference models advance as without a limit; below
+    the limit the step equals the unlimited controller's exactly."""
+    limit = cart.design.limits.effort[0]
+    assert limit == 20.0
+    c, free = cart.controller, design_controller(_unlimited(cart), cart.design.controller)
+    rng = np.random.default_rng(12)
+    start = c.block("W_K").offset
+    counts = {"saturated": 0, "free": 0}
+    plan = cart.plan
+    for k in range(300):
+        xc = _random_controller_state(c, rng)
+        t = float(rng.uniform(0, 20))
+        i = int(round(t / cart.design.reference.step))
+        x = np.array([plan.q_ad[i, 0], plan.q_b[i], plan.dq_ad[i, 0], plan.dq_b[i]])
+        xc[:6] = [x[0], x[2], x[0], x[2], x[1], x[3]]  # models and generator on the plan
+        x = x + rng.normal(0, [1.0, 0.15, 1.0, 0.5]) * (1.0 if k % 2 else 0.01)
+        xc_next, tau = (np.array(v).ravel() for v in c.step(xc, x, t))
+        xc_free, tau_free = (np.array(v).ravel() for v in free.step(xc, x, t))
+        assert abs(tau[0]) <= limit
+        np.testing.assert_array_equal(xc_next[:start], xc_free[:start])
+        if abs(tau_free[0]) > limit:
+            counts["saturated"] += 1
+            assert tau[0] == np.sign(tau_free[0]) * limit
+            np.testing.assert_array_equal(xc_next[start:], xc[start:])
+        else:
+            counts["free"] += 1
+            assert tau[0] == tau_free[0]
+            np.testing.assert_array_equal(xc_next, xc_free)
+    assert min(counts.values()) >= 30, counts  # both branches were exercised
+
+
+def test_paper_configuration_runs_the_printed_laws(builds):
+    """cart_pendulum_paper: zero initial weights, and one period of its weights equals explicit
+    Euler on (36) as printed (no σ term; W_G without q̄_b, ERRATA) and (50) with its σ term, in
+    numpy from the monitor's e, r_m and φ̃ (no projection acts: ‖Ŵ‖ stays far inside R)."""
+    b = builds["cart_pendulum_paper"]
+    c, cfg = b.controller, b.controller.config
+    assert cfg.init == "zero" and cfg.sigma == 0.0 and cfg.sigma_v == 1e-6 and not c.fits
+    start = c.block("W_K").offset
+    assert not np.any(c.xc0[start:])
+    names = c.signal_names
+    target = b.design.reference.target.function()
+    rng = np.random.default_rng(31)
+    plan, checked = b.plan, 0
+    for _ in range(80):
+        xc = c.xc0.copy()
+        t = float(rng.uniform(1, 19))
+        i = int(round(t / b.design.reference.step))
+        x = np.array([plan.q_ad[i, 0], plan.q_b[i], plan.dq_ad[i, 0], plan.dq_b[i]])
+        xc[:6] = np.array([x[0], x[2], x[0], x[2], x[1], x[3]]) + rng.normal(0, 0.01, 6)
+        xc[start:] = rng.normal(0, 0.01, xc.size - start)
+        x = x + rng.normal(0, [0.02, 0.01, 0.02, 0.02])
+        xc_next, tau = (np.array(v).ravel() for v in c.step(xc, x, t))
+        if abs(tau[0]) >= b.design.limits.effort[0]:
+            continue  # saturated: the laws hold (tested above)
+        sig = dict(zip(names, np.array(c.monitor(xc, x, t)).ravel()))
+        e = np.array([sig["e[0]"], sig["e[1]"]])
+        rho, bP = e @ c.P_m @ e, (c.P_m @ e)[1]  # eᵀP_m e, eᵀ P_m (B)_1
+        qbar_a, qbar_b = x[[0, 2]], x[[1, 3]]
+        state = dict(q_cart=x[0], q_pole=x[1], dq_cart=x[2], dq_pole=x[3])
+        S = c.basis.expression(np.array([[state[k]] for k in c.basis.inputs]))[:, 0]
+        q_bd, dq_bd, ddq_bd = (float(v) for v in target(t))
+        blk = {k.name: xc[k.offset:k.offset + k.length] for k in c.layout}
+        z = dict(q_bd=q_bd, dq_bd=dq_bd, ddq_bd=ddq_bd, q_pole=x[1], dq_pole=x[3],
+                 q_ad_cart=blk["q_ad"][0], dq_ad_cart=blk["dq_ad"][0])
+        S_v = c.basis_v.expression(np.array([[z[k]] for k in c.basis_v.inputs]))[:, 0]
+        g = cfg.gamma
+        laws = {"W_K": np.concatenate([-g["K"] * S * qbar_a[j] * rho * bP for j in range(2)]),
+                "W_L": np.concatenate([-g["L"] * S * qbar_b[j] * rho * bP for j in range(2)]),
+                "W_T": -g["T"] * S * sig["r_m"] * rho * bP,
+                "W_G": -g["G"] * S * rho * bP,  # (36) with ERRATA: no q̄_b
+                "W_v": g["v"] * S_v * (np.array([sig["phi_tilde[0]"], sig["phi_tilde[1]"]])
+                                       @ c.P_W[:, 1]) - cfg.sigma_v * g["v"] * blk["W_v"]}  # (50)
+        for name, law in laws.items():
+            expected = blk[name] + cfg.dt * law
+            got = xc_next[c.block(name).offset:][:c.block(name).length]
+            np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-12 * np.abs(
+                expected).max(), err_msg=name)
+        checked += 1
+    assert checked >= 40, checked
+
+
+@pytest.mark.parametrize("limits, field", [
+    (dict(effort=[-1.0]), "limits.effort"), (dict(effort=[0.0]), "limits.effort"),
+    (dict(effort=[1.0, 2.0]), "limits.effort"), (dict(effort=[float("inf")]), "limits.effort"),
+    (dict(effort="20"), "limits.effort"), (dict(force=[1.0]), "limits")])
+def test_bad_limits_are_rejected_by_name(cart, limits, field):
+    with pytest.raises(ValidationError) as info:
+        make_design("x", cart.design.robot, limits=limits)
+    assert info.value.field == field
 
 
 def test_leak_pulls_toward_the_initial_weights(cart):

@@ -5,6 +5,7 @@ C demo against the Python simulation on the same dW."""
 from __future__ import annotations
 
 import ctypes
+import json
 import math
 import shutil
 import subprocess
@@ -90,8 +91,10 @@ def test_api_header_and_source_compile_strictly(folder, tmp_path):
             assert result.returncode == 0 and result.stderr == "", (compiler, real, result.stderr)
     header = (folder / f"{NAME}_api.h").read_text()
     for macro in ("NQ 2", "NU 1", "NX 4", "NXC ", "DT ((casadi_real)0.001)", "T_END ", "OK 0",
-                  "E_INPUT 1", "E_TIME 2", "E_OUTPUT 3"):
+                  "E_INPUT 1", "E_TIME 2", "E_OUTPUT 3", "TAU_MAX_0 ((casadi_real)20.0)"):
         assert f"#define CART_PENDULUM_{macro}" in header, macro
+    manifest = json.loads((folder / "manifest.json").read_text())
+    assert manifest["limits"]["effort"] == [20.0] and manifest["limits"]["effort_units"] == ["N"]
 
 
 def test_typed_step_equals_the_casadi_function(cart, api):
@@ -107,7 +110,7 @@ def test_typed_step_equals_the_casadi_function(cart, api):
         before = ctrl.xc
         rc, tau = ctrl.step(x, t)
         xc_next, tau_ref = (np.array(v).ravel() for v in c.step(before, x, t))
-        assert rc == 0
+        assert rc == 0 and abs(tau[0]) <= 20.0  # the actuator limit holds in the compiled C
         worst = max(worst, float(np.max(np.abs(ctrl.xc - xc_next) / (1 + np.abs(xc_next)))),
                     float(np.max(np.abs(tau - tau_ref) / (1 + np.abs(tau_ref)))))
     assert worst < 1e-12, worst

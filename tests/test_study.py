@@ -16,7 +16,9 @@ from pjnn_sym.cli import main
 from pjnn_sym.dynamics import derive
 from pjnn_sym.report import STUDY_MARKER
 from pjnn_sym.sampling import sample_states
-from pjnn_sym.study import Scenario, parse_mismatch, perturbed_robot, run_study
+from pjnn_sym.learning import learning_error
+from pjnn_sym.partition import partition
+from pjnn_sym.study import ABLATIONS, Scenario, parse_mismatch, perturbed_robot, run_study
 
 MISMATCH = "cart.mass=+20%,pole.mass=+15%,pole.length=-5%"  # issue 4
 
@@ -196,3 +198,37 @@ def test_lqr_peer_is_the_dare_gain_of_the_zero_order_hold_model(builds):
         P = solve_discrete_lyapunov(closed.T, Q + peer.K.T @ R @ peer.K)
         again = np.linalg.solve(R + B_d.T @ P @ B_d, B_d.T @ P @ A_d)
         assert relative_error(again, peer.K) <= 1e-6, name
+
+
+def test_learning_error_is_one_from_zero_weights_and_the_fit_error_from_the_fit(cart):
+    """ε_X of :mod:`pjnn_sym.learning` on the nominal plant: zero weights are exactly 1; the
+    design's fitted weights are within 5× of the fit's held-out error (1.0e-3, 9.3e-4)."""
+    c = cart.controller
+    zero = np.zeros((1, 1, c.nxc))
+    fitted = c.xc0[None, None, :]
+    le_zero = learning_error(c, cart, cart.partition, np.array([0.0]), zero)
+    le_fit = learning_error(c, cart, cart.partition, np.array([0.0]), fitted)
+    for block in ("K", "L", "T", "G", "v"):
+        assert le_zero.error[block][0, 0] == pytest.approx(1.0, rel=1e-12), block
+        bound = 5 * c.fits["v" if block == "v" else "gains"].relative()
+        assert le_fit.error[block][0, 0] < bound, (block, le_fit.error[block][0, 0])
+    # on a mis-modelled plant the nominal fit is measurably off the true ideal gains
+    true = partition(derive(perturbed_robot(cart.design.robot,
+                                            parse_mismatch(MISMATCH, cart.design.robot))))
+    le_true = learning_error(c, cart, true, np.array([0.0]), fitted)
+    assert le_true.error["K"][0, 0] > 0.1
+
+
+def test_simulate_ablation_writes_every_variant(tmp_path):
+    """`pjnn-sym simulate --ablation`: the study table has a row per ablation variant, the
+    learning table a row per adaptive controller that stood, and the nominal-model peer runs."""
+    out = tmp_path / "cart"
+    code = main(["simulate", str(design_path("cart_pendulum")), "--seeds", "1", "--starts",
+                 "0.05", "--t-end", "6", "--controllers", "honn,nominal", "--ablation",
+                 "--out", str(out), "--quiet"])
+    assert code == 0
+    report = (out / "report.md").read_text()
+    for key, (label, _) in ABLATIONS.items():
+        assert f"| {label} |" in report, key
+    assert "model-based on the nominal model" in report
+    assert "### What the adaptation learns" in report and (out / "plots" / "study_learning.png").is_file()

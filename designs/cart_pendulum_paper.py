@@ -1,0 +1,27 @@
+"""The paper's own configuration of the Section VI cart-pendulum: zero initial weights, no
+offline fit, the laws (36) as printed (with the documented corrections only, and no leak) and
+(50) with the smallest leak σ_v that keeps its weights bounded.
+
+The robot, target, reference design and robust term are those of ``cart_pendulum.py``; only the
+adaptation differs. Run: ``python designs/cart_pendulum_paper.py [--out DIR]``.
+"""
+
+from cart_pendulum import CONTROLLER, LIMITS, LQR, PLAN, cart_pendulum_robot
+
+from pjnn_sym import make_design
+from pjnn_sym.cli import design_main
+
+# the paper states no initial weights ("each bounded initial condition"): zero, no fit. (36) has
+# no σ term in the paper; (50)'s σ is the smallest that keeps W_v bounded (docs/adaptation.md)
+PAPER_CONTROLLER = dict(CONTROLLER, init="zero", sigma=0.0, sigma_v=1e-6)
+
+
+def design():
+    return make_design("cart_pendulum_paper", cart_pendulum_robot(),
+                       description="cart-pendulum of the paper's Section VI, the paper's laws "
+                                   "from zero weights",
+                       lqr=LQR, plan=PLAN, controller=PAPER_CONTROLLER, limits=LIMITS)
+
+
+if __name__ == "__main__":
+    design_main(design)
