@@ -30,8 +30,9 @@ PLAN = dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2, q0=[0.0, 0.0], d
 LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)
 # the online controller: period 1 ms; noise gains of the tracking study (issue 4): 0.01 N/√s on
 # the cart, 0.001 N·m/√s on the pole; HONN orders 4 (gains, inputs θ, θ̇) and 3 (generator);
-# weights fitted offline to the nominal ideal gains and v* (from zero weights, the paper's start,
-# the pole falls: at 2.9-3.8 s from a 0.05 rad start, 8.8-14.3 s from 0; see README).
+# weights fitted offline to the nominal ideal gains and v*. From zero weights these laws fall: their
+# σ-leaks pull the weights back to zero at σΓ = 10 1/s (the paper's own laws, without that leak,
+# are designs/cart_pendulum_paper.py; docs/adaptation.md).
 # Gains from a sweep on the study's plant (2 paths each, README):
 # (36) is cubic in e (its rate carries eᵀP_m e ~ 1e-5 here), so Γ = 1e6 is what makes it act
 # (Γ = 1e5 halves its effect, 1e7 diverges at this dt); the leak σΓ = 10 1/s. (50) is linear in φ̃:

@@ -4,7 +4,8 @@ seeds, side by side with its peers in the same run (same plant, same noise paths
 Controllers compared (:data:`CONTROLLERS`):
 
 * ``honn`` — the design's HONN controller, weights fitted offline (the shipped setting);
-* ``honn_zero`` — the same with zero initial weights (the paper's setting);
+* ``honn_zero`` — the same laws from zero initial weights (the paper's start; the paper's
+  own laws are the design ``cart_pendulum_paper``);
 * ``model`` — the ideal model-based controller: (23) with (26)–(27) and ``v*`` of the *true*
   plant (an oracle: no user has the true plant);
 * ``nominal`` — the same on the design's *nominal* model: what a user without adaptation deploys;

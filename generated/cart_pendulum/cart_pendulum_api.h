@@ -9,6 +9,9 @@
  * [CART_PENDULUM_T0, CART_PENDULUM_T_END]; CART_PENDULUM_E_OUTPUT: the step would produce a non-finite value. On any nonzero
  * code tau_a is set to 0 and the controller state is left untouched (past CART_PENDULUM_T_END every call
  * returns CART_PENDULUM_E_TIME and zero effort). Several cart_pendulum_ctrl in one process are independent.
+ * Actuator limits CART_PENDULUM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
+ * [-CART_PENDULUM_TAU_MAX_<i>, CART_PENDULUM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
+ * (anti-windup).
  * Every translation unit must see the same casadi_real and casadi_int (the struct layout
  * depends on them); cart_pendulum_api.c must not be compiled with -ffinite-math-only (-ffast-math).
  */
@@ -30,6 +33,8 @@ extern "C" {
 #define CART_PENDULUM_T_END ((casadi_real)20.9)
 #define CART_PENDULUM_TF ((casadi_real)22.0)
 
+#define CART_PENDULUM_TAU_MAX_0 ((casadi_real)20.0) /* cart, N */
+
 #define CART_PENDULUM_OK 0
 #define CART_PENDULUM_E_INPUT 1
 #define CART_PENDULUM_E_TIME 2
@@ -38,7 +43,7 @@ extern "C" {
 #define CART_PENDULUM_CTRL_SZ_ARG 4
 #define CART_PENDULUM_CTRL_SZ_RES 3
 #define CART_PENDULUM_CTRL_SZ_IW 4
-#define CART_PENDULUM_CTRL_SZ_W 270
+#define CART_PENDULUM_CTRL_SZ_W 272
 #define CART_PENDULUM_PLANT_SZ_ARG 3
 #define CART_PENDULUM_PLANT_SZ_RES 1
 #define CART_PENDULUM_PLANT_SZ_IW 1

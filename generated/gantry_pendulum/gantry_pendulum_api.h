@@ -9,6 +9,7 @@
  * [GANTRY_PENDULUM_T0, GANTRY_PENDULUM_T_END]; GANTRY_PENDULUM_E_OUTPUT: the step would produce a non-finite value. On any nonzero
  * code tau_a is set to 0 and the controller state is left untouched (past GANTRY_PENDULUM_T_END every call
  * returns GANTRY_PENDULUM_E_TIME and zero effort). Several gantry_pendulum_ctrl in one process are independent.
+ * The actuators are not limited: tau_a is not clipped.
  * Every translation unit must see the same casadi_real and casadi_int (the struct layout
  * depends on them); gantry_pendulum_api.c must not be compiled with -ffinite-math-only (-ffast-math).
  */
@@ -29,6 +30,7 @@ extern "C" {
 #define GANTRY_PENDULUM_T0 ((casadi_real)0.0)
 #define GANTRY_PENDULUM_T_END ((casadi_real)20.9)
 #define GANTRY_PENDULUM_TF ((casadi_real)22.0)
+
 
 #define GANTRY_PENDULUM_OK 0
 #define GANTRY_PENDULUM_E_INPUT 1

@@ -9,6 +9,7 @@
  * [RAIL_ARM_T0, RAIL_ARM_T_END]; RAIL_ARM_E_OUTPUT: the step would produce a non-finite value. On any nonzero
  * code tau_a is set to 0 and the controller state is left untouched (past RAIL_ARM_T_END every call
  * returns RAIL_ARM_E_TIME and zero effort). Several rail_arm_ctrl in one process are independent.
+ * The actuators are not limited: tau_a is not clipped.
  * Every translation unit must see the same casadi_real and casadi_int (the struct layout
  * depends on them); rail_arm_api.c must not be compiled with -ffinite-math-only (-ffast-math).
  */
@@ -29,6 +30,7 @@ extern "C" {
 #define RAIL_ARM_T0 ((casadi_real)0.0)
 #define RAIL_ARM_T_END ((casadi_real)20.9)
 #define RAIL_ARM_TF ((casadi_real)22.0)
+
 
 #define RAIL_ARM_OK 0
 #define RAIL_ARM_E_INPUT 1
