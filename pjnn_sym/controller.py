@@ -48,9 +48,13 @@ the bound of the diffusion that reaches the actuated subsystem, ``𝓕 = max ‖
 operating region (9), with ``m̄ = max ‖𝓜⁻¹‖``; ``k3=None`` takes exactly that.
 
 The structure of (32) multiplies the actuated state itself: for a robot whose actuated joints
-drift (the cart-pendulum's cart, 19 m over the study), ``K̂ q̄_a`` and ``T̂ r_m`` are large terms
-that cancel (±1.6 kN to ~5 N there) and the rates of the ``W_K``, ``W_T`` laws grow with
-``|q_a|`` and ``|r_m|``; the adaptation gains are tuned for the plan's range.
+drift (the cart-pendulum's cart, 20-40 m over the study), ``K̂ q̄_a`` and ``T̂ r_m`` are large
+terms that cancel and the rates of the ``W_K``, ``W_T`` laws grow with ``|q_a|`` and ``|r_m|``.
+``ControllerConfig.regressors = "deviation"`` (a deviation from the paper) multiplies ``K̂`` by
+``[q_a - q_m; q̇_a]`` and ``T̂`` by ``r_m - K_d q_m`` instead: the same force for the ideal gains,
+regressors that do not travel. ``ControllerConfig.law = "gradient"`` (a deviation too) drops the
+factor ``eᵀ P_m e`` from (36), the plain Lyapunov gradient ``Ŵ̇ = -Γ S (Bᵀ P_m e) ⊗ regressor``
+of the deterministic model-reference design (docs/adaptation.md has both measured).
 
 With ``mode="model"`` the same controller uses the ideal gains (26)–(27) and ``v*`` (46) of a
 given (true) model instead of the networks, no robust term and no weights: the ideal
@@ -76,7 +80,9 @@ from .plan import v_star_expression
 
 CONTROLLER_OPTIONS = ("dt", "noise", "order", "order_v", "inputs", "inputs_v", "init", "gamma",
                       "sigma", "sigma_v", "k_r", "k2", "k3", "boundary", "robust", "Q_m", "Q_W",
-                      "margin", "samples", "radius", "radius_floor")
+                      "margin", "samples", "radius", "radius_floor", "regressors", "law")
+REGRESSORS = ("state", "deviation")
+LAWS = ("paper", "gradient")
 GAMMA_KEYS = ("K", "L", "T", "G", "v")
 MAX_MARGIN = 10.0
 STEP_LIMIT = 0.2  # dt · |λ|max of the fastest mode; explicit Euler is accurate well below 1
@@ -120,6 +126,16 @@ class ControllerConfig:
     radius, radius_floor : float
         The projection that bounds every weight block: after each period
         ``‖Ŵ - Ŵ_0‖ <= R = radius · max(‖Ŵ_0‖, radius_floor)`` (radial projection onto the ball).
+    law : {"paper", "gradient"}
+        The rate of (36): the paper's ``-Γ S (eᵀ P_m e)(Bᵀ P_m e) ⊗ regressor`` (cubic in ``e``),
+        or without the factor ``eᵀ P_m e`` (linear in ``e``; a deviation from the paper).
+    regressors : {"state", "deviation"}
+        What ``K̂`` and ``T̂`` multiply in (32) and in their laws (36). ``"state"`` is the paper:
+        ``K̂ q̄_a + T̂ r_m``. ``"deviation"`` (a deviation from the paper) is
+        ``K̂ [q_a - q_m; q̇_a] + T̂ (r_m - K_d q_m)``: for the ideal gains the two are the same
+        force (the position columns of (26) are ``K_1 = -T K_d``, so ``K_1 q_m = -T K_d q_m``),
+        but the deviation's regressors stay bounded while the actuated joints travel, so the
+        rail position cannot enter the gains or the rates of their laws.
     """
 
     dt: float
@@ -143,6 +159,8 @@ class ControllerConfig:
     samples: int = 4000
     radius: float = 1.0
     radius_floor: float = 100.0
+    regressors: str = "state"
+    law: str = "paper"
 
     def as_dict(self) -> dict:
         return {"dt": self.dt, "noise": list(self.noise), "order": self.order,
@@ -151,7 +169,8 @@ class ControllerConfig:
                 "k3": self.k3, "boundary": self.boundary, "robust": self.robust,
                 "Q_m": np.asarray(self.Q_m).tolist(), "Q_W": np.asarray(self.Q_W).tolist(),
                 "margin": self.margin, "samples": self.samples, "radius": self.radius,
-                "radius_floor": self.radius_floor}
+                "radius_floor": self.radius_floor, "regressors": self.regressors,
+                "law": self.law}
 
 
 def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
@@ -172,6 +191,9 @@ def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
     init = validate.check_choice("controller.init", options.get("init", "fit"), ("fit", "zero"))
     robust = validate.check_choice("controller.robust", options.get("robust", "sat"),
                                    ("sat", "sgn"))
+    regressors = validate.check_choice("controller.regressors",
+                                       options.get("regressors", "state"), REGRESSORS)
+    law = validate.check_choice("controller.law", options.get("law", "paper"), LAWS)
     gamma = validate.check_options("controller.gamma", options.get("gamma", {}), GAMMA_KEYS)
     gamma = {k: validate.check_real(f"controller.gamma.{k}", gamma.get(k, 1.0)) for k in GAMMA_KEYS}
     for k, value in gamma.items():
@@ -212,6 +234,7 @@ def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
             value = tuple(value)
         inputs[key] = value
     return ControllerConfig(dt=dt, noise=tuple(noise.tolist()), init=init, robust=robust,
+                            regressors=regressors, law=law,
                             gamma=gamma, k3=k3, Q_m=Q_m, Q_W=Q_W, samples=int(samples),
                             **orders, **inputs, **scalars)
 
@@ -602,7 +625,12 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
             - config.k2 * bvec
     else:
         tau_r = ca.MX.zeros(n_a)
-    tau = estimate["K"] @ qbar_a + estimate["L"] @ qbar_b + estimate["T"] @ r_m \
+    if config.regressors == "deviation" and mode == "honn":
+        # K_1 q_a + T r_m = K_1 (q_a - q_m) + T (r_m - K_d q_m), since K_1 = -T K_d (26)
+        regress = {"K": ca.vertcat(q[:n_a] - st["q_m"], dq[:n_a]), "T": r_m - Kd @ st["q_m"]}
+    else:
+        regress = {"K": qbar_a, "T": r_m}
+    tau = estimate["K"] @ regress["K"] + estimate["L"] @ qbar_b + estimate["T"] @ regress["T"] \
         + estimate["G"] + tau_r  # (32) (with the model's gains: (23))
     tau, free = saturate(tau, b.design.limits.effort)
 
@@ -618,13 +646,14 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
     phi_tilde = ca.vertcat(q[n_a] - st["q_bm"], dq[n_a] - st["dq_bm"])  # (49): φ̃ = φ - φ_m
     if mode == "honn":
         gamma, sigma = config.gamma, config.sigma
-        multipliers = {"K": qbar_a, "L": qbar_b, "T": r_m, "G": ca.MX.ones(1)}
+        multipliers = {"K": regress["K"], "L": qbar_b, "T": regress["T"], "G": ca.MX.ones(1)}
         for key, rows, cols, _ in gain_blocks:
             blk = _block(layout, f"W_{key}")
             W0 = ca.DM(xc0[blk.offset:blk.offset + blk.length])
             c = ca.vertcat(*[bvec[i] * multipliers[key][j] for i in range(rows)
-                             for j in range(cols)]) * rho
-            # (36) (W_G without q̄_b, ERRATA) with the σ-modification toward Ŵ_0, one Euler
+                             for j in range(cols)]) * (rho if config.law == "paper" else 1.0)
+            # (36) (W_G without q̄_b, ERRATA; law "gradient": without eᵀP_m e) with the
+            # σ-modification toward Ŵ_0, one Euler
             # period as the step of W - Ŵ_0 (_law_step); row i holds while actuator i saturates
             hold = None if free is None else ca.vec(ca.repmat(free.T, cols * S.numel(), 1))
             offset = _law_step(st[f"W_{key}"] - W0, dt * sigma * gamma[key],

@@ -72,7 +72,11 @@ def _reference_step(b, c, xc, x, t, targets, table):
     sat = np.sign(b_) if cfg.robust == "sgn" else np.clip(b_ / cfg.boundary, -1, 1)
     tau_r = -(cfg.k_r * rho + c.k3 * (np.linalg.norm(c.P_m, 2) * np.linalg.norm(e)) ** 2) * sat \
         - cfg.k2 * b_  # (37), corrected
-    tau = float(K_hat @ qbar_a + L_hat @ qbar_b + (T_hat * r_m)[0] + G_hat[0] + tau_r)  # (32)
+    if cfg.regressors == "deviation":  # K̂ [q_a - q_m; q̇_a] + T̂ (r_m - K_d q_m)
+        mult_K, mult_T = np.array([x[0] - blk["q_m"][0], x[2]]), r_m - Kd * blk["q_m"][0]
+    else:  # the paper's (32): K̂ q̄_a + T̂ r_m
+        mult_K, mult_T = qbar_a, r_m
+    tau = float(K_hat @ mult_K + L_hat @ qbar_b + (T_hat * mult_T)[0] + G_hat[0] + tau_r)  # (32)
     limit = b.design.limits.effort
     integrate = 1.0  # anti-windup: the laws hold while the actuator saturates
     if limit is not None and abs(tau) > limit[0]:
@@ -81,8 +85,10 @@ def _reference_step(b, c, xc, x, t, targets, table):
     W0 = {k: c.xc0[c.block(f"W_{k}").offset:][:c.block(f"W_{k}").length].reshape(-1, l)
           for k in "KLTG"}
     nxt = {}
-    for k, mult in (("K", qbar_a), ("L", qbar_b), ("T", np.array([r_m])), ("G", np.ones(1))):
-        law = -cfg.gamma[k] * np.outer(b_ * mult * rho, S)  # (36), W_G without q̄_b (ERRATA)
+    for k, mult in (("K", mult_K), ("L", qbar_b), ("T", np.array([mult_T])),
+                    ("G", np.ones(1))):
+        cubic = rho if cfg.law == "paper" else 1.0  # law "gradient": without eᵀ P_m e
+        law = -cfg.gamma[k] * np.outer(b_ * mult * cubic, S)  # (36), W_G without q̄_b (ERRATA)
         nxt[k] = _projected(W[k] + dt * (law - cfg.sigma * cfg.gamma[k] * (W[k] - W0[k])), W0[k],
                             cfg)
     phi_t = np.array([x[1] - blk["q_bm"][0], x[3] - blk["dq_bm"][0]])

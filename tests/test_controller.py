@@ -34,10 +34,15 @@ def _random_controller_state(c, rng):
     return xc
 
 
-@pytest.mark.parametrize("robust", ["sat", "sgn"])
-def test_step_equals_independent_implementation(cart, robust):
-    c = cart.controller if robust == "sat" else design_controller(
-        cart, dataclasses.replace(cart.design.controller, robust="sgn"))
+@pytest.mark.parametrize("robust, regressors, law", [
+    ("sat", "state", "paper"), ("sgn", "state", "paper"), ("sat", "deviation", "paper"),
+    ("sat", "deviation", "gradient")])
+def test_step_equals_independent_implementation(cart, robust, regressors, law):
+    config = dataclasses.replace(cart.design.controller, robust=robust, regressors=regressors,
+                                 law=law, gamma=dict(cart.design.controller.gamma, **(
+                                     dict(K=1e3, L=1e3, T=1e3, G=1e3) if law == "gradient"
+                                     else {})))
+    c = cart.controller if config == cart.controller.config else design_controller(cart, config)
     rng = np.random.default_rng(7)
     worst_x = worst_tau = 0.0
     for _ in range(60):
@@ -49,6 +54,29 @@ def test_step_equals_independent_implementation(cart, robust):
         worst_x = max(worst_x, np.max(np.abs(xc_next - ref_xc) / (1 + np.abs(ref_xc))))
         worst_tau = max(worst_tau, float(np.abs(tau[0] - ref_tau) / (1 + abs(ref_tau))))
     assert worst_x < 1e-12 and worst_tau < 1e-12, (worst_x, worst_tau)
+
+
+def test_deviation_regressors_give_the_ideal_controllers_force(cart):
+    """The identity behind ``regressors="deviation"``: with the ideal gains (26)–(27),
+    ``K [q_a - q_m; q̇_a] + T (r_m - K_d q_m) = K q̄_a + T r_m`` at random states, references and
+    LQR gains (the position columns of K are -T K_d); a K whose position columns were not -T K_d
+    (here: K with its sign flipped) would differ by ~|K_1 q_m|."""
+    from pjnn_sym.gains import ideal_gains
+
+    fn = ideal_gains(cart.partition).function()
+    rng = np.random.default_rng(3)
+    worst, flipped = 0.0, np.inf
+    for _ in range(50):
+        q, dq = rng.normal(0, [2.0, 0.3]), rng.normal(0, [1.0, 1.0])
+        Md, Kd, Cd = rng.uniform(0.5, 2.0), rng.uniform(10, 100), rng.uniform(5, 50)
+        K, L, T, G = (np.array(v) for v in fn(q, dq, Md, Kd, Cd))
+        q_m, r_m = rng.normal(0, 30.0), rng.normal(0, 3e3)
+        state_form = K @ np.array([q[0], dq[0]]) + T[0, 0] * r_m
+        deviation = K @ np.array([q[0] - q_m, dq[0]]) + T[0, 0] * (r_m - Kd * q_m)
+        worst = max(worst, float(np.abs(state_form - deviation)[0] / (1 + np.abs(state_form)[0])))
+        wrong = -K @ np.array([q[0] - q_m, dq[0]]) + T[0, 0] * (r_m - Kd * q_m)
+        flipped = min(flipped, float(np.abs(state_form - wrong)[0]))
+    assert worst < 1e-12 and flipped > 1e-3, (worst, flipped)
 
 
 def _unlimited(b):
@@ -269,6 +297,8 @@ def test_zero_initial_weights_are_available(cart):
     (dict(dt=0.001, noise=[0.1]), "controller.noise"),
     (dict(dt=0.001, init="random"), "controller.init"),
     (dict(dt=0.001, robust="tanh"), "controller.robust"),
+    (dict(dt=0.001, regressors="plan"), "controller.regressors"),
+    (dict(dt=0.001, law="composite"), "controller.law"),
     (dict(dt=0.001, Q_m=[[1, 0], [0, -1]]), "controller.Q_m"),
     (dict(dt=0.001, gamma=dict(Z=1.0)), "controller.gamma"),
     (dict(dt=0.001, boundary=0.0), "controller.boundary"),
