@@ -42,6 +42,7 @@ from .partition import partition
 from .peers import infinite_horizon_lqr, model_based
 from .robot import Robot
 from .sde import plant_step
+from .sensing import Sensing, sensed
 from .simulate import Paths, simulate
 
 CONTROLLERS = {
@@ -73,9 +74,10 @@ TARGETS = {"rms": 1.0e-2, "force": 100.0}  # issue 4: pole RMS (rad), actuator b
 LQR_PEER_WEIGHTS = {"q_a": 100.0, "q_b": 1.0e4, "dq": 10.0, "effort": 0.01}
 
 
-def lqr_peer_weights(n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``Q = diag(q_a…, q_b, dq…)`` and ``R = effort I`` of the LQR peer for ``n`` joints."""
-    w = LQR_PEER_WEIGHTS
+def lqr_peer_weights(n: int, weights: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``Q = diag(q_a…, q_b, dq…)`` and ``R = effort I`` of the LQR peer for ``n`` joints, from
+    ``weights`` (keys of :data:`LQR_PEER_WEIGHTS`, each > 0; default: those)."""
+    w = LQR_PEER_WEIGHTS if weights is None else weights
     Q = np.diag([w["q_a"]] * (n - 1) + [w["q_b"]] + [w["dq"]] * n)
     return Q, w["effort"] * np.eye(n - 1)
 
@@ -143,6 +145,8 @@ class Scenario:
     fall_angle: float = 0.5
     band: float = 2.5e-3
     controllers: tuple = tuple(CONTROLLERS)
+    lqr_weights: dict | None = None  # the LQR peer's weights (None: LQR_PEER_WEIGHTS)
+    sensing: Sensing | None = None  # what the controllers see (None: the exact state)
 
     def __post_init__(self) -> None:
         if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
@@ -158,6 +162,13 @@ class Scenario:
                                       for v in self.starts):
             raise ValidationError("--starts", f"{self.starts!r}",
                                   f"one or more passive-joint starts with |q_b| < {self.fall_angle}")
+        if self.lqr_weights is not None:
+            weights = validate.check_options("lqr_weights", self.lqr_weights, LQR_PEER_WEIGHTS)
+            for key in LQR_PEER_WEIGHTS:
+                if key not in weights:
+                    raise ValidationError(f"lqr_weights.{key}", "is missing",
+                                          f"all of {list(LQR_PEER_WEIGHTS)}, each > 0")
+                validate.check_positive(f"lqr_weights.{key}", weights[key])
         unknown = [c for c in self.controllers if c not in CONTROLLERS and c not in ABLATIONS]
         if unknown or not self.controllers:
             raise ValidationError("controllers", f"{list(self.controllers)}",
@@ -355,10 +366,12 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
     true_part = partition(true_dynamics)
     every = max(1, int(round(SNAPSHOT_PERIOD / config.dt)))
     for key in scenario.controllers:
-        ctrl = study_controller(b, key, true_part)
+        ctrl = study_controller(b, key, true_part, scenario.lqr_weights)
         adaptive = key in ADAPTIVE
-        paths = simulate(ctrl.step, ctrl.xc0, stepper, x0s, seeds, config.dt, t0,
-                         t0 + scenario.t_end, monitor=ctrl.monitor,
+        step, xc0, monitor = sensed(scenario.sensing or Sensing(), ctrl.step, ctrl.xc0,
+                                    config.dt, ctrl.monitor)
+        paths = simulate(step, xc0, stepper, x0s, seeds, config.dt, t0,
+                         t0 + scenario.t_end, monitor=monitor,
                          signal_names=ctrl.signal_names, label=key, progress=progress,
                          snapshot_every=every if adaptive else None)
         results[key] = paths
@@ -383,9 +396,9 @@ def ablated_config(config, key: str):
     return dataclasses.replace(config, **changes)
 
 
-def study_controller(b, key: str, true_part):
+def study_controller(b, key: str, true_part, lqr_weights: dict | None = None):
     """The controller ``key`` of :data:`CONTROLLERS` or :data:`ABLATIONS` for the build ``b``
-    and the true plant's partition."""
+    and the true plant's partition (``lqr_weights``: those of :func:`lqr_peer_weights`)."""
     config = b.design.controller
     if key == "honn":
         return b.controller
@@ -397,4 +410,4 @@ def study_controller(b, key: str, true_part):
         return model_based(b, true_part)
     if key == "nominal":
         return model_based(b, b.partition)
-    return infinite_horizon_lqr(b, *lqr_peer_weights(b.dynamics.n))
+    return infinite_horizon_lqr(b, *lqr_peer_weights(b.dynamics.n, lqr_weights))
