@@ -8,6 +8,8 @@ is a uniform rod of length 2l with its centre of mass at ``(x + l sin θ, l cos 
 Run: ``python designs/cart_pendulum.py [--out DIR]``.
 """
 
+import math
+
 from pjnn_sym import Link, Robot, make_design, rod_inertia
 from pjnn_sym.cli import design_main
 
@@ -28,23 +30,30 @@ PLAN = dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2, q0=[0.0, 0.0], d
 # measured 3e-3 rad of pole error noise-free). The horizon covers the paper's run and the
 # evaluation window [5, 18] s, with 4 s of margin before the gains fade at tf.
 LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)
-# the online controller: period 1 ms; noise gains of the tracking study (issue 4): 0.01 N/√s on
-# the cart, 0.001 N·m/√s on the pole; HONN orders 4 (gains, inputs θ, θ̇) and 3 (generator);
-# weights fitted offline to the nominal ideal gains and v*. From zero weights these laws fall: their
+# the online controller: period 1 ms; noise gains of the tracking study: 0.01 N/√s on the cart,
+# 0.001 N·m/√s on the pole; HONN orders 4 (gains, inputs θ, θ̇) and 3 (generator); weights
+# fitted offline to the nominal ideal gains and v*. From zero weights these laws fall: their
 # σ-leaks pull the weights back to zero at σΓ = 10 1/s (the paper's own laws, without that leak,
 # are designs/cart_pendulum_paper.py; docs/adaptation.md).
-# Gains from a sweep on the study's plant (2 paths each, README):
-# (36) is cubic in e (its rate carries eᵀP_m e ~ 1e-5 here), so Γ = 1e6 is what makes it act
-# (Γ = 1e5 halves its effect, 1e7 diverges at this dt); the leak σΓ = 10 1/s. (50) is linear in φ̃:
+# Regressors "deviation": K̂ multiplies [x - x_m, ẋ] and T̂ (r_m - K_d x_m) instead of q̄_a and r_m
+# (the same force for the ideal gains); with the paper's regressors the cart's 20-40 m of travel
+# drives (36) and, at 10x the design's noise on unseen plants, 66 of 80 paths fell, with these 0
+# of 80 (docs/robustness.md).
+# Gains from a sweep on the study's plant (2 paths each):
+# (36) is cubic in e (its rate carries eᵀP_m e ~ 1e-5 here): at Γ = 1e6 it changes the pole RMS by
+# < 1 % (Γ = 1e7 the same; docs/adaptation.md); the leak σΓ = 10 1/s. (50) is linear in φ̃:
 # Γ_v = 1e4 (1e3: 1.5e-3 rad RMS, 1e4: 6e-4, 3e4 rings after the 0.05 rad start, 1e6 diverges).
 # k2 = 3000 on Bᵀ P_m e is a PD of about 47 N/m and 195 N·s/m on the matching error.
 CONTROLLER = dict(dt=0.001, noise=[0.01, 0.001], order=4, order_v=3, init="fit",
                   gamma=dict(K=1e6, L=1e6, T=1e6, G=1e6, v=1e4), sigma=1e-5, sigma_v=1e-3,
-                  k_r=1.0, k2=3000.0, boundary=0.05, robust="sat")
+                  k_r=1.0, k2=3000.0, boundary=0.05, robust="sat", regressors="deviation")
 
 # the cart's drive: a lab cart-pendulum's belt drive gives about 20 N (issue of the adaptive
 # controller: at most 20 N); the controller clips its command there, with anti-windup
 LIMITS = dict(effort=[20.0])
+# the rig's encoders: 0.1 mm per count on the cart (a belt-drive encoder), 4096 counts per turn on
+# the pole (rad): the design step adds <name>_ctrl_step_q and chooses its velocity filter
+SENSING = dict(resolution=[1e-4, 2.0 * math.pi / 4096])
 
 
 def cart_pendulum_robot(cart_mass: float = CART_MASS_KG, pole_mass: float = POLE_MASS_KG,
@@ -61,7 +70,8 @@ def cart_pendulum_robot(cart_mass: float = CART_MASS_KG, pole_mass: float = POLE
 def design():
     return make_design("cart_pendulum", cart_pendulum_robot(),
                        description="cart-pendulum of the paper's Section VI, pole pivot passive",
-                       lqr=LQR, plan=PLAN, controller=CONTROLLER, limits=LIMITS)
+                       lqr=LQR, plan=PLAN, controller=CONTROLLER, limits=LIMITS,
+                       sensing=SENSING)
 
 
 if __name__ == "__main__":

@@ -6,21 +6,26 @@ The robot, target, reference design and robust term are those of ``cart_pendulum
 adaptation differs. Run: ``python designs/cart_pendulum_paper.py [--out DIR]``.
 """
 
-from cart_pendulum import CONTROLLER, LIMITS, LQR, PLAN, cart_pendulum_robot
+from cart_pendulum import CONTROLLER, LIMITS, LQR, PLAN, SENSING, cart_pendulum_robot
 
 from pjnn_sym import make_design
 from pjnn_sym.cli import design_main
 
 # the paper states no initial weights ("each bounded initial condition"): zero, no fit. (36) has
-# no σ term in the paper; (50)'s σ is the smallest that keeps W_v bounded (docs/adaptation.md)
-PAPER_CONTROLLER = dict(CONTROLLER, init="zero", sigma=0.0, sigma_v=1e-6)
+# no σ term in the paper and its own regressors q̄_a, r_m; (50)'s σ is the smallest that keeps W_v
+# bounded. Γ = 1e5 in (36): at the shipped design's 1e6, 3 of 40 study paths fell at 18-19 s, with
+# the cart at ~40 m feeding (36); at 1e5, 0 of 40 and 0 of 80 on four unseen plants
+# (docs/adaptation.md)
+PAPER_CONTROLLER = dict(CONTROLLER, init="zero", sigma=0.0, sigma_v=1e-6, regressors="state",
+                        gamma=dict(K=1e5, L=1e5, T=1e5, G=1e5, v=1e4))
 
 
 def design():
     return make_design("cart_pendulum_paper", cart_pendulum_robot(),
                        description="cart-pendulum of the paper's Section VI, the paper's laws "
                                    "from zero weights",
-                       lqr=LQR, plan=PLAN, controller=PAPER_CONTROLLER, limits=LIMITS)
+                       lqr=LQR, plan=PLAN, controller=PAPER_CONTROLLER, limits=LIMITS,
+                       sensing=SENSING)
 
 
 if __name__ == "__main__":

@@ -135,6 +135,8 @@ def casadi_functions(b: Build, specs: tuple[FunctionSpec, ...]) -> tuple[ca.Func
         functions += (reference_gains_function(name, b),)
     if b.controller is not None:
         functions += (b.controller.init, b.controller.step, b.plant_step)
+    if b.estimator is not None:
+        functions += (b.estimator.step,)
     return functions
 
 
@@ -211,6 +213,9 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
         "with the laws (36) and the robust term (37); returns xc_next and tau_a")
     docs[f"{design.name}_plant_step"] = ("one Euler-Maruyama step of dt of the nominal robot "
                                          "with the design's noise gains; dW ~ N(0, dt I)")
+    docs[f"{design.name}_estimator_step"] = (
+        "the velocity estimator of ctrl_step_q: encoder positions q -> x_hat = [q_hat; dq_hat] "
+        "(backward difference through a first-order low-pass, see 'sensing'); e starts at 0")
     data = {
         "generator": {"name": GENERATOR, "version": __version__, "casadi": ca.__version__},
         "name": design.name,
@@ -257,6 +262,19 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
             data["plan"]["v_star"] = "solution of (46) with the posture in the null space of M_ba"
     if b.controller is not None:
         data["controller"] = controller_manifest(b.controller, b.lqr.weights)
+    if b.estimator is not None:
+        est = b.estimator
+        data["sensing"] = {
+            "resolution": list(est.sensing.resolution),
+            "resolution_units": ["rad" if link.is_revolute else "m"
+                                 for link in b.design.robot.links],
+            "velocity": "backward difference of q_hat through a first-order low-pass, "
+                        "dq_hat += alpha (difference - dq_hat), alpha = 1 - exp(-2 pi f_c dt)",
+            "cutoff_hz": est.sensing.cutoff, "cutoff_rule": est.rule,
+            "velocity_noise_rms": [float(f"{v:.3g}") for v in est.velocity_noise],
+            "estimator_state": est.ne,
+            "step": "ctrl_step_q(c, q, t, tau_a): positions only; the estimator's state lives "
+                    "in the ctrl struct"}
     return data
 
 
@@ -280,6 +298,9 @@ def controller_manifest(c, weights) -> dict:
                  "fit_region": {kind: {k: list(v) for k, v in box.items()}
                                 for kind, box in c.region.items()}},
         "adaptation": {"gamma": dict(cfg.gamma), "sigma": cfg.sigma, "sigma_v": cfg.sigma_v,
+                       "law": cfg.law, "regressors": cfg.regressors,
+                       "regressors_rule": "state: K q_bar_a + T r_m (the paper's (32)); deviation: "
+                                          "K [q_a - q_m; dq_a] + T (r_m - K_d q_m)",
                        "leak": "sigma-modification toward the initial weights",
                        "projection": {"radius": cfg.radius, "radius_floor": cfg.radius_floor,
                                       "rule": "|W - W0| <= radius * max(|W0|, radius_floor) "

@@ -48,7 +48,8 @@ def api_header(b) -> str:
     N = _macro(name)
     c = b.controller
     n = b.dynamics.n
-    ctrl_work = _work([c.step, c.init])
+    est = b.estimator
+    ctrl_work = _work([c.step, c.init] + ([est.step] if est is not None else []))
     plant_work = _work([b.plant_step])
     w = b.design.reference.weights
     real = "((casadi_real){!r})".format
@@ -64,6 +65,27 @@ def api_header(b) -> str:
         limit_macros = "".join(
             f"#define {N}_TAU_MAX_{i} {real(v)} /* {link.name}, {'N m' if link.is_revolute else 'N'} */\n"
             for i, (v, link) in enumerate(zip(effort, links)))
+    if est is None:
+        est_macros, est_fields, est_decl = "", "", ""
+    else:
+        res = ", ".join(f"{r:.6g}" for r in est.sensing.resolution)
+        est_macros = (f"#define {N}_NE {est.ne}\n"
+                      f"#define {N}_VELOCITY_CUTOFF_HZ {real(est.sensing.cutoff)}\n")
+        est_fields = (f"  casadi_real e[{N}_NE];      /* velocity estimator state (0 after reset) */\n"
+                      f"  casadi_real e_next[{N}_NE];\n"
+                      f"  casadi_real x_hat[{N}_NX];  /* the last estimate [q_hat; dq_hat] */\n")
+        est_decl = f"""
+/* One control period from the encoder positions only: q[{N}_NQ] (encoder counts times their
+ * resolution: {res} m or rad) at time t -> tau_a[{N}_NU]. The velocities are estimated inside
+ * the controller ({name}_estimator_step: backward difference through a first-order low-pass
+ * at {N}_VELOCITY_CUTOFF_HZ; the first call after reset takes zero velocity). Return codes as
+ * {name}_ctrl_step; on a nonzero code neither the estimator nor the controller state moves.
+ * Use either ctrl_step or ctrl_step_q on one controller, not both. */
+int {name}_ctrl_step_q({name}_ctrl *c, const casadi_real q[], casadi_real t, casadi_real tau_a[]);
+
+/* The state estimate [q_hat; dq_hat] of the last successful ctrl_step_q, into x_hat[{N}_NX]. */
+void {name}_ctrl_estimate(const {name}_ctrl *c, casadi_real x_hat[]);
+"""
     return f"""/* Typed C API of the pjnn_sym design '{name}' (C99, no heap, no global state).
  *
  * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
@@ -96,7 +118,7 @@ extern "C" {{
 #define {N}_T_END {real(c.t_end)}
 #define {N}_TF {real(w.tf)}
 
-{limit_macros}
+{limit_macros}{est_macros}
 #define {N}_OK 0
 #define {N}_E_INPUT 1
 #define {N}_E_TIME 2
@@ -116,7 +138,7 @@ typedef struct {{
   casadi_real xc[{N}_NXC];
   casadi_real xc_next[{N}_NXC];
   casadi_real tau[{N}_NU];
-  casadi_int iw[{N}_CTRL_SZ_IW];
+{est_fields}  casadi_int iw[{N}_CTRL_SZ_IW];
   casadi_real w[{N}_CTRL_SZ_W];
 }} {name}_ctrl;
 
@@ -131,7 +153,7 @@ void {name}_ctrl_reset({name}_ctrl *c);
 
 /* One control period: measurement x[{N}_NX] at time t -> effort tau_a[{N}_NU]. */
 int {name}_ctrl_step({name}_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
-
+{est_decl}
 /* One Euler-Maruyama step of {N}_DT of the nominal robot: x[{N}_NX], tau_a[{N}_NU],
  * dW[{N}_NQ] ~ N(0, {N}_DT I) -> x_next[{N}_NX]. Returns {N}_OK or {N}_E_INPUT/OUTPUT (then
  * x_next is left as it was). */
@@ -150,6 +172,44 @@ def api_source(b) -> str:
     """``<name>_api.c``: the wrappers (finite checks, scratch step, copy on success)."""
     name = b.design.name
     N = _macro(name)
+    est_reset = est_source = ""
+    if b.estimator is not None:
+        est_reset = "\n  memset(c->e, 0, sizeof c->e);\n  memset(c->x_hat, 0, sizeof c->x_hat);"
+        est_source = f"""
+int {name}_ctrl_step_q({name}_ctrl *c, const casadi_real q[], casadi_real t, casadi_real tau_a[]) {{
+  const casadi_real *arg[{N}_CTRL_SZ_ARG];
+  casadi_real *res[{N}_CTRL_SZ_RES];
+  casadi_real x_hat[{N}_NX];
+  int i, rc = {N}_OK;
+  if (!all_finite(q, {N}_NQ) || !isfinite(t)) {{
+    rc = {N}_E_INPUT;
+  }} else {{
+    arg[0] = c->e;
+    arg[1] = q;
+    res[0] = c->e_next;
+    res[1] = x_hat;
+    if ({name}_estimator_step(arg, res, c->iw, c->w, 0) != 0 || !all_finite(x_hat, {N}_NX)
+        || !all_finite(c->e_next, {N}_NE)) {{
+      rc = {N}_E_OUTPUT;
+    }} else {{
+      rc = period(c, x_hat, t);
+    }}
+  }}
+  if (rc != {N}_OK) {{
+    for (i = 0; i < {N}_NU; ++i) tau_a[i] = 0;
+    return rc;
+  }}
+  memcpy(c->xc, c->xc_next, sizeof c->xc);
+  memcpy(c->e, c->e_next, sizeof c->e);
+  memcpy(c->x_hat, x_hat, sizeof c->x_hat);
+  for (i = 0; i < {N}_NU; ++i) tau_a[i] = c->tau[i];
+  return {N}_OK;
+}}
+
+void {name}_ctrl_estimate(const {name}_ctrl *c, casadi_real x_hat[]) {{
+  memcpy(x_hat, c->x_hat, sizeof c->x_hat);
+}}
+"""
     return f"""/* Typed C API of the pjnn_sym design '{name}': see {name}_api.h. */
 #include <math.h>
 #include <string.h>
@@ -175,28 +235,29 @@ void {name}_ctrl_reset({name}_ctrl *c) {{
   res[0] = c->xc;
   {name}_controller_init(arg, res, c->iw, c->w, 0);
   memset(c->xc_next, 0, sizeof c->xc_next);
-  memset(c->tau, 0, sizeof c->tau);
+  memset(c->tau, 0, sizeof c->tau);{est_reset}
+}}
+
+/* The controller's period at the measurement x into c->xc_next and c->tau; nonzero if t is
+ * outside the range or the result is not finite (the state is not touched). */
+static int period({name}_ctrl *c, const casadi_real x[], casadi_real t) {{
+  const casadi_real *arg[{N}_CTRL_SZ_ARG];
+  casadi_real *res[{N}_CTRL_SZ_RES];
+  if (t < {N}_T0 || t > {N}_T_END) return {N}_E_TIME;
+  arg[0] = c->xc;
+  arg[1] = x;
+  arg[2] = &t;
+  res[0] = c->xc_next;
+  res[1] = c->tau;
+  if ({name}_controller_step(arg, res, c->iw, c->w, 0) != 0
+      || !all_finite(c->xc_next, {N}_NXC) || !all_finite(c->tau, {N}_NU)) {{
+    return {N}_E_OUTPUT;
+  }}
+  return {N}_OK;
 }}
 
 int {name}_ctrl_step({name}_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {{
-  const casadi_real *arg[{N}_CTRL_SZ_ARG];
-  casadi_real *res[{N}_CTRL_SZ_RES];
-  int i, rc = {N}_OK;
-  if (!all_finite(x, {N}_NX) || !isfinite(t)) {{
-    rc = {N}_E_INPUT;
-  }} else if (t < {N}_T0 || t > {N}_T_END) {{
-    rc = {N}_E_TIME;
-  }} else {{
-    arg[0] = c->xc;
-    arg[1] = x;
-    arg[2] = &t;
-    res[0] = c->xc_next;
-    res[1] = c->tau;
-    if ({name}_controller_step(arg, res, c->iw, c->w, 0) != 0
-        || !all_finite(c->xc_next, {N}_NXC) || !all_finite(c->tau, {N}_NU)) {{
-      rc = {N}_E_OUTPUT;
-    }}
-  }}
+  int i, rc = all_finite(x, {N}_NX) && isfinite(t) ? period(c, x, t) : {N}_E_INPUT;
   if (rc != {N}_OK) {{
     for (i = 0; i < {N}_NU; ++i) tau_a[i] = 0;
     return rc;
@@ -205,7 +266,7 @@ int {name}_ctrl_step({name}_ctrl *c, const casadi_real x[], casadi_real t, casad
   for (i = 0; i < {N}_NU; ++i) tau_a[i] = c->tau[i];
   return {N}_OK;
 }}
-
+{est_source}
 int {name}_plant_advance({name}_plant *p, const casadi_real x[], const casadi_real tau_a[],
                          const casadi_real dW[], casadi_real x_next[]) {{
   const casadi_real *arg[{N}_PLANT_SZ_ARG];

@@ -21,6 +21,7 @@ from .controller import ControllerConfig, make_controller_config
 from .lqr import LqrWeights, make_weights, time_grid
 from .plan import PassiveTarget, make_posture, make_target
 from .robot import Robot
+from .sensing import Sensing
 
 LQR_OPTIONS = ("Q", "M_d", "t0", "tf", "step", "Qf")
 PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0", "posture")
@@ -41,6 +42,30 @@ class Limits:
 
     def as_dict(self) -> dict:
         return {"effort": None if self.effort is None else list(self.effort)}
+
+
+DESIGN_SENSING_OPTIONS = ("resolution", "cutoff")
+
+
+def make_design_sensing(robot: Robot, sensing: Mapping | None) -> Sensing | None:
+    """Validate ``make_design(..., sensing=...)``: the encoders of the rig (``resolution``, one
+    count per joint in m or rad, > 0) and optionally the velocity filter's ``cutoff`` (Hz; by
+    default the design step chooses it, :mod:`pjnn_sym.estimator`)."""
+    if sensing is None:
+        return None
+    options = validate.check_options("sensing", sensing, DESIGN_SENSING_OPTIONS)
+    if "resolution" not in options:
+        raise ValidationError("sensing.resolution", "is missing",
+                              f"{robot.n} encoder resolutions > 0 (m or rad per count), one per "
+                              "joint")
+    values = validate.check_array("sensing.resolution", options["resolution"], (robot.n,))
+    if not np.all(values > 0):
+        raise ValidationError("sensing.resolution", f"{values.tolist()}",
+                              f"{robot.n} values > 0 (m or rad per count), one per joint")
+    cutoff = options.get("cutoff")
+    if cutoff is not None:
+        cutoff = validate.check_positive("sensing.cutoff", cutoff, "Hz")
+    return Sensing(tuple(float(v) for v in values), "filter", cutoff, 0)
 
 
 def make_limits(robot: Robot, limits: Mapping | None) -> Limits:
@@ -112,6 +137,9 @@ class Design:
         Code-generation choices (the form of the model functions).
     limits : Limits
         The actuator limits (the controller saturates at them).
+    sensing : Sensing or None
+        The rig's encoders (and velocity filter cut-off, or None to choose it): a design with
+        sensing gets the positions-only step ``<name>_ctrl_step_q`` (:mod:`pjnn_sym.estimator`).
     """
 
     name: str
@@ -122,6 +150,7 @@ class Design:
     source: str = ""
     codegen: CodegenConfig = CodegenConfig()
     limits: Limits = Limits()
+    sensing: Sensing | None = None
 
     def __post_init__(self) -> None:
         validate.check_identifier("design.name", self.name)
@@ -152,6 +181,15 @@ class Design:
             if self.reference is None:
                 raise ValidationError("design.controller", "needs the reference design",
                                       "lqr= and plan= with controller=")
+        if self.sensing is not None:
+            if not isinstance(self.sensing, Sensing) or len(self.sensing.resolution) \
+                    != self.robot.n:
+                raise ValidationError("design.sensing", f"{self.sensing!r}",
+                                      "None or a Sensing with one resolution per joint (pass "
+                                      "sensing= to make_design)")
+            if self.controller is None:
+                raise ValidationError("sensing", "needs the controller",
+                                      "controller= too (the estimator feeds it)")
 
 
 def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
@@ -177,7 +215,8 @@ def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
 def make_design(name: str, robot: Robot, *, description: str = "",
                 lqr: Mapping | None = None, plan: Mapping | None = None,
                 controller: Mapping | None = None, source: str = "",
-                codegen: Mapping | None = None, limits: Mapping | None = None) -> Design:
+                codegen: Mapping | None = None, limits: Mapping | None = None,
+                sensing: Mapping | None = None) -> Design:
     """Build a validated :class:`Design` (the factory design scripts call).
 
     Parameters
@@ -201,6 +240,10 @@ def make_design(name: str, robot: Robot, *, description: str = "",
     limits : mapping, optional
         ``effort``: one actuator limit > 0 per actuated joint (N or N·m), the most the
         controller ever commands (:class:`Limits`).
+    sensing : mapping, optional
+        ``resolution``: one encoder count per joint (m or rad, > 0); optionally ``cutoff`` (Hz),
+        the velocity filter's cut-off (default: chosen by the design step). Adds the
+        positions-only step ``<name>_ctrl_step_q`` to the C API; needs ``controller``.
     """
     if (lqr is None) != (plan is None):
         missing = "plan" if plan is None else "lqr"
@@ -215,6 +258,10 @@ def make_design(name: str, robot: Robot, *, description: str = "",
     config = None if controller is None else make_controller_config(robot.n, controller)
     options = validate.check_options("codegen", {} if codegen is None else codegen,
                                      CODEGEN_OPTIONS)
+    encoders = make_design_sensing(robot, sensing)
+    if encoders is not None and config is None:
+        raise ValidationError("sensing", "needs the controller",
+                              "controller= too (the estimator feeds it)")
     return Design(name=name, robot=robot, description=description, reference=reference,
                   controller=config, source=source, codegen=CodegenConfig(**options),
-                  limits=make_limits(robot, limits))
+                  limits=make_limits(robot, limits), sensing=encoders)

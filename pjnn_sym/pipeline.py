@@ -22,6 +22,7 @@ from .gains import IdealGains, ideal_gains, matching_residual
 from .lqr import FiniteHorizonLqr, solve_tracking, time_grid
 from .partition import Partition, PartitionReport, partition, verify_partition
 from .sde import plant_step
+from .estimator import Estimator, design_estimator
 from .plan import IdealGenerator, Plan, ideal_generator, nominal_plan
 
 MATCHING_TOLERANCE = 1e-9
@@ -52,6 +53,7 @@ class Build:
     model: dict = field(default_factory=dict)
     model_method: str = "closed_form"
     model_error: float = 0.0
+    estimator: Estimator | None = None
 
 
 def build(design: Design) -> Build:
@@ -91,9 +93,12 @@ def build(design: Design) -> Build:
     if design.controller is None:
         return result
     config = design.controller
-    return replace(result, controller=design_controller(result, config),
-                   plant_step=plant_step(dynamics, config.dt, config.noise,
-                                         f"{design.name}_plant_step"))
+    result = replace(result, controller=design_controller(result, config),
+                     plant_step=plant_step(dynamics, config.dt, config.noise,
+                                           f"{design.name}_plant_step"))
+    if design.sensing is None:
+        return result
+    return replace(result, estimator=design_estimator(result, design.sensing))
 
 
 def reference_design(part: Partition, reference: Reference

@@ -134,6 +134,60 @@ def test_bad_sample_leaves_the_state_untouched(cart, api, bad, code):
     assert ctrl.buffer.raw[:8 * ctrl.nxc] == before
 
 
+def _step_q(api, ctrl, q, t):
+    _, qp = _vector(q)
+    tau, tp = _vector(np.full(1, 123.0))
+    rc = api.cart_pendulum_ctrl_step_q(ctrl.buffer, qp, t, tp)
+    return rc, tau
+
+
+def test_positions_only_step_equals_estimator_then_controller(cart, api):
+    """ctrl_step_q = the generated estimator on the encoder positions, then controller_step on
+    its estimate, period after period (the compiled C against the CasADi Functions), and
+    ctrl_estimate returns that estimate."""
+    api.cart_pendulum_ctrl_step_q.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double),
+                                              ctypes.c_double, ctypes.POINTER(ctypes.c_double)]
+    api.cart_pendulum_ctrl_step_q.restype = ctypes.c_int
+    api.cart_pendulum_ctrl_estimate.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double)]
+    c, est = cart.controller, cart.estimator
+    res = np.array(est.sensing.resolution)
+    ctrl = Ctrl(api, c.nxc)
+    ctrl.reset()
+    xc, e = c.xc0.copy(), np.zeros(est.ne)
+    t = 0.001 * np.arange(300)
+    q_true = np.column_stack([0.4 * np.sin(2 * t), 0.05 * np.cos(5 * t)])
+    worst, moved = 0.0, 0.0
+    for k in range(len(t)):
+        q = res * np.round(q_true[k] / res)  # what the encoders give
+        rc, tau = _step_q(api, ctrl, q, t[k])
+        e, x_hat = (np.array(v).ravel() for v in est.step(e, q))
+        xc, tau_ref = (np.array(v).ravel() for v in c.step(xc, x_hat, t[k]))
+        estimate, ep = _vector(np.zeros(4))
+        api.cart_pendulum_ctrl_estimate(ctrl.buffer, ep)
+        assert rc == 0
+        worst = max(worst, float(np.max(np.abs(ctrl.xc - xc) / (1 + np.abs(xc)))),
+                    float(np.abs(tau - tau_ref)[0] / (1 + abs(tau_ref[0]))),
+                    float(np.max(np.abs(estimate - x_hat))))
+        moved = max(moved, abs(x_hat[2]))
+    assert worst < 1e-12 and moved > 0.5, (worst, moved)  # the cart's estimated speed ~0.8 m/s
+    before = ctrl.buffer.raw[:]
+    rc, tau = _step_q(api, ctrl, [math.nan, 0.0], 0.3)
+    assert rc == 1 and tau[0] == 0.0 and ctrl.buffer.raw[:8 * c.nxc] == before[:8 * c.nxc]
+    estimate, ep = _vector(np.zeros(4))
+    api.cart_pendulum_ctrl_estimate(ctrl.buffer, ep)
+    np.testing.assert_array_equal(estimate, x_hat)  # the estimate did not move either
+
+
+def test_manifest_records_the_sensing(cart, folder):
+    data = json.loads((folder / "manifest.json").read_text())
+    sensing = data["sensing"]
+    assert sensing["resolution"] == [1e-4, 2 * math.pi / 4096]
+    assert sensing["resolution_units"] == ["m", "rad"]
+    assert sensing["cutoff_hz"] == cart.estimator.sensing.cutoff
+    header = (folder / f"{NAME}_api.h").read_text()
+    assert f"int {NAME}_ctrl_step_q(" in header and "CART_PENDULUM_VELOCITY_CUTOFF_HZ" in header
+
+
 def test_controllers_are_independent(cart, api):
     """Two controllers stepped alternately give what each gives alone (reentrant, no globals)."""
     rng = np.random.default_rng(3)
