@@ -199,13 +199,19 @@ def evaluation_window(t_end: float) -> tuple[float, float]:
 def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 20,
                    mismatch: str = "", noise: str | None = None, starts: str = "0,0.05",
                    t_end: float = 20.0, controllers: str | None = None, quiet: bool = False,
-                   command: str = "pjnn-sym simulate", ablation: bool = False) -> Path:
+                   command: str = "pjnn-sym simulate", ablation: bool = False,
+                   encoders: bool = False) -> Path:
     """Run the tracking study of ``design`` and write ``report.md`` and ``plots/study_*.png``
     into its generated folder (regenerated first if missing or stale); with ``ablation`` the
-    HONN controller's variants of :data:`~pjnn_sym.study.ABLATIONS` run beside it."""
+    HONN controller's variants of :data:`~pjnn_sym.study.ABLATIONS` run beside it; with
+    ``encoders`` every controller sees the design's encoders and velocity filter (what the
+    generated ``ctrl_step_q`` does) instead of the exact state."""
     if design.controller is None:
         raise ValidationError("DESIGN", f"design {design.name!r} has no controller",
                               "a design made with make_design(..., controller=...)")
+    if encoders and design.sensing is None:
+        raise ValidationError("--encoders", f"design {design.name!r} declares no sensing",
+                              "a design made with make_design(..., sensing=dict(resolution=...))")
     chosen = tuple(c.strip() for c in controllers.split(",")) if controllers else tuple(
         c for c in CONTROLLERS if not (c == "honn_zero" and design.controller is not None
                                        and design.controller.init == "zero"))  # no duplicate
@@ -220,6 +226,8 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
         check_noise(scenario.noise, design.robot.n)
     target = Path(out) if out is not None else Path("generated") / design.name
     b = build(design)
+    if encoders:
+        scenario = replace(scenario, sensing=b.estimator.sensing)
     folder = codegen.generate(b)
     study = run_study(b, scenario, progress=not quiet)
     files = dict(folder.files)
@@ -327,6 +335,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                      + " (and of the ablation variants " + ",".join(ABLATIONS) + ")")
     sim.add_argument("--ablation", action="store_true", help="also run the HONN controller with "
                      "each part switched off: " + ", ".join(ABLATIONS))
+    sim.add_argument("--encoders", action="store_true", help="feed every controller the "
+                     "design's encoders and velocity filter (what ctrl_step_q does), not the "
+                     "exact state")
     sim.add_argument("--out", help="generated folder (default generated/<name>)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     plot = commands.add_parser("plot-demo", help="plot the CSV written by the generated C demo")
@@ -367,9 +378,11 @@ def main(argv: Sequence[str] | None = None) -> int:
                        + (f" --mismatch {args.mismatch}" if args.mismatch else "")
                        + (f" --noise {args.noise}" if args.noise else "")
                        + (f" --controllers {args.controllers}" if args.controllers else "")
-                       + (" --ablation" if args.ablation else ""))
+                       + (" --ablation" if args.ablation else "")
+                       + (" --encoders" if args.encoders else ""))
             run_simulation(design, args.out, args.seeds, args.mismatch, args.noise, args.starts,
-                           args.t_end, args.controllers, args.quiet, command, args.ablation)
+                           args.t_end, args.controllers, args.quiet, command, args.ablation,
+                           args.encoders)
         else:
             b = build(design)
             _print_build(b, args.at)

@@ -358,6 +358,8 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         f"{sc.seeds} seeds each, {sc.seeds * len(sc.starts)} paths per controller",
         f"- control period dt = {_g(cfg.dt)} s, horizon {_g(sc.t_end)} s, evaluation window "
         f"[{sc.window[0]:g}, {sc.window[1]:g}] s, target q_bd = `{b.design.reference.target.text}`",
+        f"- what the controllers see: "
+        f"{sc.sensing.describe() if sc.sensing is not None else 'the exact state'}",
         f"- matching-error settling band ‖e‖_Pm ≤ {_g(sc.band)}: the controller starts on the "
         "plan (e(0) = 0); the mis-modelling and the passive start push e up in the first "
         "seconds, and the settling time is when it re-enters the band for good. e does not "
@@ -435,6 +437,19 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         f"- adaptation Γ = {', '.join(f'{k} {_g(v)}' for k, v in cfg.gamma.items())}; σ = "
         f"{_g(cfg.sigma)}, σ_v = {_g(cfg.sigma_v)}; robust term k_r = {_g(cfg.k_r)}, "
         f"k_2 = {_g(cfg.k2)}, k_3 = {_g(c.k3)}, {cfg.robust} with boundary layer {_g(cfg.boundary)}",
+        f"- regressors of (32): {cfg.regressors} ("
+        + ("K̂ q̄_a + T̂ r_m, the paper's" if cfg.regressors == "state" else
+           "K̂ [q_a - q_m; q̇_a] + T̂ (r_m - K_d q_m)") + f"); rate of (36): {cfg.law}"
+        + ("" if b.design.limits.effort is None else
+           f"; actuator limit {', '.join(_g(v) for v in b.design.limits.effort)} (anti-windup)"),
+    ]
+    if b.estimator is not None:
+        est = b.estimator
+        lines += [f"- positions-only step `ctrl_step_q`: encoders "
+                  f"{', '.join(_g(r) for r in est.sensing.resolution)} (m or rad per count), "
+                  f"velocity by difference through a {_g(est.sensing.cutoff)} Hz low-pass "
+                  f"({est.rule})"]
+    lines += [
         "",
         "### Figures",
         "",

@@ -219,16 +219,35 @@ def test_learning_error_is_one_from_zero_weights_and_the_fit_error_from_the_fit(
     assert le_true.error["K"][0, 0] > 0.1
 
 
+def _short_cart_study(out, controllers: str, *flags) -> str:
+    """`pjnn-sym simulate` of the cart-pendulum, one 6 s path from 0.05 rad; the report."""
+    code = main(["simulate", str(design_path("cart_pendulum")), "--seeds", "1", "--starts",
+                 "0.05", "--t-end", "6", "--controllers", controllers, *flags, "--out", str(out),
+                 "--quiet"])
+    assert code == 0
+    return (out / "report.md").read_text()
+
+
 def test_simulate_ablation_writes_every_variant(tmp_path):
     """`pjnn-sym simulate --ablation`: the study table has a row per ablation variant, the
     learning table a row per adaptive controller that stood, and the nominal-model peer runs."""
     out = tmp_path / "cart"
-    code = main(["simulate", str(design_path("cart_pendulum")), "--seeds", "1", "--starts",
-                 "0.05", "--t-end", "6", "--controllers", "honn,nominal", "--ablation",
-                 "--out", str(out), "--quiet"])
-    assert code == 0
-    report = (out / "report.md").read_text()
+    report = _short_cart_study(out, "honn,nominal", "--ablation")
     for key, (label, _) in ABLATIONS.items():
         assert f"| {label} |" in report, key
     assert "model-based on the nominal model" in report
     assert "### What the adaptation learns" in report and (out / "plots" / "study_learning.png").is_file()
+
+
+def test_simulate_with_the_designs_encoders(tmp_path, capsys):
+    """`pjnn-sym simulate --encoders`: the controllers see the declared encoders through the
+    design's velocity filter (the report says so, and the HONN loop still stands); a design
+    without sensing is refused by name, before anything is written."""
+    report = _short_cart_study(tmp_path / "cart", "honn,lqr", "--encoders")
+    assert "what the controllers see: encoders 0.0001, 0.00153" in report
+    assert "Hz low-pass" in report
+    assert "| HONN, fitted initial weights (the design's) | 1 | 0 |" in report  # it stood
+    bad = tmp_path / "gantry"
+    assert main(["simulate", str(design_path("gantry_pendulum")), "--encoders", "--out",
+                 str(bad), "--quiet"]) != 0
+    assert "--encoders" in capsys.readouterr().err and not bad.exists()
