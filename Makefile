@@ -5,7 +5,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test generate study-paper bench bench-quick bench-profile clean
+.PHONY: demo test generate study-paper bench bench-quick bench-profile bench-robustness \
+	bench-sensing bench-pareto clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -44,6 +45,17 @@ bench-quick: $(BENCH_STAMP)
 # where the n = 8 design's compile time goes, in gcc instructions (needs valgrind; ~2 minutes)
 bench-profile: $(STAMP)
 	$(BIN)/python benchmarks/compile_profile.py
+
+# the closed loop over plants the design never saw, noise, sensing and a fair tuning of every
+# peer (docs/robustness.md, docs/sensing.md, docs/pareto.md; about 10-15 minutes each)
+bench-robustness: $(BENCH_STAMP)
+	$(BIN)/python benchmarks/robustness.py
+
+bench-sensing: $(BENCH_STAMP)
+	$(BIN)/python benchmarks/sensing.py
+
+bench-pareto: $(BENCH_STAMP)
+	$(BIN)/python benchmarks/pareto.py
 
 generate: $(STAMP)
 	for d in designs/*.py; do $(BIN)/python $$d --quiet || exit 1; done
