@@ -86,7 +86,8 @@ def test_no_heap_and_no_writable_globals(folders, name):
     library = [line for line in library if len(line.split()) >= 2]
     lib_undefined = {line.split()[-1] for line in library if line.split()[-2] == "U"}
     assert lib_undefined <= allowed | {f"{name}_controller_init", f"{name}_controller_step",
-                                       f"{name}_plant_step"}, lib_undefined
+                                       f"{name}_plant_step", f"{name}_estimator_step"}, \
+        lib_undefined
     for source in path.glob("*.c"):
         text = source.read_text()
         for call in ("malloc", "calloc", "realloc", "free("):
@@ -195,6 +196,8 @@ def test_manifest_describes_every_function(folders, name):
         expected.add(f"{name}_reference_gains")
     if "controller" in manifest:
         expected |= {f"{name}_{fn}" for fn in ("controller_init", "controller_step", "plant_step")}
+    if "sensing" in manifest:
+        expected.add(f"{name}_estimator_step")
     assert set(manifest["functions"]) == expected
     for fn in folder.functions:
         entry = manifest["functions"][fn.name()]

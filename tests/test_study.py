@@ -3,6 +3,8 @@ Monte Carlo run, the plant mis-modelling, and `pjnn-sym simulate`."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import hashlib
 import re
 import runpy
@@ -18,6 +20,7 @@ from pjnn_sym.report import STUDY_MARKER
 from pjnn_sym.sampling import sample_states
 from pjnn_sym.learning import learning_error
 from pjnn_sym.partition import partition
+from pjnn_sym.controller import design_controller
 from pjnn_sym.study import ABLATIONS, Scenario, parse_mismatch, perturbed_robot, run_study
 
 MISMATCH = "cart.mass=+20%,pole.mass=+15%,pole.length=-5%"  # issue 4
@@ -58,29 +61,40 @@ def test_peers_run_on_the_same_plant_and_noise(reduced_study):
     assert reduced_study.metrics["lqr"].settling is None  # no matching error for the LQR
 
 
-def test_matching_error_settles_into_the_band(reduced_study):
-    """e starts at 0, is pushed above the band by the mismatch, and re-enters it (measured
-    ~4 s); its plateau stays below the band. The cubic part of (37) is negligible against the
-    k_2 term (the report's reading of Lemma 1)."""
-    m = reduced_study.metrics["honn"]
-    band = reduced_study.scenario.band
+def test_matching_error_settles_into_the_band(cart, reduced_study):
+    """With the paper's regressors (32), e starts at 0, is pushed above the band by the mismatch,
+    and re-enters it (measured ~4 s), its plateau below the band. With the shipped deviation
+    regressors (36) hardly acts on the cart (its regressors stay small) and e stays on a plateau
+    just above the band (measured 2.8e-3 against 2.5e-3). The cubic part of (37) is negligible
+    against the k_2 term (the report's reading of Lemma 1)."""
+    config = dataclasses.replace(cart.design.controller, regressors="state")
+    paper = dataclasses.replace(cart, design=dataclasses.replace(cart.design, controller=config),
+                                controller=design_controller(cart, config))
+    scenario = dataclasses.replace(reduced_study.scenario, controllers=("honn",))
+    m = run_study(paper, scenario, progress=False).metrics["honn"]
+    band = scenario.band
     assert np.all(m.peak_e > band)  # there was something to settle
     assert np.all(np.isfinite(m.settling)) and np.all((m.settling > 1.0) & (m.settling < 8.0))
     assert np.all(m.plateau < band)
+    shipped = reduced_study.metrics["honn"]
+    assert np.all((shipped.plateau > band) & (shipped.plateau < 2 * band)), shipped.plateau
     lemma = reduced_study.lemma1
-    assert lemma["peak"] == pytest.approx(np.max(m.peak_e))
-    assert 0 < lemma["bound"] < lemma["measured"]  # the bound does not hold here
+    assert lemma["peak"] == pytest.approx(np.max(shipped.peak_e))
+    assert 0 < lemma["bound"] < 0.1  # the bound (s) is far below any measured settling
     assert lemma["cubic_peak"] < 1e-3 * lemma["linear_peak"]
 
 
-def test_zero_initial_weights_let_the_pole_fall(cart):
-    """The paper's zero start: the generator does not learn v* before the pole falls (measured
-    on the mis-modelled plant: at 2.9-3.8 s from a 0.05 rad start, 8.8-14.3 s from 0); the
-    shipped design therefore fits its weights offline."""
+def test_zero_initial_weights_with_the_shipped_laws_track_poorly(cart):
+    """From zero weights the shipped laws' σ-leaks hold the weights near zero (σΓ = 10 1/s): the
+    pole stays up (deviation regressors; with the paper's it fell on every path) but its RMS
+    is above the 1e-2 rad target (the full study measured 6.8e-2 rad), so the shipped design
+    fits its weights offline (the paper's own laws from zero: cart_pendulum_paper)."""
     scenario = Scenario(seeds=2, starts=(0.05,), t_end=6.0, window=(1.0, 6.0),
-                        controllers=("honn_zero",))
-    s = run_study(cart, scenario, progress=False).metrics["honn_zero"].summary()
-    assert s["fell"] == 2 and s["first_fall"] < 6.0
+                        controllers=("honn", "honn_zero"))
+    metrics = run_study(cart, scenario, progress=False).metrics
+    zero, fitted = metrics["honn_zero"].summary(), metrics["honn"].summary()
+    assert zero["fell"] == 0 and zero["rms_mean"] > 1e-2
+    assert zero["rms_mean"] > 5 * fitted["rms_mean"]  # measured 8.8e-2 against 1.1e-2 here
 
 
 def test_mismatch_scales_mass_and_length_like_a_rod(cart):
