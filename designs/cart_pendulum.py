@@ -32,9 +32,9 @@ PLAN = dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2, q0=[0.0, 0.0], d
 LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)
 # the online controller: period 1 ms; noise gains of the tracking study: 0.01 N/√s on the cart,
 # 0.001 N·m/√s on the pole; HONN orders 4 (gains, inputs θ, θ̇) and 3 (generator); weights
-# fitted offline to the nominal ideal gains and v*. From zero weights these laws fall: their
-# σ-leaks pull the weights back to zero at σΓ = 10 1/s (the paper's own laws, without that leak,
-# are designs/cart_pendulum_paper.py; docs/adaptation.md).
+# fitted offline to the nominal ideal gains and v*. From zero weights these laws track poorly
+# (6.8e-2 rad): their σ-leaks hold the weights at zero, σΓ = 10 1/s (the paper's own laws,
+# without that leak, are designs/cart_pendulum_paper.py; docs/adaptation.md).
 # Regressors "deviation": K̂ multiplies [x - x_m, ẋ] and T̂ (r_m - K_d x_m) instead of q̄_a and r_m
 # (the same force for the ideal gains); with the paper's regressors the cart's 20-40 m of travel
 # drives (36) and, at 10x the design's noise on unseen plants, 66 of 80 paths fell, with these 0

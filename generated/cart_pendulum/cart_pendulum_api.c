@@ -25,27 +25,30 @@ void cart_pendulum_ctrl_reset(cart_pendulum_ctrl *c) {
   cart_pendulum_controller_init(arg, res, c->iw, c->w, 0);
   memset(c->xc_next, 0, sizeof c->xc_next);
   memset(c->tau, 0, sizeof c->tau);
+  memset(c->e, 0, sizeof c->e);
+  memset(c->x_hat, 0, sizeof c->x_hat);
+}
+
+/* The controller's period at the measurement x into c->xc_next and c->tau; nonzero if t is
+ * outside the range or the result is not finite (the state is not touched). */
+static int period(cart_pendulum_ctrl *c, const casadi_real x[], casadi_real t) {
+  const casadi_real *arg[CART_PENDULUM_CTRL_SZ_ARG];
+  casadi_real *res[CART_PENDULUM_CTRL_SZ_RES];
+  if (t < CART_PENDULUM_T0 || t > CART_PENDULUM_T_END) return CART_PENDULUM_E_TIME;
+  arg[0] = c->xc;
+  arg[1] = x;
+  arg[2] = &t;
+  res[0] = c->xc_next;
+  res[1] = c->tau;
+  if (cart_pendulum_controller_step(arg, res, c->iw, c->w, 0) != 0
+      || !all_finite(c->xc_next, CART_PENDULUM_NXC) || !all_finite(c->tau, CART_PENDULUM_NU)) {
+    return CART_PENDULUM_E_OUTPUT;
+  }
+  return CART_PENDULUM_OK;
 }
 
 int cart_pendulum_ctrl_step(cart_pendulum_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {
-  const casadi_real *arg[CART_PENDULUM_CTRL_SZ_ARG];
-  casadi_real *res[CART_PENDULUM_CTRL_SZ_RES];
-  int i, rc = CART_PENDULUM_OK;
-  if (!all_finite(x, CART_PENDULUM_NX) || !isfinite(t)) {
-    rc = CART_PENDULUM_E_INPUT;
-  } else if (t < CART_PENDULUM_T0 || t > CART_PENDULUM_T_END) {
-    rc = CART_PENDULUM_E_TIME;
-  } else {
-    arg[0] = c->xc;
-    arg[1] = x;
-    arg[2] = &t;
-    res[0] = c->xc_next;
-    res[1] = c->tau;
-    if (cart_pendulum_controller_step(arg, res, c->iw, c->w, 0) != 0
-        || !all_finite(c->xc_next, CART_PENDULUM_NXC) || !all_finite(c->tau, CART_PENDULUM_NU)) {
-      rc = CART_PENDULUM_E_OUTPUT;
-    }
-  }
+  int i, rc = all_finite(x, CART_PENDULUM_NX) && isfinite(t) ? period(c, x, t) : CART_PENDULUM_E_INPUT;
   if (rc != CART_PENDULUM_OK) {
     for (i = 0; i < CART_PENDULUM_NU; ++i) tau_a[i] = 0;
     return rc;
@@ -53,6 +56,40 @@ int cart_pendulum_ctrl_step(cart_pendulum_ctrl *c, const casadi_real x[], casadi
   memcpy(c->xc, c->xc_next, sizeof c->xc);
   for (i = 0; i < CART_PENDULUM_NU; ++i) tau_a[i] = c->tau[i];
   return CART_PENDULUM_OK;
+}
+
+int cart_pendulum_ctrl_step_q(cart_pendulum_ctrl *c, const casadi_real q[], casadi_real t, casadi_real tau_a[]) {
+  const casadi_real *arg[CART_PENDULUM_CTRL_SZ_ARG];
+  casadi_real *res[CART_PENDULUM_CTRL_SZ_RES];
+  casadi_real x_hat[CART_PENDULUM_NX];
+  int i, rc = CART_PENDULUM_OK;
+  if (!all_finite(q, CART_PENDULUM_NQ) || !isfinite(t)) {
+    rc = CART_PENDULUM_E_INPUT;
+  } else {
+    arg[0] = c->e;
+    arg[1] = q;
+    res[0] = c->e_next;
+    res[1] = x_hat;
+    if (cart_pendulum_estimator_step(arg, res, c->iw, c->w, 0) != 0 || !all_finite(x_hat, CART_PENDULUM_NX)
+        || !all_finite(c->e_next, CART_PENDULUM_NE)) {
+      rc = CART_PENDULUM_E_OUTPUT;
+    } else {
+      rc = period(c, x_hat, t);
+    }
+  }
+  if (rc != CART_PENDULUM_OK) {
+    for (i = 0; i < CART_PENDULUM_NU; ++i) tau_a[i] = 0;
+    return rc;
+  }
+  memcpy(c->xc, c->xc_next, sizeof c->xc);
+  memcpy(c->e, c->e_next, sizeof c->e);
+  memcpy(c->x_hat, x_hat, sizeof c->x_hat);
+  for (i = 0; i < CART_PENDULUM_NU; ++i) tau_a[i] = c->tau[i];
+  return CART_PENDULUM_OK;
+}
+
+void cart_pendulum_ctrl_estimate(const cart_pendulum_ctrl *c, casadi_real x_hat[]) {
+  memcpy(x_hat, c->x_hat, sizeof c->x_hat);
 }
 
 int cart_pendulum_plant_advance(cart_pendulum_plant *p, const casadi_real x[], const casadi_real tau_a[],

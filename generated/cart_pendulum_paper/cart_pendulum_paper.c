@@ -59,6 +59,7 @@ extern "C" {
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
+#define casadi_f13 CASADI_PREFIX(f13)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -83,6 +84,7 @@ extern "C" {
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_s7 CASADI_PREFIX(s7)
+#define casadi_s8 CASADI_PREFIX(s8)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -296,6 +298,7 @@ static const casadi_int casadi_s4[1] = {1};
 static const casadi_int casadi_s5[2] = {0, 4401};
 static const casadi_int casadi_s6[3] = {152, 1, 1};
 static const casadi_int casadi_s7[3] = {4, 1, 1};
+static const casadi_int casadi_s8[3] = {5, 1, 1};
 
 static const casadi_real casadi_c0[26406] = 
   {3.1622776600000002e+01, 7.9527072880000009e+00, 2.0906600000000000e-01, 0., 0., -4.0212386000000000e-01, 3.1622776600000002e+01, 7.9527072880000009e+00,
@@ -5727,7 +5730,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a228=casadi_fabs(a012);
   a212=(casadi_real)20.;
   a228=(a228<=a212);
-  a002=-(casadi_real)1000.;
+  a002=-(casadi_real)100.;
   a148=(a227*a148);
   a148=(a148*a226);
   a148=(a002*a148);
@@ -7064,6 +7067,180 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_paper_plant_step_work_bytes(casadi_int *s
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* cart_pendulum_paper_estimator_step:(e[5],q[2])->(e_next[5],x_hat[4]) */
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_int i;
+  casadi_real *rr, w0, w1, *w2=w+0, w3, w4, w5, *w6=w+2, *w7=w+7, *w8=w+9;
+  const casadi_real *cs;
+  /* #0: @0 = 0.0001 */
+  w0 = (casadi_real)1.0000000000000000e-04;
+  /* #1: @1 = 0.5 */
+  w1 = (casadi_real)5.0000000000000000e-01;
+  /* #2: @2 = input[1][0] */
+  casadi_copy(arg[1], 2, w2);
+  /* #3: @3 = @2[0] */
+  for (rr=(&w3), cs=w2+0; cs!=w2+1; cs+=1) *rr++ = *cs;
+  /* #4: @4 = 0.0001 */
+  w4 = (casadi_real)1.0000000000000000e-04;
+  /* #5: @3 = (@3/@4) */
+  w3 /= w4;
+  /* #6: @1 = (@1+@3) */
+  w1 += w3;
+  /* #7: @1 = floor(@1) */
+  w1 = CASADI_REAL_FN(floor)( w1 );
+  /* #8: @0 = (@0*@1) */
+  w0 *= w1;
+  /* #9: output[0][0] = @0 */
+  if (res[0]) res[0][0] = w0;
+  /* #10: @1 = 0.00153398 */
+  w1 = (casadi_real)1.5339807878856412e-03;
+  /* #11: @3 = 0.5 */
+  w3 = (casadi_real)5.0000000000000000e-01;
+  /* #12: @4 = @2[1] */
+  for (rr=(&w4), cs=w2+1; cs!=w2+2; cs+=1) *rr++ = *cs;
+  /* #13: @5 = 0.00153398 */
+  w5 = (casadi_real)1.5339807878856412e-03;
+  /* #14: @4 = (@4/@5) */
+  w4 /= w5;
+  /* #15: @3 = (@3+@4) */
+  w3 += w4;
+  /* #16: @3 = floor(@3) */
+  w3 = CASADI_REAL_FN(floor)( w3 );
+  /* #17: @1 = (@1*@3) */
+  w1 *= w3;
+  /* #18: output[0][1] = @1 */
+  if (res[0]) res[0][1] = w1;
+  /* #19: @6 = input[0][0] */
+  casadi_copy(arg[0], 5, w6);
+  /* #20: @2 = @6[2:4] */
+  for (rr=w2, cs=w6+2; cs!=w6+4; cs+=1) *rr++ = *cs;
+  /* #21: @3 = 0.387813 */
+  w3 = (casadi_real)3.8781256222729421e-01;
+  /* #22: @4 = 0.5 */
+  w4 = (casadi_real)5.0000000000000000e-01;
+  /* #23: @5 = @6[4] */
+  for (rr=(&w5), cs=w6+4; cs!=w6+5; cs+=1) *rr++ = *cs;
+  /* #24: @4 = (@4<@5) */
+  w4  = (w4<w5);
+  /* #25: @7 = vertcat(@0, @1) */
+  rr=w7;
+  *rr++ = w0;
+  *rr++ = w1;
+  /* #26: @8 = @6[:2] */
+  for (rr=w8, cs=w6+0; cs!=w6+2; cs+=1) *rr++ = *cs;
+  /* #27: @7 = (@7-@8) */
+  for (i=0, rr=w7, cs=w8; i<2; ++i) (*rr++) -= (*cs++);
+  /* #28: @5 = 0.001 */
+  w5 = (casadi_real)1.0000000000000000e-03;
+  /* #29: @7 = (@7/@5) */
+  for (i=0, rr=w7; i<2; ++i) (*rr++) /= w5;
+  /* #30: @7 = (@4?@7:0) */
+  for (i=0, rr=w7, cs=w7; i<2; ++i) (*rr++)  = (w4?cs[i]:0);
+  /* #31: @7 = (@7-@2) */
+  for (i=0, rr=w7, cs=w2; i<2; ++i) (*rr++) -= (*cs++);
+  /* #32: @7 = (@3*@7) */
+  for (i=0, rr=w7, cs=w7; i<2; ++i) (*rr++)  = (w3*(*cs++));
+  /* #33: @2 = (@2+@7) */
+  for (i=0, rr=w2, cs=w7; i<2; ++i) (*rr++) += (*cs++);
+  /* #34: output[0][2] = @2 */
+  if (res[0]) casadi_copy(w2, 2, res[0]+2);
+  /* #35: @3 = 1 */
+  w3 = (casadi_real)1.;
+  /* #36: output[0][3] = @3 */
+  if (res[0]) res[0][4] = w3;
+  /* #37: output[1][0] = @0 */
+  if (res[1]) res[1][0] = w0;
+  /* #38: output[1][1] = @1 */
+  if (res[1]) res[1][1] = w1;
+  /* #39: output[1][2] = @2 */
+  if (res[1]) casadi_copy(w2, 2, res[1]+2);
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int cart_pendulum_paper_estimator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f13(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int cart_pendulum_paper_estimator_step_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void cart_pendulum_paper_estimator_step_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void cart_pendulum_paper_estimator_step_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void cart_pendulum_paper_estimator_step_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int cart_pendulum_paper_estimator_step_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int cart_pendulum_paper_estimator_step_n_out(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_real cart_pendulum_paper_estimator_step_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* cart_pendulum_paper_estimator_step_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "e";
+    case 1: return "q";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* cart_pendulum_paper_estimator_step_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "e_next";
+    case 1: return "x_hat";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* cart_pendulum_paper_estimator_step_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s8;
+    case 1: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* cart_pendulum_paper_estimator_step_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s8;
+    case 1: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int cart_pendulum_paper_estimator_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 3;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 11;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int cart_pendulum_paper_estimator_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 3*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 11*sizeof(casadi_real);
   return 0;
 }
 

@@ -34,6 +34,8 @@ extern "C" {
 #define CART_PENDULUM_PAPER_TF ((casadi_real)22.0)
 
 #define CART_PENDULUM_PAPER_TAU_MAX_0 ((casadi_real)20.0) /* cart, N */
+#define CART_PENDULUM_PAPER_NE 5
+#define CART_PENDULUM_PAPER_VELOCITY_CUTOFF_HZ ((casadi_real)78.1)
 
 #define CART_PENDULUM_PAPER_OK 0
 #define CART_PENDULUM_PAPER_E_INPUT 1
@@ -54,6 +56,9 @@ typedef struct {
   casadi_real xc[CART_PENDULUM_PAPER_NXC];
   casadi_real xc_next[CART_PENDULUM_PAPER_NXC];
   casadi_real tau[CART_PENDULUM_PAPER_NU];
+  casadi_real e[CART_PENDULUM_PAPER_NE];      /* velocity estimator state (0 after reset) */
+  casadi_real e_next[CART_PENDULUM_PAPER_NE];
+  casadi_real x_hat[CART_PENDULUM_PAPER_NX];  /* the last estimate [q_hat; dq_hat] */
   casadi_int iw[CART_PENDULUM_PAPER_CTRL_SZ_IW];
   casadi_real w[CART_PENDULUM_PAPER_CTRL_SZ_W];
 } cart_pendulum_paper_ctrl;
@@ -69,6 +74,17 @@ void cart_pendulum_paper_ctrl_reset(cart_pendulum_paper_ctrl *c);
 
 /* One control period: measurement x[CART_PENDULUM_PAPER_NX] at time t -> effort tau_a[CART_PENDULUM_PAPER_NU]. */
 int cart_pendulum_paper_ctrl_step(cart_pendulum_paper_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
+
+/* One control period from the encoder positions only: q[CART_PENDULUM_PAPER_NQ] (encoder counts times their
+ * resolution: 0.0001, 0.00153398 m or rad) at time t -> tau_a[CART_PENDULUM_PAPER_NU]. The velocities are estimated inside
+ * the controller (cart_pendulum_paper_estimator_step: backward difference through a first-order low-pass
+ * at CART_PENDULUM_PAPER_VELOCITY_CUTOFF_HZ; the first call after reset takes zero velocity). Return codes as
+ * cart_pendulum_paper_ctrl_step; on a nonzero code neither the estimator nor the controller state moves.
+ * Use either ctrl_step or ctrl_step_q on one controller, not both. */
+int cart_pendulum_paper_ctrl_step_q(cart_pendulum_paper_ctrl *c, const casadi_real q[], casadi_real t, casadi_real tau_a[]);
+
+/* The state estimate [q_hat; dq_hat] of the last successful ctrl_step_q, into x_hat[CART_PENDULUM_PAPER_NX]. */
+void cart_pendulum_paper_ctrl_estimate(const cart_pendulum_paper_ctrl *c, casadi_real x_hat[]);
 
 /* One Euler-Maruyama step of CART_PENDULUM_PAPER_DT of the nominal robot: x[CART_PENDULUM_PAPER_NX], tau_a[CART_PENDULUM_PAPER_NU],
  * dW[CART_PENDULUM_PAPER_NQ] ~ N(0, CART_PENDULUM_PAPER_DT I) -> x_next[CART_PENDULUM_PAPER_NX]. Returns CART_PENDULUM_PAPER_OK or CART_PENDULUM_PAPER_E_INPUT/OUTPUT (then

@@ -27,25 +27,26 @@ void gantry_pendulum_ctrl_reset(gantry_pendulum_ctrl *c) {
   memset(c->tau, 0, sizeof c->tau);
 }
 
-int gantry_pendulum_ctrl_step(gantry_pendulum_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {
+/* The controller's period at the measurement x into c->xc_next and c->tau; nonzero if t is
+ * outside the range or the result is not finite (the state is not touched). */
+static int period(gantry_pendulum_ctrl *c, const casadi_real x[], casadi_real t) {
   const casadi_real *arg[GANTRY_PENDULUM_CTRL_SZ_ARG];
   casadi_real *res[GANTRY_PENDULUM_CTRL_SZ_RES];
-  int i, rc = GANTRY_PENDULUM_OK;
-  if (!all_finite(x, GANTRY_PENDULUM_NX) || !isfinite(t)) {
-    rc = GANTRY_PENDULUM_E_INPUT;
-  } else if (t < GANTRY_PENDULUM_T0 || t > GANTRY_PENDULUM_T_END) {
-    rc = GANTRY_PENDULUM_E_TIME;
-  } else {
-    arg[0] = c->xc;
-    arg[1] = x;
-    arg[2] = &t;
-    res[0] = c->xc_next;
-    res[1] = c->tau;
-    if (gantry_pendulum_controller_step(arg, res, c->iw, c->w, 0) != 0
-        || !all_finite(c->xc_next, GANTRY_PENDULUM_NXC) || !all_finite(c->tau, GANTRY_PENDULUM_NU)) {
-      rc = GANTRY_PENDULUM_E_OUTPUT;
-    }
+  if (t < GANTRY_PENDULUM_T0 || t > GANTRY_PENDULUM_T_END) return GANTRY_PENDULUM_E_TIME;
+  arg[0] = c->xc;
+  arg[1] = x;
+  arg[2] = &t;
+  res[0] = c->xc_next;
+  res[1] = c->tau;
+  if (gantry_pendulum_controller_step(arg, res, c->iw, c->w, 0) != 0
+      || !all_finite(c->xc_next, GANTRY_PENDULUM_NXC) || !all_finite(c->tau, GANTRY_PENDULUM_NU)) {
+    return GANTRY_PENDULUM_E_OUTPUT;
   }
+  return GANTRY_PENDULUM_OK;
+}
+
+int gantry_pendulum_ctrl_step(gantry_pendulum_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {
+  int i, rc = all_finite(x, GANTRY_PENDULUM_NX) && isfinite(t) ? period(c, x, t) : GANTRY_PENDULUM_E_INPUT;
   if (rc != GANTRY_PENDULUM_OK) {
     for (i = 0; i < GANTRY_PENDULUM_NU; ++i) tau_a[i] = 0;
     return rc;

@@ -27,25 +27,26 @@ void rail_arm_ctrl_reset(rail_arm_ctrl *c) {
   memset(c->tau, 0, sizeof c->tau);
 }
 
-int rail_arm_ctrl_step(rail_arm_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {
+/* The controller's period at the measurement x into c->xc_next and c->tau; nonzero if t is
+ * outside the range or the result is not finite (the state is not touched). */
+static int period(rail_arm_ctrl *c, const casadi_real x[], casadi_real t) {
   const casadi_real *arg[RAIL_ARM_CTRL_SZ_ARG];
   casadi_real *res[RAIL_ARM_CTRL_SZ_RES];
-  int i, rc = RAIL_ARM_OK;
-  if (!all_finite(x, RAIL_ARM_NX) || !isfinite(t)) {
-    rc = RAIL_ARM_E_INPUT;
-  } else if (t < RAIL_ARM_T0 || t > RAIL_ARM_T_END) {
-    rc = RAIL_ARM_E_TIME;
-  } else {
-    arg[0] = c->xc;
-    arg[1] = x;
-    arg[2] = &t;
-    res[0] = c->xc_next;
-    res[1] = c->tau;
-    if (rail_arm_controller_step(arg, res, c->iw, c->w, 0) != 0
-        || !all_finite(c->xc_next, RAIL_ARM_NXC) || !all_finite(c->tau, RAIL_ARM_NU)) {
-      rc = RAIL_ARM_E_OUTPUT;
-    }
+  if (t < RAIL_ARM_T0 || t > RAIL_ARM_T_END) return RAIL_ARM_E_TIME;
+  arg[0] = c->xc;
+  arg[1] = x;
+  arg[2] = &t;
+  res[0] = c->xc_next;
+  res[1] = c->tau;
+  if (rail_arm_controller_step(arg, res, c->iw, c->w, 0) != 0
+      || !all_finite(c->xc_next, RAIL_ARM_NXC) || !all_finite(c->tau, RAIL_ARM_NU)) {
+    return RAIL_ARM_E_OUTPUT;
   }
+  return RAIL_ARM_OK;
+}
+
+int rail_arm_ctrl_step(rail_arm_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {
+  int i, rc = all_finite(x, RAIL_ARM_NX) && isfinite(t) ? period(c, x, t) : RAIL_ARM_E_INPUT;
   if (rc != RAIL_ARM_OK) {
     for (i = 0; i < RAIL_ARM_NU; ++i) tau_a[i] = 0;
     return rc;
