@@ -117,6 +117,7 @@ def plot(rows, path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import LogLocator, NullFormatter, ScalarFormatter
 
     fig, axes = plt.subplots(2, 2, figsize=(10, 7.5), sharey="row")
     for i, start in enumerate(STARTS):
@@ -136,6 +137,9 @@ def plot(rows, path: Path) -> None:
                 ax.axvline(force if field == "force" else rate, color="0.6", ls=":", lw=1)
             ax.set_yscale("log")
             ax.set_xscale("log")
+            ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.xaxis.set_major_formatter(ScalarFormatter())
+            ax.xaxis.set_minor_formatter(NullFormatter())
             ax.set_xlabel(label)
             ax.set_ylabel("pole RMS over [5, 18] s (rad)")
             ax.set_title(f"pole start {start:g} rad", fontsize=10)
