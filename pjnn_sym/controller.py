@@ -128,7 +128,9 @@ class ControllerConfig:
         ``‖Ŵ - Ŵ_0‖ <= R = radius · max(‖Ŵ_0‖, radius_floor)`` (radial projection onto the ball).
     law : {"paper", "gradient"}
         The rate of (36): the paper's ``-Γ S (eᵀ P_m e)(Bᵀ P_m e) ⊗ regressor`` (cubic in ``e``),
-        or without the factor ``eᵀ P_m e`` (linear in ``e``; a deviation from the paper).
+        or without the factor ``eᵀ P_m e`` (linear in ``e``; a deviation from the paper). The
+        gradient law needs its own ``Γ``: on the cart-pendulum 1e3-1e4 (1e6, right for the
+        cubic law, makes the force chatter at its limit).
     regressors : {"state", "deviation"}
         What ``K̂`` and ``T̂`` multiply in (32) and in their laws (36). ``"state"`` is the paper:
         ``K̂ q̄_a + T̂ r_m``. ``"deviation"`` (a deviation from the paper) is
@@ -371,15 +373,21 @@ def _fastest_mode(b, A_m: np.ndarray, A_W: np.ndarray, config: ControllerConfig,
     modes = {"the reference model A_m of (14)": A_m, "A_W of (51)": A_W,
              "the robot linearised at the plan's start": np.array(jac(x0))}
     if config.k2 > 0:
-        n_a = A_m.shape[0] // 2
-        B = np.vstack([np.zeros((n_a, n_a)), np.eye(n_a)])
-        modes["the matching-error loop of k2 in (37)"] = A_m - m_bar * config.k2 * B @ B.T @ P_m
+        modes["the matching-error loop of k2 in (37)"] = matching_loop(A_m, P_m, m_bar, config.k2)
     worst = max(((float(np.max(np.abs(np.linalg.eigvals(A)))), label)
                  for label, A in modes.items()))
     leak = config.sigma * max(config.gamma[k] for k in GAMMA_KEYS[:4])
     worst = max(worst, (leak, "the leak sigma*gamma of (36)"),
                 (config.sigma_v * config.gamma["v"], "the leak sigma_v*gamma_v of (50)"))
     return worst
+
+
+def matching_loop(A_m: np.ndarray, P_m: np.ndarray, m_bar: float, k2: float) -> np.ndarray:
+    """``A_m - m̄ k_2 B Bᵀ P_m``: the matching error's dynamics closed by the ``k_2`` term of
+    (37) at the worst inertia ``m̄``, ``B = [0; I]`` (12)."""
+    n_a = A_m.shape[0] // 2
+    B = np.vstack([np.zeros((n_a, n_a)), np.eye(n_a)])
+    return A_m - m_bar * k2 * B @ B.T @ P_m
 
 
 def _dependencies(expr: ca.SX, variables: ca.SX, names: tuple, samples: np.ndarray,

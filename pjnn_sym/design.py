@@ -21,7 +21,7 @@ from .controller import ControllerConfig, make_controller_config
 from .lqr import LqrWeights, make_weights, time_grid
 from .plan import PassiveTarget, make_posture, make_target
 from .robot import Robot
-from .sensing import Sensing
+from .sensing import Sensing, check_cutoff
 
 LQR_OPTIONS = ("Q", "M_d", "t0", "tf", "step", "Qf")
 PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0", "posture")
@@ -45,9 +45,11 @@ class Limits:
 
 
 DESIGN_SENSING_OPTIONS = ("resolution", "cutoff")
+MIN_RESOLUTION, MAX_RESOLUTION = 1e-12, 0.1  # m or rad per count: beyond, no encoder
 
 
-def make_design_sensing(robot: Robot, sensing: Mapping | None) -> Sensing | None:
+def make_design_sensing(robot: Robot, sensing: Mapping | None,
+                        controller: ControllerConfig | None = None) -> Sensing | None:
     """Validate ``make_design(..., sensing=...)``: the encoders of the rig (``resolution``, one
     count per joint in m or rad, > 0) and optionally the velocity filter's ``cutoff`` (Hz; by
     default the design step chooses it, :mod:`pjnn_sym.estimator`)."""
@@ -59,12 +61,15 @@ def make_design_sensing(robot: Robot, sensing: Mapping | None) -> Sensing | None
                               f"{robot.n} encoder resolutions > 0 (m or rad per count), one per "
                               "joint")
     values = validate.check_array("sensing.resolution", options["resolution"], (robot.n,))
-    if not np.all(values > 0):
+    if not np.all((values >= MIN_RESOLUTION) & (values <= MAX_RESOLUTION)):
         raise ValidationError("sensing.resolution", f"{values.tolist()}",
-                              f"{robot.n} values > 0 (m or rad per count), one per joint")
+                              f"{robot.n} values in [{MIN_RESOLUTION:g}, {MAX_RESOLUTION:g}] "
+                              "(m or rad per count), one per joint")
     cutoff = options.get("cutoff")
     if cutoff is not None:
         cutoff = validate.check_positive("sensing.cutoff", cutoff, "Hz")
+        if controller is not None:
+            check_cutoff(cutoff, controller.dt)
     return Sensing(tuple(float(v) for v in values), "filter", cutoff, 0)
 
 
@@ -258,7 +263,7 @@ def make_design(name: str, robot: Robot, *, description: str = "",
     config = None if controller is None else make_controller_config(robot.n, controller)
     options = validate.check_options("codegen", {} if codegen is None else codegen,
                                      CODEGEN_OPTIONS)
-    encoders = make_design_sensing(robot, sensing)
+    encoders = make_design_sensing(robot, sensing, config)
     if encoders is not None and config is None:
         raise ValidationError("sensing", "needs the controller",
                               "controller= too (the estimator feeds it)")

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .controller import matching_loop
 from .sensing import Sensing, _measure
 
 PHASE_LAG_DEG = 10.0  # the filter's phase lag at the fastest closed-loop mode
@@ -46,7 +47,8 @@ class Estimator:
     velocity_noise : tuple of float
         Quantisation noise RMS of ``q̇̂`` per joint (m/s or rad/s).
     step : casadi.Function
-        ``(e, q) -> (e_next, x_hat)``; ``e = [q̂_prev; q̇̂; started]`` starts at zero.
+        ``(e, q) -> (e_next, x_hat)`` for encoder positions ``q`` (not quantised again);
+        ``e = [q̂_prev; q̇̂; started]`` starts at zero.
     """
 
     sensing: Sensing
@@ -68,10 +70,7 @@ def velocity_noise(resolution: float, cutoff: float, dt: float) -> float:
 
 def fastest_closed_loop_mode(controller, target) -> float:
     """``|λ|`` of the fastest mode of the k2 matching-error loop and of (45)."""
-    A_m, P_m = controller.A_m, controller.P_m
-    n_a = A_m.shape[0] // 2
-    B = np.vstack([np.zeros((n_a, n_a)), np.eye(n_a)])
-    loop = A_m - controller.m_bar * controller.config.k2 * B @ B.T @ P_m
+    loop = matching_loop(controller.A_m, controller.P_m, controller.m_bar, controller.config.k2)
     passive = np.array([[0.0, 1.0], [-target.k1, -target.k2]])
     return float(max(np.max(np.abs(np.linalg.eigvals(loop))),
                      np.max(np.abs(np.linalg.eigvals(passive)))))
@@ -92,8 +91,11 @@ def design_estimator(b, declared: Sensing) -> Estimator:
     else:
         mode, cutoff, rule = float("nan"), declared.cutoff, "given by the design"
     sensing = Sensing(declared.resolution, "filter", cutoff, 0)
+    # the generated step filters the positions it is given as they are: the encoders have
+    # already quantised them (on an index offset the declared grid need not share)
     e, q = ca.MX.sym("e", 2 * n + 1), ca.MX.sym("q", n)
-    x_hat, e_next = _measure(sensing, n, dt, e, ca.vertcat(q, ca.MX.zeros(n)))
+    x_hat, e_next = _measure(Sensing((0.0,) * n, "filter", cutoff, 0), n, dt, e,
+                             ca.vertcat(q, ca.MX.zeros(n)))
     step = ca.Function(f"{b.design.name}_estimator_step", [e, q], [e_next, x_hat],
                        ["e", "q"], ["e_next", "x_hat"])
     noise = tuple(velocity_noise(r, cutoff, dt) for r in declared.resolution)

@@ -352,14 +352,16 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         "",
         f"- plant: the design's robot mis-modelled by {mismatch}",
         f"- noise gains (generalised force, per joint): {', '.join(_g(v) for v in study.noise)} "
-        "(N/√s or N·m/√s), `dW ~ N(0, dt I)`, seeds 0…"
-        f"{sc.seeds - 1}, the same noise paths for every controller",
+        f"(N/√s or N·m/√s), `dW ~ N(0, dt I)`, seeds {sc.first_seed}…"
+        f"{sc.first_seed + sc.seeds - 1}, the same noise paths for every controller",
         f"- passive joint starts at {', '.join(_g(v) for v in sc.starts)} rad; "
         f"{sc.seeds} seeds each, {sc.seeds * len(sc.starts)} paths per controller",
         f"- control period dt = {_g(cfg.dt)} s, horizon {_g(sc.t_end)} s, evaluation window "
         f"[{sc.window[0]:g}, {sc.window[1]:g}] s, target q_bd = `{b.design.reference.target.text}`",
         f"- what the controllers see: "
-        f"{sc.sensing.describe() if sc.sensing is not None else 'the exact state'}",
+        + (f"{sc.sensing.describe()} (the matching error e and its settling are the "
+           "controller's own, from what it sees; the pole's RMS is the plant's)"
+           if sc.sensing is not None else "the exact state"),
         f"- matching-error settling band ‖e‖_Pm ≤ {_g(sc.band)}: the controller starts on the "
         "plan (e(0) = 0); the mis-modelling and the passive start push e up in the first "
         "seconds, and the settling time is when it re-enters the band for good. e does not "

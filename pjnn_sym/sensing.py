@@ -42,6 +42,23 @@ class Sensing:
     cutoff: float | None = None
     delay: int = 0
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.resolution, tuple) or not all(
+                isinstance(r, float) and math.isfinite(r) and r >= 0 for r in self.resolution):
+            raise ValidationError("sensing.resolution", f"{self.resolution!r}",
+                                  "a tuple of finite floats >= 0 (m or rad per count)")
+        if self.velocity not in VELOCITY:
+            raise ValidationError("sensing.velocity", f"{self.velocity!r}", f"one of {VELOCITY}")
+        # a design's declaration may leave the filter's cut-off to the design step (None)
+        if (self.velocity != "filter" and self.cutoff is not None) or (
+                self.cutoff is not None and not (math.isfinite(self.cutoff) and self.cutoff > 0)):
+            raise ValidationError("sensing.cutoff", f"{self.cutoff!r} with velocity "
+                                  f"{self.velocity!r}", "a cut-off > 0 Hz with 'filter' only")
+        if isinstance(self.delay, bool) or not isinstance(self.delay, int) \
+                or not 0 <= self.delay <= MAX_DELAY:
+            raise ValidationError("sensing.delay", f"{self.delay!r}",
+                                  f"an integer number of periods in [0, {MAX_DELAY}]")
+
     @property
     def exact(self) -> bool:
         return not any(self.resolution) and self.velocity == "exact" and self.delay == 0
@@ -59,8 +76,9 @@ class Sensing:
         return "; ".join(parts) or "exact state"
 
 
-def make_sensing(n: int, options: dict | None) -> Sensing:
-    """Validate sensing options for a robot of ``n`` joints (``None``: the exact state)."""
+def make_sensing(n: int, options: dict | None, dt: float | None = None) -> Sensing:
+    """Validate sensing options for a robot of ``n`` joints (``None``: the exact state); with
+    the period ``dt`` the cut-off must be below the Nyquist rate ``0.5/dt``."""
     if options is None:
         return Sensing(resolution=(0.0,) * n)
     options = validate.check_options("sensing", options, SENSING_OPTIONS)
@@ -74,6 +92,8 @@ def make_sensing(n: int, options: dict | None) -> Sensing:
             raise ValidationError("sensing.cutoff", "is missing",
                                   "the low-pass cut-off in Hz (> 0) for velocity='filter'")
         cutoff = validate.check_positive("sensing.cutoff", cutoff, "Hz")
+        if dt is not None:
+            check_cutoff(cutoff, dt)
     elif cutoff is not None:
         raise ValidationError("sensing.cutoff", f"{cutoff!r} without velocity='filter'",
                               "no cutoff, or velocity='filter'")
@@ -85,12 +105,20 @@ def make_sensing(n: int, options: dict | None) -> Sensing:
     return Sensing(tuple(float(r) for r in resolution), velocity, cutoff, int(delay))
 
 
+def check_cutoff(cutoff: float, dt: float) -> float:
+    """A filter cut-off below the Nyquist rate of the period ``dt``."""
+    if not cutoff < 0.5 / dt:
+        raise ValidationError("sensing.cutoff", f"{cutoff:g} Hz is at or above the Nyquist rate "
+                              f"of dt = {dt:g} s", f"a cut-off < {0.5 / dt:g} Hz")
+    return cutoff
+
+
 def _measure(sensing: Sensing, n: int, dt: float, aux, x):
     """The measurement of this period and the next estimator state, as MX."""
     q, dq = x[:n], x[n:]
-    res = ca.DM(list(sensing.resolution))
     q_hat = ca.vertcat(*[q[i] if r == 0 else r * ca.floor(q[i] / r + 0.5)
-                         for i, r in enumerate(sensing.resolution)]) if any(res.full()) else q
+                         for i, r in enumerate(sensing.resolution)]) \
+        if any(sensing.resolution) else q
     q_prev, dq_est = aux[:n], aux[n:2 * n]
     started = aux[-1]
     difference = ca.if_else(started > 0.5, (q_hat - q_prev) / dt, ca.MX.zeros(n))
@@ -124,10 +152,20 @@ def sensed(sensing: Sensing, step: ca.Function, xc0: np.ndarray, dt: float,
         ``(xc', x, t) -> (xc'_next, tau_a)`` on the wrapped state (``xc`` first, so the
         controller's blocks keep their offsets), its initial state, and the wrapped monitor.
     """
-    if sensing.exact:
-        return step, xc0, monitor
+    if not isinstance(sensing, Sensing):
+        raise ValidationError("sensing", f"{sensing!r}", "a pjnn_sym.sensing.Sensing "
+                              "(make_sensing) or None")
     nxc, nx = step.size1_in(0), step.size1_in(1)
     n = nx // 2
+    if sensing.velocity == "filter" and sensing.cutoff is None:
+        raise ValidationError("sensing.cutoff", "is not chosen yet",
+                              "a cut-off in Hz (a design's is chosen by its build: "
+                              "Build.estimator.sensing)")
+    if sensing.resolution and len(sensing.resolution) != n:
+        raise ValidationError("sensing.resolution", f"{list(sensing.resolution)}",
+                              f"{n} values, one per joint")
+    if sensing.exact:
+        return step, xc0, monitor
     naux = 2 * n + 2 * n * sensing.delay + 1
     xe, x, t = ca.MX.sym("xc", nxc + naux), ca.MX.sym("x", nx), ca.MX.sym("t")
     seen, aux_next = _measure(sensing, n, dt, xe[nxc:], x)

@@ -147,6 +147,7 @@ class Scenario:
     controllers: tuple = tuple(CONTROLLERS)
     lqr_weights: dict | None = None  # the LQR peer's weights (None: LQR_PEER_WEIGHTS)
     sensing: Sensing | None = None  # what the controllers see (None: the exact state)
+    first_seed: int = 0  # the paths use seeds first_seed … first_seed + seeds - 1
 
     def __post_init__(self) -> None:
         if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
@@ -162,6 +163,12 @@ class Scenario:
                                       for v in self.starts):
             raise ValidationError("--starts", f"{self.starts!r}",
                                   f"one or more passive-joint starts with |q_b| < {self.fall_angle}")
+        if isinstance(self.first_seed, bool) or not isinstance(self.first_seed, int) \
+                or self.first_seed < 0:
+            raise ValidationError("first_seed", f"{self.first_seed!r}", "an integer >= 0")
+        if self.sensing is not None and not isinstance(self.sensing, Sensing):
+            raise ValidationError("sensing", f"{self.sensing!r}",
+                                  "None or a Sensing (pjnn_sym.sensing.make_sensing)")
         if self.lqr_weights is not None:
             weights = validate.check_options("lqr_weights", self.lqr_weights, LQR_PEER_WEIGHTS)
             for key in LQR_PEER_WEIGHTS:
@@ -359,7 +366,7 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
             q0 = np.array(ref.q0, dtype=float)
             q0[-1] = start
             x0s.append(np.concatenate([q0, ref.dq0]))
-            seeds.append(s)
+            seeds.append(scenario.first_seed + s)
     x0s = np.array(x0s)
     t0 = ref.weights.t0
     results, metrics, learning = {}, {}, {}

@@ -158,7 +158,7 @@ def test_positions_only_step_equals_estimator_then_controller(cart, api):
     q_true = np.column_stack([0.4 * np.sin(2 * t), 0.05 * np.cos(5 * t)])
     worst, moved = 0.0, 0.0
     for k in range(len(t)):
-        q = res * np.round(q_true[k] / res)  # what the encoders give
+        q = res * (np.round(q_true[k] / res) + 0.37)  # encoders with an index offset
         rc, tau = _step_q(api, ctrl, q, t[k])
         e, x_hat = (np.array(v).ravel() for v in est.step(e, q))
         xc, tau_ref = (np.array(v).ravel() for v in c.step(xc, x_hat, t[k]))
@@ -168,14 +168,24 @@ def test_positions_only_step_equals_estimator_then_controller(cart, api):
         worst = max(worst, float(np.max(np.abs(ctrl.xc - xc) / (1 + np.abs(xc)))),
                     float(np.abs(tau - tau_ref)[0] / (1 + abs(tau_ref[0]))),
                     float(np.max(np.abs(estimate - x_hat))))
+        np.testing.assert_array_equal(x_hat[:2], q)  # positions pass through, not re-snapped
         moved = max(moved, abs(x_hat[2]))
     assert worst < 1e-12 and moved > 0.5, (worst, moved)  # the cart's estimated speed ~0.8 m/s
-    before = ctrl.buffer.raw[:]
-    rc, tau = _step_q(api, ctrl, [math.nan, 0.0], 0.3)
-    assert rc == 1 and tau[0] == 0.0 and ctrl.buffer.raw[:8 * c.nxc] == before[:8 * c.nxc]
-    estimate, ep = _vector(np.zeros(4))
-    api.cart_pendulum_ctrl_estimate(ctrl.buffer, ep)
-    np.testing.assert_array_equal(estimate, x_hat)  # the estimate did not move either
+    # struct layout: xc, xc_next, tau, e, e_next, x_hat, ...: the committed state is xc and e
+    e_at = 8 * (2 * c.nxc + 1)
+    for bad_q, t_bad, code in (([math.nan, 0.0], 0.3, 1), ([0.1, 0.0], 100.0, 2),
+                               ([1e300, 0.0], 0.3, 3)):  # the last two after the estimator ran
+        before = ctrl.buffer.raw[:]
+        rc, tau = _step_q(api, ctrl, bad_q, t_bad)
+        after = ctrl.buffer.raw[:]
+        assert rc == code and tau[0] == 0.0, (rc, code)
+        assert after[:8 * c.nxc] == before[:8 * c.nxc]
+        assert after[e_at:e_at + 8 * est.ne] == before[e_at:e_at + 8 * est.ne]
+        estimate, ep = _vector(np.zeros(4))
+        api.cart_pendulum_ctrl_estimate(ctrl.buffer, ep)
+        np.testing.assert_array_equal(estimate, x_hat)  # the estimate did not move either
+    np.testing.assert_array_equal(
+        np.frombuffer(ctrl.buffer.raw[e_at:e_at + 8 * est.ne], dtype=float), e)
 
 
 def test_manifest_records_the_sensing(cart, folder):

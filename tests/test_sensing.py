@@ -121,3 +121,78 @@ def test_estimator_cutoff_rule_and_its_noise(builds):
     measured = float(np.std(out[1000:]))
     assert abs(measured / velocity_noise(res, cutoff, dt) - 1) < 0.03, measured
     assert est.velocity_noise[1] == velocity_noise(res, cutoff, dt)
+
+
+def test_the_study_feeds_what_the_sensing_gives(builds):
+    """The study's controllers see the encoders: the same paths give a different pole RMS with
+    the design's encoders and filter than with the exact state, and still stand."""
+    from pjnn_sym.study import Scenario, run_study
+
+    b = builds["cart_pendulum"]
+    results = {}
+    for label, sensing in (("exact", None), ("encoders", b.estimator.sensing)):
+        scenario = Scenario(seeds=1, starts=(0.05,), t_end=4.0, window=(1.0, 4.0),
+                            controllers=("honn",), sensing=sensing)
+        results[label] = run_study(b, scenario, progress=False).metrics["honn"].summary()
+    assert results["exact"]["fell"] == results["encoders"]["fell"] == 0
+    assert abs(results["encoders"]["rms_mean"] / results["exact"]["rms_mean"] - 1) > 1e-3
+
+
+@pytest.mark.parametrize("sensing, field", [
+    (dict(), "sensing.resolution"), (dict(resolution=[1e-4, 0.0]), "sensing.resolution"),
+    (dict(resolution=[1e-4]), "sensing.resolution"), (dict(resolution=[1e3, 1e-3]),
+                                                       "sensing.resolution"),
+    (dict(resolution=[1e-4, 1e-3], cutoff=600.0), "sensing.cutoff"),  # Nyquist at dt = 1 ms
+    (dict(resolution=[1e-4, 1e-3], cutoff=-1.0), "sensing.cutoff"),
+    (dict(resolution=[1e-4, 1e-3], delay=1), "sensing"),
+])
+def test_bad_design_sensing_is_rejected_by_name(builds, sensing, field):
+    from pjnn_sym import make_design
+
+    d = builds["cart_pendulum"].design
+    ref = d.reference
+    with pytest.raises(ValidationError) as info:
+        make_design("bad", d.robot, lqr=dict(Q=ref.weights.Q, M_d=ref.weights.M_d, t0=0.0,
+                                             tf=4.0, step=0.01),
+                    plan=dict(q_bd=ref.target.text, k1=ref.target.k1, k2=ref.target.k2),
+                    controller=dict(dt=0.001), sensing=sensing)
+    assert info.value.field == field
+
+
+def test_sensing_needs_a_controller(builds):
+    from pjnn_sym import make_design
+
+    with pytest.raises(ValidationError) as info:
+        make_design("bad", builds["cart_pendulum"].design.robot,
+                    sensing=dict(resolution=[1e-4, 1e-3]))
+    assert info.value.field == "sensing"
+
+
+@pytest.mark.parametrize("bad", [dict(q_a=1.0), dict(q_a=1.0, q_b=1.0, dq=1.0, effort=-1.0),
+                                 dict(q_a=1.0, q_b=1.0, dq=1.0, effort=1.0, speed=2.0)])
+def test_bad_lqr_peer_weights_are_rejected(bad):
+    from pjnn_sym.study import Scenario
+
+    with pytest.raises(ValidationError, match="lqr_weights"):
+        Scenario(lqr_weights=bad)
+
+
+def test_lqr_peer_weights_reach_the_peer(builds):
+    from pjnn_sym.study import LQR_PEER_WEIGHTS, Scenario, run_study
+
+    b = builds["cart_pendulum"]
+    rates = []
+    for effort in (0.01, 1.0):
+        scenario = Scenario(seeds=1, starts=(0.05,), t_end=3.0, window=(1.0, 3.0),
+                            controllers=("lqr",), lqr_weights=dict(LQR_PEER_WEIGHTS,
+                                                                   effort=effort))
+        rates.append(run_study(b, scenario, progress=False).metrics["lqr"].summary()["force_rate"])
+    assert rates[1] < 0.5 * rates[0], rates  # a costlier effort: a gentler force
+
+
+def test_a_sensing_for_another_robot_is_refused():
+    step = _echo()
+    with pytest.raises(ValidationError, match="sensing.resolution"):
+        sensed(make_sensing(3, dict(delay=1)), step, np.zeros(1), DT)
+    with pytest.raises(ValidationError, match="sensing"):
+        sensed("encoders", step, np.zeros(1), DT)
