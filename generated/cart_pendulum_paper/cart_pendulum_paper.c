@@ -7074,89 +7074,49 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_paper_plant_step_work_bytes(casadi_int *s
 static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i;
-  casadi_real *rr, w0, w1, *w2=w+0, w3, w4, w5, *w6=w+2, *w7=w+7, *w8=w+9;
-  const casadi_real *cs;
-  /* #0: @0 = 0.0001 */
-  w0 = (casadi_real)1.0000000000000000e-04;
-  /* #1: @1 = 0.5 */
-  w1 = (casadi_real)5.0000000000000000e-01;
-  /* #2: @2 = input[1][0] */
-  casadi_copy(arg[1], 2, w2);
-  /* #3: @3 = @2[0] */
-  for (rr=(&w3), cs=w2+0; cs!=w2+1; cs+=1) *rr++ = *cs;
-  /* #4: @4 = 0.0001 */
-  w4 = (casadi_real)1.0000000000000000e-04;
-  /* #5: @3 = (@3/@4) */
-  w3 /= w4;
-  /* #6: @1 = (@1+@3) */
-  w1 += w3;
-  /* #7: @1 = floor(@1) */
-  w1 = CASADI_REAL_FN(floor)( w1 );
-  /* #8: @0 = (@0*@1) */
-  w0 *= w1;
-  /* #9: output[0][0] = @0 */
-  if (res[0]) res[0][0] = w0;
-  /* #10: @1 = 0.00153398 */
-  w1 = (casadi_real)1.5339807878856412e-03;
-  /* #11: @3 = 0.5 */
-  w3 = (casadi_real)5.0000000000000000e-01;
-  /* #12: @4 = @2[1] */
-  for (rr=(&w4), cs=w2+1; cs!=w2+2; cs+=1) *rr++ = *cs;
-  /* #13: @5 = 0.00153398 */
-  w5 = (casadi_real)1.5339807878856412e-03;
-  /* #14: @4 = (@4/@5) */
-  w4 /= w5;
-  /* #15: @3 = (@3+@4) */
-  w3 += w4;
-  /* #16: @3 = floor(@3) */
-  w3 = CASADI_REAL_FN(floor)( w3 );
-  /* #17: @1 = (@1*@3) */
-  w1 *= w3;
-  /* #18: output[0][1] = @1 */
-  if (res[0]) res[0][1] = w1;
-  /* #19: @6 = input[0][0] */
-  casadi_copy(arg[0], 5, w6);
-  /* #20: @2 = @6[2:4] */
-  for (rr=w2, cs=w6+2; cs!=w6+4; cs+=1) *rr++ = *cs;
-  /* #21: @3 = 0.387813 */
+  casadi_real *rr, *w0=w+0, *w1=w+2, *w2=w+7, w3, w4, w5, *w6=w+9;
+  const casadi_real *cr, *cs;
+  /* #0: @0 = input[1][0] */
+  casadi_copy(arg[1], 2, w0);
+  /* #1: output[0][0] = @0 */
+  casadi_copy(w0, 2, res[0]);
+  /* #2: @1 = input[0][0] */
+  casadi_copy(arg[0], 5, w1);
+  /* #3: @2 = @1[2:4] */
+  for (rr=w2, cs=w1+2; cs!=w1+4; cs+=1) *rr++ = *cs;
+  /* #4: @3 = 0.387813 */
   w3 = (casadi_real)3.8781256222729421e-01;
-  /* #22: @4 = 0.5 */
+  /* #5: @4 = 0.5 */
   w4 = (casadi_real)5.0000000000000000e-01;
-  /* #23: @5 = @6[4] */
-  for (rr=(&w5), cs=w6+4; cs!=w6+5; cs+=1) *rr++ = *cs;
-  /* #24: @4 = (@4<@5) */
+  /* #6: @5 = @1[4] */
+  for (rr=(&w5), cs=w1+4; cs!=w1+5; cs+=1) *rr++ = *cs;
+  /* #7: @4 = (@4<@5) */
   w4  = (w4<w5);
-  /* #25: @7 = vertcat(@0, @1) */
-  rr=w7;
-  *rr++ = w0;
-  *rr++ = w1;
-  /* #26: @8 = @6[:2] */
-  for (rr=w8, cs=w6+0; cs!=w6+2; cs+=1) *rr++ = *cs;
-  /* #27: @7 = (@7-@8) */
-  for (i=0, rr=w7, cs=w8; i<2; ++i) (*rr++) -= (*cs++);
-  /* #28: @5 = 0.001 */
+  /* #8: @6 = @1[:2] */
+  for (rr=w6, cs=w1+0; cs!=w1+2; cs+=1) *rr++ = *cs;
+  /* #9: @6 = (@0-@6) */
+  for (i=0, rr=w6, cr=w0, cs=w6; i<2; ++i) (*rr++)  = ((*cr++)-(*cs++));
+  /* #10: @5 = 0.001 */
   w5 = (casadi_real)1.0000000000000000e-03;
-  /* #29: @7 = (@7/@5) */
-  for (i=0, rr=w7; i<2; ++i) (*rr++) /= w5;
-  /* #30: @7 = (@4?@7:0) */
-  for (i=0, rr=w7, cs=w7; i<2; ++i) (*rr++)  = (w4?cs[i]:0);
-  /* #31: @7 = (@7-@2) */
-  for (i=0, rr=w7, cs=w2; i<2; ++i) (*rr++) -= (*cs++);
-  /* #32: @7 = (@3*@7) */
-  for (i=0, rr=w7, cs=w7; i<2; ++i) (*rr++)  = (w3*(*cs++));
-  /* #33: @2 = (@2+@7) */
-  for (i=0, rr=w2, cs=w7; i<2; ++i) (*rr++) += (*cs++);
-  /* #34: output[0][2] = @2 */
+  /* #11: @6 = (@6/@5) */
+  for (i=0, rr=w6; i<2; ++i) (*rr++) /= w5;
+  /* #12: @6 = (@4?@6:0) */
+  for (i=0, rr=w6, cs=w6; i<2; ++i) (*rr++)  = (w4?cs[i]:0);
+  /* #13: @6 = (@6-@2) */
+  for (i=0, rr=w6, cs=w2; i<2; ++i) (*rr++) -= (*cs++);
+  /* #14: @6 = (@3*@6) */
+  for (i=0, rr=w6, cs=w6; i<2; ++i) (*rr++)  = (w3*(*cs++));
+  /* #15: @2 = (@2+@6) */
+  for (i=0, rr=w2, cs=w6; i<2; ++i) (*rr++) += (*cs++);
+  /* #16: output[0][1] = @2 */
   if (res[0]) casadi_copy(w2, 2, res[0]+2);
-  /* #35: @3 = 1 */
+  /* #17: @3 = 1 */
   w3 = (casadi_real)1.;
-  /* #36: output[0][3] = @3 */
+  /* #18: output[0][2] = @3 */
   if (res[0]) res[0][4] = w3;
-  /* #37: output[1][0] = @0 */
-  if (res[1]) res[1][0] = w0;
-  /* #38: output[1][1] = @1 */
-  if (res[1]) res[1][1] = w1;
-  /* #39: output[1][2] = @2 */
+  /* #19: output[1][0] = @0 */
+  casadi_copy(w0, 2, res[1]);
+  /* #20: output[1][1] = @2 */
   if (res[1]) casadi_copy(w2, 2, res[1]+2);
   return 0;
 }
