@@ -47,7 +47,7 @@ bench-profile: $(STAMP)
 	$(BIN)/python benchmarks/compile_profile.py
 
 # the closed loop over plants the design never saw, noise, sensing and a fair tuning of every
-# peer (docs/robustness.md, docs/sensing.md, docs/pareto.md; about 10-15 minutes each)
+# peer (docs/robustness.md, docs/sensing.md, docs/pareto.md; about 7, 6 and 8 minutes here)
 bench-robustness: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/robustness.py
 

@@ -37,8 +37,8 @@ LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)
 # without that leak, are designs/cart_pendulum_paper.py; docs/adaptation.md).
 # Regressors "deviation": K̂ multiplies [x - x_m, ẋ] and T̂ (r_m - K_d x_m) instead of q̄_a and r_m
 # (the same force for the ideal gains); with the paper's regressors the cart's 20-40 m of travel
-# drives (36) and, at 10x the design's noise on unseen plants, 66 of 80 paths fell, with these 0
-# of 80 (docs/robustness.md).
+# drives (36) and, at 10x the design's noise on four unseen plants, 149 of 200 paths fell, with
+# these 0 of 200 (docs/robustness.md).
 # Gains from a sweep on the study's plant (2 paths each):
 # (36) is cubic in e (its rate carries eᵀP_m e ~ 1e-5 here): at Γ = 1e6 it changes the pole RMS by
 # < 1 % (Γ = 1e7 the same; docs/adaptation.md); the leak σΓ = 10 1/s. (50) is linear in φ̃:
