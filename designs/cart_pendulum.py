@@ -24,7 +24,9 @@ POLE_TARGET_RAD = "pi/30*sin(t)"  # paper Section VI: θ tracks π/30 sin t
 # tracking study (mis-modelled plant, noise, 4 seeds): poles at -3 → 9.1e-3 rad RMS, -5 → 4.1e-3,
 # -8 → 2.1e-3, -10 → 1.6e-3 rad, at the same peak force (≈ 4.3 N).
 PASSIVE_K1, PASSIVE_K2 = 64.0, 16.0
-PLAN = dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2, q0=[0.0, 0.0], dq0=[0.0, 0.0])
+# dq0 = [None, 0]: the plan chooses the cart's initial velocity (-1.01 m/s) so that the cart does
+# not drift: the target needs a cart swinging ±1.06 m (from rest, it drifts at 1 m/s, 22 m by tf)
+PLAN = dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2, q0=[0.0, 0.0], dq0=[None, 0.0])
 # (19): tracking weight on the cart (1/(m²·s)), acceleration weight (s³/m²). Q/M_d = 1000 makes
 # the reference model follow the plan to ~1e-3 m at 1 rad/s (Q = 100 lags by ~1 %, which
 # measured 3e-3 rad of pole error noise-free). The horizon covers the paper's run and the
@@ -44,13 +46,22 @@ LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)
 # < 1 % (Γ = 1e7 the same; docs/adaptation.md); the leak σΓ = 10 1/s. (50) is linear in φ̃:
 # Γ_v = 1e4 (1e3: 1.5e-3 rad RMS, 1e4: 6e-4, 3e4 rings after the 0.05 rad start, 1e6 diverges).
 # k2 = 3000 on Bᵀ P_m e is a PD of about 47 N/m and 195 N·s/m on the matching error.
+# The outer loop keeps the cart on its rail: the pole's target leans by
+# λ = clip((-ω² δx - 2ζω δẋ)/g, ±0.1 rad), δ the cart's departure from the plan. Without it the
+# cart's velocity is a random walk (pole noise is countered by cart accelerations): 17-30 m of
+# travel on the study's plant. ω (1/s) trades pole RMS for travel; from a sweep (docs/rail.md):
+# ω = 0.5 leaves the rail after the 0.05 rad start, 1.2 distorts the 1 rad/s target (3.9e-3 rad
+# RMS noise-free on the U2 plant against 2.5e-3 at 0.8).
+OUTER_LOOP = dict(omega=0.8, zeta=1.0, max_lean=0.1)
 CONTROLLER = dict(dt=0.001, noise=[0.01, 0.001], order=4, order_v=3, init="fit",
                   gamma=dict(K=1e6, L=1e6, T=1e6, G=1e6, v=1e4), sigma=1e-5, sigma_v=1e-3,
-                  k_r=1.0, k2=3000.0, boundary=0.05, robust="sat", regressors="deviation")
+                  k_r=1.0, k2=3000.0, boundary=0.05, robust="sat", regressors="deviation",
+                  outer_loop=OUTER_LOOP)
 
 # the cart's drive: a lab cart-pendulum's belt drive gives about 20 N (issue of the adaptive
 # controller: at most 20 N); the controller clips its command there, with anti-windup
-LIMITS = dict(effort=[20.0])
+# and a lab rail of 3 m, the cart centred at the plan's start (the pole has no limit)
+LIMITS = dict(effort=[20.0], position=[(-1.5, 1.5), None])
 # the rig's encoders: 0.1 mm per count on the cart (a belt-drive encoder), 4096 counts per turn on
 # the pole (rad): the design step adds <name>_ctrl_step_q and chooses its velocity filter
 SENSING = dict(resolution=[1e-4, 2.0 * math.pi / 4096])

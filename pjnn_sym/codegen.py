@@ -29,7 +29,7 @@ from . import __version__, deploy, mcu
 from .aba import METHODS, MODEL_METHODS, forward_dynamics
 from .single import single_precision
 from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
-from .controller import reference_table
+from .controller import outer_lean_gain, reference_table
 from .gains import gains_from_parts
 from .pipeline import Build
 
@@ -255,7 +255,8 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
                        "table_digits": DIGITS}
         target = b.design.reference.target
         data["plan"] = {"q_bd": target.text, "k1": target.k1, "k2": target.k2,
-                        "q0": list(b.design.reference.q0), "dq0": list(b.design.reference.dq0),
+                        "q0": b.plan.q0.tolist(), "dq0": b.plan.dq0.tolist(),
+                        "dq0_chosen": [v is None for v in b.design.reference.dq0],
                         "file": "plan.csv", "v_star": "minimum-norm solution of (46)"}
         if target.posture is not None:
             data["plan"]["posture"] = target.posture.as_dict()
@@ -310,6 +311,11 @@ def controller_manifest(c, weights) -> dict:
         "P_m": c.P_m.tolist(), "P_W": c.P_W.tolist(), "Q_m": np.asarray(cfg.Q_m).tolist(),
         "Q_W": np.asarray(cfg.Q_W).tolist(),
         "coupling_sign": c.coupling_sign.tolist(),
+        "outer_loop": None if cfg.outer_loop is None else dict(
+            cfg.outer_loop, lean_gain=[float(f"{g:.12g}") for g in
+                                       outer_lean_gain(b.partition, b.plan.q0)],
+            rule="q_bd += clip(lean_gain . (-omega^2 (q_a - q_ad_plan) - 2 zeta omega "
+                 "(dq_a - dq_ad_plan)), +-max_lean)"),
         "nxc": c.nxc,
         "xc_layout": [blk.as_dict() for blk in c.layout],
         "weights_storage": "W[(i*cols + j)*l + k] for gain entry (i, j) and neuron k",

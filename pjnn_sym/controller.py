@@ -80,7 +80,9 @@ from .plan import v_star_expression
 
 CONTROLLER_OPTIONS = ("dt", "noise", "order", "order_v", "inputs", "inputs_v", "init", "gamma",
                       "sigma", "sigma_v", "k_r", "k2", "k3", "boundary", "robust", "Q_m", "Q_W",
-                      "margin", "samples", "radius", "radius_floor", "regressors", "law")
+                      "margin", "samples", "radius", "radius_floor", "regressors", "law",
+                      "outer_loop")
+OUTER_LOOP_OPTIONS = ("omega", "zeta", "max_lean")
 REGRESSORS = ("state", "deviation")
 LAWS = ("paper", "gradient")
 GAMMA_KEYS = ("K", "L", "T", "G", "v")
@@ -163,6 +165,7 @@ class ControllerConfig:
     radius_floor: float = 100.0
     regressors: str = "state"
     law: str = "paper"
+    outer_loop: Mapping | None = None
 
     def as_dict(self) -> dict:
         return {"dt": self.dt, "noise": list(self.noise), "order": self.order,
@@ -172,7 +175,8 @@ class ControllerConfig:
                 "Q_m": np.asarray(self.Q_m).tolist(), "Q_W": np.asarray(self.Q_W).tolist(),
                 "margin": self.margin, "samples": self.samples, "radius": self.radius,
                 "radius_floor": self.radius_floor, "regressors": self.regressors,
-                "law": self.law}
+                "law": self.law,
+                "outer_loop": None if self.outer_loop is None else dict(self.outer_loop)}
 
 
 def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
@@ -237,8 +241,27 @@ def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
         inputs[key] = value
     return ControllerConfig(dt=dt, noise=tuple(noise.tolist()), init=init, robust=robust,
                             regressors=regressors, law=law,
+                            outer_loop=_outer_loop(options.get("outer_loop")),
                             gamma=gamma, k3=k3, Q_m=Q_m, Q_W=Q_W, samples=int(samples),
                             **orders, **inputs, **scalars)
+
+
+def _outer_loop(value: object) -> dict | None:
+    """Validate ``controller.outer_loop = {"omega": .., "zeta": .., "max_lean": ..}`` (``None``:
+    no outer loop)."""
+    if value is None:
+        return None
+    options = validate.check_options("controller.outer_loop", value, OUTER_LOOP_OPTIONS)
+    if "omega" not in options:
+        raise ValidationError("controller.outer_loop.omega", "is missing",
+                              "the outer loop's natural frequency in 1/s, e.g. 0.5")
+    return {"omega": validate.check_positive("controller.outer_loop.omega", options["omega"],
+                                             "1/s"),
+            "zeta": validate.check_positive("controller.outer_loop.zeta",
+                                            options.get("zeta", 1.0), "(damping ratio)"),
+            "max_lean": validate.check_positive("controller.outer_loop.max_lean",
+                                                options.get("max_lean", 0.1),
+                                                "rad (or m) of the passive joint")}
 
 
 @dataclass(frozen=True)
@@ -369,7 +392,7 @@ def _fastest_mode(b, A_m: np.ndarray, A_W: np.ndarray, config: ControllerConfig,
     x = ca.vertcat(d.q, d.dq)
     f = ca.vertcat(d.dq, ca.substitute(d.ddq, d.tau_a, ca.DM.zeros(n - 1)))
     jac = ca.Function("linearised", [x], [ca.jacobian(f, x)])
-    x0 = np.concatenate([b.design.reference.q0, b.design.reference.dq0])
+    x0 = np.concatenate([b.plan.q0, b.plan.dq0])
     modes = {"the reference model A_m of (14)": A_m, "A_W of (51)": A_W,
              "the robot linearised at the plan's start": np.array(jac(x0))}
     if config.k2 > 0:
@@ -553,7 +576,7 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
               ("dq_ad", n_a, "generator velocity ϕ_2 (44)"),
               ("q_bm", 1, "passive reference model φ_1m (45)"),
               ("dq_bm", 1, "passive reference model φ_2m (45)")]
-    q0, dq0 = np.array(ref.q0), np.array(ref.dq0)
+    q0, dq0 = b.plan.q0, b.plan.dq0
     initial = [q0[:n_a], dq0[:n_a], q0[:n_a], dq0[:n_a], q0[n_a:], dq0[n_a:]]
     gain_blocks = _gain_blocks(n_a)
     if mode == "honn":
@@ -593,6 +616,9 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
     Kd, Cd = ca.reshape(tv["Kd"], n_a, n_a), ca.reshape(tv["Cd"], n_a, n_a)
     q_bd, dq_bd, ddq_bd = target.function()(t)
     q, dq = x[:n], x[n:]
+    if config.outer_loop is not None:
+        q_bd = q_bd + _lean(config.outer_loop, outer_lean_gain(part, q0),
+                            q[:n_a] - tv["q_ad"], dq[:n_a] - tv["dq_ad"])
     qbar_a = ca.vertcat(q[:n_a], dq[:n_a])
     qbar_b = ca.vertcat(q[n_a], dq[n_a])
     z_all = ca.vertcat(q_bd, dq_bd, ddq_bd, q[n_a], dq[n_a], st["q_ad"], st["dq_ad"])
@@ -703,6 +729,32 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
     return Controller(mode, config, tuple(layout), xc0, basis, basis_v, fits, P_m, P_W, A_m,
                       m_bar, k3, coupling_sign, region, usable_end(b.lqr), step, monitor, init,
                       tuple(signal_names))
+
+
+def outer_lean_gain(part: Partition, q0: np.ndarray) -> np.ndarray:
+    """``-M_ba / (∂g_b/∂q_b)`` at ``q0``: the lean ``λ`` of the passive joint that, held, makes
+    the actuated joints accelerate by ``a`` is ``λ = gain · a`` (the passive row (10) at rest,
+    ``M_ba q̈_a + (∂g_b/∂q_b) λ = 0``). Raises if gravity does not act on the passive joint."""
+    d = part.dynamics
+    n_a = part.n_a
+    slope = float(ca.Function("dg_b", [d.q], [ca.jacobian(part.g_b, d.q[n_a])])(q0))
+    M_ba = np.array(ca.Function("M_ba", [d.q], [part.M_ba])(q0)).ravel()
+    scale = max(float(np.linalg.norm(M_ba)), 1e-300)
+    if abs(slope) < 1e-9 * scale:
+        raise ValidationError("controller.outer_loop", "needs gravity acting on the passive "
+                              f"joint at the plan's start (∂g_b/∂q_b = {slope:.3g})",
+                              "no outer loop: a lean of the passive joint cannot move the "
+                              "actuated joints here")
+    return -M_ba / slope
+
+
+def _lean(options: Mapping, gain: np.ndarray, dev_q, dev_dq):
+    """The outer loop's lean ``λ = clip(gain · a, ±max_lean)``, ``a = -ω² δq_a - 2ζω δq̇_a``
+    with ``δ`` the actuated joints' departure from the plan."""
+    omega, zeta = options["omega"], options["zeta"]
+    a = -(omega * omega) * dev_q - (2.0 * zeta * omega) * dev_dq
+    lam = ca.dot(ca.DM(gain), a)
+    return ca.fmin(ca.fmax(lam, -options["max_lean"]), options["max_lean"])
 
 
 EXPAND_LIMIT = 20000  # SX instructions up to which the controller is generated unrolled

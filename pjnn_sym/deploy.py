@@ -294,7 +294,7 @@ def demo_source(b) -> str:
     N = _macro(name)
     ref = b.design.reference
     n = b.dynamics.n
-    x0 = ", ".join(repr(float(v)) for v in list(ref.q0) + list(ref.dq0))
+    x0 = ", ".join(repr(float(v)) for v in list(b.plan.q0) + list(b.plan.dq0))
     steps = int(round(min(DEMO_SECONDS, b.controller.t_end - ref.weights.t0)
                       / b.design.controller.dt))
     return f"""/* Closed-loop demo of the pjnn_sym design '{name}': the plant ({name}_plant_advance) under

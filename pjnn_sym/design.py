@@ -26,7 +26,7 @@ from .sensing import Sensing, check_cutoff
 LQR_OPTIONS = ("Q", "M_d", "t0", "tf", "step", "Qf")
 PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0", "posture")
 CODEGEN_OPTIONS = ("model",)
-LIMIT_OPTIONS = ("effort",)
+LIMIT_OPTIONS = ("effort", "position")
 
 
 @dataclass(frozen=True)
@@ -36,12 +36,18 @@ class Limits:
     ``effort`` is the actuator limit of each actuated joint (N for a prismatic joint, N·m for a
     revolute one), or ``None`` for an unlimited actuator. The generated controller never commands
     more, and its weight laws stop integrating while an actuator saturates (anti-windup).
+    ``position`` holds, per joint in joint order, its travel ``(lo, hi)`` (m or rad) or ``None``
+    (unlimited); the nominal plan must stay within it (the design is rejected otherwise) and the
+    tracking study counts the paths that leave it.
     """
 
     effort: tuple | None = None
+    position: tuple | None = None
 
     def as_dict(self) -> dict:
-        return {"effort": None if self.effort is None else list(self.effort)}
+        return {"effort": None if self.effort is None else list(self.effort),
+                "position": None if self.position is None else
+                [None if p is None else list(p) for p in self.position]}
 
 
 DESIGN_SENSING_OPTIONS = ("resolution", "cutoff")
@@ -76,16 +82,38 @@ def make_design_sensing(robot: Robot, sensing: Mapping | None,
 def make_limits(robot: Robot, limits: Mapping | None) -> Limits:
     """Validate ``make_design(..., limits=...)`` for ``robot``."""
     options = validate.check_options("limits", {} if limits is None else limits, LIMIT_OPTIONS)
+    position = _position_limits(robot, options.get("position"))
     effort = options.get("effort")
     if effort is None:
-        return Limits()
+        return Limits(position=position)
     actuated = robot.links[:-1]
     units = ", ".join(f"{link.name}: {'N·m' if link.is_revolute else 'N'}" for link in actuated)
     values = validate.check_array("limits.effort", effort, (len(actuated),))
     if not np.all(values > 0):
         raise ValidationError("limits.effort", f"{values.tolist()}",
                               f"{len(actuated)} finite values > 0, one per actuated joint ({units})")
-    return Limits(tuple(float(v) for v in values))
+    return Limits(tuple(float(v) for v in values), position)
+
+
+def _position_limits(robot: Robot, value: object) -> tuple | None:
+    """``limits.position``: one ``(lo, hi)`` with ``lo < hi`` (m or rad) or ``None`` per joint."""
+    if value is None:
+        return None
+    names = robot.joint_names
+    valid = f"{robot.n} entries in joint order ({', '.join(names)}), each (lo, hi) or None"
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != robot.n:
+        raise ValidationError("limits.position", f"{value!r}", valid)
+    out = []
+    for i, entry in enumerate(value):
+        field_name = f"limits.position[{i}] ({names[i]})"
+        if entry is None:
+            out.append(None)
+            continue
+        pair = validate.check_array(field_name, entry, (2,))
+        if not pair[0] < pair[1]:
+            raise ValidationError(field_name, f"{pair.tolist()}", "(lo, hi) with lo < hi")
+        out.append((float(pair[0]), float(pair[1])))
+    return None if all(p is None for p in out) else tuple(out)
 
 
 @dataclass(frozen=True)
@@ -213,8 +241,24 @@ def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
     target = make_target(plan["q_bd"], plan["k1"], plan["k2"],
                          make_posture(plan.get("posture"), n_a))
     q0 = validate.check_array("plan.q0", plan.get("q0", np.zeros(n)), (n,))
-    dq0 = validate.check_array("plan.dq0", plan.get("dq0", np.zeros(n)), (n,))
-    return Reference(target, tuple(q0.tolist()), tuple(dq0.tolist()), weights, step)
+    return Reference(target, tuple(q0.tolist()), _initial_velocity(plan.get("dq0"), n), weights,
+                     step)
+
+
+def _initial_velocity(value: object, n: int) -> tuple:
+    """``plan.dq0``: ``n`` numbers, where an actuated joint's entry may be ``None`` (the plan then
+    chooses it, so that the joint does not drift: :func:`pjnn_sym.plan.drift_free_velocity`)."""
+    if value is None:
+        return (0.0,) * n
+    valid = (f"{n} initial velocities, one per joint; None for an actuated joint lets the plan "
+             "choose it (no drift)")
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != n:
+        raise ValidationError("plan.dq0", f"{value!r}", valid)
+    if value[n - 1] is None:
+        raise ValidationError(f"plan.dq0[{n - 1}]", "is None for the passive joint",
+                              "a number: the plan chooses only actuated joints' velocities")
+    return tuple(None if v is None else validate.check_real(f"plan.dq0[{i}]", v)
+                 for i, v in enumerate(value))
 
 
 def make_design(name: str, robot: Robot, *, description: str = "",

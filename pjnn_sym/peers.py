@@ -104,11 +104,10 @@ def infinite_horizon_lqr(b, Q, R) -> LqrPeer:
     x = ca.vertcat(d.q, d.dq)
     f = ca.vertcat(d.dq, d.ddq)
     lin = ca.Function("linearisation", [x, d.tau_a], [ca.jacobian(f, x), ca.jacobian(f, d.tau_a)])
-    ref = b.design.reference
     plan = b.plan
     effort = plan_force(b)
     # linearised about the plan's start with its effort (the gravity load of an arm), not τ = 0
-    A, B = (np.array(m) for m in lin(np.concatenate([ref.q0, ref.dq0]), effort[0]))
+    A, B = (np.array(m) for m in lin(np.concatenate([plan.q0, plan.dq0]), effort[0]))
     A_d, B_d = zero_order_hold(A, B, b.design.controller.dt)
     P = sla.solve_discrete_are(A_d, B_d, Q, R)
     K = np.linalg.solve(R + B_d.T @ P @ B_d, B_d.T @ P @ A_d)

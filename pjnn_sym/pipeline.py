@@ -17,13 +17,13 @@ from .aba import model_functions, model_mismatch
 from .controller import Controller, design_controller
 from .design import Design, Reference
 from .dynamics import Dynamics, PropertyReport, check_properties, derive, require_properties
-from .errors import VerificationError
+from .errors import ModelError, VerificationError
 from .gains import IdealGains, ideal_gains, matching_residual
 from .lqr import FiniteHorizonLqr, solve_tracking, time_grid
 from .partition import Partition, PartitionReport, partition, verify_partition
 from .sde import plant_step
 from .estimator import Estimator, design_estimator
-from .plan import IdealGenerator, Plan, ideal_generator, nominal_plan
+from .plan import IdealGenerator, Plan, drift_free_velocity, ideal_generator, nominal_plan
 
 MATCHING_TOLERANCE = 1e-9
 MODEL_TOLERANCE = 1e-10  # recursive M, C, g against the closed forms, relative
@@ -88,6 +88,7 @@ def build(design: Design) -> Build:
     if design.reference is None:
         return Build(design, dynamics, properties, part, report, gains, matching, **models)
     generator, plan, solution = reference_design(part, design.reference)
+    check_plan_limits(plan, design.limits.position, design.robot.joint_names)
     result = Build(design, dynamics, properties, part, report, gains, matching, generator, plan,
                    solution, **models)
     if design.controller is None:
@@ -101,13 +102,36 @@ def build(design: Design) -> Build:
     return replace(result, estimator=design_estimator(result, design.sensing))
 
 
+def check_plan_limits(plan: Plan, position: tuple | None, names: tuple) -> None:
+    """Raise if the nominal plan leaves a joint's travel ``limits.position``, naming the joint,
+    the first time it leaves, and the travel the plan needs."""
+    if position is None:
+        return
+    columns = np.column_stack([plan.q_ad, plan.q_b])
+    for i, bounds in enumerate(position):
+        if bounds is None:
+            continue
+        lo, hi = bounds
+        outside = np.nonzero((columns[:, i] < lo) | (columns[:, i] > hi))[0]
+        if outside.size:
+            k = outside[0]
+            raise ModelError(
+                f"plan: joint {names[i]!r} leaves its limits.position [{lo:g}, {hi:g}] at t = "
+                f"{plan.t[k]:.3f} s (q = {columns[k, i]:.4g}); the plan needs "
+                f"[{columns[:, i].min():.4g}, {columns[:, i].max():.4g}] over "
+                f"[{plan.t[0]:g}, {plan.t[-1]:g}] s. Let the plan choose the actuated joints' "
+                "initial velocity (plan.dq0 entries None), give a posture, or a target that "
+                "needs less travel")
+
+
 def reference_design(part: Partition, reference: Reference
                      ) -> tuple[IdealGenerator, Plan, FiniteHorizonLqr]:
     """The nominal plan under ``v*`` and the finite-horizon LQR solved for it."""
     weights = reference.weights
     t = time_grid(weights, reference.step)
     generator = ideal_generator(part, reference.target)
-    plan = nominal_plan(generator, np.array(reference.q0), np.array(reference.dq0), t)
+    q0 = np.array(reference.q0)
+    plan = nominal_plan(generator, q0, drift_free_velocity(generator, q0, reference.dq0, t), t)
     # the plan is C² (q̈_ad = v* is continuous): a cubic spline of its nodes feeds the costate
     spline = CubicSpline(t, plan.qbar_d(), axis=0)
     solution = solve_tracking(weights, spline, reference.step)

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
+from scipy.optimize import least_squares
 
 from . import validate
 from .errors import ModelError, ValidationError
@@ -238,19 +239,27 @@ class Plan:
     q_bd: np.ndarray
     coupling: np.ndarray
 
+    @property
+    def q0(self) -> np.ndarray:
+        """The plan's initial positions ``[q_a(t0); q_b(t0)]``."""
+        return np.append(self.q_ad[0], self.q_b[0])
+
+    @property
+    def dq0(self) -> np.ndarray:
+        """The plan's initial velocities (with the free entries the plan chose)."""
+        return np.append(self.dq_ad[0], self.dq_b[0])
+
     def qbar_d(self) -> np.ndarray:
         """``q̄_d = [q_ad; q̇_ad]`` at every node, shape (N, 2(n-1))."""
         return np.hstack([self.q_ad, self.dq_ad])
 
 
-def nominal_plan(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray,
-                 t: np.ndarray) -> Plan:
-    """Simulate the nominal noise-free robot under ``q̈_a = v*`` (DOP853, rtol 1e-11)."""
+def _closed_loop(generator: IdealGenerator):
+    """``rhs(t, x)`` of the nominal noise-free robot under ``q̈_a = v*``, the ``v*`` Function
+    and the coupling ``M_b⁻¹ M_ba`` as a Function of ``q``."""
     part = generator.partition
     d = part.dynamics
     n, n_a = d.n, part.n_a
-    q0 = validate.check_array("plan.q0", q0, (n,))
-    dq0 = validate.check_array("plan.dq0", dq0, (n,))
     fv = generator.function()
     coupling_fn = ca.Function("coupling", [d.q], [part.M_ba / part.M_b])
     v_sym = ca.SX.sym("v", n_a)
@@ -264,6 +273,16 @@ def nominal_plan(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray,
         ddq_b = float(f_fn(q, dq, v))
         return np.concatenate([dq, v, [ddq_b]])
 
+    return rhs, fv, coupling_fn
+
+
+def _simulate(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray, t: np.ndarray,
+              rtol: float):
+    """The nominal plan's ODE solution on ``t`` (DOP853), stopped where the coupling is lost."""
+    part = generator.partition
+    d = part.dynamics
+    n, n_a = d.n, part.n_a
+    rhs, _, coupling_fn = _closed_loop(generator)
     initial = np.array(coupling_fn(q0)).ravel()
     if np.linalg.norm(initial) == 0.0:
         raise ModelError(f"plan.q0: the passive joint {d.robot.joint_names[-1]!r} has no "
@@ -279,7 +298,7 @@ def nominal_plan(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray,
 
     coupling_lost.terminal = True
     solution = solve_ivp(rhs, (float(t[0]), float(t[-1])), np.concatenate([q0, dq0]),
-                         method="DOP853", t_eval=t, rtol=1e-11, atol=1e-12, events=coupling_lost)
+                         method="DOP853", t_eval=t, rtol=rtol, atol=1e-12, events=coupling_lost)
     if solution.status == 1:
         when = float(solution.t_events[0][0])
         q_b = float(solution.y_events[0][0][n_a])
@@ -291,7 +310,56 @@ def nominal_plan(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray,
             "it is coupled.")
     if not solution.success:
         raise ModelError(f"the nominal plan simulation failed: {solution.message}")
-    x = solution.y.T
+    return solution
+
+
+SEARCH_NODES = 400  # grid points of the drift-free velocity's least squares
+SEARCH_RTOL = 1e-9
+
+
+def drift_free_velocity(generator: IdealGenerator, q0: np.ndarray, dq0: tuple,
+                        t: np.ndarray) -> np.ndarray:
+    """The plan's initial velocity with its free entries (``None``) chosen so that those
+    actuated joints do not drift: least squares of their velocities ``q̇_a,i(t)`` over the
+    horizon (scipy ``least_squares``, Levenberg-Marquardt), so their mean velocity is zero. The
+    paper leaves the initial state free ("each bounded initial condition"). For a joint whose
+    dynamics do not depend on its own position and velocity (the cart),
+    ``q̇_a(t) = q̇_a(0) + Ẋ(t)`` and the choice is ``q̇_a(0) = -mean(Ẋ)``: the joint returns to its
+    start over the horizon, where any other ``q̇_a(0)`` leaves it travelling at the difference."""
+    free = [i for i, value in enumerate(dq0) if value is None]
+    given = np.array([0.0 if value is None else float(value) for value in dq0])
+    if not free:
+        return given
+    nodes = t[np.unique(np.linspace(0, len(t) - 1, min(len(t), SEARCH_NODES)).astype(int))]
+
+    def velocity(u: np.ndarray) -> np.ndarray:
+        out = given.copy()
+        out[free] = u
+        return out
+
+    def residual(u: np.ndarray) -> np.ndarray:
+        x = _simulate(generator, q0, velocity(u), nodes, SEARCH_RTOL).y.T
+        return x[:, [len(q0) + i for i in free]].ravel() / np.sqrt(len(nodes))
+
+    # first guess: the mean velocity of the plan started at rest, cancelled
+    rest = _simulate(generator, q0, velocity(np.zeros(len(free))), nodes, SEARCH_RTOL).y.T
+    guess = -np.mean(rest[:, [len(q0) + i for i in free]], axis=0)
+    result = least_squares(residual, guess, method="lm", xtol=1e-12, ftol=1e-12)
+    if not result.success:
+        raise ModelError(f"plan.dq0: no drift-free initial velocity found ({result.message})")
+    return velocity(result.x)
+
+
+def nominal_plan(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray,
+                 t: np.ndarray) -> Plan:
+    """Simulate the nominal noise-free robot under ``q̈_a = v*`` (DOP853, rtol 1e-11)."""
+    part = generator.partition
+    d = part.dynamics
+    n, n_a = d.n, part.n_a
+    q0 = validate.check_array("plan.q0", q0, (n,))
+    dq0 = validate.check_array("plan.dq0", dq0, (n,))
+    _, fv, coupling_fn = _closed_loop(generator)
+    x = _simulate(generator, q0, dq0, t, 1e-11).y.T
     q, dq = x[:, :n], x[:, n:]
     v = np.array([np.array(fv(qk, dqk, tk)[0]).ravel() for qk, dqk, tk in zip(q, dq, t)])
     coupling = np.array([np.array(coupling_fn(qk)).ravel() for qk in q])

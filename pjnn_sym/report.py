@@ -260,11 +260,15 @@ def _g(value, digits: int = 3) -> str:
 def study_table(study) -> str:
     """The study's results as a markdown table, one row per controller."""
     lo, hi = study.scenario.window
+    robot = study.plant
+    travel = ", ".join(f"{link.name} {'rad' if link.is_revolute else 'm'}"
+                       for link in robot.links[:-1])
     rows = ["| controller | paths | fell (first at) | pole RMS over "
             f"[{lo:g}, {hi:g}] s, mean (5–95 %) [max], rad | peak \\|q_b\\|, rad | "
             "peak \\|τ\\|, N | τ RMS (window, median), N | dτ/dt RMS (window, median), N/s | "
-            "e settled (median, 5–95 %), s | e plateau, ‖e‖_Pm |",
-            "|---|---|---|---|---|---|---|---|---|---|"]
+            "e settled (median, 5–95 %), s | e plateau, ‖e‖_Pm | "
+            f"travel ({travel}) [paths off limits] |",
+            "|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, metrics in study.metrics.items():
         s = metrics.summary()
         fell = f"{s['fell']}" + (f" ({_g(s['first_fall'])} s)" if s["fell"] else "")
@@ -276,9 +280,13 @@ def study_table(study) -> str:
                       f"({_g(s['settling_p5'])}–{_g(s['settling_p95'])})")
             if s["settled"] == s["paths"] - s["fell"] and s["settling_p95"] == s["t0"]:
                 settle = "inside throughout"
+        span = "—" if "travel_min" not in s else "; ".join(
+            f"{lo_:.3g} … {hi_:.3g}" for lo_, hi_ in zip(s["travel_min"], s["travel_max"]))
+        if "left_limits" in s:
+            span += f" [{s['left_limits']}]"
         rows.append(f"| {study.labels[key]} | {s['paths']} | {fell} | {rms} | "
                     f"{_g(s['peak_angle'])} | {_g(s['peak_force'])} | {_g(s['force_rms'])} | "
-                    f"{_g(s['force_rate'])} | {settle} | {plateau} |")
+                    f"{_g(s['force_rate'])} | {settle} | {plateau} | {span} |")
     return "\n".join(rows)
 
 
@@ -469,6 +477,13 @@ def _vector(values, digits: int = 4) -> str:
     return "(" + ", ".join(f"{v:.{digits}g}" for v in values) + ")"
 
 
+def _chosen(dq0: tuple) -> str:
+    """Which initial velocities the plan chose (``plan.dq0`` entries given as ``None``)."""
+    free = [i for i, v in enumerate(dq0) if v is None]
+    return "" if not free else (f" (entries {free} chosen by the plan: the least-squares "
+                                "initial velocity that keeps those joints from drifting)")
+
+
 def robot_table(robot) -> str:
     """The robot's parameters as a markdown table (SI units)."""
     rows = ["| joint | type | axis | origin xyz, m | origin rpy, rad | mass, kg | com, m | "
@@ -567,7 +582,7 @@ def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
             "",
             f"- passive target q_bd = `{ref.target.text}`, reference model (45) k1 = "
             f"{ref.target.k1:g} 1/s², k2 = {ref.target.k2:g} 1/s; plan from q0 = "
-            f"{_vector(ref.q0)}, dq0 = {_vector(ref.dq0)}",
+            f"{_vector(b.plan.q0)}, dq0 = {_vector(b.plan.dq0)}" + _chosen(ref.dq0),
             "- v* of (46): " + ("the minimum-norm solution" if posture is None else
                                 f"with the posture home = {list(posture.home)}, kp = "
                                 f"{posture.kp:g} 1/s², kd = {posture.kd:g} 1/s in the null space "

@@ -196,6 +196,8 @@ class Metrics:
     peak_e: np.ndarray | None
     plateau: np.ndarray | None = None  # median ‖e‖_Pm over the last half of the window
     t0: float = 0.0
+    travel: np.ndarray | None = None  # (paths, n-1, 2): min and max of each actuated joint
+    left_limits: np.ndarray | None = None  # bool per path: some joint left limits.position
 
     def summary(self) -> dict:
         stood = np.isnan(self.fell_at)
@@ -211,6 +213,11 @@ class Metrics:
                "force_rate": float(np.median(self.force_rate[stood])) if rms.size
                else float("nan"),
                "first_fall": float(np.nanmin(self.fell_at)) if (~stood).any() else None}
+        if self.travel is not None and rms.size:  # over the paths that stood
+            out["travel_min"] = np.min(self.travel[stood, :, 0], axis=0).tolist()
+            out["travel_max"] = np.max(self.travel[stood, :, 1], axis=0).tolist()
+        if self.left_limits is not None:
+            out["left_limits"] = int(self.left_limits.sum())
         if self.settling is not None and rms.size:
             settled = self.settling[stood]
             ok = settled[~np.isnan(settled)]
@@ -252,6 +259,17 @@ def _metrics(paths: Paths, b, scenario: Scenario, P_m: np.ndarray | None) -> Met
         force_rms = np.sqrt(np.mean(paths.tau[:, inner[:paths.tau.shape[1]]] ** 2, axis=(1, 2)))
         rate = np.diff(paths.tau, axis=1) / (t[1] - t[0])
         force_rate = np.sqrt(np.mean(rate[:, inner[1:paths.tau.shape[1]]] ** 2, axis=(1, 2)))
+        q_all = paths.x[:, :, :b.dynamics.n]
+        travel = np.stack([np.nanmin(q_all[:, :, :n_a], axis=1),
+                           np.nanmax(q_all[:, :, :n_a], axis=1)], axis=2)
+        left = None
+        position = b.design.limits.position
+        if position is not None:
+            left = np.zeros(q_all.shape[0], dtype=bool)
+            for i, bounds in enumerate(position):
+                if bounds is not None:
+                    left |= np.any((q_all[:, :, i] < bounds[0]) | (q_all[:, :, i] > bounds[1])
+                                   | ~np.isfinite(q_all[:, :, i]), axis=1)
     settling = peak_e = plateau = None
     if paths.signals is not None and P_m is not None:
         e = paths.signal("e")
@@ -270,7 +288,7 @@ def _metrics(paths: Paths, b, scenario: Scenario, P_m: np.ndarray | None) -> Met
             elif not outside[-1]:
                 settling[i] = t_sig[inside][np.nonzero(outside)[0][-1] + 1]
     return Metrics(rms, peak_angle, peak_force, fell_at, force_rms, force_rate, settling, peak_e,
-                   plateau, float(t[0]))
+                   plateau, float(t[0]), travel, left)
 
 
 def lemma1_bound(controller, e: np.ndarray) -> float:
@@ -363,9 +381,9 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
     x0s, seeds = [], []
     for start in scenario.starts:
         for s in range(scenario.seeds):
-            q0 = np.array(ref.q0, dtype=float)
+            q0 = b.plan.q0.copy()
             q0[-1] = start
-            x0s.append(np.concatenate([q0, ref.dq0]))
+            x0s.append(np.concatenate([q0, b.plan.dq0]))
             seeds.append(scenario.first_seed + s)
     x0s = np.array(x0s)
     t0 = ref.weights.t0

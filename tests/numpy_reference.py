@@ -53,6 +53,12 @@ def _reference_step(b, c, xc, x, t, targets, table):
     q_bd, dq_bd, ddq_bd = targets
     Kd, Cd, F_eta, q_p, dq_p, v_p = table
     Md = float(b.design.reference.weights.M_d[0, 0])
+    if cfg.outer_loop is not None:
+        # the outer loop's lean: a pole leaning λ holds the cart at ẍ = g λ (the pole's row at
+        # rest, m l cos θ ẍ = m g l sin θ at θ = 0), so λ = a / g for the cart's acceleration a
+        o, g = cfg.outer_loop, float(np.linalg.norm(b.design.robot.gravity))
+        a = -o["omega"] ** 2 * (x[0] - q_p) - 2.0 * o["zeta"] * o["omega"] * (x[2] - dq_p)
+        q_bd = q_bd + float(np.clip(a / g, -o["max_lean"], o["max_lean"]))
     blk = {blk.name: xc[blk.offset:blk.offset + blk.length] for blk in c.layout}
     l, l_v = c.basis.size, c.basis_v.size
     state = dict(q_cart=x[0], q_pole=x[1], dq_cart=x[2], dq_pole=x[3])

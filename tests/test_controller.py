@@ -34,14 +34,17 @@ def _random_controller_state(c, rng):
     return xc
 
 
-@pytest.mark.parametrize("robust, regressors, law", [
-    ("sat", "state", "paper"), ("sgn", "state", "paper"), ("sat", "deviation", "paper"),
-    ("sat", "deviation", "gradient")])
-def test_step_equals_independent_implementation(cart, robust, regressors, law):
+@pytest.mark.parametrize("robust, regressors, law, outer", [
+    ("sat", "state", "paper", True), ("sgn", "state", "paper", True),
+    ("sat", "deviation", "paper", True), ("sat", "deviation", "gradient", True),
+    ("sat", "deviation", "paper", False)])
+def test_step_equals_independent_implementation(cart, robust, regressors, law, outer):
+    """At 60 random points, where the outer loop's lean is both inside and at its clip."""
     config = dataclasses.replace(cart.design.controller, robust=robust, regressors=regressors,
                                  law=law, gamma=dict(cart.design.controller.gamma, **(
                                      dict(K=1e3, L=1e3, T=1e3, G=1e3) if law == "gradient"
-                                     else {})))
+                                     else {})),
+                                 outer_loop=cart.design.controller.outer_loop if outer else None)
     c = cart.controller if config == cart.controller.config else design_controller(cart, config)
     rng = np.random.default_rng(7)
     worst_x = worst_tau = 0.0
@@ -54,6 +57,53 @@ def test_step_equals_independent_implementation(cart, robust, regressors, law):
         worst_x = max(worst_x, np.max(np.abs(xc_next - ref_xc) / (1 + np.abs(ref_xc))))
         worst_tau = max(worst_tau, float(np.abs(tau[0] - ref_tau) / (1 + abs(ref_tau))))
     assert worst_x < 1e-12 and worst_tau < 1e-12, (worst_x, worst_tau)
+
+
+def test_outer_loop_leans_the_target_by_one_over_g(cart):
+    """The lean gain ``-M_ba/(∂g_b/∂q_b)`` of the cart-pendulum at θ = 0 is ``m l/(m g l) = 1/g``;
+    the controller's target signal is ``q_bd + clip((-ω² δx - 2ζω δẋ)/g, ±max_lean)``."""
+    c = cart.controller
+    options = c.config.outer_loop
+    g = float(np.linalg.norm(cart.design.robot.gravity))
+    assert controller_module.outer_lean_gain(cart.partition, cart.plan.q0)[0] == \
+        pytest.approx(1.0 / g, rel=1e-12)
+    fn = cart.design.reference.target.function()
+    names = list(c.signal_names)
+    rng = np.random.default_rng(11)
+    clipped = 0
+    for _ in range(40):
+        t = rng.uniform(0.0, 20.0)
+        dev = rng.normal(0.0, [0.6, 0.6])
+        x_plan = np.interp(t, cart.plan.t, cart.plan.q_ad[:, 0])
+        v_plan = np.interp(t, cart.plan.t, cart.plan.dq_ad[:, 0])
+        x = np.array([x_plan + dev[0], 0.01, v_plan + dev[1], 0.0])
+        sig = np.array(c.monitor(c.xc0, x, t)).ravel()
+        lean = (-options["omega"] ** 2 * dev[0] - 2 * options["zeta"] * options["omega"] * dev[1]) / g
+        clipped += abs(lean) > options["max_lean"]
+        expected = float(fn(t)[0]) + np.clip(lean, -options["max_lean"], options["max_lean"])
+        assert sig[names.index("q_bd")] == pytest.approx(expected, abs=1e-9)
+    assert 0 < clipped < 40
+
+
+@pytest.mark.parametrize("outer, message", [
+    (dict(zeta=1.0), r"controller\.outer_loop\.omega: is missing"),
+    (dict(omega=-1.0), r"controller\.outer_loop\.omega: -1\.0 1/s is not positive"),
+    (dict(omega=1.0, gain=2.0), r"controller\.outer_loop: unknown option\(s\) 'gain'"),
+    (dict(omega=1.0, max_lean=0.0), r"controller\.outer_loop\.max_lean"),
+])
+def test_bad_outer_loop_is_rejected(outer, message):
+    with pytest.raises(ValidationError, match=message):
+        make_controller_config(2, dict(dt=0.001, outer_loop=outer))
+
+
+def test_outer_loop_needs_gravity_on_the_passive_joint(cart):
+    from pjnn_sym.dynamics import derive
+    from pjnn_sym.partition import partition
+
+    robot = dataclasses.replace(cart.design.robot, gravity=(0.0, 0.0, 0.0))
+    with pytest.raises(ValidationError, match=r"controller\.outer_loop: needs gravity acting on "
+                                              r"the passive joint"):
+        controller_module.outer_lean_gain(partition(derive(robot)), np.zeros(2))
 
 
 def test_deviation_regressors_give_the_ideal_controllers_force(cart):

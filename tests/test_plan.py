@@ -8,7 +8,8 @@ import pytest
 
 from conftest import DESIGNS
 from pjnn_sym import ModelError, ValidationError, make_design
-from pjnn_sym.plan import ideal_generator, make_target, nominal_plan, parse_expression
+from pjnn_sym.plan import (drift_free_velocity, ideal_generator, make_target, nominal_plan,
+                           parse_expression)
 from pjnn_sym.sampling import sample_states
 
 
@@ -164,3 +165,77 @@ def test_bad_posture_is_rejected(posture, n_a, field):
 
     with pytest.raises(ValidationError, match=rf"^{field}"):
         make_posture(posture, n_a)
+
+
+def test_drift_free_velocity_cancels_the_carts_mean_velocity(builds):
+    """The cart's dynamics do not depend on its position or velocity, so from rest the plan's
+    cart velocity is Ẋ(t) and with q̇_a(0) = u it is u + Ẋ(t): the chosen u is -mean(Ẋ)."""
+    b = builds["cart_pendulum"]
+    generator = ideal_generator(b.partition, make_target("pi/30*sin(t)", 64.0, 16.0))
+    t = np.linspace(0.0, 12.0, 1201)
+    u = drift_free_velocity(generator, np.zeros(2), (None, 0.0), t)
+    rest = nominal_plan(generator, np.zeros(2), np.zeros(2), t)
+    nodes = np.unique(np.linspace(0, len(t) - 1, min(len(t), 400)).astype(int))
+    assert u[1] == 0.0
+    assert u[0] == pytest.approx(-np.mean(rest.dq_ad[nodes, 0]), rel=1e-7)
+    chosen = nominal_plan(generator, np.zeros(2), u, t)
+    assert np.allclose(chosen.dq_ad[:, 0], rest.dq_ad[:, 0] + u[0], atol=1e-8)
+    # from rest the cart travels ~1 m/s x 12 s; drift-free it stays within 1.5 m (over 12 s,
+    # not a whole number of periods, the zero mean velocity leaves the swing off-centre)
+    assert rest.q_ad[-1, 0] > 10.0
+    assert np.max(np.abs(chosen.q_ad[:, 0])) < 1.5
+
+
+def test_shipped_cart_plan_stays_on_its_rail(builds):
+    b = builds["cart_pendulum"]
+    assert b.design.reference.dq0 == (None, 0.0)
+    assert b.plan.dq0[0] == pytest.approx(-1.0143, abs=1e-3)
+    assert abs(np.mean(b.plan.dq_ad)) < 1e-3
+    lo, hi = b.design.limits.position[0]
+    assert lo <= b.plan.q_ad.min() and b.plan.q_ad.max() <= hi
+
+
+@pytest.mark.parametrize("dq0, message", [
+    ([0.0, None], r"plan\.dq0\[1\]: is None for the passive joint"),
+    ([None], r"plan\.dq0: \[None\]; expected 2 initial velocities"),
+    (["fast", 0.0], r"plan\.dq0\[0\]: 'fast' is not a real number"),
+])
+def test_bad_initial_velocity_is_rejected(designs, dq0, message):
+    robot = designs["cart_pendulum"].robot
+    with pytest.raises(ValidationError, match=message):
+        make_design("x", robot, lqr=dict(Q=[[1.0]], M_d=[[1.0]], t0=0, tf=1, step=0.1),
+                    plan=dict(q_bd="sin(t)", k1=1, k2=1, dq0=dq0))
+
+
+def _cart_with(designs, **changes):
+    d = designs["cart_pendulum"]
+    return make_design("rail", d.robot, lqr=dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=8.0,
+                                                  step=0.01),
+                       plan=dict(q_bd="pi/30*sin(t)", k1=64.0, k2=16.0,
+                                 dq0=changes.pop("dq0", [None, 0.0])), **changes)
+
+
+def test_plan_leaving_the_rail_is_rejected(designs):
+    """From rest the cart drifts off a 3 m rail; a 1 m rail is too short for the target (over
+    this 8 s horizon the drift-free swing spans -0.85 ... 1.69 m)."""
+    from pjnn_sym.pipeline import build
+    rail = dict(position=[(-1.5, 1.5), None])
+    with pytest.raises(ModelError, match=r"joint 'cart' leaves its limits\.position \[-1\.5, "
+                                         r"1\.5\] at t = [0-9.]+ s .* the plan needs \[-0\.0"):
+        build(_cart_with(designs, dq0=[0.0, 0.0], limits=rail))
+    with pytest.raises(ModelError, match=r"joint 'cart' leaves its limits\.position \[-0\.5, "
+                                         r"0\.5\] at t = 0\.5[0-9]* s .* needs \[-0\.8[0-9]*, 1\.6"):
+        build(_cart_with(designs, limits=dict(position=[(-0.5, 0.5), None])))
+    wide = dict(position=[(-2.0, 2.0), None])
+    assert build(_cart_with(designs, limits=wide)).plan.q_ad.max() < 1.7
+
+
+@pytest.mark.parametrize("position, message", [
+    ([(-1.0, 1.0)], r"limits\.position: .* expected 2 entries in joint order \(cart, pole\)"),
+    ([(1.0, -1.0), None], r"limits\.position\[0\] \(cart\): \[1\.0, -1\.0\]; expected "
+                          r"\(lo, hi\) with lo < hi"),
+    ([(0.0, float("nan")), None], r"limits\.position\[0\] \(cart\)"),
+])
+def test_bad_position_limits_are_rejected(designs, position, message):
+    with pytest.raises(ValidationError, match=message):
+        _cart_with(designs, limits=dict(position=position))
