@@ -8,7 +8,7 @@ of them the study's plant), at the noise of the robustness requirement (0.1 N/�
 controller with the paper's regressors (``"state"``), which is the measurement behind that
 design choice.
 
-Writes ``docs/robustness.md`` (falls with their Clopper-Pearson 95 % upper bound, pole RMS
+Noise levels: the design's own, and the requirement's at 1x and 2x. Writes ``docs/robustness.md`` (falls with their Clopper-Pearson 95 % upper bound, pole RMS
 quantiles over [5, 18] s, peak force and force-rate RMS, pooled over the plants and per plant)
 and ``build/robustness.parquet`` (one row per path).
 
@@ -42,7 +42,8 @@ PLANTS = {"U1": "cart.mass=-15%,pole.mass=+25%,pole.length=+10%",
           "U2": "cart.mass=+25%,pole.mass=-20%,pole.length=-12%",
           "U3": "cart.mass=-8%,pole.mass=-10%,pole.length=+25%",
           "U4": "cart.mass=+12%,pole.mass=+20%,pole.length=+18%"}
-NOISE = {"1x": (0.1, 0.0075), "2x": (0.2, 0.015)}  # N/√s on the cart, N·m/√s on the pole
+# N/√s on the cart, N·m/√s on the pole: the design's own noise, the robustness requirement's
+NOISE = {"design": (0.01, 0.001), "1x": (0.1, 0.0075), "2x": (0.2, 0.015)}
 PEERS = ("honn", "nominal", "model", "lqr")
 VARIANT = ("honn_state", {"regressors": "state"}, "HONN with the paper's regressors (32)")
 
@@ -74,7 +75,11 @@ def run(design_path: Path, seeds: int) -> list[dict]:
                                          fell=bool(np.isfinite(m.fell_at[i])),
                                          fell_at=float(m.fell_at[i]), rms=float(m.rms[i]),
                                          peak_force=float(m.peak_force[i]),
-                                         force_rate=float(m.force_rate[i])))
+                                         force_rate=float(m.force_rate[i]),
+                                         travel_min=float(m.travel[i, 0, 0]),
+                                         travel_max=float(m.travel[i, 0, 1]),
+                                         off_limits=bool(m.left_limits[i])
+                                         if m.left_limits is not None else False))
                 print(f"{level} {plant} {variant or 'peers'}: {time.perf_counter() - tic:.0f} s",
                       flush=True)
     return rows
@@ -82,8 +87,9 @@ def run(design_path: Path, seeds: int) -> list[dict]:
 
 def table(rows: list[dict], controllers: tuple) -> str:
     out = ["| noise | controller | paths | fell | P(fall) 95 % upper | pole RMS median / 95 % / "
-           "max (rad) | peak force (N) | force-rate RMS median (N/s) | falls per plant |",
-           "|---|---|---|---|---|---|---|---|---|"]
+           "max (rad) | peak force (N) | force-rate RMS median (N/s) | falls per plant | "
+           "cart travel, min … max (m) | paths off the rail |",
+           "|---|---|---|---|---|---|---|---|---|---|---|"]
     for level in NOISE:
         for ctrl in controllers:
             sel = [r for r in rows if r["noise"] == level and r["controller"] == ctrl]
@@ -98,9 +104,13 @@ def table(rows: list[dict], controllers: tuple) -> str:
                             for p in PLANTS)
             quant = " / ".join(f"{v:.2e}" for v in (np.median(rms), np.percentile(rms, 95),
                                                      rms.max())) if rms.size else "-"
+            travel = (f"{min(r['travel_min'] for r in stood):.2f} … "
+                      f"{max(r['travel_max'] for r in stood):.2f}") if stood else "-"
+            off = sum(r["off_limits"] for r in sel)
             out.append(f"| {level} | {ctrl} | {len(sel)} | {fell} | "
                        f"{clopper_pearson_upper(fell, len(sel)):.3g} | {quant} | {force:.1f} | "
-                       f"{rate:.1f} | {per} |")
+                       f"{rate:.1f} | {per} | {travel} | {off} "
+                       f"(≤ {clopper_pearson_upper(off, len(sel)):.3g}) |")
     return "\n".join(out)
 
 
@@ -124,7 +134,8 @@ def main(argv=None) -> None:
             f"{8 * args.seeds} paths per controller and noise level: {args.seeds} seeds x 2 pole "
             f"starts (0, 0.05 rad) x 4 plants, 20 s each, common random numbers, the design's "
             f"actuator limit on every controller. A path falls when |θ| > 0.5 rad; the RMS is "
-            f"over [5, 18] s of the paths that stood.\n\nPlants (the study's plant is none of "
+            f"over [5, 18] s of the paths that stood; a path is off the rail when the cart leaves "
+            f"the design's limits.position at any time of the path.\n\nPlants (the study's plant is none of "
             f"them):\n\n{plants}\n\nNoise: {noise}.\n\nControllers: `honn` the shipped design; "
             f"`nominal` the model-based controller of the nominal model (what a user without "
             f"adaptation deploys); `model` the same on the true plant (an oracle); `lqr` the "

@@ -47,12 +47,13 @@ LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)
 # Γ_v = 1e4 (1e3: 1.5e-3 rad RMS, 1e4: 6e-4, 3e4 rings after the 0.05 rad start, 1e6 diverges).
 # k2 = 3000 on Bᵀ P_m e is a PD of about 47 N/m and 195 N·s/m on the matching error.
 # The outer loop keeps the cart on its rail: the pole's target leans by
-# λ = clip((-ω² δx - 2ζω δẋ)/g, ±0.1 rad), δ the cart's departure from the plan. Without it the
+# λ = clip((-ω² δx - 2ζω δẋ_p)/g, ±0.1 rad), δ the cart's departure from the plan, δẋ_p its
+# velocity plus the change the pole's settling under (45) will make (predict=True). Without it the
 # cart's velocity is a random walk (pole noise is countered by cart accelerations): 17-30 m of
 # travel on the study's plant. ω (1/s) trades pole RMS for travel; from a sweep (docs/rail.md):
-# ω = 0.5 leaves the rail after the 0.05 rad start, 1.2 distorts the 1 rad/s target (3.9e-3 rad
-# RMS noise-free on the U2 plant against 2.5e-3 at 0.8).
-OUTER_LOOP = dict(omega=0.8, zeta=1.0, max_lean=0.1)
+# at the robustness noise on the unseen plant U2, ω = 0.8 without the prediction: 2.45e-2 rad,
+# cart to 1.76 m; with it, ω = 1.0: 2.26e-2 rad, 1.73 m; 1.3: 2.65e-2 rad, 1.52 m.
+OUTER_LOOP = dict(omega=1.0, zeta=1.0, max_lean=0.1, predict=True)
 CONTROLLER = dict(dt=0.001, noise=[0.01, 0.001], order=4, order_v=3, init="fit",
                   gamma=dict(K=1e6, L=1e6, T=1e6, G=1e6, v=1e4), sigma=1e-5, sigma_v=1e-3,
                   k_r=1.0, k2=3000.0, boundary=0.05, robust="sat", regressors="deviation",

@@ -29,7 +29,7 @@ from . import __version__, deploy, mcu
 from .aba import METHODS, MODEL_METHODS, forward_dynamics
 from .single import single_precision
 from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
-from .controller import outer_lean_gain, reference_table
+from .controller import outer_lean_gain, reference_table, settling_velocity
 from .gains import gains_from_parts
 from .pipeline import Build
 
@@ -314,8 +314,11 @@ def controller_manifest(c, weights) -> dict:
         "outer_loop": None if cfg.outer_loop is None else dict(
             cfg.outer_loop, lean_gain=[float(f"{g:.12g}") for g in
                                        outer_lean_gain(b.partition, b.plan.q0)],
-            rule="q_bd += clip(lean_gain . (-omega^2 (q_a - q_ad_plan) - 2 zeta omega "
-                 "(dq_a - dq_ad_plan)), +-max_lean)"),
+            settling_velocity=np.round(settling_velocity(
+                b.partition, b.plan.q0, b.design.reference.target), 12).tolist(),
+            rule="q_bd += clip(lean_gain . (-omega^2 (q_a - q_ad_plan) - 2 zeta omega dv), "
+                 "+-max_lean); dv = dq_a - dq_ad_plan, plus settling_velocity . [q_b - q_bd; "
+                 "dq_b - dq_bd] when predict"),
         "nxc": c.nxc,
         "xc_layout": [blk.as_dict() for blk in c.layout],
         "weights_storage": "W[(i*cols + j)*l + k] for gain entry (i, j) and neuron k",

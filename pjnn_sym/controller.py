@@ -56,6 +56,17 @@ regressors that do not travel. ``ControllerConfig.law = "gradient"`` (a deviatio
 factor ``eᵀ P_m e`` from (36), the plain Lyapunov gradient ``Ŵ̇ = -Γ S (Bᵀ P_m e) ⊗ regressor``
 of the deterministic model-reference design (docs/adaptation.md has both measured).
 
+``ControllerConfig.outer_loop`` (a deviation from the paper, for robots whose actuated joints
+are otherwise free to wander: the cart on its rail) leans the passive target,
+``q_bd + λ`` with ``λ = clip(g_λ · (-ω² δq_a - 2ζω δq̇_a), ±max_lean)``, ``δ`` the measured
+actuated joints' departure from the plan and ``g_λ = -M_ba/(∂g_b/∂q_b)`` at the plan's start: a
+passive joint held at a lean ``λ`` accelerates the actuated ones by ``a`` (the passive row (10) at
+rest), so the loop makes them a slow damped second-order system about the plan. The lean enters
+``f_m`` of (45), the passive reference model and the generator's input ``z``; its derivatives
+are not fed forward (the loop is slow beside (45)). With ``predict`` the velocity deviation also
+counts the change of the actuated velocities that the passive joint's settling from
+``q_b - q_bd`` will cause, ``V [q_b - q_bd; q̇_b - q̇_bd]`` (:func:`settling_velocity`).
+
 With ``mode="model"`` the same controller uses the ideal gains (26)–(27) and ``v*`` (46) of a
 given (true) model instead of the networks, no robust term and no weights: the ideal
 model-based peer of the tracking study.
@@ -82,7 +93,7 @@ CONTROLLER_OPTIONS = ("dt", "noise", "order", "order_v", "inputs", "inputs_v", "
                       "sigma", "sigma_v", "k_r", "k2", "k3", "boundary", "robust", "Q_m", "Q_W",
                       "margin", "samples", "radius", "radius_floor", "regressors", "law",
                       "outer_loop")
-OUTER_LOOP_OPTIONS = ("omega", "zeta", "max_lean")
+OUTER_LOOP_OPTIONS = ("omega", "zeta", "max_lean", "predict")
 REGRESSORS = ("state", "deviation")
 LAWS = ("paper", "gradient")
 GAMMA_KEYS = ("K", "L", "T", "G", "v")
@@ -133,6 +144,12 @@ class ControllerConfig:
         or without the factor ``eᵀ P_m e`` (linear in ``e``; a deviation from the paper). The
         gradient law needs its own ``Γ``: on the cart-pendulum 1e3-1e4 (1e6, right for the
         cubic law, makes the force chatter at its limit).
+    outer_loop : dict or None
+        ``omega`` (1/s), ``zeta`` (default 1) and ``max_lean`` (rad or m of the passive joint,
+        default 0.1) of the outer loop that keeps the actuated joints near the plan, and
+        ``predict`` (default False): add to ``δq̇_a`` the change the passive joint's settling will
+        make (:func:`settling_velocity`), so the loop acts before the cart has moved (module
+        docstring); ``None``: none (the paper).
     regressors : {"state", "deviation"}
         What ``K̂`` and ``T̂`` multiply in (32) and in their laws (36). ``"state"`` is the paper:
         ``K̂ q̄_a + T̂ r_m``. ``"deviation"`` (a deviation from the paper) is
@@ -261,7 +278,14 @@ def _outer_loop(value: object) -> dict | None:
                                             options.get("zeta", 1.0), "(damping ratio)"),
             "max_lean": validate.check_positive("controller.outer_loop.max_lean",
                                                 options.get("max_lean", 0.1),
-                                                "rad (or m) of the passive joint")}
+                                                "rad (or m) of the passive joint"),
+            "predict": _flag("controller.outer_loop.predict", options.get("predict", False))}
+
+
+def _flag(name: str, value: object) -> bool:
+    if not isinstance(value, bool):
+        raise ValidationError(name, f"{value!r} is not a bool", "True or False")
+    return value
 
 
 @dataclass(frozen=True)
@@ -617,8 +641,12 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
     q_bd, dq_bd, ddq_bd = target.function()(t)
     q, dq = x[:n], x[n:]
     if config.outer_loop is not None:
+        dev_dq = dq[:n_a] - tv["dq_ad"]
+        if config.outer_loop["predict"]:
+            dev_dq = dev_dq + ca.DM(settling_velocity(part, q0, target)) @ ca.vertcat(
+                q[n_a] - q_bd, dq[n_a] - dq_bd)
         q_bd = q_bd + _lean(config.outer_loop, outer_lean_gain(part, q0),
-                            q[:n_a] - tv["q_ad"], dq[:n_a] - tv["dq_ad"])
+                            q[:n_a] - tv["q_ad"], dev_dq)
     qbar_a = ca.vertcat(q[:n_a], dq[:n_a])
     qbar_b = ca.vertcat(q[n_a], dq[n_a])
     z_all = ca.vertcat(q_bd, dq_bd, ddq_bd, q[n_a], dq[n_a], st["q_ad"], st["dq_ad"])
@@ -746,6 +774,21 @@ def outer_lean_gain(part: Partition, q0: np.ndarray) -> np.ndarray:
                               "no outer loop: a lean of the passive joint cannot move the "
                               "actuated joints here")
     return -M_ba / slope
+
+
+def settling_velocity(part: Partition, q0: np.ndarray, target) -> np.ndarray:
+    """``V`` ((n-1)×2) with ``Δq̇_a = V [δq_b; δq̇_b]``: the change of the actuated velocities
+    while the passive joint settles from ``δq_b, δq̇_b`` under (45), from the passive row (10)
+    linearised at ``q0`` and integrated to the end of the settling:
+    ``M_ba Δq̇_a = M_b δq̇_b - (∂g_b/∂q_b) (k2 δq_b + δq̇_b)/k1`` (minimum norm)."""
+    d = part.dynamics
+    n_a = part.n_a
+    slope = float(ca.Function("dg_b", [d.q], [ca.jacobian(part.g_b, d.q[n_a])])(q0))
+    M_ba = np.array(ca.Function("M_ba", [d.q], [part.M_ba])(q0)).ravel()
+    M_b = float(ca.Function("M_b", [d.q], [part.M_b])(q0))
+    k1, k2 = target.k1, target.k2
+    row = np.array([-slope * k2 / k1, M_b - slope / k1])
+    return np.outer(M_ba / float(M_ba @ M_ba), row)
 
 
 def _lean(options: Mapping, gain: np.ndarray, dev_q, dev_dq):

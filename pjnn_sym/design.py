@@ -275,7 +275,8 @@ def make_design(name: str, robot: Robot, *, description: str = "",
         grid) and optionally ``Qf`` (2(n-1)×2(n-1) PSD, default zero).
     plan : mapping, optional
         ``q_bd`` (text, an expression of ``t``), ``k1``, ``k2`` (> 0) of (45), and the plan's
-        initial state ``q0``, ``dq0`` (default zero); with several actuated joints optionally
+        initial state ``q0``, ``dq0`` (default zero; an actuated joint's ``dq0`` entry ``None``
+        lets the plan choose it so that the joint does not drift); with several actuated joints optionally
         ``posture = {"home": [...], "kp": .., "kd": ..}``, a PD to a home position of the joints
         whose ``home`` is a number, in the null space of ``M_ba`` (:class:`~pjnn_sym.plan.Posture`).
     controller : mapping, optional
@@ -288,7 +289,8 @@ def make_design(name: str, robot: Robot, *, description: str = "",
         (:class:`CodegenConfig`).
     limits : mapping, optional
         ``effort``: one actuator limit > 0 per actuated joint (N or N·m), the most the
-        controller ever commands (:class:`Limits`).
+        controller ever commands; ``position``: per joint ``(lo, hi)`` or ``None``, the travel
+        the plan must stay within (:class:`Limits`).
     sensing : mapping, optional
         ``resolution``: one encoder count per joint (m or rad, > 0); optionally ``cutoff`` (Hz),
         the velocity filter's cut-off (default: chosen by the design step). Adds the

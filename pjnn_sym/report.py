@@ -453,6 +453,16 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         + ("" if b.design.limits.effort is None else
            f"; actuator limit {', '.join(_g(v) for v in b.design.limits.effort)} (anti-windup)"),
     ]
+    if cfg.outer_loop is not None:
+        o = cfg.outer_loop
+        lines.append(f"- outer loop (a deviation from the paper): the passive target leans by "
+                     f"clip(g_λ · (-ω² δq_a - 2ζω δq̇_a), ±{_g(o['max_lean'])}), δ the actuated "
+                     f"joints' departure from the plan, ω = {_g(o['omega'])} 1/s, ζ = "
+                     f"{_g(o['zeta'])}, g_λ = -M_ba/(∂g_b/∂q_b) at the plan's start")
+    if b.design.limits.position is not None:
+        lines.append("- travel limits: " + ", ".join(
+            f"{name} [{_g(p[0])}, {_g(p[1])}]" for name, p in
+            zip(b.dynamics.robot.joint_names, b.design.limits.position) if p is not None))
     if b.estimator is not None:
         est = b.estimator
         lines += [f"- positions-only step `ctrl_step_q`: encoders "

@@ -57,7 +57,16 @@ def _reference_step(b, c, xc, x, t, targets, table):
         # the outer loop's lean: a pole leaning λ holds the cart at ẍ = g λ (the pole's row at
         # rest, m l cos θ ẍ = m g l sin θ at θ = 0), so λ = a / g for the cart's acceleration a
         o, g = cfg.outer_loop, float(np.linalg.norm(b.design.robot.gravity))
-        a = -o["omega"] ** 2 * (x[0] - q_p) - 2.0 * o["zeta"] * o["omega"] * (x[2] - dq_p)
+        dv = x[2] - dq_p
+        if o["predict"]:
+            # the cart's velocity change while the pole settles from (δθ, δθ̇) under (45):
+            # ẍ = g θ - (4l/3) θ̈ for the uniform rod, integrated, with ∫θ = (k2 δθ + δθ̇)/k1
+            pole = b.design.robot.links[-1]
+            half = float(np.linalg.norm(pole.com))
+            k1, k2 = target.k1, target.k2
+            dv += 4.0 * half / 3.0 * (x[3] - dq_bd) + g * (k2 * (x[1] - q_bd)
+                                                          + (x[3] - dq_bd)) / k1
+        a = -o["omega"] ** 2 * (x[0] - q_p) - 2.0 * o["zeta"] * o["omega"] * dv
         q_bd = q_bd + float(np.clip(a / g, -o["max_lean"], o["max_lean"]))
     blk = {blk.name: xc[blk.offset:blk.offset + blk.length] for blk in c.layout}
     l, l_v = c.basis.size, c.basis_v.size

@@ -60,27 +60,36 @@ def test_step_equals_independent_implementation(cart, robust, regressors, law, o
 
 
 def test_outer_loop_leans_the_target_by_one_over_g(cart):
-    """The lean gain ``-M_ba/(∂g_b/∂q_b)`` of the cart-pendulum at θ = 0 is ``m l/(m g l) = 1/g``;
-    the controller's target signal is ``q_bd + clip((-ω² δx - 2ζω δẋ)/g, ±max_lean)``."""
+    """The lean gain ``-M_ba/(∂g_b/∂q_b)`` of the cart-pendulum at θ = 0 is ``m l/(m g l) = 1/g``,
+    the settling velocity of a uniform rod ``Δẋ = (4l/3) δθ̇ + g (k2 δθ + δθ̇)/k1``; the
+    controller's target signal is ``q_bd + clip((-ω² δx - 2ζω (δẋ + Δẋ))/g, ±max_lean)``."""
     c = cart.controller
     options = c.config.outer_loop
+    assert options["predict"] is True
     g = float(np.linalg.norm(cart.design.robot.gravity))
+    target = cart.design.reference.target
+    k1, k2, half = target.k1, target.k2, 0.18
     assert controller_module.outer_lean_gain(cart.partition, cart.plan.q0)[0] == \
         pytest.approx(1.0 / g, rel=1e-12)
-    fn = cart.design.reference.target.function()
+    V = controller_module.settling_velocity(cart.partition, cart.plan.q0, target)
+    assert np.allclose(V, [[g * k2 / k1, 4 * half / 3 + g / k1]], rtol=1e-12)
+    fn = target.function()
     names = list(c.signal_names)
     rng = np.random.default_rng(11)
     clipped = 0
     for _ in range(40):
         t = rng.uniform(0.0, 20.0)
-        dev = rng.normal(0.0, [0.6, 0.6])
+        dev = rng.normal(0.0, [0.6, 0.6, 0.02, 0.1])
+        q_bd, dq_bd = (float(v) for v in fn(t)[:2])
         x_plan = np.interp(t, cart.plan.t, cart.plan.q_ad[:, 0])
         v_plan = np.interp(t, cart.plan.t, cart.plan.dq_ad[:, 0])
-        x = np.array([x_plan + dev[0], 0.01, v_plan + dev[1], 0.0])
+        x = np.array([x_plan + dev[0], q_bd + dev[2], v_plan + dev[1], dq_bd + dev[3]])
         sig = np.array(c.monitor(c.xc0, x, t)).ravel()
-        lean = (-options["omega"] ** 2 * dev[0] - 2 * options["zeta"] * options["omega"] * dev[1]) / g
+        settle = 4 * half / 3 * dev[3] + g * (k2 * dev[2] + dev[3]) / k1
+        lean = (-options["omega"] ** 2 * dev[0]
+                - 2 * options["zeta"] * options["omega"] * (dev[1] + settle)) / g
         clipped += abs(lean) > options["max_lean"]
-        expected = float(fn(t)[0]) + np.clip(lean, -options["max_lean"], options["max_lean"])
+        expected = q_bd + np.clip(lean, -options["max_lean"], options["max_lean"])
         assert sig[names.index("q_bd")] == pytest.approx(expected, abs=1e-9)
     assert 0 < clipped < 40
 
@@ -90,6 +99,7 @@ def test_outer_loop_leans_the_target_by_one_over_g(cart):
     (dict(omega=-1.0), r"controller\.outer_loop\.omega: -1\.0 1/s is not positive"),
     (dict(omega=1.0, gain=2.0), r"controller\.outer_loop: unknown option\(s\) 'gain'"),
     (dict(omega=1.0, max_lean=0.0), r"controller\.outer_loop\.max_lean"),
+    (dict(omega=1.0, predict="yes"), r"controller\.outer_loop\.predict: 'yes' is not a bool"),
 ])
 def test_bad_outer_loop_is_rejected(outer, message):
     with pytest.raises(ValidationError, match=message):
