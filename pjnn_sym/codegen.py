@@ -262,7 +262,7 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
             data["plan"]["posture"] = target.posture.as_dict()
             data["plan"]["v_star"] = "solution of (46) with the posture in the null space of M_ba"
     if b.controller is not None:
-        data["controller"] = controller_manifest(b.controller, b.lqr.weights)
+        data["controller"] = controller_manifest(b)
     if b.estimator is not None:
         est = b.estimator
         data["sensing"] = {
@@ -279,8 +279,9 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
     return data
 
 
-def controller_manifest(c, weights) -> dict:
+def controller_manifest(b) -> dict:
     """dt, noise gains, the HONN configuration, the layout of ``xc`` and the time range."""
+    c, weights = b.controller, b.lqr.weights
     cfg = c.config
     fits = {key: {"holdout_relative_rms": float(f"{fit.relative():.3g}"), "samples": fit.samples}
             for key, fit in c.fits.items()}

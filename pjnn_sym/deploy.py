@@ -65,6 +65,15 @@ def api_header(b) -> str:
         limit_macros = "".join(
             f"#define {N}_TAU_MAX_{i} {real(v)} /* {link.name}, {'N m' if link.is_revolute else 'N'} */\n"
             for i, (v, link) in enumerate(zip(effort, links)))
+    position = b.design.limits.position
+    if position is not None:
+        limit_doc += (f"\n * Travel limits {N}_Q_MIN_<j>, {N}_Q_MAX_<j> (m or rad, joint j): the "
+                      "plan stays within them;\n * the controller does not enforce them (a "
+                      "safety layer should).")
+        limit_macros += "".join(
+            f"#define {N}_Q_MIN_{j} {real(p[0])} /* {link.name}, "
+            f"{'rad' if link.is_revolute else 'm'} */\n#define {N}_Q_MAX_{j} {real(p[1])}\n"
+            for j, (p, link) in enumerate(zip(position, b.design.robot.links)) if p is not None)
     if est is None:
         est_macros, est_fields, est_decl = "", "", ""
     else:

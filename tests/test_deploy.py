@@ -91,10 +91,18 @@ def test_api_header_and_source_compile_strictly(folder, tmp_path):
             assert result.returncode == 0 and result.stderr == "", (compiler, real, result.stderr)
     header = (folder / f"{NAME}_api.h").read_text()
     for macro in ("NQ 2", "NU 1", "NX 4", "NXC ", "DT ((casadi_real)0.001)", "T_END ", "OK 0",
-                  "E_INPUT 1", "E_TIME 2", "E_OUTPUT 3", "TAU_MAX_0 ((casadi_real)20.0)"):
+                  "E_INPUT 1", "E_TIME 2", "E_OUTPUT 3", "TAU_MAX_0 ((casadi_real)20.0)",
+                  "Q_MIN_0 ((casadi_real)-1.5)", "Q_MAX_0 ((casadi_real)1.5)"):
         assert f"#define CART_PENDULUM_{macro}" in header, macro
+    assert "CART_PENDULUM_Q_MIN_1" not in header  # the pole has no travel limit
     manifest = json.loads((folder / "manifest.json").read_text())
     assert manifest["limits"]["effort"] == [20.0] and manifest["limits"]["effort_units"] == ["N"]
+    assert manifest["limits"]["position"] == [[-1.5, 1.5], None]
+    outer = manifest["controller"]["outer_loop"]
+    assert outer["omega"] == 1.0 and outer["predict"] is True
+    assert outer["lean_gain"][0] == pytest.approx(1 / 9.81, rel=1e-11)
+    assert manifest["plan"]["dq0"][0] == pytest.approx(-1.0143, abs=1e-3)
+    assert manifest["plan"]["dq0_chosen"] == [True, False]
 
 
 def test_typed_step_equals_the_casadi_function(cart, api):

@@ -12,6 +12,8 @@
  * Actuator limits CART_PENDULUM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
  * [-CART_PENDULUM_TAU_MAX_<i>, CART_PENDULUM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
  * (anti-windup).
+ * Travel limits CART_PENDULUM_Q_MIN_<j>, CART_PENDULUM_Q_MAX_<j> (m or rad, joint j): the plan stays within them;
+ * the controller does not enforce them (a safety layer should).
  * Every translation unit must see the same casadi_real and casadi_int (the struct layout
  * depends on them); cart_pendulum_api.c must not be compiled with -ffinite-math-only (-ffast-math).
  */
@@ -34,6 +36,8 @@ extern "C" {
 #define CART_PENDULUM_TF ((casadi_real)22.0)
 
 #define CART_PENDULUM_TAU_MAX_0 ((casadi_real)20.0) /* cart, N */
+#define CART_PENDULUM_Q_MIN_0 ((casadi_real)-1.5) /* cart, m */
+#define CART_PENDULUM_Q_MAX_0 ((casadi_real)1.5)
 #define CART_PENDULUM_NE 5
 #define CART_PENDULUM_VELOCITY_CUTOFF_HZ ((casadi_real)78.1)
 

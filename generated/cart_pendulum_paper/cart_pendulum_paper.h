@@ -143,7 +143,7 @@ int cart_pendulum_paper_controller_init_work_bytes(casadi_int *sz_arg, casadi_in
 #define cart_pendulum_paper_controller_init_SZ_ARG 0
 #define cart_pendulum_paper_controller_init_SZ_RES 2
 #define cart_pendulum_paper_controller_init_SZ_IW 0
-#define cart_pendulum_paper_controller_init_SZ_W 152
+#define cart_pendulum_paper_controller_init_SZ_W 0
 int cart_pendulum_paper_controller_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int cart_pendulum_paper_controller_step_checkout(void);
 void cart_pendulum_paper_controller_step_release(int mem);
