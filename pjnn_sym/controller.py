@@ -345,6 +345,23 @@ class Controller:
         """The block ``name`` of ``xc`` (see :attr:`layout`)."""
         return _block(self.layout, name)
 
+    def start_state(self, x: np.ndarray) -> np.ndarray:
+        """The controller state for a run that starts from the measurement ``x = [q; q̇]``: the
+        initial state :attr:`xc0` with the reference model (13) and the generator (44) at the
+        measured actuated positions and velocities, so the matching error starts at zero (a
+        bumpless start; the passive reference model (45) stays at the plan's start). A rig that
+        starts at rest on a plan whose initial velocity the plan chose (the cart) is then taken
+        to the plan by the outer loop, instead of by a matching error of that whole velocity
+        (measured: with :attr:`xc0` and the cart at rest the pole fell on 6 of 6 paths)."""
+        x = np.asarray(x, dtype=float).ravel()
+        n_a = self.block("q_m").length
+        n = n_a + 1
+        xc = self.xc0.copy()
+        for pos, vel in (("q_m", "dq_m"), ("q_ad", "dq_ad")):
+            xc[self.block(pos).offset:][:n_a] = x[:n_a]
+            xc[self.block(vel).offset:][:n_a] = x[n:n + n_a]
+        return xc
+
 
 def candidates(part: Partition) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """Names of the possible basis inputs.

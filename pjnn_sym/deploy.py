@@ -8,7 +8,7 @@ global state, so several controllers in one process do not interfere):
 .. code-block:: c
 
     <name>_ctrl c;                       /* holds xc and the CasADi work arrays */
-    <name>_ctrl_reset(&c);               /* xc = controller_init() */
+    <name>_ctrl_start(&c, x);            /* xc = controller_init(), started at x */
     int rc = <name>_ctrl_step(&c, x, t, tau_a);   /* one period */
 
 ``<name>_ctrl_step`` returns ``<NAME>_OK`` (0) or a documented nonzero code: a non-finite
@@ -26,6 +26,8 @@ joint falls or a value turns non-finite; :func:`demo_increments` reproduces its 
 from __future__ import annotations
 
 import numpy as np
+
+from .plan import rig_start
 
 FALL_ANGLE = 0.5  # rad: the demo's "fallen" threshold of the passive joint (issue 4's bound)
 DEMO_SECONDS = 20.0
@@ -160,6 +162,13 @@ typedef struct {{
 /* Set the controller state to its initial value (controller_init). */
 void {name}_ctrl_reset({name}_ctrl *c);
 
+/* Reset, then start from the first measurement x[{N}_NX]: the reference model and the generator
+ * start at the measured actuated positions and velocities (a bumpless start; the passive
+ * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
+ * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
+ * {N}_OK, or {N}_E_INPUT for a non-finite x (then the state is only reset). */
+int {name}_ctrl_start({name}_ctrl *c, const casadi_real x[]);
+
 /* One control period: measurement x[{N}_NX] at time t -> effort tau_a[{N}_NU]. */
 int {name}_ctrl_step({name}_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
 {est_decl}
@@ -181,6 +190,11 @@ def api_source(b) -> str:
     """``<name>_api.c``: the wrappers (finite checks, scratch step, copy on success)."""
     name = b.design.name
     N = _macro(name)
+    c = b.controller
+    start_copy = "".join(
+        f"    c->xc[{c.block(pos).offset} + i] = x[i];\n"
+        f"    c->xc[{c.block(vel).offset} + i] = x[{N}_NQ + i];\n"
+        for pos, vel in (("q_m", "dq_m"), ("q_ad", "dq_ad")))
     est_reset = est_source = ""
     if b.estimator is not None:
         est_reset = "\n  memset(c->e, 0, sizeof c->e);\n  memset(c->x_hat, 0, sizeof c->x_hat);"
@@ -247,6 +261,15 @@ void {name}_ctrl_reset({name}_ctrl *c) {{
   memset(c->tau, 0, sizeof c->tau);{est_reset}
 }}
 
+int {name}_ctrl_start({name}_ctrl *c, const casadi_real x[]) {{
+  int i;
+  {name}_ctrl_reset(c);
+  if (!all_finite(x, {N}_NX)) return {N}_E_INPUT;
+  for (i = 0; i < {N}_NU; ++i) {{
+{start_copy}  }}
+  return {N}_OK;
+}}
+
 /* The controller's period at the measurement x into c->xc_next and c->tau; nonzero if t is
  * outside the range or the result is not finite (the state is not touched). */
 static int period({name}_ctrl *c, const casadi_real x[], casadi_real t) {{
@@ -303,7 +326,7 @@ def demo_source(b) -> str:
     N = _macro(name)
     ref = b.design.reference
     n = b.dynamics.n
-    x0 = ", ".join(repr(float(v)) for v in list(b.plan.q0) + list(b.plan.dq0))
+    x0 = ", ".join(repr(float(v)) for v in rig_start(b.plan, ref.dq0))
     steps = int(round(min(DEMO_SECONDS, b.controller.t_end - ref.weights.t0)
                       / b.design.controller.dt))
     return f"""/* Closed-loop demo of the pjnn_sym design '{name}': the plant ({name}_plant_advance) under
@@ -369,7 +392,7 @@ int main(int argc, char **argv) {{
     return 2;
   }}
   fprintf(csv, "t{''.join(f',x{i}' for i in range(2 * n))}{''.join(f',tau{i}' for i in range(n - 1))}\\n");
-  {name}_ctrl_reset(&ctrl);
+  {name}_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {{
     casadi_real t = (casadi_real)((double){N}_T0 + (double)k * (double){N}_DT);
     rc = {name}_ctrl_step(&ctrl, x, t, tau);

@@ -368,3 +368,13 @@ def nominal_plan(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray,
     return Plan(t, q[:, :n_a], dq[:, :n_a], v, q[:, n_a], dq[:, n_a], q_bd,
                 coupling[:, 0] if n_a == 1 else np.linalg.norm(coupling, axis=1))
 
+
+def rig_start(plan: Plan, dq0: tuple) -> np.ndarray:
+    """Where a run on the rig starts, ``[q; q̇]``: the plan's initial state, at rest in the
+    velocities the plan chose (``dq0`` entries ``None``, :func:`drift_free_velocity`). The
+    controller, started from this measurement
+    (:meth:`~pjnn_sym.controller.Controller.start_state`), takes those joints to the plan through
+    its outer loop."""
+    chosen = np.array([v is None for v in dq0])
+    return np.concatenate([plan.q0, np.where(chosen, 0.0, plan.dq0)])
+

@@ -39,6 +39,7 @@ from .dynamics import derive
 from .errors import ValidationError
 from .learning import learning_error
 from .partition import partition
+from .plan import rig_start
 from .peers import infinite_horizon_lqr, model_based
 from .robot import Robot
 from .sde import plant_step
@@ -379,11 +380,12 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
     stepper = plant_step(true_dynamics, config.dt, noise, "true_plant_step")
     ref = b.design.reference
     x0s, seeds = [], []
+    rig = rig_start(b.plan, b.design.reference.dq0)  # at rest where the plan chose
     for start in scenario.starts:
         for s in range(scenario.seeds):
-            q0 = b.plan.q0.copy()
-            q0[-1] = start
-            x0s.append(np.concatenate([q0, b.plan.dq0]))
+            x0 = rig.copy()
+            x0[n - 1] = start
+            x0s.append(x0)
             seeds.append(scenario.first_seed + s)
     x0s = np.array(x0s)
     t0 = ref.weights.t0
@@ -393,7 +395,9 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
     for key in scenario.controllers:
         ctrl = study_controller(b, key, true_part, scenario.lqr_weights)
         adaptive = key in ADAPTIVE
-        step, xc0, monitor = sensed(scenario.sensing or Sensing(), ctrl.step, ctrl.xc0,
+        # every controller starts from the measurement (the same actuated state on every path)
+        start_xc = ctrl.start_state(rig) if hasattr(ctrl, "start_state") else ctrl.xc0
+        step, xc0, monitor = sensed(scenario.sensing or Sensing(), ctrl.step, start_xc,
                                     config.dt, ctrl.monitor)
         paths = simulate(step, xc0, stepper, x0s, seeds, config.dt, t0,
                          t0 + scenario.t_end, monitor=monitor,

@@ -230,6 +230,7 @@ def test_paper_configuration_runs_the_printed_laws(builds):
         state = dict(q_cart=x[0], q_pole=x[1], dq_cart=x[2], dq_pole=x[3])
         S = c.basis.expression(np.array([[state[k]] for k in c.basis.inputs]))[:, 0]
         q_bd, dq_bd, ddq_bd = (float(v) for v in target(t))
+        q_bd = sig["q_bd"]  # with the outer loop's lean (tested on its own above)
         blk = {k.name: xc[k.offset:k.offset + k.length] for k in c.layout}
         z = dict(q_bd=q_bd, dq_bd=dq_bd, ddq_bd=ddq_bd, q_pole=x[1], dq_pole=x[3],
                  q_ad_cart=blk["q_ad"][0], dq_ad_cart=blk["dq_ad"][0])
@@ -264,7 +265,7 @@ def test_leak_pulls_toward_the_initial_weights(cart):
     c = cart.controller
     xc = c.xc0.copy()
     xc[c.block("W_G").offset] += 1.0  # away from Ŵ_0, with e = φ̃ = 0 at the plan's start
-    x = np.concatenate([cart.design.reference.q0, cart.design.reference.dq0])
+    x = np.concatenate([cart.plan.q0, cart.plan.dq0])
     moved = np.array(c.step(xc, x, 0.0)[0]).ravel()[c.block("W_G").offset]
     cfg = c.config
     assert moved == pytest.approx(c.xc0[c.block("W_G").offset] + 1.0

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from pjnn_sym import codegen, deploy
+from pjnn_sym.plan import rig_start
 from pjnn_sym.simulate import simulate
 
 STRICT = "-std=c99 -Wall -Wextra -Werror -pedantic"
@@ -51,6 +52,8 @@ def api(folder):
     lib.cart_pendulum_ctrl_reset.argtypes = [ctypes.c_void_p]
     lib.cart_pendulum_ctrl_step.argtypes = [ctypes.c_void_p, real_p, ctypes.c_double, real_p]
     lib.cart_pendulum_ctrl_step.restype = ctypes.c_int
+    lib.cart_pendulum_ctrl_start.argtypes = [ctypes.c_void_p, real_p]
+    lib.cart_pendulum_ctrl_start.restype = ctypes.c_int
     return lib
 
 
@@ -236,7 +239,7 @@ def test_make_check_runs_the_closed_loop(folder):
     t, pole = data[:, 0], data[:, 2]
     window = (t >= 5) & (t <= 18)
     rms = np.sqrt(np.mean((pole[window] - np.pi / 30 * np.sin(t[window])) ** 2))
-    assert data.shape == (20000, 6) and rms < 2e-3, rms  # measured 5.8e-4 rad (nominal plant)
+    assert data.shape == (20000, 6) and rms < 4e-3, rms  # measured 2.43e-3 rad (nominal plant)
 
 
 def test_demo_runs_the_whole_usable_range(folder):
@@ -288,13 +291,34 @@ def test_demo_equals_the_python_simulation_on_the_same_dW(cart, folder):
     data = _demo_csv(folder / f"{NAME}_demo.csv")[:3000]
     dt = cart.design.controller.dt
     dW = deploy.demo_increments(3000, 2, dt)
-    x0 = np.concatenate([cart.design.reference.q0, cart.design.reference.dq0])
-    paths = simulate(cart.controller.step, cart.controller.xc0, cart.plant_step, x0, [0], dt,
+    x0 = rig_start(cart.plan, cart.design.reference.dq0)  # the demo starts the cart at rest
+    assert x0[2] == 0.0 and cart.plan.dq0[0] < -1.0
+    paths = simulate(cart.controller.step, cart.controller.start_state(x0), cart.plant_step, x0,
+                     [0], dt,
                      0.0, 3000 * dt, progress=False, increments=dW[None])
     x = paths.x[0, :3000]
     scale = np.max(np.abs(x), axis=0)
     assert np.max(np.abs(data[:, 1:5] - x) / scale) < 1e-10
     assert np.max(np.abs(data[:, 5] - paths.tau[0, :, 0])) < 1e-10 * np.max(np.abs(data[:, 5]))
+
+
+def test_ctrl_start_equals_start_state(cart, api):
+    """ctrl_start sets the reference model and the generator at the measured actuated state,
+    as Controller.start_state does; a non-finite x only resets."""
+    c = cart.controller
+    ctrl = Ctrl(api, c.nxc)
+    x = np.array([0.3, 0.04, -0.2, 0.1])
+    _, xp = _vector(x)
+    assert api.cart_pendulum_ctrl_start(ctrl.buffer, xp) == 0
+    assert np.array_equal(ctrl.xc, c.start_state(x))
+    assert not np.array_equal(ctrl.xc, c.xc0)
+    _, bad = _vector([0.0, float("nan"), 0.0, 0.0])
+    assert api.cart_pendulum_ctrl_start(ctrl.buffer, bad) == 1
+    assert np.array_equal(ctrl.xc, c.xc0)
+    blocks = {name: c.block(name) for name in ("q_m", "dq_m", "q_ad", "dq_ad")}
+    started = c.start_state(x)
+    for name, value in (("q_m", 0.3), ("dq_m", -0.2), ("q_ad", 0.3), ("dq_ad", -0.2)):
+        assert started[blocks[name].offset] == value
 
 
 def test_float_build_tracks_like_double(folder, tmp_path):
@@ -453,7 +477,8 @@ def test_cmake_add_subdirectory(folder, tmp_path):
 
 # the C demo's pole RMS over [5, 18] s on the nominal plant with the design's noise, rad: measured
 # 5.8e-4 (cart), 3.2e-4 (gantry) and 1.9e-3 (rail arm, where adaptation is nearly off, README)
-DEMO_RMS_BOUND = {"cart_pendulum": 2e-3, "gantry_pendulum": 2e-3, "rail_arm": 5e-3}
+# the cart on its rail: measured 2.43e-3 rad (double and float; 5.8e-4 before the outer loop)
+DEMO_RMS_BOUND = {"cart_pendulum": 4e-3, "gantry_pendulum": 2e-3, "rail_arm": 5e-3}
 
 
 @pytest.mark.parametrize("name", sorted(DEMO_RMS_BOUND))

@@ -56,9 +56,10 @@ DOUBLE_HELPER = re.compile(r"^__aeabi_(d[a-z0-9]+|[a-z]+2d|f2u?lz|u?l2f)$"
                            r"|^__[a-z]+df[23]$|^__truncdfsf2$|^__fix(uns)?df[sdt]i$"
                            r"|^__float(un)?[sdt]idf$|^__fix(uns)?sfdi$|^__float(un)?disf$")
 
-# bounds: the design reaches ~1e-3 rad RMS after 5 s; measured on QEMU 9.46e-4 rad over
-# [3, 6] s and a peak force of 4.13 N (the paper's ~4.3 N)
-RMS_BOUND = 2e-3
+# bounds: measured on QEMU 4.26e-3 rad RMS over [3, 6] s (the cart on its rail: the outer loop's
+# lean takes the 0.05 rad start's cart excursion back through the pole; 9.46e-4 without it) and a
+# peak force of 4.12 N (the paper's ~4.3 N)
+RMS_BOUND = 6e-3
 TAU_BOUND = 10.0
 # MCU vs the host float build of the same main.c: the same noise bits (a portable generator);
 # only the libm (newlib vs glibc sinf/cosf/tanhf, within an ulp or two) differs. Measured:

@@ -163,8 +163,8 @@ def test_simulate_equals_a_plain_loop(cart_pendulum):
 # --------------------------------------------------------------------------- C equals Python
 
 
-def _closed_loop(init, step, plant, dW, dt):
-    xc = init.call([])[0]
+def _closed_loop(xc0, step, plant, dW, dt):
+    xc = xc0
     x = ca.DM(X0)
     xs, taus = [X0.copy()], []
     for k in range(dW.shape[0]):
@@ -183,9 +183,9 @@ def test_compiled_closed_loop_equals_python(cart_pendulum, compiled):
     assert np.array_equal(xc0_c, c.xc0)
     dt = b.design.controller.dt
     dW = brownian_increments(2024, 1000, 2, dt)
-    py = _closed_loop(c.init, c.step, b.plant_step, dW, dt)
-    cc = _closed_loop(compiled["controller_init"], compiled["controller_step"],
-                      compiled["plant_step"], dW, dt)
+    xc0 = ca.DM(c.start_state(X0))  # the cart at rest: start from the measurement
+    py = _closed_loop(xc0, c.step, b.plant_step, dW, dt)
+    cc = _closed_loop(xc0, compiled["controller_step"], compiled["plant_step"], dW, dt)
     assert np.all(np.isfinite(py[0])) and np.max(np.abs(py[0][:, 1])) < 0.5  # a sane path
     errors = [relative_error(actual, expected) for actual, expected in zip(cc, py)]
     print(f"compiled C vs Python, relative differences x, tau, xc: {errors}")

@@ -172,9 +172,9 @@ class _CFunction:
         return [np.array(buffer[:], dtype=float) for buffer in outputs]
 
 
-# the float closed loop against the double one, same seeded dW, 3 s of the shipped design:
-# measured max |x_float - x_double| 8.0e-6 (m, rad, m/s, rad/s), max |dtau| 2.3e-4 N, pole RMS
-# over [1.5, 3] s 8.051e-4 vs 8.052e-4 rad; the bounds leave a factor of 25-40
+# the float closed loop against the double one, same seeded dW, 3 s of the shipped design from
+# rest: measured max |x_float - x_double| 1.4e-6 (m, rad, m/s, rad/s), max |dtau| 5.5e-5 N, pole
+# RMS over [1.5, 3] s 1.547e-2 both; the bounds leave a factor of 100 or more
 LOOP_PERIODS = 3000
 STATE_TOLERANCE = 2e-4
 TAU_TOLERANCE = 1e-2  # N, of a peak force of ~4 N
@@ -193,7 +193,9 @@ def test_float_closed_loop_agrees_with_double(builds, sources, tmp_path):
                              for s in ("controller_init", "controller_step", "plant_step"))
         dt = builds[name].controller.config.dt
         rng = np.random.default_rng(7)
-        x, (xc,) = np.zeros(4), init()
+        x, (xc0,) = np.zeros(4), init()
+        assert np.allclose(xc0, builds[name].controller.xc0, rtol=1e-6)
+        xc = builds[name].controller.start_state(x)  # the cart at rest: start from x
         xs, taus = [], []
         for k in range(LOOP_PERIODS):
             xc, tau = step(xc, x, k * dt)
@@ -208,7 +210,9 @@ def test_float_closed_loop_agrees_with_double(builds, sources, tmp_path):
     state, force = float(np.max(np.abs(xf - xd))), float(np.max(np.abs(tauf - taud)))
     print(f"float vs double over {LOOP_PERIODS} periods: max |dx| {state:.3g}, max |dtau| "
           f"{force:.3g} N, pole RMS {rmsf:.4g} vs {rmsd:.4g} rad")
-    assert np.all(np.abs(xf[:, 1]) < 0.5) and rmsd < 2e-3
+    # measured 1.55e-2 rad over [1.5, 3] s: from rest the outer loop leans the pole (up to 0.1
+    # rad) to take the cart to the plan's velocity
+    assert np.all(np.abs(xf[:, 1]) < 0.5) and rmsd < 3e-2
     assert state < STATE_TOLERANCE, state
     assert force < TAU_TOLERANCE, force
     assert abs(rmsf - rmsd) < RMS_TOLERANCE * rmsd, (rmsf, rmsd)
