@@ -11,6 +11,7 @@ import numpy as np
 
 from .errors import VerificationError
 from .partition import BLOCK_NAMES
+from .plan import rig_start
 from .pipeline import Build
 
 _STRUCTURAL_ZERO = re.compile(r"(?<![\w.])00(?![\w.])")  # CasADi prints structural zeros as 00
@@ -363,15 +364,18 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         f"(N/√s or N·m/√s), `dW ~ N(0, dt I)`, seeds {sc.first_seed}…"
         f"{sc.first_seed + sc.seeds - 1}, the same noise paths for every controller",
         f"- passive joint starts at {', '.join(_g(v) for v in sc.starts)} rad; "
-        f"{sc.seeds} seeds each, {sc.seeds * len(sc.starts)} paths per controller",
+        f"{sc.seeds} seeds each, {sc.seeds * len(sc.starts)} paths per controller; the "
+        f"velocities start at {_vector(rig_start(b.plan, b.design.reference.dq0)[b.dynamics.n:])}"
+        " (at rest where the plan chose the velocity) and every controller starts from that "
+        "measurement (`ctrl_start`: its reference model and generator at the measured state)",
         f"- control period dt = {_g(cfg.dt)} s, horizon {_g(sc.t_end)} s, evaluation window "
         f"[{sc.window[0]:g}, {sc.window[1]:g}] s, target q_bd = `{b.design.reference.target.text}`",
         f"- what the controllers see: "
         + (f"{sc.sensing.describe()} (the matching error e and its settling are the "
            "controller's own, from what it sees; the pole's RMS is the plant's)"
            if sc.sensing is not None else "the exact state"),
-        f"- matching-error settling band ‖e‖_Pm ≤ {_g(sc.band)}: the controller starts on the "
-        "plan (e(0) = 0); the mis-modelling and the passive start push e up in the first "
+        f"- matching-error settling band ‖e‖_Pm ≤ {_g(sc.band)}: the controller starts at the "
+        "measurement (e(0) = 0); the mis-modelling and the passive start push e up in the first "
         "seconds, and the settling time is when it re-enters the band for good. e does not "
         "return to 0: the mismatch leaves a plateau the laws do not remove (the table's "
         "plateau: the median ‖e‖_Pm over the second half of the window) and the noise enters "
