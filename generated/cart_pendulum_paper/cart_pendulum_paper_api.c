@@ -29,6 +29,19 @@ void cart_pendulum_paper_ctrl_reset(cart_pendulum_paper_ctrl *c) {
   memset(c->x_hat, 0, sizeof c->x_hat);
 }
 
+int cart_pendulum_paper_ctrl_start(cart_pendulum_paper_ctrl *c, const casadi_real x[]) {
+  int i;
+  cart_pendulum_paper_ctrl_reset(c);
+  if (!all_finite(x, CART_PENDULUM_PAPER_NX)) return CART_PENDULUM_PAPER_E_INPUT;
+  for (i = 0; i < CART_PENDULUM_PAPER_NU; ++i) {
+    c->xc[0 + i] = x[i];
+    c->xc[1 + i] = x[CART_PENDULUM_PAPER_NQ + i];
+    c->xc[2 + i] = x[i];
+    c->xc[3 + i] = x[CART_PENDULUM_PAPER_NQ + i];
+  }
+  return CART_PENDULUM_PAPER_OK;
+}
+
 /* The controller's period at the measurement x into c->xc_next and c->tau; nonzero if t is
  * outside the range or the result is not finite (the state is not touched). */
 static int period(cart_pendulum_paper_ctrl *c, const casadi_real x[], casadi_real t) {

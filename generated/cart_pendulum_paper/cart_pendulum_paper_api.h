@@ -76,6 +76,13 @@ typedef struct {
 /* Set the controller state to its initial value (controller_init). */
 void cart_pendulum_paper_ctrl_reset(cart_pendulum_paper_ctrl *c);
 
+/* Reset, then start from the first measurement x[CART_PENDULUM_PAPER_NX]: the reference model and the generator
+ * start at the measured actuated positions and velocities (a bumpless start; the passive
+ * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
+ * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
+ * CART_PENDULUM_PAPER_OK, or CART_PENDULUM_PAPER_E_INPUT for a non-finite x (then the state is only reset). */
+int cart_pendulum_paper_ctrl_start(cart_pendulum_paper_ctrl *c, const casadi_real x[]);
+
 /* One control period: measurement x[CART_PENDULUM_PAPER_NX] at time t -> effort tau_a[CART_PENDULUM_PAPER_NU]. */
 int cart_pendulum_paper_ctrl_step(cart_pendulum_paper_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
 

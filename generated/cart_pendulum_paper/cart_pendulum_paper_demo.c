@@ -41,7 +41,7 @@ int main(int argc, char **argv) {
   u64 state = argc > 3 ? (u64)strtoull(argv[3], 0, 10) : 1ULL;
   cart_pendulum_paper_ctrl ctrl;   /* on the stack: the generated code has no writable globals */
   cart_pendulum_paper_plant plant;
-  casadi_real x[CART_PENDULUM_PAPER_NX] = {0.0, 0.0, -1.0142663061035992, 0.0};
+  casadi_real x[CART_PENDULUM_PAPER_NX] = {0.0, 0.0, 0.0, 0.0};
   casadi_real x_next[CART_PENDULUM_PAPER_NX], tau[CART_PENDULUM_PAPER_NU], dW[CART_PENDULUM_PAPER_NQ];
   double pair[2];
   double peak = 0.0;
@@ -62,7 +62,7 @@ int main(int argc, char **argv) {
     return 2;
   }
   fprintf(csv, "t,x0,x1,x2,x3,tau0\n");
-  cart_pendulum_paper_ctrl_reset(&ctrl);
+  cart_pendulum_paper_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {
     casadi_real t = (casadi_real)((double)CART_PENDULUM_PAPER_T0 + (double)k * (double)CART_PENDULUM_PAPER_DT);
     rc = cart_pendulum_paper_ctrl_step(&ctrl, x, t, tau);

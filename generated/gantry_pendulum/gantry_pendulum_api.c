@@ -27,6 +27,19 @@ void gantry_pendulum_ctrl_reset(gantry_pendulum_ctrl *c) {
   memset(c->tau, 0, sizeof c->tau);
 }
 
+int gantry_pendulum_ctrl_start(gantry_pendulum_ctrl *c, const casadi_real x[]) {
+  int i;
+  gantry_pendulum_ctrl_reset(c);
+  if (!all_finite(x, GANTRY_PENDULUM_NX)) return GANTRY_PENDULUM_E_INPUT;
+  for (i = 0; i < GANTRY_PENDULUM_NU; ++i) {
+    c->xc[0 + i] = x[i];
+    c->xc[2 + i] = x[GANTRY_PENDULUM_NQ + i];
+    c->xc[4 + i] = x[i];
+    c->xc[6 + i] = x[GANTRY_PENDULUM_NQ + i];
+  }
+  return GANTRY_PENDULUM_OK;
+}
+
 /* The controller's period at the measurement x into c->xc_next and c->tau; nonzero if t is
  * outside the range or the result is not finite (the state is not touched). */
 static int period(gantry_pendulum_ctrl *c, const casadi_real x[], casadi_real t) {

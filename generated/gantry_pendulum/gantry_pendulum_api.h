@@ -64,6 +64,13 @@ typedef struct {
 /* Set the controller state to its initial value (controller_init). */
 void gantry_pendulum_ctrl_reset(gantry_pendulum_ctrl *c);
 
+/* Reset, then start from the first measurement x[GANTRY_PENDULUM_NX]: the reference model and the generator
+ * start at the measured actuated positions and velocities (a bumpless start; the passive
+ * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
+ * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
+ * GANTRY_PENDULUM_OK, or GANTRY_PENDULUM_E_INPUT for a non-finite x (then the state is only reset). */
+int gantry_pendulum_ctrl_start(gantry_pendulum_ctrl *c, const casadi_real x[]);
+
 /* One control period: measurement x[GANTRY_PENDULUM_NX] at time t -> effort tau_a[GANTRY_PENDULUM_NU]. */
 int gantry_pendulum_ctrl_step(gantry_pendulum_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
 

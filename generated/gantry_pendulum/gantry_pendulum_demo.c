@@ -62,7 +62,7 @@ int main(int argc, char **argv) {
     return 2;
   }
   fprintf(csv, "t,x0,x1,x2,x3,x4,x5,tau0,tau1\n");
-  gantry_pendulum_ctrl_reset(&ctrl);
+  gantry_pendulum_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {
     casadi_real t = (casadi_real)((double)GANTRY_PENDULUM_T0 + (double)k * (double)GANTRY_PENDULUM_DT);
     rc = gantry_pendulum_ctrl_step(&ctrl, x, t, tau);

@@ -27,6 +27,19 @@ void rail_arm_ctrl_reset(rail_arm_ctrl *c) {
   memset(c->tau, 0, sizeof c->tau);
 }
 
+int rail_arm_ctrl_start(rail_arm_ctrl *c, const casadi_real x[]) {
+  int i;
+  rail_arm_ctrl_reset(c);
+  if (!all_finite(x, RAIL_ARM_NX)) return RAIL_ARM_E_INPUT;
+  for (i = 0; i < RAIL_ARM_NU; ++i) {
+    c->xc[0 + i] = x[i];
+    c->xc[3 + i] = x[RAIL_ARM_NQ + i];
+    c->xc[6 + i] = x[i];
+    c->xc[9 + i] = x[RAIL_ARM_NQ + i];
+  }
+  return RAIL_ARM_OK;
+}
+
 /* The controller's period at the measurement x into c->xc_next and c->tau; nonzero if t is
  * outside the range or the result is not finite (the state is not touched). */
 static int period(rail_arm_ctrl *c, const casadi_real x[], casadi_real t) {

@@ -64,6 +64,13 @@ typedef struct {
 /* Set the controller state to its initial value (controller_init). */
 void rail_arm_ctrl_reset(rail_arm_ctrl *c);
 
+/* Reset, then start from the first measurement x[RAIL_ARM_NX]: the reference model and the generator
+ * start at the measured actuated positions and velocities (a bumpless start; the passive
+ * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
+ * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
+ * RAIL_ARM_OK, or RAIL_ARM_E_INPUT for a non-finite x (then the state is only reset). */
+int rail_arm_ctrl_start(rail_arm_ctrl *c, const casadi_real x[]);
+
 /* One control period: measurement x[RAIL_ARM_NX] at time t -> effort tau_a[RAIL_ARM_NU]. */
 int rail_arm_ctrl_step(rail_arm_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
 

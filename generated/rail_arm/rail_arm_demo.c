@@ -62,7 +62,7 @@ int main(int argc, char **argv) {
     return 2;
   }
   fprintf(csv, "t,x0,x1,x2,x3,x4,x5,x6,x7,tau0,tau1,tau2\n");
-  rail_arm_ctrl_reset(&ctrl);
+  rail_arm_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {
     casadi_real t = (casadi_real)((double)RAIL_ARM_T0 + (double)k * (double)RAIL_ARM_DT);
     rc = rail_arm_ctrl_step(&ctrl, x, t, tau);
