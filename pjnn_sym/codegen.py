@@ -29,7 +29,7 @@ from . import __version__, deploy, mcu
 from .aba import METHODS, MODEL_METHODS, forward_dynamics
 from .single import single_precision
 from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
-from .controller import outer_lean_gain, reference_table, settling_velocity
+from .controller import accel_bound, outer_lean_gain, reference_table, settling_velocity
 from .gains import gains_from_parts
 from .pipeline import Build
 
@@ -320,6 +320,10 @@ def controller_manifest(b) -> dict:
             rule="q_bd += clip(lean_gain . (-omega^2 (q_a - q_ad_plan) - 2 zeta omega dv), "
                  "+-max_lean); dv = dq_a - dq_ad_plan, plus settling_velocity . [q_b - q_bd; "
                  "dq_b - dq_bd] when predict"),
+        "accel_limit": None if accel_bound(b, cfg) is None else {
+            "v_max": [float(f"{v:.12g}") for v in accel_bound(b, cfg)],
+            "rule": "the generator's acceleration v_hat is clipped to +-v_max (auto: tau_max_i / "
+                    "M_a,ii at the plan's start)"},
         "nxc": c.nxc,
         "xc_layout": [blk.as_dict() for blk in c.layout],
         "weights_storage": "W[(i*cols + j)*l + k] for gain entry (i, j) and neuron k",

@@ -34,6 +34,13 @@ to ``±τ_max`` and, in 7., the laws (36) of row ``i`` hold their weights while 
 saturates (``|τ_i| > τ_max,i`` before the clip), and (50) holds while any actuator saturates: the
 adaptation does not integrate an error that the actuators cannot remove (anti-windup).
 
+With actuator limits the generator's acceleration is also bounded, ``v̂ ← clip(v̂, ±a_max)`` with
+``a_max,i = τ_max,i / M_a,ii`` at the plan's start (``ControllerConfig.accel_limit``; a
+deviation from the paper). Then the generator (44) and the reference model (13) ask only for an
+acceleration the actuators can give. Unbounded, on a heavy cart at 20× the design's noise, ``v̂``
+swung to ±25 m/s² against the 7.6 m/s² that 20 N gives, the matching error ran away and the
+pole fell on 13 of 50 paths; bounded, it fell on none (docs/rail.md).
+
 The weight laws carry a σ-modification toward the initial weights, ``-σ Γ (Ŵ - Ŵ_0)``: it is
 (50)'s own term for ``Ŵ_v`` (with ``Ŵ_0 = 0`` it is exactly (50)), and for (36) it keeps the
 weights from integrating noise forever. It does not bound the cubic laws under large errors (a
@@ -92,7 +99,7 @@ from .plan import v_star_expression
 CONTROLLER_OPTIONS = ("dt", "noise", "order", "order_v", "inputs", "inputs_v", "init", "gamma",
                       "sigma", "sigma_v", "k_r", "k2", "k3", "boundary", "robust", "Q_m", "Q_W",
                       "margin", "samples", "radius", "radius_floor", "regressors", "law",
-                      "outer_loop")
+                      "outer_loop", "accel_limit")
 OUTER_LOOP_OPTIONS = ("omega", "zeta", "max_lean", "predict")
 REGRESSORS = ("state", "deviation")
 LAWS = ("paper", "gradient")
@@ -150,6 +157,9 @@ class ControllerConfig:
         ``predict`` (default False): add to ``δq̇_a`` the change the passive joint's settling will
         make (:func:`settling_velocity`), so the loop acts before the cart has moved (module
         docstring); ``None``: none (the paper).
+    accel_limit : "auto", None or tuple of float
+        The bound of the generator's acceleration ``v̂`` (module docstring): ``"auto"`` derives it
+        from the actuator limits (none without them), ``None`` leaves ``v̂`` unbounded.
     regressors : {"state", "deviation"}
         What ``K̂`` and ``T̂`` multiply in (32) and in their laws (36). ``"state"`` is the paper:
         ``K̂ q̄_a + T̂ r_m``. ``"deviation"`` (a deviation from the paper) is
@@ -183,6 +193,7 @@ class ControllerConfig:
     regressors: str = "state"
     law: str = "paper"
     outer_loop: Mapping | None = None
+    accel_limit: str | tuple | None = "auto"
 
     def as_dict(self) -> dict:
         return {"dt": self.dt, "noise": list(self.noise), "order": self.order,
@@ -193,7 +204,9 @@ class ControllerConfig:
                 "margin": self.margin, "samples": self.samples, "radius": self.radius,
                 "radius_floor": self.radius_floor, "regressors": self.regressors,
                 "law": self.law,
-                "outer_loop": None if self.outer_loop is None else dict(self.outer_loop)}
+                "outer_loop": None if self.outer_loop is None else dict(self.outer_loop),
+                "accel_limit": self.accel_limit if not isinstance(self.accel_limit, tuple)
+                else list(self.accel_limit)}
 
 
 def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
@@ -259,8 +272,37 @@ def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
     return ControllerConfig(dt=dt, noise=tuple(noise.tolist()), init=init, robust=robust,
                             regressors=regressors, law=law,
                             outer_loop=_outer_loop(options.get("outer_loop")),
+                            accel_limit=_accel_limit(options.get("accel_limit", "auto"), n_a),
                             gamma=gamma, k3=k3, Q_m=Q_m, Q_W=Q_W, samples=int(samples),
                             **orders, **inputs, **scalars)
+
+
+def _accel_limit(value: object, n_a: int) -> str | tuple | None:
+    """``controller.accel_limit``: ``"auto"`` (from the actuator limits), ``None`` (no clip) or
+    one bound > 0 per actuated joint (m/s² or rad/s²)."""
+    if value is None or (isinstance(value, str) and value == "auto"):
+        return value
+    valid = f'"auto", None, or {n_a} accelerations > 0 (m/s² or rad/s²), one per actuated joint'
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != n_a:
+        raise ValidationError("controller.accel_limit", f"{value!r}", valid)
+    return tuple(validate.check_positive(f"controller.accel_limit[{i}]", v, "m/s² or rad/s²")
+                 for i, v in enumerate(value))
+
+
+def accel_bound(b, config: "ControllerConfig") -> np.ndarray | None:
+    """The bound ``a_max`` of the generator's acceleration ``v̂``: with ``accel_limit="auto"``
+    and actuator limits, ``a_max,i = τ_max,i / M_a,ii`` at the plan's start, the acceleration
+    actuator ``i`` gives its joint while carrying the rest of the robot; ``None``: no bound."""
+    if config.accel_limit is None:
+        return None
+    if isinstance(config.accel_limit, tuple):
+        return np.array(config.accel_limit)
+    effort = b.design.limits.effort
+    if effort is None:
+        return None
+    part = b.partition
+    M_a = np.array(ca.Function("M_a", [part.dynamics.q], [part.M_a])(b.plan.q0))
+    return np.asarray(effort) / np.diag(M_a)
 
 
 def _outer_loop(value: object) -> dict | None:
@@ -687,6 +729,10 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
         K, L, T, G = ideal(q, dq, ca.DM(Md), Kd, Cd)  # (26)-(27) on the model
         estimate = {"K": K, "L": L, "T": T, "G": G}
         norms = [ca.MX(0.0)] * 5
+    a_max = accel_bound(b, config)
+    if a_max is not None:
+        # the generator asks only for what the actuators can give (see the module docstring)
+        v_hat = ca.fmin(ca.fmax(v_hat, -ca.DM(a_max)), ca.DM(a_max))
     delta_q = st["q_ad"] - tv["q_ad"]
     delta_dq = st["dq_ad"] - tv["dq_ad"]
     delta_v = v_hat - tv["v"]

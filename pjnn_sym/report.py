@@ -11,6 +11,7 @@ import numpy as np
 
 from .errors import VerificationError
 from .partition import BLOCK_NAMES
+from .controller import accel_bound
 from .plan import rig_start
 from .pipeline import Build
 
@@ -457,6 +458,10 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         + ("" if b.design.limits.effort is None else
            f"; actuator limit {', '.join(_g(v) for v in b.design.limits.effort)} (anti-windup)"),
     ]
+    a_max = accel_bound(b, cfg)
+    if a_max is not None:
+        lines.append(f"- generator acceleration bounded: v̂ within ±{', '.join(_g(v) for v in a_max)}"
+                     " (τ_max / M_a,ii at the plan's start: what the actuators can give)")
     if cfg.outer_loop is not None:
         o = cfg.outer_loop
         lines.append(f"- outer loop (a deviation from the paper): the passive target leans by "

@@ -78,6 +78,10 @@ def _reference_step(b, c, xc, x, t, targets, table):
     W = {k: blk[f"W_{k}"].reshape(-1, l) for k in "KLTG"}  # rows: gain entries (row-major)
     K_hat, L_hat, T_hat, G_hat = W["K"] @ S, W["L"] @ S, W["T"] @ S, W["G"] @ S
     v_hat = float(blk["W_v"] @ S_v)  # (47), n-1 = 1
+    if b.design.limits.effort is not None and cfg.accel_limit == "auto":
+        # what the cart's actuator gives the cart carrying the pole: τ_max / (M + m)
+        a_max = b.design.limits.effort[0] / sum(link.mass for link in b.design.robot.links)
+        v_hat = float(np.clip(v_hat, -a_max, a_max))
     r_m = -F_eta + Kd * (blk["q_ad"][0] - q_p) + Cd * (blk["dq_ad"][0] - dq_p) \
         + Md * (v_hat - v_p)  # ERRATA: online reference model
     qbar_a, qbar_b = np.array([x[0], x[2]]), np.array([x[1], x[3]])

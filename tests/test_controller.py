@@ -94,6 +94,38 @@ def test_outer_loop_leans_the_target_by_one_over_g(cart):
     assert 0 < clipped < 40
 
 
+def test_generator_acceleration_is_bounded_by_the_actuator(cart):
+    """v̂ is clipped to τ_max / M_a,ii = 20 N / (M + m) for the cart carrying the pole; the same
+    controller without the bound gives the unclipped v̂ (same weights, states and laws)."""
+    c = cart.controller
+    a_max = 20.0 / (2.4 + 0.23)
+    assert controller_module.accel_bound(cart, c.config) == pytest.approx([a_max], rel=1e-12)
+    free = design_controller(cart, dataclasses.replace(c.config, accel_limit=None))
+    assert controller_module.accel_bound(cart, free.config) is None
+    names = list(c.signal_names)
+    rng = np.random.default_rng(5)
+    beyond = 0
+    for _ in range(60):
+        xc = _random_controller_state(c, rng)
+        x = rng.normal(0, [0.3, 0.2, 1.0, 2.0])
+        t = rng.uniform(0, 20)
+        bounded = np.array(c.monitor(xc, x, t)).ravel()[names.index("v_hat")]
+        raw = np.array(free.monitor(xc, x, t)).ravel()[names.index("v_hat")]
+        beyond += abs(raw) > a_max
+        assert bounded == pytest.approx(np.clip(raw, -a_max, a_max), abs=1e-12)
+    assert 5 <= beyond < 60, beyond
+
+
+@pytest.mark.parametrize("value, message", [
+    ("fast", r"controller\.accel_limit: 'fast'; expected \"auto\", None, or 1 accelerations"),
+    ([1.0, 2.0], r"controller\.accel_limit: \[1\.0, 2\.0\]"),
+    ([-1.0], r"controller\.accel_limit\[0\]: -1\.0 m/s² or rad/s² is not positive"),
+])
+def test_bad_accel_limit_is_rejected(value, message):
+    with pytest.raises(ValidationError, match=message):
+        make_controller_config(2, dict(dt=0.001, accel_limit=value))
+
+
 @pytest.mark.parametrize("outer, message", [
     (dict(zeta=1.0), r"controller\.outer_loop\.omega: is missing"),
     (dict(omega=-1.0), r"controller\.outer_loop\.omega: -1\.0 1/s is not positive"),
