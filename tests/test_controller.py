@@ -204,7 +204,11 @@ def test_effort_is_clipped_and_the_laws_hold_while_saturated(cart):
     the limit the step equals the unlimited controller's exactly."""
     limit = cart.design.limits.effort[0]
     assert limit == 20.0
-    c, free = cart.controller, design_controller(_unlimited(cart), cart.design.controller)
+    # the unlimited controller keeps the generator's acceleration bound of the limited one
+    bound = tuple(controller_module.accel_bound(cart, cart.design.controller))
+    c = cart.controller
+    free = design_controller(_unlimited(cart),
+                             dataclasses.replace(cart.design.controller, accel_limit=bound))
     rng = np.random.default_rng(12)
     start = c.block("W_K").offset
     counts = {"saturated": 0, "free": 0}
