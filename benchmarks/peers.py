@@ -165,7 +165,7 @@ def cart_numpy_loop(b, steps: int, seed: int) -> float:
     dt = b.design.controller.dt
     rng = np.random.default_rng(seed)
     xc = b.controller.xc0.copy()
-    x = np.zeros(4)
+    x = np.concatenate([b.plan.q0, b.plan.dq0])  # on the plan, as xc0
     start = time.perf_counter()
     for k in range(steps):
         t = k * dt

@@ -370,7 +370,7 @@ int main(int argc, char** argv) {
     double u1, u2, radius;
     if (k % RESTART == 0) {
       res[0] = xc; cart_pendulum_controller_init(arg, res, iw, w, 0);
-      x[0] = x[1] = x[2] = x[3] = 0;
+      x[0] = x[1] = x[3] = 0; x[2] = CART_START_VELOCITY;  /* on the plan, as xc0 */
     }
     t = (k % RESTART) * DT;
     arg[0] = xc; arg[1] = x; arg[2] = &t; res[0] = xc_next; res[1] = tau;
@@ -399,7 +399,8 @@ def closed_loop(s: Settings, work: Path) -> tuple[list[str], dict]:
     folder.mkdir(parents=True, exist_ok=True)
     work_size = max(f.sz_w() for f in (b.controller.init, b.controller.step, b.plant_step))
     source = CLOSED_LOOP.replace("NXC", str(b.controller.nxc)).replace("WORK", str(work_size)) \
-        .replace("DT", repr(b.design.controller.dt))
+        .replace("DT", repr(b.design.controller.dt)) \
+        .replace("CART_START_VELOCITY", repr(float(b.plan.dq0[0])))
     (folder / "loop.c").write_text(source)
     generated = HERE.parent / "generated" / "cart_pendulum" / "cart_pendulum.c"
     exe = compile_program(folder, "loop", [folder / "loop.c", generated],
@@ -412,7 +413,8 @@ def closed_loop(s: Settings, work: Path) -> tuple[list[str], dict]:
         compiled.append(s.loop_steps / float(out.stdout.split()[0]))
         if k % 2 == 1 or s.repeats == 1:
             start = time.perf_counter()
-            simulate(b.controller.step, b.controller.xc0, b.plant_step, np.zeros(4),
+            simulate(b.controller.step, b.controller.xc0, b.plant_step,
+                     np.concatenate([b.plan.q0, b.plan.dq0]),  # on the plan, as xc0
                      list(range(s.python_seeds)), b.design.controller.dt, 0.0,
                      steps * b.design.controller.dt, progress=False)
             python.append(s.python_seeds * steps / (time.perf_counter() - start))

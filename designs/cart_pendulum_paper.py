@@ -2,9 +2,10 @@
 offline fit, the laws (36) as printed (with the documented corrections only, and no leak) and
 (50) with the smallest leak σ_v that keeps its weights bounded.
 
-The robot, target, reference design (with the drift-free plan, the outer loop that keeps the
-cart on its 3 m rail, a deviation from the paper shared by both designs) and robust term are
-those of ``cart_pendulum.py``; only the adaptation differs. Run: ``python designs/cart_pendulum_paper.py [--out DIR]``.
+The robot, target, reference design and robust term are those of ``cart_pendulum.py``, and so
+are three deviations from the paper that both designs share: the drift-free plan, the outer loop
+that keeps the cart on its 3 m rail, and the bound of the generator's acceleration by what the
+20 N drive gives (docs/rail.md). Only the adaptation differs. Run: ``python designs/cart_pendulum_paper.py [--out DIR]``.
 """
 
 from cart_pendulum import CONTROLLER, LIMITS, LQR, PLAN, SENSING, cart_pendulum_robot

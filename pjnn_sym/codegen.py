@@ -255,7 +255,8 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
                        "table_digits": DIGITS}
         target = b.design.reference.target
         data["plan"] = {"q_bd": target.text, "k1": target.k1, "k2": target.k2,
-                        "q0": b.plan.q0.tolist(), "dq0": b.plan.dq0.tolist(),
+                        "q0": b.plan.q0.tolist(),
+                        "dq0": [float(f"{v:.12g}") for v in b.plan.dq0],
                         "dq0_chosen": [v is None for v in b.design.reference.dq0],
                         "file": "plan.csv", "v_star": "minimum-norm solution of (46)"}
         if target.posture is not None:

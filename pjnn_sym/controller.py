@@ -38,8 +38,10 @@ With actuator limits the generator's acceleration is also bounded, ``v̂ ← cli
 ``a_max,i = τ_max,i / M_a,ii`` at the plan's start (``ControllerConfig.accel_limit``; a
 deviation from the paper). Then the generator (44) and the reference model (13) ask only for an
 acceleration the actuators can give. Unbounded, on a heavy cart at 20× the design's noise, ``v̂``
-swung to ±25 m/s² against the 7.6 m/s² that 20 N gives, the matching error ran away and the
-pole fell on 13 of 50 paths; bounded, it fell on none (docs/rail.md).
+swung from -13 to +25 m/s² within 0.2 s against the 7.6 m/s² that 20 N gives, the matching error ran away and the
+pole fell on 13 of 50 paths; bounded, it fell on none (docs/rail.md). (50) keeps integrating
+while ``v̂`` is at its bound (it holds only while an actuator saturates); a plan that itself needs
+more than ``a_max`` is refused when the controller is designed.
 
 The weight laws carry a σ-modification toward the initial weights, ``-σ Γ (Ŵ - Ŵ_0)``: it is
 (50)'s own term for ``Ŵ_v`` (with ``Ŵ_0 = 0`` it is exactly (50)), and for (36) it keeps the
@@ -72,7 +74,10 @@ rest), so the loop makes them a slow damped second-order system about the plan. 
 ``f_m`` of (45), the passive reference model and the generator's input ``z``; its derivatives
 are not fed forward (the loop is slow beside (45)). With ``predict`` the velocity deviation also
 counts the change of the actuated velocities that the passive joint's settling from
-``q_b - q_bd`` will cause, ``V [q_b - q_bd; q̇_b - q̇_bd]`` (:func:`settling_velocity`).
+``q_b - q_bd`` will cause, ``V [q_b - q_bd; q̇_b - q̇_bd]`` (:func:`settling_velocity`). The
+deviation is taken from the unleaned target, so a held lean ``λ`` enters it too, ``V_1 λ``: the
+loop's effective gains are ``ω² / s`` and ``2ζω / s`` with ``s = 1 + 2ζω V_1 g_λ`` (for the
+cart-pendulum ``V_1 g_λ = k2/k1``, so ``s = 1.5`` at ω = ζ = 1: an effective ω and ζ of 0.82).
 
 With ``mode="model"`` the same controller uses the ideal gains (26)–(27) and ``v*`` (46) of a
 given (true) model instead of the networks, no robust term and no weights: the ideal
@@ -283,7 +288,7 @@ def _accel_limit(value: object, n_a: int) -> str | tuple | None:
     if value is None or (isinstance(value, str) and value == "auto"):
         return value
     valid = f'"auto", None, or {n_a} accelerations > 0 (m/s² or rad/s²), one per actuated joint'
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != n_a:
+    if not isinstance(value, (list, tuple, np.ndarray)) or len(value) != n_a:
         raise ValidationError("controller.accel_limit", f"{value!r}", valid)
     return tuple(validate.check_positive(f"controller.accel_limit[{i}]", v, "m/s² or rad/s²")
                  for i, v in enumerate(value))
@@ -395,9 +400,9 @@ class Controller:
         starts at rest on a plan whose initial velocity the plan chose (the cart) is then taken
         to the plan by the outer loop, instead of by a matching error of that whole velocity
         (measured: with :attr:`xc0` and the cart at rest the pole fell on 6 of 6 paths)."""
-        x = np.asarray(x, dtype=float).ravel()
         n_a = self.block("q_m").length
         n = n_a + 1
+        x = validate.check_array("x", x, (2 * n,))
         xc = self.xc0.copy()
         for pos, vel in (("q_m", "dq_m"), ("q_ad", "dq_ad")):
             xc[self.block(pos).offset:][:n_a] = x[:n_a]
@@ -731,6 +736,13 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
         norms = [ca.MX(0.0)] * 5
     a_max = accel_bound(b, config)
     if a_max is not None:
+        need = np.max(np.abs(b.plan.v), axis=0)
+        if np.any(need > a_max):
+            i = int(np.argmax(need / a_max))
+            raise ModelError(f"design {name!r}: the plan accelerates actuated joint "
+                             f"{d.robot.joint_names[i]!r} by up to {need[i]:.4g}, beyond the "
+                             f"{a_max[i]:.4g} its actuator limit gives (controller.accel_limit); "
+                             "raise limits.effort, slow the target, or set accel_limit=None")
         # the generator asks only for what the actuators can give (see the module docstring)
         v_hat = ca.fmin(ca.fmax(v_hat, -ca.DM(a_max)), ca.DM(a_max))
     delta_q = st["q_ad"] - tv["q_ad"]

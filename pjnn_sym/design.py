@@ -252,7 +252,7 @@ def _initial_velocity(value: object, n: int) -> tuple:
         return (0.0,) * n
     valid = (f"{n} initial velocities, one per joint; None for an actuated joint lets the plan "
              "choose it (no drift)")
-    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != n:
+    if not isinstance(value, (list, tuple, np.ndarray)) or len(value) != n:
         raise ValidationError("plan.dq0", f"{value!r}", valid)
     if value[n - 1] is None:
         raise ValidationError(f"plan.dq0[{n - 1}]", "is None for the passive joint",

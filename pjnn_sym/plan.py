@@ -321,7 +321,8 @@ def drift_free_velocity(generator: IdealGenerator, q0: np.ndarray, dq0: tuple,
                         t: np.ndarray) -> np.ndarray:
     """The plan's initial velocity with its free entries (``None``) chosen so that those
     actuated joints do not drift: least squares of their velocities ``q̇_a,i(t)`` over the
-    horizon (scipy ``least_squares``, Levenberg-Marquardt), so their mean velocity is zero. The
+    horizon (scipy ``least_squares``, Levenberg-Marquardt); for a joint whose dynamics do not
+    depend on its own velocity this makes its mean velocity zero. The
     paper leaves the initial state free ("each bounded initial condition"). For a joint whose
     dynamics do not depend on its own position and velocity (the cart),
     ``q̇_a(t) = q̇_a(0) + Ẋ(t)`` and the choice is ``q̇_a(0) = -mean(Ẋ)``: the joint returns to its
@@ -338,7 +339,11 @@ def drift_free_velocity(generator: IdealGenerator, q0: np.ndarray, dq0: tuple,
         return out
 
     def residual(u: np.ndarray) -> np.ndarray:
-        x = _simulate(generator, q0, velocity(u), nodes, SEARCH_RTOL).y.T
+        try:
+            x = _simulate(generator, q0, velocity(u), nodes, SEARCH_RTOL).y.T
+        except ModelError as error:
+            raise ModelError(f"plan.dq0: searching the drift-free initial velocity, the trial "
+                             f"velocity {velocity(u).tolist()} failed: {error}") from None
         return x[:, [len(q0) + i for i in free]].ravel() / np.sqrt(len(nodes))
 
     # first guess: the mean velocity of the plan started at rest, cancelled

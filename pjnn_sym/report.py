@@ -367,8 +367,10 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         f"- passive joint starts at {', '.join(_g(v) for v in sc.starts)} rad; "
         f"{sc.seeds} seeds each, {sc.seeds * len(sc.starts)} paths per controller; the "
         f"velocities start at {_vector(rig_start(b.plan, b.design.reference.dq0)[b.dynamics.n:])}"
-        " (at rest where the plan chose the velocity) and every controller starts from that "
-        "measurement (`ctrl_start`: its reference model and generator at the measured state)",
+        " (at rest where the plan chose the velocity); the HONN and model-based controllers "
+        "start from that measurement (`ctrl_start`: their reference model and generator at the "
+        "measured state), the LQR peer tracks the plan from it; a path counts as off limits "
+        "when a joint left limits.position at any time, also after a fall",
         f"- control period dt = {_g(cfg.dt)} s, horizon {_g(sc.t_end)} s, evaluation window "
         f"[{sc.window[0]:g}, {sc.window[1]:g}] s, target q_bd = `{b.design.reference.target.text}`",
         f"- what the controllers see: "
@@ -467,7 +469,9 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         lines.append(f"- outer loop (a deviation from the paper): the passive target leans by "
                      f"clip(g_λ · (-ω² δq_a - 2ζω δq̇_a), ±{_g(o['max_lean'])}), δ the actuated "
                      f"joints' departure from the plan, ω = {_g(o['omega'])} 1/s, ζ = "
-                     f"{_g(o['zeta'])}, g_λ = -M_ba/(∂g_b/∂q_b) at the plan's start")
+                     f"{_g(o['zeta'])}, g_λ = -M_ba/(∂g_b/∂q_b) at the plan's start"
+                     + ("; δq̇_a also counts the change the passive joint's settling will make "
+                        "(predict)" if o["predict"] else ""))
     if b.design.limits.position is not None:
         lines.append("- travel limits: " + ", ".join(
             f"{name} [{_g(p[0])}, {_g(p[1])}]" for name, p in

@@ -37,14 +37,16 @@ def _random_controller_state(c, rng):
 @pytest.mark.parametrize("robust, regressors, law, outer", [
     ("sat", "state", "paper", True), ("sgn", "state", "paper", True),
     ("sat", "deviation", "paper", True), ("sat", "deviation", "gradient", True),
-    ("sat", "deviation", "paper", False)])
+    ("sat", "deviation", "paper", False), ("sat", "deviation", "paper", "no predict")])
 def test_step_equals_independent_implementation(cart, robust, regressors, law, outer):
     """At 60 random points, where the outer loop's lean is both inside and at its clip."""
     config = dataclasses.replace(cart.design.controller, robust=robust, regressors=regressors,
                                  law=law, gamma=dict(cart.design.controller.gamma, **(
                                      dict(K=1e3, L=1e3, T=1e3, G=1e3) if law == "gradient"
                                      else {})),
-                                 outer_loop=cart.design.controller.outer_loop if outer else None)
+                                 outer_loop=None if outer is False else dict(
+                                     cart.design.controller.outer_loop,
+                                     predict=outer is True))
     c = cart.controller if config == cart.controller.config else design_controller(cart, config)
     rng = np.random.default_rng(7)
     worst_x = worst_tau = 0.0
@@ -116,10 +118,26 @@ def test_generator_acceleration_is_bounded_by_the_actuator(cart):
     assert 5 <= beyond < 60, beyond
 
 
+def test_plan_beyond_the_actuators_acceleration_is_rejected(cart):
+    """A 2 N cart drive gives 0.76 m/s²; the plan needs 1.05 m/s²: refused before any file."""
+    from pjnn_sym import ModelError
+    weak = dataclasses.replace(cart, design=dataclasses.replace(
+        cart.design, limits=Limits((2.0,), cart.design.limits.position)))
+    with pytest.raises(ModelError, match=r"accelerates actuated joint 'cart' by up to 1\.0[0-9]*, "
+                                         r"beyond the 0\.76[0-9]* its actuator limit gives"):
+        design_controller(weak, cart.design.controller)
+
+
+def test_start_state_checks_the_measurement(cart):
+    with pytest.raises(ValidationError, match=r"x: has shape \(3,\)"):
+        cart.controller.start_state([0.0, 0.0, 0.0])
+
+
 @pytest.mark.parametrize("value, message", [
     ("fast", r"controller\.accel_limit: 'fast'; expected \"auto\", None, or 1 accelerations"),
     ([1.0, 2.0], r"controller\.accel_limit: \[1\.0, 2\.0\]"),
     ([-1.0], r"controller\.accel_limit\[0\]: -1\.0 m/s² or rad/s² is not positive"),
+    ({7.6: "x"}, r"controller\.accel_limit: \{7\.6: 'x'\}"),
 ])
 def test_bad_accel_limit_is_rejected(value, message):
     with pytest.raises(ValidationError, match=message):

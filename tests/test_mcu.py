@@ -57,7 +57,7 @@ DOUBLE_HELPER = re.compile(r"^__aeabi_(d[a-z0-9]+|[a-z]+2d|f2u?lz|u?l2f)$"
                            r"|^__float(un)?[sdt]idf$|^__fix(uns)?sfdi$|^__float(un)?disf$")
 
 # bounds: measured on QEMU 4.26e-3 rad RMS over [3, 6] s (the cart on its rail: the outer loop's
-# lean takes the 0.05 rad start's cart excursion back through the pole; 9.46e-4 without it) and a
+# lean corrects the cart's departure from the plan through the pole; 9.46e-4 without it) and a
 # peak force of 4.12 N (the paper's ~4.3 N)
 RMS_BOUND = 6e-3
 TAU_BOUND = 10.0

@@ -199,6 +199,7 @@ def test_shipped_cart_plan_stays_on_its_rail(builds):
     ([0.0, None], r"plan\.dq0\[1\]: is None for the passive joint"),
     ([None], r"plan\.dq0: \[None\]; expected 2 initial velocities"),
     (["fast", 0.0], r"plan\.dq0\[0\]: 'fast' is not a real number"),
+    ({0: 5.0, 1: 0.0}, r"plan\.dq0: \{0: 5\.0, 1: 0\.0\}; expected 2 initial velocities"),
 ])
 def test_bad_initial_velocity_is_rejected(designs, dq0, message):
     robot = designs["cart_pendulum"].robot
