@@ -284,6 +284,7 @@ def controller_manifest(b) -> dict:
     """dt, noise gains, the HONN configuration, the layout of ``xc`` and the time range."""
     c, weights = b.controller, b.lqr.weights
     cfg = c.config
+    a_max = accel_bound(b, cfg)
     fits = {key: {"holdout_relative_rms": float(f"{fit.relative():.3g}"), "samples": fit.samples}
             for key, fit in c.fits.items()}
     return {
@@ -321,8 +322,8 @@ def controller_manifest(b) -> dict:
             rule="q_bd += clip(lean_gain . (-omega^2 (q_a - q_ad_plan) - 2 zeta omega dv), "
                  "+-max_lean); dv = dq_a - dq_ad_plan, plus settling_velocity . [q_b - q_bd; "
                  "dq_b - dq_bd] when predict"),
-        "accel_limit": None if accel_bound(b, cfg) is None else {
-            "v_max": [float(f"{v:.12g}") for v in accel_bound(b, cfg)],
+        "accel_limit": None if a_max is None else {
+            "v_max": [float(f"{v:.12g}") for v in a_max],
             "rule": "the generator's acceleration v_hat is clipped to +-v_max (auto: tau_max_i / "
                     "M_a,ii at the plan's start)"},
         "nxc": c.nxc,

@@ -305,9 +305,8 @@ def accel_bound(b, config: "ControllerConfig") -> np.ndarray | None:
     effort = b.design.limits.effort
     if effort is None:
         return None
-    part = b.partition
-    M_a = np.array(ca.Function("M_a", [part.dynamics.q], [part.M_a])(b.plan.q0))
-    return np.asarray(effort) / np.diag(M_a)
+    M_a = b.partition.evaluate(b.plan.q0, np.zeros(b.dynamics.n))["M_a"]
+    return np.asarray(effort) / np.diag(np.atleast_2d(M_a))
 
 
 def _outer_loop(value: object) -> dict | None:
@@ -326,13 +325,8 @@ def _outer_loop(value: object) -> dict | None:
             "max_lean": validate.check_positive("controller.outer_loop.max_lean",
                                                 options.get("max_lean", 0.1),
                                                 "rad (or m) of the passive joint"),
-            "predict": _flag("controller.outer_loop.predict", options.get("predict", False))}
-
-
-def _flag(name: str, value: object) -> bool:
-    if not isinstance(value, bool):
-        raise ValidationError(name, f"{value!r} is not a bool", "True or False")
-    return value
+            "predict": validate.check_bool("controller.outer_loop.predict",
+                                           options.get("predict", False))}
 
 
 @dataclass(frozen=True)
@@ -834,14 +828,19 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
                       tuple(signal_names))
 
 
+def _passive_row(part: Partition, q0: np.ndarray) -> tuple[float, np.ndarray, float]:
+    """``∂g_b/∂q_b``, ``M_ba`` and ``M_b`` of the passive row (10) at ``q0`` (at rest)."""
+    d = part.dynamics
+    slope = float(ca.Function("dg_b", [d.q], [ca.jacobian(part.g_b, d.q[part.n_a])])(q0))
+    values = part.evaluate(q0, np.zeros(d.n))
+    return slope, values["M_ba"].ravel(), float(values["M_b"].item())
+
+
 def outer_lean_gain(part: Partition, q0: np.ndarray) -> np.ndarray:
     """``-M_ba / (∂g_b/∂q_b)`` at ``q0``: the lean ``λ`` of the passive joint that, held, makes
     the actuated joints accelerate by ``a`` is ``λ = gain · a`` (the passive row (10) at rest,
     ``M_ba q̈_a + (∂g_b/∂q_b) λ = 0``). Raises if gravity does not act on the passive joint."""
-    d = part.dynamics
-    n_a = part.n_a
-    slope = float(ca.Function("dg_b", [d.q], [ca.jacobian(part.g_b, d.q[n_a])])(q0))
-    M_ba = np.array(ca.Function("M_ba", [d.q], [part.M_ba])(q0)).ravel()
+    slope, M_ba, _ = _passive_row(part, q0)
     scale = max(float(np.linalg.norm(M_ba)), 1e-300)
     if abs(slope) < 1e-9 * scale:
         raise ValidationError("controller.outer_loop", "needs gravity acting on the passive "
@@ -856,11 +855,7 @@ def settling_velocity(part: Partition, q0: np.ndarray, target) -> np.ndarray:
     while the passive joint settles from ``δq_b, δq̇_b`` under (45), from the passive row (10)
     linearised at ``q0`` and integrated to the end of the settling:
     ``M_ba Δq̇_a = M_b δq̇_b - (∂g_b/∂q_b) (k2 δq_b + δq̇_b)/k1`` (minimum norm)."""
-    d = part.dynamics
-    n_a = part.n_a
-    slope = float(ca.Function("dg_b", [d.q], [ca.jacobian(part.g_b, d.q[n_a])])(q0))
-    M_ba = np.array(ca.Function("M_ba", [d.q], [part.M_ba])(q0)).ravel()
-    M_b = float(ca.Function("M_b", [d.q], [part.M_b])(q0))
+    slope, M_ba, M_b = _passive_row(part, q0)
     k1, k2 = target.k1, target.k2
     row = np.array([-slope * k2 / k1, M_b - slope / k1])
     return np.outer(M_ba / float(M_ba @ M_ba), row)

@@ -37,6 +37,13 @@ def check_real(name: str, value: object) -> float:
     return value
 
 
+def check_bool(name: str, value: object) -> bool:
+    """``True`` or ``False`` (not 0, 1 or a string)."""
+    if not isinstance(value, bool):
+        raise ValidationError(name, f"{value!r} is not a bool", "True or False")
+    return value
+
+
 def check_positive(name: str, value: object, unit: str = "") -> float:
     """A finite real number > 0."""
     value = check_real(name, value)
