@@ -287,6 +287,29 @@ def run_urdf(urdf: str | Path, passive: str, name: str, out: str | Path | None =
         ["urdf", str(urdf), "--passive", passive, "--name", name]))
 
 
+def run_campaign_command(design: Design, args) -> None:
+    """``pjnn-sym campaign``: validate every argument, build the design, run the campaign."""
+    from .campaign import CampaignSpec, parse_noise_scales, run_campaign
+
+    try:
+        window = tuple(float(v) for v in args.window.split(","))
+    except ValueError:
+        window = ()
+    if len(window) != 2:
+        raise ValidationError("--window", f"{args.window!r}", "two times in s, e.g. 5,18")
+    spec = CampaignSpec(paths=args.paths, mismatch=tuple(args.mismatch or ("nominal",)),
+                        noise_scale=parse_noise_scales(args.noise_scale), seed=args.seed,
+                        t_end=args.t_end, window=window, start=args.start)
+    engine = args.engine or ("dask" if args.scheduler else "local")
+    result = run_campaign(build(design), spec, args.out, engine=engine,
+                          scheduler=args.scheduler, workers=args.workers, chunk=args.chunk,
+                          progress=not args.quiet)
+    if not args.quiet:
+        resumed = result.table.num_rows - result.ran
+        print(f"wrote {result.out / 'paths.parquet'} ({result.table.num_rows} paths"
+              + (f", {resumed} resumed" if resumed else "") + f") and {result.out / 'report.md'}")
+
+
 def _fail(error: PjnnSymError) -> int:
     print(f"pjnn-sym: error: {error}", file=sys.stderr)
     return 2
@@ -340,6 +363,29 @@ def main(argv: Sequence[str] | None = None) -> int:
                      "exact state")
     sim.add_argument("--out", help="generated folder (default generated/<name>)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    camp = commands.add_parser("campaign", help="Monte Carlo campaign of the design's compiled "
+                               "controller over plants x noise multiples; writes paths.parquet "
+                               "and report.md")
+    camp.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
+    camp.add_argument("--paths", type=int, required=True, help="paths per grid point")
+    camp.add_argument("--mismatch", action="append", help="a plant, as simulate's --mismatch "
+                      "(repeat for more; 'nominal' is the design's robot; default nominal)")
+    camp.add_argument("--noise-scale", default="1", help="multiples of the design's noise "
+                      "gains, e.g. 1,2,5,10 (default 1)")
+    camp.add_argument("--seed", type=int, default=0, help="campaign seed (default 0)")
+    camp.add_argument("--t-end", type=float, default=20.0, help="horizon in s (default 20)")
+    camp.add_argument("--window", default="5,18", help="RMS window in s (default 5,18)")
+    camp.add_argument("--start", type=float, default=0.0, help="passive-joint start (default 0)")
+    camp.add_argument("--engine", choices=("local", "dask", "serial"), help="local: a Dask "
+                      "LocalCluster (default); dask: the cluster at --scheduler; serial: this "
+                      "process")
+    camp.add_argument("--scheduler", help="address of a Dask scheduler, e.g. tcp://10.0.0.5:8786 "
+                      "(implies --engine dask)")
+    camp.add_argument("--workers", type=int, help="local worker processes (default: one per core)")
+    camp.add_argument("--chunk", type=int, default=256, help="paths per task (default 256)")
+    camp.add_argument("--out", required=True, help="campaign folder (resumed if it holds this "
+                      "campaign)")
+    camp.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     plot = commands.add_parser("plot-demo", help="plot the CSV written by the generated C demo")
     plot.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
     plot.add_argument("csv", help="the demo's CSV, e.g. generated/cart_pendulum/cart_pendulum_demo.csv")
@@ -369,6 +415,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                                       "the CSV the demo wrote (make -C generated/<name> check)")
             out = Path(args.out) if args.out else csv.parent / "plots" / "c_demo.png"
             print(f"wrote {demo_plot(csv, build(design), out)}")
+            return 0
+        if args.command == "campaign":
+            run_campaign_command(design, args)
             return 0
         if args.command == "generate":
             run_design(design, args.out, args.quiet, command=command)

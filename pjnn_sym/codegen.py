@@ -30,6 +30,7 @@ from .aba import METHODS, MODEL_METHODS, forward_dynamics
 from .single import single_precision
 from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
 from .controller import accel_bound, outer_lean_gain, reference_table, settling_velocity
+from .dynamics import PARAMETER_UNITS, parameter_names, plant_parameters
 from .gains import gains_from_parts
 from .pipeline import Build
 
@@ -134,7 +135,7 @@ def casadi_functions(b: Build, specs: tuple[FunctionSpec, ...]) -> tuple[ca.Func
     if b.lqr is not None:
         functions += (reference_gains_function(name, b),)
     if b.controller is not None:
-        functions += (b.controller.init, b.controller.step, b.plant_step)
+        functions += (b.controller.init, b.controller.step, b.plant_step, b.plant_step_p)
     if b.estimator is not None:
         functions += (b.estimator.step,)
     return functions
@@ -213,6 +214,10 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
         "with the laws (36) and the robust term (37); returns xc_next and tau_a")
     docs[f"{design.name}_plant_step"] = ("one Euler-Maruyama step of dt of the nominal robot "
                                          "with the design's noise gains; dW ~ N(0, dt I)")
+    docs[f"{design.name}_plant_step_p"] = (
+        "plant_step of the robot whose physical parameters are p (layout: plant_parameters): "
+        "a mis-modelled plant for Monte Carlo campaigns; p = plant_parameters.nominal gives "
+        "plant_step to rounding")
     docs[f"{design.name}_estimator_step"] = (
         "the velocity estimator of ctrl_step_q: encoder positions q -> x_hat = [q_hat; dq_hat] "
         "(backward difference through a first-order low-pass, see 'sensing'); e starts at 0")
@@ -264,6 +269,15 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
             data["plan"]["v_star"] = "solution of (46) with the posture in the null space of M_ba"
     if b.controller is not None:
         data["controller"] = controller_manifest(b)
+        robot = b.design.robot
+        data["plant_parameters"] = {
+            "names": list(parameter_names(robot)),
+            "units": [unit for _ in robot.links for unit in PARAMETER_UNITS],
+            "nominal": plant_parameters(robot).tolist(),
+            "layout": "per link in joint order: mass, com[0..2] (link frame), inertia[xx, yy, "
+                      "zz, xy, xz, yz] (about the centre of mass, link frame), origin_xyz[0..2] "
+                      "(the joint's origin in the parent link's frame)",
+            "function": f"{design.name}_plant_step_p"}
     if b.estimator is not None:
         est = b.estimator
         data["sensing"] = {

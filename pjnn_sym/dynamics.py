@@ -179,7 +179,8 @@ def _clean(matrix) -> np.ndarray:
     return np.where(np.abs(matrix + 1.0) < 1e-15, -1.0, matrix)
 
 
-def _kinematics(robot: Robot, q: ca.SX, dq: ca.SX) -> tuple[ca.SX, ca.SX]:
+def _kinematics(robot: Robot, q: ca.SX, dq: ca.SX, parameters: ca.SX | None = None
+                ) -> tuple[ca.SX, ca.SX]:
     """Kinetic and potential energy of the chain.
 
     Velocities are propagated in body frames (``ω_i``, ``v_i`` of each frame origin) together
@@ -187,6 +188,9 @@ def _kinematics(robot: Robot, q: ca.SX, dq: ca.SX) -> tuple[ca.SX, ca.SX]:
     has no ``sin² + cos²`` left for CasADi, which does not simplify trigonometry, to carry. The
     potential energy ``-m g·(p + R c)`` carries gravity in the body frames (``Rᵀ g``) and the
     scalar ``g·p`` instead of the world poses. One call of :func:`_link_step` per link.
+
+    With ``parameters`` (the SX vector of :func:`parameter_names`), each link's mass, centre of
+    mass, inertia and joint origin are those symbols instead of the robot's numbers.
     """
     omega, velocity, speed2 = ca.SX.zeros(3, 1), ca.SX.zeros(3, 1), ca.SX(0)  # base: at rest
     gravity, height = ca.SX(_clean(robot.gravity)), ca.SX(0)  # g in the base frame, g·p = 0
@@ -195,11 +199,77 @@ def _kinematics(robot: Robot, q: ca.SX, dq: ca.SX) -> tuple[ca.SX, ca.SX]:
         constants = _clean(np.concatenate([
             link.origin_xyz, rpy_matrix(link.origin_rpy).ravel(order="F"), link.axis, link.com,
             np.array(link.inertia).ravel(order="F"), [link.mass]]))
+        if parameters is not None:
+            mass, com, inertia, origin = _link_parameters(parameters, i)
+            constants = ca.vertcat(origin, ca.DM(constants[3:15]), com, ca.vec(inertia), mass)
         omega, velocity, speed2, gravity, height, k_i, v_i = _link_step(link.joint)(
             omega, velocity, speed2, gravity, height, q[i], dq[i], constants)
         kinetic = kinetic + k_i
         potential = potential + v_i
     return kinetic, potential
+
+
+# the physical parameters of one link in the parameter vector of :func:`parametric_dynamics`
+LINK_PARAMETERS = ("mass", "com[0]", "com[1]", "com[2]", "inertia[xx]", "inertia[yy]",
+                   "inertia[zz]", "inertia[xy]", "inertia[xz]", "inertia[yz]",
+                   "origin_xyz[0]", "origin_xyz[1]", "origin_xyz[2]")
+PARAMETER_UNITS = ("kg",) + ("m",) * 3 + ("kg m^2",) * 6 + ("m",) * 3
+
+
+def parameter_names(robot: Robot) -> tuple[str, ...]:
+    """Names of the plant parameter vector ``p``: per link (joint order) ``<link>.mass`` (kg),
+    ``<link>.com[0..2]`` (m, link frame), ``<link>.inertia[xx, yy, zz, xy, xz, yz]`` (kg·m², about
+    the centre of mass) and ``<link>.origin_xyz[0..2]`` (m, the joint's origin in the parent)."""
+    return tuple(f"{name}.{key}" for name in robot.joint_names for key in LINK_PARAMETERS)
+
+
+def plant_parameters(robot: Robot) -> np.ndarray:
+    """The parameter vector ``p`` of :func:`parameter_names` for ``robot`` (its numbers)."""
+    rows = []
+    for link in robot.links:
+        inertia = np.array(link.inertia)
+        rows += [link.mass, *link.com, inertia[0, 0], inertia[1, 1], inertia[2, 2],
+                 inertia[0, 1], inertia[0, 2], inertia[1, 2], *link.origin_xyz]
+    return np.array(rows, dtype=float)
+
+
+def _link_parameters(parameters: ca.SX, i: int) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """Mass, centre of mass, inertia (3×3, symmetric) and origin of link ``i`` in ``p``."""
+    p = parameters[len(LINK_PARAMETERS) * i:len(LINK_PARAMETERS) * (i + 1)]
+    xx, yy, zz, xy, xz, yz = (p[k] for k in range(4, 10))
+    inertia = ca.vertcat(ca.horzcat(xx, xy, xz), ca.horzcat(xy, yy, yz), ca.horzcat(xz, yz, zz))
+    return p[0], p[1:4], inertia, p[10:13]
+
+
+@dataclass(frozen=True, eq=False)
+class ParametricDynamics:
+    """``M(q, p)``, ``C(q, q̇, p)``, ``g(q, p)`` of a robot's structure (joint types, axes and
+    orientations fixed) with its physical parameters ``p`` (:func:`parameter_names`) symbolic."""
+
+    robot: Robot
+    q: ca.SX
+    dq: ca.SX
+    p: ca.SX
+    M: ca.SX
+    C: ca.SX
+    g: ca.SX
+
+    @property
+    def n(self) -> int:
+        return self.robot.n
+
+
+def parametric_dynamics(robot: Robot) -> ParametricDynamics:
+    """The Lagrangian dynamics (4)–(5) of ``robot`` with its mass, centre-of-mass, inertia and
+    joint-origin numbers replaced by the symbols ``p`` (:func:`parameter_names`); at
+    ``p = plant_parameters(r)`` they are those of :func:`derive` for any robot ``r`` of the same
+    structure (a mis-modelled plant is a point ``p``, no new derivation)."""
+    q = ca.SX.sym("q", robot.n)
+    dq = ca.SX.sym("dq", robot.n)
+    p = ca.SX.sym("p", len(LINK_PARAMETERS) * robot.n)
+    kinetic, potential = _kinematics(robot, q, dq, p)
+    M = ca.hessian(kinetic, dq)[0]  # (4)-(5): M = ∂²T/∂q̇²
+    return ParametricDynamics(robot, q, dq, p, M, christoffel(M, q, dq), ca.gradient(potential, q))
 
 
 def christoffel(M: ca.SX, q: ca.SX, dq: ca.SX) -> ca.SX:

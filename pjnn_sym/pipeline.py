@@ -16,12 +16,13 @@ from scipy.interpolate import CubicSpline
 from .aba import model_functions, model_mismatch
 from .controller import Controller, design_controller
 from .design import Design, Reference
-from .dynamics import Dynamics, PropertyReport, check_properties, derive, require_properties
+from .dynamics import (Dynamics, PropertyReport, check_properties, derive, parametric_dynamics,
+                       require_properties)
 from .errors import ModelError, VerificationError
 from .gains import IdealGains, ideal_gains, matching_residual
 from .lqr import FiniteHorizonLqr, solve_tracking, time_grid
 from .partition import Partition, PartitionReport, partition, verify_partition
-from .sde import plant_step
+from .sde import parametric_plant_step, plant_step
 from .estimator import Estimator, design_estimator
 from .plan import IdealGenerator, Plan, drift_free_velocity, ideal_generator, nominal_plan
 
@@ -50,6 +51,7 @@ class Build:
     lqr: FiniteHorizonLqr | None = None
     controller: Controller | None = None
     plant_step: ca.Function | None = None
+    plant_step_p: ca.Function | None = None  # (x, tau_a, dW, p): the plant at parameters p
     model: dict = field(default_factory=dict)
     model_method: str = "closed_form"
     model_error: float = 0.0
@@ -96,7 +98,10 @@ def build(design: Design) -> Build:
     config = design.controller
     result = replace(result, controller=design_controller(result, config),
                      plant_step=plant_step(dynamics, config.dt, config.noise,
-                                           f"{design.name}_plant_step"))
+                                           f"{design.name}_plant_step"),
+                     plant_step_p=parametric_plant_step(parametric_dynamics(design.robot),
+                                                        config.dt, config.noise,
+                                                        f"{design.name}_plant_step_p"))
     if design.sensing is None:
         return result
     return replace(result, estimator=design_estimator(result, design.sensing))

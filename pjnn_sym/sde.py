@@ -26,7 +26,7 @@ import numpy as np
 
 from . import validate
 from .aba import forward_dynamics
-from .dynamics import Dynamics
+from .dynamics import Dynamics, ParametricDynamics, spd_solve
 
 
 def plant_step(dynamics: Dynamics, dt: float, noise, name: str = "plant_step") -> ca.Function:
@@ -49,6 +49,34 @@ def plant_step(dynamics: Dynamics, dt: float, noise, name: str = "plant_step") -
     ddq, _ = forward_dynamics(d, q, dq, force)
     x_next = ca.vertcat(q + dt * dq, dq + dt * ddq)
     return ca.Function(name, [x, tau_a, dW], [x_next], ["x", "tau_a", "dW"], ["x_next"])
+
+
+def parametric_plant_step(dynamics: ParametricDynamics, dt: float, noise,
+                          name: str = "plant_step_p") -> ca.Function:
+    """``(x, tau_a, dW, p) -> x_next``: the step of :func:`plant_step` for the robot whose
+    physical parameters are ``p`` (:func:`~pjnn_sym.dynamics.parameter_names`), by an ``LDLᵀ``
+    solve of ``M(q, p)``; equal to :func:`plant_step` of that robot's :func:`derive` to rounding.
+
+    Parameters
+    ----------
+    noise : (n,) array
+        Diffusion gains ``Σ = diag(noise)`` (N/√s, N·m/√s).
+    """
+    d = dynamics
+    n = d.n
+    dt = validate.check_positive("dt", dt, "s")
+    noise = validate.check_array("noise", noise, (n,))
+    x = ca.SX.sym("x", 2 * n)
+    tau_a = ca.SX.sym("tau_a", n - 1)
+    dW = ca.SX.sym("dW", n)
+    parts = ca.Function("parts", [d.q, d.dq, d.p], [d.M, d.C, d.g])
+    q, dq = x[:n], x[n:]
+    M, C, g = parts(q, dq, d.p)
+    force = ca.vertcat(tau_a, 0) + ca.DM(np.diag(noise / dt)) @ dW  # τ + Σ ΔW / dt
+    ddq = spd_solve(M, force - C @ dq - g)  # (5) with M, C, g at the parameters p
+    x_next = ca.vertcat(q + dt * dq, dq + dt * ddq)
+    return ca.Function(name, [x, tau_a, dW, d.p], [ca.cse(x_next)], ["x", "tau_a", "dW", "p"],
+                       ["x_next"])
 
 
 def brownian_increments(seed: int, steps: int, n: int, dt: float) -> np.ndarray:

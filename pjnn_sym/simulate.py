@@ -1,10 +1,12 @@
-"""Monte Carlo simulation of the closed loop through the generated CasADi Functions.
+"""Monte Carlo simulation of the closed loop of the generated Functions.
 
 The closed-loop period is ``controller_step`` then ``plant_step``: the very Functions that are
-generated to C (one source of truth). The two are composed symbolically, folded over a chunk
-of periods with ``mapaccum`` and evaluated over all paths at once with ``map``; a progress bar
-(tqdm) advances per chunk. Common random numbers: path ``i`` of every controller uses the same
-increments ``dW`` (seed ``seeds[i]``), so the controllers are compared on the same noise.
+generated to C (one source of truth). The default engine compiles them (CasADi's C with the
+loop of :mod:`pjnn_sym.runner`, ``gcc -O2``) and runs every path in one C call; the ``casadi``
+engine, the cross-check of the tests, composes them symbolically, folds a chunk of periods with
+``mapaccum`` and evaluates all paths at once with ``map``. Both return the same :class:`Paths`
+(to rounding). Common random numbers: path ``i`` of every controller uses the same increments
+``dW`` (seed ``seeds[i]``), so the controllers are compared on the same noise.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from .errors import ValidationError
 from .sde import brownian_increments
 
 CHUNK = 200
+ENGINES = ("compiled", "casadi")
 
 
 @dataclass(frozen=True)
@@ -88,7 +91,7 @@ def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Funct
              x0: np.ndarray, seeds, dt: float, t0: float, t_end: float,
              monitor: ca.Function | None = None, signal_names: tuple = (), label: str = "",
              progress: bool = True, increments: np.ndarray | None = None,
-             snapshot_every: int | None = None) -> Paths:
+             snapshot_every: int | None = None, engine: str = "compiled") -> Paths:
     """Simulate one path per seed (and per row of ``x0``) from ``t0`` to ``t_end``.
 
     Parameters
@@ -101,7 +104,11 @@ def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Funct
         Use these increments instead of drawing them from the seeds.
     snapshot_every : int, optional
         Keep the controller state every this many periods (and at the start).
+    engine : {"compiled", "casadi"}
+        The compiled runner (default), or CasADi's virtual machine.
     """
+    if engine not in ENGINES:
+        raise ValidationError("engine", f"{engine!r}", f"one of {ENGINES}")
     dt = validate.check_positive("dt", dt, "s")
     if not t_end > t0:
         raise ValidationError("t_end", f"{t_end!r} s is not after t0 = {t0!r} s", "t_end > t0")
@@ -130,6 +137,12 @@ def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Funct
     elif np.shape(increments) != (paths, steps, nw):
         raise ValidationError("increments", f"has shape {np.shape(increments)}",
                               f"({paths}, {steps}, {nw}): paths x periods x joints")
+    if snapshot_every is not None and (isinstance(snapshot_every, bool) or not isinstance(
+            snapshot_every, (int, np.integer)) or snapshot_every < 1):
+        raise ValidationError("snapshot_every", f"{snapshot_every!r}", "an integer >= 1 or None")
+    if engine == "compiled":
+        return _compiled(controller_step, xc0, plant_step, x0, seeds, dt, t, increments,
+                         monitor, tuple(signal_names), label, snapshot_every)
     period = closed_loop_period(controller_step, plant_step, monitor)
     m = period.size1_out(3)
     chunk = min(CHUNK, steps)
@@ -140,9 +153,6 @@ def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Funct
     xs[:, 0] = x0
     taus = np.empty((paths, steps, controller_step.size1_out(1)))
     signals = np.empty((paths, steps, m)) if m else None
-    if snapshot_every is not None and (isinstance(snapshot_every, bool) or not isinstance(
-            snapshot_every, (int, np.integer)) or snapshot_every < 1):
-        raise ValidationError("snapshot_every", f"{snapshot_every!r}", "an integer >= 1 or None")
     kept, kept_steps = [xc.T.copy()], [0]
     bar = _progress(steps, label) if progress else None
     k = 0
@@ -174,6 +184,30 @@ def simulate(controller_step: ca.Function, xc0: np.ndarray, plant_step: ca.Funct
         return Paths(t, xs, taus, signals, tuple(signal_names), seeds, label)
     return Paths(t, xs, taus, signals, tuple(signal_names), seeds, label, t[kept_steps],
                  np.stack(kept, axis=1))
+
+
+def _compiled(controller_step, xc0, plant_step, x0, seeds, dt, t, increments, monitor,
+              signal_names, label, snapshot_every) -> Paths:
+    """:func:`simulate` by the compiled runner (one C call for every path)."""
+    from .runner import program, run_block
+
+    x, tau_a, dW = (ca.MX.sym(plant_step.name_in(i), plant_step.sparsity_in(i))
+                    for i in range(3))
+    unused = ca.MX.sym("p")  # the runner's plant takes parameters; this one has its own
+    plant = ca.Function("plant", [x, tau_a, dW, unused], [plant_step(x, tau_a, dW)],
+                        ["x", "tau_a", "dW", "p"], ["x_next"])
+    prog = program(controller_step, plant, monitor, label)
+    steps = t.size - 1
+    block = run_block(prog, x0, xc0, np.zeros(1), seed=0, first_path=0, steps=steps, t0=t[0],
+                      dt=dt, q_bd=np.zeros(steps + 1), window=(0, steps), fall_angle=np.inf,
+                      increments=increments, stop_on_fall=False, record=True,
+                      snapshot_every=snapshot_every)
+    signals = block.signals if monitor is not None and block.signals is not None else None
+    if snapshot_every is None:
+        return Paths(t, block.x, block.tau, signals, signal_names, seeds, label)
+    kept = np.arange(0, steps + 1, snapshot_every)
+    return Paths(t, block.x, block.tau, signals, signal_names, seeds, label, t[kept],
+                 block.snapshots)
 
 
 def _progress(total: int, label: str):

@@ -195,7 +195,8 @@ def test_manifest_describes_every_function(folders, name):
     if "lqr" in manifest:
         expected.add(f"{name}_reference_gains")
     if "controller" in manifest:
-        expected |= {f"{name}_{fn}" for fn in ("controller_init", "controller_step", "plant_step")}
+        expected |= {f"{name}_{fn}" for fn in ("controller_init", "controller_step", "plant_step",
+                                               "plant_step_p")}
     if "sensing" in manifest:
         expected.add(f"{name}_estimator_step")
     assert set(manifest["functions"]) == expected

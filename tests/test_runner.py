@@ -1,0 +1,291 @@
+"""The compiled batch runner: the parametric plant equals the mis-modelled plant of the study,
+the counter-based generator is Philox4x64-10 as numpy computes it, and the compiled closed loop
+equals the CasADi one (the simulation's cross-check) path for path."""
+
+from __future__ import annotations
+
+import ctypes
+import subprocess
+
+import casadi as ca
+import numpy as np
+import pytest
+from scipy import stats
+
+from conftest import relative_error
+from pjnn_sym import codegen, runner
+from pjnn_sym.dynamics import derive, parameter_names, parametric_dynamics, plant_parameters
+from pjnn_sym.plan import rig_start
+from pjnn_sym.sde import brownian_increments, parametric_plant_step, plant_step
+from pjnn_sym.simulate import simulate
+from pjnn_sym.study import parse_mismatch, perturbed_robot
+
+NAME = "cart_pendulum"
+
+
+def _spec(robot) -> str:
+    """A mismatch of every link's mass and length (the study's language)."""
+    return ",".join(f"{j}.mass=+{10 + 7 * i}%,{j}.length=-{3 + 2 * i}%"
+                    for i, j in enumerate(robot.joint_names))
+
+
+@pytest.mark.parametrize("name", ["cart_pendulum", "pendubot", "three_link_arm", "rail_arm",
+                                  "gantry_pendulum"])
+def test_parametric_plant_equals_the_mis_modelled_plant(designs, name):
+    """plant_step_p at p = plant_parameters(perturbed robot) is plant_step of that robot's own
+    derivation to 1e-12 relative, at 40 seeded states, efforts and increments."""
+    robot = designs[name].robot
+    noise = np.linspace(0.05, 0.2, robot.n)
+    parametric = parametric_plant_step(parametric_dynamics(robot), 1e-3, noise)
+    perturbed = perturbed_robot(robot, parse_mismatch(_spec(robot), robot))
+    reference = plant_step(derive(perturbed), 1e-3, noise)
+    p = plant_parameters(perturbed)
+    assert not np.allclose(p, plant_parameters(robot))  # a real mismatch
+    rng = np.random.default_rng(11)
+    worst = 0.0
+    for _ in range(40):
+        x = rng.normal(0.0, 1.0, 2 * robot.n)
+        tau = rng.normal(0.0, 5.0, robot.n - 1)
+        dW = rng.normal(0.0, 0.03, robot.n)
+        worst = max(worst, relative_error(parametric(x, tau, dW, p), reference(x, tau, dW)))
+    assert worst < 1e-12, worst
+    assert len(parameter_names(robot)) == p.size == 13 * robot.n
+
+
+def test_parameter_vector_reads_back_the_robot(designs):
+    """The layout of parameter_names: the cart-pendulum's pole mass, centre of mass and inertia
+    where the names say."""
+    robot = designs[NAME].robot
+    p = dict(zip(parameter_names(robot), plant_parameters(robot)))
+    pole = robot.links[1]
+    assert p["pole.mass"] == pole.mass
+    assert [p[f"pole.com[{k}]"] for k in range(3)] == list(pole.com)
+    assert p["pole.inertia[yy]"] == pole.inertia[1][1]
+    assert p["pole.inertia[xz]"] == pole.inertia[0][2]
+
+
+def test_manifest_documents_the_parameters_and_the_generated_plant_matches(builds, tmp_path):
+    """The generated folder's plant_step_p, compiled, equals plant_step at the manifest's nominal
+    parameters (to rounding) and the Python parametric plant at a perturbed one."""
+    import json
+
+    b = builds[NAME]
+    folder = codegen.generate(b)
+    path = codegen.write(folder, tmp_path / NAME)
+    manifest = json.loads((path / "manifest.json").read_text())
+    doc = manifest["plant_parameters"]
+    assert doc["names"] == list(parameter_names(b.design.robot))
+    assert np.array_equal(doc["nominal"], plant_parameters(b.design.robot))
+    subprocess.run(["make", "-s", "-C", str(path)], check=True, capture_output=True, text=True)
+    library = str(path / f"lib{NAME}.so")
+    compiled = ca.external(f"{NAME}_plant_step_p", library)
+    nominal = ca.external(f"{NAME}_plant_step", library)
+    perturbed = plant_parameters(perturbed_robot(b.design.robot,
+                                                 parse_mismatch(_spec(b.design.robot),
+                                                                b.design.robot)))
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        x, tau, dW = rng.normal(size=4), rng.normal(size=1) * 5, rng.normal(size=2) * 0.03
+        assert relative_error(compiled(x, tau, dW, doc["nominal"]), nominal(x, tau, dW)) < 1e-14
+        assert relative_error(compiled(x, tau, dW, perturbed),
+                              b.plant_step_p(x, tau, dW, perturbed)) < 1e-14
+
+
+# --------------------------------------------------------------------------- the generator
+
+
+def test_numpy_philox_is_numpys_philox():
+    """runner.philox equals numpy.random.Philox (a well-kept implementation of the same
+    generator) bit for bit: numpy's random_raw increments the counter, then encrypts it."""
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        counter = rng.integers(0, 2 ** 63, 4, dtype=np.uint64) * np.uint64(2) \
+            + rng.integers(0, 2, 4, dtype=np.uint64)
+        key = rng.integers(0, 2 ** 63, 2, dtype=np.uint64) * np.uint64(2)
+        expected = np.random.Philox(counter=counter, key=key).random_raw(4)
+        bumped = counter.copy()
+        bumped[0] += np.uint64(1)
+        if bumped[0] == 0:
+            continue  # numpy carries into counter[1]; not a case the runner uses
+        assert np.array_equal(runner.philox(bumped, key), expected)
+
+
+@pytest.fixture(scope="module")
+def cart_program(builds):
+    b = builds[NAME]
+    return runner.artefact_program(codegen.generate(b), b)
+
+
+@pytest.mark.parametrize("portable", [False, True])
+def test_compiled_philox_equals_numpy(cart_program, tmp_path, portable):
+    """The runner's C Philox (with the 128-bit multiply, and the portable 32-bit one) gives the
+    numpy bits, and its normals equal runner.normals to rounding."""
+    folder = tmp_path / "c"
+    folder.mkdir()
+    for name, text in cart_program.sources:
+        (folder / name).write_text(text)
+    library = folder / "runner.so"
+    flags = ["-DPJNN_PORTABLE_MULHI"] if portable else []
+    subprocess.run(["gcc", *runner.CFLAGS, *flags, f"-I{folder}", "-o", str(library),
+                    str(folder / "runner.c"), str(folder / f"{NAME}.c"), "-lm"], check=True)
+    lib = ctypes.CDLL(str(library))
+    u64 = ctypes.POINTER(ctypes.c_uint64)
+    rng = np.random.default_rng(9)
+    for _ in range(100):
+        counter = rng.integers(0, 2 ** 63, 4, dtype=np.uint64)
+        key = rng.integers(0, 2 ** 63, 2, dtype=np.uint64)
+        out = np.zeros(4, dtype=np.uint64)
+        lib.pjnn_philox(counter.ctypes.data_as(u64), key.ctypes.data_as(u64),
+                        out.ctypes.data_as(u64))
+        assert np.array_equal(out, runner.philox(counter, key))
+    lib.pjnn_normals.argtypes = [ctypes.c_uint64, ctypes.c_uint64, ctypes.c_uint64,
+                                 ctypes.c_int, ctypes.POINTER(ctypes.c_double)]
+    expected = runner.normals(77, [0, 3, 1000], 50, 6)  # 6 normals: two Philox blocks
+    for a, path in enumerate((0, 3, 1000)):
+        for k in range(50):
+            z = np.zeros(6)
+            lib.pjnn_normals(77, path, k, 6, z.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+            assert np.max(np.abs(z - expected[a, k])) < 1e-14
+
+
+def test_normals_are_standard_and_independent():
+    """2·10^5 normals: mean, variance, a Kolmogorov–Smirnov test, and no correlation between
+    neighbouring paths, steps or joints, nor between seeds."""
+    z = runner.normals(2024, np.arange(400), 250, 2)  # (paths, steps, joints)
+    flat = z.ravel()
+    assert abs(flat.mean()) < 5 * 1 / np.sqrt(flat.size)
+    assert abs(flat.var() - 1.0) < 5 * np.sqrt(2 / flat.size)
+    assert stats.kstest(flat, "norm").pvalue > 1e-3
+    limit = 5 / np.sqrt(z[:, :, 0].size)
+    for a, b in ((z[1:, :, 0], z[:-1, :, 0]), (z[:, 1:, 0], z[:, :-1, 0]),
+                 (z[:, :, 0], z[:, :, 1]),
+                 (z[:, :, 0], runner.normals(2025, np.arange(400), 250, 2)[:, :, 0])):
+        assert abs(np.corrcoef(a.ravel(), b.ravel())[0, 1]) < limit
+
+
+def test_runner_compiles_warning_free(cart_program, tmp_path):
+    """The rendered runner is C99 under -Wall -Wextra -Werror -pedantic, both multiplies."""
+    for name, text in cart_program.sources:
+        (tmp_path / name).write_text(text)
+    for flags in ([], ["-DPJNN_PORTABLE_MULHI"]):
+        result = subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Werror",
+                                 "-pedantic", *flags, f"-I{tmp_path}", "-c",
+                                 str(tmp_path / "runner.c"), "-o", str(tmp_path / "runner.o")],
+                                capture_output=True, text=True)
+        assert result.returncode == 0, result.stderr
+    text = dict(cart_program.sources)["runner.c"]
+    assert "malloc" not in text and "static double" not in text
+
+
+# --------------------------------------------------------------------------- the closed loop
+
+
+def _setup(b, steps):
+    dt = b.design.controller.dt
+    rig = rig_start(b.plan, b.design.reference.dq0)
+    t = dt * np.arange(steps + 1)
+    target = b.design.reference.target.function()
+    q_bd = np.array([float(target(tk)[0]) for tk in t])
+    return rig, dt, t, q_bd
+
+
+def test_compiled_loop_equals_casadi_on_a_mis_modelled_plant(builds, cart_program):
+    """The runner around the generated C, on a mis-modelled noisy plant (p), and the CasADi
+    loop on that plant's own derivation, on the same increments: trajectories to 1e-9, and the
+    runner's metrics are the trajectories' (fall, RMS over the window, peaks, travel)."""
+    b = builds[NAME]
+    c = b.controller
+    steps, paths = 3000, 6
+    rig, dt, t, q_bd = _setup(b, steps)
+    x0 = np.tile(rig, (paths, 1))
+    x0[:, 1] = np.linspace(0.0, 0.08, paths)
+    robot = perturbed_robot(b.design.robot, parse_mismatch(_spec(b.design.robot),
+                                                           b.design.robot))
+    noise = np.asarray(b.design.controller.noise)
+    scale = 8.0
+    z = runner.normals(4, np.arange(paths), steps, 2)
+    increments = np.sqrt(dt) * z * scale
+    truth = plant_step(derive(robot), dt, noise)
+    xc0 = c.start_state(rig)
+    reference = simulate(c.step, xc0, truth, x0, range(paths), dt, 0.0, steps * dt,
+                         increments=increments, progress=False, engine="casadi")
+    window = (500, 2500)
+    block = runner.run_block(cart_program, x0, xc0, plant_parameters(robot), seed=4,
+                             first_path=0, steps=steps, t0=0.0, dt=dt, q_bd=q_bd,
+                             window=window, fall_angle=0.5, scale=np.full(2, scale),
+                             record=True, stop_on_fall=False)
+    assert relative_error(block.x, reference.x) < 1e-9
+    assert relative_error(block.tau, reference.tau) < 1e-9
+    q_b = reference.x[:, :, 1]
+    rms = np.sqrt(np.mean((q_b - q_bd)[:, window[0]:window[1] + 1] ** 2, axis=1))
+    assert np.all(block.column("fell") == 0)
+    assert relative_error(block.column("rms"), rms) < 1e-9
+    assert relative_error(block.column("peak_effort"), np.max(np.abs(reference.tau), axis=(1, 2))) \
+        < 1e-9
+    assert relative_error(block.column("peak_qb"), np.max(np.abs(q_b), axis=1)) < 1e-9
+    lo, hi = block.travel()
+    assert relative_error(lo, reference.x[:, :, :2].min(axis=1)) < 1e-9
+    assert relative_error(hi, reference.x[:, :, :2].max(axis=1)) < 1e-9
+
+
+def test_a_path_is_the_same_in_any_block_and_falls_where_its_trajectory_does(builds,
+                                                                             cart_program):
+    """Counter-based increments: paths 0…9 run as one block, as blocks of 3 and one at a time
+    give the same bits; at 80× the design's noise some paths fall, each at the first sample with
+    |q_b| ≥ 0.5 of its recorded trajectory, and stop there."""
+    b = builds[NAME]
+    steps = 2000
+    rig, dt, t, q_bd = _setup(b, steps)
+    p = plant_parameters(b.design.robot)
+    xc0 = b.controller.start_state(rig)
+    args = dict(steps=steps, t0=0.0, dt=dt, q_bd=q_bd, window=(200, 1800), fall_angle=0.5,
+                scale=np.full(2, 80.0))
+    whole = runner.run_block(cart_program, np.tile(rig, (10, 1)), xc0, p, seed=1, first_path=0,
+                             **args).metrics
+    parts = np.vstack([runner.run_block(cart_program, np.tile(rig, (len(r), 1)), xc0, p, seed=1,
+                                        first_path=r[0], **args).metrics
+                       for r in (range(0, 3), range(3, 6), range(6, 9), range(9, 10))])
+    np.testing.assert_array_equal(whole, parts)
+    fell = whole[:, 0] > 0
+    assert 0 < fell.sum() < 10, fell  # some fall, some stand: the test sees both
+    recorded = runner.run_block(cart_program, np.tile(rig, (10, 1)), xc0, p, seed=1,
+                                first_path=0, record=True, stop_on_fall=False, **args)
+    for i in np.nonzero(fell)[0]:
+        k = np.argmax(np.abs(recorded.x[i, :, 1]) >= 0.5)
+        assert whole[i, 1] == t[k] and whole[i, 5] == k and np.isnan(whole[i, 2])
+    other = runner.run_block(cart_program, np.tile(rig, (10, 1)), xc0, p, seed=2, first_path=0,
+                             **args).metrics
+    assert not np.array_equal(other[:, 2:5], whole[:, 2:5])  # another seed, other paths
+
+
+def test_simulate_engines_agree_with_sensing_monitor_and_snapshots(builds):
+    """simulate's compiled engine (the default) and its CasADi engine give the same Paths for the
+    controller behind the design's encoders and filter, with its monitor and snapshots."""
+    from pjnn_sym.sensing import sensed
+
+    b = builds[NAME]
+    c = b.controller
+    rig, dt, _, _ = _setup(b, 1)
+    step, xc0, monitor = sensed(b.estimator.sensing, c.step, c.start_state(rig), dt, c.monitor)
+    x0 = np.tile(rig, (4, 1))
+    x0[:, 1] = 0.05
+    runs = [simulate(step, xc0, b.plant_step, x0, range(4), dt, 0.0, 1.5, monitor=monitor,
+                     signal_names=c.signal_names, progress=False, snapshot_every=500,
+                     engine=engine) for engine in ("compiled", "casadi")]
+    for field in ("x", "tau", "signals", "snapshots", "snapshot_t"):
+        assert relative_error(getattr(runs[0], field), getattr(runs[1], field)) < 1e-12, field
+    assert runs[0].snapshots.shape == (4, 4, step.size1_in(0))
+    assert np.array_equal(runs[0].x[0, 1:11], runs[1].x[0, 1:11])
+
+
+def test_brownian_increments_path_is_unchanged(builds):
+    """simulate's seeds still mean numpy PCG64 increments (the study's noise paths)."""
+    b = builds[NAME]
+    rig, dt, _, _ = _setup(b, 1)
+    c = b.controller
+    paths = simulate(c.step, c.start_state(rig), b.plant_step, rig, [3], dt, 0.0, 0.01,
+                     progress=False)
+    manual = simulate(c.step, c.start_state(rig), b.plant_step, rig, [3], dt, 0.0, 0.01,
+                      progress=False, increments=brownian_increments(3, 10, 2, dt)[None],
+                      engine="casadi")
+    assert relative_error(paths.x, manual.x) < 1e-14
