@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: demo test generate study-paper bench bench-quick bench-profile bench-robustness \
-	bench-sensing bench-pareto clean
+	bench-sensing bench-pareto bench-campaign clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -53,6 +53,11 @@ bench-robustness: $(BENCH_STAMP)
 
 bench-sensing: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/sensing.py
+
+# campaign throughput: the runner against the compiled loop, its floor, the CasADi path and a numpy
+# batch peer, and a 10^6-path campaign's memory (benchmarks/CAMPAIGN.md; about 10 minutes)
+bench-campaign: $(BENCH_STAMP)
+	$(BIN)/python benchmarks/campaign.py --million
 
 bench-pareto: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/pareto.py

@@ -28,11 +28,11 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
-from scipy import stats
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from pjnn_sym.campaign import clopper_pearson_upper  # noqa: E402,F401 (also sensing.py's)
 from pjnn_sym.cli import load_design  # noqa: E402
 from pjnn_sym.pipeline import build  # noqa: E402
 from pjnn_sym.study import Scenario, parse_mismatch, run_study  # noqa: E402
@@ -46,11 +46,6 @@ PLANTS = {"U1": "cart.mass=-15%,pole.mass=+25%,pole.length=+10%",
 NOISE = {"design": (0.01, 0.001), "1x": (0.1, 0.0075), "2x": (0.2, 0.015)}
 PEERS = ("honn", "nominal", "model", "lqr")
 VARIANT = ("honn_state", {"regressors": "state"}, "HONN with the paper's regressors (32)")
-
-
-def clopper_pearson_upper(falls: int, paths: int, level: float = 0.95) -> float:
-    """One-sided upper confidence bound of a fall probability (exact binomial)."""
-    return 1.0 if falls >= paths else float(stats.beta.ppf(level, falls + 1, paths - falls))
 
 
 def run(design_path: Path, seeds: int) -> list[dict]:

@@ -391,20 +391,26 @@ int main(int argc, char** argv) {
 """
 
 
-def closed_loop(s: Settings, work: Path) -> tuple[list[str], dict]:
-    from pjnn_sym.simulate import simulate
-
-    b = build(load_design(HERE.parent / "designs" / "cart_pendulum.py"))
-    folder = work / "closed_loop"
+def closed_loop_program(b, folder: Path, generated: Path | None = None) -> Path:
+    """The compiled closed loop of the cart-pendulum's generated C (controller_step, plant_step
+    and Box–Muller dW on one core): ``exe STEPS`` prints seconds and a checksum. ``generated``:
+    the ``cart_pendulum.c`` to use (default the shipped folder's)."""
     folder.mkdir(parents=True, exist_ok=True)
     work_size = max(f.sz_w() for f in (b.controller.init, b.controller.step, b.plant_step))
     source = CLOSED_LOOP.replace("NXC", str(b.controller.nxc)).replace("WORK", str(work_size)) \
         .replace("DT", repr(b.design.controller.dt)) \
         .replace("CART_START_VELOCITY", repr(float(b.plan.dq0[0])))
     (folder / "loop.c").write_text(source)
-    generated = HERE.parent / "generated" / "cart_pendulum" / "cart_pendulum.c"
-    exe = compile_program(folder, "loop", [folder / "loop.c", generated],
-                          [f"-I{generated.parent}"])
+    generated = generated or HERE.parent / "generated" / "cart_pendulum" / "cart_pendulum.c"
+    return compile_program(folder, "loop", [folder / "loop.c", generated],
+                           [f"-I{generated.parent}"])
+
+
+def closed_loop(s: Settings, work: Path) -> tuple[list[str], dict]:
+    from pjnn_sym.simulate import simulate
+
+    b = build(load_design(HERE.parent / "designs" / "cart_pendulum.py"))
+    exe = closed_loop_program(b, work / "closed_loop")
     compiled, python, numpy_rate = [], [], []
     steps = 2000
     for k in range(s.repeats):  # interleaved; the two slow loops on every other round
@@ -416,7 +422,7 @@ def closed_loop(s: Settings, work: Path) -> tuple[list[str], dict]:
             simulate(b.controller.step, b.controller.xc0, b.plant_step,
                      np.concatenate([b.plan.q0, b.plan.dq0]),  # on the plan, as xc0
                      list(range(s.python_seeds)), b.design.controller.dt, 0.0,
-                     steps * b.design.controller.dt, progress=False)
+                     steps * b.design.controller.dt, progress=False, engine="casadi")
             python.append(s.python_seeds * steps / (time.perf_counter() - start))
             numpy_rate.append(s.numpy_steps / cart_numpy_loop(b, s.numpy_steps,
                                                               len(numpy_rate)))

@@ -26,6 +26,7 @@ import json
 import math
 import os
 import re
+import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -311,6 +312,8 @@ class CampaignResult:
     out: Path
     table: object  # pyarrow.Table, sorted by (point, path)
     ran: int  # paths run by this call (the rest were resumed from chunks)
+    seconds: float = 0.0  # running the chunks (a cluster's start-up excluded)
+    steps: int = 0  # periods per path
 
 
 def run_campaign(b, spec: CampaignSpec, out, engine: str = "local", scheduler: str | None = None,
@@ -361,13 +364,16 @@ def run_campaign(b, spec: CampaignSpec, out, engine: str = "local", scheduler: s
         if bar is not None:
             bar.update(table.num_rows)
 
+    seconds = 0.0
     try:
         if todo:
             if engine == "serial":
+                start = time.perf_counter()
                 for point, first, count in todo:
                     keep(run_chunk(prog, s, point, first, count))
+                seconds = time.perf_counter() - start
             else:
-                _run_dask(prog, s, todo, keep, engine, scheduler, workers)
+                seconds = _run_dask(prog, s, todo, keep, engine, scheduler, workers)
     finally:
         if bar is not None:
             bar.close()
@@ -377,27 +383,31 @@ def run_campaign(b, spec: CampaignSpec, out, engine: str = "local", scheduler: s
     for path in chunks.iterdir():
         path.unlink()
     chunks.rmdir()
-    return CampaignResult(out, table, sum(c for _, _, c in todo))
+    return CampaignResult(out, table, sum(c for _, _, c in todo), seconds, s.steps)
 
 
 def _run_dask(prog, s: Setup, todo: list, keep, engine: str, scheduler: str | None,
-              workers: int | None) -> None:
+              workers: int | None) -> float:
+    """Run the chunks ``todo`` on a cluster; the seconds from the first task to the last result
+    (the cluster's start-up and the program's broadcast excluded)."""
     from distributed import Client, LocalCluster, as_completed
 
     cluster = None
     if engine == "local":
         cluster = LocalCluster(n_workers=workers or os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None)
+                               processes=True, dashboard_address=":0")
         client = Client(cluster)
     else:
         client = Client(scheduler, timeout="30s")
     try:
         shared = client.scatter([prog, s], broadcast=True)
+        start = time.perf_counter()
         futures = [client.submit(run_chunk, shared[0], shared[1], point, first, count,
                                  pure=False) for point, first, count in todo]
         for future in as_completed(futures):
             keep(future.result())
             future.release()
+        return time.perf_counter() - start
     finally:
         client.close()
         if cluster is not None:
