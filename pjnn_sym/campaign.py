@@ -468,8 +468,9 @@ def write_report(out: Path, b, spec: CampaignSpec, table, prog) -> None:
     units = "rad" if b.design.robot.links[-1].is_revolute else "m"
     effort = "N m" if b.design.robot.links[0].is_revolute else "N"
     lines = [f"# Campaign: {b.design.name}", "",
-             f"- controller: the design's generated C ({prog.label}), compiled "
-             f"(`gcc {' '.join(prog_flags())}`), runner {prog.key}",
+             f"- controller: `{b.design.name}_controller_step` of the design's generated C "
+             f"on `{b.design.name}_plant_step_p`, compiled (`gcc {' '.join(prog_flags())}`), "
+             f"runner {prog.key}",
              f"- grid: {len(spec.mismatch)} plant(s) × {len(spec.noise_scale)} noise multiple(s) "
              f"of the design's gains {list(b.design.controller.noise)}, {spec.paths} paths each "
              f"({spec.paths * len(rows)} in all), seed {spec.seed}",
@@ -481,7 +482,7 @@ def write_report(out: Path, b, spec: CampaignSpec, table, prog) -> None:
              "- fall probability: falls / paths, with its one-sided Clopper–Pearson 95 % upper "
              "bound", "",
              f"| point | plant | noise × | paths | fell | P(fall) ≤ (95 %) | RMS p50 ({units}) | "
-             f"p95 | p99 | peak effort p99 ({effort}) | max | travel | off limits |",
+             f"p95 | p99 | peak effort p99 ({effort}) | max | travel (all paths) | off limits |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         travel = ", ".join(f"{k.replace('travel_', '')} {v:+.3g}" for k, v in r["travel"].items())

@@ -61,6 +61,7 @@ extern "C" {
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
 #define casadi_f13 CASADI_PREFIX(f13)
+#define casadi_f14 CASADI_PREFIX(f14)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -86,6 +87,7 @@ extern "C" {
 #define casadi_s6 CASADI_PREFIX(s6)
 #define casadi_s7 CASADI_PREFIX(s7)
 #define casadi_s8 CASADI_PREFIX(s8)
+#define casadi_s9 CASADI_PREFIX(s9)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -299,7 +301,8 @@ static const casadi_int casadi_s4[1] = {1};
 static const casadi_int casadi_s5[2] = {0, 4401};
 static const casadi_int casadi_s6[3] = {152, 1, 1};
 static const casadi_int casadi_s7[3] = {4, 1, 1};
-static const casadi_int casadi_s8[3] = {5, 1, 1};
+static const casadi_int casadi_s8[3] = {26, 1, 1};
+static const casadi_int casadi_s9[3] = {5, 1, 1};
 
 static const casadi_real casadi_c0[26406] = 
   {3.1622776600000002e+01, 7.9527072880000009e+00, 8.2752290199999994e+00, 0., -1.0142663060000001e+00, -4.0212386000000000e-01, 3.1622776600000002e+01, 7.9527072880000009e+00,
@@ -7783,8 +7786,173 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step_work_bytes(casadi_int *sz_arg,
   return 0;
 }
 
-/* cart_pendulum_estimator_step:(e[5],q[2])->(e_next[5],x_hat[4]) */
+/* cart_pendulum_plant_step_p:(x[4],tau_a,dW[2],p[26])->(x_next[4]) */
 static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=(casadi_real)1.0000000000000000e-03;
+  a02=arg[0]? arg[0][2] : 0;
+  a03=(a01*a02);
+  a00=(a00+a03);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[0]? arg[0][1] : 0;
+  a03=arg[0]? arg[0][3] : 0;
+  a04=(a01*a03);
+  a04=(a00+a04);
+  if (res[0]!=0) res[0][1]=a04;
+  a04=arg[1]? arg[1][0] : 0;
+  a05=(casadi_real)10.;
+  a06=arg[2]? arg[2][0] : 0;
+  a05=(a05*a06);
+  a04=(a04+a05);
+  a05=arg[3]? arg[3][13] : 0;
+  a06=arg[3]? arg[3][16] : 0;
+  a07=(a05*a06);
+  a08=CASADI_REAL_FN(sin)(a00);
+  a09=(a07*a08);
+  a10=arg[3]? arg[3][14] : 0;
+  a11=(a05*a10);
+  a00=CASADI_REAL_FN(cos)(a00);
+  a12=(a11*a00);
+  a09=(a09+a12);
+  a09=(a09*a03);
+  a09=(a09*a03);
+  a04=(a04+a09);
+  a09=(casadi_real)5.0000000000000000e-01;
+  a12=(a09*a05);
+  a13=arg[3]? arg[3][0] : 0;
+  a09=(a09*a13);
+  a09=(a12+a09);
+  a09=((casadi_real)2.*a09);
+  a13=(a04/a09);
+  a07=(a00*a07);
+  a11=(a08*a11);
+  a07=(a07-a11);
+  a09=(a07/a09);
+  a11=arg[2]? arg[2][1] : 0;
+  a14=-(casadi_real)9.8100000000000005e+00;
+  a15=(a10*a05);
+  a15=(a14*a15);
+  a00=(a00*a15);
+  a05=(a06*a05);
+  a14=(a14*a05);
+  a08=(a08*a14);
+  a00=(a00+a08);
+  a11=(a11-a00);
+  a04=(a09*a04);
+  a11=(a11-a04);
+  a04=arg[3]? arg[3][18] : 0;
+  a00=((casadi_real)2.*a10);
+  a00=(a12*a00);
+  a10=(a10*a00);
+  a04=(a04+a10);
+  a10=((casadi_real)2.*a06);
+  a12=(a12*a10);
+  a06=(a06*a12);
+  a04=(a04+a06);
+  a07=(a07*a09);
+  a04=(a04-a07);
+  a11=(a11/a04);
+  a09=(a09*a11);
+  a13=(a13-a09);
+  a13=(a01*a13);
+  a02=(a02+a13);
+  if (res[0]!=0) res[0][2]=a02;
+  a01=(a01*a11);
+  a03=(a03+a01);
+  if (res[0]!=0) res[0][3]=a03;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step_p(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f13(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step_p_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void cart_pendulum_plant_step_p_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void cart_pendulum_plant_step_p_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void cart_pendulum_plant_step_p_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int cart_pendulum_plant_step_p_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int cart_pendulum_plant_step_p_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real cart_pendulum_plant_step_p_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* cart_pendulum_plant_step_p_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x";
+    case 1: return "tau_a";
+    case 2: return "dW";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* cart_pendulum_plant_step_p_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x_next";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* cart_pendulum_plant_step_p_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s7;
+    case 1: return casadi_s2;
+    case 2: return casadi_s0;
+    case 3: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* cart_pendulum_plant_step_p_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s7;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step_p_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step_p_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* cart_pendulum_estimator_step:(e[5],q[2])->(e_next[5],x_hat[4]) */
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i;
   casadi_real *rr, *w0=w+0, *w1=w+2, *w2=w+7, w3, w4, w5, *w6=w+9;
@@ -7835,7 +8003,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_estimator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f14(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_estimator_step_checkout(void) {
@@ -7884,7 +8052,7 @@ CASADI_SYMBOL_EXPORT const char* cart_pendulum_estimator_step_name_out(casadi_in
 CASADI_SYMBOL_EXPORT const casadi_int* cart_pendulum_estimator_step_sparsity_in(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s8;
+    case 0: return casadi_s9;
     case 1: return casadi_s0;
     default: return 0;
   }
@@ -7893,7 +8061,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* cart_pendulum_estimator_step_sparsity_in(
 CASADI_SYMBOL_EXPORT const casadi_int* cart_pendulum_estimator_step_sparsity_out(casadi_int i) {
   (void)i;
   switch (i) {
-    case 0: return casadi_s8;
+    case 0: return casadi_s9;
     case 1: return casadi_s7;
     default: return 0;
   }

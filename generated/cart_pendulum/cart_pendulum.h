@@ -180,6 +180,24 @@ int cart_pendulum_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define cart_pendulum_plant_step_SZ_RES 1
 #define cart_pendulum_plant_step_SZ_IW 0
 #define cart_pendulum_plant_step_SZ_W 0
+int cart_pendulum_plant_step_p(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int cart_pendulum_plant_step_p_checkout(void);
+void cart_pendulum_plant_step_p_release(int mem);
+void cart_pendulum_plant_step_p_incref(void);
+void cart_pendulum_plant_step_p_decref(void);
+casadi_int cart_pendulum_plant_step_p_n_in(void);
+casadi_int cart_pendulum_plant_step_p_n_out(void);
+casadi_real cart_pendulum_plant_step_p_default_in(casadi_int i);
+const char* cart_pendulum_plant_step_p_name_in(casadi_int i);
+const char* cart_pendulum_plant_step_p_name_out(casadi_int i);
+const casadi_int* cart_pendulum_plant_step_p_sparsity_in(casadi_int i);
+const casadi_int* cart_pendulum_plant_step_p_sparsity_out(casadi_int i);
+int cart_pendulum_plant_step_p_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int cart_pendulum_plant_step_p_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define cart_pendulum_plant_step_p_SZ_ARG 4
+#define cart_pendulum_plant_step_p_SZ_RES 1
+#define cart_pendulum_plant_step_p_SZ_IW 0
+#define cart_pendulum_plant_step_p_SZ_W 0
 int cart_pendulum_estimator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int cart_pendulum_estimator_step_checkout(void);
 void cart_pendulum_estimator_step_release(int mem);

@@ -60,6 +60,7 @@ extern "C" {
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
+#define casadi_f13 CASADI_PREFIX(f13)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -84,6 +85,7 @@ extern "C" {
 #define casadi_s10 CASADI_PREFIX(s10)
 #define casadi_s11 CASADI_PREFIX(s11)
 #define casadi_s12 CASADI_PREFIX(s12)
+#define casadi_s13 CASADI_PREFIX(s13)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -387,6 +389,7 @@ static const casadi_int casadi_s9[2] = {0, 4401};
 static const casadi_int casadi_s10[3] = {1, 1, 1};
 static const casadi_int casadi_s11[3] = {392, 1, 1};
 static const casadi_int casadi_s12[3] = {6, 1, 1};
+static const casadi_int casadi_s13[3] = {39, 1, 1};
 
 static const casadi_real casadi_c0[70416] = 
   {3.1622776600000002e+01, 0., 0., 3.1622776600000002e+01, 7.9527072880000009e+00, 0., 0., 7.9527072880000009e+00,
@@ -16121,6 +16124,271 @@ CASADI_SYMBOL_EXPORT int gantry_pendulum_plant_step_work(casadi_int *sz_arg, cas
 CASADI_SYMBOL_EXPORT int gantry_pendulum_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* gantry_pendulum_plant_step_p:(x[6],tau_a[2],dW[3],p[39])->(x_next[6]) */
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=(casadi_real)1.0000000000000000e-03;
+  a02=arg[0]? arg[0][3] : 0;
+  a03=(a01*a02);
+  a00=(a00+a03);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[0]? arg[0][1] : 0;
+  a03=arg[0]? arg[0][4] : 0;
+  a04=(a01*a03);
+  a00=(a00+a04);
+  if (res[0]!=0) res[0][1]=a00;
+  a00=arg[0]? arg[0][2] : 0;
+  a04=arg[0]? arg[0][5] : 0;
+  a05=(a01*a04);
+  a05=(a00+a05);
+  if (res[0]!=0) res[0][2]=a05;
+  a05=arg[1]? arg[1][0] : 0;
+  a06=(casadi_real)10.;
+  a07=arg[2]? arg[2][0] : 0;
+  a07=(a06*a07);
+  a05=(a05+a07);
+  a07=arg[3]? arg[3][26] : 0;
+  a08=(casadi_real)7.0710678118654757e-01;
+  a09=arg[3]? arg[3][28] : 0;
+  a10=(a08*a09);
+  a11=-(casadi_real)7.0710678118654757e-01;
+  a12=arg[3]? arg[3][27] : 0;
+  a13=(a11*a12);
+  a10=(a10-a13);
+  a13=(a07*a10);
+  a14=CASADI_REAL_FN(cos)(a00);
+  a15=(a11*a14);
+  a15=(a13*a15);
+  a16=arg[3]? arg[3][29] : 0;
+  a17=(a08*a16);
+  a17=(a07*a17);
+  a18=-(casadi_real)5.0000000000000011e-01;
+  a00=CASADI_REAL_FN(sin)(a00);
+  a19=(a18*a00);
+  a20=(a17*a19);
+  a15=(a15-a20);
+  a20=(a11*a16);
+  a20=(a07*a20);
+  a21=(casadi_real)4.9999999999999989e-01;
+  a22=(a21*a00);
+  a23=(a20*a22);
+  a15=(a15-a23);
+  a15=(a15*a04);
+  a15=(a15*a04);
+  a05=(a05-a15);
+  a15=(casadi_real)5.0000000000000000e-01;
+  a23=(a15*a07);
+  a24=arg[3]? arg[3][13] : 0;
+  a24=(a15*a24);
+  a24=(a23+a24);
+  a25=arg[3]? arg[3][0] : 0;
+  a25=(a15*a25);
+  a25=(a24+a25);
+  a25=((casadi_real)2.*a25);
+  a26=(a05/a25);
+  a27=(a11*a00);
+  a27=(a27*a13);
+  a28=(a18*a14);
+  a18=(a18-a28);
+  a28=(a18*a17);
+  a27=(a27-a28);
+  a21=(a21*a14);
+  a28=(casadi_real)5.0000000000000011e-01;
+  a21=(a21+a28);
+  a28=(a21*a20);
+  a27=(a27+a28);
+  a25=(a27/a25);
+  a28=arg[2]? arg[2][2] : 0;
+  a29=-(casadi_real)9.8100000000000005e+00;
+  a30=(a16*a07);
+  a29=(a29*a30);
+  a29=(a00*a29);
+  a30=(casadi_real)6.9367175234400325e+00;
+  a31=(a12*a07);
+  a30=(a30*a31);
+  a31=-(casadi_real)6.9367175234400325e+00;
+  a07=(a09*a07);
+  a31=(a31*a07);
+  a30=(a30-a31);
+  a30=(a14*a30);
+  a29=(a29+a30);
+  a28=(a28-a29);
+  a05=(a25*a05);
+  a28=(a28-a05);
+  a18=(a18*a20);
+  a00=(a08*a00);
+  a00=(a00*a13);
+  a21=(a21*a17);
+  a00=(a00+a21);
+  a18=(a18-a00);
+  a24=((casadi_real)2.*a24);
+  a00=(a18/a24);
+  a21=arg[1]? arg[1][1] : 0;
+  a05=arg[2]? arg[2][1] : 0;
+  a06=(a06*a05);
+  a21=(a21+a06);
+  a20=(a20*a19);
+  a14=(a08*a14);
+  a13=(a13*a14);
+  a17=(a17*a22);
+  a13=(a13-a17);
+  a20=(a20-a13);
+  a20=(a20*a04);
+  a20=(a20*a04);
+  a21=(a21-a20);
+  a20=(a00*a21);
+  a28=(a28-a20);
+  a20=-(casadi_real)3.5355339059327379e-01;
+  a13=arg[3]? arg[3][33] : 0;
+  a17=(a20*a13);
+  a22=arg[3]? arg[3][30] : 0;
+  a14=(a08*a22);
+  a19=(a11*a13);
+  a14=(a14+a19);
+  a14=(a15*a14);
+  a17=(a17+a14);
+  a14=(casadi_real)3.5355339059327379e-01;
+  a22=(a14*a22);
+  a17=(a17+a22);
+  a10=((casadi_real)2.*a10);
+  a10=(a23*a10);
+  a09=(a09*a10);
+  a17=(a17+a09);
+  a09=(casadi_real)1.4142135623730951e+00;
+  a09=(a09*a16);
+  a09=(a23*a09);
+  a09=(a16*a09);
+  a17=(a17+a09);
+  a17=(a08*a17);
+  a08=(a08*a13);
+  a09=arg[3]? arg[3][31] : 0;
+  a22=(a11*a09);
+  a08=(a08+a22);
+  a15=(a15*a08);
+  a20=(a20*a09);
+  a15=(a15+a20);
+  a14=(a14*a13);
+  a15=(a15+a14);
+  a12=(a12*a10);
+  a15=(a15-a12);
+  a12=-(casadi_real)1.4142135623730951e+00;
+  a12=(a12*a16);
+  a23=(a23*a12);
+  a16=(a16*a23);
+  a15=(a15+a16);
+  a11=(a11*a15);
+  a17=(a17+a11);
+  a27=(a27*a25);
+  a17=(a17-a27);
+  a18=(a18*a00);
+  a17=(a17-a18);
+  a28=(a28/a17);
+  a25=(a25*a28);
+  a26=(a26-a25);
+  a26=(a01*a26);
+  a02=(a02+a26);
+  if (res[0]!=0) res[0][3]=a02;
+  a21=(a21/a24);
+  a00=(a00*a28);
+  a21=(a21-a00);
+  a21=(a01*a21);
+  a03=(a03+a21);
+  if (res[0]!=0) res[0][4]=a03;
+  a01=(a01*a28);
+  a04=(a04+a01);
+  if (res[0]!=0) res[0][5]=a04;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int gantry_pendulum_plant_step_p(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f13(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int gantry_pendulum_plant_step_p_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void gantry_pendulum_plant_step_p_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void gantry_pendulum_plant_step_p_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void gantry_pendulum_plant_step_p_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int gantry_pendulum_plant_step_p_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int gantry_pendulum_plant_step_p_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real gantry_pendulum_plant_step_p_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* gantry_pendulum_plant_step_p_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x";
+    case 1: return "tau_a";
+    case 2: return "dW";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* gantry_pendulum_plant_step_p_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x_next";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_plant_step_p_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s12;
+    case 1: return casadi_s2;
+    case 2: return casadi_s0;
+    case 3: return casadi_s13;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* gantry_pendulum_plant_step_p_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s12;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int gantry_pendulum_plant_step_p_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int gantry_pendulum_plant_step_p_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);

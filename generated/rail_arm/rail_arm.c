@@ -74,6 +74,7 @@ extern "C" {
 #define casadi_f15 CASADI_PREFIX(f15)
 #define casadi_f16 CASADI_PREFIX(f16)
 #define casadi_f17 CASADI_PREFIX(f17)
+#define casadi_f18 CASADI_PREFIX(f18)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -102,6 +103,7 @@ extern "C" {
 #define casadi_s12 CASADI_PREFIX(s12)
 #define casadi_s13 CASADI_PREFIX(s13)
 #define casadi_s14 CASADI_PREFIX(s14)
+#define casadi_s15 CASADI_PREFIX(s15)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -432,6 +434,7 @@ static const casadi_int casadi_s13[9] =
   {0, 1, 2, 3, 4, 6, 7, 9,
   10};
 static const casadi_int casadi_s14[3] = {8, 1, 1};
+static const casadi_int casadi_s15[3] = {52, 1, 1};
 
 static const casadi_real casadi_c0[132030] = 
   {3.1622776600000002e+01, 0., 0., 0., 3.1622776600000002e+01, 0., 0., 0.,
@@ -24008,6 +24011,697 @@ CASADI_SYMBOL_EXPORT int rail_arm_plant_step_work(casadi_int *sz_arg, casadi_int
 CASADI_SYMBOL_EXPORT int rail_arm_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
   if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* rail_arm_plant_step_p:(x[8],tau_a[3],dW[4],p[52])->(x_next[8]) */
+static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
+  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
+  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39, a40, a41, a42, a43, a44, a45, a46, a47;
+  casadi_real a48, a49, a50, a51, a52, a53, a54, a55, a56, a57, a58, a59;
+  casadi_real a60, a61, a62, a63, a64, a65, a66, a67, a68, a69, a70, a71;
+  casadi_real a72, a73, a74, a75;
+  a00=arg[0]? arg[0][0] : 0;
+  a01=(casadi_real)1.0000000000000000e-03;
+  a02=arg[0]? arg[0][4] : 0;
+  a03=(a01*a02);
+  a00=(a00+a03);
+  if (res[0]!=0) res[0][0]=a00;
+  a00=arg[0]? arg[0][1] : 0;
+  a03=arg[0]? arg[0][5] : 0;
+  a04=(a01*a03);
+  a04=(a00+a04);
+  if (res[0]!=0) res[0][1]=a04;
+  a04=arg[0]? arg[0][2] : 0;
+  a05=arg[0]? arg[0][6] : 0;
+  a06=(a01*a05);
+  a06=(a04+a06);
+  if (res[0]!=0) res[0][2]=a06;
+  a06=arg[0]? arg[0][3] : 0;
+  a07=arg[0]? arg[0][7] : 0;
+  a08=(a01*a07);
+  a08=(a06+a08);
+  if (res[0]!=0) res[0][3]=a08;
+  a08=arg[1]? arg[1][0] : 0;
+  a09=(casadi_real)10.;
+  a10=arg[2]? arg[2][0] : 0;
+  a09=(a09*a10);
+  a08=(a08+a09);
+  a09=(casadi_real)5.0000000000000000e-01;
+  a10=CASADI_REAL_FN(cos)(a04);
+  a11=CASADI_REAL_FN(cos)(a06);
+  a12=arg[3]? arg[3][39] : 0;
+  a13=arg[3]? arg[3][42] : 0;
+  a14=(a12*a13);
+  a15=(a11*a14);
+  a06=CASADI_REAL_FN(sin)(a06);
+  a16=arg[3]? arg[3][40] : 0;
+  a17=(a12*a16);
+  a18=(a06*a17);
+  a15=(a15-a18);
+  a18=arg[3]? arg[3][51] : 0;
+  a19=(a12*a18);
+  a19=(a15+a19);
+  a20=arg[3]? arg[3][26] : 0;
+  a21=arg[3]? arg[3][29] : 0;
+  a22=(a20*a21);
+  a19=(a19+a22);
+  a22=(a10*a19);
+  a04=CASADI_REAL_FN(sin)(a04);
+  a23=(a11*a17);
+  a24=(a06*a14);
+  a23=(a23+a24);
+  a24=arg[3]? arg[3][49] : 0;
+  a25=(a12*a24);
+  a25=(a23+a25);
+  a26=arg[3]? arg[3][27] : 0;
+  a27=(a20*a26);
+  a25=(a25+a27);
+  a27=(a04*a25);
+  a22=(a22-a27);
+  a27=(a09*a12);
+  a28=(a09*a20);
+  a29=(a27+a28);
+  a30=((casadi_real)2.*a29);
+  a31=arg[3]? arg[3][38] : 0;
+  a32=(a30*a31);
+  a32=(a22+a32);
+  a33=arg[3]? arg[3][13] : 0;
+  a34=arg[3]? arg[3][16] : 0;
+  a35=(a33*a34);
+  a32=(a32+a35);
+  a35=CASADI_REAL_FN(sin)(a00);
+  a36=(a32*a35);
+  a37=(a10*a25);
+  a38=(a04*a19);
+  a37=(a37+a38);
+  a38=arg[3]? arg[3][36] : 0;
+  a30=(a30*a38);
+  a30=(a37+a30);
+  a39=arg[3]? arg[3][14] : 0;
+  a40=(a33*a39);
+  a30=(a30+a40);
+  a00=CASADI_REAL_FN(cos)(a00);
+  a40=(a30*a00);
+  a36=(a36+a40);
+  a36=(a36*a03);
+  a40=(a19*a04);
+  a41=(a25*a10);
+  a40=(a40+a41);
+  a41=(a00*a40);
+  a19=(a19*a10);
+  a25=(a25*a04);
+  a19=(a19-a25);
+  a25=(a35*a19);
+  a41=(a41+a25);
+  a25=(a41*a05);
+  a42=(a36+a25);
+  a43=(a14*a06);
+  a44=(a17*a11);
+  a43=(a43+a44);
+  a44=(a10*a43);
+  a14=(a14*a11);
+  a17=(a17*a06);
+  a14=(a14-a17);
+  a17=(a04*a14);
+  a44=(a44+a17);
+  a17=(a00*a44);
+  a45=(a10*a14);
+  a46=(a04*a43);
+  a45=(a45-a46);
+  a46=(a35*a45);
+  a17=(a17+a46);
+  a46=(a17*a07);
+  a42=(a42+a46);
+  a47=(a22*a35);
+  a48=(a37*a00);
+  a47=(a47+a48);
+  a48=(a47*a05);
+  a36=(a36+a48);
+  a48=(a10*a15);
+  a49=(a04*a23);
+  a48=(a48-a49);
+  a49=(a48*a35);
+  a50=(a10*a23);
+  a51=(a04*a15);
+  a50=(a50+a51);
+  a51=(a50*a00);
+  a49=(a49+a51);
+  a51=(a49*a07);
+  a36=(a36+a51);
+  a51=(a42+a36);
+  a51=(a09*a51);
+  a51=(a51*a03);
+  a52=(a47*a03);
+  a52=(a52+a25);
+  a52=(a52+a46);
+  a53=(a41*a03);
+  a53=(a53+a25);
+  a25=(a15*a04);
+  a54=(a23*a10);
+  a25=(a25+a54);
+  a54=(a00*a25);
+  a55=(a15*a10);
+  a56=(a23*a04);
+  a55=(a55-a56);
+  a56=(a35*a55);
+  a54=(a54+a56);
+  a56=(a54*a07);
+  a53=(a53+a56);
+  a56=(a52+a53);
+  a56=(a09*a56);
+  a56=(a56*a05);
+  a51=(a51+a56);
+  a56=(a49*a03);
+  a57=(a54*a05);
+  a56=(a56+a57);
+  a56=(a56+a46);
+  a57=(a17*a03);
+  a58=(a17*a05);
+  a57=(a57+a58);
+  a57=(a57+a46);
+  a46=(a56+a57);
+  a46=(a09*a46);
+  a46=(a46*a07);
+  a51=(a51+a46);
+  a08=(a08+a51);
+  a51=(a09*a33);
+  a46=(a29+a51);
+  a58=arg[3]? arg[3][0] : 0;
+  a58=(a09*a58);
+  a46=(a46+a58);
+  a46=((casadi_real)2.*a46);
+  a58=(a08/a46);
+  a59=(a00*a48);
+  a60=(a35*a50);
+  a59=(a59-a60);
+  a60=(a59/a46);
+  a61=arg[2]? arg[2][3] : 0;
+  a57=(a57-a56);
+  a57=(a09*a57);
+  a57=(a57*a02);
+  a55=(a38*a55);
+  a25=(a31*a25);
+  a55=(a55-a25);
+  a25=(a55*a05);
+  a14=(a24*a14);
+  a43=(a18*a43);
+  a56=(a14-a43);
+  a45=(a38*a45);
+  a62=(a56+a45);
+  a44=(a31*a44);
+  a62=(a62-a44);
+  a62=(a62*a07);
+  a25=(a25+a62);
+  a49=(a49*a02);
+  a63=(a25-a49);
+  a64=(a10*a31);
+  a65=(a04*a38);
+  a64=(a64+a65);
+  a65=(a64+a18);
+  a66=(a65*a11);
+  a67=(a04*a31);
+  a68=(a10*a38);
+  a67=(a67-a68);
+  a68=(a67-a24);
+  a69=(a68*a06);
+  a66=(a66-a69);
+  a66=(a12*a66);
+  a66=(a16*a66);
+  a69=(a65*a06);
+  a70=(a68*a11);
+  a69=(a69+a70);
+  a69=(a12*a69);
+  a69=(a13*a69);
+  a66=(a66+a69);
+  a66=(a14-a66);
+  a66=(a66-a43);
+  a66=(a66+a45);
+  a66=(a66-a44);
+  a69=(a66*a03);
+  a17=(a17*a02);
+  a69=(a69-a17);
+  a70=(a24*a11);
+  a71=(a18*a06);
+  a70=(a70-a71);
+  a70=(a12*a70);
+  a70=(a13*a70);
+  a71=(a18*a11);
+  a72=(a24*a06);
+  a71=(a71+a72);
+  a71=(a12*a71);
+  a71=(a16*a71);
+  a70=(a70-a71);
+  a70=(a70+a14);
+  a70=(a70-a43);
+  a45=(a70+a45);
+  a45=(a45-a44);
+  a44=(a45*a05);
+  a69=(a69+a44);
+  a69=(a69+a62);
+  a63=(a63-a69);
+  a63=(a09*a63);
+  a63=(a63*a03);
+  a57=(a57+a63);
+  a56=(a56*a07);
+  a63=(a55*a03);
+  a54=(a54*a02);
+  a63=(a63-a54);
+  a54=(a56+a63);
+  a62=(a45*a03);
+  a62=(a62-a17);
+  a17=(a70*a05);
+  a62=(a62+a17);
+  a62=(a62+a56);
+  a54=(a54-a62);
+  a54=(a09*a54);
+  a54=(a54*a05);
+  a57=(a57+a54);
+  a61=(a61-a57);
+  a57=-(casadi_real)9.8100000000000005e+00;
+  a54=(a57*a00);
+  a17=(a10*a54);
+  a44=(a57*a35);
+  a43=(a04*a44);
+  a17=(a17-a43);
+  a43=(a16*a12);
+  a14=(a17*a43);
+  a71=(a10*a44);
+  a72=(a04*a54);
+  a71=(a71+a72);
+  a72=(a13*a12);
+  a73=(a71*a72);
+  a14=(a14+a73);
+  a14=(a11*a14);
+  a71=(a71*a43);
+  a17=(a17*a72);
+  a71=(a71-a17);
+  a71=(a06*a71);
+  a14=(a14-a71);
+  a61=(a61-a14);
+  a14=(a60*a08);
+  a61=(a61-a14);
+  a14=arg[3]? arg[3][44] : 0;
+  a71=((casadi_real)2.*a16);
+  a71=(a27*a71);
+  a17=(a16*a71);
+  a17=(a14+a17);
+  a73=((casadi_real)2.*a13);
+  a73=(a27*a73);
+  a74=(a13*a73);
+  a17=(a17+a74);
+  a74=(a24*a23);
+  a74=(a17+a74);
+  a75=(a18*a15);
+  a74=(a74+a75);
+  a50=(a38*a50);
+  a50=(a74+a50);
+  a48=(a31*a48);
+  a50=(a50+a48);
+  a32=(a00*a32);
+  a30=(a35*a30);
+  a32=(a32-a30);
+  a30=(a32/a46);
+  a48=(a30*a59);
+  a50=(a50-a48);
+  a48=(a06*a65);
+  a75=(a11*a68);
+  a48=(a48+a75);
+  a48=(a12*a48);
+  a48=(a71-a48);
+  a48=(a16*a48);
+  a48=(a14+a48);
+  a65=(a11*a65);
+  a68=(a06*a68);
+  a65=(a65-a68);
+  a65=(a12*a65);
+  a65=(a73+a65);
+  a65=(a13*a65);
+  a48=(a48+a65);
+  a65=((casadi_real)2.*a24);
+  a65=(a27*a65);
+  a23=(a23+a65);
+  a65=(a12*a67);
+  a65=(a23-a65);
+  a65=(a24*a65);
+  a48=(a48+a65);
+  a65=((casadi_real)2.*a18);
+  a27=(a27*a65);
+  a15=(a15+a27);
+  a27=(a12*a64);
+  a27=(a15+a27);
+  a27=(a18*a27);
+  a48=(a48+a27);
+  a27=arg[3]? arg[3][31] : 0;
+  a27=(a09*a27);
+  a48=(a48+a27);
+  a48=(a48+a27);
+  a65=((casadi_real)2.*a26);
+  a65=(a28*a65);
+  a67=(a20*a67);
+  a67=(a65-a67);
+  a67=(a26*a67);
+  a48=(a48+a67);
+  a67=((casadi_real)2.*a21);
+  a28=(a28*a67);
+  a64=(a20*a64);
+  a64=(a28+a64);
+  a64=(a21*a64);
+  a48=(a48+a64);
+  a64=((casadi_real)2.*a38);
+  a64=(a29*a64);
+  a64=(a37+a64);
+  a64=(a38*a64);
+  a48=(a48+a64);
+  a64=((casadi_real)2.*a31);
+  a29=(a29*a64);
+  a29=(a22+a29);
+  a29=(a31*a29);
+  a48=(a48+a29);
+  a29=arg[3]? arg[3][18] : 0;
+  a29=(a09*a29);
+  a48=(a48+a29);
+  a48=(a48+a29);
+  a29=((casadi_real)2.*a39);
+  a29=(a51*a29);
+  a29=(a39*a29);
+  a48=(a48+a29);
+  a29=((casadi_real)2.*a34);
+  a51=(a51*a29);
+  a51=(a34*a51);
+  a48=(a48+a51);
+  a32=(a32*a30);
+  a48=(a48-a32);
+  a32=(a50/a48);
+  a51=arg[1]? arg[1][1] : 0;
+  a29=arg[2]? arg[2][1] : 0;
+  a29=((casadi_real)2.*a29);
+  a51=(a51+a29);
+  a36=(a36-a42);
+  a36=(a09*a36);
+  a36=(a36*a02);
+  a42=(a38*a10);
+  a29=(a31*a04);
+  a42=(a42-a29);
+  a29=(a11*a42);
+  a64=(a31*a10);
+  a67=(a38*a04);
+  a64=(a64+a67);
+  a67=(a06*a64);
+  a29=(a29-a67);
+  a29=(a12*a29);
+  a29=(a13*a29);
+  a67=(a06*a42);
+  a68=(a11*a64);
+  a67=(a67+a68);
+  a67=(a12*a67);
+  a67=(a16*a67);
+  a29=(a29-a67);
+  a67=(a12*a64);
+  a67=(a24*a67);
+  a29=(a29-a67);
+  a67=(a12*a42);
+  a67=(a18*a67);
+  a29=(a29+a67);
+  a64=(a20*a64);
+  a64=(a26*a64);
+  a29=(a29-a64);
+  a42=(a20*a42);
+  a42=(a21*a42);
+  a29=(a29+a42);
+  a19=(a38*a19);
+  a29=(a29+a19);
+  a40=(a31*a40);
+  a29=(a29-a40);
+  a42=(a29*a05);
+  a66=(a66*a07);
+  a42=(a42+a66);
+  a42=(a09*a42);
+  a42=(a42*a03);
+  a36=(a36+a42);
+  a19=(a19-a40);
+  a19=(a19*a05);
+  a45=(a45*a07);
+  a45=(a19+a45);
+  a29=(a29*a03);
+  a41=(a41*a02);
+  a29=(a29-a41);
+  a29=(a29+a19);
+  a55=(a55*a07);
+  a29=(a29+a55);
+  a55=(a45+a29);
+  a47=(a47*a02);
+  a55=(a55+a47);
+  a55=(a09*a55);
+  a55=(a55*a05);
+  a36=(a36+a55);
+  a25=(a25+a69);
+  a25=(a25+a49);
+  a25=(a09*a25);
+  a25=(a25*a07);
+  a36=(a36+a25);
+  a51=(a51-a36);
+  a36=(a11*a43);
+  a25=(a06*a72);
+  a36=(a36+a25);
+  a25=(a24*a12);
+  a36=(a36+a25);
+  a25=(a26*a20);
+  a36=(a36+a25);
+  a25=(a10*a36);
+  a43=(a06*a43);
+  a72=(a11*a72);
+  a43=(a43-a72);
+  a72=(a18*a12);
+  a43=(a43-a72);
+  a72=(a21*a20);
+  a43=(a43-a72);
+  a72=(a04*a43);
+  a25=(a25-a72);
+  a20=(a12+a20);
+  a72=(a38*a20);
+  a25=(a25+a72);
+  a39=(a39*a33);
+  a25=(a25+a39);
+  a25=(a57*a25);
+  a25=(a00*a25);
+  a39=(a04*a36);
+  a72=(a10*a43);
+  a39=(a39+a72);
+  a20=(a31*a20);
+  a39=(a39-a20);
+  a34=(a34*a33);
+  a39=(a39-a34);
+  a57=(a57*a39);
+  a57=(a35*a57);
+  a25=(a25-a57);
+  a51=(a51-a25);
+  a25=(a30*a08);
+  a51=(a51-a25);
+  a25=(a32*a51);
+  a61=(a61-a25);
+  a00=(a00*a22);
+  a35=(a35*a37);
+  a00=(a00-a35);
+  a46=(a00/a46);
+  a35=(a46*a59);
+  a74=(a74-a35);
+  a35=(a06*a18);
+  a25=(a11*a24);
+  a35=(a35-a25);
+  a35=(a12*a35);
+  a71=(a71-a35);
+  a16=(a16*a71);
+  a14=(a14+a16);
+  a11=(a11*a18);
+  a06=(a06*a24);
+  a11=(a11+a06);
+  a12=(a12*a11);
+  a73=(a73+a12);
+  a13=(a13*a73);
+  a14=(a14+a13);
+  a24=(a24*a23);
+  a14=(a14+a24);
+  a18=(a18*a15);
+  a14=(a14+a18);
+  a14=(a14+a27);
+  a14=(a14+a27);
+  a26=(a26*a65);
+  a14=(a14+a26);
+  a21=(a21*a28);
+  a14=(a14+a21);
+  a38=(a38*a37);
+  a38=(a14+a38);
+  a31=(a31*a22);
+  a38=(a38+a31);
+  a31=(a30*a00);
+  a38=(a38-a31);
+  a31=(a38/a48);
+  a22=(a31*a50);
+  a74=(a74-a22);
+  a00=(a00*a46);
+  a14=(a14-a00);
+  a38=(a38*a31);
+  a14=(a14-a38);
+  a38=(a74/a14);
+  a00=arg[1]? arg[1][2] : 0;
+  a22=arg[2]? arg[2][2] : 0;
+  a00=(a00+a22);
+  a53=(a53-a52);
+  a53=(a09*a53);
+  a53=(a53*a02);
+  a45=(a45-a47);
+  a45=(a45-a29);
+  a45=(a09*a45);
+  a45=(a45*a03);
+  a53=(a53+a45);
+  a70=(a70*a07);
+  a70=(a09*a70);
+  a70=(a70*a05);
+  a53=(a53+a70);
+  a56=(a56+a62);
+  a56=(a56-a63);
+  a09=(a09*a56);
+  a09=(a09*a07);
+  a53=(a53+a09);
+  a00=(a00-a53);
+  a53=(a54*a36);
+  a09=(a44*a43);
+  a53=(a53-a09);
+  a10=(a10*a53);
+  a44=(a44*a36);
+  a54=(a54*a43);
+  a44=(a44+a54);
+  a04=(a04*a44);
+  a10=(a10-a04);
+  a00=(a00-a10);
+  a08=(a46*a08);
+  a00=(a00-a08);
+  a08=(a31*a51);
+  a00=(a00-a08);
+  a08=(a38*a00);
+  a61=(a61-a08);
+  a59=(a59*a60);
+  a17=(a17-a59);
+  a50=(a50*a32);
+  a17=(a17-a50);
+  a74=(a74*a38);
+  a17=(a17-a74);
+  a61=(a61/a17);
+  a60=(a60*a61);
+  a58=(a58-a60);
+  a00=(a00/a14);
+  a38=(a38*a61);
+  a00=(a00-a38);
+  a46=(a46*a00);
+  a58=(a58-a46);
+  a51=(a51/a48);
+  a32=(a32*a61);
+  a51=(a51-a32);
+  a31=(a31*a00);
+  a51=(a51-a31);
+  a30=(a30*a51);
+  a58=(a58-a30);
+  a58=(a01*a58);
+  a02=(a02+a58);
+  if (res[0]!=0) res[0][4]=a02;
+  a51=(a01*a51);
+  a03=(a03+a51);
+  if (res[0]!=0) res[0][5]=a03;
+  a00=(a01*a00);
+  a05=(a05+a00);
+  if (res[0]!=0) res[0][6]=a05;
+  a01=(a01*a61);
+  a07=(a07+a01);
+  if (res[0]!=0) res[0][7]=a07;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int rail_arm_plant_step_p(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f18(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int rail_arm_plant_step_p_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void rail_arm_plant_step_p_release(int mem) {
+  (void)mem;
+}
+
+CASADI_SYMBOL_EXPORT void rail_arm_plant_step_p_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void rail_arm_plant_step_p_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int rail_arm_plant_step_p_n_in(void) { return 4;}
+
+CASADI_SYMBOL_EXPORT casadi_int rail_arm_plant_step_p_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real rail_arm_plant_step_p_default_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* rail_arm_plant_step_p_name_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x";
+    case 1: return "tau_a";
+    case 2: return "dW";
+    case 3: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* rail_arm_plant_step_p_name_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return "x_next";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_plant_step_p_sparsity_in(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s14;
+    case 1: return casadi_s2;
+    case 2: return casadi_s0;
+    case 3: return casadi_s15;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* rail_arm_plant_step_p_sparsity_out(casadi_int i) {
+  (void)i;
+  switch (i) {
+    case 0: return casadi_s14;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int rail_arm_plant_step_p_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int rail_arm_plant_step_p_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  (void)sz_arg; (void)sz_res; (void)sz_iw; (void)sz_w;
+  if (sz_arg) *sz_arg = 4*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
   if (sz_w) *sz_w = 0*sizeof(casadi_real);

@@ -180,6 +180,24 @@ int rail_arm_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define rail_arm_plant_step_SZ_RES 1
 #define rail_arm_plant_step_SZ_IW 0
 #define rail_arm_plant_step_SZ_W 0
+int rail_arm_plant_step_p(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int rail_arm_plant_step_p_checkout(void);
+void rail_arm_plant_step_p_release(int mem);
+void rail_arm_plant_step_p_incref(void);
+void rail_arm_plant_step_p_decref(void);
+casadi_int rail_arm_plant_step_p_n_in(void);
+casadi_int rail_arm_plant_step_p_n_out(void);
+casadi_real rail_arm_plant_step_p_default_in(casadi_int i);
+const char* rail_arm_plant_step_p_name_in(casadi_int i);
+const char* rail_arm_plant_step_p_name_out(casadi_int i);
+const casadi_int* rail_arm_plant_step_p_sparsity_in(casadi_int i);
+const casadi_int* rail_arm_plant_step_p_sparsity_out(casadi_int i);
+int rail_arm_plant_step_p_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int rail_arm_plant_step_p_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define rail_arm_plant_step_p_SZ_ARG 4
+#define rail_arm_plant_step_p_SZ_RES 1
+#define rail_arm_plant_step_p_SZ_IW 0
+#define rail_arm_plant_step_p_SZ_W 0
 void rail_arm_casadi_version(int* major, int* minor, int* patch);
 int rail_arm_casadi_int_size(void);
 int rail_arm_casadi_real_size(void);
