@@ -56,6 +56,30 @@ def render(template: str, **values) -> str:
 
 
 @dataclass(frozen=True)
+class Measurement:
+    """What the runner's controller sees: encoder positions ``res · round(q / res)`` (``res`` per
+    joint, 0: exact), ``delay`` periods of measurement delay, then the estimator (if any) from
+    the positions; without an estimator the velocities pass as measured."""
+
+    resolution: tuple = ()
+    delay: int = 0
+    estimator: bool = False
+
+    def render(self, n: int, estimator_name: str, ne: int) -> dict:
+        res = self.resolution or (0.0,) * n
+        if len(res) != n or any(not r >= 0 for r in res):
+            raise ValidationError("measurement.resolution", f"{res!r}", f"{n} values >= 0")
+        if isinstance(self.delay, bool) or not isinstance(self.delay, int) \
+                or not 0 <= self.delay <= 1000:
+            raise ValidationError("measurement.delay", f"{self.delay!r}",
+                                  "an integer number of periods in [0, 1000]")
+        active = self != Measurement()
+        return dict(SENSE=int(active), DELAY=self.delay, NE=ne if self.estimator else 0,
+                    RESOLUTION=", ".join(repr(float(r)) for r in res),
+                    ESTIMATOR=estimator_name)
+
+
+@dataclass(frozen=True)
 class Program:
     """The C sources of one closed loop and its sizes (``nx`` plant state, ``nxc`` controller
     state, ``na`` efforts, ``nw`` increments, ``np`` plant parameters, ``nm`` monitor signals)."""
@@ -100,18 +124,28 @@ def _check_signatures(step: ca.Function, plant: ca.Function, monitor: ca.Functio
 
 
 def program(step: ca.Function, plant: ca.Function, monitor: ca.Function | None = None,
-            label: str = "") -> Program:
-    """The runner of ``step`` and ``plant`` (and ``monitor``), their C emitted by CasADi."""
+            label: str = "", measurement: Measurement = Measurement(),
+            estimator: ca.Function | None = None) -> Program:
+    """The runner of ``step`` and ``plant`` (and ``monitor``, and ``estimator`` ``(e, q) -> (e_next,
+    x_hat)`` behind ``measurement``), their C emitted by CasADi."""
     from .codegen import emit_c
 
     _check_signatures(step, plant, monitor)
-    names = {"CTRL": "pjnn_run_ctrl", "PLANT": "pjnn_run_plant", "MONITOR": "pjnn_run_monitor"}
+    if measurement.estimator != (estimator is not None):
+        raise ValidationError("estimator", f"{estimator!r} with {measurement!r}",
+                              "an estimator exactly when measurement.estimator is True")
+    names = {"CTRL": "pjnn_run_ctrl", "PLANT": "pjnn_run_plant", "MONITOR": "pjnn_run_monitor",
+             "ESTIMATOR": "pjnn_run_estimator"}
     functions = [_renamed(step, names["CTRL"]), _renamed(plant, names["PLANT"])]
     if monitor is not None:
         functions.append(_renamed(monitor, names["MONITOR"]))
+    if estimator is not None:
+        functions.append(_renamed(estimator, names["ESTIMATOR"]))
     source, header = emit_c("pjnn_run_fns", tuple(functions), "", single=False)
     runner = render("runner.c", HEADER="pjnn_run_fns.h", MONITOR=names["MONITOR"],
                     CTRL=names["CTRL"], PLANT=names["PLANT"], STREAM=hex(STREAM),
+                    **measurement.render(plant.size1_in(0) // 2, names["ESTIMATOR"],
+                                         estimator.size1_in(0) if estimator is not None else 0),
                     **_sizes(step, plant, monitor), **_work_sizes(functions))
     return Program((("runner.c", runner), ("pjnn_run_fns.c", source),
                     ("pjnn_run_fns.h", header)), plant.size1_in(0), step.size1_in(0),
@@ -119,16 +153,26 @@ def program(step: ca.Function, plant: ca.Function, monitor: ca.Function | None =
                    monitor.size1_out(0) if monitor is not None else 0, label)
 
 
-def artefact_program(folder, b) -> Program:
+def artefact_program(folder, b, measurement: Measurement = Measurement()) -> Program:
     """The runner around a generated folder's own C (``<name>.c``: the artefact itself, its
-    ``controller_step`` and ``plant_step_p``), for the build ``b`` it was generated from."""
+    ``controller_step``, ``plant_step_p`` and, behind a ``measurement`` with the estimator,
+    ``estimator_step``: what ``ctrl_step_q`` runs), for the build ``b`` it was generated from."""
     name = b.design.name
     step, plant = b.controller.step, b.plant_step_p
+    used = [step, plant]
+    ne = 0
+    if measurement.estimator:
+        if b.estimator is None:
+            raise ValidationError("measurement.estimator", "is True for a design without sensing",
+                                  "a design with sensing= (its estimator_step)")
+        used.append(b.estimator.step)
+        ne = b.estimator.step.size1_in(0)
     files = folder.files
     runner = render("runner.c", HEADER=f"{name}.h", MONITOR=f"{name}_controller_step",
                     CTRL=f"{name}_controller_step", PLANT=f"{name}_plant_step_p",
-                    STREAM=hex(STREAM), **_sizes(step, plant, None),
-                    **_work_sizes([step, plant]))
+                    STREAM=hex(STREAM),
+                    **measurement.render(plant.size1_in(0) // 2, f"{name}_estimator_step", ne),
+                    **_sizes(step, plant, None), **_work_sizes(used))
     return Program((("runner.c", runner), (f"{name}.c", files[f"{name}.c"].decode()),
                     (f"{name}.h", files[f"{name}.h"].decode())), plant.size1_in(0),
                    step.size1_in(0), plant.size1_in(1), plant.size1_in(2), plant.size1_in(3), 0,
@@ -216,7 +260,7 @@ def _pointer(array: np.ndarray | None):
 class Block:
     """What :func:`run_block` returns: per-path metrics and, if asked, the trajectories."""
 
-    metrics: np.ndarray  # (paths, 6 + 2 n): METRICS, then min and max of every joint
+    metrics: np.ndarray  # (paths, 6 + 2 n + n_a): METRICS, min and max of every joint, peak |τ_j|
     x: np.ndarray | None = None  # (paths, steps + 1, nx)
     tau: np.ndarray | None = None  # (paths, steps, na)
     signals: np.ndarray | None = None  # (paths, steps, nm)
@@ -227,8 +271,13 @@ class Block:
 
     def travel(self) -> tuple[np.ndarray, np.ndarray]:
         """Each joint's smallest and largest position, ``(paths, n)`` each."""
-        n = (self.metrics.shape[1] - len(METRICS)) // 2
-        return self.metrics[:, 6:6 + n], self.metrics[:, 6 + n:]
+        n = (self.metrics.shape[1] - len(METRICS) + 1) // 3
+        return self.metrics[:, 6:6 + n], self.metrics[:, 6 + n:6 + 2 * n]
+
+    def peak_effort(self) -> np.ndarray:
+        """Each actuated joint's largest ``|τ|``, ``(paths, n - 1)``."""
+        n = (self.metrics.shape[1] - len(METRICS) + 1) // 3
+        return self.metrics[:, 6 + 2 * n:]
 
 
 def run_block(prog: Program, x0: np.ndarray, xc0: np.ndarray, p: np.ndarray, *, seed: int,
@@ -279,7 +328,7 @@ def run_block(prog: Program, x0: np.ndarray, xc0: np.ndarray, p: np.ndarray, *, 
             raise ValidationError("increments", f"has shape {increments.shape}",
                                   f"({paths}, {steps}, {prog.nw})")
     n = prog.nx // 2
-    metrics = np.empty((paths, len(METRICS) + 2 * n))
+    metrics = np.empty((paths, len(METRICS) + 2 * n + prog.na))
     x_rec = np.empty((paths, steps + 1, prog.nx)) if record else None
     tau_rec = np.empty((paths, steps, prog.na)) if record else None
     sig_rec = np.empty((paths, steps, prog.nm)) if record and prog.nm else None

@@ -19,8 +19,15 @@
 #define SZ_RES @SZ_RES@
 #define SZ_IW @SZ_IW@
 #define SZ_W @SZ_W@
-/* per path: fell, fell_at, rms, peak_effort, peak_qb, steps run, then min and max of every joint */
-#define NMET (6 + 2 * NQ)
+/* what the controller sees (SENSE 1): encoder positions res * round(q / res) where res > 0,
+   DELAY periods of measurement delay, then ESTIMATOR (state NE) from the positions, or the
+   velocities as measured where NE = 0 */
+#define SENSE @SENSE@
+#define DELAY @DELAY@
+#define NE @NE@
+/* per path: fell, fell_at, rms, peak_effort, peak_qb, steps run, then min and max of every joint,
+   then the peak |tau| of every actuated joint */
+#define NMET (6 + 2 * NQ + NA)
 
 /* Philox4x64-10 (Salmon, Moraes, Dror, Shaw, SC'11), as numpy.random.Philox computes it */
 #define PHILOX_M0 UINT64_C(0xD2E7470EE14C6C93)
@@ -84,6 +91,10 @@ void pjnn_normals(uint64_t seed, uint64_t path, uint64_t step, int count, double
   }
 }
 
+#if SENSE
+static const double RESOLUTION[NQ] = {@RESOLUTION@};
+#endif
+
 int pjnn_sizes(int64_t* out) {
   out[0] = NX; out[1] = NXC; out[2] = NA; out[3] = NW; out[4] = NP; out[5] = NM; out[6] = NMET;
   return 0;
@@ -114,6 +125,13 @@ int pjnn_run(int64_t paths, int64_t first_path, int64_t steps, uint64_t seed,
   (void)sig_rec;  /* recorded only with a monitor (NM > 0) */
   for (i = 0; i < paths; ++i) {
     casadi_real xc_a[NXC], xc_b[NXC], x_a[NX], x_b[NX], tau[NA], dW[NW], t;
+#if SENSE
+    casadi_real ring[(DELAY + 1) * NX], seen[NX], e_a[NE > 0 ? NE : 1], e_b[NE > 0 ? NE : 1];
+#if NE > 0
+    casadi_real estimate[NX];
+#endif
+    casadi_real *e = e_a, *e_next = e_b;
+#endif
     casadi_real *xc = xc_a, *xc_next = xc_b, *x = x_a, *x_next = x_b, *swap;
     double z[NW], sum2 = 0.0, peak_effort = 0.0, peak_qb, fell_at = NAN, *row = metrics + i * NMET;
     int64_t k, inside = 0, run = 0, snap = 0;
@@ -122,6 +140,10 @@ int pjnn_run(int64_t paths, int64_t first_path, int64_t steps, uint64_t seed,
     memcpy(x, x0 + i * NX, sizeof(x_a));
     peak_qb = fabs(x[NQ - 1]);
     for (j = 0; j < NQ; ++j) row[6 + j] = row[6 + NQ + j] = x[j];
+    for (j = 0; j < NA; ++j) row[6 + 2 * NQ + j] = 0.0;
+#if SENSE
+    memset(e_a, 0, sizeof(e_a));
+#endif
     if (x_rec) memcpy(x_rec + i * (steps + 1) * NX, x, sizeof(x_a));
     if (snap_rec) memcpy(snap_rec + i * (1 + steps / snap_every) * NXC, xc, sizeof(xc_a));
     if (!isfinite(x[NQ - 1]) || fabs(x[NQ - 1]) >= fall_angle) { fell = 1; fell_at = t0; }
@@ -135,9 +157,34 @@ int pjnn_run(int64_t paths, int64_t first_path, int64_t steps, uint64_t seed,
         if (@MONITOR@(arg, res, iw, w, 0)) return (int)(i + 1);
       }
 #endif
-      arg[0] = xc; arg[1] = x; arg[2] = &t; res[0] = xc_next; res[1] = tau;
+#if SENSE
+      {
+        casadi_real* slot = ring + (k % (DELAY + 1)) * NX;
+        int64_t m;
+        for (j = 0; j < NQ; ++j)
+          slot[j] = RESOLUTION[j] > 0 ? RESOLUTION[j] * round(x[j] / RESOLUTION[j]) : x[j];
+        for (j = NQ; j < NX; ++j) slot[j] = x[j];
+        if (k == 0)
+          for (m = 1; m <= DELAY; ++m) memcpy(ring + m * NX, slot, NX * sizeof(casadi_real));
+        memcpy(seen, ring + ((k + 1) % (DELAY + 1)) * NX, sizeof(seen));
+      }
+#if NE > 0
+      arg[0] = e; arg[1] = seen; res[0] = e_next; res[1] = estimate;
+      if (@ESTIMATOR@(arg, res, iw, w, 0)) return (int)(i + 1);
+      swap = e; e = e_next; e_next = swap;
+      arg[0] = xc; arg[1] = estimate;
+#else
+      arg[0] = xc; arg[1] = seen;
+#endif
+#else
+      arg[0] = xc; arg[1] = x;
+#endif
+      arg[2] = &t; res[0] = xc_next; res[1] = tau;
       if (@CTRL@(arg, res, iw, w, 0)) return (int)(i + 1);
-      for (j = 0; j < NA; ++j) if (fabs(tau[j]) > peak_effort) peak_effort = fabs(tau[j]);
+      for (j = 0; j < NA; ++j) {
+        if (fabs(tau[j]) > peak_effort) peak_effort = fabs(tau[j]);
+        if (fabs(tau[j]) > row[6 + 2 * NQ + j]) row[6 + 2 * NQ + j] = fabs(tau[j]);
+      }
       if (tau_rec) memcpy(tau_rec + (i * steps + k) * NA, tau, sizeof(tau));
       if (dW_in) {
         for (j = 0; j < NW; ++j) dW[j] = dW_in[(i * steps + k) * NW + j] * scale[j];
