@@ -52,8 +52,11 @@ LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)
 # cart's velocity is a random walk (pole noise is countered by cart accelerations): 17-30 m of
 # travel on the study's plant. ω (1/s) trades pole RMS for travel; from a sweep (docs/rail.md):
 # at the robustness noise on the unseen plant U2, ω = 0.8 without the prediction: 2.45e-2 rad,
-# cart to 1.76 m; with it, ω = 1.0: 2.26e-2 rad, 1.73 m; 1.3: 2.65e-2 rad, 1.52 m.
-OUTER_LOOP = dict(omega=1.0, zeta=1.0, max_lean=0.1, predict=True)
+# cart to 1.76 m; with it, ω = 1.0: 2.26e-2 rad, 1.73 m; 1.3: 2.65e-2 rad, 1.52 m. The
+# certificate (pole 0.05 rad off at the start, encoders, one period of delay, 2x the design's
+# noise, mass ±10 %, length ±5 %, 299 paths per point) chose 1.3: at 1.0 up to 8 of 299 paths
+# left the 3 m rail (cart to +1.61 m); at 1.3 none (to +1.40 m), for 5 % more pole RMS.
+OUTER_LOOP = dict(omega=1.3, zeta=1.0, max_lean=0.1, predict=True)
 CONTROLLER = dict(dt=0.001, noise=[0.01, 0.001], order=4, order_v=3, init="fit",
                   gamma=dict(K=1e6, L=1e6, T=1e6, G=1e6, v=1e4), sigma=1e-5, sigma_v=1e-3,
                   k_r=1.0, k2=3000.0, boundary=0.05, robust="sat", regressors="deviation",
@@ -66,6 +69,11 @@ LIMITS = dict(effort=[20.0], position=[(-1.5, 1.5), None])
 # the rig's encoders: 0.1 mm per count on the cart (a belt-drive encoder), 4096 counts per turn on
 # the pole (rad): the design step adds <name>_ctrl_step_q and chooses its velocity filter
 SENSING = dict(resolution=[1e-4, 2.0 * math.pi / 4096])
+# what the closed loop must meet (the certificate; the envelope is the default: the nominal robot
+# and mass ±10 %, length ±5 % corners, 1x and 2x the design's noise, the pole 0.05 rad off at
+# the start, these encoders and one period of measurement delay): pole RMS p95 <= 0.01 rad over
+# [5, 18] s (issue 4's target), no fall and the cart on its rail with P(fail) <= 0.01 at 95 %
+REQUIREMENTS = dict(rms=0.01, fall=0.01)
 
 
 def cart_pendulum_robot(cart_mass: float = CART_MASS_KG, pole_mass: float = POLE_MASS_KG,
@@ -83,7 +91,7 @@ def design():
     return make_design("cart_pendulum", cart_pendulum_robot(),
                        description="cart-pendulum of the paper's Section VI, pole pivot passive",
                        lqr=LQR, plan=PLAN, controller=CONTROLLER, limits=LIMITS,
-                       sensing=SENSING)
+                       sensing=SENSING, requirements=REQUIREMENTS)
 
 
 if __name__ == "__main__":

@@ -31,4 +31,6 @@ def design():
 
 
 if __name__ == "__main__":
-    design_main(design)
+    # shipped to compare with the paper, not to deploy: written even where its certificate
+    # fails (its API then refuses to build unless CART_PENDULUM_PAPER_ACCEPT_UNCERTIFIED)
+    design_main(design, allow_uncertified=True)

@@ -24,9 +24,17 @@ POLE_TARGET_RAD = "pi/30*sin(t)"  # as in the paper's example
 PASSIVE_K1, PASSIVE_K2 = 64.0, 16.0  # (45): double pole at -8 1/s, as the cart-pendulum
 LQR = dict(Q=[[1000.0, 0.0], [0.0, 1000.0]], M_d=[[1.0, 0.0], [0.0, 1.0]], t0=0.0, tf=22.0,
            step=0.005)  # (19): as the cart-pendulum, per carriage
+# as the cart-pendulum: an outer loop holds the carriages near the plan, the generator's
+# acceleration is bounded by what the drives can give, the weights adapt on deviations
+OUTER_LOOP = dict(omega=1.3, zeta=1.0, max_lean=0.1, predict=True)
 CONTROLLER = dict(dt=0.001, noise=[0.01, 0.01, 0.001], order=4, order_v=3, init="fit",
                   gamma=dict(K=1e6, L=1e6, T=1e6, G=1e6, v=1e4), sigma=1e-5, sigma_v=1e-3,
-                  k_r=1.0, k2=3000.0, boundary=0.05, robust="sat")
+                  k_r=1.0, k2=3000.0, boundary=0.05, robust="sat", regressors="deviation",
+                  outer_loop=OUTER_LOOP)
+# belt drives of 20 N per carriage (our choice, as the cart's) on rails of 3 m
+LIMITS = dict(effort=[20.0, 20.0], position=[(-1.5, 1.5), (-1.5, 1.5), None])
+# the plan chooses the carriages' initial velocities (no drift)
+PLAN = dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2, dq0=[None, None, 0.0])
 
 
 def gantry_robot() -> Robot:
@@ -43,8 +51,7 @@ def gantry_robot() -> Robot:
 def design():
     return make_design("gantry_pendulum", gantry_robot(),
                        description="XY gantry with a pole on a passive diagonal pivot",
-                       lqr=LQR, plan=dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2),
-                       controller=CONTROLLER)
+                       lqr=LQR, plan=PLAN, controller=CONTROLLER, limits=LIMITS)
 
 
 if __name__ == "__main__":

@@ -13,8 +13,20 @@ link 2 is taken as a uniform rod (``θ5 = m2 L2/2``, ``θ2 = m2 L2²/3``); link 
 is put at mid-length (our choice: the lumped form does not fix it) and its inertia makes up
 ``θ1``. Motion in the x-y plane, gravity along -y, joint axes along z.
 
+The full design holds the forearm *hanging*: the shoulder starts at -π/2 and the passive elbow
+tracks π/30 sin t about 0. With one actuated joint ``v*`` of (46) is unique, and the plan's
+shoulder then obeys the zero dynamics ``M_ba q̈1 = -(M_b q̈2 + h_b + g_b)`` with ``g_b`` through
+``cos(q1 + q2)``. Linearised with the forearm upright (q1 = π/2) their eigenvalues are
+±5.55 1/s: measured from rest, the plan's shoulder reached 2.4 rad at 1 s and 146 rad at 20 s;
+choosing the initial velocity (``dq0 = [None, 0]``) still let it reach 6.8 rad within 2 s. With
+the forearm hanging they are ±5.55j, an undamped centre: the plan's shoulder stays within
+[-1.68, -1.46] rad over 22 s. So no bounded plan holds this forearm upright; hanging, it
+certifies.
+
 Run: ``python designs/pendubot.py [--out DIR]``.
 """
+
+import math
 
 from pjnn_sym import Link, Robot, make_design, planar_inertia
 from pjnn_sym.cli import design_main
@@ -44,9 +56,28 @@ def pendubot_robot() -> Robot:
     return Robot("pendubot", (shoulder, elbow), gravity=(0.0, -GRAVITY_M_PER_S2, 0.0))
 
 
+POLE_TARGET_RAD = "pi/30*sin(t)"  # the elbow, relative to the upper arm (as the paper's pole)
+PASSIVE_K1, PASSIVE_K2 = 64.0, 16.0  # (45): a double pole at -8 1/s, as the cart-pendulum
+LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)  # (19), as the cart-pendulum
+# the upper arm hanging (-π/2 from the horizontal); the plan chooses the shoulder's initial
+# velocity (-0.057 rad/s: the free oscillation's span 0.22 rad instead of 0.23)
+PLAN = dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2, q0=[-math.pi / 2, 0.0],
+            dq0=[None, 0.0])
+# HONN of order 2 (15 neurons: the held-out fits are 2.8 % for the gains, 1.8 % for v*), slow
+# adaptation as the rail arm's; noise gains scaled to the small inertias (N·m/√s)
+CONTROLLER = dict(dt=0.001, noise=[0.002, 0.001], order=2, order_v=2, init="fit",
+                  gamma=dict(K=10.0, L=10.0, T=10.0, G=10.0, v=10.0), sigma=1e-5, sigma_v=1e-3,
+                  k_r=1.0, k2=15.0, boundary=0.05, robust="sat")
+# a 3 N·m shoulder drive (the arm's largest static load is 2.66 N·m; our choice), and the
+# shoulder kept below the horizontal
+LIMITS = dict(effort=[3.0], position=[(-3.0, -0.1), None])
+
+
 def design():
     return make_design("pendubot", pendubot_robot(),
-                       description="Pendubot (Fantoni, Lozano & Spong 2000), elbow passive")
+                       description="Pendubot (Fantoni, Lozano & Spong 2000), elbow passive, "
+                                   "forearm hanging",
+                       lqr=LQR, plan=PLAN, controller=CONTROLLER, limits=LIMITS)
 
 
 if __name__ == "__main__":

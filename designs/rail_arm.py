@@ -42,6 +42,12 @@ CONTROLLER = dict(dt=0.001, noise=[0.01, 0.002, 0.001, 0.001], order=4, order_v=
                   gamma=dict(K=10.0, L=10.0, T=10.0, G=10.0, v=10.0), sigma=1e-5,
                   sigma_v=1e-3, k_r=1.0, k2=15.0, boundary=0.05, robust="sat")
 
+# the certificate: one period of this controller costs about 60 µs (its HONN of order 4 on six
+# inputs updates 10^4 weights), so the default envelope (299 paths x 10 points x 20 s) would take
+# an hour; certified instead on 59 paths per point over 10 s, which bounds the failure
+# probability by 0.05 (not 0.01) at 95 %
+REQUIREMENTS = dict(fall=0.05, horizon=10.0)
+
 
 def design():
     chain = chain_from_urdf(URDF, passive="pole", name="rail_arm")
@@ -50,7 +56,9 @@ def design():
                        lqr=LQR, plan=dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2,
                                           q0=[0.0, HOME_SHOULDER_RAD, HOME_ELBOW_RAD, 0.0],
                                           posture=POSTURE),
-                       controller=CONTROLLER, source=chain.summary())
+                       controller=CONTROLLER, source=chain.summary(),
+                       limits=chain.limits,  # the URDF's <limit>: travel and actuator efforts
+                       requirements=REQUIREMENTS)
 
 
 if __name__ == "__main__":

@@ -194,7 +194,8 @@ def run_chunk(prog, s: Setup, point: int, first: int, count: int) -> dict:
                       window=s.window, fall_angle=s.fall_angle,
                       scale=np.full(s.x0.size // 2, s.scales[point]))
     lo, hi = block.travel()
-    return {"point": point, "first": first, "metrics": block.metrics, "min": lo, "max": hi}
+    return {"point": point, "first": first, "metrics": block.metrics, "min": lo, "max": hi,
+            "peak": block.peak_effort()}
 
 
 def _table(b, spec: CampaignSpec, result: dict):
@@ -464,9 +465,11 @@ def summary(table, spec: CampaignSpec) -> list[dict]:
 
 def write_report(out: Path, b, spec: CampaignSpec, table, prog) -> None:
     """``report.md`` and ``campaign.png`` of a finished campaign."""
+    from .report import labels
+
     rows = summary(table, spec)
-    units = "rad" if b.design.robot.links[-1].is_revolute else "m"
-    effort = "N m" if b.design.robot.links[0].is_revolute else "N"
+    lab = labels(b.design.robot)
+    units, effort = lab.unit, lab.effort
     lines = [f"# Campaign: {b.design.name}", "",
              f"- controller: `{b.design.name}_controller_step` of the design's generated C "
              f"on `{b.design.name}_plant_step_p`, compiled (`gcc {' '.join(prog_flags())}`), "
@@ -481,7 +484,8 @@ def write_report(out: Path, b, spec: CampaignSpec, table, prog) -> None:
              "that stood",
              "- fall probability: falls / paths, with its one-sided Clopper–Pearson 95 % upper "
              "bound", "",
-             f"| point | plant | noise × | paths | fell | P(fall) ≤ (95 %) | RMS p50 ({units}) | "
+             f"| point | plant | noise × | paths | fell | P(fall) ≤ (95 %) | {lab.passive} RMS "
+             f"p50 ({units}) | "
              f"p95 | p99 | peak effort p99 ({effort}) | max | travel (all paths) | off limits |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -494,7 +498,8 @@ def write_report(out: Path, b, spec: CampaignSpec, table, prog) -> None:
               "`paths.parquet` holds one row per path (columns: "
               + ", ".join(f"`{c}`" for c in table.column_names) + ")."]
     _write_atomically(out / "report.md", ("\n".join(lines) + "\n").encode())
-    _write_atomically(out / "campaign.png", _figure(rows, spec, units))
+    _write_atomically(out / "campaign.png", _figure(rows, spec, f"{lab.passive} RMS p95 "
+                                                    f"({units})"))
 
 
 def prog_flags() -> tuple:
@@ -503,7 +508,7 @@ def prog_flags() -> tuple:
     return CFLAGS
 
 
-def _figure(rows: list[dict], spec: CampaignSpec, units: str) -> bytes:
+def _figure(rows: list[dict], spec: CampaignSpec, rms_label: str) -> bytes:
     """Heat maps over the grid (plants × noise multiples), or curves where one axis has a
     single value: the fall probability's 95 % bound and the RMS p95."""
     import io
@@ -517,7 +522,7 @@ def _figure(rows: list[dict], spec: CampaignSpec, units: str) -> bytes:
     bound = np.array([r["fall_bound"] for r in rows]).reshape(shape)
     rms = np.array([r["rms_p95"] for r in rows]).reshape(shape)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), layout="constrained")
-    panels = ((bound, "P(fall), 95 % upper bound", ""), (rms, f"pole RMS p95 ({units})", ""))
+    panels = ((bound, "P(fall), 95 % upper bound", ""), (rms, rms_label, ""))
     labels = [m if len(m) < 28 else m[:25] + "…" for m in spec.mismatch]
     for ax, (values, title, _) in zip(axes, panels):
         if min(shape) > 1:

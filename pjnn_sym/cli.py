@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import hashlib
+import json
 import re
 import runpy
 import shlex
@@ -20,13 +21,14 @@ import numpy as np
 
 from . import codegen, validate
 from .design import Design, make_design
-from .errors import PjnnSymError, ValidationError
+from .certify import certificate_key, certify
+from .errors import CertificationError, PjnnSymError, ValidationError
 from .pipeline import Build, build
 from .plots import demo_plot, design_plots, study_plots
 from .report import (design_report, generated_c_row, require_bounds, study_marker,
                      verification_rows, model_summary, study_checks, study_report,
                      study_table, verification_summary)
-from .study import ABLATIONS, CONTROLLERS, TARGETS, Scenario, check_noise, parse_mismatch, run_study
+from .study import ABLATIONS, CONTROLLERS, Scenario, check_noise, parse_mismatch, run_study
 from .urdf import DEFAULT_GRAVITY, chain_from_urdf
 
 
@@ -121,7 +123,8 @@ def closed_loop_scenario(b: Build) -> Scenario:
 
 
 def report_files(b: Build, files: dict, functions, command: str, study_section: str = "",
-                 closed_loop: bool = True, progress: bool = False) -> None:
+                 closed_loop: bool = True, progress: bool = False,
+                 certificate: dict | None = None) -> None:
     """Add the design's plots (``plots/*.png``) and ``report.md`` to ``files``, the contents of
     a generated folder that is then written in one atomic swap.
 
@@ -152,25 +155,77 @@ def report_files(b: Build, files: dict, functions, command: str, study_section: 
     rows = verification_rows(b) + [generated_c_row(b.design.name, files, functions)]
     require_bounds(rows)
     files["report.md"] = design_report(b, command, sha, figures, loop, loop_figures,
-                                       study_section, rows).encode()
+                                       study_section, rows, certificate).encode()
+
+
+def certified(b: Build, target: Path, quiet: bool = False, allow_uncertified: bool = False
+              ) -> dict | None:
+    """The closed-loop certificate of ``b`` (None without a controller): the one in
+    ``target``'s manifest if its key still holds, else :func:`~pjnn_sym.certify.certify`'s.
+
+    Raises
+    ------
+    CertificationError
+        The certificate did not pass and ``allow_uncertified`` is False.
+    """
+    if b.controller is None:
+        return None
+    folder = codegen.generate(b)
+    key = certificate_key(b, folder)
+    previous = None
+    try:
+        previous = json.loads((target / "manifest.json").read_text()).get("certificate")
+    except (OSError, ValueError, AttributeError):
+        previous = None
+    if isinstance(previous, dict) and previous.get("key") == key:
+        certificate = previous
+    else:
+        certificate = certify(b, folder, progress=not quiet).as_dict()
+    if not certificate["passed"] and not allow_uncertified:
+        raise CertificationError(
+            f"design {b.design.name!r} is not certified, nothing was written: "
+            + "; ".join(certificate["failures"]) + ". Change the design (or its requirements "
+            "and envelope), or write it marked as uncertified with --allow-uncertified")
+    return certificate
+
+
+def certificate_summary(certificate: dict) -> str:
+    """One line on a certificate: passed or not, paths, the worst point."""
+    verdict = "PASSED" if certificate["passed"] else "FAILED"
+    if "worst_point" not in certificate:
+        return f"certificate: {verdict} ({certificate['closed_loop']})"
+    worst = certificate["worst_point"]
+    return (f"certificate: {verdict} on {certificate['paths']} paths, worst P(fail) <= "
+            f"{certificate['fail_bound']:.3g} (95 %) at plant {worst['mismatch']!r}, noise "
+            f"x{worst['noise_scale']:g}")
 
 
 def run_design(design: Design, out: str | Path | None = None, quiet: bool = False,
-               at: str | None = None, closed_loop: bool = True, command: str | None = None
-               ) -> Path:
-    """Build, verify and generate ``design`` into ``out`` (default ``generated/<name>``), with
-    its plots and ``report.md``, all in one atomic write (a tracking study already in the
-    report is kept while the design and the toolchain are unchanged)."""
+               at: str | None = None, closed_loop: bool = True, command: str | None = None,
+               allow_uncertified: bool = False) -> Path:
+    """Build, verify, certify and generate ``design`` into ``out`` (default
+    ``generated/<name>``), with its plots and ``report.md``, all in one atomic write (a tracking
+    study already in the report is kept while the design and the toolchain are unchanged).
+
+    Raises
+    ------
+    CertificationError
+        The closed loop fails a requirement on the envelope (nothing is written), unless
+        ``allow_uncertified``: then the folder is written, marked uncertified.
+    """
     target = Path(out) if out is not None else Path("generated") / design.name
     b = build(design)
-    folder = codegen.generate(b)
+    certificate = certified(b, target, quiet, allow_uncertified)
+    folder = codegen.generate(b, certificate)
     if not quiet:
         _print_build(b, at)
+        if certificate is not None:
+            print("\n" + certificate_summary(certificate))
     study, study_figures = _existing_study(target, folder.files["manifest.json"])
     files = dict(folder.files)
     files.update(study_figures)
     report_files(b, files, folder.functions, command or f"python designs/{design.name}.py",
-                 study, closed_loop, progress=not quiet)
+                 study, closed_loop, progress=not quiet, certificate=certificate)
     path = codegen.write(replace(folder, files=files), target)
     if not quiet:
         print(f"\nwrote {path}/: " + ", ".join(sorted(files)))
@@ -228,19 +283,21 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
     b = build(design)
     if encoders:
         scenario = replace(scenario, sensing=b.estimator.sensing)
-    folder = codegen.generate(b)
+    certificate = certified(b, target, quiet, allow_uncertified=True)
+    folder = codegen.generate(b, certificate)
     study = run_study(b, scenario, progress=not quiet)
     files = dict(folder.files)
     figures = study_plots(study, b, Path("plots"), files=files)
     sha = hashlib.sha256(files["manifest.json"]).hexdigest()
-    section = study_report(study, b, command, sha, figures, TARGETS)
+    section = study_report(study, b, command, sha, figures)
     # the whole report is rewritten with the study (head and closed loop of this toolchain)
-    report_files(b, files, folder.functions, command, section, progress=not quiet)
+    report_files(b, files, folder.functions, command, section, progress=not quiet,
+                 certificate=certificate)
     codegen.write(replace(folder, files=files), target)
     if not quiet:
         print(study_table(study))
         print()
-        for name, passed, measured in study_checks(study, TARGETS):
+        for name, passed, measured in study_checks(study, b):
             print(f"{'PASS' if passed else 'FAIL'}: {name} (measured {measured})")
         print(f"\nwrote {target}/report.md and " + ", ".join(f"plots/{p.name}" for p in figures))
     return target
@@ -281,7 +338,8 @@ def run_urdf(urdf: str | Path, passive: str, name: str, out: str | Path | None =
         raise ValidationError("--name", f"{name!r} is not a valid identifier", "an identifier (letters, digits and '_', "
                               "not starting with a digit, not a Python keyword)") from error
     chain = chain_from_urdf(urdf, passive, gravity=vector)
-    design = make_design(name, chain.robot, description=f"imported from {Path(urdf).name}, "
+    design = make_design(name, chain.robot, limits=chain.limits,
+                         description=f"imported from {Path(urdf).name}, "
                          f"passive joint {passive}", source=chain.summary())
     return run_design(design, out, quiet, command=command or "pjnn-sym " + shlex.join(
         ["urdf", str(urdf), "--passive", passive, "--name", name]))
@@ -315,17 +373,23 @@ def _fail(error: PjnnSymError) -> int:
     return 2
 
 
-def design_main(factory: Callable[[], Design], argv: Sequence[str] | None = None) -> int:
-    """``python designs/<name>.py [--out DIR] [--quiet] [--at STATE]``."""
+def design_main(factory: Callable[[], Design], argv: Sequence[str] | None = None,
+                allow_uncertified: bool = False) -> int:
+    """``python designs/<name>.py [--out DIR] [--quiet] [--at STATE] [--allow-uncertified]``
+    (``allow_uncertified``: the design script's own standing choice, e.g. a reference
+    configuration shipped to compare with, not to deploy)."""
     parser = argparse.ArgumentParser(description="Derive, verify and generate this design.")
     parser.add_argument("--out", help="output folder (default generated/<name>)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     parser.add_argument("--at", help="also print the model at a state, e.g. 'q=0,0.1,dq=0,0'")
+    parser.add_argument("--allow-uncertified", action="store_true", help="write the folder even "
+                        "if the closed loop fails its certificate (marked as such)")
     args = parser.parse_args(argv)
     words = list(sys.argv[1:] if argv is None else argv)
     command = "python " + shlex.join([Path(sys.argv[0]).as_posix()] + words)
     try:
-        run_design(factory(), args.out, args.quiet, args.at, command=command)
+        run_design(factory(), args.out, args.quiet, args.at, command=command,
+                   allow_uncertified=allow_uncertified or args.allow_uncertified)
     except PjnnSymError as error:
         sys.exit(_fail(error))
     return 0
@@ -339,6 +403,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     gen.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
     gen.add_argument("--out", help="output folder (default generated/<name>)")
     gen.add_argument("--quiet", action="store_true")
+    gen.add_argument("--allow-uncertified", action="store_true", help="write the folder even if "
+                     "the closed loop fails its certificate (marked in the manifest and the API "
+                     "header)")
     ins = commands.add_parser("inspect", help="print the derived model and its verification")
     ins.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
     ins.add_argument("--at", help="state for numeric values, e.g. 'q=0,0.1,dq=0,0'")
@@ -420,7 +487,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             run_campaign_command(design, args)
             return 0
         if args.command == "generate":
-            run_design(design, args.out, args.quiet, command=command)
+            run_design(design, args.out, args.quiet, command=command,
+                       allow_uncertified=args.allow_uncertified)
         elif args.command == "simulate":
             command = (f"pjnn-sym simulate {Path(args.design).as_posix()} --seeds {args.seeds} "
                        f"--starts {args.starts} --t-end {args.t_end:g}"

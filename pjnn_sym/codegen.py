@@ -399,8 +399,13 @@ def _json_bytes(data: dict) -> bytes:
     return (json.dumps(data, indent=2, sort_keys=True, ensure_ascii=False) + "\n").encode()
 
 
-def generate(b: Build) -> GeneratedFolder:
-    """All files of the generated folder of ``b.design`` (pure and deterministic)."""
+def generate(b: Build, certificate: dict | None = None) -> GeneratedFolder:
+    """All files of the generated folder of ``b.design`` (pure and deterministic).
+
+    ``certificate`` (:meth:`pjnn_sym.certify.Certificate.as_dict`) goes into the manifest; one
+    that did not pass also marks the API header, whose build then needs
+    ``<NAME>_ACCEPT_UNCERTIFIED``. The C of ``<name>.c`` does not depend on it (what was
+    certified is what is written)."""
     name = b.design.name
     specs = function_specs(b)
     functions = casadi_functions(b, specs)
@@ -411,12 +416,13 @@ def generate(b: Build) -> GeneratedFolder:
         f"{name}.c": source.encode(),
         f"{name}.h": header.encode(),
         "Makefile": makefile(name, b.controller is not None).encode(),
-        "manifest.json": _json_bytes(manifest(b, specs, functions)),
+        "manifest.json": _json_bytes(dict(manifest(b, specs, functions), **(
+            {"certificate": certificate} if certificate is not None else {}))),
     }
     if b.plan is not None:
         files["plan.csv"] = plan_csv(b).encode()
     if b.controller is not None:
-        files[f"{name}_api.h"] = (banner + deploy.api_header(b)).encode()
+        files[f"{name}_api.h"] = (banner + deploy.api_header(b, certificate)).encode()
         files[f"{name}_api.c"] = (banner + deploy.api_source(b)).encode()
         files[f"{name}_demo.c"] = (banner + deploy.demo_source(b)).encode()
         files["CMakeLists.txt"] = deploy.cmakelists(name).encode()

@@ -44,8 +44,26 @@ def _work(functions) -> dict:
             for key in ("arg", "res", "iw", "w")}
 
 
-def api_header(b) -> str:
-    """``<name>_api.h``: dimensions, period, return codes, the controller and plant structs."""
+def _uncertified(N: str, name: str, certificate: dict | None) -> str:
+    """The guard of an API whose closed-loop certificate did not pass (empty otherwise)."""
+    if certificate is None or certificate.get("passed", False):
+        return ""
+    first = certificate["failures"][0] if certificate["failures"] else "see manifest.json"
+    first = first.replace("*/", "* /")
+    return (f"\n/* UNCERTIFIED: this controller failed its closed-loop certificate (manifest.json,\n"
+            f" * 'certificate'), first: {first}\n"
+            f" * It was written with --allow-uncertified. Define {N}_ACCEPT_UNCERTIFIED to build "
+            "it anyway. */\n"
+            f"#ifndef {N}_ACCEPT_UNCERTIFIED\n"
+            f"#error \"{name}: uncertified controller (see manifest.json 'certificate'); define "
+            f"{N}_ACCEPT_UNCERTIFIED to accept it\"\n#endif\n"
+            f"#define {N}_UNCERTIFIED 1\n")
+
+
+def api_header(b, certificate: dict | None = None) -> str:
+    """``<name>_api.h``: dimensions, period, return codes, the controller and plant structs;
+    for a ``certificate`` that did not pass, an ``#error`` unless the integrator defines
+    ``<NAME>_ACCEPT_UNCERTIFIED``."""
     name = b.design.name
     N = _macro(name)
     c = b.controller
@@ -113,7 +131,7 @@ void {name}_ctrl_estimate(const {name}_ctrl *c, casadi_real x_hat[]);
  */
 #ifndef {N}_API_H
 #define {N}_API_H
-
+{_uncertified(N, name, certificate)}
 #include "{name}.h"
 
 #ifdef __cplusplus

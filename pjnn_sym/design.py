@@ -20,6 +20,7 @@ from .errors import ValidationError
 from .controller import ControllerConfig, make_controller_config
 from .lqr import LqrWeights, make_weights, time_grid
 from .plan import PassiveTarget, make_posture, make_target
+from .requirements import Envelope, Requirements, make_envelope, make_requirements, paths_for
 from .robot import Robot
 from .sensing import Sensing, check_cutoff
 
@@ -173,6 +174,10 @@ class Design:
     sensing : Sensing or None
         The rig's encoders (and velocity filter cut-off, or None to choose it): a design with
         sensing gets the positions-only step ``<name>_ctrl_step_q`` (:mod:`pjnn_sym.estimator`).
+    requirements : Requirements
+        What the closed loop must meet (:mod:`pjnn_sym.requirements`).
+    envelope : Envelope or None
+        Where it is certified (a design with a controller always has one).
     """
 
     name: str
@@ -184,6 +189,8 @@ class Design:
     codegen: CodegenConfig = CodegenConfig()
     limits: Limits = Limits()
     sensing: Sensing | None = None
+    requirements: Requirements = Requirements()
+    envelope: Envelope | None = None
 
     def __post_init__(self) -> None:
         validate.check_identifier("design.name", self.name)
@@ -223,6 +230,12 @@ class Design:
             if self.controller is None:
                 raise ValidationError("sensing", "needs the controller",
                                       "controller= too (the estimator feeds it)")
+        if not isinstance(self.requirements, Requirements):
+            raise ValidationError("design.requirements", f"{self.requirements!r}",
+                                  "a Requirements (pass requirements= to make_design)")
+        if self.envelope is not None and not isinstance(self.envelope, Envelope):
+            raise ValidationError("design.envelope", f"{self.envelope!r}",
+                                  "None or an Envelope (pass envelope= to make_design)")
 
 
 def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
@@ -265,7 +278,8 @@ def make_design(name: str, robot: Robot, *, description: str = "",
                 lqr: Mapping | None = None, plan: Mapping | None = None,
                 controller: Mapping | None = None, source: str = "",
                 codegen: Mapping | None = None, limits: Mapping | None = None,
-                sensing: Mapping | None = None) -> Design:
+                sensing: Mapping | None = None, requirements: Mapping | None = None,
+                envelope: Mapping | None = None) -> Design:
     """Build a validated :class:`Design` (the factory design scripts call).
 
     Parameters
@@ -295,6 +309,9 @@ def make_design(name: str, robot: Robot, *, description: str = "",
         ``resolution``: one encoder count per joint (m or rad, > 0); optionally ``cutoff`` (Hz),
         the velocity filter's cut-off (default: chosen by the design step). Adds the
         positions-only step ``<name>_ctrl_step_q`` to the C API; needs ``controller``.
+    requirements, envelope : mapping, optional
+        What the closed loop must meet and where it is certified before deployable C is
+        written (:mod:`pjnn_sym.requirements`; every option has a default); need ``controller``.
     """
     if (lqr is None) != (plan is None):
         missing = "plan" if plan is None else "lqr"
@@ -313,6 +330,24 @@ def make_design(name: str, robot: Robot, *, description: str = "",
     if encoders is not None and config is None:
         raise ValidationError("sensing", "needs the controller",
                               "controller= too (the estimator feeds it)")
+    if config is None and (requirements is not None or envelope is not None):
+        raise ValidationError("requirements" if requirements is not None else "envelope",
+                              "needs the controller", "controller= too (they are what its "
+                              "closed loop must meet)")
+    limit_set = make_limits(robot, limits)
+    needs = make_requirements(robot, requirements)
+    if needs.effort is not None and limit_set.effort is not None and any(
+            r > e for r, e in zip(needs.effort, limit_set.effort)):
+        raise ValidationError("requirements.effort", f"{list(needs.effort)} exceeds "
+                              f"limits.effort {list(limit_set.effort)}",
+                              "peak efforts at most the actuator limits (the controller "
+                              "clips there; a larger requirement says nothing)")
+    region = None if config is None else make_envelope(robot, envelope)
+    if region is not None and region.paths is not None and region.paths < paths_for(needs.fall):
+        raise ValidationError("envelope.paths", f"{region.paths} paths per point cannot bound "
+                              f"the failure probability below requirements.fall = {needs.fall:g} "
+                              "at 95 % even if none fails",
+                              f"at least {paths_for(needs.fall)} (or a larger requirements.fall)")
     return Design(name=name, robot=robot, description=description, reference=reference,
                   controller=config, source=source, codegen=CodegenConfig(**options),
-                  limits=make_limits(robot, limits), sensing=encoders)
+                  limits=limit_set, sensing=encoders, requirements=needs, envelope=region)

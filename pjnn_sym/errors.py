@@ -36,3 +36,8 @@ class ModelError(PjnnSymError):
 
 class VerificationError(PjnnSymError):
     """A derived quantity failed its independent check; nothing is generated from it."""
+
+
+class CertificationError(PjnnSymError):
+    """The closed loop failed a requirement of its design on the envelope; nothing deployable
+    is written (``--allow-uncertified`` writes it marked as uncertified)."""

@@ -115,6 +115,7 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
     step = max(1, len(t) // 2000)  # thin to ~2000 points per curve
     ts, tp = t[::step], t[:-1][::step]
     q_bd = np.array([float(target(tk)[0]) for tk in ts])
+    unit_b = "rad" if b.design.robot.links[-1].is_revolute else "m"
 
     def rows(key, values):
         return values[standing[key]]
@@ -134,7 +135,8 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
                       label=f"target q_bd = {b.design.reference.target.text}")
             _band(axis, ts, rows("honn", study.paths["honn"].x[:, ::step, n_a]), "honn",
                   study.labels["honn"])
-        figure_for(f"{names[-1]} against its target", "rad", pole, "pole.png")
+        figure_for(f"{names[-1]} against its target", f"{names[-1]} ({unit_b})", pole,
+                   "pole.png")
 
     def actuated(values_of, times):
         def draw(axis):
@@ -145,11 +147,13 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
                           study.labels[key] + suffix)
         return draw
 
-    units = ", ".join("m" if link.joint == "prismatic" else "rad"
-                      for link in b.design.robot.links[:-1])
+    units = ", ".join(f"{name} ({'m' if link.joint == 'prismatic' else 'rad'})"
+                      for name, link in zip(names, b.design.robot.links[:-1]))
     figure_for("actuated joints", units, actuated(lambda p, j: p.x[:, ::step, j], ts),
                "actuated.png")
-    figure_for("actuator effort", "N or N·m", actuated(lambda p, j: p.tau[:, ::step, j], tp),
+    efforts = ", ".join(f"{name} ({'N' if link.joint == 'prismatic' else 'N·m'})"
+                        for name, link in zip(names, b.design.robot.links[:-1]))
+    figure_for("actuator effort", efforts, actuated(lambda p, j: p.tau[:, ::step, j], tp),
                "force.png")
 
     matched = [k for k in ("honn", "model") if k in standing
@@ -196,7 +200,7 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
         _band(axis, ts, rows(key, study.paths[key].x[:, ::step, n_a]) - q_bd, key,
               study.labels[key])
         axis.axvspan(t[0] + lo, t[0] + hi, color="k", alpha=0.05)
-        axis.set_ylabel("rad")
+        axis.set_ylabel(f"q_b - q_bd ({unit_b})")
     _finish(figure, list(axes), [study.labels[k] for k in standing],
             f"{b.design.name}: {title}, tracking error q_b - q_bd, paths that stayed up "
             "(grey: evaluation window)")
@@ -239,8 +243,12 @@ def demo_plot(csv_path: str | os.PathLike, b: Build, out: str | os.PathLike) -> 
     for j in range(n - 1):
         axes[1].plot(t, data[:, 1 + j], label=names[j])
         axes[2].plot(t, data[:, 1 + 2 * n + j], label=f"tau {names[j]}")
-    axes[0].set_ylabel("rad")
-    axes[2].set_ylabel("N or N·m")
+    links = b.design.robot.links
+    axes[0].set_ylabel(f"{names[-1]} ({'rad' if links[-1].is_revolute else 'm'})")
+    axes[1].set_ylabel(", ".join(f"{names[j]} ({'rad' if links[j].is_revolute else 'm'})"
+                                 for j in range(n - 1)))
+    axes[2].set_ylabel(", ".join(f"{names[j]} ({'N·m' if links[j].is_revolute else 'N'})"
+                                 for j in range(n - 1)))
     _finish(figure, axes, ("passive joint", "actuated joints", "actuator effort"),
             f"{b.design.name}: the generated C closed loop ({Path(csv_path).name})")
     path = Path(out)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import hashlib
 import re
 from pathlib import Path
@@ -259,15 +261,39 @@ def _g(value, digits: int = 3) -> str:
     return f"{value:.{digits}g}"
 
 
+@dataclass(frozen=True)
+class Labels:
+    """Names and units of a robot's joints for tables, plots and checks: the passive joint's
+    name and unit (rad or m), the actuated joints' effort unit (N, N m, or both)."""
+
+    passive: str
+    unit: str
+    effort: str
+    actuated: tuple
+
+    @property
+    def rate(self) -> str:
+        return f"{self.effort}/s"
+
+
+def labels(robot) -> Labels:
+    """The :class:`Labels` of ``robot``."""
+    units = {"N m" if link.is_revolute else "N" for link in robot.links[:-1]}
+    return Labels(robot.joint_names[-1], "rad" if robot.links[-1].is_revolute else "m",
+                  units.pop() if len(units) == 1 else "N or N m", robot.joint_names[:-1])
+
+
 def study_table(study) -> str:
     """The study's results as a markdown table, one row per controller."""
     lo, hi = study.scenario.window
     robot = study.plant
+    lab = labels(robot)
     travel = ", ".join(f"{link.name} {'rad' if link.is_revolute else 'm'}"
                        for link in robot.links[:-1])
-    rows = ["| controller | paths | fell (first at) | pole RMS over "
-            f"[{lo:g}, {hi:g}] s, mean (5–95 %) [max], rad | peak \\|q_b\\|, rad | "
-            "peak \\|τ\\|, N | τ RMS (window, median), N | dτ/dt RMS (window, median), N/s | "
+    rows = [f"| controller | paths | fell (first at) | {lab.passive} RMS over "
+            f"[{lo:g}, {hi:g}] s, mean (5–95 %) [max], {lab.unit} | peak \\|q_b\\|, "
+            f"{lab.unit} | peak \\|τ\\|, {lab.effort} | τ RMS (window, median), {lab.effort} | "
+            f"dτ/dt RMS (window, median), {lab.rate} | "
             "e settled (median, 5–95 %), s | e plateau, ‖e‖_Pm | "
             f"travel ({travel}) [paths off limits] |",
             "|---|---|---|---|---|---|---|---|---|---|---|"]
@@ -310,19 +336,32 @@ def learning_table(study) -> str:
     return "\n".join(rows)
 
 
-def study_checks(study, targets: dict) -> list[tuple[str, bool, str]]:
-    """The tracking targets (name, passed, measured) for the HONN controller."""
+def study_checks(study, b: Build) -> list[tuple[str, bool, str]]:
+    """The design's requirements (name, passed, measured) on the HONN controller's paths: no
+    fall, the passive joint's RMS 95th percentile (where required), each actuated joint's peak
+    effort against the required peak or the actuator limit, and the travel limits."""
     if "honn" not in study.metrics:
         return []
-    s = study.metrics["honn"].summary()
-    return [
-        (f"pole RMS mean <= {targets['rms']:g} rad", s["fell"] == 0 and s["rms_mean"] <= targets["rms"],
-         _g(s["rms_mean"])),
-        (f"no path with |q_b| >= {study.scenario.fall_angle:g} rad", s["fell"] == 0,
-         f"{s['fell']} fell, peak {_g(s['peak_angle'])} rad"),
-        (f"|τ| < {targets['force']:g} N", s["fell"] == 0 and s["peak_force"] < targets["force"],
-         f"peak {_g(s['peak_force'])} N"),
-    ]
+    metrics = study.metrics["honn"]
+    s = metrics.summary()
+    lab = labels(b.design.robot)
+    req, limits = b.design.requirements, b.design.limits
+    stood = s["fell"] == 0
+    checks = [(f"no path with |{lab.passive}| >= {study.scenario.fall_angle:g} {lab.unit}",
+               stood, f"{s['fell']} fell, peak {_g(s['peak_angle'])} {lab.unit}")]
+    if req.rms is not None:
+        checks.append((f"{lab.passive} RMS p95 <= {req.rms:g} {lab.unit} (requirements.rms)",
+                       stood and s["rms_p95"] <= req.rms, _g(s["rms_p95"])))
+    bound = req.effort if req.effort is not None else limits.effort
+    if bound is not None:
+        what = "requirements.effort" if req.effort is not None else "limits.effort"
+        checks.append((f"peak |τ| <= {', '.join(f'{j} {v:g}' for j, v in zip(lab.actuated, bound))}"
+                       f" {lab.effort} ({what})", stood and s["peak_force"] <= min(bound) + 1e-9,
+                       f"peak {_g(s['peak_force'])} {lab.effort}"))
+    if limits.position is not None and "left_limits" in s:
+        checks.append(("every path within limits.position", s["left_limits"] == 0,
+                       f"{s['left_limits']} of {s['paths']} left"))
+    return checks
 
 
 STUDY_MARKER = "<!-- tracking study:"  # the start of the study section's first line
@@ -332,7 +371,8 @@ def toolchain_id() -> str:
     """The first 12 hex digits of the SHA-256 of pjnn_sym's sources: a study written by other
     code (a changed peer, say) is not kept, even for the same manifest."""
     digest = hashlib.sha256()
-    for path in sorted(Path(__file__).resolve().parent.glob("*.py")):
+    here = Path(__file__).resolve().parent
+    for path in sorted(here.glob("*.py")) + sorted((here / "templates").glob("*")):
         digest.update(path.name.encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()[:12]
 
@@ -343,8 +383,7 @@ def study_marker() -> str:
             f"{toolchain_id()}; kept while the design and the sources are unchanged -->")
 
 
-def study_report(study, b: Build, command: str, manifest_sha256: str, figures: list,
-                 targets: dict) -> str:
+def study_report(study, b: Build, command: str, manifest_sha256: str, figures: list) -> str:
     """The tracking-study section of ``report.md`` (numbers to 3 significant digits), starting
     with :func:`study_marker`."""
     sc = study.scenario
@@ -364,7 +403,8 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         f"- noise gains (generalised force, per joint): {', '.join(_g(v) for v in study.noise)} "
         f"(N/√s or N·m/√s), `dW ~ N(0, dt I)`, seeds {sc.first_seed}…"
         f"{sc.first_seed + sc.seeds - 1}, the same noise paths for every controller",
-        f"- passive joint starts at {', '.join(_g(v) for v in sc.starts)} rad; "
+        f"- passive joint ({labels(b.design.robot).passive}) starts at "
+        f"{', '.join(_g(v) for v in sc.starts)} {labels(b.design.robot).unit}; "
         f"{sc.seeds} seeds each, {sc.seeds * len(sc.starts)} paths per controller; the "
         f"velocities start at {_vector(rig_start(b.plan, b.design.reference.dq0)[b.dynamics.n:])}"
         " (at rest where the plan chose the velocity); the HONN and model-based controllers "
@@ -375,7 +415,7 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         f"[{sc.window[0]:g}, {sc.window[1]:g}] s, target q_bd = `{b.design.reference.target.text}`",
         f"- what the controllers see: "
         + (f"{sc.sensing.describe()} (the matching error e and its settling are the "
-           "controller's own, from what it sees; the pole's RMS is the plant's)"
+           "controller's own, from what it sees; the passive joint's RMS is the plant's)"
            if sc.sensing is not None else "the exact state"),
         f"- matching-error settling band ‖e‖_Pm ≤ {_g(sc.band)}: the controller starts at the "
         "measurement (e(0) = 0); the mis-modelling and the passive start push e up in the first "
@@ -405,11 +445,11 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
             "",
         ]
     lines += [
-        f"### Targets (HONN controller, {'fitted' if cfg.init == 'fit' else 'zero'} initial "
-        "weights)",
+        f"### Requirements (HONN controller, {'fitted' if cfg.init == 'fit' else 'zero'} "
+        "initial weights, on this study's paths)",
         "",
     ]
-    for name, passed, measured in study_checks(study, targets):
+    for name, passed, measured in study_checks(study, b):
         lines.append(f"- {'PASS' if passed else 'FAIL'}: {name} (measured {measured})")
     lemma = study.lemma1
     if lemma:
@@ -533,9 +573,58 @@ def _symbolic_blocks(b: Build) -> list[str]:
     return blocks
 
 
+def certificate_section(b: Build, cert: dict) -> list[str]:
+    """The report's section on the closed-loop certificate (:mod:`pjnn_sym.certify`)."""
+    robot = b.design.robot
+    units_b = "rad" if robot.links[-1].is_revolute else "m"
+    effort_units = ", ".join(f"{j} {'N m' if link.is_revolute else 'N'}"
+                             for j, link in zip(robot.joint_names[:-1], robot.links[:-1]))
+    req, env = cert["requirements"], cert["envelope"]
+    if "artefact" not in cert:  # the closed loop did not run
+        return ["## Certificate", "", f"**FAILED**, {cert['closed_loop']}:", ""] + \
+            [f"- {f}" for f in cert["failures"]] + [""]
+    art, meas = cert["artefact"], cert["measurement"]
+    lines = ["## Certificate", "",
+             f"**{'PASSED' if cert['passed'] else 'FAILED'}**: the generated `{art['file']}` "
+             f"(SHA-256 `{art['sha256'][:16]}…`; {', '.join(f'`{f}`' for f in art['functions'])}), "
+             f"compiled (`{art['compiler']}`), on {cert['paths']} paths: "
+             f"{env['paths']} per point, {len(cert['points'])} points (plants × noise "
+             f"multiples), {req['horizon']:g} s each from rest on the plan with "
+             f"q_b(0) = {env['start']:g} {units_b}, seed {env['seed']}.", "",
+             f"- what the controller sees: encoder resolution "
+             f"{meas['resolution'] if meas['resolution'] else 'exact'}, velocity "
+             f"{meas['velocity']}, {meas['delay_periods']} period(s) of delay",
+             f"- requirements: P(a path fails) ≤ {req['fall']:g} at 95 % (fails: "
+             f"|q_b| ≥ {req['fall_angle']:g} {units_b}"
+             + (", or leaves limits.position" if req["travel"] else "") + ")"
+             + (f"; RMS p95 over {req['window']} s ≤ {req['rms']:g} {units_b}"
+                if req["rms"] is not None else "")
+             + (f"; peak effort ≤ {req['effort']} ({effort_units})"
+                if req["effort"] is not None else "")
+             + f"; HONN fits ≤ {req['fit']:g} held-out relative RMS (measured "
+             + ", ".join(f"{k} {v:.3g}" for k, v in cert["fits"].items()) + ")",
+             f"- worst point: plant {cert['worst_point']['mismatch']!r}, noise "
+             f"×{cert['worst_point']['noise_scale']:g}: bound {cert['fail_bound']:.3g}", ""]
+    if cert["failures"]:
+        lines += ["Failed:", ""] + [f"- {f}" for f in cert["failures"]] + [""]
+    lines += [f"| plant | noise × | paths | fell | left limits | P(fail) ≤ (95 %) | RMS p50 "
+              f"({units_b}) | RMS p95 | peak effort ({effort_units}) | actuated travel |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
+    for p in cert["points"]:
+        def fmt(v):
+            return "–" if v is None else f"{v:.3g}"
+
+        travel = "; ".join(f"{fmt(lo)} … {fmt(hi)}" for lo, hi in p["travel"])
+        lines.append(f"| {p['mismatch']} | {p['noise_scale']:g} | {p['paths']} | {p['fell']} | "
+                     f"{p['left_limits']} | {fmt(p['fail_bound'])} | {fmt(p['rms_p50'])} | "
+                     f"{fmt(p['rms_p95'])} | {', '.join(fmt(v) for v in p['peak_effort'])} | "
+                     f"{travel} |")
+    return lines + [""]
+
+
 def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
                   closed_loop=None, closed_loop_figures: list = (), study_section: str = "",
-                  rows: list | None = None) -> str:
+                  rows: list | None = None, certificate: dict | None = None) -> str:
     """``report.md`` of a design: parameters, derived matrices, the verification of every stage,
     the offline design's plots, a short closed loop, and the tracking study if one was run.
 
@@ -617,6 +706,8 @@ def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
         ]
         lines += [f"![{p.stem}](plots/{p.name})" for p in figures]
         lines += [""]
+    if certificate is not None:
+        lines += certificate_section(b, certificate)
     if b.controller is not None and closed_loop is not None:
         c, cfg = b.controller, b.controller.config
         sc = closed_loop.scenario

@@ -68,7 +68,6 @@ ABLATIONS = {
 ADAPTIVE = ("honn", "honn_zero") + tuple(ABLATIONS)
 SNAPSHOT_PERIOD = 1.0  # s between the controller-state snapshots of the learning measurement
 MISMATCH_KEYS = ("mass", "length")
-TARGETS = {"rms": 1.0e-2, "force": 100.0}  # issue 4: pole RMS (rad), actuator bound (N)
 # the LQR peer's weights, per actuated position, passive position, velocity, and effort: the best
 # pole RMS with |F| < 100 N over a sweep of six weightings (diag(1,100,1,1)/1 …
 # diag(1e3,1e6,10,10)/1e-3) on the cart-pendulum study's plant and noise, 4 seeds

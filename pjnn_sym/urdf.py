@@ -24,7 +24,12 @@ matter) and turned into a :class:`~pjnn_sym.robot.Robot` with these conventions:
   ``prismatic`` stays ``"prismatic"`` (displacement in m); zero is the URDF's zero
   configuration. ``floating`` and ``planar`` joints and movable joints with ``<mimic>`` are
   rejected (a ``<mimic>`` on a fixed joint changes nothing and is ignored, as Pinocchio does).
-  Joint limits, ``<dynamics>`` (damping, friction) and ``<calibration>`` are ignored.
+* **Limits.** A joint's ``<limit lower upper>`` (revolute and prismatic, ``lower < upper``)
+  becomes its travel in :attr:`UrdfChain.limits` (``position``; continuous joints have none),
+  and ``effort`` (> 0 on every actuated joint) the actuator limits: pass ``limits=chain.limits``
+  to :func:`~pjnn_sym.design.make_design`, or your own to override them (``pjnn-sym urdf``
+  records them in the manifest). ``velocity``, ``<dynamics>`` (damping, friction) and
+  ``<calibration>`` are ignored.
 * **Names.** Each of our links is named after the URDF joint that moves it, made into an
   identifier (characters outside ``[A-Za-z0-9_]`` become ``_``, a leading digit gets the prefix
   ``j_``, a Python keyword the suffix ``_``, and a clash the suffix ``_2``, ``_3``, ...). The
@@ -87,6 +92,14 @@ class UrdfChain:
     urdf_joints: tuple[str, ...]
     bodies: tuple[tuple[str, ...], ...]
     base: tuple[str, ...]
+    position: tuple = ()  # per link: the URDF's (lower, upper) or None
+    effort: tuple | None = None  # per actuated link: the URDF's effort limit, or None
+
+    @property
+    def limits(self) -> dict:
+        """The URDF's limits in the form of ``make_design(..., limits=...)``."""
+        return {"position": list(self.position) if self.position else None,
+                "effort": None if self.effort is None else list(self.effort)}
 
     @property
     def joint_map(self) -> dict[str, str]:
@@ -388,7 +401,7 @@ def _chain(model: yourdfpy.URDF, source: str, passive: str, name: str | None,
     _check_passive(passive, chain, model, source)
     names = _unique([make_identifier(m.joint.name) for m in chain])
     starts = {b.links[0]: b for b in bodies}
-    links, merged = [], []
+    links, merged, position, efforts = [], [], [], []
     for ours, mounted in zip(names, chain):
         joint, placement = mounted.joint, mounted.placement
         body = starts[joint.child]
@@ -409,10 +422,36 @@ def _chain(model: yourdfpy.URDF, source: str, passive: str, name: str | None,
                                   error.problem, error.valid) from None
         links.append(link)
         merged.append(body.links)
+        position.append(_travel(joint, where))
+        efforts.append(_effort(joint) if joint.name != passive else None)
     robot_name = make_identifier(model.robot.name, "r_") if name is None else name
     robot = Robot(robot_name, tuple(links), gravity=gravity)
+    actuated = efforts[:-1]
     return UrdfChain(robot, source, model.robot.name, tuple(m.joint.name for m in chain),
-                     tuple(merged), bodies[0].links)
+                     tuple(merged), bodies[0].links, tuple(position),
+                     tuple(actuated) if all(e is not None for e in actuated) else None)
+
+
+def _travel(joint, where: str) -> tuple | None:
+    """A revolute or prismatic joint's ``<limit lower upper>`` (None for continuous joints and
+    where the URDF gives no range)."""
+    limit = getattr(joint, "limit", None)
+    if joint.type == "continuous" or limit is None:
+        return None
+    lower, upper = getattr(limit, "lower", None), getattr(limit, "upper", None)
+    if lower is None or upper is None or (lower == 0.0 and upper == 0.0):
+        return None
+    lower, upper = float(lower), float(upper)
+    if not (np.isfinite(lower) and np.isfinite(upper) and lower < upper):
+        raise ValidationError(f"{where} <limit>", f"lower {lower!r}, upper {upper!r}",
+                              "finite lower < upper (m or rad)")
+    return (lower, upper)
+
+
+def _effort(joint) -> float | None:
+    limit = getattr(joint, "limit", None)
+    effort = None if limit is None else getattr(limit, "effort", None)
+    return float(effort) if effort is not None and np.isfinite(effort) and effort > 0 else None
 
 
 def chain_from_urdf(path: str | Path, passive: str, name: str | None = None,

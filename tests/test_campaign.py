@@ -4,6 +4,7 @@ scheduler with two workers started as separate processes on the loopback interfa
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import signal
 import socket
@@ -89,18 +90,27 @@ def test_table_has_a_row_per_path_and_the_report_states_the_bounds(cart, referen
 
 
 def test_rows_are_the_casadi_loop_on_the_mis_modelled_plant(cart, reference):
-    """Three rows of the mis-modelled, 60× noise point recomputed by the CasADi loop on that
-    plant's own derivation with the runner's increments: RMS, peaks and travel to 1e-9."""
+    """Rows of the mis-modelled, 60× noise point recomputed by the CasADi loop on that plant's
+    own derivation with the runner's increments: three that stood (RMS, peaks and travel to
+    1e-9) and one that fell (at the same sample)."""
     s = setup(cart, SPEC)
     point = 3
+    frame = _frame(reference.table)
+    here = frame["point"] == point
+    stood = np.nonzero(here & ~frame["fell"])[0][:3]
+    fell = np.nonzero(here & frame["fell"])[0][:1]
+    assert stood.size == 3 and fell.size == 1  # 60x the design's noise: some fall
+    chosen = frame["path"][np.concatenate([stood, fell])]
     robot = perturbed_robot(cart.design.robot, parse_mismatch(MISMATCH, cart.design.robot))
     truth = plant_step(derive(robot), s.dt, cart.design.controller.noise)
-    increments = np.sqrt(s.dt) * 60.0 * runner.normals(SPEC.seed, np.arange(3), s.steps, 2)
-    paths = simulate(cart.controller.step, s.xc0, truth, s.x0, range(3), s.dt, s.t0,
+    increments = np.sqrt(s.dt) * 60.0 * runner.normals(SPEC.seed, chosen, s.steps, 2)
+    paths = simulate(cart.controller.step, s.xc0, truth, s.x0, range(4), s.dt, s.t0,
                      s.t0 + s.steps * s.dt, increments=increments, progress=False,
                      engine="casadi")
-    frame = _frame(reference.table)
-    rows = (frame["point"] == point) & (frame["path"] < 3)
+    k = int(np.argmax(np.abs(paths.x[3, :, 1]) >= 0.5))
+    assert k > 0 and frame["fell_at"][fell[0]] == paths.t[k]  # falls where CasADi's path does
+    rows = stood
+    paths = dataclasses.replace(paths, x=paths.x[:3], tau=paths.tau[:3])
     q_b = paths.x[:, :, 1]
     assert not np.abs(q_b).max() >= 0.5  # these three stood
     lo, hi = s.window

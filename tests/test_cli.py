@@ -39,12 +39,18 @@ def test_design_script_prints_model_and_writes_folder(tmp_path):
 
 
 def test_inspect_command(capsys, tmp_path):
-    assert main(["inspect", str(design_path("pendubot")), "--at", "q=0.1,0.2",
-                 "--plots", str(tmp_path)]) == 0
+    script = tmp_path / "bare_pendubot.py"  # the pendubot's robot alone: no reference design
+    script.write_text(f"import sys\nsys.path.insert(0, {str(design_path('pendubot').parent)!r})\n"
+                      "import pendubot\nfrom pjnn_sym import make_design\n"
+                      "def design():\n"
+                      "    return make_design('pendubot', pendubot.pendubot_robot())\n")
+    plots = tmp_path / "plots"
+    plots.mkdir()
+    assert main(["inspect", str(script), "--at", "q=0.1,0.2", "--plots", str(plots)]) == 0
     text = capsys.readouterr().out
     assert "design 'pendubot'" in text and "-- numeric at q = [0.1 0.2]" in text
     assert "K  [(26)]" in text and "T  [(27)]" in text
-    assert list(tmp_path.iterdir()) == []  # no LQR in this design: no plots
+    assert list(plots.iterdir()) == []  # no LQR in this design: no plots
 
 
 def test_inspect_writes_lqr_and_plan_plots(capsys, tmp_path):

@@ -221,7 +221,10 @@ def _tracked_files(folder):
 def test_regeneration_reproduces_committed_folder(builds, name):
     """The committed generated/<name>/ is exactly what the design produces now (not stale)."""
     committed = ROOT / "generated" / name
-    folder = codegen.generate(builds[name])
+    # the certificate is the committed one where its key still holds (tests/test_certify.py
+    # checks the keys, and recomputes the cart-pendulum's in full)
+    certificate = json.loads((committed / "manifest.json").read_text()).get("certificate")
+    folder = codegen.generate(builds[name], certificate)
     assert _tracked_files(committed) == set(folder.files), "committed folder has other files"
     for relative, data in folder.files.items():
         assert (committed / relative).read_bytes() == data, (
@@ -229,13 +232,28 @@ def test_regeneration_reproduces_committed_folder(builds, name):
 
 
 def test_design_script_is_deterministic_across_processes(tmp_path):
-    """Two runs of a design script, with different hash seeds, write identical bytes."""
+    """Two runs of a design script, with different hash seeds, write identical bytes (the
+    pendubot's full design, certified on a small envelope to keep the test short)."""
+    script = tmp_path / "small_pendubot.py"
+    script.write_text(
+        "import sys\n"
+        f"sys.path.insert(0, {str(ROOT / 'designs')!r})\n"
+        "import pendubot as p\n"
+        "from pjnn_sym import make_design\n"
+        "from pjnn_sym.cli import design_main\n"
+        "def design():\n"
+        "    return make_design('pendubot', p.pendubot_robot(), lqr=p.LQR, plan=p.PLAN,\n"
+        "                       controller=p.CONTROLLER, limits=p.LIMITS,\n"
+        "                       requirements=dict(fall=0.25),\n"
+        "                       envelope=dict(mismatch=['nominal'], noise_scale=[1.0], paths=12))\n"
+        "if __name__ == '__main__':\n"
+        "    design_main(design)\n")
     outputs = []
     out = tmp_path / "run"  # the same command line both times (report.md records it)
     for seed in ("1", "2"):
         env = dict(os.environ, PYTHONHASHSEED=seed)
-        subprocess.run([sys.executable, str(design_path("pendubot")), "--out", str(out),
-                        "--quiet"], check=True, env=env, cwd=tmp_path)
+        subprocess.run([sys.executable, str(script), "--out", str(out), "--quiet"], check=True,
+                       env=env, cwd=tmp_path)
         outputs.append({p.name: p.read_bytes() for p in sorted(out.iterdir()) if p.is_file()})
         shutil.rmtree(out)
     assert outputs[0] == outputs[1]

@@ -289,3 +289,38 @@ def test_brownian_increments_path_is_unchanged(builds):
                       progress=False, increments=brownian_increments(3, 10, 2, dt)[None],
                       engine="casadi")
     assert relative_error(paths.x, manual.x) < 1e-14
+
+
+def test_measurement_stage_is_what_ctrl_step_q_runs(builds):
+    """Behind the cart's encoders, one period of delay and the generated estimator, the runner's
+    trajectories are a Python loop of the same steps (quantise, delay, estimator_step,
+    controller_step, plant_step_p), bit for bit."""
+    b = builds[NAME]
+    res = np.array(b.estimator.sensing.resolution)
+    measurement = runner.Measurement(tuple(res), 1, True)
+    prog = runner.artefact_program(codegen.generate(b), b, measurement)
+    steps = 600
+    rig, dt, _, _ = _setup(b, steps)
+    p = plant_parameters(b.design.robot)
+    xc0 = b.controller.start_state(rig)
+    scale = np.full(2, 5.0)
+    block = runner.run_block(prog, np.tile(rig, (2, 1)), xc0, p, seed=3, first_path=0,
+                             steps=steps, t0=0.0, dt=dt, q_bd=np.zeros(steps + 1),
+                             window=(0, steps), fall_angle=0.5, scale=scale, record=True,
+                             stop_on_fall=False)
+    z = runner.normals(3, [0, 1], steps, 2)
+    estimator, step = b.estimator.step, b.controller.step
+    for i in range(2):
+        x, xc = rig.copy(), ca.DM(xc0)
+        e = ca.DM.zeros(estimator.size1_in(0))
+        xs, ring = [x.copy()], []
+        for k in range(steps):
+            seen = x.copy()
+            seen[:2] = res * np.round(x[:2] / res)
+            ring = [seen.copy(), seen.copy()] if k == 0 else ring
+            ring[k % 2] = seen
+            e, x_hat = estimator(e, ring[(k + 1) % 2][:2])  # the sample of the period before
+            xc, tau = step(xc, x_hat, k * dt)
+            x = np.array(b.plant_step_p(x, tau, np.sqrt(dt) * z[i, k] * scale, p)).ravel()
+            xs.append(x)
+        np.testing.assert_array_equal(block.x[i], np.array(xs))

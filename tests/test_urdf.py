@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, relative_error
-from pjnn_sym import ValidationError, robot_from_urdf
+from pjnn_sym import ValidationError, make_design, robot_from_urdf
 from pjnn_sym.cli import main
 from pjnn_sym.dynamics import derive, rpy_matrix
 from pjnn_sym.urdf import (chain_from_urdf, chain_from_urdf_string, make_identifier,
@@ -401,3 +401,41 @@ def test_urdf_command_errors_are_one_line_messages(tmp_path, capsys, arguments, 
     err = capsys.readouterr().err
     assert err.startswith(message) and "Traceback" not in err
     assert not (tmp_path / "urdf_test").exists()
+
+
+def test_limits_are_read_from_the_urdf_and_can_be_overridden():
+    """<limit lower upper effort> become limits.position and limits.effort; a continuous joint
+    has no travel; a joint without an effort leaves the actuators unlimited; the user's own
+    limits replace the URDF's."""
+    text = _chain(_joint("j1", "prismatic", "base", "l1",
+                         '<limit lower="-0.4" upper="0.6" effort="30" velocity="1"/>'),
+                  _link("l1"),
+                  _joint("j2", "revolute", "l1", "l2",
+                         '<limit lower="-1.5" upper="2.0" effort="8" velocity="1"/>'),
+                  _link("l2"),
+                  _joint("j3", "continuous", "l2", "l3"), _link("l3"))
+    chain = chain_from_urdf_string(text, "j3")
+    assert chain.limits == {"position": [(-0.4, 0.6), (-1.5, 2.0), None], "effort": [30.0, 8.0]}
+    design = make_design("limited", chain.robot, limits=chain.limits)
+    assert design.limits.position == ((-0.4, 0.6), (-1.5, 2.0), None)
+    assert design.limits.effort == (30.0, 8.0)
+    mine = make_design("mine", chain.robot, limits=dict(position=[(-2.0, 2.0), None, None]))
+    assert mine.limits.position == ((-2.0, 2.0), None, None) and mine.limits.effort is None
+    no_effort = chain_from_urdf_string(_two_links_then(), "j2")
+    assert no_effort.effort is None and no_effort.limits["effort"] is None
+    bad = _chain(_joint("j1", "revolute", "base", "l1",
+                        '<limit lower="1.0" upper="-1.0" effort="3" velocity="1"/>'),
+                 _link("l1"), _joint("j2", "revolute", "l1", "l2"), _link("l2"))
+    with pytest.raises(ValidationError, match="<limit>"):
+        chain_from_urdf_string(bad, "j2")
+
+
+def test_urdf_command_records_the_urdf_limits(tmp_path):
+    import json
+
+    out = tmp_path / "rail"
+    assert main(["urdf", str(RAIL_ARM), "--passive", "pole", "--name", "rail", "--out", str(out),
+                 "--quiet"]) == 0
+    limits = json.loads((out / "manifest.json").read_text())["limits"]
+    assert limits["position"] == [[-50.0, 50.0], [-2.5, 2.5], [-2.5, 2.5], None]
+    assert limits["effort"] == [200.0, 40.0, 20.0]

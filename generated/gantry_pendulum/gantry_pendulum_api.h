@@ -9,7 +9,11 @@
  * [GANTRY_PENDULUM_T0, GANTRY_PENDULUM_T_END]; GANTRY_PENDULUM_E_OUTPUT: the step would produce a non-finite value. On any nonzero
  * code tau_a is set to 0 and the controller state is left untouched (past GANTRY_PENDULUM_T_END every call
  * returns GANTRY_PENDULUM_E_TIME and zero effort). Several gantry_pendulum_ctrl in one process are independent.
- * The actuators are not limited: tau_a is not clipped.
+ * Actuator limits GANTRY_PENDULUM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
+ * [-GANTRY_PENDULUM_TAU_MAX_<i>, GANTRY_PENDULUM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
+ * (anti-windup).
+ * Travel limits GANTRY_PENDULUM_Q_MIN_<j>, GANTRY_PENDULUM_Q_MAX_<j> (m or rad, joint j): the plan stays within them;
+ * the controller does not enforce them (a safety layer should).
  * Every translation unit must see the same casadi_real and casadi_int (the struct layout
  * depends on them); gantry_pendulum_api.c must not be compiled with -ffinite-math-only (-ffast-math).
  */
@@ -31,6 +35,12 @@ extern "C" {
 #define GANTRY_PENDULUM_T_END ((casadi_real)20.9)
 #define GANTRY_PENDULUM_TF ((casadi_real)22.0)
 
+#define GANTRY_PENDULUM_TAU_MAX_0 ((casadi_real)20.0) /* x, N */
+#define GANTRY_PENDULUM_TAU_MAX_1 ((casadi_real)20.0) /* y, N */
+#define GANTRY_PENDULUM_Q_MIN_0 ((casadi_real)-1.5) /* x, m */
+#define GANTRY_PENDULUM_Q_MAX_0 ((casadi_real)1.5)
+#define GANTRY_PENDULUM_Q_MIN_1 ((casadi_real)-1.5) /* y, m */
+#define GANTRY_PENDULUM_Q_MAX_1 ((casadi_real)1.5)
 
 #define GANTRY_PENDULUM_OK 0
 #define GANTRY_PENDULUM_E_INPUT 1
@@ -40,7 +50,7 @@ extern "C" {
 #define GANTRY_PENDULUM_CTRL_SZ_ARG 4
 #define GANTRY_PENDULUM_CTRL_SZ_RES 3
 #define GANTRY_PENDULUM_CTRL_SZ_IW 4
-#define GANTRY_PENDULUM_CTRL_SZ_W 552
+#define GANTRY_PENDULUM_CTRL_SZ_W 546
 #define GANTRY_PENDULUM_PLANT_SZ_ARG 3
 #define GANTRY_PENDULUM_PLANT_SZ_RES 1
 #define GANTRY_PENDULUM_PLANT_SZ_IW 1

@@ -108,6 +108,96 @@ int pendubot_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casa
 #define pendubot_ideal_gains_SZ_RES 9
 #define pendubot_ideal_gains_SZ_IW 0
 #define pendubot_ideal_gains_SZ_W 28
+int pendubot_reference_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pendubot_reference_gains_checkout(void);
+void pendubot_reference_gains_release(int mem);
+void pendubot_reference_gains_incref(void);
+void pendubot_reference_gains_decref(void);
+casadi_int pendubot_reference_gains_n_in(void);
+casadi_int pendubot_reference_gains_n_out(void);
+casadi_real pendubot_reference_gains_default_in(casadi_int i);
+const char* pendubot_reference_gains_name_in(casadi_int i);
+const char* pendubot_reference_gains_name_out(casadi_int i);
+const casadi_int* pendubot_reference_gains_sparsity_in(casadi_int i);
+const casadi_int* pendubot_reference_gains_sparsity_out(casadi_int i);
+int pendubot_reference_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pendubot_reference_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pendubot_reference_gains_SZ_ARG 4
+#define pendubot_reference_gains_SZ_RES 5
+#define pendubot_reference_gains_SZ_IW 4
+#define pendubot_reference_gains_SZ_W 17
+int pendubot_controller_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pendubot_controller_init_checkout(void);
+void pendubot_controller_init_release(int mem);
+void pendubot_controller_init_incref(void);
+void pendubot_controller_init_decref(void);
+casadi_int pendubot_controller_init_n_in(void);
+casadi_int pendubot_controller_init_n_out(void);
+casadi_real pendubot_controller_init_default_in(casadi_int i);
+const char* pendubot_controller_init_name_in(casadi_int i);
+const char* pendubot_controller_init_name_out(casadi_int i);
+const casadi_int* pendubot_controller_init_sparsity_in(casadi_int i);
+const casadi_int* pendubot_controller_init_sparsity_out(casadi_int i);
+int pendubot_controller_init_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pendubot_controller_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pendubot_controller_init_SZ_ARG 0
+#define pendubot_controller_init_SZ_RES 2
+#define pendubot_controller_init_SZ_IW 0
+#define pendubot_controller_init_SZ_W 0
+int pendubot_controller_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pendubot_controller_step_checkout(void);
+void pendubot_controller_step_release(int mem);
+void pendubot_controller_step_incref(void);
+void pendubot_controller_step_decref(void);
+casadi_int pendubot_controller_step_n_in(void);
+casadi_int pendubot_controller_step_n_out(void);
+casadi_real pendubot_controller_step_default_in(casadi_int i);
+const char* pendubot_controller_step_name_in(casadi_int i);
+const char* pendubot_controller_step_name_out(casadi_int i);
+const casadi_int* pendubot_controller_step_sparsity_in(casadi_int i);
+const casadi_int* pendubot_controller_step_sparsity_out(casadi_int i);
+int pendubot_controller_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pendubot_controller_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pendubot_controller_step_SZ_ARG 4
+#define pendubot_controller_step_SZ_RES 3
+#define pendubot_controller_step_SZ_IW 4
+#define pendubot_controller_step_SZ_W 9
+int pendubot_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pendubot_plant_step_checkout(void);
+void pendubot_plant_step_release(int mem);
+void pendubot_plant_step_incref(void);
+void pendubot_plant_step_decref(void);
+casadi_int pendubot_plant_step_n_in(void);
+casadi_int pendubot_plant_step_n_out(void);
+casadi_real pendubot_plant_step_default_in(casadi_int i);
+const char* pendubot_plant_step_name_in(casadi_int i);
+const char* pendubot_plant_step_name_out(casadi_int i);
+const casadi_int* pendubot_plant_step_sparsity_in(casadi_int i);
+const casadi_int* pendubot_plant_step_sparsity_out(casadi_int i);
+int pendubot_plant_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pendubot_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pendubot_plant_step_SZ_ARG 3
+#define pendubot_plant_step_SZ_RES 1
+#define pendubot_plant_step_SZ_IW 0
+#define pendubot_plant_step_SZ_W 0
+int pendubot_plant_step_p(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pendubot_plant_step_p_checkout(void);
+void pendubot_plant_step_p_release(int mem);
+void pendubot_plant_step_p_incref(void);
+void pendubot_plant_step_p_decref(void);
+casadi_int pendubot_plant_step_p_n_in(void);
+casadi_int pendubot_plant_step_p_n_out(void);
+casadi_real pendubot_plant_step_p_default_in(casadi_int i);
+const char* pendubot_plant_step_p_name_in(casadi_int i);
+const char* pendubot_plant_step_p_name_out(casadi_int i);
+const casadi_int* pendubot_plant_step_p_sparsity_in(casadi_int i);
+const casadi_int* pendubot_plant_step_p_sparsity_out(casadi_int i);
+int pendubot_plant_step_p_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pendubot_plant_step_p_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pendubot_plant_step_p_SZ_ARG 4
+#define pendubot_plant_step_p_SZ_RES 1
+#define pendubot_plant_step_p_SZ_IW 0
+#define pendubot_plant_step_p_SZ_W 0
 void pendubot_casadi_version(int* major, int* minor, int* patch);
 int pendubot_casadi_int_size(void);
 int pendubot_casadi_real_size(void);

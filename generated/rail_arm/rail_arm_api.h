@@ -9,7 +9,11 @@
  * [RAIL_ARM_T0, RAIL_ARM_T_END]; RAIL_ARM_E_OUTPUT: the step would produce a non-finite value. On any nonzero
  * code tau_a is set to 0 and the controller state is left untouched (past RAIL_ARM_T_END every call
  * returns RAIL_ARM_E_TIME and zero effort). Several rail_arm_ctrl in one process are independent.
- * The actuators are not limited: tau_a is not clipped.
+ * Actuator limits RAIL_ARM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
+ * [-RAIL_ARM_TAU_MAX_<i>, RAIL_ARM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
+ * (anti-windup).
+ * Travel limits RAIL_ARM_Q_MIN_<j>, RAIL_ARM_Q_MAX_<j> (m or rad, joint j): the plan stays within them;
+ * the controller does not enforce them (a safety layer should).
  * Every translation unit must see the same casadi_real and casadi_int (the struct layout
  * depends on them); rail_arm_api.c must not be compiled with -ffinite-math-only (-ffast-math).
  */
@@ -31,16 +35,25 @@ extern "C" {
 #define RAIL_ARM_T_END ((casadi_real)20.9)
 #define RAIL_ARM_TF ((casadi_real)22.0)
 
+#define RAIL_ARM_TAU_MAX_0 ((casadi_real)200.0) /* rail, N */
+#define RAIL_ARM_TAU_MAX_1 ((casadi_real)40.0) /* shoulder, N m */
+#define RAIL_ARM_TAU_MAX_2 ((casadi_real)20.0) /* elbow, N m */
+#define RAIL_ARM_Q_MIN_0 ((casadi_real)-50.0) /* rail, m */
+#define RAIL_ARM_Q_MAX_0 ((casadi_real)50.0)
+#define RAIL_ARM_Q_MIN_1 ((casadi_real)-2.5) /* shoulder, rad */
+#define RAIL_ARM_Q_MAX_1 ((casadi_real)2.5)
+#define RAIL_ARM_Q_MIN_2 ((casadi_real)-2.5) /* elbow, rad */
+#define RAIL_ARM_Q_MAX_2 ((casadi_real)2.5)
 
 #define RAIL_ARM_OK 0
 #define RAIL_ARM_E_INPUT 1
 #define RAIL_ARM_E_TIME 2
 #define RAIL_ARM_E_OUTPUT 3
 
-#define RAIL_ARM_CTRL_SZ_ARG 25
+#define RAIL_ARM_CTRL_SZ_ARG 1267
 #define RAIL_ARM_CTRL_SZ_RES 8
 #define RAIL_ARM_CTRL_SZ_IW 4
-#define RAIL_ARM_CTRL_SZ_W 58506
+#define RAIL_ARM_CTRL_SZ_W 66064
 #define RAIL_ARM_PLANT_SZ_ARG 3
 #define RAIL_ARM_PLANT_SZ_RES 1
 #define RAIL_ARM_PLANT_SZ_IW 1

@@ -6,10 +6,10 @@ NAME := three_link_arm
 CFLAGS ?= -O2 -std=c99 -Wall -Wextra -pedantic
 LDLIBS ?= -lm
 AR ?= ar
-OBJECTS := three_link_arm.o
+OBJECTS := three_link_arm.o three_link_arm_api.o
 
 .PHONY: all check clean
-all: lib$(NAME).a lib$(NAME).so
+all: lib$(NAME).a lib$(NAME).so three_link_arm_demo
 
 %.o: %.c $(wildcard *.h)
 	$(CC) $(CFLAGS) -fPIC -c $< -o $@
@@ -20,7 +20,11 @@ lib$(NAME).a: $(OBJECTS)
 lib$(NAME).so: $(OBJECTS)
 	$(CC) $(CFLAGS) $(LDFLAGS) -shared -o $@ $^ $(LDLIBS)
 
-check: all
+$(NAME)_demo: $(NAME)_demo.o lib$(NAME).a
+	$(CC) $(CFLAGS) $(LDFLAGS) -o $@ $^ $(LDLIBS)
+
+check: $(NAME)_demo
+	./$(NAME)_demo $(NAME)_demo.csv
 
 clean:
-	rm -f *.o lib$(NAME).a lib$(NAME).so $(NAME)_demo.csv
+	rm -f *.o lib$(NAME).a lib$(NAME).so three_link_arm_demo $(NAME)_demo.csv

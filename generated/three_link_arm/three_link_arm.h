@@ -108,6 +108,96 @@ int three_link_arm_ideal_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res
 #define three_link_arm_ideal_gains_SZ_RES 9
 #define three_link_arm_ideal_gains_SZ_IW 0
 #define three_link_arm_ideal_gains_SZ_W 115
+int three_link_arm_reference_gains(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int three_link_arm_reference_gains_checkout(void);
+void three_link_arm_reference_gains_release(int mem);
+void three_link_arm_reference_gains_incref(void);
+void three_link_arm_reference_gains_decref(void);
+casadi_int three_link_arm_reference_gains_n_in(void);
+casadi_int three_link_arm_reference_gains_n_out(void);
+casadi_real three_link_arm_reference_gains_default_in(casadi_int i);
+const char* three_link_arm_reference_gains_name_in(casadi_int i);
+const char* three_link_arm_reference_gains_name_out(casadi_int i);
+const casadi_int* three_link_arm_reference_gains_sparsity_in(casadi_int i);
+const casadi_int* three_link_arm_reference_gains_sparsity_out(casadi_int i);
+int three_link_arm_reference_gains_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int three_link_arm_reference_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define three_link_arm_reference_gains_SZ_ARG 4
+#define three_link_arm_reference_gains_SZ_RES 5
+#define three_link_arm_reference_gains_SZ_IW 4
+#define three_link_arm_reference_gains_SZ_W 43
+int three_link_arm_controller_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int three_link_arm_controller_init_checkout(void);
+void three_link_arm_controller_init_release(int mem);
+void three_link_arm_controller_init_incref(void);
+void three_link_arm_controller_init_decref(void);
+casadi_int three_link_arm_controller_init_n_in(void);
+casadi_int three_link_arm_controller_init_n_out(void);
+casadi_real three_link_arm_controller_init_default_in(casadi_int i);
+const char* three_link_arm_controller_init_name_in(casadi_int i);
+const char* three_link_arm_controller_init_name_out(casadi_int i);
+const casadi_int* three_link_arm_controller_init_sparsity_in(casadi_int i);
+const casadi_int* three_link_arm_controller_init_sparsity_out(casadi_int i);
+int three_link_arm_controller_init_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int three_link_arm_controller_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define three_link_arm_controller_init_SZ_ARG 0
+#define three_link_arm_controller_init_SZ_RES 2
+#define three_link_arm_controller_init_SZ_IW 0
+#define three_link_arm_controller_init_SZ_W 0
+int three_link_arm_controller_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int three_link_arm_controller_step_checkout(void);
+void three_link_arm_controller_step_release(int mem);
+void three_link_arm_controller_step_incref(void);
+void three_link_arm_controller_step_decref(void);
+casadi_int three_link_arm_controller_step_n_in(void);
+casadi_int three_link_arm_controller_step_n_out(void);
+casadi_real three_link_arm_controller_step_default_in(casadi_int i);
+const char* three_link_arm_controller_step_name_in(casadi_int i);
+const char* three_link_arm_controller_step_name_out(casadi_int i);
+const casadi_int* three_link_arm_controller_step_sparsity_in(casadi_int i);
+const casadi_int* three_link_arm_controller_step_sparsity_out(casadi_int i);
+int three_link_arm_controller_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int three_link_arm_controller_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define three_link_arm_controller_step_SZ_ARG 4
+#define three_link_arm_controller_step_SZ_RES 3
+#define three_link_arm_controller_step_SZ_IW 4
+#define three_link_arm_controller_step_SZ_W 19
+int three_link_arm_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int three_link_arm_plant_step_checkout(void);
+void three_link_arm_plant_step_release(int mem);
+void three_link_arm_plant_step_incref(void);
+void three_link_arm_plant_step_decref(void);
+casadi_int three_link_arm_plant_step_n_in(void);
+casadi_int three_link_arm_plant_step_n_out(void);
+casadi_real three_link_arm_plant_step_default_in(casadi_int i);
+const char* three_link_arm_plant_step_name_in(casadi_int i);
+const char* three_link_arm_plant_step_name_out(casadi_int i);
+const casadi_int* three_link_arm_plant_step_sparsity_in(casadi_int i);
+const casadi_int* three_link_arm_plant_step_sparsity_out(casadi_int i);
+int three_link_arm_plant_step_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int three_link_arm_plant_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define three_link_arm_plant_step_SZ_ARG 3
+#define three_link_arm_plant_step_SZ_RES 1
+#define three_link_arm_plant_step_SZ_IW 0
+#define three_link_arm_plant_step_SZ_W 0
+int three_link_arm_plant_step_p(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int three_link_arm_plant_step_p_checkout(void);
+void three_link_arm_plant_step_p_release(int mem);
+void three_link_arm_plant_step_p_incref(void);
+void three_link_arm_plant_step_p_decref(void);
+casadi_int three_link_arm_plant_step_p_n_in(void);
+casadi_int three_link_arm_plant_step_p_n_out(void);
+casadi_real three_link_arm_plant_step_p_default_in(casadi_int i);
+const char* three_link_arm_plant_step_p_name_in(casadi_int i);
+const char* three_link_arm_plant_step_p_name_out(casadi_int i);
+const casadi_int* three_link_arm_plant_step_p_sparsity_in(casadi_int i);
+const casadi_int* three_link_arm_plant_step_p_sparsity_out(casadi_int i);
+int three_link_arm_plant_step_p_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int three_link_arm_plant_step_p_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define three_link_arm_plant_step_p_SZ_ARG 4
+#define three_link_arm_plant_step_p_SZ_RES 1
+#define three_link_arm_plant_step_p_SZ_IW 0
+#define three_link_arm_plant_step_p_SZ_W 0
 void three_link_arm_casadi_version(int* major, int* minor, int* patch);
 int three_link_arm_casadi_int_size(void);
 int three_link_arm_casadi_real_size(void);

@@ -28,9 +28,9 @@
 #define DEMO_TARGET(t) (((3.141592741e+00f / 3.000000000e+01f) * sinf(t)))
 
 /* work sizes: the largest of controller_init, controller_step and plant_step (at least 1) */
-#define DEMO_SZ_ARG 25
+#define DEMO_SZ_ARG 1267
 #define DEMO_SZ_RES 8
 #define DEMO_SZ_IW 4
-#define DEMO_SZ_W 58506
+#define DEMO_SZ_W 66064
 
 #endif

@@ -1,0 +1,272 @@
+"""Stage 'certify' — the generated controller, compiled, over the design's uncertainty envelope.
+
+Before a design's deployable C is written, ``certify(build)`` runs the C that the folder will
+hold — ``<name>.c``'s ``controller_step`` (behind ``estimator_step``, the encoders' quantisation
+and the measurement delay, as ``ctrl_step_q`` runs on a rig) — with the parametric plant
+``plant_step_p`` at every point of the envelope (plants × noise multiples), on the compiled
+runner of :mod:`pjnn_sym.runner`, and checks the requirements (:mod:`pjnn_sym.requirements`):
+
+- the HONN's offline fits: held-out relative RMS at most ``fit``;
+- at every point, the probability that a path fails (falls, or leaves ``limits.position``
+  when ``travel``), as its one-sided Clopper–Pearson 95 % upper bound, at most ``fall``;
+- at every point, the 95th percentile of the passive joint's RMS over the window at most
+  ``rms``, and each actuated joint's peak effort at most ``effort`` (where required).
+
+The plan's joint limits are checked by the build (a plan that leaves them is refused there).
+The certificate records what ran (the C file's SHA-256, the functions, the compiler flags, the
+measurement), the envelope, every point's figures and the worst point. The increments are
+the runner's counter-based ones, so a certificate is reproducible to the last bit on a given
+machine.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass
+
+import numpy as np
+
+from .campaign import CampaignSpec, clopper_pearson_upper, run_chunk, setup
+from .errors import ValidationError
+from .requirements import paths_for
+
+
+def _round(value: float) -> float | None:
+    return None if value is None or not np.isfinite(value) else float(f"{value:.4g}")
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """The result of :func:`certify`: ``passed``, the failed requirements (one message each,
+    naming the requirement, the measured value and the point) and the record of the manifest
+    (:meth:`as_dict`)."""
+
+    passed: bool
+    failures: tuple
+    record: dict
+
+    def as_dict(self) -> dict:
+        return dict(self.record)
+
+
+def horizon_and_window(b) -> tuple[float, tuple[float, float]]:
+    """The requirements' horizon (default 20 s or the controller's time range) and window
+    (default a quarter to 0.9 of the horizon), checked against the controller's range."""
+    req = b.design.requirements
+    usable = b.controller.t_end - b.design.reference.weights.t0
+    horizon = req.horizon if req.horizon is not None else min(20.0, usable)
+    if horizon > usable + 1e-12:
+        raise ValidationError("requirements.horizon", f"{horizon:g} s runs past the "
+                              f"controller's time range ({usable:g} s after t0)",
+                              f"a horizon <= {usable:g} s (or a longer lqr.tf)")
+    window = req.window if req.window is not None else (0.25 * horizon, 0.9 * horizon)
+    if window[1] > horizon:
+        raise ValidationError("requirements.window", f"{list(window)} ends after the horizon "
+                              f"{horizon:g} s", "a window inside the horizon")
+    return horizon, (float(window[0]), float(window[1]))
+
+
+def measurement_of(b):
+    """What the certified controller sees: the design's encoders and estimator where declared
+    and wanted (``envelope.sensing``), and ``envelope.delay`` periods of delay."""
+    from .runner import Measurement
+
+    env = b.design.envelope
+    if env.sensing and b.estimator is not None:
+        return Measurement(tuple(b.estimator.sensing.resolution), env.delay, True)
+    return Measurement((), env.delay, False)
+
+
+def certificate_key(b, folder) -> str:
+    """SHA-256 of everything a certificate depends on: the generated C (controller, plant,
+    estimator; the API's start), the runner and its flags, the requirements, the envelope, the
+    limits, the target and the plan's start. A certificate with this key holds for ``b``."""
+    from importlib import resources
+
+    from .runner import CFLAGS
+
+    name = b.design.name
+    design = b.design
+    digest = hashlib.sha256()
+    for part in (folder.files[f"{name}.c"], folder.files[f"{name}_api.c"],
+                 resources.files("pjnn_sym").joinpath("templates", "runner.c").read_bytes()):
+        digest.update(hashlib.sha256(part).digest())
+    inputs = {"flags": list(CFLAGS), "requirements": design.requirements.as_dict(),
+              "envelope": design.envelope.as_dict(), "limits": design.limits.as_dict(),
+              "target": design.reference.target.text, "t0": design.reference.weights.t0,
+              "q0": list(b.plan.q0), "dq0": [float(v) for v in b.plan.dq0],
+              "estimator": b.estimator is not None}
+    digest.update(json.dumps(inputs, sort_keys=True).encode())
+    return digest.hexdigest()
+
+
+def certify(b, folder=None, progress: bool = False, engine: str | None = None,
+            workers: int | None = None) -> Certificate:
+    """Certify the build ``b`` (a design with a controller) on its envelope.
+
+    Parameters
+    ----------
+    folder : codegen.GeneratedFolder, optional
+        The generated folder whose C is run (default ``codegen.generate(b)``).
+    engine : {"threads", "serial", "local"}, optional
+        Where the paths run: threads of this process, one per core (the default: the runner's C
+        releases the GIL and has no writable globals), this thread, or a Dask LocalCluster
+        (which, like any process pool, needs the calling script guarded by
+        ``if __name__ == "__main__":``). The figures do not depend on it.
+    workers : int, optional
+        Threads or local workers (default one per core).
+    """
+    from . import codegen, runner
+
+    if b.controller is None:
+        raise ValidationError("design.controller", "is missing", "a design with a controller "
+                              "(there is nothing deployable to certify without one)")
+    design = b.design
+    req, env = design.requirements, design.envelope
+    failures = []
+    fits = {key: fit.relative() for key, fit in b.controller.fits.items()}
+    for key, value in fits.items():
+        if not value <= req.fit:
+            what = "the ideal gains" if key == "gains" else "v*"
+            failures.append(f"requirement fit: the HONN fit of {what} has a held-out relative "
+                            f"RMS of {value:.3g}, more than {req.fit:g}")
+    horizon, window = horizon_and_window(b)
+    paths = env.paths if env.paths is not None else paths_for(req.fall)
+    folder = folder if folder is not None else codegen.generate(b)
+    if failures:  # a poor fit is not the controller that was designed: no closed loop
+        record = {"passed": False, "key": certificate_key(b, folder), "failures": failures,
+                  "requirements": dict(req.as_dict(), horizon=horizon, window=list(window)),
+                  "envelope": dict(env.as_dict(), paths=paths), "paths": 0,
+                  "fits": {key: _round(v) for key, v in fits.items()},
+                  "closed_loop": "not run: the HONN fit fails its requirement"}
+        return Certificate(False, tuple(failures), record)
+    spec = CampaignSpec(paths=paths, mismatch=env.mismatch, noise_scale=env.noise_scale,
+                        seed=env.seed, t_end=horizon, window=window, fall_angle=req.fall_angle,
+                        start=env.start)
+    s = setup(b, spec)
+    measurement = measurement_of(b)
+    prog = runner.artefact_program(folder, b, measurement)
+    name = design.name
+    limits = design.limits.position
+    units_b = "rad" if design.robot.links[-1].is_revolute else "m"
+    results = _run(prog, s, spec, engine, workers, progress, name)
+    points = []
+    for point, mismatch, scale in spec.points():
+        result = results[point]
+        metrics = result["metrics"]
+        fell = metrics[:, 0] > 0.5
+        left = np.zeros(paths, dtype=bool)
+        for j, bounds in enumerate(limits or ()):
+            if bounds is not None:
+                lo, hi = result["min"][:, j], result["max"][:, j]
+                left |= (lo < bounds[0]) | (hi > bounds[1]) | ~np.isfinite(lo) | ~np.isfinite(hi)
+        failed = fell | (left if req.travel else False)
+        bound = clopper_pearson_upper(int(failed.sum()), paths)
+        stood = ~fell
+        rms = metrics[stood, 2]
+        rms_p95 = float(np.percentile(rms, 95)) if rms.size else float("nan")
+        peak = result["peak"][stood].max(axis=0) if stood.any() else \
+            np.full(b.dynamics.n - 1, np.nan)
+        where = f"at plant {mismatch!r}, noise ×{scale:g}"
+        if not bound <= req.fall:
+            failures.append(
+                f"requirement fall: P(a path fails) <= {req.fall:g} at 95 %; {int(failed.sum())} "
+                f"of {paths} paths failed ({int(fell.sum())} fell, {int(left.sum())} left "
+                f"limits.position), bound {bound:.3g}, {where}")
+        if req.rms is not None and not rms_p95 <= req.rms:
+            failures.append(f"requirement rms: the 95th percentile of the passive joint's RMS "
+                            f"over {list(window)} s is {rms_p95:.3g} {units_b}, more than "
+                            f"{req.rms:g}, {where}")
+        if req.effort is not None:
+            for j, (value, limit) in enumerate(zip(peak, req.effort)):
+                if not value <= limit:
+                    joint = design.robot.joint_names[j]
+                    failures.append(f"requirement effort: joint {joint!r} peaks at {value:.3g}, "
+                                    f"more than {limit:g}, {where}")
+        points.append({"mismatch": mismatch, "noise_scale": scale, "paths": paths,
+                       "fell": int(fell.sum()), "left_limits": int(left.sum()),
+                       "failed": int(failed.sum()), "fail_bound": _round(bound),
+                       "rms_p50": _round(float(np.percentile(rms, 50)) if rms.size else np.nan),
+                       "rms_p95": _round(rms_p95),
+                       "peak_effort": [_round(v) for v in peak],
+                       "travel": [[_round(float(np.nanmin(result["min"][:, j]))),
+                                   _round(float(np.nanmax(result["max"][:, j])))]
+                                  for j in range(b.dynamics.n - 1)]})
+    worst = max(range(len(points)), key=lambda k: (points[k]["fail_bound"],
+                                                   points[k]["rms_p95"] or 0.0))
+    c_file = folder.files[f"{name}.c"]
+    functions = [f"{name}_controller_step", f"{name}_plant_step_p"]
+    if measurement.estimator:
+        functions.insert(0, f"{name}_estimator_step")
+    record = {
+        "passed": not failures,
+        "key": certificate_key(b, folder),
+        "failures": failures,
+        "artefact": {"file": f"{name}.c", "sha256": hashlib.sha256(c_file).hexdigest(),
+                     "functions": functions, "compiler": "gcc " + " ".join(runner.CFLAGS),
+                     "runner": "pjnn_sym/templates/runner.c"},
+        "measurement": {"resolution": list(measurement.resolution) or None,
+                        "velocity": "estimator_step (as ctrl_step_q)" if measurement.estimator
+                        else "exact", "delay_periods": measurement.delay},
+        "requirements": dict(req.as_dict(), horizon=horizon, window=list(window)),
+        "envelope": dict(env.as_dict(), paths=paths),
+        "paths": paths * len(points),
+        "fail_bound": points[worst]["fail_bound"],
+        "worst_point": points[worst],
+        "fits": {key: _round(v) for key, v in fits.items()},
+        "plan_within_limits": True,  # the build refuses a plan that leaves limits.position
+        "points": points,
+    }
+    return Certificate(not failures, tuple(failures), record)
+
+
+def _run(prog, s, spec: CampaignSpec, engine: str | None, workers: int | None,
+         progress: bool, name: str) -> dict:
+    """Every point's paths, in chunks, by ``engine``; the results joined per point."""
+    from .campaign import _run_dask
+    from .runner import load
+
+    load(prog)  # compile once here (threads share it; local workers find it in the cache)
+    engine = engine or "threads"
+    if engine not in ("threads", "serial", "local"):
+        raise ValidationError("engine", f"{engine!r}", "'threads', 'serial' or 'local'")
+    chunk = max(1, min(spec.paths, 64))
+    todo = [(point, first, min(chunk, spec.paths - first)) for point, _, _ in spec.points()
+            for first in range(0, spec.paths, chunk)]
+    parts: dict = {}
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=sum(count for _, _, count in todo), desc=f"certify {name}",
+                   unit="path", leave=False)
+
+    def keep(result: dict) -> None:
+        parts.setdefault(result["point"], []).append(result)
+        if bar is not None:
+            bar.update(result["metrics"].shape[0])
+
+    try:
+        if engine == "serial":
+            for point, first, count in todo:
+                keep(run_chunk(prog, s, point, first, count))
+        elif engine == "threads":
+            import os
+            from concurrent.futures import ThreadPoolExecutor, as_completed
+
+            with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+                futures = [pool.submit(run_chunk, prog, s, *task) for task in todo]
+                for future in as_completed(futures):
+                    keep(future.result())
+        else:
+            _run_dask(prog, s, todo, keep, "local", None, workers)
+    finally:
+        if bar is not None:
+            bar.close()
+    joined = {}
+    for point, chunks in parts.items():
+        chunks.sort(key=lambda r: r["first"])
+        joined[point] = {key: np.concatenate([c[key] for c in chunks])
+                         for key in ("metrics", "min", "max", "peak")}
+    return joined
