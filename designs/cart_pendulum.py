@@ -74,6 +74,9 @@ SENSING = dict(resolution=[1e-4, 2.0 * math.pi / 4096])
 # the start, these encoders and one period of measurement delay): pole RMS p95 <= 0.01 rad over
 # [5, 18] s (issue 4's target), no fall and the cart on its rail with P(fail) <= 0.01 at 95 %
 REQUIREMENTS = dict(rms=0.01, fall=0.01)
+# ω above was chosen on the certificate's seed-0 paths; the shipped certificate runs on seed 1,
+# paths the choice never saw
+ENVELOPE = dict(seed=1)
 
 
 def cart_pendulum_robot(cart_mass: float = CART_MASS_KG, pole_mass: float = POLE_MASS_KG,
@@ -91,7 +94,7 @@ def design():
     return make_design("cart_pendulum", cart_pendulum_robot(),
                        description="cart-pendulum of the paper's Section VI, pole pivot passive",
                        lqr=LQR, plan=PLAN, controller=CONTROLLER, limits=LIMITS,
-                       sensing=SENSING, requirements=REQUIREMENTS)
+                       sensing=SENSING, requirements=REQUIREMENTS, envelope=ENVELOPE)
 
 
 if __name__ == "__main__":

@@ -8,7 +8,7 @@ that keeps the cart on its 3 m rail, and the bound of the generator's accelerati
 20 N drive gives (docs/rail.md). Only the adaptation differs. Run: ``python designs/cart_pendulum_paper.py [--out DIR]``.
 """
 
-from cart_pendulum import CONTROLLER, LIMITS, LQR, PLAN, SENSING, cart_pendulum_robot
+from cart_pendulum import CONTROLLER, ENVELOPE, LIMITS, LQR, PLAN, SENSING, cart_pendulum_robot
 
 from pjnn_sym import make_design
 from pjnn_sym.cli import design_main
@@ -27,7 +27,7 @@ def design():
                        description="cart-pendulum of the paper's Section VI, the paper's laws "
                                    "from zero weights",
                        lqr=LQR, plan=PLAN, controller=PAPER_CONTROLLER, limits=LIMITS,
-                       sensing=SENSING)
+                       sensing=SENSING, envelope=ENVELOPE)
 
 
 if __name__ == "__main__":

@@ -51,7 +51,8 @@ def gantry_robot() -> Robot:
 def design():
     return make_design("gantry_pendulum", gantry_robot(),
                        description="XY gantry with a pole on a passive diagonal pivot",
-                       lqr=LQR, plan=PLAN, controller=CONTROLLER, limits=LIMITS)
+                       lqr=LQR, plan=PLAN, controller=CONTROLLER, limits=LIMITS,
+                       envelope=dict(seed=1))  # the recipe was checked on seed 0
 
 
 if __name__ == "__main__":

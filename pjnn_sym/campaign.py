@@ -42,7 +42,7 @@ ENGINES = ("local", "dask", "serial")
 MAX_PATHS = 10 ** 8  # per point
 DEFAULT_CHUNK = 256  # paths per task
 NOMINAL = "nominal"
-_CHUNK_FILE = re.compile(r"point(\d{4})_paths(\d{9})-(\d{9})\.parquet")
+_CHUNK_FILE = re.compile(r"point(\d+)_paths(\d+)-(\d+)\.parquet")
 
 
 def clopper_pearson_upper(falls: int, paths: int, level: float = 0.95) -> float:
@@ -92,6 +92,7 @@ class CampaignSpec:
         if isinstance(self.paths, bool) or not isinstance(self.paths, (int, np.integer)) \
                 or not 1 <= self.paths <= MAX_PATHS:
             raise ValidationError("--paths", f"{self.paths!r}", f"an integer in [1, {MAX_PATHS}]")
+        object.__setattr__(self, "paths", int(self.paths))
         if not self.mismatch:
             raise ValidationError("--mismatch", "is empty", "one or more plant specs")
         object.__setattr__(self, "mismatch", tuple(
@@ -107,6 +108,7 @@ class CampaignSpec:
         if isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer)) \
                 or not 0 <= self.seed < 2 ** 63:
             raise ValidationError("--seed", f"{self.seed!r}", "an integer in [0, 2^63)")
+        object.__setattr__(self, "seed", int(self.seed))
         validate.check_positive("--t-end", self.t_end, "s")
         lo, hi = (validate.check_real("window", v) for v in self.window)
         if not 0.0 <= lo < hi <= self.t_end:
@@ -171,6 +173,9 @@ def setup(b, spec: CampaignSpec) -> Setup:
     q_bd = np.array(target.map(steps + 1)(t.reshape(1, -1))[0]).ravel()
     lo, hi = spec.window
     inside = np.nonzero((t - t[0] >= lo) & (t - t[0] <= hi))[0]  # as the study's window
+    if inside.size == 0:
+        raise ValidationError("window", f"[{lo:g}, {hi:g}] s holds no sample at dt = {dt:g} s",
+                              "a window at least one control period long")
     x0 = rig_start(b.plan, b.design.reference.dq0)
     x0[b.dynamics.n - 1] = spec.start
     robot = b.design.robot
@@ -272,9 +277,10 @@ def _prepare(out: Path, record: dict) -> tuple[dict, list]:
     elif out.exists() and any(out.iterdir()):
         raise ValidationError("--out", f"{out} is not empty and holds no campaign",
                               "a new or empty folder, or a campaign's folder to resume it")
+    text = (json.dumps(record, indent=1) + "\n").encode()  # before anything is created
     chunks.mkdir(parents=True, exist_ok=True)
     if not meta.exists():
-        _write_atomically(meta, (json.dumps(record, indent=1) + "\n").encode())
+        _write_atomically(meta, text)
     tables = []
     done: dict = {}
     paths = record["spec"]["paths"]

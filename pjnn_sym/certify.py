@@ -78,6 +78,11 @@ def measurement_of(b):
     return Measurement((), env.delay, False)
 
 
+# the Python behind the figures (the envelope's plants, the runs, the failure criteria): an edit
+# of any of them invalidates every certificate
+CERTIFY_MODULES = ("certify.py", "campaign.py", "requirements.py", "runner.py", "study.py")
+
+
 def certificate_key(b, folder) -> str:
     """SHA-256 of everything a certificate depends on: the generated C (controller, plant,
     estimator; the API's start), the runner and its flags, the requirements, the envelope, the
@@ -89,14 +94,20 @@ def certificate_key(b, folder) -> str:
     name = b.design.name
     design = b.design
     digest = hashlib.sha256()
-    for part in (folder.files[f"{name}.c"], folder.files[f"{name}_api.c"],
-                 resources.files("pjnn_sym").joinpath("templates", "runner.c").read_bytes()):
+    package = resources.files("pjnn_sym")
+    code = [package.joinpath("templates", "runner.c").read_bytes()] + [
+        package.joinpath(module).read_bytes() for module in CERTIFY_MODULES]
+    for part in (folder.files[f"{name}.c"], folder.files[f"{name}_api.c"], *code):
         digest.update(hashlib.sha256(part).digest())
+    measurement = measurement_of(b)
     inputs = {"flags": list(CFLAGS), "requirements": design.requirements.as_dict(),
               "envelope": design.envelope.as_dict(), "limits": design.limits.as_dict(),
               "target": design.reference.target.text, "t0": design.reference.weights.t0,
               "q0": list(b.plan.q0), "dq0": [float(v) for v in b.plan.dq0],
-              "estimator": b.estimator is not None}
+              "estimator": b.estimator is not None,
+              "measurement": [list(measurement.resolution), measurement.delay,
+                              measurement.estimator],
+              "noise": list(design.controller.noise), "dt": design.controller.dt}
     digest.update(json.dumps(inputs, sort_keys=True).encode())
     return digest.hexdigest()
 
@@ -204,6 +215,7 @@ def certify(b, folder=None, progress: bool = False, engine: str | None = None,
         "key": certificate_key(b, folder),
         "failures": failures,
         "artefact": {"file": f"{name}.c", "sha256": hashlib.sha256(c_file).hexdigest(),
+                     "precision": "double (casadi_real = double); a float build is not certified",
                      "functions": functions, "compiler": "gcc " + " ".join(runner.CFLAGS),
                      "runner": "pjnn_sym/templates/runner.c"},
         "measurement": {"resolution": list(measurement.resolution) or None,
@@ -219,6 +231,9 @@ def certify(b, folder=None, progress: bool = False, engine: str | None = None,
         "points": points,
     }
     return Certificate(not failures, tuple(failures), record)
+
+
+THREAD_STACK = 64 * 2 ** 20  # bytes per certify thread
 
 
 def _run(prog, s, spec: CampaignSpec, engine: str | None, workers: int | None,
@@ -255,10 +270,18 @@ def _run(prog, s, spec: CampaignSpec, engine: str | None, workers: int | None,
             import os
             from concurrent.futures import ThreadPoolExecutor, as_completed
 
-            with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
-                futures = [pool.submit(run_chunk, prog, s, *task) for task in todo]
-                for future in as_completed(futures):
-                    keep(future.result())
+            import threading
+
+            # the runner keeps the generated functions' work arrays on its stack (half a MiB
+            # for the rail arm): give the threads room where the platform's default is small
+            previous = threading.stack_size(THREAD_STACK)
+            try:
+                with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+                    futures = [pool.submit(run_chunk, prog, s, *task) for task in todo]
+                    for future in as_completed(futures):
+                        keep(future.result())
+            finally:
+                threading.stack_size(previous)
         else:
             _run_dask(prog, s, todo, keep, "local", None, workers)
     finally:

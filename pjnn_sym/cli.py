@@ -181,7 +181,11 @@ def certified(b: Build, target: Path, quiet: bool = False, allow_uncertified: bo
         certificate = previous
     else:
         certificate = certify(b, folder, progress=not quiet).as_dict()
-    if not certificate["passed"] and not allow_uncertified:
+        previous = None
+    # an uncertified folder already written (with --allow-uncertified) for this very design
+    # stays accepted: the decision was taken when it was written
+    accepted = previous is not None and previous.get("passed") is False
+    if not certificate["passed"] and not (allow_uncertified or accepted):
         raise CertificationError(
             f"design {b.design.name!r} is not certified, nothing was written: "
             + "; ".join(certificate["failures"]) + ". Change the design (or its requirements "
@@ -255,7 +259,7 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
                    mismatch: str = "", noise: str | None = None, starts: str = "0,0.05",
                    t_end: float = 20.0, controllers: str | None = None, quiet: bool = False,
                    command: str = "pjnn-sym simulate", ablation: bool = False,
-                   encoders: bool = False) -> Path:
+                   encoders: bool = False, allow_uncertified: bool = False) -> Path:
     """Run the tracking study of ``design`` and write ``report.md`` and ``plots/study_*.png``
     into its generated folder (regenerated first if missing or stale); with ``ablation`` the
     HONN controller's variants of :data:`~pjnn_sym.study.ABLATIONS` run beside it; with
@@ -283,7 +287,7 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
     b = build(design)
     if encoders:
         scenario = replace(scenario, sensing=b.estimator.sensing)
-    certificate = certified(b, target, quiet, allow_uncertified=True)
+    certificate = certified(b, target, quiet, allow_uncertified)
     folder = codegen.generate(b, certificate)
     study = run_study(b, scenario, progress=not quiet)
     files = dict(folder.files)
@@ -430,6 +434,9 @@ def main(argv: Sequence[str] | None = None) -> int:
                      "exact state")
     sim.add_argument("--out", help="generated folder (default generated/<name>)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar, no table")
+    sim.add_argument("--allow-uncertified", action="store_true", help="write the folder even if "
+                     "the design fails its certificate (a folder already written uncertified "
+                     "for the same design stays so)")
     camp = commands.add_parser("campaign", help="Monte Carlo campaign of the design's compiled "
                                "controller over plants x noise multiples; writes paths.parquet "
                                "and report.md")
@@ -499,7 +506,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                        + (" --encoders" if args.encoders else ""))
             run_simulation(design, args.out, args.seeds, args.mismatch, args.noise, args.starts,
                            args.t_end, args.controllers, args.quiet, command, args.ablation,
-                           args.encoders)
+                           args.encoders, args.allow_uncertified)
         else:
             b = build(design)
             _print_build(b, args.at)

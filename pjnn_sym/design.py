@@ -343,6 +343,10 @@ def make_design(name: str, robot: Robot, *, description: str = "",
                               "peak efforts at most the actuator limits (the controller "
                               "clips there; a larger requirement says nothing)")
     region = None if config is None else make_envelope(robot, envelope)
+    if region is not None and not abs(region.start) < needs.fall_angle:
+        raise ValidationError("envelope.start", f"{region.start!r} is a fall already "
+                              f"(requirements.fall_angle = {needs.fall_angle:g})",
+                              "a passive-joint start with |start| < fall_angle")
     if region is not None and region.paths is not None and region.paths < paths_for(needs.fall):
         raise ValidationError("envelope.paths", f"{region.paths} paths per point cannot bound "
                               f"the failure probability below requirements.fall = {needs.fall:g} "

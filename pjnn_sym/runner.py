@@ -322,6 +322,9 @@ def run_block(prog: Program, x0: np.ndarray, xc0: np.ndarray, p: np.ndarray, *, 
     if q_bd.shape != (steps + 1,):
         raise ValidationError("q_bd", f"has shape {q_bd.shape}", f"({steps + 1},)")
     scale = np.ascontiguousarray(np.ones(prog.nw) if scale is None else scale, dtype=float)
+    if scale.shape != (prog.nw,) or not np.all(np.isfinite(scale)):
+        raise ValidationError("scale", f"has shape {scale.shape}", f"({prog.nw},) finite "
+                              "multiples of the increments")
     if increments is not None:
         increments = np.ascontiguousarray(increments, dtype=float)
         if increments.shape != (paths, steps, prog.nw):
@@ -329,11 +332,12 @@ def run_block(prog: Program, x0: np.ndarray, xc0: np.ndarray, p: np.ndarray, *, 
                                   f"({paths}, {steps}, {prog.nw})")
     n = prog.nx // 2
     metrics = np.empty((paths, len(METRICS) + 2 * n + prog.na))
-    x_rec = np.empty((paths, steps + 1, prog.nx)) if record else None
-    tau_rec = np.empty((paths, steps, prog.na)) if record else None
-    sig_rec = np.empty((paths, steps, prog.nm)) if record and prog.nm else None
+    # recorded rows past a fall where the path stopped stay NaN
+    x_rec = np.full((paths, steps + 1, prog.nx), np.nan) if record else None
+    tau_rec = np.full((paths, steps, prog.na), np.nan) if record else None
+    sig_rec = np.full((paths, steps, prog.nm), np.nan) if record and prog.nm else None
     every = int(snapshot_every) if snapshot_every else 0
-    snap_rec = np.empty((paths, 1 + steps // every, prog.nxc)) if every else None
+    snap_rec = np.full((paths, 1 + steps // every, prog.nxc), np.nan) if every else None
     status = lib.pjnn_run(paths, int(first_path), int(steps), ctypes.c_uint64(int(seed)),
                           _pointer(x0), _pointer(xc0), _pointer(p), _pointer(scale),
                           _pointer(increments), float(t0), float(dt), _pointer(q_bd),

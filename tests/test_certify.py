@@ -243,3 +243,23 @@ def test_an_arm_whose_fit_is_poor_writes_nothing(tmp_path):
                        r"gains has a held-out relative RMS of 0\.9\d*, more than 0\.1"):
         run_design(design, out, quiet=True)
     assert not out.exists()
+
+
+def test_the_key_changes_with_what_the_figures_depend_on(builds, cart_design):
+    """A coarser encoder, another delay, seed or noise gives another key (so a stale
+    certificate is never reused); the description does not."""
+    b = builds[NAME]
+    folder = codegen.generate(b)
+    key = certificate_key(b, folder)
+    coarse = dataclasses.replace(b, estimator=dataclasses.replace(
+        b.estimator, sensing=dataclasses.replace(b.estimator.sensing, resolution=(1e-3, 0.01))))
+    assert certificate_key(coarse, folder) != key
+    assert cart_design.envelope.seed == 1
+    rebuilt = dataclasses.replace(b, design=_variant(cart_design, envelope=dict(seed=1)))
+    assert certificate_key(rebuilt, folder) == key  # the same envelope, made again
+    for envelope in (dict(delay=2), dict(seed=7), dict(noise_scale=[1.0, 3.0])):
+        other = dataclasses.replace(b, design=_variant(cart_design,
+                                                       envelope=dict(dict(seed=1), **envelope)))
+        assert certificate_key(other, folder) != key, envelope
+    same = dataclasses.replace(b, design=dataclasses.replace(b.design, description="renamed"))
+    assert certificate_key(same, folder) == key

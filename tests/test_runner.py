@@ -308,7 +308,11 @@ def test_measurement_stage_is_what_ctrl_step_q_runs(builds):
                              steps=steps, t0=0.0, dt=dt, q_bd=np.zeros(steps + 1),
                              window=(0, steps), fall_angle=0.5, scale=scale, record=True,
                              stop_on_fall=False)
-    z = runner.normals(3, [0, 1], steps, 2)
+    lib = runner.load(prog)  # the runner's own normals (numpy's libm may round differently)
+    z = np.zeros((2, steps, 2))
+    for i in range(2):
+        for k in range(steps):
+            lib.pjnn_normals(3, i, k, 2, z[i, k].ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
     estimator, step = b.estimator.step, b.controller.step
     for i in range(2):
         x, xc = rig.copy(), ca.DM(xc0)

@@ -21,7 +21,7 @@
 #define CART_PENDULUM_PAPER_API_H
 
 /* UNCERTIFIED: this controller failed its closed-loop certificate (manifest.json,
- * 'certificate'), first: requirement fall: P(a path fails) <= 0.01 at 95 %; 2 of 299 paths failed (0 fell, 2 left limits.position), bound 0.0209, at plant 'nominal', noise ×1
+ * 'certificate'), first: requirement fall: P(a path fails) <= 0.01 at 95 %; 4 of 299 paths failed (0 fell, 4 left limits.position), bound 0.0304, at plant 'nominal', noise ×1
  * It was written with --allow-uncertified. Define CART_PENDULUM_PAPER_ACCEPT_UNCERTIFIED to build it anyway. */
 #ifndef CART_PENDULUM_PAPER_ACCEPT_UNCERTIFIED
 #error "cart_pendulum_paper: uncertified controller (see manifest.json 'certificate'); define CART_PENDULUM_PAPER_ACCEPT_UNCERTIFIED to accept it"
