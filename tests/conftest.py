@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -51,3 +52,12 @@ def random_inputs(fn, rng, q, dq) -> list:
         else:
             values.append({"q": q, "dq": dq}.get(arg, rng.normal(0.0, 10.0, shape)))
     return values
+
+
+def with_certificate(name: str, out: Path) -> Path:
+    """``out`` holding the committed manifest of design ``name``: a run into it reuses the
+    committed certificate (its key is checked by tests/test_certify.py, which also recomputes
+    the cart-pendulum's) instead of certifying again."""
+    out.mkdir(parents=True, exist_ok=True)
+    shutil.copy(ROOT / "generated" / name / "manifest.json", out / "manifest.json")
+    return out

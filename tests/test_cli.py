@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from conftest import ROOT, design_path
+from conftest import ROOT, design_path, with_certificate
 from pjnn_sym import ValidationError
 from pjnn_sym.cli import main, parse_state
 
@@ -17,7 +17,7 @@ def _run(*args, cwd=ROOT):
 
 
 def test_design_script_prints_model_and_writes_folder(tmp_path):
-    out = tmp_path / "cp"
+    out = with_certificate("cart_pendulum", tmp_path / "cp")
     result = _run(str(design_path("cart_pendulum")), "--out", str(out), "--at", "q=0,0.2,dq=0,1")
     assert result.returncode == 0, result.stderr
     text = result.stdout

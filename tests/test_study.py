@@ -12,7 +12,7 @@ import runpy
 import numpy as np
 import pytest
 
-from conftest import ROOT, design_path, relative_error
+from conftest import ROOT, design_path, relative_error, with_certificate
 from pjnn_sym import ValidationError
 from pjnn_sym.cli import main
 from pjnn_sym.dynamics import derive
@@ -158,7 +158,7 @@ def test_committed_report_is_current():
 
 
 def test_simulate_command_writes_report_and_plots(tmp_path, capsys):
-    out = tmp_path / "cart"
+    out = with_certificate("cart_pendulum", tmp_path / "cart")
     code = main(["simulate", str(design_path("cart_pendulum")), "--seeds", "1", "--starts", "0",
                  "--t-end", "6", "--controllers", "honn,lqr", "--out", str(out), "--quiet"])
     assert code == 0
@@ -237,6 +237,7 @@ def test_learning_error_is_one_from_zero_weights_and_the_fit_error_from_the_fit(
 
 def _short_cart_study(out, controllers: str, *flags) -> str:
     """`pjnn-sym simulate` of the cart-pendulum, one 6 s path from 0.05 rad; the report."""
+    with_certificate("cart_pendulum", out)
     code = main(["simulate", str(design_path("cart_pendulum")), "--seeds", "1", "--starts",
                  "0.05", "--t-end", "6", "--controllers", controllers, *flags, "--out", str(out),
                  "--quiet"])
