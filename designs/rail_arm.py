@@ -37,7 +37,7 @@ LQR = dict(Q=[[1000.0, 0.0, 0.0], [0.0, 1000.0, 0.0], [0.0, 0.0, 1000.0]],
 # rejects k2 = 20 (206 1/s, dt·|λ| > 0.2).
 # HONN order 4 on the six inputs the gains depend on (order 3 fits them to 3 %, order 4 to
 # 0.13 %). Γ = 10: on this arm, adaptation does not improve on the fitted weights (2 seeds each:
-# Γ = 1e-6 2.5e-3 rad RMS, 10 2.5e-3, 100 3.1e-3, 1e3 and above fall within 5 s), see README.
+# Γ = 1e-6 2.5e-3 rad RMS, 10 2.5e-3, 100 3.1e-3, 1e3 and above fall within 5 s), see docs/guide.md.
 CONTROLLER = dict(dt=0.001, noise=[0.01, 0.002, 0.001, 0.001], order=4, order_v=3, init="fit",
                   gamma=dict(K=10.0, L=10.0, T=10.0, G=10.0, v=10.0), sigma=1e-5,
                   sigma_v=1e-3, k_r=1.0, k2=15.0, boundary=0.05, robust="sat")

@@ -130,9 +130,9 @@ def test_bad_scenario_is_rejected(kwargs, field):
 
 
 def test_readme_table_is_the_reports():
-    """The README's results table is the one report.md was written with (no hand edits)."""
+    """The guide's results table is the one report.md was written with (no hand edits)."""
     report = (ROOT / "generated" / "cart_pendulum" / "report.md").read_text()
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "guide.md").read_text()
     study = report[report.index(STUDY_MARKER):]
     table = [line for line in study.split("### Results")[1].splitlines() if line.startswith("|")]
     assert len(table) >= 6
