@@ -36,7 +36,7 @@ from . import validate
 from .dynamics import plant_parameters
 from .errors import ValidationError
 from .plan import rig_start
-from .study import parse_mismatch, perturbed_robot
+from .study import check_horizon, parse_mismatch, perturbed_robot
 
 ENGINES = ("local", "dask", "serial")
 MAX_PATHS = 10 ** 8  # per point
@@ -160,11 +160,7 @@ def setup(b, spec: CampaignSpec) -> Setup:
         raise ValidationError("design.controller", "is missing",
                               "a design with controller= (a campaign runs its controller)")
     weights = b.design.reference.weights
-    usable = b.controller.t_end - weights.t0
-    if spec.t_end > usable + 1e-12:
-        raise ValidationError("--t-end", f"{spec.t_end:g} s runs past the controller's time "
-                              f"range [{weights.t0:g}, {b.controller.t_end:g}] s",
-                              f"t_end <= {usable:g} s")
+    check_horizon(spec.t_end, weights, b.controller.t_end)
     dt = b.design.controller.dt
     steps = int(round(spec.t_end / dt))
     t0 = weights.t0
@@ -254,14 +250,33 @@ def _spec_record(spec: CampaignSpec, b, prog) -> dict:
             "columns": list(columns(b))}
 
 
+def check_out(out: Path) -> None:
+    """Refuse a campaign folder that is a file, or a non-empty folder without a campaign (before
+    any work; :func:`_prepare` then compares the campaign it holds)."""
+    if out.exists() and not out.is_dir():
+        raise ValidationError("--out", f"{out} is a file", "a folder (new, or this campaign's)")
+    if out.is_dir() and not (out / "campaign.json").is_file() and any(out.iterdir()):
+        raise ValidationError("--out", f"{out} is not empty and holds no campaign",
+                              "a new or empty folder, or a campaign's folder to resume it")
+    meta = out / "campaign.json"
+    if meta.is_file():
+        try:
+            previous = json.loads(meta.read_text())
+        except (OSError, UnicodeDecodeError, ValueError) as error:
+            raise ValidationError("--out", f"{meta} is not a campaign record ({error})",
+                                  "a folder this command wrote, or a new one") from None
+        if not isinstance(previous, dict) or not isinstance(previous.get("spec"), dict):
+            raise ValidationError("--out", f"{meta} is not a campaign record",
+                                  "a folder this command wrote, or a new one")
+
+
 def _prepare(out: Path, record: dict) -> tuple[dict, list]:
     """Create ``out`` or check that it holds the same campaign; the chunks already done."""
     import pyarrow.parquet as pq
 
     chunks = out / "chunks"
     meta = out / "campaign.json"
-    if out.exists() and not out.is_dir():
-        raise ValidationError("--out", f"{out} is a file", "a folder (new, or this campaign's)")
+    check_out(out)
     if meta.exists():
         previous = json.loads(meta.read_text())
         mine = json.loads(json.dumps(record))
@@ -274,9 +289,6 @@ def _prepare(out: Path, record: dict) -> tuple[dict, list]:
                                        if previous["spec"].get(k) != v)
                 raise ValidationError("--out", f"{out} holds another campaign ({detail})",
                                       "the same arguments to resume it, or another --out")
-    elif out.exists() and any(out.iterdir()):
-        raise ValidationError("--out", f"{out} is not empty and holds no campaign",
-                              "a new or empty folder, or a campaign's folder to resume it")
     text = (json.dumps(record, indent=1) + "\n").encode()  # before anything is created
     chunks.mkdir(parents=True, exist_ok=True)
     if not meta.exists():
@@ -340,6 +352,17 @@ def run_campaign(b, spec: CampaignSpec, out, engine: str = "local", scheduler: s
     """
     from . import codegen, runner
 
+    check_engine(engine, scheduler, workers, chunk)
+    out = Path(out)
+    s = setup(b, spec)  # validates everything before anything is written
+    if prog is None:
+        prog = runner.artefact_program(codegen.generate(b), b)
+    runner.load(prog)  # compile here first: a broken program fails before the cluster starts
+    return _run_prepared(b, spec, out, prog, s, engine, scheduler, workers, chunk, progress)
+
+
+def check_engine(engine: str, scheduler: str | None, workers: int | None, chunk: int) -> None:
+    """Refuse an engine, scheduler, worker count or chunk size (named after its flag)."""
     if engine not in ENGINES:
         raise ValidationError("--engine", f"{engine!r}", f"one of {ENGINES}")
     if (scheduler is not None) != (engine == "dask"):
@@ -351,11 +374,12 @@ def run_campaign(b, spec: CampaignSpec, out, engine: str = "local", scheduler: s
                               "an integer >= 1 with --engine local")
     if isinstance(chunk, bool) or not isinstance(chunk, int) or not 1 <= chunk <= 10 ** 6:
         raise ValidationError("--chunk", f"{chunk!r}", "an integer in [1, 10^6] (paths per task)")
-    out = Path(out)
-    s = setup(b, spec)  # validates everything before anything is written
-    if prog is None:
-        prog = runner.artefact_program(codegen.generate(b), b)
-    runner.load(prog)  # compile here first: a broken program fails before the cluster starts
+
+
+def _run_prepared(b, spec: CampaignSpec, out: Path, prog, s: Setup, engine: str,
+                  scheduler: str | None, workers: int | None, chunk: int,
+                  progress: bool) -> CampaignResult:
+    """:func:`run_campaign` once every argument is checked and the program compiled."""
     done, tables = _prepare(out, _spec_record(spec, b, prog))
     todo = _chunks(spec, chunk, done)
     total = spec.paths * len(spec.points())

@@ -7,28 +7,33 @@ A design script defines ``design()`` returning a :class:`~pjnn_sym.Design` and e
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
+import os
 import re
 import runpy
 import shlex
 import sys
+import time
+import traceback
 from collections.abc import Callable, Sequence
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 
-from . import codegen, validate
+from . import codegen, fileio, validate
 from .design import Design, make_design
 from .certify import certificate_key, certify
 from .errors import CertificationError, PjnnSymError, ValidationError
 from .pipeline import Build, build
-from .plots import demo_plot, design_plots, study_plots
+from .plots import demo_plot, design_plots, read_demo_csv, study_plots
 from .report import (design_report, generated_c_row, require_bounds, study_marker,
                      verification_rows, model_summary, study_checks, study_report,
                      study_table, verification_summary)
-from .study import ABLATIONS, CONTROLLERS, Scenario, check_noise, parse_mismatch, run_study
+from .study import (ABLATIONS, CONTROLLERS, Scenario, check_horizon, check_noise, parse_mismatch,
+                    run_study)
 from .urdf import DEFAULT_GRAVITY, chain_from_urdf
 
 
@@ -42,18 +47,35 @@ def load_design(script: str | Path) -> Design:
     folder = str(path.resolve().parent)
     sys.path.insert(0, folder)
     try:
-        namespace = runpy.run_path(str(path), run_name="pjnn_sym_design")
+        namespace = _guarded(path, lambda: runpy.run_path(str(path), run_name="pjnn_sym_design"))
     finally:
         sys.path.remove(folder)
     factory = namespace.get("design")
     if not callable(factory):
         raise ValidationError("DESIGN", f"{str(path)!r} defines no design() function",
                               "a script defining design() -> pjnn_sym.Design")
-    result = factory()
+    result = _guarded(path, factory)
     if not isinstance(result, Design):
         raise ValidationError("DESIGN", f"design() in {str(path)!r} returned {type(result).__name__}",
                               "a pjnn_sym.Design (built with make_design)")
     return result
+
+
+def _guarded(path: Path, run: Callable):
+    """``run()``, with any error of the user's script other than pjnn_sym's own named ones
+    reported as a ``DESIGN`` error naming the script's line (not a traceback)."""
+    try:
+        return run()
+    except PjnnSymError:
+        raise
+    except (Exception, SystemExit) as error:  # the user's code: anything can come out of it
+        frames = [f for f in traceback.extract_tb(error.__traceback__)
+                  if Path(f.filename).resolve() == path.resolve()]
+        where = f" (line {frames[-1].lineno})" if frames else ""
+        raise ValidationError("DESIGN", f"{str(path)!r} raised {type(error).__name__}: "
+                              f"{str(error)[:200]}{where}",
+                              "a script that runs and whose design() returns a "
+                              "pjnn_sym.Design") from None
 
 
 def parse_state(text: str, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -217,10 +239,16 @@ def run_design(design: Design, out: str | Path | None = None, quiet: bool = Fals
         The closed loop fails a requirement on the envelope (nothing is written), unless
         ``allow_uncertified``: then the folder is written, marked uncertified.
     """
-    target = Path(out) if out is not None else Path("generated") / design.name
-    b = build(design)
+    target = fileio.prepare_target(Path(out) if out is not None
+                                   else Path("generated") / design.name)
+    if at is not None:
+        parse_state(at, design.robot.n)  # refused before the build
+    with _stage(quiet, f"deriving and verifying the {design.robot.n}-joint model"
+                + (", plan, LQR and controller" if design.controller is not None else "")):
+        b = build(design)
     certificate = certified(b, target, quiet, allow_uncertified)
-    folder = codegen.generate(b, certificate)
+    with _stage(quiet, "generating the C"):
+        folder = codegen.generate(b, certificate)
     if not quiet:
         _print_build(b, at)
         if certificate is not None:
@@ -228,12 +256,25 @@ def run_design(design: Design, out: str | Path | None = None, quiet: bool = Fals
     study, study_figures = _existing_study(target, folder.files["manifest.json"])
     files = dict(folder.files)
     files.update(study_figures)
-    report_files(b, files, folder.functions, command or f"python designs/{design.name}.py",
-                 study, closed_loop, progress=not quiet, certificate=certificate)
+    with _stage(quiet, "compiling and checking the C, plots and report"):
+        report_files(b, files, folder.functions, command or f"python designs/{design.name}.py",
+                     study, closed_loop, progress=not quiet, certificate=certificate)
     path = codegen.write(replace(folder, files=files), target)
     if not quiet:
         print(f"\nwrote {path}/: " + ", ".join(sorted(files)))
     return path
+
+
+@contextlib.contextmanager
+def _stage(quiet: bool, label: str):
+    """Say on stderr what a long stage is doing, and how long it took (unless ``quiet``)."""
+    start = time.perf_counter()
+    if not quiet:
+        print(f"pjnn-sym: {label} ...", file=sys.stderr, flush=True)
+    yield
+    if not quiet:
+        print(f"pjnn-sym: {label}: {time.perf_counter() - start:.1f} s", file=sys.stderr,
+              flush=True)
 
 
 def _numbers(option: str, text: str) -> tuple[float, ...]:
@@ -283,8 +324,11 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
         window=evaluation_window(float(t_end)))
     if scenario.noise is not None:
         check_noise(scenario.noise, design.robot.n)
-    target = Path(out) if out is not None else Path("generated") / design.name
+    target = fileio.prepare_target(Path(out) if out is not None
+                                   else Path("generated") / design.name)
+    check_horizon(scenario.t_end, design.reference.weights)
     b = build(design)
+    check_horizon(scenario.t_end, design.reference.weights, b.controller.t_end)
     if encoders:
         scenario = replace(scenario, sensing=b.estimator.sensing)
     certificate = certified(b, target, quiet, allow_uncertified)
@@ -341,6 +385,7 @@ def run_urdf(urdf: str | Path, passive: str, name: str, out: str | Path | None =
     except ValidationError as error:
         raise ValidationError("--name", f"{name!r} is not a valid identifier", "an identifier (letters, digits and '_', "
                               "not starting with a digit, not a Python keyword)") from error
+    fileio.prepare_target(Path(out) if out is not None else Path("generated") / name)
     chain = chain_from_urdf(urdf, passive, gravity=vector)
     design = make_design(name, chain.robot, limits=chain.limits,
                          description=f"imported from {Path(urdf).name}, "
@@ -351,7 +396,7 @@ def run_urdf(urdf: str | Path, passive: str, name: str, out: str | Path | None =
 
 def run_campaign_command(design: Design, args) -> None:
     """``pjnn-sym campaign``: validate every argument, build the design, run the campaign."""
-    from .campaign import CampaignSpec, parse_noise_scales, run_campaign
+    from .campaign import CampaignSpec, check_engine, check_out, parse_noise_scales, run_campaign
 
     try:
         window = tuple(float(v) for v in args.window.split(","))
@@ -363,6 +408,15 @@ def run_campaign_command(design: Design, args) -> None:
                         noise_scale=parse_noise_scales(args.noise_scale), seed=args.seed,
                         t_end=args.t_end, window=window, start=args.start)
     engine = args.engine or ("dask" if args.scheduler else "local")
+    check_engine(engine, args.scheduler, args.workers, args.chunk)
+    check_out(fileio.prepare_plain_folder(Path(args.out), "--out"))
+    if design.controller is None:
+        raise ValidationError("DESIGN", f"design {design.name!r} has no controller",
+                              "a design made with make_design(..., controller=...)")
+    check_horizon(spec.t_end, design.reference.weights)
+    for plant in spec.mismatch:
+        if plant != "nominal":
+            parse_mismatch(plant, design.robot)
     result = run_campaign(build(design), spec, args.out, engine=engine,
                           scheduler=args.scheduler, workers=args.workers, chunk=args.chunk,
                           progress=not args.quiet)
@@ -372,9 +426,41 @@ def run_campaign_command(design: Design, args) -> None:
               + (f", {resumed} resumed" if resumed else "") + f") and {result.out / 'report.md'}")
 
 
-def _fail(error: PjnnSymError) -> int:
-    print(f"pjnn-sym: error: {error}", file=sys.stderr)
-    return 2
+def _fail(error: BaseException) -> int:
+    """Report ``error`` on one line of stderr; 2 for the user's input (a named error, a
+    filesystem fault), 1 for anything else (a bug: set PJNN_SYM_TRACEBACK=1 to see it)."""
+    if isinstance(error, OSError):
+        where = f"{error.filename}: " if error.filename else ""
+        message, code = f"{where}{error.strerror or error}", 2
+    elif isinstance(error, PjnnSymError):
+        message, code = str(error), 2
+    else:
+        message = (f"internal error ({type(error).__name__}: {str(error)[:200]}); this is a bug "
+                   "in pjnn_sym, please report it with the command (PJNN_SYM_TRACEBACK=1 shows "
+                   "the traceback)")
+        code = 1
+    print("pjnn-sym: error: " + " ".join(message.split()), file=sys.stderr)
+    return code
+
+
+def _guard_command(run: Callable[[], int | None]) -> int:
+    """Run one command: every failure becomes one line and an exit code (:func:`_fail`)."""
+    try:
+        return run() or 0
+    except KeyboardInterrupt:
+        print("pjnn-sym: interrupted", file=sys.stderr)
+        return 130
+    except Exception as error:  # the command line's last line of defence: one line, no trace
+        if os.environ.get("PJNN_SYM_TRACEBACK") and not isinstance(error, PjnnSymError):
+            raise
+        return _fail(error)
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line usage error (exit 2)."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
 
 
 def design_main(factory: Callable[[], Design], argv: Sequence[str] | None = None,
@@ -382,7 +468,7 @@ def design_main(factory: Callable[[], Design], argv: Sequence[str] | None = None
     """``python designs/<name>.py [--out DIR] [--quiet] [--at STATE] [--allow-uncertified]``
     (``allow_uncertified``: the design script's own standing choice, e.g. a reference
     configuration shipped to compare with, not to deploy)."""
-    parser = argparse.ArgumentParser(description="Derive, verify and generate this design.")
+    parser = _Parser(description="Derive, verify and generate this design.")
     parser.add_argument("--out", help="output folder (default generated/<name>)")
     parser.add_argument("--quiet", action="store_true", help="print nothing but errors")
     parser.add_argument("--at", help="also print the model at a state, e.g. 'q=0,0.1,dq=0,0'")
@@ -391,18 +477,20 @@ def design_main(factory: Callable[[], Design], argv: Sequence[str] | None = None
     args = parser.parse_args(argv)
     words = list(sys.argv[1:] if argv is None else argv)
     command = "python " + shlex.join([Path(sys.argv[0]).as_posix()] + words)
-    try:
+    def run() -> None:
         run_design(factory(), args.out, args.quiet, args.at, command=command,
                    allow_uncertified=allow_uncertified or args.allow_uncertified)
-    except PjnnSymError as error:
-        sys.exit(_fail(error))
+
+    code = _guard_command(run)
+    if code:
+        sys.exit(code)
     return 0
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``pjnn-sym`` console script."""
-    parser = argparse.ArgumentParser(prog="pjnn-sym", description=__doc__.splitlines()[0])
-    commands = parser.add_subparsers(dest="command", required=True)
+    parser = _Parser(prog="pjnn-sym", description=__doc__.splitlines()[0])
+    commands = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     gen = commands.add_parser("generate", help="derive, verify and write generated/<name>/")
     gen.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
     gen.add_argument("--out", help="output folder (default generated/<name>)")
@@ -413,7 +501,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     ins = commands.add_parser("inspect", help="print the derived model and its verification")
     ins.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
     ins.add_argument("--at", help="state for numeric values, e.g. 'q=0,0.1,dq=0,0'")
-    ins.add_argument("--plots", help="folder for the PNG plots (default generated/<name>/plots)")
+    ins.add_argument("--plots", help="also write the design's PNG plots into this folder (a new "
+                     "or plain folder, not inside a generated folder)")
     sim = commands.add_parser("simulate", help="Monte Carlo tracking study of the design's "
                               "controller against its peers; writes report.md and plots")
     sim.add_argument("design", help="design script, e.g. designs/cart_pendulum.py")
@@ -476,45 +565,76 @@ def main(argv: Sequence[str] | None = None) -> int:
     imp.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
     command = "pjnn-sym " + shlex.join(sys.argv[1:] if argv is None else list(argv))
-    try:
-        if args.command == "urdf":
-            run_urdf(args.urdf, args.passive, args.name, args.out, args.gravity, args.quiet,
-                     command)
-            return 0
-        design = load_design(args.design)
-        if args.command == "plot-demo":
-            csv = Path(args.csv)
-            if not csv.is_file():
-                raise ValidationError("csv", f"{str(csv)!r} is not a file",
-                                      "the CSV the demo wrote (make -C generated/<name> check)")
-            out = Path(args.out) if args.out else csv.parent / "plots" / "c_demo.png"
-            print(f"wrote {demo_plot(csv, build(design), out)}")
-            return 0
-        if args.command == "campaign":
-            run_campaign_command(design, args)
-            return 0
-        if args.command == "generate":
-            run_design(design, args.out, args.quiet, command=command,
-                       allow_uncertified=args.allow_uncertified)
-        elif args.command == "simulate":
-            command = (f"pjnn-sym simulate {Path(args.design).as_posix()} --seeds {args.seeds} "
-                       f"--starts {args.starts} --t-end {args.t_end:g}"
-                       + (f" --mismatch {args.mismatch}" if args.mismatch else "")
-                       + (f" --noise {args.noise}" if args.noise else "")
-                       + (f" --controllers {args.controllers}" if args.controllers else "")
-                       + (" --ablation" if args.ablation else "")
-                       + (" --encoders" if args.encoders else ""))
-            run_simulation(design, args.out, args.seeds, args.mismatch, args.noise, args.starts,
-                           args.t_end, args.controllers, args.quiet, command, args.ablation,
-                           args.encoders, args.allow_uncertified)
-        else:
-            b = build(design)
-            _print_build(b, args.at)
-            target = args.plots or str(Path("generated") / design.name / "plots")
-            for path in design_plots(b, target):
+    return _guard_command(lambda: _command(args, command))
+
+
+def _command(args, command: str) -> int:
+    """Run the parsed command ``args`` (raises on failure; :func:`main` reports)."""
+    if args.command == "urdf":
+        run_urdf(args.urdf, args.passive, args.name, args.out, args.gravity, args.quiet,
+                 command)
+        return 0
+    if args.command == "plot-demo":
+        return _plot_demo(args)
+    if args.command == "inspect" and args.plots is not None:
+        plots = fileio.prepare_plain_folder(Path(args.plots), "--plots")
+    design = load_design(args.design)
+    if args.command == "campaign":
+        run_campaign_command(design, args)
+        return 0
+    if args.command == "generate":
+        run_design(design, args.out, args.quiet, command=command,
+                   allow_uncertified=args.allow_uncertified)
+    elif args.command == "simulate":
+        command = (f"pjnn-sym simulate {Path(args.design).as_posix()} --seeds {args.seeds} "
+                   f"--starts {args.starts} --t-end {args.t_end:g}"
+                   + (f" --mismatch {args.mismatch}" if args.mismatch else "")
+                   + (f" --noise {args.noise}" if args.noise else "")
+                   + (f" --controllers {args.controllers}" if args.controllers else "")
+                   + (" --ablation" if args.ablation else "")
+                   + (" --encoders" if args.encoders else ""))
+        run_simulation(design, args.out, args.seeds, args.mismatch, args.noise, args.starts,
+                       args.t_end, args.controllers, args.quiet, command, args.ablation,
+                       args.encoders, args.allow_uncertified)
+    else:
+        if args.at is not None:
+            parse_state(args.at, design.robot.n)  # refused before the build
+        b = build(design)
+        _print_build(b, args.at)
+        if args.plots is not None:
+            for path in design_plots(b, plots):
                 print(f"wrote {path}")
-    except PjnnSymError as error:
-        return _fail(error)
+    return 0
+
+
+def _plot_demo(args) -> int:
+    """``pjnn-sym plot-demo DESIGN CSV [--out PNG]``: every input checked before the build; a
+    PNG inside a generated folder is recorded in its SHA256SUMS."""
+    csv = Path(args.csv)
+    if not csv.is_file():
+        raise ValidationError("csv", f"{str(csv)!r} is not a file",
+                              "the CSV the demo wrote (make -C generated/<name> check)")
+    out = Path(args.out) if args.out else csv.parent / "plots" / "c_demo.png"
+    if out.suffix.lower() != ".png" or out.is_dir():
+        raise ValidationError("--out", f"{str(out)!r} is not a .png file path",
+                              "the path of the PNG to write, e.g. plots/c_demo.png")
+    folder = fileio.generated_folder_of(out)
+    if folder is None:
+        fileio.prepare_plain_folder(out.parent, "--out")
+    design = load_design(args.design)
+    if design.controller is None:
+        raise ValidationError("DESIGN", f"design {design.name!r} has no controller, so no demo",
+                              "a design made with make_design(..., controller=...)")
+    read_demo_csv(csv, design.robot.n)  # refused before the build
+    b = build(design)
+    if folder is None:
+        print(f"wrote {demo_plot(csv, b, out)}")
+        return 0
+    rendered: dict = {}
+    demo_plot(csv, b, out, rendered)
+    relative = out.resolve().parent.relative_to(folder) / out.name
+    fileio.add_files(folder, {relative.as_posix(): rendered[f"plots/{out.name}"]})
+    print(f"wrote {out}")
     return 0
 
 

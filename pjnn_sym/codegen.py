@@ -33,6 +33,7 @@ from .controller import accel_bound, outer_lean_gain, reference_table, settling_
 from .dynamics import PARAMETER_UNITS, parameter_names, plant_parameters
 from .gains import gains_from_parts
 from .pipeline import Build
+from .plausible import plausibility_bounds
 
 _FUNCTION_DEFINITION = re.compile(
     r"^(?P<head>(?:CASADI_SYMBOL_EXPORT |static )?[A-Za-z_][\w \*]*?\b\w+\((?P<params>[^()]*)\)) \{$")
@@ -252,6 +253,8 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
                     "model_functions": next(spec.method for spec in specs
                                             if spec.name == "mass_matrix")},
     }
+    if b.controller is not None:
+        data["limits"]["plausible"] = plausibility_bounds(b).as_dict()
     if b.lqr is not None:
         w = b.lqr.weights
         data["lqr"] = {"Q": w.Q.tolist(), "Md": w.M_d.tolist(), "Qf": w.Qf.tolist(),
@@ -435,12 +438,14 @@ STUDY_OUTPUTS = ("report.md", "plots")  # written by `pjnn-sym simulate`, kept o
 
 
 def write(folder: GeneratedFolder, out: str | Path) -> Path:
-    """Write ``folder`` to ``out`` atomically (all files or none).
+    """Write ``folder`` to ``out`` atomically (all files or none), recorded in its
+    ``SHA256SUMS`` (:func:`~pjnn_sym.fileio.write_tree_atomically`).
 
-    The study's outputs of an earlier run (:data:`STUDY_OUTPUTS`) are kept when the design is
-    unchanged (the same ``manifest.json``), and dropped with the old folder otherwise: a report
-    never outlives the design it was made for.
+    The study's outputs of an earlier run (the files of :data:`STUDY_OUTPUTS` that the old
+    folder's record lists) are kept when the design is unchanged (the same ``manifest.json``,
+    compared under the writers' lock), and dropped with the old folder otherwise: a report
+    never outlives the design it was made for. Call :func:`~pjnn_sym.fileio.prepare_target`
+    on ``out`` before building, to refuse an unusable ``--out`` at once.
     """
-    old = Path(out) / "manifest.json"
-    same = old.is_file() and old.read_bytes() == folder.files["manifest.json"]
-    return write_tree_atomically(out, folder.files, keep=STUDY_OUTPUTS if same else ())
+    return write_tree_atomically(out, folder.files, keep=STUDY_OUTPUTS,
+                                 keep_if_same="manifest.json")

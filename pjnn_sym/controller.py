@@ -110,6 +110,9 @@ REGRESSORS = ("state", "deviation")
 LAWS = ("paper", "gradient")
 GAMMA_KEYS = ("K", "L", "T", "G", "v")
 MAX_MARGIN = 10.0
+MAX_ORDER = 6  # HONN order: at 6 a network of 6 inputs has 924 basis terms
+MAX_SAMPLES = 200_000  # fit states: a (samples x neurons) matrix of the least squares
+MAX_FIT_BYTES = 4 * 2 ** 30  # estimated memory of the offline fits
 STEP_LIMIT = 0.2  # dt · |λ|max of the fastest mode; explicit Euler is accurate well below 1
 SCALE_FACTOR = 2.0  # basis input scale c_j = 2 max|z_j| over the region: tanh stays near-linear
 
@@ -226,8 +229,11 @@ def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
     orders = {}
     for key in ("order", "order_v"):
         value = options.get(key, 2)
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-            raise ValidationError(f"controller.{key}", f"{value!r}", "an integer >= 0")
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) \
+                or not 0 <= value <= MAX_ORDER:
+            raise ValidationError(f"controller.{key}", f"{value!r}",
+                                  f"an integer in [0, {MAX_ORDER}] (the basis grows as "
+                                  "C(inputs + order, order))")
         orders[key] = int(value)
     init = validate.check_choice("controller.init", options.get("init", "fit"), ("fit", "zero"))
     robust = validate.check_choice("controller.robust", options.get("robust", "sat"),
@@ -262,8 +268,10 @@ def make_controller_config(n: int, options: Mapping) -> ControllerConfig:
     Q_m = validate.check_spd("controller.Q_m", options.get("Q_m", np.eye(2 * n_a)), 2 * n_a)
     Q_W = validate.check_spd("controller.Q_W", options.get("Q_W", np.eye(2)), 2)
     samples = options.get("samples", 4000)
-    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 100:
-        raise ValidationError("controller.samples", f"{samples!r}", "an integer >= 100")
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) \
+            or not 100 <= samples <= MAX_SAMPLES:
+        raise ValidationError("controller.samples", f"{samples!r}",
+                              f"an integer in [100, {MAX_SAMPLES}] (fit states of the networks)")
     inputs = {}
     for key in ("inputs", "inputs_v"):
         value = options.get(key)
@@ -615,6 +623,15 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
         scale_v = rounded(SCALE_FACTOR * np.maximum(np.abs(lo_v[pick_v]), np.abs(hi_v[pick_v])))
         basis = make_basis(inputs, scale, config.order, "controller", "order")
         basis_v = make_basis(inputs_v, scale_v, config.order_v, "controller", "order_v")
+        # the fits hold S (samples x neurons) three times (S, its stacked copy, lstsq's work)
+        need = 8 * 3 * config.samples * max(basis.size, basis_v.size) + 8 * config.samples * (
+            gain_vector.numel() + 4 * n)
+        if config.init == "fit" and need > MAX_FIT_BYTES:
+            raise ValidationError("controller.samples", f"{config.samples} fit states on "
+                                  f"{max(basis.size, basis_v.size)} neurons need about "
+                                  f"{need / 2 ** 30:.1f} GiB",
+                                  f"at most {MAX_FIT_BYTES / 2 ** 30:g} GiB: fewer samples, a "
+                                  "lower order or fewer inputs")
         gain_fn = ca.Function("gains_nominal", [xs], [gain_vector]).map(config.samples)
         v_fn = ca.Function("v_star_z", [z_sym], [v_star_z]).map(config.samples)
         gain_values = np.array(gain_fn(x_samples.T)).T  # (N, entries)

@@ -12,11 +12,13 @@ global state, so several controllers in one process do not interfere):
     int rc = <name>_ctrl_step(&c, x, t, tau_a);   /* one period */
 
 ``<name>_ctrl_step`` returns ``<NAME>_OK`` (0) or a documented nonzero code: a non-finite
-measurement or time (``<NAME>_E_INPUT``), a time outside the LQR horizon the controller was
-designed for (``<NAME>_E_TIME``), or a step whose result is not finite (``<NAME>_E_OUTPUT``).
-On any nonzero code ``tau_a`` is set to 0 and the controller state is left untouched: a bad
-sensor sample does not poison the learned weights. The step is computed into scratch space and
-copied into the state only when everything is finite.
+measurement or time (``<NAME>_E_INPUT``), a finite measurement outside the plausibility bounds
+of :mod:`pjnn_sym.plausible` (``<NAME>_E_RANGE``), a time outside the LQR horizon the
+controller was designed for (``<NAME>_E_TIME``), a step whose result is not finite
+(``<NAME>_E_OUTPUT``), or a NULL argument (``<NAME>_E_NULL``). On any nonzero code ``tau_a`` is
+set to 0 (when it is not NULL) and the controller state is left untouched: a bad sensor sample
+does not poison the learned weights. The step is computed into scratch space and copied into
+the state only when everything is finite.
 
 ``<name>_demo.c`` simulates the plant (``plant_step``) under the controller in C, with a small
 built-in PRNG (xorshift64*, Box–Muller) for ``dW``, writes CSV and exits nonzero if the passive
@@ -28,6 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from .plan import rig_start
+from .plausible import plausibility_bounds
 
 FALL_ANGLE = 0.5  # rad: the demo's "fallen" threshold of the passive joint (issue 4's bound)
 DEMO_SECONDS = 20.0
@@ -94,6 +97,16 @@ def api_header(b, certificate: dict | None = None) -> str:
             f"#define {N}_Q_MIN_{j} {real(p[0])} /* {link.name}, "
             f"{'rad' if link.is_revolute else 'm'} */\n#define {N}_Q_MAX_{j} {real(p[1])}\n"
             for j, (p, link) in enumerate(zip(position, b.design.robot.links)) if p is not None)
+    bounds = plausibility_bounds(b)
+    units = [("rad" if link.is_revolute else "m") for link in b.design.robot.links]
+    units += [u + "/s" for u in units]
+    symbols = [f"q[{j}] ({link.name})" for j, link in enumerate(b.design.robot.links)]
+    symbols += [f"dq[{j}]" for j in range(n)]
+    range_macros = "".join(
+        f"#define {N}_X_MIN_{k} {real(lo)} /* {symbol}, {unit}: {rule} */\n"
+        f"#define {N}_X_MAX_{k} {real(hi)}\n"
+        for k, (lo, hi, symbol, unit, rule) in enumerate(zip(
+            bounds.lower, bounds.upper, symbols, units, bounds.rules)))
     if est is None:
         est_macros, est_fields, est_decl = "", "", ""
     else:
@@ -108,12 +121,14 @@ def api_header(b, certificate: dict | None = None) -> str:
  * resolution: {res} m or rad) at time t -> tau_a[{N}_NU]. The velocities are estimated inside
  * the controller ({name}_estimator_step: backward difference through a first-order low-pass
  * at {N}_VELOCITY_CUTOFF_HZ; the first call after reset takes zero velocity). Return codes as
- * {name}_ctrl_step; on a nonzero code neither the estimator nor the controller state moves.
+ * {name}_ctrl_step (E_RANGE: q, or the estimate x_hat, outside the plausibility bounds); on a
+ * nonzero code neither the estimator nor the controller state moves.
  * Use either ctrl_step or ctrl_step_q on one controller, not both. */
 int {name}_ctrl_step_q({name}_ctrl *c, const casadi_real q[], casadi_real t, casadi_real tau_a[]);
 
-/* The state estimate [q_hat; dq_hat] of the last successful ctrl_step_q, into x_hat[{N}_NX]. */
-void {name}_ctrl_estimate(const {name}_ctrl *c, casadi_real x_hat[]);
+/* The state estimate [q_hat; dq_hat] of the last successful ctrl_step_q, into x_hat[{N}_NX].
+ * Returns {N}_OK, or {N}_E_NULL for a NULL argument. */
+int {name}_ctrl_estimate(const {name}_ctrl *c, casadi_real x_hat[]);
 """
     return f"""/* Typed C API of the pjnn_sym design '{name}' (C99, no heap, no global state).
  *
@@ -121,10 +136,15 @@ void {name}_ctrl_estimate(const {name}_ctrl *c, casadi_real x_hat[]);
  * One call of {name}_ctrl_step per control period {N}_DT, at times t = {N}_T0 + k {N}_DT in
  * [{N}_T0, {N}_T_END]: the range where the tabulated LQR gains equal their steady state (to
  * 1e-3); towards the LQR's end {N}_TF they fade and the controller is not designed to run.
- * Return codes: {N}_OK = 0; {N}_E_INPUT: x or t not finite; {N}_E_TIME: t outside
- * [{N}_T0, {N}_T_END]; {N}_E_OUTPUT: the step would produce a non-finite value. On any nonzero
- * code tau_a is set to 0 and the controller state is left untouched (past {N}_T_END every call
- * returns {N}_E_TIME and zero effort). Several {name}_ctrl in one process are independent.
+ * Return codes: {N}_OK = 0; {N}_E_INPUT: x or t not finite; {N}_E_RANGE: a component of x
+ * outside its plausibility bound [{N}_X_MIN_<k>, {N}_X_MAX_<k>] (a sample the rig cannot
+ * produce: a glitch, a wrong unit, a wrapped counter); {N}_E_TIME: t outside
+ * [{N}_T0, {N}_T_END]; {N}_E_OUTPUT: the step would produce a non-finite value; {N}_E_NULL: a
+ * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
+ * state is left untouched (past {N}_T_END every call returns {N}_E_TIME and zero effort).
+ * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
+ * last torque keeps the last tau_a returned with {N}_OK and applies it instead (bounded in time
+ * by the application's safety layer). Several {name}_ctrl in one process are independent.
  *{limit_doc}
  * Every translation unit must see the same casadi_real and casadi_int (the struct layout
  * depends on them); {name}_api.c must not be compiled with -ffinite-math-only (-ffast-math).
@@ -148,10 +168,14 @@ extern "C" {{
 #define {N}_TF {real(w.tf)}
 
 {limit_macros}{est_macros}
+/* Plausibility bounds of x = [q; dq] (manifest.json, limits.plausible): beyond them E_RANGE. */
+{range_macros}
 #define {N}_OK 0
 #define {N}_E_INPUT 1
 #define {N}_E_TIME 2
 #define {N}_E_OUTPUT 3
+#define {N}_E_RANGE 4
+#define {N}_E_NULL 5
 
 #define {N}_CTRL_SZ_ARG {ctrl_work["arg"]}
 #define {N}_CTRL_SZ_RES {ctrl_work["res"]}
@@ -177,22 +201,24 @@ typedef struct {{
   casadi_real w[{N}_PLANT_SZ_W];
 }} {name}_plant;
 
-/* Set the controller state to its initial value (controller_init). */
-void {name}_ctrl_reset({name}_ctrl *c);
+/* Set the controller state to its initial value (controller_init). Returns {N}_OK, or
+ * {N}_E_NULL for c == NULL. */
+int {name}_ctrl_reset({name}_ctrl *c);
 
 /* Reset, then start from the first measurement x[{N}_NX]: the reference model and the generator
  * start at the measured actuated positions and velocities (a bumpless start; the passive
  * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
  * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * {N}_OK, or {N}_E_INPUT for a non-finite x (then the state is only reset). */
+ * {N}_OK, {N}_E_INPUT for a non-finite x or {N}_E_RANGE for an implausible one (then the state
+ * is only reset), or {N}_E_NULL. */
 int {name}_ctrl_start({name}_ctrl *c, const casadi_real x[]);
 
 /* One control period: measurement x[{N}_NX] at time t -> effort tau_a[{N}_NU]. */
 int {name}_ctrl_step({name}_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
 {est_decl}
 /* One Euler-Maruyama step of {N}_DT of the nominal robot: x[{N}_NX], tau_a[{N}_NU],
- * dW[{N}_NQ] ~ N(0, {N}_DT I) -> x_next[{N}_NX]. Returns {N}_OK or {N}_E_INPUT/OUTPUT (then
- * x_next is left as it was). */
+ * dW[{N}_NQ] ~ N(0, {N}_DT I) -> x_next[{N}_NX]. Returns {N}_OK or {N}_E_INPUT/OUTPUT/NULL
+ * (then x_next is left as it was). It is a simulator: it does not check plausibility. */
 int {name}_plant_advance({name}_plant *p, const casadi_real x[], const casadi_real tau_a[],
                          const casadi_real dW[], casadi_real x_next[]);
 
@@ -213,6 +239,8 @@ def api_source(b) -> str:
         f"    c->xc[{c.block(pos).offset} + i] = x[i];\n"
         f"    c->xc[{c.block(vel).offset} + i] = x[{N}_NQ + i];\n"
         for pos, vel in (("q_m", "dq_m"), ("q_ad", "dq_ad")))
+    x_min = ", ".join(f"{N}_X_MIN_{k}" for k in range(2 * b.dynamics.n))
+    x_max = ", ".join(f"{N}_X_MAX_{k}" for k in range(2 * b.dynamics.n))
     est_reset = est_source = ""
     if b.estimator is not None:
         est_reset = "\n  memset(c->e, 0, sizeof c->e);\n  memset(c->x_hat, 0, sizeof c->x_hat);"
@@ -222,8 +250,14 @@ int {name}_ctrl_step_q({name}_ctrl *c, const casadi_real q[], casadi_real t, cas
   casadi_real *res[{N}_CTRL_SZ_RES];
   casadi_real x_hat[{N}_NX];
   int i, rc = {N}_OK;
+  if (!c || !q || !tau_a) {{
+    if (tau_a) for (i = 0; i < {N}_NU; ++i) tau_a[i] = 0;
+    return {N}_E_NULL;
+  }}
   if (!all_finite(q, {N}_NQ) || !isfinite(t)) {{
     rc = {N}_E_INPUT;
+  }} else if (!in_range(q, x_min, x_max, {N}_NQ)) {{
+    rc = {N}_E_RANGE;
   }} else {{
     arg[0] = c->e;
     arg[1] = q;
@@ -232,6 +266,8 @@ int {name}_ctrl_step_q({name}_ctrl *c, const casadi_real q[], casadi_real t, cas
     if ({name}_estimator_step(arg, res, c->iw, c->w, 0) != 0 || !all_finite(x_hat, {N}_NX)
         || !all_finite(c->e_next, {N}_NE)) {{
       rc = {N}_E_OUTPUT;
+    }} else if (!in_range(x_hat, x_min, x_max, {N}_NX)) {{
+      rc = {N}_E_RANGE;
     }} else {{
       rc = period(c, x_hat, t);
     }}
@@ -247,8 +283,10 @@ int {name}_ctrl_step_q({name}_ctrl *c, const casadi_real q[], casadi_real t, cas
   return {N}_OK;
 }}
 
-void {name}_ctrl_estimate(const {name}_ctrl *c, casadi_real x_hat[]) {{
+int {name}_ctrl_estimate(const {name}_ctrl *c, casadi_real x_hat[]) {{
+  if (!c || !x_hat) return {N}_E_NULL;
   memcpy(x_hat, c->x_hat, sizeof c->x_hat);
+  return {N}_OK;
 }}
 """
     return f"""/* Typed C API of the pjnn_sym design '{name}': see {name}_api.h. */
@@ -261,6 +299,9 @@ void {name}_ctrl_estimate(const {name}_ctrl *c, casadi_real x_hat[]) {{
 #error "{name}_api.c needs IEEE semantics for its non-finite checks: compile it without -ffinite-math-only / -ffast-math"
 #endif
 
+static const casadi_real x_min[{N}_NX] = {{{x_min}}};
+static const casadi_real x_max[{N}_NX] = {{{x_max}}};
+
 static int all_finite(const casadi_real *v, int n) {{
   int i;
   for (i = 0; i < n; ++i) {{
@@ -269,20 +310,31 @@ static int all_finite(const casadi_real *v, int n) {{
   return 1;
 }}
 
-void {name}_ctrl_reset({name}_ctrl *c) {{
+static int in_range(const casadi_real *v, const casadi_real *lo, const casadi_real *hi, int n) {{
+  int i;
+  for (i = 0; i < n; ++i) {{
+    if (v[i] < lo[i] || v[i] > hi[i]) return 0;
+  }}
+  return 1;
+}}
+
+int {name}_ctrl_reset({name}_ctrl *c) {{
   const casadi_real *arg[{N}_CTRL_SZ_ARG];
   casadi_real *res[{N}_CTRL_SZ_RES];
+  if (!c) return {N}_E_NULL;
   arg[0] = 0;
   res[0] = c->xc;
   {name}_controller_init(arg, res, c->iw, c->w, 0);
   memset(c->xc_next, 0, sizeof c->xc_next);
   memset(c->tau, 0, sizeof c->tau);{est_reset}
+  return {N}_OK;
 }}
 
 int {name}_ctrl_start({name}_ctrl *c, const casadi_real x[]) {{
   int i;
-  {name}_ctrl_reset(c);
+  if ({name}_ctrl_reset(c) != {N}_OK || !x) return {N}_E_NULL;
   if (!all_finite(x, {N}_NX)) return {N}_E_INPUT;
+  if (!in_range(x, x_min, x_max, {N}_NX)) return {N}_E_RANGE;
   for (i = 0; i < {N}_NU; ++i) {{
 {start_copy}  }}
   return {N}_OK;
@@ -307,7 +359,18 @@ static int period({name}_ctrl *c, const casadi_real x[], casadi_real t) {{
 }}
 
 int {name}_ctrl_step({name}_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {{
-  int i, rc = all_finite(x, {N}_NX) && isfinite(t) ? period(c, x, t) : {N}_E_INPUT;
+  int i, rc;
+  if (!c || !x || !tau_a) {{
+    if (tau_a) for (i = 0; i < {N}_NU; ++i) tau_a[i] = 0;
+    return {N}_E_NULL;
+  }}
+  if (!all_finite(x, {N}_NX) || !isfinite(t)) {{
+    rc = {N}_E_INPUT;
+  }} else if (!in_range(x, x_min, x_max, {N}_NX)) {{
+    rc = {N}_E_RANGE;
+  }} else {{
+    rc = period(c, x, t);
+  }}
   if (rc != {N}_OK) {{
     for (i = 0; i < {N}_NU; ++i) tau_a[i] = 0;
     return rc;
@@ -322,6 +385,7 @@ int {name}_plant_advance({name}_plant *p, const casadi_real x[], const casadi_re
   const casadi_real *arg[{N}_PLANT_SZ_ARG];
   casadi_real *res[{N}_PLANT_SZ_RES];
   casadi_real out[{N}_NX];
+  if (!p || !x || !tau_a || !dW || !x_next) return {N}_E_NULL;
   if (!all_finite(x, {N}_NX) || !all_finite(tau_a, {N}_NU) || !all_finite(dW, {N}_NQ)) {{
     return {N}_E_INPUT;
   }}
@@ -336,6 +400,11 @@ int {name}_plant_advance({name}_plant *p, const casadi_real x[], const casadi_re
   return {N}_OK;
 }}
 """
+
+
+def demo_columns(n: int) -> list[str]:
+    """The header of the demo's CSV for ``n`` joints: t, the state x, the effort tau_a."""
+    return ["t"] + [f"x{i}" for i in range(2 * n)] + [f"tau{i}" for i in range(n - 1)]
 
 
 def demo_source(b) -> str:
@@ -409,7 +478,7 @@ int main(int argc, char **argv) {{
     fprintf(stderr, "{name}_demo: cannot write %s\\n", path);
     return 2;
   }}
-  fprintf(csv, "t{''.join(f',x{i}' for i in range(2 * n))}{''.join(f',tau{i}' for i in range(n - 1))}\\n");
+  fprintf(csv, "{','.join(demo_columns(n))}\\n");
   {name}_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {{
     casadi_real t = (casadi_real)((double){N}_T0 + (double)k * (double){N}_DT);

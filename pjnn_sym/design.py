@@ -19,7 +19,7 @@ from .aba import MODEL_CODE
 from .errors import ValidationError
 from .controller import ControllerConfig, make_controller_config
 from .lqr import LqrWeights, make_weights, time_grid
-from .plan import PassiveTarget, make_posture, make_target
+from .plan import PassiveTarget, check_target_values, make_posture, make_target
 from .requirements import Envelope, Requirements, make_envelope, make_requirements, paths_for
 from .robot import Robot
 from .sensing import Sensing, check_cutoff
@@ -27,7 +27,7 @@ from .sensing import Sensing, check_cutoff
 LQR_OPTIONS = ("Q", "M_d", "t0", "tf", "step", "Qf")
 PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0", "posture")
 CODEGEN_OPTIONS = ("model",)
-LIMIT_OPTIONS = ("effort", "position")
+LIMIT_OPTIONS = ("effort", "position", "velocity")
 
 
 @dataclass(frozen=True)
@@ -39,16 +39,20 @@ class Limits:
     more, and its weight laws stop integrating while an actuator saturates (anti-windup).
     ``position`` holds, per joint in joint order, its travel ``(lo, hi)`` (m or rad) or ``None``
     (unlimited); the nominal plan must stay within it (the design is rejected otherwise) and the
-    tracking study counts the paths that leave it.
+    tracking study counts the paths that leave it. ``velocity`` holds, per joint, the largest
+    speed it can physically reach (m/s or rad/s, e.g. a URDF ``<limit velocity>``) or ``None``;
+    with the travel it sets the plausibility bounds of the C API (:mod:`pjnn_sym.plausible`).
     """
 
     effort: tuple | None = None
     position: tuple | None = None
+    velocity: tuple | None = None
 
     def as_dict(self) -> dict:
         return {"effort": None if self.effort is None else list(self.effort),
                 "position": None if self.position is None else
-                [None if p is None else list(p) for p in self.position]}
+                [None if p is None else list(p) for p in self.position],
+                "velocity": None if self.velocity is None else list(self.velocity)}
 
 
 DESIGN_SENSING_OPTIONS = ("resolution", "cutoff")
@@ -84,16 +88,31 @@ def make_limits(robot: Robot, limits: Mapping | None) -> Limits:
     """Validate ``make_design(..., limits=...)`` for ``robot``."""
     options = validate.check_options("limits", {} if limits is None else limits, LIMIT_OPTIONS)
     position = _position_limits(robot, options.get("position"))
+    velocity = _velocity_limits(robot, options.get("velocity"))
     effort = options.get("effort")
     if effort is None:
-        return Limits(position=position)
+        return Limits(position=position, velocity=velocity)
     actuated = robot.links[:-1]
     units = ", ".join(f"{link.name}: {'N·m' if link.is_revolute else 'N'}" for link in actuated)
     values = validate.check_array("limits.effort", effort, (len(actuated),))
     if not np.all(values > 0):
         raise ValidationError("limits.effort", f"{values.tolist()}",
                               f"{len(actuated)} finite values > 0, one per actuated joint ({units})")
-    return Limits(tuple(float(v) for v in values), position)
+    return Limits(tuple(float(v) for v in values), position, velocity)
+
+
+def _velocity_limits(robot: Robot, value: object) -> tuple | None:
+    """``limits.velocity``: one speed > 0 (m/s or rad/s) or ``None`` per joint."""
+    if value is None:
+        return None
+    names = robot.joint_names
+    valid = (f"{robot.n} entries in joint order ({', '.join(names)}), each a speed > 0 (m/s or "
+             "rad/s) or None")
+    if isinstance(value, (str, bytes)) or not hasattr(value, "__len__") or len(value) != robot.n:
+        raise ValidationError("limits.velocity", f"{value!r}", valid)
+    out = tuple(None if v is None else validate.check_positive(
+        f"limits.velocity[{i}] ({names[i]})", v, "m/s or rad/s") for i, v in enumerate(value))
+    return None if all(v is None for v in out) else out
 
 
 def _position_limits(robot: Robot, value: object) -> tuple | None:
@@ -249,10 +268,11 @@ def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
         if key not in plan:
             raise ValidationError(f"plan.{key}", "is missing", "plan options q_bd, k1, k2")
     weights = make_weights(lqr["Q"], lqr["M_d"], lqr["t0"], lqr["tf"], lqr.get("Qf"), n_a=n_a)
-    time_grid(weights, lqr["step"])  # validates the step before anything is solved
+    grid = time_grid(weights, lqr["step"])  # validates the step before anything is solved
     step = float(lqr["step"])
     target = make_target(plan["q_bd"], plan["k1"], plan["k2"],
                          make_posture(plan.get("posture"), n_a))
+    check_target_values(target, grid)
     q0 = validate.check_array("plan.q0", plan.get("q0", np.zeros(n)), (n,))
     return Reference(target, tuple(q0.tolist()), _initial_velocity(plan.get("dq0"), n), weights,
                      step)

@@ -36,6 +36,8 @@ from scipy.integrate import solve_ivp
 from . import validate
 from .errors import ModelError, ValidationError
 
+MAX_GRID_NODES = 50_000  # nodes of the table grid (22 s at 0.44 ms); the shipped designs use 4401
+
 
 def reference_model(n_a: int) -> tuple[np.ndarray, np.ndarray]:
     """``A_d`` and ``B`` of (16)–(17) for ``n_a = n - 1`` actuated joints (double integrators)."""
@@ -106,13 +108,22 @@ class LqrWeights:
         return self.Q.shape[0]
 
 
+def _square(name: str, value: object) -> np.ndarray:
+    """A weight as a float matrix (a scalar is 1×1), or a named error if it is not numeric."""
+    try:
+        array = np.array(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ValidationError(name, f"{value!r} is not a numeric matrix",
+                              "a symmetric positive definite matrix of numbers") from None
+    return np.atleast_2d(array) if array.ndim < 2 else array
+
+
 def make_weights(Q, M_d, t0: float, tf: float, Qf=None, n_a: int | None = None) -> LqrWeights:
     """Validate and freeze the LQR weights (names match the design fields)."""
-    Q_arr = np.atleast_2d(np.asarray(Q, dtype=float)) if np.ndim(Q) < 2 else np.asarray(Q)
+    Q_arr = _square("lqr.Q", Q)
     n = Q_arr.shape[0] if n_a is None else n_a
     Q_arr = validate.check_spd("lqr.Q", Q_arr, n)
-    M_arr = np.atleast_2d(np.asarray(M_d, dtype=float)) if np.ndim(M_d) < 2 else np.asarray(M_d)
-    M_arr = validate.check_spd("lqr.M_d", M_arr, n)
+    M_arr = validate.check_spd("lqr.M_d", _square("lqr.M_d", M_d), n)
     t0 = validate.check_real("lqr.t0", t0)
     tf = validate.check_real("lqr.tf", tf)
     if tf <= t0:
@@ -235,6 +246,11 @@ def time_grid(weights: LqrWeights, step: float) -> np.ndarray:
     """The uniform grid ``t0, t0 + step, …, tf`` of the tables; ``step`` must divide the horizon."""
     step = validate.check_positive("lqr.step", step, "s")
     span = weights.tf - weights.t0
+    if span / step > MAX_GRID_NODES:
+        raise ValidationError("lqr.step", f"{step!r} s over [{weights.t0:g}, {weights.tf:g}] s "
+                              f"gives {span / step:.3g} grid nodes",
+                              f"at most {MAX_GRID_NODES} nodes (a step >= {span / MAX_GRID_NODES:.3g}"
+                              " s): every node is a row of the generated tables")
     count = int(round(span / step))
     if count < 2 or abs(count * step - span) > 1e-9 * span:
         raise ValidationError("lqr.step", f"{step!r} s does not divide the horizon "

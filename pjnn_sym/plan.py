@@ -25,6 +25,7 @@ rejected, by a terminal event of the simulation (ERRATA (50)–(52): ``V_2`` nee
 from __future__ import annotations
 
 import ast
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -40,6 +41,9 @@ _FUNCTIONS = {"sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "exp": ca.exp, "log":
               "sqrt": ca.sqrt, "tanh": ca.tanh, "atan": ca.atan, "fabs": ca.fabs}
 _CONSTANTS = {"pi": np.pi}
 COUPLING_FLOOR = 1e-2
+MAX_EXPRESSION_CHARS = 2000  # of a target expression's text
+MAX_EXPRESSION_NODES = 400  # of its syntax tree: numbers, names, operations and calls
+MAX_EXPRESSION_DEPTH = 40  # nesting of its syntax tree
 
 
 def parse_expression(text: str, name: str = "plan.q_bd") -> ca.SX:
@@ -49,18 +53,35 @@ def parse_expression(text: str, name: str = "plan.q_bd") -> ca.SX:
             + ", ".join(sorted(_FUNCTIONS))
     if not isinstance(text, str):
         raise ValidationError(name, f"{text!r} is not a string", valid)
+    if len(text) > MAX_EXPRESSION_CHARS:
+        raise ValidationError(name, f"{text[:24]!r}... has {len(text)} characters",
+                              f"an expression of at most {MAX_EXPRESSION_CHARS} characters")
     try:
         tree = ast.parse(text, mode="eval")
-    except SyntaxError:
+    except (SyntaxError, ValueError):  # ValueError: a NUL byte
         raise ValidationError(name, f"{text!r} is not a valid expression", valid) from None
+    except (RecursionError, MemoryError):
+        raise ValidationError(name, f"{text[:24]!r}... is nested too deeply to parse",
+                              f"at most {MAX_EXPRESSION_DEPTH} levels of nesting") from None
+    _check_size(name, tree)
     t = ca.SX.sym("t")
+
+    def number(node: ast.Constant) -> ca.SX:
+        try:
+            value = float(node.value)
+        except OverflowError:
+            value = math.inf
+        if not math.isfinite(value):
+            raise ValidationError(name, f"the constant {ast.unparse(node)[:24]!r} in {text!r} "
+                                  "is not a finite double", "constants within ±1.8e308")
+        return ca.SX(value)
 
     def build(node: ast.AST) -> ca.SX:
         if isinstance(node, ast.Expression):
             return build(node.body)
         if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) \
                 and not isinstance(node.value, bool):
-            return ca.SX(float(node.value))
+            return number(node)
         if isinstance(node, ast.Name):
             if node.id == "t":
                 return t
@@ -81,6 +102,41 @@ def parse_expression(text: str, name: str = "plan.q_bd") -> ca.SX:
         raise ValidationError(name, f"{text!r} uses {ast.unparse(node)!r}", valid)
 
     return t, build(tree)
+
+
+def _check_size(name: str, tree: ast.AST) -> None:
+    """Refuse a syntax tree with more than ``MAX_EXPRESSION_NODES`` nodes or nested deeper than
+    ``MAX_EXPRESSION_DEPTH`` (iteratively: a recursive walk would overflow on the trees it
+    must refuse)."""
+    count, stack = 0, [(tree, 0)]
+    while stack:
+        node, depth = stack.pop()
+        if isinstance(node, (ast.expr_context, ast.operator, ast.unaryop)):
+            continue
+        count += 1
+        if depth > MAX_EXPRESSION_DEPTH or count > MAX_EXPRESSION_NODES:
+            problem = (f"is nested deeper than {MAX_EXPRESSION_DEPTH}"
+                       if depth > MAX_EXPRESSION_DEPTH else
+                       f"has more than {MAX_EXPRESSION_NODES} terms")
+            raise ValidationError(name, problem,
+                                  f"an expression of at most {MAX_EXPRESSION_NODES} terms nested "
+                                  f"at most {MAX_EXPRESSION_DEPTH} deep")
+        stack.extend((child, depth + 1) for child in ast.iter_child_nodes(node))
+
+
+def check_target_values(target: "PassiveTarget", t: np.ndarray, name: str = "plan.q_bd") -> None:
+    """Refuse a target whose ``q_bd``, ``q̇_bd`` or ``q̈_bd`` is not finite somewhere on the grid
+    ``t`` (``log(t)`` at 0, ``1/(t-1)``, ``10**400``), naming the first time."""
+    values = np.vstack([np.array(v).ravel()
+                        for v in target.function().map(len(t))(t.reshape(1, -1))])
+    bad = ~np.all(np.isfinite(values), axis=0)
+    if bad.any():
+        k = int(np.argmax(bad))
+        which = [label for label, v in zip(("q_bd", "dq_bd/dt", "d2q_bd/dt2"), values[:, k])
+                 if not np.isfinite(v)]
+        raise ValidationError(name, f"{target.text!r}: {', '.join(which)} is not finite at "
+                              f"t = {t[k]:g} s", "an expression finite, with finite first and "
+                              "second derivatives, over the whole horizon [t0, tf]")
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from .deploy import demo_columns  # noqa: E402
+from .errors import ValidationError  # noqa: E402
 from .fileio import write_file_atomically  # noqa: E402
 from .pipeline import Build  # noqa: E402
 
@@ -228,10 +230,45 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
     return out
 
 
-def demo_plot(csv_path: str | os.PathLike, b: Build, out: str | os.PathLike) -> Path:
+def read_demo_csv(csv_path: str | os.PathLike, n: int) -> np.ndarray:
+    """The rows of a CSV written by the generated demo of an ``n``-joint design, or a named
+    error: not readable, empty, another header, a short or non-numeric row, time not rising."""
+    field = "csv"
+    valid = (f"the CSV the demo of this design writes (make -C generated/<name> check): a header "
+             f"{','.join(demo_columns(n)[:3])},... of {3 * n} columns, then numeric rows")
+    try:
+        text = Path(csv_path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise ValidationError(field, f"{str(csv_path)!r} cannot be read "
+                              f"({getattr(error, 'strerror', None) or error})", valid) from None
+    lines = text.splitlines()
+    if not lines:
+        raise ValidationError(field, f"{str(csv_path)!r} is empty", valid)
+    if lines[0].strip().split(",") != demo_columns(n):
+        raise ValidationError(field, f"{str(csv_path)!r} has the header {lines[0][:60]!r}", valid)
+    rows = []
+    for number, line in enumerate(lines[1:], start=2):
+        try:
+            row = [float(v) for v in line.split(",")]
+        except ValueError:
+            row = []
+        if len(row) != 3 * n or not all(np.isfinite(row)):
+            raise ValidationError(field, f"{str(csv_path)!r} line {number} is {line[:60]!r}",
+                                  valid)
+        rows.append(row)
+    if not rows:
+        raise ValidationError(field, f"{str(csv_path)!r} has a header but no rows", valid)
+    data = np.array(rows)
+    if np.any(np.diff(data[:, 0]) <= 0):
+        raise ValidationError(field, f"{str(csv_path)!r}: the time column does not rise", valid)
+    return data
+
+
+def demo_plot(csv_path: str | os.PathLike, b: Build, out: str | os.PathLike,
+              files: dict | None = None) -> Path:
     """``plots/c_demo.png`` from the C demo's CSV: the passive joint against its target, the
-    actuated joints and the effort."""
-    data = np.loadtxt(csv_path, delimiter=",", skiprows=1, ndmin=2)
+    actuated joints and the effort (written to ``out``, or into ``files``, see :func:`_save`)."""
+    data = read_demo_csv(csv_path, b.dynamics.n)
     names = b.design.robot.joint_names
     n = len(names)
     t = data[:, 0]
@@ -252,5 +289,5 @@ def demo_plot(csv_path: str | os.PathLike, b: Build, out: str | os.PathLike) -> 
     _finish(figure, axes, ("passive joint", "actuated joints", "actuator effort"),
             f"{b.design.name}: the generated C closed loop ({Path(csv_path).name})")
     path = Path(out)
-    _save(figure, path)
+    _save(figure, path, files)
     return path

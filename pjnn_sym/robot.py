@@ -25,6 +25,7 @@ from . import validate
 from .errors import ValidationError
 
 JOINT_TYPES = ("revolute", "prismatic")
+MAX_JOINTS = 12  # joints of one chain (docs/limits.md: derivation time against n)
 
 Vector3 = tuple[float, float, float]
 Matrix3 = tuple[Vector3, Vector3, Vector3]
@@ -153,6 +154,10 @@ class Robot:
         if len(links) < 2:
             raise ValidationError("robot.links", f"has {len(links)} link(s)",
                                   "at least two links (n-1 >= 1 actuated joints and one passive)")
+        if len(links) > MAX_JOINTS:
+            raise ValidationError("robot.links", f"has {len(links)} links (the symbolic "
+                                  "derivation's time and code grow steeply with the joints)",
+                                  f"at most {MAX_JOINTS} joints")
         indexed = []
         for i, link in enumerate(links):
             if not isinstance(link, Link):

@@ -344,6 +344,18 @@ def lemma1_study(controller, paths: Paths, metrics: Metrics) -> dict:
             "cubic_peak": float(np.max(cubic)), "linear_peak": float(np.max(linear))}
 
 
+def check_horizon(t_end: float, weights, controller_end: float | None = None) -> None:
+    """Refuse a horizon ``t_end`` (s from ``t0``) past the controller's time range, or, before
+    the build (``controller_end`` None), past the LQR's ``tf``."""
+    end = weights.tf if controller_end is None else controller_end
+    usable = end - weights.t0
+    if not t_end <= usable + 1e-12:
+        raise ValidationError("--t-end", f"{t_end:g} s runs past the controller's time range "
+                              f"[{weights.t0:g}, {end:g}] s: towards the LQR's tf = "
+                              f"{weights.tf:g} s the gains K_d, C_d fade to Qf",
+                              f"t_end <= {usable:g} s (or a longer lqr.tf)")
+
+
 def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
     """Run every controller of ``scenario`` on the perturbed plant, on the same noise paths.
 
@@ -367,12 +379,7 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
     d = b.dynamics
     n = d.n
     weights = b.design.reference.weights
-    usable = b.controller.t_end - weights.t0
-    if scenario.t_end > usable + 1e-12:
-        raise ValidationError("--t-end", f"{scenario.t_end:g} s runs past the controller's time "
-                              f"range [{weights.t0:g}, {b.controller.t_end:g}] s: towards the "
-                              f"LQR's tf = {weights.tf:g} s the gains K_d, C_d fade to Qf",
-                              f"t_end <= {usable:g} s (or a longer lqr.tf)")
+    check_horizon(scenario.t_end, weights, b.controller.t_end)
     noise = config.noise if scenario.noise is None else check_noise(scenario.noise, n)
     plant_robot = perturbed_robot(b.design.robot, scenario.mismatch)
     true_dynamics = derive(plant_robot)

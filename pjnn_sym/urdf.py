@@ -1,8 +1,13 @@
 """Import a robot from a URDF file (``pjnn-sym urdf`` and :func:`robot_from_urdf`).
 
-The URDF is parsed by ``yourdfpy`` (no scene graph, no meshes: missing mesh files do not
+The URDF is parsed strictly by lxml (no recovery from errors, no DTD, no entity expansion, no
+network access), read by ``yourdfpy`` (no scene graph, no meshes: missing mesh files do not
 matter) and turned into a :class:`~pjnn_sym.robot.Robot` with these conventions:
 
+* **XML.** A document that is not well-formed, has a ``DOCTYPE`` (an internal or external DTD,
+  hence any entity declaration) or uses an entity other than the five predefined ones
+  (``&amp;`` ``&lt;`` ``&gt;`` ``&quot;`` ``&apos;``) and character references is rejected:
+  nothing in it is read with a value other than the one written.
 * **Chain.** The root is the link that is no joint's child; the base frame of the robot is the
   root link's frame. The movable joints (revolute, continuous, prismatic) must form one serial
   path from the root; fixed joints may appear anywhere, including side branches (sensor and
@@ -28,13 +33,18 @@ matter) and turned into a :class:`~pjnn_sym.robot.Robot` with these conventions:
   becomes its travel in :attr:`UrdfChain.limits` (``position``; continuous joints have none),
   and ``effort`` (> 0 on every actuated joint) the actuator limits: pass ``limits=chain.limits``
   to :func:`~pjnn_sym.design.make_design`, or your own to override them (``pjnn-sym urdf``
-  records them in the manifest). ``velocity``, ``<dynamics>`` (damping, friction) and
-  ``<calibration>`` are ignored.
-* **Names.** Each of our links is named after the URDF joint that moves it, made into an
-  identifier (characters outside ``[A-Za-z0-9_]`` become ``_``, a leading digit gets the prefix
-  ``j_``, a Python keyword the suffix ``_``, and a clash the suffix ``_2``, ``_3``, ...). The
-  robot name defaults to the URDF robot name made into an identifier the same way (prefix
-  ``r_``). :func:`chain_from_urdf` also returns the URDF names of the joints and merged links.
+  records them in the manifest). ``velocity`` (> 0, in m/s or rad/s, on any movable joint
+  including the passive one; 0 or none: no limit) becomes ``velocity``, present only when some
+  joint of the chain has one. ``<dynamics>`` (damping, friction) and ``<calibration>`` are
+  ignored.
+* **Names.** Each of our links is named after the URDF joint that moves it, made into a name
+  obeying :data:`~pjnn_sym.validate.NAME_RULE` by :func:`make_identifier` (each run of
+  characters outside ``[A-Za-z0-9]`` becomes one ``_``, leading and trailing ``_`` go, an empty
+  name or a leading digit gets the prefix ``j``, a keyword, C header or reserved file name the
+  suffix ``_j``, a long name is cut to 32 characters, and a clash gets the suffix ``_2``,
+  ``_3``, ...). The robot name defaults to the URDF robot name made into a name the same way
+  (prefix and suffix ``r``). :attr:`UrdfChain.joint_map` and :meth:`UrdfChain.summary` give the
+  URDF joint and links behind each of our names.
 * **Gravity** is given in the base (root link) frame; the default ``(0, 0, -9.81)`` m/s² is
   that of ROS and Pinocchio.
 
@@ -44,18 +54,17 @@ link concerned.
 
 from __future__ import annotations
 
-import io
-import keyword
 import re
-import xml.etree.ElementTree as ElementTree
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+from lxml import etree
 
 from .errors import ValidationError
 from .robot import Link, Robot
+from .validate import MAX_NAME_LENGTH, name_problem
 
 if TYPE_CHECKING:
     import yourdfpy
@@ -94,12 +103,17 @@ class UrdfChain:
     base: tuple[str, ...]
     position: tuple = ()  # per link: the URDF's (lower, upper) or None
     effort: tuple | None = None  # per actuated link: the URDF's effort limit, or None
+    velocity: tuple = ()  # per link: the URDF's velocity limit (m/s or rad/s) or None
 
     @property
     def limits(self) -> dict:
-        """The URDF's limits in the form of ``make_design(..., limits=...)``."""
-        return {"position": list(self.position) if self.position else None,
-                "effort": None if self.effort is None else list(self.effort)}
+        """The URDF's limits in the form of ``make_design(..., limits=...)`` (``velocity`` only
+        when the URDF gives one for some joint of the chain)."""
+        limits = {"position": list(self.position) if self.position else None,
+                  "effort": None if self.effort is None else list(self.effort)}
+        if any(v is not None for v in self.velocity):
+            limits["velocity"] = list(self.velocity)
+        return limits
 
     @property
     def joint_map(self) -> dict[str, str]:
@@ -143,48 +157,161 @@ def rpy_from_matrix(rotation: object) -> tuple[float, float, float]:
     return roll + 0.0, pitch + 0.0, yaw + 0.0  # no negative zeros
 
 
-def make_identifier(text: str, prefix: str = "j_") -> str:
-    """``text`` as an identifier: non-``[A-Za-z0-9_]`` characters become ``_``, a leading
-    digit (or an empty name) gets ``prefix``, a Python keyword the suffix ``_``."""
-    name = re.sub(r"[^A-Za-z0-9_]", "_", text)
-    if not name or name[0].isdigit():
+def make_identifier(text: str, prefix: str = "j") -> str:
+    """``text`` as a name obeying :data:`~pjnn_sym.validate.NAME_RULE`.
+
+    Every run of characters outside ``[A-Za-z0-9]`` becomes one ``_`` and leading and trailing
+    ``_`` are dropped; a name then empty or starting with a digit gets ``prefix`` in front
+    (``"1"`` -> ``"j1"``, ``""`` -> ``"j"``); it is cut to
+    :data:`~pjnn_sym.validate.MAX_NAME_LENGTH` characters; a C or Python keyword, C standard
+    header or reserved file name gets ``"_" + prefix`` after it (``"math"`` -> ``"math_j"``).
+
+    Parameters
+    ----------
+    text : str
+        Any name, e.g. a URDF joint name.
+    prefix : str
+        Letters and digits, starting with a letter, at most 8 characters.
+
+    Returns
+    -------
+    str
+        A name for which :func:`~pjnn_sym.validate.name_problem` is None.
+    """
+    if not isinstance(prefix, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9]{0,7}", prefix):
+        raise ValidationError("prefix", f"{prefix!r}", "1 to 8 letters and digits, starting "
+                              "with a letter")
+    if not isinstance(text, str):
+        raise ValidationError("name", f"{text!r} is not a string", "a str")
+    name = re.sub(r"[^A-Za-z0-9]+", "_", text).strip("_")
+    if not name[:1].isalpha():
         name = prefix + name
-    return name + "_" if keyword.iskeyword(name) else name
+    name = name[:MAX_NAME_LENGTH].rstrip("_")
+    if name_problem(name) is not None:  # a keyword, header or reserved file name
+        name = name[:MAX_NAME_LENGTH - len(prefix) - 1].rstrip("_") + "_" + prefix
+    return name
 
 
 def _unique(names: list[str]) -> list[str]:
-    """Suffix ``_2``, ``_3``, ... to repeated names (in order), never taking another's name."""
+    """Suffix ``_2``, ``_3``, ... to repeated names (in order), never taking another's name;
+    a suffixed name is cut so that it keeps within :data:`~pjnn_sym.validate.MAX_NAME_LENGTH`
+    characters."""
     reserved, used, out = set(names), set(), []
     for name in names:
         candidate, k = name, 1
         while candidate in used or (candidate != name and candidate in reserved):
             k += 1
-            candidate = f"{name}_{k}"
+            suffix = f"_{k}"
+            candidate = name[:MAX_NAME_LENGTH - len(suffix)].rstrip("_") + suffix
         used.add(candidate)
         out.append(candidate)
     return out
 
 
-def _load(data: bytes, source: str) -> yourdfpy.URDF:
-    """Parse URDF bytes with yourdfpy, turning every parse failure into a ValidationError."""
-    import yourdfpy  # imported here: it loads trimesh, which doubles `import pjnn_sym`
+NO_DTD = "a URDF without DOCTYPE or entity declarations"
 
+
+def _parser(target: object = None) -> etree.XMLParser:
+    """lxml's strict parser: no recovery, no DTD loading, no entity expansion, no network."""
+    return etree.XMLParser(recover=False, resolve_entities=False, load_dtd=False,
+                           dtd_validation=False, attribute_defaults=False, no_network=True,
+                           huge_tree=False, remove_blank_text=True, target=target)
+
+
+class _DoctypeFinder:
+    """A parser target recording the DOCTYPE declaration, if any (it is reported before the
+    internal subset is read, so also in a document that fails later)."""
+
+    def __init__(self):
+        self.found: tuple | None = None
+
+    def doctype(self, name, public_id, system_url):
+        self.found = (name, public_id, system_url)
+
+    def start(self, tag, attrib, nsmap=None):
+        pass
+
+    def end(self, tag):
+        pass
+
+    def data(self, text):
+        pass
+
+    def comment(self, text):
+        pass
+
+    def pi(self, target, data=None):
+        pass
+
+    def close(self):
+        return self.found
+
+
+def _dtd_problem(source: str, name: object, system_url: object, entities: list[str]) -> str:
+    external = f" with the external DTD {system_url!r}" if system_url else ""
+    declared = f", declaring the entities {', '.join(entities)}" if entities else ""
+    return f"{source!r} declares a DOCTYPE (DTD) for <{name}>{external}{declared}"
+
+
+def _strict_root(data: bytes, source: str) -> etree._Element:
+    """The root element of ``data`` parsed strictly; a DOCTYPE (internal or external DTD), an
+    entity declaration or any entity reference but the five predefined ones and character
+    references is refused, as is anything not well-formed."""
     valid = "a URDF file (XML with a <robot name=...> root)"
-    # yourdfpy falls back to lxml's recover mode on malformed XML and would silently read a
-    # truncated file, so well-formedness is checked strictly first
     try:
-        root = ElementTree.fromstring(data)
-    except ElementTree.ParseError as error:
-        raise ValidationError("URDF", f"{source!r} is not well-formed XML ({error})",
+        root = etree.fromstring(data, _parser())
+    except etree.XMLSyntaxError as error:
+        finder = _DoctypeFinder()
+        try:
+            etree.fromstring(data, _parser(finder))
+        except etree.XMLSyntaxError:
+            pass
+        if finder.found is not None:
+            name, _, system_url = finder.found
+            raise ValidationError("URDF", _dtd_problem(source, name, system_url, []),
+                                  NO_DTD) from None
+        undeclared = re.match(r"Entity '([^']*)' not defined", error.msg or "")
+        if undeclared:
+            raise ValidationError("URDF", f"{source!r} uses the entity &{undeclared.group(1)}; "
+                                  f"(line {error.lineno})", NO_DTD) from None
+        raise ValidationError("URDF", f"{source!r} is not well-formed XML ({error.msg})",
                               valid) from None
+    info = root.getroottree().docinfo
+    if info.doctype or info.internalDTD is not None or info.externalDTD is not None:
+        dtd = info.internalDTD
+        entities = [] if dtd is None else [repr(e.name) for e in dtd.iterentities()]
+        name = info.root_name if dtd is None else dtd.name
+        raise ValidationError("URDF", _dtd_problem(source, name, info.system_url, entities),
+                              NO_DTD)
+    entity = next(root.iter(etree.Entity), None)
+    if entity is not None:
+        raise ValidationError("URDF", f"{source!r} uses the entity {entity.text} (line "
+                              f"{entity.sourceline})", NO_DTD)
     if root.tag != "robot":
         raise ValidationError("URDF", f"{source!r} has root element <{root.tag}>, not <robot>",
                               valid)
+    return root
+
+
+def _load(data: bytes, source: str) -> yourdfpy.URDF:
+    """Parse URDF bytes strictly and hand the tree to yourdfpy, turning every parse failure
+    into a ValidationError.
+
+    ``yourdfpy.URDF.load`` parses with lxml's defaults and, when that fails, falls back to a
+    recovering parse that silently drops what it cannot read (a truncated file, an entity of an
+    unread DTD in a mass, axis or origin); it is therefore not used: yourdfpy only turns the
+    strictly parsed tree into its model, as ``URDF.load`` does after parsing.
+    """
+    import yourdfpy  # imported here: it loads trimesh, which doubles `import pjnn_sym`
+
+    root = _strict_root(data, source)
     _check_inertials(root, source)
+    etree.strip_tags(root, etree.Comment)
+    etree.cleanup_namespaces(root)
     try:
-        return yourdfpy.URDF.load(io.BytesIO(data), build_scene_graph=False,
-                                  build_collision_scene_graph=False, load_meshes=False,
-                                  load_collision_meshes=False)
+        return yourdfpy.URDF(robot=yourdfpy.URDF._parse_robot(xml_element=root),
+                             build_scene_graph=False, build_collision_scene_graph=False,
+                             load_meshes=False, load_collision_meshes=False)
     # yourdfpy reports missing attributes or elements as whatever Python error they cause
     except Exception as error:
         raise ValidationError(
@@ -196,7 +323,7 @@ def _load(data: bytes, source: str) -> yourdfpy.URDF:
 INERTIA_ATTRIBUTES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
 
 
-def _check_inertials(root: ElementTree.Element, source: str) -> None:
+def _check_inertials(root: etree._Element, source: str) -> None:
     """Every ``<inertial>`` has a numeric ``<mass value>`` and an ``<inertia>`` with all six
     attributes (yourdfpy silently fills a missing ``ixx``/``iyy``/``izz`` with 1 and a missing
     mass with 0; Pinocchio's parser rejects such files too)."""
@@ -401,7 +528,7 @@ def _chain(model: yourdfpy.URDF, source: str, passive: str, name: str | None,
     _check_passive(passive, chain, model, source)
     names = _unique([make_identifier(m.joint.name) for m in chain])
     starts = {b.links[0]: b for b in bodies}
-    links, merged, position, efforts = [], [], [], []
+    links, merged, position, efforts, velocity = [], [], [], [], []
     for ours, mounted in zip(names, chain):
         joint, placement = mounted.joint, mounted.placement
         body = starts[joint.child]
@@ -423,13 +550,15 @@ def _chain(model: yourdfpy.URDF, source: str, passive: str, name: str | None,
         links.append(link)
         merged.append(body.links)
         position.append(_travel(joint, where))
+        velocity.append(_velocity(joint, where))
         efforts.append(_effort(joint) if joint.name != passive else None)
-    robot_name = make_identifier(model.robot.name, "r_") if name is None else name
+    robot_name = make_identifier(model.robot.name, "r") if name is None else name
     robot = Robot(robot_name, tuple(links), gravity=gravity)
     actuated = efforts[:-1]
     return UrdfChain(robot, source, model.robot.name, tuple(m.joint.name for m in chain),
                      tuple(merged), bodies[0].links, tuple(position),
-                     tuple(actuated) if all(e is not None for e in actuated) else None)
+                     tuple(actuated) if all(e is not None for e in actuated) else None,
+                     tuple(velocity))
 
 
 def _travel(joint, where: str) -> tuple | None:
@@ -448,10 +577,31 @@ def _travel(joint, where: str) -> tuple | None:
     return (lower, upper)
 
 
+def _velocity(joint, where: str) -> float | None:
+    """A movable joint's ``<limit velocity>`` (m/s or rad/s); None where the URDF gives none or
+    0 (unlimited, as ``effort="0"``)."""
+    limit = getattr(joint, "limit", None)
+    velocity = None if limit is None else getattr(limit, "velocity", None)
+    if velocity is None or velocity == 0.0:
+        return None
+    velocity = float(velocity)
+    if not np.isfinite(velocity) or velocity < 0.0:
+        raise ValidationError(f"{where} <limit>", f"velocity {velocity!r}",
+                              "a finite velocity >= 0 (m/s or rad/s; 0 or none: no limit)")
+    return velocity
+
+
 def _effort(joint) -> float | None:
+    """A joint's ``<limit effort>`` (N or N·m; None where absent or 0, the URDF default)."""
     limit = getattr(joint, "limit", None)
     effort = None if limit is None else getattr(limit, "effort", None)
-    return float(effort) if effort is not None and np.isfinite(effort) and effort > 0 else None
+    if effort is None or effort == 0.0:
+        return None
+    effort = float(effort)
+    if not (np.isfinite(effort) and effort > 0):
+        raise ValidationError(f"joint {joint.name!r} <limit>", f"effort {effort!r}",
+                              "a finite effort > 0 (N or N m), or none")
+    return effort
 
 
 def chain_from_urdf(path: str | Path, passive: str, name: str | None = None,

@@ -15,16 +15,55 @@ import numpy as np
 
 from .errors import ValidationError
 
-_IDENTIFIER = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_NAME = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+MAX_NAME_LENGTH = 32  # characters: a design name prefixes C symbols of up to 30 more
+C_KEYWORDS = frozenset((
+    "auto break case char const continue default do double else enum extern float for goto if "
+    "inline int long register restrict return short signed sizeof static struct switch typedef "
+    "union unsigned void volatile while _Alignas _Alignof _Atomic _Bool _Complex _Generic "
+    "_Imaginary _Noreturn _Static_assert _Thread_local").split())
+C_HEADERS = frozenset((  # <name>.h beside a C standard header would shadow it on the include path
+    "assert complex ctype errno fenv float inttypes iso646 limits locale math setjmp signal "
+    "stdalign stdarg stdatomic stdbool stddef stdint stdio stdlib stdnoreturn string tgmath "
+    "threads time uchar wchar wctype").split())
+RESERVED_FILES = frozenset(  # file names Windows refuses, whatever the case
+    ["con", "prn", "aux", "nul"] + [f"{p}{i}" for p in ("com", "lpt") for i in range(1, 10)])
+NAME_RULE = (f"1 to {MAX_NAME_LENGTH} characters: a letter, then letters, digits and single '_' "
+             "(no leading, trailing or double '_'); not a C or Python keyword, not the name of "
+             "a C standard header (math, string, ...) or a reserved file name (con, nul, ...)")
+
+
+def name_problem(value: object) -> str | None:
+    """What breaks the name rule (:data:`NAME_RULE`) in ``value``, or None if it obeys it."""
+    if not isinstance(value, str):
+        return f"{value!r} is not a string"
+    if not value:
+        return "is empty"
+    if len(value) > MAX_NAME_LENGTH:
+        return f"{value[:12]!r}... has {len(value)} characters"
+    if not _NAME.fullmatch(value):
+        bad = sorted({c for c in value if not (c.isascii() and (c.isalnum() or c == "_"))})
+        if bad:
+            return f"{value!r} contains {', '.join(map(repr, bad))}"
+        return f"{value!r} does not start with a letter"
+    if value.endswith("_") or "__" in value:
+        return f"{value!r} has a trailing or double '_'"
+    if value in C_KEYWORDS or keyword.iskeyword(value):
+        return f"{value!r} is a C or Python keyword"
+    if value.lower() in C_HEADERS:
+        return f"{value!r} is the name of a C standard header ({value.lower()}.h)"
+    if value.lower() in RESERVED_FILES:
+        return f"{value!r} is a reserved file name"
+    return None
 
 
 def check_identifier(name: str, value: object) -> str:
-    """A C- and Python-safe identifier (used for design, link and joint names)."""
-    if not isinstance(value, str) or not _IDENTIFIER.match(value) or keyword.iskeyword(value):
-        raise ValidationError(name, f"{value!r} is not a valid identifier",
-                              "letters, digits and '_', not starting with a digit, not a "
-                              "Python keyword")
-    return value
+    """A name for a design, link, joint or the CLI's ``--name``: :data:`NAME_RULE` (it becomes
+    a C prefix, a file and folder name, a Python keyword argument and a CSV column)."""
+    problem = name_problem(value)
+    if problem is not None:
+        raise ValidationError(name, problem, NAME_RULE)
+    return value  # type: ignore[return-value]
 
 
 def check_real(name: str, value: object) -> float:

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from pjnn_sym.cli import load_design
+from pjnn_sym.fileio import write_tree_atomically
 from pjnn_sym.pipeline import build
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -58,6 +58,6 @@ def with_certificate(name: str, out: Path) -> Path:
     """``out`` holding the committed manifest of design ``name``: a run into it reuses the
     committed certificate (its key is checked by tests/test_certify.py, which also recomputes
     the cart-pendulum's) instead of certifying again."""
-    out.mkdir(parents=True, exist_ok=True)
-    shutil.copy(ROOT / "generated" / name / "manifest.json", out / "manifest.json")
+    write_tree_atomically(out, {"manifest.json": (ROOT / "generated" / name
+                                                  / "manifest.json").read_bytes()})
     return out

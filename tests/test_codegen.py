@@ -16,7 +16,7 @@ import pytest
 
 from conftest import DESIGNS, ROOT, design_path, random_inputs, relative_error
 from pjnn_sym import ValidationError, codegen
-from pjnn_sym.fileio import write_tree_atomically
+from pjnn_sym.fileio import RECORD_FILE, write_tree_atomically
 from pjnn_sym.sampling import sample_states
 
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
@@ -213,7 +213,7 @@ def test_manifest_describes_every_function(folders, name):
 def _tracked_files(folder):
     """Every file of a committed folder but the study's outputs and build products."""
     return {p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file()
-            and not p.name.endswith(BUILD_PRODUCTS)
+            and not p.name.endswith(BUILD_PRODUCTS) and p.name != RECORD_FILE
             and p.relative_to(folder).parts[0] not in codegen.STUDY_OUTPUTS}
 
 

@@ -16,6 +16,8 @@ import pytest
 
 from pjnn_sym import codegen, deploy
 from pjnn_sym.plan import rig_start
+from pjnn_sym.plausible import plausibility_bounds
+from pjnn_sym.sde import plant_step
 from pjnn_sym.simulate import simulate
 
 STRICT = "-std=c99 -Wall -Wextra -Werror -pedantic"
@@ -50,6 +52,7 @@ def api(folder):
     lib = ctypes.CDLL(str(folder / f"lib{NAME}.so"))
     real_p = ctypes.POINTER(ctypes.c_double)
     lib.cart_pendulum_ctrl_reset.argtypes = [ctypes.c_void_p]
+    lib.cart_pendulum_ctrl_reset.restype = ctypes.c_int
     lib.cart_pendulum_ctrl_step.argtypes = [ctypes.c_void_p, real_p, ctypes.c_double, real_p]
     lib.cart_pendulum_ctrl_step.restype = ctypes.c_int
     lib.cart_pendulum_ctrl_start.argtypes = [ctypes.c_void_p, real_p]
@@ -94,7 +97,8 @@ def test_api_header_and_source_compile_strictly(folder, tmp_path):
             assert result.returncode == 0 and result.stderr == "", (compiler, real, result.stderr)
     header = (folder / f"{NAME}_api.h").read_text()
     for macro in ("NQ 2", "NU 1", "NX 4", "NXC ", "DT ((casadi_real)0.001)", "T_END ", "OK 0",
-                  "E_INPUT 1", "E_TIME 2", "E_OUTPUT 3", "TAU_MAX_0 ((casadi_real)20.0)",
+                  "E_INPUT 1", "E_TIME 2", "E_OUTPUT 3", "E_RANGE 4", "E_NULL 5",
+                  "X_MIN_0 ((casadi_real)-2.25)", "X_MAX_0 ((casadi_real)2.25)", "TAU_MAX_0 ((casadi_real)20.0)",
                   "Q_MIN_0 ((casadi_real)-1.5)", "Q_MAX_0 ((casadi_real)1.5)"):
         assert f"#define CART_PENDULUM_{macro}" in header, macro
     assert "CART_PENDULUM_Q_MIN_1" not in header  # the pole has no travel limit
@@ -116,7 +120,7 @@ def test_typed_step_equals_the_casadi_function(cart, api):
     rng = np.random.default_rng(21)
     worst = 0.0
     for _ in range(200):
-        x = rng.normal(0, [1.0, 0.1, 1.0, 0.5])
+        x = np.clip(rng.normal(0, [1.0, 0.1, 1.0, 0.5]), -2.0, 2.0)  # inside the bounds
         t = rng.uniform(0.0, cart.controller.t_end)
         before = ctrl.xc
         rc, tau = ctrl.step(x, t)
@@ -131,7 +135,8 @@ def test_typed_step_equals_the_casadi_function(cart, api):
     (dict(x=(0, math.nan, 0, 0)), 1), (dict(x=(math.inf, 0, 0, 0)), 1),
     (dict(x=(0, 0, 0, -math.inf)), 1), (dict(t=math.nan), 1), (dict(t=math.inf), 1),
     (dict(t=-0.5), 2), (dict(t=21.0), 2), (dict(t=22.5), 2),
-    (dict(x=(1e300, 0.1, 1e300, 1e300)), 3),
+    (dict(x=(1e300, 0.1, 1e300, 1e300)), 4), (dict(x=(0, 0, 1e30, 0)), 4),
+    (dict(x=(1e10, 0, 0, 0)), 4), (dict(x=(0, 0, 0, -1e3)), 4), (dict(x=(2.3, 0, 0, 0)), 4),
 ])
 def test_bad_sample_leaves_the_state_untouched(cart, api, bad, code):
     ctrl = Ctrl(api, cart.controller.nxc)
@@ -143,6 +148,62 @@ def test_bad_sample_leaves_the_state_untouched(cart, api, bad, code):
     assert rc == code
     assert np.all(tau == 0.0)
     assert ctrl.buffer.raw[:8 * ctrl.nxc] == before
+
+
+def test_plausibility_bounds_are_the_manifests_and_the_headers(cart, folder):
+    """The bounds the C checks are those of plausible.py, in the manifest and in the header."""
+    bounds = plausibility_bounds(cart)
+    manifest = json.loads((folder / "manifest.json").read_text())["limits"]["plausible"]
+    assert manifest["x_min"] == list(bounds.lower) and manifest["x_max"] == list(bounds.upper)
+    header = (folder / f"{NAME}_api.h").read_text()
+    for k, (lo, hi) in enumerate(zip(bounds.lower, bounds.upper)):
+        assert f"#define CART_PENDULUM_X_MIN_{k} ((casadi_real){lo!r})" in header
+        assert f"#define CART_PENDULUM_X_MAX_{k} ((casadi_real){hi!r})" in header
+    # declared travel [-1.5, 1.5] m widened by a quarter of its span; the pole: the plan's range
+    # plus one turn; speeds: 2 sqrt(2 a d) from the dynamics at rest (no velocity declared)
+    assert bounds.lower[0] == -2.25 and bounds.upper[0] == 2.25
+    assert bounds.upper[1] == pytest.approx(2 * math.pi, abs=0.4)
+    assert 5.0 < bounds.upper[2] < 50.0 and 20.0 < bounds.upper[3] < 200.0
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_each_component_is_checked_against_its_bound(cart, api, k):
+    """Just inside a bound is a sample (OK); just outside is E_RANGE with tau = 0 and the
+    controller untouched; ctrl_start refuses it too."""
+    bounds = plausibility_bounds(cart)
+    ctrl = Ctrl(api, cart.controller.nxc)
+    ctrl.reset()
+    for step in range(20):
+        ctrl.step([0.0, 0.02, 0.0, 0.0], 0.001 * step)
+    for side, edge in ((-1, bounds.lower[k]), (1, bounds.upper[k])):
+        x = np.zeros(4)
+        x[k] = edge - side * 1e-9 * max(1.0, abs(edge))
+        rc, _ = ctrl.step(x, 0.05)
+        assert rc == 0, (k, side, rc)
+        before = ctrl.buffer.raw[:8 * ctrl.nxc]
+        x[k] = edge + side * 1e-9 * max(1.0, abs(edge))
+        rc, tau = ctrl.step(x, 0.05)
+        assert rc == 4 and tau[0] == 0.0 and ctrl.buffer.raw[:8 * ctrl.nxc] == before
+        _, xp = _vector(x)
+        assert api.cart_pendulum_ctrl_start(ctrl.buffer, xp) == 4
+        assert np.array_equal(ctrl.xc, cart.controller.xc0)  # refused: only reset
+
+
+def test_the_closed_loop_stays_well_inside_the_bounds(cart):
+    """Eight noisy paths of 20 s at twice the design's noise, from the rig at rest with the pole
+    tilted 0.05 rad and a bumpless start (ctrl_start): the cart stays on its rail, inside its
+    bound, and the pole angle and both speeds under a tenth of theirs (the check catches
+    impossible samples, not a wandering loop)."""
+    c, config = cart.controller, cart.design.controller
+    bounds = np.array(plausibility_bounds(cart).upper)
+    plant = plant_step(cart.dynamics, config.dt, 2 * np.asarray(config.noise), "noisy")
+    x0 = rig_start(cart.plan, cart.design.reference.dq0)
+    x0[1] = 0.05
+    paths = simulate(c.step, c.start_state(x0), plant, x0, range(8), config.dt, cart.lqr.weights.t0,
+                     cart.lqr.weights.t0 + 20.0, progress=False)
+    reach = np.max(np.abs(paths.x), axis=(0, 1)) / bounds
+    # the cart swings ±1.06 m on its ±1.5 m rail, whose bound is 25 % beyond: measured 0.54
+    assert reach[0] < 1.5 / 2.25 and np.all(reach[1:] < 0.1), reach  # measured 0.018-0.067
 
 
 def _step_q(api, ctrl, q, t):
@@ -185,7 +246,8 @@ def test_positions_only_step_equals_estimator_then_controller(cart, api):
     # struct layout: xc, xc_next, tau, e, e_next, x_hat, ...: the committed state is xc and e
     e_at = 8 * (2 * c.nxc + 1)
     for bad_q, t_bad, code in (([math.nan, 0.0], 0.3, 1), ([0.1, 0.0], 100.0, 2),
-                               ([1e300, 0.0], 0.3, 3)):  # the last two after the estimator ran
+                               ([1e300, 0.0], 0.3, 4), ([0.1, 1e4], 0.3, 4),
+                               ([1.2, 0.0], 0.3, 4)):  # a 1 m jump in a period: q plausible, its speed not
         before = ctrl.buffer.raw[:]
         rc, tau = _step_q(api, ctrl, bad_q, t_bad)
         after = ctrl.buffer.raw[:]
@@ -378,11 +440,34 @@ int main(void) {
   static cart_pendulum_ctrl c;
   static unsigned char before[sizeof c.xc];
   const double lim[4] = {1.0, 0.45, 5.0, 5.0};  /* the documented envelope */
-  long k, ok = 0, input = 0, time = 0, output = 0, fail = 0;
+  static cart_pendulum_plant plant;
+  const double bound[4] = {CART_PENDULUM_X_MAX_0, CART_PENDULUM_X_MAX_1, CART_PENDULUM_X_MAX_2,
+                           CART_PENDULUM_X_MAX_3};
+  long k, ok = 0, input = 0, range = 0, time = 0, output = 0, fail = 0, nulls = 0;
+  casadi_real x0[4] = {0}, tau0[1] = {42.0}, dW0[2] = {0}, x1[4];
+  /* every NULL argument of every entry point: E_NULL, no crash, tau_a zeroed when given */
+  nulls += cart_pendulum_ctrl_reset(0) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_ctrl_start(0, x0) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_ctrl_start(&c, 0) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_ctrl_step(0, x0, 0, tau0) == CART_PENDULUM_E_NULL && tau0[0] == 0.0;
+  tau0[0] = 42.0;
+  nulls += cart_pendulum_ctrl_step(&c, 0, 0, tau0) == CART_PENDULUM_E_NULL && tau0[0] == 0.0;
+  nulls += cart_pendulum_ctrl_step(&c, x0, 0, 0) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_ctrl_step_q(0, x0, 0, tau0) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_ctrl_step_q(&c, 0, 0, tau0) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_ctrl_step_q(&c, x0, 0, 0) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_ctrl_estimate(0, x1) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_ctrl_estimate(&c, 0) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_plant_advance(0, x0, tau0, dW0, x1) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_plant_advance(&plant, 0, tau0, dW0, x1) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_plant_advance(&plant, x0, 0, dW0, x1) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_plant_advance(&plant, x0, tau0, 0, x1) == CART_PENDULUM_E_NULL;
+  nulls += cart_pendulum_plant_advance(&plant, x0, tau0, dW0, 0) == CART_PENDULUM_E_NULL;
+  if (nulls != 16) { ++fail; printf("NULL handled in %ld of 16 cases\n", nulls); }
   cart_pendulum_ctrl_reset(&c);
   for (k = 0; k < 100000; ++k) {
     casadi_real x[4], t, tau[1] = {42.0};
-    int i, kind = (int)(next() % 8), rc, nonfinite = 0, inside = 1;
+    int i, kind = (int)(next() % 8), rc, nonfinite = 0, inside = 1, implausible = 0;
     if (k % 200 == 0) cart_pendulum_ctrl_reset(&c);
     for (i = 0; i < 4; ++i) {
       x[i] = (casadi_real)((2.0 * unit() - 1.0) * lim[i]);
@@ -390,6 +475,7 @@ int main(void) {
       if (kind == 6 && next() % 2) { x[i] = (casadi_real)special(); }
       if (!isfinite(x[i])) nonfinite = 1;
       if (!(fabs((double)x[i]) <= lim[i])) inside = 0;
+      if (isfinite(x[i]) && fabs((double)x[i]) > bound[i]) implausible = 1;
     }
     t = (casadi_real)((double)CART_PENDULUM_T0
                       + unit() * ((double)CART_PENDULUM_T_END - (double)CART_PENDULUM_T0));
@@ -403,6 +489,7 @@ int main(void) {
       for (i = 0; i < CART_PENDULUM_NXC; ++i) if (!isfinite(c.xc[i])) { ++fail; break; }
     } else {
       if (rc == CART_PENDULUM_E_INPUT) ++input;
+      else if (rc == CART_PENDULUM_E_RANGE) ++range;
       else if (rc == CART_PENDULUM_E_TIME) ++time;
       else if (rc == CART_PENDULUM_E_OUTPUT) ++output;
       else { ++fail; printf("unknown code %d\n", rc); }
@@ -411,12 +498,15 @@ int main(void) {
       }
     }
     if (nonfinite && rc != CART_PENDULUM_E_INPUT) { ++fail; printf("non-finite accepted %ld\n", k); }
+    if (!nonfinite && implausible && rc != CART_PENDULUM_E_RANGE) {
+      ++fail; printf("implausible case %ld answered %d\n", k, rc);
+    }
     if (!nonfinite && inside && t >= CART_PENDULUM_T0 && t <= CART_PENDULUM_T_END && rc != 0) {
       ++fail; printf("in-envelope case %ld rejected with %d\n", k, rc);
     }
   }
-  printf("cases 100000 ok %ld input %ld time %ld output %ld failures %ld\n", ok, input, time,
-         output, fail);
+  printf("cases 100000 ok %ld input %ld range %ld time %ld output %ld failures %ld\n", ok, input,
+         range, time, output, fail);
   return fail != 0;
 }
 """
@@ -426,7 +516,8 @@ int main(void) {
 def test_fuzz_ctrl_step(folder, tmp_path, real):
     """10^5 random and extreme samples (NaN, ±Inf, ±1e300, denormals, times outside the horizon)
     under ASan + UBSan: no crash; a code for every non-finite input with tau = 0 and the state
-    untouched; finite outputs for every finite input inside the documented envelope
+    untouched; E_RANGE for every finite sample past its plausibility bound; E_NULL for every
+    NULL argument of every entry point; finite outputs for every finite input inside the documented envelope
     (|x| <= 1 m, |θ| <= 0.45 rad, |ẋ|, |θ̇| <= 5, t in [T0, T_END]), from states reached through
     sequences of 200 such steps."""
     (tmp_path / "fuzz.c").write_text(textwrap.dedent(FUZZ))
@@ -439,8 +530,9 @@ def test_fuzz_ctrl_step(folder, tmp_path, real):
     assert build.returncode == 0, build.stderr
     run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0 and "runtime error" not in run.stderr, run.stdout[-2000:] + run.stderr[-2000:]
-    counts = dict(zip(run.stdout.split()[-10::2], map(int, run.stdout.split()[-9::2])))
+    counts = dict(zip(run.stdout.split()[-12::2], map(int, run.stdout.split()[-11::2])))
     assert counts["failures"] == 0 and counts["ok"] > 50000 and counts["input"] > 10000, counts
+    assert counts["range"] > 5000, counts  # the finite extremes (1e300, 3e5, DBL_MAX)
 
 
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake is not installed")

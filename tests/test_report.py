@@ -124,7 +124,8 @@ def test_regenerating_keeps_the_study_only_for_the_same_design(tmp_path):
     with a changed design (no closed loop here, to keep the test fast)."""
     source = ROOT / "generated" / "cart_pendulum"
     out = tmp_path / "cart_pendulum"
-    shutil.copytree(source, out, ignore=shutil.ignore_patterns("*.png"))
+    shutil.copytree(source, out, ignore=shutil.ignore_patterns(
+        "*.o", "*.a", "*.so", "*.elf", "*_demo", "*_demo.csv", "demo_host"))  # make's products
     study = _report("cart_pendulum")[_report("cart_pendulum").index(STUDY_MARKER):]
     design = load_design(design_path("cart_pendulum"))
     run_design(design, out, quiet=True, closed_loop=False)

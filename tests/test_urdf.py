@@ -16,6 +16,7 @@ from pjnn_sym.cli import main
 from pjnn_sym.dynamics import derive, rpy_matrix
 from pjnn_sym.urdf import (chain_from_urdf, chain_from_urdf_string, make_identifier,
                            rpy_from_matrix)
+from pjnn_sym.validate import MAX_NAME_LENGTH, name_problem
 
 DATA = ROOT / "tests" / "data" / "urdf"
 ARM4, GANTRY3 = DATA / "arm4.urdf", DATA / "gantry3.urdf"
@@ -132,7 +133,7 @@ def test_arm4_chain_names_bodies_and_joint_types(derived):
     chain, _ = derived(ARM4, "wrist-roll")
     robot = chain.robot
     assert robot.name == "Arm_Four_1" and chain.urdf_name == "Arm Four-1"
-    assert chain.joint_map == {"j_1st_yaw": "1st-yaw", "slide_2": "slide.2", "lambda_": "lambda",
+    assert chain.joint_map == {"j1st_yaw": "1st-yaw", "slide_2": "slide.2", "lambda_j": "lambda",
                                "wrist_roll": "wrist-roll"}
     assert [link.joint for link in robot.links] == ["revolute", "prismatic", "revolute",
                                                     "revolute"]
@@ -180,15 +181,90 @@ def test_name_and_gravity_arguments():
 
 def test_identifiers_are_valid_and_unique():
     assert make_identifier("wrist-roll") == "wrist_roll"
-    assert make_identifier("2nd joint") == "j_2nd_joint"
-    assert make_identifier("class") == "class_"
-    assert make_identifier("") == "j_"
-    assert make_identifier("7", "r_") == "r_7"
+    assert make_identifier("2nd joint") == "j2nd_joint"
+    assert make_identifier("class") == "class_j"
+    assert make_identifier("") == "j"
+    assert make_identifier("7", "r") == "r7"
     text = _chain(_joint("a-b", "revolute", "base", "l1"), _link("l1"),
                   _joint("a.b", "revolute", "l1", "l2"), _link("l2"),
                   _joint("a_b_2", "revolute", "l2", "l3"), _link("l3"))
     robot = chain_from_urdf_string(text, "a_b_2").robot
     assert robot.joint_names == ("a_b", "a_b_3", "a_b_2")
+
+
+# URDF names meant to break the mapping: empty, digits, '_' runs, separators, keywords, C
+# headers, Windows device names, long names, clashes and non-ASCII; in chains of at most 12
+# joints (robot.MAX_JOINTS), the names that clash in the same chain
+HOSTILE_NAMES = (
+    ("", "ä", "j", "-_-", "a__b", "a-b", "a b", "a_b", "a.b", "a_b_2", "1", "j1"),
+    ("_a_", "math", "math_j", "String", "int", "class", "con", "COM1", "x" * 60, "x" * 61,
+     "9" * 40, "lambda"),
+    ("_Bool", "stdio.h", "Ünïcödé joint"),
+)
+# the first of a clash keeps the name, the others get the next suffix no one else has
+HOSTILE_MAPPED = (
+    ("j", "j_2", "j_3", "j_4", "a_b", "a_b_3", "a_b_4", "a_b_5", "a_b_6", "a_b_2", "j1", "j1_2"),
+    ("a", "math_j", "math_j_2", "String_j", "int_j", "class_j", "con_j", "COM1_j", "x" * 32,
+     "x" * 30 + "_2", "j" + "9" * 31, "lambda_j"),
+    ("Bool", "stdio_h", "n_c_d_joint"),
+)
+
+
+@pytest.mark.parametrize("text, expected", [
+    ("", "j"), ("1", "j1"), ("_a_", "a"), ("a__b", "a_b"), ("a-b", "a_b"), ("a b", "a_b"),
+    ("a.b", "a_b"), ("-_-", "j"), ("math", "math_j"), ("String", "String_j"), ("int", "int_j"),
+    ("class", "class_j"), ("con", "con_j"), ("COM1", "COM1_j"), ("_Bool", "Bool"),
+    ("stdio.h", "stdio_h"), ("ä", "j"), ("aäb", "a_b"), ("x" * 60, "x" * MAX_NAME_LENGTH),
+    ("9" * 40, "j" + "9" * (MAX_NAME_LENGTH - 1)), ("a" * 31 + "_b", "a" * 31),
+])
+def test_make_identifier_obeys_the_name_rule(text, expected):
+    assert make_identifier(text) == expected
+    assert name_problem(expected) is None
+
+
+def test_make_identifier_obeys_the_name_rule_on_random_text():
+    rng = np.random.default_rng(3)
+    alphabet = list("aZ09_-. /äß") + ["math", "int", "con", "class", "_", "__", "lpt9"]
+    for _ in range(3000):
+        text = "".join(rng.choice(alphabet, size=int(rng.integers(0, 14))))
+        for prefix in ("j", "r"):
+            name = make_identifier(text, prefix)
+            assert name_problem(name) is None, (text, name, name_problem(name))
+
+
+@pytest.mark.parametrize("prefix", ["", "j_", "1", "_j", "prefix_too_long", 7])
+def test_make_identifier_rejects_a_bad_prefix(prefix):
+    with pytest.raises(ValidationError) as info:
+        make_identifier("a", prefix)
+    assert info.value.field == "prefix" and repr(prefix) in info.value.problem
+
+
+@pytest.mark.parametrize("names, expected", list(zip(HOSTILE_NAMES, HOSTILE_MAPPED)),
+                         ids=["clashes", "keywords_and_lengths", "others"])
+def test_hostile_urdf_names_map_to_unique_names_obeying_the_rule(names, expected):
+    """A chain whose joints (and links) carry hostile names imports; each of our names obeys
+    the rule, they are distinct, and the map back to the URDF names is kept."""
+    elements, parent = [], "base"
+    for name in names:
+        elements += [_joint(name, "revolute", parent, name or "empty"), _link(name or "empty")]
+        parent = name or "empty"
+    chain = chain_from_urdf_string(_chain(*elements), names[-1])
+    ours = chain.robot.joint_names
+    assert ours == expected
+    assert [name_problem(name) for name in ours] == [None] * len(names)
+    assert len(set(ours)) == len(ours)
+    assert list(chain.joint_map.items()) == list(zip(ours, names))
+    assert chain.urdf_joints == names
+    for ours_name, urdf_name in zip(ours, names):
+        assert f"`{ours_name}` ← joint `{urdf_name}` moving" in chain.summary()
+
+
+@pytest.mark.parametrize("urdf_name, ours", [("math", "math_r"), ("1", "r1"), ("", "r"),
+                                             ("my robot", "my_robot")])
+def test_robot_name_from_the_urdf_obeys_the_name_rule(urdf_name, ours):
+    text = _two_links_then().replace('<robot name="test">', f'<robot name="{urdf_name}">')
+    chain = chain_from_urdf_string(text, "j2")
+    assert chain.robot.name == ours and chain.urdf_name == urdf_name
 
 
 @pytest.mark.parametrize("pitch", [np.pi / 2, -np.pi / 2])
@@ -365,7 +441,8 @@ def test_malformed_xml_is_rejected_naming_the_path():
     with pytest.raises(ValidationError) as info:
         robot_from_urdf(path, "j1")
     assert info.value.field == "URDF"
-    assert f"{str(path)!r} is not well-formed XML (no element found: line 12" in str(info.value)
+    assert (f"{str(path)!r} is not well-formed XML (Premature end of data in tag inertial line "
+            "10, line 12, column 1)") in str(info.value)
 
 
 @pytest.mark.parametrize("text, problem", [
@@ -376,6 +453,131 @@ def test_malformed_xml_is_rejected_naming_the_path():
 ])
 def test_text_that_is_not_urdf_is_rejected(text, problem):
     assert problem in _rejected(text, "j", "URDF")
+
+
+# ---- DTDs and entities: refused, never read with another value ----
+
+NO_DTD = "a URDF without DOCTYPE or entity declarations"
+LAUGHS = ('<!DOCTYPE robot [<!ENTITY l0 "lol">' + "".join(
+    f'<!ENTITY l{i} "' + f"&l{i - 1};" * 10 + '">' for i in range(1, 10)) + "]>")
+
+
+def _with_entity(where, prolog=""):
+    """The two-link chain with ``&m;`` in its first link's mass, its first joint's axis or its
+    first joint's origin, after ``prolog``."""
+    text = _two_links_then()
+    if where == "mass":
+        text = text.replace('<mass value="1.0"/>', '<mass value="1&m;"/>', 1)
+    elif where == "axis":
+        text = text.replace('<axis xyz="0 1 1"/>', '<axis xyz="0 &m; 1"/>', 1)
+    elif where == "origin":
+        text = text.replace('<origin xyz="0.2 0 0"', '<origin xyz="0.2 &m; 0"', 1)
+    else:
+        text = text.replace("<link name=\"l1\">", "<link name=\"l1\">&m;", 1)
+    assert "&m;" in text
+    return prolog + text
+
+
+@pytest.fixture
+def no_recovering_parse(monkeypatch):
+    """yourdfpy.URDF.load falls back to lxml's recover mode; fail the test if it is reached."""
+    import yourdfpy
+
+    def load(*args, **kwargs):
+        raise AssertionError("yourdfpy.URDF.load (and its recovering parse) was called")
+    monkeypatch.setattr(yourdfpy.URDF, "load", staticmethod(load))
+
+
+@pytest.mark.parametrize("where", ["mass", "axis", "origin", "text"])
+def test_entity_of_an_external_dtd_is_refused_not_dropped(no_recovering_parse, where):
+    text = _with_entity(where, '<!DOCTYPE robot SYSTEM "x.dtd">')
+    message = _rejected(text, "j2", "URDF")
+    assert ("URDF: 'URDF text' declares a DOCTYPE (DTD) for <robot> with the external DTD "
+            f"'x.dtd'; expected {NO_DTD}") == message
+
+
+@pytest.mark.parametrize("where", ["mass", "axis", "origin", "text"])
+def test_undeclared_entity_is_refused_naming_it(no_recovering_parse, where):
+    message = _rejected(_with_entity(where), "j2", "URDF")
+    assert "'URDF text' uses the entity &m; (line 1)" in message and message.endswith(NO_DTD)
+
+
+@pytest.mark.parametrize("prolog, problem", [
+    ('<!DOCTYPE robot [<!ENTITY m "5">]>', "declares a DOCTYPE (DTD) for <robot>, declaring "
+     "the entities 'm'"),
+    ('<?xml version="1.0"?>\n<!-- a comment -->\n<!DOCTYPE robot [<!ENTITY m "5">]>',
+     "declares a DOCTYPE (DTD) for <robot>, declaring the entities 'm'"),
+    ('<!DOCTYPE robot PUBLIC "-//x//y" "http://example.com/x.dtd">',
+     "declares a DOCTYPE (DTD) for <robot> with the external DTD 'http://example.com/x.dtd'"),
+    ('<!DOCTYPE robot [<!ENTITY % p SYSTEM "http://example.com/p.dtd"> %p;]>',
+     "declares a DOCTYPE (DTD) for <robot>"),
+    ('<!DOCTYPE robot [<!ENTITY m SYSTEM "file:///etc/hostname">]>',
+     "declares a DOCTYPE (DTD) for <robot>"),
+    (LAUGHS.replace("]>", '<!ENTITY m "&l9;">]>'), "declares a DOCTYPE (DTD) for <robot>"),
+    ("<!DOCTYPE robot [<!ENTITY m >]>", "declares a DOCTYPE (DTD) for <robot>"),
+])
+@pytest.mark.parametrize("where", ["mass", "text"])
+def test_internal_dtd_entities_xxe_and_billion_laughs_are_refused(no_recovering_parse, prolog,
+                                                                  problem, where):
+    message = _rejected(_with_entity(where, prolog), "j2", "URDF")
+    assert f"'URDF text' {problem}" in message and message.endswith(NO_DTD)
+
+
+def test_doctype_without_entities_is_refused_in_a_file(tmp_path, no_recovering_parse):
+    path = tmp_path / "dtd.urdf"
+    path.write_text("<!DOCTYPE robot>\n" + _two_links_then())
+    with pytest.raises(ValidationError) as info:
+        chain_from_urdf(path, "j2")
+    assert info.value.field == "URDF" and info.value.valid == NO_DTD
+    assert info.value.problem == f"{str(path)!r} declares a DOCTYPE (DTD) for <robot>"
+    assert chain_from_urdf_string(_two_links_then(), "j2").robot.links[0].mass == 1.0
+
+
+def test_predefined_entities_and_character_references_are_read(no_recovering_parse):
+    text = _two_links_then().replace('<robot name="test">',
+                                     '<robot name="a&amp;b&lt;&gt;&quot;&apos;&#45;&#x43;">')
+    text = text.replace('<mass value="1.0"/>', '<mass value="&#50;.5"/>', 1)
+    chain = chain_from_urdf_string(text, "j2")
+    assert chain.urdf_name == "a&b<>\"'-C" and chain.robot.name == "a_b_C"
+    assert chain.robot.links[0].mass == 2.5
+
+
+def test_truncated_urdf_is_refused_not_recovered(no_recovering_parse):
+    text = _two_links_then()
+    message = _rejected(text[:text.index("<link name=\"l2\">") + 30], "j2", "URDF")
+    assert "'URDF text' is not well-formed XML (" in message
+
+
+# ---- velocity limits ----
+
+def test_velocity_limits_are_read_for_every_joint_including_the_passive_one(derived):
+    chain, _ = derived(ARM4, "wrist-roll")
+    assert chain.velocity == (2.0, 1.0, None, 5.0)
+    assert chain.limits["velocity"] == [2.0, 1.0, None, 5.0]
+    rail = chain_from_urdf(RAIL_ARM, "pole")
+    assert rail.limits["velocity"] == [5.0, 4.0, 4.0, None]
+    text = _chain(_joint("j1", "revolute", "base", "l1",
+                         '<limit lower="-1" upper="1" effort="3" velocity="0"/>'), _link("l1"),
+                  _joint("j2", "continuous", "l1", "l2", '<limit effort="0" velocity="7.5"/>'),
+                  _link("l2"))
+    passive_only = chain_from_urdf_string(text, "j2")
+    assert passive_only.velocity == (None, 7.5)
+    assert passive_only.limits == {"position": [(-1.0, 1.0), None], "effort": [3.0],
+                                   "velocity": [None, 7.5]}
+    zero = chain_from_urdf_string(text.replace('velocity="7.5"', 'velocity="0"'), "j2")
+    assert zero.velocity == (None, None) and "velocity" not in zero.limits
+
+
+@pytest.mark.parametrize("value", ["-2", "nan", "inf", "-inf"])
+def test_negative_or_non_finite_velocity_limit_is_rejected_naming_the_joint(value):
+    text = _chain(_joint("j1", "revolute", "base", "l1",
+                         '<limit lower="-1" upper="1" effort="3" velocity="1"/>'), _link("l1"),
+                  _joint("j2", "revolute", "l1", "l2",
+                         f'<limit lower="-1" upper="1" effort="3" velocity="{value}"/>'),
+                  _link("l2"))
+    message = _rejected(text, "j2", "URDF text joint 'j2' <limit>")
+    assert f"velocity {float(value)!r}" in message
+    assert "a finite velocity >= 0 (m/s or rad/s; 0 or none: no limit)" in message
 
 
 # ---- the command ----
@@ -404,9 +606,9 @@ def test_urdf_command_errors_are_one_line_messages(tmp_path, capsys, arguments, 
 
 
 def test_limits_are_read_from_the_urdf_and_can_be_overridden():
-    """<limit lower upper effort> become limits.position and limits.effort; a continuous joint
-    has no travel; a joint without an effort leaves the actuators unlimited; the user's own
-    limits replace the URDF's."""
+    """<limit lower upper effort velocity> become limits.position, limits.effort and
+    limits.velocity; a continuous joint has no travel; a joint without an effort leaves the
+    actuators unlimited; the user's own limits replace the URDF's."""
     text = _chain(_joint("j1", "prismatic", "base", "l1",
                          '<limit lower="-0.4" upper="0.6" effort="30" velocity="1"/>'),
                   _link("l1"),
@@ -415,14 +617,17 @@ def test_limits_are_read_from_the_urdf_and_can_be_overridden():
                   _link("l2"),
                   _joint("j3", "continuous", "l2", "l3"), _link("l3"))
     chain = chain_from_urdf_string(text, "j3")
-    assert chain.limits == {"position": [(-0.4, 0.6), (-1.5, 2.0), None], "effort": [30.0, 8.0]}
+    assert chain.limits == {"position": [(-0.4, 0.6), (-1.5, 2.0), None], "effort": [30.0, 8.0],
+                            "velocity": [1.0, 1.0, None]}
     design = make_design("limited", chain.robot, limits=chain.limits)
     assert design.limits.position == ((-0.4, 0.6), (-1.5, 2.0), None)
     assert design.limits.effort == (30.0, 8.0)
+    assert design.limits.velocity == (1.0, 1.0, None)
     mine = make_design("mine", chain.robot, limits=dict(position=[(-2.0, 2.0), None, None]))
     assert mine.limits.position == ((-2.0, 2.0), None, None) and mine.limits.effort is None
     no_effort = chain_from_urdf_string(_two_links_then(), "j2")
     assert no_effort.effort is None and no_effort.limits["effort"] is None
+    assert "velocity" not in no_effort.limits and no_effort.velocity == (None, None)
     bad = _chain(_joint("j1", "revolute", "base", "l1",
                         '<limit lower="1.0" upper="-1.0" effort="3" velocity="1"/>'),
                  _link("l1"), _joint("j2", "revolute", "l1", "l2"), _link("l2"))
@@ -439,3 +644,4 @@ def test_urdf_command_records_the_urdf_limits(tmp_path):
     limits = json.loads((out / "manifest.json").read_text())["limits"]
     assert limits["position"] == [[-50.0, 50.0], [-2.5, 2.5], [-2.5, 2.5], None]
     assert limits["effort"] == [200.0, 40.0, 20.0]
+    assert limits["velocity"] == [5.0, 4.0, 4.0, None]
