@@ -68,7 +68,9 @@ def _guarded(path: Path, run: Callable):
         return run()
     except PjnnSymError:
         raise
-    except (Exception, SystemExit) as error:  # the user's code: anything can come out of it
+    except KeyboardInterrupt:
+        raise
+    except BaseException as error:  # the user's code: anything can come out of it
         frames = [f for f in traceback.extract_tb(error.__traceback__)
                   if Path(f.filename).resolve() == path.resolve()]
         where = f" (line {frames[-1].lineno})" if frames else ""
@@ -380,11 +382,7 @@ def run_urdf(urdf: str | Path, passive: str, name: str, out: str | Path | None =
                                   valid) from None
         if len(vector) != 3 or not all(np.isfinite(vector)):
             raise ValidationError("--gravity", f"{gravity!r} has {len(fields)} field(s)", valid)
-    try:
-        validate.check_identifier("--name", name)
-    except ValidationError as error:
-        raise ValidationError("--name", f"{name!r} is not a valid identifier", "an identifier (letters, digits and '_', "
-                              "not starting with a digit, not a Python keyword)") from error
+    validate.check_identifier("--name", name)
     fileio.prepare_target(Path(out) if out is not None else Path("generated") / name)
     chain = chain_from_urdf(urdf, passive, gravity=vector)
     design = make_design(name, chain.robot, limits=chain.limits,

@@ -435,6 +435,7 @@ def generate(b: Build, certificate: dict | None = None) -> GeneratedFolder:
 
 
 STUDY_OUTPUTS = ("report.md", "plots")  # written by `pjnn-sym simulate`, kept on regeneration
+DEMO_PLOT = "plots/c_demo.png"  # written by `pjnn-sym plot-demo`, kept on regeneration
 
 
 def write(folder: GeneratedFolder, out: str | Path) -> Path:
@@ -442,10 +443,11 @@ def write(folder: GeneratedFolder, out: str | Path) -> Path:
     ``SHA256SUMS`` (:func:`~pjnn_sym.fileio.write_tree_atomically`).
 
     The study's outputs of an earlier run (the files of :data:`STUDY_OUTPUTS` that the old
-    folder's record lists) are kept when the design is unchanged (the same ``manifest.json``,
+    folder's record lists, when ``folder`` writes nothing there) and the demo's plot
+    :data:`DEMO_PLOT` are kept when the design is unchanged (the same ``manifest.json``,
     compared under the writers' lock), and dropped with the old folder otherwise: a report
     never outlives the design it was made for. Call :func:`~pjnn_sym.fileio.prepare_target`
     on ``out`` before building, to refuse an unusable ``--out`` at once.
     """
-    return write_tree_atomically(out, folder.files, keep=STUDY_OUTPUTS,
+    return write_tree_atomically(out, folder.files, keep=STUDY_OUTPUTS + (DEMO_PLOT,),
                                  keep_if_same="manifest.json")

@@ -121,8 +121,11 @@ def api_header(b, certificate: dict | None = None) -> str:
  * resolution: {res} m or rad) at time t -> tau_a[{N}_NU]. The velocities are estimated inside
  * the controller ({name}_estimator_step: backward difference through a first-order low-pass
  * at {N}_VELOCITY_CUTOFF_HZ; the first call after reset takes zero velocity). Return codes as
- * {name}_ctrl_step (E_RANGE: q, or the estimate x_hat, outside the plausibility bounds); on a
- * nonzero code neither the estimator nor the controller state moves.
+ * {name}_ctrl_step (E_RANGE: q, or the estimate x_hat, outside the plausibility bounds). On a
+ * nonzero code the controller state and the last estimate do not move; a rejected sample
+ * (E_INPUT, E_RANGE) restarts the velocity estimator, so that the next good sample is taken
+ * at zero velocity as after a reset: an encoder outage of any length ends at the next good
+ * sample, not in a velocity estimate built across the gap.
  * Use either ctrl_step or ctrl_step_q on one controller, not both. */
 int {name}_ctrl_step_q({name}_ctrl *c, const casadi_real q[], casadi_real t, casadi_real tau_a[]);
 
@@ -141,7 +144,8 @@ int {name}_ctrl_estimate(const {name}_ctrl *c, casadi_real x_hat[]);
  * produce: a glitch, a wrong unit, a wrapped counter); {N}_E_TIME: t outside
  * [{N}_T0, {N}_T_END]; {N}_E_OUTPUT: the step would produce a non-finite value; {N}_E_NULL: a
  * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
- * state is left untouched (past {N}_T_END every call returns {N}_E_TIME and zero effort).
+ * state is left untouched (past {N}_T_END every call with a plausible sample returns {N}_E_TIME
+ * and zero effort).
  * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
  * last torque keeps the last tau_a returned with {N}_OK and applies it instead (bounded in time
  * by the application's safety layer). Several {name}_ctrl in one process are independent.
@@ -273,6 +277,9 @@ int {name}_ctrl_step_q({name}_ctrl *c, const casadi_real q[], casadi_real t, cas
     }}
   }}
   if (rc != {N}_OK) {{
+    /* a rejected sample restarts the estimator: the next one is taken at zero velocity, as
+       after a reset, instead of being differenced against the last good one */
+    if (rc == {N}_E_INPUT || rc == {N}_E_RANGE) memset(c->e, 0, sizeof c->e);
     for (i = 0; i < {N}_NU; ++i) tau_a[i] = 0;
     return rc;
   }}

@@ -32,9 +32,10 @@ MARKER_FILE = "manifest.json"
 RECORD_FILE = "SHA256SUMS"  # the record of the files pjnn_sym wrote in a generated folder
 GENERATOR = "pjnn_sym"
 DIGITS = 10  # significant digits kept in numbers that come out of LAPACK or an ODE solver
-_RANDOM = r"[a-z0-9_]{8}"  # the random part of tempfile's names (mkstemp, mkdtemp)
+_MARK = "pjnn-"  # in every staging name, so that no user file is ever taken for one
+_RANDOM = rf"{_MARK}[a-z0-9_]{{8}}"  # the random part of tempfile's names (mkstemp, mkdtemp)
 _STALE_FILE = re.compile(rf"\..+\.{_RANDOM}\.new")  # the staging file of write_file_atomically
-_STAGING_ROOM = 14  # bytes mkdtemp adds to a name: "." + "." + 8 random + ".new"
+_STAGING_ROOM = 19  # bytes mkdtemp adds to a name: "." + ".pjnn-" + 8 random + ".new"
 _RECORD_LINE = re.compile(r"([0-9a-f]{64})  (.+)")
 _BUILD_SUFFIXES = (".o", ".a", ".so", ".csv", ".elf", ".map")  # what the Makefiles build
 _BUILD_ENDINGS = ("_demo", "demo_host")
@@ -441,10 +442,22 @@ def _check_writable(folder: Path, given: str, field: str) -> None:
                               f"writable ({reason})", f"a {field} in a folder you may write to")
 
 
+def _check_path_value(value: object, field: str) -> None:
+    """Refuse what cannot be a path at all: not a str or os.PathLike (bytes included), empty,
+    or holding a NUL byte."""
+    if not isinstance(value, (str, os.PathLike)) or isinstance(value, bytes):
+        raise ValidationError(field, f"{value!r} is not a path", "a str or pathlib.Path")
+    text = os.fspath(value)
+    if not isinstance(text, str) or not text or "\x00" in text:
+        raise ValidationError(field, f"{text!r} is not a usable path",
+                              "a non-empty path without NUL bytes")
+
+
 def _resolve(target: str | os.PathLike, replace: bool = True) -> Path:
     """The real, absolute path to write ``target`` to, after every check on the path itself
     (not on what the folder holds: that is :func:`check_target`); without ``replace`` (files
     added into the folder), only those that do not concern staging beside it and swapping it."""
+    _check_path_value(target, "--out")
     given = str(target)
     with _filesystem(target):
         resolved = _real_path(target, "--out")
@@ -487,6 +500,7 @@ def prepare_plain_folder(folder: str | os.PathLike, field: str = "--out") -> Pat
     ValidationError
         On ``field``, naming the path and what would be valid.
     """
+    _check_path_value(folder, field)
     given = str(folder)
     with _filesystem(folder, field):
         resolved = _real_path(folder, field)
@@ -577,7 +591,7 @@ def prepare_target(target: str | os.PathLike) -> Path:
 
 def _leftovers(parent: Path, name: str, suffixes: str = "new|old") -> list[Path]:
     """The staging (``.new``) and retired (``.old``) siblings of ``parent/name`` that this
-    module names ``.<name>.<8 random characters>.new|old`` (tempfile's names)."""
+    module names ``.<name>.pjnn-<8 random characters>.new|old`` (tempfile's names)."""
     pattern = re.compile(rf"\.{re.escape(name)}\.{_RANDOM}\.(?:{suffixes})")
     return [parent / entry for entry in sorted(os.listdir(parent)) if pattern.fullmatch(entry)]
 
@@ -616,7 +630,7 @@ def write_file_atomically(path: str | os.PathLike, data: bytes) -> Path:
     path = Path(path)
     with _filesystem(path):
         path.parent.mkdir(parents=True, exist_ok=True)
-        handle, staging = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".new",
+        handle, staging = tempfile.mkstemp(prefix=f".{path.name}.{_MARK}", suffix=".new",
                                            dir=path.parent)
         try:
             with os.fdopen(handle, "wb") as stream:
@@ -660,7 +674,8 @@ def _swap(staging: Path, target: Path) -> None:
     if not os.path.lexists(target):
         os.rename(staging, target)
         return
-    retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".old", dir=target.parent))
+    retired = Path(tempfile.mkdtemp(prefix=f".{target.name}.{_MARK}", suffix=".old",
+                                     dir=target.parent))
     os.rmdir(retired)
     os.rename(target, retired)
     try:
@@ -729,7 +744,7 @@ def write_tree_atomically(target: str | os.PathLike, files: Mapping[str, bytes],
             _remove_leftovers(resolved)
             record = read_record(resolved) if (resolved / RECORD_FILE).is_file() else {}
             tree = {**files, **_carried(resolved, record, files, keep, keep_if_same)}
-            staging = Path(tempfile.mkdtemp(prefix=f".{resolved.name}.", suffix=".new",
+            staging = Path(tempfile.mkdtemp(prefix=f".{resolved.name}.{_MARK}", suffix=".new",
                                             dir=resolved.parent))
             try:
                 for relative, data in sorted(tree.items()):

@@ -91,6 +91,7 @@ def build(design: Design) -> Build:
         return Build(design, dynamics, properties, part, report, gains, matching, **models)
     generator, plan, solution = reference_design(part, design.reference)
     check_plan_limits(plan, design.limits.position, design.robot.joint_names)
+    check_plan_speeds(plan, design.limits.velocity, design.robot.joint_names)
     result = Build(design, dynamics, properties, part, report, gains, matching, generator, plan,
                    solution, **models)
     if design.controller is None:
@@ -127,6 +128,26 @@ def check_plan_limits(plan: Plan, position: tuple | None, names: tuple) -> None:
                 f"[{plan.t[0]:g}, {plan.t[-1]:g}] s. Let the plan choose the actuated joints' "
                 "initial velocity (plan.dq0 entries None), give a posture, or a target that "
                 "needs less travel")
+
+
+def check_plan_speeds(plan: Plan, velocity: tuple | None, names: tuple) -> None:
+    """Raise if the nominal plan is faster than a joint's ``limits.velocity``, naming the joint,
+    the first time and the speed the plan needs (the C API would refuse the plan's own
+    samples as implausible beyond 1.5 times the limit, and the rig cannot follow it)."""
+    if velocity is None:
+        return
+    speeds = np.abs(np.column_stack([plan.dq_ad, plan.dq_b]))
+    for i, limit in enumerate(velocity):
+        if limit is None:
+            continue
+        outside = np.nonzero(speeds[:, i] > limit)[0]
+        if outside.size:
+            k = outside[0]
+            raise ModelError(
+                f"plan: joint {names[i]!r} exceeds its limits.velocity {limit:g} at t = "
+                f"{plan.t[k]:.3f} s (|dq| = {speeds[k, i]:.4g}); the plan needs up to "
+                f"{speeds[:, i].max():.4g}. Raise the limit if the joint can go faster, or "
+                "slow the target")
 
 
 def reference_design(part: Partition, reference: Reference

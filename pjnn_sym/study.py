@@ -132,6 +132,9 @@ def check_noise(noise, n: int) -> tuple:
     return tuple(validate.check_gains("--noise", noise, n, "N/√s or N·m/√s").tolist())
 
 
+MAX_STUDY_PATHS = 1000  # paths per controller: the study records every trajectory in memory
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One tracking study: plant mismatch, noise, seeds, passive-joint starts, horizon."""
@@ -150,8 +153,14 @@ class Scenario:
     first_seed: int = 0  # the paths use seeds first_seed … first_seed + seeds - 1
 
     def __post_init__(self) -> None:
-        if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) or self.seeds < 1:
-            raise ValidationError("--seeds", f"{self.seeds!r}", "an integer >= 1")
+        if isinstance(self.seeds, bool) or not isinstance(self.seeds, int) \
+                or not 1 <= self.seeds <= MAX_STUDY_PATHS:
+            raise ValidationError("--seeds", f"{self.seeds!r}", f"an integer in [1, "
+                                  f"{MAX_STUDY_PATHS}] (pjnn-sym campaign runs larger Monte Carlo)")
+        if isinstance(self.starts, tuple) and self.seeds * len(self.starts) > MAX_STUDY_PATHS:
+            raise ValidationError("--starts", f"{len(self.starts)} starts x {self.seeds} seeds",
+                                  f"at most {MAX_STUDY_PATHS} paths per controller: the study "
+                                  "keeps every trajectory (pjnn-sym campaign keeps metrics only)")
         validate.check_positive("--t-end", self.t_end, "s")
         lo, hi = self.window
         if not 0.0 <= lo < hi <= self.t_end:

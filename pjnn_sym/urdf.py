@@ -305,6 +305,7 @@ def _load(data: bytes, source: str) -> yourdfpy.URDF:
     import yourdfpy  # imported here: it loads trimesh, which doubles `import pjnn_sym`
 
     root = _strict_root(data, source)
+    _check_numbers(root, source)
     _check_inertials(root, source)
     etree.strip_tags(root, etree.Comment)
     etree.cleanup_namespaces(root)
@@ -321,6 +322,41 @@ def _load(data: bytes, source: str) -> yourdfpy.URDF:
 
 
 INERTIA_ATTRIBUTES = ("ixx", "ixy", "ixz", "iyy", "iyz", "izz")
+
+
+_NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?")  # a finite decimal, no '_'
+VECTOR_ATTRIBUTES = {"origin": ("xyz", "rpy"), "axis": ("xyz",)}
+NUMBER_ATTRIBUTES = {"mass": ("value",), "inertia": INERTIA_ATTRIBUTES,
+                     "limit": ("lower", "upper", "effort", "velocity"),
+                     "dynamics": ("damping", "friction")}
+
+
+def _check_numbers(root: etree._Element, source: str) -> None:
+    """Every number pjnn_sym reads is a finite decimal (``1_000``, ``0x10``, ``nan`` and ``inf``
+    are refused, not read in Python's own syntax), every vector has exactly three of them, and
+    a ``<limit>`` gives both ``lower`` and ``upper`` or neither (the URDF default 0 of a
+    missing one would be a travel nobody wrote)."""
+    for element in root.iter():
+        if not isinstance(element.tag, str):
+            continue
+        owner = next((e for e in element.iterancestors() if e.tag in ("joint", "link")), None)
+        where = f"{source} line {element.sourceline}" + (
+            f" {owner.tag} {owner.get('name')!r}" if owner is not None else "") + f" <{element.tag}>"
+        for attribute in VECTOR_ATTRIBUTES.get(element.tag, ()):
+            text = element.get(attribute)
+            if text is not None and (len(text.split()) != 3 or not all(
+                    _NUMBER.fullmatch(v) for v in text.split())):
+                raise ValidationError(f"{where} {attribute}", f"{text!r}",
+                                      "three finite decimal numbers separated by spaces")
+        for attribute in NUMBER_ATTRIBUTES.get(element.tag, ()):
+            text = element.get(attribute)
+            if text is not None and not _NUMBER.fullmatch(text.strip()):
+                raise ValidationError(f"{where} {attribute}", f"{text!r}",
+                                      "a finite decimal number")
+        if element.tag == "limit" and (element.get("lower") is None) != (
+                element.get("upper") is None):
+            raise ValidationError(f"{where}", "gives only one of lower and upper",
+                                  "both lower and upper (m or rad), or neither")
 
 
 def _check_inertials(root: etree._Element, source: str) -> None:

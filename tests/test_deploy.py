@@ -57,6 +57,10 @@ def api(folder):
     lib.cart_pendulum_ctrl_step.restype = ctypes.c_int
     lib.cart_pendulum_ctrl_start.argtypes = [ctypes.c_void_p, real_p]
     lib.cart_pendulum_ctrl_start.restype = ctypes.c_int
+    lib.cart_pendulum_ctrl_step_q.argtypes = [ctypes.c_void_p, real_p, ctypes.c_double, real_p]
+    lib.cart_pendulum_ctrl_step_q.restype = ctypes.c_int
+    lib.cart_pendulum_ctrl_estimate.argtypes = [ctypes.c_void_p, real_p]
+    lib.cart_pendulum_ctrl_estimate.restype = ctypes.c_int
     return lib
 
 
@@ -217,10 +221,6 @@ def test_positions_only_step_equals_estimator_then_controller(cart, api):
     """ctrl_step_q = the generated estimator on the encoder positions, then controller_step on
     its estimate, period after period (the compiled C against the CasADi Functions), and
     ctrl_estimate returns that estimate."""
-    api.cart_pendulum_ctrl_step_q.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double),
-                                              ctypes.c_double, ctypes.POINTER(ctypes.c_double)]
-    api.cart_pendulum_ctrl_step_q.restype = ctypes.c_int
-    api.cart_pendulum_ctrl_estimate.argtypes = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_double)]
     c, est = cart.controller, cart.estimator
     res = np.array(est.sensing.resolution)
     ctrl = Ctrl(api, c.nxc)
@@ -253,12 +253,43 @@ def test_positions_only_step_equals_estimator_then_controller(cart, api):
         after = ctrl.buffer.raw[:]
         assert rc == code and tau[0] == 0.0, (rc, code)
         assert after[:8 * c.nxc] == before[:8 * c.nxc]
-        assert after[e_at:e_at + 8 * est.ne] == before[e_at:e_at + 8 * est.ne]
+        e_after = np.frombuffer(after[e_at:e_at + 8 * est.ne], dtype=float)
+        if code == 2:  # a good sample at a bad time: the estimator holds
+            assert after[e_at:e_at + 8 * est.ne] == before[e_at:e_at + 8 * est.ne]
+        else:  # a bad sample restarts it (zero velocity at the next one, as after a reset)
+            assert np.all(e_after == 0.0)
         estimate, ep = _vector(np.zeros(4))
         api.cart_pendulum_ctrl_estimate(ctrl.buffer, ep)
         np.testing.assert_array_equal(estimate, x_hat)  # the estimate did not move either
-    np.testing.assert_array_equal(
-        np.frombuffer(ctrl.buffer.raw[e_at:e_at + 8 * est.ne], dtype=float), e)
+
+
+@pytest.mark.parametrize("outage", [1, 90, 400])
+def test_positions_only_step_recovers_from_an_encoder_outage(cart, api, outage):
+    """The cart moving at 0.5 m/s loses its encoders (NaN) for ``outage`` periods: every sample
+    after it is accepted, and the estimate after the restart equals the generated estimator
+    started from zero (not a velocity built across the gap, which exceeds its bound and would
+    lock the controller out)."""
+    c, est = cart.controller, cart.estimator
+    ctrl = Ctrl(api, c.nxc)
+    ctrl.reset()
+    e = np.zeros(est.ne)
+    codes = []
+    for k in range(100 + outage + 200):
+        t = 0.001 * k
+        q = np.array([-0.5 + 0.5 * t, 0.0])
+        if 100 <= k < 100 + outage:
+            q[0] = math.nan
+            e = np.zeros(est.ne)
+        rc, _ = _step_q(api, ctrl, q, t)
+        codes.append(rc)
+        if rc == 0:
+            e, x_hat = (np.array(v).ravel() for v in est.step(e, q))
+            estimate, ep = _vector(np.zeros(4))
+            api.cart_pendulum_ctrl_estimate(ctrl.buffer, ep)
+            np.testing.assert_allclose(estimate, x_hat, rtol=0, atol=1e-12)
+    assert codes[:100] == [0] * 100 and set(codes[100:100 + outage]) == {1}
+    assert codes[100 + outage:] == [0] * 200, sorted(set(codes[100 + outage:]))
+    assert abs(x_hat[2] - 0.5) < 1e-6  # the speed estimate is back on the ramp
 
 
 def test_manifest_records_the_sensing(cart, folder):

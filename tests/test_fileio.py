@@ -252,17 +252,34 @@ def test_add_files_refuses_what_would_lose_a_file_it_did_not_write(folder, tmp_p
         add_files(tmp_path / "nowhere", {"a": b""})
 
 
+def test_a_users_file_named_like_staging_is_never_taken_for_it(folder, tmp_path):
+    """Only names with the ``pjnn-`` mark are staging: ``.notes.original.new`` is the user's
+    (refused by regeneration, left alone by add_files), and so is a ``.out.settings.old``
+    folder beside the target."""
+    mine = folder / ".notes.original.new"
+    mine.write_bytes(b"mine")
+    beside = tmp_path / ".out.settings.old"
+    beside.mkdir()
+    (beside / "important.txt").write_bytes(b"mine")
+    assert not is_generated_folder(folder)
+    with pytest.raises(ValidationError, match="notes.original.new"):
+        write_tree_atomically(folder, TREE)
+    add_files(folder, {"plots/c_demo.png": b"demo"})
+    assert mine.read_bytes() == b"mine" and (beside / "important.txt").read_bytes() == b"mine"
+
+
 def test_staging_left_by_killed_runs_is_removed_by_the_next_write(folder, tmp_path):
-    stale = [".out.abcdefgh.new", ".out.12345678.old", ".out.a_b_c_d_.new"]
+    stale = [".out.pjnn-abcdefgh.new", ".out.pjnn-12345678.old", ".out.pjnn-a_b_c_d_.new"]
     (tmp_path / stale[0]).mkdir()
     (tmp_path / stale[0] / "toy.c").write_bytes(b"half")
     (tmp_path / stale[1]).mkdir()
     (tmp_path / stale[2]).write_bytes(b"")
-    others = [".out.abc.new", ".other.abcdefgh.new", "out.abcdefgh.new", ".out.abcdefgh.bak",
-              ".out.ABCDEFGH.new"]
+    others = [".out.abc.new", ".other.pjnn-abcdefgh.new", "out.pjnn-abcdefgh.new",
+              ".out.pjnn-abcdefgh.bak", ".out.pjnn-ABCDEFGH.new", ".out.abcdefgh.new",
+              ".out.settings.old"]  # a user's own names, even of eight letters: kept
     for name in others:
         (tmp_path / name).write_bytes(b"keep me")
-    inside = folder / "plots" / ".c_demo.png.k2j4h5g6.new"  # a killed write_file_atomically
+    inside = folder / "plots" / ".c_demo.png.pjnn-k2j4h5g6.new"  # a killed write_file_atomically
     inside.write_bytes(b"half")
     assert is_generated_folder(folder)  # ignored by the check...
     write_tree_atomically(folder, TREE)

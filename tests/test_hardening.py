@@ -29,6 +29,7 @@ from conftest import ROOT, design_path  # noqa: E402
 from pjnn_sym import Link, Robot, make_design, rod_inertia  # noqa: E402
 from pjnn_sym.cli import main  # noqa: E402
 from pjnn_sym.errors import ModelError, ValidationError  # noqa: E402
+from pjnn_sym.fileio import prepare_plain_folder, prepare_target  # noqa: E402
 from pjnn_sym.pipeline import build  # noqa: E402
 from pjnn_sym.urdf import chain_from_urdf_string  # noqa: E402
 
@@ -173,7 +174,14 @@ def _api_cases() -> list[Case]:
         for value in values:
             cases.append(Case("limits", f"{key}={value!r}",
                               lambda _, k=key, v=value: _design(limits={k: v}), "limits"))
+    for value in ("a\x00b", b"out", "", 3, None):
+        cases.append(Case("paths", f"prepare_target({value!r})",
+                          lambda _, v=value: prepare_target(v), "--out"))
+        cases.append(Case("paths", f"prepare_plain_folder({value!r})",
+                          lambda _, v=value: prepare_plain_folder(v, "--plots"), "--plots"))
     cases += [
+        Case("limits", "plan faster than limits.velocity", lambda _: build(_design(limits={
+            "velocity": [0.5, None]})), "limits.velocity"),
         Case("limits", "plan leaves the rail", lambda _: build(_design(limits={"position": [
             (-0.5, 0.5), None]})), "limits.position"),
         Case("options", "sensing resolution 0", lambda _: _design(sensing={"resolution": [
@@ -244,6 +252,15 @@ def _urdf_cases() -> list[Case]:
         Case("urdf", "mass NaN", _urdf("", "nan"), "mass"),
         Case("urdf", "unknown passive", _urdf(passive="phi"), "passive"),
         Case("urdf", "passive not last", _urdf(passive="x"), "passive"),
+        Case("urdf", "origin of four", lambda _: chain_from_urdf_string(ROBOT_URDF.format(
+            mass="2.4").replace('xyz="0 0 0.18"', 'xyz="0 0 0.18 7"'), "theta"), "xyz"),
+        Case("urdf", "mass 1_000", _urdf("", "1_000"), "value"),
+        Case("urdf", "mass hex", _urdf("", "0x10"), "value"),
+        Case("urdf", "lower without upper", lambda _: chain_from_urdf_string(
+            ROBOT_URDF.format(mass="2.4").replace('upper="1" ', ''), "theta"), "lower"),
+        Case("urdf", "velocity NaN", lambda _: chain_from_urdf_string(
+            ROBOT_URDF.format(mass="2.4").replace('velocity="2"', 'velocity="nan"'), "theta"),
+             "velocity"),
     ]
     return cases
 
@@ -293,6 +310,8 @@ def _setup(tmp: Path) -> None:
     (tmp / "none.py").write_text("x = 1\n")
     (tmp / "exits.py").write_text("import sys\nsys.exit(3)\n")
     (tmp / "deep.py").write_text("def design():\n    return design()\n")
+    (tmp / "base.py").write_text("class Stop(BaseException):\n    pass\n\n\n"
+                                 "def design():\n    raise Stop('mine')\n")
     (tmp / "badlimit.py").write_text(
         "import runpy\nbase = runpy.run_path(%r)\n"
         "from pjnn_sym import make_design\n"
@@ -312,7 +331,7 @@ def _cli_cases() -> list[Case]:
     add = (lambda family, label, field, *argv: c.append(
         Case(family, label, _cli(*argv), field, cli=True)))
     for design in ("{tmp}/missing.py", "{tmp}/file", "{tmp}/bad.py", "{tmp}/syntax.py",
-                   "{tmp}/wrong.py", "{tmp}/none.py", "{tmp}/exits.py", "{tmp}/deep.py",
+                   "{tmp}/wrong.py", "{tmp}/none.py", "{tmp}/exits.py", "{tmp}/deep.py", "{tmp}/base.py",
                    "{tmp}/badlimit.py", "{tmp}"):
         add("cli design script", design, "DESIGN" if "badlimit" not in design else "effort",
             "generate", design, "--out", "{tmp}/out")
@@ -355,7 +374,9 @@ def _cli_cases() -> list[Case]:
                                                         "mismatch"),
                         (["--mismatch", "wheel.mass=+1%"], "mismatch"),
                         (["--mismatch", "cart.mass=-150%"], "mismatch"),
-                        (["--controllers", "pid"], "controllers"), (["--encoders"], "sensing")):
+                        (["--controllers", "pid"], "controllers"), (["--encoders"], "sensing"),
+                        (["--seeds", "100000000"], "--seeds"),
+                        (["--seeds", "100", "--starts", ",".join(["0"] * 65)], "--starts")):
         design = HANGING if args == ["--encoders"] else CART
         add("cli simulate", " ".join(args), field, "simulate", design, "--out", "{tmp}/out",
             *args)

@@ -75,7 +75,7 @@ def test_axis_is_normalised_and_fields_frozen():
 
 def test_design_name_validated():
     robot = Robot("r", (cart(), pole()))
-    with pytest.raises(ValidationError, match=r"design\.name: 'bad-name' is not a valid identifier"):
+    with pytest.raises(ValidationError, match=r"design\.name: 'bad-name' contains '-'"):
         make_design("bad-name", robot)
 
 

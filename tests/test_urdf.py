@@ -575,9 +575,40 @@ def test_negative_or_non_finite_velocity_limit_is_rejected_naming_the_joint(valu
                   _joint("j2", "revolute", "l1", "l2",
                          f'<limit lower="-1" upper="1" effort="3" velocity="{value}"/>'),
                   _link("l2"))
-    message = _rejected(text, "j2", "URDF text joint 'j2' <limit>")
-    assert f"velocity {float(value)!r}" in message
-    assert "a finite velocity >= 0 (m/s or rad/s; 0 or none: no limit)" in message
+    if value == "-2":
+        message = _rejected(text, "j2", "URDF text joint 'j2' <limit>")
+        assert f"velocity {float(value)!r}" in message
+        assert "a finite velocity >= 0 (m/s or rad/s; 0 or none: no limit)" in message
+    else:  # not a finite decimal: refused on the XML, before anything reads it
+        message = _rejected(text, "j2", "URDF text line 1 joint 'j2' <limit> velocity")
+        assert f"{value!r}; expected a finite decimal number" in message
+
+
+@pytest.mark.parametrize("attribute, value", [
+    ('origin xyz', "0 0 0.5 7"), ('origin rpy', "0 0 0 0"), ('origin rpy', "1"),
+    ('axis xyz', "1 0"), ('axis xyz', "1 0 nan"), ('limit lower', "0x10"),
+    ('limit upper', "1_000"), ('limit effort', "inf")])
+def test_vectors_and_numbers_are_read_exactly_as_written_or_refused(attribute, value):
+    """Three numbers per vector, finite decimals only: nothing is cut, padded or read in
+    Python's own number syntax."""
+    tag, name = attribute.split()
+    attributes = {"origin": 'xyz="0 0 0.1" rpy="0 0 0"', "axis": 'xyz="0 1 0"',
+                  "limit": 'lower="-1" upper="1" effort="3" velocity="1"'}
+    attributes[tag] = re.sub(rf'{name}="[^"]*"', f'{name}="{value}"', attributes[tag])
+    body = "".join(f"<{t} {a}/>" for t, a in attributes.items())
+    text = _chain(_joint("j1", "revolute", "base", "l1", '<limit lower="-1" upper="1" '
+                         'effort="3" velocity="1"/>'), _link("l1"),
+                  _joint("j2", "revolute", "l1", "l2", body), _link("l2"))
+    with pytest.raises(ValidationError, match=rf"<{tag}> {name}: '{re.escape(value)}'"):
+        chain_from_urdf_string(text, "j2")
+
+
+def test_a_limit_with_one_bound_is_refused():
+    text = _chain(_joint("j1", "revolute", "base", "l1", '<limit lower="0.5" effort="3" '
+                         'velocity="1"/>'), _link("l1"),
+                  _joint("j2", "revolute", "l1", "l2"), _link("l2"))
+    with pytest.raises(ValidationError, match="gives only one of lower and upper"):
+        chain_from_urdf_string(text, "j2")
 
 
 # ---- the command ----
