@@ -9,6 +9,9 @@
 #error "cart_pendulum_api.c needs IEEE semantics for its non-finite checks: compile it without -ffinite-math-only / -ffast-math"
 #endif
 
+static const casadi_real x_min[CART_PENDULUM_NX] = {CART_PENDULUM_X_MIN_0, CART_PENDULUM_X_MIN_1, CART_PENDULUM_X_MIN_2, CART_PENDULUM_X_MIN_3};
+static const casadi_real x_max[CART_PENDULUM_NX] = {CART_PENDULUM_X_MAX_0, CART_PENDULUM_X_MAX_1, CART_PENDULUM_X_MAX_2, CART_PENDULUM_X_MAX_3};
+
 static int all_finite(const casadi_real *v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -17,9 +20,18 @@ static int all_finite(const casadi_real *v, int n) {
   return 1;
 }
 
-void cart_pendulum_ctrl_reset(cart_pendulum_ctrl *c) {
+static int in_range(const casadi_real *v, const casadi_real *lo, const casadi_real *hi, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    if (v[i] < lo[i] || v[i] > hi[i]) return 0;
+  }
+  return 1;
+}
+
+int cart_pendulum_ctrl_reset(cart_pendulum_ctrl *c) {
   const casadi_real *arg[CART_PENDULUM_CTRL_SZ_ARG];
   casadi_real *res[CART_PENDULUM_CTRL_SZ_RES];
+  if (!c) return CART_PENDULUM_E_NULL;
   arg[0] = 0;
   res[0] = c->xc;
   cart_pendulum_controller_init(arg, res, c->iw, c->w, 0);
@@ -27,12 +39,14 @@ void cart_pendulum_ctrl_reset(cart_pendulum_ctrl *c) {
   memset(c->tau, 0, sizeof c->tau);
   memset(c->e, 0, sizeof c->e);
   memset(c->x_hat, 0, sizeof c->x_hat);
+  return CART_PENDULUM_OK;
 }
 
 int cart_pendulum_ctrl_start(cart_pendulum_ctrl *c, const casadi_real x[]) {
   int i;
-  cart_pendulum_ctrl_reset(c);
+  if (cart_pendulum_ctrl_reset(c) != CART_PENDULUM_OK || !x) return CART_PENDULUM_E_NULL;
   if (!all_finite(x, CART_PENDULUM_NX)) return CART_PENDULUM_E_INPUT;
+  if (!in_range(x, x_min, x_max, CART_PENDULUM_NX)) return CART_PENDULUM_E_RANGE;
   for (i = 0; i < CART_PENDULUM_NU; ++i) {
     c->xc[0 + i] = x[i];
     c->xc[1 + i] = x[CART_PENDULUM_NQ + i];
@@ -61,7 +75,18 @@ static int period(cart_pendulum_ctrl *c, const casadi_real x[], casadi_real t) {
 }
 
 int cart_pendulum_ctrl_step(cart_pendulum_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {
-  int i, rc = all_finite(x, CART_PENDULUM_NX) && isfinite(t) ? period(c, x, t) : CART_PENDULUM_E_INPUT;
+  int i, rc;
+  if (!c || !x || !tau_a) {
+    if (tau_a) for (i = 0; i < CART_PENDULUM_NU; ++i) tau_a[i] = 0;
+    return CART_PENDULUM_E_NULL;
+  }
+  if (!all_finite(x, CART_PENDULUM_NX) || !isfinite(t)) {
+    rc = CART_PENDULUM_E_INPUT;
+  } else if (!in_range(x, x_min, x_max, CART_PENDULUM_NX)) {
+    rc = CART_PENDULUM_E_RANGE;
+  } else {
+    rc = period(c, x, t);
+  }
   if (rc != CART_PENDULUM_OK) {
     for (i = 0; i < CART_PENDULUM_NU; ++i) tau_a[i] = 0;
     return rc;
@@ -76,8 +101,14 @@ int cart_pendulum_ctrl_step_q(cart_pendulum_ctrl *c, const casadi_real q[], casa
   casadi_real *res[CART_PENDULUM_CTRL_SZ_RES];
   casadi_real x_hat[CART_PENDULUM_NX];
   int i, rc = CART_PENDULUM_OK;
+  if (!c || !q || !tau_a) {
+    if (tau_a) for (i = 0; i < CART_PENDULUM_NU; ++i) tau_a[i] = 0;
+    return CART_PENDULUM_E_NULL;
+  }
   if (!all_finite(q, CART_PENDULUM_NQ) || !isfinite(t)) {
     rc = CART_PENDULUM_E_INPUT;
+  } else if (!in_range(q, x_min, x_max, CART_PENDULUM_NQ)) {
+    rc = CART_PENDULUM_E_RANGE;
   } else {
     arg[0] = c->e;
     arg[1] = q;
@@ -86,11 +117,16 @@ int cart_pendulum_ctrl_step_q(cart_pendulum_ctrl *c, const casadi_real q[], casa
     if (cart_pendulum_estimator_step(arg, res, c->iw, c->w, 0) != 0 || !all_finite(x_hat, CART_PENDULUM_NX)
         || !all_finite(c->e_next, CART_PENDULUM_NE)) {
       rc = CART_PENDULUM_E_OUTPUT;
+    } else if (!in_range(x_hat, x_min, x_max, CART_PENDULUM_NX)) {
+      rc = CART_PENDULUM_E_RANGE;
     } else {
       rc = period(c, x_hat, t);
     }
   }
   if (rc != CART_PENDULUM_OK) {
+    /* a rejected sample restarts the estimator: the next one is taken at zero velocity, as
+       after a reset, instead of being differenced against the last good one */
+    if (rc == CART_PENDULUM_E_INPUT || rc == CART_PENDULUM_E_RANGE) memset(c->e, 0, sizeof c->e);
     for (i = 0; i < CART_PENDULUM_NU; ++i) tau_a[i] = 0;
     return rc;
   }
@@ -101,8 +137,10 @@ int cart_pendulum_ctrl_step_q(cart_pendulum_ctrl *c, const casadi_real q[], casa
   return CART_PENDULUM_OK;
 }
 
-void cart_pendulum_ctrl_estimate(const cart_pendulum_ctrl *c, casadi_real x_hat[]) {
+int cart_pendulum_ctrl_estimate(const cart_pendulum_ctrl *c, casadi_real x_hat[]) {
+  if (!c || !x_hat) return CART_PENDULUM_E_NULL;
   memcpy(x_hat, c->x_hat, sizeof c->x_hat);
+  return CART_PENDULUM_OK;
 }
 
 int cart_pendulum_plant_advance(cart_pendulum_plant *p, const casadi_real x[], const casadi_real tau_a[],
@@ -110,6 +148,7 @@ int cart_pendulum_plant_advance(cart_pendulum_plant *p, const casadi_real x[], c
   const casadi_real *arg[CART_PENDULUM_PLANT_SZ_ARG];
   casadi_real *res[CART_PENDULUM_PLANT_SZ_RES];
   casadi_real out[CART_PENDULUM_NX];
+  if (!p || !x || !tau_a || !dW || !x_next) return CART_PENDULUM_E_NULL;
   if (!all_finite(x, CART_PENDULUM_NX) || !all_finite(tau_a, CART_PENDULUM_NU) || !all_finite(dW, CART_PENDULUM_NQ)) {
     return CART_PENDULUM_E_INPUT;
   }

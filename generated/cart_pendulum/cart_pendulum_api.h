@@ -5,10 +5,16 @@
  * One call of cart_pendulum_ctrl_step per control period CART_PENDULUM_DT, at times t = CART_PENDULUM_T0 + k CART_PENDULUM_DT in
  * [CART_PENDULUM_T0, CART_PENDULUM_T_END]: the range where the tabulated LQR gains equal their steady state (to
  * 1e-3); towards the LQR's end CART_PENDULUM_TF they fade and the controller is not designed to run.
- * Return codes: CART_PENDULUM_OK = 0; CART_PENDULUM_E_INPUT: x or t not finite; CART_PENDULUM_E_TIME: t outside
- * [CART_PENDULUM_T0, CART_PENDULUM_T_END]; CART_PENDULUM_E_OUTPUT: the step would produce a non-finite value. On any nonzero
- * code tau_a is set to 0 and the controller state is left untouched (past CART_PENDULUM_T_END every call
- * returns CART_PENDULUM_E_TIME and zero effort). Several cart_pendulum_ctrl in one process are independent.
+ * Return codes: CART_PENDULUM_OK = 0; CART_PENDULUM_E_INPUT: x or t not finite; CART_PENDULUM_E_RANGE: a component of x
+ * outside its plausibility bound [CART_PENDULUM_X_MIN_<k>, CART_PENDULUM_X_MAX_<k>] (a sample the rig cannot
+ * produce: a glitch, a wrong unit, a wrapped counter); CART_PENDULUM_E_TIME: t outside
+ * [CART_PENDULUM_T0, CART_PENDULUM_T_END]; CART_PENDULUM_E_OUTPUT: the step would produce a non-finite value; CART_PENDULUM_E_NULL: a
+ * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
+ * state is left untouched (past CART_PENDULUM_T_END every call with a plausible sample returns CART_PENDULUM_E_TIME
+ * and zero effort).
+ * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
+ * last torque keeps the last tau_a returned with CART_PENDULUM_OK and applies it instead (bounded in time
+ * by the application's safety layer). Several cart_pendulum_ctrl in one process are independent.
  * Actuator limits CART_PENDULUM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
  * [-CART_PENDULUM_TAU_MAX_<i>, CART_PENDULUM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
  * (anti-windup).
@@ -41,10 +47,22 @@ extern "C" {
 #define CART_PENDULUM_NE 5
 #define CART_PENDULUM_VELOCITY_CUTOFF_HZ ((casadi_real)78.1)
 
+/* Plausibility bounds of x = [q; dq] (manifest.json, limits.plausible): beyond them E_RANGE. */
+#define CART_PENDULUM_X_MIN_0 ((casadi_real)-2.25) /* q[0] (cart), m: travel ±0.25 of its span */
+#define CART_PENDULUM_X_MAX_0 ((casadi_real)2.25)
+#define CART_PENDULUM_X_MIN_1 ((casadi_real)-6.597344532) /* q[1] (pole), rad: plan range ± (its span + one turn) */
+#define CART_PENDULUM_X_MAX_1 ((casadi_real)6.597344542)
+#define CART_PENDULUM_X_MIN_2 ((casadi_real)-17.283792) /* dq[0], m/s: 2 sqrt(2 a d), a = 8.298 at rest, d = 4.5 */
+#define CART_PENDULUM_X_MAX_2 ((casadi_real)17.283792)
+#define CART_PENDULUM_X_MIN_3 ((casadi_real)-74.89511894) /* dq[1], rad/s: 2 sqrt(2 a d), a = 53.14 at rest, d = 13.19 */
+#define CART_PENDULUM_X_MAX_3 ((casadi_real)74.89511894)
+
 #define CART_PENDULUM_OK 0
 #define CART_PENDULUM_E_INPUT 1
 #define CART_PENDULUM_E_TIME 2
 #define CART_PENDULUM_E_OUTPUT 3
+#define CART_PENDULUM_E_RANGE 4
+#define CART_PENDULUM_E_NULL 5
 
 #define CART_PENDULUM_CTRL_SZ_ARG 4
 #define CART_PENDULUM_CTRL_SZ_RES 3
@@ -73,14 +91,16 @@ typedef struct {
   casadi_real w[CART_PENDULUM_PLANT_SZ_W];
 } cart_pendulum_plant;
 
-/* Set the controller state to its initial value (controller_init). */
-void cart_pendulum_ctrl_reset(cart_pendulum_ctrl *c);
+/* Set the controller state to its initial value (controller_init). Returns CART_PENDULUM_OK, or
+ * CART_PENDULUM_E_NULL for c == NULL. */
+int cart_pendulum_ctrl_reset(cart_pendulum_ctrl *c);
 
 /* Reset, then start from the first measurement x[CART_PENDULUM_NX]: the reference model and the generator
  * start at the measured actuated positions and velocities (a bumpless start; the passive
  * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
  * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * CART_PENDULUM_OK, or CART_PENDULUM_E_INPUT for a non-finite x (then the state is only reset). */
+ * CART_PENDULUM_OK, CART_PENDULUM_E_INPUT for a non-finite x or CART_PENDULUM_E_RANGE for an implausible one (then the state
+ * is only reset), or CART_PENDULUM_E_NULL. */
 int cart_pendulum_ctrl_start(cart_pendulum_ctrl *c, const casadi_real x[]);
 
 /* One control period: measurement x[CART_PENDULUM_NX] at time t -> effort tau_a[CART_PENDULUM_NU]. */
@@ -90,16 +110,21 @@ int cart_pendulum_ctrl_step(cart_pendulum_ctrl *c, const casadi_real x[], casadi
  * resolution: 0.0001, 0.00153398 m or rad) at time t -> tau_a[CART_PENDULUM_NU]. The velocities are estimated inside
  * the controller (cart_pendulum_estimator_step: backward difference through a first-order low-pass
  * at CART_PENDULUM_VELOCITY_CUTOFF_HZ; the first call after reset takes zero velocity). Return codes as
- * cart_pendulum_ctrl_step; on a nonzero code neither the estimator nor the controller state moves.
+ * cart_pendulum_ctrl_step (E_RANGE: q, or the estimate x_hat, outside the plausibility bounds). On a
+ * nonzero code the controller state and the last estimate do not move; a rejected sample
+ * (E_INPUT, E_RANGE) restarts the velocity estimator, so that the next good sample is taken
+ * at zero velocity as after a reset: an encoder outage of any length ends at the next good
+ * sample, not in a velocity estimate built across the gap.
  * Use either ctrl_step or ctrl_step_q on one controller, not both. */
 int cart_pendulum_ctrl_step_q(cart_pendulum_ctrl *c, const casadi_real q[], casadi_real t, casadi_real tau_a[]);
 
-/* The state estimate [q_hat; dq_hat] of the last successful ctrl_step_q, into x_hat[CART_PENDULUM_NX]. */
-void cart_pendulum_ctrl_estimate(const cart_pendulum_ctrl *c, casadi_real x_hat[]);
+/* The state estimate [q_hat; dq_hat] of the last successful ctrl_step_q, into x_hat[CART_PENDULUM_NX].
+ * Returns CART_PENDULUM_OK, or CART_PENDULUM_E_NULL for a NULL argument. */
+int cart_pendulum_ctrl_estimate(const cart_pendulum_ctrl *c, casadi_real x_hat[]);
 
 /* One Euler-Maruyama step of CART_PENDULUM_DT of the nominal robot: x[CART_PENDULUM_NX], tau_a[CART_PENDULUM_NU],
- * dW[CART_PENDULUM_NQ] ~ N(0, CART_PENDULUM_DT I) -> x_next[CART_PENDULUM_NX]. Returns CART_PENDULUM_OK or CART_PENDULUM_E_INPUT/OUTPUT (then
- * x_next is left as it was). */
+ * dW[CART_PENDULUM_NQ] ~ N(0, CART_PENDULUM_DT I) -> x_next[CART_PENDULUM_NX]. Returns CART_PENDULUM_OK or CART_PENDULUM_E_INPUT/OUTPUT/NULL
+ * (then x_next is left as it was). It is a simulator: it does not check plausibility. */
 int cart_pendulum_plant_advance(cart_pendulum_plant *p, const casadi_real x[], const casadi_real tau_a[],
                          const casadi_real dW[], casadi_real x_next[]);
 

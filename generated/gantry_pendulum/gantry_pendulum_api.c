@@ -9,6 +9,9 @@
 #error "gantry_pendulum_api.c needs IEEE semantics for its non-finite checks: compile it without -ffinite-math-only / -ffast-math"
 #endif
 
+static const casadi_real x_min[GANTRY_PENDULUM_NX] = {GANTRY_PENDULUM_X_MIN_0, GANTRY_PENDULUM_X_MIN_1, GANTRY_PENDULUM_X_MIN_2, GANTRY_PENDULUM_X_MIN_3, GANTRY_PENDULUM_X_MIN_4, GANTRY_PENDULUM_X_MIN_5};
+static const casadi_real x_max[GANTRY_PENDULUM_NX] = {GANTRY_PENDULUM_X_MAX_0, GANTRY_PENDULUM_X_MAX_1, GANTRY_PENDULUM_X_MAX_2, GANTRY_PENDULUM_X_MAX_3, GANTRY_PENDULUM_X_MAX_4, GANTRY_PENDULUM_X_MAX_5};
+
 static int all_finite(const casadi_real *v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -17,20 +20,31 @@ static int all_finite(const casadi_real *v, int n) {
   return 1;
 }
 
-void gantry_pendulum_ctrl_reset(gantry_pendulum_ctrl *c) {
+static int in_range(const casadi_real *v, const casadi_real *lo, const casadi_real *hi, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    if (v[i] < lo[i] || v[i] > hi[i]) return 0;
+  }
+  return 1;
+}
+
+int gantry_pendulum_ctrl_reset(gantry_pendulum_ctrl *c) {
   const casadi_real *arg[GANTRY_PENDULUM_CTRL_SZ_ARG];
   casadi_real *res[GANTRY_PENDULUM_CTRL_SZ_RES];
+  if (!c) return GANTRY_PENDULUM_E_NULL;
   arg[0] = 0;
   res[0] = c->xc;
   gantry_pendulum_controller_init(arg, res, c->iw, c->w, 0);
   memset(c->xc_next, 0, sizeof c->xc_next);
   memset(c->tau, 0, sizeof c->tau);
+  return GANTRY_PENDULUM_OK;
 }
 
 int gantry_pendulum_ctrl_start(gantry_pendulum_ctrl *c, const casadi_real x[]) {
   int i;
-  gantry_pendulum_ctrl_reset(c);
+  if (gantry_pendulum_ctrl_reset(c) != GANTRY_PENDULUM_OK || !x) return GANTRY_PENDULUM_E_NULL;
   if (!all_finite(x, GANTRY_PENDULUM_NX)) return GANTRY_PENDULUM_E_INPUT;
+  if (!in_range(x, x_min, x_max, GANTRY_PENDULUM_NX)) return GANTRY_PENDULUM_E_RANGE;
   for (i = 0; i < GANTRY_PENDULUM_NU; ++i) {
     c->xc[0 + i] = x[i];
     c->xc[2 + i] = x[GANTRY_PENDULUM_NQ + i];
@@ -59,7 +73,18 @@ static int period(gantry_pendulum_ctrl *c, const casadi_real x[], casadi_real t)
 }
 
 int gantry_pendulum_ctrl_step(gantry_pendulum_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {
-  int i, rc = all_finite(x, GANTRY_PENDULUM_NX) && isfinite(t) ? period(c, x, t) : GANTRY_PENDULUM_E_INPUT;
+  int i, rc;
+  if (!c || !x || !tau_a) {
+    if (tau_a) for (i = 0; i < GANTRY_PENDULUM_NU; ++i) tau_a[i] = 0;
+    return GANTRY_PENDULUM_E_NULL;
+  }
+  if (!all_finite(x, GANTRY_PENDULUM_NX) || !isfinite(t)) {
+    rc = GANTRY_PENDULUM_E_INPUT;
+  } else if (!in_range(x, x_min, x_max, GANTRY_PENDULUM_NX)) {
+    rc = GANTRY_PENDULUM_E_RANGE;
+  } else {
+    rc = period(c, x, t);
+  }
   if (rc != GANTRY_PENDULUM_OK) {
     for (i = 0; i < GANTRY_PENDULUM_NU; ++i) tau_a[i] = 0;
     return rc;
@@ -74,6 +99,7 @@ int gantry_pendulum_plant_advance(gantry_pendulum_plant *p, const casadi_real x[
   const casadi_real *arg[GANTRY_PENDULUM_PLANT_SZ_ARG];
   casadi_real *res[GANTRY_PENDULUM_PLANT_SZ_RES];
   casadi_real out[GANTRY_PENDULUM_NX];
+  if (!p || !x || !tau_a || !dW || !x_next) return GANTRY_PENDULUM_E_NULL;
   if (!all_finite(x, GANTRY_PENDULUM_NX) || !all_finite(tau_a, GANTRY_PENDULUM_NU) || !all_finite(dW, GANTRY_PENDULUM_NQ)) {
     return GANTRY_PENDULUM_E_INPUT;
   }

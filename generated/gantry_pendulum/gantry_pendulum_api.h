@@ -5,10 +5,16 @@
  * One call of gantry_pendulum_ctrl_step per control period GANTRY_PENDULUM_DT, at times t = GANTRY_PENDULUM_T0 + k GANTRY_PENDULUM_DT in
  * [GANTRY_PENDULUM_T0, GANTRY_PENDULUM_T_END]: the range where the tabulated LQR gains equal their steady state (to
  * 1e-3); towards the LQR's end GANTRY_PENDULUM_TF they fade and the controller is not designed to run.
- * Return codes: GANTRY_PENDULUM_OK = 0; GANTRY_PENDULUM_E_INPUT: x or t not finite; GANTRY_PENDULUM_E_TIME: t outside
- * [GANTRY_PENDULUM_T0, GANTRY_PENDULUM_T_END]; GANTRY_PENDULUM_E_OUTPUT: the step would produce a non-finite value. On any nonzero
- * code tau_a is set to 0 and the controller state is left untouched (past GANTRY_PENDULUM_T_END every call
- * returns GANTRY_PENDULUM_E_TIME and zero effort). Several gantry_pendulum_ctrl in one process are independent.
+ * Return codes: GANTRY_PENDULUM_OK = 0; GANTRY_PENDULUM_E_INPUT: x or t not finite; GANTRY_PENDULUM_E_RANGE: a component of x
+ * outside its plausibility bound [GANTRY_PENDULUM_X_MIN_<k>, GANTRY_PENDULUM_X_MAX_<k>] (a sample the rig cannot
+ * produce: a glitch, a wrong unit, a wrapped counter); GANTRY_PENDULUM_E_TIME: t outside
+ * [GANTRY_PENDULUM_T0, GANTRY_PENDULUM_T_END]; GANTRY_PENDULUM_E_OUTPUT: the step would produce a non-finite value; GANTRY_PENDULUM_E_NULL: a
+ * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
+ * state is left untouched (past GANTRY_PENDULUM_T_END every call with a plausible sample returns GANTRY_PENDULUM_E_TIME
+ * and zero effort).
+ * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
+ * last torque keeps the last tau_a returned with GANTRY_PENDULUM_OK and applies it instead (bounded in time
+ * by the application's safety layer). Several gantry_pendulum_ctrl in one process are independent.
  * Actuator limits GANTRY_PENDULUM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
  * [-GANTRY_PENDULUM_TAU_MAX_<i>, GANTRY_PENDULUM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
  * (anti-windup).
@@ -42,10 +48,26 @@ extern "C" {
 #define GANTRY_PENDULUM_Q_MIN_1 ((casadi_real)-1.5) /* y, m */
 #define GANTRY_PENDULUM_Q_MAX_1 ((casadi_real)1.5)
 
+/* Plausibility bounds of x = [q; dq] (manifest.json, limits.plausible): beyond them E_RANGE. */
+#define GANTRY_PENDULUM_X_MIN_0 ((casadi_real)-2.25) /* q[0] (x), m: travel ±0.25 of its span */
+#define GANTRY_PENDULUM_X_MAX_0 ((casadi_real)2.25)
+#define GANTRY_PENDULUM_X_MIN_1 ((casadi_real)-2.25) /* q[1] (y), m: travel ±0.25 of its span */
+#define GANTRY_PENDULUM_X_MAX_1 ((casadi_real)2.25)
+#define GANTRY_PENDULUM_X_MIN_2 ((casadi_real)-6.597344532) /* q[2] (pole), rad: plan range ± (its span + one turn) */
+#define GANTRY_PENDULUM_X_MAX_2 ((casadi_real)6.597344542)
+#define GANTRY_PENDULUM_X_MIN_3 ((casadi_real)-14.54086185) /* dq[0], m/s: 2 sqrt(2 a d), a = 5.873 at rest, d = 4.5 */
+#define GANTRY_PENDULUM_X_MAX_3 ((casadi_real)14.54086185)
+#define GANTRY_PENDULUM_X_MIN_4 ((casadi_real)-21.12738245) /* dq[1], m/s: 2 sqrt(2 a d), a = 12.4 at rest, d = 4.5 */
+#define GANTRY_PENDULUM_X_MAX_4 ((casadi_real)21.12738245)
+#define GANTRY_PENDULUM_X_MIN_5 ((casadi_real)-79.8478082) /* dq[2], rad/s: 2 sqrt(2 a d), a = 60.4 at rest, d = 13.19 */
+#define GANTRY_PENDULUM_X_MAX_5 ((casadi_real)79.8478082)
+
 #define GANTRY_PENDULUM_OK 0
 #define GANTRY_PENDULUM_E_INPUT 1
 #define GANTRY_PENDULUM_E_TIME 2
 #define GANTRY_PENDULUM_E_OUTPUT 3
+#define GANTRY_PENDULUM_E_RANGE 4
+#define GANTRY_PENDULUM_E_NULL 5
 
 #define GANTRY_PENDULUM_CTRL_SZ_ARG 4
 #define GANTRY_PENDULUM_CTRL_SZ_RES 3
@@ -71,22 +93,24 @@ typedef struct {
   casadi_real w[GANTRY_PENDULUM_PLANT_SZ_W];
 } gantry_pendulum_plant;
 
-/* Set the controller state to its initial value (controller_init). */
-void gantry_pendulum_ctrl_reset(gantry_pendulum_ctrl *c);
+/* Set the controller state to its initial value (controller_init). Returns GANTRY_PENDULUM_OK, or
+ * GANTRY_PENDULUM_E_NULL for c == NULL. */
+int gantry_pendulum_ctrl_reset(gantry_pendulum_ctrl *c);
 
 /* Reset, then start from the first measurement x[GANTRY_PENDULUM_NX]: the reference model and the generator
  * start at the measured actuated positions and velocities (a bumpless start; the passive
  * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
  * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * GANTRY_PENDULUM_OK, or GANTRY_PENDULUM_E_INPUT for a non-finite x (then the state is only reset). */
+ * GANTRY_PENDULUM_OK, GANTRY_PENDULUM_E_INPUT for a non-finite x or GANTRY_PENDULUM_E_RANGE for an implausible one (then the state
+ * is only reset), or GANTRY_PENDULUM_E_NULL. */
 int gantry_pendulum_ctrl_start(gantry_pendulum_ctrl *c, const casadi_real x[]);
 
 /* One control period: measurement x[GANTRY_PENDULUM_NX] at time t -> effort tau_a[GANTRY_PENDULUM_NU]. */
 int gantry_pendulum_ctrl_step(gantry_pendulum_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
 
 /* One Euler-Maruyama step of GANTRY_PENDULUM_DT of the nominal robot: x[GANTRY_PENDULUM_NX], tau_a[GANTRY_PENDULUM_NU],
- * dW[GANTRY_PENDULUM_NQ] ~ N(0, GANTRY_PENDULUM_DT I) -> x_next[GANTRY_PENDULUM_NX]. Returns GANTRY_PENDULUM_OK or GANTRY_PENDULUM_E_INPUT/OUTPUT (then
- * x_next is left as it was). */
+ * dW[GANTRY_PENDULUM_NQ] ~ N(0, GANTRY_PENDULUM_DT I) -> x_next[GANTRY_PENDULUM_NX]. Returns GANTRY_PENDULUM_OK or GANTRY_PENDULUM_E_INPUT/OUTPUT/NULL
+ * (then x_next is left as it was). It is a simulator: it does not check plausibility. */
 int gantry_pendulum_plant_advance(gantry_pendulum_plant *p, const casadi_real x[], const casadi_real tau_a[],
                          const casadi_real dW[], casadi_real x_next[]);
 

@@ -9,6 +9,9 @@
 #error "pendubot_api.c needs IEEE semantics for its non-finite checks: compile it without -ffinite-math-only / -ffast-math"
 #endif
 
+static const casadi_real x_min[PENDUBOT_NX] = {PENDUBOT_X_MIN_0, PENDUBOT_X_MIN_1, PENDUBOT_X_MIN_2, PENDUBOT_X_MIN_3};
+static const casadi_real x_max[PENDUBOT_NX] = {PENDUBOT_X_MAX_0, PENDUBOT_X_MAX_1, PENDUBOT_X_MAX_2, PENDUBOT_X_MAX_3};
+
 static int all_finite(const casadi_real *v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -17,20 +20,31 @@ static int all_finite(const casadi_real *v, int n) {
   return 1;
 }
 
-void pendubot_ctrl_reset(pendubot_ctrl *c) {
+static int in_range(const casadi_real *v, const casadi_real *lo, const casadi_real *hi, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    if (v[i] < lo[i] || v[i] > hi[i]) return 0;
+  }
+  return 1;
+}
+
+int pendubot_ctrl_reset(pendubot_ctrl *c) {
   const casadi_real *arg[PENDUBOT_CTRL_SZ_ARG];
   casadi_real *res[PENDUBOT_CTRL_SZ_RES];
+  if (!c) return PENDUBOT_E_NULL;
   arg[0] = 0;
   res[0] = c->xc;
   pendubot_controller_init(arg, res, c->iw, c->w, 0);
   memset(c->xc_next, 0, sizeof c->xc_next);
   memset(c->tau, 0, sizeof c->tau);
+  return PENDUBOT_OK;
 }
 
 int pendubot_ctrl_start(pendubot_ctrl *c, const casadi_real x[]) {
   int i;
-  pendubot_ctrl_reset(c);
+  if (pendubot_ctrl_reset(c) != PENDUBOT_OK || !x) return PENDUBOT_E_NULL;
   if (!all_finite(x, PENDUBOT_NX)) return PENDUBOT_E_INPUT;
+  if (!in_range(x, x_min, x_max, PENDUBOT_NX)) return PENDUBOT_E_RANGE;
   for (i = 0; i < PENDUBOT_NU; ++i) {
     c->xc[0 + i] = x[i];
     c->xc[1 + i] = x[PENDUBOT_NQ + i];
@@ -59,7 +73,18 @@ static int period(pendubot_ctrl *c, const casadi_real x[], casadi_real t) {
 }
 
 int pendubot_ctrl_step(pendubot_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {
-  int i, rc = all_finite(x, PENDUBOT_NX) && isfinite(t) ? period(c, x, t) : PENDUBOT_E_INPUT;
+  int i, rc;
+  if (!c || !x || !tau_a) {
+    if (tau_a) for (i = 0; i < PENDUBOT_NU; ++i) tau_a[i] = 0;
+    return PENDUBOT_E_NULL;
+  }
+  if (!all_finite(x, PENDUBOT_NX) || !isfinite(t)) {
+    rc = PENDUBOT_E_INPUT;
+  } else if (!in_range(x, x_min, x_max, PENDUBOT_NX)) {
+    rc = PENDUBOT_E_RANGE;
+  } else {
+    rc = period(c, x, t);
+  }
   if (rc != PENDUBOT_OK) {
     for (i = 0; i < PENDUBOT_NU; ++i) tau_a[i] = 0;
     return rc;
@@ -74,6 +99,7 @@ int pendubot_plant_advance(pendubot_plant *p, const casadi_real x[], const casad
   const casadi_real *arg[PENDUBOT_PLANT_SZ_ARG];
   casadi_real *res[PENDUBOT_PLANT_SZ_RES];
   casadi_real out[PENDUBOT_NX];
+  if (!p || !x || !tau_a || !dW || !x_next) return PENDUBOT_E_NULL;
   if (!all_finite(x, PENDUBOT_NX) || !all_finite(tau_a, PENDUBOT_NU) || !all_finite(dW, PENDUBOT_NQ)) {
     return PENDUBOT_E_INPUT;
   }

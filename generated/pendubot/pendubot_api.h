@@ -5,10 +5,16 @@
  * One call of pendubot_ctrl_step per control period PENDUBOT_DT, at times t = PENDUBOT_T0 + k PENDUBOT_DT in
  * [PENDUBOT_T0, PENDUBOT_T_END]: the range where the tabulated LQR gains equal their steady state (to
  * 1e-3); towards the LQR's end PENDUBOT_TF they fade and the controller is not designed to run.
- * Return codes: PENDUBOT_OK = 0; PENDUBOT_E_INPUT: x or t not finite; PENDUBOT_E_TIME: t outside
- * [PENDUBOT_T0, PENDUBOT_T_END]; PENDUBOT_E_OUTPUT: the step would produce a non-finite value. On any nonzero
- * code tau_a is set to 0 and the controller state is left untouched (past PENDUBOT_T_END every call
- * returns PENDUBOT_E_TIME and zero effort). Several pendubot_ctrl in one process are independent.
+ * Return codes: PENDUBOT_OK = 0; PENDUBOT_E_INPUT: x or t not finite; PENDUBOT_E_RANGE: a component of x
+ * outside its plausibility bound [PENDUBOT_X_MIN_<k>, PENDUBOT_X_MAX_<k>] (a sample the rig cannot
+ * produce: a glitch, a wrong unit, a wrapped counter); PENDUBOT_E_TIME: t outside
+ * [PENDUBOT_T0, PENDUBOT_T_END]; PENDUBOT_E_OUTPUT: the step would produce a non-finite value; PENDUBOT_E_NULL: a
+ * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
+ * state is left untouched (past PENDUBOT_T_END every call with a plausible sample returns PENDUBOT_E_TIME
+ * and zero effort).
+ * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
+ * last torque keeps the last tau_a returned with PENDUBOT_OK and applies it instead (bounded in time
+ * by the application's safety layer). Several pendubot_ctrl in one process are independent.
  * Actuator limits PENDUBOT_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
  * [-PENDUBOT_TAU_MAX_<i>, PENDUBOT_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
  * (anti-windup).
@@ -39,10 +45,22 @@ extern "C" {
 #define PENDUBOT_Q_MIN_0 ((casadi_real)-3.0) /* shoulder, rad */
 #define PENDUBOT_Q_MAX_0 ((casadi_real)-0.1)
 
+/* Plausibility bounds of x = [q; dq] (manifest.json, limits.plausible): beyond them E_RANGE. */
+#define PENDUBOT_X_MIN_0 ((casadi_real)-3.725) /* q[0] (shoulder), rad: travel ±0.25 of its span */
+#define PENDUBOT_X_MAX_0 ((casadi_real)0.625)
+#define PENDUBOT_X_MIN_1 ((casadi_real)-6.597344532) /* q[1] (elbow), rad: plan range ± (its span + one turn) */
+#define PENDUBOT_X_MAX_1 ((casadi_real)6.597344542)
+#define PENDUBOT_X_MIN_2 ((casadi_real)-83.62626729) /* dq[0], rad/s: 2 sqrt(2 a d), a = 201 at rest, d = 4.35 */
+#define PENDUBOT_X_MAX_2 ((casadi_real)83.62626729)
+#define PENDUBOT_X_MIN_3 ((casadi_real)-184.6973733) /* dq[1], rad/s: 2 sqrt(2 a d), a = 323.2 at rest, d = 13.19 */
+#define PENDUBOT_X_MAX_3 ((casadi_real)184.6973733)
+
 #define PENDUBOT_OK 0
 #define PENDUBOT_E_INPUT 1
 #define PENDUBOT_E_TIME 2
 #define PENDUBOT_E_OUTPUT 3
+#define PENDUBOT_E_RANGE 4
+#define PENDUBOT_E_NULL 5
 
 #define PENDUBOT_CTRL_SZ_ARG 4
 #define PENDUBOT_CTRL_SZ_RES 3
@@ -68,22 +86,24 @@ typedef struct {
   casadi_real w[PENDUBOT_PLANT_SZ_W];
 } pendubot_plant;
 
-/* Set the controller state to its initial value (controller_init). */
-void pendubot_ctrl_reset(pendubot_ctrl *c);
+/* Set the controller state to its initial value (controller_init). Returns PENDUBOT_OK, or
+ * PENDUBOT_E_NULL for c == NULL. */
+int pendubot_ctrl_reset(pendubot_ctrl *c);
 
 /* Reset, then start from the first measurement x[PENDUBOT_NX]: the reference model and the generator
  * start at the measured actuated positions and velocities (a bumpless start; the passive
  * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
  * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * PENDUBOT_OK, or PENDUBOT_E_INPUT for a non-finite x (then the state is only reset). */
+ * PENDUBOT_OK, PENDUBOT_E_INPUT for a non-finite x or PENDUBOT_E_RANGE for an implausible one (then the state
+ * is only reset), or PENDUBOT_E_NULL. */
 int pendubot_ctrl_start(pendubot_ctrl *c, const casadi_real x[]);
 
 /* One control period: measurement x[PENDUBOT_NX] at time t -> effort tau_a[PENDUBOT_NU]. */
 int pendubot_ctrl_step(pendubot_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
 
 /* One Euler-Maruyama step of PENDUBOT_DT of the nominal robot: x[PENDUBOT_NX], tau_a[PENDUBOT_NU],
- * dW[PENDUBOT_NQ] ~ N(0, PENDUBOT_DT I) -> x_next[PENDUBOT_NX]. Returns PENDUBOT_OK or PENDUBOT_E_INPUT/OUTPUT (then
- * x_next is left as it was). */
+ * dW[PENDUBOT_NQ] ~ N(0, PENDUBOT_DT I) -> x_next[PENDUBOT_NX]. Returns PENDUBOT_OK or PENDUBOT_E_INPUT/OUTPUT/NULL
+ * (then x_next is left as it was). It is a simulator: it does not check plausibility. */
 int pendubot_plant_advance(pendubot_plant *p, const casadi_real x[], const casadi_real tau_a[],
                          const casadi_real dW[], casadi_real x_next[]);
 

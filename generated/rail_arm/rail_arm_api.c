@@ -9,6 +9,9 @@
 #error "rail_arm_api.c needs IEEE semantics for its non-finite checks: compile it without -ffinite-math-only / -ffast-math"
 #endif
 
+static const casadi_real x_min[RAIL_ARM_NX] = {RAIL_ARM_X_MIN_0, RAIL_ARM_X_MIN_1, RAIL_ARM_X_MIN_2, RAIL_ARM_X_MIN_3, RAIL_ARM_X_MIN_4, RAIL_ARM_X_MIN_5, RAIL_ARM_X_MIN_6, RAIL_ARM_X_MIN_7};
+static const casadi_real x_max[RAIL_ARM_NX] = {RAIL_ARM_X_MAX_0, RAIL_ARM_X_MAX_1, RAIL_ARM_X_MAX_2, RAIL_ARM_X_MAX_3, RAIL_ARM_X_MAX_4, RAIL_ARM_X_MAX_5, RAIL_ARM_X_MAX_6, RAIL_ARM_X_MAX_7};
+
 static int all_finite(const casadi_real *v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -17,20 +20,31 @@ static int all_finite(const casadi_real *v, int n) {
   return 1;
 }
 
-void rail_arm_ctrl_reset(rail_arm_ctrl *c) {
+static int in_range(const casadi_real *v, const casadi_real *lo, const casadi_real *hi, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    if (v[i] < lo[i] || v[i] > hi[i]) return 0;
+  }
+  return 1;
+}
+
+int rail_arm_ctrl_reset(rail_arm_ctrl *c) {
   const casadi_real *arg[RAIL_ARM_CTRL_SZ_ARG];
   casadi_real *res[RAIL_ARM_CTRL_SZ_RES];
+  if (!c) return RAIL_ARM_E_NULL;
   arg[0] = 0;
   res[0] = c->xc;
   rail_arm_controller_init(arg, res, c->iw, c->w, 0);
   memset(c->xc_next, 0, sizeof c->xc_next);
   memset(c->tau, 0, sizeof c->tau);
+  return RAIL_ARM_OK;
 }
 
 int rail_arm_ctrl_start(rail_arm_ctrl *c, const casadi_real x[]) {
   int i;
-  rail_arm_ctrl_reset(c);
+  if (rail_arm_ctrl_reset(c) != RAIL_ARM_OK || !x) return RAIL_ARM_E_NULL;
   if (!all_finite(x, RAIL_ARM_NX)) return RAIL_ARM_E_INPUT;
+  if (!in_range(x, x_min, x_max, RAIL_ARM_NX)) return RAIL_ARM_E_RANGE;
   for (i = 0; i < RAIL_ARM_NU; ++i) {
     c->xc[0 + i] = x[i];
     c->xc[3 + i] = x[RAIL_ARM_NQ + i];
@@ -59,7 +73,18 @@ static int period(rail_arm_ctrl *c, const casadi_real x[], casadi_real t) {
 }
 
 int rail_arm_ctrl_step(rail_arm_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {
-  int i, rc = all_finite(x, RAIL_ARM_NX) && isfinite(t) ? period(c, x, t) : RAIL_ARM_E_INPUT;
+  int i, rc;
+  if (!c || !x || !tau_a) {
+    if (tau_a) for (i = 0; i < RAIL_ARM_NU; ++i) tau_a[i] = 0;
+    return RAIL_ARM_E_NULL;
+  }
+  if (!all_finite(x, RAIL_ARM_NX) || !isfinite(t)) {
+    rc = RAIL_ARM_E_INPUT;
+  } else if (!in_range(x, x_min, x_max, RAIL_ARM_NX)) {
+    rc = RAIL_ARM_E_RANGE;
+  } else {
+    rc = period(c, x, t);
+  }
   if (rc != RAIL_ARM_OK) {
     for (i = 0; i < RAIL_ARM_NU; ++i) tau_a[i] = 0;
     return rc;
@@ -74,6 +99,7 @@ int rail_arm_plant_advance(rail_arm_plant *p, const casadi_real x[], const casad
   const casadi_real *arg[RAIL_ARM_PLANT_SZ_ARG];
   casadi_real *res[RAIL_ARM_PLANT_SZ_RES];
   casadi_real out[RAIL_ARM_NX];
+  if (!p || !x || !tau_a || !dW || !x_next) return RAIL_ARM_E_NULL;
   if (!all_finite(x, RAIL_ARM_NX) || !all_finite(tau_a, RAIL_ARM_NU) || !all_finite(dW, RAIL_ARM_NQ)) {
     return RAIL_ARM_E_INPUT;
   }

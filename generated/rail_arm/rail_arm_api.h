@@ -5,10 +5,16 @@
  * One call of rail_arm_ctrl_step per control period RAIL_ARM_DT, at times t = RAIL_ARM_T0 + k RAIL_ARM_DT in
  * [RAIL_ARM_T0, RAIL_ARM_T_END]: the range where the tabulated LQR gains equal their steady state (to
  * 1e-3); towards the LQR's end RAIL_ARM_TF they fade and the controller is not designed to run.
- * Return codes: RAIL_ARM_OK = 0; RAIL_ARM_E_INPUT: x or t not finite; RAIL_ARM_E_TIME: t outside
- * [RAIL_ARM_T0, RAIL_ARM_T_END]; RAIL_ARM_E_OUTPUT: the step would produce a non-finite value. On any nonzero
- * code tau_a is set to 0 and the controller state is left untouched (past RAIL_ARM_T_END every call
- * returns RAIL_ARM_E_TIME and zero effort). Several rail_arm_ctrl in one process are independent.
+ * Return codes: RAIL_ARM_OK = 0; RAIL_ARM_E_INPUT: x or t not finite; RAIL_ARM_E_RANGE: a component of x
+ * outside its plausibility bound [RAIL_ARM_X_MIN_<k>, RAIL_ARM_X_MAX_<k>] (a sample the rig cannot
+ * produce: a glitch, a wrong unit, a wrapped counter); RAIL_ARM_E_TIME: t outside
+ * [RAIL_ARM_T0, RAIL_ARM_T_END]; RAIL_ARM_E_OUTPUT: the step would produce a non-finite value; RAIL_ARM_E_NULL: a
+ * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
+ * state is left untouched (past RAIL_ARM_T_END every call with a plausible sample returns RAIL_ARM_E_TIME
+ * and zero effort).
+ * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
+ * last torque keeps the last tau_a returned with RAIL_ARM_OK and applies it instead (bounded in time
+ * by the application's safety layer). Several rail_arm_ctrl in one process are independent.
  * Actuator limits RAIL_ARM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
  * [-RAIL_ARM_TAU_MAX_<i>, RAIL_ARM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
  * (anti-windup).
@@ -45,10 +51,30 @@ extern "C" {
 #define RAIL_ARM_Q_MIN_2 ((casadi_real)-2.5) /* elbow, rad */
 #define RAIL_ARM_Q_MAX_2 ((casadi_real)2.5)
 
+/* Plausibility bounds of x = [q; dq] (manifest.json, limits.plausible): beyond them E_RANGE. */
+#define RAIL_ARM_X_MIN_0 ((casadi_real)-75.0) /* q[0] (rail), m: travel ±0.25 of its span */
+#define RAIL_ARM_X_MAX_0 ((casadi_real)75.0)
+#define RAIL_ARM_X_MIN_1 ((casadi_real)-3.75) /* q[1] (shoulder), rad: travel ±0.25 of its span */
+#define RAIL_ARM_X_MAX_1 ((casadi_real)3.75)
+#define RAIL_ARM_X_MIN_2 ((casadi_real)-3.75) /* q[2] (elbow), rad: travel ±0.25 of its span */
+#define RAIL_ARM_X_MAX_2 ((casadi_real)3.75)
+#define RAIL_ARM_X_MIN_3 ((casadi_real)-6.597344532) /* q[3] (pole), rad: plan range ± (its span + one turn) */
+#define RAIL_ARM_X_MAX_3 ((casadi_real)6.597344542)
+#define RAIL_ARM_X_MIN_4 ((casadi_real)-7.5) /* dq[0], m/s: limits.velocity × 1.5 */
+#define RAIL_ARM_X_MAX_4 ((casadi_real)7.5)
+#define RAIL_ARM_X_MIN_5 ((casadi_real)-6.0) /* dq[1], rad/s: limits.velocity × 1.5 */
+#define RAIL_ARM_X_MAX_5 ((casadi_real)6.0)
+#define RAIL_ARM_X_MIN_6 ((casadi_real)-6.0) /* dq[2], rad/s: limits.velocity × 1.5 */
+#define RAIL_ARM_X_MAX_6 ((casadi_real)6.0)
+#define RAIL_ARM_X_MIN_7 ((casadi_real)-672.8021299) /* dq[3], rad/s: 2 sqrt(2 a d), a = 4288 at rest, d = 13.19 */
+#define RAIL_ARM_X_MAX_7 ((casadi_real)672.8021299)
+
 #define RAIL_ARM_OK 0
 #define RAIL_ARM_E_INPUT 1
 #define RAIL_ARM_E_TIME 2
 #define RAIL_ARM_E_OUTPUT 3
+#define RAIL_ARM_E_RANGE 4
+#define RAIL_ARM_E_NULL 5
 
 #define RAIL_ARM_CTRL_SZ_ARG 1267
 #define RAIL_ARM_CTRL_SZ_RES 8
@@ -74,22 +100,24 @@ typedef struct {
   casadi_real w[RAIL_ARM_PLANT_SZ_W];
 } rail_arm_plant;
 
-/* Set the controller state to its initial value (controller_init). */
-void rail_arm_ctrl_reset(rail_arm_ctrl *c);
+/* Set the controller state to its initial value (controller_init). Returns RAIL_ARM_OK, or
+ * RAIL_ARM_E_NULL for c == NULL. */
+int rail_arm_ctrl_reset(rail_arm_ctrl *c);
 
 /* Reset, then start from the first measurement x[RAIL_ARM_NX]: the reference model and the generator
  * start at the measured actuated positions and velocities (a bumpless start; the passive
  * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
  * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * RAIL_ARM_OK, or RAIL_ARM_E_INPUT for a non-finite x (then the state is only reset). */
+ * RAIL_ARM_OK, RAIL_ARM_E_INPUT for a non-finite x or RAIL_ARM_E_RANGE for an implausible one (then the state
+ * is only reset), or RAIL_ARM_E_NULL. */
 int rail_arm_ctrl_start(rail_arm_ctrl *c, const casadi_real x[]);
 
 /* One control period: measurement x[RAIL_ARM_NX] at time t -> effort tau_a[RAIL_ARM_NU]. */
 int rail_arm_ctrl_step(rail_arm_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
 
 /* One Euler-Maruyama step of RAIL_ARM_DT of the nominal robot: x[RAIL_ARM_NX], tau_a[RAIL_ARM_NU],
- * dW[RAIL_ARM_NQ] ~ N(0, RAIL_ARM_DT I) -> x_next[RAIL_ARM_NX]. Returns RAIL_ARM_OK or RAIL_ARM_E_INPUT/OUTPUT (then
- * x_next is left as it was). */
+ * dW[RAIL_ARM_NQ] ~ N(0, RAIL_ARM_DT I) -> x_next[RAIL_ARM_NX]. Returns RAIL_ARM_OK or RAIL_ARM_E_INPUT/OUTPUT/NULL
+ * (then x_next is left as it was). It is a simulator: it does not check plausibility. */
 int rail_arm_plant_advance(rail_arm_plant *p, const casadi_real x[], const casadi_real tau_a[],
                          const casadi_real dW[], casadi_real x_next[]);
 

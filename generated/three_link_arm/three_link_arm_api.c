@@ -9,6 +9,9 @@
 #error "three_link_arm_api.c needs IEEE semantics for its non-finite checks: compile it without -ffinite-math-only / -ffast-math"
 #endif
 
+static const casadi_real x_min[THREE_LINK_ARM_NX] = {THREE_LINK_ARM_X_MIN_0, THREE_LINK_ARM_X_MIN_1, THREE_LINK_ARM_X_MIN_2, THREE_LINK_ARM_X_MIN_3, THREE_LINK_ARM_X_MIN_4, THREE_LINK_ARM_X_MIN_5};
+static const casadi_real x_max[THREE_LINK_ARM_NX] = {THREE_LINK_ARM_X_MAX_0, THREE_LINK_ARM_X_MAX_1, THREE_LINK_ARM_X_MAX_2, THREE_LINK_ARM_X_MAX_3, THREE_LINK_ARM_X_MAX_4, THREE_LINK_ARM_X_MAX_5};
+
 static int all_finite(const casadi_real *v, int n) {
   int i;
   for (i = 0; i < n; ++i) {
@@ -17,20 +20,31 @@ static int all_finite(const casadi_real *v, int n) {
   return 1;
 }
 
-void three_link_arm_ctrl_reset(three_link_arm_ctrl *c) {
+static int in_range(const casadi_real *v, const casadi_real *lo, const casadi_real *hi, int n) {
+  int i;
+  for (i = 0; i < n; ++i) {
+    if (v[i] < lo[i] || v[i] > hi[i]) return 0;
+  }
+  return 1;
+}
+
+int three_link_arm_ctrl_reset(three_link_arm_ctrl *c) {
   const casadi_real *arg[THREE_LINK_ARM_CTRL_SZ_ARG];
   casadi_real *res[THREE_LINK_ARM_CTRL_SZ_RES];
+  if (!c) return THREE_LINK_ARM_E_NULL;
   arg[0] = 0;
   res[0] = c->xc;
   three_link_arm_controller_init(arg, res, c->iw, c->w, 0);
   memset(c->xc_next, 0, sizeof c->xc_next);
   memset(c->tau, 0, sizeof c->tau);
+  return THREE_LINK_ARM_OK;
 }
 
 int three_link_arm_ctrl_start(three_link_arm_ctrl *c, const casadi_real x[]) {
   int i;
-  three_link_arm_ctrl_reset(c);
+  if (three_link_arm_ctrl_reset(c) != THREE_LINK_ARM_OK || !x) return THREE_LINK_ARM_E_NULL;
   if (!all_finite(x, THREE_LINK_ARM_NX)) return THREE_LINK_ARM_E_INPUT;
+  if (!in_range(x, x_min, x_max, THREE_LINK_ARM_NX)) return THREE_LINK_ARM_E_RANGE;
   for (i = 0; i < THREE_LINK_ARM_NU; ++i) {
     c->xc[0 + i] = x[i];
     c->xc[2 + i] = x[THREE_LINK_ARM_NQ + i];
@@ -59,7 +73,18 @@ static int period(three_link_arm_ctrl *c, const casadi_real x[], casadi_real t) 
 }
 
 int three_link_arm_ctrl_step(three_link_arm_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {
-  int i, rc = all_finite(x, THREE_LINK_ARM_NX) && isfinite(t) ? period(c, x, t) : THREE_LINK_ARM_E_INPUT;
+  int i, rc;
+  if (!c || !x || !tau_a) {
+    if (tau_a) for (i = 0; i < THREE_LINK_ARM_NU; ++i) tau_a[i] = 0;
+    return THREE_LINK_ARM_E_NULL;
+  }
+  if (!all_finite(x, THREE_LINK_ARM_NX) || !isfinite(t)) {
+    rc = THREE_LINK_ARM_E_INPUT;
+  } else if (!in_range(x, x_min, x_max, THREE_LINK_ARM_NX)) {
+    rc = THREE_LINK_ARM_E_RANGE;
+  } else {
+    rc = period(c, x, t);
+  }
   if (rc != THREE_LINK_ARM_OK) {
     for (i = 0; i < THREE_LINK_ARM_NU; ++i) tau_a[i] = 0;
     return rc;
@@ -74,6 +99,7 @@ int three_link_arm_plant_advance(three_link_arm_plant *p, const casadi_real x[],
   const casadi_real *arg[THREE_LINK_ARM_PLANT_SZ_ARG];
   casadi_real *res[THREE_LINK_ARM_PLANT_SZ_RES];
   casadi_real out[THREE_LINK_ARM_NX];
+  if (!p || !x || !tau_a || !dW || !x_next) return THREE_LINK_ARM_E_NULL;
   if (!all_finite(x, THREE_LINK_ARM_NX) || !all_finite(tau_a, THREE_LINK_ARM_NU) || !all_finite(dW, THREE_LINK_ARM_NQ)) {
     return THREE_LINK_ARM_E_INPUT;
   }

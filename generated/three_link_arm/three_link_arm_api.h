@@ -5,10 +5,16 @@
  * One call of three_link_arm_ctrl_step per control period THREE_LINK_ARM_DT, at times t = THREE_LINK_ARM_T0 + k THREE_LINK_ARM_DT in
  * [THREE_LINK_ARM_T0, THREE_LINK_ARM_T_END]: the range where the tabulated LQR gains equal their steady state (to
  * 1e-3); towards the LQR's end THREE_LINK_ARM_TF they fade and the controller is not designed to run.
- * Return codes: THREE_LINK_ARM_OK = 0; THREE_LINK_ARM_E_INPUT: x or t not finite; THREE_LINK_ARM_E_TIME: t outside
- * [THREE_LINK_ARM_T0, THREE_LINK_ARM_T_END]; THREE_LINK_ARM_E_OUTPUT: the step would produce a non-finite value. On any nonzero
- * code tau_a is set to 0 and the controller state is left untouched (past THREE_LINK_ARM_T_END every call
- * returns THREE_LINK_ARM_E_TIME and zero effort). Several three_link_arm_ctrl in one process are independent.
+ * Return codes: THREE_LINK_ARM_OK = 0; THREE_LINK_ARM_E_INPUT: x or t not finite; THREE_LINK_ARM_E_RANGE: a component of x
+ * outside its plausibility bound [THREE_LINK_ARM_X_MIN_<k>, THREE_LINK_ARM_X_MAX_<k>] (a sample the rig cannot
+ * produce: a glitch, a wrong unit, a wrapped counter); THREE_LINK_ARM_E_TIME: t outside
+ * [THREE_LINK_ARM_T0, THREE_LINK_ARM_T_END]; THREE_LINK_ARM_E_OUTPUT: the step would produce a non-finite value; THREE_LINK_ARM_E_NULL: a
+ * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
+ * state is left untouched (past THREE_LINK_ARM_T_END every call with a plausible sample returns THREE_LINK_ARM_E_TIME
+ * and zero effort).
+ * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
+ * last torque keeps the last tau_a returned with THREE_LINK_ARM_OK and applies it instead (bounded in time
+ * by the application's safety layer). Several three_link_arm_ctrl in one process are independent.
  * Actuator limits THREE_LINK_ARM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
  * [-THREE_LINK_ARM_TAU_MAX_<i>, THREE_LINK_ARM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
  * (anti-windup).
@@ -42,10 +48,26 @@ extern "C" {
 #define THREE_LINK_ARM_Q_MIN_1 ((casadi_real)-2.5) /* elbow, rad */
 #define THREE_LINK_ARM_Q_MAX_1 ((casadi_real)2.5)
 
+/* Plausibility bounds of x = [q; dq] (manifest.json, limits.plausible): beyond them E_RANGE. */
+#define THREE_LINK_ARM_X_MIN_0 ((casadi_real)-3.75) /* q[0] (shoulder), rad: travel ±0.25 of its span */
+#define THREE_LINK_ARM_X_MAX_0 ((casadi_real)3.75)
+#define THREE_LINK_ARM_X_MIN_1 ((casadi_real)-3.75) /* q[1] (elbow), rad: travel ±0.25 of its span */
+#define THREE_LINK_ARM_X_MAX_1 ((casadi_real)3.75)
+#define THREE_LINK_ARM_X_MIN_2 ((casadi_real)-6.597344532) /* q[2] (wrist), rad: plan range ± (its span + one turn) */
+#define THREE_LINK_ARM_X_MAX_2 ((casadi_real)6.597344542)
+#define THREE_LINK_ARM_X_MIN_3 ((casadi_real)-140.175986) /* dq[0], rad/s: 2 sqrt(2 a d), a = 327.5 at rest, d = 7.5 */
+#define THREE_LINK_ARM_X_MAX_3 ((casadi_real)140.175986)
+#define THREE_LINK_ARM_X_MIN_4 ((casadi_real)-235.0734867) /* dq[1], rad/s: 2 sqrt(2 a d), a = 921 at rest, d = 7.5 */
+#define THREE_LINK_ARM_X_MAX_4 ((casadi_real)235.0734867)
+#define THREE_LINK_ARM_X_MIN_5 ((casadi_real)-342.4478382) /* dq[2], rad/s: 2 sqrt(2 a d), a = 1111 at rest, d = 13.19 */
+#define THREE_LINK_ARM_X_MAX_5 ((casadi_real)342.4478382)
+
 #define THREE_LINK_ARM_OK 0
 #define THREE_LINK_ARM_E_INPUT 1
 #define THREE_LINK_ARM_E_TIME 2
 #define THREE_LINK_ARM_E_OUTPUT 3
+#define THREE_LINK_ARM_E_RANGE 4
+#define THREE_LINK_ARM_E_NULL 5
 
 #define THREE_LINK_ARM_CTRL_SZ_ARG 4
 #define THREE_LINK_ARM_CTRL_SZ_RES 3
@@ -71,22 +93,24 @@ typedef struct {
   casadi_real w[THREE_LINK_ARM_PLANT_SZ_W];
 } three_link_arm_plant;
 
-/* Set the controller state to its initial value (controller_init). */
-void three_link_arm_ctrl_reset(three_link_arm_ctrl *c);
+/* Set the controller state to its initial value (controller_init). Returns THREE_LINK_ARM_OK, or
+ * THREE_LINK_ARM_E_NULL for c == NULL. */
+int three_link_arm_ctrl_reset(three_link_arm_ctrl *c);
 
 /* Reset, then start from the first measurement x[THREE_LINK_ARM_NX]: the reference model and the generator
  * start at the measured actuated positions and velocities (a bumpless start; the passive
  * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
  * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * THREE_LINK_ARM_OK, or THREE_LINK_ARM_E_INPUT for a non-finite x (then the state is only reset). */
+ * THREE_LINK_ARM_OK, THREE_LINK_ARM_E_INPUT for a non-finite x or THREE_LINK_ARM_E_RANGE for an implausible one (then the state
+ * is only reset), or THREE_LINK_ARM_E_NULL. */
 int three_link_arm_ctrl_start(three_link_arm_ctrl *c, const casadi_real x[]);
 
 /* One control period: measurement x[THREE_LINK_ARM_NX] at time t -> effort tau_a[THREE_LINK_ARM_NU]. */
 int three_link_arm_ctrl_step(three_link_arm_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
 
 /* One Euler-Maruyama step of THREE_LINK_ARM_DT of the nominal robot: x[THREE_LINK_ARM_NX], tau_a[THREE_LINK_ARM_NU],
- * dW[THREE_LINK_ARM_NQ] ~ N(0, THREE_LINK_ARM_DT I) -> x_next[THREE_LINK_ARM_NX]. Returns THREE_LINK_ARM_OK or THREE_LINK_ARM_E_INPUT/OUTPUT (then
- * x_next is left as it was). */
+ * dW[THREE_LINK_ARM_NQ] ~ N(0, THREE_LINK_ARM_DT I) -> x_next[THREE_LINK_ARM_NX]. Returns THREE_LINK_ARM_OK or THREE_LINK_ARM_E_INPUT/OUTPUT/NULL
+ * (then x_next is left as it was). It is a simulator: it does not check plausibility. */
 int three_link_arm_plant_advance(three_link_arm_plant *p, const casadi_real x[], const casadi_real tau_a[],
                          const casadi_real dW[], casadi_real x_next[]);
 
