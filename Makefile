@@ -29,7 +29,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
-# issue 7: benchmarks/RESULTS.md, side by side with sympy, Pinocchio, scipy and numpy
+# benchmarks/RESULTS.md: the toolchain's speed side by side with sympy, Pinocchio, scipy and numpy
 BENCH_STAMP := $(VENV)/.installed-bench
 
 $(BENCH_STAMP): $(STAMP)

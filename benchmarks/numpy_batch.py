@@ -4,7 +4,7 @@ the block one row of a numpy array, written as a numpy user would write it (arra
 and ``einsum`` across the paths, a Python loop over the time steps only).
 
 The controller is the HONN controller period of tests/numpy_reference.py (``NumpyController``,
-written from the paper and ERRATA), the same mathematics vectorised across paths: the per-step
+written from the paper and its corrections (docs/method.md)), the same mathematics vectorised across paths: the per-step
 scalars (the interpolated tables ``K_d, C_d, F_η`` and the plan, the target ``q_bd(t)``) are
 computed once per step, everything that depends on a path's state (the outer loop's lean and
 its clip, the bases, the robust term, the effort clip and its anti-windup, the weight laws and
@@ -181,7 +181,7 @@ class BatchNumpyController:
         if self.accel_limit is not None:
             v_hat = np.clip(v_hat, -self.accel_limit, self.accel_limit)
         r_m = -F_eta + Kd * (q_ad - q_p) + Cd * (dq_ad - dq_p) \
-            + self.M_d * (v_hat - v_p)  # ERRATA: online reference model
+            + self.M_d * (v_hat - v_p)  # docs/method.md: online reference model
 
         # the matching error (33) and the robust term (37), corrected
         qbar_a = np.stack([q_cart, dq_cart], axis=1)  # (P, 2)
@@ -210,7 +210,7 @@ class BatchNumpyController:
             integrate = np.ones(paths)
         dt_w = (cfg.dt * integrate)[:, None, None]  # the weights' period, per path
 
-        # the weight laws (36), W_G without q̄_b (ERRATA), projected
+        # the weight laws (36), W_G without q̄_b (docs/method.md), projected
         cubic = rho if cfg.law == "paper" else np.ones(paths)  # "gradient": without eᵀ P_m e
         mults = dict(K=mult_K, L=qbar_b, T=mult_T[:, None], G=np.ones((paths, 1)))
         xc_next = np.empty((paths, self.nxc))

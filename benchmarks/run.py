@@ -8,7 +8,7 @@ repeated runs with its range (min–max); every comparison is a ratio measured i
 what it compares timed in turn. The tables give ratios of medians; the targets take the ratio
 of minima (deterministic work: the least disturbed run estimates it, as timeit's documentation
 advises), with the ratio of medians beside it. Timed asserts belong here, not in the tests (the machines are noisy): the targets of
-issue 7 are printed with PASS/FAIL beside the measured ratio.
+the toolchain's speed are printed with PASS/FAIL beside the measured ratio.
 """
 
 from __future__ import annotations
@@ -568,7 +568,7 @@ def main(argv=None) -> int:
              f"{s.repeats + 4} compiles of each file). The symbolic stages, sympy and the "
              "compiler in CPU time, the generated code in wall time.", "", "## Machine", ""]
     lines += machine()
-    lines += ["", "## Targets of issue 7", ""]
+    lines += ["", "## Targets", ""]
     lines += [f"- {verdict(ok)}: {text}" for text, ok in targets]
     for title, rows in sections:
         lines += ["", f"## {title}", ""] + rows

@@ -1,5 +1,5 @@
 """An independent numpy implementation of one period of the cart-pendulum's HONN controller,
-written from the paper and ERRATA (not from pjnn_sym/controller.py): the reference of
+written from the paper and its corrections (docs/method.md) (not from pjnn_sym/controller.py): the reference of
 tests/test_controller.py and the numpy peer of benchmarks/run.py."""
 
 from __future__ import annotations
@@ -83,7 +83,7 @@ def _reference_step(b, c, xc, x, t, targets, table):
         a_max = b.design.limits.effort[0] / sum(link.mass for link in b.design.robot.links)
         v_hat = float(np.clip(v_hat, -a_max, a_max))
     r_m = -F_eta + Kd * (blk["q_ad"][0] - q_p) + Cd * (blk["dq_ad"][0] - dq_p) \
-        + Md * (v_hat - v_p)  # ERRATA: online reference model
+        + Md * (v_hat - v_p)  # docs/method.md: online reference model
     qbar_a, qbar_b = np.array([x[0], x[2]]), np.array([x[1], x[3]])
     e = qbar_a - np.array([blk["q_m"][0], blk["dq_m"][0]])  # (33)
     rho = e @ c.P_m @ e
@@ -107,7 +107,7 @@ def _reference_step(b, c, xc, x, t, targets, table):
     for k, mult in (("K", mult_K), ("L", qbar_b), ("T", np.array([mult_T])),
                     ("G", np.ones(1))):
         cubic = rho if cfg.law == "paper" else 1.0  # law "gradient": without eᵀ P_m e
-        law = -cfg.gamma[k] * np.outer(b_ * mult * cubic, S)  # (36), W_G without q̄_b (ERRATA)
+        law = -cfg.gamma[k] * np.outer(b_ * mult * cubic, S)  # (36), W_G without q̄_b (docs/method.md)
         nxt[k] = _projected(W[k] + dt * (law - cfg.sigma * cfg.gamma[k] * (W[k] - W0[k])), W0[k],
                             cfg)
     phi_t = np.array([x[1] - blk["q_bm"][0], x[3] - blk["dq_bm"][0]])

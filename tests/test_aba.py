@@ -1,4 +1,4 @@
-"""The articulated-body forward dynamics (issue 7) against the Lagrangian one and Pinocchio."""
+"""The articulated-body forward dynamics against the Lagrangian one and Pinocchio."""
 
 from __future__ import annotations
 

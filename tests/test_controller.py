@@ -1,5 +1,5 @@
 """Stage 'honn' (controller): the discrete-time controller equals an independent numpy
-implementation of (13), (32), (36), (37), (45), (47), (50) and the adopted ERRATA readings; the
+implementation of (13), (32), (36), (37), (45), (47), (50) and the readings of docs/method.md; the
 weight laws are still at zero error; P_m and P_W solve their Lyapunov equations; the layout of
 xc matches the manifest; bad options are rejected before anything is written."""
 
@@ -255,7 +255,7 @@ def test_effort_is_clipped_and_the_laws_hold_while_saturated(cart):
 
 def test_paper_configuration_runs_the_printed_laws(builds):
     """cart_pendulum_paper: zero initial weights, and one period of its weights equals explicit
-    Euler on (36) as printed (no σ term; W_G without q̄_b, ERRATA) and (50) with its σ term, in
+    Euler on (36) as printed (no σ term; W_G without q̄_b, docs/method.md) and (50) with its σ term, in
     numpy from the monitor's e, r_m and φ̃ (no projection acts: ‖Ŵ‖ stays far inside R)."""
     b = builds["cart_pendulum_paper"]
     c, cfg = b.controller, b.controller.config
@@ -293,7 +293,7 @@ def test_paper_configuration_runs_the_printed_laws(builds):
         laws = {"W_K": np.concatenate([-g["K"] * S * qbar_a[j] * rho * bP for j in range(2)]),
                 "W_L": np.concatenate([-g["L"] * S * qbar_b[j] * rho * bP for j in range(2)]),
                 "W_T": -g["T"] * S * sig["r_m"] * rho * bP,
-                "W_G": -g["G"] * S * rho * bP,  # (36) with ERRATA: no q̄_b
+                "W_G": -g["G"] * S * rho * bP,  # (36) corrected (docs/method.md): no q̄_b
                 "W_v": g["v"] * S_v * (np.array([sig["phi_tilde[0]"], sig["phi_tilde[1]"]])
                                        @ c.P_W[:, 1]) - cfg.sigma_v * g["v"] * blk["W_v"]}  # (50)
         for name, law in laws.items():
@@ -459,7 +459,7 @@ def test_controller_needs_the_reference_design(cart):
 
 def test_two_actuated_joints_with_negative_coupling():
     """n - 1 = 2: a gantry (x, y prismatic) carrying a pole whose passive axis is diagonal, so
-    both carriages couple to it, with a negative sign (M_b⁻¹ M_ba < 0 flips (50), ERRATA
+    both carriages couple to it, with a negative sign (M_b⁻¹ M_ba < 0 flips (50), docs/method.md
     (50)-(52)). The layout has the n-1 = 2 block sizes, the minimum-norm generator drives both
     carriages, and the HONN closed loop tracks on the nominal plant (measured 1.1e-3 rad RMS
     over [3, 8] s, noise-free)."""

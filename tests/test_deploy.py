@@ -1,4 +1,4 @@
-"""The deployment contract of a generated folder (issue 5): the typed C API, the demo and its
+"""The deployment contract of a generated folder: the typed C API, the demo and its
 `make check`, single precision, sanitizers, valgrind, a fuzz test of ctrl_step, CMake, and the
 C demo against the Python simulation on the same dW."""
 

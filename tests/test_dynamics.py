@@ -32,7 +32,7 @@ def _evaluate(dyn, q, dq, tau=None):
     return M, C, g, ddq
 
 
-# ---- cart-pendulum: closed forms (53) and the corrected passive row (ERRATA (53), (54)) ----
+# ---- cart-pendulum: closed forms (53) and the corrected passive row (correction (53), (54)) ----
 
 def _cart_pendulum_constants():
     cp = _module("cart_pendulum")
@@ -51,7 +51,7 @@ def test_cart_pendulum_matches_closed_form_53_and_passive_row(builds):
         s, c = np.sin(th), np.cos(th)
         den = 4 * (Mc + m) - 3 * m * c ** 2
         ddx = (4 * m * l * dth ** 2 * s - 3 * m * grav * s * c + 4 * F) / den  # (53), q̈1
-        ddth = 3 * ((Mc + m) * grav * s - F * c - m * l * dth ** 2 * s * c) / (l * den)  # ERRATA (54)
+        ddth = 3 * ((Mc + m) * grav * s - F * c - m * l * dth ** 2 * s * c) / (l * den)  # correction (54)
         assert relative_error(ddq, [ddx, ddth]) < TOL
         assert abs(ddq[1] - 0.75 / l * (grav * s - ddq[0] * c)) < TOL * (1 + abs(ddq[1]))
         assert relative_error(M, [[Mc + m, m * l * c], [m * l * c, 4 * m * l ** 2 / 3]]) < TOL
@@ -60,7 +60,7 @@ def test_cart_pendulum_matches_closed_form_53_and_passive_row(builds):
 
 
 def test_printed_54_is_not_the_passive_row(builds):
-    """ERRATA (54): the printed mixed expression disagrees with the Lagrangian derivation."""
+    """correction (54): the printed mixed expression disagrees with the Lagrangian derivation."""
     dyn = builds["cart_pendulum"].dynamics
     Mc, m, l, grav = _cart_pendulum_constants()
     worst = 0.0

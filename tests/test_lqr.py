@@ -199,7 +199,7 @@ def test_printed_sign_of_21_gives_a_higher_cost(tracking_problem):
 
 
 def test_steady_state_costate_for_a_constant_set_point():
-    """ERRATA (22): for a constant set-point, far from tf, s = -P q̄_d."""
+    """correction (22): for a constant set-point, far from tf, s = -P q̄_d."""
     w = lqr.make_weights(np.diag([10.0, 20.0]), np.diag([1.0, 2.0]), 0.0, 30.0)
     target = np.array([0.3, -0.2, 0.0, 0.0])
     solution = lqr.solve_tracking(w, lambda t: target, 0.05)

@@ -1,4 +1,4 @@
-"""A real microcontroller target (issue 5, point 6): the float build of the shipped cart-pendulum
+"""A real microcontroller target : the float build of the shipped cart-pendulum
 controller cross-compiled for a Cortex-M4F (Debian's gcc-arm-none-eabi with newlib) and its
 closed-loop demo run under QEMU's mps2-an386 board, with semihosting for the output.
 

@@ -1,4 +1,4 @@
-"""Stage 3: the partition identities (6)–(12), the ERRATA sign of (6), the coupling check."""
+"""Stage 3: the partition identities (6)–(12), the corrected sign of (6), the coupling check."""
 
 from __future__ import annotations
 
@@ -29,7 +29,7 @@ def _random_spd(rng, n):
 
 @pytest.mark.parametrize("n", [2, 3, 5, 8])
 def test_block_inverse_6_corrected_and_printed_sign_fails(n):
-    """ERRATA (6): the printed lower-left block ``+M_b⁻¹ M_ba S_b⁻¹`` does not invert M."""
+    """correction (6): the printed lower-left block ``+M_b⁻¹ M_ba S_b⁻¹`` does not invert M."""
     rng = np.random.default_rng(n)
     M = _random_spd(rng, n)
     M_a, M_ab, M_ba, M_b = M[:-1, :-1], M[:-1, -1], M[-1, :-1], M[-1, -1]
@@ -65,7 +65,7 @@ def test_subsystems_9_and_10_reproduce_5(builds, name):
 
 @pytest.mark.parametrize("name", DESIGNS)
 def test_calS_needs_no_inverse(builds, name):
-    """ERRATA identity: 𝓢 = S_b I0 M⁻¹ = [I, -M_ab M_b⁻¹]; 𝓜 = S_b is SPD."""
+    """Identity (docs/method.md): 𝓢 = S_b I0 M⁻¹ = [I, -M_ab M_b⁻¹]; 𝓜 = S_b is SPD."""
     b = builds[name]
     dyn, part = b.dynamics, b.partition
     n_a = dyn.n - 1

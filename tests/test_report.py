@@ -1,4 +1,4 @@
-"""report.md of every design (issue 6): parameters, derived matrices with named common
+"""report.md of every design: parameters, derived matrices with named common
 subexpressions, the verification of every stage, the plots; kept current with the manifest."""
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Single precision (issue 5, point 3): ``single_precision`` makes the ``-Dcasadi_real=float``
+"""Single precision: ``single_precision`` makes the ``-Dcasadi_real=float``
 build compute in float throughout, and leaves the double build exactly as it was."""
 
 from __future__ import annotations

@@ -23,7 +23,7 @@ from pjnn_sym.partition import partition
 from pjnn_sym.controller import design_controller
 from pjnn_sym.study import ABLATIONS, Scenario, parse_mismatch, perturbed_robot, run_study
 
-MISMATCH = "cart.mass=+20%,pole.mass=+15%,pole.length=-5%"  # issue 4
+MISMATCH = "cart.mass=+20%,pole.mass=+15%,pole.length=-5%"
 
 
 @pytest.fixture(scope="module")
@@ -41,7 +41,7 @@ def reduced_study(cart):
 
 
 def test_reduced_tracking_run_meets_the_targets(reduced_study):
-    """Issue 4's targets: pole RMS over the window <= 1e-2 rad (mean over seeds), no path with
+    """The study's targets: pole RMS over the window <= 1e-2 rad (mean over seeds), no path with
     |θ| >= 0.5 rad, |F| < 100 N. Started at rest on the rail, this 12 s run measured 3.9e-3 rad
     (the outer loop's launch reaches into its window [5, 12] s); the tighter 6e-3 bound catches a
     regression long before the target is lost."""
