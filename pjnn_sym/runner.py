@@ -22,13 +22,13 @@ import os
 import subprocess
 import tempfile
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 
 from .errors import ValidationError
+from .render import render
 
 STREAM = 0x706A6E6E5F73796D  # "pjnn_sym": the second Philox key word
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off")
@@ -36,23 +36,6 @@ METRICS = ("fell", "fell_at", "rms", "peak_effort", "peak_qb", "steps")
 _PHILOX_M = (np.uint64(0xD2E7470EE14C6C93), np.uint64(0xCA5A826395121157))
 _PHILOX_W = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBB67AE8584CAA73B))
 _LOADED: dict[str, ctypes.CDLL] = {}
-
-
-def render(template: str, **values) -> str:
-    """The package template ``templates/<template>`` with every ``@KEY@`` replaced by
-    ``values[KEY]``; raises if a placeholder is left or a value is unused."""
-    text = resources.files("pjnn_sym").joinpath("templates", template).read_text()
-    for key, value in values.items():
-        mark = f"@{key}@"
-        if mark not in text:
-            raise KeyError(f"template {template}: no placeholder {mark}")
-        text = text.replace(mark, str(value))
-    import re
-
-    left = re.findall(r"@[A-Z_]+@", text)
-    if left:
-        raise KeyError(f"template {template}: placeholders {sorted(set(left))} have no value")
-    return text
 
 
 @dataclass(frozen=True)

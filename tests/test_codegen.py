@@ -15,8 +15,9 @@ import numpy as np
 import pytest
 
 from conftest import DESIGNS, ROOT, design_path, random_inputs, relative_error
-from pjnn_sym import ValidationError, codegen
+from pjnn_sym import ValidationError, codegen, runner
 from pjnn_sym.fileio import RECORD_FILE, write_tree_atomically
+from pjnn_sym.render import render
 from pjnn_sym.sampling import sample_states
 
 STRICT = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
@@ -44,6 +45,7 @@ def test_makefile_builds_both_libraries(folders, name):
     assert (path / f"lib{name}.so").stat().st_size > 0
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", DESIGNS)
 @pytest.mark.parametrize("compiler", ["gcc", "clang"])
 @pytest.mark.parametrize("real", ["double", "float"])
@@ -231,6 +233,7 @@ def test_regeneration_reproduces_committed_folder(builds, name):
             f"generated/{name}/{relative} is stale: run `python designs/{name}.py`")
 
 
+@pytest.mark.slow
 def test_design_script_is_deterministic_across_processes(tmp_path):
     """Two runs of a design script, with different hash seeds, write identical bytes (the
     pendubot's full design, certified on a small envelope to keep the test short)."""
@@ -311,3 +314,29 @@ def test_quantized_tables_do_not_depend_on_the_last_bits():
     assert np.array_equal(quantized(nudged, axis=0), quantized(table, axis=0))
     assert not np.array_equal(rounded(nudged), rounded(table))  # per-value rounding keeps noise
     assert np.max(np.abs(quantized(table, axis=0) - table)) <= 5e-10 * np.max(np.abs(table))
+
+
+def test_render_fills_every_placeholder_and_refuses_the_rest():
+    """A template below templates/ (subfolders too) with each @KEY@ replaced; a value without
+    a placeholder or a placeholder without a value is refused. The runner renders with it."""
+    assert render("make/library.mk") == "check: all\n"
+    makefile = render("Makefile", NAME="robot", OBJECTS="robot.o", DEMO="",
+                      CHECK=render("make/library.mk"))
+    assert makefile == codegen.makefile("robot") and "NAME := robot\n" in makefile
+    assert "@" not in makefile.replace("$@", "")
+    with pytest.raises(KeyError, match="no placeholder @COLOUR@"):
+        render("mcu/main.c", COLOUR="red")
+    with pytest.raises(KeyError, match=r"placeholders \['@CHECK@', '@DEMO@'\] have no value"):
+        render("Makefile", NAME="robot", OBJECTS="robot.o")
+    assert runner.render is render
+
+
+def test_makefile_of_a_design_without_a_controller():
+    """No API, no demo: ``check`` only builds the libraries."""
+    makefile = codegen.makefile("robot", controller=False)
+    assert "OBJECTS := robot.o\n" in makefile and "all: lib$(NAME).a lib$(NAME).so\n" in makefile
+    assert "\ncheck: all\n\nclean:\n" in makefile and "_demo" not in makefile.replace(
+        "$(NAME)_demo.csv", "")
+    with_demo = codegen.makefile("robot", controller=True)
+    assert "OBJECTS := robot.o robot_api.o\n" in with_demo
+    assert "\ncheck: $(NAME)_demo\n\t./$(NAME)_demo $(NAME)_demo.csv\n\nclean:\n" in with_demo

@@ -14,9 +14,10 @@ import textwrap
 import numpy as np
 import pytest
 
-from pjnn_sym import codegen, deploy
+from pjnn_sym import ValidationError, codegen, deploy
 from pjnn_sym.plan import rig_start
 from pjnn_sym.plausible import plausibility_bounds
+from pjnn_sym.plots import read_demo_csv
 from pjnn_sym.sde import plant_step
 from pjnn_sym.simulate import simulate
 
@@ -245,9 +246,11 @@ def test_positions_only_step_equals_estimator_then_controller(cart, api):
     assert worst < 1e-12 and moved > 0.5, (worst, moved)  # the cart's estimated speed ~0.8 m/s
     # struct layout: xc, xc_next, tau, e, e_next, x_hat, ...: the committed state is xc and e
     e_at = 8 * (2 * c.nxc + 1)
-    for bad_q, t_bad, code in (([math.nan, 0.0], 0.3, 1), ([0.1, 0.0], 100.0, 2),
-                               ([1e300, 0.0], 0.3, 4), ([0.1, 1e4], 0.3, 4),
-                               ([1.2, 0.0], 0.3, 4)):  # a 1 m jump in a period: q plausible, its speed not
+    # first a 1 m jump in a period (q plausible, its speed not), while the estimator runs; then
+    # samples after the restart it causes
+    for bad_q, t_bad, code in (([1.2, 0.0], 0.3, 4), ([math.nan, 0.0], 0.3, 1),
+                               ([0.1, 0.0], 100.0, 2), ([1e300, 0.0], 0.3, 4),
+                               ([0.1, 1e4], 0.3, 4)):
         before = ctrl.buffer.raw[:]
         rc, tau = _step_q(api, ctrl, bad_q, t_bad)
         after = ctrl.buffer.raw[:]
@@ -323,6 +326,21 @@ def test_controllers_are_independent(cart, api):
 
 def _demo_csv(path):
     return np.loadtxt(path, delimiter=",", skiprows=1)
+
+
+def test_demo_csv_columns_are_named_after_the_joints(cart, folder, tmp_path):
+    """The demo's CSV: t, then q_<joint> and dq_<joint> of every joint (the passive joint last)
+    and tau_<joint> of the actuated ones; read_demo_csv takes exactly that header."""
+    path = folder / f"{NAME}_demo.csv"
+    header = path.read_text().splitlines()[0]
+    assert header == "t,q_cart,q_pole,dq_cart,dq_pole,tau_cart"
+    names = cart.design.robot.joint_names
+    assert header.split(",") == deploy.demo_columns(names)
+    assert np.array_equal(read_demo_csv(path, names), _demo_csv(path))
+    old = tmp_path / "old.csv"
+    old.write_text("t,x0,x1,x2,x3,tau0\n0,0,0,0,0,0\n")
+    with pytest.raises(ValidationError, match="header"):
+        read_demo_csv(old, names)
 
 
 def test_make_check_runs_the_closed_loop(folder):
@@ -563,7 +581,9 @@ def test_fuzz_ctrl_step(folder, tmp_path, real):
     assert run.returncode == 0 and "runtime error" not in run.stderr, run.stdout[-2000:] + run.stderr[-2000:]
     counts = dict(zip(run.stdout.split()[-12::2], map(int, run.stdout.split()[-11::2])))
     assert counts["failures"] == 0 and counts["ok"] > 50000 and counts["input"] > 10000, counts
-    assert counts["range"] > 5000, counts  # the finite extremes (1e300, 3e5, DBL_MAX)
+    # the finite extremes past the bounds: 3e5, and in double also 1e300 and DBL_MAX (in float
+    # those overflow to inf and are E_INPUT)
+    assert counts["range"] > (5000 if real == "double" else 500), counts
 
 
 @pytest.mark.skipif(shutil.which("cmake") is None, reason="cmake is not installed")
@@ -604,6 +624,7 @@ def test_cmake_add_subdirectory(folder, tmp_path):
 DEMO_RMS_BOUND = {"cart_pendulum": 4e-3, "gantry_pendulum": 2e-3, "rail_arm": 5e-3}
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(DEMO_RMS_BOUND))
 @pytest.mark.parametrize("real", ["double", "float"])
 def test_every_design_with_a_controller_passes_make_check(builds, tmp_path, name, real):
@@ -613,7 +634,10 @@ def test_every_design_with_a_controller_passes_make_check(builds, tmp_path, name
     flags = "-O2 " + STRICT + (" -Dcasadi_real=float" if real == "float" else "")
     result = _make(path, "check", cflags=flags)
     assert result.returncode == 0 and "warning" not in result.stderr, result.stderr
-    data = _demo_csv(path / f"{name}_demo.csv")
+    csv = path / f"{name}_demo.csv"
+    assert csv.read_text().split("\n", 1)[0].split(",") == deploy.demo_columns(
+        builds[name].design.robot.joint_names)
+    data = _demo_csv(csv)
     n = builds[name].dynamics.n
     t, pole = data[:, 0], data[:, n]
     window = (t >= 5) & (t <= 18)

@@ -13,6 +13,7 @@ import shutil
 import struct
 import subprocess
 import time
+from importlib import resources
 
 import numpy as np
 import pytest
@@ -93,6 +94,18 @@ def test_mcu_files_are_deterministic_and_sized_from_the_functions(folder):
     assert "#define DEMO_NXC 152" in config and "sinf(t)" in config
     for text in files.values():
         assert b"malloc" not in text and b"/tmp" not in text
+
+
+def test_design_independent_files_are_their_templates(folder):
+    """startup.S, the linker script, main.c and footprint.c are the same bytes for every design:
+    the templates of templates/mcu/ as they are; the design is all in demo_config.h."""
+    files = mcu.mcu_files(folder)
+    templates = resources.files("pjnn_sym").joinpath("templates", "mcu")
+    for path in ("startup.S", "mps2_an386.ld", "main.c", "footprint.c"):
+        assert files[path] == templates.joinpath(path).read_bytes(), path
+        assert NAME.encode() not in files[path], path
+    assert f'#define DEMO_NAME "{NAME}"'.encode() in files["demo_config.h"]
+    assert f"NAME := {NAME}\n".encode() in files["Makefile"]
 
 
 @pytest.fixture(scope="module")

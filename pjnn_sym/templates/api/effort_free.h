@@ -1,0 +1,1 @@
+ * The actuators are not limited: tau_a is not clipped.

@@ -1,0 +1,2 @@
+#define @MACRO@_NE @NE@
+#define @MACRO@_VELOCITY_CUTOFF_HZ @CUTOFF@
