@@ -1,17 +1,17 @@
 """The paper's Section VI example: a cart on a rail carrying a pole on a passive pivot.
 
 ``q = [x, θ]``: cart position (m, positive right, +x) and pole angle (rad) from the upward
-vertical, positive when the pole leans toward +x (ERRATA, conventions of Section VI). The pole
-is a uniform rod of length 2l with its centre of mass at ``(x + l sin θ, l cos θ)``; the force
-``F`` (N) acts on the cart. The plane of motion is x-z, gravity along -z.
+vertical, positive when the pole leans toward +x (Section VI conventions, docs/method.md
+§2.10). The pole is a uniform rod of length 2l with its centre of mass at
+``(x + l sin θ, l cos θ)``; the force ``F`` (N) acts on the cart. The plane of motion is x-z,
+gravity along -z.
 
 Run: ``python designs/cart_pendulum.py [--out DIR]``.
 """
 
 import math
 
-from pjnn_sym import Link, Robot, make_design, rod_inertia
-from pjnn_sym.cli import design_main
+from pjnn_sym import Link, Robot, design_main, make_design, rod_inertia
 
 CART_MASS_KG = 2.4  # paper Section VI
 POLE_MASS_KG = 0.23  # paper Section VI
@@ -62,7 +62,7 @@ CONTROLLER = dict(dt=0.001, noise=[0.01, 0.001], order=4, order_v=3, init="fit",
                   k_r=1.0, k2=3000.0, boundary=0.05, robust="sat", regressors="deviation",
                   outer_loop=OUTER_LOOP)
 
-# the cart's drive: a lab cart-pendulum's belt drive gives about 20 N (issue of the adaptive
+# the cart's drive: a lab cart-pendulum's belt drive gives about 20 N (the adaptive
 # controller: at most 20 N); the controller clips its command there, with anti-windup
 # and a lab rail of 3 m, the cart centred at the plan's start (the pole has no limit)
 LIMITS = dict(effort=[20.0], position=[(-1.5, 1.5), None])
@@ -72,7 +72,7 @@ SENSING = dict(resolution=[1e-4, 2.0 * math.pi / 4096])
 # what the closed loop must meet (the certificate; the envelope is the default: the nominal robot
 # and mass ±10 %, length ±5 % corners, 1x and 2x the design's noise, the pole 0.05 rad off at
 # the start, these encoders and one period of measurement delay): pole RMS p95 <= 0.01 rad over
-# [5, 18] s (issue 4's target), no fall and the cart on its rail with P(fail) <= 0.01 at 95 %
+# [5, 18] s (the study's target), no fall and the cart on its rail with P(fail) <= 0.01 at 95 %
 REQUIREMENTS = dict(rms=0.01, fall=0.01)
 # ω above was chosen on the certificate's seed-0 paths; the shipped certificate runs on seed 1,
 # paths the choice never saw

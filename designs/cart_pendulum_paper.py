@@ -5,13 +5,14 @@ offline fit, the laws (36) as printed (with the documented corrections only, and
 The robot, target, reference design and robust term are those of ``cart_pendulum.py``, and so
 are three deviations from the paper that both designs share: the drift-free plan, the outer loop
 that keeps the cart on its 3 m rail, and the bound of the generator's acceleration by what the
-20 N drive gives (docs/rail.md). Only the adaptation differs. Run: ``python designs/cart_pendulum_paper.py [--out DIR]``.
+20 N drive gives (docs/rail.md). Only the adaptation differs.
+
+Run: ``python designs/cart_pendulum_paper.py [--out DIR]``.
 """
 
 from cart_pendulum import CONTROLLER, ENVELOPE, LIMITS, LQR, PLAN, SENSING, cart_pendulum_robot
 
-from pjnn_sym import make_design
-from pjnn_sym.cli import design_main
+from pjnn_sym import design_main, make_design
 
 # the paper states no initial weights ("each bounded initial condition"): zero, no fit. (36) has
 # no σ term in the paper and its own regressors q̄_a, r_m; (50)'s σ is the smallest that keeps W_v

@@ -11,8 +11,7 @@ Run: ``python designs/gantry_pendulum.py [--out DIR]``.
 
 import math
 
-from pjnn_sym import Link, Robot, make_design, rod_inertia
-from pjnn_sym.cli import design_main
+from pjnn_sym import Link, Robot, design_main, make_design, rod_inertia
 
 X_CARRIAGE_KG = 2.0  # our choice: the x carriage with the y rail
 Y_CARRIAGE_KG = 1.5  # our choice: the y carriage

@@ -28,8 +28,7 @@ Run: ``python designs/pendubot.py [--out DIR]``.
 
 import math
 
-from pjnn_sym import Link, Robot, make_design, planar_inertia
-from pjnn_sym.cli import design_main
+from pjnn_sym import Link, Robot, design_main, make_design, planar_inertia
 
 THETA = (0.0308, 0.0106, 0.0095, 0.2086, 0.0630)  # Fantoni, Lozano & Spong (2000)
 GRAVITY_M_PER_S2 = 9.81

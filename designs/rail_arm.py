@@ -1,5 +1,5 @@
 """A two-link arm on a linear rail carrying a pole on a passive pivot at its flange, imported
-from ``designs/urdf/rail_arm.urdf`` (issue 6): n = 4 joints, q = [rail, shoulder, elbow, pole].
+from ``designs/urdf/rail_arm.urdf`` (docs/urdf.md): n = 4 joints, q = [rail, shoulder, elbow, pole].
 
 The rail (m) carries the shoulder; shoulder and elbow (rad) turn about y, so the arm and the pole
 move in the x-z plane; the pole angle (rad) is measured from the forearm. At the home posture
@@ -16,8 +16,7 @@ Run: ``python designs/rail_arm.py [--out DIR]``.
 
 from pathlib import Path
 
-from pjnn_sym import make_design
-from pjnn_sym.cli import design_main
+from pjnn_sym import design_main, make_design
 from pjnn_sym.urdf import chain_from_urdf
 
 URDF = Path(__file__).resolve().parent / "urdf" / "rail_arm.urdf"

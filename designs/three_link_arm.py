@@ -20,8 +20,7 @@ Run: ``python designs/three_link_arm.py [--out DIR]``.
 
 import math
 
-from pjnn_sym import Link, Robot, make_design, rod_inertia
-from pjnn_sym.cli import design_main
+from pjnn_sym import Link, Robot, design_main, make_design, rod_inertia
 
 LENGTHS_M = (0.40, 0.35, 0.25)  # link lengths (our choice)
 MASSES_KG = (1.20, 0.80, 0.35)  # link masses (our choice)

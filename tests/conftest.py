@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from pjnn_sym.cli import load_design
+from pjnn_sym.workflow import load_design
 from pjnn_sym.fileio import write_tree_atomically
 from pjnn_sym.pipeline import build
 

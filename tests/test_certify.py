@@ -15,7 +15,7 @@ from conftest import DESIGNS, ROOT, design_path
 from pjnn_sym import codegen
 from pjnn_sym.campaign import clopper_pearson_upper
 from pjnn_sym.certify import certificate_key, certify
-from pjnn_sym.cli import load_design, run_design
+from pjnn_sym.workflow import load_design, run_design
 from pjnn_sym.design import make_design
 from pjnn_sym.errors import CertificationError, ModelError, ValidationError
 from pjnn_sym.requirements import corners, make_envelope, make_requirements, paths_for
@@ -97,6 +97,7 @@ def cart_certificate(builds):
     return b, folder, certify(b, folder)
 
 
+@pytest.mark.slow
 def test_the_shipped_cart_certificate_is_reproduced(cart_certificate):
     """The certificate recomputed now (2990 paths of the compiled C, behind the encoders, the
     estimator and one period of delay) is the committed manifest's, figure for figure."""
@@ -135,6 +136,7 @@ def test_committed_certificates_hold_for_the_designs_as_they_are(builds, name):
     assert cert["passed"] == (name != "cart_pendulum_paper")
 
 
+@pytest.mark.slow
 def test_an_effort_requirement_no_controller_meets_writes_nothing(cart_design, tmp_path):
     """The cart's controller needs more than 2 N: refused, naming the requirement, the joint,
     the measured peak and the point; no folder."""
@@ -193,6 +195,7 @@ def test_allow_uncertified_writes_an_api_that_refuses_to_build_unaccepted(cart_d
     assert accepted.returncode == 0, accepted.stderr
 
 
+@pytest.mark.slow
 def test_cli_names_the_failed_requirement_and_exits_2(tmp_path):
     script = tmp_path / "strict_cart.py"
     script.write_text(
@@ -251,8 +254,9 @@ def test_the_key_changes_with_what_the_figures_depend_on(builds, cart_design):
     b = builds[NAME]
     folder = codegen.generate(b)
     key = certificate_key(b, folder)
-    coarse = dataclasses.replace(b, estimator=dataclasses.replace(
-        b.estimator, sensing=dataclasses.replace(b.estimator.sensing, resolution=(1e-3, 0.01))))
+    coarse = dataclasses.replace(b, control=dataclasses.replace(b.control, estimator=(
+        dataclasses.replace(b.estimator, sensing=dataclasses.replace(
+            b.estimator.sensing, resolution=(1e-3, 0.01))))))
     assert certificate_key(coarse, folder) != key
     assert cart_design.envelope.seed == 1
     rebuilt = dataclasses.replace(b, design=_variant(cart_design, envelope=dict(seed=1)))

@@ -8,8 +8,12 @@ import sys
 import pytest
 
 from conftest import ROOT, design_path, with_certificate
+import pjnn_sym
 from pjnn_sym import ValidationError
-from pjnn_sym.cli import main, parse_state
+from pjnn_sym.cli import design_main, main
+from pjnn_sym.workflow import load_design, parse_state
+
+COMMANDS = ("generate", "inspect", "simulate", "campaign", "plot-demo", "urdf")
 
 
 def _run(*args, cwd=ROOT):
@@ -17,19 +21,28 @@ def _run(*args, cwd=ROOT):
 
 
 def test_design_script_prints_model_and_writes_folder(tmp_path):
+    """The script prints the model and writes the folder; a second run with --quiet into
+    another folder writes the same report.md byte for byte: it records the canonical command
+    (`python designs/<name>.py`), not --out, --quiet or --at."""
     out = with_certificate("cart_pendulum", tmp_path / "cp")
     result = _run(str(design_path("cart_pendulum")), "--out", str(out), "--at", "q=0,0.2,dq=0,1")
     assert result.returncode == 0, result.stderr
+    quiet = with_certificate("cart_pendulum", tmp_path / "quiet")
+    again = _run("designs/cart_pendulum.py", "--quiet", "--out", str(quiet))
+    assert again.returncode == 0 and again.stdout == "", again.stderr
+    report = (out / "report.md").read_bytes()
+    assert (quiet / "report.md").read_bytes() == report
+    assert "Written by `python designs/cart_pendulum.py` for the design" in report.decode()
     text = result.stdout
     for label in ("M  [mass matrix, (5)]", "C  [Coriolis", "g  [gravity", "S_b", "𝓜", "𝓢",
                   "𝓒_a", "𝓒_b", "𝓖", "A_a", "A_b", "B  [(12)]", "-- verification", "cos(q_pole)"):
         assert label in text, label
     # numeric M at θ = 0.2: M12 = m l cos θ = 0.23 * 0.18 * cos 0.2
     assert "0.040575" in text
-    assert sorted(p.name for p in out.iterdir()) == [
+    assert sorted(p.name for p in out.iterdir()) == sorted([
         "CMakeLists.txt", "Makefile", "cart_pendulum.c", "cart_pendulum.h", "cart_pendulum_api.c",
         "cart_pendulum_api.h", "cart_pendulum_demo.c", "manifest.json", "mcu", "plan.csv",
-        "plots", "report.md", "SHA256SUMS"]
+        "plots", "report.md", "SHA256SUMS"])
     assert sorted(p.name for p in (out / "plots").iterdir()) == sorted(
         ["lqr_gains.png", "plan.png"] + [f"closed_loop_{k}.png" for k in (
             "pole", "actuated", "force", "matching_error", "weights", "learning", "tracking_band",
@@ -91,3 +104,92 @@ def test_errors_are_one_line_messages_not_tracebacks(tmp_path):
 def test_parse_state_rejects(text, message):
     with pytest.raises(ValidationError, match=message):
         parse_state(text, 2)
+
+
+def test_inspect_without_plots_writes_nothing(tmp_path):
+    """``inspect`` only prints: no PNG (nor anything else) appears in the current folder."""
+    result = _run("-m", "pjnn_sym.cli", "inspect", str(design_path("cart_pendulum")), "--at",
+                  "q=0,0.1", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "-- verification" in result.stdout and "wrote" not in result.stdout
+    assert list(tmp_path.iterdir()) == []
+
+
+def _sibling_design(folder, name: str):
+    """A design script importing ``helper`` (beside it) at its top and ``late`` (beside it)
+    inside design(); both modules name the folder's design."""
+    folder.mkdir()
+    (folder / "helper.py").write_text(
+        f"NAME = {name!r}\n"
+        "def robot():\n"
+        "    from pjnn_sym import Link, Robot, rod_inertia\n"
+        "    cart = Link('cart', 'prismatic', axis=(1, 0, 0), mass=2.4)\n"
+        "    pole = Link('pole', 'revolute', axis=(0, 1, 0), mass=0.23, com=(0, 0, 0.18),\n"
+        "                inertia=rod_inertia(0.23, 0.36, along='z'), actuated=False)\n"
+        "    return Robot(NAME, (cart, pole), gravity=(0, 0, -9.81))\n")
+    (folder / "late.py").write_text(f"DESCRIPTION = 'the {name} design'\n")
+    script = folder / f"{name}_design.py"
+    script.write_text("import helper\n"
+                      "from pjnn_sym import make_design\n"
+                      "def design():\n"
+                      "    import late\n"
+                      "    from helper import robot\n"
+                      "    return make_design(helper.NAME, robot(),\n"
+                      "                       description=late.DESCRIPTION)\n")
+    return script
+
+
+def test_design_imports_the_modules_beside_it(tmp_path):
+    """A module beside the script is importable at the script's top and inside design(); a
+    module of the same name beside another design is not taken from the cache instead."""
+    alpha = _sibling_design(tmp_path / "a", "alpha")
+    beta = _sibling_design(tmp_path / "b", "beta")
+    path = list(sys.path)
+    for script, name in ((alpha, "alpha"), (beta, "beta"), (alpha, "alpha")):
+        design = load_design(script)
+        assert (design.name, design.description) == (name, f"the {name} design")
+    assert sys.path == path
+    result = _run("-m", "pjnn_sym.cli", "inspect", str(beta), cwd=tmp_path)
+    assert result.returncode == 0 and "design 'beta'" in result.stdout, result.stderr
+
+
+def test_help_is_plain_text(capsys):
+    """No reStructuredText quoting in any --help, and every subcommand has a description."""
+    texts = []
+    for words in [[]] + [[command] for command in COMMANDS]:
+        with pytest.raises(SystemExit) as stop:
+            main([*words, "--help"])
+        assert stop.value.code == 0
+        texts.append(capsys.readouterr().out)
+    with pytest.raises(SystemExit) as stop:
+        design_main(lambda: None, ["--help"])
+    assert stop.value.code == 0
+    texts.append(capsys.readouterr().out)
+    for text in texts:
+        assert "``" not in text and ":func:" not in text and ":class:" not in text, text
+    assert "writes nothing, unless --plots" in texts[2].lower().replace("\n", " ")
+    for command, text in zip(COMMANDS, texts[1:]):
+        assert text.split("\n\n")[1].strip(), command  # the description under the usage
+
+
+def test_version():
+    result = _run("-m", "pjnn_sym.cli", "--version")
+    assert result.returncode == 0 and result.stderr == ""
+    assert result.stdout == f"pjnn-sym {pjnn_sym.__version__}\n"
+
+
+def test_package_exports_the_public_api():
+    """Every name of ``__all__`` is there; the workflow and the command line load on first use
+    (``import pjnn_sym`` alone does not load matplotlib)."""
+    from pjnn_sym import codegen, pipeline, study, workflow
+
+    for name in pjnn_sym.__all__:
+        assert getattr(pjnn_sym, name) is not None, name
+    assert pjnn_sym.build is pipeline.build and pjnn_sym.generate is codegen.generate
+    assert pjnn_sym.write is codegen.write and pjnn_sym.run_study is study.run_study
+    assert pjnn_sym.Scenario is study.Scenario and pjnn_sym.design_main is design_main
+    for name in ("load_design", "run_design", "run_simulation", "run_urdf", "run_campaign_design"):
+        assert getattr(pjnn_sym, name) is getattr(workflow, name), name
+    fresh = _run("-c", "import sys, pjnn_sym; print('matplotlib' in sys.modules, "
+                 "'pjnn_sym.cli' in sys.modules)")
+    assert fresh.stdout.split() == ["False", "False"], fresh.stderr

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from conftest import DESIGNS, ROOT, design_path
-from pjnn_sym.cli import load_design, run_design
+from pjnn_sym.workflow import load_design, run_design
 from pjnn_sym.report import STUDY_MARKER, format_symbolic, verification_rows
 
 
@@ -119,6 +119,7 @@ def test_urdf_design_report_names_its_source():
     assert "`elbow` ← joint `elbow` moving `forearm` + `flange`" in text
 
 
+@pytest.mark.slow
 def test_regenerating_keeps_the_study_only_for_the_same_design(tmp_path):
     """run_design keeps a tracking-study section while the manifest is unchanged and drops it
     with a changed design (no closed loop here, to keep the test fast)."""

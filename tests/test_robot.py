@@ -7,7 +7,7 @@ import re
 import pytest
 
 from pjnn_sym import Link, Robot, ValidationError, make_design, rod_inertia
-from pjnn_sym.cli import run_design
+from pjnn_sym.workflow import run_design
 
 GOOD_INERTIA = rod_inertia(0.2, 0.3, along="z")
 
@@ -36,7 +36,7 @@ def pole(**overrides):
     (dict(inertia=((-1, 0, 0), (0, 1, 0), (0, 0, 1))), r"link \(pole\)\.inertia", r"not positive semi-definite \(eigenvalues"),
     (dict(inertia=((1, 0, 0), (0, 1, 0), (0, 0, 3))), r"link \(pole\)\.inertia", r"violate the triangle inequality I1 \+ I2 >= I3"),
     (dict(com=(0, float("inf"), 0)), r"link \(pole\)\.com", r"non-finite"),
-    (dict(name="2pole"), r"link \(2pole\)\.name", r"not a valid identifier"),
+    (dict(name="2pole"), r"link \(2pole\)\.name", r"does not start with a letter"),
     (dict(actuated="no"), r"link \(pole\)\.actuated", r"not a bool"),
 ])
 def test_link_rule_rejects_with_named_message(overrides, field, message):

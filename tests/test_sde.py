@@ -13,7 +13,7 @@ import scipy.linalg
 
 from conftest import design_path, relative_error
 from pjnn_sym import codegen
-from pjnn_sym.cli import load_design
+from pjnn_sym.workflow import load_design
 from pjnn_sym.dynamics import derive
 from pjnn_sym.sde import brownian_increments, plant_step
 from pjnn_sym.simulate import simulate
