@@ -5,8 +5,8 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test generate study-paper bench bench-quick bench-profile bench-robustness \
-	bench-sensing bench-pareto bench-campaign clean
+.PHONY: demo test test-slow test-all generate study-paper bench bench-quick bench-profile \
+	bench-robustness bench-sensing bench-pareto bench-campaign clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -26,10 +26,22 @@ demo: $(STAMP)
 	$(BIN)/pjnn-sym plot-demo designs/cart_pendulum.py generated/cart_pendulum/cart_pendulum_demo.csv
 	$(MAKE) -s -C generated/cart_pendulum clean
 
+# Development: `make test` (what .ci/run calls) runs `pytest -m "not slow"`, half the suite's time
+# (5.6 of 11 minutes measured on a 2-core VM), keeping the shipped cart's `make check`, plain and
+# under ASan/UBSan, valgrind and the ctrl_step fuzz: the CI still runs the C's safety checks.
+# `make test-slow` runs the @pytest.mark.slow tests (certificate recompute, external Dask, every
+# design's make check and builds, CLI studies); `make test-all` runs both.
 test: $(STAMP)
+	$(BIN)/python -m pytest -q -m "not slow"
+
+test-slow: $(STAMP)
+	$(BIN)/python -m pytest -q -m slow
+
+test-all: $(STAMP)
 	$(BIN)/python -m pytest -q
 
-# benchmarks/RESULTS.md: the toolchain's speed side by side with sympy, Pinocchio, scipy and numpy
+# benchmarks/RESULTS.md: the toolchain's speed side by side with sympy, Pinocchio, scipy and numpy.
+# Method, outputs and run times of every benchmark: benchmarks/README.md
 BENCH_STAMP := $(VENV)/.installed-bench
 
 $(BENCH_STAMP): $(STAMP)
@@ -42,12 +54,13 @@ bench: $(BENCH_STAMP)
 bench-quick: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/run.py --quick --out build/RESULTS_quick.md
 
-# where the n = 8 design's compile time goes, in gcc instructions (needs valgrind; ~2 minutes)
+# where the n = 8 design's compile time goes, in gcc instructions (needs valgrind; ~3 minutes)
 bench-profile: $(STAMP)
 	$(BIN)/python benchmarks/compile_profile.py
 
 # the closed loop over plants the design never saw, noise, sensing and a fair tuning of every
-# peer (docs/robustness.md, docs/sensing.md, docs/pareto.md; about 7, 6 and 8 minutes here)
+# peer (docs/robustness.md, docs/sensing.md, docs/pareto.md; 2 to 6 minutes each in their
+# committed runs, allow 10)
 bench-robustness: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/robustness.py
 

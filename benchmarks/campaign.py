@@ -38,19 +38,17 @@ from pathlib import Path
 
 import numpy as np
 
+from harness import calibration_function, function_harness, operation_count, run_ns, SETS
+from numpy_batch import numpy_batch_loop
+from run import closed_loop_program
+
+from pjnn_sym import codegen, runner
+from pjnn_sym.campaign import CampaignSpec, run_campaign, setup
+from pjnn_sym.pipeline import build
+from pjnn_sym.simulate import simulate
+from pjnn_sym.workflow import load_design
+
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(HERE.parent))
-
-from harness import calibration_function, function_harness, operation_count, run_ns, SETS  # noqa: E402
-from numpy_batch import numpy_batch_loop  # noqa: E402
-from run import closed_loop_program  # noqa: E402
-
-from pjnn_sym import codegen, runner  # noqa: E402
-from pjnn_sym.campaign import CampaignSpec, run_campaign, setup  # noqa: E402
-from pjnn_sym.cli import load_design  # noqa: E402
-from pjnn_sym.pipeline import build  # noqa: E402
-from pjnn_sym.simulate import simulate  # noqa: E402
 
 
 def spread(values) -> str:

@@ -5,13 +5,14 @@
 The clock on a shared machine drifts by tens of percent; the instructions the compiler proper
 (``cc1``) executes for a file are the same from run to run. This counts them with valgrind's
 callgrind (about 3 minutes) for the planar 8-link chain's generated C and for parts of it: the
-forward dynamics alone (the issue's reference), an empty file, one trivial exported function
-(CasADi's calling convention: 13 entry points per function), the design without
-``ideal_gains``, and the model functions' kernel alone. Differences between rows price each
-part. Rows marked ``…`` price one CasADi construct against the trivial function: an MX loop, a
-dense product, an LDLᵀ solve (the helpers ``ideal_gains`` needs), and an SX function with many
-inputs and outputs (CasADi reads and writes each entry behind a null-pointer test). valgrind is
-a tool of this machine, not a Python package: without it the script says so.
+forward dynamics alone (the reference of the compile-time target of benchmarks/run.py), an
+empty file, one trivial exported function (CasADi's calling convention: 13 entry points per
+function), the design without ``ideal_gains``, and the model functions' kernel alone.
+Differences between rows price each part. Rows marked ``…`` price one CasADi construct against
+the trivial function: an MX loop, a dense product, an LDLᵀ solve (the helpers ``ideal_gains``
+needs), and an SX function with many inputs and outputs (CasADi reads and writes each entry
+behind a null-pointer test). valgrind is a tool of this machine, not a Python package: without
+it the script says so.
 """
 
 from __future__ import annotations
@@ -26,17 +27,14 @@ from pathlib import Path
 
 import casadi as ca
 
+from pjnn_sym import make_design
+from pjnn_sym.aba import forward_dynamics, inverse_dynamics_kernel
+from pjnn_sym.codegen import casadi_functions, emit_c, function_specs
+from pjnn_sym.examples import planar_chain
+from pjnn_sym.gains import gains_from_parts
+from pjnn_sym.pipeline import build
+
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(HERE.parent))
-
-from peers import planar_chain  # noqa: E402
-
-from pjnn_sym import make_design  # noqa: E402
-from pjnn_sym.aba import forward_dynamics, inverse_dynamics_kernel  # noqa: E402
-from pjnn_sym.codegen import casadi_functions, emit_c, function_specs  # noqa: E402
-from pjnn_sym.gains import gains_from_parts  # noqa: E402
-from pjnn_sym.pipeline import build  # noqa: E402
 
 FLAGS = ["-std=c99", "-O2"]
 

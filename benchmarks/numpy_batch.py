@@ -1,33 +1,38 @@
-"""The numpy batch peer of the compiled closed loop of a campaign (benchmarks/campaign.py and
-:mod:`pjnn_sym.campaign`): the cart-pendulum's closed loop over a block of paths, every path of
-the block one row of a numpy array, written as a numpy user would write it (array operations
-and ``einsum`` across the paths, a Python loop over the time steps only).
+"""The numpy batch peer of a campaign: the cart-pendulum's closed loop over a block of paths.
 
-The controller is the HONN controller period of tests/numpy_reference.py (``NumpyController``,
-written from the paper and its corrections (docs/method.md)), the same mathematics vectorised across paths: the per-step
+The peer of the compiled closed loop of a campaign (benchmarks/campaign.py and
+:mod:`pjnn_sym.campaign`): every path of the block one row of a numpy array, written as a numpy
+user would write it (array operations and ``einsum`` across the paths, a Python loop over the
+time steps only).
+
+The controller is the HONN controller period of :mod:`pjnn_sym.numpy_reference`
+(``NumpyController``, written from the paper and its corrections, docs/method.md), the same
+mathematics vectorised across paths: the per-step
 scalars (the interpolated tables ``K_d, C_d, F_η`` and the plan, the target ``q_bd(t)``) are
 computed once per step, everything that depends on a path's state (the outer loop's lean and
 its clip, the bases, the robust term, the effort clip and its anti-windup, the weight laws and
 their radial projections, the reference models) is computed for all paths at once. The plant is
 the Euler–Maruyama step of the closed-form cart-pendulum model (53) of ``cart_numpy_loop`` in
-benchmarks/peers.py, with the design's noise gains.
+benchmarks/dynamics_peers.py, with the design's noise gains.
 
 Run: ``python benchmarks/numpy_batch.py`` (the check against the scalar reference and the
-CasADi controller, then steps/s for 1 to 4096 paths).
+CasADi controller, then steps/s for 1 to 4096 paths; under a minute). It writes no file;
+benchmarks/campaign.py imports :func:`numpy_batch_loop` for its numpy row.
 """
 
 from __future__ import annotations
 
-import sys
+import argparse
 import time
 from pathlib import Path
 
 import numpy as np
 
 from pjnn_sym.fileio import quantized
+from pjnn_sym.numpy_reference import NumpyController
 from pjnn_sym.plan import rig_start
 
-TABLE_COLUMNS = 6  # K_d, C_d, F_η, q_ad, dq_ad, v (the plan), as in tests/numpy_reference.py
+TABLE_COLUMNS = 6  # K_d, C_d, F_η, q_ad, dq_ad, v (the plan), as in pjnn_sym/numpy_reference.py
 GAIN_BLOCKS = "KLTG"
 
 
@@ -37,7 +42,7 @@ class BatchNumpyController:
     ``step(xc, x, t) -> (xc_next, tau)`` with ``xc`` of shape ``(P, nxc)``, ``x`` of shape
     ``(P, 4)`` (``[q_cart, q_pole, dq_cart, dq_pole]`` per path) and one time ``t`` for all
     paths; row ``p`` of the result is ``NumpyController(b).step(xc[p], x[p], t)`` of
-    tests/numpy_reference.py.
+    :mod:`pjnn_sym.numpy_reference`.
 
     Parameters
     ----------
@@ -262,7 +267,7 @@ def batch_plant_step(b, x, tau, dW, model=None):
     """The Euler–Maruyama step of the closed-form cart-pendulum model for every path.
 
     ``M(θ) Δq̇ = dt (τ e_1 - h(θ, θ̇)) + σ dW``, ``Δq = dt q̇``, as ``cart_numpy_loop`` of
-    benchmarks/peers.py.
+    benchmarks/dynamics_peers.py.
 
     Parameters
     ----------
@@ -337,7 +342,7 @@ def _batch_run(b, paths, steps, seed, record=None):
 
 def numpy_batch_loop(b, paths: int, steps: int, seed: int) -> float:
     """Seconds for ``steps`` periods of the cart-pendulum's closed loop over ``paths`` paths at
-    once (the batch analogue of ``cart_numpy_loop`` of benchmarks/peers.py).
+    once (the batch analogue of ``cart_numpy_loop`` of benchmarks/dynamics_peers.py).
 
     Every path starts at ``rig_start(b.plan, b.design.reference.dq0)`` with the controller's
     ``start_state`` of it; ``t = k dt``; ``dW`` is drawn by numpy, ``rng.normal(0, √dt,
@@ -374,7 +379,7 @@ def check_against_reference(b, paths: int = 5, steps: int = 200, seed: int = 0,
     """The batch loop against the scalar reference, path by path, and against CasADi.
 
     Runs the batch loop, and independently each path with ``NumpyController`` of
-    tests/numpy_reference.py and the scalar plant step of ``cart_numpy_loop`` on the same
+    :mod:`pjnn_sym.numpy_reference` and the scalar plant step of ``cart_numpy_loop`` on the same
     ``dW``; also evaluates ``b.controller.step`` (the CasADi Function) at the batch's states of
     a few steps and at random states (around ``xc0``, as tests/test_controller.py draws them)
     and compares its ``(xc_next, tau)`` with the batch controller's.
@@ -395,9 +400,6 @@ def check_against_reference(b, paths: int = 5, steps: int = 200, seed: int = 0,
         The largest difference of the states ``x`` over the run, relative to the peak
         ``|x_i|`` of each state coordinate over the run and the paths.
     """
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-    from numpy_reference import NumpyController  # noqa: E402
-
     record = []
     _batch_run(b, paths, steps, seed, record)
     batch_x = np.array([x for _, _, x, _ in record])  # (steps + 1, P, 4)
@@ -451,16 +453,17 @@ def check_against_reference(b, paths: int = 5, steps: int = 200, seed: int = 0,
     return states
 
 
-def main():
+def main(argv=None) -> None:
     """Build the cart-pendulum, print the check and the steps/s table."""
-    from pjnn_sym.cli import load_design
+    argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args(argv)
+    from pjnn_sym.workflow import load_design
     from pjnn_sym.pipeline import build
 
     root = Path(__file__).resolve().parent.parent
     b = build(load_design(str(root / "designs" / "cart_pendulum.py")))
     details = {}
     states = check_against_reference(b, details=details)
-    print(f"check (5 paths, 200 steps): states vs tests/numpy_reference.py {states:.3e}; "
+    print(f"check (5 paths, 200 steps): states vs pjnn_sym/numpy_reference.py {states:.3e}; "
           f"controller vs CasADi at {details['compared_states']} states: "
           f"xc_next {details['controller_xc']:.3e}, tau {details['controller_tau']:.3e} "
           f"({details['saturated']} at the effort limit)")

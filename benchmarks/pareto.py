@@ -26,18 +26,14 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
-import sys
 import time
 from pathlib import Path
 
-import numpy as np
+from pjnn_sym import make_design
+from pjnn_sym.pipeline import build
+from pjnn_sym.study import LQR_PEER_WEIGHTS, Scenario, parse_mismatch, run_study
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from pjnn_sym import make_design  # noqa: E402
-from pjnn_sym.pipeline import build  # noqa: E402
-from pjnn_sym.study import LQR_PEER_WEIGHTS, Scenario, parse_mismatch, run_study  # noqa: E402
 
 MISMATCH = "cart.mass=+20%,pole.mass=+15%,pole.length=-5%"
 STARTS = (0.0, 0.05)

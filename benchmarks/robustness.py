@@ -13,15 +13,14 @@ quantiles over [5, 18] s, peak force and force-rate RMS, pooled over the plants 
 and ``build/robustness.parquet`` (one row per path).
 
 Run: ``python benchmarks/robustness.py [--seeds 25] [--design designs/cart_pendulum.py]``
-(about 10 minutes on 2 cores with the defaults: 200 paths per controller and noise level; needs
-the ``bench`` extra for pyarrow: ``make bench-robustness``).
+(about 10 minutes on 2 cores with the defaults: 200 paths per controller and noise level;
+``make bench-robustness``).
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
-import sys
 import time
 from pathlib import Path
 
@@ -29,13 +28,12 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from pjnn_sym.campaign import clopper_pearson_upper
+from pjnn_sym.pipeline import build
+from pjnn_sym.study import Scenario, parse_mismatch, run_study
+from pjnn_sym.workflow import load_design
 
-from pjnn_sym.campaign import clopper_pearson_upper  # noqa: E402,F401 (also sensing.py's)
-from pjnn_sym.cli import load_design  # noqa: E402
-from pjnn_sym.pipeline import build  # noqa: E402
-from pjnn_sym.study import Scenario, parse_mismatch, run_study  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]
 
 # mis-modelled plants the design and the tracking study never used (each factor off by 8-25 %)
 PLANTS = {"U1": "cart.mass=-15%,pole.mass=+25%,pole.length=+10%",

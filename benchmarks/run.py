@@ -28,24 +28,21 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from dynamics_peers import cart_numpy_loop, pinocchio_harness, sympy_lagrange_seconds
+from harness import (calibration_function, compile_program, function_harness, operation_count,
+                     run_ns, SETS)
+
+from pjnn_sym import make_design
+from pjnn_sym.aba import forward_dynamics, forward_dynamics_candidates, model_functions
+from pjnn_sym.codegen import emit_c, generate
+from pjnn_sym.dynamics import derive
+from pjnn_sym.examples import planar_chain
+from pjnn_sym.lqr import Q_bar, care, reference_model, riccati_at
+from pjnn_sym.partition import partition
+from pjnn_sym.pipeline import build
+from pjnn_sym.workflow import load_design
+
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-sys.path.insert(0, str(HERE.parent))
-
-from harness import (calibration_function, compile_program, function_harness,  # noqa: E402
-                     operation_count, run_ns, SETS)
-from peers import (cart_numpy_loop, pinocchio_harness, planar_chain,  # noqa: E402
-                   sympy_lagrange_seconds)
-
-from pjnn_sym import make_design  # noqa: E402
-from pjnn_sym.aba import (forward_dynamics, forward_dynamics_candidates,  # noqa: E402
-                          model_functions)
-from pjnn_sym.cli import load_design  # noqa: E402
-from pjnn_sym.codegen import emit_c, generate  # noqa: E402
-from pjnn_sym.dynamics import derive  # noqa: E402
-from pjnn_sym.lqr import Q_bar, care, reference_model, riccati_at  # noqa: E402
-from pjnn_sym.partition import partition  # noqa: E402
-from pjnn_sym.pipeline import build  # noqa: E402
 
 
 @dataclass(frozen=True)

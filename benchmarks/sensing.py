@@ -20,16 +20,15 @@ from pathlib import Path
 
 import numpy as np
 
+from robustness import PLANTS
+
+from pjnn_sym.campaign import clopper_pearson_upper
+from pjnn_sym.pipeline import build
+from pjnn_sym.sensing import make_sensing
+from pjnn_sym.study import Scenario, parse_mismatch, run_study
+from pjnn_sym.workflow import load_design
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "benchmarks"))
-
-from robustness import PLANTS, clopper_pearson_upper  # noqa: E402
-
-from pjnn_sym.cli import load_design  # noqa: E402
-from pjnn_sym.pipeline import build  # noqa: E402
-from pjnn_sym.sensing import make_sensing  # noqa: E402
-from pjnn_sym.study import Scenario, parse_mismatch, run_study  # noqa: E402
 
 COUNTS = 4096  # encoder counts per turn of the pole
 CART_RESOLUTION = 1e-4  # m, 0.1 mm

@@ -3,24 +3,22 @@
 from __future__ import annotations
 
 import subprocess
-import sys
 from pathlib import Path
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from conftest import DESIGNS, ROOT, relative_error
+from conftest import DESIGNS, relative_error
 from pjnn_sym import Robot
 from pjnn_sym.aba import (articulated_body, forward_dynamics, inverse_dynamics_kernel,
                           model_functions, model_mismatch, recursive_model)
 from pjnn_sym.dynamics import derive
+from pjnn_sym.examples import planar_chain  # the benchmarks' chain: one definition
 from pjnn_sym.urdf import robot_from_urdf
+from test_urdf import _pinocchio_q  # continuous joints as (cos, sin)
 
 DATA = Path(__file__).resolve().parent / "data" / "urdf"
-sys.path.insert(0, str(ROOT / "benchmarks"))
-from peers import planar_chain  # noqa: E402  (the benchmark's chain: one definition)
-from test_urdf import _pinocchio_q  # noqa: E402  (continuous joints as (cos, sin))
 
 
 def _against_lagrangian(robot: Robot, states: int = 60) -> float:
@@ -236,6 +234,7 @@ def test_model_mismatch_finds_a_wrong_model(designs):
     assert 1e-7 <= model_mismatch(d, nudged) <= 1e-5
 
 
+@pytest.mark.slow
 def test_manifest_records_the_model_form():
     from pjnn_sym import make_design
     from pjnn_sym.codegen import generate

@@ -179,6 +179,7 @@ def dask_scheduler(tmp_path_factory):
             handle.close()
 
 
+@pytest.mark.slow
 def test_every_engine_and_chunking_gives_the_same_rows(cart, reference, dask_scheduler,
                                                        tmp_path):
     """Rows equal with: this process in chunks of 5; a LocalCluster of one worker (chunks of 7)
@@ -198,6 +199,7 @@ def test_every_engine_and_chunking_gives_the_same_rows(cart, reference, dask_sch
         assert len(list((cache / "runner").glob("*.so"))) == 1, cache
 
 
+@pytest.mark.slow
 def test_a_killed_campaign_resumes_to_the_same_table(cart, tmp_path):
     """SIGKILL the CLI mid-run; the same command again runs only the missing chunks (at most
     the one in flight was lost) and writes the uninterrupted run's paths.parquet."""
@@ -255,6 +257,7 @@ def test_bad_arguments_are_refused_before_anything_is_written(cart, reference, t
         run_campaign(cart, other, reference.out, engine="serial", progress=False)
 
 
+@pytest.mark.slow
 def test_cli_campaign_writes_the_folder(tmp_path):
     out = tmp_path / "cli"
     result = subprocess.run([sys.executable, "-m", "pjnn_sym.cli", "campaign",

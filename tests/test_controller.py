@@ -1,7 +1,8 @@
 """Stage 'honn' (controller): the discrete-time controller equals an independent numpy
-implementation of (13), (32), (36), (37), (45), (47), (50) and the readings of docs/method.md; the
-weight laws are still at zero error; P_m and P_W solve their Lyapunov equations; the layout of
-xc matches the manifest; bad options are rejected before anything is written."""
+implementation (pjnn_sym/numpy_reference.py) of (13), (32), (36), (37), (45), (47), (50) and the
+readings of docs/method.md; the weight laws are still at zero error; P_m and P_W solve their
+Lyapunov equations; the layout of xc matches the manifest; bad options are rejected before
+anything is written."""
 
 from __future__ import annotations
 
@@ -12,10 +13,10 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from numpy_reference import reference_step
 from pjnn_sym import Link, Robot, ValidationError, make_design, rod_inertia
 from pjnn_sym.controller import design_controller, make_controller_config
 from pjnn_sym.design import Limits
+from pjnn_sym.numpy_reference import reference_step
 from pjnn_sym import controller as controller_module
 from pjnn_sym.cli import main
 from pjnn_sym.pipeline import build

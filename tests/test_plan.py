@@ -216,6 +216,7 @@ def _cart_with(designs, **changes):
                                  dq0=changes.pop("dq0", [None, 0.0])), **changes)
 
 
+@pytest.mark.slow
 def test_plan_leaving_the_rail_is_rejected(designs):
     """From rest the cart drifts off a 3 m rail; a 1 m rail is too short for the target (over
     this 8 s horizon the drift-free swing spans -0.85 ... 1.69 m)."""

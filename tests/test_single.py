@@ -94,6 +94,7 @@ def test_rewrites_constants_and_calls_in_code_only():
         single_precision("double f(double x) { return sin(x); }\n")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", DESIGNS)
 def test_double_build_is_the_same_object_code(sources, tmp_path, name):
     """Bit-for-bit the same double build: compiled from the same file name, the object files of
@@ -112,6 +113,7 @@ def test_double_build_is_the_same_object_code(sources, tmp_path, name):
 _TABLE = re.compile(r"^(static const casadi_real \w+\[\d+\] =\s*)\{[^{}]*\};", re.MULTILINE)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", DESIGNS)
 def test_float_build_has_no_double_operation(sources, tmp_path, name):
     """The float build: ``-Wdouble-promotion`` (a float widened to meet a double operand) and

@@ -71,7 +71,8 @@ def test_matching_error_plateaus_just_above_the_band(cart, reduced_study):
     Lemma 1)."""
     config = dataclasses.replace(cart.design.controller, regressors="state")
     paper = dataclasses.replace(cart, design=dataclasses.replace(cart.design, controller=config),
-                                controller=design_controller(cart, config))
+                                control=dataclasses.replace(
+                                    cart.control, controller=design_controller(cart, config)))
     scenario = dataclasses.replace(reduced_study.scenario, controllers=("honn",))
     m = run_study(paper, scenario, progress=False).metrics["honn"]
     band = scenario.band
@@ -130,9 +131,9 @@ def test_bad_scenario_is_rejected(kwargs, field):
 
 
 def test_readme_table_is_the_reports():
-    """The guide's results table is the one report.md was written with (no hand edits)."""
+    """docs/study.md's results table is the one report.md was written with (no hand edits)."""
     report = (ROOT / "generated" / "cart_pendulum" / "report.md").read_text()
-    readme = (ROOT / "docs" / "guide.md").read_text()
+    readme = (ROOT / "docs" / "study.md").read_text()
     study = report[report.index(STUDY_MARKER):]
     table = [line for line in study.split("### Results")[1].splitlines() if line.startswith("|")]
     assert len(table) >= 6
@@ -245,6 +246,7 @@ def _short_cart_study(out, controllers: str, *flags) -> str:
     return (out / "report.md").read_text()
 
 
+@pytest.mark.slow
 def test_simulate_ablation_writes_every_variant(tmp_path):
     """`pjnn-sym simulate --ablation`: the study table has a row per ablation variant, the
     learning table a row per adaptive controller that stood, and the nominal-model peer runs."""
@@ -256,6 +258,7 @@ def test_simulate_ablation_writes_every_variant(tmp_path):
     assert "### What the adaptation learns" in report and (out / "plots" / "study_learning.png").is_file()
 
 
+@pytest.mark.slow
 def test_simulate_with_the_designs_encoders(tmp_path, capsys):
     """`pjnn-sym simulate --encoders`: the controllers see the declared encoders through the
     design's velocity filter (the report says so, and the HONN loop still stands); a design

@@ -1,6 +1,15 @@
-"""An independent numpy implementation of one period of the cart-pendulum's HONN controller,
-written from the paper and its corrections (docs/method.md) (not from pjnn_sym/controller.py): the reference of
-tests/test_controller.py and the numpy peer of benchmarks/run.py."""
+"""An independent numpy implementation of one period of the cart-pendulum's HONN controller.
+
+Written from the paper and its corrections (docs/method.md), not from
+:mod:`pjnn_sym.controller`, and it imports nothing of it: an error in the CasADi controller is
+not copied here, so the two disagree when either is wrong. It is the reference of
+tests/test_controller.py (:func:`reference_step`) and the numpy controller of the benchmarks'
+peers (:class:`NumpyController`: the numpy closed loop of benchmarks/run.py and the check of the
+batch peer of benchmarks/numpy_batch.py). It lives in the package so that the tests and the
+benchmarks import it like any other module.
+
+Only the cart-pendulum (``n = 2``: one actuated cart, one passive pole) is written out.
+"""
 
 from __future__ import annotations
 
@@ -21,7 +30,15 @@ def _table(b, t):
 class NumpyController:
     """``step(xc, x, t) -> (xc_next, tau)`` for a cart-pendulum build ``b`` (n = 2).
 
-    ``target(t) -> (q_bd, dq_bd, ddq_bd)`` defaults to the design's CasADi target function.
+    The tables are rounded and stacked once, so a step costs what a numpy user's loop would.
+
+    Parameters
+    ----------
+    b : pjnn_sym.pipeline.Build
+        A cart-pendulum build.
+    target : callable, optional
+        ``target(t) -> (q_bd, dq_bd, ddq_bd)`` (floats); defaults to the design's CasADi target
+        function.
     """
 
     def __init__(self, b, target=None):
@@ -41,7 +58,28 @@ class NumpyController:
 
 
 def reference_step(b, c, xc, x, t):
-    """One period at ``(xc, x, t)`` with the design's target and tables."""
+    """One period at ``(xc, x, t)`` with the design's target and tables.
+
+    Parameters
+    ----------
+    b : pjnn_sym.pipeline.Build
+        A cart-pendulum build (its design, plan and LQR tables).
+    c : pjnn_sym.controller.Controller
+        The controller whose configuration, layout and gains are used (``b.controller`` or
+        one designed with other options on the same build); only its data are read.
+    xc : (nxc,) array
+        The controller's state.
+    x : (4,) array
+        ``[q_cart, q_pole, dq_cart, dq_pole]``.
+    t : float
+        Time (s).
+
+    Returns
+    -------
+    xc_next : (nxc,) array
+    tau : float
+        The cart's force (N), after the effort clip.
+    """
     fn = b.design.reference.target.function()
     return _reference_step(b, c, xc, x, t, tuple(float(v) for v in fn(t)), _table(b, t))
 

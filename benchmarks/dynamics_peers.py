@@ -1,10 +1,12 @@
-"""The peers of the benchmarks, on the same robots: planar n-link chains for pjnn_sym, sympy's
-``LagrangesMethod`` and Pinocchio (C++), and a numpy Euler–Maruyama closed loop of the
-cart-pendulum.
+"""The peers of benchmarks/run.py, on the same robots: sympy's ``LagrangesMethod`` and
+Pinocchio's C++ ``aba`` on the planar n-link chains of :func:`pjnn_sym.examples.planar_chain`,
+and a numpy Euler–Maruyama closed loop of the cart-pendulum.
 
-The chain: ``n`` uniform rods of 1 kg and 0.5 m (centre of mass at mid-length, ``m L²/12``
-about the axes normal to the rod) hanging on parallel revolute ``y`` axes, joint ``i`` at the tip
-of rod ``i - 1``; gravity ``-9.81 z``; the last joint passive.
+The chain: ``n`` uniform rods of :data:`~pjnn_sym.examples.ROD_MASS_KG` (1 kg) and
+:data:`~pjnn_sym.examples.ROD_LENGTH_M` (0.5 m) (centre of mass at mid-length, ``m L²/12`` about
+the axes normal to the rod) hanging on parallel revolute ``y`` axes, joint ``i`` at the tip of
+rod ``i - 1``; gravity ``-9.81 z``; the last joint passive. The sympy script and the C++
+harness below build it from the same constants.
 """
 
 from __future__ import annotations
@@ -12,22 +14,13 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
 import numpy as np
 
-from pjnn_sym import Link, Robot, rod_inertia
-
-MASS_KG, LENGTH_M = 1.0, 0.5
-
-
-def planar_chain(n: int) -> Robot:
-    """The benchmark chain of ``n`` links for pjnn_sym."""
-    return Robot(f"chain{n}", tuple(
-        Link(f"j{i}", "revolute", axis=(0, 1, 0), mass=MASS_KG, com=(0, 0, LENGTH_M / 2),
-             inertia=rod_inertia(MASS_KG, LENGTH_M, "z"),
-             origin_xyz=(0, 0, LENGTH_M if i else 0.0), actuated=i < n - 1) for i in range(n)))
-
+from pjnn_sym.examples import ROD_LENGTH_M, ROD_MASS_KG
+from pjnn_sym.numpy_reference import NumpyController
 
 SYMPY_SCRIPT = textwrap.dedent("""
     import gc, sys, time
@@ -59,7 +52,7 @@ SYMPY_SCRIPT = textwrap.dedent("""
     method.form_lagranges_equations()
     M, forcing = method.mass_matrix, method.forcing
     print(time.process_time() - start)
-""").format(mass=MASS_KG, length=LENGTH_M)
+""").format(mass=ROD_MASS_KG, length=ROD_LENGTH_M)
 
 
 def sympy_lagrange_seconds(n: int, timeout: float) -> float | None:
@@ -136,8 +129,8 @@ def pinocchio_harness(folder: Path) -> Path | None:
     folder.mkdir(parents=True, exist_ok=True)
     source = folder / "pinocchio_aba.cpp"
     source.write_text(PINOCCHIO_ABA)
-    command = ["g++", "-std=c++17", "-O2", "-DNDEBUG", f"-DMASS={MASS_KG}",
-               f"-DLENGTH={LENGTH_M}", "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
+    command = ["g++", "-std=c++17", "-O2", "-DNDEBUG", f"-DMASS={ROD_MASS_KG}",
+               f"-DLENGTH={ROD_LENGTH_M}", "-DBOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
                "-DBOOST_MPL_LIMIT_LIST_SIZE=30", "-DBOOST_MPL_LIMIT_VECTOR_SIZE=30",
                f"-I{prefix / 'include'}", f"-I{prefix / 'include' / 'eigen3'}", str(source),
                "-o", str(exe), f"-L{prefix / 'lib'}", "-lpinocchio_default",
@@ -148,13 +141,8 @@ def pinocchio_harness(folder: Path) -> Path | None:
 
 def cart_numpy_loop(b, steps: int, seed: int) -> float:
     """Seconds for ``steps`` periods of the cart-pendulum's closed loop written with numpy: the
-    HONN controller period of tests/numpy_reference.py and an Euler–Maruyama step of the
-    closed-form model (53), with ``dW`` drawn by numpy every step."""
-    import time
-
-    sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests"))
-    from numpy_reference import NumpyController  # noqa: E402
-
+    HONN controller period of :mod:`pjnn_sym.numpy_reference` and an Euler–Maruyama step of
+    the closed-form model (53), with ``dW`` drawn by numpy every step."""
     controller = NumpyController(b)
     robot = b.design.robot
     cart, pole = robot.links
