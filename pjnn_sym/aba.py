@@ -151,9 +151,13 @@ def forward_dynamics(dynamics, q: ca.SX, dq: ca.SX, tau: ca.SX) -> tuple[ca.SX, 
     recursion (a planar 8-link chain: 976 against 4918). Both give ``M⁻¹ (τ - C q̇ - g)``; the
     tests check one against the other.
     """
-    functions = forward_dynamics_candidates(dynamics)
-    method = min(functions, key=lambda key: (functions[key].n_instructions(), key))
-    return functions[method](q, dq, tau), method
+    cache = dynamics._cache
+    if "forward_dynamics" not in cache:  # decided once per robot: codegen and plant_step share it
+        functions = forward_dynamics_candidates(dynamics)
+        method = min(functions, key=lambda key: (functions[key].n_instructions(), key))
+        cache["forward_dynamics"] = (functions[method], method)
+    function, method = cache["forward_dynamics"]
+    return function(q, dq, tau), method
 
 
 METHODS = {"ldl": "LDL^T solve of the Lagrangian M", "aba": "articulated-body algorithm"}

@@ -1,4 +1,4 @@
-"""Stage 'honn' — the online controller as a discrete-time system (paper IV-B, V; ERRATA).
+"""Stage 'honn': the online controller as a discrete-time system (paper IV-B and V).
 
 One call per control period ``dt``: ``controller_step(xc, x, t) -> (xc_next, tau_a)``. The
 controller state ``xc`` holds, in this order (see :attr:`Controller.layout`):
@@ -18,66 +18,27 @@ Within a period, with the measurement ``x = [q; q̇]`` and ``t``:
 1. the tables give ``K_d, C_d, F_η`` (22) and the plan ``q_ad^p, q̇_ad^p, v^p`` at ``t``;
 2. ``v̂ = Ŵ_vᵀ S_v(z)`` (47), ``z = [q_bd, q̇_bd, q̈_bd, q_b, q̇_b, q_ad, q̇_ad]`` (``q̈_bd`` added
    to the paper's ``z``, since ``f_m`` of (45) contains it);
-3. ``r_m = -F_η + K_d δq_ad + C_d δq̇_ad + M_d δv`` with ``δ = online - plan`` (ERRATA, the
-   adopted reading of the online reference model);
+3. ``r_m = -F_η + K_d δq_ad + C_d δq̇_ad + M_d δv`` with ``δ = online - plan`` (the reading of
+   the online reference model, docs/method.md);
 4. ``e = q̄_a - q̄_m`` (33), ``ρ = eᵀ P_m e``, ``b = Bᵀ P_m e``;
-5. ``τ_r = -[k_r ρ + k_3 (‖B‖‖P_m‖‖e‖)²] sat(b/φ) - k_2 b`` (37, ERRATA's dimension-consistent
+5. ``τ_r = -[k_r ρ + k_3 (‖B‖‖P_m‖‖e‖)²] sat(b/φ) - k_2 b`` (37, in its dimension-consistent
    form; ``sgn`` instead of ``sat`` on request);
-6. ``τ_a = K̂ q̄_a + L̂ q̄_b + T̂ r_m + Ĝ + τ_r`` (32);
+6. ``τ_a = K̂ q̄_a + L̂ q̄_b + T̂ r_m + Ĝ + τ_r`` (32), clipped to the actuator limits;
 7. the laws are integrated over the period, with the inputs held: explicit Euler for the weight
    laws (36) and (50); the three second-order models are double integrators driven by an
-   acceleration held over the period, advanced exactly for that held acceleration
+   acceleration held over the period, advanced exactly for it
    (``p⁺ = p + dt·ṗ + dt²/2·a``, ``ṗ⁺ = ṗ + dt·a``), as a robot under a held force moves.
 
-With actuator limits (``make_design(..., limits=dict(effort=...))``) the effort of 6. is clipped
-to ``±τ_max`` and, in 7., the laws (36) of row ``i`` hold their weights while actuator ``i``
-saturates (``|τ_i| > τ_max,i`` before the clip), and (50) holds while any actuator saturates: the
-adaptation does not integrate an error that the actuators cannot remove (anti-windup).
-
-With actuator limits the generator's acceleration is also bounded, ``v̂ ← clip(v̂, ±a_max)`` with
-``a_max,i = τ_max,i / M_a,ii`` at the plan's start (``ControllerConfig.accel_limit``; a
-deviation from the paper). Then the generator (44) and the reference model (13) ask only for an
-acceleration the actuators can give. Unbounded, on a heavy cart at 20× the design's noise, ``v̂``
-swung from -13 to +25 m/s² within 0.2 s against the 7.6 m/s² that 20 N gives, the matching error ran away and the
-pole fell on 13 of 50 paths; bounded, it fell on none (docs/rail.md). (50) keeps integrating
-while ``v̂`` is at its bound (it holds only while an actuator saturates); a plan that itself needs
-more than ``a_max`` is refused when the controller is designed.
-
-The weight laws carry a σ-modification toward the initial weights, ``-σ Γ (Ŵ - Ŵ_0)``: it is
-(50)'s own term for ``Ŵ_v`` (with ``Ŵ_0 = 0`` it is exactly (50)), and for (36) it keeps the
-weights from integrating noise forever. It does not bound the cubic laws under large errors (a
-fuzz test of the generated C drove them to overflow within 200 periods of random
-measurements), so each block is also projected radially onto ``‖Ŵ - Ŵ_0‖ <= R`` after each
-period (``ControllerConfig.radius``); in the tracking study the projection never acts.
-(50) assumes ``M_b⁻¹ M_ba,i > 0`` (ERRATA (50)–(52)); a coupling of fixed negative sign flips
-the law, by the sign of the nominal coupling at the plan's start.
-
-``k_3`` of (37) must satisfy ``k_3 ≥ 6 m̄ 𝓕²``; the paper does not define ``𝓕``. Adopted reading:
-the bound of the diffusion that reaches the actuated subsystem, ``𝓕 = max ‖𝓢 Σ‖`` over the
-operating region (9), with ``m̄ = max ‖𝓜⁻¹‖``; ``k3=None`` takes exactly that.
-
-The structure of (32) multiplies the actuated state itself: for a robot whose actuated joints
-drift (the cart-pendulum's cart, 20-40 m over the study), ``K̂ q̄_a`` and ``T̂ r_m`` are large
-terms that cancel and the rates of the ``W_K``, ``W_T`` laws grow with ``|q_a|`` and ``|r_m|``.
-``ControllerConfig.regressors = "deviation"`` (a deviation from the paper) multiplies ``K̂`` by
-``[q_a - q_m; q̇_a]`` and ``T̂`` by ``r_m - K_d q_m`` instead: the same force for the ideal gains,
-regressors that do not travel. ``ControllerConfig.law = "gradient"`` (a deviation too) drops the
-factor ``eᵀ P_m e`` from (36), the plain Lyapunov gradient ``Ŵ̇ = -Γ S (Bᵀ P_m e) ⊗ regressor``
-of the deterministic model-reference design (docs/adaptation.md has both measured).
-
-``ControllerConfig.outer_loop`` (a deviation from the paper, for robots whose actuated joints
-are otherwise free to wander: the cart on its rail) leans the passive target,
-``q_bd + λ`` with ``λ = clip(g_λ · (-ω² δq_a - 2ζω δq̇_a), ±max_lean)``, ``δ`` the measured
-actuated joints' departure from the plan and ``g_λ = -M_ba/(∂g_b/∂q_b)`` at the plan's start: a
-passive joint held at a lean ``λ`` accelerates the actuated ones by ``a`` (the passive row (10) at
-rest), so the loop makes them a slow damped second-order system about the plan. The lean enters
-``f_m`` of (45), the passive reference model and the generator's input ``z``; its derivatives
-are not fed forward (the loop is slow beside (45)). With ``predict`` the velocity deviation also
-counts the change of the actuated velocities that the passive joint's settling from
-``q_b - q_bd`` will cause, ``V [q_b - q_bd; q̇_b - q̇_bd]`` (:func:`settling_velocity`). The
-deviation is taken from the unleaned target, so a held lean ``λ`` enters it too, ``V_1 λ``: the
-loop's effective gains are ``ω² / s`` and ``2ζω / s`` with ``s = 1 + 2ζω V_1 g_λ`` (for the
-cart-pendulum ``V_1 g_λ = k2/k1``, so ``s = 1.5`` at ω = ζ = 1: an effective ω and ζ of 0.82).
+The options that depart from the paper, each described with its reason and measurement in
+docs/method.md (section 4) and docs/adaptation.md, docs/rail.md: anti-windup (the laws of a
+saturating actuator hold their weights), the bound ``±a_max`` on ``v̂``
+(``ControllerConfig.accel_limit``), the σ-modification toward the initial weights and the radial
+projection onto ``‖Ŵ - Ŵ_0‖ <= R`` (``sigma``, ``radius``), the ``"deviation"`` regressors and
+the ``"gradient"`` law, and the outer loop that leans the passive target to keep the actuated
+joints near the plan (``outer_loop``, :func:`outer_lean_gain`, :func:`settling_velocity`).
+``k_3 = None`` takes the reading ``k_3 = 6 m̄ 𝓕²`` with ``𝓕 = max ‖𝓢 Σ‖`` and
+``m̄ = max ‖𝓜⁻¹‖`` over the operating region. (50) assumes ``M_b⁻¹ M_ba,i > 0``; a coupling of
+fixed negative sign flips the law, by the sign of the nominal coupling at the plan's start.
 
 With ``mode="model"`` the same controller uses the ideal gains (26)–(27) and ``v*`` (46) of a
 given (true) model instead of the networks, no robust term and no weights: the ideal
@@ -660,15 +621,29 @@ def _stored(fit_weights_: np.ndarray, rows: int, cols: int) -> np.ndarray:
     return fit_weights_[order].ravel()
 
 
-def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar, k3,
-              coupling_sign, region, name) -> Controller:
-    part = b.partition
-    d = b.dynamics
-    n, n_a = d.n, part.n_a
-    ref = b.design.reference
-    target = ref.target
-    Md = ref.weights.M_d
-    dt = config.dt
+@dataclass(frozen=True, eq=False)
+class _Period:
+    """The symbols of one control period: the state blocks ``st``, the table values ``tv`` at
+    ``t``, the measurement ``x = [q; q̇]`` and the (leaned) passive target."""
+
+    st: dict
+    tv: dict
+    q: ca.MX
+    dq: ca.MX
+    Kd: ca.MX
+    Cd: ca.MX
+    q_bd: ca.MX
+    dq_bd: ca.MX
+    ddq_bd: ca.MX
+    n_a: int
+    qbar_a: ca.MX  # [q_a; q̇_a], one node shared by every use (MX code follows the graph)
+    qbar_b: ca.MX  # [q_b; q̇_b]
+
+
+def _state_layout(b, config, mode, basis, basis_v, fits) -> tuple[list, np.ndarray]:
+    """The blocks of ``xc`` (name, offset, length, meaning) and its initial value ``xc0``: the
+    three second-order models at the plan's start, then (HONN) the weights, fitted or zero."""
+    n_a = b.partition.n_a
     blocks = [("q_m", n_a, "reference model position (13)"),
               ("dq_m", n_a, "reference model velocity (13)"),
               ("q_ad", n_a, "generator position ϕ_1 (44)"),
@@ -677,11 +652,10 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
               ("dq_bm", 1, "passive reference model φ_2m (45)")]
     q0, dq0 = b.plan.q0, b.plan.dq0
     initial = [q0[:n_a], dq0[:n_a], q0[:n_a], dq0[:n_a], q0[n_a:], dq0[n_a:]]
-    gain_blocks = _gain_blocks(n_a)
     if mode == "honn":
         l, l_v = basis.size, basis_v.size
         offset = 0
-        for key, rows, cols, multiplies in gain_blocks:
+        for key, rows, cols, multiplies in _gain_blocks(n_a):
             blocks.append((f"W_{key}", rows * cols * l,
                            f"weights of {key} (30)-(31), {rows}x{cols} entries x {l} neurons, "
                            f"multiplying {multiplies}"))
@@ -699,17 +673,15 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
         offset += length
     # each block on its own grid (fitted weights span many scales; see fileio.quantized)
     xc0 = np.concatenate([quantized(np.asarray(v, dtype=float).ravel()) for v in initial])
-    nxc = xc0.size
+    return layout, xc0
 
-    table, columns = reference_table(name, b)
-    ncols = sum(length for _, length in columns)
-    # The core is an MX graph: the weight laws act on whole blocks (generated as loops over the
-    # weights, so the C grows with the number of blocks, not of weights), the bases and the
-    # model's expressions are SX functions called from it (generated unrolled)
-    xc = ca.MX.sym("xc", nxc)
-    x = ca.MX.sym("x", 2 * n)
-    t = ca.MX.sym("t")
-    tab = ca.MX.sym("tab", ncols)
+
+def _period_symbols(b, config, layout, columns, xc, x, t, tab) -> _Period:
+    """Split ``xc`` and the table row ``tab``, and lean the passive target by the outer loop."""
+    part = b.partition
+    n, n_a = b.dynamics.n, part.n_a
+    target = b.design.reference.target
+    q0 = b.plan.q0
     st = _split(xc, [(blk.name, blk.length) for blk in layout])
     tv = _split(tab, columns)
     Kd, Cd = ca.reshape(tv["Kd"], n_a, n_a), ca.reshape(tv["Cd"], n_a, n_a)
@@ -724,101 +696,167 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
                             q[:n_a] - tv["q_ad"], dev_dq)
     qbar_a = ca.vertcat(q[:n_a], dq[:n_a])
     qbar_b = ca.vertcat(q[n_a], dq[n_a])
-    z_all = ca.vertcat(q_bd, dq_bd, ddq_bd, q[n_a], dq[n_a], st["q_ad"], st["dq_ad"])
+    return _Period(st, tv, q, dq, Kd, Cd, q_bd, dq_bd, ddq_bd, n_a, qbar_a, qbar_b)
+
+
+def _networks(b, mode, model, basis, basis_v, p: _Period, x, name) -> tuple:
+    """The estimates of (30)–(31) and ``v̂`` of (47) (HONN), or the ideal gains (26)–(27) and
+    ``v*`` (46) of ``model`` (mode ``"model"``); with the bases ``S``, ``S_v`` and the weight
+    norms."""
+    part, n_a = b.partition, p.n_a
+    target = b.design.reference.target
+    z_all = ca.vertcat(p.q_bd, p.dq_bd, p.ddq_bd, p.q[n_a], p.dq[n_a], p.st["q_ad"],
+                       p.st["dq_ad"])
     state_names, generator_names = candidates(part)
-    norms = []
+    norms, S, S_v = [], None, None
     if mode == "honn":
         S_v = _basis_function(f"{name}_basis_v", basis_v)(
             z_all[[generator_names.index(c) for c in basis_v.inputs]])
-        v_hat = blockwise(st["W_v"], S_v, n_a, 1)  # (47)
+        v_hat = blockwise(p.st["W_v"], S_v, n_a, 1)  # (47)
         S = _basis_function(f"{name}_basis", basis)(
             x[[state_names.index(c) for c in basis.inputs]])
         estimate = {}
-        for key, rows, cols, _ in gain_blocks:
-            estimate[key] = blockwise(st[f"W_{key}"], S, rows, cols)  # (30)-(31)
-            norms.append(ca.norm_2(st[f"W_{key}"]))
-        norms.append(ca.norm_2(st["W_v"]))
+        for key, rows, cols, _ in _gain_blocks(n_a):
+            estimate[key] = blockwise(p.st[f"W_{key}"], S, rows, cols)  # (30)-(31)
+            norms.append(ca.norm_2(p.st[f"W_{key}"]))
+        norms.append(ca.norm_2(p.st["W_v"]))
     else:
         z_sym, v_model = _generator_symbols(model, target)
         v_hat = ca.Function("v_star_model", [z_sym], [v_model])(z_all)  # (46) on the model
         ideal = ideal_gains(model).function()
-        K, L, T, G = ideal(q, dq, ca.DM(Md), Kd, Cd)  # (26)-(27) on the model
+        Md = b.design.reference.weights.M_d
+        K, L, T, G = ideal(p.q, p.dq, ca.DM(Md), p.Kd, p.Cd)  # (26)-(27) on the model
         estimate = {"K": K, "L": L, "T": T, "G": G}
         norms = [ca.MX(0.0)] * 5
-    a_max = accel_bound(b, config)
-    if a_max is not None:
-        need = np.max(np.abs(b.plan.v), axis=0)
-        if np.any(need > a_max):
-            i = int(np.argmax(need / a_max))
-            raise ModelError(f"design {name!r}: the plan accelerates actuated joint "
-                             f"{d.robot.joint_names[i]!r} by up to {need[i]:.4g}, beyond the "
-                             f"{a_max[i]:.4g} its actuator limit gives (controller.accel_limit); "
-                             "raise limits.effort, slow the target, or set accel_limit=None")
-        # the generator asks only for what the actuators can give (see the module docstring)
-        v_hat = ca.fmin(ca.fmax(v_hat, -ca.DM(a_max)), ca.DM(a_max))
-    delta_q = st["q_ad"] - tv["q_ad"]
-    delta_dq = st["dq_ad"] - tv["dq_ad"]
-    delta_v = v_hat - tv["v"]
-    r_m = -tv["F_eta"] + Kd @ delta_q + Cd @ delta_dq + ca.DM(Md) @ delta_v  # ERRATA reading
-    e = qbar_a - ca.vertcat(st["q_m"], st["dq_m"])  # (33)
-    Pe = ca.DM(P_m) @ e
-    rho = ca.dot(e, Pe)  # eᵀ P_m e
-    bvec = Pe[n_a:]  # Bᵀ P_m e, B = [0; I] (12)
-    if mode == "honn":
-        norm_P = float(rounded(np.linalg.norm(P_m, 2)))
-        direction = ca.sign(bvec) if config.robust == "sgn" \
-            else ca.fmin(ca.fmax(bvec / config.boundary, -1.0), 1.0)
-        # (37), ERRATA: τ_r = -[k_r eᵀP_m e + k_3 (‖B‖‖P_m‖‖e‖)²] sat(Bᵀ P_m e/φ) - k_2 Bᵀ P_m e
-        tau_r = -(config.k_r * rho + k3 * (norm_P * ca.norm_2(e)) ** 2) * direction \
-            - config.k2 * bvec
-    else:
-        tau_r = ca.MX.zeros(n_a)
-    if config.regressors == "deviation" and mode == "honn":
-        # K_1 q_a + T r_m = K_1 (q_a - q_m) + T (r_m - K_d q_m), since K_1 = -T K_d (26)
-        regress = {"K": ca.vertcat(q[:n_a] - st["q_m"], dq[:n_a]), "T": r_m - Kd @ st["q_m"]}
-    else:
-        regress = {"K": qbar_a, "T": r_m}
-    tau = estimate["K"] @ regress["K"] + estimate["L"] @ qbar_b + estimate["T"] @ regress["T"] \
-        + estimate["G"] + tau_r  # (32) (with the model's gains: (23))
-    tau, free = saturate(tau, b.design.limits.effort)
+    return v_hat, estimate, norms, S, S_v
 
-    # one period of the laws (module docstring, item 7)
+
+def _bounded_generator(b, config, v_hat, name):
+    """``v̂`` clipped to ``±a_max`` (:func:`accel_bound`); raises if the plan itself needs more."""
+    a_max = accel_bound(b, config)
+    if a_max is None:
+        return v_hat
+    need = np.max(np.abs(b.plan.v), axis=0)
+    if np.any(need > a_max):
+        i = int(np.argmax(need / a_max))
+        raise ModelError(f"design {name!r}: the plan accelerates actuated joint "
+                         f"{b.dynamics.robot.joint_names[i]!r} by up to {need[i]:.4g}, beyond the "
+                         f"{a_max[i]:.4g} its actuator limit gives (controller.accel_limit); "
+                         "raise limits.effort, slow the target, or set accel_limit=None")
+    # the generator asks only for what the actuators can give (see the module docstring)
+    return ca.fmin(ca.fmax(v_hat, -ca.DM(a_max)), ca.DM(a_max))
+
+
+def _robust_term(config, mode, e, rho, bvec, P_m, k3, n_a):
+    """``τ_r`` of (37) (zero for the model-based peer)."""
+    if mode != "honn":
+        return ca.MX.zeros(n_a)
+    norm_P = float(rounded(np.linalg.norm(P_m, 2)))
+    direction = ca.sign(bvec) if config.robust == "sgn" \
+        else ca.fmin(ca.fmax(bvec / config.boundary, -1.0), 1.0)
+    # (37), dimension-consistent: τ_r = -[k_r eᵀP_m e + k_3 (‖B‖‖P_m‖‖e‖)²] sat(Bᵀ P_m e/φ) - k_2 Bᵀ P_m e
+    return -(config.k_r * rho + k3 * (norm_P * ca.norm_2(e)) ** 2) * direction \
+        - config.k2 * bvec
+
+
+def _models_step(b, dt, p: _Period, r_m, v_hat) -> dict:
+    """One period of the three second-order models (13)–(14), (44), (45), exact for the
+    acceleration held over the period."""
+    target = b.design.reference.target
+    Md = b.design.reference.weights.M_d
+    st = p.st
     nxt = {}
     Md_inv = ca.DM(quantized(np.linalg.inv(Md)))
-    ddq_m = Md_inv @ (-Kd @ st["q_m"] - Cd @ st["dq_m"] + r_m)  # (13)-(14)
-    f_m = -target.k1 * (st["q_bm"] - q_bd) - target.k2 * (st["dq_bm"] - dq_bd) + ddq_bd  # (45)
+    ddq_m = Md_inv @ (-p.Kd @ st["q_m"] - p.Cd @ st["dq_m"] + r_m)  # (13)-(14)
+    f_m = -target.k1 * (st["q_bm"] - p.q_bd) - target.k2 * (st["dq_bm"] - p.dq_bd) \
+        + p.ddq_bd  # (45)
     for pos, vel, acc in (("q_m", "dq_m", ddq_m), ("q_ad", "dq_ad", v_hat),  # (44): ϕ̈ = v
                           ("q_bm", "dq_bm", f_m)):
         nxt[pos] = st[pos] + dt * st[vel] + (0.5 * dt * dt) * acc
         nxt[vel] = st[vel] + dt * acc
-    phi_tilde = ca.vertcat(q[n_a] - st["q_bm"], dq[n_a] - st["dq_bm"])  # (49): φ̃ = φ - φ_m
+    return nxt
+
+
+def _weight_laws(config, layout, xc0, p: _Period, S, S_v, bvec, rho, regress, phi_tilde, P_W,
+                 coupling_sign, free) -> dict:
+    """One period of the weight laws (36) and (50), with their σ-leaks, anti-windup and
+    projection."""
+    dt, n_a = config.dt, p.n_a
+    st, nxt = p.st, {}
+    gamma, sigma = config.gamma, config.sigma
+    multipliers = {"K": regress["K"], "L": p.qbar_b, "T": regress["T"], "G": ca.MX.ones(1)}
+    for key, rows, cols, _ in _gain_blocks(n_a):
+        blk = _block(layout, f"W_{key}")
+        W0 = ca.DM(xc0[blk.offset:blk.offset + blk.length])
+        c = ca.vertcat(*[bvec[i] * multipliers[key][j] for i in range(rows)
+                         for j in range(cols)]) * (rho if config.law == "paper" else 1.0)
+        # (36) (W_G without q̄_b, docs/method.md; law "gradient": without eᵀP_m e) with the
+        # σ-modification toward Ŵ_0, one Euler
+        # period as the step of W - Ŵ_0 (_law_step); row i holds while actuator i saturates
+        hold = None if free is None else ca.vec(ca.repmat(free.T, cols * S.numel(), 1))
+        offset = _law_step(st[f"W_{key}"] - W0, dt * sigma * gamma[key],
+                           ca.vec(S @ (-dt * gamma[key] * c).T), hold)
+        nxt[f"W_{key}"] = _project_offset(offset, W0, config)
+    blk = _block(layout, "W_v")
+    W0_v = ca.DM(xc0[blk.offset:blk.offset + blk.length])
+    drive = ca.dot(phi_tilde, ca.DM(P_W[:, 1]))  # φ̃ᵀ P_W [0 1]ᵀ
+    # (50) with its σ_v leak, one Euler period, as the step of W_v - Ŵ_v0 (as above); it
+    # holds while any actuator saturates
+    offset_v = _law_step(st["W_v"] - W0_v, dt * config.sigma_v * gamma["v"],
+                         ca.vec(S_v @ (dt * gamma["v"] * ca.DM(coupling_sign) * drive).T),
+                         None if free is None else ca.mmin(free))
+    nxt["W_v"] = _project_offset(offset_v, W0_v, config)
+    return nxt
+
+
+def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar, k3,
+              coupling_sign, region, name) -> Controller:
+    """The controller's Functions from its parts: the state layout, the period's symbols, the
+    networks, the reference model input ``r_m``, the robust term, the control law (32) with
+    the actuator limits, and one period of the models and the weight laws."""
+    n, n_a = b.dynamics.n, b.partition.n_a
+    Md = b.design.reference.weights.M_d
+    layout, xc0 = _state_layout(b, config, mode, basis, basis_v, fits)
+    nxc = xc0.size
+    table, columns = reference_table(name, b)
+    ncols = sum(length for _, length in columns)
+    # The core is an MX graph: the weight laws act on whole blocks (generated as loops over the
+    # weights, so the C grows with the number of blocks, not of weights), the bases and the
+    # model's expressions are SX functions called from it (generated unrolled)
+    xc = ca.MX.sym("xc", nxc)
+    x = ca.MX.sym("x", 2 * n)
+    t = ca.MX.sym("t")
+    tab = ca.MX.sym("tab", ncols)
+    p = _period_symbols(b, config, layout, columns, xc, x, t, tab)
+    st, tv = p.st, p.tv
+    v_hat, estimate, norms, S, S_v = _networks(b, mode, model, basis, basis_v, p, x, name)
+    v_hat = _bounded_generator(b, config, v_hat, name)
+    delta_q = st["q_ad"] - tv["q_ad"]
+    delta_dq = st["dq_ad"] - tv["dq_ad"]
+    delta_v = v_hat - tv["v"]
+    r_m = -tv["F_eta"] + p.Kd @ delta_q + p.Cd @ delta_dq + ca.DM(Md) @ delta_v  # docs/method.md
+    e = p.qbar_a - ca.vertcat(st["q_m"], st["dq_m"])  # (33)
+    Pe = ca.DM(P_m) @ e
+    rho = ca.dot(e, Pe)  # eᵀ P_m e
+    bvec = Pe[n_a:]  # Bᵀ P_m e, B = [0; I] (12)
+    tau_r = _robust_term(config, mode, e, rho, bvec, P_m, k3, n_a)
+    if config.regressors == "deviation" and mode == "honn":
+        # K_1 q_a + T r_m = K_1 (q_a - q_m) + T (r_m - K_d q_m), since K_1 = -T K_d (26)
+        regress = {"K": ca.vertcat(p.q[:n_a] - st["q_m"], p.dq[:n_a]),
+                   "T": r_m - p.Kd @ st["q_m"]}
+    else:
+        regress = {"K": p.qbar_a, "T": r_m}
+    tau = estimate["K"] @ regress["K"] + estimate["L"] @ p.qbar_b \
+        + estimate["T"] @ regress["T"] + estimate["G"] + tau_r  # (32) (the model's gains: (23))
+    tau, free = saturate(tau, b.design.limits.effort)
+    nxt = _models_step(b, config.dt, p, r_m, v_hat)  # module docstring, item 7
+    phi_tilde = ca.vertcat(p.q[n_a] - st["q_bm"], p.dq[n_a] - st["dq_bm"])  # (49): φ̃ = φ - φ_m
     if mode == "honn":
-        gamma, sigma = config.gamma, config.sigma
-        multipliers = {"K": regress["K"], "L": qbar_b, "T": regress["T"], "G": ca.MX.ones(1)}
-        for key, rows, cols, _ in gain_blocks:
-            blk = _block(layout, f"W_{key}")
-            W0 = ca.DM(xc0[blk.offset:blk.offset + blk.length])
-            c = ca.vertcat(*[bvec[i] * multipliers[key][j] for i in range(rows)
-                             for j in range(cols)]) * (rho if config.law == "paper" else 1.0)
-            # (36) (W_G without q̄_b, ERRATA; law "gradient": without eᵀP_m e) with the
-            # σ-modification toward Ŵ_0, one Euler
-            # period as the step of W - Ŵ_0 (_law_step); row i holds while actuator i saturates
-            hold = None if free is None else ca.vec(ca.repmat(free.T, cols * S.numel(), 1))
-            offset = _law_step(st[f"W_{key}"] - W0, dt * sigma * gamma[key],
-                               ca.vec(S @ (-dt * gamma[key] * c).T), hold)
-            nxt[f"W_{key}"] = _project_offset(offset, W0, config)
-        blk = _block(layout, "W_v")
-        W0_v = ca.DM(xc0[blk.offset:blk.offset + blk.length])
-        drive = ca.dot(phi_tilde, ca.DM(P_W[:, 1]))  # φ̃ᵀ P_W [0 1]ᵀ
-        # (50) with its σ_v leak, one Euler period, as the step of W_v - Ŵ_v0 (as above); it
-        # holds while any actuator saturates
-        offset_v = _law_step(st["W_v"] - W0_v, dt * config.sigma_v * gamma["v"],
-                             ca.vec(S_v @ (dt * gamma["v"] * ca.DM(coupling_sign) * drive).T),
-                             None if free is None else ca.mmin(free))
-        nxt["W_v"] = _project_offset(offset_v, W0_v, config)
+        nxt.update(_weight_laws(config, layout, xc0, p, S, S_v, bvec, rho, regress, phi_tilde,
+                                P_W, coupling_sign, free))
     xc_next = ca.vertcat(*[nxt[blk.name] for blk in layout])
     signals = (("e", e), ("rho", rho), ("v_hat", v_hat), ("r_m", r_m), ("tau_r", tau_r),
-               ("phi_tilde", phi_tilde), ("q_bd", q_bd), ("weight_norms", ca.vertcat(*norms)),
+               ("phi_tilde", phi_tilde), ("q_bd", p.q_bd), ("weight_norms", ca.vertcat(*norms)),
                ("tau_a", tau))
     core = ca.Function(f"{name}_controller_core", [xc, x, t, tab],
                        [xc_next, tau, ca.vertcat(*[s for _, s in signals])],

@@ -9,7 +9,7 @@ velocities, the potential energy ``V(q)``, and
   ``J = ∂(M q̇)/∂q``; both ``Ṁ`` and ``J`` come from the one Jacobian ``∂ vec(M)/∂q``,
 * ``g(q) = ∂V/∂q``,
 * the noise-free forward dynamics ``q̈ = M⁻¹ (I0ᵀ τ_a - C q̇ - g)`` by an ``LDLᵀ`` solve
-  (no explicit inverse; ``M`` is SPD, see DESIGN.md).
+  (no explicit inverse; ``M`` is SPD).
 
 ``check_properties(dynamics)`` is the property check any user can run on any robot: ``M``
 symmetric positive definite, ``Ṁ - 2C`` skew-symmetric, the forward dynamics solving (5), and

@@ -107,7 +107,7 @@ def gains_from_parts(n_a: int) -> ca.Function:
     M, C = ca.MX.sym("M", n, n), ca.MX.sym("C", n, n)
     g = ca.MX.sym("g", n)
     M_d, K_d, C_d = (ca.MX.sym(label, n_a, n_a) for label in ("Md", "Kd", "Cd"))
-    s = -M[:n_a, n_a] / M[n_a, n_a]  # (8), ERRATA: 𝓢 = [I, s] with s = -M_ab/M_b
+    s = -M[:n_a, n_a] / M[n_a, n_a]  # (8), docs/method.md: 𝓢 = [I, s] with s = -M_ab/M_b
     calM = M[:n_a, :n_a] + s @ M[n_a, :n_a]  # (6), (8): 𝓜 = S_b = M_a - M_ab M_ba / M_b
     calC = C[:n_a, :] + s @ C[n_a, :]  # (8): 𝓒 = 𝓢 C
     T = ca.solve(M_d, calM, "ldl").T  # (27): T = 𝓜 M_d⁻¹

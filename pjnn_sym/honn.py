@@ -1,5 +1,5 @@
 """Stage 'honn' — the high-order neural network basis and its block-wise operator (paper IV-B,
-V; ERRATA "HONN basis").
+V; the basis reading of docs/method.md).
 
 A HONN of order ``p`` on inputs ``z ∈ R^d`` has the neurons
 

@@ -4,10 +4,10 @@ The reference model ``q̄̇_m = A_d q̄_m + B u`` (16), ``u = q̈_m``, minimises
 
     P_I = ∫ (q̄_m - q̄_d)ᵀ Q̄ (q̄_m - q̄_d) + uᵀ M_d u dt + (q̄_m - q̄_d)ᵀ Q_f (q̄_m - q̄_d)|_{t_f}
 
-(19) (ERRATA (15): accelerations are penalised). Its solution is ``u = -M_d⁻¹ Bᵀ (P q̄_m + s)``
+(19) (correction (15): accelerations are penalised). Its solution is ``u = -M_d⁻¹ Bᵀ (P q̄_m + s)``
 (20) with the Riccati equation ``-Ṗ = P A_d + A_dᵀ P - P S P + Q̄``, ``S = B M_d⁻¹ Bᵀ``,
 ``P(t_f) = Q_f``, and the costate ``-ṡ = (A_d - S P)ᵀ s - Q̄ q̄_d``, ``s(t_f) = -Q_f q̄_d(t_f)``
-(21), ERRATA: the printed ``+ Q̄ q̄_d`` gives the wrong law). Then ``[K_d, C_d] = Bᵀ P`` and
+(21), docs/method.md: the printed ``+ Q̄ q̄_d`` gives the wrong law). Then ``[K_d, C_d] = Bᵀ P`` and
 ``F_η = Bᵀ s`` (22).
 
 The Riccati equation is not integrated: with the CARE solution ``P_∞``, ``A_cl = A_d - S P_∞``

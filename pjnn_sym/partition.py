@@ -1,4 +1,4 @@
-"""Stage 3 — the actuated/passive partition (paper eqs. (6)–(12), corrected per ERRATA).
+"""Stage 3 — the actuated/passive partition (paper eqs. (6)–(12), corrected: docs/method.md).
 
 With ``q = [q_a; q_b]`` (passive joint last), ``M``, ``C`` and ``g`` split into blocks (4)
 and the actuated subsystem (9) is
@@ -6,7 +6,7 @@ and the actuated subsystem (9) is
     𝓜 q̈_a + 𝓒_a q̇_a + 𝓒_b q̇_b = τ_a - 𝓖 - 𝓢 ẇ,
 
 with ``𝓜 = S_b = M_a - M_ab M_b⁻¹ M_ba`` and ``𝓢 = S_b I0 M⁻¹``. From the block inverse (6)
-(whose lower-left block carries a minus sign, ERRATA (6)) the first block row of ``M⁻¹`` is
+(whose lower-left block carries a minus sign, correction (6) in docs/method.md) the first block row of ``M⁻¹`` is
 ``S_b⁻¹ [I, -M_ab M_b⁻¹]``, so ``𝓢 = [I, -M_ab M_b⁻¹]`` and ``𝓒 = 𝓢 C``, ``𝓖 = 𝓢 g`` need only
 the scalar ``M_b``, never ``M⁻¹``. The passive row (10) is
 ``M_b q̈_b + C_b q̇_b + g_b + M_ba q̈_a + C_ba q̇_a = 0`` (noise-free part).
@@ -104,7 +104,7 @@ def partition(dynamics: Dynamics, samples: int = 64, seed: int = 2) -> Partition
     S_b = M_a - M_ab @ M_ba / M_b  # (6): Schur complement of M_b
     S_a = M_b - M_ba @ spd_solve(M_a, M_ab)  # (6): Schur complement of M_a
     calM = S_b  # (8)
-    calS = ca.horzcat(ca.SX.eye(n - 1), -M_ab / M_b)  # 𝓢 = S_b I0 M⁻¹ = [I, -M_ab M_b⁻¹] (ERRATA)
+    calS = ca.horzcat(ca.SX.eye(n - 1), -M_ab / M_b)  # 𝓢 = S_b I0 M⁻¹ = [I, -M_ab M_b⁻¹] (docs/method.md)
     calC = calS @ C  # (8)
     calC_a, calC_b = calC[:, a], calC[:, n - 1]
     calG = calS @ g  # (8)
@@ -148,7 +148,7 @@ def block_inverse(M_a: np.ndarray, M_ab: np.ndarray, M_ba: np.ndarray,
                   M_b: np.ndarray) -> np.ndarray:
     """``M⁻¹`` assembled from its blocks by (6), with the corrected lower-left sign.
 
-    ``M⁻¹ = [[S_b⁻¹, -M_a⁻¹ M_ab S_a⁻¹], [-M_b⁻¹ M_ba S_b⁻¹, S_a⁻¹]]`` (ERRATA (6): printed ``+``).
+    ``M⁻¹ = [[S_b⁻¹, -M_a⁻¹ M_ab S_a⁻¹], [-M_b⁻¹ M_ba S_b⁻¹, S_a⁻¹]]`` (correction (6): printed ``+``).
     """
     M_ab = M_ab.reshape(-1, 1)
     M_ba = M_ba.reshape(1, -1)

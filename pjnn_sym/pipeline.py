@@ -3,11 +3,15 @@ stage checked before the next.
 
 ``build(design)`` runs every stage and its independent check and raises before anything is
 written if a check fails; ``codegen.generate`` then turns the result into the generated folder.
+Each stage returns one frozen result: :class:`Mechanics` (:func:`model_stage`: dynamics,
+partition, ideal gains), :class:`ReferenceDesign` (:func:`reference_stage`: plan and LQR) and
+:class:`ControlDesign` (:func:`control_stage`: controller, plant steppers, estimator); a
+:class:`Build` holds them, the last two only when the design asks for them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -31,31 +35,80 @@ MODEL_TOLERANCE = 1e-10  # recursive M, C, g against the closed forms, relative
 
 
 @dataclass(frozen=True, eq=False)
-class Build:
-    """Every stage's result for one design, with the verification reports.
+class Mechanics:
+    """Stage result 'model': the robot's dynamics, its actuated/passive partition and the ideal
+    gains, with their verification.
 
-    ``model`` holds the Functions generated as ``mass_matrix``, ``coriolis``, ``gravity`` in the
-    form ``model_method`` (:func:`pjnn_sym.aba.model_functions`); for the recursive form
-    ``model_error`` is its worst relative difference from the closed forms.
+    ``functions`` holds the Functions generated as ``mass_matrix``, ``coriolis``, ``gravity``
+    in the form ``method`` (:func:`pjnn_sym.aba.model_functions`); for the recursive form
+    ``error`` is its worst relative difference from the closed forms.
     """
 
-    design: Design
     dynamics: Dynamics
     properties: PropertyReport
     partition: Partition
     partition_report: PartitionReport
     gains: IdealGains
     matching: float
-    generator: IdealGenerator | None = None
-    plan: Plan | None = None
-    lqr: FiniteHorizonLqr | None = None
-    controller: Controller | None = None
-    plant_step: ca.Function | None = None
-    plant_step_p: ca.Function | None = None  # (x, tau_a, dW, p): the plant at parameters p
-    model: dict = field(default_factory=dict)
-    model_method: str = "closed_form"
-    model_error: float = 0.0
+    functions: dict
+    method: str
+    error: float
+
+
+@dataclass(frozen=True, eq=False)
+class ReferenceDesign:
+    """Stage result 'reference': the ideal generator (46), the nominal plan and the
+    finite-horizon LQR solved for it."""
+
+    generator: IdealGenerator
+    plan: Plan
+    lqr: FiniteHorizonLqr
+
+
+@dataclass(frozen=True, eq=False)
+class ControlDesign:
+    """Stage result 'controller': the online controller, the plant steppers it is simulated
+    and certified with (nominal, and at parameters ``p``), and the velocity estimator of a
+    design that declares its encoders (None otherwise)."""
+
+    controller: Controller
+    plant_step: ca.Function
+    plant_step_p: ca.Function  # (x, tau_a, dW, p): the plant at parameters p
     estimator: Estimator | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Build:
+    """The stage results of one design: always the model; the reference design when the design
+    has one; the control design when it has a controller.
+
+    The attributes of the stages read through (``b.dynamics``, ``b.plan``, ``b.controller``...);
+    those of an absent stage read ``None``.
+    """
+
+    design: Design
+    mechanics: Mechanics
+    reference: ReferenceDesign | None = None
+    control: ControlDesign | None = None
+
+    dynamics = property(lambda self: self.mechanics.dynamics)
+    properties = property(lambda self: self.mechanics.properties)
+    partition = property(lambda self: self.mechanics.partition)
+    partition_report = property(lambda self: self.mechanics.partition_report)
+    gains = property(lambda self: self.mechanics.gains)
+    matching = property(lambda self: self.mechanics.matching)
+    model = property(lambda self: self.mechanics.functions)
+    model_method = property(lambda self: self.mechanics.method)
+    model_error = property(lambda self: self.mechanics.error)
+    generator = property(lambda self: None if self.reference is None
+                         else self.reference.generator)
+    plan = property(lambda self: None if self.reference is None else self.reference.plan)
+    lqr = property(lambda self: None if self.reference is None else self.reference.lqr)
+    controller = property(lambda self: None if self.control is None else self.control.controller)
+    plant_step = property(lambda self: None if self.control is None else self.control.plant_step)
+    plant_step_p = property(lambda self: None if self.control is None
+                            else self.control.plant_step_p)
+    estimator = property(lambda self: None if self.control is None else self.control.estimator)
 
 
 def build(design: Design) -> Build:
@@ -68,6 +121,18 @@ def build(design: Design) -> Build:
     VerificationError
         A derived quantity fails its check (a bug; nothing is generated from it).
     """
+    mechanics = model_stage(design)
+    if design.reference is None:
+        return Build(design, mechanics)
+    reference = reference_stage(mechanics, design)
+    result = Build(design, mechanics, reference)
+    if design.controller is None:
+        return result
+    return Build(design, mechanics, reference, control_stage(result))
+
+
+def model_stage(design: Design) -> Mechanics:
+    """Derive and verify the dynamics, the partition, the ideal gains and the model functions."""
     dynamics = derive(design.robot)
     properties = check_properties(dynamics)
     require_properties(properties, design.robot.name)
@@ -86,26 +151,32 @@ def build(design: Design) -> Build:
     if not model_error <= MODEL_TOLERANCE:
         raise VerificationError(f"design {design.name!r}: the recursive M, C, g differ from the "
                                 f"closed forms by {model_error:.3g} (relative)")
-    models = dict(model=model, model_method=model_method, model_error=model_error)
-    if design.reference is None:
-        return Build(design, dynamics, properties, part, report, gains, matching, **models)
-    generator, plan, solution = reference_design(part, design.reference)
+    return Mechanics(dynamics, properties, part, report, gains, matching, model, model_method,
+                     model_error)
+
+
+def reference_stage(mechanics: Mechanics, design: Design) -> ReferenceDesign:
+    """The plan and the LQR of ``design.reference``, checked against the travel and speed
+    limits."""
+    generator, plan, solution = reference_design(mechanics.partition, design.reference)
     check_plan_limits(plan, design.limits.position, design.robot.joint_names)
     check_plan_speeds(plan, design.limits.velocity, design.robot.joint_names)
-    result = Build(design, dynamics, properties, part, report, gains, matching, generator, plan,
-                   solution, **models)
-    if design.controller is None:
-        return result
-    config = design.controller
-    result = replace(result, controller=design_controller(result, config),
-                     plant_step=plant_step(dynamics, config.dt, config.noise,
-                                           f"{design.name}_plant_step"),
-                     plant_step_p=parametric_plant_step(parametric_dynamics(design.robot),
-                                                        config.dt, config.noise,
-                                                        f"{design.name}_plant_step_p"))
+    return ReferenceDesign(generator, plan, solution)
+
+
+def control_stage(b: Build) -> ControlDesign:
+    """The controller of ``b.design`` on the reference design of ``b``, its plant steppers and
+    (with sensing) its velocity estimator."""
+    design, config = b.design, b.design.controller
+    control = ControlDesign(
+        design_controller(b, config),
+        plant_step(b.dynamics, config.dt, config.noise, f"{design.name}_plant_step"),
+        parametric_plant_step(parametric_dynamics(design.robot), config.dt, config.noise,
+                              f"{design.name}_plant_step_p"))
     if design.sensing is None:
-        return result
-    return replace(result, estimator=design_estimator(result, design.sensing))
+        return control
+    return replace(control, estimator=design_estimator(replace(b, control=control),
+                                                       design.sensing))
 
 
 def check_plan_limits(plan: Plan, position: tuple | None, names: tuple) -> None:

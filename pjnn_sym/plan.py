@@ -1,8 +1,8 @@
 """Stage 'plan' — the passive-joint target and the nominal plan of the actuated joints
-(paper Section V, eqs. (43)–(46), with the ERRATA readings).
+(paper Section V, eqs. (43)–(46), with the readings of docs/method.md).
 
 The passive joint obeys (43); with ``φ = [q_b, q̇_b]``, ``ϕ = [q_ad, q̇_ad]`` and
-``v = q̈_ad`` (ERRATA (43)–(44)),
+``v = q̈_ad`` (correction (43)–(44)),
 
     φ̇_1 = φ_2,   φ̇_2 = f(φ, ϕ, v) = -M_b⁻¹ (M_ba v + C_b φ_2 + g_b + C_ba ϕ_2).
 
@@ -15,10 +15,10 @@ them, held by a PD acceleration ``v_0`` projected onto the null space of ``M_ba`
 ``v* = v_0 + M_baᵀ (r - M_ba v_0) / (M_ba M_baᵀ)``; it still solves (46) exactly (``M_ba v* = r``)
 and keeps the joints the passive one does not need from drifting (a SCARA's elbow, say).
 
-The nominal plan (ERRATA, "what the paper leaves open") simulates the nominal, noise-free
+The nominal plan (a reading where the paper is silent, docs/method.md) simulates the nominal, noise-free
 robot with ``q̈_a = v*`` from the design's initial state; the LQR is then solved for the planned
 ``q̄_ad(t)``. A plan on which the coupling ``M_ba`` falls below 1 % of its initial size or changes sign is
-rejected, by a terminal event of the simulation (ERRATA (50)–(52): ``V_2`` needs
+rejected, by a terminal event of the simulation (correction (50)–(52): ``V_2`` needs
 ``M_b⁻¹ M_ba > 0``).
 """
 
@@ -254,7 +254,7 @@ def v_star_expression(part: Partition, target: PassiveTarget, q_bd, dq_bd, ddq_b
     n_a = part.n_a
     phi_1, phi_2 = d.q[n_a], d.dq[n_a]
     f_m = -target.k1 * (phi_1 - q_bd) - target.k2 * (phi_2 - dq_bd) + ddq_bd  # (45)
-    # f(φ, ϕ, v) = f_m  ⇔  M_ba v = -(M_b f_m + C_b φ_2 + g_b + C_ba ϕ_2)   (ERRATA (44))
+    # f(φ, ϕ, v) = f_m  ⇔  M_ba v = -(M_b f_m + C_b φ_2 + g_b + C_ba ϕ_2)   (correction (44))
     rhs = -(part.M_b * f_m + part.C_b * phi_2 + part.g_b + part.C_ba @ d.dq[:n_a])
     if target.posture is None:
         v_star = part.M_ba.T * rhs / ca.dot(part.M_ba, part.M_ba)  # (46), minimum norm
@@ -320,7 +320,7 @@ def _closed_loop(generator: IdealGenerator):
     coupling_fn = ca.Function("coupling", [d.q], [part.M_ba / part.M_b])
     v_sym = ca.SX.sym("v", n_a)
     f_expr = -(part.M_ba @ v_sym + part.C_b * d.dq[n_a] + part.g_b
-               + part.C_ba @ d.dq[:n_a]) / part.M_b  # (44), ERRATA
+               + part.C_ba @ d.dq[:n_a]) / part.M_b  # (44), docs/method.md
     f_fn = ca.Function("f_44", [d.q, d.dq, v_sym], [f_expr])
 
     def rhs(time: float, x: np.ndarray) -> np.ndarray:
@@ -347,7 +347,7 @@ def _simulate(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray, t: np.
 
     def coupling_lost(_time: float, x: np.ndarray) -> float:
         """Crosses zero when |M_b⁻¹ M_ba| falls below COUPLING_FLOOR of its initial value or, for
-        one actuated joint, when it changes sign (ERRATA (50)-(52))."""
+        one actuated joint, when it changes sign (correction (50)-(52))."""
         value = np.array(coupling_fn(x[:n])).ravel()
         sign = 1.0 if n_a > 1 else float(np.sign(value[0]) * np.sign(initial[0]))
         return sign * float(np.linalg.norm(value)) - COUPLING_FLOOR * float(np.linalg.norm(initial))
@@ -362,7 +362,7 @@ def _simulate(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray, t: np.
             f"plan: the coupling M_b⁻¹ M_ba of passive joint {d.robot.joint_names[-1]!r} falls "
             f"below {COUPLING_FLOOR:g} of its initial value at t = {when:.3f} s (q_b = "
             f"{q_b:.3f}): the generator law (50) needs it bounded away from zero with a fixed "
-            "sign (ERRATA (50)-(52)). Choose a target q_bd(t) that keeps the passive joint where "
+            "sign (correction (50)-(52)). Choose a target q_bd(t) that keeps the passive joint where "
             "it is coupled.")
     if not solution.success:
         raise ModelError(f"the nominal plan simulation failed: {solution.message}")

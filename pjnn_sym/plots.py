@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import os
+import textwrap
 from pathlib import Path
 
 import numpy as np
@@ -37,12 +38,12 @@ def _save(figure, path: Path, files: dict | None = None) -> None:
 def _finish(figure, axes, titles, suptitle: str) -> None:
     """Titles, grids and legends of a stacked figure sharing its time axis."""
     for axis, title in zip(axes, titles):
-        axis.set_title(title)
+        axis.set_title("\n".join(textwrap.wrap(title, 80)))
         axis.grid(True, alpha=0.3)
         axis.legend(loc="best", fontsize=8)
     axes[-1].set_xlabel("t (s)")
-    figure.suptitle(suptitle)
-    figure.tight_layout()
+    figure.suptitle("\n".join(textwrap.wrap(suptitle, 90)))
+    figure.set_layout_engine("constrained")  # tight_layout warns on long titles and legends
 
 
 def design_plots(b: Build, folder: str | os.PathLike, files: dict | None = None) -> list[Path]:
@@ -60,6 +61,9 @@ def design_plots(b: Build, folder: str | os.PathLike, files: dict | None = None)
             axes[0].plot(lqr.t, lqr.K_d[:, i, j], label=f"K_d[{i},{j}]")
             axes[1].plot(lqr.t, lqr.C_d[:, i, j], label=f"C_d[{i},{j}]")
         axes[2].plot(lqr.t, lqr.F_eta[:, i], label=f"F_η[{i}]")
+    # the reference model M_d q̈_m = -K_d q_m - C_d q̇_m + r_m (13) sets the gains' units
+    for axis, unit in zip(axes, ("M_d / s²", "M_d / s", "M_d · (m/s² or rad/s²)")):
+        axis.set_ylabel(unit)
     _finish(figure, axes, ("K_d(t)  (22)", "C_d(t)  (22)", "F_η(t)  (22)"),
             f"{b.design.name}: finite-horizon LQR of the reference model")
     lqr_path = folder / "lqr_gains.png"
@@ -71,6 +75,11 @@ def design_plots(b: Build, folder: str | os.PathLike, files: dict | None = None)
     for i in range(n_a):
         axes[1].plot(plan.t, plan.q_ad[:, i], label=f"q_ad {names[i]}")
         axes[2].plot(plan.t, plan.v[:, i], label=f"v* = q̈_ad {names[i]}")
+    links = b.design.robot.links
+    unit = ["rad" if link.is_revolute else "m" for link in links]
+    axes[0].set_ylabel(f"{names[-1]} ({unit[-1]})")
+    axes[1].set_ylabel(", ".join(f"{names[i]} ({unit[i]})" for i in range(n_a)))
+    axes[2].set_ylabel(", ".join(f"{names[i]} ({unit[i]}/s²)" for i in range(n_a)))
     _finish(figure, axes, ("passive joint (45)", "planned actuated positions",
                            "planned accelerations v* (46)"),
             f"{b.design.name}: nominal noise-free plan")
@@ -87,7 +96,8 @@ def _band(axis, t, values, key, label):
     with np.errstate(invalid="ignore"):
         lo, mid, hi = np.nanpercentile(values, [5, 50, 95], axis=0)
     axis.fill_between(t, lo, hi, color=COLOURS.get(key, "C4"), alpha=0.25, linewidth=0)
-    axis.plot(t, mid, color=COLOURS.get(key, "C4"), linewidth=1.0, label=f"{label} (median, 5-95 %)")
+    axis.plot(t, mid, color=COLOURS.get(key, "C4"), linewidth=1.0,
+              label=f"{label} (median, 5-95 % of {len(values)} paths)")
 
 
 def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study",
@@ -169,7 +179,8 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
             axis.axhline(study.scenario.band, color="k", linestyle=":", linewidth=1.0,
                          label=f"settling band {study.scenario.band:g}")
             axis.set_yscale("log")
-        figure_for("matching error ‖e‖_Pm of (33)", "", matching, "matching_error.png")
+        figure_for("matching error ‖e‖_Pm of (33)", "‖e‖_Pm = sqrt(eᵀ P_m e)", matching,
+                   "matching_error.png")
 
     if "honn" in standing and study.paths["honn"].signals is not None:
         def weights(axis):
@@ -178,8 +189,9 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
                 change = np.abs(norms[:, ::step, j] - norms[:, :1, j])
                 axis.plot(tp, np.median(change, axis=0), label=f"|‖{label}‖ - ‖{label}(0)‖|")
             axis.set_yscale("symlog", linthresh=1e-6)
-        figure_for("weight norms: change from the initial weights (median)", "", weights,
-                   "weights.png")
+        figure_for(f"weight norms: change from the initial weights (median of "
+                   f"{int(standing['honn'].sum())} paths)",
+                   "|‖W‖ - ‖W(0)‖| (each block in its gain's units)", weights, "weights.png")
 
     if study.learning:
         def learning(axis):
@@ -223,19 +235,22 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
         axis.grid(True, alpha=0.3)
         axis.legend(fontsize=8)
         figure.suptitle(f"{b.design.name}: {title}, finite-time attractiveness, measured")
-        figure.tight_layout()
+        figure.set_layout_engine("constrained")
         path = folder / f"{prefix}_settling.png"
         _save(figure, path, files)
         out.append(path)
     return out
 
 
-def read_demo_csv(csv_path: str | os.PathLike, n: int) -> np.ndarray:
-    """The rows of a CSV written by the generated demo of an ``n``-joint design, or a named
-    error: not readable, empty, another header, a short or non-numeric row, time not rising."""
+def read_demo_csv(csv_path: str | os.PathLike, names) -> np.ndarray:
+    """The rows of a CSV written by the generated demo of a design whose joints are ``names``
+    (``robot.joint_names``, the passive joint last; the columns of
+    :func:`~pjnn_sym.deploy.demo_columns`), or a named error: not readable, empty, another
+    header, a short or non-numeric row, time not rising."""
     field = "csv"
+    columns = demo_columns(names)
     valid = (f"the CSV the demo of this design writes (make -C generated/<name> check): a header "
-             f"{','.join(demo_columns(n)[:3])},... of {3 * n} columns, then numeric rows")
+             f"{','.join(columns[:3])},... of {len(columns)} columns, then numeric rows")
     try:
         text = Path(csv_path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as error:
@@ -244,7 +259,7 @@ def read_demo_csv(csv_path: str | os.PathLike, n: int) -> np.ndarray:
     lines = text.splitlines()
     if not lines:
         raise ValidationError(field, f"{str(csv_path)!r} is empty", valid)
-    if lines[0].strip().split(",") != demo_columns(n):
+    if lines[0].strip().split(",") != columns:
         raise ValidationError(field, f"{str(csv_path)!r} has the header {lines[0][:60]!r}", valid)
     rows = []
     for number, line in enumerate(lines[1:], start=2):
@@ -252,7 +267,7 @@ def read_demo_csv(csv_path: str | os.PathLike, n: int) -> np.ndarray:
             row = [float(v) for v in line.split(",")]
         except ValueError:
             row = []
-        if len(row) != 3 * n or not all(np.isfinite(row)):
+        if len(row) != len(columns) or not all(np.isfinite(row)):
             raise ValidationError(field, f"{str(csv_path)!r} line {number} is {line[:60]!r}",
                                   valid)
         rows.append(row)
@@ -268,8 +283,8 @@ def demo_plot(csv_path: str | os.PathLike, b: Build, out: str | os.PathLike,
               files: dict | None = None) -> Path:
     """``plots/c_demo.png`` from the C demo's CSV: the passive joint against its target, the
     actuated joints and the effort (written to ``out``, or into ``files``, see :func:`_save`)."""
-    data = read_demo_csv(csv_path, b.dynamics.n)
     names = b.design.robot.joint_names
+    data = read_demo_csv(csv_path, names)
     n = len(names)
     t = data[:, 0]
     target = b.design.reference.target.function()

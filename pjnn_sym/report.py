@@ -372,8 +372,9 @@ def toolchain_id() -> str:
     code (a changed peer, say) is not kept, even for the same manifest."""
     digest = hashlib.sha256()
     here = Path(__file__).resolve().parent
-    for path in sorted(here.glob("*.py")) + sorted((here / "templates").glob("*")):
-        digest.update(path.name.encode() + b"\0" + path.read_bytes())
+    templates = sorted(p for p in (here / "templates").rglob("*") if p.is_file())
+    for path in sorted(here.glob("*.py")) + templates:
+        digest.update(path.relative_to(here).as_posix().encode() + b"\0" + path.read_bytes())
     return digest.hexdigest()[:12]
 
 

@@ -4,7 +4,7 @@ The robot with generalised-force noise is the Itô SDE
 
     dq = q̇ dt,     M(q) dq̇ = (τ - C(q, q̇) q̇ - g(q)) dt + Σ dW,
 
-``τ = [τ_a; 0]``, ``Σ = diag(noise)`` (one diffusion gain per joint, DESIGN.md conventions) and
+``τ = [τ_a; 0]``, ``Σ = diag(noise)`` (one diffusion gain per joint) and
 ``dW ~ N(0, dt I)`` an input, so a path is reproducible from its increments. One step is
 
     q_{k+1} = q_k + dt q̇_k,

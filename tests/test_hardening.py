@@ -34,6 +34,7 @@ from pjnn_sym.pipeline import build  # noqa: E402
 from pjnn_sym.urdf import chain_from_urdf_string  # noqa: E402
 
 TIME_LIMIT = 10.0  # s: a refusal is checked up front, long before any derivation
+BUILD_TIME_LIMIT = 90.0  # s: for the few refusals that need the model and plan (2-core CI)
 
 BAD_NAMES = ("", "cart\n", "\ncart", "cart ", " cart", "_cart", "cart_", "ca__rt", "1cart",
              "ca-rt", "ca.rt", "ca/rt", "../cart", "x" * 33, "int", "while", "class", "lambda",
@@ -81,6 +82,7 @@ class Case:
     run: Callable[[Path], object]
     field: str
     cli: bool = False
+    builds: bool = False  # refused only once the model and the plan are built
 
 
 def _api_cases() -> list[Case]:
@@ -116,7 +118,7 @@ def _api_cases() -> list[Case]:
              "name"),
         Case("robot", "no coupling", lambda _: build(_design(robot=_robot(links=(
             _cart(), _pole(com=(0, 0, 0), inertia=np.diag([1e-3, 1e-3, 1e-3])))))),
-             "coupling"),
+             "coupling", builds=True),
     ]
     lqr = {"Q": ([[-1.0]], [[0.0]], "abc", [["a"]], [[1.0, 0.0]], [[math.nan]]),
            "M_d": ("abc", [[1.0, "x"]], [[-1.0]], [[1.0, 0.0], [0.0, 1.0]], None, {"a": 1},
@@ -147,7 +149,7 @@ def _api_cases() -> list[Case]:
             cases.append(Case("plan", f"{key}={value!r}",
                               lambda _, k=key, v=value: _design(plan={k: v}), f"plan.{key}"))
     cases.append(Case("controller", "dt too coarse for the dynamics", lambda _: build(_design(
-        controller={"dt": 0.5})), "controller.dt"))
+        controller={"dt": 0.5})), "controller.dt", builds=True))
     controller = {"dt": (0.0, -0.001, math.nan, "0.001", True), "noise": ([-0.01, 0.0], [0.01],
                                                                           "x", [math.nan, 0]),
                   "order": (-1, 7, 1.5, "2", True), "order_v": (99,),
@@ -181,9 +183,9 @@ def _api_cases() -> list[Case]:
                           lambda _, v=value: prepare_plain_folder(v, "--plots"), "--plots"))
     cases += [
         Case("limits", "plan faster than limits.velocity", lambda _: build(_design(limits={
-            "velocity": [0.5, None]})), "limits.velocity"),
+            "velocity": [0.5, None]})), "limits.velocity", builds=True),
         Case("limits", "plan leaves the rail", lambda _: build(_design(limits={"position": [
-            (-0.5, 0.5), None]})), "limits.position"),
+            (-0.5, 0.5), None]})), "limits.position", builds=True),
         Case("options", "sensing resolution 0", lambda _: _design(sensing={"resolution": [
             0.0, 1e-3]}), "sensing.resolution"),
         Case("options", "sensing unknown", lambda _: _design(sensing={"counts": 1}), "sensing"),
@@ -280,6 +282,7 @@ def _cli(*argv: str) -> Callable[[Path], object]:
 
 
 CART = str(design_path("cart_pendulum"))
+HEADER = "t,q_cart,q_pole,dq_cart,dq_pole,tau_cart\n"  # the cart demo's CSV header
 HANGING = str(design_path("pendubot"))
 
 
@@ -297,12 +300,13 @@ def _setup(tmp: Path) -> None:
     locked.mkdir()
     locked.chmod(0o555)
     (tmp / "empty.csv").write_text("")
-    (tmp / "header.csv").write_text("t,x0,x1,x2,x3,tau0\n")
-    (tmp / "short.csv").write_text("t,x0,x1,x2,x3,tau0\n0,1,2\n")
-    (tmp / "text.csv").write_text("t,x0,x1,x2,x3,tau0\n0,a,b,c,d,e\n")
-    (tmp / "nan.csv").write_text("t,x0,x1,x2,x3,tau0\n0,nan,0,0,0,0\n")
+    (tmp / "header.csv").write_text(HEADER)
+    (tmp / "old.csv").write_text("t,x0,x1,x2,x3,tau0\n0,0,0,0,0,0\n")  # an old demo's
+    (tmp / "short.csv").write_text(HEADER + "0,1,2\n")
+    (tmp / "text.csv").write_text(HEADER + "0,a,b,c,d,e\n")
+    (tmp / "nan.csv").write_text(HEADER + "0,nan,0,0,0,0\n")
     (tmp / "foreign.csv").write_text("time,position\n0,1\n")
-    (tmp / "backwards.csv").write_text("t,x0,x1,x2,x3,tau0\n1,0,0,0,0,0\n0,0,0,0,0,0\n")
+    (tmp / "backwards.csv").write_text(HEADER + "1,0,0,0,0,0\n0,0,0,0,0,0\n")
     (tmp / "binary.csv").write_bytes(b"\xff\xfe\x00\x01")
     (tmp / "bad.py").write_text("def design():\n    return 1 / 0\n")
     (tmp / "syntax.py").write_text("def design(:\n")
@@ -353,7 +357,7 @@ def _cli_cases() -> list[Case]:
     for out in ("{tmp}/file", "{tmp}/foreign", "{tmp}/dangling", "{tmp}/locked/u"):
         add("cli output folder", f"urdf --out {out}", "--out", "urdf", "{tmp}/good.urdf",
             "--passive", "theta", "--name", "cp", "--out", out)
-    for csv in ("missing.csv", "empty.csv", "header.csv", "short.csv", "text.csv", "nan.csv",
+    for csv in ("missing.csv", "empty.csv", "header.csv", "old.csv", "short.csv", "text.csv", "nan.csv",
                 "foreign.csv", "backwards.csv", "binary.csv", "file"):
         add("cli plot-demo", csv, "csv", "plot-demo", CART, "{tmp}/" + csv, "--out",
             "{tmp}/p.png")
@@ -450,7 +454,7 @@ def classify(case: Case, tmp: Path) -> tuple[str, str]:
     (tmp / "locked").chmod(0o755)
     if _listing(tmp) != before or _listing(shipped) != shipped_before:
         return "written", message
-    if elapsed > TIME_LIMIT:
+    if elapsed > (BUILD_TIME_LIMIT if case.builds else TIME_LIMIT):
         return "hang", f"{elapsed:.1f} s: {message}"
     if case.field.lower() not in message.lower():
         return "traceback", f"does not name {case.field!r}: {message}"
@@ -477,12 +481,15 @@ if __name__ == "__main__":
 
     totals: dict = {}
     for case in CASES:
+        if os.geteuid() == 0 and "locked" in case.label:
+            totals.setdefault(case.family, Counter())["skipped as root"] += 1
+            continue
         with tempfile.TemporaryDirectory() as folder:
             outcome, message = classify(case, Path(folder))
         totals.setdefault(case.family, Counter())[outcome] += 1
         if outcome != "clear":
             print(f"{outcome}: {case.family}: {case.label}: {message[:300]}")
-    columns = ("clear", "traceback", "hang", "silent", "written")
+    columns = ("clear", "traceback", "hang", "silent", "written", "skipped as root")
     print("| family | tried | " + " | ".join(columns) + " |")
     print("|---|---" + "|---" * len(columns) + "|")
     for family, counts in list(totals.items()) + [("all", sum(totals.values(), Counter()))]:
