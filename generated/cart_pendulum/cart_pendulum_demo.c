@@ -61,7 +61,7 @@ int main(int argc, char **argv) {
     fprintf(stderr, "cart_pendulum_demo: cannot write %s\n", path);
     return 2;
   }
-  fprintf(csv, "t,x0,x1,x2,x3,tau0\n");
+  fprintf(csv, "t,q_cart,q_pole,dq_cart,dq_pole,tau_cart\n");
   cart_pendulum_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {
     casadi_real t = (casadi_real)((double)CART_PENDULUM_T0 + (double)k * (double)CART_PENDULUM_DT);

@@ -61,7 +61,7 @@ int main(int argc, char **argv) {
     fprintf(stderr, "gantry_pendulum_demo: cannot write %s\n", path);
     return 2;
   }
-  fprintf(csv, "t,x0,x1,x2,x3,x4,x5,tau0,tau1\n");
+  fprintf(csv, "t,q_x,q_y,q_pole,dq_x,dq_y,dq_pole,tau_x,tau_y\n");
   gantry_pendulum_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {
     casadi_real t = (casadi_real)((double)GANTRY_PENDULUM_T0 + (double)k * (double)GANTRY_PENDULUM_DT);

@@ -61,7 +61,7 @@ int main(int argc, char **argv) {
     fprintf(stderr, "pendubot_demo: cannot write %s\n", path);
     return 2;
   }
-  fprintf(csv, "t,x0,x1,x2,x3,tau0\n");
+  fprintf(csv, "t,q_shoulder,q_elbow,dq_shoulder,dq_elbow,tau_shoulder\n");
   pendubot_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {
     casadi_real t = (casadi_real)((double)PENDUBOT_T0 + (double)k * (double)PENDUBOT_DT);

@@ -61,7 +61,7 @@ int main(int argc, char **argv) {
     fprintf(stderr, "rail_arm_demo: cannot write %s\n", path);
     return 2;
   }
-  fprintf(csv, "t,x0,x1,x2,x3,x4,x5,x6,x7,tau0,tau1,tau2\n");
+  fprintf(csv, "t,q_rail,q_shoulder,q_elbow,q_pole,dq_rail,dq_shoulder,dq_elbow,dq_pole,tau_rail,tau_shoulder,tau_elbow\n");
   rail_arm_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {
     casadi_real t = (casadi_real)((double)RAIL_ARM_T0 + (double)k * (double)RAIL_ARM_DT);

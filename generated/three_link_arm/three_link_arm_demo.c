@@ -61,7 +61,7 @@ int main(int argc, char **argv) {
     fprintf(stderr, "three_link_arm_demo: cannot write %s\n", path);
     return 2;
   }
-  fprintf(csv, "t,x0,x1,x2,x3,x4,x5,tau0,tau1\n");
+  fprintf(csv, "t,q_shoulder,q_elbow,q_wrist,dq_shoulder,dq_elbow,dq_wrist,tau_shoulder,tau_elbow\n");
   three_link_arm_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {
     casadi_real t = (casadi_real)((double)THREE_LINK_ARM_T0 + (double)k * (double)THREE_LINK_ARM_DT);
