@@ -586,8 +586,9 @@ def _chain(model: yourdfpy.URDF, source: str, passive: str, name: str | None,
         links.append(link)
         merged.append(body.links)
         position.append(_travel(joint, where))
-        velocity.append(_velocity(joint, where))
-        efforts.append(_effort(joint) if joint.name != passive else None)
+        velocity.append(_limit(joint, "velocity", where, "m/s or rad/s"))
+        efforts.append(_limit(joint, "effort", where, "N or N m") if joint.name != passive
+                       else None)
     robot_name = make_identifier(model.robot.name, "r") if name is None else name
     robot = Robot(robot_name, tuple(links), gravity=gravity)
     actuated = efforts[:-1]
@@ -613,31 +614,18 @@ def _travel(joint, where: str) -> tuple | None:
     return (lower, upper)
 
 
-def _velocity(joint, where: str) -> float | None:
-    """A movable joint's ``<limit velocity>`` (m/s or rad/s); None where the URDF gives none or
-    0 (unlimited, as ``effort="0"``)."""
+def _limit(joint, attribute: str, where: str, unit: str) -> float | None:
+    """A joint's ``<limit velocity>`` or ``<limit effort>``: None where the URDF gives none or 0
+    (unlimited, the URDF default); a negative or non-finite value is refused."""
     limit = getattr(joint, "limit", None)
-    velocity = None if limit is None else getattr(limit, "velocity", None)
-    if velocity is None or velocity == 0.0:
+    value = None if limit is None else getattr(limit, attribute, None)
+    if value is None or value == 0.0:
         return None
-    velocity = float(velocity)
-    if not np.isfinite(velocity) or velocity < 0.0:
-        raise ValidationError(f"{where} <limit>", f"velocity {velocity!r}",
-                              "a finite velocity >= 0 (m/s or rad/s; 0 or none: no limit)")
-    return velocity
-
-
-def _effort(joint) -> float | None:
-    """A joint's ``<limit effort>`` (N or N·m; None where absent or 0, the URDF default)."""
-    limit = getattr(joint, "limit", None)
-    effort = None if limit is None else getattr(limit, "effort", None)
-    if effort is None or effort == 0.0:
-        return None
-    effort = float(effort)
-    if not (np.isfinite(effort) and effort > 0):
-        raise ValidationError(f"joint {joint.name!r} <limit>", f"effort {effort!r}",
-                              "a finite effort > 0 (N or N m), or none")
-    return effort
+    value = float(value)
+    if not np.isfinite(value) or value < 0.0:
+        raise ValidationError(f"{where} <limit>", f"{attribute} {value!r}",
+                              f"a finite {attribute} >= 0 ({unit}; 0 or none: no limit)")
+    return value
 
 
 def chain_from_urdf(path: str | Path, passive: str, name: str | None = None,

@@ -603,6 +603,16 @@ def test_vectors_and_numbers_are_read_exactly_as_written_or_refused(attribute, v
         chain_from_urdf_string(text, "j2")
 
 
+def test_negative_effort_is_refused_not_dropped():
+    """A negative effort once dropped every actuator limit silently; it is refused, naming the
+    joint."""
+    text = _chain(_joint("j1", "revolute", "base", "l1", '<limit lower="-1" upper="1" '
+                         'effort="-3" velocity="1"/>'), _link("l1"),
+                  _joint("j2", "revolute", "l1", "l2"), _link("l2"))
+    with pytest.raises(ValidationError, match=r"joint 'j1' <limit>: effort -3\.0"):
+        chain_from_urdf_string(text, "j2")
+
+
 def test_a_limit_with_one_bound_is_refused():
     text = _chain(_joint("j1", "revolute", "base", "l1", '<limit lower="0.5" effort="3" '
                          'velocity="1"/>'), _link("l1"),
