@@ -37,6 +37,7 @@ from .dynamics import plant_parameters
 from .errors import ValidationError
 from .plan import rig_start
 from .study import check_horizon, parse_mismatch, perturbed_robot
+from .stages import Build
 
 ENGINES = ("local", "dask", "serial")
 MAX_PATHS = 10 ** 8  # per point
@@ -144,7 +145,7 @@ class Setup:
     scales: dict  # point -> noise multiple
 
 
-def columns(b) -> tuple[str, ...]:
+def columns(b: Build) -> tuple[str, ...]:
     """The column names of ``paths.parquet`` for the build ``b``."""
     names = b.design.robot.joint_names
     n_a = len(names) - 1
@@ -154,9 +155,9 @@ def columns(b) -> tuple[str, ...]:
             "peak_qb", *travel, "left_limits")
 
 
-def setup(b, spec: CampaignSpec) -> Setup:
+def setup(b: Build, spec: CampaignSpec) -> Setup:
     """The campaign's start, target samples, window and the plant parameters of each point."""
-    if b.controller is None or b.plant_step_p is None:
+    if b.control is None:
         raise ValidationError("design.controller", "is missing",
                               "a design with controller= (a campaign runs its controller)")
     weights = b.design.reference.weights
@@ -199,7 +200,7 @@ def run_chunk(prog, s: Setup, point: int, first: int, count: int) -> dict:
             "peak": block.peak_effort()}
 
 
-def _table(b, spec: CampaignSpec, result: dict):
+def _table(b: Build, spec: CampaignSpec, result: dict):
     """One chunk's rows as a pyarrow Table of :func:`columns`."""
     import pyarrow as pa
 
@@ -245,7 +246,7 @@ def _chunks(spec: CampaignSpec, chunk: int, done: dict) -> list[tuple[int, int, 
     return todo
 
 
-def _spec_record(spec: CampaignSpec, b, prog) -> dict:
+def _spec_record(spec: CampaignSpec, b: Build, prog) -> dict:
     return {"design": b.design.name, "program": prog.key, "spec": asdict(spec),
             "columns": list(columns(b))}
 
@@ -335,7 +336,7 @@ class CampaignResult:
     steps: int = 0  # periods per path
 
 
-def run_campaign(b, spec: CampaignSpec, out, engine: str = "local", scheduler: str | None = None,
+def run_campaign(b: Build, spec: CampaignSpec, out, engine: str = "local", scheduler: str | None = None,
                  workers: int | None = None, chunk: int = DEFAULT_CHUNK, progress: bool = True,
                  prog=None) -> CampaignResult:
     """Run (or resume) the campaign ``spec`` of the build ``b`` into the folder ``out``.
@@ -376,7 +377,7 @@ def check_engine(engine: str, scheduler: str | None, workers: int | None, chunk:
         raise ValidationError("--chunk", f"{chunk!r}", "an integer in [1, 10^6] (paths per task)")
 
 
-def _run_prepared(b, spec: CampaignSpec, out: Path, prog, s: Setup, engine: str,
+def _run_prepared(b: Build, spec: CampaignSpec, out: Path, prog, s: Setup, engine: str,
                   scheduler: str | None, workers: int | None, chunk: int,
                   progress: bool) -> CampaignResult:
     """:func:`run_campaign` once every argument is checked and the program compiled."""
@@ -493,7 +494,7 @@ def summary(table, spec: CampaignSpec) -> list[dict]:
     return rows
 
 
-def write_report(out: Path, b, spec: CampaignSpec, table, prog) -> None:
+def write_report(out: Path, b: Build, spec: CampaignSpec, table, prog) -> None:
     """``report.md`` and ``campaign.png`` of a finished campaign."""
     from .report import labels
 

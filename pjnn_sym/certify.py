@@ -30,6 +30,7 @@ import numpy as np
 from .campaign import CampaignSpec, clopper_pearson_upper, run_chunk, setup
 from .errors import ValidationError
 from .requirements import paths_for
+from .stages import Build
 
 
 def _round(value: float) -> float | None:
@@ -50,7 +51,7 @@ class Certificate:
         return dict(self.record)
 
 
-def horizon_and_window(b) -> tuple[float, tuple[float, float]]:
+def horizon_and_window(b: Build) -> tuple[float, tuple[float, float]]:
     """The requirements' horizon (default 20 s or the controller's time range) and window
     (default a quarter to 0.9 of the horizon), checked against the controller's range."""
     req = b.design.requirements
@@ -67,7 +68,7 @@ def horizon_and_window(b) -> tuple[float, tuple[float, float]]:
     return horizon, (float(window[0]), float(window[1]))
 
 
-def measurement_of(b):
+def measurement_of(b: Build):
     """What the certified controller sees: the design's encoders and estimator where declared
     and wanted (``envelope.sensing``), and ``envelope.delay`` periods of delay."""
     from .runner import Measurement
@@ -83,7 +84,7 @@ def measurement_of(b):
 CERTIFY_MODULES = ("certify.py", "campaign.py", "requirements.py", "runner.py", "study.py")
 
 
-def certificate_key(b, folder) -> str:
+def certificate_key(b: Build, folder) -> str:
     """SHA-256 of everything a certificate depends on: the generated C (controller, plant,
     estimator; the API's start), the runner and its flags, the requirements, the envelope, the
     limits, the target and the plan's start. A certificate with this key holds for ``b``."""
@@ -112,7 +113,7 @@ def certificate_key(b, folder) -> str:
     return digest.hexdigest()
 
 
-def certify(b, folder=None, progress: bool = False, engine: str | None = None,
+def certify(b: Build, folder=None, progress: bool = False, engine: str | None = None,
             workers: int | None = None) -> Certificate:
     """Certify the build ``b`` (a design with a controller) on its envelope.
 
@@ -130,7 +131,7 @@ def certify(b, folder=None, progress: bool = False, engine: str | None = None,
     """
     from . import codegen, runner
 
-    if b.controller is None:
+    if b.control is None:
         raise ValidationError("design.controller", "is missing", "a design with a controller "
                               "(there is nothing deployable to certify without one)")
     design = b.design

@@ -31,11 +31,10 @@ from . import __version__, deploy, mcu
 from .aba import METHODS, MODEL_METHODS, forward_dynamics
 from .single import single_precision
 from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
-from .controller import accel_bound, outer_lean_gain, reference_table, settling_velocity
+from .controller import outer_lean_gain, settling_velocity
 from .dynamics import PARAMETER_UNITS, parameter_names, plant_parameters
 from .gains import gains_from_parts
-from .pipeline import Build
-from .plausible import plausibility_bounds
+from .stages import Build
 from .render import render
 
 _FUNCTION_DEFINITION = re.compile(
@@ -74,7 +73,7 @@ def reference_gains_function(name: str, b: Build) -> ca.Function:
     """``t -> (Kd, Cd, F_eta)`` by linear interpolation of the LQR tables, ``t`` clamped to
     ``[t0, tf]`` (beyond ``tf`` the last values hold); the table the controller reads."""
     n_a = b.lqr.weights.n_a
-    table, _ = reference_table(name, b)
+    table = b.reference.table
     t = ca.MX.sym("t")
     values = table(t)
     k = n_a * n_a
@@ -136,11 +135,11 @@ def casadi_functions(b: Build, specs: tuple[FunctionSpec, ...]) -> tuple[ca.Func
                                            list(outputs), ["q", "dq", "Md", "Kd", "Cd"],
                                            ["K", "L", "T", "G"])
     functions = tuple(built[spec.name] for spec in specs)
-    if b.lqr is not None:
+    if b.reference is not None:
         functions += (reference_gains_function(name, b),)
-    if b.controller is not None:
+    if b.control is not None:
         functions += (b.controller.init, b.controller.step, b.plant_step, b.plant_step_p)
-    if b.estimator is not None:
+    if b.control is not None and b.estimator is not None:
         functions += (b.estimator.step,)
     return functions
 
@@ -256,9 +255,9 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
                     "model_functions": next(spec.method for spec in specs
                                             if spec.name == "mass_matrix")},
     }
-    if b.controller is not None:
-        data["limits"]["plausible"] = plausibility_bounds(b).as_dict()
-    if b.lqr is not None:
+    if b.control is not None:
+        data["limits"]["plausible"] = b.bounds.as_dict()
+    if b.reference is not None:
         w = b.lqr.weights
         data["lqr"] = {"Q": w.Q.tolist(), "Md": w.M_d.tolist(), "Qf": w.Qf.tolist(),
                        "t0": w.t0, "tf": w.tf, "step": b.design.reference.step,
@@ -273,7 +272,7 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
         if target.posture is not None:
             data["plan"]["posture"] = target.posture.as_dict()
             data["plan"]["v_star"] = "solution of (46) with the posture in the null space of M_ba"
-    if b.controller is not None:
+    if b.control is not None:
         data["controller"] = controller_manifest(b)
         robot = b.design.robot
         data["plant_parameters"] = {
@@ -284,7 +283,7 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
                       "zz, xy, xz, yz] (about the centre of mass, link frame), origin_xyz[0..2] "
                       "(the joint's origin in the parent link's frame)",
             "function": f"{design.name}_plant_step_p"}
-    if b.estimator is not None:
+    if b.control is not None and b.estimator is not None:
         est = b.estimator
         data["sensing"] = {
             "resolution": list(est.sensing.resolution),
@@ -300,11 +299,11 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
     return data
 
 
-def controller_manifest(b) -> dict:
+def controller_manifest(b: Build) -> dict:
     """dt, noise gains, the HONN configuration, the layout of ``xc`` and the time range."""
     c, weights = b.controller, b.lqr.weights
     cfg = c.config
-    a_max = accel_bound(b, cfg)
+    a_max = c.a_max
     fits = {key: {"holdout_relative_rms": float(f"{fit.relative():.3g}"), "samples": fit.samples}
             for key, fit in c.fits.items()}
     return {
@@ -385,13 +384,13 @@ def generate(b: Build, certificate: dict | None = None) -> GeneratedFolder:
     files = {
         f"{name}.c": source.encode(),
         f"{name}.h": header.encode(),
-        "Makefile": makefile(name, b.controller is not None).encode(),
+        "Makefile": makefile(name, b.control is not None).encode(),
         "manifest.json": _json_bytes(dict(manifest(b, specs, functions), **(
             {"certificate": certificate} if certificate is not None else {}))),
     }
-    if b.plan is not None:
+    if b.reference is not None:
         files["plan.csv"] = plan_csv(b).encode()
-    if b.controller is not None:
+    if b.control is not None:
         files[f"{name}_api.h"] = (banner + deploy.api_header(b, certificate)).encode()
         files[f"{name}_api.c"] = (banner + deploy.api_source(b)).encode()
         files[f"{name}_demo.c"] = (banner + deploy.demo_source(b)).encode()

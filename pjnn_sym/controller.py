@@ -49,18 +49,25 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
 from . import validate
 from .errors import ModelError, ValidationError
+from .evaluate import buffered
 from .fileio import quantized, rounded
 from .gains import ideal_gains
 from .honn import Basis, Fit, blockwise, fit_weights, make_basis
-from .lqr import lyapunov
+from .lqr import FiniteHorizonLqr, lyapunov
 from .partition import Partition
-from .plan import v_star_expression
+from .plan import Plan, v_star_expression
+
+if TYPE_CHECKING:
+    from .design import Design, Reference
+    from .dynamics import Dynamics
+    from .stages import Mechanics, ReferenceDesign
 
 CONTROLLER_OPTIONS = ("dt", "noise", "order", "order_v", "inputs", "inputs_v", "init", "gamma",
                       "sigma", "sigma_v", "k_r", "k2", "k3", "boundary", "robust", "Q_m", "Q_W",
@@ -263,18 +270,19 @@ def _accel_limit(value: object, n_a: int) -> str | tuple | None:
                  for i, v in enumerate(value))
 
 
-def accel_bound(b, config: "ControllerConfig") -> np.ndarray | None:
+def accel_bound(config: "ControllerConfig", effort: tuple | None, part: Partition,
+                q0: np.ndarray) -> np.ndarray | None:
     """The bound ``a_max`` of the generator's acceleration ``v̂``: with ``accel_limit="auto"``
-    and actuator limits, ``a_max,i = τ_max,i / M_a,ii`` at the plan's start, the acceleration
-    actuator ``i`` gives its joint while carrying the rest of the robot; ``None``: no bound."""
+    and actuator limits ``effort``, ``a_max,i = τ_max,i / M_a,ii`` at the plan's start ``q0``,
+    the acceleration actuator ``i`` gives its joint while carrying the rest of the robot;
+    ``None``: no bound."""
     if config.accel_limit is None:
         return None
     if isinstance(config.accel_limit, tuple):
         return np.array(config.accel_limit)
-    effort = b.design.limits.effort
     if effort is None:
         return None
-    M_a = b.partition.evaluate(b.plan.q0, np.zeros(b.dynamics.n))["M_a"]
+    M_a = part.evaluate(q0, np.zeros(part.dynamics.n))["M_a"]
     return np.asarray(effort) / np.diag(np.atleast_2d(M_a))
 
 
@@ -324,6 +332,8 @@ class Controller:
         period for plots and tests.
     init : casadi.Function
         ``() -> xc``, the initial controller state :attr:`xc0`.
+    a_max : array or None
+        The bound of the generator's acceleration ``v̂`` (:func:`accel_bound`); None: unbounded.
     """
 
     mode: str
@@ -345,6 +355,7 @@ class Controller:
     monitor: ca.Function
     init: ca.Function
     signal_names: tuple
+    a_max: np.ndarray | None = None
 
     @property
     def nxc(self) -> int:
@@ -404,11 +415,12 @@ def _generator_symbols(part: Partition, target) -> tuple[ca.SX, ca.SX]:
     return z, ca.substitute(v_star, ca.vertcat(d.q, d.dq), ca.vertcat(q_sub, dq_sub))
 
 
-def reference_table(name: str, b) -> tuple[ca.Function, tuple[tuple[str, int], ...]]:
+def reference_table(name: str, solution: FiniteHorizonLqr,
+                    plan: Plan) -> tuple[ca.Function, tuple[tuple[str, int], ...]]:
     """``t -> [vec K_d, vec C_d, F_η, q_ad^p, q̇_ad^p, v^p]`` by linear interpolation of the LQR
     tables (22) and the plan on their grid, ``t`` clamped to ``[t0, tf]``; with the column
-    blocks ``(name, length)``."""
-    solution, plan = b.lqr, b.plan
+    blocks ``(name, length)``. Built once, by the reference stage
+    (:attr:`pjnn_sym.stages.ReferenceDesign.table`)."""
     n_a = solution.weights.n_a
     count = len(solution.t)
     columns = (("Kd", n_a * n_a), ("Cd", n_a * n_a), ("F_eta", n_a), ("q_ad", n_a),
@@ -433,17 +445,16 @@ def _split(vector, blocks):
     return out
 
 
-def _fastest_mode(b, A_m: np.ndarray, A_W: np.ndarray, config: ControllerConfig,
-                  P_m: np.ndarray, m_bar: float) -> tuple[float, str]:
+def _fastest_mode(d: Dynamics, plan: Plan, A_m: np.ndarray, A_W: np.ndarray,
+                  config: ControllerConfig, P_m: np.ndarray, m_bar: float) -> tuple[float, str]:
     """The largest |λ| among the reference model, the passive reference model, the nominal
     robot linearised (unforced) at the plan's start, the matching-error loop closed by the
     ``k_2`` term of (37) (``A_m - m̄ k_2 B Bᵀ P_m``) and the σ-modification leaks ``σ Γ``."""
-    d = b.dynamics
     n = d.n
     x = ca.vertcat(d.q, d.dq)
     f = ca.vertcat(d.dq, ca.substitute(d.ddq, d.tau_a, ca.DM.zeros(n - 1)))
     jac = ca.Function("linearised", [x], [ca.jacobian(f, x)])
-    x0 = np.concatenate([b.plan.q0, b.plan.dq0])
+    x0 = np.concatenate([plan.q0, plan.dq0])
     modes = {"the reference model A_m of (14)": A_m, "A_W of (51)": A_W,
              "the robot linearised at the plan's start": np.array(jac(x0))}
     if config.k2 > 0:
@@ -484,14 +495,19 @@ def _box(columns: np.ndarray, position: np.ndarray, margin: float) -> np.ndarray
     return np.vstack([lo - widen, hi + widen])
 
 
-def design_controller(b, config: ControllerConfig, mode: str = "honn",
+def design_controller(design: Design, mechanics: Mechanics, reference: ReferenceDesign,
+                      config: ControllerConfig, mode: str = "honn",
                       model: Partition | None = None, seed: int = 5) -> Controller:
-    """Design the online controller of a build (which must have its plan and LQR).
+    """Design the online controller on the results of the model and reference stages.
 
     Parameters
     ----------
-    b : pipeline.Build
-        The nominal design (plan, LQR tables, partition).
+    design : Design
+        The design (its name, reference specification and actuator limits are used).
+    mechanics : pjnn_sym.stages.Mechanics
+        The nominal model stage (dynamics, partition).
+    reference : pjnn_sym.stages.ReferenceDesign
+        The reference stage (plan, LQR tables, the reference table).
     config : ControllerConfig
     mode : {"honn", "model"}
         The HONN controller (32)/(47), or the ideal model-based peer built on ``model``.
@@ -500,20 +516,20 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
     seed : int
         Seed of the fit's sample points (the fit is deterministic for a seed).
     """
-    if b.lqr is None or b.plan is None:
+    if reference is None or design.reference is None:
         raise ValidationError("design.controller", "needs the reference design",
                               "lqr= and plan= in make_design")
     mode = validate.check_choice("mode", mode, ("honn", "model"))
     if mode == "model" and model is None:
         raise ValidationError("model", "is missing", "the Partition whose ideal gains are used")
-    part = b.partition
-    d = b.dynamics
-    name = b.design.name
+    part = mechanics.partition
+    d = mechanics.dynamics
+    name = design.name
     n, n_a = d.n, part.n_a
-    ref = b.design.reference
+    ref = design.reference
     target = ref.target
     Md = ref.weights.M_d
-    P_inf = b.lqr.P_inf
+    P_inf = reference.lqr.P_inf
     Kd_inf, Cd_inf = P_inf[n_a:, :n_a], P_inf[n_a:, n_a:]  # (22) at steady state: Bᵀ P∞
     A_m = np.block([[np.zeros((n_a, n_a)), np.eye(n_a)],
                     [-np.linalg.solve(Md, Kd_inf), -np.linalg.solve(Md, Cd_inf)]])  # (14)
@@ -521,10 +537,10 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
     A_W = np.array([[0.0, 1.0], [-target.k1, -target.k2]])  # (51)
     P_W = quantized(lyapunov(A_W, config.Q_W, "A_W"))
     # the operating region: the plan's range, widened (module docstring of ControllerConfig)
-    plan = b.plan
+    plan = reference.plan
     state_names, generator_names = candidates(part)
-    tfun = target.function()
-    tq = np.array([[float(v) for v in tfun(tk)] for tk in plan.t])
+    tfun = buffered(target.function())
+    tq = np.array([np.concatenate(tfun(tk)) for tk in plan.t])
     states = np.column_stack([plan.q_ad, plan.q_b, plan.dq_ad, plan.dq_b])
     zs = np.column_stack([tq, plan.q_b, plan.dq_b, plan.q_ad, plan.dq_ad])
     position = np.array([True] * n + [False] * n)
@@ -551,7 +567,7 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
     # m̄ = max ‖𝓜⁻¹‖ = max 1/λ_min(𝓜) over the region (𝓜 = S_b is SPD)
     m_bar = max(1.0 / float(np.min(np.linalg.eigvalsh(np.array(calM(x)))))
                 for x in x_samples[:200])
-    fastest, label = _fastest_mode(b, A_m, A_W, config, P_m, m_bar)
+    fastest, label = _fastest_mode(d, plan, A_m, A_W, config, P_m, m_bar)
     if config.dt * fastest > STEP_LIMIT:
         raise ValidationError("controller.dt", f"{config.dt:g} s is too coarse: {label} has a "
                               f"mode of {fastest:.4g} 1/s (dt·|λ| = {config.dt * fastest:.3g})",
@@ -604,8 +620,8 @@ def design_controller(b, config: ControllerConfig, mode: str = "honn",
             fits["gains"] = fit_weights(basis, x_samples[:, pick], gain_values)
             fits["v"] = fit_weights(basis_v, z_samples[:, pick_v], v_values)
 
-    return _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar, k3,
-                     coupling_sign, region, name)
+    return _assemble(design, part, reference, config, mode, model, basis, basis_v, fits, P_m,
+                     P_W, A_m, m_bar, k3, coupling_sign, region)
 
 
 def _gain_blocks(n_a: int) -> tuple[tuple[str, int, int, str], ...]:
@@ -640,17 +656,17 @@ class _Period:
     qbar_b: ca.MX  # [q_b; q̇_b]
 
 
-def _state_layout(b, config, mode, basis, basis_v, fits) -> tuple[list, np.ndarray]:
+def _state_layout(n_a: int, plan: Plan, config, mode, basis, basis_v,
+                  fits) -> tuple[list, np.ndarray]:
     """The blocks of ``xc`` (name, offset, length, meaning) and its initial value ``xc0``: the
     three second-order models at the plan's start, then (HONN) the weights, fitted or zero."""
-    n_a = b.partition.n_a
     blocks = [("q_m", n_a, "reference model position (13)"),
               ("dq_m", n_a, "reference model velocity (13)"),
               ("q_ad", n_a, "generator position ϕ_1 (44)"),
               ("dq_ad", n_a, "generator velocity ϕ_2 (44)"),
               ("q_bm", 1, "passive reference model φ_1m (45)"),
               ("dq_bm", 1, "passive reference model φ_2m (45)")]
-    q0, dq0 = b.plan.q0, b.plan.dq0
+    q0, dq0 = plan.q0, plan.dq0
     initial = [q0[:n_a], dq0[:n_a], q0[:n_a], dq0[:n_a], q0[n_a:], dq0[n_a:]]
     if mode == "honn":
         l, l_v = basis.size, basis_v.size
@@ -676,12 +692,10 @@ def _state_layout(b, config, mode, basis, basis_v, fits) -> tuple[list, np.ndarr
     return layout, xc0
 
 
-def _period_symbols(b, config, layout, columns, xc, x, t, tab) -> _Period:
+def _period_symbols(part: Partition, target, q0: np.ndarray, config, layout, columns, xc, x,
+                    t, tab) -> _Period:
     """Split ``xc`` and the table row ``tab``, and lean the passive target by the outer loop."""
-    part = b.partition
-    n, n_a = b.dynamics.n, part.n_a
-    target = b.design.reference.target
-    q0 = b.plan.q0
+    n, n_a = part.dynamics.n, part.n_a
     st = _split(xc, [(blk.name, blk.length) for blk in layout])
     tv = _split(tab, columns)
     Kd, Cd = ca.reshape(tv["Kd"], n_a, n_a), ca.reshape(tv["Cd"], n_a, n_a)
@@ -699,12 +713,13 @@ def _period_symbols(b, config, layout, columns, xc, x, t, tab) -> _Period:
     return _Period(st, tv, q, dq, Kd, Cd, q_bd, dq_bd, ddq_bd, n_a, qbar_a, qbar_b)
 
 
-def _networks(b, mode, model, basis, basis_v, p: _Period, x, name) -> tuple:
+def _networks(part: Partition, spec: Reference, mode, model, basis, basis_v, p: _Period, x,
+              name) -> tuple:
     """The estimates of (30)–(31) and ``v̂`` of (47) (HONN), or the ideal gains (26)–(27) and
     ``v*`` (46) of ``model`` (mode ``"model"``); with the bases ``S``, ``S_v`` and the weight
-    norms."""
-    part, n_a = b.partition, p.n_a
-    target = b.design.reference.target
+    norms. ``spec`` is the design's reference specification (target, ``M_d``)."""
+    n_a = p.n_a
+    target = spec.target
     z_all = ca.vertcat(p.q_bd, p.dq_bd, p.ddq_bd, p.q[n_a], p.dq[n_a], p.st["q_ad"],
                        p.st["dq_ad"])
     state_names, generator_names = candidates(part)
@@ -724,23 +739,22 @@ def _networks(b, mode, model, basis, basis_v, p: _Period, x, name) -> tuple:
         z_sym, v_model = _generator_symbols(model, target)
         v_hat = ca.Function("v_star_model", [z_sym], [v_model])(z_all)  # (46) on the model
         ideal = ideal_gains(model).function()
-        Md = b.design.reference.weights.M_d
+        Md = spec.weights.M_d
         K, L, T, G = ideal(p.q, p.dq, ca.DM(Md), p.Kd, p.Cd)  # (26)-(27) on the model
         estimate = {"K": K, "L": L, "T": T, "G": G}
         norms = [ca.MX(0.0)] * 5
     return v_hat, estimate, norms, S, S_v
 
 
-def _bounded_generator(b, config, v_hat, name):
+def _bounded_generator(a_max: np.ndarray | None, plan: Plan, joint_names: tuple, v_hat, name):
     """``v̂`` clipped to ``±a_max`` (:func:`accel_bound`); raises if the plan itself needs more."""
-    a_max = accel_bound(b, config)
     if a_max is None:
         return v_hat
-    need = np.max(np.abs(b.plan.v), axis=0)
+    need = np.max(np.abs(plan.v), axis=0)
     if np.any(need > a_max):
         i = int(np.argmax(need / a_max))
         raise ModelError(f"design {name!r}: the plan accelerates actuated joint "
-                         f"{b.dynamics.robot.joint_names[i]!r} by up to {need[i]:.4g}, beyond the "
+                         f"{joint_names[i]!r} by up to {need[i]:.4g}, beyond the "
                          f"{a_max[i]:.4g} its actuator limit gives (controller.accel_limit); "
                          "raise limits.effort, slow the target, or set accel_limit=None")
     # the generator asks only for what the actuators can give (see the module docstring)
@@ -759,11 +773,11 @@ def _robust_term(config, mode, e, rho, bvec, P_m, k3, n_a):
         - config.k2 * bvec
 
 
-def _models_step(b, dt, p: _Period, r_m, v_hat) -> dict:
+def _models_step(spec: Reference, dt, p: _Period, r_m, v_hat) -> dict:
     """One period of the three second-order models (13)–(14), (44), (45), exact for the
-    acceleration held over the period."""
-    target = b.design.reference.target
-    Md = b.design.reference.weights.M_d
+    acceleration held over the period (``spec``: the design's reference specification)."""
+    target = spec.target
+    Md = spec.weights.M_d
     st = p.st
     nxt = {}
     Md_inv = ca.DM(quantized(np.linalg.inv(Md)))
@@ -809,16 +823,18 @@ def _weight_laws(config, layout, xc0, p: _Period, S, S_v, bvec, rho, regress, ph
     return nxt
 
 
-def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar, k3,
-              coupling_sign, region, name) -> Controller:
+def _assemble(design: Design, part: Partition, reference: ReferenceDesign, config, mode, model,
+              basis, basis_v, fits, P_m, P_W, A_m, m_bar, k3, coupling_sign,
+              region) -> Controller:
     """The controller's Functions from its parts: the state layout, the period's symbols, the
     networks, the reference model input ``r_m``, the robust term, the control law (32) with
     the actuator limits, and one period of the models and the weight laws."""
-    n, n_a = b.dynamics.n, b.partition.n_a
-    Md = b.design.reference.weights.M_d
-    layout, xc0 = _state_layout(b, config, mode, basis, basis_v, fits)
+    name, spec, plan = design.name, design.reference, reference.plan
+    n, n_a = part.dynamics.n, part.n_a
+    Md = spec.weights.M_d
+    layout, xc0 = _state_layout(n_a, plan, config, mode, basis, basis_v, fits)
     nxc = xc0.size
-    table, columns = reference_table(name, b)
+    table, columns = reference.table, reference.table_columns
     ncols = sum(length for _, length in columns)
     # The core is an MX graph: the weight laws act on whole blocks (generated as loops over the
     # weights, so the C grows with the number of blocks, not of weights), the bases and the
@@ -827,10 +843,12 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
     x = ca.MX.sym("x", 2 * n)
     t = ca.MX.sym("t")
     tab = ca.MX.sym("tab", ncols)
-    p = _period_symbols(b, config, layout, columns, xc, x, t, tab)
+    p = _period_symbols(part, spec.target, plan.q0, config, layout, columns, xc, x, t, tab)
     st, tv = p.st, p.tv
-    v_hat, estimate, norms, S, S_v = _networks(b, mode, model, basis, basis_v, p, x, name)
-    v_hat = _bounded_generator(b, config, v_hat, name)
+    v_hat, estimate, norms, S, S_v = _networks(part, spec, mode, model, basis, basis_v, p, x,
+                                               name)
+    a_max = accel_bound(config, design.limits.effort, part, plan.q0)
+    v_hat = _bounded_generator(a_max, plan, design.robot.joint_names, v_hat, name)
     delta_q = st["q_ad"] - tv["q_ad"]
     delta_dq = st["dq_ad"] - tv["dq_ad"]
     delta_v = v_hat - tv["v"]
@@ -848,8 +866,8 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
         regress = {"K": p.qbar_a, "T": r_m}
     tau = estimate["K"] @ regress["K"] + estimate["L"] @ p.qbar_b \
         + estimate["T"] @ regress["T"] + estimate["G"] + tau_r  # (32) (the model's gains: (23))
-    tau, free = saturate(tau, b.design.limits.effort)
-    nxt = _models_step(b, config.dt, p, r_m, v_hat)  # module docstring, item 7
+    tau, free = saturate(tau, design.limits.effort)
+    nxt = _models_step(spec, config.dt, p, r_m, v_hat)  # module docstring, item 7
     phi_tilde = ca.vertcat(p.q[n_a] - st["q_bm"], p.dq[n_a] - st["dq_bm"])  # (49): φ̃ = φ - φ_m
     if mode == "honn":
         nxt.update(_weight_laws(config, layout, xc0, p, S, S_v, bvec, rho, regress, phi_tilde,
@@ -879,8 +897,8 @@ def _assemble(b, config, mode, model, basis, basis_v, fits, P_m, P_W, A_m, m_bar
         monitor = monitor.expand(monitor.name(), {})
     init = ca.Function(f"{name}_controller_init", [], [ca.MX(ca.DM(xc0))], [], ["xc"])
     return Controller(mode, config, tuple(layout), xc0, basis, basis_v, fits, P_m, P_W, A_m,
-                      m_bar, k3, coupling_sign, region, usable_end(b.lqr), step, monitor, init,
-                      tuple(signal_names))
+                      m_bar, k3, coupling_sign, region, usable_end(reference.lqr), step, monitor,
+                      init, tuple(signal_names), a_max)
 
 
 def _passive_row(part: Partition, q0: np.ndarray) -> tuple[float, np.ndarray, float]:

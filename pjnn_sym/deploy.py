@@ -36,8 +36,8 @@ from __future__ import annotations
 import numpy as np
 
 from .plan import rig_start
-from .plausible import plausibility_bounds
 from .render import render
+from .stages import Build
 
 FALL_ANGLE = 0.5  # rad: the demo's "fallen" threshold of the passive joint
 DEMO_SECONDS = 20.0
@@ -73,7 +73,7 @@ def _uncertified(N: str, name: str, certificate: dict | None) -> str:
     return _section("api/uncertified.h", MACRO=N, NAME=name, FAILURE=first.replace("*/", "* /"))
 
 
-def _limits(b, N: str) -> tuple[str, str]:
+def _limits(b: Build, N: str) -> tuple[str, str]:
     """The header's comment lines and macros of the actuator and travel limits."""
     links = b.design.robot.links
     effort, position = b.design.limits.effort, b.design.limits.position
@@ -95,9 +95,9 @@ def _limits(b, N: str) -> tuple[str, str]:
     return doc, macros
 
 
-def _range_macros(b, N: str) -> str:
+def _range_macros(b: Build, N: str) -> str:
     """The plausibility bounds of x = [q; dq] as macros, each with its joint, unit and rule."""
-    bounds = plausibility_bounds(b)
+    bounds = b.bounds
     links = b.design.robot.links
     units = [("rad" if link.is_revolute else "m") for link in links]
     units += [u + "/s" for u in units]
@@ -110,7 +110,7 @@ def _range_macros(b, N: str) -> str:
             bounds.lower, bounds.upper, symbols, units, bounds.rules)))
 
 
-def api_header(b, certificate: dict | None = None) -> str:
+def api_header(b: Build, certificate: dict | None = None) -> str:
     """``<name>_api.h``: dimensions, period, return codes, the controller and plant structs;
     for a ``certificate`` that did not pass, an ``#error`` unless the integrator defines
     ``<NAME>_ACCEPT_UNCERTIFIED``."""
@@ -139,7 +139,7 @@ def api_header(b, certificate: dict | None = None) -> str:
                   **_work("PLANT", [b.plant_step]), **estimator)
 
 
-def api_source(b) -> str:
+def api_source(b: Build) -> str:
     """``<name>_api.c``: the wrappers (finite checks, scratch step, copy on success)."""
     name = b.design.name
     N = _macro(name)
@@ -166,7 +166,7 @@ def demo_columns(names) -> list[str]:
             + [f"tau_{j}" for j in names[:-1]])
 
 
-def demo_source(b) -> str:
+def demo_source(b: Build) -> str:
     """``<name>_demo.c``: the closed loop in C, CSV out, exit 1 if the passive joint falls."""
     name = b.design.name
     ref = b.design.reference

@@ -21,12 +21,17 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
 
-from .controller import matching_loop
+from .controller import Controller, matching_loop
 from .sensing import Sensing, _measure
+
+if TYPE_CHECKING:
+    from .design import Design
+    from .dynamics import Dynamics
 
 PHASE_LAG_DEG = 10.0  # the filter's phase lag at the fastest closed-loop mode
 MAX_FRACTION = 0.2  # f_c <= MAX_FRACTION / dt
@@ -76,13 +81,15 @@ def fastest_closed_loop_mode(controller, target) -> float:
                      np.max(np.abs(np.linalg.eigvals(passive)))))
 
 
-def design_estimator(b, declared: Sensing) -> Estimator:
-    """The estimator of a build with a controller, for the declared encoders (``declared``,
-    its ``cutoff`` None to choose it by the rule of the module docstring)."""
-    dt = b.controller.config.dt
-    n = b.dynamics.n
+def design_estimator(design: Design, dynamics: Dynamics, controller: Controller,
+                     declared: Sensing) -> Estimator:
+    """The estimator of ``controller`` (designed for ``design`` on ``dynamics``), for the
+    declared encoders (``declared``, its ``cutoff`` None to choose it by the rule of the module
+    docstring)."""
+    dt = controller.config.dt
+    n = dynamics.n
     if declared.cutoff is None:
-        mode = fastest_closed_loop_mode(b.controller, b.design.reference.target)
+        mode = fastest_closed_loop_mode(controller, design.reference.target)
         cutoff = min(mode / math.tan(math.radians(PHASE_LAG_DEG)) / (2.0 * math.pi),
                      MAX_FRACTION / dt)
         cutoff = float(f"{cutoff:.3g}")  # a round number, recorded in the manifest
@@ -96,7 +103,7 @@ def design_estimator(b, declared: Sensing) -> Estimator:
     e, q = ca.MX.sym("e", 2 * n + 1), ca.MX.sym("q", n)
     x_hat, e_next = _measure(Sensing((0.0,) * n, "filter", cutoff, 0), n, dt, e,
                              ca.vertcat(q, ca.MX.zeros(n)))
-    step = ca.Function(f"{b.design.name}_estimator_step", [e, q], [e_next, x_hat],
+    step = ca.Function(f"{design.name}_estimator_step", [e, q], [e_next, x_hat],
                        ["e", "q"], ["e_next", "x_hat"])
     noise = tuple(velocity_noise(r, cutoff, dt) for r in declared.resolution)
     return Estimator(sensing, rule, mode, noise, step)

@@ -16,6 +16,7 @@ so zero weights give ``ε = 1`` and a network that has learned the true plant ``
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -23,6 +24,10 @@ import numpy as np
 from .controller import Controller, _generator_symbols, candidates
 from .gains import ideal_gains
 from .partition import Partition
+
+if TYPE_CHECKING:
+    from .design import Reference
+    from .lqr import FiniteHorizonLqr
 
 BLOCKS = ("K", "L", "T", "G", "v")
 
@@ -46,15 +51,16 @@ class LearningError:
             return float(np.median(first / last))
 
 
-def ideal_values(controller: Controller, b, true_part: Partition, states: np.ndarray,
-                 zs: np.ndarray) -> dict:
-    """The true plant's ideal ``K, L, T, G`` (26)–(27) at the steady-state LQR gains at the
-    ``states`` rows and ``v*`` (46) at the ``zs`` rows (``(N, entries)`` arrays, gain entries in
-    column-major order per block)."""
+def ideal_values(spec: Reference, lqr: FiniteHorizonLqr, true_part: Partition,
+                 states: np.ndarray, zs: np.ndarray) -> dict:
+    """The true plant's ideal ``K, L, T, G`` (26)–(27) at the steady-state gains of ``lqr`` at
+    the ``states`` rows and ``v*`` (46) of the target of ``spec`` (the design's reference
+    specification) at the ``zs`` rows (``(N, entries)`` arrays, gain entries in column-major
+    order per block)."""
     n_a = true_part.n_a
     d = true_part.dynamics
-    Md = b.design.reference.weights.M_d
-    P_inf = b.lqr.P_inf
+    Md = spec.weights.M_d
+    P_inf = lqr.P_inf
     fn = ideal_gains(true_part).function()
     batch = fn.map(states.shape[0])
     n = d.n
@@ -66,7 +72,7 @@ def ideal_values(controller: Controller, b, true_part: Partition, states: np.nda
         rows, cols = fn.size_out(key)
         out[key] = np.array(value).reshape(rows, states.shape[0], cols) \
             .transpose(1, 2, 0).reshape(states.shape[0], -1)  # column-major entries
-    z, v_star = _generator_symbols(true_part, b.design.reference.target)
+    z, v_star = _generator_symbols(true_part, spec.target)
     v_fn = ca.Function("v_star_true", [z], [v_star]).map(zs.shape[0])
     out["v"] = np.array(v_fn(zs.T)).T
     return out
@@ -78,14 +84,19 @@ def _region_samples(box: dict, names: tuple, count: int, rng) -> np.ndarray:
     return rng.uniform(lo, hi, (count, len(names)))
 
 
-def learning_error(controller: Controller, b, true_part: Partition, t: np.ndarray,
-                   snapshots: np.ndarray, samples: int = 400, seed: int = 11) -> LearningError:
+def learning_error(controller: Controller, spec: Reference, lqr: FiniteHorizonLqr,
+                   true_part: Partition, t: np.ndarray, snapshots: np.ndarray,
+                   samples: int = 400, seed: int = 11) -> LearningError:
     """The errors ``ε_X(t)`` of every block at each snapshot of each path.
 
     Parameters
     ----------
     controller : Controller
         A HONN controller (with its bases).
+    spec : pjnn_sym.design.Reference
+        The design's reference specification (target, ``M_d``) the controller was designed for.
+    lqr : FiniteHorizonLqr
+        The reference stage's LQR (its steady-state gains enter the ideal gains).
     true_part : Partition
         The true plant's partition.
     t : (k,) array
@@ -99,7 +110,7 @@ def learning_error(controller: Controller, b, true_part: Partition, t: np.ndarra
     rng = np.random.default_rng(seed)
     states = _region_samples(controller.region["state"], state_names, samples, rng)
     zs = _region_samples(controller.region["generator"], generator_names, samples, rng)
-    ideal = ideal_values(controller, b, true_part, states, zs)
+    ideal = ideal_values(spec, lqr, true_part, states, zs)
     basis, basis_v = controller.basis, controller.basis_v
     S = basis.expression(states[:, [state_names.index(c) for c in basis.inputs]].T)  # (l, N)
     S_v = basis_v.expression(zs[:, [generator_names.index(c) for c in basis_v.inputs]].T)

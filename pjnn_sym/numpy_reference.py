@@ -16,9 +16,10 @@ from __future__ import annotations
 import numpy as np
 
 from pjnn_sym.fileio import quantized
+from pjnn_sym.stages import Build
 
 
-def _table(b, t):
+def _table(b: Build, t):
     """K_d, C_d, F_η and the plan at t, by numpy interpolation of the (rounded) tables."""
     lqr, plan = b.lqr, b.plan
     tc = min(max(t, lqr.t[0]), lqr.t[-1])
@@ -41,7 +42,7 @@ class NumpyController:
         function.
     """
 
-    def __init__(self, b, target=None):
+    def __init__(self, b: Build, target=None):
         self.b, self.c = b, b.controller
         fn = b.design.reference.target.function()
         self.target = target or (lambda t: tuple(float(v) for v in fn(t)))
@@ -57,7 +58,7 @@ class NumpyController:
                                           self.rows[:, j]) for j in range(6)])
 
 
-def reference_step(b, c, xc, x, t):
+def reference_step(b: Build, c, xc, x, t):
     """One period at ``(xc, x, t)`` with the design's target and tables.
 
     Parameters
@@ -84,7 +85,7 @@ def reference_step(b, c, xc, x, t):
     return _reference_step(b, c, xc, x, t, tuple(float(v) for v in fn(t)), _table(b, t))
 
 
-def _reference_step(b, c, xc, x, t, targets, table):
+def _reference_step(b: Build, c, xc, x, t, targets, table):
     """One period of the HONN controller of the cart-pendulum (n = 2), written from the paper."""
     cfg = c.config
     target = b.design.reference.target

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import casadi as ca
 import numpy as np
@@ -22,13 +23,21 @@ import scipy.linalg as sla
 
 from . import validate
 from .controller import Controller, design_controller, saturate
+from .evaluate import buffered
 from .fileio import quantized
 from .partition import Partition
 
+if TYPE_CHECKING:
+    from .dynamics import Dynamics
+    from .plan import Plan
+    from .stages import Build
 
-def model_based(b, model: Partition) -> Controller:
-    """The ideal model-based peer on ``model`` (the true plant's partition)."""
-    return design_controller(b, b.design.controller, mode="model", model=model)
+
+def model_based(b: Build, model: Partition) -> Controller:
+    """The ideal model-based peer on ``model`` (the true plant's partition), designed like the
+    controller of ``b`` (its model and reference stages, its configuration)."""
+    return design_controller(b.design, b.mechanics, b.reference, b.design.controller,
+                             mode="model", model=model)
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,17 +55,18 @@ class LqrPeer:
     signal_names: tuple = ()
 
 
-def plan_force(b) -> np.ndarray:
-    """The nominal actuator effort along the plan: ``τ_a = (M q̈ + C q̇ + g)_a`` with
-    ``q̈ = [v, f]``, ``f`` the passive acceleration of (44)."""
-    d, plan = b.dynamics, b.plan
-    n_a = d.n - 1
-    fM, fC, fg = d.function("M"), d.function("C"), d.function("g")
+def plan_force(d: Dynamics, plan: Plan) -> np.ndarray:
+    """The nominal actuator effort along ``plan`` on the robot ``d``: ``τ_a = (M q̈ + C q̇ + g)_a``
+    with ``q̈ = [v, f]``, ``f`` the passive acceleration of (44)."""
+    n, n_a = d.n, d.n - 1
+    fM, fC, fg = (buffered(d.function(key)) for key in ("M", "C", "g"))
     tau = []
     for k in range(len(plan.t)):
         q = np.concatenate([plan.q_ad[k], [plan.q_b[k]]])
         dq = np.concatenate([plan.dq_ad[k], [plan.dq_b[k]]])
-        M, C, g = np.array(fM(q)), np.array(fC(q, dq)), np.array(fg(q)).ravel()
+        # C-ordered, as np.array(DM) gives them: the products then round as before
+        M, C = (np.ascontiguousarray(f[0].reshape(n, n, order="F")) for f in (fM(q), fC(q, dq)))
+        g = fg(q)[0]
         # passive row (10): M_ba v + M_b q̈_b + (C dq + g)_b = 0
         ddq_b = -(M[n_a, :n_a] @ plan.v[k] + C[n_a] @ dq + g[n_a]) / M[n_a, n_a]
         ddq = np.concatenate([plan.v[k], [ddq_b]])
@@ -87,11 +97,13 @@ def zero_order_hold(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray
     return exp[:n, :n], exp[:n, n:]
 
 
-def infinite_horizon_lqr(b, Q, R) -> LqrPeer:
+def infinite_horizon_lqr(b: Build, Q, R) -> LqrPeer:
     """Discrete LQR on the nominal robot linearised at the plan's start, tracking the plan.
 
     Parameters
     ----------
+    b : pjnn_sym.stages.Build
+        The design whose robot, plan, period ``dt`` and actuator limits the peer shares.
     Q : (2n, 2n) SPD
         State weight on ``x - x_plan``.
     R : (n-1, n-1) SPD
@@ -105,7 +117,7 @@ def infinite_horizon_lqr(b, Q, R) -> LqrPeer:
     f = ca.vertcat(d.dq, d.ddq)
     lin = ca.Function("linearisation", [x, d.tau_a], [ca.jacobian(f, x), ca.jacobian(f, d.tau_a)])
     plan = b.plan
-    effort = plan_force(b)
+    effort = plan_force(d, plan)
     # linearised about the plan's start with its effort (the gravity load of an arm), not τ = 0
     A, B = (np.array(m) for m in lin(np.concatenate([plan.q0, plan.dq0]), effort[0]))
     A_d, B_d = zero_order_hold(A, B, b.design.controller.dt)

@@ -4,21 +4,23 @@ stage checked before the next.
 ``build(design)`` runs every stage and its independent check and raises before anything is
 written if a check fails; ``codegen.generate`` then turns the result into the generated folder.
 Each stage returns one frozen result: :class:`Mechanics` (:func:`model_stage`: dynamics,
-partition, ideal gains), :class:`ReferenceDesign` (:func:`reference_stage`: plan and LQR) and
-:class:`ControlDesign` (:func:`control_stage`: controller, plant steppers, estimator); a
-:class:`Build` holds them, the last two only when the design asks for them.
+partition, ideal gains, model functions), :class:`ReferenceDesign` (:func:`reference_stage`:
+generator, plan, LQR and the reference table) and :class:`ControlDesign`
+(:func:`control_stage`: controller, plant steppers, estimator, plausibility bounds); a
+:class:`Build` holds them, the last two only when the design asks for them (the classes are
+defined in :mod:`pjnn_sym.stages`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .aba import model_functions, model_mismatch
-from .controller import Controller, design_controller
+from .controller import design_controller, reference_table
 from .design import Design, Reference
 from .dynamics import (Dynamics, PropertyReport, check_properties, derive, parametric_dynamics,
                        require_properties)
@@ -26,89 +28,17 @@ from .errors import ModelError, VerificationError
 from .gains import IdealGains, ideal_gains, matching_residual
 from .lqr import FiniteHorizonLqr, solve_tracking, time_grid
 from .partition import Partition, PartitionReport, partition, verify_partition
+from .plausible import plausibility_bounds
 from .sde import parametric_plant_step, plant_step
-from .estimator import Estimator, design_estimator
+from .estimator import design_estimator
 from .plan import IdealGenerator, Plan, drift_free_velocity, ideal_generator, nominal_plan
+from .stages import Build, ControlDesign, Mechanics, ReferenceDesign
+
+__all__ = ["Build", "ControlDesign", "Mechanics", "ReferenceDesign", "build", "model_stage",
+           "reference_stage", "control_stage"]
 
 MATCHING_TOLERANCE = 1e-9
 MODEL_TOLERANCE = 1e-10  # recursive M, C, g against the closed forms, relative
-
-
-@dataclass(frozen=True, eq=False)
-class Mechanics:
-    """Stage result 'model': the robot's dynamics, its actuated/passive partition and the ideal
-    gains, with their verification.
-
-    ``functions`` holds the Functions generated as ``mass_matrix``, ``coriolis``, ``gravity``
-    in the form ``method`` (:func:`pjnn_sym.aba.model_functions`); for the recursive form
-    ``error`` is its worst relative difference from the closed forms.
-    """
-
-    dynamics: Dynamics
-    properties: PropertyReport
-    partition: Partition
-    partition_report: PartitionReport
-    gains: IdealGains
-    matching: float
-    functions: dict
-    method: str
-    error: float
-
-
-@dataclass(frozen=True, eq=False)
-class ReferenceDesign:
-    """Stage result 'reference': the ideal generator (46), the nominal plan and the
-    finite-horizon LQR solved for it."""
-
-    generator: IdealGenerator
-    plan: Plan
-    lqr: FiniteHorizonLqr
-
-
-@dataclass(frozen=True, eq=False)
-class ControlDesign:
-    """Stage result 'controller': the online controller, the plant steppers it is simulated
-    and certified with (nominal, and at parameters ``p``), and the velocity estimator of a
-    design that declares its encoders (None otherwise)."""
-
-    controller: Controller
-    plant_step: ca.Function
-    plant_step_p: ca.Function  # (x, tau_a, dW, p): the plant at parameters p
-    estimator: Estimator | None = None
-
-
-@dataclass(frozen=True, eq=False)
-class Build:
-    """The stage results of one design: always the model; the reference design when the design
-    has one; the control design when it has a controller.
-
-    The attributes of the stages read through (``b.dynamics``, ``b.plan``, ``b.controller``...);
-    those of an absent stage read ``None``.
-    """
-
-    design: Design
-    mechanics: Mechanics
-    reference: ReferenceDesign | None = None
-    control: ControlDesign | None = None
-
-    dynamics = property(lambda self: self.mechanics.dynamics)
-    properties = property(lambda self: self.mechanics.properties)
-    partition = property(lambda self: self.mechanics.partition)
-    partition_report = property(lambda self: self.mechanics.partition_report)
-    gains = property(lambda self: self.mechanics.gains)
-    matching = property(lambda self: self.mechanics.matching)
-    model = property(lambda self: self.mechanics.functions)
-    model_method = property(lambda self: self.mechanics.method)
-    model_error = property(lambda self: self.mechanics.error)
-    generator = property(lambda self: None if self.reference is None
-                         else self.reference.generator)
-    plan = property(lambda self: None if self.reference is None else self.reference.plan)
-    lqr = property(lambda self: None if self.reference is None else self.reference.lqr)
-    controller = property(lambda self: None if self.control is None else self.control.controller)
-    plant_step = property(lambda self: None if self.control is None else self.control.plant_step)
-    plant_step_p = property(lambda self: None if self.control is None
-                            else self.control.plant_step_p)
-    estimator = property(lambda self: None if self.control is None else self.control.estimator)
 
 
 def build(design: Design) -> Build:
@@ -125,10 +55,9 @@ def build(design: Design) -> Build:
     if design.reference is None:
         return Build(design, mechanics)
     reference = reference_stage(mechanics, design)
-    result = Build(design, mechanics, reference)
     if design.controller is None:
-        return result
-    return Build(design, mechanics, reference, control_stage(result))
+        return Build(design, mechanics, reference)
+    return Build(design, mechanics, reference, control_stage(design, mechanics, reference))
 
 
 def model_stage(design: Design) -> Mechanics:
@@ -157,25 +86,30 @@ def model_stage(design: Design) -> Mechanics:
 
 def reference_stage(mechanics: Mechanics, design: Design) -> ReferenceDesign:
     """The plan and the LQR of ``design.reference``, checked against the travel and speed
-    limits."""
+    limits, and the reference table built from them (once: the controller and the generated
+    ``reference_gains`` read the same Function)."""
     generator, plan, solution = reference_design(mechanics.partition, design.reference)
     check_plan_limits(plan, design.limits.position, design.robot.joint_names)
     check_plan_speeds(plan, design.limits.velocity, design.robot.joint_names)
-    return ReferenceDesign(generator, plan, solution)
+    table, columns = reference_table(design.name, solution, plan)
+    return ReferenceDesign(generator, plan, solution, table, columns)
 
 
-def control_stage(b: Build) -> ControlDesign:
-    """The controller of ``b.design`` on the reference design of ``b``, its plant steppers and
+def control_stage(design: Design, mechanics: Mechanics,
+                  reference: ReferenceDesign) -> ControlDesign:
+    """The controller ``design.controller`` on the reference design, its plant steppers and
     (with sensing) its velocity estimator."""
-    design, config = b.design, b.design.controller
+    config = design.controller
+    controller = design_controller(design, mechanics, reference, config)
     control = ControlDesign(
-        design_controller(b, config),
-        plant_step(b.dynamics, config.dt, config.noise, f"{design.name}_plant_step"),
+        controller,
+        plant_step(mechanics.dynamics, config.dt, config.noise, f"{design.name}_plant_step"),
         parametric_plant_step(parametric_dynamics(design.robot), config.dt, config.noise,
-                              f"{design.name}_plant_step_p"))
+                              f"{design.name}_plant_step_p"),
+        plausibility_bounds(design, mechanics.dynamics, reference.plan))
     if design.sensing is None:
         return control
-    return replace(control, estimator=design_estimator(replace(b, control=control),
+    return replace(control, estimator=design_estimator(design, mechanics.dynamics, controller,
                                                        design.sensing))
 
 

@@ -35,6 +35,7 @@ from scipy.optimize import least_squares
 
 from . import validate
 from .errors import ModelError, ValidationError
+from .evaluate import buffered
 from .partition import Partition
 
 _FUNCTIONS = {"sin": ca.sin, "cos": ca.cos, "tan": ca.tan, "exp": ca.exp, "log": ca.log,
@@ -322,12 +323,13 @@ def _closed_loop(generator: IdealGenerator):
     f_expr = -(part.M_ba @ v_sym + part.C_b * d.dq[n_a] + part.g_b
                + part.C_ba @ d.dq[:n_a]) / part.M_b  # (44), docs/method.md
     f_fn = ca.Function("f_44", [d.q, d.dq, v_sym], [f_expr])
+    v_call, f_call = buffered(fv), buffered(f_fn)  # the same evaluations, ~50x less overhead
 
     def rhs(time: float, x: np.ndarray) -> np.ndarray:
         q, dq = x[:n], x[n:]
-        v = np.array(fv(q, dq, time)[0]).ravel()
-        ddq_b = float(f_fn(q, dq, v))
-        return np.concatenate([dq, v, [ddq_b]])
+        v = v_call(q, dq, time)[0]
+        ddq_b = f_call(q, dq, v)[0]
+        return np.concatenate([dq, v, ddq_b])
 
     return rhs, fv, coupling_fn
 
@@ -339,6 +341,7 @@ def _simulate(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray, t: np.
     d = part.dynamics
     n, n_a = d.n, part.n_a
     rhs, _, coupling_fn = _closed_loop(generator)
+    coupling_call = buffered(coupling_fn)
     initial = np.array(coupling_fn(q0)).ravel()
     if np.linalg.norm(initial) == 0.0:
         raise ModelError(f"plan.q0: the passive joint {d.robot.joint_names[-1]!r} has no "
@@ -348,7 +351,7 @@ def _simulate(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray, t: np.
     def coupling_lost(_time: float, x: np.ndarray) -> float:
         """Crosses zero when |M_b⁻¹ M_ba| falls below COUPLING_FLOOR of its initial value or, for
         one actuated joint, when it changes sign (correction (50)-(52))."""
-        value = np.array(coupling_fn(x[:n])).ravel()
+        value = coupling_call(x[:n])[0]
         sign = 1.0 if n_a > 1 else float(np.sign(value[0]) * np.sign(initial[0]))
         return sign * float(np.linalg.norm(value)) - COUPLING_FLOOR * float(np.linalg.norm(initial))
 
@@ -422,10 +425,11 @@ def nominal_plan(generator: IdealGenerator, q0: np.ndarray, dq0: np.ndarray,
     _, fv, coupling_fn = _closed_loop(generator)
     x = _simulate(generator, q0, dq0, t, 1e-11).y.T
     q, dq = x[:, :n], x[:, n:]
-    v = np.array([np.array(fv(qk, dqk, tk)[0]).ravel() for qk, dqk, tk in zip(q, dq, t)])
-    coupling = np.array([np.array(coupling_fn(qk)).ravel() for qk in q])
-    target = generator.target.function()
-    q_bd = np.array([float(target(tk)[0]) for tk in t])
+    v_call, coupling_call = buffered(fv), buffered(coupling_fn)
+    v = np.array([v_call(qk, dqk, tk)[0] for qk, dqk, tk in zip(q, dq, t)])
+    coupling = np.array([coupling_call(qk)[0] for qk in q])
+    target = buffered(generator.target.function())
+    q_bd = np.array([target(tk)[0][0] for tk in t])
     return Plan(t, q[:, :n_a], dq[:, :n_a], v, q[:, n_a], dq[:, n_a], q_bd,
                 coupling[:, 0] if n_a == 1 else np.linalg.norm(coupling, axis=1))
 

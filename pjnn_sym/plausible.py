@@ -25,10 +25,16 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .fileio import rounded
+
+if TYPE_CHECKING:
+    from .design import Design
+    from .dynamics import Dynamics
+    from .plan import Plan
 
 POSITION_MARGIN = 0.25  # of the declared span, on each side
 UNDECLARED_TRAVEL = 10.0  # m: a prismatic joint without declared travel, beyond the plan's range
@@ -53,14 +59,14 @@ class Bounds:
                          "estimate x_hat, for ctrl_step_q) is outside [x_min, x_max]"}
 
 
-def _position(b, j: int) -> tuple[float, float, str]:
-    link = b.design.robot.links[j]
-    declared = b.design.limits.position
+def _position(design: Design, plan: Plan, j: int) -> tuple[float, float, str]:
+    link = design.robot.links[j]
+    declared = design.limits.position
     if declared is not None and declared[j] is not None:
         lo, hi = declared[j]
         margin = POSITION_MARGIN * (hi - lo)
         return lo - margin, hi + margin, f"travel ±{POSITION_MARGIN:g} of its span"
-    column = np.column_stack([b.plan.q_ad, b.plan.q_b])[:, j]
+    column = np.column_stack([plan.q_ad, plan.q_b])[:, j]
     span = float(column.max() - column.min())
     extra = 2 * np.pi if link.is_revolute else UNDECLARED_TRAVEL
     return (float(column.min()) - span - extra, float(column.max()) + span + extra,
@@ -68,15 +74,14 @@ def _position(b, j: int) -> tuple[float, float, str]:
                                            else f"{UNDECLARED_TRAVEL:g} m)"))
 
 
-def _effort_box(b) -> np.ndarray:
+def _effort_box(effort: tuple | None, dynamics: Dynamics, plan: Plan) -> np.ndarray:
     """The corners of the effort box, ``(2^(n-1), n-1)``."""
-    effort = b.design.limits.effort
     if effort is None:
-        plan, n = b.plan, b.dynamics.n
+        n = dynamics.n
         q = np.column_stack([plan.q_ad, plan.q_b])
         dq = np.column_stack([plan.dq_ad, plan.dq_b])
         ddq = np.column_stack([plan.v, np.gradient(plan.dq_b, plan.t)])
-        M, C, g = (b.dynamics.function(k) for k in ("M", "C", "g"))
+        M, C, g = (dynamics.function(k) for k in ("M", "C", "g"))
         needed = np.zeros(n - 1)
         for k in range(0, len(plan.t), max(1, len(plan.t) // 200)):
             full = (np.array(M(q[k])) @ ddq[k] + np.array(C(q[k], dq[k])) @ dq[k]
@@ -86,32 +91,37 @@ def _effort_box(b) -> np.ndarray:
     return np.array(list(itertools.product(*[(-e, e) for e in effort])))
 
 
-def plausibility_bounds(b) -> Bounds:
-    """The bounds of the sensor samples the typed C API accepts (module docstring).
+def plausibility_bounds(design: Design, dynamics: Dynamics, plan: Plan) -> Bounds:
+    """The bounds of the sensor samples the typed C API accepts (module docstring); computed
+    once per build, by the control stage (:attr:`pjnn_sym.stages.ControlDesign.bounds`).
 
     Parameters
     ----------
-    b : Build
-        A build with a controller (it needs the plan).
+    design : Design
+        Its robot and declared limits (travel, velocity, effort) are used.
+    dynamics : Dynamics
+        The nominal robot.
+    plan : Plan
+        The nominal plan.
 
     Returns
     -------
     Bounds
         Rounded to ``fileio.DIGITS`` significant digits (identical bytes on every machine).
     """
-    n = b.dynamics.n
-    positions = [_position(b, j) for j in range(n)]
+    n = dynamics.n
+    positions = [_position(design, plan, j) for j in range(n)]
     lo = np.array([p[0] for p in positions])
     hi = np.array([p[1] for p in positions])
     rng = np.random.default_rng(SEED)
     q = lo + (hi - lo) * rng.random((SAMPLES, n))
-    corners = _effort_box(b)
-    ddq = b.dynamics.function("ddq").map(SAMPLES * len(corners))
+    corners = _effort_box(design.limits.effort, dynamics, plan)
+    ddq = dynamics.function("ddq").map(SAMPLES * len(corners))
     qs = np.repeat(q, len(corners), axis=0)
     taus = np.tile(corners, (SAMPLES, 1))
     accel = np.abs(np.array(ddq(qs.T, np.zeros_like(qs.T), taus.T))).max(axis=1)
-    plan_speed = np.abs(np.column_stack([b.plan.dq_ad, b.plan.dq_b])).max(axis=0)
-    declared = b.design.limits.velocity
+    plan_speed = np.abs(np.column_stack([plan.dq_ad, plan.dq_b])).max(axis=0)
+    declared = design.limits.velocity
     speeds, rules = [], [p[2] for p in positions]
     for j in range(n):
         if declared is not None and declared[j] is not None:

@@ -13,9 +13,8 @@ import numpy as np
 
 from .errors import VerificationError
 from .partition import BLOCK_NAMES
-from .controller import accel_bound
 from .plan import rig_start
-from .pipeline import Build
+from .stages import Build
 
 _STRUCTURAL_ZERO = re.compile(r"(?<![\w.])00(?![\w.])")  # CasADi prints structural zeros as 00
 
@@ -116,7 +115,7 @@ def model_summary(b: Build, q: np.ndarray | None = None, dq: np.ndarray | None =
         numeric.update(part.evaluate(q, dq))
         for key, value in numeric.items():
             out.append(format_numeric(_DISPLAY[key][0], value))
-        if b.lqr is not None:
+        if b.reference is not None:
             lqr = b.lqr
             Md, Kd, Cd = lqr.weights.M_d, lqr.K_d[0], lqr.C_d[0]
             out.append(f"ideal gains with the LQR reference model at t = {lqr.t[0]:g} s "
@@ -217,7 +216,7 @@ def verification_rows(b: Build) -> list[tuple[str, str, float, str]]:
     if b.model_method == "recursive":
         rows.append(("codegen", "recursive M, C, g vs the Lagrangian closed forms",
                      b.model_error, "<= 1e-10"))
-    if b.plan is not None:
+    if b.reference is not None:
         plan, lqr = b.plan, b.lqr
         after = plan.t >= plan.t[0] + 5.0
         rms = float(np.sqrt(np.mean((plan.q_b[after] - plan.q_bd[after]) ** 2)))
@@ -228,7 +227,7 @@ def verification_rows(b: Build) -> list[tuple[str, str, float, str]]:
                  ("LQR", "P(t0): table vs DOP853 on the Riccati ODE", _riccati_second_method(lqr),
                   "<= 1e-08"),
                  ("LQR", "|P(t0) - P_CARE| / |P_CARE|", care_gap, "long-horizon limit")]
-    if b.controller is not None:
+    if b.control is not None:
         c = b.controller
         cfg = c.config
         W = np.array([[0.0, 1.0], [-b.design.reference.target.k1, -b.design.reference.target.k2]])
@@ -501,7 +500,7 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         + ("" if b.design.limits.effort is None else
            f"; actuator limit {', '.join(_g(v) for v in b.design.limits.effort)} (anti-windup)"),
     ]
-    a_max = accel_bound(b, cfg)
+    a_max = c.a_max
     if a_max is not None:
         lines.append(f"- generator acceleration bounded: v̂ within ±{', '.join(_g(v) for v in a_max)}"
                      " (τ_max / M_a,ii at the plan's start: what the actuators can give)")
@@ -681,7 +680,7 @@ def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
     lines += [f"| {stage} | {_cell(name)} | {value:.2g} | {_cell(bound)} |"
               for stage, name, value, bound in (verification_rows(b) if rows is None else rows)]
     lines += [""]
-    if b.lqr is None:
+    if b.reference is None:
         lines += ["## Reference design", "",
                   "This design has no reference design (no `lqr=`/`plan=`): the generated folder "
                   "holds the dynamics functions only, and there is no plan, LQR or closed loop "
@@ -709,7 +708,7 @@ def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
         lines += [""]
     if certificate is not None:
         lines += certificate_section(b, certificate)
-    if b.controller is not None and closed_loop is not None:
+    if b.control is not None and closed_loop is not None:
         c, cfg = b.controller, b.controller.config
         sc = closed_loop.scenario
         fits = ", ".join(f"{'gains' if k == 'gains' else 'v*'} {_g(f.relative())}"

@@ -29,6 +29,7 @@ import numpy as np
 
 from .errors import ValidationError
 from .render import render
+from .stages import Build
 
 STREAM = 0x706A6E6E5F73796D  # "pjnn_sym": the second Philox key word
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off")
@@ -136,7 +137,7 @@ def program(step: ca.Function, plant: ca.Function, monitor: ca.Function | None =
                    monitor.size1_out(0) if monitor is not None else 0, label)
 
 
-def artefact_program(folder, b, measurement: Measurement = Measurement()) -> Program:
+def artefact_program(folder, b: Build, measurement: Measurement = Measurement()) -> Program:
     """The runner around a generated folder's own C (``<name>.c``: the artefact itself, its
     ``controller_step``, ``plant_step_p`` and, behind a ``measurement`` with the estimator,
     ``estimator_step``: what ``ctrl_step_q`` runs), for the build ``b`` it was generated from."""

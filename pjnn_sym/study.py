@@ -37,6 +37,7 @@ from . import validate
 from .controller import design_controller
 from .dynamics import derive
 from .errors import ValidationError
+from .evaluate import buffered
 from .learning import learning_error
 from .partition import partition
 from .plan import rig_start
@@ -45,6 +46,7 @@ from .robot import Robot
 from .sde import plant_step
 from .sensing import Sensing, sensed
 from .simulate import Paths, simulate
+from .stages import Build
 
 CONTROLLERS = {
     "honn": "HONN, the design's initial weights",
@@ -250,12 +252,12 @@ class Study:
     learning: dict = dataclasses.field(default_factory=dict)  # key -> LearningError
 
 
-def _metrics(paths: Paths, b, scenario: Scenario, P_m: np.ndarray | None) -> Metrics:
+def _metrics(paths: Paths, b: Build, scenario: Scenario, P_m: np.ndarray | None) -> Metrics:
     n_a = b.dynamics.n - 1
     t = paths.t
     q_b = paths.x[:, :, n_a]
-    target = b.design.reference.target.function()
-    q_bd = np.array([float(target(tk)[0]) for tk in t])
+    target = buffered(b.design.reference.target.function())
+    q_bd = np.array([target(tk)[0][0] for tk in t])
     with np.errstate(over="ignore", invalid="ignore"):
         bad = ~np.isfinite(q_b) | (np.abs(q_b) >= scenario.fall_angle)
         fell_at = np.array([t[np.argmax(row)] if row.any() else np.nan for row in bad])
@@ -365,7 +367,7 @@ def check_horizon(t_end: float, weights, controller_end: float | None = None) ->
                               f"t_end <= {usable:g} s (or a longer lqr.tf)")
 
 
-def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
+def run_study(b: Build, scenario: Scenario, progress: bool = True) -> Study:
     """Run every controller of ``scenario`` on the perturbed plant, on the same noise paths.
 
     Parameters
@@ -381,7 +383,7 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
     Study
         The paths and metrics of every controller, Lemma 1's figures and the row labels.
     """
-    if b.controller is None:
+    if b.control is None:
         raise ValidationError("design.controller", "is missing",
                               "a design with controller= (the study simulates its controller)")
     config = b.design.controller
@@ -422,8 +424,8 @@ def run_study(b, scenario: Scenario, progress: bool = True) -> Study:
         metrics[key] = _metrics(paths, b, scenario, None if key == "lqr" else ctrl.P_m)
         stood = np.isnan(metrics[key].fell_at)
         if adaptive and stood.any():  # what the paths that stayed up learned
-            learning[key] = learning_error(ctrl, b, true_part, paths.snapshot_t,
-                                           paths.snapshots[stood])
+            learning[key] = learning_error(ctrl, b.design.reference, b.lqr, true_part,
+                                           paths.snapshot_t, paths.snapshots[stood])
     lemma = lemma1_study(b.controller, results.get("honn"), metrics.get("honn")) \
         if "honn" in results else {}
     labels = dict(CONTROLLERS, honn=f"HONN, {'fitted' if config.init == 'fit' else 'zero'} "
@@ -440,16 +442,17 @@ def ablated_config(config, key: str):
     return dataclasses.replace(config, **changes)
 
 
-def study_controller(b, key: str, true_part, lqr_weights: dict | None = None):
+def study_controller(b: Build, key: str, true_part, lqr_weights: dict | None = None):
     """The controller ``key`` of :data:`CONTROLLERS` or :data:`ABLATIONS` for the build ``b``
     and the true plant's partition (``lqr_weights``: those of :func:`lqr_peer_weights`)."""
     config = b.design.controller
     if key == "honn":
         return b.controller
     if key == "honn_zero":
-        return design_controller(b, dataclasses.replace(config, init="zero"))
+        return design_controller(b.design, b.mechanics, b.reference,
+                                 dataclasses.replace(config, init="zero"))
     if key in ABLATIONS:
-        return design_controller(b, ablated_config(config, key))
+        return design_controller(b.design, b.mechanics, b.reference, ablated_config(config, key))
     if key == "model":
         return model_based(b, true_part)
     if key == "nominal":

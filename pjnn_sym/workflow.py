@@ -344,7 +344,7 @@ def report_files(b: Build, files: dict, functions, command: str, study_section: 
     """
     figures = design_plots(b, Path("plots"), files)
     loop, loop_figures = None, []
-    if b.controller is not None and closed_loop:
+    if b.control is not None and closed_loop:
         loop = run_study(b, closed_loop_scenario(b), progress=progress)
         loop_figures = study_plots(loop, b, Path("plots"), prefix="closed_loop",
                                    title="closed loop, nominal plant, seed 0", files=files)
@@ -382,7 +382,7 @@ def certified(b: Build, target: Path, quiet: bool = False, allow_uncertified: bo
         The certificate did not pass and ``allow_uncertified`` is False (a folder already
         written uncertified for this very design stays accepted).
     """
-    if b.controller is None:
+    if b.control is None:
         return None
     folder = codegen.generate(b)
     key = certificate_key(b, folder)

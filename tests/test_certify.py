@@ -125,7 +125,7 @@ def test_committed_certificates_hold_for_the_designs_as_they_are(builds, name):
     in its API header, which refuses to build unaccepted."""
     b = builds[name]
     manifest = json.loads((ROOT / "generated" / name / "manifest.json").read_text())
-    if b.controller is None:
+    if b.control is None:
         assert "certificate" not in manifest
         return
     cert = manifest["certificate"]

@@ -48,7 +48,8 @@ def test_step_equals_independent_implementation(cart, robust, regressors, law, o
                                  outer_loop=None if outer is False else dict(
                                      cart.design.controller.outer_loop,
                                      predict=outer is True))
-    c = cart.controller if config == cart.controller.config else design_controller(cart, config)
+    c = cart.controller if config == cart.controller.config else \
+        design_controller(cart.design, cart.mechanics, cart.reference, config)
     rng = np.random.default_rng(7)
     worst_x = worst_tau = 0.0
     for _ in range(60):
@@ -102,9 +103,12 @@ def test_generator_acceleration_is_bounded_by_the_actuator(cart):
     controller without the bound gives the unclipped v̂ (same weights, states and laws)."""
     c = cart.controller
     a_max = 20.0 / (2.4 + 0.23)
-    assert controller_module.accel_bound(cart, c.config) == pytest.approx([a_max], rel=1e-12)
-    free = design_controller(cart, dataclasses.replace(c.config, accel_limit=None))
-    assert controller_module.accel_bound(cart, free.config) is None
+    assert controller_module.accel_bound(c.config, cart.design.limits.effort, cart.partition,
+                                         cart.plan.q0) == pytest.approx([a_max], rel=1e-12)
+    assert c.a_max == pytest.approx([a_max], rel=1e-12)  # the bound the controller was built with
+    free = design_controller(cart.design, cart.mechanics, cart.reference,
+                             dataclasses.replace(c.config, accel_limit=None))
+    assert free.a_max is None
     names = list(c.signal_names)
     rng = np.random.default_rng(5)
     beyond = 0
@@ -126,7 +130,7 @@ def test_plan_beyond_the_actuators_acceleration_is_rejected(cart):
         cart.design, limits=Limits((2.0,), cart.design.limits.position)))
     with pytest.raises(ModelError, match=r"accelerates actuated joint 'cart' by up to 1\.0[0-9]*, "
                                          r"beyond the 0\.76[0-9]* its actuator limit gives"):
-        design_controller(weak, cart.design.controller)
+        design_controller(weak.design, weak.mechanics, weak.reference, cart.design.controller)
 
 
 def test_start_state_checks_the_measurement(cart):
@@ -198,7 +202,8 @@ def _unlimited(b):
 def test_weight_laws_are_still_at_zero_error(cart):
     """e = 0 and φ̃ = 0 (and no leak): every weight keeps its value exactly."""
     cfg = dataclasses.replace(cart.design.controller, sigma=0.0, sigma_v=0.0)
-    c = design_controller(_unlimited(cart), cfg)
+    unlimited = _unlimited(cart)
+    c = design_controller(unlimited.design, unlimited.mechanics, unlimited.reference, cfg)
     rng = np.random.default_rng(8)
     start = c.block("W_K").offset
     for _ in range(20):
@@ -224,9 +229,10 @@ def test_effort_is_clipped_and_the_laws_hold_while_saturated(cart):
     limit = cart.design.limits.effort[0]
     assert limit == 20.0
     # the unlimited controller keeps the generator's acceleration bound of the limited one
-    bound = tuple(controller_module.accel_bound(cart, cart.design.controller))
+    bound = tuple(cart.controller.a_max)
     c = cart.controller
-    free = design_controller(_unlimited(cart),
+    unlimited = _unlimited(cart)
+    free = design_controller(unlimited.design, unlimited.mechanics, unlimited.reference,
                              dataclasses.replace(cart.design.controller, accel_limit=bound))
     rng = np.random.default_rng(12)
     start = c.block("W_K").offset
@@ -396,12 +402,13 @@ def test_initial_weights_do_not_depend_on_the_last_bits(cart, monkeypatch):
         return fit(basis, z, np.nextafter(targets, np.inf), *args, **kwargs)
 
     monkeypatch.setattr(controller_module, "fit_weights", nudged)
-    again = design_controller(cart, cart.design.controller)
+    again = design_controller(cart.design, cart.mechanics, cart.reference, cart.design.controller)
     assert np.array_equal(again.xc0, cart.controller.xc0)
 
 
 def test_zero_initial_weights_are_available(cart):
-    c = design_controller(cart, dataclasses.replace(cart.design.controller, init="zero"))
+    c = design_controller(cart.design, cart.mechanics, cart.reference,
+                          dataclasses.replace(cart.design.controller, init="zero"))
     assert np.all(c.xc0[c.block("W_K").offset:] == 0.0)
 
 

@@ -156,8 +156,10 @@ def test_bad_sample_leaves_the_state_untouched(cart, api, bad, code):
 
 
 def test_plausibility_bounds_are_the_manifests_and_the_headers(cart, folder):
-    """The bounds the C checks are those of plausible.py, in the manifest and in the header."""
-    bounds = plausibility_bounds(cart)
+    """The bounds the C checks are those of plausible.py (computed once, by the control stage),
+    in the manifest and in the header."""
+    bounds = cart.bounds
+    assert bounds == plausibility_bounds(cart.design, cart.dynamics, cart.plan)
     manifest = json.loads((folder / "manifest.json").read_text())["limits"]["plausible"]
     assert manifest["x_min"] == list(bounds.lower) and manifest["x_max"] == list(bounds.upper)
     header = (folder / f"{NAME}_api.h").read_text()
@@ -175,7 +177,7 @@ def test_plausibility_bounds_are_the_manifests_and_the_headers(cart, folder):
 def test_each_component_is_checked_against_its_bound(cart, api, k):
     """Just inside a bound is a sample (OK); just outside is E_RANGE with tau = 0 and the
     controller untouched; ctrl_start refuses it too."""
-    bounds = plausibility_bounds(cart)
+    bounds = cart.bounds
     ctrl = Ctrl(api, cart.controller.nxc)
     ctrl.reset()
     for step in range(20):
@@ -200,7 +202,7 @@ def test_the_closed_loop_stays_well_inside_the_bounds(cart):
     bound, and the pole angle and both speeds under a tenth of theirs (the check catches
     impossible samples, not a wandering loop)."""
     c, config = cart.controller, cart.design.controller
-    bounds = np.array(plausibility_bounds(cart).upper)
+    bounds = np.array(cart.bounds.upper)
     plant = plant_step(cart.dynamics, config.dt, 2 * np.asarray(config.noise), "noisy")
     x0 = rig_start(cart.plan, cart.design.reference.dq0)
     x0[1] = 0.05

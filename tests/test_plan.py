@@ -241,3 +241,42 @@ def test_plan_leaving_the_rail_is_rejected(designs):
 def test_bad_position_limits_are_rejected(designs, position, message):
     with pytest.raises(ValidationError, match=message):
         _cart_with(designs, limits=dict(position=position))
+
+
+def test_buffered_evaluation_is_the_ordinary_call_bit_for_bit(builds):
+    """The plan's right-hand side is evaluated through ``Function.buffer`` (evaluate.py): on
+    the cart's generator (two outputs) and coupling and the three-link arm's 3x3 mass matrix,
+    at 200 seeded states, every output equals the ordinary call exactly (column-major
+    entries); a sparse output falls back to the ordinary call; a failing evaluation raises
+    as the ordinary call does, never returning the previous outputs."""
+    import casadi as ca
+
+    from pjnn_sym.evaluate import buffered
+
+    cart, arm = builds["cart_pendulum"], builds["three_link_arm"]
+    fv = cart.generator.function()
+    d = cart.dynamics
+    coupling = ca.Function("coupling", [d.q], [cart.partition.M_ba / cart.partition.M_b])
+    mass = arm.dynamics.function("M")
+    assert mass.sparsity_out(0).is_dense() and mass.size_out(0) == (3, 3)
+    fast_v, fast_c, fast_m = buffered(fv), buffered(coupling), buffered(mass)
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        q, dq, t = rng.normal(size=2), rng.normal(size=2), rng.uniform(0, 20)
+        q3 = rng.normal(size=3)
+        for fast, slow in ((fast_v(q, dq, t), fv.call([q, dq, t])),
+                           (fast_c(q), coupling.call([q])), (fast_m(q3), mass.call([q3]))):
+            assert len(fast) == len(slow)
+            for a, b in zip(fast, slow):
+                assert np.array_equal(a, np.array(b).ravel(order="F"))
+    assert len(fast_v(q, dq, t)) == fv.n_out() == 2
+    x = ca.SX.sym("x", 2)
+    sparse = ca.Function("sparse", [x], [ca.diag(x)])
+    np.testing.assert_array_equal(buffered(sparse)(np.array([2.0, 3.0]))[0], [2.0, 0, 0, 3.0])
+    y = ca.MX.sym("y")
+    checked = buffered(ca.Function("checked", [y], [2 * y.attachAssert(y > 0, "y > 0")]))
+    np.testing.assert_array_equal(checked(1.5)[0], [3.0])
+    with pytest.raises(RuntimeError, match="y > 0"):
+        checked(-1.0)
+    with pytest.raises(TypeError, match="takes 1 arguments, got 2"):
+        checked(1.0, 2.0)

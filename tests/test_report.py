@@ -75,9 +75,9 @@ def test_report_has_every_verification_row_within_its_bound(builds, name):
     rows = verification_rows(b)
     stages = {stage for stage, *_ in rows}
     assert {"model", "partition", "gains"} <= stages
-    if b.lqr is not None:
+    if b.reference is not None:
         assert {"plan", "LQR"} <= stages
-    if b.controller is not None:
+    if b.control is not None:
         assert "controller" in stages
     for stage, check, value, bound in rows:
         assert f"| {stage} | {check.replace('|', chr(92) + '|')} |" in text, check

@@ -72,7 +72,8 @@ def test_matching_error_plateaus_just_above_the_band(cart, reduced_study):
     config = dataclasses.replace(cart.design.controller, regressors="state")
     paper = dataclasses.replace(cart, design=dataclasses.replace(cart.design, controller=config),
                                 control=dataclasses.replace(
-                                    cart.control, controller=design_controller(cart, config)))
+                                    cart.control, controller=design_controller(
+                                        cart.design, cart.mechanics, cart.reference, config)))
     scenario = dataclasses.replace(reduced_study.scenario, controllers=("honn",))
     m = run_study(paper, scenario, progress=False).metrics["honn"]
     band = scenario.band
@@ -223,8 +224,8 @@ def test_learning_error_is_one_from_zero_weights_and_the_fit_error_from_the_fit(
     c = cart.controller
     zero = np.zeros((1, 1, c.nxc))
     fitted = c.xc0[None, None, :]
-    le_zero = learning_error(c, cart, cart.partition, np.array([0.0]), zero)
-    le_fit = learning_error(c, cart, cart.partition, np.array([0.0]), fitted)
+    le_zero = learning_error(c, cart.design.reference, cart.lqr, cart.partition, np.array([0.0]), zero)
+    le_fit = learning_error(c, cart.design.reference, cart.lqr, cart.partition, np.array([0.0]), fitted)
     for block in ("K", "L", "T", "G", "v"):
         assert le_zero.error[block][0, 0] == pytest.approx(1.0, rel=1e-12), block
         bound = 5 * c.fits["v" if block == "v" else "gains"].relative()
@@ -232,7 +233,7 @@ def test_learning_error_is_one_from_zero_weights_and_the_fit_error_from_the_fit(
     # on a mis-modelled plant the nominal fit is measurably off the true ideal gains
     true = partition(derive(perturbed_robot(cart.design.robot,
                                             parse_mismatch(MISMATCH, cart.design.robot))))
-    le_true = learning_error(c, cart, true, np.array([0.0]), fitted)
+    le_true = learning_error(c, cart.design.reference, cart.lqr, true, np.array([0.0]), fitted)
     assert le_true.error["K"][0, 0] > 0.1
 
 
