@@ -17,7 +17,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from .deploy import demo_columns  # noqa: E402
 from .errors import ValidationError  # noqa: E402
 from .fileio import write_file_atomically  # noqa: E402
-from .pipeline import Build  # noqa: E402
+from .stages import Build  # noqa: E402
 
 
 def _save(figure, path: Path, files: dict | None = None) -> None:
@@ -49,7 +49,7 @@ def _finish(figure, axes, titles, suptitle: str) -> None:
 def design_plots(b: Build, folder: str | os.PathLike, files: dict | None = None) -> list[Path]:
     """``lqr_gains.png`` (K_d, C_d, F_η against t) and ``plan.png`` into ``folder`` (or into
     ``files`` as ``plots/<name>``, see :func:`_save`)."""
-    if b.lqr is None:
+    if b.reference is None:
         return []
     folder = Path(folder)
     names = b.design.robot.joint_names
@@ -194,17 +194,24 @@ def study_plots(study, b: Build, folder: str | os.PathLike, prefix: str = "study
                    "|‖W‖ - ‖W(0)‖| (each block in its gain's units)", weights, "weights.png")
 
     if study.learning:
-        def learning(axis):
-            for key, le in study.learning.items():
-                for j, block in enumerate(("K", "L", "T", "G", "v")):
-                    axis.plot(le.t, le.median(block), color=f"C{j}",
-                              linestyle="-" if key == "honn" else ":",
-                              label=f"{block}̂, {study.labels[key]}")
+        # one panel per adaptive controller (an ablation study has six), the five blocks in each
+        keys = list(study.learning)
+        figure, axes = plt.subplots(len(keys), 1, sharex=True, sharey=True,
+                                    figsize=(8, 1.6 + 1.7 * len(keys)), squeeze=False)
+        axes = axes[:, 0]
+        for axis, key in zip(axes, keys):
+            le = study.learning[key]
+            for j, block in enumerate(("K", "L", "T", "G", "v")):
+                axis.plot(le.t, le.median(block), color=f"C{j}", label=f"{block}̂")
             axis.set_yscale("log")
-            axis.set_xlabel("t (s)")
-        figure_for("learned gains: relative RMS distance from the true plant's ideal gains over "
-                   "the operating region (median over paths)", "relative error (1 = zero weights)",
-                   learning, "learning.png")
+            axis.set_ylabel("relative error")
+        _finish(figure, list(axes), [study.labels[k] for k in keys],
+                f"{b.design.name}: {title}, learned gains: relative RMS distance from the true "
+                "plant's ideal gains over the operating region (median over paths; 1 = zero "
+                "weights)")
+        path = folder / f"{prefix}_learning.png"
+        _save(figure, path, files)
+        out.append(path)
 
     figure, axes = plt.subplots(len(standing), 1, sharex=True, sharey=True,
                                 figsize=(8, 1.8 + 1.6 * len(standing)), squeeze=False)
