@@ -141,9 +141,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                       " Writes nothing, unless --plots DIR is given.")
     ins.add_argument("design", help=DESIGN_HELP)
     ins.add_argument("--at", help="state for numeric values, e.g. 'q=0,0.1,dq=0,0'")
-    ins.add_argument("--plots", metavar="DIR", help="write the design's PNG plots into DIR (a new "
-                     "or plain folder, not inside a generated folder); without --plots no plot "
-                     "is written")
+    plots = ins.add_mutually_exclusive_group()
+    plots.add_argument("--plots", metavar="DIR", help="write the design's PNG plots into DIR (a "
+                       "new or plain folder, not inside a generated folder); without --plots no "
+                       "plot is written")
+    plots.add_argument("--no-plots", dest="plots", action="store_const", const=None,
+                       help="write no plot (the default; for scripts that say so)")
     sim = _subcommand(commands, "simulate", "Monte Carlo tracking study of the design's "
                       "controller against its peers; writes report.md and plots")
     sim.add_argument("design", help=DESIGN_HELP)

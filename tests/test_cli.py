@@ -107,12 +107,17 @@ def test_parse_state_rejects(text, message):
 
 
 def test_inspect_without_plots_writes_nothing(tmp_path):
-    """``inspect`` only prints: no PNG (nor anything else) appears in the current folder."""
+    """``inspect`` only prints: no PNG (nor anything else) appears in the current folder
+    (``--no-plots`` says the default; it is refused together with ``--plots``)."""
     result = _run("-m", "pjnn_sym.cli", "inspect", str(design_path("cart_pendulum")), "--at",
-                  "q=0,0.1", cwd=tmp_path)
+                  "q=0,0.1", "--no-plots", cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert "-- verification" in result.stdout and "wrote" not in result.stdout
     assert list(tmp_path.iterdir()) == []
+    both = _run("-m", "pjnn_sym.cli", "inspect", str(design_path("cart_pendulum")), "--plots",
+                str(tmp_path / "p"), "--no-plots", cwd=tmp_path)
+    assert both.returncode == 2 and "not allowed with argument" in both.stderr
+    assert len(both.stderr.strip().splitlines()) == 1 and list(tmp_path.iterdir()) == []
 
 
 def _sibling_design(folder, name: str):
