@@ -9,6 +9,7 @@ import os
 import shutil
 import subprocess
 import sys
+from concurrent.futures import ThreadPoolExecutor
 
 import casadi as ca
 import numpy as np
@@ -26,15 +27,22 @@ BUILD_PRODUCTS = (".o", ".a", ".so", ".elf", "_demo.csv", "_demo", "demo_host") 
 
 @pytest.fixture(scope="session")
 def folders(builds, tmp_path_factory):
-    """Each design generated afresh into a temporary folder and built with its Makefile."""
+    """Each design generated afresh into a temporary folder and built with its Makefile (two
+    builds at a time: the compiler, not Python, is the cost)."""
     root = tmp_path_factory.mktemp("generated")
     out = {}
     for name, b in builds.items():
         folder = codegen.generate(b)
-        path = codegen.write(folder, root / name)
-        subprocess.run(["make", "-s", "-C", str(path), "CFLAGS=-O2 " + " ".join(STRICT)],
-                       check=True, capture_output=True, text=True)
-        out[name] = (folder, path)
+        out[name] = (folder, codegen.write(folder, root / name))
+
+    def make(path):
+        return subprocess.run(["make", "-s", "-C", str(path), "CFLAGS=-O2 " + " ".join(STRICT)],
+                              capture_output=True, text=True)
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        results = dict(zip(out, pool.map(make, [path for _, path in out.values()])))
+    for name, result in results.items():
+        assert result.returncode == 0 and result.stderr == "", (name, result.stderr)
     return out
 
 
