@@ -61,7 +61,6 @@ extern "C" {
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
 #define casadi_f13 CASADI_PREFIX(f13)
-#define casadi_f14 CASADI_PREFIX(f14)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -5044,15 +5043,6 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_controller_init_work_bytes(casadi_int *sz
   return 0;
 }
 
-/* cart_pendulum_reference_table:(x)->(f[6]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-    if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s5, casadi_c0, arg[0], casadi_s4, 6, iw, w);
-      }
-  return 0;
-}
-
 /* cart_pendulum_controller_step:(xc[152],x[4],t)->(xc_next[152],tau_a) */
 static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
@@ -5092,7 +5082,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg[3]=w+0;
   res[2]=w+1;
   w[0] = a005;
-  if (casadi_f11(arg+3, res+2, iw, w+7, 0)) return 1;
+  if (casadi_f8(arg+3, res+2, iw, w+7, 0)) return 1;
   a005 = w[1];
   a006 = w[2];
   a008 = w[3];
@@ -7653,7 +7643,7 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_controller_step_work_bytes(casadi_int *sz
 }
 
 /* cart_pendulum_plant_step:(x[4],tau_a,dW[2])->(x_next[4]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=arg[0]? arg[0][0] : 0;
@@ -7706,7 +7696,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step_checkout(void) {
@@ -7789,7 +7779,7 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step_work_bytes(casadi_int *sz_arg,
 }
 
 /* cart_pendulum_plant_step_p:(x[4],tau_a,dW[2],p[26])->(x_next[4]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15;
@@ -7869,7 +7859,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step_p(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step_p_checkout(void) {
@@ -7954,7 +7944,7 @@ CASADI_SYMBOL_EXPORT int cart_pendulum_plant_step_p_work_bytes(casadi_int *sz_ar
 }
 
 /* cart_pendulum_estimator_step:(e[5],q[2])->(e_next[5],x_hat[4]) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i;
   casadi_real *rr, *w0=w+0, *w1=w+2, *w2=w+7, w3, w4, w5, *w6=w+9;
@@ -8005,7 +7995,7 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_estimator_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f14(arg, res, iw, w, mem);
+  return casadi_f13(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int cart_pendulum_estimator_step_checkout(void) {

@@ -60,7 +60,6 @@ extern "C" {
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
-#define casadi_f13 CASADI_PREFIX(f13)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -5136,15 +5135,6 @@ CASADI_SYMBOL_EXPORT int pendubot_controller_init_work_bytes(casadi_int *sz_arg,
   return 0;
 }
 
-/* pendubot_reference_table:(x)->(f[6]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-    if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s5, casadi_c0, arg[0], casadi_s4, 6, iw, w);
-      }
-  return 0;
-}
-
 /* pendubot_controller_step:(xc[132],x[4],t)->(xc_next[132],tau_a) */
 static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
@@ -5181,7 +5171,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg[3]=w+0;
   res[2]=w+1;
   w[0] = a005;
-  if (casadi_f11(arg+3, res+2, iw, w+7, 0)) return 1;
+  if (casadi_f8(arg+3, res+2, iw, w+7, 0)) return 1;
   a005 = w[1];
   a006 = w[2];
   a008 = w[3];
@@ -7378,7 +7368,7 @@ CASADI_SYMBOL_EXPORT int pendubot_controller_step_work_bytes(casadi_int *sz_arg,
 }
 
 /* pendubot_plant_step:(x[4],tau_a,dW[2])->(x_next[4]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15;
@@ -7484,7 +7474,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_plant_step_checkout(void) {
@@ -7567,7 +7557,7 @@ CASADI_SYMBOL_EXPORT int pendubot_plant_step_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* pendubot_plant_step_p:(x[4],tau_a,dW[2],p[26])->(x_next[4]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -7750,7 +7740,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_plant_step_p(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int pendubot_plant_step_p_checkout(void) {

@@ -77,8 +77,6 @@ extern "C" {
 #define casadi_f14 CASADI_PREFIX(f14)
 #define casadi_f15 CASADI_PREFIX(f15)
 #define casadi_f16 CASADI_PREFIX(f16)
-#define casadi_f17 CASADI_PREFIX(f17)
-#define casadi_f18 CASADI_PREFIX(f18)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -21161,41 +21159,8 @@ CASADI_SYMBOL_EXPORT int rail_arm_controller_init_work_bytes(casadi_int *sz_arg,
   return 0;
 }
 
-/* rail_arm_reference_table:(x)->(f[30]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-    if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s10, casadi_c0, arg[0], casadi_s9, 30, iw, w);
-      }
-  return 0;
-}
-
-/* rail_arm_reference_values:(t)->(values[30]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-  casadi_real **res1=res+1, w0, w1, w2, *w3=w+2;
-  const casadi_real **arg1=arg+1;
-  /* #0: @0 = 22 */
-  w0 = (casadi_real)22.;
-  /* #1: @1 = 0 */
-  w1 = (casadi_real)0.;
-  /* #2: @2 = input[0][0] */
-  w2 = arg[0] ? arg[0][0] : 0;
-  /* #3: @1 = fmax(@1,@2) */
-  w1  = casadi_fmax(w1,w2);
-  /* #4: @0 = fmin(@0,@1) */
-  w0  = casadi_fmin(w0,w1);
-  /* #5: @3 = rail_arm_reference_table(@0) */
-  arg1[0]=(&w0);
-  res1[0]=w3;
-  if (casadi_f12(arg1, res1, iw, w, 0)) return 1;
-  /* #6: output[0][0] = @3 */
-  casadi_copy(w3, 30, res[0]);
-  return 0;
-}
-
 /* passive_target:(t)->(q_bd,dq_bd,ddq_bd) */
-static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2;
   a0=(casadi_real)1.0471975511965977e-01;
@@ -21214,7 +21179,7 @@ static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* rail_arm_basis_v:(z[9])->(S[220]) */
-static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7, a8, a9;
   a0=(casadi_real)1.;
@@ -21852,7 +21817,7 @@ static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* rail_arm_basis:(z[6])->(S[210]) */
-static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f14(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a0, a1, a2, a3, a4, a5, a6, a7;
   a0=(casadi_real)1.;
@@ -22599,7 +22564,7 @@ static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 /* rail_arm_controller_core:(xc[8234],x[8],t,tab[30])->(xc_next[8234],tau_a[3],signals[27]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_int i, j;
   casadi_real **res1=res+3, *rr, *w01=w+220, w02, *w03=w+223, *w04=w+226, *w05=w+229, *w06=w+232, *w07=w+241, *w09=w+244, *w10=w+253, *w11=w+262;
@@ -22706,7 +22671,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[0]=(&w22);
   res1[1]=(&w23);
   res1[2]=(&w24);
-  if (casadi_f14(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f12(arg1, res1, iw, w, 0)) return 1;
   /* #43: @25 = input[1][0] */
   wr25 = arg[1] ? arg[1] : casadi_zeros;
   /* #44: @21 = @25[3] */
@@ -22727,7 +22692,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
   /* #48: @28 = rail_arm_basis_v(@9) */
   arg1[0]=w09;
   res1[0]=w28;
-  if (casadi_f15(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
   /* #49: @17 = mac(@20,@28,@17) */
   casadi_mtimes_dense(w20, 3, 220, w28, 1, w17, 0);
   /* #50: @16 = fmax(@16,@17) */
@@ -22845,7 +22810,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
   /* #106: @39 = rail_arm_basis(@38) */
   arg1[0]=w38;
   res1[0]=w39;
-  if (casadi_f16(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f14(arg1, res1, iw, w, 0)) return 1;
   /* #107: @34 = mac(@37,@39,@34) */
   casadi_mtimes_dense(w37, 18, 210, w39, 1, w34, 0);
   /* #108: @34 = reshape(@34) */
@@ -26088,7 +26053,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   /* #3: @3 = rail_arm_reference_values(@2) */
   arg1[0]=(&w2);
   res1[0]=w3;
-  if (casadi_f11(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f7(arg1, res1, iw, w, 0)) return 1;
   /* #4: {@4, @5, NULL} = rail_arm_controller_core(@0, @1, @2, @3) */
   arg1[0]=wr0;
   arg1[1]=wr1;
@@ -26097,7 +26062,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   res1[0]=w4;
   res1[1]=w5;
   res1[2]=0;
-  if (casadi_f13(arg1, res1, iw, w, 0)) return 1;
+  if (casadi_f11(arg1, res1, iw, w, 0)) return 1;
   /* #5: output[0][0] = @4 */
   casadi_copy(w4, 8234, res[0]);
   /* #6: output[1][0] = @5 */
@@ -26191,7 +26156,7 @@ CASADI_SYMBOL_EXPORT int rail_arm_controller_step_work_bytes(casadi_int *sz_arg,
 }
 
 /* rail_arm_plant_step:(x[8],tau_a[3],dW[4])->(x_next[8]) */
-static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f15(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -26579,7 +26544,7 @@ static int casadi_f17(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f17(arg, res, iw, w, mem);
+  return casadi_f15(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_plant_step_checkout(void) {
@@ -26662,7 +26627,7 @@ CASADI_SYMBOL_EXPORT int rail_arm_plant_step_work_bytes(casadi_int *sz_arg, casa
 }
 
 /* rail_arm_plant_step_p:(x[8],tau_a[3],dW[4],p[52])->(x_next[8]) */
-static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f16(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -27268,7 +27233,7 @@ static int casadi_f18(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_plant_step_p(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f18(arg, res, iw, w, mem);
+  return casadi_f16(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int rail_arm_plant_step_p_checkout(void) {

@@ -60,7 +60,6 @@ extern "C" {
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
-#define casadi_f13 CASADI_PREFIX(f13)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -11161,15 +11160,6 @@ CASADI_SYMBOL_EXPORT int three_link_arm_controller_init_work_bytes(casadi_int *s
   return 0;
 }
 
-/* three_link_arm_reference_table:(x)->(f[16]) */
-static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  (void)arg; (void)res; (void)iw; (void)w; (void)mem;
-    if (res[0]) {
-        casadi_interpn(res[0], 1, casadi_c1, casadi_s9, casadi_c0, arg[0], casadi_s8, 16, iw, w);
-      }
-  return 0;
-}
-
 /* three_link_arm_controller_step:(xc[624],x[6],t)->(xc_next[624],tau_a[2]) */
 static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
@@ -11264,7 +11254,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   arg[3]=w+0;
   res[2]=w+1;
   w[0] = a005;
-  if (casadi_f11(arg+3, res+2, iw, w+17, 0)) return 1;
+  if (casadi_f8(arg+3, res+2, iw, w+17, 0)) return 1;
   a005 = w[1];
   a006 = w[2];
   a008 = w[3];
@@ -21091,7 +21081,7 @@ CASADI_SYMBOL_EXPORT int three_link_arm_controller_step_work_bytes(casadi_int *s
 }
 
 /* three_link_arm_plant_step:(x[6],tau_a[2],dW[3])->(x_next[6]) */
-static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -21366,7 +21356,7 @@ static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int three_link_arm_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f12(arg, res, iw, w, mem);
+  return casadi_f11(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int three_link_arm_plant_step_checkout(void) {
@@ -21449,7 +21439,7 @@ CASADI_SYMBOL_EXPORT int three_link_arm_plant_step_work_bytes(casadi_int *sz_arg
 }
 
 /* three_link_arm_plant_step_p:(x[6],tau_a[2],dW[3],p[39])->(x_next[6]) */
-static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)arg; (void)res; (void)iw; (void)w; (void)mem;
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -21912,7 +21902,7 @@ static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw
 }
 
 CASADI_SYMBOL_EXPORT int three_link_arm_plant_step_p(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f13(arg, res, iw, w, mem);
+  return casadi_f12(arg, res, iw, w, mem);
 }
 
 CASADI_SYMBOL_EXPORT int three_link_arm_plant_step_p_checkout(void) {
