@@ -27,8 +27,9 @@ demo: $(STAMP)
 	$(MAKE) -s -C generated/cart_pendulum clean
 
 # Development: `make test` (what .ci/run calls) runs `pytest -m "not slow"`, a third of the suite's
-# time (248 s of pytest against 474 s for the slow set, measured on a 2-core VM), keeping the shipped cart's `make check`, plain and
-# under ASan/UBSan, valgrind and the ctrl_step fuzz: the CI still runs the C's safety checks.
+# time (248 s of pytest against 474 s for the slow set, measured on a 2-core VM), keeping the
+# shipped cart's `make check`, plain and under ASan/UBSan, valgrind and the ctrl_step fuzz: the
+# CI still runs the C's safety checks.
 # `make test-slow` runs the @pytest.mark.slow tests (certificate recompute, external Dask, every
 # design's make check and builds, CLI studies); `make test-all` runs both.
 test: $(STAMP)
