@@ -25,11 +25,16 @@ def test_design_script_prints_model_and_writes_folder(tmp_path):
     another folder writes the same report.md byte for byte: it records the canonical command
     (`python designs/<name>.py`), not --out, --quiet or --at."""
     out = with_certificate("cart_pendulum", tmp_path / "cp")
-    result = _run(str(design_path("cart_pendulum")), "--out", str(out), "--at", "q=0,0.2,dq=0,1")
-    assert result.returncode == 0, result.stderr
     quiet = with_certificate("cart_pendulum", tmp_path / "quiet")
+    # the two runs are independent: side by side, one per core
+    first = subprocess.Popen([sys.executable, str(design_path("cart_pendulum")), "--out", str(out),
+                              "--at", "q=0,0.2,dq=0,1"], stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True, cwd=ROOT)
     again = _run("designs/cart_pendulum.py", "--quiet", "--out", str(quiet))
+    stdout, stderr = first.communicate(timeout=600)
+    assert first.returncode == 0, stderr
     assert again.returncode == 0 and again.stdout == "", again.stderr
+    result = subprocess.CompletedProcess(first.args, first.returncode, stdout, stderr)
     report = (out / "report.md").read_bytes()
     assert (quiet / "report.md").read_bytes() == report
     assert "Written by `python designs/cart_pendulum.py` for the design" in report.decode()
