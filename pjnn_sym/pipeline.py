@@ -15,23 +15,21 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import casadi as ca
 import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .aba import model_functions, model_mismatch
 from .controller import design_controller, reference_table
 from .design import Design, Reference
-from .dynamics import (Dynamics, PropertyReport, check_properties, derive, parametric_dynamics,
-                       require_properties)
+from .dynamics import check_properties, derive, parametric_dynamics, require_properties
 from .errors import ModelError, VerificationError
-from .gains import IdealGains, ideal_gains, matching_residual
+from .estimator import design_estimator
+from .gains import ideal_gains, matching_residual
 from .lqr import FiniteHorizonLqr, solve_tracking, time_grid
-from .partition import Partition, PartitionReport, partition, verify_partition
+from .partition import Partition, partition, verify_partition
+from .plan import IdealGenerator, Plan, drift_free_velocity, ideal_generator, nominal_plan
 from .plausible import plausibility_bounds
 from .sde import parametric_plant_step, plant_step
-from .estimator import design_estimator
-from .plan import IdealGenerator, Plan, drift_free_velocity, ideal_generator, nominal_plan
 from .stages import Build, ControlDesign, Mechanics, ReferenceDesign
 
 __all__ = ["Build", "ControlDesign", "Mechanics", "ReferenceDesign", "build", "model_stage",

@@ -413,7 +413,7 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
         "when a joint left limits.position at any time, also after a fall",
         f"- control period dt = {_g(cfg.dt)} s, horizon {_g(sc.t_end)} s, evaluation window "
         f"[{sc.window[0]:g}, {sc.window[1]:g}] s, target q_bd = `{b.design.reference.target.text}`",
-        f"- what the controllers see: "
+        "- what the controllers see: "
         + (f"{sc.sensing.describe()} (the matching error e and its settling are the "
            "controller's own, from what it sees; the passive joint's RMS is the plant's)"
            if sc.sensing is not None else "the exact state"),

@@ -33,7 +33,8 @@ from . import codegen, fileio, validate
 from .certify import certificate_key, certify
 from .design import Design, make_design
 from .errors import CertificationError, PjnnSymError, ValidationError
-from .pipeline import Build, build
+from .pipeline import build
+from .stages import Build
 from .plots import demo_plot, design_plots, read_demo_csv, study_plots
 from .report import (design_report, generated_c_row, model_summary, require_bounds, study_checks,
                      study_marker, study_report, study_table, verification_rows,

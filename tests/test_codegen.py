@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from conftest import DESIGNS, ROOT, design_path, random_inputs, relative_error
+from conftest import DESIGNS, ROOT, random_inputs, relative_error
 from pjnn_sym import ValidationError, codegen, runner
 from pjnn_sym.fileio import RECORD_FILE, write_tree_atomically
 from pjnn_sym.render import render
