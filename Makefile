@@ -20,8 +20,8 @@ MISMATCH := cart.mass=+20%,pole.mass=+15%,pole.length=-5%
 
 demo: $(STAMP)
 	$(BIN)/python designs/cart_pendulum.py
-	$(BIN)/pjnn-sym simulate designs/cart_pendulum.py --seeds 20 --starts 0,0.05 \
-		--mismatch "$(MISMATCH)" --ablation
+	$(BIN)/pjnn-sym simulate designs/cart_pendulum.py --out generated/cart_pendulum \
+		--seeds 20 --starts 0,0.05 --mismatch "$(MISMATCH)" --ablation
 	$(MAKE) -s -C generated/cart_pendulum check
 	$(BIN)/pjnn-sym plot-demo designs/cart_pendulum.py generated/cart_pendulum/cart_pendulum_demo.csv
 	$(MAKE) -s -C generated/cart_pendulum clean
@@ -79,10 +79,11 @@ bench-pareto: $(BENCH_STAMP)
 generate: $(STAMP)
 	for d in designs/*.py; do $(BIN)/python $$d --quiet || exit 1; done
 
-# the paper's own configuration (zero weights, the printed laws) on the same study
+# the paper's own configuration (zero weights, the printed laws) on the same study; it fails
+# requirements (exit code 3, the report says which), which is the study's finding, not an error
 study-paper: $(STAMP)
-	$(BIN)/pjnn-sym simulate designs/cart_pendulum_paper.py --seeds 20 --starts 0,0.05 \
-		--mismatch "$(MISMATCH)" --ablation
+	$(BIN)/pjnn-sym simulate designs/cart_pendulum_paper.py --out generated/cart_pendulum_paper \
+		--seeds 20 --starts 0,0.05 --mismatch "$(MISMATCH)" --ablation || [ $$? -eq 3 ]
 
 clean:
 	rm -rf $(VENV) build .pytest_cache

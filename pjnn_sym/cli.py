@@ -16,7 +16,7 @@ from collections.abc import Callable, Sequence
 
 from . import __version__
 from .design import Design
-from .errors import PjnnSymError
+from .errors import PjnnSymError, RequirementError
 from .study import ABLATIONS, CONTROLLERS
 from .workflow import (campaign_spec, design_command, generate_command, inspect_design,
                        load_design, plot_demo, run_campaign_design, run_design, run_simulation,
@@ -34,6 +34,8 @@ def _fail(error: BaseException) -> int:
     if isinstance(error, OSError):
         where = f"{error.filename}: " if error.filename else ""
         message, code = f"{where}{error.strerror or error}", 2
+    elif isinstance(error, RequirementError):
+        message, code = str(error), 3
     elif isinstance(error, PjnnSymError):
         message, code = str(error), 2
     else:
@@ -148,7 +150,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     plots.add_argument("--no-plots", dest="plots", action="store_const", const=None,
                        help="write no plot (the default; for scripts that say so)")
     sim = _subcommand(commands, "simulate", "Monte Carlo tracking study of the design's "
-                      "controller against its peers; writes report.md and plots")
+                      "controller against its peers; writes report.md and plots",
+                      " It writes a copy of the design's generated folder with the study into "
+                      "studies/<name>/ (or --out), never into generated/ unless --out names it; "
+                      "it starts from generated/<name>/'s numbers and certificate where that "
+                      "folder holds them. Exit code 3 when a requirement line of the study "
+                      "prints FAIL (the folder is written: its report shows the measurement).")
     sim.add_argument("design", help=DESIGN_HELP)
     sim.add_argument("--seeds", type=int, default=20, help="noise seeds per start (default 20)")
     sim.add_argument("--mismatch", default="", help="plant mis-modelling, e.g. "
@@ -165,7 +172,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     sim.add_argument("--encoders", action="store_true", help="feed every controller the "
                      "design's encoders and velocity filter (what ctrl_step_q does), not the "
                      "exact state")
-    sim.add_argument("--out", help="generated folder (default generated/<name>)")
+    sim.add_argument("--out", help="folder to write (default studies/<name>; "
+                     "--out generated/<name> replaces the shipped study)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     sim.add_argument("--allow-uncertified", action="store_true", help="write the folder even if "
                      "the design fails its certificate (a folder already written uncertified "
@@ -237,7 +245,8 @@ def _command(args) -> int:
                                      args.encoders)
         run_simulation(load_design(args.design), args.out, args.seeds, args.mismatch,
                        args.noise, args.starts, args.t_end, args.controllers, args.quiet,
-                       command, args.ablation, args.encoders, args.allow_uncertified)
+                       command, args.ablation, args.encoders, args.allow_uncertified,
+                       require=True)
     return 0
 
 

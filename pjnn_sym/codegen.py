@@ -27,10 +27,11 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from . import __version__, deploy, mcu
+from . import __version__, deploy, ledger, mcu
 from .aba import METHODS, MODEL_METHODS, forward_dynamics
 from .single import single_precision
-from .fileio import DIGITS, GENERATOR, quantized, write_tree_atomically
+from .fileio import GENERATOR, write_tree_atomically
+from .ledger import DIGITS, LEDGER_FILE
 from .controller import outer_lean_gain, settling_velocity
 from .dynamics import PARAMETER_UNITS, parameter_names, plant_parameters
 from .gains import gains_from_parts
@@ -155,7 +156,7 @@ def plan_csv(b: Build) -> str:
     """``t``, the planned positions ``q_<joint>`` and velocities ``dq_<joint>`` (rounded)."""
     names = b.design.robot.joint_names[:-1]
     header = ["t"] + [f"q_{n}" for n in names] + [f"dq_{n}" for n in names]
-    data = quantized(np.column_stack([b.plan.t, b.plan.q_ad, b.plan.dq_ad]), axis=0)
+    data = b.reference.plan_table
     lines = [",".join(header)] + [",".join(f"{v:.{DIGITS}g}" for v in row) for row in data]
     return "\n".join(lines) + "\n"
 
@@ -390,6 +391,8 @@ def generate(b: Build, certificate: dict | None = None) -> GeneratedFolder:
     }
     if b.reference is not None:
         files["plan.csv"] = plan_csv(b).encode()
+    if b.numbers:  # the record a regeneration keeps its numbers by (pjnn_sym.ledger)
+        files[LEDGER_FILE] = ledger.Ledger(entries=b.numbers).dump()
     if b.control is not None:
         files[f"{name}_api.h"] = (banner + deploy.api_header(b, certificate)).encode()
         files[f"{name}_api.c"] = (banner + deploy.api_source(b)).encode()

@@ -57,7 +57,7 @@ import numpy as np
 from . import validate
 from .errors import ModelError, ValidationError
 from .evaluate import buffered
-from .fileio import quantized, rounded
+from .ledger import quantized, rounded
 from .gains import ideal_gains
 from .honn import Basis, Fit, blockwise, fit_weights, make_basis
 from .lqr import FiniteHorizonLqr, lyapunov
@@ -430,7 +430,8 @@ def reference_table(name: str, solution: FiniteHorizonLqr,
                       plan.q_ad, plan.dq_ad, plan.v])
     # the grid is uniform: "exact" lookup finds the interval in O(1), not by bisection
     table = ca.interpolant(f"{name}_reference_table", "linear", [solution.t.tolist()],
-                           quantized(rows, axis=0).ravel().tolist(), {"lookup_mode": ["exact"]})
+                           quantized(rows, axis=0, name="reference.table").ravel().tolist(),
+                           {"lookup_mode": ["exact"]})
     t = ca.MX.sym("t")
     clamped = ca.fmin(ca.fmax(t, float(solution.t[0])), float(solution.t[-1]))
     return ca.Function(f"{name}_reference_values", [t], [table(clamped)], ["t"], ["values"]), \
@@ -533,9 +534,9 @@ def design_controller(design: Design, mechanics: Mechanics, reference: Reference
     Kd_inf, Cd_inf = P_inf[n_a:, :n_a], P_inf[n_a:, n_a:]  # (22) at steady state: Bᵀ P∞
     A_m = np.block([[np.zeros((n_a, n_a)), np.eye(n_a)],
                     [-np.linalg.solve(Md, Kd_inf), -np.linalg.solve(Md, Cd_inf)]])  # (14)
-    P_m = quantized(lyapunov(A_m, config.Q_m, "A_m"))  # (35), for the steady-state gains of the table
+    P_m = quantized(lyapunov(A_m, config.Q_m, "A_m"), name="controller.P_m")  # (35), for the steady-state gains of the table
     A_W = np.array([[0.0, 1.0], [-target.k1, -target.k2]])  # (51)
-    P_W = quantized(lyapunov(A_W, config.Q_W, "A_W"))
+    P_W = quantized(lyapunov(A_W, config.Q_W, "A_W"), name="controller.P_W")
     # the operating region: the plan's range, widened (module docstring of ControllerConfig)
     plan = reference.plan
     state_names, generator_names = candidates(part)
@@ -545,8 +546,9 @@ def design_controller(design: Design, mechanics: Mechanics, reference: Reference
     zs = np.column_stack([tq, plan.q_b, plan.dq_b, plan.q_ad, plan.dq_ad])
     position = np.array([True] * n + [False] * n)
     position_v = np.array([True, False, False, True, False] + [True] * n_a + [False] * n_a)
-    lo, hi = quantized(_box(states, position, config.margin), axis=0)
-    lo_v, hi_v = quantized(_box(zs, position_v, config.margin), axis=0)
+    lo, hi = quantized(_box(states, position, config.margin), axis=0, name="controller.region")
+    lo_v, hi_v = quantized(_box(zs, position_v, config.margin), axis=0,
+                           name="controller.region_v")
     rng = np.random.default_rng(seed)
     x_samples = rng.uniform(lo, hi, (config.samples, 2 * n))
     z_samples = rng.uniform(lo_v, hi_v, (config.samples, zs.shape[1]))
@@ -576,7 +578,7 @@ def design_controller(design: Design, mechanics: Mechanics, reference: Reference
         Sigma = np.diag(config.noise)
         calS = ca.Function("calS", [xs], [part.calS])
         F_bound = max(float(np.linalg.norm(np.array(calS(x)) @ Sigma, 2)) for x in x_samples[:200])
-        k3 = float(rounded(6.0 * m_bar * F_bound ** 2))  # (37): k_3 >= 6 m̄ 𝓕²
+        k3 = float(rounded(6.0 * m_bar * F_bound ** 2, name="controller.k3"))  # (37): k_3 >= 6 m̄ 𝓕²
     else:
         k3 = config.k3
     coupling = ca.Function("coupling", [d.q], [part.M_ba / part.M_b])
@@ -596,8 +598,10 @@ def design_controller(design: Design, mechanics: Mechanics, reference: Reference
                                       f"names among {list(known)}")
         pick = [state_names.index(c) for c in inputs]
         pick_v = [generator_names.index(c) for c in inputs_v]
-        scale = rounded(SCALE_FACTOR * np.maximum(np.abs(lo[pick]), np.abs(hi[pick])))
-        scale_v = rounded(SCALE_FACTOR * np.maximum(np.abs(lo_v[pick_v]), np.abs(hi_v[pick_v])))
+        scale = rounded(SCALE_FACTOR * np.maximum(np.abs(lo[pick]), np.abs(hi[pick])),
+                        name="controller.scale")
+        scale_v = rounded(SCALE_FACTOR * np.maximum(np.abs(lo_v[pick_v]), np.abs(hi_v[pick_v])),
+                          name="controller.scale_v")
         basis = make_basis(inputs, scale, config.order, "controller", "order")
         basis_v = make_basis(inputs_v, scale_v, config.order_v, "controller", "order_v")
         # the fits hold S (samples x neurons) three times (S, its stacked copy, lstsq's work)
@@ -687,8 +691,9 @@ def _state_layout(n_a: int, plan: Plan, config, mode, basis, basis_v,
     for block_name, length, doc in blocks:
         layout.append(Block(block_name, offset, length, doc))
         offset += length
-    # each block on its own grid (fitted weights span many scales; see fileio.quantized)
-    xc0 = np.concatenate([quantized(np.asarray(v, dtype=float).ravel()) for v in initial])
+    # each block on its own grid (fitted weights span many scales; see ledger.quantized)
+    xc0 = np.concatenate([quantized(np.asarray(v, dtype=float).ravel(), name=f"controller.xc0.{block[0]}")
+                          for block, v in zip(blocks, initial)])
     return layout, xc0
 
 
@@ -765,7 +770,7 @@ def _robust_term(config, mode, e, rho, bvec, P_m, k3, n_a):
     """``τ_r`` of (37) (zero for the model-based peer)."""
     if mode != "honn":
         return ca.MX.zeros(n_a)
-    norm_P = float(rounded(np.linalg.norm(P_m, 2)))
+    norm_P = float(rounded(np.linalg.norm(P_m, 2), name="controller.norm_P_m"))
     direction = ca.sign(bvec) if config.robust == "sgn" \
         else ca.fmin(ca.fmax(bvec / config.boundary, -1.0), 1.0)
     # (37), dimension-consistent: τ_r = -[k_r eᵀP_m e + k_3 (‖B‖‖P_m‖‖e‖)²] sat(Bᵀ P_m e/φ) - k_2 Bᵀ P_m e
@@ -780,7 +785,7 @@ def _models_step(spec: Reference, dt, p: _Period, r_m, v_hat) -> dict:
     Md = spec.weights.M_d
     st = p.st
     nxt = {}
-    Md_inv = ca.DM(quantized(np.linalg.inv(Md)))
+    Md_inv = ca.DM(quantized(np.linalg.inv(Md), name="controller.Md_inv"))
     ddq_m = Md_inv @ (-p.Kd @ st["q_m"] - p.Cd @ st["dq_m"] + r_m)  # (13)-(14)
     f_m = -target.k1 * (st["q_bm"] - p.q_bd) - target.k2 * (st["dq_bm"] - p.dq_bd) \
         + p.ddq_bd  # (45)

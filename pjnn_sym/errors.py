@@ -41,3 +41,8 @@ class VerificationError(PjnnSymError):
 class CertificationError(PjnnSymError):
     """The closed loop failed a requirement of its design on the envelope; nothing deployable
     is written (``--allow-uncertified`` writes it marked as uncertified)."""
+
+
+class RequirementError(PjnnSymError):
+    """A study measured a requirement of its design as failed; its folder was written (the
+    report shows the measurement) and the command line exits with code 3."""

@@ -15,16 +15,26 @@ from __future__ import annotations
 
 import numpy as np
 
-from pjnn_sym.fileio import quantized
+from pjnn_sym.ledger import quantized
 from pjnn_sym.stages import Build
+
+
+def _rows(b: Build) -> np.ndarray:
+    """The rows ``K_d, C_d, F_η, q_ad, q̇_ad, v`` of the LQR and plan tables as the generated C
+    holds them: the build's recorded ``reference.table`` (:mod:`pjnn_sym.ledger`) where it has
+    one, else the tables rounded here the same way."""
+    if "reference.table" in b.numbers:
+        return np.asarray(b.numbers["reference.table"])
+    lqr, plan = b.lqr, b.plan
+    return quantized(np.column_stack([lqr.K_d[:, 0, 0], lqr.C_d[:, 0, 0], lqr.F_eta[:, 0],
+                                      plan.q_ad[:, 0], plan.dq_ad[:, 0], plan.v[:, 0]]), axis=0)
 
 
 def _table(b: Build, t):
     """K_d, C_d, F_η and the plan at t, by numpy interpolation of the (rounded) tables."""
-    lqr, plan = b.lqr, b.plan
+    lqr = b.lqr
     tc = min(max(t, lqr.t[0]), lqr.t[-1])
-    rows = quantized(np.column_stack([lqr.K_d[:, 0, 0], lqr.C_d[:, 0, 0], lqr.F_eta[:, 0],
-                                      plan.q_ad[:, 0], plan.dq_ad[:, 0], plan.v[:, 0]]), axis=0)
+    rows = _rows(b)
     return [np.interp(tc, lqr.t, rows[:, j]) for j in range(rows.shape[1])]
 
 
@@ -46,11 +56,8 @@ class NumpyController:
         self.b, self.c = b, b.controller
         fn = b.design.reference.target.function()
         self.target = target or (lambda t: tuple(float(v) for v in fn(t)))
-        lqr, plan = b.lqr, b.plan
-        self.grid = lqr.t
-        self.rows = quantized(np.column_stack([lqr.K_d[:, 0, 0], lqr.C_d[:, 0, 0],
-                                               lqr.F_eta[:, 0], plan.q_ad[:, 0],
-                                               plan.dq_ad[:, 0], plan.v[:, 0]]), axis=0)
+        self.grid = b.lqr.t
+        self.rows = _rows(b)
 
     def step(self, xc, x, t):
         return _reference_step(self.b, self.c, xc, x, t, self.target(t),

@@ -24,7 +24,7 @@ import scipy.linalg as sla
 from . import validate
 from .controller import Controller, design_controller, saturate
 from .evaluate import buffered
-from .fileio import quantized
+from .ledger import quantized
 from .partition import Partition
 
 if TYPE_CHECKING:

@@ -13,6 +13,7 @@ defined in :mod:`pjnn_sym.stages`).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import replace
 
 import numpy as np
@@ -23,6 +24,7 @@ from .controller import design_controller, reference_table
 from .design import Design, Reference
 from .dynamics import check_properties, derive, parametric_dynamics, require_properties
 from .errors import ModelError, VerificationError
+from .ledger import quantized, recording, rounded
 from .estimator import design_estimator
 from .gains import ideal_gains, matching_residual
 from .lqr import FiniteHorizonLqr, solve_tracking, time_grid
@@ -39,8 +41,24 @@ MATCHING_TOLERANCE = 1e-9
 MODEL_TOLERANCE = 1e-10  # recursive M, C, g against the closed forms, relative
 
 
-def build(design: Design) -> Build:
+def build(design: Design, reference: Mapping[str, np.ndarray] | None = None) -> Build:
     """Run the pipeline on ``design`` and verify every stage.
+
+    Parameters
+    ----------
+    design : Design
+        The design.
+    reference : mapping of str to array, optional
+        A record of numbers (the ``numbers.json`` of a generated folder, :func:`ledger.load`):
+        every rounded array the build recomputes within ``ledger.TOLERANCE`` units of its last
+        kept digit of the recorded one is taken as recorded (:mod:`pjnn_sym.ledger`), so that
+        regenerating a folder on another machine keeps its bytes.
+
+    Returns
+    -------
+    Build
+        The stages' results; ``numbers`` holds every rounded array, ``numbers_changed`` says
+        which recorded arrays were not kept and why.
 
     Raises
     ------
@@ -49,13 +67,13 @@ def build(design: Design) -> Build:
     VerificationError
         A derived quantity fails its check (a bug; nothing is generated from it).
     """
-    mechanics = model_stage(design)
-    if design.reference is None:
-        return Build(design, mechanics)
-    reference = reference_stage(mechanics, design)
-    if design.controller is None:
-        return Build(design, mechanics, reference)
-    return Build(design, mechanics, reference, control_stage(design, mechanics, reference))
+    with recording(reference) as ledger:
+        mechanics = model_stage(design)
+        stages = None if design.reference is None else reference_stage(mechanics, design)
+        control = None if stages is None or design.controller is None else \
+            control_stage(design, mechanics, stages)
+    return Build(design, mechanics, stages, control, dict(ledger.entries),
+                 tuple(ledger.changed))
 
 
 def model_stage(design: Design) -> Mechanics:
@@ -90,7 +108,9 @@ def reference_stage(mechanics: Mechanics, design: Design) -> ReferenceDesign:
     check_plan_limits(plan, design.limits.position, design.robot.joint_names)
     check_plan_speeds(plan, design.limits.velocity, design.robot.joint_names)
     table, columns = reference_table(design.name, solution, plan)
-    return ReferenceDesign(generator, plan, solution, table, columns)
+    plan_table = quantized(np.column_stack([plan.t, plan.q_ad, plan.dq_ad]), axis=0,
+                           name="plan.table")
+    return ReferenceDesign(generator, plan, solution, table, columns, plan_table)
 
 
 def control_stage(design: Design, mechanics: Mechanics,
@@ -160,7 +180,9 @@ def reference_design(part: Partition, reference: Reference
     t = time_grid(weights, reference.step)
     generator = ideal_generator(part, reference.target)
     q0 = np.array(reference.q0)
-    plan = nominal_plan(generator, q0, drift_free_velocity(generator, q0, reference.dq0, t), t)
+    # the chosen velocity is an optimiser's: rounded, so that the plan starts from recorded numbers
+    dq0 = rounded(drift_free_velocity(generator, q0, reference.dq0, t), name="plan.dq0")
+    plan = nominal_plan(generator, q0, dq0, t)
     # the plan is C² (q̈_ad = v* is continuous): a cubic spline of its nodes feeds the costate
     spline = CubicSpline(t, plan.qbar_d(), axis=0)
     solution = solve_tracking(weights, spline, reference.step)

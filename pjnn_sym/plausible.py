@@ -29,7 +29,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .fileio import rounded
+from .ledger import rounded
 
 if TYPE_CHECKING:
     from .design import Design
@@ -107,7 +107,7 @@ def plausibility_bounds(design: Design, dynamics: Dynamics, plan: Plan) -> Bound
     Returns
     -------
     Bounds
-        Rounded to ``fileio.DIGITS`` significant digits (identical bytes on every machine).
+        Rounded to ``ledger.DIGITS`` significant digits (identical bytes on every machine).
     """
     n = dynamics.n
     positions = [_position(design, plan, j) for j in range(n)]
@@ -133,5 +133,6 @@ def plausibility_bounds(design: Design, dynamics: Dynamics, plan: Plan) -> Bound
             rules.append(f"{VELOCITY_FACTOR:g} sqrt(2 a d), a = {accel[j]:.4g} at rest, d = "
                          f"{hi[j] - lo[j]:.4g}")
     speeds = np.array(speeds)
-    return Bounds(tuple(rounded(np.concatenate([lo, -speeds])).tolist()),
-                  tuple(rounded(np.concatenate([hi, speeds])).tolist()), tuple(rules))
+    return Bounds(tuple(rounded(np.concatenate([lo, -speeds]), name="bounds.low").tolist()),
+                  tuple(rounded(np.concatenate([hi, speeds]), name="bounds.high").tolist()),
+                  tuple(rules))

@@ -253,6 +253,15 @@ def verification_summary(b: Build) -> str:
     return "\n".join(lines)
 
 
+RESIDUAL_FLOOR = 1e-9  # rounding-level residuals (all shipped: <= 3e-11) print as "< 1e-09"
+
+
+def _measured(value: float) -> str:
+    """A verification row's measured value in ``report.md``, the same on every machine: two
+    significant digits, or ``< RESIDUAL_FLOOR`` for a residual at the level of rounding."""
+    return f"< {RESIDUAL_FLOOR:g}" if abs(value) < RESIDUAL_FLOOR else f"{value:.2g}"
+
+
 def _g(value, digits: int = 3) -> str:
     """A number to ``digits`` significant digits ("—" for None/NaN)."""
     if value is None or (isinstance(value, float) and not np.isfinite(value)):
@@ -675,9 +684,12 @@ def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
     lines += ["```", "", "</details>", "", "## Verification", "",
               f"Measured at {b.properties.samples} seeded states (dynamics) and "
               f"{b.partition_report.samples} (partition). A check with a numeric bound that "
-              "fails stops the run before anything is written; the others are measurements.",
+              "fails stops the run before anything is written; the others are measurements. "
+              f"A residual below {RESIDUAL_FLOOR:g} is at the level of rounding, where its "
+              "digits depend on the machine's floating-point kernels: it is shown as "
+              f"< {RESIDUAL_FLOOR:g} (the design run prints it in full).",
               "", "| stage | check | measured | bound |", "|---|---|---|---|"]
-    lines += [f"| {stage} | {_cell(name)} | {value:.2g} | {_cell(bound)} |"
+    lines += [f"| {stage} | {_cell(name)} | {_measured(value)} | {_cell(bound)} |"
               for stage, name, value, bound in (verification_rows(b) if rows is None else rows)]
     lines += [""]
     if b.reference is None:

@@ -17,8 +17,10 @@ used (code generation, reports, certification, the studies).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from .errors import ModelError
 
@@ -73,6 +75,7 @@ class ReferenceDesign:
     lqr: FiniteHorizonLqr
     table: ca.Function
     table_columns: tuple
+    plan_table: np.ndarray  # plan.csv: t, q_ad, dq_ad on the grid, rounded (ledger "plan.table")
 
 
 @dataclass(frozen=True, eq=False)
@@ -122,6 +125,8 @@ class Build:
     mechanics: Mechanics
     reference: ReferenceDesign | None = None
     control: ControlDesign | None = None
+    numbers: dict = field(default_factory=dict)  # the ledger's arrays (pjnn_sym.ledger)
+    numbers_changed: tuple = ()  # recorded arrays that were not kept, one message each
 
     def __post_init__(self):
         if self.control is not None and self.reference is None:

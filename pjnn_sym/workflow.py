@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import codegen, fileio, validate
+from . import codegen, fileio, ledger, validate
 from .certify import certificate_key, certify
 from .design import Design, make_design
-from .errors import CertificationError, PjnnSymError, ValidationError
+from .errors import CertificationError, PjnnSymError, RequirementError, ValidationError
 from .pipeline import build
 from .stages import Build
 from .plots import demo_plot, design_plots, read_demo_csv, study_plots
@@ -270,6 +270,29 @@ def parse_state(text: str, n: int) -> tuple[np.ndarray, np.ndarray]:
     return values["q"], values.get("dq", np.zeros(n))
 
 
+def build_into(design: Design, target: Path, quiet: bool = False) -> Build:
+    """:func:`~pjnn_sym.pipeline.build` of ``design`` with the record of numbers of the folder
+    ``target`` (its ``numbers.json``, :mod:`pjnn_sym.ledger`): regenerating a folder keeps every
+    recorded array the build recomputes within the ledger's tolerance. Unless ``quiet``, says
+    which recorded arrays were recomputed (:func:`numbers_summary`)."""
+    record = ledger.load(target) if target.is_dir() else {}
+    b = build(design, record)
+    if not quiet:
+        print(numbers_summary(b, record, target))
+    return b
+
+
+def numbers_summary(b: Build, record: dict, target: Path) -> str:
+    """How many of the folder's recorded arrays the build kept, and each one it recomputed
+    (the first value that differs by more than the tolerance)."""
+    where = target / ledger.LEDGER_FILE
+    if not record:
+        return f"numbers: {len(b.numbers)} arrays computed here ({where} holds no record yet)"
+    return (f"numbers: {len(record) - len(b.numbers_changed)} of {len(record)} recorded arrays "
+            f"kept from {where}" + "".join(f"\n  recomputed {message}"
+                                           for message in b.numbers_changed))
+
+
 def _print_build(b: Build, at: str | None) -> None:
     q = dq = None
     if at is not None:
@@ -470,7 +493,10 @@ def run_design(design: Design, out: str | Path | None = None, quiet: bool = Fals
         parse_state(at, design.robot.n)  # refused before the build
     with _stage(quiet, f"deriving and verifying the {design.robot.n}-joint model"
                 + (", plan, LQR and controller" if design.controller is not None else "")):
-        b = build(design)
+        record = ledger.load(target) if target.is_dir() else {}
+        b = build(design, record)
+    if not quiet:
+        print(numbers_summary(b, record, target))
     certificate = certified(b, target, quiet, allow_uncertified)
     with _stage(quiet, "generating the C"):
         folder = codegen.generate(b, certificate)
@@ -545,16 +571,22 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
                    mismatch: str = "", noise: str | None = None, starts: str = "0,0.05",
                    t_end: float = 20.0, controllers: str | None = None, quiet: bool = False,
                    command: str = "pjnn-sym simulate", ablation: bool = False,
-                   encoders: bool = False, allow_uncertified: bool = False) -> Path:
-    """Run the tracking study of ``design`` and write ``report.md`` and ``plots/study_*.png``
-    into its generated folder (regenerated first if missing or stale).
+                   encoders: bool = False, allow_uncertified: bool = False,
+                   require: bool = False) -> Path:
+    """Run the tracking study of ``design`` and write a generated folder with the study's
+    ``report.md`` and ``plots/study_*.png``.
+
+    The folder starts from the numbers and the certificate of ``out`` if it holds a generated
+    folder of the design, else of ``generated/<name>`` (relative to the working folder) where
+    that holds one: the study runs the controller as generated there.
 
     Parameters
     ----------
     design : Design
         A design with a controller.
     out : str or Path, optional
-        The generated folder (default ``generated/<name>``).
+        The folder to write (default ``studies/<name>``; ``generated/<name>`` replaces the
+        shipped study there).
     seeds : int
         Noise seeds per start.
     mismatch : str
@@ -579,11 +611,14 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
         ``ctrl_step_q`` does) instead of the exact state.
     allow_uncertified : bool
         Write the folder even if the design fails its certificate.
+    require : bool
+        Raise :class:`~pjnn_sym.errors.RequirementError` after writing the folder when a
+        requirement line of the study fails (the command line's exit code 3).
 
     Returns
     -------
     Path
-        The generated folder.
+        The folder written.
     """
     if design.controller is None:
         raise ValidationError("DESIGN", f"design {design.name!r} has no controller",
@@ -604,13 +639,16 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
     if scenario.noise is not None:
         check_noise(scenario.noise, design.robot.n)
     target = fileio.prepare_target(Path(out) if out is not None
-                                   else Path("generated") / design.name)
+                                   else Path("studies") / design.name)
     check_horizon(scenario.t_end, design.reference.weights)
-    b = build(design)
+    shipped = Path("generated") / design.name
+    source = target if (target / "manifest.json").is_file() or not shipped.is_dir() \
+        else shipped
+    b = build_into(design, source, quiet)
     check_horizon(scenario.t_end, design.reference.weights, b.controller.t_end)
     if encoders:
         scenario = replace(scenario, sensing=b.estimator.sensing)
-    certificate = certified(b, target, quiet, allow_uncertified)
+    certificate = certified(b, source, quiet, allow_uncertified)
     folder = codegen.generate(b, certificate)
     study = run_study(b, scenario, progress=not quiet)
     files = dict(folder.files)
@@ -621,12 +659,18 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
     report_files(b, files, folder.functions, command, section, progress=not quiet,
                  certificate=certificate)
     codegen.write(replace(folder, files=files), target)
+    checks = study_checks(study, b)
     if not quiet:
         print(study_table(study))
         print()
-        for name, passed, measured in study_checks(study, b):
+        for name, passed, measured in checks:
             print(f"{'PASS' if passed else 'FAIL'}: {name} (measured {measured})")
         print(f"\nwrote {target}/report.md and " + ", ".join(f"plots/{p.name}" for p in figures))
+    failed = [f"{name} (measured {measured})" for name, passed, measured in checks if not passed]
+    if require and failed:
+        raise RequirementError(f"{len(failed)} requirement(s) of design {design.name!r} failed "
+                               f"in this study: " + "; ".join(failed)
+                               + f"; the report is {target / 'report.md'}")
     return target
 
 
@@ -769,7 +813,9 @@ def run_campaign_design(design: Design, spec, out: str | Path, engine: str | Non
     for plant in spec.mismatch:
         if plant != "nominal":
             parse_mismatch(plant, design.robot)
-    result = run_campaign(build(design), spec, out, engine=engine, scheduler=scheduler,
+    shipped = Path("generated") / design.name  # the campaign runs the C as generated there
+    record = ledger.load(shipped) if shipped.is_dir() else {}
+    result = run_campaign(build(design, record), spec, out, engine=engine, scheduler=scheduler,
                           workers=workers, chunk=chunk, progress=progress)
     if progress:
         resumed = result.table.num_rows - result.ran
@@ -843,7 +889,7 @@ def plot_demo(design: Design | str | Path, csv: str | Path, out: str | Path | No
         raise ValidationError("DESIGN", f"design {design.name!r} has no controller, so no demo",
                               "a design made with make_design(..., controller=...)")
     read_demo_csv(csv, design.robot.joint_names)  # refused before the build
-    b = build(design)
+    b = build(design, ledger.load(csv.parent))  # the numbers of the folder that ran the demo
     if folder is None:
         return demo_plot(csv, b, out)
     rendered: dict = {}

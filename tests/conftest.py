@@ -9,6 +9,7 @@ import pytest
 
 from pjnn_sym.workflow import load_design
 from pjnn_sym.fileio import write_tree_atomically
+from pjnn_sym import ledger
 from pjnn_sym.pipeline import build
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -27,7 +28,10 @@ def designs():
 
 @pytest.fixture(scope="session")
 def builds(designs):
-    return {name: build(design) for name, design in designs.items()}
+    """Each shipped design built with the record of its committed folder (``numbers.json``), as
+    its design script builds it: the numbers every test sees are the committed ones."""
+    return {name: build(design, ledger.load(ROOT / "generated" / name))
+            for name, design in designs.items()}
 
 
 def relative_error(actual, expected) -> float:
@@ -55,9 +59,12 @@ def random_inputs(fn, rng, q, dq) -> list:
 
 
 def with_certificate(name: str, out: Path) -> Path:
-    """``out`` holding the committed manifest of design ``name``: a run into it reuses the
-    committed certificate (its key is checked by tests/test_certify.py, which also recomputes
-    the cart-pendulum's) instead of certifying again."""
-    write_tree_atomically(out, {"manifest.json": (ROOT / "generated" / name
-                                                  / "manifest.json").read_bytes()})
+    """``out`` holding the committed manifest and record of numbers of design ``name``: a run
+    into it keeps the committed numbers and so reuses the committed certificate (its key is
+    checked by tests/test_certify.py, which also recomputes the cart-pendulum's) instead of
+    certifying again."""
+    committed = ROOT / "generated" / name
+    write_tree_atomically(out, {file: (committed / file).read_bytes()
+                                for file in ("manifest.json", ledger.LEDGER_FILE)
+                                if (committed / file).is_file()})
     return out

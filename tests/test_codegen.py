@@ -307,9 +307,11 @@ def test_refuses_to_replace_a_folder_it_did_not_generate(folders, tmp_path):
 
 def test_quantized_tables_do_not_depend_on_the_last_bits():
     """Numbers that go into the C (tables, weights) are put on a grid of 10 significant digits of
-    their column's peak: a 1-ulp change (another BLAS, libm or CPU) gives the same bits, also for
-    entries near zero, where per-value rounding would keep the noise."""
-    from pjnn_sym.fileio import quantized, rounded
+    their column's peak: a 1-ulp change (another BLAS, libm or CPU) almost always gives the same
+    bits, also for entries near zero, where per-value rounding keeps the noise. Almost: a value
+    near a rounding boundary still flips (tests/test_ledger.py), which the record of numbers
+    handles."""
+    from pjnn_sym.ledger import quantized, rounded
 
     rng = np.random.default_rng(5)
     table = np.column_stack([rng.normal(0, 1, 2000), 1e-13 * rng.normal(0, 1, 2000)

@@ -354,7 +354,7 @@ def test_projection_bounds_every_weight_block(cart):
 
 def test_lyapunov_solutions_of_35_and_51(cart):
     c = cart.controller
-    # P_m and P_W are stored to 10 significant digits (fileio.quantized): residual ~1e-10 ‖P‖‖A‖
+    # P_m and P_W are stored to 10 significant digits (ledger.quantized): residual ~1e-10 ‖P‖‖A‖
     residual = c.P_m @ c.A_m + c.A_m.T @ c.P_m + c.config.Q_m  # (35)
     assert np.max(np.abs(residual)) < 1e-9 * np.linalg.norm(c.P_m, 2) * np.linalg.norm(c.A_m, 2)
     assert np.all(np.linalg.eigvalsh(c.P_m) > 0)
