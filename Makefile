@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: demo test test-slow test-all generate study-paper bench bench-quick bench-profile \
-	bench-robustness bench-sensing bench-pareto bench-campaign clean
+	bench-robustness bench-sensing bench-pareto bench-campaign bench-reproducibility clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -72,6 +72,11 @@ bench-sensing: $(BENCH_STAMP)
 # batch peer, and a 10^6-path campaign's memory (benchmarks/CAMPAIGN.md; about 10 minutes)
 bench-campaign: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/campaign.py --million
+
+# the offline numbers on other numpy/OpenBLAS code paths, with and without the record of
+# numbers (docs/generated-folder.md, "The same bytes on every machine"; about 5 minutes)
+bench-reproducibility: $(STAMP)
+	$(BIN)/python benchmarks/reproducibility.py
 
 bench-pareto: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/pareto.py

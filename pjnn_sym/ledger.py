@@ -89,12 +89,15 @@ def quantized(values, axis: int | None = None, name: str | None = None) -> np.nd
 class Ledger:
     """The named arrays of one build: ``reference``, the record it may keep (a folder's
     ``numbers.json``); ``entries``, what the build used (kept or recomputed); ``changed``, one
-    message per recorded array that was not kept."""
+    message per recorded array that was not kept; ``margins``, for every recorded array of the
+    same shape, the largest difference of a recomputed value from it in units of its last
+    kept digit (kept when at most ``TOLERANCE``)."""
 
     reference: Mapping[str, np.ndarray] = field(default_factory=dict)
     entries: dict = field(default_factory=dict)
     kept: list = field(default_factory=list)
     changed: list = field(default_factory=list)
+    margins: dict = field(default_factory=dict)
 
     def settle(self, name: str, raw: np.ndarray, result: np.ndarray,
                unit: np.ndarray) -> np.ndarray:
@@ -116,6 +119,10 @@ class Ledger:
                 gap = np.abs(raw - recorded)
                 allowed = TOLERANCE * unit
                 within = (gap <= allowed) | (raw == recorded)
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    units = np.where(unit > 0, gap / np.where(unit > 0, unit, 1.0),
+                                     np.where(gap > 0, np.inf, 0.0))
+                self.margins[name] = float(np.max(units)) if units.size else 0.0
                 if within.all():
                     value = np.array(recorded, dtype=float)
                     self.kept.append(name)

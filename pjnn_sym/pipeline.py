@@ -73,7 +73,7 @@ def build(design: Design, reference: Mapping[str, np.ndarray] | None = None) -> 
         control = None if stages is None or design.controller is None else \
             control_stage(design, mechanics, stages)
     return Build(design, mechanics, stages, control, dict(ledger.entries),
-                 tuple(ledger.changed))
+                 tuple(ledger.changed), dict(ledger.margins))
 
 
 def model_stage(design: Design) -> Mechanics:

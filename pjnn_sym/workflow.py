@@ -288,9 +288,14 @@ def numbers_summary(b: Build, record: dict, target: Path) -> str:
     where = target / ledger.LEDGER_FILE
     if not record:
         return f"numbers: {len(b.numbers)} arrays computed here ({where} holds no record yet)"
-    return (f"numbers: {len(record) - len(b.numbers_changed)} of {len(record)} recorded arrays "
-            f"kept from {where}" + "".join(f"\n  recomputed {message}"
-                                           for message in b.numbers_changed))
+    kept = [name for name in record if name in b.numbers_margin
+            and b.numbers_margin[name] <= ledger.TOLERANCE]
+    largest = max(kept, key=lambda name: b.numbers_margin[name], default=None)
+    closest = "" if largest is None else (
+        f" (recomputed within {b.numbers_margin[largest]:.2g} of a unit of the last kept digit, "
+        f"at most, in {largest}; tolerance {ledger.TOLERANCE:g})")
+    return (f"numbers: {len(kept)} of {len(record)} recorded arrays kept from {where}{closest}"
+            + "".join(f"\n  recomputed {message}" for message in b.numbers_changed))
 
 
 def _print_build(b: Build, at: str | None) -> None:
