@@ -335,10 +335,10 @@ def controller_manifest(b: Build) -> dict:
         "Q_W": np.asarray(cfg.Q_W).tolist(),
         "coupling_sign": c.coupling_sign.tolist(),
         "outer_loop": None if cfg.outer_loop is None else dict(
-            cfg.outer_loop, lean_gain=[float(f"{g:.12g}") for g in
-                                       outer_lean_gain(b.partition, b.plan.q0)],
-            settling_velocity=np.round(settling_velocity(
-                b.partition, b.plan.q0, b.design.reference.target), 12).tolist(),
+            cfg.outer_loop, lean_gain=b.numbers.get(  # the build's numbers, as in the C
+                "controller.lean_gain", outer_lean_gain(b.partition, b.plan.q0)).tolist(),
+            settling_velocity=b.numbers.get("controller.settling_velocity", settling_velocity(
+                b.partition, b.plan.q0, b.design.reference.target)).tolist(),
             rule="q_bd += clip(lean_gain . (-omega^2 (q_a - q_ad_plan) - 2 zeta omega dv), "
                  "+-max_lean); dv = dq_a - dq_ad_plan, plus settling_velocity . [q_b - q_bd; "
                  "dq_b - dq_bd] when predict"),

@@ -815,7 +815,7 @@ def _weight_laws(config, layout, xc0, p: _Period, S, S_v, bvec, rho, regress, ph
         hold = None if free is None else ca.vec(ca.repmat(free.T, cols * S.numel(), 1))
         offset = _law_step(st[f"W_{key}"] - W0, dt * sigma * gamma[key],
                            ca.vec(S @ (-dt * gamma[key] * c).T), hold)
-        nxt[f"W_{key}"] = _project_offset(offset, W0, config)
+        nxt[f"W_{key}"] = _project_offset(offset, W0, config, f"W_{key}")
     blk = _block(layout, "W_v")
     W0_v = ca.DM(xc0[blk.offset:blk.offset + blk.length])
     drive = ca.dot(phi_tilde, ca.DM(P_W[:, 1]))  # φ̃ᵀ P_W [0 1]ᵀ
@@ -824,7 +824,7 @@ def _weight_laws(config, layout, xc0, p: _Period, S, S_v, bvec, rho, regress, ph
     offset_v = _law_step(st["W_v"] - W0_v, dt * config.sigma_v * gamma["v"],
                          ca.vec(S_v @ (dt * gamma["v"] * ca.DM(coupling_sign) * drive).T),
                          None if free is None else ca.mmin(free))
-    nxt["W_v"] = _project_offset(offset_v, W0_v, config)
+    nxt["W_v"] = _project_offset(offset_v, W0_v, config, "W_v")
     return nxt
 
 
@@ -925,7 +925,7 @@ def outer_lean_gain(part: Partition, q0: np.ndarray) -> np.ndarray:
                               f"joint at the plan's start (∂g_b/∂q_b = {slope:.3g})",
                               "no outer loop: a lean of the passive joint cannot move the "
                               "actuated joints here")
-    return -M_ba / slope
+    return rounded(-M_ba / slope, name="controller.lean_gain")
 
 
 def settling_velocity(part: Partition, q0: np.ndarray, target) -> np.ndarray:
@@ -936,7 +936,7 @@ def settling_velocity(part: Partition, q0: np.ndarray, target) -> np.ndarray:
     slope, M_ba, M_b = _passive_row(part, q0)
     k1, k2 = target.k1, target.k2
     row = np.array([-slope * k2 / k1, M_b - slope / k1])
-    return np.outer(M_ba / float(M_ba @ M_ba), row)
+    return rounded(np.outer(M_ba / float(M_ba @ M_ba), row), name="controller.settling_velocity")
 
 
 def _lean(options: Mapping, gain: np.ndarray, dev_q, dev_dq):
@@ -975,11 +975,12 @@ def _basis_function(name: str, basis: Basis) -> ca.Function:
     return ca.Function(name, [z], [basis.expression(z)], ["z"], ["S"])
 
 
-def _project_offset(offset, W0: ca.DM, config: ControllerConfig):
+def _project_offset(offset, W0: ca.DM, config: ControllerConfig, name: str):
     """``W_0 + offset`` projected radially onto ``‖W - W_0‖ <= R`` (ControllerConfig.radius):
     the guard that keeps the weights bounded whatever the measurements (the σ-modification
     alone does not bound the cubic laws (36) under large errors)."""
-    R = config.radius * max(float(np.linalg.norm(np.array(W0))), config.radius_floor)
+    R = float(rounded(config.radius * max(float(np.linalg.norm(np.array(W0))),
+                                          config.radius_floor), name=f"controller.radius.{name}"))
     size = ca.norm_2(offset)
     return W0 + offset * (R / ca.fmax(size, R))
 

@@ -54,9 +54,10 @@ def _unit(magnitude: np.ndarray) -> np.ndarray:
     return np.where(positive, 10.0 ** (exponent - DIGITS + 1), 0.0)
 
 
-def rounded(values, name: str | None = None) -> np.ndarray:
+def rounded(values, name: str | None = None, rtol: float = 0.0) -> np.ndarray:
     """Round to ``DIGITS`` significant digits; under ``name``, settled against the active
-    ledger's record (:func:`recording`).
+    ledger's record (:func:`recording`), within ``TOLERANCE`` units of the last kept digit or,
+    for a number known only to a search's precision, ``rtol`` of the array's largest magnitude.
 
     Tables, fitted weights and Lyapunov solutions come out of LAPACK and ODE solvers, whose last
     bits differ between BLAS builds and CPUs; the rounding is far below the tables'
@@ -65,7 +66,7 @@ def rounded(values, name: str | None = None) -> np.ndarray:
     raw = np.asarray(values, dtype=float)
     result = np.vectorize(lambda x: float(f"{x:.{DIGITS}g}"), otypes=[float])(raw)
     unit = _unit(np.maximum(np.abs(raw), np.abs(result)))
-    return _settle(name, raw, result, unit)
+    return _settle(name, raw, result, unit, rtol)
 
 
 def quantized(values, axis: int | None = None, name: str | None = None) -> np.ndarray:
@@ -82,7 +83,7 @@ def quantized(values, axis: int | None = None, name: str | None = None) -> np.nd
     grid = _unit(peak)
     with np.errstate(invalid="ignore", divide="ignore"):
         result = np.where(grid > 0, np.round(raw / np.where(grid > 0, grid, 1.0)) * grid, 0.0)
-    return _settle(name, raw, result, np.broadcast_to(grid, raw.shape))
+    return _settle(name, raw, result, np.broadcast_to(grid, raw.shape), 0.0)
 
 
 @dataclass
@@ -99,10 +100,11 @@ class Ledger:
     changed: list = field(default_factory=list)
     margins: dict = field(default_factory=dict)
 
-    def settle(self, name: str, raw: np.ndarray, result: np.ndarray,
-               unit: np.ndarray) -> np.ndarray:
-        """``reference[name]`` if every ``raw`` value is within ``TOLERANCE · unit`` of it,
-        else ``result`` (and a message in ``changed``); recorded in ``entries``."""
+    def settle(self, name: str, raw: np.ndarray, result: np.ndarray, unit: np.ndarray,
+               rtol: float = 0.0) -> np.ndarray:
+        """``reference[name]`` if every ``raw`` value is within ``TOLERANCE · unit`` of it (or
+        ``rtol`` of its largest magnitude), else ``result`` (and a message in ``changed``);
+        recorded in ``entries``. Margins are in units of ``unit`` (of ``rtol`` with one)."""
         if name in self.entries:  # the same array again (a stage asked twice): the same numbers
             previous = self.entries[name]
             if previous.shape != raw.shape or not np.all(np.abs(raw - previous)
@@ -117,6 +119,9 @@ class Ledger:
                                     f"{list(recorded.shape)}")
             else:
                 gap = np.abs(raw - recorded)
+                if rtol > 0.0:
+                    scale = float(np.max(np.abs(recorded))) if recorded.size else 0.0
+                    unit = np.full(unit.shape, rtol * scale / TOLERANCE)
                 allowed = TOLERANCE * unit
                 within = (gap <= allowed) | (raw == recorded)
                 with np.errstate(invalid="ignore", divide="ignore"):
@@ -154,11 +159,11 @@ class Ledger:
 _ACTIVE: contextvars.ContextVar[Ledger | None] = contextvars.ContextVar("ledger", default=None)
 
 
-def _settle(name, raw, result, unit) -> np.ndarray:
+def _settle(name, raw, result, unit, rtol) -> np.ndarray:
     ledger = _ACTIVE.get()
     if name is None or ledger is None:
         return result
-    return ledger.settle(name, raw, result, np.asarray(unit, dtype=float))
+    return ledger.settle(name, raw, result, np.asarray(unit, dtype=float), rtol)
 
 
 @contextlib.contextmanager

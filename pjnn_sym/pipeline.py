@@ -39,6 +39,9 @@ __all__ = ["Build", "ControlDesign", "Mechanics", "ReferenceDesign", "build", "m
 
 MATCHING_TOLERANCE = 1e-9
 MODEL_TOLERANCE = 1e-10  # recursive M, C, g against the closed forms, relative
+# relative precision of the drift-free initial velocity's search (plan.drift_free_velocity): two
+# code paths of numpy/OpenBLAS gave velocities 2e-7 apart on the pendubot
+SEARCH_PRECISION = 1e-6
 
 
 def build(design: Design, reference: Mapping[str, np.ndarray] | None = None) -> Build:
@@ -180,8 +183,9 @@ def reference_design(part: Partition, reference: Reference
     t = time_grid(weights, reference.step)
     generator = ideal_generator(part, reference.target)
     q0 = np.array(reference.q0)
-    # the chosen velocity is an optimiser's: rounded, so that the plan starts from recorded numbers
-    dq0 = rounded(drift_free_velocity(generator, q0, reference.dq0, t), name="plan.dq0")
+    # the chosen velocity is a search's, known to its precision: kept as recorded within it
+    dq0 = rounded(drift_free_velocity(generator, q0, reference.dq0, t), name="plan.dq0",
+                  rtol=SEARCH_PRECISION)
     plan = nominal_plan(generator, q0, dq0, t)
     # the plan is C² (q̈_ad = v* is continuous): a cubic spline of its nodes feeds the costate
     spline = CubicSpline(t, plan.qbar_d(), axis=0)

@@ -73,10 +73,11 @@ def test_outer_loop_leans_the_target_by_one_over_g(cart):
     g = float(np.linalg.norm(cart.design.robot.gravity))
     target = cart.design.reference.target
     k1, k2, half = target.k1, target.k2, 0.18
+    # both are kept to 10 significant digits (pjnn_sym.ledger): closed forms to 1e-9
     assert controller_module.outer_lean_gain(cart.partition, cart.plan.q0)[0] == \
-        pytest.approx(1.0 / g, rel=1e-12)
+        pytest.approx(1.0 / g, rel=1e-9)
     V = controller_module.settling_velocity(cart.partition, cart.plan.q0, target)
-    assert np.allclose(V, [[g * k2 / k1, 4 * half / 3 + g / k1]], rtol=1e-12)
+    assert np.allclose(V, [[g * k2 / k1, 4 * half / 3 + g / k1]], rtol=1e-9, atol=0)
     fn = target.function()
     names = list(c.signal_names)
     rng = np.random.default_rng(11)
