@@ -46,7 +46,8 @@ def test_design_script_prints_model_and_writes_folder(tmp_path):
     assert "0.040575" in text
     assert sorted(p.name for p in out.iterdir()) == sorted([
         "CMakeLists.txt", "Makefile", "cart_pendulum.c", "cart_pendulum.h", "cart_pendulum_api.c",
-        "cart_pendulum_api.h", "cart_pendulum_demo.c", "manifest.json", "mcu", "plan.csv",
+        "cart_pendulum_api.h", "cart_pendulum_demo.c", "manifest.json", "mcu", "numbers.json",
+        "plan.csv",
         "plots", "report.md", "SHA256SUMS"])
     assert sorted(p.name for p in (out / "plots").iterdir()) == sorted(
         ["lqr_gains.png", "plan.png"] + [f"closed_loop_{k}.png" for k in (

@@ -5106,7 +5106,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a019=(a018*a019);
   a020=(casadi_real)1.0000000000000001e-01;
   a021=-(casadi_real)1.0000000000000001e-01;
-  a022=(casadi_real)1.0193679918450559e-01;
+  a022=(casadi_real)1.0193679920000000e-01;
   a023=-(casadi_real)1.6900000000000002e+00;
   a024=arg[1]? arg[1][0] : 0;
   a009=(a024-a009);
@@ -5118,7 +5118,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a027=arg[1]? arg[1][1] : 0;
   a028=(a027-a019);
   a026=(a026*a028);
-  a028=(casadi_real)3.9328124999999997e-01;
+  a028=(casadi_real)3.9328125000000003e-01;
   a029=arg[1]? arg[1][3] : 0;
   a030=CASADI_REAL_FN(cos)(a007);
   a030=(a018*a030);

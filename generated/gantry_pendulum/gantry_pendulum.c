@@ -10847,7 +10847,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a035=(a034*a035);
   a036=(casadi_real)1.0000000000000001e-01;
   a037=-(casadi_real)1.0000000000000001e-01;
-  a038=-(casadi_real)7.2080201955815257e-02;
+  a038=-(casadi_real)7.2080201960000007e-02;
   a039=-(casadi_real)1.6900000000000002e+00;
   a040=arg[1]? arg[1][0] : 0;
   a016=(a040-a016);
@@ -10855,11 +10855,11 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a041=(casadi_real)2.6000000000000001e+00;
   a042=arg[1]? arg[1][3] : 0;
   a018=(a042-a018);
-  a043=-(casadi_real)1.7341793808600074e+00;
+  a043=-(casadi_real)1.7341793809999999e+00;
   a044=arg[1]? arg[1][2] : 0;
   a045=(a044-a035);
   a046=(a043*a045);
-  a047=-(casadi_real)2.9694801962016315e-01;
+  a047=-(casadi_real)2.9694801960000000e-01;
   a048=arg[1]? arg[1][5] : 0;
   a049=CASADI_REAL_FN(cos)(a007);
   a049=(a034*a049);
@@ -11909,7 +11909,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a341=(a004*a341);
   a342=(a016*a341);
   a340=(a340+a342);
-  a342=(casadi_real)1.3234397625940159e+02;
+  a342=(casadi_real)1.3234397630000001e+02;
   a343=casadi_sq(a340);
   a344=(a014*a016);
   a344=(a028-a344);

@@ -6882,7 +6882,7 @@ static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw
   a012=(a012*a002);
   a002=(a191*a012);
   a014=(a014+a002);
-  a002=(casadi_real)1.1223936603062972e+02;
+  a002=(casadi_real)1.1223936600000000e+02;
   a026=casadi_sq(a014);
   a029=-(casadi_real)1.4838580570000000e+01;
   a015=(a015-a029);

@@ -24370,9 +24370,9 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
   /* #243: @33 = (@33+@36) */
   for (i=0, rr=w33, cs=w36; i<3780; ++i) (*rr++) += (*cs++);
   /* #244: @21 = 191.478 */
-  w21 = (casadi_real)1.9147831717446999e+02;
+  w21 = (casadi_real)1.9147831719999999e+02;
   /* #245: @29 = 191.478 */
-  w29 = (casadi_real)1.9147831717446999e+02;
+  w29 = (casadi_real)1.9147831719999999e+02;
   /* #246: @24 = ||@33||_F */
   w24 = casadi_norm_2(3780, w33);
   /* #247: @29 = fmax(@29,@24) */
@@ -25973,9 +25973,9 @@ static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw
   /* #410: @19 = (@19+@75) */
   for (i=0, rr=w19, cs=w75; i<660; ++i) (*rr++) += (*cs++);
   /* #411: @24 = 452.019 */
-  w24 = (casadi_real)4.5201910492409820e+02;
+  w24 = (casadi_real)4.5201910490000000e+02;
   /* #412: @26 = 452.019 */
-  w26 = (casadi_real)4.5201910492409820e+02;
+  w26 = (casadi_real)4.5201910490000000e+02;
   /* #413: @29 = ||@19||_F */
   w29 = casadi_norm_2(660, w19);
   /* #414: @26 = fmax(@26,@29) */
