@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from pjnn_sym.ledger import quantized
+from pjnn_sym.ledger import quantized, rounded
 from pjnn_sym.stages import Build
 
 
@@ -104,16 +104,18 @@ def _reference_step(b: Build, c, xc, x, t, targets, table):
         # rest, m l cos θ ẍ = m g l sin θ at θ = 0), so λ = a / g for the cart's acceleration a
         o, g = cfg.outer_loop, float(np.linalg.norm(b.design.robot.gravity))
         dv = x[2] - dq_p
+        # the closed forms, stored as the generated controller stores its gains (10 digits)
         if o["predict"]:
             # the cart's velocity change while the pole settles from (δθ, δθ̇) under (45):
             # ẍ = g θ - (4l/3) θ̈ for the uniform rod, integrated, with ∫θ = (k2 δθ + δθ̇)/k1
             pole = b.design.robot.links[-1]
             half = float(np.linalg.norm(pole.com))
             k1, k2 = target.k1, target.k2
-            dv += 4.0 * half / 3.0 * (x[3] - dq_bd) + g * (k2 * (x[1] - q_bd)
-                                                          + (x[3] - dq_bd)) / k1
+            V = rounded(np.array([g * k2 / k1, 4.0 * half / 3.0 + g / k1]))
+            dv += V[0] * (x[1] - q_bd) + V[1] * (x[3] - dq_bd)
         a = -o["omega"] ** 2 * (x[0] - q_p) - 2.0 * o["zeta"] * o["omega"] * dv
-        q_bd = q_bd + float(np.clip(a / g, -o["max_lean"], o["max_lean"]))
+        lean = float(rounded(1.0 / g))
+        q_bd = q_bd + float(np.clip(lean * a, -o["max_lean"], o["max_lean"]))
     blk = {blk.name: xc[blk.offset:blk.offset + blk.length] for blk in c.layout}
     l, l_v = c.basis.size, c.basis_v.size
     state = dict(q_cart=x[0], q_pole=x[1], dq_cart=x[2], dq_pole=x[3])
@@ -179,6 +181,6 @@ def _reference_step(b: Build, c, xc, x, t, targets, table):
 
 def _projected(W, W0, cfg):
     """The radial projection onto ‖W - W0‖ <= radius · max(‖W0‖, radius_floor)."""
-    R = cfg.radius * max(np.linalg.norm(W0), cfg.radius_floor)
+    R = float(rounded(cfg.radius * max(np.linalg.norm(W0), cfg.radius_floor)))  # as stored
     offset = W - W0
     return W0 + offset * min(1.0, R / max(np.linalg.norm(offset), R))

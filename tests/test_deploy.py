@@ -112,7 +112,7 @@ def test_api_header_and_source_compile_strictly(folder, tmp_path):
     assert manifest["limits"]["position"] == [[-1.5, 1.5], None]
     outer = manifest["controller"]["outer_loop"]
     assert outer["omega"] == 1.3 and outer["predict"] is True
-    assert outer["lean_gain"][0] == pytest.approx(1 / 9.81, rel=1e-11)
+    assert outer["lean_gain"][0] == pytest.approx(1 / 9.81, rel=1e-9)  # 10 digits (ledger)
     assert manifest["plan"]["dq0"][0] == pytest.approx(-1.0143, abs=1e-3)
     assert manifest["plan"]["dq0_chosen"] == [True, False]
 
