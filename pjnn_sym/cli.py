@@ -3,7 +3,8 @@ scripts' ``design_main``.
 
 A design script defines ``design()`` returning a :class:`~pjnn_sym.Design` and ends with
 ``if __name__ == "__main__": design_main(design)``. This module parses the arguments and reports
-failures (one line, exit code 2 for the user's input); the work is done by
+failures (one line; exit code 2 for the user's input, 3 for a requirement a study measured as
+failed, 1 for a bug); the work is done by
 :mod:`pjnn_sym.workflow`.
 """
 
@@ -29,8 +30,9 @@ DESIGN_HELP = "design script, e.g. designs/cart_pendulum.py"
 
 
 def _fail(error: BaseException) -> int:
-    """Report ``error`` on one line of stderr; 2 for the user's input (a named error, a
-    filesystem fault), 1 for anything else (a bug: set PJNN_SYM_TRACEBACK=1 to see it)."""
+    """Report ``error`` on one line of stderr; 3 for a requirement a study measured as failed
+    (its folder is written), 2 for the user's input (a named error, a filesystem fault), 1 for
+    anything else (a bug: set PJNN_SYM_TRACEBACK=1 to see it)."""
     if isinstance(error, OSError):
         where = f"{error.filename}: " if error.filename else ""
         message, code = f"{where}{error.strerror or error}", 2

@@ -152,6 +152,11 @@ def _signature(fn: ca.Function) -> dict:
                         for i in range(fn.n_out())]}
 
 
+def _recorded(b: Build, name: str, compute) -> list:
+    """The build's recorded array ``name`` (what its C holds), else ``compute()``, as a list."""
+    return np.asarray(b.numbers[name] if name in b.numbers else compute()).tolist()
+
+
 def plan_csv(b: Build) -> str:
     """``t``, the planned positions ``q_<joint>`` and velocities ``dq_<joint>`` (rounded)."""
     names = b.design.robot.joint_names[:-1]
@@ -335,10 +340,10 @@ def controller_manifest(b: Build) -> dict:
         "Q_W": np.asarray(cfg.Q_W).tolist(),
         "coupling_sign": c.coupling_sign.tolist(),
         "outer_loop": None if cfg.outer_loop is None else dict(
-            cfg.outer_loop, lean_gain=b.numbers.get(  # the build's numbers, as in the C
-                "controller.lean_gain", outer_lean_gain(b.partition, b.plan.q0)).tolist(),
-            settling_velocity=b.numbers.get("controller.settling_velocity", settling_velocity(
-                b.partition, b.plan.q0, b.design.reference.target)).tolist(),
+            cfg.outer_loop, lean_gain=_recorded(  # the build's numbers, as in the C
+                b, "controller.lean_gain", lambda: outer_lean_gain(b.partition, b.plan.q0)),
+            settling_velocity=_recorded(b, "controller.settling_velocity", lambda: (
+                settling_velocity(b.partition, b.plan.q0, b.design.reference.target))),
             rule="q_bd += clip(lean_gain . (-omega^2 (q_a - q_ad_plan) - 2 zeta omega dv), "
                  "+-max_lean); dv = dq_a - dq_ad_plan, plus settling_velocity . [q_b - q_bd; "
                  "dq_b - dq_bd] when predict"),

@@ -54,10 +54,11 @@ def _unit(magnitude: np.ndarray) -> np.ndarray:
     return np.where(positive, 10.0 ** (exponent - DIGITS + 1), 0.0)
 
 
-def rounded(values, name: str | None = None, rtol: float = 0.0) -> np.ndarray:
+def rounded(values, name: str | None = None, rtol=0.0) -> np.ndarray:
     """Round to ``DIGITS`` significant digits; under ``name``, settled against the active
     ledger's record (:func:`recording`), within ``TOLERANCE`` units of the last kept digit or,
-    for a number known only to a search's precision, ``rtol`` of the array's largest magnitude.
+    for entries known only to a search's precision, ``rtol`` (per entry, broadcast; 0 for the
+    digit rule) of the largest magnitude of those entries.
 
     Tables, fitted weights and Lyapunov solutions come out of LAPACK and ODE solvers, whose last
     bits differ between BLAS builds and CPUs; the rounding is far below the tables'
@@ -83,7 +84,14 @@ def quantized(values, axis: int | None = None, name: str | None = None) -> np.nd
     grid = _unit(peak)
     with np.errstate(invalid="ignore", divide="ignore"):
         result = np.where(grid > 0, np.round(raw / np.where(grid > 0, grid, 1.0)) * grid, 0.0)
-    return _settle(name, raw, result, np.broadcast_to(grid, raw.shape), 0.0)
+    unit = grid
+    ledger = _ACTIVE.get()
+    recorded = None if ledger is None or name is None else ledger.reference.get(name)
+    if recorded is not None and recorded.shape == raw.shape and raw.size:
+        # a peak that crosses a power of ten changes the grid tenfold: the coarser one decides
+        unit = np.maximum(grid, _unit(np.max(np.abs(recorded), axis=axis,
+                                             keepdims=axis is not None)))
+    return _settle(name, raw, result, np.broadcast_to(unit, raw.shape), 0.0)
 
 
 @dataclass
@@ -99,29 +107,38 @@ class Ledger:
     kept: list = field(default_factory=list)
     changed: list = field(default_factory=list)
     margins: dict = field(default_factory=dict)
+    _units: dict = field(default_factory=dict, repr=False)  # each entry's unit, for repeats
 
     def settle(self, name: str, raw: np.ndarray, result: np.ndarray, unit: np.ndarray,
-               rtol: float = 0.0) -> np.ndarray:
-        """``reference[name]`` if every ``raw`` value is within ``TOLERANCE · unit`` of it (or
-        ``rtol`` of its largest magnitude), else ``result`` (and a message in ``changed``);
-        recorded in ``entries``. Margins are in units of ``unit`` (of ``rtol`` with one)."""
+               rtol=0.0) -> np.ndarray:
+        """``reference[name]`` if every ``raw`` value is within ``TOLERANCE · unit`` of it (or,
+        where ``rtol > 0``, ``rtol`` of the largest recorded magnitude among those entries),
+        else ``result`` (and a message in ``changed``); recorded in ``entries``. Margins are in
+        units of the allowed difference divided by ``TOLERANCE``."""
+        if not np.all(np.isfinite(raw)):
+            raise ValueError(f"ledger entry {name!r}: non-finite values "
+                             f"{raw[~np.isfinite(raw)][:3].tolist()}")
+        rtol = np.broadcast_to(np.asarray(rtol, dtype=float), raw.shape)
+        searched = rtol > 0.0
         if name in self.entries:  # the same array again (a stage asked twice): the same numbers
-            previous = self.entries[name]
+            previous, previous_unit = self.entries[name], self._units[name]
             if previous.shape != raw.shape or not np.all(np.abs(raw - previous)
-                                                          <= TOLERANCE * unit):
+                                                          <= TOLERANCE * previous_unit):
                 raise ValueError(f"ledger entry {name!r}: two different arrays in one build")
             return previous.copy()
         value = np.array(result, dtype=float)
         recorded = self.reference.get(name)
+        scale = float(np.max(np.abs(recorded[searched]))) if recorded is not None and \
+            recorded.shape == raw.shape and searched.any() else float(
+                np.max(np.abs(raw[searched]), initial=0.0))
+        unit = np.where(searched, rtol * scale / TOLERANCE, unit)
+        self._units[name] = unit
         if recorded is not None:
             if recorded.shape != value.shape:
                 self.changed.append(f"{name}: shape {list(value.shape)}, recorded "
                                     f"{list(recorded.shape)}")
             else:
                 gap = np.abs(raw - recorded)
-                if rtol > 0.0:
-                    scale = float(np.max(np.abs(recorded))) if recorded.size else 0.0
-                    unit = np.full(unit.shape, rtol * scale / TOLERANCE)
                 allowed = TOLERANCE * unit
                 within = (gap <= allowed) | (raw == recorded)
                 with np.errstate(invalid="ignore", divide="ignore"):
@@ -150,7 +167,7 @@ class Ledger:
         items = sorted(self.entries.items())
         for i, (name, value) in enumerate(items):
             record = {"shape": list(value.shape), "values": [float(v) for v in value.ravel()]}
-            lines.append(f"{json.dumps(name)}: {json.dumps(record)}"
+            lines.append(f"{json.dumps(name)}: {json.dumps(record, allow_nan=False)}"
                          + ("," if i + 1 < len(items) else ""))
         lines.append("}}")
         return ("\n".join(lines) + "\n").encode()

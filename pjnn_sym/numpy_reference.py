@@ -152,18 +152,22 @@ def _reference_step(b: Build, c, xc, x, t, targets, table):
     W0 = {k: c.xc0[c.block(f"W_{k}").offset:][:c.block(f"W_{k}").length].reshape(-1, l)
           for k in "KLTG"}
     nxt = {}
+
+    def radius(key):  # the build's recorded radius, for the build's own controller
+        return b.numbers.get(f"controller.radius.{key}") if c is b.controller else None
+
     for k, mult in (("K", mult_K), ("L", qbar_b), ("T", np.array([mult_T])),
                     ("G", np.ones(1))):
         cubic = rho if cfg.law == "paper" else 1.0  # law "gradient": without eᵀ P_m e
         law = -cfg.gamma[k] * np.outer(b_ * mult * cubic, S)  # (36), W_G without q̄_b (docs/method.md)
         nxt[k] = _projected(W[k] + dt * (law - cfg.sigma * cfg.gamma[k] * (W[k] - W0[k])), W0[k],
-                            cfg)
+                            cfg, radius(f"W_{k}"))
     phi_t = np.array([x[1] - blk["q_bm"][0], x[3] - blk["dq_bm"][0]])
     W0_v = c.xc0[c.block("W_v").offset:][:l_v]
     W_v = _projected(blk["W_v"] + dt * (cfg.gamma["v"] * S_v * (phi_t @ c.P_W[:, 1])
                                         * c.coupling_sign[0]
                                         - cfg.sigma_v * cfg.gamma["v"] * (blk["W_v"] - W0_v)),
-                     W0_v, cfg)  # (50)
+                     W0_v, cfg, radius("W_v"))  # (50)
     dt = cfg.dt
     ddq_m = (-Kd * blk["q_m"][0] - Cd * blk["dq_m"][0] + r_m) / Md  # (13)
     f_m = -target.k1 * (blk["q_bm"][0] - q_bd) - target.k2 * (blk["dq_bm"][0] - dq_bd) + ddq_bd
@@ -179,8 +183,10 @@ def _reference_step(b: Build, c, xc, x, t, targets, table):
     return xc_next, tau
 
 
-def _projected(W, W0, cfg):
-    """The radial projection onto ‖W - W0‖ <= radius · max(‖W0‖, radius_floor)."""
-    R = float(rounded(cfg.radius * max(np.linalg.norm(W0), cfg.radius_floor)))  # as stored
+def _projected(W, W0, cfg, stored=None):
+    """The radial projection onto ‖W - W0‖ <= radius · max(‖W0‖, radius_floor) (``stored``:
+    the radius the build recorded, else computed and stored to 10 digits as the C stores it)."""
+    R = float(np.asarray(stored)) if stored is not None else \
+        float(rounded(cfg.radius * max(np.linalg.norm(W0), cfg.radius_floor)))
     offset = W - W0
     return W0 + offset * min(1.0, R / max(np.linalg.norm(offset), R))

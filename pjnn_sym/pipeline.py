@@ -184,8 +184,9 @@ def reference_design(part: Partition, reference: Reference
     generator = ideal_generator(part, reference.target)
     q0 = np.array(reference.q0)
     # the chosen velocity is a search's, known to its precision: kept as recorded within it
+    searched = np.array([SEARCH_PRECISION if v is None else 0.0 for v in reference.dq0])
     dq0 = rounded(drift_free_velocity(generator, q0, reference.dq0, t), name="plan.dq0",
-                  rtol=SEARCH_PRECISION)
+                  rtol=searched)  # the given entries by the digit rule
     plan = nominal_plan(generator, q0, dq0, t)
     # the plan is C² (q̈_ad = v* is continuous): a cubic spline of its nodes feeds the costate
     spline = CubicSpline(t, plan.qbar_d(), axis=0)

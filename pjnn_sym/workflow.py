@@ -292,8 +292,8 @@ def numbers_summary(b: Build, record: dict, target: Path) -> str:
             and b.numbers_margin[name] <= ledger.TOLERANCE]
     largest = max(kept, key=lambda name: b.numbers_margin[name], default=None)
     closest = "" if largest is None else (
-        f" (recomputed within {b.numbers_margin[largest]:.2g} of a unit of the last kept digit, "
-        f"at most, in {largest}; tolerance {ledger.TOLERANCE:g})")
+        f" (the largest miss {b.numbers_margin[largest]:.2g} of a unit, in {largest}; kept "
+        f"within {ledger.TOLERANCE:g} unit of the last kept digit)")
     return (f"numbers: {len(kept)} of {len(record)} recorded arrays kept from {where}{closest}"
             + "".join(f"\n  recomputed {message}" for message in b.numbers_changed))
 
@@ -581,9 +581,9 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
     """Run the tracking study of ``design`` and write a generated folder with the study's
     ``report.md`` and ``plots/study_*.png``.
 
-    The folder starts from the numbers and the certificate of ``out`` if it holds a generated
-    folder of the design, else of ``generated/<name>`` (relative to the working folder) where
-    that holds one: the study runs the controller as generated there.
+    The folder starts from the numbers and the certificate of ``generated/<name>`` (relative to
+    the working folder) where that holds a generated folder, else of ``out``: the study runs the
+    controller as generated there.
 
     Parameters
     ----------
@@ -646,9 +646,8 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
     target = fileio.prepare_target(Path(out) if out is not None
                                    else Path("studies") / design.name)
     check_horizon(scenario.t_end, design.reference.weights)
-    shipped = Path("generated") / design.name
-    source = target if (target / "manifest.json").is_file() or not shipped.is_dir() \
-        else shipped
+    shipped = Path("generated") / design.name  # the design as generated, where it is
+    source = shipped if (shipped / "manifest.json").is_file() else target
     b = build_into(design, source, quiet)
     check_horizon(scenario.t_end, design.reference.weights, b.controller.t_end)
     if encoders:

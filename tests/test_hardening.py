@@ -41,7 +41,7 @@ from pjnn_sym.urdf import chain_from_urdf_string  # noqa: E402
 HANG_GUARD = 1200
 
 
-class _Hang(Exception):
+class _Hang(BaseException):  # not an Exception: the CLI's guard must not report it as a failure
     """Raised in a case that outlives :data:`HANG_GUARD`."""
 
 

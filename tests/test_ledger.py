@@ -140,3 +140,36 @@ def test_tables_moved_within_the_tolerance_keep_the_bytes_and_the_key(cart, buil
     assert far.numbers_changed[0].endswith("1 of 26406 values differ")
     assert codegen.generate(far).files[f"{NAME}.c"] != near_files[f"{NAME}.c"]
     assert certificate_key(far, codegen.generate(far)) != key
+
+
+def test_a_searched_entry_is_kept_within_its_precision_and_a_given_one_by_the_digit_rule():
+    """``plan.dq0``'s rule: the entries a search chose (rtol > 0) are kept within rtol of their
+    magnitude, the entries the design gave by the one-unit rule; a repeated rounding of the
+    same name in one build returns the first, within the same per-entry tolerance."""
+    recorded = np.array([-0.05742209657, 0.0])
+    moved = np.array([-0.057422108166, 0.0])  # 2e-7 relative: two code paths' searches
+    with recording({"dq0": recorded}) as led:
+        kept = rounded(moved, name="dq0", rtol=np.array([1e-6, 0.0]))
+        again = rounded(moved, name="dq0", rtol=np.array([1e-6, 0.0]))
+    assert np.array_equal(kept, recorded) and np.array_equal(again, recorded) and not led.changed
+    with recording({"dq0": recorded}) as led:
+        rounded(np.array([-0.05742209657, 2e-7]), name="dq0", rtol=np.array([1e-6, 0.0]))
+    assert led.changed and led.changed[0].startswith("dq0[1]: recorded 0.0")  # an edit shows
+    with recording({"dq0": recorded}) as led:
+        rounded(moved, name="dq0")  # without the search's precision: recomputed
+    assert led.changed[0].startswith("dq0[0]")
+
+
+def test_a_grid_whose_peak_crosses_a_power_of_ten_is_still_kept():
+    recorded = quantized(np.array([10.0000000001, np.pi]))
+    with recording({"x": recorded}) as led:
+        value = quantized(np.array([9.9999999996, np.pi + 1e-12]), name="x")
+    assert np.array_equal(value, recorded) and not led.changed
+
+
+def test_non_finite_numbers_are_refused_by_name():
+    with recording() as led, pytest.raises(ValueError, match="ledger entry 'bad': non-finite"):
+        rounded(np.array([1.0, np.nan]), name="bad")
+    assert "bad" not in led.entries
+    with pytest.raises(ValueError):
+        ledger.Ledger(entries={"x": np.array([np.inf])}).dump()

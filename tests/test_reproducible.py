@@ -68,14 +68,45 @@ def forced_dispatch() -> dict:
     return env
 
 
-def test_the_child_really_runs_other_code_paths():
-    """The forcing takes: in the child, none of numpy's dispatched targets is active."""
-    env = forced_dispatch()
-    probe = ("from numpy._core._multiarray_umath import __cpu_dispatch__ as d, "
-             "__cpu_features__ as f; print(sum(bool(f.get(x)) for x in d))")
-    child = subprocess.run([sys.executable, "-c", probe], env=env, capture_output=True,
+CORE_PROBE = r"""
+import ctypes, json
+import numpy, scipy.linalg
+from numpy._core._multiarray_umath import __cpu_dispatch__ as d, __cpu_features__ as f
+cores = {}
+for line in open("/proc/self/maps"):
+    path = line.split()[-1]
+    if "openblas" in path.lower() and path not in cores:
+        lib = ctypes.CDLL(path)
+        for symbol in ("scipy_openblas_get_corename64_", "scipy_openblas_get_corename",
+                       "openblas_get_corename64_", "openblas_get_corename"):
+            get = getattr(lib, symbol, None)
+            if get is not None:
+                get.restype = ctypes.c_char_p
+                cores[path] = get().decode()
+                break
+print(json.dumps({"active": sum(bool(f.get(x)) for x in d), "cores": cores}))
+"""
+
+
+def _probe(env: dict) -> dict:
+    child = subprocess.run([sys.executable, "-c", CORE_PROBE], env=env, capture_output=True,
                            text=True, check=True)
-    assert child.stdout.strip() == "0", child.stderr
+    return json.loads(child.stdout.strip().splitlines()[-1])
+
+
+def test_the_child_really_runs_other_code_paths():
+    """The forcing takes: in the child none of numpy's dispatched targets is active, and every
+    OpenBLAS that numpy and scipy load runs another core's kernels than by default (OpenBLAS
+    names it: Haswell by default on the AMD EPYC here, Katmai when forced to Prescott)."""
+    if not os.path.exists("/proc/self/maps"):
+        pytest.skip("no /proc/self/maps to find the loaded OpenBLAS libraries")
+    default, forced = _probe(dict(os.environ)), _probe(forced_dispatch())
+    assert forced["active"] == 0
+    if "OPENBLAS_CORETYPE" in os.environ or not default["cores"]:
+        pytest.skip(f"OpenBLAS not found, or its core set outside the test: {default}")
+    assert set(forced["cores"]) == set(default["cores"])
+    for path, core in default["cores"].items():
+        assert forced["cores"][path] != core, (path, core)
 
 
 def test_regeneration_and_certificates_hold_on_other_code_paths():

@@ -278,21 +278,22 @@ def test_simulate_with_the_designs_encoders(tmp_path, capsys):
 
 def test_simulate_writes_outside_generated_and_exits_3_on_a_failed_requirement(tmp_path):
     """`pjnn-sym simulate DESIGN` without --out writes studies/<name>/ under the working folder,
-    starting from generated/<name>/'s numbers and certificate, and leaves generated/ as it was;
-    a study whose requirement line fails (noise 100x the design's: the pole falls) exits 3 with
-    the failed requirement on stderr, and its folder is written."""
+    starting from generated/<name>/'s numbers and certificate (reused: nothing is certified),
+    and leaves generated/ as it was; a study whose requirement line fails (noise 100x the
+    design's: the pole falls) exits 3 with the failed requirement on stderr, its folder
+    written."""
     shipped = with_certificate("cart_pendulum", tmp_path / "generated" / "cart_pendulum")
     before = {p.name: p.read_bytes() for p in shipped.iterdir()}
-    command = [sys.executable, "-m", "pjnn_sym.cli", "simulate",
-               str(design_path("cart_pendulum")), "--seeds", "1", "--starts", "0", "--t-end",
-               "6", "--controllers", "honn", "--quiet"]
-    run = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=1800)
-    assert run.returncode == 0, run.stderr
-    assert (tmp_path / "studies" / "cart_pendulum" / "report.md").is_file()
+    run = subprocess.run([sys.executable, "-m", "pjnn_sym.cli", "simulate",
+                          str(design_path("cart_pendulum")), "--seeds", "1", "--starts", "0",
+                          "--t-end", "6", "--controllers", "honn", "--noise", "1,0.1"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=1800)
+    assert run.returncode == 3, run.stderr
+    assert "requirement(s) of design 'cart_pendulum' failed in this study" in run.stderr
+    assert "no path with |pole| >= 0.5 rad" in run.stderr
+    assert "FAIL: no path with |pole| >= 0.5 rad" in run.stdout
+    assert "certify" not in run.stderr  # no progress bar of a certificate: it was reused
+    study = tmp_path / "studies" / "cart_pendulum"
+    assert (study / "report.md").is_file()
+    assert (study / "numbers.json").read_bytes() == before["numbers.json"]
     assert {p.name: p.read_bytes() for p in shipped.iterdir()} == before
-    noisy = subprocess.run(command + ["--noise", "1,0.1", "--out", "noisy"], cwd=tmp_path,
-                           capture_output=True, text=True, timeout=1800)
-    assert noisy.returncode == 3, noisy.stderr
-    assert "requirement(s) of design 'cart_pendulum' failed in this study" in noisy.stderr
-    assert "no path with |pole| >= 0.5 rad" in noisy.stderr
-    assert (tmp_path / "noisy" / "report.md").is_file()
