@@ -26,8 +26,8 @@ demo: $(STAMP)
 	$(BIN)/pjnn-sym plot-demo designs/cart_pendulum.py generated/cart_pendulum/cart_pendulum_demo.csv
 	$(MAKE) -s -C generated/cart_pendulum clean
 
-# Development: `make test` (what .ci/run calls) runs `pytest -m "not slow"`, a third of the suite's
-# time (248 s of pytest against 474 s for the slow set, measured on a 2-core VM), keeping the
+# Development: `make test` (what .ci/run calls) runs `pytest -m "not slow"` (443 s of pytest from
+# a clean clone on a 2-core VM; the slow set took 474 s when last measured), keeping the
 # shipped cart's `make check`, plain and under ASan/UBSan, valgrind and the ctrl_step fuzz: the
 # CI still runs the C's safety checks.
 # `make test-slow` runs the @pytest.mark.slow tests (certificate recompute, external Dask, every
