@@ -27,7 +27,7 @@ demo: $(STAMP)
 	$(MAKE) -s -C generated/cart_pendulum clean
 
 # Development: `make test` (what .ci/run calls) runs `pytest -m "not slow"` (443 s of pytest from
-# a clean clone on a 2-core VM; the slow set took 474 s when last measured), keeping the
+# a clean clone on a 2-core VM; the slow set 562 s), keeping the
 # shipped cart's `make check`, plain and under ASan/UBSan, valgrind and the ctrl_step fuzz: the
 # CI still runs the C's safety checks.
 # `make test-slow` runs the @pytest.mark.slow tests (certificate recompute, external Dask, every
