@@ -100,11 +100,10 @@ class Ledger:
     ``numbers.json``); ``entries``, what the build used (kept or recomputed); ``changed``, one
     message per recorded array that was not kept; ``margins``, for every recorded array of the
     same shape, the largest difference of a recomputed value from it in units of its last
-    kept digit (kept when at most ``TOLERANCE``)."""
+    kept digit, or of its search's precision (kept when at most ``TOLERANCE``)."""
 
     reference: Mapping[str, np.ndarray] = field(default_factory=dict)
     entries: dict = field(default_factory=dict)
-    kept: list = field(default_factory=list)
     changed: list = field(default_factory=list)
     margins: dict = field(default_factory=dict)
     _units: dict = field(default_factory=dict, repr=False)  # each entry's unit, for repeats
@@ -147,7 +146,6 @@ class Ledger:
                 self.margins[name] = float(np.max(units)) if units.size else 0.0
                 if within.all():
                     value = np.array(recorded, dtype=float)
-                    self.kept.append(name)
                 else:
                     k = np.unravel_index(int(np.argmax(np.where(within, -np.inf, gap - allowed))),
                                          value.shape)

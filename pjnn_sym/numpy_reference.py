@@ -15,19 +15,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from pjnn_sym.ledger import quantized, rounded
+from pjnn_sym.ledger import rounded
 from pjnn_sym.stages import Build
 
 
 def _rows(b: Build) -> np.ndarray:
     """The rows ``K_d, C_d, F_η, q_ad, q̇_ad, v`` of the LQR and plan tables as the generated C
-    holds them: the build's recorded ``reference.table`` (:mod:`pjnn_sym.ledger`) where it has
-    one, else the tables rounded here the same way."""
-    if "reference.table" in b.numbers:
-        return np.asarray(b.numbers["reference.table"])
-    lqr, plan = b.lqr, b.plan
-    return quantized(np.column_stack([lqr.K_d[:, 0, 0], lqr.C_d[:, 0, 0], lqr.F_eta[:, 0],
-                                      plan.q_ad[:, 0], plan.dq_ad[:, 0], plan.v[:, 0]]), axis=0)
+    holds them: the build's recorded ``reference.table`` (:mod:`pjnn_sym.ledger`)."""
+    return np.asarray(b.numbers["reference.table"])
 
 
 def _table(b: Build, t):

@@ -127,7 +127,7 @@ class Build:
     control: ControlDesign | None = None
     numbers: dict = field(default_factory=dict)  # the ledger's arrays (pjnn_sym.ledger)
     numbers_changed: tuple = ()  # recorded arrays that were not kept, one message each
-    numbers_margin: dict = field(default_factory=dict)  # largest miss per array, in last-digit units
+    numbers_margin: dict = field(default_factory=dict)  # largest miss per array, tolerance units
 
     def __post_init__(self):
         if self.control is not None and self.reference is None:

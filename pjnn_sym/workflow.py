@@ -270,22 +270,20 @@ def parse_state(text: str, n: int) -> tuple[np.ndarray, np.ndarray]:
     return values["q"], values.get("dq", np.zeros(n))
 
 
-def build_into(design: Design, target: Path, quiet: bool = False) -> Build:
-    """:func:`~pjnn_sym.pipeline.build` of ``design`` with the record of numbers of the folder
-    ``target`` (its ``numbers.json``, :mod:`pjnn_sym.ledger`): regenerating a folder keeps every
-    recorded array the build recomputes within the ledger's tolerance. Unless ``quiet``, says
-    which recorded arrays were recomputed (:func:`numbers_summary`)."""
-    record = ledger.load(target) if target.is_dir() else {}
+def build_into(design: Design, folder: Path) -> tuple[Build, str]:
+    """:func:`~pjnn_sym.pipeline.build` of ``design`` with the record of numbers of ``folder``
+    (its ``numbers.json``, :mod:`pjnn_sym.ledger`; none if it has none): regenerating a folder
+    keeps every recorded array the build recomputes within the ledger's tolerance. Returns the
+    build and the line that says so (:func:`numbers_summary`)."""
+    record = ledger.load(folder)
     b = build(design, record)
-    if not quiet:
-        print(numbers_summary(b, record, target))
-    return b
+    return b, numbers_summary(b, record, folder)
 
 
-def numbers_summary(b: Build, record: dict, target: Path) -> str:
+def numbers_summary(b: Build, record: dict, folder: Path) -> str:
     """How many of the folder's recorded arrays the build kept, and each one it recomputed
     (the first value that differs by more than the tolerance)."""
-    where = target / ledger.LEDGER_FILE
+    where = folder / ledger.LEDGER_FILE
     if not record:
         return f"numbers: {len(b.numbers)} arrays computed here ({where} holds no record yet)"
     kept = [name for name in record if name in b.numbers_margin
@@ -498,10 +496,9 @@ def run_design(design: Design, out: str | Path | None = None, quiet: bool = Fals
         parse_state(at, design.robot.n)  # refused before the build
     with _stage(quiet, f"deriving and verifying the {design.robot.n}-joint model"
                 + (", plan, LQR and controller" if design.controller is not None else "")):
-        record = ledger.load(target) if target.is_dir() else {}
-        b = build(design, record)
+        b, numbers = build_into(design, target)
     if not quiet:
-        print(numbers_summary(b, record, target))
+        print(numbers)
     certificate = certified(b, target, quiet, allow_uncertified)
     with _stage(quiet, "generating the C"):
         folder = codegen.generate(b, certificate)
@@ -648,7 +645,9 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
     check_horizon(scenario.t_end, design.reference.weights)
     shipped = Path("generated") / design.name  # the design as generated, where it is
     source = shipped if (shipped / "manifest.json").is_file() else target
-    b = build_into(design, source, quiet)
+    b, numbers = build_into(design, source)
+    if not quiet:
+        print(numbers)
     check_horizon(scenario.t_end, design.reference.weights, b.controller.t_end)
     if encoders:
         scenario = replace(scenario, sensing=b.estimator.sensing)
@@ -817,9 +816,8 @@ def run_campaign_design(design: Design, spec, out: str | Path, engine: str | Non
     for plant in spec.mismatch:
         if plant != "nominal":
             parse_mismatch(plant, design.robot)
-    shipped = Path("generated") / design.name  # the campaign runs the C as generated there
-    record = ledger.load(shipped) if shipped.is_dir() else {}
-    result = run_campaign(build(design, record), spec, out, engine=engine, scheduler=scheduler,
+    b, _ = build_into(design, Path("generated") / design.name)  # the C as generated there
+    result = run_campaign(b, spec, out, engine=engine, scheduler=scheduler,
                           workers=workers, chunk=chunk, progress=progress)
     if progress:
         resumed = result.table.num_rows - result.ran

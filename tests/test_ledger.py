@@ -42,7 +42,8 @@ def test_a_value_on_a_rounding_boundary_flips_and_the_ledger_keeps_it():
         recorded = rounded(np.array([below, 3.0]), name="table")
     with recording({"table": recorded}) as second:
         again = rounded(np.array([above, 3.0]), name="table")
-    assert np.array_equal(again, recorded) and second.kept == ["table"] and not second.changed
+    assert np.array_equal(again, recorded) and not second.changed
+    assert 0.5 < second.margins["table"] <= TOLERANCE  # the flip: just over half a unit
     assert first.entries["table"].tolist() == recorded.tolist()
 
 
