@@ -9,7 +9,9 @@ URDF's comments).
 
 Three actuated joints share the work of (46): the posture keeps shoulder and elbow at home in the
 null space of M_ba and leaves the rail free, as the cart of the paper's example. Without it the
-minimum-norm v* folds the arm within 4 s (measured: the shoulder goes from 0.6 to 2.1 rad).
+minimum-norm v* folds the arm within 4 s (measured: the shoulder goes from 0.6 to 2.1 rad). The
+plan chooses the rail's initial velocity (dq0 None) so that the rail does not drift: started at
+rest, it drifted 7.45 m per period of the target, which no periodic continuation can follow.
 
 Run: ``python designs/rail_arm.py [--out DIR]``.
 """
@@ -54,7 +56,7 @@ def design():
                        description="two-link arm on a rail with a pole on a passive pivot (URDF)",
                        lqr=LQR, plan=dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2,
                                           q0=[0.0, HOME_SHOULDER_RAD, HOME_ELBOW_RAD, 0.0],
-                                          posture=POSTURE),
+                                          dq0=[None, 0.0, 0.0, 0.0], posture=POSTURE),
                        controller=CONTROLLER, source=chain.summary(),
                        limits=chain.limits,  # the URDF's <limit>: travel and actuator efforts
                        requirements=REQUIREMENTS)

@@ -161,7 +161,7 @@ def setup(b: Build, spec: CampaignSpec) -> Setup:
         raise ValidationError("design.controller", "is missing",
                               "a design with controller= (a campaign runs its controller)")
     weights = b.design.reference.weights
-    check_horizon(spec.t_end, weights, b.controller.t_end)
+    check_horizon(spec.t_end)
     dt = b.design.controller.dt
     steps = int(round(spec.t_end / dt))
     t0 = weights.t0

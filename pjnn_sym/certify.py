@@ -51,16 +51,14 @@ class Certificate:
         return dict(self.record)
 
 
+DEFAULT_HORIZON = 20.0  # s of each certificate path
+
+
 def horizon_and_window(b: Build) -> tuple[float, tuple[float, float]]:
-    """The requirements' horizon (default 20 s or the controller's time range) and window
-    (default a quarter to 0.9 of the horizon), checked against the controller's range."""
+    """The requirements' horizon (default :data:`DEFAULT_HORIZON`) and window (default a quarter
+    to 0.9 of the horizon)."""
     req = b.design.requirements
-    usable = b.controller.t_end - b.design.reference.weights.t0
-    horizon = req.horizon if req.horizon is not None else min(20.0, usable)
-    if horizon > usable + 1e-12:
-        raise ValidationError("requirements.horizon", f"{horizon:g} s runs past the "
-                              f"controller's time range ({usable:g} s after t0)",
-                              f"a horizon <= {usable:g} s (or a longer lqr.tf)")
+    horizon = req.horizon if req.horizon is not None else DEFAULT_HORIZON
     window = req.window if req.window is not None else (0.25 * horizon, 0.9 * horizon)
     if window[1] > horizon:
         raise ValidationError("requirements.window", f"{list(window)} ends after the horizon "

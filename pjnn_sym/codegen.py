@@ -139,7 +139,8 @@ def casadi_functions(b: Build, specs: tuple[FunctionSpec, ...]) -> tuple[ca.Func
     if b.reference is not None:
         functions += (reference_gains_function(name, b),)
     if b.control is not None:
-        functions += (b.controller.init, b.controller.step, b.plant_step, b.plant_step_p)
+        functions += (b.controller.init, b.controller.start, b.controller.step, b.plant_step,
+                      b.plant_step_p)
     if b.control is not None and b.estimator is not None:
         functions += (b.estimator.step,)
     return functions
@@ -216,8 +217,12 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
     n = d.n
     docs = {f"{design.name}_{spec.name}": spec.doc for spec in specs}
     docs[f"{design.name}_reference_gains"] = ("Kd, Cd, F_eta of (22) at time t: the tabulated "
-                                              "finite-horizon LQR")
-    docs[f"{design.name}_controller_init"] = "the initial controller state xc (layout: xc_layout)"
+                                              "finite-horizon LQR, then its continuation")
+    docs[f"{design.name}_controller_init"] = ("the controller state xc before a start (layout: "
+                                              "xc_layout); step from controller_start instead")
+    docs[f"{design.name}_controller_start"] = (
+        "the controller state xc a run starts from at its first measurement x = [q; dq]: the "
+        "reference model and the generator at the measured actuated joints (a bumpless start)")
     docs[f"{design.name}_controller_step"] = (
         "one control period dt: reference model (13), generator (47)/(50), HONN control (32) "
         "with the laws (36) and the robust term (37); returns xc_next and tau_a")
@@ -314,10 +319,12 @@ def controller_manifest(b: Build) -> dict:
             for key, fit in c.fits.items()}
     return {
         "dt": cfg.dt,
-        "valid_for_t": {"range": [weights.t0, c.t_end],
-                        "note": "where the LQR gains K_d, C_d are within 1e-3 of their CARE "
-                                "values; towards tf they fade to Qf and the controller is not "
-                                "designed to run (ctrl_step returns E_TIME outside)"},
+        "time": dict(
+            t0=weights.t0, **b.reference.continuation.as_dict(),
+            note="ctrl_step takes the tick k (t = t0 + k dt): up to k_switch the finite-horizon "
+                 "tables, past it their continuation (periodic: steady-state gains and the "
+                 "periodic costate at (t - t_switch) mod period; hold: the values at t_switch); "
+                 "it runs for as long as it is called"),
         "noise": {"gains": list(cfg.noise), "units": "N/sqrt(s) (prismatic), N m/sqrt(s) "
                   "(revolute)", "model": "M dq' = (tau - C dq - g) dt + diag(noise) dW"},
         "honn": {"gains_basis": c.basis.as_dict() if c.basis else None,

@@ -62,6 +62,7 @@ from .gains import ideal_gains
 from .honn import Basis, Fit, blockwise, fit_weights, make_basis
 from .lqr import FiniteHorizonLqr, lyapunov
 from .partition import Partition
+from .continuation import Continuation, continued_table
 from .plan import Plan, v_star_expression
 
 if TYPE_CHECKING:
@@ -331,7 +332,10 @@ class Controller:
         ``(xc, x, t) -> signals`` (named in :attr:`signal_names`), the quantities of the same
         period for plots and tests.
     init : casadi.Function
-        ``() -> xc``, the initial controller state :attr:`xc0`.
+        ``() -> xc``, the initial controller state :attr:`xc0` (before a start).
+    start : casadi.Function
+        ``(x) -> xc``: the state a run starts from at the first measurement ``x``
+        (:meth:`start_state`): the one to step from.
     a_max : array or None
         The bound of the generator's acceleration ``v̂`` (:func:`accel_bound`); None: unbounded.
     """
@@ -355,6 +359,7 @@ class Controller:
     monitor: ca.Function
     init: ca.Function
     signal_names: tuple
+    start: ca.Function
     a_max: np.ndarray | None = None
 
     @property
@@ -415,11 +420,13 @@ def _generator_symbols(part: Partition, target) -> tuple[ca.SX, ca.SX]:
     return z, ca.substitute(v_star, ca.vertcat(d.q, d.dq), ca.vertcat(q_sub, dq_sub))
 
 
-def reference_table(name: str, solution: FiniteHorizonLqr,
-                    plan: Plan) -> tuple[ca.Function, tuple[tuple[str, int], ...]]:
+def reference_table(name: str, solution: FiniteHorizonLqr, plan: Plan,
+                    continuation: Continuation) -> tuple[ca.Function, tuple[tuple[str, int], ...]]:
     """``t -> [vec K_d, vec C_d, F_η, q_ad^p, q̇_ad^p, v^p]`` by linear interpolation of the LQR
-    tables (22) and the plan on their grid, ``t`` clamped to ``[t0, tf]``; with the column
-    blocks ``(name, length)``. Built once, by the reference stage
+    tables (22) and the plan on their grid up to the switch time ``t_s``, and of the
+    continuation past it (:mod:`pjnn_sym.continuation`: the periodic steady-state table at
+    ``(t - t_s) mod P``, or the values at ``t_s`` held); ``t`` clamped below at ``t0``; with the
+    column blocks ``(name, length)``. Built once, by the reference stage
     (:attr:`pjnn_sym.stages.ReferenceDesign.table`)."""
     n_a = solution.weights.n_a
     count = len(solution.t)
@@ -428,14 +435,11 @@ def reference_table(name: str, solution: FiniteHorizonLqr,
     rows = np.hstack([solution.K_d.transpose(0, 2, 1).reshape(count, -1),
                       solution.C_d.transpose(0, 2, 1).reshape(count, -1), solution.F_eta,
                       plan.q_ad, plan.dq_ad, plan.v])
-    # the grid is uniform: "exact" lookup finds the interval in O(1), not by bisection
-    table = ca.interpolant(f"{name}_reference_table", "linear", [solution.t.tolist()],
-                           quantized(rows, axis=0, name="reference.table").ravel().tolist(),
-                           {"lookup_mode": ["exact"]})
-    t = ca.MX.sym("t")
-    clamped = ca.fmin(ca.fmax(t, float(solution.t[0])), float(solution.t[-1]))
-    return ca.Function(f"{name}_reference_values", [t], [table(clamped)], ["t"], ["values"]), \
-        columns
+    periodic = None if continuation.kind == "hold" else \
+        quantized(continuation.rows, axis=0, name="reference.continuation")
+    return continued_table(f"{name}_reference", solution.t,
+                           quantized(rows, axis=0, name="reference.table"), continuation,
+                           periodic), columns
 
 
 def _split(vector, blocks):
@@ -889,7 +893,7 @@ def _assemble(design: Design, part: Partition, reference: ReferenceDesign, confi
         size = expr.numel()
         signal_names += [label] if size == 1 else [f"{label}[{i}]" for i in range(size)]
     mxc, mx, mt = ca.MX.sym("xc", nxc), ca.MX.sym("x", 2 * n), ca.MX.sym("t")
-    out = core(mxc, mx, mt, table(mt))
+    out = core(mxc, mx, reference.continuation.effective_time(mt), table(mt))
     step = ca.Function(f"{name}_controller_step", [mxc, mx, mt], [out[0], out[1]],
                        ["xc", "x", "t"], ["xc_next", "tau_a"])
     monitor = ca.Function(f"{name}_controller_monitor", [mxc, mx, mt], [out[2]],
@@ -901,9 +905,20 @@ def _assemble(design: Design, part: Partition, reference: ReferenceDesign, confi
         step = expanded
         monitor = monitor.expand(monitor.name(), {})
     init = ca.Function(f"{name}_controller_init", [], [ca.MX(ca.DM(xc0))], [], ["xc"])
+    start = _start_function(name, layout, xc0, n, n_a)
     return Controller(mode, config, tuple(layout), xc0, basis, basis_v, fits, P_m, P_W, A_m,
                       m_bar, k3, coupling_sign, region, usable_end(reference.lqr), step, monitor,
-                      init, tuple(signal_names), a_max)
+                      init, tuple(signal_names), start, a_max)
+
+
+def _start_function(name: str, layout, xc0: np.ndarray, n: int, n_a: int) -> ca.Function:
+    """``x -> xc``: :attr:`Controller.xc0` with the reference model (13) and the generator (44)
+    at the measured actuated positions and velocities (:meth:`Controller.start_state`)."""
+    x = ca.MX.sym("x", 2 * n)
+    measured = {"q_m": x[:n_a], "q_ad": x[:n_a], "dq_m": x[n:n + n_a], "dq_ad": x[n:n + n_a]}
+    parts = [measured[blk.name] if blk.name in measured
+             else ca.MX(ca.DM(xc0[blk.offset:blk.offset + blk.length])) for blk in layout]
+    return ca.Function(f"{name}_controller_start", [x], [ca.vertcat(*parts)], ["x"], ["xc"])
 
 
 def _passive_row(part: Partition, q0: np.ndarray) -> tuple[float, np.ndarray, float]:

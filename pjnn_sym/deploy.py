@@ -8,14 +8,17 @@ global state, so several controllers in one process do not interfere):
 .. code-block:: c
 
     <name>_ctrl c;                       /* holds xc and the CasADi work arrays */
-    <name>_ctrl_start(&c, x);            /* xc = controller_init(), started at x */
-    int rc = <name>_ctrl_step(&c, x, t, tau_a);   /* one period */
+    <name>_ctrl_start(&c, x);            /* controller_start(x): a bumpless start at x */
+    int rc = <name>_ctrl_step(&c, x, k, tau_a);   /* one period, tick k: t = T0 + k DT */
 
 ``<name>_ctrl_step`` returns ``<NAME>_OK`` (0) or a documented nonzero code: a non-finite
-measurement or time (``<NAME>_E_INPUT``), a finite measurement outside the plausibility bounds
-of :mod:`pjnn_sym.plausible` (``<NAME>_E_RANGE``), a time outside the LQR horizon the
-controller was designed for (``<NAME>_E_TIME``), a step whose result is not finite
-(``<NAME>_E_OUTPUT``), or a NULL argument (``<NAME>_E_NULL``). On any nonzero code ``tau_a`` is
+measurement (``<NAME>_E_INPUT``), a finite measurement outside the plausibility bounds
+of :mod:`pjnn_sym.plausible` (``<NAME>_E_RANGE``), a tick that is not after the last one
+(``<NAME>_E_TIME``), a controller that was not started (``<NAME>_E_START``), a step whose
+result is not finite (``<NAME>_E_OUTPUT``), or a NULL argument (``<NAME>_E_NULL``). The tick
+is an integer: past the finite-horizon tables the controller reads their continuation at an
+exact integer phase (:func:`period_ticks`), so it runs for as long as it is called, in float
+too. On any nonzero code ``tau_a`` is
 set to 0 (when it is not NULL) and the controller state is left untouched: a bad sensor sample
 does not poison the learned weights. The step is computed into scratch space and copied into
 the state only when everything is finite.
@@ -35,6 +38,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .errors import ModelError
 from .plan import rig_start
 from .render import render
 from .stages import Build
@@ -133,9 +137,10 @@ def api_header(b: Build, certificate: dict | None = None) -> str:
     return render("api.h", NAME=name, MACRO=N, LIMITS_DOC=limits_doc,
                   UNCERTIFIED=_uncertified(N, name, certificate),
                   NQ=n, NU=n - 1, NX=2 * n, NXC=c.nxc, DT=_real(c.config.dt),
-                  T_START=_real(w.t0), T_END=_real(c.t_end), T_FINAL=_real(w.tf),
+                  T_START=_real(w.t0), T_FINAL=_real(w.tf), **_time_macros(b),
                   LIMIT_MACROS=limit_macros, RANGE_MACROS=_range_macros(b, N),
-                  **_work("CTRL", [c.step, c.init] + ([est.step] if est is not None else [])),
+                  **_work("CTRL", [c.step, c.init, c.start]
+                          + ([est.step] if est is not None else [])),
                   **_work("PLANT", [b.plant_step]), **estimator)
 
 
@@ -150,11 +155,58 @@ def api_source(b: Build) -> str:
     else:
         estimator = dict(EST_RESET=render("api/estimator_reset.c"),
                          EST_SOURCE=_section("api/estimator.c", NAME=name, MACRO=N))
-    # ctrl_start: the reference model (q_m, dq_m) and the generator (q_ad, dq_ad) at x
-    offsets = {block.upper(): c.block(block).offset for block in ("q_m", "dq_m", "q_ad", "dq_ad")}
-    return render("api.c", NAME=name, MACRO=N,
+    return render("api.c", NAME=name, MACRO=N, TIME_BODY=_time_body(b, N),
                   X_MIN=", ".join(f"{N}_X_MIN_{k}" for k in states),
-                  X_MAX=", ".join(f"{N}_X_MAX_{k}" for k in states), **offsets, **estimator)
+                  X_MAX=", ".join(f"{N}_X_MAX_{k}" for k in states), **estimator)
+
+
+PHASE_BITS = 32  # fraction bits of the periodic phase, in ticks
+
+
+def period_ticks(period: float, dt: float) -> int:
+    """The period in ticks as a fixed-point integer, ``round(P / dt · 2^32)``: the phase
+    ``(k - k_s) · 2^32 mod`` this number is exact integer arithmetic, and the rounding of the
+    period moves the phase by at most 2^-33 ticks per period (about 1e-4 ticks after 49 days
+    at 1 kHz)."""
+    return int(round(period / dt * 2.0 ** PHASE_BITS))
+
+
+def _time_macros(b: Build) -> dict:
+    cont = b.reference.continuation
+    if cont.kind == "periodic":
+        period, doc = _real(cont.period), f"s, of the target ({cont.source})"
+        what = (f"the steady-state gains and the periodic costate of the target's period "
+                f"{cont.period:.10g} s, read at the phase (t - T_SWITCH) mod PERIOD")
+    else:
+        period, doc = "((casadi_real)0)", "none: the last posture is held"
+        what = "the values at T_SWITCH held: the plan's last posture, at rest"
+    return dict(K_SWITCH=cont.k_switch, T_SWITCH=_real(cont.t_switch), PERIOD=period,
+                PERIOD_DOC=doc, CONTINUATION_DOC=what)
+
+
+def _time_body(b: Build, N: str) -> str:
+    """The body of ``table_time(k)`` in ``<name>_api.c``: ``T0 + k DT`` up to the switch, then
+    the held ``T_SWITCH`` or ``T_SWITCH + phase``, the phase an integer remainder of
+    :func:`period_ticks` (shifted in steps that cannot overflow 64 bits)."""
+    cont = b.reference.continuation
+    linear = f"{N}_T0 + (casadi_real)k * {N}_DT"
+    if cont.kind == "hold":
+        return f"  return k <= {N}_K_SWITCH ? {linear} : {N}_T_SWITCH;\n"
+    dt = b.design.controller.dt
+    fixed = period_ticks(cont.period, dt)
+    room = 64 - fixed.bit_length()  # r < fixed: r << room cannot overflow 64 bits
+    if room < 1:
+        raise ModelError(f"design {b.design.name!r}: the period {cont.period:g} s is too many "
+                         f"control periods ({cont.period / dt:.3g}) for a 64-bit phase")
+    shifts = [min(room, PHASE_BITS - done) for done in range(0, PHASE_BITS, room)]
+    lines = [f"  const uint64_t period = UINT64_C({fixed}); /* ticks per period, times 2^{PHASE_BITS} */",
+             "  uint64_t r;",
+             f"  if (k <= {N}_K_SWITCH) return {linear};",
+             f"  r = (k - {N}_K_SWITCH) % period; /* then (k - K_SWITCH) 2^{PHASE_BITS} mod period */"]
+    lines += [f"  r = (r << {shift}) % period;" for shift in shifts]
+    lines += [f"  return {N}_T_SWITCH + (casadi_real)(r >> {PHASE_BITS}) * {N}_DT",
+              f"         + (casadi_real)(r & UINT64_C(0xffffffff)) * ({N}_DT / (casadi_real)4294967296.0);"]
+    return "\n".join(lines) + "\n"
 
 
 def demo_columns(names) -> list[str]:
@@ -170,8 +222,7 @@ def demo_source(b: Build) -> str:
     """``<name>_demo.c``: the closed loop in C, CSV out, exit 1 if the passive joint falls."""
     name = b.design.name
     ref = b.design.reference
-    steps = int(round(min(DEMO_SECONDS, b.controller.t_end - ref.weights.t0)
-                      / b.design.controller.dt))
+    steps = int(round(DEMO_SECONDS / b.design.controller.dt))
     return render("demo.c", NAME=name, MACRO=_macro(name), FALL_ANGLE=FALL_ANGLE, STEPS=steps,
                   SEED=DEMO_SEED,
                   X_START=", ".join(repr(float(v)) for v in rig_start(b.plan, ref.dq0)),

@@ -16,6 +16,7 @@ import numpy as np
 
 from . import validate
 from .aba import MODEL_CODE
+from .continuation import target_period
 from .errors import ValidationError
 from .controller import ControllerConfig, make_controller_config
 from .lqr import LqrWeights, make_weights, time_grid
@@ -25,7 +26,7 @@ from .robot import Robot
 from .sensing import Sensing, check_cutoff
 
 LQR_OPTIONS = ("Q", "M_d", "t0", "tf", "step", "Qf")
-PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0", "posture")
+PLAN_OPTIONS = ("q_bd", "k1", "k2", "q0", "dq0", "posture", "period")
 CODEGEN_OPTIONS = ("model",)
 LIMIT_OPTIONS = ("effort", "position", "velocity")
 
@@ -164,6 +165,8 @@ class Reference:
     dq0: tuple
     weights: LqrWeights
     step: float
+    period: float | None = None  # of the target, for the continuation (pjnn_sym.continuation)
+    period_source: str = "rest"  # "declared" (plan.period), "detected" (its text) or "rest"
 
 
 @dataclass(frozen=True)
@@ -274,8 +277,9 @@ def _reference(robot: Robot, lqr: Mapping, plan: Mapping) -> Reference:
                          make_posture(plan.get("posture"), n_a))
     check_target_values(target, grid)
     q0 = validate.check_array("plan.q0", plan.get("q0", np.zeros(n)), (n,))
+    period, source = target_period(target, plan.get("period", "auto"), weights.t0, weights.tf)
     return Reference(target, tuple(q0.tolist()), _initial_velocity(plan.get("dq0"), n), weights,
-                     step)
+                     step, period, source)
 
 
 def _initial_velocity(value: object, n: int) -> tuple:

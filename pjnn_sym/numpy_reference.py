@@ -13,6 +13,8 @@ Only the cart-pendulum (``n = 2``: one actuated cart, one passive pole) is writt
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from pjnn_sym.ledger import rounded
@@ -25,10 +27,28 @@ def _rows(b: Build) -> np.ndarray:
     return np.asarray(b.numbers["reference.table"])
 
 
+def _phase(b: Build, t: float) -> tuple[float, float | None]:
+    """``(t_eff, τ)``: the time the target is read at, and the phase in the periodic table past
+    the switch time (None before it, or for a held continuation), with math.fmod."""
+    cont = b.reference.continuation
+    if t <= cont.t_switch:
+        return t, None
+    if cont.kind == "hold":
+        return cont.t_switch, None
+    tau = math.fmod(t - cont.t_switch, cont.period)
+    return cont.t_switch + tau, tau
+
+
 def _table(b: Build, t):
-    """K_d, C_d, F_η and the plan at t, by numpy interpolation of the (rounded) tables."""
+    """K_d, C_d, F_η and the plan at t, by numpy interpolation of the (rounded) tables: the
+    finite-horizon rows up to the switch time, the recorded periodic rows past it."""
     lqr = b.lqr
-    tc = min(max(t, lqr.t[0]), lqr.t[-1])
+    t_eff, tau = _phase(b, t)
+    if tau is not None:
+        rows = np.asarray(b.numbers["reference.continuation"])
+        grid = np.linspace(0.0, b.reference.continuation.period, rows.shape[0])
+        return [np.interp(tau, grid, rows[:, j]) for j in range(rows.shape[1])]
+    tc = min(max(t_eff, lqr.t[0]), lqr.t[-1])
     rows = _rows(b)
     return [np.interp(tc, lqr.t, rows[:, j]) for j in range(rows.shape[1])]
 
@@ -53,11 +73,15 @@ class NumpyController:
         self.target = target or (lambda t: tuple(float(v) for v in fn(t)))
         self.grid = b.lqr.t
         self.rows = _rows(b)
+        self.t_switch = b.reference.continuation.t_switch
 
     def step(self, xc, x, t):
+        if t > self.t_switch:
+            return _reference_step(self.b, self.c, xc, x, t, self.target(_phase(self.b, t)[0]),
+                                   _table(self.b, t))
         return _reference_step(self.b, self.c, xc, x, t, self.target(t),
-                               [np.interp(min(max(t, self.grid[0]), self.grid[-1]), self.grid,
-                                          self.rows[:, j]) for j in range(6)])
+                               [np.interp(max(t, self.grid[0]), self.grid, self.rows[:, j])
+                                for j in range(6)])
 
 
 def reference_step(b: Build, c, xc, x, t):
@@ -84,7 +108,8 @@ def reference_step(b: Build, c, xc, x, t):
         The cart's force (N), after the effort clip.
     """
     fn = b.design.reference.target.function()
-    return _reference_step(b, c, xc, x, t, tuple(float(v) for v in fn(t)), _table(b, t))
+    return _reference_step(b, c, xc, x, t, tuple(float(v) for v in fn(_phase(b, t)[0])),
+                           _table(b, t))
 
 
 def _reference_step(b: Build, c, xc, x, t, targets, table):

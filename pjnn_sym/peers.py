@@ -8,8 +8,15 @@
   start (upright for the cart-pendulum) with the plan's effort there, discretised for the
   controller's period (zero-order hold), an infinite-horizon LQR gain from the DARE (scipy),
   tracking the same nominal plan with its inverse-dynamics feedforward,
-  ``τ_a = τ_plan(t) - K (x - x_plan(t))``, clipped to the design's actuator limits. The discrete gain matters on light links, whose
-  continuous-time LQR modes are faster than the sampling (5300 1/s on the rail arm's elbow).
+  ``τ_a = τ_plan(t) - K (x - x_plan(t) - [r; 0; ṙ; 0])``, clipped to the design's actuator
+  limits. The discrete gain matters on light links, whose continuous-time LQR modes are faster
+  than the sampling (5300 1/s on the rail arm's elbow). It starts as the HONN controller does
+  (bumpless): the offset ``r`` of the actuated joints' reference starts at the measured
+  departure from the plan, ``r(0) = q_a - q_a,plan``, ``ṙ(0) = q̇_a - q̇_a,plan``, and returns
+  to zero as a critically damped pair, ``r̈ = -ω² r - 2ω ṙ`` (ω: the design's outer-loop
+  rate, else :data:`BUMPLESS_OMEGA`), advanced exactly over each period; without it the peer
+  began the cart-pendulum with a 1.014 m/s velocity error. Past the switch time the plan it
+  tracks continues as the HONN controller's does (:func:`pjnn_sym.continuation.closed_window`).
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from . import validate
+from .continuation import closed_window, continued_table
 from .controller import Controller, design_controller, saturate
 from .evaluate import buffered
 from .ledger import quantized
@@ -40,9 +48,13 @@ def model_based(b: Build, model: Partition) -> Controller:
                              mode="model", model=model)
 
 
+BUMPLESS_OMEGA = 1.3  # 1/s: the return of the LQR peer's reference offset without an outer loop
+
+
 @dataclass(frozen=True, eq=False)
 class LqrPeer:
-    """An infinite-horizon LQR tracking the plan (see module docstring)."""
+    """An infinite-horizon LQR tracking the plan (see module docstring); its state ``xc`` is the
+    reference offset ``[r; ṙ]`` of the actuated joints."""
 
     K: np.ndarray
     Q: np.ndarray
@@ -51,8 +63,18 @@ class LqrPeer:
     B: np.ndarray
     step: ca.Function
     xc0: np.ndarray
+    plan_start: np.ndarray  # x_plan(t0)
+    omega: float
     monitor: None = None
     signal_names: tuple = ()
+
+    def start_state(self, x: np.ndarray) -> np.ndarray:
+        """The offset ``[r; ṙ]`` at the first measurement ``x``: the actuated joints' departure
+        from the plan's start (a bumpless start)."""
+        n = self.plan_start.size // 2
+        x = validate.check_array("x", x, (2 * n,))
+        deviation = x - self.plan_start
+        return np.concatenate([deviation[:n - 1], deviation[n:2 * n - 1]])
 
 
 def plan_force(d: Dynamics, plan: Plan) -> np.ndarray:
@@ -123,12 +145,25 @@ def infinite_horizon_lqr(b: Build, Q, R) -> LqrPeer:
     A_d, B_d = zero_order_hold(A, B, b.design.controller.dt)
     P = sla.solve_discrete_are(A_d, B_d, Q, R)
     K = np.linalg.solve(R + B_d.T @ P @ B_d, B_d.T @ P @ A_d)
-    rows = np.column_stack([plan.q_ad, plan.q_b, plan.dq_ad, plan.dq_b, effort])
-    table = ca.interpolant("lqr_peer_table", "linear", [plan.t.tolist()],
-                           quantized(rows, axis=0).ravel().tolist())
-    xc, xs, t = ca.MX.sym("xc", 0), ca.MX.sym("x", 2 * n), ca.MX.sym("t")
-    values = table(ca.fmin(ca.fmax(t, float(plan.t[0])), float(plan.t[-1])))
-    tau, _ = saturate(values[2 * n:] - ca.DM(K) @ (xs - values[:2 * n]), b.design.limits.effort)
-    step = ca.Function("lqr_peer_step", [xc, xs, t], [xc, tau], ["xc", "x", "t"],
+    rows = quantized(np.column_stack([plan.q_ad, plan.q_b, plan.dq_ad, plan.dq_b, effort]), axis=0)
+    cont = b.reference.continuation
+    periodic = None
+    if cont.kind == "periodic":
+        periodic = quantized(closed_window(plan.t, rows, cont.t_switch, cont.period,
+                                           cont.tau)[0], axis=0)
+    table = continued_table("lqr_peer", plan.t, rows, cont, periodic)
+    n_a = n - 1
+    outer = b.design.controller.outer_loop
+    omega = float(outer["omega"]) if outer is not None else BUMPLESS_OMEGA
+    decay = sla.expm(np.array([[0.0, 1.0], [-omega * omega, -2.0 * omega]])
+                     * b.design.controller.dt)  # r̈ = -ω² r - 2ω ṙ over one period, exactly
+    xc, xs, t = ca.MX.sym("xc", 2 * n_a), ca.MX.sym("x", 2 * n), ca.MX.sym("t")
+    values = table(t)
+    r, dr = xc[:n_a], xc[n_a:]
+    reference = values[:2 * n] + ca.vertcat(r, 0.0, dr, 0.0)
+    tau, _ = saturate(values[2 * n:] - ca.DM(K) @ (xs - reference), b.design.limits.effort)
+    xc_next = ca.vertcat(decay[0, 0] * r + decay[0, 1] * dr, decay[1, 0] * r + decay[1, 1] * dr)
+    step = ca.Function("lqr_peer_step", [xc, xs, t], [xc_next, tau], ["xc", "x", "t"],
                        ["xc_next", "tau_a"])
-    return LqrPeer(K, Q, R, A, B, step, np.zeros(0))
+    return LqrPeer(K, Q, R, A, B, step, np.zeros(2 * n_a),
+                   np.concatenate([plan.q0, plan.dq0]), omega)

@@ -20,7 +20,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 
 from .aba import model_functions, model_mismatch
-from .controller import design_controller, reference_table
+from .continuation import continue_reference
+from .controller import design_controller, reference_table, usable_end
 from .design import Design, Reference
 from .dynamics import check_properties, derive, parametric_dynamics, require_properties
 from .errors import ModelError, VerificationError
@@ -110,10 +111,14 @@ def reference_stage(mechanics: Mechanics, design: Design) -> ReferenceDesign:
     generator, plan, solution = reference_design(mechanics.partition, design.reference)
     check_plan_limits(plan, design.limits.position, design.robot.joint_names)
     check_plan_speeds(plan, design.limits.velocity, design.robot.joint_names)
-    table, columns = reference_table(design.name, solution, plan)
+    dt = design.controller.dt if design.controller is not None else design.reference.step
+    spec = design.reference
+    continuation = continue_reference(solution, plan, spec.target, spec.period,
+                                      spec.period_source, usable_end(solution), dt)
+    table, columns = reference_table(design.name, solution, plan, continuation)
     plan_table = quantized(np.column_stack([plan.t, plan.q_ad, plan.dq_ad]), axis=0,
                            name="plan.table")
-    return ReferenceDesign(generator, plan, solution, table, columns, plan_table)
+    return ReferenceDesign(generator, plan, solution, table, columns, plan_table, continuation)
 
 
 def control_stage(design: Design, mechanics: Mechanics,

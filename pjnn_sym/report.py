@@ -13,6 +13,7 @@ import numpy as np
 
 from .errors import VerificationError
 from .partition import BLOCK_NAMES
+from .continuation import CLOSURE_TOLERANCE, periodic_costate_check
 from .plan import rig_start
 from .stages import Build
 
@@ -227,6 +228,14 @@ def verification_rows(b: Build) -> list[tuple[str, str, float, str]]:
                  ("LQR", "P(t0): table vs DOP853 on the Riccati ODE", _riccati_second_method(lqr),
                   "<= 1e-08"),
                  ("LQR", "|P(t0) - P_CARE| / |P_CARE|", care_gap, "long-horizon limit")]
+        cont = b.reference.continuation
+        if cont.kind == "periodic":
+            rows += [("continuation", "periodic costate (21) with P∞: monodromy vs 6 periods "
+                      "of DOP853, relative", periodic_costate_check(lqr, cont), "<= 1e-08"),
+                     ("continuation", "the plan's drift over its last period / its range "
+                      "(max of q_ad, dq_ad, v; closed)", max(
+                          cont.residual[f"{key}_relative"] for key in ("q_ad", "dq_ad", "v")),
+                      f"<= {CLOSURE_TOLERANCE:g}")]
     if b.control is not None:
         c = b.controller
         cfg = c.config
@@ -582,6 +591,22 @@ def _symbolic_blocks(b: Build) -> list[str]:
     return blocks
 
 
+def _continuation_line(b: Build) -> str:
+    """One line on how the controller runs past the finite-horizon tables."""
+    cont = b.reference.continuation
+    if cont.kind == "hold":
+        return (f"past t = {cont.t_switch:g} s the controller holds the plan's last posture "
+                "(the target has no period and is at rest there)")
+    res, jump = cont.residual, cont.jump
+    return (f"past t = {cont.t_switch:g} s (tick {cont.k_switch}) the controller reads the "
+            f"steady-state gains and the periodic costate of the target's period "
+            f"{cont.period:.6g} s ({cont.source}), at (t - {cont.t_switch:g}) mod P; the plan's "
+            f"last period is closed (its drift: q_ad {_measured(res['q_ad'])}, dq_ad "
+            f"{_measured(res['dq_ad'])}, v {_measured(res['v'])}); at the switch F_eta moves by "
+            f"{_measured(jump['F_eta'])}, Kd by {_measured(jump['Kd'])}, Cd by "
+            f"{_measured(jump['Cd'])}")
+
+
 def certificate_section(b: Build, cert: dict) -> list[str]:
     """The report's section on the closed-loop certificate (:mod:`pjnn_sym.certify`)."""
     robot = b.design.robot
@@ -714,6 +739,7 @@ def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
             f"- LQR (19): Q = {np.array2string(w.Q, precision=4, separator=', ')}, M_d = "
             f"{np.array2string(w.M_d, precision=4, separator=', ')}, horizon [{w.t0:g}, "
             f"{w.tf:g}] s, table step {ref.step:g} s",
+            "- continuation: " + _continuation_line(b),
             "",
         ]
         lines += [f"![{p.stem}](plots/{p.name})" for p in figures]
@@ -735,8 +761,9 @@ def design_report(b: Build, command: str, manifest_sha256: str, figures: list,
             f"`pjnn-sym simulate`). HONN: inputs {', '.join(c.basis.inputs)} (order "
             f"{c.basis.order}, {c.basis.size} neurons) and {', '.join(c.basis_v.inputs)} "
             f"(order {c.basis_v.order}, {c.basis_v.size} neurons); {c.nxc} numbers of state; "
-            f"initial weights {cfg.init} (held-out fit error {fits}); valid for t in "
-            f"[{_g(w.t0)}, {_g(c.t_end)}] s.",
+            f"initial weights {cfg.init} (held-out fit error {fits}); it reads the "
+            f"finite-horizon tables on [{_g(w.t0)}, {_g(b.reference.continuation.t_switch)}] s, "
+            "then their continuation (reference design).",
             "",
             study_table(closed_loop),
             "",

@@ -27,6 +27,7 @@ from .errors import ModelError
 if TYPE_CHECKING:
     import casadi as ca
 
+    from .continuation import Continuation
     from .controller import Controller
     from .design import Design
     from .dynamics import Dynamics, PropertyReport
@@ -76,6 +77,7 @@ class ReferenceDesign:
     table: ca.Function
     table_columns: tuple
     plan_table: np.ndarray  # plan.csv: t, q_ad, dq_ad on the grid, rounded (ledger "plan.table")
+    continuation: Continuation  # the reference past the switch time (pjnn_sym.continuation)
 
 
 @dataclass(frozen=True, eq=False)

@@ -28,6 +28,7 @@ enters (34) directly), so finite-time attractiveness is measured to a band, stat
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
 from dataclasses import dataclass
 
@@ -355,16 +356,17 @@ def lemma1_study(controller, paths: Paths, metrics: Metrics) -> dict:
             "cubic_peak": float(np.max(cubic)), "linear_peak": float(np.max(linear))}
 
 
-def check_horizon(t_end: float, weights, controller_end: float | None = None) -> None:
-    """Refuse a horizon ``t_end`` (s from ``t0``) past the controller's time range, or, before
-    the build (``controller_end`` None), past the LQR's ``tf``."""
-    end = weights.tf if controller_end is None else controller_end
-    usable = end - weights.t0
-    if not t_end <= usable + 1e-12:
-        raise ValidationError("--t-end", f"{t_end:g} s runs past the controller's time range "
-                              f"[{weights.t0:g}, {end:g}] s: towards the LQR's tf = "
-                              f"{weights.tf:g} s the gains K_d, C_d fade to Qf",
-                              f"t_end <= {usable:g} s (or a longer lqr.tf)")
+MAX_HORIZON = 3600.0  # s of closed loop per simulated path (the C API itself runs unbounded)
+
+
+def check_horizon(t_end: float) -> None:
+    """Refuse a simulated horizon ``t_end`` (s from ``t0``) that is not positive or longer than
+    :data:`MAX_HORIZON`. The controller runs past the LQR's horizon on its continuation
+    (:mod:`pjnn_sym.continuation`), so the horizon is a cost, not a validity, limit."""
+    if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and 0.0 < t_end <= MAX_HORIZON):
+        raise ValidationError("--t-end", f"{t_end!r} s", f"a horizon t_end in (0, "
+                              f"{MAX_HORIZON:g}] s (longer runs: the generated C, which runs "
+                              "for as long as it is called)")
 
 
 def run_study(b: Build, scenario: Scenario, progress: bool = True) -> Study:
@@ -390,7 +392,7 @@ def run_study(b: Build, scenario: Scenario, progress: bool = True) -> Study:
     d = b.dynamics
     n = d.n
     weights = b.design.reference.weights
-    check_horizon(scenario.t_end, weights, b.controller.t_end)
+    check_horizon(scenario.t_end)
     noise = config.noise if scenario.noise is None else check_noise(scenario.noise, n)
     plant_robot = perturbed_robot(b.design.robot, scenario.mismatch)
     true_dynamics = derive(plant_robot)

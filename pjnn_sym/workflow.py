@@ -333,7 +333,7 @@ def closed_loop_scenario(b: Build) -> Scenario:
     -------
     Scenario
     """
-    t_end = float(min(20.0, b.controller.t_end - b.lqr.weights.t0))
+    t_end = 20.0
     return Scenario(seeds=1, starts=(0.0, 0.05), t_end=t_end, window=evaluation_window(t_end),
                     controllers=("honn", "model", "lqr"))
 
@@ -642,13 +642,13 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
         check_noise(scenario.noise, design.robot.n)
     target = fileio.prepare_target(Path(out) if out is not None
                                    else Path("studies") / design.name)
-    check_horizon(scenario.t_end, design.reference.weights)
+    check_horizon(scenario.t_end)
     shipped = Path("generated") / design.name  # the design as generated, where it is
     source = shipped if (shipped / "manifest.json").is_file() else target
     b, numbers = build_into(design, source)
     if not quiet:
         print(numbers)
-    check_horizon(scenario.t_end, design.reference.weights, b.controller.t_end)
+    check_horizon(scenario.t_end)
     if encoders:
         scenario = replace(scenario, sensing=b.estimator.sensing)
     certificate = certified(b, source, quiet, allow_uncertified)
@@ -812,7 +812,7 @@ def run_campaign_design(design: Design, spec, out: str | Path, engine: str | Non
     if design.controller is None:
         raise ValidationError("DESIGN", f"design {design.name!r} has no controller",
                               "a design made with make_design(..., controller=...)")
-    check_horizon(spec.t_end, design.reference.weights)
+    check_horizon(spec.t_end)
     for plant in spec.mismatch:
         if plant != "nominal":
             parse_mismatch(plant, design.robot)

@@ -237,7 +237,7 @@ def test_bad_arguments_are_refused_before_anything_is_written(cart, reference, t
         run_campaign(cart, CampaignSpec(paths=3, mismatch=("cart.mas=+3%",)), out,
                      engine="serial", progress=False)
     with pytest.raises(ValidationError, match="--t-end"):
-        run_campaign(cart, CampaignSpec(paths=3, t_end=500.0, window=(1.0, 2.0)), out,
+        run_campaign(cart, CampaignSpec(paths=3, t_end=5000.0, window=(1.0, 2.0)), out,
                      engine="serial", progress=False)
     with pytest.raises(ValidationError, match="--scheduler"):
         run_campaign(cart, SPEC, out, engine="local", scheduler="tcp://127.0.0.1:1")

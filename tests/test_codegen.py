@@ -85,7 +85,7 @@ def test_no_heap_and_no_writable_globals(folders, name):
     defined = {line.split()[-1] for line in symbols if line.split()[-2] in "Tt"}
     undefined = {line.split()[-1] for line in symbols if line.split()[-2] == "U"} - defined
     allowed = {"sin", "cos", "sincos", "tan", "sqrt", "exp", "log", "pow", "fabs", "tanh",
-               "atan2", "fmin", "fmax", "floor", "ceil", "memset", "memcpy", "memmove"}
+               "atan2", "fmin", "fmax", "fmod", "floor", "ceil", "memset", "memcpy", "memmove"}
     demo_io = {"fopen", "fclose", "fprintf", "printf", "puts", "putchar", "fputc", "fwrite",
                "atol", "atof", "strtoull", "strtod", "strtol", "stderr", "main",
                "_GLOBAL_OFFSET_TABLE_"}  # -fPIC objects reference the GOT

@@ -435,7 +435,7 @@ def test_bad_controller_options_are_rejected_by_name(cart, options, field):
     ref = d.reference
     with pytest.raises(ValidationError, match=field.replace(".", r"\.")):
         design = make_design("bad", d.robot, lqr=dict(Q=ref.weights.Q, M_d=ref.weights.M_d,
-                                                      t0=0.0, tf=4.0, step=0.01),
+                                                      t0=0.0, tf=8.0, step=0.01),
                              plan=dict(q_bd=ref.target.text, k1=ref.target.k1, k2=ref.target.k2),
                              controller=options)
         build(design)
@@ -481,7 +481,7 @@ def test_two_actuated_joints_with_negative_coupling():
     design = make_design(
         "gantry", robot, lqr=dict(Q=np.diag([1000.0, 1000.0]), M_d=np.eye(2), t0=0.0, tf=10.0,
                                   step=0.005),
-        plan=dict(q_bd="0.05*sin(t)", k1=25.0, k2=10.0),
+        plan=dict(q_bd="0.05*sin(t)", k1=25.0, k2=10.0, dq0=[None, None, 0.0]),
         controller=dict(dt=0.001, noise=[0, 0, 0], order=3, order_v=2, sigma=1e-5, sigma_v=1e-3,
                         gamma=dict(K=1e6, L=1e6, T=1e6, G=1e6, v=1e4), k2=3000.0))
     b = build(design)

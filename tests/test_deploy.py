@@ -54,12 +54,14 @@ def api(folder):
     real_p = ctypes.POINTER(ctypes.c_double)
     lib.cart_pendulum_ctrl_reset.argtypes = [ctypes.c_void_p]
     lib.cart_pendulum_ctrl_reset.restype = ctypes.c_int
-    lib.cart_pendulum_ctrl_step.argtypes = [ctypes.c_void_p, real_p, ctypes.c_double, real_p]
+    lib.cart_pendulum_ctrl_step.argtypes = [ctypes.c_void_p, real_p, ctypes.c_uint64, real_p]
     lib.cart_pendulum_ctrl_step.restype = ctypes.c_int
     lib.cart_pendulum_ctrl_start.argtypes = [ctypes.c_void_p, real_p]
     lib.cart_pendulum_ctrl_start.restype = ctypes.c_int
-    lib.cart_pendulum_ctrl_step_q.argtypes = [ctypes.c_void_p, real_p, ctypes.c_double, real_p]
+    lib.cart_pendulum_ctrl_step_q.argtypes = [ctypes.c_void_p, real_p, ctypes.c_uint64, real_p]
     lib.cart_pendulum_ctrl_step_q.restype = ctypes.c_int
+    lib.cart_pendulum_ctrl_start_q.argtypes = [ctypes.c_void_p, real_p]
+    lib.cart_pendulum_ctrl_start_q.restype = ctypes.c_int
     lib.cart_pendulum_ctrl_estimate.argtypes = [ctypes.c_void_p, real_p]
     lib.cart_pendulum_ctrl_estimate.restype = ctypes.c_int
     return lib
@@ -80,14 +82,19 @@ class Ctrl:
     def reset(self):
         self.api.cart_pendulum_ctrl_reset(self.buffer)
 
+    def start(self, x=(0.0, 0.0, 0.0, 0.0)):
+        _, xp = _vector(x)
+        return self.api.cart_pendulum_ctrl_start(self.buffer, xp)
+
     @property
     def xc(self):
         return np.frombuffer(self.buffer, dtype=float, count=self.nxc).copy()
 
-    def step(self, x, t, n_u=1):
+    def step(self, x, k, n_u=1):
+        """One period at the tick ``k`` (t = k dt)."""
         _, xp = _vector(x)
         tau, tp = _vector(np.full(n_u, 123.0))
-        rc = self.api.cart_pendulum_ctrl_step(self.buffer, xp, t, tp)
+        rc = self.api.cart_pendulum_ctrl_step(self.buffer, xp, k, tp)
         return rc, tau
 
 
@@ -101,8 +108,10 @@ def test_api_header_and_source_compile_strictly(folder, tmp_path):
                                      str(tmp_path / "api.o")], capture_output=True, text=True)
             assert result.returncode == 0 and result.stderr == "", (compiler, real, result.stderr)
     header = (folder / f"{NAME}_api.h").read_text()
-    for macro in ("NQ 2", "NU 1", "NX 4", "NXC ", "DT ((casadi_real)0.001)", "T_END ", "OK 0",
-                  "E_INPUT 1", "E_TIME 2", "E_OUTPUT 3", "E_RANGE 4", "E_NULL 5",
+    for macro in ("NQ 2", "NU 1", "NX 4", "NXC ", "DT ((casadi_real)0.001)",
+                  "K_SWITCH UINT64_C(20900)", "T_SWITCH ((casadi_real)20.9)",
+                  "PERIOD ((casadi_real)6.283185307", "OK 0",
+                  "E_INPUT 1", "E_TIME 2", "E_OUTPUT 3", "E_RANGE 4", "E_NULL 5", "E_START 6",
                   "X_MIN_0 ((casadi_real)-2.25)", "X_MAX_0 ((casadi_real)2.25)", "TAU_MAX_0 ((casadi_real)20.0)",
                   "Q_MIN_0 ((casadi_real)-1.5)", "Q_MAX_0 ((casadi_real)1.5)"):
         assert f"#define CART_PENDULUM_{macro}" in header, macro
@@ -118,17 +127,30 @@ def test_api_header_and_source_compile_strictly(folder, tmp_path):
 
 
 def test_typed_step_equals_the_casadi_function(cart, api):
+    """ctrl_step at increasing ticks, before the switch and up to an hour past it, against
+    controller_step at t = k dt, and past the switch at the C API's integer phase, which equals
+    the CasADi function's own continuation t_s + fmod(t - t_s, P) to 1e-11 s."""
     c = cart.controller
     ctrl = Ctrl(api, c.nxc)
     ctrl.reset()
     assert np.array_equal(ctrl.xc, c.xc0)
+    assert ctrl.start() == 0
     rng = np.random.default_rng(21)
     worst = 0.0
-    for _ in range(200):
+    ticks = np.cumsum(rng.integers(1, 36000, 200))  # to about an hour, across the switch
+    assert ticks[0] < 20900 < ticks[-1] and ticks[-1] > 3.0e6
+    cont = cart.reference.continuation
+    fixed = deploy.period_ticks(cont.period, 0.001)
+    for k in ticks:
         x = np.clip(rng.normal(0, [1.0, 0.1, 1.0, 0.5]), -2.0, 2.0)  # inside the bounds
-        t = rng.uniform(0.0, cart.controller.t_end)
+        t = 0.001 * float(k)
+        if k > cont.k_switch:  # the API's phase, in exact integers: the CasADi function's own
+            phase = ((int(k) - cont.k_switch) << deploy.PHASE_BITS) % fixed
+            t_api = cont.t_switch + (phase >> 32) * 0.001 + (phase & 0xFFFFFFFF) * (0.001 / 2 ** 32)
+            assert abs(t_api - (cont.t_switch + math.fmod(t - cont.t_switch, cont.period))) < 1e-11
+            t = t_api  # (Γ = 1e6 turns the 1e-13 s of a double t at an hour into 1e-10 of W)
         before = ctrl.xc
-        rc, tau = ctrl.step(x, t)
+        rc, tau = ctrl.step(x, int(k))
         xc_next, tau_ref = (np.array(v).ravel() for v in c.step(before, x, t))
         assert rc == 0 and abs(tau[0]) <= 20.0  # the actuator limit holds in the compiled C
         worst = max(worst, float(np.max(np.abs(ctrl.xc - xc_next) / (1 + np.abs(xc_next)))),
@@ -138,21 +160,51 @@ def test_typed_step_equals_the_casadi_function(cart, api):
 
 @pytest.mark.parametrize("bad, code", [
     (dict(x=(0, math.nan, 0, 0)), 1), (dict(x=(math.inf, 0, 0, 0)), 1),
-    (dict(x=(0, 0, 0, -math.inf)), 1), (dict(t=math.nan), 1), (dict(t=math.inf), 1),
-    (dict(t=-0.5), 2), (dict(t=21.0), 2), (dict(t=22.5), 2),
+    (dict(x=(0, 0, 0, -math.inf)), 1), (dict(k=49), 2), (dict(k=0), 2), (dict(k=10), 2),
     (dict(x=(1e300, 0.1, 1e300, 1e300)), 4), (dict(x=(0, 0, 1e30, 0)), 4),
     (dict(x=(1e10, 0, 0, 0)), 4), (dict(x=(0, 0, 0, -1e3)), 4), (dict(x=(2.3, 0, 0, 0)), 4),
 ])
 def test_bad_sample_leaves_the_state_untouched(cart, api, bad, code):
+    """After 50 periods (ticks 0-49): a bad sample, or a tick that does not advance (the last
+    one again, or an earlier one), is refused with zero effort and the state untouched; the
+    next good tick is then accepted."""
     ctrl = Ctrl(api, cart.controller.nxc)
     ctrl.reset()
+    assert ctrl.start() == 0
     for k in range(50):  # move the weights away from their start first
-        ctrl.step([0.0, 0.02, 0.0, 0.0], 0.001 * k)
-    before = ctrl.buffer.raw[:8 * ctrl.nxc]
-    rc, tau = ctrl.step(bad.get("x", (0.0, 0.02, 0.0, 0.0)), bad.get("t", 0.05))
+        assert ctrl.step([0.0, 0.02, 0.0, 0.0], k)[0] == 0
+    before = ctrl.buffer.raw[:]
+    rc, tau = ctrl.step(bad.get("x", (0.0, 0.02, 0.0, 0.0)), bad.get("k", 50))
     assert rc == code
     assert np.all(tau == 0.0)
-    assert ctrl.buffer.raw[:8 * ctrl.nxc] == before
+    assert ctrl.buffer.raw[:] == before
+    assert ctrl.step([0.0, 0.02, 0.0, 0.0], 50)[0] == 0
+
+
+def test_a_controller_that_was_not_started_is_refused(cart, api):
+    """The documented wrong order, reset and no start (and a zeroed struct, as a static one
+    is), is refused at every tick with E_START and zero effort, the state untouched; after
+    ctrl_start the same call is accepted. A start refused for an implausible sample leaves the
+    controller not started."""
+    c = cart.controller
+    x = np.array([0.0, 0.02, 0.0, 0.0])
+    for prepare in ("reset", "zeroed", "bad start"):
+        ctrl = Ctrl(api, c.nxc)
+        if prepare == "reset":
+            ctrl.reset()
+        elif prepare == "bad start":
+            assert ctrl.start([9.0, 0.0, 0.0, 0.0]) == 4
+        before = ctrl.buffer.raw[:]
+        for k in (0, 1, 2, 20900, 10 ** 9):
+            rc, tau = ctrl.step(x, k)
+            assert rc == 6 and tau[0] == 0.0, (prepare, k, rc)
+        assert ctrl.buffer.raw[:] == before
+        _, qp = _vector(x[:2])
+        tau, tp = _vector([123.0])
+        assert api.cart_pendulum_ctrl_step_q(ctrl.buffer, qp, 0, tp) == 6 and tau[0] == 0.0
+        assert ctrl.start(x) == 0
+        rc, tau = ctrl.step(x, 0)
+        assert rc == 0 and tau[0] != 0.0
 
 
 def test_plausibility_bounds_are_the_manifests_and_the_headers(cart, folder):
@@ -179,21 +231,22 @@ def test_each_component_is_checked_against_its_bound(cart, api, k):
     controller untouched; ctrl_start refuses it too."""
     bounds = cart.bounds
     ctrl = Ctrl(api, cart.controller.nxc)
-    ctrl.reset()
-    for step in range(20):
-        ctrl.step([0.0, 0.02, 0.0, 0.0], 0.001 * step)
     for side, edge in ((-1, bounds.lower[k]), (1, bounds.upper[k])):
+        assert ctrl.start() == 0
+        for step in range(20):
+            assert ctrl.step([0.0, 0.02, 0.0, 0.0], step)[0] == 0
         x = np.zeros(4)
         x[k] = edge - side * 1e-9 * max(1.0, abs(edge))
-        rc, _ = ctrl.step(x, 0.05)
+        rc, _ = ctrl.step(x, 50)
         assert rc == 0, (k, side, rc)
         before = ctrl.buffer.raw[:8 * ctrl.nxc]
         x[k] = edge + side * 1e-9 * max(1.0, abs(edge))
-        rc, tau = ctrl.step(x, 0.05)
+        rc, tau = ctrl.step(x, 51)
         assert rc == 4 and tau[0] == 0.0 and ctrl.buffer.raw[:8 * ctrl.nxc] == before
         _, xp = _vector(x)
         assert api.cart_pendulum_ctrl_start(ctrl.buffer, xp) == 4
-        assert np.array_equal(ctrl.xc, cart.controller.xc0)  # refused: only reset
+        assert np.array_equal(ctrl.xc, cart.controller.xc0)  # refused: reset, not started
+        assert ctrl.step(np.zeros(4), 52)[0] == 6
 
 
 def test_the_closed_loop_stays_well_inside_the_bounds(cart):
@@ -213,10 +266,10 @@ def test_the_closed_loop_stays_well_inside_the_bounds(cart):
     assert reach[0] < 1.5 / 2.25 and np.all(reach[1:] < 0.1), reach  # measured 0.018-0.067
 
 
-def _step_q(api, ctrl, q, t):
+def _step_q(api, ctrl, q, k):
     _, qp = _vector(q)
     tau, tp = _vector(np.full(1, 123.0))
-    rc = api.cart_pendulum_ctrl_step_q(ctrl.buffer, qp, t, tp)
+    rc = api.cart_pendulum_ctrl_step_q(ctrl.buffer, qp, k, tp)
     return rc, tau
 
 
@@ -228,13 +281,14 @@ def test_positions_only_step_equals_estimator_then_controller(cart, api):
     res = np.array(est.sensing.resolution)
     ctrl = Ctrl(api, c.nxc)
     ctrl.reset()
-    xc, e = c.xc0.copy(), np.zeros(est.ne)
+    assert ctrl.start() == 0
+    xc, e = ctrl.xc, np.zeros(est.ne)
     t = 0.001 * np.arange(300)
     q_true = np.column_stack([0.4 * np.sin(2 * t), 0.05 * np.cos(5 * t)])
     worst, moved = 0.0, 0.0
     for k in range(len(t)):
         q = res * (np.round(q_true[k] / res) + 0.37)  # encoders with an index offset
-        rc, tau = _step_q(api, ctrl, q, t[k])
+        rc, tau = _step_q(api, ctrl, q, k)
         e, x_hat = (np.array(v).ravel() for v in est.step(e, q))
         xc, tau_ref = (np.array(v).ravel() for v in c.step(xc, x_hat, t[k]))
         estimate, ep = _vector(np.zeros(4))
@@ -250,16 +304,16 @@ def test_positions_only_step_equals_estimator_then_controller(cart, api):
     e_at = 8 * (2 * c.nxc + 1)
     # first a 1 m jump in a period (q plausible, its speed not), while the estimator runs; then
     # samples after the restart it causes
-    for bad_q, t_bad, code in (([1.2, 0.0], 0.3, 4), ([math.nan, 0.0], 0.3, 1),
-                               ([0.1, 0.0], 100.0, 2), ([1e300, 0.0], 0.3, 4),
-                               ([0.1, 1e4], 0.3, 4)):
+    for bad_q, k_bad, code in (([1.2, 0.0], 300, 4), ([math.nan, 0.0], 300, 1),
+                               ([0.1, 0.0], 299, 2), ([1e300, 0.0], 300, 4),
+                               ([0.1, 1e4], 300, 4)):
         before = ctrl.buffer.raw[:]
-        rc, tau = _step_q(api, ctrl, bad_q, t_bad)
+        rc, tau = _step_q(api, ctrl, bad_q, k_bad)
         after = ctrl.buffer.raw[:]
         assert rc == code and tau[0] == 0.0, (rc, code)
         assert after[:8 * c.nxc] == before[:8 * c.nxc]
         e_after = np.frombuffer(after[e_at:e_at + 8 * est.ne], dtype=float)
-        if code == 2:  # a good sample at a bad time: the estimator holds
+        if code == 2:  # a good sample at a tick that does not advance: the estimator holds
             assert after[e_at:e_at + 8 * est.ne] == before[e_at:e_at + 8 * est.ne]
         else:  # a bad sample restarts it (zero velocity at the next one, as after a reset)
             assert np.all(e_after == 0.0)
@@ -277,6 +331,8 @@ def test_positions_only_step_recovers_from_an_encoder_outage(cart, api, outage):
     c, est = cart.controller, cart.estimator
     ctrl = Ctrl(api, c.nxc)
     ctrl.reset()
+    _, qp = _vector([-0.5, 0.0])
+    assert api.cart_pendulum_ctrl_start_q(ctrl.buffer, qp) == 0
     e = np.zeros(est.ne)
     codes = []
     for k in range(100 + outage + 200):
@@ -285,7 +341,7 @@ def test_positions_only_step_recovers_from_an_encoder_outage(cart, api, outage):
         if 100 <= k < 100 + outage:
             q[0] = math.nan
             e = np.zeros(est.ne)
-        rc, _ = _step_q(api, ctrl, q, t)
+        rc, _ = _step_q(api, ctrl, q, k)
         codes.append(rc)
         if rc == 0:
             e, x_hat = (np.array(v).ravel() for v in est.step(e, q))
@@ -314,15 +370,15 @@ def test_controllers_are_independent(cart, api):
     alone = []
     for j in range(2):
         ctrl = Ctrl(api, cart.controller.nxc)
-        ctrl.reset()
-        alone.append([ctrl.step(xs[j, k], 0.001 * k)[1][0] for k in range(300)])
+        ctrl.start(xs[j, 0])
+        alone.append([ctrl.step(xs[j, k], k)[1][0] for k in range(300)])
     pair = [Ctrl(api, cart.controller.nxc) for _ in range(2)]
-    for ctrl in pair:
-        ctrl.reset()
+    for j, ctrl in enumerate(pair):
+        ctrl.start(xs[j, 0])
     mixed = [[], []]
     for k in range(300):
         for j in (1, 0):
-            mixed[j].append(pair[j].step(xs[j, k], 0.001 * k)[1][0])
+            mixed[j].append(pair[j].step(xs[j, k], k)[1][0])
     assert mixed == alone
 
 
@@ -355,21 +411,23 @@ def test_make_check_runs_the_closed_loop(folder):
     assert data.shape == (20000, 6) and rms < 4e-3, rms  # measured 2.43e-3 rad (nominal plant)
 
 
-def test_demo_runs_the_whole_usable_range(folder):
-    """Every period of [T0, T_END] (the range where the LQR gains are at steady state) tracks
-    with bounded effort; one period more is refused (towards TF the gains fade and the pole
-    fell at 21.4 s before T_END existed)."""
-    header = (folder / f"{NAME}_api.h").read_text()
-    t_end = float(header.split("#define CART_PENDULUM_T_END ((casadi_real)")[1].split(")")[0])
-    steps = int((t_end - 0.0) / 0.001) + 1
-    result = subprocess.run([str(folder / f"{NAME}_demo"), str(folder / "full.csv"), str(steps)],
+def test_demo_runs_past_the_finite_horizon(folder):
+    """The demo runs 60 s, three times the LQR table's switch time: every call returns OK and
+    the pole tracks as well in its last 20 s (on the continuation) as in [5, 20] s (on the
+    finite-horizon tables): the two RMS within 25 % (measured: within 10 %)."""
+    result = subprocess.run([str(folder / f"{NAME}_demo"), str(folder / "long.csv"), "60000"],
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
-    data = _demo_csv(folder / "full.csv")
-    assert np.max(np.abs(data[:, 5])) < 10.0 and np.max(np.abs(data[:, 2])) < 0.2
-    more = subprocess.run([str(folder / f"{NAME}_demo"), str(folder / "x.csv"), str(steps + 1)],
+    data = _demo_csv(folder / "long.csv")
+    t, pole = data[:, 0], data[:, 2]
+    error = pole - np.pi / 30 * np.sin(t)
+    early = np.sqrt(np.mean(error[(t >= 5) & (t < 20)] ** 2))
+    late = np.sqrt(np.mean(error[t >= 40] ** 2))
+    assert data.shape[0] == 60000 and np.max(np.abs(data[:, 5])) < 20.0
+    assert abs(late - early) < 0.25 * early, (early, late)
+    none = subprocess.run([str(folder / f"{NAME}_demo"), str(folder / "x.csv"), "0"],
                           capture_output=True, text=True)
-    assert more.returncode == 2 and "STEPS must be in" in more.stderr
+    assert none.returncode == 2 and "STEPS must be at least 1" in none.stderr
 
 
 def test_api_is_single_precision_in_the_float_build(folder, tmp_path):
@@ -427,7 +485,9 @@ def test_ctrl_start_equals_start_state(cart, api):
     assert not np.array_equal(ctrl.xc, c.xc0)
     _, bad = _vector([0.0, float("nan"), 0.0, 0.0])
     assert api.cart_pendulum_ctrl_start(ctrl.buffer, bad) == 1
-    assert np.array_equal(ctrl.xc, c.xc0)
+    assert np.array_equal(ctrl.xc, c.xc0)  # reset, and not started:
+    assert ctrl.step(x, 0)[0] == 6
+    assert np.array_equal(np.array(c.start(x)).ravel(), c.start_state(x))
     blocks = {name: c.block(name) for name in ("q_m", "dq_m", "q_ad", "dq_ad")}
     started = c.start_state(x)
     for name, value in (("q_m", 0.3), ("dq_m", -0.2), ("q_ad", 0.3), ("dq_ad", -0.2)):
@@ -495,6 +555,8 @@ int main(void) {
   const double bound[4] = {CART_PENDULUM_X_MAX_0, CART_PENDULUM_X_MAX_1, CART_PENDULUM_X_MAX_2,
                            CART_PENDULUM_X_MAX_3};
   long k, ok = 0, input = 0, range = 0, time = 0, output = 0, fail = 0, nulls = 0;
+  cart_pendulum_tick tick = 0;
+  int stepped = 0;  /* a step succeeded since the last start: only then can a tick be stale */
   casadi_real x0[4] = {0}, tau0[1] = {42.0}, dW0[2] = {0}, x1[4];
   /* every NULL argument of every entry point: E_NULL, no crash, tau_a zeroed when given */
   nulls += cart_pendulum_ctrl_reset(0) == CART_PENDULUM_E_NULL;
@@ -515,11 +577,12 @@ int main(void) {
   nulls += cart_pendulum_plant_advance(&plant, x0, tau0, 0, x1) == CART_PENDULUM_E_NULL;
   nulls += cart_pendulum_plant_advance(&plant, x0, tau0, dW0, 0) == CART_PENDULUM_E_NULL;
   if (nulls != 16) { ++fail; printf("NULL handled in %ld of 16 cases\n", nulls); }
-  cart_pendulum_ctrl_reset(&c);
+  cart_pendulum_ctrl_start(&c, x0);
   for (k = 0; k < 100000; ++k) {
-    casadi_real x[4], t, tau[1] = {42.0};
-    int i, kind = (int)(next() % 8), rc, nonfinite = 0, inside = 1, implausible = 0;
-    if (k % 200 == 0) cart_pendulum_ctrl_reset(&c);
+    casadi_real x[4], tau[1] = {42.0};
+    cart_pendulum_tick t;
+    int i, kind = (int)(next() % 8), rc, nonfinite = 0, inside = 1, implausible = 0, stale = 0;
+    if (k % 200 == 0) { cart_pendulum_ctrl_start(&c, x0); tick = next() % 4000000; stepped = 0; }
     for (i = 0; i < 4; ++i) {
       x[i] = (casadi_real)((2.0 * unit() - 1.0) * lim[i]);
       if (kind == 5) x[i] = (casadi_real)extreme();
@@ -528,12 +591,13 @@ int main(void) {
       if (!(fabs((double)x[i]) <= lim[i])) inside = 0;
       if (isfinite(x[i]) && fabs((double)x[i]) > bound[i]) implausible = 1;
     }
-    t = (casadi_real)((double)CART_PENDULUM_T0
-                      + unit() * ((double)CART_PENDULUM_T_END - (double)CART_PENDULUM_T0));
-    if (kind == 7) t = (casadi_real)((next() % 2) ? special() : (next() % 2 ? -1.0 : 1e9));
-    if (!isfinite(t)) nonfinite = 1;
+    /* ticks advance by 1 to 1000, over an hour and past the switch; kind 7 repeats the last
+       tick or goes back (E_TIME) */
+    t = tick + 1 + next() % 1000;
+    if (kind == 7 && stepped) { t = (next() % 2) ? tick : tick / 2; stale = 1; }
     memcpy(before, c.xc, sizeof c.xc);
     rc = cart_pendulum_ctrl_step(&c, x, t, tau);
+    if (rc == CART_PENDULUM_OK) { tick = t; stepped = 1; }
     if (rc == CART_PENDULUM_OK) {
       ++ok;
       if (!isfinite(tau[0])) { ++fail; printf("non-finite tau with rc 0 at case %ld\n", k); }
@@ -548,11 +612,12 @@ int main(void) {
         ++fail; printf("state or tau touched on code %d at case %ld\n", rc, k);
       }
     }
-    if (nonfinite && rc != CART_PENDULUM_E_INPUT) { ++fail; printf("non-finite accepted %ld\n", k); }
-    if (!nonfinite && implausible && rc != CART_PENDULUM_E_RANGE) {
+    if (stale && rc != CART_PENDULUM_E_TIME) { ++fail; printf("stale tick %ld answered %d\n", k, rc); }
+    if (!stale && nonfinite && rc != CART_PENDULUM_E_INPUT) { ++fail; printf("non-finite accepted %ld\n", k); }
+    if (!stale && !nonfinite && implausible && rc != CART_PENDULUM_E_RANGE) {
       ++fail; printf("implausible case %ld answered %d\n", k, rc);
     }
-    if (!nonfinite && inside && t >= CART_PENDULUM_T0 && t <= CART_PENDULUM_T_END && rc != 0) {
+    if (!stale && !nonfinite && inside && rc != 0) {
       ++fail; printf("in-envelope case %ld rejected with %d\n", k, rc);
     }
   }
@@ -565,12 +630,13 @@ int main(void) {
 
 @pytest.mark.parametrize("real", ["double", "float"])
 def test_fuzz_ctrl_step(folder, tmp_path, real):
-    """10^5 random and extreme samples (NaN, ±Inf, ±1e300, denormals, times outside the horizon)
+    """10^5 random and extreme samples (NaN, ±Inf, ±1e300, denormals, ticks that do not advance)
     under ASan + UBSan: no crash; a code for every non-finite input with tau = 0 and the state
-    untouched; E_RANGE for every finite sample past its plausibility bound; E_NULL for every
-    NULL argument of every entry point; finite outputs for every finite input inside the documented envelope
-    (|x| <= 1 m, |θ| <= 0.45 rad, |ẋ|, |θ̇| <= 5, t in [T0, T_END]), from states reached through
-    sequences of 200 such steps."""
+    untouched; E_RANGE for every finite sample past its plausibility bound; E_TIME for every
+    repeated or earlier tick; E_NULL for every NULL argument of every entry point; finite
+    outputs for every finite input inside the documented envelope (|x| <= 1 m, |θ| <= 0.45 rad,
+    |ẋ|, |θ̇| <= 5) at any advancing tick up to an hour, also past the switch, from states
+    reached through sequences of 200 such steps."""
     (tmp_path / "fuzz.c").write_text(textwrap.dedent(FUZZ))
     exe = tmp_path / "fuzz"
     sources = [str(tmp_path / "fuzz.c"), str(folder / f"{NAME}_api.c"), str(folder / f"{NAME}.c")]
@@ -583,6 +649,7 @@ def test_fuzz_ctrl_step(folder, tmp_path, real):
     assert run.returncode == 0 and "runtime error" not in run.stderr, run.stdout[-2000:] + run.stderr[-2000:]
     counts = dict(zip(run.stdout.split()[-12::2], map(int, run.stdout.split()[-11::2])))
     assert counts["failures"] == 0 and counts["ok"] > 50000 and counts["input"] > 10000, counts
+    assert counts["time"] > 10000, counts
     # the finite extremes past the bounds: 3e5, and in double also 1e300 and DBL_MAX (in float
     # those overflow to inf and are E_INPUT)
     assert counts["range"] > (5000 if real == "double" else 500), counts
@@ -605,8 +672,8 @@ def test_cmake_add_subdirectory(folder, tmp_path):
         int main(void) {
           static cart_pendulum_ctrl c;
           casadi_real x[CART_PENDULUM_NX] = {0}, tau[CART_PENDULUM_NU];
-          cart_pendulum_ctrl_reset(&c);
-          return cart_pendulum_ctrl_step(&c, x, CART_PENDULUM_T0, tau);
+          cart_pendulum_ctrl_start(&c, x);
+          return cart_pendulum_ctrl_step(&c, x, 0, tau);
         }
         """))
     build = tmp_path / "build"

@@ -419,7 +419,7 @@ def _cli_cases() -> list[Case]:
                         (["--paths", "2", "--workers", "0"], "--workers"),
                         (["--paths", "2", "--chunk", "0"], "--chunk"),
                         (["--paths", "2", "--engine", "dask"], "--scheduler"),
-                        (["--paths", "2", "--t-end", "99"], "t_end")):
+                        (["--paths", "2", "--t-end", "9999"], "t_end")):
         add("cli campaign", " ".join(args), field, "campaign", CART, "--out", "{tmp}/camp", *args)
     for bad in BAD_NAMES[:30]:
         if isinstance(bad, str) and "\x00" not in bad and bad:

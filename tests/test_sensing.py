@@ -153,7 +153,7 @@ def test_bad_design_sensing_is_rejected_by_name(builds, sensing, field):
     ref = d.reference
     with pytest.raises(ValidationError) as info:
         make_design("bad", d.robot, lqr=dict(Q=ref.weights.Q, M_d=ref.weights.M_d, t0=0.0,
-                                             tf=4.0, step=0.01),
+                                             tf=8.0, step=0.01),
                     plan=dict(q_bd=ref.target.text, k1=ref.target.k1, k2=ref.target.k2),
                     controller=dict(dt=0.001), sensing=sensing)
     assert info.value.field == field

@@ -22,6 +22,7 @@ from pjnn_sym.report import STUDY_MARKER
 from pjnn_sym.sampling import sample_states
 from pjnn_sym.learning import learning_error
 from pjnn_sym.partition import partition
+from pjnn_sym.plan import rig_start
 from pjnn_sym.controller import design_controller
 from pjnn_sym.study import ABLATIONS, Scenario, parse_mismatch, perturbed_robot, run_study
 
@@ -116,11 +117,44 @@ def test_mismatch_scales_mass_and_length_like_a_rod(cart):
             assert np.max(np.abs(a - b)) <= 1e-12 * np.max(np.abs(b))
 
 
-def test_study_refuses_to_run_past_the_lqr_horizon(cart):
-    """Beyond tf the tables hold P(tf) = Qf = 0: K_d, C_d, F_η vanish and the controller is not
-    designed to run there (the pole falls at about 21.5 s if one lets it)."""
-    with pytest.raises(ValidationError, match=r"--t-end: 30 s runs past the controller.s time range"):
-        run_study(cart, Scenario(seeds=1, starts=(0.0,), t_end=30.0), progress=False)
+def test_study_runs_past_the_lqr_horizon_and_refuses_more_than_an_hour(cart):
+    """The controllers continue past the switch time (pjnn_sym.continuation): 40 s of the study,
+    twice the LQR table's usable range, stands for the HONN controller and the LQR peer, both
+    started bumplessly from the rig at rest, and tracks in its last 15 s as in [5, 20] s. A
+    horizon is a cost limit only: beyond an hour per path it is refused."""
+    study = run_study(cart, Scenario(seeds=1, starts=(0.0,), t_end=40.0, window=(5.0, 40.0),
+                                     controllers=("honn", "lqr")), progress=False)
+    for key in ("honn", "lqr"):
+        paths = study.paths[key]
+        t, q_b = paths.t, paths.x[0, :, 1]
+        error = q_b - np.pi / 30 * np.sin(t)
+        early = np.sqrt(np.mean(error[(t >= 5) & (t < 20)] ** 2))
+        late = np.sqrt(np.mean(error[t >= 25] ** 2))
+        assert np.all(np.isfinite(q_b)) and np.max(np.abs(q_b)) < 0.3, key
+        assert late < 1.5 * early + 1e-3, (key, early, late)
+    with pytest.raises(ValidationError, match=r"--t-end: 4000\.0 s; expected a horizon t_end in "
+                                              r"\(0, 3600\] s"):
+        run_study(cart, Scenario(seeds=1, starts=(0.0,), t_end=4000.0), progress=False)
+
+
+def test_lqr_peer_starts_bumplessly(cart):
+    """The LQR peer's reference offset starts at the rig's departure from the plan (the cart at
+    rest, the plan at -1.014 m/s): its first force is what the pole's lean alone asks, not the
+    kick of a 1 m/s velocity error (the LQR peer without the offset: 20 N, its limit), and the
+    offset decays as r(t) = r'(0) t exp(-ωt)."""
+    from pjnn_sym.study import lqr_peer_weights
+    from pjnn_sym.peers import infinite_horizon_lqr
+    peer = infinite_horizon_lqr(cart, *lqr_peer_weights(cart.dynamics.n))
+    x0 = rig_start(cart.plan, cart.design.reference.dq0)
+    xc = peer.start_state(x0)
+    np.testing.assert_allclose(xc, [0.0, -cart.plan.dq0[0]], atol=1e-12)
+    _, tau = (np.array(v).ravel() for v in peer.step(xc, x0, 0.0))
+    _, kick = (np.array(v).ravel() for v in peer.step(np.zeros(2), x0, 0.0))
+    assert abs(tau[0]) < 1.0 and abs(kick[0]) == 20.0, (tau, kick)
+    for _ in range(1000):  # 1 s of the offset's own dynamics
+        xc = np.array(peer.step(xc, x0, 0.0)[0]).ravel()
+    v0, omega = -cart.plan.dq0[0], peer.omega
+    assert xc[0] == pytest.approx(v0 * 1.0 * np.exp(-omega), rel=1e-9)
 
 
 @pytest.mark.parametrize("kwargs, field", [

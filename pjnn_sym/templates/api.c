@@ -1,5 +1,6 @@
 /* Typed C API of the pjnn_sym design '@NAME@': see @NAME@_api.h. */
 #include <math.h>
+#include <stdint.h>
 #include <string.h>
 
 #include "@NAME@_api.h"
@@ -10,6 +11,11 @@
 
 static const casadi_real x_min[@MACRO@_NX] = {@X_MIN@};
 static const casadi_real x_max[@MACRO@_NX] = {@X_MAX@};
+
+/* c->run: a started controller holds one of these; anything else (a reset, a zeroed or an
+   uninitialised struct) is not started */
+#define RUN_STARTED UINT32_C(0x53545254)
+#define RUN_STEPPING UINT32_C(0x53544550)
 
 static int all_finite(const casadi_real *v, int n) {
   int i;
@@ -27,6 +33,12 @@ static int in_range(const casadi_real *v, const casadi_real *lo, const casadi_re
   return 1;
 }
 
+/* the controller's time for tick k (t = T0 + k DT): t itself up to the switch, then the
+   continuation's (manifest.json, controller.time); exact for any k: the phase is an integer
+   remainder, never a float seconds counter */
+static casadi_real table_time(uint64_t k) {
+@TIME_BODY@}
+
 int @NAME@_ctrl_reset(@NAME@_ctrl *c) {
   const casadi_real *arg[@MACRO@_CTRL_SZ_ARG];
   casadi_real *res[@MACRO@_CTRL_SZ_RES];
@@ -36,29 +48,37 @@ int @NAME@_ctrl_reset(@NAME@_ctrl *c) {
   @NAME@_controller_init(arg, res, c->iw, c->w, 0);
   memset(c->xc_next, 0, sizeof c->xc_next);
   memset(c->tau, 0, sizeof c->tau);
+  c->tick = 0;
+  c->run = 0;
 @EST_RESET@  return @MACRO@_OK;
 }
 
 int @NAME@_ctrl_start(@NAME@_ctrl *c, const casadi_real x[]) {
-  int i;
+  const casadi_real *arg[@MACRO@_CTRL_SZ_ARG];
+  casadi_real *res[@MACRO@_CTRL_SZ_RES];
   if (@NAME@_ctrl_reset(c) != @MACRO@_OK || !x) return @MACRO@_E_NULL;
   if (!all_finite(x, @MACRO@_NX)) return @MACRO@_E_INPUT;
   if (!in_range(x, x_min, x_max, @MACRO@_NX)) return @MACRO@_E_RANGE;
-  for (i = 0; i < @MACRO@_NU; ++i) {
-    c->xc[@Q_M@ + i] = x[i];
-    c->xc[@DQ_M@ + i] = x[@MACRO@_NQ + i];
-    c->xc[@Q_AD@ + i] = x[i];
-    c->xc[@DQ_AD@ + i] = x[@MACRO@_NQ + i];
-  }
+  arg[0] = x;
+  res[0] = c->xc;
+  if (@NAME@_controller_start(arg, res, c->iw, c->w, 0) != 0) return @MACRO@_E_OUTPUT;
+  c->run = RUN_STARTED;
   return @MACRO@_OK;
 }
 
-/* The controller's period at the measurement x into c->xc_next and c->tau; nonzero if t is
- * outside the range or the result is not finite (the state is not touched). */
-static int period(@NAME@_ctrl *c, const casadi_real x[], casadi_real t) {
+/* the status of a step at tick k before any computation: E_START unless started, E_TIME
+   unless k is after the last tick stepped */
+static int ready(const @NAME@_ctrl *c, uint64_t k) {
+  if (c->run == RUN_STEPPING) return k > c->tick ? @MACRO@_OK : @MACRO@_E_TIME;
+  return c->run == RUN_STARTED ? @MACRO@_OK : @MACRO@_E_START;
+}
+
+/* The controller's period at the measurement x and tick k into c->xc_next and c->tau; nonzero if
+   the result is not finite (the state is not touched). */
+static int period(@NAME@_ctrl *c, const casadi_real x[], uint64_t k) {
   const casadi_real *arg[@MACRO@_CTRL_SZ_ARG];
   casadi_real *res[@MACRO@_CTRL_SZ_RES];
-  if (t < @MACRO@_T0 || t > @MACRO@_T_END) return @MACRO@_E_TIME;
+  casadi_real t = table_time(k);
   arg[0] = c->xc;
   arg[1] = x;
   arg[2] = &t;
@@ -71,25 +91,36 @@ static int period(@NAME@_ctrl *c, const casadi_real x[], casadi_real t) {
   return @MACRO@_OK;
 }
 
-int @NAME@_ctrl_step(@NAME@_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]) {
+/* a successful period: its state and tick become the controller's */
+static void commit(@NAME@_ctrl *c, uint64_t k, casadi_real tau_a[]) {
+  int i;
+  memcpy(c->xc, c->xc_next, sizeof c->xc);
+  c->tick = k;
+  c->run = RUN_STEPPING;
+  for (i = 0; i < @MACRO@_NU; ++i) tau_a[i] = c->tau[i];
+}
+
+int @NAME@_ctrl_step(@NAME@_ctrl *c, const casadi_real x[], @NAME@_tick k, casadi_real tau_a[]) {
   int i, rc;
   if (!c || !x || !tau_a) {
     if (tau_a) for (i = 0; i < @MACRO@_NU; ++i) tau_a[i] = 0;
     return @MACRO@_E_NULL;
   }
-  if (!all_finite(x, @MACRO@_NX) || !isfinite(t)) {
-    rc = @MACRO@_E_INPUT;
-  } else if (!in_range(x, x_min, x_max, @MACRO@_NX)) {
-    rc = @MACRO@_E_RANGE;
-  } else {
-    rc = period(c, x, t);
+  rc = ready(c, k);
+  if (rc == @MACRO@_OK) {
+    if (!all_finite(x, @MACRO@_NX)) {
+      rc = @MACRO@_E_INPUT;
+    } else if (!in_range(x, x_min, x_max, @MACRO@_NX)) {
+      rc = @MACRO@_E_RANGE;
+    } else {
+      rc = period(c, x, k);
+    }
   }
   if (rc != @MACRO@_OK) {
     for (i = 0; i < @MACRO@_NU; ++i) tau_a[i] = 0;
     return rc;
   }
-  memcpy(c->xc, c->xc_next, sizeof c->xc);
-  for (i = 0; i < @MACRO@_NU; ++i) tau_a[i] = c->tau[i];
+  commit(c, k, tau_a);
   return @MACRO@_OK;
 }
 @EST_SOURCE@

@@ -1,25 +1,31 @@
 /* Typed C API of the pjnn_sym design '@NAME@' (C99, no heap, no global state).
  *
  * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
- * One call of @NAME@_ctrl_step per control period @MACRO@_DT, at times t = @MACRO@_T0 + k @MACRO@_DT in
- * [@MACRO@_T0, @MACRO@_T_END]: the range where the tabulated LQR gains equal their steady state (to
- * 1e-3); towards the LQR's end @MACRO@_TF they fade and the controller is not designed to run.
- * Return codes: @MACRO@_OK = 0; @MACRO@_E_INPUT: x or t not finite; @MACRO@_E_RANGE: a component of x
+ * Run: @NAME@_ctrl_start(&c, x) with the first measurement, then one @NAME@_ctrl_step per control
+ * period @MACRO@_DT with the tick k, t = @MACRO@_T0 + k @MACRO@_DT (k increasing: the period's count, not a
+ * float seconds counter). A controller that was only reset (or zeroed) is not started: its
+ * steps return @MACRO@_E_START with zero effort. The controller runs for as long as it is called: up
+ * to tick @MACRO@_K_SWITCH (t = @MACRO@_T_SWITCH, where the finite-horizon LQR gains are still at their
+ * steady state) it reads the tabulated LQR; past it, its continuation (@CONTINUATION_DOC@).
+ * Return codes: @MACRO@_OK = 0; @MACRO@_E_INPUT: x not finite; @MACRO@_E_RANGE: a component of x
  * outside its plausibility bound [@MACRO@_X_MIN_<k>, @MACRO@_X_MAX_<k>] (a sample the rig cannot
- * produce: a glitch, a wrong unit, a wrapped counter); @MACRO@_E_TIME: t outside
- * [@MACRO@_T0, @MACRO@_T_END]; @MACRO@_E_OUTPUT: the step would produce a non-finite value; @MACRO@_E_NULL: a
- * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
- * state is left untouched (past @MACRO@_T_END every call with a plausible sample returns @MACRO@_E_TIME
- * and zero effort).
+ * produce: a glitch, a wrong unit, a wrapped counter); @MACRO@_E_TIME: a tick that is not after the
+ * last one stepped; @MACRO@_E_START: not started (ctrl_start first); @MACRO@_E_OUTPUT: the step would
+ * produce a non-finite value; @MACRO@_E_NULL: a NULL argument. On any nonzero code tau_a is set to
+ * 0 (if it is not NULL) and the controller state is left untouched.
  * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
  * last torque keeps the last tau_a returned with @MACRO@_OK and applies it instead (bounded in time
  * by the application's safety layer). Several @NAME@_ctrl in one process are independent.
+ * A skipped tick (k jumping by more than one) moves the tables and the target on by the ticks
+ * skipped, the controller's own models by one period.
 @LIMITS_DOC@ * Every translation unit must see the same casadi_real and casadi_int (the struct layout
  * depends on them); @NAME@_api.c must not be compiled with -ffinite-math-only (-ffast-math).
  */
 #ifndef @MACRO@_API_H
 #define @MACRO@_API_H
 @UNCERTIFIED@
+#include <stdint.h>
+
 #include "@NAME@.h"
 
 #ifdef __cplusplus
@@ -32,7 +38,9 @@ extern "C" {
 #define @MACRO@_NXC @NXC@
 #define @MACRO@_DT @DT@
 #define @MACRO@_T0 @T_START@
-#define @MACRO@_T_END @T_END@
+#define @MACRO@_K_SWITCH UINT64_C(@K_SWITCH@)
+#define @MACRO@_T_SWITCH @T_SWITCH@
+#define @MACRO@_PERIOD @PERIOD@ /* @PERIOD_DOC@ */
 #define @MACRO@_TF @T_FINAL@
 
 @LIMIT_MACROS@@EST_MACROS@
@@ -44,6 +52,10 @@ extern "C" {
 #define @MACRO@_E_OUTPUT 3
 #define @MACRO@_E_RANGE 4
 #define @MACRO@_E_NULL 5
+#define @MACRO@_E_START 6
+
+/* The control period's count since @MACRO@_T0 (t = @MACRO@_T0 + k @MACRO@_DT). */
+typedef uint64_t @NAME@_tick;
 
 #define @MACRO@_CTRL_SZ_ARG @CTRL_SZ_ARG@
 #define @MACRO@_CTRL_SZ_RES @CTRL_SZ_RES@
@@ -59,7 +71,9 @@ typedef struct {
   casadi_real xc[@MACRO@_NXC];
   casadi_real xc_next[@MACRO@_NXC];
   casadi_real tau[@MACRO@_NU];
-@EST_FIELDS@  casadi_int iw[@MACRO@_CTRL_SZ_IW];
+@EST_FIELDS@  uint64_t tick;   /* the last tick stepped */
+  uint32_t run;    /* started or stepping (magic values); anything else: not started */
+  casadi_int iw[@MACRO@_CTRL_SZ_IW];
   casadi_real w[@MACRO@_CTRL_SZ_W];
 } @NAME@_ctrl;
 
@@ -69,20 +83,21 @@ typedef struct {
   casadi_real w[@MACRO@_PLANT_SZ_W];
 } @NAME@_plant;
 
-/* Set the controller state to its initial value (controller_init). Returns @MACRO@_OK, or
- * @MACRO@_E_NULL for c == NULL. */
+/* Set the controller state to its initial value (controller_init), not started: its steps
+ * return @MACRO@_E_START until @NAME@_ctrl_start. Returns @MACRO@_OK, or @MACRO@_E_NULL for c == NULL. */
 int @NAME@_ctrl_reset(@NAME@_ctrl *c);
 
-/* Reset, then start from the first measurement x[@MACRO@_NX]: the reference model and the generator
- * start at the measured actuated positions and velocities (a bumpless start; the passive
- * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
- * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * @MACRO@_OK, @MACRO@_E_INPUT for a non-finite x or @MACRO@_E_RANGE for an implausible one (then the state
- * is only reset), or @MACRO@_E_NULL. */
+/* Reset, then start from the first measurement x[@MACRO@_NX] (controller_start): the reference
+ * model and the generator start at the measured actuated positions and velocities (a bumpless
+ * start; the passive reference model stays at the plan's start). A rig at rest on a plan whose
+ * initial velocity the design chose is taken to the plan by the outer loop. The first step
+ * after a start may take any tick. Returns @MACRO@_OK, @MACRO@_E_INPUT for a non-finite x or
+ * @MACRO@_E_RANGE for an implausible one (then the controller is reset, not started), or
+ * @MACRO@_E_NULL. */
 int @NAME@_ctrl_start(@NAME@_ctrl *c, const casadi_real x[]);
 
-/* One control period: measurement x[@MACRO@_NX] at time t -> effort tau_a[@MACRO@_NU]. */
-int @NAME@_ctrl_step(@NAME@_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
+/* One control period: measurement x[@MACRO@_NX] at tick k -> effort tau_a[@MACRO@_NU]. */
+int @NAME@_ctrl_step(@NAME@_ctrl *c, const casadi_real x[], @NAME@_tick k, casadi_real tau_a[]);
 @EST_DECL@
 /* One Euler-Maruyama step of @MACRO@_DT of the nominal robot: x[@MACRO@_NX], tau_a[@MACRO@_NU],
  * dW[@MACRO@_NQ] ~ N(0, @MACRO@_DT I) -> x_next[@MACRO@_NX]. Returns @MACRO@_OK or @MACRO@_E_INPUT/OUTPUT/NULL

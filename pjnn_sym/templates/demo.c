@@ -47,9 +47,8 @@ int main(int argc, char **argv) {
   long k;
   int i, have = 0, rc;
   FILE *csv;
-  long last = (long)(((double)@MACRO@_T_END - (double)@MACRO@_T0) / (double)@MACRO@_DT) + 1;
-  if (steps < 1 || steps > last) {
-    fprintf(stderr, "@NAME@_demo: STEPS must be in [1, %ld]\n", last);
+  if (steps < 1) {
+    fprintf(stderr, "@NAME@_demo: STEPS must be at least 1\n");
     return 2;
   }
   if (state == 0) state = 1;
@@ -63,10 +62,10 @@ int main(int argc, char **argv) {
   fprintf(csv, "@COLUMNS@\n");
   @NAME@_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {
-    casadi_real t = (casadi_real)((double)@MACRO@_T0 + (double)k * (double)@MACRO@_DT);
-    rc = @NAME@_ctrl_step(&ctrl, x, t, tau);
+    double t = (double)@MACRO@_T0 + (double)k * (double)@MACRO@_DT;
+    rc = @NAME@_ctrl_step(&ctrl, x, (@NAME@_tick)k, tau);
     if (rc != @MACRO@_OK) {
-      fprintf(stderr, "@NAME@_demo: ctrl_step returned %d at t = %g s\n", rc, (double)t);
+      fprintf(stderr, "@NAME@_demo: ctrl_step returned %d at t = %g s\n", rc, t);
       fclose(csv);
       return 1;
     }
@@ -78,12 +77,12 @@ int main(int argc, char **argv) {
       dW[i] = (casadi_real)(sqrt((double)@MACRO@_DT) * pair[2 - have]);
       --have;
     }
-    fprintf(csv, "%.17g", (double)t);
+    fprintf(csv, "%.17g", t);
     for (i = 0; i < @MACRO@_NX; ++i) fprintf(csv, ",%.17g", (double)x[i]);
     for (i = 0; i < @MACRO@_NU; ++i) fprintf(csv, ",%.17g", (double)tau[i]);
     fprintf(csv, "\n");
     if (@NAME@_plant_advance(&plant, x, tau, dW, x_next) != @MACRO@_OK) {
-      fprintf(stderr, "@NAME@_demo: the plant state turned non-finite at t = %g s\n", (double)t);
+      fprintf(stderr, "@NAME@_demo: the plant state turned non-finite at t = %g s\n", t);
       fclose(csv);
       return 1;
     }
@@ -91,7 +90,7 @@ int main(int argc, char **argv) {
     if (fabs((double)x[@MACRO@_NQ - 1]) > peak) peak = fabs((double)x[@MACRO@_NQ - 1]);
     if (peak >= @FALL_ANGLE@) {
       fprintf(stderr, "@NAME@_demo: the passive joint fell (|q_b| = %g rad) at t = %g s\n",
-              peak, (double)t);
+              peak, t);
       fclose(csv);
       return 1;
     }

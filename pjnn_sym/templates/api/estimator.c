@@ -1,4 +1,18 @@
-int @NAME@_ctrl_step_q(@NAME@_ctrl *c, const casadi_real q[], casadi_real t, casadi_real tau_a[]) {
+int @NAME@_ctrl_start_q(@NAME@_ctrl *c, const casadi_real q[]) {
+  casadi_real x[@MACRO@_NX];
+  int i;
+  if (!q) {
+    @NAME@_ctrl_reset(c);
+    return @MACRO@_E_NULL;
+  }
+  for (i = 0; i < @MACRO@_NQ; ++i) {
+    x[i] = q[i];
+    x[@MACRO@_NQ + i] = 0;
+  }
+  return @NAME@_ctrl_start(c, x);
+}
+
+int @NAME@_ctrl_step_q(@NAME@_ctrl *c, const casadi_real q[], @NAME@_tick k, casadi_real tau_a[]) {
   const casadi_real *arg[@MACRO@_CTRL_SZ_ARG];
   casadi_real *res[@MACRO@_CTRL_SZ_RES];
   casadi_real x_hat[@MACRO@_NX];
@@ -7,7 +21,12 @@ int @NAME@_ctrl_step_q(@NAME@_ctrl *c, const casadi_real q[], casadi_real t, cas
     if (tau_a) for (i = 0; i < @MACRO@_NU; ++i) tau_a[i] = 0;
     return @MACRO@_E_NULL;
   }
-  if (!all_finite(q, @MACRO@_NQ) || !isfinite(t)) {
+  rc = ready(c, k);
+  if (rc != @MACRO@_OK) {
+    for (i = 0; i < @MACRO@_NU; ++i) tau_a[i] = 0;
+    return rc;
+  }
+  if (!all_finite(q, @MACRO@_NQ)) {
     rc = @MACRO@_E_INPUT;
   } else if (!in_range(q, x_min, x_max, @MACRO@_NQ)) {
     rc = @MACRO@_E_RANGE;
@@ -22,7 +41,7 @@ int @NAME@_ctrl_step_q(@NAME@_ctrl *c, const casadi_real q[], casadi_real t, cas
     } else if (!in_range(x_hat, x_min, x_max, @MACRO@_NX)) {
       rc = @MACRO@_E_RANGE;
     } else {
-      rc = period(c, x_hat, t);
+      rc = period(c, x_hat, k);
     }
   }
   if (rc != @MACRO@_OK) {
@@ -32,10 +51,9 @@ int @NAME@_ctrl_step_q(@NAME@_ctrl *c, const casadi_real q[], casadi_real t, cas
     for (i = 0; i < @MACRO@_NU; ++i) tau_a[i] = 0;
     return rc;
   }
-  memcpy(c->xc, c->xc_next, sizeof c->xc);
   memcpy(c->e, c->e_next, sizeof c->e);
   memcpy(c->x_hat, x_hat, sizeof c->x_hat);
-  for (i = 0; i < @MACRO@_NU; ++i) tau_a[i] = c->tau[i];
+  commit(c, k, tau_a);
   return @MACRO@_OK;
 }
 
