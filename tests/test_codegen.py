@@ -95,7 +95,8 @@ def test_no_heap_and_no_writable_globals(folders, name):
                              check=True).stdout.splitlines()
     library = [line for line in library if len(line.split()) >= 2]
     lib_undefined = {line.split()[-1] for line in library if line.split()[-2] == "U"}
-    assert lib_undefined <= allowed | {f"{name}_controller_init", f"{name}_controller_step",
+    assert lib_undefined <= allowed | {f"{name}_controller_init", f"{name}_controller_start",
+                                       f"{name}_controller_step",
                                        f"{name}_plant_step", f"{name}_estimator_step"}, \
         lib_undefined
     for source in path.glob("*.c"):
@@ -205,7 +206,8 @@ def test_manifest_describes_every_function(folders, name):
     if "lqr" in manifest:
         expected.add(f"{name}_reference_gains")
     if "controller" in manifest:
-        expected |= {f"{name}_{fn}" for fn in ("controller_init", "controller_step", "plant_step",
+        expected |= {f"{name}_{fn}" for fn in ("controller_init", "controller_start",
+                                               "controller_step", "plant_step",
                                                "plant_step_p")}
     if "sensing" in manifest:
         expected.add(f"{name}_estimator_step")

@@ -435,8 +435,9 @@ def test_bad_controller_options_are_rejected_by_name(cart, options, field):
     ref = d.reference
     with pytest.raises(ValidationError, match=field.replace(".", r"\.")):
         design = make_design("bad", d.robot, lqr=dict(Q=ref.weights.Q, M_d=ref.weights.M_d,
-                                                      t0=0.0, tf=8.0, step=0.01),
-                             plan=dict(q_bd=ref.target.text, k1=ref.target.k1, k2=ref.target.k2),
+                                                      t0=0.0, tf=12.0, step=0.01),
+                             plan=dict(q_bd=ref.target.text, k1=ref.target.k1, k2=ref.target.k2,
+                                       dq0=[None, 0.0]),
                              controller=options)
         build(design)
 
@@ -449,7 +450,8 @@ def test_bad_controller_in_a_design_script_writes_nothing(tmp_path, capsys):
         "from pjnn_sym import make_design\n"
         "def design():\n"
         "    return make_design('bad', base['cart_pendulum_robot'](), lqr=base['LQR'],\n"
-        "                       plan=dict(q_bd='pi/30*sin(t)', k1=64.0, k2=16.0),\n"
+        "                       plan=dict(q_bd='pi/30*sin(t)', k1=64.0, k2=16.0,\n"
+        "                                 dq0=[None, 0.0]),\n"
         "                       controller=dict(base['CONTROLLER'], dt=0.02))\n")
     out = tmp_path / "out"
     assert main(["generate", str(script), "--out", str(out)]) == 2

@@ -125,7 +125,7 @@ int cart_pendulum_reference_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_
 #define cart_pendulum_reference_gains_SZ_ARG 4
 #define cart_pendulum_reference_gains_SZ_RES 5
 #define cart_pendulum_reference_gains_SZ_IW 4
-#define cart_pendulum_reference_gains_SZ_W 17
+#define cart_pendulum_reference_gains_SZ_W 24
 int cart_pendulum_controller_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int cart_pendulum_controller_init_checkout(void);
 void cart_pendulum_controller_init_release(int mem);
@@ -144,6 +144,24 @@ int cart_pendulum_controller_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_
 #define cart_pendulum_controller_init_SZ_RES 2
 #define cart_pendulum_controller_init_SZ_IW 0
 #define cart_pendulum_controller_init_SZ_W 0
+int cart_pendulum_controller_start(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int cart_pendulum_controller_start_checkout(void);
+void cart_pendulum_controller_start_release(int mem);
+void cart_pendulum_controller_start_incref(void);
+void cart_pendulum_controller_start_decref(void);
+casadi_int cart_pendulum_controller_start_n_in(void);
+casadi_int cart_pendulum_controller_start_n_out(void);
+casadi_real cart_pendulum_controller_start_default_in(casadi_int i);
+const char* cart_pendulum_controller_start_name_in(casadi_int i);
+const char* cart_pendulum_controller_start_name_out(casadi_int i);
+const casadi_int* cart_pendulum_controller_start_sparsity_in(casadi_int i);
+const casadi_int* cart_pendulum_controller_start_sparsity_out(casadi_int i);
+int cart_pendulum_controller_start_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int cart_pendulum_controller_start_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define cart_pendulum_controller_start_SZ_ARG 2
+#define cart_pendulum_controller_start_SZ_RES 2
+#define cart_pendulum_controller_start_SZ_IW 0
+#define cart_pendulum_controller_start_SZ_W 4
 int cart_pendulum_controller_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int cart_pendulum_controller_step_checkout(void);
 void cart_pendulum_controller_step_release(int mem);

@@ -2,19 +2,23 @@
 /* Typed C API of the pjnn_sym design 'cart_pendulum' (C99, no heap, no global state).
  *
  * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
- * One call of cart_pendulum_ctrl_step per control period CART_PENDULUM_DT, at times t = CART_PENDULUM_T0 + k CART_PENDULUM_DT in
- * [CART_PENDULUM_T0, CART_PENDULUM_T_END]: the range where the tabulated LQR gains equal their steady state (to
- * 1e-3); towards the LQR's end CART_PENDULUM_TF they fade and the controller is not designed to run.
- * Return codes: CART_PENDULUM_OK = 0; CART_PENDULUM_E_INPUT: x or t not finite; CART_PENDULUM_E_RANGE: a component of x
+ * Run: cart_pendulum_ctrl_start(&c, x) with the first measurement, then one cart_pendulum_ctrl_step per control
+ * period CART_PENDULUM_DT with the tick k, t = CART_PENDULUM_T0 + k CART_PENDULUM_DT (k increasing: the period's count, not a
+ * float seconds counter). A controller that was only reset (or zeroed) is not started: its
+ * steps return CART_PENDULUM_E_START with zero effort. The controller runs for as long as it is called: up
+ * to tick CART_PENDULUM_K_SWITCH (t = CART_PENDULUM_T_SWITCH, where the finite-horizon LQR gains are still at their
+ * steady state) it reads the tabulated LQR; past it, its continuation (the steady-state gains and the periodic costate of the target's period 6.283185307 s, read at the phase (t - T_SWITCH) mod PERIOD).
+ * Return codes: CART_PENDULUM_OK = 0; CART_PENDULUM_E_INPUT: x not finite; CART_PENDULUM_E_RANGE: a component of x
  * outside its plausibility bound [CART_PENDULUM_X_MIN_<k>, CART_PENDULUM_X_MAX_<k>] (a sample the rig cannot
- * produce: a glitch, a wrong unit, a wrapped counter); CART_PENDULUM_E_TIME: t outside
- * [CART_PENDULUM_T0, CART_PENDULUM_T_END]; CART_PENDULUM_E_OUTPUT: the step would produce a non-finite value; CART_PENDULUM_E_NULL: a
- * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
- * state is left untouched (past CART_PENDULUM_T_END every call with a plausible sample returns CART_PENDULUM_E_TIME
- * and zero effort).
+ * produce: a glitch, a wrong unit, a wrapped counter); CART_PENDULUM_E_TIME: a tick that is not after the
+ * last one stepped; CART_PENDULUM_E_START: not started (ctrl_start first); CART_PENDULUM_E_OUTPUT: the step would
+ * produce a non-finite value; CART_PENDULUM_E_NULL: a NULL argument. On any nonzero code tau_a is set to
+ * 0 (if it is not NULL) and the controller state is left untouched.
  * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
  * last torque keeps the last tau_a returned with CART_PENDULUM_OK and applies it instead (bounded in time
  * by the application's safety layer). Several cart_pendulum_ctrl in one process are independent.
+ * A skipped tick (k jumping by more than one) moves the tables and the target on by the ticks
+ * skipped, the controller's own models by one period.
  * Actuator limits CART_PENDULUM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
  * [-CART_PENDULUM_TAU_MAX_<i>, CART_PENDULUM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
  * (anti-windup).
@@ -25,6 +29,8 @@
  */
 #ifndef CART_PENDULUM_API_H
 #define CART_PENDULUM_API_H
+
+#include <stdint.h>
 
 #include "cart_pendulum.h"
 
@@ -38,7 +44,9 @@ extern "C" {
 #define CART_PENDULUM_NXC 152
 #define CART_PENDULUM_DT ((casadi_real)0.001)
 #define CART_PENDULUM_T0 ((casadi_real)0.0)
-#define CART_PENDULUM_T_END ((casadi_real)20.9)
+#define CART_PENDULUM_K_SWITCH UINT64_C(20900)
+#define CART_PENDULUM_T_SWITCH ((casadi_real)20.9)
+#define CART_PENDULUM_PERIOD ((casadi_real)6.283185307179586) /* s, of the target (detected) */
 #define CART_PENDULUM_TF ((casadi_real)22.0)
 
 #define CART_PENDULUM_TAU_MAX_0 ((casadi_real)20.0) /* cart, N */
@@ -63,11 +71,15 @@ extern "C" {
 #define CART_PENDULUM_E_OUTPUT 3
 #define CART_PENDULUM_E_RANGE 4
 #define CART_PENDULUM_E_NULL 5
+#define CART_PENDULUM_E_START 6
+
+/* The control period's count since CART_PENDULUM_T0 (t = CART_PENDULUM_T0 + k CART_PENDULUM_DT). */
+typedef uint64_t cart_pendulum_tick;
 
 #define CART_PENDULUM_CTRL_SZ_ARG 4
 #define CART_PENDULUM_CTRL_SZ_RES 3
 #define CART_PENDULUM_CTRL_SZ_IW 4
-#define CART_PENDULUM_CTRL_SZ_W 272
+#define CART_PENDULUM_CTRL_SZ_W 273
 #define CART_PENDULUM_PLANT_SZ_ARG 3
 #define CART_PENDULUM_PLANT_SZ_RES 1
 #define CART_PENDULUM_PLANT_SZ_IW 1
@@ -81,6 +93,8 @@ typedef struct {
   casadi_real e[CART_PENDULUM_NE];      /* velocity estimator state (0 after reset) */
   casadi_real e_next[CART_PENDULUM_NE];
   casadi_real x_hat[CART_PENDULUM_NX];  /* the last estimate [q_hat; dq_hat] */
+  uint64_t tick;   /* the last tick stepped */
+  uint32_t run;    /* started or stepping (magic values); anything else: not started */
   casadi_int iw[CART_PENDULUM_CTRL_SZ_IW];
   casadi_real w[CART_PENDULUM_CTRL_SZ_W];
 } cart_pendulum_ctrl;
@@ -91,23 +105,28 @@ typedef struct {
   casadi_real w[CART_PENDULUM_PLANT_SZ_W];
 } cart_pendulum_plant;
 
-/* Set the controller state to its initial value (controller_init). Returns CART_PENDULUM_OK, or
- * CART_PENDULUM_E_NULL for c == NULL. */
+/* Set the controller state to its initial value (controller_init), not started: its steps
+ * return CART_PENDULUM_E_START until cart_pendulum_ctrl_start. Returns CART_PENDULUM_OK, or CART_PENDULUM_E_NULL for c == NULL. */
 int cart_pendulum_ctrl_reset(cart_pendulum_ctrl *c);
 
-/* Reset, then start from the first measurement x[CART_PENDULUM_NX]: the reference model and the generator
- * start at the measured actuated positions and velocities (a bumpless start; the passive
- * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
- * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * CART_PENDULUM_OK, CART_PENDULUM_E_INPUT for a non-finite x or CART_PENDULUM_E_RANGE for an implausible one (then the state
- * is only reset), or CART_PENDULUM_E_NULL. */
+/* Reset, then start from the first measurement x[CART_PENDULUM_NX] (controller_start): the reference
+ * model and the generator start at the measured actuated positions and velocities (a bumpless
+ * start; the passive reference model stays at the plan's start). A rig at rest on a plan whose
+ * initial velocity the design chose is taken to the plan by the outer loop. The first step
+ * after a start may take any tick. Returns CART_PENDULUM_OK, CART_PENDULUM_E_INPUT for a non-finite x or
+ * CART_PENDULUM_E_RANGE for an implausible one (then the controller is reset, not started), or
+ * CART_PENDULUM_E_NULL. */
 int cart_pendulum_ctrl_start(cart_pendulum_ctrl *c, const casadi_real x[]);
 
-/* One control period: measurement x[CART_PENDULUM_NX] at time t -> effort tau_a[CART_PENDULUM_NU]. */
-int cart_pendulum_ctrl_step(cart_pendulum_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
+/* One control period: measurement x[CART_PENDULUM_NX] at tick k -> effort tau_a[CART_PENDULUM_NU]. */
+int cart_pendulum_ctrl_step(cart_pendulum_ctrl *c, const casadi_real x[], cart_pendulum_tick k, casadi_real tau_a[]);
+
+/* Start from the encoder positions q[CART_PENDULUM_NQ] of a rig at rest: cart_pendulum_ctrl_start with zero
+ * velocities. Returns as cart_pendulum_ctrl_start. */
+int cart_pendulum_ctrl_start_q(cart_pendulum_ctrl *c, const casadi_real q[]);
 
 /* One control period from the encoder positions only: q[CART_PENDULUM_NQ] (encoder counts times their
- * resolution: 0.0001, 0.00153398 m or rad) at time t -> tau_a[CART_PENDULUM_NU]. The velocities are estimated inside
+ * resolution: 0.0001, 0.00153398 m or rad) at tick k -> tau_a[CART_PENDULUM_NU]. The velocities are estimated inside
  * the controller (cart_pendulum_estimator_step: backward difference through a first-order low-pass
  * at CART_PENDULUM_VELOCITY_CUTOFF_HZ; the first call after reset takes zero velocity). Return codes as
  * cart_pendulum_ctrl_step (E_RANGE: q, or the estimate x_hat, outside the plausibility bounds). On a
@@ -116,7 +135,7 @@ int cart_pendulum_ctrl_step(cart_pendulum_ctrl *c, const casadi_real x[], casadi
  * at zero velocity as after a reset: an encoder outage of any length ends at the next good
  * sample, not in a velocity estimate built across the gap.
  * Use either ctrl_step or ctrl_step_q on one controller, not both. */
-int cart_pendulum_ctrl_step_q(cart_pendulum_ctrl *c, const casadi_real q[], casadi_real t, casadi_real tau_a[]);
+int cart_pendulum_ctrl_step_q(cart_pendulum_ctrl *c, const casadi_real q[], cart_pendulum_tick k, casadi_real tau_a[]);
 
 /* The state estimate [q_hat; dq_hat] of the last successful ctrl_step_q, into x_hat[CART_PENDULUM_NX].
  * Returns CART_PENDULUM_OK, or CART_PENDULUM_E_NULL for a NULL argument. */

@@ -48,9 +48,8 @@ int main(int argc, char **argv) {
   long k;
   int i, have = 0, rc;
   FILE *csv;
-  long last = (long)(((double)CART_PENDULUM_PAPER_T_END - (double)CART_PENDULUM_PAPER_T0) / (double)CART_PENDULUM_PAPER_DT) + 1;
-  if (steps < 1 || steps > last) {
-    fprintf(stderr, "cart_pendulum_paper_demo: STEPS must be in [1, %ld]\n", last);
+  if (steps < 1) {
+    fprintf(stderr, "cart_pendulum_paper_demo: STEPS must be at least 1\n");
     return 2;
   }
   if (state == 0) state = 1;
@@ -64,10 +63,10 @@ int main(int argc, char **argv) {
   fprintf(csv, "t,q_cart,q_pole,dq_cart,dq_pole,tau_cart\n");
   cart_pendulum_paper_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {
-    casadi_real t = (casadi_real)((double)CART_PENDULUM_PAPER_T0 + (double)k * (double)CART_PENDULUM_PAPER_DT);
-    rc = cart_pendulum_paper_ctrl_step(&ctrl, x, t, tau);
+    double t = (double)CART_PENDULUM_PAPER_T0 + (double)k * (double)CART_PENDULUM_PAPER_DT;
+    rc = cart_pendulum_paper_ctrl_step(&ctrl, x, (cart_pendulum_paper_tick)k, tau);
     if (rc != CART_PENDULUM_PAPER_OK) {
-      fprintf(stderr, "cart_pendulum_paper_demo: ctrl_step returned %d at t = %g s\n", rc, (double)t);
+      fprintf(stderr, "cart_pendulum_paper_demo: ctrl_step returned %d at t = %g s\n", rc, t);
       fclose(csv);
       return 1;
     }
@@ -79,12 +78,12 @@ int main(int argc, char **argv) {
       dW[i] = (casadi_real)(sqrt((double)CART_PENDULUM_PAPER_DT) * pair[2 - have]);
       --have;
     }
-    fprintf(csv, "%.17g", (double)t);
+    fprintf(csv, "%.17g", t);
     for (i = 0; i < CART_PENDULUM_PAPER_NX; ++i) fprintf(csv, ",%.17g", (double)x[i]);
     for (i = 0; i < CART_PENDULUM_PAPER_NU; ++i) fprintf(csv, ",%.17g", (double)tau[i]);
     fprintf(csv, "\n");
     if (cart_pendulum_paper_plant_advance(&plant, x, tau, dW, x_next) != CART_PENDULUM_PAPER_OK) {
-      fprintf(stderr, "cart_pendulum_paper_demo: the plant state turned non-finite at t = %g s\n", (double)t);
+      fprintf(stderr, "cart_pendulum_paper_demo: the plant state turned non-finite at t = %g s\n", t);
       fclose(csv);
       return 1;
     }
@@ -92,7 +91,7 @@ int main(int argc, char **argv) {
     if (fabs((double)x[CART_PENDULUM_PAPER_NQ - 1]) > peak) peak = fabs((double)x[CART_PENDULUM_PAPER_NQ - 1]);
     if (peak >= 0.5) {
       fprintf(stderr, "cart_pendulum_paper_demo: the passive joint fell (|q_b| = %g rad) at t = %g s\n",
-              peak, (double)t);
+              peak, t);
       fclose(csv);
       return 1;
     }

@@ -2,19 +2,23 @@
 /* Typed C API of the pjnn_sym design 'gantry_pendulum' (C99, no heap, no global state).
  *
  * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
- * One call of gantry_pendulum_ctrl_step per control period GANTRY_PENDULUM_DT, at times t = GANTRY_PENDULUM_T0 + k GANTRY_PENDULUM_DT in
- * [GANTRY_PENDULUM_T0, GANTRY_PENDULUM_T_END]: the range where the tabulated LQR gains equal their steady state (to
- * 1e-3); towards the LQR's end GANTRY_PENDULUM_TF they fade and the controller is not designed to run.
- * Return codes: GANTRY_PENDULUM_OK = 0; GANTRY_PENDULUM_E_INPUT: x or t not finite; GANTRY_PENDULUM_E_RANGE: a component of x
+ * Run: gantry_pendulum_ctrl_start(&c, x) with the first measurement, then one gantry_pendulum_ctrl_step per control
+ * period GANTRY_PENDULUM_DT with the tick k, t = GANTRY_PENDULUM_T0 + k GANTRY_PENDULUM_DT (k increasing: the period's count, not a
+ * float seconds counter). A controller that was only reset (or zeroed) is not started: its
+ * steps return GANTRY_PENDULUM_E_START with zero effort. The controller runs for as long as it is called: up
+ * to tick GANTRY_PENDULUM_K_SWITCH (t = GANTRY_PENDULUM_T_SWITCH, where the finite-horizon LQR gains are still at their
+ * steady state) it reads the tabulated LQR; past it, its continuation (the steady-state gains and the periodic costate of the target's period 6.283185307 s, read at the phase (t - T_SWITCH) mod PERIOD).
+ * Return codes: GANTRY_PENDULUM_OK = 0; GANTRY_PENDULUM_E_INPUT: x not finite; GANTRY_PENDULUM_E_RANGE: a component of x
  * outside its plausibility bound [GANTRY_PENDULUM_X_MIN_<k>, GANTRY_PENDULUM_X_MAX_<k>] (a sample the rig cannot
- * produce: a glitch, a wrong unit, a wrapped counter); GANTRY_PENDULUM_E_TIME: t outside
- * [GANTRY_PENDULUM_T0, GANTRY_PENDULUM_T_END]; GANTRY_PENDULUM_E_OUTPUT: the step would produce a non-finite value; GANTRY_PENDULUM_E_NULL: a
- * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
- * state is left untouched (past GANTRY_PENDULUM_T_END every call with a plausible sample returns GANTRY_PENDULUM_E_TIME
- * and zero effort).
+ * produce: a glitch, a wrong unit, a wrapped counter); GANTRY_PENDULUM_E_TIME: a tick that is not after the
+ * last one stepped; GANTRY_PENDULUM_E_START: not started (ctrl_start first); GANTRY_PENDULUM_E_OUTPUT: the step would
+ * produce a non-finite value; GANTRY_PENDULUM_E_NULL: a NULL argument. On any nonzero code tau_a is set to
+ * 0 (if it is not NULL) and the controller state is left untouched.
  * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
  * last torque keeps the last tau_a returned with GANTRY_PENDULUM_OK and applies it instead (bounded in time
  * by the application's safety layer). Several gantry_pendulum_ctrl in one process are independent.
+ * A skipped tick (k jumping by more than one) moves the tables and the target on by the ticks
+ * skipped, the controller's own models by one period.
  * Actuator limits GANTRY_PENDULUM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
  * [-GANTRY_PENDULUM_TAU_MAX_<i>, GANTRY_PENDULUM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
  * (anti-windup).
@@ -25,6 +29,8 @@
  */
 #ifndef GANTRY_PENDULUM_API_H
 #define GANTRY_PENDULUM_API_H
+
+#include <stdint.h>
 
 #include "gantry_pendulum.h"
 
@@ -38,7 +44,9 @@ extern "C" {
 #define GANTRY_PENDULUM_NXC 392
 #define GANTRY_PENDULUM_DT ((casadi_real)0.001)
 #define GANTRY_PENDULUM_T0 ((casadi_real)0.0)
-#define GANTRY_PENDULUM_T_END ((casadi_real)20.9)
+#define GANTRY_PENDULUM_K_SWITCH UINT64_C(20900)
+#define GANTRY_PENDULUM_T_SWITCH ((casadi_real)20.9)
+#define GANTRY_PENDULUM_PERIOD ((casadi_real)6.283185307179586) /* s, of the target (detected) */
 #define GANTRY_PENDULUM_TF ((casadi_real)22.0)
 
 #define GANTRY_PENDULUM_TAU_MAX_0 ((casadi_real)20.0) /* x, N */
@@ -68,11 +76,15 @@ extern "C" {
 #define GANTRY_PENDULUM_E_OUTPUT 3
 #define GANTRY_PENDULUM_E_RANGE 4
 #define GANTRY_PENDULUM_E_NULL 5
+#define GANTRY_PENDULUM_E_START 6
+
+/* The control period's count since GANTRY_PENDULUM_T0 (t = GANTRY_PENDULUM_T0 + k GANTRY_PENDULUM_DT). */
+typedef uint64_t gantry_pendulum_tick;
 
 #define GANTRY_PENDULUM_CTRL_SZ_ARG 4
 #define GANTRY_PENDULUM_CTRL_SZ_RES 3
 #define GANTRY_PENDULUM_CTRL_SZ_IW 4
-#define GANTRY_PENDULUM_CTRL_SZ_W 546
+#define GANTRY_PENDULUM_CTRL_SZ_W 547
 #define GANTRY_PENDULUM_PLANT_SZ_ARG 3
 #define GANTRY_PENDULUM_PLANT_SZ_RES 1
 #define GANTRY_PENDULUM_PLANT_SZ_IW 1
@@ -83,6 +95,8 @@ typedef struct {
   casadi_real xc[GANTRY_PENDULUM_NXC];
   casadi_real xc_next[GANTRY_PENDULUM_NXC];
   casadi_real tau[GANTRY_PENDULUM_NU];
+  uint64_t tick;   /* the last tick stepped */
+  uint32_t run;    /* started or stepping (magic values); anything else: not started */
   casadi_int iw[GANTRY_PENDULUM_CTRL_SZ_IW];
   casadi_real w[GANTRY_PENDULUM_CTRL_SZ_W];
 } gantry_pendulum_ctrl;
@@ -93,20 +107,21 @@ typedef struct {
   casadi_real w[GANTRY_PENDULUM_PLANT_SZ_W];
 } gantry_pendulum_plant;
 
-/* Set the controller state to its initial value (controller_init). Returns GANTRY_PENDULUM_OK, or
- * GANTRY_PENDULUM_E_NULL for c == NULL. */
+/* Set the controller state to its initial value (controller_init), not started: its steps
+ * return GANTRY_PENDULUM_E_START until gantry_pendulum_ctrl_start. Returns GANTRY_PENDULUM_OK, or GANTRY_PENDULUM_E_NULL for c == NULL. */
 int gantry_pendulum_ctrl_reset(gantry_pendulum_ctrl *c);
 
-/* Reset, then start from the first measurement x[GANTRY_PENDULUM_NX]: the reference model and the generator
- * start at the measured actuated positions and velocities (a bumpless start; the passive
- * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
- * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * GANTRY_PENDULUM_OK, GANTRY_PENDULUM_E_INPUT for a non-finite x or GANTRY_PENDULUM_E_RANGE for an implausible one (then the state
- * is only reset), or GANTRY_PENDULUM_E_NULL. */
+/* Reset, then start from the first measurement x[GANTRY_PENDULUM_NX] (controller_start): the reference
+ * model and the generator start at the measured actuated positions and velocities (a bumpless
+ * start; the passive reference model stays at the plan's start). A rig at rest on a plan whose
+ * initial velocity the design chose is taken to the plan by the outer loop. The first step
+ * after a start may take any tick. Returns GANTRY_PENDULUM_OK, GANTRY_PENDULUM_E_INPUT for a non-finite x or
+ * GANTRY_PENDULUM_E_RANGE for an implausible one (then the controller is reset, not started), or
+ * GANTRY_PENDULUM_E_NULL. */
 int gantry_pendulum_ctrl_start(gantry_pendulum_ctrl *c, const casadi_real x[]);
 
-/* One control period: measurement x[GANTRY_PENDULUM_NX] at time t -> effort tau_a[GANTRY_PENDULUM_NU]. */
-int gantry_pendulum_ctrl_step(gantry_pendulum_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
+/* One control period: measurement x[GANTRY_PENDULUM_NX] at tick k -> effort tau_a[GANTRY_PENDULUM_NU]. */
+int gantry_pendulum_ctrl_step(gantry_pendulum_ctrl *c, const casadi_real x[], gantry_pendulum_tick k, casadi_real tau_a[]);
 
 /* One Euler-Maruyama step of GANTRY_PENDULUM_DT of the nominal robot: x[GANTRY_PENDULUM_NX], tau_a[GANTRY_PENDULUM_NU],
  * dW[GANTRY_PENDULUM_NQ] ~ N(0, GANTRY_PENDULUM_DT I) -> x_next[GANTRY_PENDULUM_NX]. Returns GANTRY_PENDULUM_OK or GANTRY_PENDULUM_E_INPUT/OUTPUT/NULL

@@ -125,7 +125,7 @@ int pendubot_reference_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define pendubot_reference_gains_SZ_ARG 4
 #define pendubot_reference_gains_SZ_RES 5
 #define pendubot_reference_gains_SZ_IW 4
-#define pendubot_reference_gains_SZ_W 17
+#define pendubot_reference_gains_SZ_W 24
 int pendubot_controller_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int pendubot_controller_init_checkout(void);
 void pendubot_controller_init_release(int mem);
@@ -144,6 +144,24 @@ int pendubot_controller_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define pendubot_controller_init_SZ_RES 2
 #define pendubot_controller_init_SZ_IW 0
 #define pendubot_controller_init_SZ_W 0
+int pendubot_controller_start(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int pendubot_controller_start_checkout(void);
+void pendubot_controller_start_release(int mem);
+void pendubot_controller_start_incref(void);
+void pendubot_controller_start_decref(void);
+casadi_int pendubot_controller_start_n_in(void);
+casadi_int pendubot_controller_start_n_out(void);
+casadi_real pendubot_controller_start_default_in(casadi_int i);
+const char* pendubot_controller_start_name_in(casadi_int i);
+const char* pendubot_controller_start_name_out(casadi_int i);
+const casadi_int* pendubot_controller_start_sparsity_in(casadi_int i);
+const casadi_int* pendubot_controller_start_sparsity_out(casadi_int i);
+int pendubot_controller_start_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int pendubot_controller_start_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define pendubot_controller_start_SZ_ARG 2
+#define pendubot_controller_start_SZ_RES 2
+#define pendubot_controller_start_SZ_IW 0
+#define pendubot_controller_start_SZ_W 4
 int pendubot_controller_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int pendubot_controller_step_checkout(void);
 void pendubot_controller_step_release(int mem);

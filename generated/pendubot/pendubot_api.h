@@ -2,19 +2,23 @@
 /* Typed C API of the pjnn_sym design 'pendubot' (C99, no heap, no global state).
  *
  * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
- * One call of pendubot_ctrl_step per control period PENDUBOT_DT, at times t = PENDUBOT_T0 + k PENDUBOT_DT in
- * [PENDUBOT_T0, PENDUBOT_T_END]: the range where the tabulated LQR gains equal their steady state (to
- * 1e-3); towards the LQR's end PENDUBOT_TF they fade and the controller is not designed to run.
- * Return codes: PENDUBOT_OK = 0; PENDUBOT_E_INPUT: x or t not finite; PENDUBOT_E_RANGE: a component of x
+ * Run: pendubot_ctrl_start(&c, x) with the first measurement, then one pendubot_ctrl_step per control
+ * period PENDUBOT_DT with the tick k, t = PENDUBOT_T0 + k PENDUBOT_DT (k increasing: the period's count, not a
+ * float seconds counter). A controller that was only reset (or zeroed) is not started: its
+ * steps return PENDUBOT_E_START with zero effort. The controller runs for as long as it is called: up
+ * to tick PENDUBOT_K_SWITCH (t = PENDUBOT_T_SWITCH, where the finite-horizon LQR gains are still at their
+ * steady state) it reads the tabulated LQR; past it, its continuation (the steady-state gains and the periodic costate of the target's period 6.283185307 s, read at the phase (t - T_SWITCH) mod PERIOD).
+ * Return codes: PENDUBOT_OK = 0; PENDUBOT_E_INPUT: x not finite; PENDUBOT_E_RANGE: a component of x
  * outside its plausibility bound [PENDUBOT_X_MIN_<k>, PENDUBOT_X_MAX_<k>] (a sample the rig cannot
- * produce: a glitch, a wrong unit, a wrapped counter); PENDUBOT_E_TIME: t outside
- * [PENDUBOT_T0, PENDUBOT_T_END]; PENDUBOT_E_OUTPUT: the step would produce a non-finite value; PENDUBOT_E_NULL: a
- * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
- * state is left untouched (past PENDUBOT_T_END every call with a plausible sample returns PENDUBOT_E_TIME
- * and zero effort).
+ * produce: a glitch, a wrong unit, a wrapped counter); PENDUBOT_E_TIME: a tick that is not after the
+ * last one stepped; PENDUBOT_E_START: not started (ctrl_start first); PENDUBOT_E_OUTPUT: the step would
+ * produce a non-finite value; PENDUBOT_E_NULL: a NULL argument. On any nonzero code tau_a is set to
+ * 0 (if it is not NULL) and the controller state is left untouched.
  * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
  * last torque keeps the last tau_a returned with PENDUBOT_OK and applies it instead (bounded in time
  * by the application's safety layer). Several pendubot_ctrl in one process are independent.
+ * A skipped tick (k jumping by more than one) moves the tables and the target on by the ticks
+ * skipped, the controller's own models by one period.
  * Actuator limits PENDUBOT_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
  * [-PENDUBOT_TAU_MAX_<i>, PENDUBOT_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
  * (anti-windup).
@@ -25,6 +29,8 @@
  */
 #ifndef PENDUBOT_API_H
 #define PENDUBOT_API_H
+
+#include <stdint.h>
 
 #include "pendubot.h"
 
@@ -38,7 +44,9 @@ extern "C" {
 #define PENDUBOT_NXC 132
 #define PENDUBOT_DT ((casadi_real)0.001)
 #define PENDUBOT_T0 ((casadi_real)0.0)
-#define PENDUBOT_T_END ((casadi_real)20.9)
+#define PENDUBOT_K_SWITCH UINT64_C(20900)
+#define PENDUBOT_T_SWITCH ((casadi_real)20.9)
+#define PENDUBOT_PERIOD ((casadi_real)6.283185307179586) /* s, of the target (detected) */
 #define PENDUBOT_TF ((casadi_real)22.0)
 
 #define PENDUBOT_TAU_MAX_0 ((casadi_real)3.0) /* shoulder, N m */
@@ -61,11 +69,15 @@ extern "C" {
 #define PENDUBOT_E_OUTPUT 3
 #define PENDUBOT_E_RANGE 4
 #define PENDUBOT_E_NULL 5
+#define PENDUBOT_E_START 6
+
+/* The control period's count since PENDUBOT_T0 (t = PENDUBOT_T0 + k PENDUBOT_DT). */
+typedef uint64_t pendubot_tick;
 
 #define PENDUBOT_CTRL_SZ_ARG 4
 #define PENDUBOT_CTRL_SZ_RES 3
 #define PENDUBOT_CTRL_SZ_IW 4
-#define PENDUBOT_CTRL_SZ_W 232
+#define PENDUBOT_CTRL_SZ_W 233
 #define PENDUBOT_PLANT_SZ_ARG 3
 #define PENDUBOT_PLANT_SZ_RES 1
 #define PENDUBOT_PLANT_SZ_IW 1
@@ -76,6 +88,8 @@ typedef struct {
   casadi_real xc[PENDUBOT_NXC];
   casadi_real xc_next[PENDUBOT_NXC];
   casadi_real tau[PENDUBOT_NU];
+  uint64_t tick;   /* the last tick stepped */
+  uint32_t run;    /* started or stepping (magic values); anything else: not started */
   casadi_int iw[PENDUBOT_CTRL_SZ_IW];
   casadi_real w[PENDUBOT_CTRL_SZ_W];
 } pendubot_ctrl;
@@ -86,20 +100,21 @@ typedef struct {
   casadi_real w[PENDUBOT_PLANT_SZ_W];
 } pendubot_plant;
 
-/* Set the controller state to its initial value (controller_init). Returns PENDUBOT_OK, or
- * PENDUBOT_E_NULL for c == NULL. */
+/* Set the controller state to its initial value (controller_init), not started: its steps
+ * return PENDUBOT_E_START until pendubot_ctrl_start. Returns PENDUBOT_OK, or PENDUBOT_E_NULL for c == NULL. */
 int pendubot_ctrl_reset(pendubot_ctrl *c);
 
-/* Reset, then start from the first measurement x[PENDUBOT_NX]: the reference model and the generator
- * start at the measured actuated positions and velocities (a bumpless start; the passive
- * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
- * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * PENDUBOT_OK, PENDUBOT_E_INPUT for a non-finite x or PENDUBOT_E_RANGE for an implausible one (then the state
- * is only reset), or PENDUBOT_E_NULL. */
+/* Reset, then start from the first measurement x[PENDUBOT_NX] (controller_start): the reference
+ * model and the generator start at the measured actuated positions and velocities (a bumpless
+ * start; the passive reference model stays at the plan's start). A rig at rest on a plan whose
+ * initial velocity the design chose is taken to the plan by the outer loop. The first step
+ * after a start may take any tick. Returns PENDUBOT_OK, PENDUBOT_E_INPUT for a non-finite x or
+ * PENDUBOT_E_RANGE for an implausible one (then the controller is reset, not started), or
+ * PENDUBOT_E_NULL. */
 int pendubot_ctrl_start(pendubot_ctrl *c, const casadi_real x[]);
 
-/* One control period: measurement x[PENDUBOT_NX] at time t -> effort tau_a[PENDUBOT_NU]. */
-int pendubot_ctrl_step(pendubot_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
+/* One control period: measurement x[PENDUBOT_NX] at tick k -> effort tau_a[PENDUBOT_NU]. */
+int pendubot_ctrl_step(pendubot_ctrl *c, const casadi_real x[], pendubot_tick k, casadi_real tau_a[]);
 
 /* One Euler-Maruyama step of PENDUBOT_DT of the nominal robot: x[PENDUBOT_NX], tau_a[PENDUBOT_NU],
  * dW[PENDUBOT_NQ] ~ N(0, PENDUBOT_DT I) -> x_next[PENDUBOT_NX]. Returns PENDUBOT_OK or PENDUBOT_E_INPUT/OUTPUT/NULL

@@ -125,7 +125,7 @@ int rail_arm_reference_gains_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define rail_arm_reference_gains_SZ_ARG 4
 #define rail_arm_reference_gains_SZ_RES 5
 #define rail_arm_reference_gains_SZ_IW 4
-#define rail_arm_reference_gains_SZ_W 77
+#define rail_arm_reference_gains_SZ_W 108
 int rail_arm_controller_init(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rail_arm_controller_init_checkout(void);
 void rail_arm_controller_init_release(int mem);
@@ -144,6 +144,24 @@ int rail_arm_controller_init_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define rail_arm_controller_init_SZ_RES 2
 #define rail_arm_controller_init_SZ_IW 0
 #define rail_arm_controller_init_SZ_W 0
+int rail_arm_controller_start(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int rail_arm_controller_start_checkout(void);
+void rail_arm_controller_start_release(int mem);
+void rail_arm_controller_start_incref(void);
+void rail_arm_controller_start_decref(void);
+casadi_int rail_arm_controller_start_n_in(void);
+casadi_int rail_arm_controller_start_n_out(void);
+casadi_real rail_arm_controller_start_default_in(casadi_int i);
+const char* rail_arm_controller_start_name_in(casadi_int i);
+const char* rail_arm_controller_start_name_out(casadi_int i);
+const casadi_int* rail_arm_controller_start_sparsity_in(casadi_int i);
+const casadi_int* rail_arm_controller_start_sparsity_out(casadi_int i);
+int rail_arm_controller_start_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int rail_arm_controller_start_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define rail_arm_controller_start_SZ_ARG 2
+#define rail_arm_controller_start_SZ_RES 2
+#define rail_arm_controller_start_SZ_IW 0
+#define rail_arm_controller_start_SZ_W 0
 int rail_arm_controller_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rail_arm_controller_step_checkout(void);
 void rail_arm_controller_step_release(int mem);

@@ -2,19 +2,23 @@
 /* Typed C API of the pjnn_sym design 'rail_arm' (C99, no heap, no global state).
  *
  * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
- * One call of rail_arm_ctrl_step per control period RAIL_ARM_DT, at times t = RAIL_ARM_T0 + k RAIL_ARM_DT in
- * [RAIL_ARM_T0, RAIL_ARM_T_END]: the range where the tabulated LQR gains equal their steady state (to
- * 1e-3); towards the LQR's end RAIL_ARM_TF they fade and the controller is not designed to run.
- * Return codes: RAIL_ARM_OK = 0; RAIL_ARM_E_INPUT: x or t not finite; RAIL_ARM_E_RANGE: a component of x
+ * Run: rail_arm_ctrl_start(&c, x) with the first measurement, then one rail_arm_ctrl_step per control
+ * period RAIL_ARM_DT with the tick k, t = RAIL_ARM_T0 + k RAIL_ARM_DT (k increasing: the period's count, not a
+ * float seconds counter). A controller that was only reset (or zeroed) is not started: its
+ * steps return RAIL_ARM_E_START with zero effort. The controller runs for as long as it is called: up
+ * to tick RAIL_ARM_K_SWITCH (t = RAIL_ARM_T_SWITCH, where the finite-horizon LQR gains are still at their
+ * steady state) it reads the tabulated LQR; past it, its continuation (the steady-state gains and the periodic costate of the target's period 6.283185307 s, read at the phase (t - T_SWITCH) mod PERIOD).
+ * Return codes: RAIL_ARM_OK = 0; RAIL_ARM_E_INPUT: x not finite; RAIL_ARM_E_RANGE: a component of x
  * outside its plausibility bound [RAIL_ARM_X_MIN_<k>, RAIL_ARM_X_MAX_<k>] (a sample the rig cannot
- * produce: a glitch, a wrong unit, a wrapped counter); RAIL_ARM_E_TIME: t outside
- * [RAIL_ARM_T0, RAIL_ARM_T_END]; RAIL_ARM_E_OUTPUT: the step would produce a non-finite value; RAIL_ARM_E_NULL: a
- * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
- * state is left untouched (past RAIL_ARM_T_END every call with a plausible sample returns RAIL_ARM_E_TIME
- * and zero effort).
+ * produce: a glitch, a wrong unit, a wrapped counter); RAIL_ARM_E_TIME: a tick that is not after the
+ * last one stepped; RAIL_ARM_E_START: not started (ctrl_start first); RAIL_ARM_E_OUTPUT: the step would
+ * produce a non-finite value; RAIL_ARM_E_NULL: a NULL argument. On any nonzero code tau_a is set to
+ * 0 (if it is not NULL) and the controller state is left untouched.
  * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
  * last torque keeps the last tau_a returned with RAIL_ARM_OK and applies it instead (bounded in time
  * by the application's safety layer). Several rail_arm_ctrl in one process are independent.
+ * A skipped tick (k jumping by more than one) moves the tables and the target on by the ticks
+ * skipped, the controller's own models by one period.
  * Actuator limits RAIL_ARM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
  * [-RAIL_ARM_TAU_MAX_<i>, RAIL_ARM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
  * (anti-windup).
@@ -25,6 +29,8 @@
  */
 #ifndef RAIL_ARM_API_H
 #define RAIL_ARM_API_H
+
+#include <stdint.h>
 
 #include "rail_arm.h"
 
@@ -38,7 +44,9 @@ extern "C" {
 #define RAIL_ARM_NXC 8234
 #define RAIL_ARM_DT ((casadi_real)0.001)
 #define RAIL_ARM_T0 ((casadi_real)0.0)
-#define RAIL_ARM_T_END ((casadi_real)20.9)
+#define RAIL_ARM_K_SWITCH UINT64_C(20900)
+#define RAIL_ARM_T_SWITCH ((casadi_real)20.9)
+#define RAIL_ARM_PERIOD ((casadi_real)6.283185307179586) /* s, of the target (detected) */
 #define RAIL_ARM_TF ((casadi_real)22.0)
 
 #define RAIL_ARM_TAU_MAX_0 ((casadi_real)200.0) /* rail, N */
@@ -75,11 +83,15 @@ extern "C" {
 #define RAIL_ARM_E_OUTPUT 3
 #define RAIL_ARM_E_RANGE 4
 #define RAIL_ARM_E_NULL 5
+#define RAIL_ARM_E_START 6
+
+/* The control period's count since RAIL_ARM_T0 (t = RAIL_ARM_T0 + k RAIL_ARM_DT). */
+typedef uint64_t rail_arm_tick;
 
 #define RAIL_ARM_CTRL_SZ_ARG 1267
 #define RAIL_ARM_CTRL_SZ_RES 8
 #define RAIL_ARM_CTRL_SZ_IW 4
-#define RAIL_ARM_CTRL_SZ_W 66064
+#define RAIL_ARM_CTRL_SZ_W 66070
 #define RAIL_ARM_PLANT_SZ_ARG 3
 #define RAIL_ARM_PLANT_SZ_RES 1
 #define RAIL_ARM_PLANT_SZ_IW 1
@@ -90,6 +102,8 @@ typedef struct {
   casadi_real xc[RAIL_ARM_NXC];
   casadi_real xc_next[RAIL_ARM_NXC];
   casadi_real tau[RAIL_ARM_NU];
+  uint64_t tick;   /* the last tick stepped */
+  uint32_t run;    /* started or stepping (magic values); anything else: not started */
   casadi_int iw[RAIL_ARM_CTRL_SZ_IW];
   casadi_real w[RAIL_ARM_CTRL_SZ_W];
 } rail_arm_ctrl;
@@ -100,20 +114,21 @@ typedef struct {
   casadi_real w[RAIL_ARM_PLANT_SZ_W];
 } rail_arm_plant;
 
-/* Set the controller state to its initial value (controller_init). Returns RAIL_ARM_OK, or
- * RAIL_ARM_E_NULL for c == NULL. */
+/* Set the controller state to its initial value (controller_init), not started: its steps
+ * return RAIL_ARM_E_START until rail_arm_ctrl_start. Returns RAIL_ARM_OK, or RAIL_ARM_E_NULL for c == NULL. */
 int rail_arm_ctrl_reset(rail_arm_ctrl *c);
 
-/* Reset, then start from the first measurement x[RAIL_ARM_NX]: the reference model and the generator
- * start at the measured actuated positions and velocities (a bumpless start; the passive
- * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
- * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * RAIL_ARM_OK, RAIL_ARM_E_INPUT for a non-finite x or RAIL_ARM_E_RANGE for an implausible one (then the state
- * is only reset), or RAIL_ARM_E_NULL. */
+/* Reset, then start from the first measurement x[RAIL_ARM_NX] (controller_start): the reference
+ * model and the generator start at the measured actuated positions and velocities (a bumpless
+ * start; the passive reference model stays at the plan's start). A rig at rest on a plan whose
+ * initial velocity the design chose is taken to the plan by the outer loop. The first step
+ * after a start may take any tick. Returns RAIL_ARM_OK, RAIL_ARM_E_INPUT for a non-finite x or
+ * RAIL_ARM_E_RANGE for an implausible one (then the controller is reset, not started), or
+ * RAIL_ARM_E_NULL. */
 int rail_arm_ctrl_start(rail_arm_ctrl *c, const casadi_real x[]);
 
-/* One control period: measurement x[RAIL_ARM_NX] at time t -> effort tau_a[RAIL_ARM_NU]. */
-int rail_arm_ctrl_step(rail_arm_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
+/* One control period: measurement x[RAIL_ARM_NX] at tick k -> effort tau_a[RAIL_ARM_NU]. */
+int rail_arm_ctrl_step(rail_arm_ctrl *c, const casadi_real x[], rail_arm_tick k, casadi_real tau_a[]);
 
 /* One Euler-Maruyama step of RAIL_ARM_DT of the nominal robot: x[RAIL_ARM_NX], tau_a[RAIL_ARM_NU],
  * dW[RAIL_ARM_NQ] ~ N(0, RAIL_ARM_DT I) -> x_next[RAIL_ARM_NX]. Returns RAIL_ARM_OK or RAIL_ARM_E_INPUT/OUTPUT/NULL

@@ -2,19 +2,23 @@
 /* Typed C API of the pjnn_sym design 'three_link_arm' (C99, no heap, no global state).
  *
  * x = [q; dq] (SI units, angles in rad), actuated joints first, the passive joint last.
- * One call of three_link_arm_ctrl_step per control period THREE_LINK_ARM_DT, at times t = THREE_LINK_ARM_T0 + k THREE_LINK_ARM_DT in
- * [THREE_LINK_ARM_T0, THREE_LINK_ARM_T_END]: the range where the tabulated LQR gains equal their steady state (to
- * 1e-3); towards the LQR's end THREE_LINK_ARM_TF they fade and the controller is not designed to run.
- * Return codes: THREE_LINK_ARM_OK = 0; THREE_LINK_ARM_E_INPUT: x or t not finite; THREE_LINK_ARM_E_RANGE: a component of x
+ * Run: three_link_arm_ctrl_start(&c, x) with the first measurement, then one three_link_arm_ctrl_step per control
+ * period THREE_LINK_ARM_DT with the tick k, t = THREE_LINK_ARM_T0 + k THREE_LINK_ARM_DT (k increasing: the period's count, not a
+ * float seconds counter). A controller that was only reset (or zeroed) is not started: its
+ * steps return THREE_LINK_ARM_E_START with zero effort. The controller runs for as long as it is called: up
+ * to tick THREE_LINK_ARM_K_SWITCH (t = THREE_LINK_ARM_T_SWITCH, where the finite-horizon LQR gains are still at their
+ * steady state) it reads the tabulated LQR; past it, its continuation (the steady-state gains and the periodic costate of the target's period 6.283185307 s, read at the phase (t - T_SWITCH) mod PERIOD).
+ * Return codes: THREE_LINK_ARM_OK = 0; THREE_LINK_ARM_E_INPUT: x not finite; THREE_LINK_ARM_E_RANGE: a component of x
  * outside its plausibility bound [THREE_LINK_ARM_X_MIN_<k>, THREE_LINK_ARM_X_MAX_<k>] (a sample the rig cannot
- * produce: a glitch, a wrong unit, a wrapped counter); THREE_LINK_ARM_E_TIME: t outside
- * [THREE_LINK_ARM_T0, THREE_LINK_ARM_T_END]; THREE_LINK_ARM_E_OUTPUT: the step would produce a non-finite value; THREE_LINK_ARM_E_NULL: a
- * NULL argument. On any nonzero code tau_a is set to 0 (if it is not NULL) and the controller
- * state is left untouched (past THREE_LINK_ARM_T_END every call with a plausible sample returns THREE_LINK_ARM_E_TIME
- * and zero effort).
+ * produce: a glitch, a wrong unit, a wrapped counter); THREE_LINK_ARM_E_TIME: a tick that is not after the
+ * last one stepped; THREE_LINK_ARM_E_START: not started (ctrl_start first); THREE_LINK_ARM_E_OUTPUT: the step would
+ * produce a non-finite value; THREE_LINK_ARM_E_NULL: a NULL argument. On any nonzero code tau_a is set to
+ * 0 (if it is not NULL) and the controller state is left untouched.
  * Zero effort on a rejected sample is this API's choice; an integrator who prefers to hold the
  * last torque keeps the last tau_a returned with THREE_LINK_ARM_OK and applies it instead (bounded in time
  * by the application's safety layer). Several three_link_arm_ctrl in one process are independent.
+ * A skipped tick (k jumping by more than one) moves the tables and the target on by the ticks
+ * skipped, the controller's own models by one period.
  * Actuator limits THREE_LINK_ARM_TAU_MAX_<i> (N or N m): tau_a[i] is clipped to
  * [-THREE_LINK_ARM_TAU_MAX_<i>, THREE_LINK_ARM_TAU_MAX_<i>], and while an actuator saturates the weight laws hold
  * (anti-windup).
@@ -25,6 +29,8 @@
  */
 #ifndef THREE_LINK_ARM_API_H
 #define THREE_LINK_ARM_API_H
+
+#include <stdint.h>
 
 #include "three_link_arm.h"
 
@@ -38,7 +44,9 @@ extern "C" {
 #define THREE_LINK_ARM_NXC 624
 #define THREE_LINK_ARM_DT ((casadi_real)0.001)
 #define THREE_LINK_ARM_T0 ((casadi_real)0.0)
-#define THREE_LINK_ARM_T_END ((casadi_real)20.9)
+#define THREE_LINK_ARM_K_SWITCH UINT64_C(20900)
+#define THREE_LINK_ARM_T_SWITCH ((casadi_real)20.9)
+#define THREE_LINK_ARM_PERIOD ((casadi_real)6.283185307179586) /* s, of the target (detected) */
 #define THREE_LINK_ARM_TF ((casadi_real)22.0)
 
 #define THREE_LINK_ARM_TAU_MAX_0 ((casadi_real)15.0) /* shoulder, N m */
@@ -68,11 +76,15 @@ extern "C" {
 #define THREE_LINK_ARM_E_OUTPUT 3
 #define THREE_LINK_ARM_E_RANGE 4
 #define THREE_LINK_ARM_E_NULL 5
+#define THREE_LINK_ARM_E_START 6
+
+/* The control period's count since THREE_LINK_ARM_T0 (t = THREE_LINK_ARM_T0 + k THREE_LINK_ARM_DT). */
+typedef uint64_t three_link_arm_tick;
 
 #define THREE_LINK_ARM_CTRL_SZ_ARG 4
 #define THREE_LINK_ARM_CTRL_SZ_RES 3
 #define THREE_LINK_ARM_CTRL_SZ_IW 4
-#define THREE_LINK_ARM_CTRL_SZ_W 932
+#define THREE_LINK_ARM_CTRL_SZ_W 933
 #define THREE_LINK_ARM_PLANT_SZ_ARG 3
 #define THREE_LINK_ARM_PLANT_SZ_RES 1
 #define THREE_LINK_ARM_PLANT_SZ_IW 1
@@ -83,6 +95,8 @@ typedef struct {
   casadi_real xc[THREE_LINK_ARM_NXC];
   casadi_real xc_next[THREE_LINK_ARM_NXC];
   casadi_real tau[THREE_LINK_ARM_NU];
+  uint64_t tick;   /* the last tick stepped */
+  uint32_t run;    /* started or stepping (magic values); anything else: not started */
   casadi_int iw[THREE_LINK_ARM_CTRL_SZ_IW];
   casadi_real w[THREE_LINK_ARM_CTRL_SZ_W];
 } three_link_arm_ctrl;
@@ -93,20 +107,21 @@ typedef struct {
   casadi_real w[THREE_LINK_ARM_PLANT_SZ_W];
 } three_link_arm_plant;
 
-/* Set the controller state to its initial value (controller_init). Returns THREE_LINK_ARM_OK, or
- * THREE_LINK_ARM_E_NULL for c == NULL. */
+/* Set the controller state to its initial value (controller_init), not started: its steps
+ * return THREE_LINK_ARM_E_START until three_link_arm_ctrl_start. Returns THREE_LINK_ARM_OK, or THREE_LINK_ARM_E_NULL for c == NULL. */
 int three_link_arm_ctrl_reset(three_link_arm_ctrl *c);
 
-/* Reset, then start from the first measurement x[THREE_LINK_ARM_NX]: the reference model and the generator
- * start at the measured actuated positions and velocities (a bumpless start; the passive
- * reference model stays at the plan's start). Start a run with this: a rig at rest on a plan
- * whose initial velocity the design chose is taken to the plan by the outer loop. Returns
- * THREE_LINK_ARM_OK, THREE_LINK_ARM_E_INPUT for a non-finite x or THREE_LINK_ARM_E_RANGE for an implausible one (then the state
- * is only reset), or THREE_LINK_ARM_E_NULL. */
+/* Reset, then start from the first measurement x[THREE_LINK_ARM_NX] (controller_start): the reference
+ * model and the generator start at the measured actuated positions and velocities (a bumpless
+ * start; the passive reference model stays at the plan's start). A rig at rest on a plan whose
+ * initial velocity the design chose is taken to the plan by the outer loop. The first step
+ * after a start may take any tick. Returns THREE_LINK_ARM_OK, THREE_LINK_ARM_E_INPUT for a non-finite x or
+ * THREE_LINK_ARM_E_RANGE for an implausible one (then the controller is reset, not started), or
+ * THREE_LINK_ARM_E_NULL. */
 int three_link_arm_ctrl_start(three_link_arm_ctrl *c, const casadi_real x[]);
 
-/* One control period: measurement x[THREE_LINK_ARM_NX] at time t -> effort tau_a[THREE_LINK_ARM_NU]. */
-int three_link_arm_ctrl_step(three_link_arm_ctrl *c, const casadi_real x[], casadi_real t, casadi_real tau_a[]);
+/* One control period: measurement x[THREE_LINK_ARM_NX] at tick k -> effort tau_a[THREE_LINK_ARM_NU]. */
+int three_link_arm_ctrl_step(three_link_arm_ctrl *c, const casadi_real x[], three_link_arm_tick k, casadi_real tau_a[]);
 
 /* One Euler-Maruyama step of THREE_LINK_ARM_DT of the nominal robot: x[THREE_LINK_ARM_NX], tau_a[THREE_LINK_ARM_NU],
  * dW[THREE_LINK_ARM_NQ] ~ N(0, THREE_LINK_ARM_DT I) -> x_next[THREE_LINK_ARM_NX]. Returns THREE_LINK_ARM_OK or THREE_LINK_ARM_E_INPUT/OUTPUT/NULL

@@ -48,9 +48,8 @@ int main(int argc, char **argv) {
   long k;
   int i, have = 0, rc;
   FILE *csv;
-  long last = (long)(((double)THREE_LINK_ARM_T_END - (double)THREE_LINK_ARM_T0) / (double)THREE_LINK_ARM_DT) + 1;
-  if (steps < 1 || steps > last) {
-    fprintf(stderr, "three_link_arm_demo: STEPS must be in [1, %ld]\n", last);
+  if (steps < 1) {
+    fprintf(stderr, "three_link_arm_demo: STEPS must be at least 1\n");
     return 2;
   }
   if (state == 0) state = 1;
@@ -64,10 +63,10 @@ int main(int argc, char **argv) {
   fprintf(csv, "t,q_shoulder,q_elbow,q_wrist,dq_shoulder,dq_elbow,dq_wrist,tau_shoulder,tau_elbow\n");
   three_link_arm_ctrl_start(&ctrl, x);
   for (k = 0; k < steps; ++k) {
-    casadi_real t = (casadi_real)((double)THREE_LINK_ARM_T0 + (double)k * (double)THREE_LINK_ARM_DT);
-    rc = three_link_arm_ctrl_step(&ctrl, x, t, tau);
+    double t = (double)THREE_LINK_ARM_T0 + (double)k * (double)THREE_LINK_ARM_DT;
+    rc = three_link_arm_ctrl_step(&ctrl, x, (three_link_arm_tick)k, tau);
     if (rc != THREE_LINK_ARM_OK) {
-      fprintf(stderr, "three_link_arm_demo: ctrl_step returned %d at t = %g s\n", rc, (double)t);
+      fprintf(stderr, "three_link_arm_demo: ctrl_step returned %d at t = %g s\n", rc, t);
       fclose(csv);
       return 1;
     }
@@ -79,12 +78,12 @@ int main(int argc, char **argv) {
       dW[i] = (casadi_real)(sqrt((double)THREE_LINK_ARM_DT) * pair[2 - have]);
       --have;
     }
-    fprintf(csv, "%.17g", (double)t);
+    fprintf(csv, "%.17g", t);
     for (i = 0; i < THREE_LINK_ARM_NX; ++i) fprintf(csv, ",%.17g", (double)x[i]);
     for (i = 0; i < THREE_LINK_ARM_NU; ++i) fprintf(csv, ",%.17g", (double)tau[i]);
     fprintf(csv, "\n");
     if (three_link_arm_plant_advance(&plant, x, tau, dW, x_next) != THREE_LINK_ARM_OK) {
-      fprintf(stderr, "three_link_arm_demo: the plant state turned non-finite at t = %g s\n", (double)t);
+      fprintf(stderr, "three_link_arm_demo: the plant state turned non-finite at t = %g s\n", t);
       fclose(csv);
       return 1;
     }
@@ -92,7 +91,7 @@ int main(int argc, char **argv) {
     if (fabs((double)x[THREE_LINK_ARM_NQ - 1]) > peak) peak = fabs((double)x[THREE_LINK_ARM_NQ - 1]);
     if (peak >= 0.5) {
       fprintf(stderr, "three_link_arm_demo: the passive joint fell (|q_b| = %g rad) at t = %g s\n",
-              peak, (double)t);
+              peak, t);
       fclose(csv);
       return 1;
     }

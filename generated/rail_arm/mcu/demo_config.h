@@ -23,7 +23,7 @@
 #define DEMO_PERIODS 6000L
 #define DEMO_SEED 20240501u
 #define DEMO_FALL_BOUND 5.000000000e-01f
-#define DEMO_X0 {0.0f, 6.000000238e-01f, -6.000000238e-01f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f}
+#define DEMO_X0 {0.0f, 6.000000238e-01f, -6.000000238e-01f, 0.0f, -1.174097776e+00f, 0.0f, 0.0f, 0.0f}
 /* the passive joint's target q_bd(t) = pi/30*sin(t) */
 #define DEMO_TARGET(t) (((3.141592741e+00f / 3.000000000e+01f) * sinf(t)))
 
@@ -31,6 +31,6 @@
 #define DEMO_SZ_ARG 1267
 #define DEMO_SZ_RES 8
 #define DEMO_SZ_IW 4
-#define DEMO_SZ_W 66064
+#define DEMO_SZ_W 66070
 
 #endif
