@@ -34,6 +34,8 @@ import numpy as np
 
 from . import validate
 from .dynamics import plant_parameters
+from .rig import Rig, ideal_rig
+from .sde import rig_vector
 from .errors import ValidationError
 from .plan import rig_start
 from .study import check_horizon, parse_mismatch, perturbed_robot
@@ -78,6 +80,9 @@ class CampaignSpec:
         ``|q_b|`` (rad or m) at which a path has fallen.
     start : float
         Initial passive-joint position (the actuated joints start at rest on the plan).
+    rig : pjnn_sym.rig.Rig, optional
+        Actuator lag, joint friction, measurement delay and jitter of every point (default:
+        none of them, and the program's own measurement delay).
     """
 
     paths: int
@@ -88,6 +93,7 @@ class CampaignSpec:
     window: tuple = (5.0, 18.0)
     fall_angle: float = 0.5
     start: float = 0.0
+    rig: Rig | None = None
 
     def __post_init__(self) -> None:
         if isinstance(self.paths, bool) or not isinstance(self.paths, (int, np.integer)) \
@@ -141,8 +147,11 @@ class Setup:
     fall_angle: float
     seed: int
     noise: np.ndarray  # the design's noise gains (the plant's Σ); scales multiply dW
-    parameters: dict  # point -> p
+    parameters: dict  # point -> p (physical parameters, then the rig's friction and step scale)
     scales: dict  # point -> noise multiple
+    lag: tuple = ()  # s per actuated joint (empty: none)
+    delay: int | None = None  # None: the program's
+    jitter: float = 0.0
 
 
 def columns(b: Build) -> tuple[str, ...]:
@@ -176,14 +185,17 @@ def setup(b: Build, spec: CampaignSpec) -> Setup:
     x0 = rig_start(b.plan, b.design.reference.dq0)
     x0[b.dynamics.n - 1] = spec.start
     robot = b.design.robot
+    rig = spec.rig if spec.rig is not None else ideal_rig(robot)
     parameters, scales = {}, {}
     for point, mismatch, scale in spec.points():
         changes = () if mismatch == NOMINAL else parse_mismatch(mismatch, robot)
-        parameters[point] = plant_parameters(perturbed_robot(robot, changes))
+        parameters[point] = np.concatenate([plant_parameters(perturbed_robot(robot, changes)),
+                                            rig_vector(rig.viscous, rig.coulomb)])
         scales[point] = scale
     return Setup(x0, np.asarray(b.controller.start_state(x0), dtype=float).ravel(), q_bd, t0, dt,
                  steps, (int(inside[0]), int(inside[-1])), spec.fall_angle, int(spec.seed),
-                 np.asarray(b.design.controller.noise, dtype=float), parameters, scales)
+                 np.asarray(b.design.controller.noise, dtype=float), parameters, scales,
+                 rig.lag, None if spec.rig is None else rig.delay, rig.jitter)
 
 
 def run_chunk(prog, s: Setup, point: int, first: int, count: int) -> dict:
@@ -194,7 +206,8 @@ def run_chunk(prog, s: Setup, point: int, first: int, count: int) -> dict:
     block = run_block(prog, np.tile(s.x0, (count, 1)), s.xc0, s.parameters[point], seed=s.seed,
                       first_path=first, steps=s.steps, t0=s.t0, dt=s.dt, q_bd=s.q_bd,
                       window=s.window, fall_angle=s.fall_angle,
-                      scale=np.full(s.x0.size // 2, s.scales[point]))
+                      scale=np.full(s.x0.size // 2, s.scales[point]), lag=s.lag or None,
+                      delay=s.delay, jitter=s.jitter)
     lo, hi = block.travel()
     return {"point": point, "first": first, "metrics": block.metrics, "min": lo, "max": hi,
             "peak": block.peak_effort()}

@@ -29,7 +29,7 @@ import numpy as np
 
 from .campaign import CampaignSpec, clopper_pearson_upper, run_chunk, setup
 from .errors import ValidationError
-from .requirements import paths_for
+from .requirements import paths_for, quantile_upper_bound
 from .stages import Build
 
 
@@ -100,6 +100,7 @@ def certificate_key(b: Build, folder) -> str:
         digest.update(hashlib.sha256(part).digest())
     measurement = measurement_of(b)
     inputs = {"flags": list(CFLAGS), "requirements": design.requirements.as_dict(),
+              "rig": design.envelope.rig.as_dict(),
               "envelope": design.envelope.as_dict(), "limits": design.limits.as_dict(),
               "target": design.reference.target.text, "t0": design.reference.weights.t0,
               "q0": list(b.plan.q0), "dq0": [float(v) for v in b.plan.dq0],
@@ -153,7 +154,7 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
         return Certificate(False, tuple(failures), record)
     spec = CampaignSpec(paths=paths, mismatch=env.mismatch, noise_scale=env.noise_scale,
                         seed=env.seed, t_end=horizon, window=window, fall_angle=req.fall_angle,
-                        start=env.start)
+                        start=env.start, rig=env.rig)
     s = setup(b, spec)
     measurement = measurement_of(b)
     prog = runner.artefact_program(folder, b, measurement)
@@ -176,6 +177,8 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
         stood = ~fell
         rms = metrics[stood, 2]
         rms_p95 = float(np.percentile(rms, 95)) if rms.size else float("nan")
+        # the bound of the p95 over every path, a fallen one counting as an infinite RMS
+        rms_bound, _ = quantile_upper_bound(np.where(stood, metrics[:, 2], np.inf))
         peak = result["peak"][stood].max(axis=0) if stood.any() else \
             np.full(b.dynamics.n - 1, np.nan)
         where = f"at plant {mismatch!r}, noise ×{scale:g}"
@@ -184,10 +187,11 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
                 f"requirement fall: P(a path fails) <= {req.fall:g} at 95 %; {int(failed.sum())} "
                 f"of {paths} paths failed ({int(fell.sum())} fell, {int(left.sum())} left "
                 f"limits.position), bound {bound:.3g}, {where}")
-        if req.rms is not None and not rms_p95 <= req.rms:
+        if req.rms is not None and not rms_bound <= req.rms:
             failures.append(f"requirement rms: the 95th percentile of the passive joint's RMS "
-                            f"over {list(window)} s is {rms_p95:.3g} {units_b}, more than "
-                            f"{req.rms:g}, {where}")
+                            f"over {list(window)} s is at most {rms_bound:.3g} {units_b} at 95 % "
+                            f"confidence (sample p95 {rms_p95:.3g}), more than {req.rms:g}, "
+                            f"{where}")
         if req.effort is not None:
             for j, (value, limit) in enumerate(zip(peak, req.effort)):
                 if not value <= limit:
@@ -199,6 +203,7 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
                        "failed": int(failed.sum()), "fail_bound": _round(bound),
                        "rms_p50": _round(float(np.percentile(rms, 50)) if rms.size else np.nan),
                        "rms_p95": _round(rms_p95),
+                       "rms_p95_bound": _round(rms_bound) if np.isfinite(rms_bound) else None,
                        "peak_effort": [_round(v) for v in peak],
                        "travel": [[_round(float(np.nanmin(result["min"][:, j]))),
                                    _round(float(np.nanmax(result["max"][:, j])))]
@@ -222,6 +227,8 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
                         else "exact", "delay_periods": measurement.delay},
         "requirements": dict(req.as_dict(), horizon=horizon, window=list(window)),
         "envelope": dict(env.as_dict(), paths=paths),
+        "rig": env.rig.describe(design.robot),
+        "margins": margins(prog, b, spec, engine, workers),
         "paths": paths * len(points),
         "fail_bound": points[worst]["fail_bound"],
         "worst_point": points[worst],
@@ -230,6 +237,84 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
         "points": points,
     }
     return Certificate(not failures, tuple(failures), record)
+
+
+MARGIN_PATHS = 20  # paths per probe of a margin search
+MARGIN_HORIZON = 20.0  # s of each probe (or the certificate's horizon if shorter)
+LAG_RESOLUTION = 1e-3  # s: the lag margin's bisection stops at this width
+MAX_MARGIN_LAG = 0.5  # s: the search gives up beyond (a margin at least this large)
+
+
+def margins(prog, b: Build, spec: CampaignSpec, engine, workers) -> dict:
+    """The lag margin and the delay margin of the certified loop: on the nominal plant at the
+    design's noise, on the envelope's rig, the largest actuator time constant (the rig's on
+    every actuated joint scaled together; from its value, or 1 ms where it is 0) and the largest
+    measurement delay at which all :data:`MARGIN_PATHS` paths stand and stay within their
+    limits (a doubling search, then bisection). Measurements, not requirements: what the
+    certificate's rig can grow to before the loop fails."""
+    import dataclasses
+
+    from .rig import ideal_rig
+    from .runner import MAX_DELAY
+
+    rig = spec.rig if spec.rig is not None else ideal_rig(b.design.robot, prog.delay)
+    base = dataclasses.replace(spec, paths=MARGIN_PATHS, mismatch=("nominal",),
+                               noise_scale=(1.0,), t_end=min(spec.t_end, MARGIN_HORIZON),
+                               window=(0.0, min(spec.t_end, MARGIN_HORIZON)))
+
+    def stands(changed) -> bool:
+        trial = dataclasses.replace(base, rig=changed)
+        s = setup(b, trial)
+        result = _run(prog, s, trial, engine, workers, False, b.design.name)[0]
+        fell = result["metrics"][:, 0] > 0.5
+        left = np.zeros(MARGIN_PATHS, dtype=bool)
+        for j, bounds in enumerate(b.design.limits.position or ()):
+            if bounds is not None:
+                left |= (result["min"][:, j] < bounds[0]) | (result["max"][:, j] > bounds[1])
+        return not (fell | left).any()
+
+    def search(value_of, start: float, first: float, top: float, resolution: float,
+               integer: bool) -> tuple[float, float | None]:
+        """Largest ``x`` with ``stands(value_of(x))``: from ``start``, doubling (from ``first``
+        where ``start`` is 0) up to ``top``, then bisecting to ``resolution``; with the first
+        failing ``x`` (None: it stood up to ``top``)."""
+        good = start
+        if not stands(value_of(good)):
+            return float("nan"), good
+        trial, bad = (2.0 * start if start > 0 else first), None
+        while trial <= top:
+            if not stands(value_of(trial)):
+                bad = trial
+                break
+            good, trial = trial, 2.0 * trial
+        while bad is not None and bad - good > resolution:
+            middle = float(int(0.5 * (good + bad))) if integer else 0.5 * (good + bad)
+            if middle <= good:
+                break
+            if stands(value_of(middle)):
+                good = middle
+            else:
+                bad = middle
+        return good, bad
+
+    lags = np.array(rig.lag)
+    shape = lags / lags.max() if lags.max() > 0 else np.ones_like(lags)
+    lag, lag_fails = search(lambda T: dataclasses.replace(rig, lag=tuple(shape * T)),
+                            float(lags.max()), LAG_RESOLUTION, MAX_MARGIN_LAG, LAG_RESOLUTION,
+                            False)
+    delay, delay_fails = float("nan"), None
+    if prog.sensed:  # a runner without a measurement model has no delay to grow
+        delay, delay_fails = search(lambda d: dataclasses.replace(rig, delay=int(d)),
+                                    float(rig.delay), 1.0, float(MAX_DELAY), 1.0, True)
+    dt = b.design.controller.dt
+    return {"plant": "nominal", "noise_scale": 1.0, "paths": MARGIN_PATHS,
+            "horizon": base.t_end,
+            "lag_s": _round(lag), "lag_fails_s": None if lag_fails is None else _round(lag_fails),
+            "delay_periods": None if not np.isfinite(delay) else int(delay),
+            "delay_fails_periods": None if delay_fails is None else int(delay_fails),
+            "delay_s": None if not np.isfinite(delay) else _round(delay * dt),
+            "rule": "the largest value at which all paths stand within their limits, the rest of "
+                    "the rig as certified (the lag scales every actuated joint's together)"}
 
 
 THREAD_STACK = 64 * 2 ** 20  # bytes per certify thread

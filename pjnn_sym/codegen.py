@@ -34,6 +34,7 @@ from .fileio import GENERATOR, write_tree_atomically
 from .ledger import DIGITS, LEDGER_FILE
 from .controller import outer_lean_gain, settling_velocity
 from .dynamics import PARAMETER_UNITS, parameter_names, plant_parameters
+from .sde import FRICTION_SPEED, rig_names, rig_vector
 from .gains import gains_from_parts
 from .stages import Build
 from .render import render
@@ -286,13 +287,19 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
     if b.control is not None:
         data["controller"] = controller_manifest(b)
         robot = b.design.robot
+        units = ["N s/m" if not link.is_revolute else "N m s/rad" for link in robot.links] + \
+            ["N" if not link.is_revolute else "N m" for link in robot.links] + ["1"]
         data["plant_parameters"] = {
-            "names": list(parameter_names(robot)),
-            "units": [unit for _ in robot.links for unit in PARAMETER_UNITS],
-            "nominal": plant_parameters(robot).tolist(),
+            "names": list(parameter_names(robot)) + list(rig_names(robot)),
+            "units": [unit for _ in robot.links for unit in PARAMETER_UNITS] + units,
+            "nominal": plant_parameters(robot).tolist() + rig_vector(
+                [link.damping for link in robot.links],
+                [link.friction for link in robot.links]).tolist(),
             "layout": "per link in joint order: mass, com[0..2] (link frame), inertia[xx, yy, "
                       "zz, xy, xz, yz] (about the centre of mass, link frame), origin_xyz[0..2] "
-                      "(the joint's origin in the parent link's frame)",
+                      "(the joint's origin in the parent link's frame); then the rig: viscous "
+                      "and Coulomb friction per joint (b dq + tau_c tanh(dq / "
+                      f"{FRICTION_SPEED:g})) and the step scale (the period is dt times it)",
             "function": f"{design.name}_plant_step_p"}
     if b.control is not None and b.estimator is not None:
         est = b.estimator

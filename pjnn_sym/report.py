@@ -607,6 +607,21 @@ def _continuation_line(b: Build) -> str:
             f"{_measured(jump['Cd'])}")
 
 
+def _margins_line(m: dict) -> str:
+    """The certificate's lag and delay margins, in one line."""
+    def upto(value, fails, unit, scale=1.0):
+        if value is None or value != value:
+            return "not measured"
+        shown = f"{value * scale:.3g} {unit}"
+        return shown + (f" (fails at {fails * scale:.3g})" if fails is not None
+                        else " (the search's end)")
+
+    return (f"- margins (nominal plant, the design's noise, {m['paths']} paths of "
+            f"{m['horizon']:g} s, the rest of the rig as certified): actuator lag up to "
+            f"{upto(m['lag_s'], m['lag_fails_s'], 'ms', 1e3)}, measurement delay up to "
+            f"{upto(m['delay_periods'], m['delay_fails_periods'], 'periods')}")
+
+
 def certificate_section(b: Build, cert: dict) -> list[str]:
     """The report's section on the closed-loop certificate (:mod:`pjnn_sym.certify`)."""
     robot = b.design.robot
@@ -637,13 +652,17 @@ def certificate_section(b: Build, cert: dict) -> list[str]:
                 if req["effort"] is not None else "")
              + f"; HONN fits ≤ {req['fit']:g} held-out relative RMS (measured "
              + ", ".join(f"{k} {v:.3g}" for k, v in cert["fits"].items()) + ")",
+             f"- the rig: {cert['rig']}",
+             f"- the plants: {env['box'] or 'the list given in the design'}",
              f"- worst point: plant {cert['worst_point']['mismatch']!r}, noise "
-             f"×{cert['worst_point']['noise_scale']:g}: bound {cert['fail_bound']:.3g}", ""]
+             f"×{cert['worst_point']['noise_scale']:g}: bound {cert['fail_bound']:.3g}",
+             _margins_line(cert["margins"]), ""]
     if cert["failures"]:
         lines += ["Failed:", ""] + [f"- {f}" for f in cert["failures"]] + [""]
     lines += [f"| plant | noise × | paths | fell | left limits | P(fail) ≤ (95 %) | RMS p50 "
-              f"({units_b}) | RMS p95 | peak effort ({effort_units}) | actuated travel |",
-              "|---|---|---|---|---|---|---|---|---|---|"]
+              f"({units_b}) | RMS p95 | RMS p95 ≤ (95 %) | peak effort ({effort_units}) | "
+              "actuated travel |",
+              "|---|---|---|---|---|---|---|---|---|---|---|"]
     for p in cert["points"]:
         def fmt(v):
             return "–" if v is None else f"{v:.3g}"
@@ -651,7 +670,8 @@ def certificate_section(b: Build, cert: dict) -> list[str]:
         travel = "; ".join(f"{fmt(lo)} … {fmt(hi)}" for lo, hi in p["travel"])
         lines.append(f"| {p['mismatch']} | {p['noise_scale']:g} | {p['paths']} | {p['fell']} | "
                      f"{p['left_limits']} | {fmt(p['fail_bound'])} | {fmt(p['rms_p50'])} | "
-                     f"{fmt(p['rms_p95'])} | {', '.join(fmt(v) for v in p['peak_effort'])} | "
+                     f"{fmt(p['rms_p95'])} | {fmt(p['rms_p95_bound'])} | "
+                     f"{', '.join(fmt(v) for v in p['peak_effort'])} | "
                      f"{travel} |")
     return lines + [""]
 

@@ -9,7 +9,9 @@ Requirements (:class:`Requirements`)
     fall_angle``, or leaves ``limits.position`` when ``travel``), as its one-sided
     Clopper–Pearson 95 % upper bound at every point of the envelope (default 0.01);
     ``rms`` — the largest acceptable 95th percentile of the passive joint's tracking RMS over
-    ``window`` (rad or m; default: not required); ``effort`` — the largest acceptable peak
+    ``window`` (rad or m; default: not required), checked on a distribution-free upper 95 %
+    confidence bound of that percentile (an order statistic of the paths that stood,
+    :func:`quantile_upper_bound`); ``effort`` — the largest acceptable peak
     ``|τ|`` per actuated joint (default: not required beyond the actuator limits, which the
     controller never exceeds); ``travel`` — a path that leaves ``limits.position`` has failed
     (default True); ``fit`` — the largest acceptable held-out relative RMS of the HONN's offline
@@ -19,11 +21,14 @@ Requirements (:class:`Requirements`)
 
 Envelope (:class:`Envelope`)
     ``mismatch`` — plant specs in the language of ``pjnn-sym simulate --mismatch``
-    (default: the nominal robot and the four corners of every link's mass ±10 % and length
-    ±5 %); ``noise_scale`` — multiples of the design's noise gains (default 1 and 2);
+    (default :func:`corners`: the nominal robot, the corners of the box in which every link's
+    mass (±10 %) and every revolute link's length (±5 %) vary independently, and
+    ``interior`` seeded random points inside it); ``interior`` — how many (default 4);
+    ``noise_scale`` — multiples of the design's noise gains (default 1 and 2);
     ``sensing`` — run the design's declared encoders and velocity estimator, as ``ctrl_step_q``
-    does (default True where the design declares them); ``delay`` — periods of measurement delay
-    (default 1); ``start`` — the passive joint's initial position (default 0.05); ``paths`` —
+    does (default True where the design declares them); the rig (:mod:`pjnn_sym.rig`):
+    ``lag``, ``viscous``, ``coulomb``, ``delay`` (periods of measurement delay, default 1),
+    ``jitter``; ``start`` — the passive joint's initial position (default 0.05); ``paths`` —
     per point (default: the fewest for which no failure bounds the probability below ``fall``);
     ``seed``.
 """
@@ -34,13 +39,20 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+import numpy as np
+
 from . import validate
 from .errors import ValidationError
+from .rig import RIG_OPTIONS, Rig, make_rig
 from .robot import Robot
 
 REQUIREMENT_OPTIONS = ("fall", "rms", "effort", "travel", "fit", "horizon", "window",
                        "fall_angle")
-ENVELOPE_OPTIONS = ("mismatch", "noise_scale", "sensing", "delay", "start", "paths", "seed")
+ENVELOPE_OPTIONS = ("mismatch", "interior", "noise_scale", "sensing", "start", "paths",
+                    "seed") + RIG_OPTIONS
+MASS_RANGE, LENGTH_RANGE = 10.0, 5.0  # % of the default envelope's box
+DEFAULT_INTERIOR = 4  # random points inside the box, besides its corners
+FULL_FACTORIAL = 4  # parameters up to which every corner is run; beyond, a 16-run fraction
 CONFIDENCE = 0.95
 MAX_PATHS = 10 ** 6
 
@@ -67,17 +79,23 @@ class Requirements:
 @dataclass(frozen=True)
 class Envelope:
     mismatch: tuple
+    rig: Rig
     noise_scale: tuple = (1.0, 2.0)
     sensing: bool = True
-    delay: int = 1
     start: float = 0.05
     paths: int | None = None
     seed: int = 0
+    box: str = ""  # how the default mismatch list was made ("" for a list given)
+
+    @property
+    def delay(self) -> int:
+        return self.rig.delay
 
     def as_dict(self) -> dict:
-        return {"mismatch": list(self.mismatch), "noise_scale": list(self.noise_scale),
-                "sensing": self.sensing, "delay_periods": self.delay, "start": self.start,
-                "paths": self.paths, "seed": self.seed}
+        return {"mismatch": list(self.mismatch), "box": self.box,
+                "noise_scale": list(self.noise_scale), "sensing": self.sensing,
+                "rig": self.rig.as_dict(), "start": self.start, "paths": self.paths,
+                "seed": self.seed}
 
 
 def paths_for(fall: float) -> int:
@@ -86,15 +104,57 @@ def paths_for(fall: float) -> int:
     return int(math.ceil(math.log(1.0 - CONFIDENCE) / math.log(1.0 - fall)))
 
 
-def corners(robot: Robot, mass: float = 10.0, length: float = 5.0) -> tuple[str, ...]:
-    """The nominal robot and the four corners of every link's mass ±``mass`` % and length
-    ±``length`` % (all links together)."""
-    specs = ["nominal"]
-    for m in (mass, -mass):
-        for ell in (length, -length):
-            specs.append(",".join([f"{j}.mass={m:+g}%" for j in robot.joint_names]
-                                  + [f"{j}.length={ell:+g}%" for j in robot.joint_names]))
-    return tuple(specs)
+# generators of the 2^(k-4) fraction for k = 5 ... 8 parameters (resolution IV: no main effect
+# is aliased with another or with a two-parameter interaction; Box, Hunter & Hunter, table 12.15)
+FRACTION_GENERATORS = ((0, 1, 2), (1, 2, 3), (0, 2, 3), (0, 1, 3))
+MAX_BOX_PARAMETERS = 4 + len(FRACTION_GENERATORS)
+
+
+def box_parameters(robot: Robot) -> list[str]:
+    """The default envelope's box: every link's mass and every revolute link's length (a
+    prismatic joint's link has no length the dynamics see: it slides along its axis)."""
+    return [f"{j}.mass" for j in robot.joint_names] + \
+        [f"{link.name}.length" for link in robot.links if link.is_revolute]
+
+
+def _corner_signs(k: int) -> np.ndarray:
+    """±1 rows: every corner of a k-box (k <= FULL_FACTORIAL), else the 16 runs of the
+    resolution-IV fraction (FRACTION_GENERATORS)."""
+    full = np.array([[1 - 2 * ((row >> (m - 1 - j)) & 1) for j in range(m)]
+                     for m in [min(k, FULL_FACTORIAL)] for row in range(2 ** m)], dtype=int)
+    if k <= FULL_FACTORIAL:
+        return full
+    extra = [np.prod(full[:, list(g)], axis=1) for g in FRACTION_GENERATORS[:k - FULL_FACTORIAL]]
+    return np.column_stack([full] + extra)
+
+
+def corners(robot: Robot, mass: float = MASS_RANGE, length: float = LENGTH_RANGE,
+            interior: int = DEFAULT_INTERIOR, seed: int = 0) -> tuple[tuple[str, ...], str]:
+    """The default envelope's plants and a line saying what they are: the nominal robot; the
+    corners of the box in which every link's mass varies by ±``mass`` % and every revolute
+    link's length by ±``length`` %, independently (all of them up to :data:`FULL_FACTORIAL`
+    parameters, beyond that the 16 corners of a resolution-IV fraction); and ``interior``
+    points drawn uniformly inside the box (numpy PCG64 of ``seed``)."""
+    names = box_parameters(robot)
+    if len(names) > MAX_BOX_PARAMETERS:
+        raise ValidationError("envelope.mismatch", f"the default box has {len(names)} "
+                              f"parameters ({', '.join(names)})", "a list of plant specs "
+                              f"(the default box takes at most {MAX_BOX_PARAMETERS})")
+    span = np.array([mass if key.endswith(".mass") else length for key in names])
+
+    def spec(values) -> str:
+        return ",".join(f"{key}={v:+.4g}%" for key, v in zip(names, values))
+
+    signs = _corner_signs(len(names))
+    specs = ["nominal"] + [spec(row * span) for row in signs]
+    rng = np.random.default_rng(seed)
+    specs += [spec(np.round(rng.uniform(-1.0, 1.0, len(names)) * span, 2))
+              for _ in range(interior)]
+    kind = "every corner" if len(names) <= FULL_FACTORIAL else \
+        f"{len(signs)} corners of a resolution-IV fraction"
+    box = (f"the nominal robot, {kind} of the box {', '.join(names)} (mass ±{mass:g} %, length "
+           f"±{length:g} %, independently) and {interior} random interior points (seed {seed})")
+    return tuple(specs), box
 
 
 def make_requirements(robot: Robot, options: Mapping | None) -> Requirements:
@@ -139,8 +199,16 @@ def make_envelope(robot: Robot, options: Mapping | None) -> Envelope:
 
     o = validate.check_options("envelope", {} if options is None else options, ENVELOPE_OPTIONS)
     mismatch = o.get("mismatch")
+    interior = o.get("interior", DEFAULT_INTERIOR)
+    if isinstance(interior, bool) or not isinstance(interior, int) or not 0 <= interior <= 64:
+        raise ValidationError("envelope.interior", f"{interior!r}", "an integer in [0, 64]")
+    box = ""
     if mismatch is None:
-        mismatch = corners(robot)
+        mismatch, box = corners(robot, interior=interior)
+    elif "interior" in o:
+        raise ValidationError("envelope.interior", "is given with a mismatch list",
+                              "interior points of the default box only (or add them to the "
+                              "list)")
     if isinstance(mismatch, str) or not isinstance(mismatch, (tuple, list)) or not mismatch:
         raise ValidationError("envelope.mismatch", f"{mismatch!r}",
                               "a list of plant specs ('nominal' or LINK.mass=±P%,...)")
@@ -163,9 +231,7 @@ def make_envelope(robot: Robot, options: Mapping | None) -> Envelope:
         raise ValidationError("envelope.noise_scale", f"{list(scales)}",
                               "distinct multiples >= 0")
     sensing = validate.check_bool("envelope.sensing", o.get("sensing", True))
-    delay = o.get("delay", 1)
-    if isinstance(delay, bool) or not isinstance(delay, int) or not 0 <= delay <= 1000:
-        raise ValidationError("envelope.delay", f"{delay!r}", "an integer in [0, 1000] periods")
+    rig = make_rig(robot, o)
     start = validate.check_real("envelope.start", o.get("start", 0.05))
     paths = o.get("paths")
     if paths is not None and (isinstance(paths, bool) or not isinstance(paths, int)
@@ -174,4 +240,23 @@ def make_envelope(robot: Robot, options: Mapping | None) -> Envelope:
     seed = o.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2 ** 63:
         raise ValidationError("envelope.seed", f"{seed!r}", "an integer in [0, 2^63)")
-    return Envelope(tuple(specs), scales, sensing, delay, start, paths, seed)
+    return Envelope(tuple(specs), rig, scales, sensing, start, paths, seed, box)
+
+
+def quantile_upper_bound(values: np.ndarray, quantile: float = 0.95,
+                         confidence: float = CONFIDENCE) -> tuple[float, int]:
+    """A distribution-free upper confidence bound of the ``quantile`` of the distribution the
+    ``values`` are drawn from: the ``r``-th smallest value, ``r`` the smallest rank with
+    ``P(Binomial(n, quantile) < r) >= confidence`` (the order-statistic bound; scipy's binomial
+    CDF). Returns ``(bound, r)``; ``(inf, n + 1)`` when ``n`` values cannot bound it (fewer
+    than 59 for the 95th percentile at 95 %)."""
+    from scipy.stats import binom
+
+    values = np.sort(np.asarray(values, dtype=float))
+    n = values.size
+    ranks = np.arange(1, n + 1)
+    ok = np.nonzero(binom.cdf(ranks - 1, n, quantile) >= confidence)[0]
+    if ok.size == 0:
+        return float("inf"), n + 1
+    r = int(ranks[ok[0]])
+    return float(values[r - 1]), r

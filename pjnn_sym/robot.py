@@ -86,6 +86,11 @@ class Link:
         (rad).
     actuated : bool
         False for the passive joint (exactly one, the last).
+    damping, friction : float
+        The joint's viscous (N·s/m or N·m·s/rad) and Coulomb (N or N·m) friction, >= 0 (a
+        URDF's ``<dynamics damping friction>``). They are not part of the Lagrangian model the
+        controller is designed on: the certificate's plant has them (``envelope.viscous``,
+        ``envelope.coulomb`` default to them).
     """
 
     name: str
@@ -97,6 +102,8 @@ class Link:
     origin_xyz: Vector3 = ZERO3
     origin_rpy: Vector3 = ZERO3
     actuated: bool = True
+    damping: float = 0.0
+    friction: float = 0.0
     index: int | None = field(default=None, compare=False, repr=False)
 
     def __post_init__(self) -> None:
@@ -114,6 +121,12 @@ class Link:
         object.__setattr__(self, "inertia", check_inertia(f"{where}.inertia", self.inertia))
         object.__setattr__(self, "origin_xyz", _as_vector3(f"{where}.origin_xyz", self.origin_xyz))
         object.__setattr__(self, "origin_rpy", _as_vector3(f"{where}.origin_rpy", self.origin_rpy))
+        for key, unit in (("damping", "N s/m or N m s/rad"), ("friction", "N or N m")):
+            value = validate.check_real(f"{where}.{key}", getattr(self, key))
+            if value < 0.0:
+                raise ValidationError(f"{where}.{key}", f"{value!r} {unit} is negative",
+                                      f"a {key} >= 0 ({unit})")
+            object.__setattr__(self, key, value)
         if not isinstance(self.actuated, bool):
             raise ValidationError(f"{where}.actuated", f"{self.actuated!r} is not a bool",
                                   "True (actuated) or False (passive)")

@@ -39,11 +39,24 @@ _PHILOX_W = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBB67AE8584CAA73B))
 _LOADED: dict[str, ctypes.CDLL] = {}
 
 
+MAX_DELAY = 32  # periods of measurement delay the runner holds (templates/runner.c)
+
+
+def check_delay(name: str, delay: object) -> int:
+    """A measurement delay: an integer number of periods in ``[0, MAX_DELAY]``."""
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) \
+            or not 0 <= delay <= MAX_DELAY:
+        raise ValidationError(name, f"{delay!r}", f"an integer number of periods in [0, "
+                              f"{MAX_DELAY}]")
+    return int(delay)
+
+
 @dataclass(frozen=True)
 class Measurement:
     """What the runner's controller sees: encoder positions ``res · round(q / res)`` (``res`` per
-    joint, 0: exact), ``delay`` periods of measurement delay, then the estimator (if any) from
-    the positions; without an estimator the velocities pass as measured."""
+    joint, 0: exact), ``delay`` periods of measurement delay (the default of :func:`run_block`'s
+    ``delay``), then the estimator (if any) from the positions; without an estimator the
+    velocities pass as measured."""
 
     resolution: tuple = ()
     delay: int = 0
@@ -53,12 +66,9 @@ class Measurement:
         res = self.resolution or (0.0,) * n
         if len(res) != n or any(not r >= 0 for r in res):
             raise ValidationError("measurement.resolution", f"{res!r}", f"{n} values >= 0")
-        if isinstance(self.delay, bool) or not isinstance(self.delay, int) \
-                or not 0 <= self.delay <= 1000:
-            raise ValidationError("measurement.delay", f"{self.delay!r}",
-                                  "an integer number of periods in [0, 1000]")
+        check_delay("measurement.delay", self.delay)
         active = self != Measurement()
-        return dict(SENSE=int(active), DELAY=self.delay, NE=ne if self.estimator else 0,
+        return dict(SENSE=int(active), NE=ne if self.estimator else 0,
                     RESOLUTION=", ".join(repr(float(r)) for r in res),
                     ESTIMATOR=estimator_name)
 
@@ -76,6 +86,8 @@ class Program:
     np: int
     nm: int
     label: str = ""
+    delay: int = 0  # run_block's default measurement delay
+    sensed: bool = False  # built with a Measurement: run_block may delay
 
     @property
     def key(self) -> str:
@@ -134,7 +146,8 @@ def program(step: ca.Function, plant: ca.Function, monitor: ca.Function | None =
     return Program((("runner.c", runner), ("pjnn_run_fns.c", source),
                     ("pjnn_run_fns.h", header)), plant.size1_in(0), step.size1_in(0),
                    plant.size1_in(1), plant.size1_in(2), plant.size1_in(3),
-                   monitor.size1_out(0) if monitor is not None else 0, label)
+                   monitor.size1_out(0) if monitor is not None else 0, label,
+                   measurement.delay, measurement != Measurement())
 
 
 def artefact_program(folder, b: Build, measurement: Measurement = Measurement()) -> Program:
@@ -160,7 +173,7 @@ def artefact_program(folder, b: Build, measurement: Measurement = Measurement())
     return Program((("runner.c", runner), (f"{name}.c", files[f"{name}.c"].decode()),
                     (f"{name}.h", files[f"{name}.h"].decode())), plant.size1_in(0),
                    step.size1_in(0), plant.size1_in(1), plant.size1_in(2), plant.size1_in(3), 0,
-                   f"{name} (generated C)")
+                   f"{name} (generated C)", measurement.delay, measurement != Measurement())
 
 
 def _sizes(step, plant, monitor) -> dict:
@@ -217,7 +230,8 @@ def load(prog: Program) -> ctypes.CDLL:
     double_p, i64 = ctypes.POINTER(ctypes.c_double), ctypes.c_int64
     lib.pjnn_run.restype = ctypes.c_int
     lib.pjnn_run.argtypes = [i64, i64, i64, ctypes.c_uint64, double_p, double_p, double_p,
-                             double_p, double_p, ctypes.c_double, ctypes.c_double, double_p, i64,
+                             double_p, double_p, double_p, i64, ctypes.c_double,
+                             ctypes.c_double, ctypes.c_double, double_p, i64,
                              i64, ctypes.c_double, ctypes.c_int, double_p, double_p, double_p,
                              double_p, i64, double_p]
     u64_p = ctypes.POINTER(ctypes.c_uint64)
@@ -268,7 +282,8 @@ def run_block(prog: Program, x0: np.ndarray, xc0: np.ndarray, p: np.ndarray, *, 
               first_path: int, steps: int, t0: float, dt: float, q_bd: np.ndarray,
               window: tuple[int, int], fall_angle: float, scale=None,
               increments: np.ndarray | None = None, stop_on_fall: bool = True,
-              record: bool = False, snapshot_every: int | None = None) -> Block:
+              record: bool = False, snapshot_every: int | None = None,
+              lag=None, delay: int | None = None, jitter: float = 0.0) -> Block:
     """Run ``len(x0)`` paths (numbers ``first_path …``) of ``prog`` in one C call.
 
     Parameters
@@ -291,6 +306,16 @@ def run_block(prog: Program, x0: np.ndarray, xc0: np.ndarray, p: np.ndarray, *, 
         Use these increments (then scaled) instead of the counter-based ones.
     record : bool
         Also return the trajectories (``x``, ``tau``, and ``signals`` with a monitor).
+    lag : (na,), optional
+        Actuator time constants (s; 0 or None: the effort acts at once): the plant sees
+        ``τ_act`` with ``τ_act += α (τ - τ_act)``, ``α = 1 - exp(-dt/T)``, from ``τ_act = 0``.
+    delay : int, optional
+        Measurement delay in periods (default the program's ``Measurement.delay``; 0 without a
+        measurement).
+    jitter : float
+        Sample-time jitter in ``[0, 0.5)``: each period the plant advances by
+        ``dt (1 + jitter (2u - 1))``, ``u`` uniform from the path's own counter stream, by its
+        last parameter (the parametric plant's step scale, :func:`pjnn_sym.sde.rig_names`).
     """
     lib = load(prog)
     x0 = np.ascontiguousarray(x0, dtype=float)
@@ -314,6 +339,16 @@ def run_block(prog: Program, x0: np.ndarray, xc0: np.ndarray, p: np.ndarray, *, 
         if increments.shape != (paths, steps, prog.nw):
             raise ValidationError("increments", f"has shape {increments.shape}",
                                   f"({paths}, {steps}, {prog.nw})")
+    lags = np.zeros(prog.na) if lag is None else np.asarray(lag, dtype=float).ravel()
+    if lags.shape != (prog.na,) or not np.all(np.isfinite(lags)) or np.any(lags < 0):
+        raise ValidationError("lag", f"{lags.tolist()}", f"{prog.na} time constants >= 0 s")
+    alpha = np.ascontiguousarray([1.0 if T == 0.0 else -np.expm1(-dt / T) for T in lags])
+    delay = prog.delay if delay is None else check_delay("delay", delay)
+    if delay and not prog.sensed:
+        raise ValidationError("delay", f"{delay} periods for a runner without a measurement",
+                              "0, or a program built with a Measurement")
+    if not (isinstance(jitter, (int, float)) and 0.0 <= jitter < 0.5):
+        raise ValidationError("jitter", f"{jitter!r}", "a fraction of dt in [0, 0.5)")
     n = prog.nx // 2
     metrics = np.empty((paths, len(METRICS) + 2 * n + prog.na))
     # recorded rows past a fall where the path stopped stay NaN
@@ -324,10 +359,14 @@ def run_block(prog: Program, x0: np.ndarray, xc0: np.ndarray, p: np.ndarray, *, 
     snap_rec = np.full((paths, 1 + steps // every, prog.nxc), np.nan) if every else None
     status = lib.pjnn_run(paths, int(first_path), int(steps), ctypes.c_uint64(int(seed)),
                           _pointer(x0), _pointer(xc0), _pointer(p), _pointer(scale),
-                          _pointer(increments), float(t0), float(dt), _pointer(q_bd),
+                          _pointer(increments), _pointer(alpha), int(delay), float(jitter),
+                          float(t0), float(dt), _pointer(q_bd),
                           int(window[0]), int(window[1]), float(fall_angle), int(stop_on_fall),
                           _pointer(metrics), _pointer(x_rec), _pointer(tau_rec),
                           _pointer(sig_rec), max(every, 1), _pointer(snap_rec))
+    if status < 0:
+        raise RuntimeError(f"{prog.label or 'runner'}: the runner refused delay {delay} / "
+                           f"jitter {jitter}")
     if status:
         raise RuntimeError(f"{prog.label or 'runner'}: a generated function returned an error "
                            f"on path {first_path + status - 1}")

@@ -51,11 +51,36 @@ def plant_step(dynamics: Dynamics, dt: float, noise, name: str = "plant_step") -
     return ca.Function(name, [x, tau_a, dW], [x_next], ["x", "tau_a", "dW"], ["x_next"])
 
 
+FRICTION_SPEED = 1e-3  # m/s or rad/s: Coulomb friction is τ_c tanh(q̇ / this) (smooth at rest)
+
+
+def rig_names(robot) -> tuple[str, ...]:
+    """Names of the rig part of the parametric plant's ``p``, after the physical parameters:
+    per joint ``<joint>.viscous`` (N·s/m or N·m·s/rad), then per joint ``<joint>.coulomb``
+    (N or N·m), then ``step_scale`` (the period's length in units of dt: 1, or a jittered
+    period)."""
+    return tuple(f"{j}.viscous" for j in robot.joint_names) \
+        + tuple(f"{j}.coulomb" for j in robot.joint_names) + ("step_scale",)
+
+
+def rig_vector(viscous, coulomb, step_scale: float = 1.0) -> np.ndarray:
+    """The rig part of ``p`` (:func:`rig_names`)."""
+    return np.concatenate([np.asarray(viscous, dtype=float), np.asarray(coulomb, dtype=float),
+                           [float(step_scale)]])
+
+
 def parametric_plant_step(dynamics: ParametricDynamics, dt: float, noise,
                           name: str = "plant_step_p") -> ca.Function:
     """``(x, tau_a, dW, p) -> x_next``: the step of :func:`plant_step` for the robot whose
-    physical parameters are ``p`` (:func:`~pjnn_sym.dynamics.parameter_names`), by an ``LDLᵀ``
-    solve of ``M(q, p)``; equal to :func:`plant_step` of that robot's :func:`derive` to rounding.
+    physical parameters are ``p[:13 n]`` (:func:`~pjnn_sym.dynamics.parameter_names`), by an
+    ``LDLᵀ`` solve of ``M(q, p)``, on a rig with the joint friction and period of ``p[13 n:]``
+    (:func:`rig_names`):
+
+        M dq̇ = (τ - b q̇ - τ_c tanh(q̇ / v_s) - C q̇ - g) h + Σ ΔW,   h = s dt,
+
+    ``b`` viscous and ``τ_c`` Coulomb friction per joint, ``v_s`` = :data:`FRICTION_SPEED`,
+    ``s`` the step scale (``ΔW ~ N(0, h I)``). At zero friction and ``s = 1`` it equals
+    :func:`plant_step` of that robot's :func:`derive` to rounding.
 
     Parameters
     ----------
@@ -69,13 +94,19 @@ def parametric_plant_step(dynamics: ParametricDynamics, dt: float, noise,
     x = ca.SX.sym("x", 2 * n)
     tau_a = ca.SX.sym("tau_a", n - 1)
     dW = ca.SX.sym("dW", n)
+    rig = ca.SX.sym("rig", 2 * n + 1)
+    viscous, coulomb, scale = rig[:n], rig[n:2 * n], rig[2 * n]
     parts = ca.Function("parts", [d.q, d.dq, d.p], [d.M, d.C, d.g])
     q, dq = x[:n], x[n:]
     M, C, g = parts(q, dq, d.p)
-    force = ca.vertcat(tau_a, 0) + ca.DM(np.diag(noise / dt)) @ dW  # τ + Σ ΔW / dt
+    h = dt * scale
+    friction = viscous * dq + coulomb * ca.tanh(dq / FRICTION_SPEED)
+    # τ - friction + Σ ΔW / h (at s = 1 the same operations as plant_step)
+    force = ca.vertcat(tau_a, 0) - friction + ca.DM(np.diag(noise / dt)) @ dW / scale
     ddq = spd_solve(M, force - C @ dq - g)  # (5) with M, C, g at the parameters p
-    x_next = ca.vertcat(q + dt * dq, dq + dt * ddq)
-    return ca.Function(name, [x, tau_a, dW, d.p], [ca.cse(x_next)], ["x", "tau_a", "dW", "p"],
+    x_next = ca.vertcat(q + h * dq, dq + h * ddq)
+    p = ca.vertcat(d.p, rig)
+    return ca.Function(name, [x, tau_a, dW, p], [ca.cse(x_next)], ["x", "tau_a", "dW", "p"],
                        ["x_next"])
 
 

@@ -35,8 +35,11 @@ matter) and turned into a :class:`~pjnn_sym.robot.Robot` with these conventions:
   to :func:`~pjnn_sym.design.make_design`, or your own to override them (``pjnn-sym urdf``
   records them in the manifest). ``velocity`` (> 0, in m/s or rad/s, on any movable joint
   including the passive one; 0 or none: no limit) becomes ``velocity``, present only when some
-  joint of the chain has one. ``<dynamics>`` (damping, friction) and ``<calibration>`` are
-  ignored.
+  joint of the chain has one.
+* **Friction.** A joint's ``<dynamics damping friction>`` becomes its link's ``damping``
+  (viscous, N·s/m or N·m·s/rad) and ``friction`` (Coulomb, N or N·m): the certificate's plant
+  has them (:mod:`pjnn_sym.rig`); a joint without ``<dynamics>`` gets 0, and
+  :meth:`UrdfChain.summary` names the joints that have none. ``<calibration>`` is ignored.
 * **Names.** Each of our links is named after the URDF joint that moves it, made into a name
   obeying :data:`~pjnn_sym.validate.NAME_RULE` by :func:`make_identifier` (each run of
   characters outside ``[A-Za-z0-9]`` becomes one ``_``, leading and trailing ``_`` go, an empty
@@ -104,6 +107,7 @@ class UrdfChain:
     position: tuple = ()  # per link: the URDF's (lower, upper) or None
     effort: tuple | None = None  # per actuated link: the URDF's effort limit, or None
     velocity: tuple = ()  # per link: the URDF's velocity limit (m/s or rad/s) or None
+    without_dynamics: tuple = ()  # our names of the links whose URDF joint has no <dynamics>
 
     @property
     def limits(self) -> dict:
@@ -125,9 +129,16 @@ class UrdfChain:
         links = "; ".join(
             f"`{ours}` ← joint `{joint}` moving " + " + ".join(f"`{b}`" for b in body)
             for ours, joint, body in zip(self.robot.joint_names, self.urdf_joints, self.bodies))
+        friction = "; ".join(f"`{link.name}` damping {link.damping:g}, friction {link.friction:g}"
+                             for link in self.robot.links
+                             if link.name not in self.without_dynamics)
+        none = ", ".join(f"`{name}`" for name in self.without_dynamics)
         return (f"Imported from `{Path(self.source).name}` (URDF robot `{self.urdf_name}`) by "
                 f"`pjnn_sym.urdf`, fixed joints merged: {links}; fixed base "
-                + " + ".join(f"`{b}`" for b in self.base) + ".")
+                + " + ".join(f"`{b}`" for b in self.base) + ". Joint friction from "
+                "`<dynamics>`: " + (friction or "none") + (
+                    f"; no `<dynamics>` (friction 0 unless the design's envelope gives it): "
+                    f"{none}" if none else "") + ".")
 
 
 def rpy_from_matrix(rotation: object) -> tuple[float, float, float]:
@@ -564,7 +575,7 @@ def _chain(model: yourdfpy.URDF, source: str, passive: str, name: str | None,
     _check_passive(passive, chain, model, source)
     names = _unique([make_identifier(m.joint.name) for m in chain])
     starts = {b.links[0]: b for b in bodies}
-    links, merged, position, efforts, velocity = [], [], [], [], []
+    links, merged, position, efforts, velocity, without = [], [], [], [], [], []
     for ours, mounted in zip(names, chain):
         joint, placement = mounted.joint, mounted.placement
         body = starts[joint.child]
@@ -575,11 +586,16 @@ def _chain(model: yourdfpy.URDF, source: str, passive: str, name: str | None,
                                   "links fixed to it) is 0 kg (no <inertial> with a mass)",
                                   f"an <inertial> with mass > 0 on link {joint.child!r} "
                                   "(pjnn_sym needs every moving link to have mass)")
+        dynamics = getattr(joint, "dynamics", None)
+        if dynamics is None:
+            without.append(ours)
         try:
             link = Link(ours, JOINT_TYPES[joint.type], axis=tuple(joint.axis), mass=mass,
                         com=tuple(com), inertia=inertia, origin_xyz=tuple(placement[:3, 3]),
                         origin_rpy=rpy_from_matrix(placement[:3, :3]),
-                        actuated=joint.name != passive)
+                        actuated=joint.name != passive,
+                        damping=float(getattr(dynamics, "damping", None) or 0.0),
+                        friction=float(getattr(dynamics, "friction", None) or 0.0))
         except ValidationError as error:
             raise ValidationError(f"{where} (URDF link {joint.child!r}), {error.field}",
                                   error.problem, error.valid) from None
@@ -595,7 +611,7 @@ def _chain(model: yourdfpy.URDF, source: str, passive: str, name: str | None,
     return UrdfChain(robot, source, model.robot.name, tuple(m.joint.name for m in chain),
                      tuple(merged), bodies[0].links, tuple(position),
                      tuple(actuated) if all(e is not None for e in actuated) else None,
-                     tuple(velocity))
+                     tuple(velocity), tuple(without))
 
 
 def _travel(joint, where: str) -> tuple | None:

@@ -21,6 +21,8 @@ from pjnn_sym.errors import CertificationError, ModelError, ValidationError
 from pjnn_sym.requirements import corners, make_envelope, make_requirements, paths_for
 
 NAME = "cart_pendulum"
+# the shipped cart's envelope options (designs/cart_pendulum.py)
+SHIPPED = dict(seed=1, lag=[0.03], coulomb=[1.0, 0.0], viscous=[1.0, 0.0], delay=2)
 
 
 @pytest.fixture(scope="module")
@@ -83,11 +85,13 @@ def test_effort_requirement_above_the_actuator_limit_is_refused():
                     requirements=dict(effort=[25.0]))
 
 
-def test_default_envelope_is_the_nominal_robot_and_four_corners(cart_design):
+def test_default_envelope_is_the_box_over_links(cart_design):
+    """The nominal robot, the 8 corners of cart mass, pole mass and pole length, 4 interior
+    points; the shipped cart's rig: two periods of delay."""
     env = cart_design.envelope
-    assert env.mismatch == corners(cart_design.robot) and len(env.mismatch) == 5
-    assert env.mismatch[1] == "cart.mass=+10%,pole.mass=+10%,cart.length=+5%,pole.length=+5%"
-    assert env.noise_scale == (1.0, 2.0) and env.delay == 1 and env.sensing
+    assert env.mismatch == corners(cart_design.robot)[0] and len(env.mismatch) == 13
+    assert env.mismatch[1] == "cart.mass=+10%,pole.mass=+10%,pole.length=+5%"
+    assert env.noise_scale == (1.0, 2.0) and env.delay == 2 and env.sensing
 
 
 @pytest.fixture(scope="module")
@@ -259,11 +263,13 @@ def test_the_key_changes_with_what_the_figures_depend_on(builds, cart_design):
             b.estimator.sensing, resolution=(1e-3, 0.01))))))
     assert certificate_key(coarse, folder) != key
     assert cart_design.envelope.seed == 1
-    rebuilt = dataclasses.replace(b, design=_variant(cart_design, envelope=dict(seed=1)))
+    rebuilt = dataclasses.replace(b, design=_variant(cart_design, envelope=SHIPPED))
     assert certificate_key(rebuilt, folder) == key  # the same envelope, made again
-    for envelope in (dict(delay=2), dict(seed=7), dict(noise_scale=[1.0, 3.0])):
+    for envelope in (dict(delay=3), dict(seed=7), dict(noise_scale=[1.0, 3.0]), dict(lag=[0.02]),
+                     dict(coulomb=[0.5, 0.0]), dict(viscous=[2.0, 0.0]), dict(jitter=0.1),
+                     dict(interior=3)):
         other = dataclasses.replace(b, design=_variant(cart_design,
-                                                       envelope=dict(dict(seed=1), **envelope)))
+                                                       envelope=dict(SHIPPED, **envelope)))
         assert certificate_key(other, folder) != key, envelope
     same = dataclasses.replace(b, design=dataclasses.replace(b.design, description="renamed"))
     assert certificate_key(same, folder) == key

@@ -16,11 +16,18 @@ from conftest import relative_error
 from pjnn_sym import codegen, runner
 from pjnn_sym.dynamics import derive, parameter_names, parametric_dynamics, plant_parameters
 from pjnn_sym.plan import rig_start
-from pjnn_sym.sde import brownian_increments, parametric_plant_step, plant_step
+from pjnn_sym.sde import (brownian_increments, parametric_plant_step, plant_step, rig_names,
+                          rig_vector)
 from pjnn_sym.simulate import simulate
 from pjnn_sym.study import parse_mismatch, perturbed_robot
 
 NAME = "cart_pendulum"
+
+
+def _p(robot) -> np.ndarray:
+    """The parametric plant's p of ``robot`` on an ideal rig (no friction, step scale 1)."""
+    return np.concatenate([plant_parameters(robot), rig_vector(np.zeros(robot.n),
+                                                               np.zeros(robot.n))])
 
 
 def _spec(robot) -> str:
@@ -39,8 +46,9 @@ def test_parametric_plant_equals_the_mis_modelled_plant(designs, name):
     parametric = parametric_plant_step(parametric_dynamics(robot), 1e-3, noise)
     perturbed = perturbed_robot(robot, parse_mismatch(_spec(robot), robot))
     reference = plant_step(derive(perturbed), 1e-3, noise)
-    p = plant_parameters(perturbed)
-    assert not np.allclose(p, plant_parameters(robot))  # a real mismatch
+    p = np.concatenate([plant_parameters(perturbed), rig_vector(np.zeros(robot.n),
+                                                                np.zeros(robot.n))])
+    assert not np.allclose(p[:13 * robot.n], plant_parameters(robot))  # a real mismatch
     rng = np.random.default_rng(11)
     worst = 0.0
     for _ in range(40):
@@ -49,7 +57,7 @@ def test_parametric_plant_equals_the_mis_modelled_plant(designs, name):
         dW = rng.normal(0.0, 0.03, robot.n)
         worst = max(worst, relative_error(parametric(x, tau, dW, p), reference(x, tau, dW)))
     assert worst < 1e-12, worst
-    assert len(parameter_names(robot)) == p.size == 13 * robot.n
+    assert len(parameter_names(robot)) + len(rig_names(robot)) == p.size == 15 * robot.n + 1
 
 
 def test_parameter_vector_reads_back_the_robot(designs):
@@ -74,15 +82,17 @@ def test_manifest_documents_the_parameters_and_the_generated_plant_matches(build
     path = codegen.write(folder, tmp_path / NAME)
     manifest = json.loads((path / "manifest.json").read_text())
     doc = manifest["plant_parameters"]
-    assert doc["names"] == list(parameter_names(b.design.robot))
-    assert np.array_equal(doc["nominal"], plant_parameters(b.design.robot))
+    robot = b.design.robot
+    assert doc["names"] == list(parameter_names(robot)) + list(rig_names(robot))
+    assert np.array_equal(doc["nominal"], np.concatenate([plant_parameters(robot),
+                                                          rig_vector([0, 0], [0, 0])]))
     subprocess.run(["make", "-s", "-C", str(path)], check=True, capture_output=True, text=True)
     library = str(path / f"lib{NAME}.so")
     compiled = ca.external(f"{NAME}_plant_step_p", library)
     nominal = ca.external(f"{NAME}_plant_step", library)
-    perturbed = plant_parameters(perturbed_robot(b.design.robot,
-                                                 parse_mismatch(_spec(b.design.robot),
-                                                                b.design.robot)))
+    perturbed = np.concatenate([plant_parameters(perturbed_robot(
+        b.design.robot, parse_mismatch(_spec(b.design.robot), b.design.robot))),
+        rig_vector([0.5, 0.01], [1.0, 0.002])])  # with friction
     rng = np.random.default_rng(3)
     for _ in range(20):
         x, tau, dW = rng.normal(size=4), rng.normal(size=1) * 5, rng.normal(size=2) * 0.03
@@ -210,7 +220,7 @@ def test_compiled_loop_equals_casadi_on_a_mis_modelled_plant(builds, cart_progra
     reference = simulate(c.step, xc0, truth, x0, range(paths), dt, 0.0, steps * dt,
                          increments=increments, progress=False, engine="casadi")
     window = (500, 2500)
-    block = runner.run_block(cart_program, x0, xc0, plant_parameters(robot), seed=4,
+    block = runner.run_block(cart_program, x0, xc0, _p(robot), seed=4,
                              first_path=0, steps=steps, t0=0.0, dt=dt, q_bd=q_bd,
                              window=window, fall_angle=0.5, scale=np.full(2, scale),
                              record=True, stop_on_fall=False)
@@ -236,7 +246,7 @@ def test_a_path_is_the_same_in_any_block_and_falls_where_its_trajectory_does(bui
     b = builds[NAME]
     steps = 2000
     rig, dt, t, q_bd = _setup(b, steps)
-    p = plant_parameters(b.design.robot)
+    p = _p(b.design.robot)
     xc0 = b.controller.start_state(rig)
     args = dict(steps=steps, t0=0.0, dt=dt, q_bd=q_bd, window=(200, 1800), fall_angle=0.5,
                 scale=np.full(2, 80.0))
@@ -301,7 +311,7 @@ def test_measurement_stage_is_what_ctrl_step_q_runs(builds):
     prog = runner.artefact_program(codegen.generate(b), b, measurement)
     steps = 600
     rig, dt, _, _ = _setup(b, steps)
-    p = plant_parameters(b.design.robot)
+    p = _p(b.design.robot)
     xc0 = b.controller.start_state(rig)
     scale = np.full(2, 5.0)
     block = runner.run_block(prog, np.tile(rig, (2, 1)), xc0, p, seed=3, first_path=0,
@@ -328,3 +338,71 @@ def test_measurement_stage_is_what_ctrl_step_q_runs(builds):
             x = np.array(b.plant_step_p(x, tau, np.sqrt(dt) * z[i, k] * scale, p)).ravel()
             xs.append(x)
         np.testing.assert_array_equal(block.x[i], np.array(xs))
+
+
+def test_the_rig_is_a_python_loop_of_lag_friction_delay_and_jitter(builds):
+    """Behind the encoders, two periods of delay, a 30 ms actuator lag, cart friction and 10 %
+    sample-time jitter, the runner's trajectories are a Python loop of the same steps, bit for
+    bit: the lag filter τ_act += α (τ - τ_act) from 0, the plant's friction and step scale in
+    its parameters, the jittered step from the path's own Philox counter (step, path,
+    JITTER_BLOCK)."""
+    b = builds[NAME]
+    res = np.array(b.estimator.sensing.resolution)
+    prog = runner.artefact_program(codegen.generate(b), b,
+                                   runner.Measurement(tuple(res), 1, True))
+    steps, delay, lag, jitter, seed = 500, 2, 0.03, 0.1, 7
+    rig, dt, _, _ = _setup(b, steps)
+    p = np.concatenate([plant_parameters(b.design.robot), rig_vector([1.0, 0.0], [1.0, 0.0])])
+    xc0 = b.controller.start_state(rig)
+    scale = np.full(2, 3.0)
+    block = runner.run_block(prog, np.tile(rig, (2, 1)), xc0, p, seed=seed, first_path=0,
+                             steps=steps, t0=0.0, dt=dt, q_bd=np.zeros(steps + 1),
+                             window=(0, steps), fall_angle=0.5, scale=scale, record=True,
+                             stop_on_fall=False, lag=[lag], delay=delay, jitter=jitter)
+    lib = runner.load(prog)
+    alpha = -np.expm1(-dt / lag)
+    estimator, step = b.estimator.step, b.controller.step
+    for i in range(2):
+        x, xc, tau_act = rig.copy(), ca.DM(xc0), 0.0
+        e = ca.DM.zeros(estimator.size1_in(0))
+        xs, ring = [x.copy()], []
+        for k in range(steps):
+            seen = x.copy()
+            seen[:2] = res * np.round(x[:2] / res)
+            ring = [seen.copy()] * (delay + 1) if k == 0 else ring
+            ring[k % (delay + 1)] = seen
+            e, x_hat = estimator(e, ring[(k + 1) % (delay + 1)][:2])
+            xc, tau = step(xc, x_hat, k * dt)
+            tau_act = tau_act + alpha * (float(tau) - tau_act)
+            r = runner.philox([k, i, 0x6A6974746572, 0], [seed, runner.STREAM])
+            s = 1.0 + jitter * (2.0 * (float(r[0] >> np.uint64(11)) / 9007199254740992.0) - 1.0)
+            z = np.zeros(2)
+            lib.pjnn_normals(seed, i, k, 2, z.ctypes.data_as(ctypes.POINTER(ctypes.c_double)))
+            p[-1] = s
+            x = np.array(b.plant_step_p(x, [tau_act], np.sqrt(dt * s) * z * scale, p)).ravel()
+            xs.append(x)
+        np.testing.assert_array_equal(block.x[i], np.array(xs))
+    assert np.max(np.abs(block.tau)) > 0.1  # the loop did work
+
+
+def test_friction_and_step_scale_of_the_parametric_plant(builds):
+    """Closed forms of one step: friction changes the velocities by -h M⁻¹ (b q̇ + τ_c
+    tanh(q̇ / v_s)); a step scale s makes the step s dt long (positions move by s dt q̇)."""
+    from pjnn_sym.sde import FRICTION_SPEED
+
+    b = builds[NAME]
+    robot = b.design.robot
+    base = plant_parameters(robot)
+    M = b.dynamics.function("M")
+    rng = np.random.default_rng(9)
+    for _ in range(10):
+        x = rng.normal(0, [0.5, 0.1, 1.0, 0.5])
+        tau, dW = rng.normal(size=1), np.zeros(2)
+        visc, coul = np.array([1.3, 0.02]), np.array([0.8, 0.01])
+        free = np.array(b.plant_step_p(x, tau, dW, np.concatenate([base, rig_vector([0, 0], [0, 0])]))).ravel()
+        rubbing = np.array(b.plant_step_p(x, tau, dW, np.concatenate([base, rig_vector(visc, coul)]))).ravel()
+        force = visc * x[2:] + coul * np.tanh(x[2:] / FRICTION_SPEED)
+        expected = -1e-3 * np.linalg.solve(np.array(M(x[:2])), force)
+        np.testing.assert_allclose(rubbing[2:] - free[2:], expected, rtol=1e-9, atol=1e-15)
+        long = np.array(b.plant_step_p(x, tau, dW, np.concatenate([base, rig_vector([0, 0], [0, 0], 2.0)]))).ravel()
+        np.testing.assert_allclose(long[:2] - x[:2], 2e-3 * x[2:], rtol=1e-9, atol=1e-15)

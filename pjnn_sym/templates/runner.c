@@ -20,11 +20,18 @@
 #define SZ_IW @SZ_IW@
 #define SZ_W @SZ_W@
 /* what the controller sees (SENSE 1): encoder positions res * round(q / res) where res > 0,
-   DELAY periods of measurement delay, then ESTIMATOR (state NE) from the positions, or the
-   velocities as measured where NE = 0 */
+   delay periods of measurement delay (a run's argument, at most MAX_DELAY), then ESTIMATOR
+   (state NE) from the positions, or the velocities as measured where NE = 0 */
 #define SENSE @SENSE@
-#define DELAY @DELAY@
+#define MAX_DELAY 32
 #define NE @NE@
+/* the rig (a run's arguments): a first-order actuator lag per actuated joint, tau_act +=
+   alpha (tau - tau_act) each period (alpha = 1 - exp(-dt / T); 1: no lag), the actuator at 0 at
+   the start; and a sample-time jitter: with jitter > 0 the plant advances each period by
+   dt (1 + jitter (2 u - 1)), u uniform from the Philox block at counter (step, path,
+   JITTER_BLOCK, 0), by setting the plant's last parameter (its step scale) and drawing the
+   increment with that step */
+#define JITTER_BLOCK UINT64_C(0x6A6974746572)
 /* per path: fell, fell_at, rms, peak_effort, peak_qb, steps run, then min and max of every joint,
    then the peak |tau| of every actuated joint */
 #define NMET (6 + 2 * NQ + NA)
@@ -103,7 +110,9 @@ int pjnn_sizes(int64_t* out) {
 /* Run paths first_path ... first_path + paths - 1 from t0 for steps periods of dt.
    x0: (paths, NX) initial plant states; xc0: (NXC) initial controller state; p: (NP) plant
    parameters; scale: (NW) multiplies each increment; dW: NULL (the counter-based increments)
-   or (paths, steps, NW) increments; q_bd: (steps + 1) passive-joint target at the samples;
+   or (paths, steps, NW) increments; alpha: (NA) actuator lag factors; delay: measurement
+   delay in periods (0 ... MAX_DELAY, 0 without SENSE); jitter: in [0, 0.5), 0 without a step
+   scale parameter; q_bd: (steps + 1) passive-joint target at the samples;
    samples win_lo ... win_hi (inclusive) form the RMS window; a path falls at the first sample
    with |q_b| >= fall_angle or q_b not finite, and stops there if stop_on_fall.
    metrics: (paths, NMET). x_rec (paths, steps + 1, NX), tau_rec (paths, steps, NA), sig_rec
@@ -111,8 +120,9 @@ int pjnn_sizes(int64_t* out) {
    Returns 0, or the 1-based index of the first path whose controller or plant returned an
    error. */
 int pjnn_run(int64_t paths, int64_t first_path, int64_t steps, uint64_t seed,
-             const double* x0, const double* xc0, const double* p, const double* scale,
-             const double* dW_in, double t0, double dt, const double* q_bd, int64_t win_lo,
+             const double* x0, const double* xc0, const double* p_in, const double* scale,
+             const double* dW_in, const double* alpha, int64_t delay, double jitter,
+             double t0, double dt, const double* q_bd, int64_t win_lo,
              int64_t win_hi, double fall_angle, int stop_on_fall, double* metrics,
              double* x_rec, double* tau_rec, double* sig_rec, int64_t snap_every,
              double* snap_rec) {
@@ -122,11 +132,17 @@ int pjnn_run(int64_t paths, int64_t first_path, int64_t steps, uint64_t seed,
   casadi_real w[SZ_W];
   int64_t i;
   const double root_dt = sqrt(dt);
+  casadi_real p[NP];
   (void)sig_rec;  /* recorded only with a monitor (NM > 0) */
+#if !SENSE
+  if (delay != 0) return -1;
+#endif
+  if (delay < 0 || delay > MAX_DELAY || !(jitter >= 0.0 && jitter < 0.5)) return -1;
+  memcpy(p, p_in, sizeof p);
   for (i = 0; i < paths; ++i) {
-    casadi_real xc_a[NXC], xc_b[NXC], x_a[NX], x_b[NX], tau[NA], dW[NW], t;
+    casadi_real xc_a[NXC], xc_b[NXC], x_a[NX], x_b[NX], tau[NA], tau_act[NA], dW[NW], t;
 #if SENSE
-    casadi_real ring[(DELAY + 1) * NX], seen[NX], e_a[NE > 0 ? NE : 1], e_b[NE > 0 ? NE : 1];
+    casadi_real ring[(MAX_DELAY + 1) * NX], seen[NX], e_a[NE > 0 ? NE : 1], e_b[NE > 0 ? NE : 1];
 #if NE > 0
     casadi_real estimate[NX];
 #endif
@@ -140,7 +156,7 @@ int pjnn_run(int64_t paths, int64_t first_path, int64_t steps, uint64_t seed,
     memcpy(x, x0 + i * NX, sizeof(x_a));
     peak_qb = fabs(x[NQ - 1]);
     for (j = 0; j < NQ; ++j) row[6 + j] = row[6 + NQ + j] = x[j];
-    for (j = 0; j < NA; ++j) row[6 + 2 * NQ + j] = 0.0;
+    for (j = 0; j < NA; ++j) row[6 + 2 * NQ + j] = tau_act[j] = 0.0;
 #if SENSE
     memset(e_a, 0, sizeof(e_a));
 #endif
@@ -159,14 +175,14 @@ int pjnn_run(int64_t paths, int64_t first_path, int64_t steps, uint64_t seed,
 #endif
 #if SENSE
       {
-        casadi_real* slot = ring + (k % (DELAY + 1)) * NX;
+        casadi_real* slot = ring + (k % (delay + 1)) * NX;
         int64_t m;
         for (j = 0; j < NQ; ++j)
           slot[j] = RESOLUTION[j] > 0 ? RESOLUTION[j] * round(x[j] / RESOLUTION[j]) : x[j];
         for (j = NQ; j < NX; ++j) slot[j] = x[j];
         if (k == 0)
-          for (m = 1; m <= DELAY; ++m) memcpy(ring + m * NX, slot, NX * sizeof(casadi_real));
-        memcpy(seen, ring + ((k + 1) % (DELAY + 1)) * NX, sizeof(seen));
+          for (m = 1; m <= delay; ++m) memcpy(ring + m * NX, slot, NX * sizeof(casadi_real));
+        memcpy(seen, ring + ((k + 1) % (delay + 1)) * NX, sizeof(seen));
       }
 #if NE > 0
       arg[0] = e; arg[1] = seen; res[0] = e_next; res[1] = estimate;
@@ -186,13 +202,27 @@ int pjnn_run(int64_t paths, int64_t first_path, int64_t steps, uint64_t seed,
         if (fabs(tau[j]) > row[6 + 2 * NQ + j]) row[6 + 2 * NQ + j] = fabs(tau[j]);
       }
       if (tau_rec) memcpy(tau_rec + (i * steps + k) * NA, tau, sizeof(tau));
-      if (dW_in) {
-        for (j = 0; j < NW; ++j) dW[j] = dW_in[(i * steps + k) * NW + j] * scale[j];
-      } else {
-        pjnn_normals(seed, (uint64_t)(first_path + i), (uint64_t)k, NW, z);
-        for (j = 0; j < NW; ++j) dW[j] = root_dt * z[j] * scale[j];
+      for (j = 0; j < NA; ++j)  /* alpha 1 (no lag): tau itself, bit for bit */
+        tau_act[j] = alpha[j] == 1.0 ? tau[j] : tau_act[j] + alpha[j] * (tau[j] - tau_act[j]);
+      {
+        double root_h = root_dt;
+        if (jitter > 0.0) {
+          uint64_t counter[4], key[2], r[4];
+          counter[0] = (uint64_t)k; counter[1] = (uint64_t)(first_path + i);
+          counter[2] = JITTER_BLOCK; counter[3] = 0;
+          key[0] = seed; key[1] = STREAM;
+          pjnn_philox(counter, key, r);
+          p[NP - 1] = 1.0 + jitter * (2.0 * ((double)(r[0] >> 11) / 9007199254740992.0) - 1.0);
+          root_h = sqrt(dt * p[NP - 1]);
+        }
+        if (dW_in) {
+          for (j = 0; j < NW; ++j) dW[j] = dW_in[(i * steps + k) * NW + j] * scale[j];
+        } else {
+          pjnn_normals(seed, (uint64_t)(first_path + i), (uint64_t)k, NW, z);
+          for (j = 0; j < NW; ++j) dW[j] = root_h * z[j] * scale[j];
+        }
       }
-      arg[0] = x; arg[1] = tau; arg[2] = dW; arg[3] = p; res[0] = x_next;
+      arg[0] = x; arg[1] = tau_act; arg[2] = dW; arg[3] = p; res[0] = x_next;
       if (@PLANT@(arg, res, iw, w, 0)) return (int)(i + 1);
       swap = xc; xc = xc_next; xc_next = swap;
       swap = x; x = x_next; x_next = swap;
