@@ -6,7 +6,7 @@ BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
 .PHONY: demo test test-slow test-all generate study-paper bench bench-quick bench-profile \
-	bench-robustness bench-sensing bench-pareto bench-campaign bench-reproducibility clean
+	bench-robustness bench-sensing bench-pareto bench-rig bench-campaign bench-reproducibility clean
 
 $(STAMP): pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
@@ -80,6 +80,11 @@ bench-reproducibility: $(STAMP)
 
 bench-pareto: $(BENCH_STAMP)
 	$(BIN)/python benchmarks/pareto.py
+
+# the cart-pendulum behind a real actuator, against the LQR peer in the same runs (docs/rig.md;
+# about 1 minute idle, allow 5)
+bench-rig: $(BENCH_STAMP)
+	$(BIN)/python benchmarks/rig.py
 
 generate: $(STAMP)
 	for d in designs/*.py; do $(BIN)/python $$d --quiet || exit 1; done

@@ -125,3 +125,22 @@ def test_urdf_dynamics_become_the_links_friction():
     assert rig.viscous == (0.7, 0.0) and rig.coulomb == (1.5, 0.0)
     with pytest.raises(ValidationError, match=r"damping: -0\.1 N s/m or N m s/rad is negative"):
         chain_from_urdf_string(URDF.format(dynamics='<dynamics damping="-0.1"/>'), passive="theta")
+
+
+def test_the_committed_cart_certificate_records_its_rig_and_margins():
+    """The shipped certificate ran on the rig it names, passed the RMS requirement on the
+    bound (not the sample p95) at every point, and measured margins beyond the rig: more lag
+    and more delay than certified still stand on the nominal plant."""
+    import json
+
+    from conftest import ROOT
+
+    cert = json.loads((ROOT / "generated" / NAME / "manifest.json").read_text())["certificate"]
+    assert cert["passed"] and cert["envelope"]["rig"]["lag"] == [0.03]
+    assert cert["envelope"]["rig"]["delay_periods"] == 2 and "cart lag 30 ms" in cert["rig"]
+    assert len(cert["points"]) == 26 and cert["paths"] == 26 * 299
+    for point in cert["points"]:
+        assert point["fell"] == 0 and point["left_limits"] == 0
+        assert point["rms_p95"] <= point["rms_p95_bound"] <= cert["requirements"]["rms"]
+    margins = cert["margins"]
+    assert margins["lag_s"] > 0.03 and margins["delay_periods"] > 2, margins
