@@ -35,7 +35,7 @@ import numpy as np
 from . import validate
 from .dynamics import plant_parameters
 from .rig import Rig, ideal_rig
-from .sde import rig_vector
+from .sde import FRICTION_SPEED, rig_vector
 from .errors import ValidationError
 from .plan import rig_start
 from .study import check_horizon, parse_mismatch, perturbed_robot
@@ -164,6 +164,25 @@ def columns(b: Build) -> tuple[str, ...]:
             "peak_qb", *travel, "left_limits")
 
 
+def check_friction(b: Build, rig: Rig) -> None:
+    """Refuse a Coulomb friction the plant's explicit step cannot integrate near rest: its
+    slope ``τ_c / v_s`` at ``q̇ = 0`` makes the step unstable where ``h τ_c (M⁻¹)_jj / v_s > 2``
+    (``h`` the longest jittered period, ``M`` at the plan's start); it would chatter instead of
+    sticking."""
+    dt = b.design.controller.dt * (1.0 + rig.jitter)
+    M = np.array(b.dynamics.function("M")(b.plan.q0))
+    inverse = np.diag(np.linalg.inv(M))
+    for j, (coulomb, m_inv) in enumerate(zip(rig.coulomb, inverse)):
+        ratio = dt * coulomb * m_inv / FRICTION_SPEED
+        if ratio > 2.0:
+            joint = b.design.robot.joint_names[j]
+            raise ValidationError(f"envelope.coulomb[{j}] ({joint})", f"{coulomb:g} makes the "
+                                  f"plant's step unstable near rest (dt τ_c (M⁻¹)_jj / v_s = "
+                                  f"{ratio:.3g} > 2, v_s = {FRICTION_SPEED:g})",
+                                  f"a Coulomb friction up to {2.0 * FRICTION_SPEED / (dt * m_inv):.3g} "
+                                  "on this joint at this period")
+
+
 def setup(b: Build, spec: CampaignSpec) -> Setup:
     """The campaign's start, target samples, window and the plant parameters of each point."""
     if b.control is None:
@@ -186,6 +205,7 @@ def setup(b: Build, spec: CampaignSpec) -> Setup:
     x0[b.dynamics.n - 1] = spec.start
     robot = b.design.robot
     rig = spec.rig if spec.rig is not None else ideal_rig(robot)
+    check_friction(b, rig)
     parameters, scales = {}, {}
     for point, mismatch, scale in spec.points():
         changes = () if mismatch == NOMINAL else parse_mismatch(mismatch, robot)
@@ -371,6 +391,10 @@ def run_campaign(b: Build, spec: CampaignSpec, out, engine: str = "local", sched
     s = setup(b, spec)  # validates everything before anything is written
     if prog is None:
         prog = runner.artefact_program(codegen.generate(b), b)
+    if spec.rig is not None and spec.rig.delay and not prog.sensed:
+        raise ValidationError("rig.delay", f"{spec.rig.delay} periods on a program without a "
+                              "measurement", "0, or a program built with a runner.Measurement "
+                              "(as certify's)")
     runner.load(prog)  # compile here first: a broken program fails before the cluster starts
     return _run_prepared(b, spec, out, prog, s, engine, scheduler, workers, chunk, progress)
 

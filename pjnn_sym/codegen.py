@@ -230,9 +230,10 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
     docs[f"{design.name}_plant_step"] = ("one Euler-Maruyama step of dt of the nominal robot "
                                          "with the design's noise gains; dW ~ N(0, dt I)")
     docs[f"{design.name}_plant_step_p"] = (
-        "plant_step of the robot whose physical parameters are p (layout: plant_parameters): "
-        "a mis-modelled plant for Monte Carlo campaigns; p = plant_parameters.nominal gives "
-        "plant_step to rounding")
+        "plant_step of the robot whose physical parameters are p, on a rig with the joint "
+        "friction and step scale that follow them in p (layout: plant_parameters): a "
+        "mis-modelled plant for Monte Carlo campaigns; without friction and with step scale 1 "
+        "it is plant_step of that robot to rounding")
     docs[f"{design.name}_estimator_step"] = (
         "the velocity estimator of ctrl_step_q: encoder positions q -> x_hat = [q_hat; dq_hat] "
         "(backward difference through a first-order low-pass, see 'sensing'); e starts at 0")
@@ -312,7 +313,7 @@ def manifest(b: Build, specs: tuple[FunctionSpec, ...], functions: tuple[ca.Func
             "cutoff_hz": est.sensing.cutoff, "cutoff_rule": est.rule,
             "velocity_noise_rms": [float(f"{v:.3g}") for v in est.velocity_noise],
             "estimator_state": est.ne,
-            "step": "ctrl_step_q(c, q, t, tau_a): positions only; the estimator's state lives "
+            "step": "ctrl_step_q(c, q, k, tau_a): positions only; the estimator's state lives "
                     "in the ctrl struct"}
     return data
 
@@ -328,7 +329,7 @@ def controller_manifest(b: Build) -> dict:
         "dt": cfg.dt,
         "time": dict(
             t0=weights.t0, **b.reference.continuation.as_dict(),
-            note="ctrl_step takes the tick k (t = t0 + k dt): up to k_switch the finite-horizon "
+            note="ctrl_step takes the tick k (t = t0 + k dt): up to t_switch the finite-horizon "
                  "tables, past it their continuation (periodic: steady-state gains and the "
                  "periodic costate at (t - t_switch) mod period; hold: the values at t_switch); "
                  "it runs for as long as it is called"),

@@ -204,7 +204,9 @@ def _time_body(b: Build, N: str) -> str:
              f"  if (k <= {N}_K_SWITCH) return {linear};",
              f"  r = (k - {N}_K_SWITCH) % period; /* then (k - K_SWITCH) 2^{PHASE_BITS} mod period */"]
     lines += [f"  r = (r << {shift}) % period;" for shift in shifts]
-    lines += [f"  return {N}_T_SWITCH + (casadi_real)(r >> {PHASE_BITS}) * {N}_DT",
+    lines += ["  if (r == 0) return "  # a whole number of periods on: the periodic row, not t_s's
+              f"{N}_T_SWITCH + {N}_PERIOD;",
+              f"  return {N}_T_SWITCH + (casadi_real)(r >> {PHASE_BITS}) * {N}_DT",
               f"         + (casadi_real)(r & UINT64_C(0xffffffff)) * ({N}_DT / (casadi_real)4294967296.0);"]
     return "\n".join(lines) + "\n"
 

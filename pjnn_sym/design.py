@@ -21,7 +21,8 @@ from .errors import ValidationError
 from .controller import ControllerConfig, make_controller_config
 from .lqr import LqrWeights, make_weights, time_grid
 from .plan import PassiveTarget, check_target_values, make_posture, make_target
-from .requirements import Envelope, Requirements, make_envelope, make_requirements, paths_for
+from .requirements import (RMS_BOUND_PATHS, Envelope, Requirements, make_envelope,
+                           make_requirements, paths_for)
 from .robot import Robot
 from .sensing import Sensing, check_cutoff
 
@@ -376,6 +377,12 @@ def make_design(name: str, robot: Robot, *, description: str = "",
                               f"the failure probability below requirements.fall = {needs.fall:g} "
                               "at 95 % even if none fails",
                               f"at least {paths_for(needs.fall)} (or a larger requirements.fall)")
+    if region is not None and needs.rms is not None and region.paths is not None \
+            and region.paths < RMS_BOUND_PATHS:
+        raise ValidationError("envelope.paths", f"{region.paths} paths per point cannot bound "
+                              "the 95th percentile of the RMS (requirements.rms) at 95 %",
+                              f"at least {RMS_BOUND_PATHS} paths per point, or no rms "
+                              "requirement")
     return Design(name=name, robot=robot, description=description, reference=reference,
                   controller=config, source=source, codegen=CodegenConfig(**options),
                   limits=limit_set, sensing=encoders, requirements=needs, envelope=region)

@@ -611,7 +611,8 @@ def _margins_line(m: dict) -> str:
     """The certificate's lag and delay margins, in one line."""
     def upto(value, fails, unit, scale=1.0):
         if value is None or value != value:
-            return "not measured"
+            return "not measured" if fails is None else \
+                f"none: it fails at the certified {fails * scale:.3g} {unit}"
         shown = f"{value * scale:.3g} {unit}"
         return shown + (f" (fails at {fails * scale:.3g})" if fails is not None
                         else " (the search's end)")

@@ -10,13 +10,13 @@ Requirements (:class:`Requirements`)
     Clopper–Pearson 95 % upper bound at every point of the envelope (default 0.01);
     ``rms`` — the largest acceptable 95th percentile of the passive joint's tracking RMS over
     ``window`` (rad or m; default: not required), checked on a distribution-free upper 95 %
-    confidence bound of that percentile (an order statistic of the paths that stood,
-    :func:`quantile_upper_bound`); ``effort`` — the largest acceptable peak
+    confidence bound of that percentile (an order statistic of every path's RMS, a fallen
+    path's counting as infinite, :func:`quantile_upper_bound`; it needs 59 paths per point); ``effort`` — the largest acceptable peak
     ``|τ|`` per actuated joint (default: not required beyond the actuator limits, which the
     controller never exceeds); ``travel`` — a path that leaves ``limits.position`` has failed
     (default True); ``fit`` — the largest acceptable held-out relative RMS of the HONN's offline
-    fits (default 0.1); ``horizon`` and ``window`` — seconds after ``t0`` (default: 20 s or the
-    controller's time range if shorter, and the window from a quarter to 0.9 of it);
+    fits (default 0.1); ``horizon`` and ``window`` — seconds after ``t0`` (default: 20 s, and
+    the window from a quarter to 0.9 of it);
     ``fall_angle`` — ``|q_b|`` at which a path has fallen (default 0.5).
 
 Envelope (:class:`Envelope`)
@@ -52,6 +52,7 @@ ENVELOPE_OPTIONS = ("mismatch", "interior", "noise_scale", "sensing", "start", "
                     "seed") + RIG_OPTIONS
 MASS_RANGE, LENGTH_RANGE = 10.0, 5.0  # % of the default envelope's box
 DEFAULT_INTERIOR = 4  # random points inside the box, besides its corners
+RMS_BOUND_PATHS = 59  # the fewest paths whose largest RMS bounds the p95 at 95 % (0.95^59 < 0.05)
 FULL_FACTORIAL = 4  # parameters up to which every corner is run; beyond, a 16-run fraction
 CONFIDENCE = 0.95
 MAX_PATHS = 10 ** 6

@@ -7,8 +7,9 @@ declares it (:func:`make_rig`; every option has a default), and campaigns take i
 
 ``lag``
     a first-order actuator lag per actuated joint, time constant ``T`` (s; default 0): the
-    plant sees ``τ_act`` with ``T τ̇_act = τ - τ_act``, exactly discretised over the period
-    (:func:`pjnn_sym.runner.run_block`);
+    plant sees ``τ_act`` with ``T τ̇_act = τ - τ_act``, discretised exactly for the held command
+    over the nominal period, ``τ_act += (1 - exp(-dt/T)) (τ - τ_act)``, and applied over the
+    next period (:func:`pjnn_sym.runner.run_block`);
 ``viscous``, ``coulomb``
     joint friction ``b q̇ + τ_c tanh(q̇ / v_s)`` per joint (N·s/m or N·m·s/rad, N or N·m;
     default the links' ``damping`` and ``friction``, a URDF's ``<dynamics>``), in the

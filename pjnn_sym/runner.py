@@ -140,6 +140,7 @@ def program(step: ca.Function, plant: ca.Function, monitor: ca.Function | None =
     source, header = emit_c("pjnn_run_fns", tuple(functions), "", single=False)
     runner = render("runner.c", HEADER="pjnn_run_fns.h", MONITOR=names["MONITOR"],
                     CTRL=names["CTRL"], PLANT=names["PLANT"], STREAM=hex(STREAM),
+                    MAX_DELAY=MAX_DELAY,
                     **measurement.render(plant.size1_in(0) // 2, names["ESTIMATOR"],
                                          estimator.size1_in(0) if estimator is not None else 0),
                     **_sizes(step, plant, monitor), **_work_sizes(functions))
@@ -167,7 +168,7 @@ def artefact_program(folder, b: Build, measurement: Measurement = Measurement())
     files = folder.files
     runner = render("runner.c", HEADER=f"{name}.h", MONITOR=f"{name}_controller_step",
                     CTRL=f"{name}_controller_step", PLANT=f"{name}_plant_step_p",
-                    STREAM=hex(STREAM),
+                    STREAM=hex(STREAM), MAX_DELAY=MAX_DELAY,
                     **measurement.render(plant.size1_in(0) // 2, f"{name}_estimator_step", ne),
                     **_sizes(step, plant, None), **_work_sizes(used))
     return Program((("runner.c", runner), (f"{name}.c", files[f"{name}.c"].decode()),

@@ -202,3 +202,42 @@ def test_a_target_at_rest_is_held(designs):
     with pytest.raises(ValidationError, match=r"plan\.period: the target '0\.05\*\(1 - "
                                               r"exp\(-t\)\)' has no period"):
         build(_cart(designs, q_bd="0.05*(1 - exp(-t))", dq0=[0.0, 0.0]))
+
+
+def test_a_period_of_whole_ticks_reads_the_periodic_rows_in_c(designs, tmp_path):
+    """A target of period 2 s (2000 ticks): at every whole period past the switch the C API's
+    integer phase is 0, and it reads the periodic row there as the CasADi function does at
+    t = k dt (not the finite table at t_s, which differs by the switch jump)."""
+    import ctypes
+
+    from pjnn_sym.pipeline import build
+    d = designs[NAME]
+    design = make_design("whole", d.robot, lqr=dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0,
+                                                    tf=12.0, step=0.005),
+                         plan=dict(q_bd="0.05*sin(pi*t)", k1=64.0, k2=16.0, dq0=[None, 0.0]),
+                         controller=dict(dt=0.001, noise=[0.01, 0.001], order=2, order_v=2))
+    b = build(design)
+    cont = b.reference.continuation
+    assert cont.period == pytest.approx(2.0) and cont.k_switch == 10900
+    folder = codegen.write(codegen.generate(b), tmp_path / "whole")
+    subprocess.run(["make", "-s", "-C", str(folder), "libwhole.so"], check=True,
+                   capture_output=True, text=True)
+    lib = ctypes.CDLL(str(folder / "libwhole.so"))
+    real_p = ctypes.POINTER(ctypes.c_double)
+    lib.whole_ctrl_step.argtypes = [ctypes.c_void_p, real_p, ctypes.c_uint64, real_p]
+    lib.whole_ctrl_start.argtypes = [ctypes.c_void_p, real_p]
+    buffer = ctypes.create_string_buffer(1 << 20)
+    x = np.array([0.0, 0.01, 0.0, 0.0])
+    assert lib.whole_ctrl_start(buffer, x.ctypes.data_as(real_p)) == 0
+    c = b.controller
+    for k in (cont.k_switch + 2000, cont.k_switch + 2000 * 7, cont.k_switch + 2000 * 1800):
+        xc = np.frombuffer(buffer, dtype=float, count=c.nxc).copy()
+        tau = np.zeros(1)
+        assert lib.whole_ctrl_step(buffer, x.ctypes.data_as(real_p), k,
+                                   tau.ctypes.data_as(real_p)) == 0
+        def force(t):
+            return float(np.array(c.step(xc, x, t)[1]).ravel()[0])
+
+        periodic, finite = force(cont.t_switch + cont.period), force(cont.t_switch)
+        assert abs(tau[0] - periodic) < 1e-12 * (1 + abs(periodic)), (k, tau[0], periodic)
+        assert abs(finite - periodic) > 1e-6  # the test tells the two rows apart

@@ -144,3 +144,31 @@ def test_the_committed_cart_certificate_records_its_rig_and_margins():
         assert point["rms_p95"] <= point["rms_p95_bound"] <= cert["requirements"]["rms"]
     margins = cert["margins"]
     assert margins["lag_s"] > 0.03 and margins["delay_periods"] > 2, margins
+
+
+def test_a_stiff_coulomb_friction_is_refused(builds):
+    """100 N of Coulomb friction on the cart makes the plant's explicit step unstable near rest
+    (dt τ_c (M⁻¹)_jj / v_s = 40.7 > 2): refused, naming the joint and the largest it takes
+    (4.91 N)."""
+    import dataclasses
+
+    from pjnn_sym.campaign import CampaignSpec, setup
+
+    b = builds[NAME]
+    rig = make_rig(b.design.robot, dict(coulomb=[100.0, 0.0]))
+    with pytest.raises(ValidationError, match=r"envelope\.coulomb\[0\] \(cart\): 100 makes the "
+                                              r"plant's step unstable near rest .* up to 4\.91"):
+        setup(b, CampaignSpec(paths=1, rig=rig))
+    assert setup(b, CampaignSpec(paths=1, rig=dataclasses.replace(rig, coulomb=(4.0, 0.0))))
+
+
+def test_an_rms_requirement_needs_59_paths_per_point(designs):
+    from pjnn_sym import make_design
+    d = designs[NAME]
+    with pytest.raises(ValidationError, match=r"envelope\.paths: 30 paths per point cannot bound "
+                                              r"the 95th percentile"):
+        make_design("few", d.robot, lqr=dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0,
+                                             step=0.005),
+                    plan=dict(q_bd="pi/30*sin(t)", k1=64.0, k2=16.0, dq0=[None, 0.0]),
+                    controller=dict(dt=0.001, noise=[0.01, 0.001]),
+                    requirements=dict(fall=0.1, rms=0.01), envelope=dict(paths=30))

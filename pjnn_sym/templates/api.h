@@ -5,8 +5,9 @@
  * period @MACRO@_DT with the tick k, t = @MACRO@_T0 + k @MACRO@_DT (k increasing: the period's count, not a
  * float seconds counter). A controller that was only reset (or zeroed) is not started: its
  * steps return @MACRO@_E_START with zero effort. The controller runs for as long as it is called: up
- * to tick @MACRO@_K_SWITCH (t = @MACRO@_T_SWITCH, where the finite-horizon LQR gains are still at their
- * steady state) it reads the tabulated LQR; past it, its continuation (@CONTINUATION_DOC@).
+ * to about tick @MACRO@_K_SWITCH (t = @MACRO@_T_SWITCH, where the finite-horizon LQR gains are still at
+ * their steady state) it reads the tabulated LQR; past it, its continuation (@CONTINUATION_DOC@;
+ * at the switch the two differ by the jump in manifest.json, controller.time).
  * Return codes: @MACRO@_OK = 0; @MACRO@_E_INPUT: x not finite; @MACRO@_E_RANGE: a component of x
  * outside its plausibility bound [@MACRO@_X_MIN_<k>, @MACRO@_X_MAX_<k>] (a sample the rig cannot
  * produce: a glitch, a wrong unit, a wrapped counter); @MACRO@_E_TIME: a tick that is not after the

@@ -23,7 +23,7 @@
    delay periods of measurement delay (a run's argument, at most MAX_DELAY), then ESTIMATOR
    (state NE) from the positions, or the velocities as measured where NE = 0 */
 #define SENSE @SENSE@
-#define MAX_DELAY 32
+#define MAX_DELAY @MAX_DELAY@
 #define NE @NE@
 /* the rig (a run's arguments): a first-order actuator lag per actuated joint, tau_act +=
    alpha (tau - tau_act) each period (alpha = 1 - exp(-dt / T); 1: no lag), the actuator at 0 at
