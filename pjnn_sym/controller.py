@@ -1015,6 +1015,11 @@ def usable_end(lqr) -> float:
     steady = np.concatenate([lqr.P_inf[n_a:, :n_a].ravel(), lqr.P_inf[n_a:, n_a:].ravel()])
     departure = np.linalg.norm(gains - steady, axis=1) / np.linalg.norm(steady)
     outside = np.nonzero(departure > STEADY_TOLERANCE)[0]
+    if outside.size and outside[0] == 0:
+        raise ValidationError("lqr.tf", f"{lqr.weights.tf:g} s: the gains K_d, C_d are never "
+                              f"within {STEADY_TOLERANCE:g} of their steady state",
+                              "a horizon long enough for the Riccati solution to settle (a "
+                              "longer lqr.tf)")
     last = lqr.t[outside[0] - 1] if outside.size else lqr.t[-1]
     return float(max(lqr.t[0], np.floor(round(last * 10.0, 6)) / 10.0))
 
