@@ -1,8 +1,8 @@
-"""The cart-pendulum behind a real actuator: the shipped HONN controller against the LQR peer
-with the same bumpless start, in the same runs.
+"""The cart-pendulum behind a real actuator: the shipped HONN controller against itself with its
+adaptation off and against the LQR peer with the same bumpless start, in the same runs.
 
-Both controllers run on the compiled runner (the HONN as generated, the LQR peer's CasADi
-function emitted beside the same plant), behind the design's encoders and its velocity estimator
+Every controller runs on the compiled runner (the HONN as generated; the same HONN with its
+adaptation off and the LQR peer, their CasADi functions emitted beside the same plant), behind the design's encoders and its velocity estimator
 (the LQR peer reads the same estimate), on the same increments, plants and rig:
 
 * **the certificate's envelope** (the design's box of plants, 1x and 2x its noise, the rig
@@ -30,6 +30,7 @@ from robustness import PLANTS
 from pjnn_sym import codegen, ledger, runner
 from pjnn_sym.campaign import CampaignSpec, clopper_pearson_upper, setup
 from pjnn_sym.certify import _run, measurement_of
+from pjnn_sym.controller import design_controller
 from pjnn_sym.peers import infinite_horizon_lqr
 from pjnn_sym.pipeline import build
 from pjnn_sym.requirements import quantile_upper_bound
@@ -41,13 +42,21 @@ LAGS = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05)  # s
 
 
 def programs(b):
-    """``{name: (program, xc0 of the start)}`` for the HONN controller and the LQR peer."""
+    """``{name: (program, xc0 of the start)}`` for the HONN controller, the same controller with
+    its adaptation off (every Γ = 1e-6: the fitted weights, fixed) and the LQR peer."""
     measurement = measurement_of(b)
     honn = runner.artefact_program(codegen.generate(b), b, measurement)
+    config = b.design.controller
+    fixed = design_controller(b.design, b.mechanics, b.reference, dataclasses.replace(
+        config, gamma={key: 1e-6 for key in config.gamma}))
+    frozen = runner.program(fixed.step, b.plant_step_p, label="honn, adaptation off",
+                            measurement=measurement, estimator=b.estimator.step)
     peer = infinite_horizon_lqr(b, *lqr_peer_weights(b.dynamics.n))
     lqr = runner.program(peer.step, b.plant_step_p, label="lqr peer", measurement=measurement,
                          estimator=b.estimator.step)
-    return {"honn": (honn, b.controller.start_state), "lqr": (lqr, peer.start_state)}
+    return {"honn": (honn, b.controller.start_state),
+            "honn, adaptation off": (frozen, fixed.start_state),
+            "lqr": (lqr, peer.start_state)}
 
 
 def run(b, progs, spec):
@@ -99,12 +108,14 @@ def main(argv=None) -> int:
                         seed=3, t_end=20.0, window=(5.0, 18.0), start=env.start, rig=env.rig)
     lines = ["# The cart-pendulum behind a real actuator", "",
              f"Measured by `python benchmarks/rig.py --paths {args.paths}` ({{seconds}} s). "
-             "Both controllers run the compiled runner behind the design's encoders and its "
-             "velocity estimator (the LQR peer reads the same estimate), both started bumplessly "
+             "Every controller runs the compiled runner behind the design's encoders and its "
+             "velocity estimator (the LQR peer reads the same estimate), all started bumplessly "
              "from the rig at rest, on the same plants, increments (seed 3, paths the "
-             "certificate never ran) and rig. HONN: the shipped design (Γ_v = 1e2, "
-             "docs/adaptation.md); LQR peer: weights diag(100, 1e4, 10, 10), R = 0.01, the DARE "
-             "gain of the zero-order-hold model (docs/study.md). Both are clipped at the same "
+             "certificate never ran) and rig. HONN: the shipped design (Γ = 1e4 on (36), Γ_v = "
+             "1e2 on (50), designs/cart_pendulum.py); HONN with its adaptation off: the same "
+             "controller with every Γ = 1e-6, its fitted weights fixed; LQR peer: weights "
+             "diag(100, 1e4, 10, 10), R = 0.01, the DARE "
+             "gain of the zero-order-hold model (docs/study.md). All are clipped at the same "
              "20 N. 20 s per path; RMS of the pole over [5, 18] s; a path fails when the pole "
              "passes 0.5 rad or the cart leaves its ±1.5 m rail; the RMS bound is the 95 % "
              "upper confidence bound of the p95 (an order statistic, a failed path counting "

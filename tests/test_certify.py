@@ -103,17 +103,18 @@ def cart_certificate(builds):
 
 @pytest.mark.slow
 def test_the_shipped_cart_certificate_is_reproduced(cart_certificate):
-    """The certificate recomputed now (2990 paths of the compiled C, behind the encoders, the
-    estimator and one period of delay) is the committed manifest's, figure for figure."""
+    """The certificate recomputed now (7774 paths of the compiled C, behind the encoders, the
+    estimator, two periods of delay, 30 ms of actuator lag and cart friction; its margins
+    too) is the committed manifest's, figure for figure."""
     b, folder, cert = cart_certificate
     committed = json.loads((ROOT / "generated" / NAME / "manifest.json").read_text())
     assert cert.passed and cert.failures == ()
     assert cert.as_dict() == committed["certificate"]
     record = cert.as_dict()
-    assert record["paths"] == 10 * 299 and len(record["points"]) == 10
+    assert record["paths"] == 26 * 299 and len(record["points"]) == 26
     assert record["artefact"]["sha256"] == hashlib.sha256(folder.files[f"{NAME}.c"]).hexdigest()
     assert record["artefact"]["functions"][0] == f"{NAME}_estimator_step"
-    assert record["measurement"]["delay_periods"] == 1
+    assert record["measurement"]["delay_periods"] == 2
     for point in record["points"]:
         assert max(point["fell"], point["left_limits"]) <= point["failed"] \
             <= point["fell"] + point["left_limits"]

@@ -6,8 +6,9 @@
  * period CART_PENDULUM_DT with the tick k, t = CART_PENDULUM_T0 + k CART_PENDULUM_DT (k increasing: the period's count, not a
  * float seconds counter). A controller that was only reset (or zeroed) is not started: its
  * steps return CART_PENDULUM_E_START with zero effort. The controller runs for as long as it is called: up
- * to tick CART_PENDULUM_K_SWITCH (t = CART_PENDULUM_T_SWITCH, where the finite-horizon LQR gains are still at their
- * steady state) it reads the tabulated LQR; past it, its continuation (the steady-state gains and the periodic costate of the target's period 6.283185307 s, read at the phase (t - T_SWITCH) mod PERIOD).
+ * to about tick CART_PENDULUM_K_SWITCH (t = CART_PENDULUM_T_SWITCH, where the finite-horizon LQR gains are still at
+ * their steady state) it reads the tabulated LQR; past it, its continuation (the steady-state gains and the periodic costate of the target's period 6.283185307 s, read at the phase (t - T_SWITCH) mod PERIOD;
+ * at the switch the two differ by the jump in manifest.json, controller.time).
  * Return codes: CART_PENDULUM_OK = 0; CART_PENDULUM_E_INPUT: x not finite; CART_PENDULUM_E_RANGE: a component of x
  * outside its plausibility bound [CART_PENDULUM_X_MIN_<k>, CART_PENDULUM_X_MAX_<k>] (a sample the rig cannot
  * produce: a glitch, a wrong unit, a wrapped counter); CART_PENDULUM_E_TIME: a tick that is not after the
@@ -79,7 +80,7 @@ typedef uint64_t cart_pendulum_tick;
 #define CART_PENDULUM_CTRL_SZ_ARG 4
 #define CART_PENDULUM_CTRL_SZ_RES 3
 #define CART_PENDULUM_CTRL_SZ_IW 4
-#define CART_PENDULUM_CTRL_SZ_W 273
+#define CART_PENDULUM_CTRL_SZ_W 274
 #define CART_PENDULUM_PLANT_SZ_ARG 3
 #define CART_PENDULUM_PLANT_SZ_RES 1
 #define CART_PENDULUM_PLANT_SZ_IW 1

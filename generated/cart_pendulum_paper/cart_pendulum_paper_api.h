@@ -6,8 +6,9 @@
  * period CART_PENDULUM_PAPER_DT with the tick k, t = CART_PENDULUM_PAPER_T0 + k CART_PENDULUM_PAPER_DT (k increasing: the period's count, not a
  * float seconds counter). A controller that was only reset (or zeroed) is not started: its
  * steps return CART_PENDULUM_PAPER_E_START with zero effort. The controller runs for as long as it is called: up
- * to tick CART_PENDULUM_PAPER_K_SWITCH (t = CART_PENDULUM_PAPER_T_SWITCH, where the finite-horizon LQR gains are still at their
- * steady state) it reads the tabulated LQR; past it, its continuation (the steady-state gains and the periodic costate of the target's period 6.283185307 s, read at the phase (t - T_SWITCH) mod PERIOD).
+ * to about tick CART_PENDULUM_PAPER_K_SWITCH (t = CART_PENDULUM_PAPER_T_SWITCH, where the finite-horizon LQR gains are still at
+ * their steady state) it reads the tabulated LQR; past it, its continuation (the steady-state gains and the periodic costate of the target's period 6.283185307 s, read at the phase (t - T_SWITCH) mod PERIOD;
+ * at the switch the two differ by the jump in manifest.json, controller.time).
  * Return codes: CART_PENDULUM_PAPER_OK = 0; CART_PENDULUM_PAPER_E_INPUT: x not finite; CART_PENDULUM_PAPER_E_RANGE: a component of x
  * outside its plausibility bound [CART_PENDULUM_PAPER_X_MIN_<k>, CART_PENDULUM_PAPER_X_MAX_<k>] (a sample the rig cannot
  * produce: a glitch, a wrong unit, a wrapped counter); CART_PENDULUM_PAPER_E_TIME: a tick that is not after the
@@ -31,7 +32,7 @@
 #define CART_PENDULUM_PAPER_API_H
 
 /* UNCERTIFIED: this controller failed its closed-loop certificate (manifest.json,
- * 'certificate'), first: requirement fall: P(a path fails) <= 0.01 at 95 %; 4 of 299 paths failed (0 fell, 4 left limits.position), bound 0.0304, at plant 'nominal', noise ×1
+ * 'certificate'), first: requirement fall: P(a path fails) <= 0.01 at 95 %; 299 of 299 paths failed (299 fell, 52 left limits.position), bound 1, at plant 'nominal', noise ×1
  * It was written with --allow-uncertified. Define CART_PENDULUM_PAPER_ACCEPT_UNCERTIFIED to build it anyway. */
 #ifndef CART_PENDULUM_PAPER_ACCEPT_UNCERTIFIED
 #error "cart_pendulum_paper: uncertified controller (see manifest.json 'certificate'); define CART_PENDULUM_PAPER_ACCEPT_UNCERTIFIED to accept it"

@@ -44,6 +44,7 @@ static casadi_real table_time(uint64_t k) {
   r = (k - GANTRY_PENDULUM_K_SWITCH) % period; /* then (k - K_SWITCH) 2^32 mod period */
   r = (r << 19) % period;
   r = (r << 13) % period;
+  if (r == 0) return GANTRY_PENDULUM_T_SWITCH + GANTRY_PENDULUM_PERIOD;
   return GANTRY_PENDULUM_T_SWITCH + (casadi_real)(r >> 32) * GANTRY_PENDULUM_DT
          + (casadi_real)(r & UINT64_C(0xffffffff)) * (GANTRY_PENDULUM_DT / (casadi_real)4294967296.0);
 }

@@ -44,6 +44,7 @@ static casadi_real table_time(uint64_t k) {
   r = (k - PENDUBOT_K_SWITCH) % period; /* then (k - K_SWITCH) 2^32 mod period */
   r = (r << 19) % period;
   r = (r << 13) % period;
+  if (r == 0) return PENDUBOT_T_SWITCH + PENDUBOT_PERIOD;
   return PENDUBOT_T_SWITCH + (casadi_real)(r >> 32) * PENDUBOT_DT
          + (casadi_real)(r & UINT64_C(0xffffffff)) * (PENDUBOT_DT / (casadi_real)4294967296.0);
 }

@@ -6,8 +6,9 @@
  * period PENDUBOT_DT with the tick k, t = PENDUBOT_T0 + k PENDUBOT_DT (k increasing: the period's count, not a
  * float seconds counter). A controller that was only reset (or zeroed) is not started: its
  * steps return PENDUBOT_E_START with zero effort. The controller runs for as long as it is called: up
- * to tick PENDUBOT_K_SWITCH (t = PENDUBOT_T_SWITCH, where the finite-horizon LQR gains are still at their
- * steady state) it reads the tabulated LQR; past it, its continuation (the steady-state gains and the periodic costate of the target's period 6.283185307 s, read at the phase (t - T_SWITCH) mod PERIOD).
+ * to about tick PENDUBOT_K_SWITCH (t = PENDUBOT_T_SWITCH, where the finite-horizon LQR gains are still at
+ * their steady state) it reads the tabulated LQR; past it, its continuation (the steady-state gains and the periodic costate of the target's period 6.283185307 s, read at the phase (t - T_SWITCH) mod PERIOD;
+ * at the switch the two differ by the jump in manifest.json, controller.time).
  * Return codes: PENDUBOT_OK = 0; PENDUBOT_E_INPUT: x not finite; PENDUBOT_E_RANGE: a component of x
  * outside its plausibility bound [PENDUBOT_X_MIN_<k>, PENDUBOT_X_MAX_<k>] (a sample the rig cannot
  * produce: a glitch, a wrong unit, a wrapped counter); PENDUBOT_E_TIME: a tick that is not after the

@@ -44,6 +44,7 @@ static casadi_real table_time(uint64_t k) {
   r = (k - RAIL_ARM_K_SWITCH) % period; /* then (k - K_SWITCH) 2^32 mod period */
   r = (r << 19) % period;
   r = (r << 13) % period;
+  if (r == 0) return RAIL_ARM_T_SWITCH + RAIL_ARM_PERIOD;
   return RAIL_ARM_T_SWITCH + (casadi_real)(r >> 32) * RAIL_ARM_DT
          + (casadi_real)(r & UINT64_C(0xffffffff)) * (RAIL_ARM_DT / (casadi_real)4294967296.0);
 }

@@ -44,6 +44,7 @@ static casadi_real table_time(uint64_t k) {
   r = (k - THREE_LINK_ARM_K_SWITCH) % period; /* then (k - K_SWITCH) 2^32 mod period */
   r = (r << 19) % period;
   r = (r << 13) % period;
+  if (r == 0) return THREE_LINK_ARM_T_SWITCH + THREE_LINK_ARM_PERIOD;
   return THREE_LINK_ARM_T_SWITCH + (casadi_real)(r >> 32) * THREE_LINK_ARM_DT
          + (casadi_real)(r & UINT64_C(0xffffffff)) * (THREE_LINK_ARM_DT / (casadi_real)4294967296.0);
 }

@@ -31,6 +31,6 @@
 #define DEMO_SZ_ARG 4
 #define DEMO_SZ_RES 3
 #define DEMO_SZ_IW 4
-#define DEMO_SZ_W 273
+#define DEMO_SZ_W 274
 
 #endif
