@@ -91,17 +91,18 @@ def test_matching_error_plateaus_just_above_the_band(cart, reduced_study):
     assert lemma["cubic_peak"] < 1e-3 * lemma["linear_peak"]
 
 
-def test_zero_initial_weights_with_the_shipped_laws_track_poorly(cart):
-    """From zero weights the shipped laws' σ-leaks hold the weights near zero (σΓ = 10 1/s): the
-    pole stays up (deviation regressors; with the paper's it fell on every path) but its RMS
-    is above the 1e-2 rad target (the full study measured 6.8e-2 rad), so the shipped design
-    fits its weights offline (the paper's own laws from zero: cart_pendulum_paper)."""
+def test_zero_initial_weights_with_the_shipped_laws_fall(cart):
+    """From zero weights the shipped laws, tuned for a lagging actuator (Γ = 1e4, Γ_v = 1e2),
+    cannot learn the gains before the pole falls: every path falls (the full study: 40 of 40,
+    the first at 0.54 s), while the offline-fitted weights the design ships stand on the same
+    paths. (At Γ = 1e6 the pole stayed up at 6.8e-2 rad; the paper's own laws from zero weights
+    are cart_pendulum_paper.)"""
     scenario = Scenario(seeds=2, starts=(0.05,), t_end=12.0, window=(5.0, 12.0),
                         controllers=("honn", "honn_zero"))  # after the launch from rest
     metrics = run_study(cart, scenario, progress=False).metrics
     zero, fitted = metrics["honn_zero"].summary(), metrics["honn"].summary()
-    assert zero["fell"] == 0 and zero["rms_mean"] > 1e-2
-    assert zero["rms_mean"] > 2.5 * fitted["rms_mean"]  # measured 1.8e-2 against 5.1e-3 here
+    assert zero["fell"] == zero["paths"] == 2 and fitted["fell"] == 0, (zero, fitted)
+    assert fitted["rms_mean"] < 1e-2
 
 
 def test_mismatch_scales_mass_and_length_like_a_rod(cart):
