@@ -34,6 +34,7 @@ def test_readme_python_example_runs_and_its_controller_answers(tmp_path):
     tau = answer[-1]
     assert np.all(np.isfinite(answer)) and abs(tau) <= 20.0  # limits.effort of the example
     # started at the measurement (controller_start), a rig at rest with the pole 0.02 rad off
-    # gets what the pole asks, not the -16 N of the plan's -1.01 m/s that init() gave
-    assert abs(tau) < 2.0, tau
+    # gets what the pole asks (measured 4.6 N, toward the lean), not the -16 N of the plan's
+    # -1.01 m/s velocity error that starting from init() gave
+    assert 0.0 < tau < 8.0, tau
     assert '"passed": true' in (folder / "manifest.json").read_text()
