@@ -6,7 +6,7 @@ adaptation off and the LQR peer, their CasADi functions emitted beside the same 
 (the LQR peer reads the same estimate), on the same increments, plants and rig:
 
 * **the certificate's envelope** (the design's box of plants, 1x and 2x its noise, the rig
-  of ``designs/cart_pendulum.py``: 30 ms lag, 1 N + 1 N·s/m cart friction, two periods of delay);
+  of ``designs/cart_pendulum.py``: 20 ms lag, 1 N + 1 N·s/m cart friction, two periods of delay);
 * **a lag sweep** on the nominal plant and the unseen plant U2 of docs/robustness.md at 2x the
   design's noise, the rest of the rig as certified;
 * **ten times the design's noise** on the four unseen plants of docs/robustness.md (the rail).

@@ -22,7 +22,7 @@ from pjnn_sym.requirements import corners, make_envelope, make_requirements, pat
 
 NAME = "cart_pendulum"
 # the shipped cart's envelope options (designs/cart_pendulum.py)
-SHIPPED = dict(seed=1, lag=[0.03], coulomb=[1.0, 0.0], viscous=[1.0, 0.0], delay=2)
+SHIPPED = dict(seed=1, lag=[0.02], coulomb=[1.0, 0.0], viscous=[1.0, 0.0], delay=2)
 
 
 @pytest.fixture(scope="module")
@@ -104,7 +104,7 @@ def cart_certificate(builds):
 @pytest.mark.slow
 def test_the_shipped_cart_certificate_is_reproduced(cart_certificate):
     """The certificate recomputed now (7774 paths of the compiled C, behind the encoders, the
-    estimator, two periods of delay, 30 ms of actuator lag and cart friction; its margins
+    estimator, two periods of delay, 20 ms of actuator lag and cart friction; its margins
     too) is the committed manifest's, figure for figure."""
     b, folder, cert = cart_certificate
     committed = json.loads((ROOT / "generated" / NAME / "manifest.json").read_text())
@@ -266,7 +266,7 @@ def test_the_key_changes_with_what_the_figures_depend_on(builds, cart_design):
     assert cart_design.envelope.seed == 1
     rebuilt = dataclasses.replace(b, design=_variant(cart_design, envelope=SHIPPED))
     assert certificate_key(rebuilt, folder) == key  # the same envelope, made again
-    for envelope in (dict(delay=3), dict(seed=7), dict(noise_scale=[1.0, 3.0]), dict(lag=[0.02]),
+    for envelope in (dict(delay=3), dict(seed=7), dict(noise_scale=[1.0, 3.0]), dict(lag=[0.03]),
                      dict(coulomb=[0.5, 0.0]), dict(viscous=[2.0, 0.0]), dict(jitter=0.1),
                      dict(interior=3)):
         other = dataclasses.replace(b, design=_variant(cart_design,

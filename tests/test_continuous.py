@@ -241,3 +241,30 @@ def test_a_period_of_whole_ticks_reads_the_periodic_rows_in_c(designs, tmp_path)
         periodic, finite = force(cont.t_switch + cont.period), force(cont.t_switch)
         assert abs(tau[0] - periodic) < 1e-12 * (1 + abs(periodic)), (k, tau[0], periodic)
         assert abs(finite - periodic) > 1e-6  # the test tells the two rows apart
+
+
+def test_five_minutes_behind_the_certified_rig(cart):
+    """The certificate's paths are 20 s long; the rig's are not. 300 s behind the certified rig
+    (20 ms of lag, cart friction, encoders, two periods of delay) at 2x the design's noise on the
+    nominal plant and the envelope's worst corner, 10 paths each: none falls or leaves the rail,
+    and the last minute tracks as [5, 60] s (within 50 %). Behind 30 ms every nominal path fell
+    between 119 and 129 s, which no 20 s certificate sees."""
+    from pjnn_sym import runner
+    from pjnn_sym.campaign import CampaignSpec, setup
+    from pjnn_sym.certify import _run, measurement_of
+
+    d = cart.design
+    prog = runner.artefact_program(codegen.generate(cart), cart, measurement_of(cart))
+    plants = ("nominal", "cart.mass=-10%,pole.mass=-10%,pole.length=-5%")
+    rms = {}
+    for window in ((5.0, 60.0), (240.0, 300.0)):
+        spec = CampaignSpec(paths=10, mismatch=plants, noise_scale=(2.0,), seed=5, t_end=300.0,
+                            window=window, start=0.05, rig=d.envelope.rig)
+        results = _run(prog, setup(cart, spec), spec, "threads", None, False, NAME)
+        for point, r in results.items():
+            assert not (r["metrics"][:, 0] > 0.5).any(), (plants[point], window)
+            assert r["min"][:, 0].min() > -1.5 and r["max"][:, 0].max() < 1.5
+            rms[point, window] = float(np.mean(r["metrics"][:, 2]))
+    for point in range(2):
+        first, last = rms[point, (5.0, 60.0)], rms[point, (240.0, 300.0)]
+        assert last < 1.5 * first and first < 1.5e-2, (plants[point], first, last)

@@ -33,10 +33,11 @@ def test_rig_defaults_and_validation(designs):
 
 
 def test_the_shipped_cart_is_certified_on_a_real_rig(designs):
-    """30 ms of actuator lag, 1 N Coulomb and 1 N·s/m viscous cart friction, two periods of
-    delay, at 1x and 2x the design's noise (the issue's floor is 20 ms)."""
+    """20 ms of actuator lag, 1 N Coulomb and 1 N·s/m viscous cart friction, two periods of
+    delay, at 1x and 2x the design's noise (30 ms passed the 20 s certificate but falls after
+    two minutes: tests/test_continuous.py)."""
     env = designs[NAME].envelope
-    assert env.rig.lag == (0.03,) and env.rig.coulomb[0] == 1.0 and env.rig.viscous[0] == 1.0
+    assert env.rig.lag == (0.02,) and env.rig.coulomb[0] == 1.0 and env.rig.viscous[0] == 1.0
     assert env.rig.delay == 2 and env.noise_scale == (1.0, 2.0)
 
 
@@ -136,14 +137,14 @@ def test_the_committed_cart_certificate_records_its_rig_and_margins():
     from conftest import ROOT
 
     cert = json.loads((ROOT / "generated" / NAME / "manifest.json").read_text())["certificate"]
-    assert cert["passed"] and cert["envelope"]["rig"]["lag"] == [0.03]
-    assert cert["envelope"]["rig"]["delay_periods"] == 2 and "cart lag 30 ms" in cert["rig"]
+    assert cert["passed"] and cert["envelope"]["rig"]["lag"] == [0.02]
+    assert cert["envelope"]["rig"]["delay_periods"] == 2 and "cart lag 20 ms" in cert["rig"]
     assert len(cert["points"]) == 26 and cert["paths"] == 26 * 299
     for point in cert["points"]:
         assert point["fell"] == 0 and point["left_limits"] == 0
         assert point["rms_p95"] <= point["rms_p95_bound"] <= cert["requirements"]["rms"]
     margins = cert["margins"]
-    assert margins["lag_s"] > 0.03 and margins["delay_periods"] > 2, margins
+    assert margins["lag_s"] > 0.02 and margins["delay_periods"] > 2, margins
 
 
 def test_a_stiff_coulomb_friction_is_refused(builds):
