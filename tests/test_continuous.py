@@ -68,9 +68,9 @@ def _minutes(exe, minutes: int, seed: int, positions: bool) -> np.ndarray:
 def test_an_hour_of_closed_loop_tracks_in_its_last_minute_as_in_its_first(programs, real):
     """3.6e6 periods (an hour; 172 times the LQR table's switch time of 20.9 s) of the compiled
     controller on the nominal plant with the design's noise: every call returns OK, and the
-    last minute tracks as the first (pole RMS within 15 %; measured 3.07e-3 and 3.00e-3 rad in
-    double, the same to 4 digits in float), the cart on its ±1.5 m rail, the force within its
-    20 N limit (measured 4-5 N)."""
+    last minute tracks as the first (pole RMS within 15 %; measured 3.81e-3 and 3.83e-3 rad in
+    double, the same to 3 digits in float), the cart on its ±1.5 m rail, the force within its
+    20 N limit (measured 3.7-3.9 N)."""
     per_minute = _minutes(programs[real], 60, 7, positions=False)
     rms, cart, force = per_minute.T
     assert rms[0] < 5e-3 and abs(rms[-1] - rms[0]) < 0.15 * rms[0], (rms[0], rms[-1])

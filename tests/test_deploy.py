@@ -414,7 +414,7 @@ def test_make_check_runs_the_closed_loop(folder):
 def test_demo_runs_past_the_finite_horizon(folder):
     """The demo runs 60 s, three times the LQR table's switch time: every call returns OK and
     the pole tracks as well in its last 20 s (on the continuation) as in [5, 20] s (on the
-    finite-horizon tables): the two RMS within 25 % (measured: within 10 %)."""
+    finite-horizon tables): the two RMS within 25 % (measured 3.49e-3 and 3.57e-3 rad, 2 %)."""
     result = subprocess.run([str(folder / f"{NAME}_demo"), str(folder / "long.csv"), "60000"],
                             capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
