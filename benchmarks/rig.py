@@ -35,6 +35,7 @@ from pjnn_sym.peers import infinite_horizon_lqr
 from pjnn_sym.pipeline import build
 from pjnn_sym.requirements import quantile_upper_bound
 from pjnn_sym.study import lqr_peer_weights
+from pjnn_sym.supervisor import rail_options
 from pjnn_sym.workflow import load_design
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -51,11 +52,17 @@ def programs(b):
         config, gamma={key: 1e-6 for key in config.gamma}))
     frozen = runner.program(fixed.step, b.plant_step_p, label="honn, adaptation off",
                             measurement=measurement, estimator=b.estimator.step)
+    guarded = design_controller(b.design, b.mechanics, b.reference, dataclasses.replace(
+        config, outer_loop=dict(config.outer_loop,
+                                rail=rail_options({}, config.outer_loop["max_lean"]))))
+    supervised = runner.program(guarded.step, b.plant_step_p, label="honn, rail supervisor",
+                                measurement=measurement, estimator=b.estimator.step)
     peer = infinite_horizon_lqr(b, *lqr_peer_weights(b.dynamics.n))
     lqr = runner.program(peer.step, b.plant_step_p, label="lqr peer", measurement=measurement,
                          estimator=b.estimator.step)
     return {"honn": (honn, b.controller.start_state),
             "honn, adaptation off": (frozen, fixed.start_state),
+            "honn + rail supervisor": (supervised, guarded.start_state),
             "lqr": (lqr, peer.start_state)}
 
 
@@ -152,17 +159,33 @@ def main(argv=None) -> int:
     lines += [""]
     # ten times the noise on the unseen plants: the rail
     spec = dataclasses.replace(base, mismatch=tuple(PLANTS.values()), noise_scale=(10.0,))
-    result = run(b, progs, spec)
     lines += ["## Ten times the noise", "",
               "The four unseen plants of docs/robustness.md at 10x the design's noise, on the "
-              "certified rig.", "",
-              "| controller | failed / paths | fell | left the rail | cart travel (m) |",
-              "|---|---|---|---|---|"]
-    for key, rows in result.items():
-        fails, paths, _, _, travel = summary(rows)
-        lines.append(f"| {key} | {fails} / {paths} | {sum(r[3] for r in rows)} | "
-                     f"{sum(r[4] for r in rows)} | {travel[0]:.3g} … {travel[1]:.3g} |")
-    lines += [""]
+              "certified rig and on an ideal actuator (no lag, no friction, one period of "
+              "delay); the same increments in both.", ""]
+    ideal = dataclasses.replace(env.rig, lag=(0.0,) * len(env.rig.lag), delay=1,
+                                viscous=(0.0,) * len(env.rig.viscous),
+                                coulomb=(0.0,) * len(env.rig.coulomb))
+    for label, rig in (("the certified rig", env.rig), ("an ideal actuator", ideal)):
+        result = run(b, progs, dataclasses.replace(spec, rig=rig))
+        lines += [f"On {label}:", "",
+                  "| controller | failed / paths | P(fail) ≤ (95 %) | fell | left the rail | "
+                  "RMS p95 of the paths that stood (rad) | cart travel (m) |",
+                  "|---|---|---|---|---|---|---|"]
+        for key, rows in result.items():
+            fails, paths, _, _, travel = summary(rows)
+            stood = np.concatenate([r[6] for r in rows])
+            stood = stood[np.isfinite(stood)]
+            lines.append(f"| {key} | {fails} / {paths} | "
+                         f"{_fmt(clopper_pearson_upper(fails, paths))} | "
+                         f"{sum(r[3] for r in rows)} | {sum(r[4] for r in rows)} | "
+                         f"{_fmt(float(np.percentile(stood, 95)) if stood.size else None)} | "
+                         f"{travel[0]:.3g} … {travel[1]:.3g} |")
+        lines += [""]
+    lines += ["HONN + rail supervisor: the shipped HONN with `controller.outer_loop.rail = "
+              "{}` (its defaults: leans up to 0.3 rad, reaction 0.5 s, band 0.3 m, margin "
+              "0.05 m; docs/rail.md, \"The rail as a constraint\"). It is not on in the shipped "
+              "design.", ""]
     text = "\n".join(lines).replace("{seconds}", f"{time.time() - start:.0f}")
     Path(args.out).write_text(text)
     print(text)

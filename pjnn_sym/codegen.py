@@ -361,7 +361,8 @@ def controller_manifest(b: Build) -> dict:
                 settling_velocity(b.partition, b.plan.q0, b.design.reference.target))),
             rule="q_bd += clip(lean_gain . (-omega^2 (q_a - q_ad_plan) - 2 zeta omega dv), "
                  "+-max_lean); dv = dq_a - dq_ad_plan, plus settling_velocity . [q_b - q_bd; "
-                 "dq_b - dq_bd] when predict"),
+                 "dq_b - dq_bd] when predict; then within the rail supervisor's bounds",
+            rail=None if c.rail is None else c.rail.as_dict(b.design.robot.joint_names)),
         "accel_limit": None if a_max is None else {
             "v_max": [float(f"{v:.12g}") for v in a_max],
             "rule": "the generator's acceleration v_hat is clipped to +-v_max (auto: tau_max_i / "

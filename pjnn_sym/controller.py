@@ -64,6 +64,7 @@ from .lqr import FiniteHorizonLqr, lyapunov
 from .partition import Partition
 from .continuation import Continuation, continued_table
 from .plan import Plan, v_star_expression
+from .supervisor import RailGuard, guarded_lean, rail_guard, rail_options
 
 if TYPE_CHECKING:
     from .design import Design, Reference
@@ -74,7 +75,7 @@ CONTROLLER_OPTIONS = ("dt", "noise", "order", "order_v", "inputs", "inputs_v", "
                       "sigma", "sigma_v", "k_r", "k2", "k3", "boundary", "robust", "Q_m", "Q_W",
                       "margin", "samples", "radius", "radius_floor", "regressors", "law",
                       "outer_loop", "accel_limit")
-OUTER_LOOP_OPTIONS = ("omega", "zeta", "max_lean", "predict")
+OUTER_LOOP_OPTIONS = ("omega", "zeta", "max_lean", "predict", "rail")
 REGRESSORS = ("state", "deviation")
 LAWS = ("paper", "gradient")
 GAMMA_KEYS = ("K", "L", "T", "G", "v")
@@ -296,15 +297,17 @@ def _outer_loop(value: object) -> dict | None:
     if "omega" not in options:
         raise ValidationError("controller.outer_loop.omega", "is missing",
                               "the outer loop's natural frequency in 1/s, e.g. 0.5")
+    max_lean = validate.check_positive("controller.outer_loop.max_lean",
+                                       options.get("max_lean", 0.1),
+                                       "rad (or m) of the passive joint")
     return {"omega": validate.check_positive("controller.outer_loop.omega", options["omega"],
                                              "1/s"),
             "zeta": validate.check_positive("controller.outer_loop.zeta",
                                             options.get("zeta", 1.0), "(damping ratio)"),
-            "max_lean": validate.check_positive("controller.outer_loop.max_lean",
-                                                options.get("max_lean", 0.1),
-                                                "rad (or m) of the passive joint"),
+            "max_lean": max_lean,
             "predict": validate.check_bool("controller.outer_loop.predict",
-                                           options.get("predict", False))}
+                                           options.get("predict", False)),
+            "rail": rail_options(options.get("rail"), max_lean)}
 
 
 @dataclass(frozen=True)
@@ -338,6 +341,8 @@ class Controller:
         (:meth:`start_state`): the one to step from.
     a_max : array or None
         The bound of the generator's acceleration ``v̂`` (:func:`accel_bound`); None: unbounded.
+    rail : RailGuard or None
+        The rail supervisor of the outer loop's lean (:mod:`pjnn_sym.supervisor`); None: none.
     """
 
     mode: str
@@ -361,6 +366,7 @@ class Controller:
     signal_names: tuple
     start: ca.Function
     a_max: np.ndarray | None = None
+    rail: RailGuard | None = None
 
     @property
     def nxc(self) -> int:
@@ -702,8 +708,9 @@ def _state_layout(n_a: int, plan: Plan, config, mode, basis, basis_v,
 
 
 def _period_symbols(part: Partition, target, q0: np.ndarray, config, layout, columns, xc, x,
-                    t, tab) -> _Period:
-    """Split ``xc`` and the table row ``tab``, and lean the passive target by the outer loop."""
+                    t, tab, guard: RailGuard | None = None) -> _Period:
+    """Split ``xc`` and the table row ``tab``, and lean the passive target by the outer loop
+    (within the rail supervisor's bounds, :mod:`pjnn_sym.supervisor`, with ``guard``)."""
     n, n_a = part.dynamics.n, part.n_a
     st = _split(xc, [(blk.name, blk.length) for blk in layout])
     tv = _split(tab, columns)
@@ -715,8 +722,9 @@ def _period_symbols(part: Partition, target, q0: np.ndarray, config, layout, col
         if config.outer_loop["predict"]:
             dev_dq = dev_dq + ca.DM(settling_velocity(part, q0, target)) @ ca.vertcat(
                 q[n_a] - q_bd, dq[n_a] - dq_bd)
-        q_bd = q_bd + _lean(config.outer_loop, outer_lean_gain(part, q0),
-                            q[:n_a] - tv["q_ad"], dev_dq)
+        dev_q = q[:n_a] - tv["q_ad"]
+        lean = _lean(config.outer_loop, outer_lean_gain(part, q0), dev_q, dev_dq)
+        q_bd = q_bd + guarded_lean(guard, lean, q[:n_a], dev_dq + tv["dq_ad"])
     qbar_a = ca.vertcat(q[:n_a], dq[:n_a])
     qbar_b = ca.vertcat(q[n_a], dq[n_a])
     return _Period(st, tv, q, dq, Kd, Cd, q_bd, dq_bd, ddq_bd, n_a, qbar_a, qbar_b)
@@ -852,7 +860,8 @@ def _assemble(design: Design, part: Partition, reference: ReferenceDesign, confi
     x = ca.MX.sym("x", 2 * n)
     t = ca.MX.sym("t")
     tab = ca.MX.sym("tab", ncols)
-    p = _period_symbols(part, spec.target, plan.q0, config, layout, columns, xc, x, t, tab)
+    guard = rail_guard_of(design, config, part, reference)
+    p = _period_symbols(part, spec.target, plan.q0, config, layout, columns, xc, x, t, tab, guard)
     st, tv = p.st, p.tv
     v_hat, estimate, norms, S, S_v = _networks(part, spec, mode, model, basis, basis_v, p, x,
                                                name)
@@ -908,7 +917,19 @@ def _assemble(design: Design, part: Partition, reference: ReferenceDesign, confi
     start = _start_function(name, layout, xc0, n, n_a)
     return Controller(mode, config, tuple(layout), xc0, basis, basis_v, fits, P_m, P_W, A_m,
                       m_bar, k3, coupling_sign, region, usable_end(reference.lqr), step, monitor,
-                      init, tuple(signal_names), start, a_max)
+                      init, tuple(signal_names), start, a_max, guard)
+
+
+def rail_guard_of(design: Design, config: ControllerConfig, part: Partition,
+                  reference: ReferenceDesign) -> RailGuard | None:
+    """The rail supervisor of the outer loop of ``config`` (:func:`pjnn_sym.supervisor.rail_guard`),
+    or ``None`` without ``controller.outer_loop.rail``."""
+    outer = config.outer_loop
+    if outer is None or outer["rail"] is None:
+        return None
+    plan = reference.plan
+    return rail_guard(outer["rail"], design.limits.position, outer_lean_gain(part, plan.q0),
+                      plan.q_ad, plan.v, design.robot.joint_names)
 
 
 def _start_function(name: str, layout, xc0: np.ndarray, n: int, n_a: int) -> ca.Function:

@@ -112,6 +112,27 @@ def reference_step(b: Build, c, xc, x, t):
                            _table(b, t))
 
 
+def _rail_lean(b: Build, rail: dict, g: float, lam: float, pos: float, vel: float) -> float:
+    """The cart's lean within the rail supervisor's bounds (docs/rail.md): braked with the
+    largest lean after a reaction ``T``, at ``g λ_max`` less the plan's largest acceleration,
+    the cart at ``pos`` moving at ``vel`` (its predicted velocity) must stop inside the rail
+    less the margin; with less than the band of room toward an end, the lean toward it is
+    bounded by ``λ_max (1 - 2 (1 - room/band))``, a full brake at no room."""
+    lo, hi = b.design.limits.position[0]
+    lo, hi = lo + rail["margin"], hi - rail["margin"]
+    # a lean λ accelerates the cart by λ / lean_gain (= g λ), as the controller stores lean_gain
+    brake = float(rounded(np.array([rail["max_lean"] / float(rounded(1.0 / g))
+                                    - np.max(np.abs(b.plan.v[:, 0]))]))[0])
+    T, band, top = rail["reaction"], rail["band"], rail["max_lean"]
+    ahead, back = max(vel, 0.0), max(-vel, 0.0)
+    room_hi = hi - pos - vel * T - ahead ** 2 / (2.0 * brake)
+    room_lo = pos - lo + vel * T - back ** 2 / (2.0 * brake)
+    upper = top * (1.0 - 2.0 * min(max(1.0 - room_hi / band, 0.0), 1.0))
+    lower = -top * (1.0 - 2.0 * min(max(1.0 - room_lo / band, 0.0), 1.0))
+    lam = min(max(lam, lower, -top), upper, top)
+    return float(np.clip(lam, -top, top))
+
+
 def _reference_step(b: Build, c, xc, x, t, targets, table):
     """One period of the HONN controller of the cart-pendulum (n = 2), written from the paper."""
     cfg = c.config
@@ -135,7 +156,10 @@ def _reference_step(b: Build, c, xc, x, t, targets, table):
             dv += V[0] * (x[1] - q_bd) + V[1] * (x[3] - dq_bd)
         a = -o["omega"] ** 2 * (x[0] - q_p) - 2.0 * o["zeta"] * o["omega"] * dv
         lean = float(rounded(1.0 / g))
-        q_bd = q_bd + float(np.clip(lean * a, -o["max_lean"], o["max_lean"]))
+        lam = float(np.clip(lean * a, -o["max_lean"], o["max_lean"]))
+        if o["rail"] is not None:
+            lam = _rail_lean(b, o["rail"], g, lam, x[0], dq_p + dv)
+        q_bd = q_bd + lam
     blk = {blk.name: xc[blk.offset:blk.offset + blk.length] for blk in c.layout}
     l, l_v = c.basis.size, c.basis_v.size
     state = dict(q_cart=x[0], q_pole=x[1], dq_cart=x[2], dq_pole=x[3])

@@ -530,6 +530,14 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
                      f"{_g(o['zeta'])}, g_λ = -M_ba/(∂g_b/∂q_b) at the plan's start"
                      + ("; δq̇_a also counts the change the passive joint's settling will make "
                         "(predict)" if o["predict"] else ""))
+    if c.rail is not None:
+        r, names = c.rail, b.dynamics.robot.joint_names
+        lines.append("- rail supervisor (docs/rail.md): the lean is bounded so that "
+                     + ", ".join(f"{names[i]} can stop inside [{_g(lo)}, {_g(hi)}] braking at "
+                                 f"{_g(brake)}" for i, lo, hi, brake in
+                                 zip(r.joints, r.lo, r.hi, r.brake))
+                     + f" (a barrier on the stopping distance: reaction {_g(r.reaction)} s, "
+                       f"rate {_g(r.rate)} 1/s, leans up to ±{_g(r.max_lean)})")
     if b.design.limits.position is not None:
         lines.append("- travel limits: " + ", ".join(
             f"{name} [{_g(p[0])}, {_g(p[1])}]" for name, p in

@@ -21,6 +21,7 @@ from pjnn_sym import controller as controller_module
 from pjnn_sym.cli import main
 from pjnn_sym.pipeline import build
 from pjnn_sym.study import Scenario, run_study
+from pjnn_sym.supervisor import rail_options
 
 
 @pytest.fixture(scope="module")
@@ -38,7 +39,8 @@ def _random_controller_state(c, rng):
 @pytest.mark.parametrize("robust, regressors, law, outer", [
     ("sat", "state", "paper", True), ("sgn", "state", "paper", True),
     ("sat", "deviation", "paper", True), ("sat", "deviation", "gradient", True),
-    ("sat", "deviation", "paper", False), ("sat", "deviation", "paper", "no predict")])
+    ("sat", "deviation", "paper", False), ("sat", "deviation", "paper", "no predict"),
+    ("sat", "deviation", "paper", "rail")])
 def test_step_equals_independent_implementation(cart, robust, regressors, law, outer):
     """At 60 random points, where the outer loop's lean is both inside and at its clip."""
     config = dataclasses.replace(cart.design.controller, robust=robust, regressors=regressors,
@@ -47,7 +49,8 @@ def test_step_equals_independent_implementation(cart, robust, regressors, law, o
                                      else {})),
                                  outer_loop=None if outer is False else dict(
                                      cart.design.controller.outer_loop,
-                                     predict=outer is True))
+                                     predict=outer in (True, "rail"),
+                                     rail=rail_options({}, 0.1) if outer == "rail" else None))
     c = cart.controller if config == cart.controller.config else \
         design_controller(cart.design, cart.mechanics, cart.reference, config)
     rng = np.random.default_rng(7)
