@@ -35,7 +35,6 @@ from pjnn_sym.peers import infinite_horizon_lqr
 from pjnn_sym.pipeline import build
 from pjnn_sym.requirements import quantile_upper_bound
 from pjnn_sym.study import lqr_peer_weights
-from pjnn_sym.supervisor import rail_options
 from pjnn_sym.workflow import load_design
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,7 +43,8 @@ LAGS = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05)  # s
 
 def programs(b):
     """``{name: (program, xc0 of the start)}`` for the HONN controller, the same controller with
-    its adaptation off (every Γ = 1e-6: the fitted weights, fixed) and the LQR peer."""
+    its adaptation off (every Γ = 1e-6: the fitted weights, fixed), the same without its rail
+    supervisor, and the LQR peer."""
     measurement = measurement_of(b)
     honn = runner.artefact_program(codegen.generate(b), b, measurement)
     config = b.design.controller
@@ -52,17 +52,16 @@ def programs(b):
         config, gamma={key: 1e-6 for key in config.gamma}))
     frozen = runner.program(fixed.step, b.plant_step_p, label="honn, adaptation off",
                             measurement=measurement, estimator=b.estimator.step)
-    guarded = design_controller(b.design, b.mechanics, b.reference, dataclasses.replace(
-        config, outer_loop=dict(config.outer_loop,
-                                rail=rail_options({}, config.outer_loop["max_lean"]))))
-    supervised = runner.program(guarded.step, b.plant_step_p, label="honn, rail supervisor",
-                                measurement=measurement, estimator=b.estimator.step)
+    bare = design_controller(b.design, b.mechanics, b.reference, dataclasses.replace(
+        config, outer_loop=dict(config.outer_loop, rail=None)))
+    unguarded = runner.program(bare.step, b.plant_step_p, label="honn, no rail supervisor",
+                               measurement=measurement, estimator=b.estimator.step)
     peer = infinite_horizon_lqr(b, *lqr_peer_weights(b.dynamics.n))
     lqr = runner.program(peer.step, b.plant_step_p, label="lqr peer", measurement=measurement,
                          estimator=b.estimator.step)
     return {"honn": (honn, b.controller.start_state),
             "honn, adaptation off": (frozen, fixed.start_state),
-            "honn + rail supervisor": (supervised, guarded.start_state),
+            "honn, no rail supervisor": (unguarded, bare.start_state),
             "lqr": (lqr, peer.start_state)}
 
 
@@ -182,10 +181,9 @@ def main(argv=None) -> int:
                          f"{_fmt(float(np.percentile(stood, 95)) if stood.size else None)} | "
                          f"{travel[0]:.3g} … {travel[1]:.3g} |")
         lines += [""]
-    lines += ["HONN + rail supervisor: the shipped HONN with `controller.outer_loop.rail = "
-              "{}` (its defaults: leans up to 0.3 rad, reaction 0.5 s, band 0.3 m, margin "
-              "0.05 m; docs/rail.md, \"The rail as a constraint\"). It is not on in the shipped "
-              "design.", ""]
+    lines += ["HONN: the shipped design, with its rail supervisor (`controller.outer_loop.rail`"
+              ": leans up to 0.4 rad, reaction 0.5 s, band 0.2 m, margin 0.05 m; docs/rail.md, "
+              "\"The rail as a constraint\"); HONN, no rail supervisor: the same without it.", ""]
     text = "\n".join(lines).replace("{seconds}", f"{time.time() - start:.0f}")
     Path(args.out).write_text(text)
     print(text)

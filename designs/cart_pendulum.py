@@ -62,7 +62,15 @@ LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)
 # certificate (pole 0.05 rad off at the start, encoders, one period of delay, 2x the design's
 # noise, mass ±10 %, length ±5 %, 299 paths per point) chose 1.3: at 1.0 up to 8 of 299 paths
 # left the 3 m rail (cart to +1.61 m); at 1.3 none (to +1.40 m), for 5 % more pole RMS.
-OUTER_LOOP = dict(omega=1.3, zeta=1.0, max_lean=0.1, predict=True)
+# The rail supervisor (docs/rail.md, "The rail as a constraint") bounds that lean so the cart can
+# stop inside ±1.45 m: braked by a lean of up to 0.4 rad after 0.5 s, it acts with less than
+# 0.2 m of room. Without it, at 10x the design's noise on the four unseen plants of
+# docs/robustness.md (40 paths each), the cart left the rail on 28-36 % of the paths; with it
+# on 4 of 160 (ideal actuator) and 8 of 160 (this rig, 3 of them a fallen pole), at no cost in
+# the certificate's pole RMS p95 (1.01e-2 against 1.02e-2 rad). Leans of 0.3 rad or a band of
+# 0.3 m cost 16 % there, 0.5 rad let 9 of 160 poles fall behind the lag.
+OUTER_LOOP = dict(omega=1.3, zeta=1.0, max_lean=0.1, predict=True,
+                  rail=dict(max_lean=0.4, reaction=0.5, band=0.2, margin=0.05))
 CONTROLLER = dict(dt=0.001, noise=[0.01, 0.001], order=4, order_v=3, init="fit",
                   gamma=dict(K=1e4, L=1e4, T=1e4, G=1e4, v=1e2), sigma=1e-5, sigma_v=1e-3,
                   k_r=1.0, k2=3000.0, boundary=0.05, robust="sat", regressors="deviation",

@@ -118,6 +118,7 @@ def _rail_lean(b: Build, rail: dict, g: float, lam: float, pos: float, vel: floa
     the cart at ``pos`` moving at ``vel`` (its predicted velocity) must stop inside the rail
     less the margin; with less than the band of room toward an end, the lean toward it is
     bounded by ``λ_max (1 - 2 (1 - room/band))``, a full brake at no room."""
+    # the cart: a lean of +λ accelerates it toward +x (per_lean = g > 0)
     lo, hi = b.design.limits.position[0]
     lo, hi = lo + rail["margin"], hi - rail["margin"]
     # a lean λ accelerates the cart by λ / lean_gain (= g λ), as the controller stores lean_gain

@@ -401,6 +401,15 @@ def study_marker() -> str:
             f"{toolchain_id()}; kept while the design and the sources are unchanged -->")
 
 
+def supervisor_line(r, names: tuple) -> str:
+    """The study report's line on the rail supervisor ``r`` (:class:`pjnn_sym.supervisor.RailGuard`)."""
+    return ("- rail supervisor (docs/rail.md): the lean is bounded so that "
+            + ", ".join(f"{names[i]} can stop inside [{_g(lo)}, {_g(hi)}] braking at {_g(brake)}"
+                        for i, lo, hi, brake in zip(r.joints, r.lo, r.hi, r.brake))
+            + f" (a bound on the stopping distance: reaction {_g(r.reaction)} s, band "
+              f"{_g(r.band)}, leans up to ±{_g(r.max_lean)})")
+
+
 def study_report(study, b: Build, command: str, manifest_sha256: str, figures: list) -> str:
     """The tracking-study section of ``report.md`` (numbers to 3 significant digits), starting
     with :func:`study_marker`."""
@@ -531,13 +540,7 @@ def study_report(study, b: Build, command: str, manifest_sha256: str, figures: l
                      + ("; δq̇_a also counts the change the passive joint's settling will make "
                         "(predict)" if o["predict"] else ""))
     if c.rail is not None:
-        r, names = c.rail, b.dynamics.robot.joint_names
-        lines.append("- rail supervisor (docs/rail.md): the lean is bounded so that "
-                     + ", ".join(f"{names[i]} can stop inside [{_g(lo)}, {_g(hi)}] braking at "
-                                 f"{_g(brake)}" for i, lo, hi, brake in
-                                 zip(r.joints, r.lo, r.hi, r.brake))
-                     + f" (a barrier on the stopping distance: reaction {_g(r.reaction)} s, "
-                       f"rate {_g(r.rate)} 1/s, leans up to ±{_g(r.max_lean)})")
+        lines.append(supervisor_line(c.rail, b.dynamics.robot.joint_names))
     if b.design.limits.position is not None:
         lines.append("- travel limits: " + ", ".join(
             f"{name} [{_g(p[0])}, {_g(p[1])}]" for name, p in

@@ -21,7 +21,8 @@ end adds room, which damps the bound (without it the bound is a spring on the po
 an actuation delay makes it ring and overrun). With a band ``w`` of room or more the supervisor does
 nothing; with less, the largest lean allowed toward that end falls linearly, from ``+λ_max`` at
 ``h = w`` to ``-λ_max`` (a full brake) at ``h = 0``. The outer loop's lean is clipped into what
-both ends allow (the upper end's bound wins where they conflict) and then to ``±λ_max``.
+both ends allow and then to ``±λ_max``; where the two ends' bounds conflict (both ask for a
+brake, in opposite directions: a travel too short for the speed), the bound on ``+λ`` holds.
 
 The supervisor is part of the controller's expression, so it is generated into the same C; its
 numbers are in the manifest's ``outer_loop.rail``. What it buys and costs is measured in
@@ -42,22 +43,23 @@ from .errors import ValidationError
 from .ledger import rounded
 
 RAIL_OPTIONS = ("max_lean", "reaction", "band", "margin")
+BRAKE_FLOOR = 1.1  # the largest lean must give 10 % more than the plan's largest acceleration
 
 
 def rail_options(value: object, outer_max_lean: float) -> dict | None:
     """Validate ``controller.outer_loop.rail`` (``None``: no supervisor).
 
-    ``max_lean`` (rad or m of the passive joint, default three times the outer loop's): the
+    ``max_lean`` (rad or m of the passive joint, default four times the outer loop's): the
     largest lean the supervisor commands; ``reaction`` (s, default 0.5): ``T``; ``band`` (m or
-    rad, default 0.3): the room at which it starts to act; ``margin`` (m or rad, default 0.05):
-    kept from each travel limit.
+    rad, default 0.2): the room at which it starts to act; ``margin`` (m or rad, default 0.05):
+    kept from each travel limit. The defaults are the cart-pendulum's sweep (docs/rail.md).
     """
     if value is None:
         return None
     name = "controller.outer_loop.rail"
     options = validate.check_options(name, value, RAIL_OPTIONS)
     max_lean = validate.check_positive(f"{name}.max_lean",
-                                       options.get("max_lean", 3.0 * outer_max_lean),
+                                       options.get("max_lean", float(f"{4.0 * outer_max_lean:.12g}")),
                                        "rad (or m) of the passive joint")
     if max_lean < outer_max_lean:
         raise ValidationError(f"{name}.max_lean",
@@ -67,7 +69,7 @@ def rail_options(value: object, outer_max_lean: float) -> dict | None:
     out = {"max_lean": max_lean,
            "reaction": validate.check_positive(f"{name}.reaction", options.get("reaction", 0.5),
                                                "s"),
-           "band": validate.check_positive(f"{name}.band", options.get("band", 0.3), "m or rad")}
+           "band": validate.check_positive(f"{name}.band", options.get("band", 0.2), "m or rad")}
     margin = validate.check_real(f"{name}.margin", options.get("margin", 0.05))
     if margin < 0.0:
         raise ValidationError(f"{name}.margin", f"{margin!r} is negative",
@@ -110,7 +112,8 @@ class RailGuard:
                 "rule": "room_hi = hi - q - v T - v+^2/(2 brake), v+ = max(v, 0), v the "
                         "(predicted) velocity, and the mirror room_lo; toward each end the lean "
                         "is at most max_lean (1 - 2 clip(1 - room/band, 0, 1)) in the direction "
-                        "per_lean moves the joint; then clipped to +-max_lean"}
+                        "per_lean moves the joint (where the two conflict, the bound on +lean "
+                        "holds); then clipped to +-max_lean"}
 
 
 def rail_guard(options: Mapping | None, position: tuple | None, lean_gain: np.ndarray,
@@ -126,6 +129,9 @@ def rail_guard(options: Mapping | None, position: tuple | None, lean_gain: np.nd
     if options is None:
         return None
     n_a = lean_gain.size
+    if not float(lean_gain @ lean_gain) > 0.0:
+        raise ValidationError("controller.outer_loop.rail", "the outer loop's lean moves no "
+                              "actuated joint (its gain is zero)", "no rail")
     per_lean = lean_gain / float(lean_gain @ lean_gain)
     joints, lo, hi, brake = [], [], [], []
     for i in range(n_a):
@@ -148,12 +154,12 @@ def rail_guard(options: Mapping | None, position: tuple | None, lean_gain: np.nd
                                   "stays inside it")
         need = float(np.max(np.abs(plan_v[:, i])))
         available = options["max_lean"] * abs(per_lean[i])
-        if available <= need:
+        if available <= BRAKE_FLOOR * need:
             raise ValidationError("controller.outer_loop.rail.max_lean",
                                   f"{options['max_lean']!r} gives joint {name!r} at most "
-                                  f"{available:.4g} of acceleration, no more than the plan's own "
-                                  f"{need:.4g}: it could not brake",
-                                  f"a lean above {need / abs(per_lean[i]):.4g}")
+                                  f"{available:.4g} of acceleration, not {BRAKE_FLOOR:g} times "
+                                  f"the plan's own {need:.4g}: it could hardly brake",
+                                  f"a lean above {BRAKE_FLOOR * need / abs(per_lean[i]):.4g}")
         joints.append(i)
         lo.append(low)
         hi.append(high)
@@ -195,7 +201,7 @@ def guarded_lean(guard: RailGuard | None, lean, q_a, v_a):
             low, high = ca.fmax(low, -bound_lo), ca.fmin(high, bound_hi)
         else:
             low, high = ca.fmax(low, -bound_hi), ca.fmin(high, bound_lo)
-    # inside the interval; where the two ends disagree (no interval) the upper bound holds
+    # inside the interval; where the two ends disagree (no interval) the bound on +λ holds
     lean = ca.fmin(ca.fmax(lean, low), high)
     return ca.fmin(ca.fmax(lean, -guard.max_lean), guard.max_lean)
 

@@ -69,8 +69,11 @@ def test_step_equals_independent_implementation(cart, robust, regressors, law, o
 def test_outer_loop_leans_the_target_by_one_over_g(cart):
     """The lean gain ``-M_ba/(∂g_b/∂q_b)`` of the cart-pendulum at θ = 0 is ``m l/(m g l) = 1/g``,
     the settling velocity of a uniform rod ``Δẋ = (4l/3) δθ̇ + g (k2 δθ + δθ̇)/k1``; the
-    controller's target signal is ``q_bd + clip((-ω² δx - 2ζω (δẋ + Δẋ))/g, ±max_lean)``."""
-    c = cart.controller
+    controller's target signal is ``q_bd + clip((-ω² δx - 2ζω (δẋ + Δẋ))/g, ±max_lean)``
+    (without the rail supervisor, which bounds it further: tests/test_supervisor.py)."""
+    config = cart.design.controller
+    c = design_controller(cart.design, cart.mechanics, cart.reference, dataclasses.replace(
+        config, outer_loop=dict(config.outer_loop, rail=None)))
     options = c.config.outer_loop
     assert options["predict"] is True
     g = float(np.linalg.norm(cart.design.robot.gravity))
@@ -199,8 +202,10 @@ def test_deviation_regressors_give_the_ideal_controllers_force(cart):
 
 
 def _unlimited(b):
-    """The build with its actuators unlimited (the laws without anti-windup)."""
-    return dataclasses.replace(b, design=dataclasses.replace(b.design, limits=Limits()))
+    """The build with its actuators unlimited (the laws without anti-windup; the rail, which
+    the supervisor guards, kept)."""
+    return dataclasses.replace(b, design=dataclasses.replace(
+        b.design, limits=Limits(position=b.design.limits.position)))
 
 
 def test_weight_laws_are_still_at_zero_error(cart):

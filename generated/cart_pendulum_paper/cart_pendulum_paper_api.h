@@ -32,7 +32,7 @@
 #define CART_PENDULUM_PAPER_API_H
 
 /* UNCERTIFIED: this controller failed its closed-loop certificate (manifest.json,
- * 'certificate'), first: requirement fall: P(a path fails) <= 0.01 at 95 %; 299 of 299 paths failed (299 fell, 103 left limits.position), bound 1, at plant 'nominal', noise ×1
+ * 'certificate'), first: requirement fall: P(a path fails) <= 0.01 at 95 %; 299 of 299 paths failed (299 fell, 153 left limits.position), bound 1, at plant 'nominal', noise ×1
  * It was written with --allow-uncertified. Define CART_PENDULUM_PAPER_ACCEPT_UNCERTIFIED to build it anyway. */
 #ifndef CART_PENDULUM_PAPER_ACCEPT_UNCERTIFIED
 #error "cart_pendulum_paper: uncertified controller (see manifest.json 'certificate'); define CART_PENDULUM_PAPER_ACCEPT_UNCERTIFIED to accept it"
