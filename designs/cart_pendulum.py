@@ -64,11 +64,12 @@ LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)
 # left the 3 m rail (cart to +1.61 m); at 1.3 none (to +1.40 m), for 5 % more pole RMS.
 # The rail supervisor (docs/rail.md, "The rail as a constraint") bounds that lean so the cart can
 # stop inside ±1.45 m: braked by a lean of up to 0.4 rad after 0.5 s, it acts with less than
-# 0.2 m of room. Without it, at 10x the design's noise on the four unseen plants of
-# docs/robustness.md (40 paths each), the cart left the rail on 28-36 % of the paths; with it
-# on 4 of 160 (ideal actuator) and 8 of 160 (this rig, 3 of them a fallen pole), at no cost in
-# the certificate's pole RMS p95 (1.01e-2 against 1.02e-2 rad). Leans of 0.3 rad or a band of
-# 0.3 m cost 16 % there, 0.5 rad let 9 of 160 poles fall behind the lag.
+# 0.2 m of room. At 10x the design's noise on the four unseen plants of docs/robustness.md
+# (40 paths each) it cut the failed paths from 35 to 4 of 160 on an ideal actuator and from 40 to
+# 8 on this rig (3 of them a fallen pole; the LQR peer: 4 and 6), for little pole RMS on the
+# certificate's envelope (p95 1.01e-2 rad with and without; 1.08e-2 against 1.03e-2 on the 60
+# paths per point of docs/rig.md). Leans of 0.3 rad with a band of 0.3 m cost 17 % there; leans
+# of 0.5 rad let 8-9 of 160 poles fall behind the lag. Not 0 of 200 at 10x: docs/rail.md.
 OUTER_LOOP = dict(omega=1.3, zeta=1.0, max_lean=0.1, predict=True,
                   rail=dict(max_lean=0.4, reaction=0.5, band=0.2, margin=0.05))
 CONTROLLER = dict(dt=0.001, noise=[0.01, 0.001], order=4, order_v=3, init="fit",
