@@ -140,7 +140,8 @@ def test_the_design_script_on_other_code_paths_leaves_the_folder_as_committed(sh
                          text=True, timeout=1800, cwd=shipped_copy.parent)
     assert run.returncode == 0, run.stderr[-3000:]
     kept = re.search(r"numbers: (\d+) of (\d+) recorded arrays kept", run.stdout)
-    assert kept and kept.group(1) == kept.group(2) == "33", run.stdout[:2000]
+    recorded = len(json.loads(before["numbers.json"])["numbers"])  # 35 for the cart
+    assert kept and int(kept.group(1)) == int(kept.group(2)) == recorded, run.stdout[:2000]
     assert "certificate: PASSED" in run.stdout
     after = {p.relative_to(shipped_copy).as_posix(): p.read_bytes()
              for p in sorted(shipped_copy.rglob("*")) if p.is_file()}
