@@ -21,6 +21,7 @@ machine.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
@@ -29,7 +30,7 @@ import numpy as np
 
 from .campaign import CampaignSpec, clopper_pearson_upper, run_chunk, setup
 from .errors import ValidationError
-from .requirements import paths_for, quantile_upper_bound
+from .requirements import DEFAULT_HORIZON, paths_for, quantile_upper_bound
 from .stages import Build
 
 
@@ -51,7 +52,6 @@ class Certificate:
         return dict(self.record)
 
 
-DEFAULT_HORIZON = 20.0  # s of each certificate path
 
 
 def horizon_and_window(b: Build) -> tuple[float, tuple[float, float]]:
@@ -208,6 +208,7 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
                        "travel": [[_round(float(np.nanmin(result["min"][:, j]))),
                                    _round(float(np.nanmax(result["max"][:, j])))]
                                   for j in range(b.dynamics.n - 1)]})
+    long_run = _long_run(prog, b, spec, engine, workers, progress, points, failures)
     worst = max(range(len(points)), key=lambda k: (points[k]["fail_bound"],
                                                    points[k]["rms_p95"] or 0.0))
     c_file = folder.files[f"{name}.c"]
@@ -229,6 +230,7 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
         "envelope": dict(env.as_dict(), paths=paths),
         "rig": env.rig.describe(design.robot),
         "margins": margins(prog, b, spec, engine, workers),
+        "long_run": long_run,
         "paths": paths * len(points),
         "fail_bound": points[worst]["fail_bound"],
         "worst_point": points[worst],
@@ -237,6 +239,62 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
         "points": points,
     }
     return Certificate(not failures, tuple(failures), record)
+
+
+LAST_MINUTE = 60.0  # s: the long run's RMS window ends its paths
+
+
+def _long_run(prog, b: Build, spec: CampaignSpec, engine, workers, progress: bool,
+              points: list, failures: list) -> dict:
+    """The long run (``requirements.long_paths`` paths per point of ``long_horizon`` s, the
+    certificate's paths continued: the same seed and increments): every path must stand and
+    stay on its travel, and its passive joint's RMS over the last minute stay within
+    ``requirements.rms``. Appends to ``failures``; returns the record."""
+    req = b.design.requirements
+    n, horizon = req.long_paths, req.long_horizon
+    if n == 0:
+        return {"paths": 0, "horizon": horizon, "note": "not run (requirements.long_paths = 0)"}
+    window = (max(horizon - LAST_MINUTE, spec.window[1]), horizon)
+    long_spec = dataclasses.replace(spec, paths=n, t_end=horizon, window=window)
+    results = _run(prog, setup(b, long_spec), long_spec, engine, workers, progress,
+                   f"{b.design.name} long run")
+    limits = b.design.limits.position
+    out = []
+    for (point, mismatch, scale), short in zip(long_spec.points(), points):
+        result = results[point]
+        fell = result["metrics"][:, 0] > 0.5
+        left = np.zeros(n, dtype=bool)
+        for j, bounds in enumerate(limits or ()):
+            if bounds is not None:
+                lo, hi = result["min"][:, j], result["max"][:, j]
+                left |= (lo < bounds[0]) | (hi > bounds[1]) | ~np.isfinite(lo) | ~np.isfinite(hi)
+        failed = fell | (left if req.travel else False)
+        rms = result["metrics"][~fell, 2]
+        rms_max = float(rms.max()) if rms.size else float("nan")
+        where = f"at plant {mismatch!r}, noise ×{scale:g}"
+        if failed.any():
+            failures.append(f"requirement long run: {int(failed.sum())} of {n} paths of "
+                            f"{horizon:g} s failed ({int(fell.sum())} fell, {int(left.sum())} "
+                            f"left limits.position), {where}")
+        if req.rms is not None and rms.size and not rms_max <= req.rms:
+            failures.append(f"requirement long run rms: the passive joint's RMS over the last "
+                            f"minute {list(window)} s reaches {rms_max:.3g}, more than "
+                            f"{req.rms:g}, {where}")
+        out.append({"mismatch": mismatch, "noise_scale": scale, "paths": n,
+                    "fell": int(fell.sum()), "left_limits": int(left.sum()),
+                    "rms_p50": _round(float(np.median(rms)) if rms.size else np.nan),
+                    "rms_max": _round(rms_max),
+                    "rms_p50_window": short["rms_p50"],
+                    "travel": [[_round(float(np.nanmin(result["min"][:, j]))),
+                                _round(float(np.nanmax(result["max"][:, j])))]
+                               for j in range(b.dynamics.n - 1)]})
+    ratios = [p["rms_p50"] / p["rms_p50_window"] for p in out
+              if p["rms_p50"] is not None and p["rms_p50_window"]]
+    return {"paths": n, "horizon": horizon, "window": list(window), "points": out,
+            "failed": sum(p["fell"] for p in out) + sum(p["left_limits"] for p in out),
+            "rms_max": _round(max((p["rms_max"] for p in out if p["rms_max"] is not None),
+                                  default=np.nan)),
+            "last_minute_over_window": _round(max(ratios)) if ratios else None}
 
 
 MARGIN_PATHS = 20  # paths per probe of a margin search

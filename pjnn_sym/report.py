@@ -634,6 +634,21 @@ def _margins_line(m: dict) -> str:
             f"{upto(m['delay_periods'], m['delay_fails_periods'], 'periods')}")
 
 
+def _long_run_line(run: dict | None, units: str) -> str:
+    """The certificate's long run, in one line."""
+    if run is None or not run["paths"]:
+        return "- long run: not run"
+    worst = max(run["points"], key=lambda p: (p["fell"] + p["left_limits"], p["rms_max"] or 0))
+    ratio = run["last_minute_over_window"]
+    return (f"- long run: {run['paths']} paths per point of {run['horizon']:g} s (the "
+            f"certificate's paths continued): {run['failed']} failed; the passive joint's RMS "
+            f"over the last minute {run['window']} s at most "
+            f"{'–' if run['rms_max'] is None else format(run['rms_max'], '.3g')} {units} "
+            f"(plant {worst['mismatch']!r}, noise ×{worst['noise_scale']:g})"
+            + ("" if ratio is None else
+               f"; its median at most {ratio:.3g}× the window's"))
+
+
 def certificate_section(b: Build, cert: dict) -> list[str]:
     """The report's section on the closed-loop certificate (:mod:`pjnn_sym.certify`)."""
     robot = b.design.robot
@@ -668,7 +683,7 @@ def certificate_section(b: Build, cert: dict) -> list[str]:
              f"- the plants: {env['box'] or 'the list given in the design'}",
              f"- worst point: plant {cert['worst_point']['mismatch']!r}, noise "
              f"×{cert['worst_point']['noise_scale']:g}: bound {cert['fail_bound']:.3g}",
-             _margins_line(cert["margins"]), ""]
+             _margins_line(cert["margins"]), _long_run_line(cert.get("long_run"), units_b), ""]
     if cert["failures"]:
         lines += ["Failed:", ""] + [f"- {f}" for f in cert["failures"]] + [""]
     lines += [f"| plant | noise × | paths | fell | left limits | P(fail) ≤ (95 %) | RMS p50 "

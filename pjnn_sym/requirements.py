@@ -17,7 +17,10 @@ Requirements (:class:`Requirements`)
     (default True); ``fit`` — the largest acceptable held-out relative RMS of the HONN's offline
     fits (default 0.1); ``horizon`` and ``window`` — seconds after ``t0`` (default: 20 s, and
     the window from a quarter to 0.9 of it);
-    ``fall_angle`` — ``|q_b|`` at which a path has fallen (default 0.5).
+    ``fall_angle`` — ``|q_b|`` at which a path has fallen (default 0.5); ``long_horizon`` and
+    ``long_paths`` — the long run: ``long_paths`` paths per point (default 10; 0: none) of
+    ``long_horizon`` s (default 120, longer than ``horizon``), each of which must stand, stay
+    on its travel and keep the passive joint's RMS over its last minute within ``rms``.
 
 Envelope (:class:`Envelope`)
     ``mismatch`` — plant specs in the language of ``pjnn-sym simulate --mismatch``
@@ -47,7 +50,7 @@ from .rig import RIG_OPTIONS, Rig, make_rig
 from .robot import Robot
 
 REQUIREMENT_OPTIONS = ("fall", "rms", "effort", "travel", "fit", "horizon", "window",
-                       "fall_angle")
+                       "fall_angle", "long_horizon", "long_paths")
 ENVELOPE_OPTIONS = ("mismatch", "interior", "noise_scale", "sensing", "start", "paths",
                     "seed") + RIG_OPTIONS
 MASS_RANGE, LENGTH_RANGE = 10.0, 5.0  # % of the default envelope's box
@@ -56,6 +59,11 @@ RMS_BOUND_PATHS = 59  # the fewest paths whose largest RMS bounds the p95 at 95 
 FULL_FACTORIAL = 4  # parameters up to which every corner is run; beyond, a 16-run fraction
 CONFIDENCE = 0.95
 MAX_PATHS = 10 ** 6
+DEFAULT_HORIZON = 20.0  # s of each certificate path
+LONG_HORIZON = 120.0  # s of each long-run path
+LONG_PATHS = 10  # long-run paths per point
+MAX_LONG_HORIZON = 3600.0  # s
+MAX_LONG_PATHS = 10 ** 4
 
 
 @dataclass(frozen=True)
@@ -68,13 +76,16 @@ class Requirements:
     horizon: float | None = None
     window: tuple | None = None
     fall_angle: float = 0.5
+    long_horizon: float = LONG_HORIZON
+    long_paths: int = LONG_PATHS
 
     def as_dict(self) -> dict:
         return {"fall": self.fall, "rms": self.rms,
                 "effort": None if self.effort is None else list(self.effort),
                 "travel": self.travel, "fit": self.fit, "horizon": self.horizon,
                 "window": None if self.window is None else list(self.window),
-                "fall_angle": self.fall_angle, "confidence": CONFIDENCE}
+                "fall_angle": self.fall_angle, "confidence": CONFIDENCE,
+                "long_horizon": self.long_horizon, "long_paths": self.long_paths}
 
 
 @dataclass(frozen=True)
@@ -190,7 +201,20 @@ def make_requirements(robot: Robot, options: Mapping | None) -> Requirements:
             raise ValidationError("requirements.window", f"{window!r}",
                                   "0 <= start < end <= horizon (s after t0)")
     fall_angle = validate.check_positive("requirements.fall_angle", o.get("fall_angle", 0.5))
-    return Requirements(fall, rms, effort, travel, fit, horizon, window, fall_angle)
+    long_horizon = validate.check_positive("requirements.long_horizon",
+                                           o.get("long_horizon", LONG_HORIZON), "s")
+    shortest = horizon if horizon is not None else DEFAULT_HORIZON
+    if not shortest < long_horizon <= MAX_LONG_HORIZON:
+        raise ValidationError("requirements.long_horizon", f"{long_horizon!r} s",
+                              f"a run longer than the certificate's horizon {shortest:g} s and "
+                              f"at most {MAX_LONG_HORIZON:g} s")
+    long_paths = o.get("long_paths", LONG_PATHS)
+    if isinstance(long_paths, bool) or not isinstance(long_paths, int) \
+            or not 0 <= long_paths <= MAX_LONG_PATHS:
+        raise ValidationError("requirements.long_paths", f"{long_paths!r}",
+                              f"an integer in [0, {MAX_LONG_PATHS}] (0: no long run)")
+    return Requirements(fall, rms, effort, travel, fit, horizon, window, fall_angle,
+                        float(long_horizon), long_paths)
 
 
 def make_envelope(robot: Robot, options: Mapping | None) -> Envelope:

@@ -53,7 +53,12 @@ def test_requirements_and_envelope_are_validated(cart_design):
     bad = [(dict(fall=1.5), "requirements.fall"), (dict(rms=-1.0), "requirements.rms"),
            (dict(effort=[1.0, 2.0]), "requirements.effort"),
            (dict(window=(5.0, 2.0)), "requirements.window"),
-           (dict(travel="yes"), "requirements.travel"), (dict(speed=1), "requirements")]
+           (dict(travel="yes"), "requirements.travel"), (dict(speed=1), "requirements"),
+           (dict(long_horizon=20.0), "requirements.long_horizon"),
+           (dict(horizon=30.0, long_horizon=25.0), "requirements.long_horizon"),
+           (dict(long_horizon=7200.0), "requirements.long_horizon"),
+           (dict(long_paths=True), "requirements.long_paths"),
+           (dict(long_paths=-1), "requirements.long_paths")]
     for options, field in bad:
         with pytest.raises(ValidationError, match=field.replace(".", r"\.")):
             make_requirements(robot, options)
@@ -233,6 +238,35 @@ def test_the_figures_do_not_depend_on_the_engine(builds, cart_design):
                for engine in ("threads", "serial", "local")]
     assert records[0] == records[1] == records[2]
     assert records[0]["paths"] == 4 * 14
+
+
+def test_the_long_run_continues_the_certificates_paths(builds, cart_design):
+    """The long run: ``long_paths`` paths per point of ``long_horizon`` s, their RMS over the last
+    minute (here the window's end to 30 s), the window's median beside it; a requirement it
+    misses is named as the long run's."""
+    b = builds[NAME]
+    small = dataclasses.replace(b, design=_variant(
+        cart_design, dict(fall=0.2, long_horizon=30.0, long_paths=3),
+        dict(mismatch=["nominal"], noise_scale=[1.0], paths=14)))
+    record = certify(small, workers=2).as_dict()
+    run = record["long_run"]
+    assert run["paths"] == 3 and run["horizon"] == 30.0 and run["window"] == [18.0, 30.0]
+    assert run["failed"] == 0 and len(run["points"]) == 1
+    point = run["points"][0]
+    assert point["rms_p50_window"] == record["points"][0]["rms_p50"]
+    assert 1e-3 < point["rms_p50"] <= point["rms_max"] == run["rms_max"] < 2e-2
+    assert run["last_minute_over_window"] == pytest.approx(
+        point["rms_p50"] / point["rms_p50_window"], rel=1e-3)
+    tight = dataclasses.replace(b, design=_variant(
+        cart_design, dict(fall=0.2, rms=1e-3, long_horizon=30.0, long_paths=3),
+        dict(mismatch=["nominal"], noise_scale=[1.0], paths=59)))
+    failures = certify(tight, workers=2).failures
+    assert any(f.startswith("requirement long run rms: ") and "[18.0, 30.0] s" in f
+               for f in failures), failures
+    off = dataclasses.replace(b, design=_variant(
+        cart_design, dict(fall=0.2, long_paths=0),
+        dict(mismatch=["nominal"], noise_scale=[1.0], paths=14)))
+    assert certify(off, workers=2).as_dict()["long_run"]["paths"] == 0
 
 
 MISMATCH_CORNER = "cart.mass=-10%,pole.mass=-10%,cart.length=-5%,pole.length=-5%"
