@@ -46,8 +46,9 @@ CONTROLLER = dict(dt=0.001, noise=[0.01, 0.002, 0.001, 0.001], order=4, order_v=
 # the certificate: one period of this controller costs about 60 µs (its HONN of order 4 on six
 # inputs updates 10^4 weights), so the default envelope (299 paths x 10 points x 20 s) would take
 # an hour; certified instead on 59 paths per point over 10 s, which bounds the failure
-# probability by 0.05 (not 0.01) at 95 %
-REQUIREMENTS = dict(fall=0.05, horizon=10.0)
+# probability by 0.05 (not 0.01) at 95 %; the long run (120 s) has one path per point, not ten
+# (ten would add 25 minutes)
+REQUIREMENTS = dict(fall=0.05, horizon=10.0, long_paths=1)
 
 
 def design():
