@@ -281,7 +281,8 @@ def _long_run(prog, b: Build, spec: CampaignSpec, engine, workers, progress: boo
                             f"minute {list(window)} s reaches {rms_max:.3g}, more than "
                             f"{req.rms:g}, {where}")
         out.append({"mismatch": mismatch, "noise_scale": scale, "paths": n,
-                    "fell": int(fell.sum()), "left_limits": int(left.sum()),
+                    "failed": int(failed.sum()), "fell": int(fell.sum()),
+                    "left_limits": int(left.sum()),
                     "rms_p50": _round(float(np.median(rms)) if rms.size else np.nan),
                     "rms_max": _round(rms_max),
                     "rms_p50_window": short["rms_p50"],
@@ -291,7 +292,7 @@ def _long_run(prog, b: Build, spec: CampaignSpec, engine, workers, progress: boo
     ratios = [p["rms_p50"] / p["rms_p50_window"] for p in out
               if p["rms_p50"] is not None and p["rms_p50_window"]]
     return {"paths": n, "horizon": horizon, "window": list(window), "points": out,
-            "failed": sum(p["fell"] for p in out) + sum(p["left_limits"] for p in out),
+            "failed": sum(p["failed"] for p in out),
             "rms_max": _round(max((p["rms_max"] for p in out if p["rms_max"] is not None),
                                   default=np.nan)),
             "last_minute_over_window": _round(max(ratios)) if ratios else None}

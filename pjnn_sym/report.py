@@ -638,10 +638,11 @@ def _long_run_line(run: dict | None, units: str) -> str:
     """The certificate's long run, in one line."""
     if run is None or not run["paths"]:
         return "- long run: not run"
-    worst = max(run["points"], key=lambda p: (p["fell"] + p["left_limits"], p["rms_max"] or 0))
+    worst = max(run["points"], key=lambda p: (p["failed"], p["rms_max"] or 0))
     ratio = run["last_minute_over_window"]
     return (f"- long run: {run['paths']} paths per point of {run['horizon']:g} s (the "
-            f"certificate's paths continued): {run['failed']} failed; the passive joint's RMS "
+            f"certificate's paths continued): {run['failed']} of "
+            f"{run['paths'] * len(run['points'])} failed; the passive joint's RMS "
             f"over the last minute {run['window']} s at most "
             f"{'–' if run['rms_max'] is None else format(run['rms_max'], '.3g')} {units} "
             f"(plant {worst['mismatch']!r}, noise ×{worst['noise_scale']:g})"
