@@ -166,13 +166,7 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
     for point, mismatch, scale in spec.points():
         result = results[point]
         metrics = result["metrics"]
-        fell = metrics[:, 0] > 0.5
-        left = np.zeros(paths, dtype=bool)
-        for j, bounds in enumerate(limits or ()):
-            if bounds is not None:
-                lo, hi = result["min"][:, j], result["max"][:, j]
-                left |= (lo < bounds[0]) | (hi > bounds[1]) | ~np.isfinite(lo) | ~np.isfinite(hi)
-        failed = fell | (left if req.travel else False)
+        fell, left, failed = _failed(result, limits, req.travel)
         bound = clopper_pearson_upper(int(failed.sum()), paths)
         stood = ~fell
         rms = metrics[stood, 2]
@@ -208,7 +202,7 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
                        "travel": [[_round(float(np.nanmin(result["min"][:, j]))),
                                    _round(float(np.nanmax(result["max"][:, j])))]
                                   for j in range(b.dynamics.n - 1)]})
-    long_run = _long_run(prog, b, spec, engine, workers, progress, points, failures)
+    long_run = _long_run(prog, b, spec, engine, workers, progress, results, failures)
     worst = max(range(len(points)), key=lambda k: (points[k]["fail_bound"],
                                                    points[k]["rms_p95"] or 0.0))
     c_file = folder.files[f"{name}.c"]
@@ -241,17 +235,33 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
     return Certificate(not failures, tuple(failures), record)
 
 
+def _failed(result: dict, limits: tuple | None, travel: bool):
+    """Per path of one point's ``result``: fell (the pole passed ``fall_angle``), left
+    ``limits.position`` (or its travel is not finite), and failed (fell, or left with
+    ``travel``)."""
+    fell = result["metrics"][:, 0] > 0.5
+    left = np.zeros(fell.size, dtype=bool)
+    for j, bounds in enumerate(limits or ()):
+        if bounds is not None:
+            lo, hi = result["min"][:, j], result["max"][:, j]
+            left |= (lo < bounds[0]) | (hi > bounds[1]) | ~np.isfinite(lo) | ~np.isfinite(hi)
+    return fell, left, fell | (left if travel else False)
+
+
 LAST_MINUTE = 60.0  # s: the long run's RMS window ends its paths
 
 
 def _long_run(prog, b: Build, spec: CampaignSpec, engine, workers, progress: bool,
-              points: list, failures: list) -> dict:
-    """The long run (``requirements.long_paths`` paths per point of ``long_horizon`` s, the
-    certificate's paths continued: the same seed and increments): every path must stand and
-    stay on its travel, and its passive joint's RMS over the last minute stay within
-    ``requirements.rms``. Appends to ``failures``; returns the record."""
+              short: dict, failures: list) -> dict:
+    """The long run: the first ``requirements.long_paths`` paths of every point (at most the
+    point's), continued to ``long_horizon`` s (the same seed and path numbers, so the same
+    increments: their first ``horizon`` seconds are the certificate's paths of ``short``). Every
+    path must stand and stay on its travel, and its passive joint's RMS over the last minute
+    (from the certificate window's end where the run is shorter) must stay within
+    ``requirements.rms``. Appends to ``failures``; returns the record, with each point's median
+    of that RMS beside the same paths' median over the certificate window."""
     req = b.design.requirements
-    n, horizon = req.long_paths, req.long_horizon
+    n, horizon = min(req.long_paths, spec.paths), req.long_horizon
     if n == 0:
         return {"paths": 0, "horizon": horizon, "note": "not run (requirements.long_paths = 0)"}
     window = (max(horizon - LAST_MINUTE, spec.window[1]), horizon)
@@ -259,17 +269,13 @@ def _long_run(prog, b: Build, spec: CampaignSpec, engine, workers, progress: boo
     results = _run(prog, setup(b, long_spec), long_spec, engine, workers, progress,
                    f"{b.design.name} long run")
     limits = b.design.limits.position
-    out = []
-    for (point, mismatch, scale), short in zip(long_spec.points(), points):
+    out, ratios = [], []
+    for point, mismatch, scale in long_spec.points():
         result = results[point]
-        fell = result["metrics"][:, 0] > 0.5
-        left = np.zeros(n, dtype=bool)
-        for j, bounds in enumerate(limits or ()):
-            if bounds is not None:
-                lo, hi = result["min"][:, j], result["max"][:, j]
-                left |= (lo < bounds[0]) | (hi > bounds[1]) | ~np.isfinite(lo) | ~np.isfinite(hi)
-        failed = fell | (left if req.travel else False)
+        fell, left, failed = _failed(result, limits, req.travel)
         rms = result["metrics"][~fell, 2]
+        # the same paths over the certificate's window (those that stood through the long run)
+        first = short[point]["metrics"][:n][~fell, 2]
         rms_max = float(rms.max()) if rms.size else float("nan")
         where = f"at plant {mismatch!r}, noise ×{scale:g}"
         if failed.any():
@@ -277,20 +283,20 @@ def _long_run(prog, b: Build, spec: CampaignSpec, engine, workers, progress: boo
                             f"{horizon:g} s failed ({int(fell.sum())} fell, {int(left.sum())} "
                             f"left limits.position), {where}")
         if req.rms is not None and rms.size and not rms_max <= req.rms:
-            failures.append(f"requirement long run rms: the passive joint's RMS over the last "
-                            f"minute {list(window)} s reaches {rms_max:.3g}, more than "
-                            f"{req.rms:g}, {where}")
+            failures.append(f"requirement long run rms: the passive joint's RMS over "
+                            f"{list(window)} s reaches {rms_max:.3g}, more than {req.rms:g}, "
+                            f"{where}")
+        late = float(np.median(rms)) if rms.size else float("nan")
+        early = float(np.median(first)) if first.size else float("nan")
+        if np.isfinite(late) and early > 0.0:
+            ratios.append(late / early)
         out.append({"mismatch": mismatch, "noise_scale": scale, "paths": n,
                     "failed": int(failed.sum()), "fell": int(fell.sum()),
-                    "left_limits": int(left.sum()),
-                    "rms_p50": _round(float(np.median(rms)) if rms.size else np.nan),
-                    "rms_max": _round(rms_max),
-                    "rms_p50_window": short["rms_p50"],
+                    "left_limits": int(left.sum()), "rms_p50": _round(late),
+                    "rms_max": _round(rms_max), "rms_p50_window": _round(early),
                     "travel": [[_round(float(np.nanmin(result["min"][:, j]))),
                                 _round(float(np.nanmax(result["max"][:, j])))]
                                for j in range(b.dynamics.n - 1)]})
-    ratios = [p["rms_p50"] / p["rms_p50_window"] for p in out
-              if p["rms_p50"] is not None and p["rms_p50_window"]]
     return {"paths": n, "horizon": horizon, "window": list(window), "points": out,
             "failed": sum(p["failed"] for p in out),
             "rms_max": _round(max((p["rms_max"] for p in out if p["rms_max"] is not None),

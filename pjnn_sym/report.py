@@ -638,16 +638,21 @@ def _long_run_line(run: dict | None, units: str) -> str:
     """The certificate's long run, in one line."""
     if run is None or not run["paths"]:
         return "- long run: not run"
-    worst = max(run["points"], key=lambda p: (p["failed"], p["rms_max"] or 0))
+    points = run["points"]
+    failing = [p for p in points if p["failed"]]
+    text = (f"- long run: the first {run['paths']} paths of every point continued to "
+            f"{run['horizon']:g} s: {run['failed']} of {run['paths'] * len(points)} failed"
+            + (f" (worst: plant {max(failing, key=lambda p: p['failed'])['mismatch']!r})"
+               if failing else ""))
+    if run["rms_max"] is not None:
+        top = max((p for p in points if p["rms_max"] is not None), key=lambda p: p["rms_max"])
+        text += (f"; the passive joint's RMS over {run['window']} s at most "
+                 f"{run['rms_max']:.3g} {units} (plant {top['mismatch']!r}, noise "
+                 f"×{top['noise_scale']:g})")
     ratio = run["last_minute_over_window"]
-    return (f"- long run: {run['paths']} paths per point of {run['horizon']:g} s (the "
-            f"certificate's paths continued): {run['failed']} of "
-            f"{run['paths'] * len(run['points'])} failed; the passive joint's RMS "
-            f"over the last minute {run['window']} s at most "
-            f"{'–' if run['rms_max'] is None else format(run['rms_max'], '.3g')} {units} "
-            f"(plant {worst['mismatch']!r}, noise ×{worst['noise_scale']:g})"
-            + ("" if ratio is None else
-               f"; its median at most {ratio:.3g}× the window's"))
+    if ratio is not None:
+        text += f"; its median at most {ratio:.3g}× the same paths' over the certificate window"
+    return text
 
 
 def certificate_section(b: Build, cert: dict) -> list[str]:

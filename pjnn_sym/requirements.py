@@ -18,9 +18,10 @@ Requirements (:class:`Requirements`)
     fits (default 0.1); ``horizon`` and ``window`` — seconds after ``t0`` (default: 20 s, and
     the window from a quarter to 0.9 of it);
     ``fall_angle`` — ``|q_b|`` at which a path has fallen (default 0.5); ``long_horizon`` and
-    ``long_paths`` — the long run: ``long_paths`` paths per point (default 10; 0: none) of
-    ``long_horizon`` s (default 120, longer than ``horizon``), each of which must stand, stay
-    on its travel and keep the passive joint's RMS over its last minute within ``rms``.
+    ``long_paths`` — the long run: the first ``long_paths`` paths of every point (default 10;
+    0: none) continued to ``long_horizon`` s (default 120, or twice a longer ``horizon``; none
+    where that would pass 3600 s), each of which must stand, stay on its travel and keep the
+    passive joint's RMS over its last minute within ``rms``.
 
 Envelope (:class:`Envelope`)
     ``mismatch`` — plant specs in the language of ``pjnn-sym simulate --mismatch``
@@ -201,18 +202,22 @@ def make_requirements(robot: Robot, options: Mapping | None) -> Requirements:
             raise ValidationError("requirements.window", f"{window!r}",
                                   "0 <= start < end <= horizon (s after t0)")
     fall_angle = validate.check_positive("requirements.fall_angle", o.get("fall_angle", 0.5))
-    long_horizon = validate.check_positive("requirements.long_horizon",
-                                           o.get("long_horizon", LONG_HORIZON), "s")
     shortest = horizon if horizon is not None else DEFAULT_HORIZON
-    if not shortest < long_horizon <= MAX_LONG_HORIZON:
-        raise ValidationError("requirements.long_horizon", f"{long_horizon!r} s",
-                              f"a run longer than the certificate's horizon {shortest:g} s and "
-                              f"at most {MAX_LONG_HORIZON:g} s")
-    long_paths = o.get("long_paths", LONG_PATHS)
-    if isinstance(long_paths, bool) or not isinstance(long_paths, int) \
+    # the default long run: 120 s, or twice a longer horizon; none where that passes the cap
+    default = min(max(LONG_HORIZON, 2.0 * shortest), MAX_LONG_HORIZON)
+    long_horizon = validate.check_positive("requirements.long_horizon",
+                                           o.get("long_horizon", default), "s")
+    long_paths = o.get("long_paths", LONG_PATHS if default > shortest or "long_horizon" in o
+                       else 0)
+    if isinstance(long_paths, bool) or not isinstance(long_paths, (int, np.integer)) \
             or not 0 <= long_paths <= MAX_LONG_PATHS:
         raise ValidationError("requirements.long_paths", f"{long_paths!r}",
                               f"an integer in [0, {MAX_LONG_PATHS}] (0: no long run)")
+    long_paths = int(long_paths)
+    if long_paths and not shortest < long_horizon <= MAX_LONG_HORIZON:
+        raise ValidationError("requirements.long_horizon", f"{long_horizon!r} s",
+                              f"a run longer than the certificate's horizon {shortest:g} s and "
+                              f"at most {MAX_LONG_HORIZON:g} s (or long_paths = 0)")
     return Requirements(fall, rms, effort, travel, fit, horizon, window, fall_angle,
                         float(long_horizon), long_paths)
 

@@ -9,6 +9,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from conftest import DESIGNS, ROOT, design_path
@@ -62,6 +63,12 @@ def test_requirements_and_envelope_are_validated(cart_design):
     for options, field in bad:
         with pytest.raises(ValidationError, match=field.replace(".", r"\.")):
             make_requirements(robot, options)
+    # the long run's default follows a long horizon, and is none where it cannot be longer
+    assert make_requirements(robot, dict(horizon=150.0)).long_horizon == 300.0
+    assert make_requirements(robot, dict(horizon=3600.0)).long_paths == 0
+    assert make_requirements(robot, dict(horizon=150.0, long_horizon=60.0,
+                                         long_paths=0)).long_paths == 0
+    assert make_requirements(robot, {}).long_horizon == 120.0
     bad = [(dict(mismatch=["cart.mas=+3%"]), "--mismatch"), (dict(mismatch="nominal"),
                                                              "envelope.mismatch"),
            (dict(noise_scale=[-1.0]), "envelope.noise_scale"), (dict(delay=-1), "envelope.delay"),
@@ -253,8 +260,30 @@ def test_the_long_run_continues_the_certificates_paths(builds, cart_design):
     assert run["paths"] == 3 and run["horizon"] == 30.0 and run["window"] == [18.0, 30.0]
     assert run["failed"] == 0 and len(run["points"]) == 1
     point = run["points"][0]
-    assert point["rms_p50_window"] == record["points"][0]["rms_p50"]
     assert 1e-3 < point["rms_p50"] <= point["rms_max"] == run["rms_max"] < 2e-2
+    # the long paths are the certificate's first three, continued: run apart for 20 and for 30
+    # s, the same paths agree over the first 20 s, and their window's median is the record's
+    from pjnn_sym import codegen, runner
+    from pjnn_sym.campaign import CampaignSpec, setup
+    from pjnn_sym.certify import measurement_of
+    env = small.design.envelope
+    prog = runner.artefact_program(codegen.generate(small), small, measurement_of(small))
+    traces = []
+    for t_end in (20.0, 30.0):
+        spec = CampaignSpec(paths=3, mismatch=env.mismatch, noise_scale=env.noise_scale,
+                            seed=env.seed, t_end=t_end, window=(5.0, 18.0),
+                            fall_angle=0.5, start=env.start, rig=env.rig)
+        s_ = setup(small, spec)
+        block = runner.run_block(prog, np.tile(s_.x0, (3, 1)), s_.xc0,
+                                 s_.parameters[next(iter(s_.parameters))], seed=s_.seed,
+                                 first_path=0, steps=s_.steps, t0=s_.t0, dt=s_.dt, q_bd=s_.q_bd,
+                                 window=s_.window, fall_angle=s_.fall_angle,
+                                 scale=np.ones(2), delay=s_.delay, record=True)
+        traces.append(block)
+    steps = traces[0].x.shape[1]
+    np.testing.assert_array_equal(traces[0].x, traces[1].x[:, :steps])
+    assert point["rms_p50_window"] == pytest.approx(
+        float(np.median(traces[0].metrics[:, 2])), rel=1e-3)
     assert run["last_minute_over_window"] == pytest.approx(
         point["rms_p50"] / point["rms_p50_window"], rel=1e-3)
     tight = dataclasses.replace(b, design=_variant(
