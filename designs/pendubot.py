@@ -64,9 +64,14 @@ PLAN = dict(q_bd=POLE_TARGET_RAD, k1=PASSIVE_K1, k2=PASSIVE_K2, q0=[-math.pi / 2
             dq0=[None, 0.0])
 # HONN of order 2 (15 neurons: the held-out fits are 2.8 % for the gains, 1.8 % for v*), slow
 # adaptation as the rail arm's; noise gains scaled to the small inertias (N·m/√s)
+# The outer loop (as the cart's, docs/rail.md) holds the shoulder near the plan: without it the
+# certificate's long run found the shoulder's swing growing after the 20 s paths end (at the
+# +10 % mass, +5 % length corner all 10 paths fell by 55 s, the adaptation off as well); with
+# ω = 0.5 1/s the same paths keep the shoulder within -1.72 … -1.44 rad to 120 s.
 CONTROLLER = dict(dt=0.001, noise=[0.002, 0.001], order=2, order_v=2, init="fit",
                   gamma=dict(K=10.0, L=10.0, T=10.0, G=10.0, v=10.0), sigma=1e-5, sigma_v=1e-3,
-                  k_r=1.0, k2=15.0, boundary=0.05, robust="sat")
+                  k_r=1.0, k2=15.0, boundary=0.05, robust="sat",
+                  outer_loop=dict(omega=0.5, zeta=1.0, max_lean=0.1, predict=True))
 # a 3 N·m shoulder drive (the arm's largest static load is 2.66 N·m; our choice), and the
 # shoulder kept below the horizontal
 LIMITS = dict(effort=[3.0], position=[(-3.0, -0.1), None])
