@@ -39,9 +39,14 @@ LQR = dict(Q=[[1000.0, 0.0, 0.0], [0.0, 1000.0, 0.0], [0.0, 0.0, 1000.0]],
 # HONN order 4 on the six inputs the gains depend on (order 3 fits them to 3 %, order 4 to
 # 0.13 %). Γ = 10: on this arm, adaptation does not improve on the fitted weights (2 seeds each:
 # Γ = 1e-6 2.5e-3 rad RMS, 10 2.5e-3, 100 3.1e-3, 1e3 and above fall within 5 s), see docs/guide.md.
+# The outer loop (as the cart's, docs/rail.md) holds the arm near the plan: without it the rail
+# drifted 35 m in 10 s, and the certificate's long run found it off its ±50 m by 30 s and
+# diverging on the nominal plant; with ω = 0.5 1/s the same 10 paths keep the rail within ±1.5 m
+# to 120 s.
 CONTROLLER = dict(dt=0.001, noise=[0.01, 0.002, 0.001, 0.001], order=4, order_v=3, init="fit",
                   gamma=dict(K=10.0, L=10.0, T=10.0, G=10.0, v=10.0), sigma=1e-5,
-                  sigma_v=1e-3, k_r=1.0, k2=15.0, boundary=0.05, robust="sat")
+                  sigma_v=1e-3, k_r=1.0, k2=15.0, boundary=0.05, robust="sat",
+                  outer_loop=dict(omega=0.5, zeta=1.0, max_lean=0.1, predict=True))
 
 # the certificate: one period of this controller costs about 60 µs (its HONN of order 4 on six
 # inputs updates 10^4 weights), so the default envelope (299 paths x 10 points x 20 s) would take

@@ -179,7 +179,7 @@ int rail_arm_controller_step_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define rail_arm_controller_step_SZ_ARG 1267
 #define rail_arm_controller_step_SZ_RES 8
 #define rail_arm_controller_step_SZ_IW 4
-#define rail_arm_controller_step_SZ_W 57821
+#define rail_arm_controller_step_SZ_W 57833
 int rail_arm_plant_step(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int rail_arm_plant_step_checkout(void);
 void rail_arm_plant_step_release(int mem);

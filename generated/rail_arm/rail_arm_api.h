@@ -92,7 +92,7 @@ typedef uint64_t rail_arm_tick;
 #define RAIL_ARM_CTRL_SZ_ARG 1267
 #define RAIL_ARM_CTRL_SZ_RES 8
 #define RAIL_ARM_CTRL_SZ_IW 4
-#define RAIL_ARM_CTRL_SZ_W 66070
+#define RAIL_ARM_CTRL_SZ_W 66082
 #define RAIL_ARM_PLANT_SZ_ARG 3
 #define RAIL_ARM_PLANT_SZ_RES 1
 #define RAIL_ARM_PLANT_SZ_IW 1

@@ -31,6 +31,6 @@
 #define DEMO_SZ_ARG 1267
 #define DEMO_SZ_RES 8
 #define DEMO_SZ_IW 4
-#define DEMO_SZ_W 66070
+#define DEMO_SZ_W 66082
 
 #endif
