@@ -26,8 +26,8 @@ demo: $(STAMP)
 	$(BIN)/pjnn-sym plot-demo designs/cart_pendulum.py generated/cart_pendulum/cart_pendulum_demo.csv
 	$(MAKE) -s -C generated/cart_pendulum clean
 
-# Development: `make test` (what .ci/run calls) runs `pytest -m "not slow"` (403 s of pytest from
-# a clean clone on a 2-core VM, 7 min 31 s in all; the slow set 562 s before the rig), keeping the
+# Development: `make test` (what .ci/run calls) runs `pytest -m "not slow"` (345 s of pytest from
+# a clean clone on a 2-core VM, 6 min 33 s in all; the slow set 562 s before the rig), keeping the
 # shipped cart's `make check`, plain and under ASan/UBSan, valgrind and the ctrl_step fuzz: the
 # CI still runs the C's safety checks.
 # `make test-slow` runs the @pytest.mark.slow tests (certificate recompute, external Dask, every
