@@ -39,6 +39,7 @@ from pjnn_sym.workflow import load_design
 
 ROOT = Path(__file__).resolve().parents[1]
 LAGS = (0.0, 0.01, 0.02, 0.03, 0.04, 0.05)  # s
+SEED = 5  # paths neither the certificate (seed 1) nor the supervisor's sweep (seed 3) ran
 
 
 def programs(b):
@@ -111,13 +112,14 @@ def main(argv=None) -> int:
     env, req = design.envelope, design.requirements
     progs = programs(b)
     base = CampaignSpec(paths=args.paths, mismatch=env.mismatch, noise_scale=env.noise_scale,
-                        seed=3, t_end=20.0, window=(5.0, 18.0), start=env.start, rig=env.rig)
+                        seed=SEED, t_end=20.0, window=(5.0, 18.0), start=env.start, rig=env.rig)
     lines = ["# The cart-pendulum behind a real actuator", "",
              f"Measured by `python benchmarks/rig.py --paths {args.paths}` ({{seconds}} s). "
              "Every controller runs the compiled runner behind the design's encoders and its "
              "velocity estimator (the LQR peer reads the same estimate), all started bumplessly "
-             "from the rig at rest, on the same plants, increments (seed 3, paths the "
-             "certificate never ran) and rig. HONN: the shipped design (Γ = 1e4 on (36), Γ_v = "
+             "from the rig at rest, on the same plants, increments (seed 5: paths neither the "
+             "certificate (seed 1) nor the sweep that chose the rail supervisor (seed 3, "
+             "docs/rail.md) ran) and rig. HONN: the shipped design (Γ = 1e4 on (36), Γ_v = "
              "1e2 on (50), designs/cart_pendulum.py); HONN with its adaptation off: the same "
              "controller with every Γ = 1e-6, its fitted weights fixed; LQR peer: weights "
              "diag(100, 1e4, 10, 10), R = 0.01, the DARE "
@@ -183,7 +185,10 @@ def main(argv=None) -> int:
         lines += [""]
     lines += ["HONN: the shipped design, with its rail supervisor (`controller.outer_loop.rail`"
               ": leans up to 0.4 rad, reaction 0.5 s, band 0.2 m, margin 0.05 m; docs/rail.md, "
-              "\"The rail as a constraint\"); HONN, no rail supervisor: the same without it.", ""]
+              "\"The rail as a constraint\"); HONN, no rail supervisor: the same without it. The "
+              "tunings are not equal: HONN's adaptation gains and its supervisor were chosen "
+              "behind this rig (the supervisor on seed-3 paths), while the LQR peer keeps its "
+              "ideal-actuator weights and has no supervisor.", ""]
     text = "\n".join(lines).replace("{seconds}", f"{time.time() - start:.0f}")
     Path(args.out).write_text(text)
     print(text)

@@ -130,8 +130,7 @@ def _rail_lean(b: Build, rail: dict, g: float, lam: float, pos: float, vel: floa
     room_lo = pos - lo + vel * T - back ** 2 / (2.0 * brake)
     upper = top * (1.0 - 2.0 * min(max(1.0 - room_hi / band, 0.0), 1.0))
     lower = -top * (1.0 - 2.0 * min(max(1.0 - room_lo / band, 0.0), 1.0))
-    lam = min(max(lam, lower, -top), upper, top)
-    return float(np.clip(lam, -top, top))
+    return float(min(max(lam, lower, -top), upper, top))
 
 
 def _reference_step(b: Build, c, xc, x, t, targets, table):

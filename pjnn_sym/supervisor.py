@@ -21,7 +21,7 @@ end adds room, which damps the bound (without it the bound is a spring on the po
 an actuation delay makes it ring and overrun). With a band ``w`` of room or more the supervisor does
 nothing; with less, the largest lean allowed toward that end falls linearly, from ``+λ_max`` at
 ``h = w`` to ``-λ_max`` (a full brake) at ``h = 0``. The outer loop's lean is clipped into what
-both ends allow and then to ``±λ_max``; where the two ends' bounds conflict (both ask for a
+both ends allow, which lies within ``±λ_max``; where the two ends' bounds conflict (both ask for a
 brake, in opposite directions: a travel too short for the speed), the bound on ``+λ`` holds.
 
 The supervisor is part of the controller's expression, so it is generated into the same C; its
@@ -113,7 +113,7 @@ class RailGuard:
                         "(predicted) velocity, and the mirror room_lo; toward each end the lean "
                         "is at most max_lean (1 - 2 clip(1 - room/band, 0, 1)) in the direction "
                         "per_lean moves the joint (where the two conflict, the bound on +lean "
-                        "holds); then clipped to +-max_lean"}
+                        "holds); both ends lie within +-max_lean"}
 
 
 def rail_guard(options: Mapping | None, position: tuple | None, lean_gain: np.ndarray,
@@ -201,9 +201,10 @@ def guarded_lean(guard: RailGuard | None, lean, q_a, v_a):
             low, high = ca.fmax(low, -bound_lo), ca.fmin(high, bound_hi)
         else:
             low, high = ca.fmax(low, -bound_hi), ca.fmin(high, bound_lo)
-    # inside the interval; where the two ends disagree (no interval) the bound on +λ holds
-    lean = ca.fmin(ca.fmax(lean, low), high)
-    return ca.fmin(ca.fmax(lean, -guard.max_lean), guard.max_lean)
+    # inside the interval; where the two ends disagree (no interval) the bound on +λ holds.
+    # Both ends lie in [-max_lean, max_lean] (each bound does, and the outer loop's lean is
+    # within its own smaller clip), so the result does too
+    return ca.fmin(ca.fmax(lean, low), high)
 
 
 def _share(room, band: float):
