@@ -67,8 +67,8 @@ LQR = dict(Q=[[1000.0]], M_d=[[1.0]], t0=0.0, tf=22.0, step=0.005)
 # 0.2 m of room. At 10x the design's noise on the four unseen plants of docs/robustness.md
 # (40 paths each) it cut the failed paths from 35 to 4 of 160 on an ideal actuator and from 40 to
 # 8 on this rig (3 of them a fallen pole; the LQR peer: 4 and 6), for little pole RMS on the
-# certificate's envelope (p95 1.01e-2 rad with and without; 1.08e-2 against 1.03e-2 on the 60
-# paths per point of docs/rig.md). Leans of 0.3 rad with a band of 0.3 m cost 17 % there; leans
+# certificate's envelope (p95 1.01e-2 rad with and without; 1.14e-2 against 1.10e-2 on the 60
+# paths per point of docs/rig.md, seed 5). Leans of 0.3 rad with a band of 0.3 m cost 17 % there; leans
 # of 0.5 rad let 8-9 of 160 poles fall behind the lag. Not 0 of 200 at 10x: docs/rail.md.
 OUTER_LOOP = dict(omega=1.3, zeta=1.0, max_lean=0.1, predict=True,
                   rail=dict(max_lean=0.4, reaction=0.5, band=0.2, margin=0.05))
