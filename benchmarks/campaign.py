@@ -9,7 +9,9 @@ in turn with the others (ratios of medians; the range beside):
 * **compiled loop** — the single-core closed loop of benchmarks/run.py (one path, the generated
   ``controller_step`` + ``plant_step``, xorshift/Box–Muller increments): the reference;
 * **runner, in process** — :func:`pjnn_sym.runner.run_block` over a block of paths (the
-  generated ``controller_step`` + ``plant_step_p``, Philox increments, per-path metrics);
+  generated ``controller_step`` + ``plant_step_p``, Philox increments, per-path metrics), as
+  this machine compiles it (``runner.compile_flags()``) and, its peer, the portable build
+  (``runner.CFLAGS`` alone, without ``-mavx``): the same values, bit for bit;
 * **campaign, 1 and 2 local workers** — ``run_campaign`` on a Dask ``LocalCluster`` (time from
   the first task to the last result: the cluster's start-up is reported apart);
 * **floor** — the operations of ``controller_step`` and ``plant_step_p`` times the ns per
@@ -20,6 +22,10 @@ in turn with the others (ratios of medians; the range beside):
 * **numpy batch** — benchmarks/numpy_batch.py: every path of a block as one array, the same
   controller and model written with numpy (the best block size of those tried).
 
+**The cart's certificate** — ``certify(b)`` of the shipped cart-pendulum as its design script
+runs it (threads, one per core; its envelope's paths behind the rig, the long run, the margin
+searches), once per round: the wall time against the 60 s target, and its path-steps per second.
+
 ``--million`` also runs a 10^6-path campaign with a 0.2 s horizon on two local workers and
 samples the resident memory of the driver and the workers (psutil) every 0.2 s.
 """
@@ -27,6 +33,7 @@ samples the resident memory of the driver and the workers (psutil) every 0.2 s.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import subprocess
@@ -44,6 +51,7 @@ from run import closed_loop_program
 
 from pjnn_sym import codegen, runner
 from pjnn_sym.campaign import CampaignSpec, run_campaign, setup
+from pjnn_sym.certify import certify
 from pjnn_sym.pipeline import build
 from pjnn_sym.simulate import simulate
 from pjnn_sym.workflow import load_design
@@ -80,6 +88,17 @@ def campaign_rate(b, prog, spec, workers: int, work: Path) -> tuple[float, float
     wall = time.perf_counter() - start
     steps = spec.paths * len(spec.points()) * result.steps  # no path falls at the design noise
     return steps / result.seconds, wall
+
+
+def certificate_steps(b, record: dict) -> float:
+    """The closed-loop periods a certificate ran: every point's paths over its horizon, the long
+    run and the margin probes (a fallen path stops early, so this is an upper bound)."""
+    dt = b.design.controller.dt
+    steps = record["paths"] * record["requirements"]["horizon"] / dt
+    long_run = record.get("long_run") or {}
+    steps += long_run.get("paths", 0) * len(long_run.get("points", ())) \
+        * long_run.get("horizon", 0.0) / dt
+    return float(steps)
 
 
 def memory_run(b, prog, work: Path) -> dict:
@@ -137,7 +156,12 @@ def main(argv=None) -> int:
                                  [np.random.default_rng(0).normal(size=(SETS, 32))])
     ops = operation_count(b.controller.step) + operation_count(b.plant_step_p)
     loop_steps = 400_000 if args.quick else 1_000_000
-    rates = {k: [] for k in ("loop", "runner", "w1", "w2", "casadi", "numpy", "floor")}
+    portable = dataclasses.replace(prog, portable=True)
+    runner.load(portable)
+    cart = build(load_design(HERE.parent / "designs" / "cart_pendulum.py"))
+    rates = {k: [] for k in ("loop", "runner", "portable", "w1", "w2", "casadi", "numpy",
+                             "floor")}
+    certificate = {"wall": [], "steps": 0}
     walls = {"w1": [], "w2": []}
     numpy_blocks = (64, 512, 4096)
     numpy_best = {}
@@ -146,6 +170,7 @@ def main(argv=None) -> int:
                              check=True)
         rates["loop"].append(loop_steps / float(out.stdout.split()[0]))
         rates["runner"].append(runner_rate(prog, s, 100))
+        rates["portable"].append(runner_rate(portable, s, 100))
         rates["floor"].append(1e9 / (ops * run_ns(calib_exe, 200_000) / calib_ops))
         for workers in (1, 2):
             rate, wall = campaign_rate(b, prog, spec, workers, work)
@@ -159,6 +184,11 @@ def main(argv=None) -> int:
             numpy_best.setdefault(paths, []).append(
                 paths * 100 / numpy_batch_loop(b, paths, 100, r))
         rates["numpy"].append(max(np.median(v) for v in numpy_best.values()))
+        if not args.quick and r < 3:  # about a minute each
+            start = time.perf_counter()
+            record = certify(cart).record
+            certificate["wall"].append(time.perf_counter() - start)
+            certificate["steps"] = certificate_steps(cart, record)
     med = {k: float(np.median(v)) for k, v in rates.items()}
     floor_ns = 1e9 / med["floor"]
     step_ns = 1e9 / med["runner"]
@@ -173,6 +203,8 @@ def main(argv=None) -> int:
              f"| compiled loop of benchmarks/run.py (one path, one core) | {spread(rates['loop'])} | 1 |",
              f"| runner in process (run_block, 100 paths × {s.steps} steps) | "
              f"{spread(rates['runner'])} | {med['runner'] / med['loop']:.2f} |",
+             f"| runner in process, portable build (CFLAGS alone) | "
+             f"{spread(rates['portable'])} | {med['portable'] / med['loop']:.2f} |",
              f"| campaign, 1 local worker ({spec.paths} paths × {s.steps} steps) | "
              f"{spread(rates['w1'])} | {med['w1'] / med['loop']:.2f} |",
              f"| campaign, 2 local workers | {spread(rates['w2'])} | {med['w2'] / med['loop']:.2f} |",
@@ -186,7 +218,15 @@ def main(argv=None) -> int:
                  f"{k}: {np.median(v):.3g}" for k, v in numpy_best.items()), "",
              f"Wall time of one campaign including the LocalCluster's start-up: 1 worker "
              f"{spread(walls['w1'])} s, 2 workers {spread(walls['w2'])} s.", "",
-             "## Targets", "",
+             f"The runner as this machine compiles it ({' '.join(runner.host_flags()) or 'no host flags'}"
+             f") runs {med['runner'] / med['portable']:.2f}× the portable build's path-steps/s.",
+             ""]
+    if certificate["wall"]:
+        wall = float(np.median(certificate["wall"]))
+        lines += [f"The cart's certificate: {spread(certificate['wall'])} s wall, "
+                  f"{certificate['steps']:.3g} path-steps ({certificate['steps'] / wall:.3g} "
+                  "path-steps/s on every core).", ""]
+    lines += ["## Targets", "",
              f"- {verdict(med['w1'] >= 0.8 * med['loop'])}: campaign per worker ≥ 0.8× the "
              f"compiled loop: {med['w1'] / med['loop']:.2f}×",
              f"- {verdict(med['w2'] >= 1.7 * med['w1'])}: two local workers ≥ 1.7× one: "
@@ -197,6 +237,9 @@ def main(argv=None) -> int:
              f"{med['w1'] / med['casadi']:.0f}× (one worker)",
              f"- {verdict(med['w1'] >= 3 * med['numpy'])}: ≥ 3× the numpy batch peer: "
              f"{med['w1'] / med['numpy']:.0f}× (one worker against numpy's best block)"]
+    if certificate["wall"]:
+        lines.append(f"- {verdict(wall <= 60.0)}: the cart's certificate in at most 60 s on "
+                     f"{os.cpu_count()} cores: {wall:.1f} s")
     if args.million:
         m = memory_run(b, prog, work)
         gib = 2 ** 30

@@ -24,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -215,7 +216,8 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
         "failures": failures,
         "artefact": {"file": f"{name}.c", "sha256": hashlib.sha256(c_file).hexdigest(),
                      "precision": "double (casadi_real = double); a float build is not certified",
-                     "functions": functions, "compiler": "gcc " + " ".join(runner.CFLAGS),
+                     "functions": functions, "compiler": "gcc " + " ".join(runner.CFLAGS)
+                     + " (and -mavx on an x86-64 CPU with AVX: the same values)",
                      "runner": "pjnn_sym/templates/runner.c"},
         "measurement": {"resolution": list(measurement.resolution) or None,
                         "velocity": "estimator_step (as ctrl_step_q)" if measurement.estimator
@@ -395,7 +397,10 @@ def _run(prog, s, spec: CampaignSpec, engine: str | None, workers: int | None,
     engine = engine or "threads"
     if engine not in ("threads", "serial", "local"):
         raise ValidationError("engine", f"{engine!r}", "'threads', 'serial' or 'local'")
-    chunk = max(1, min(spec.paths, 64))
+    # chunks of at most 64 paths, and at least one per worker where a point has few paths (a
+    # margin probe's 20 paths run on every core); a path is the same in any chunk
+    lanes = 1 if engine == "serial" else (workers or os.cpu_count() or 1)
+    chunk = max(1, min(64, -(-spec.paths // lanes)))
     todo = [(point, first, min(chunk, spec.paths - first)) for point, _, _ in spec.points()
             for first in range(0, spec.paths, chunk)]
     parts: dict = {}
@@ -416,7 +421,6 @@ def _run(prog, s, spec: CampaignSpec, engine: str | None, workers: int | None,
             for point, first, count in todo:
                 keep(run_chunk(prog, s, point, first, count))
         elif engine == "threads":
-            import os
             from concurrent.futures import ThreadPoolExecutor, as_completed
 
             import threading

@@ -17,6 +17,7 @@ the same in any block, on any worker, in any chunking.
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import subprocess
@@ -32,7 +33,11 @@ from .render import render
 from .stages import Build
 
 STREAM = 0x706A6E6E5F73796D  # "pjnn_sym": the second Philox key word
-CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off")
+# -ffp-contract=off: no fused multiply-add, so every operation rounds as written on every CPU;
+# -fno-math-errno, -fno-semantic-interposition and -fno-plt change no value (errno is never read;
+# the generated functions are called directly rather than through the PLT)
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off", "-fno-math-errno",
+          "-fno-semantic-interposition", "-fno-plt")
 METRICS = ("fell", "fell_at", "rms", "peak_effort", "peak_qb", "steps")
 _PHILOX_M = (np.uint64(0xD2E7470EE14C6C93), np.uint64(0xCA5A826395121157))
 _PHILOX_W = (np.uint64(0x9E3779B97F4A7C15), np.uint64(0xBB67AE8584CAA73B))
@@ -88,13 +93,46 @@ class Program:
     label: str = ""
     delay: int = 0  # run_block's default measurement delay
     sensed: bool = False  # built with a Measurement: run_block may delay
+    portable: bool = False  # compiled with CFLAGS alone, without this machine's host_flags()
 
     @property
     def key(self) -> str:
-        digest = hashlib.sha256(repr(CFLAGS).encode())
+        digest = hashlib.sha256(repr(compile_flags(self.portable)).encode())
         for name, text in self.sources:
             digest.update(name.encode() + b"\0" + text.encode() + b"\0")
         return digest.hexdigest()[:24]
+
+
+@functools.lru_cache(maxsize=1)
+def host_flags() -> tuple:
+    """Flags this machine's CPU allows that change the speed of the runner but no result:
+    ``-mavx`` on an x86-64 CPU with AVX (Linux, from ``/proc/cpuinfo``), else none.
+
+    With AVX the scalar arithmetic is VEX-encoded, as glibc's own AVX/FMA paths of ``sin``,
+    ``exp`` and ``log`` are, which removes the SSE/AVX transition stalls around every libm call
+    (measured: 20 % fewer seconds per path-step on the cart's certificate, benchmarks/CAMPAIGN.md).
+    The operations and their rounding are the same (no contraction, ``-ffp-contract=off``), so
+    the metrics are bit for bit those of the portable build (tests/test_runner.py); a certificate
+    records :data:`CFLAGS`, which every machine shares.
+    """
+    import platform
+
+    if platform.machine().lower() not in ("x86_64", "amd64"):
+        return ()
+    try:
+        with open("/proc/cpuinfo", encoding="ascii", errors="replace") as info:
+            for line in info:
+                if line.startswith("flags"):
+                    return ("-mavx",) if "avx" in line.split(":", 1)[1].split() else ()
+    except OSError:
+        pass
+    return ()
+
+
+def compile_flags(portable: bool = False) -> tuple:
+    """The runner's gcc flags on this machine: :data:`CFLAGS`, then :func:`host_flags` unless
+    ``portable``."""
+    return CFLAGS if portable else CFLAGS + host_flags()
 
 
 def _work_sizes(functions) -> dict:
@@ -221,7 +259,7 @@ def load(prog: Program) -> ctypes.CDLL:
             staged = Path(scratch, "runner.so")
             sources = [str(Path(scratch, name)) for name, _ in prog.sources
                        if name.endswith(".c")]
-            result = subprocess.run(["gcc", *CFLAGS, f"-I{scratch}", "-o", str(staged),
+            result = subprocess.run(["gcc", *compile_flags(prog.portable), f"-I{scratch}", "-o", str(staged),
                                      *sources, "-lm"], capture_output=True, text=True)
             if result.returncode != 0:
                 raise RuntimeError(f"gcc failed on the runner of {prog.label or key}:\n"

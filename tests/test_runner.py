@@ -406,3 +406,45 @@ def test_friction_and_step_scale_of_the_parametric_plant(builds):
         np.testing.assert_allclose(rubbing[2:] - free[2:], expected, rtol=1e-9, atol=1e-15)
         long = np.array(b.plant_step_p(x, tau, dW, np.concatenate([base, rig_vector([0, 0], [0, 0], 2.0)]))).ravel()
         np.testing.assert_allclose(long[:2] - x[:2], 2e-3 * x[2:], rtol=1e-9, atol=1e-15)
+
+
+@pytest.mark.parametrize("flags", ["portable", "O2 only", "O3"])
+def test_the_host_flags_change_no_value(builds, monkeypatch, tmp_path, flags):
+    """The runner as this machine compiles it (``compile_flags()``: CFLAGS plus ``-mavx`` on an
+    x86-64 CPU with AVX) gives the trajectories, efforts and metrics of the portable build
+    (CFLAGS alone), of the earlier ``-std=c99 -O2 -ffp-contract=off`` and of ``-O3``, bit for
+    bit, behind the rig (encoders, estimator, two periods of delay, lag, friction, jitter)."""
+    import dataclasses
+
+    b = builds[NAME]
+    res = np.array(b.estimator.sensing.resolution)
+    prog = runner.artefact_program(codegen.generate(b), b,
+                                   runner.Measurement(tuple(res), 1, True))
+    steps = 400
+    rig, dt, _, _ = _setup(b, steps)
+    p = np.concatenate([plant_parameters(b.design.robot), rig_vector([1.0, 0.0], [1.0, 0.0])])
+    xc0 = b.controller.start_state(rig)
+
+    def run(program):
+        return runner.run_block(program, np.tile(rig, (3, 1)), xc0, p, seed=11, first_path=0,
+                                steps=steps, t0=0.0, dt=dt, q_bd=np.zeros(steps + 1),
+                                window=(0, steps), fall_angle=0.5, scale=np.full(2, 4.0),
+                                record=True, stop_on_fall=False, lag=[0.02], delay=2,
+                                jitter=0.1)
+
+    here = run(prog)
+    monkeypatch.setenv("PJNN_SYM_CACHE", str(tmp_path))
+    if flags == "portable":
+        if not runner.host_flags():
+            pytest.skip("this CPU takes no host flags: its build is the portable one")
+        other = dataclasses.replace(prog, portable=True)
+    else:
+        other = prog
+        chosen = {"O2 only": ("-std=c99", "-O2", "-fPIC", "-shared", "-ffp-contract=off"),
+                  "O3": runner.CFLAGS + ("-O3",)}[flags]
+        monkeypatch.setattr(runner, "compile_flags", lambda portable=False: chosen)
+    there = run(other)
+    assert list(tmp_path.glob("runner/*.so"))  # compiled afresh with the other flags
+    for field in ("x", "tau", "metrics"):
+        np.testing.assert_array_equal(getattr(here, field), getattr(there, field))
+    assert np.max(np.abs(here.tau)) > 0.1
