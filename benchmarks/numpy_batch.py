@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pjnn_sym.fileio import quantized
+from pjnn_sym.ledger import quantized
 from pjnn_sym.numpy_reference import NumpyController
 from pjnn_sym.plan import rig_start
 
