@@ -12,6 +12,9 @@ in turn with the others (ratios of medians; the range beside):
   generated ``controller_step`` + ``plant_step_p``, Philox increments, per-path metrics), as
   this machine compiles it (``runner.compile_flags()``) and, its peer, the portable build
   (``runner.CFLAGS`` alone, without ``-mavx``): the same values, bit for bit;
+* **runner behind the certificate's rig** — ``run_chunk`` of 64 paths of the loop the
+  certificate runs (the design's encoders and estimator, two periods of delay, 20 ms of lag,
+  cart friction; 2x the noise), both builds;
 * **campaign, 1 and 2 local workers** — ``run_campaign`` on a Dask ``LocalCluster`` (time from
   the first task to the last result: the cluster's start-up is reported apart);
 * **floor** — the operations of ``controller_step`` and ``plant_step_p`` times the ns per
@@ -50,8 +53,8 @@ from numpy_batch import numpy_batch_loop
 from run import closed_loop_program
 
 from pjnn_sym import codegen, runner
-from pjnn_sym.campaign import CampaignSpec, run_campaign, setup
-from pjnn_sym.certify import certify
+from pjnn_sym.campaign import CampaignSpec, run_campaign, run_chunk, setup
+from pjnn_sym.certify import certify, measurement_of
 from pjnn_sym.pipeline import build
 from pjnn_sym.simulate import simulate
 from pjnn_sym.workflow import load_design
@@ -76,6 +79,15 @@ def runner_rate(prog, s, paths: int) -> float:
                              window=s.window, fall_angle=s.fall_angle)
     seconds = time.perf_counter() - start
     return float(block.column("steps").sum()) / seconds
+
+
+def rig_rate(prog, s) -> float:
+    """Path-steps per second of one chunk of the certificate's loop (``run_chunk``: 64 paths
+    behind the rig of ``s``), in this process."""
+    start = time.perf_counter()
+    result = run_chunk(prog, s, 0, 0, 64)
+    seconds = time.perf_counter() - start
+    return float(result["metrics"][:, 5].sum()) / seconds
 
 
 def campaign_rate(b, prog, spec, workers: int, work: Path) -> tuple[float, float]:
@@ -158,9 +170,18 @@ def main(argv=None) -> int:
     loop_steps = 400_000 if args.quick else 1_000_000
     portable = dataclasses.replace(prog, portable=True)
     runner.load(portable)
+    # the certificate's loop: encoders, estimator, two periods of delay, lag and friction
+    rigged = runner.artefact_program(codegen.generate(b), b, measurement_of(b))
+    rigged_portable = dataclasses.replace(rigged, portable=True)
+    env = b.design.envelope
+    rig_spec = CampaignSpec(paths=64, noise_scale=(2.0,), t_end=20.0, start=env.start,
+                            rig=env.rig)
+    rig_setup = setup(b, rig_spec)
+    for program in (rigged, rigged_portable):
+        runner.load(program)
     cart = build(load_design(HERE.parent / "designs" / "cart_pendulum.py"))
-    rates = {k: [] for k in ("loop", "runner", "portable", "w1", "w2", "casadi", "numpy",
-                             "floor")}
+    rates = {k: [] for k in ("loop", "runner", "portable", "rig", "rig_portable", "w1", "w2",
+                             "casadi", "numpy", "floor")}
     certificate = {"wall": [], "steps": 0}
     walls = {"w1": [], "w2": []}
     numpy_blocks = (64, 512, 4096)
@@ -171,6 +192,8 @@ def main(argv=None) -> int:
         rates["loop"].append(loop_steps / float(out.stdout.split()[0]))
         rates["runner"].append(runner_rate(prog, s, 100))
         rates["portable"].append(runner_rate(portable, s, 100))
+        rates["rig"].append(rig_rate(rigged, rig_setup))
+        rates["rig_portable"].append(rig_rate(rigged_portable, rig_setup))
         rates["floor"].append(1e9 / (ops * run_ns(calib_exe, 200_000) / calib_ops))
         for workers in (1, 2):
             rate, wall = campaign_rate(b, prog, spec, workers, work)
@@ -205,6 +228,10 @@ def main(argv=None) -> int:
              f"{spread(rates['runner'])} | {med['runner'] / med['loop']:.2f} |",
              f"| runner in process, portable build (CFLAGS alone) | "
              f"{spread(rates['portable'])} | {med['portable'] / med['loop']:.2f} |",
+             f"| runner behind the certificate's rig (64 paths; encoders, estimator, delay, lag, "
+             f"friction) | {spread(rates['rig'])} | {med['rig'] / med['loop']:.2f} |",
+             f"| the same, portable build | {spread(rates['rig_portable'])} | "
+             f"{med['rig_portable'] / med['loop']:.2f} |",
              f"| campaign, 1 local worker ({spec.paths} paths × {s.steps} steps) | "
              f"{spread(rates['w1'])} | {med['w1'] / med['loop']:.2f} |",
              f"| campaign, 2 local workers | {spread(rates['w2'])} | {med['w2'] / med['loop']:.2f} |",
@@ -219,7 +246,8 @@ def main(argv=None) -> int:
              f"Wall time of one campaign including the LocalCluster's start-up: 1 worker "
              f"{spread(walls['w1'])} s, 2 workers {spread(walls['w2'])} s.", "",
              f"The runner as this machine compiles it ({' '.join(runner.host_flags()) or 'no host flags'}"
-             f") runs {med['runner'] / med['portable']:.2f}× the portable build's path-steps/s.",
+             f") runs {med['runner'] / med['portable']:.2f}× the portable build's path-steps/s, "
+             f"{med['rig'] / med['rig_portable']:.2f}× behind the certificate's rig.",
              ""]
     if certificate["wall"]:
         wall = float(np.median(certificate["wall"]))

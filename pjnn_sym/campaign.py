@@ -542,6 +542,8 @@ def write_report(out: Path, b: Build, spec: CampaignSpec, table, prog) -> None:
              f"- controller: `{b.design.name}_controller_step` of the design's generated C "
              f"on `{b.design.name}_plant_step_p`, compiled (`gcc {' '.join(prog_flags())}`), "
              f"runner {prog.key}",
+             "- rig: " + ("none (an ideal actuator, no friction, no delay)" if spec.rig is None
+                          else spec.rig.describe(b.design.robot)),
              f"- grid: {len(spec.mismatch)} plant(s) × {len(spec.noise_scale)} noise multiple(s) "
              f"of the design's gains {list(b.design.controller.noise)}, {spec.paths} paths each "
              f"({spec.paths * len(rows)} in all), seed {spec.seed}",

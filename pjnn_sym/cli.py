@@ -14,14 +14,15 @@ import argparse
 import os
 import sys
 from collections.abc import Callable, Sequence
+from dataclasses import replace
 
 from . import __version__
 from .design import Design
 from .errors import PjnnSymError, RequirementError
 from .study import ABLATIONS, CONTROLLERS
-from .workflow import (campaign_spec, design_command, generate_command, inspect_design,
-                       load_design, plot_demo, run_campaign_design, run_design, run_simulation,
-                       run_urdf, simulation_command)
+from .workflow import (campaign_rig, campaign_spec, design_command, generate_command,
+                       inspect_design, load_design, parse_numbers, plot_demo, run_campaign_design,
+                       run_design, run_simulation, run_urdf, simulation_command)
 
 DESCRIPTION = ("Derive, verify and generate the C of a stochastic adaptive HONN controller for a "
                "manipulator whose last joint is passive, from a design script such as "
@@ -202,6 +203,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     camp.add_argument("--chunk", type=int, default=256, help="paths per task (default 256)")
     camp.add_argument("--out", required=True, help="campaign folder (resumed if it holds this "
                       "campaign)")
+    camp.add_argument("--rig", choices=("ideal", "design"), help="run behind a rig: 'design' "
+                      "is the one the design is certified on (its envelope's lag, friction, "
+                      "delay, jitter), 'ideal' none of them with one period of delay; the "
+                      "controller then reads the design's encoders and estimator, as in the "
+                      "certificate (default: no rig, the exact state)")
+    camp.add_argument("--lag", help="actuator time constants in s, one per actuated joint, "
+                      "e.g. 0.03 (on top of --rig; implies --rig ideal without it)")
+    camp.add_argument("--viscous", help="viscous friction per joint, e.g. 1,0 (N·s/m or "
+                      "N·m·s/rad)")
+    camp.add_argument("--coulomb", help="Coulomb friction per joint, e.g. 1,0 (N or N·m)")
+    camp.add_argument("--delay", type=int, help="periods of measurement delay")
+    camp.add_argument("--jitter", type=float, help="sample-time jitter, a fraction of dt")
     camp.add_argument("--quiet", action="store_true", help="no progress bar, no table")
     plot = _subcommand(commands, "plot-demo", "plot the CSV written by the generated C demo")
     plot.add_argument("design", help=DESIGN_HELP)
@@ -235,6 +248,11 @@ def _command(args) -> int:
         design = load_design(args.design)
         spec = campaign_spec(args.paths, args.mismatch, args.noise_scale, args.seed, args.t_end,
                              args.window, args.start)
+        options = {"lag": args.lag, "viscous": args.viscous, "coulomb": args.coulomb}
+        options = {key: parse_numbers(f"--{key}", text) for key, text in options.items()
+                   if text is not None}
+        options.update(delay=args.delay, jitter=args.jitter)
+        spec = replace(spec, rig=campaign_rig(design, args.rig, options))
         run_campaign_design(design, spec, args.out, args.engine, args.scheduler, args.workers,
                             args.chunk, progress=not args.quiet)
     elif args.command == "generate":

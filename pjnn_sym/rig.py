@@ -78,25 +78,26 @@ def _per_joint(name: str, value: object, count: int, names: tuple, unit: str) ->
     return tuple(float(v) for v in values)
 
 
-def make_rig(robot: Robot, options: Mapping) -> Rig:
+def make_rig(robot: Robot, options: Mapping, prefix: str = "envelope.") -> Rig:
     """The rig of ``options`` (the rig keys of ``envelope=``; see the module docstring), with
-    the defaults: no lag, the links' own friction, one period of delay, no jitter."""
+    the defaults: no lag, the links' own friction, one period of delay, no jitter. Errors name
+    ``prefix`` and the option (``--lag`` for the command line's)."""
     from .runner import check_delay
 
     n = robot.n
     names = robot.joint_names
-    lag = _per_joint("envelope.lag", options.get("lag", (0.0,) * (n - 1)), n - 1, names[:-1],
+    lag = _per_joint(f"{prefix}lag", options.get("lag", (0.0,) * (n - 1)), n - 1, names[:-1],
                      "s")
     if max(lag) > MAX_LAG:
-        raise ValidationError("envelope.lag", f"{list(lag)} s", f"time constants in [0, "
+        raise ValidationError(f"{prefix}lag", f"{list(lag)} s", f"time constants in [0, "
                               f"{MAX_LAG:g}] s, one per actuated joint")
-    viscous = _per_joint("envelope.viscous", options.get(
+    viscous = _per_joint(f"{prefix}viscous", options.get(
         "viscous", tuple(link.damping for link in robot.links)), n, names, "N s/m or N m s/rad")
-    coulomb = _per_joint("envelope.coulomb", options.get(
+    coulomb = _per_joint(f"{prefix}coulomb", options.get(
         "coulomb", tuple(link.friction for link in robot.links)), n, names, "N or N m")
-    delay = check_delay("envelope.delay", options.get("delay", 1))
-    jitter = validate.check_real("envelope.jitter", options.get("jitter", 0.0))
+    delay = check_delay(f"{prefix}delay", options.get("delay", 1))
+    jitter = validate.check_real(f"{prefix}jitter", options.get("jitter", 0.0))
     if not 0.0 <= jitter < MAX_JITTER:
-        raise ValidationError("envelope.jitter", f"{jitter!r}",
+        raise ValidationError(f"{prefix}jitter", f"{jitter!r}",
                               f"a fraction of dt in [0, {MAX_JITTER:g})")
     return Rig(lag, viscous, coulomb, delay, jitter)

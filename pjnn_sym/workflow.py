@@ -23,7 +23,7 @@ import sys
 import sysconfig
 import time
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
 
@@ -534,7 +534,7 @@ def _stage(quiet: bool, label: str):
         print(f"pjnn-sym: {label}: {time.perf_counter() - start:.1f} s", flush=True)
 
 
-def _numbers(option: str, text: str) -> tuple[float, ...]:
+def parse_numbers(option: str, text: str) -> tuple[float, ...]:
     """Comma-separated finite numbers (no empty fields) for the option named ``option``."""
     try:
         values = tuple(float(v) for v in text.split(","))
@@ -635,8 +635,8 @@ def run_simulation(design: Design, out: str | Path | None = None, seeds: int = 2
         chosen = tuple(dict.fromkeys(("honn",) + chosen + tuple(ABLATIONS)))
     scenario = Scenario(
         mismatch=parse_mismatch(mismatch, design.robot),
-        noise=None if noise is None else _numbers("--noise", noise), seeds=seeds,
-        starts=_numbers("--starts", starts), t_end=float(t_end), controllers=chosen,
+        noise=None if noise is None else parse_numbers("--noise", noise), seeds=seeds,
+        starts=parse_numbers("--starts", starts), t_end=float(t_end), controllers=chosen,
         window=evaluation_window(float(t_end)))
     if scenario.noise is not None:
         check_noise(scenario.noise, design.robot.n)
@@ -773,6 +773,36 @@ def campaign_spec(paths: int, mismatch: list[str] | tuple[str, ...] | None = Non
                         window=times, start=start)
 
 
+def campaign_rig(design: Design, rig: str | None = None, options: Mapping | None = None):
+    """The rig of ``pjnn-sym campaign --rig`` and its overrides, or None (the ideal loop).
+
+    Parameters
+    ----------
+    rig : {"ideal", "design"}, optional
+        ``design``: the rig the design is certified on (``envelope=``: its lag, friction,
+        delay and jitter); ``ideal``: no lag, no friction, no jitter, one period of delay.
+        Without ``rig`` and ``options``: None, the exact state on an ideal actuator.
+    options : mapping, optional
+        Overrides of the base rig's ``lag``, ``viscous``, ``coulomb``, ``delay``, ``jitter``
+        (a base of ``ideal`` where ``rig`` is None).
+    """
+    from .rig import RIG_OPTIONS, ideal_rig, make_rig
+
+    options = {key: value for key, value in (options or {}).items() if value is not None}
+    unknown = sorted(set(options) - set(RIG_OPTIONS))
+    if unknown:
+        raise ValidationError("rig options", f"{unknown}", f"some of {list(RIG_OPTIONS)}")
+    if rig is None and not options:
+        return None
+    if rig not in (None, "ideal", "design"):
+        raise ValidationError("--rig", f"{rig!r}", "'ideal' or 'design'")
+    base = design.envelope.rig if rig == "design" else ideal_rig(design.robot, 1)
+    merged = {"lag": base.lag, "viscous": base.viscous, "coulomb": base.coulomb,
+              "delay": base.delay, "jitter": base.jitter}
+    merged.update(options)
+    return make_rig(design.robot, merged, prefix="--")
+
+
 def run_campaign_design(design: Design, spec, out: str | Path, engine: str | None = None,
                         scheduler: str | None = None, workers: int | None = None,
                         chunk: int | None = None, progress: bool = True):
@@ -817,8 +847,15 @@ def run_campaign_design(design: Design, spec, out: str | Path, engine: str | Non
         if plant != "nominal":
             parse_mismatch(plant, design.robot)
     b, _ = build_into(design, Path("generated") / design.name)  # the C as generated there
+    prog = None
+    if spec.rig is not None:  # behind a rig, the controller sees what the certificate's does
+        from . import runner
+        from .certify import measurement_of
+
+        measurement = replace(measurement_of(b), delay=spec.rig.delay)
+        prog = runner.artefact_program(codegen.generate(b), b, measurement)
     result = run_campaign(b, spec, out, engine=engine, scheduler=scheduler,
-                          workers=workers, chunk=chunk, progress=progress)
+                          workers=workers, chunk=chunk, progress=progress, prog=prog)
     if progress:
         resumed = result.table.num_rows - result.ran
         print(f"wrote {result.out / 'paths.parquet'} ({result.table.num_rows} paths"

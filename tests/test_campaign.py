@@ -17,7 +17,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from conftest import ROOT, relative_error
-from pjnn_sym import runner
+from pjnn_sym import codegen, runner
 from pjnn_sym.campaign import (CampaignSpec, clopper_pearson_upper, columns, run_campaign,
                                setup, summary)
 from pjnn_sym.dynamics import derive
@@ -273,3 +273,47 @@ def test_cli_campaign_writes_the_folder(tmp_path):
                           "--out", str(tmp_path / "bad")], capture_output=True, text=True)
     assert bad.returncode == 2 and "--window" in bad.stderr and "Traceback" not in bad.stderr
     assert not (tmp_path / "bad").exists()
+    lag = subprocess.run([sys.executable, "-m", "pjnn_sym.cli", "campaign",
+                          str(ROOT / "designs" / f"{NAME}.py"), "--paths", "8", "--rig", "design",
+                          "--lag=-0.01", "--out", str(tmp_path / "lag")], capture_output=True,
+                         text=True)
+    assert lag.returncode == 2 and "--lag" in lag.stderr and "Traceback" not in lag.stderr
+    assert not (tmp_path / "lag").exists()
+
+
+def test_a_campaign_behind_the_rig_runs_the_certificates_loop(cart, tmp_path):
+    """``--rig design`` is the certificate's rig and measurement: the campaign's rows are the
+    certificate runner's paths, path for path; overrides change one option of the base; bad
+    values are refused naming the flag, before anything is written."""
+    from pjnn_sym.certify import _run, measurement_of
+    from pjnn_sym.workflow import campaign_rig, run_campaign_design
+
+    design = cart.design
+    assert campaign_rig(design) is None
+    assert campaign_rig(design, "design") == design.envelope.rig
+    lagged = campaign_rig(design, None, {"lag": (0.03,), "delay": None})
+    assert lagged.lag == (0.03,) and lagged.delay == 1 and lagged.viscous == (0.0, 0.0)
+    slower = campaign_rig(design, "design", {"lag": (0.04,)})
+    assert slower.lag == (0.04,) and slower.coulomb == design.envelope.rig.coulomb
+    for options, flag in (({"lag": (-0.01,)}, "--lag"), ({"delay": 99}, "--delay"),
+                          ({"jitter": 0.7}, "--jitter"), ({"coulomb": (1.0,)}, "--coulomb"),
+                          ({"friction": 1.0}, "rig options")):
+        with pytest.raises(ValidationError, match=flag):
+            campaign_rig(design, "design", options)
+    with pytest.raises(ValidationError, match="--rig"):
+        campaign_rig(design, "lab")
+    spec = dataclasses.replace(SPEC, paths=4, mismatch=("nominal",), noise_scale=(2.0,),
+                               rig=design.envelope.rig)
+    result = run_campaign_design(design, spec, tmp_path / "rig", engine="serial",
+                                 progress=False)
+    prog = runner.artefact_program(codegen.generate(cart), cart,
+                                   measurement_of(cart))
+    expected = _run(prog, setup(cart, spec), spec, "serial", None, False, NAME)[0]["metrics"]
+    rows = _frame(result.table)
+    np.testing.assert_array_equal(rows["rms"], expected[:, 2])
+    np.testing.assert_array_equal(rows["peak_effort"], expected[:, 3])
+    ideal = run_campaign(cart, dataclasses.replace(spec, rig=None), tmp_path / "ideal",
+                         engine="serial", progress=False)
+    assert np.all(_frame(ideal.table)["rms"] != rows["rms"])  # the rig is in the loop
+    report = (result.out / "report.md").read_text()
+    assert "- rig: cart lag 20 ms" in report and "2 period(s) of measurement delay" in report
