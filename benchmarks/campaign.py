@@ -103,8 +103,9 @@ def campaign_rate(b, prog, spec, workers: int, work: Path) -> tuple[float, float
 
 
 def certificate_steps(b, record: dict) -> float:
-    """The closed-loop periods a certificate ran: every point's paths over its horizon, the long
-    run and the margin probes (a fallen path stops early, so this is an upper bound)."""
+    """The closed-loop periods of a certificate's envelope paths and long run (a fallen path stops
+    early, so this is an upper bound; the margin probes, about 7e6 periods on the cart, are not
+    counted)."""
     dt = b.design.controller.dt
     steps = record["paths"] * record["requirements"]["horizon"] / dt
     long_run = record.get("long_run") or {}

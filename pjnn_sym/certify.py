@@ -216,8 +216,9 @@ def certify(b: Build, folder=None, progress: bool = False, engine: str | None = 
         "failures": failures,
         "artefact": {"file": f"{name}.c", "sha256": hashlib.sha256(c_file).hexdigest(),
                      "precision": "double (casadi_real = double); a float build is not certified",
-                     "functions": functions, "compiler": "gcc " + " ".join(runner.CFLAGS)
-                     + " (and -mavx on an x86-64 CPU with AVX: the same values)",
+                     "functions": functions, "compiler": "gcc " + " ".join(runner.CFLAGS),
+                     "host_flags": "-mavx added on an x86-64 CPU with AVX (the same values, "
+                                   "tests/test_runner.py)",
                      "runner": "pjnn_sym/templates/runner.c"},
         "measurement": {"resolution": list(measurement.resolution) or None,
                         "velocity": "estimator_step (as ctrl_step_q)" if measurement.estimator

@@ -97,10 +97,34 @@ class Program:
 
     @property
     def key(self) -> str:
-        digest = hashlib.sha256(repr(compile_flags(self.portable)).encode())
+        """The program: its sources and the portable :data:`CFLAGS`, the same on every machine
+        (what campaigns record and compare on resuming)."""
+        digest = hashlib.sha256(repr(CFLAGS).encode())
         for name, text in self.sources:
             digest.update(name.encode() + b"\0" + text.encode() + b"\0")
         return digest.hexdigest()[:24]
+
+    @property
+    def library_key(self) -> str:
+        """The compiled library's file name in the cache: the program, the flags this machine
+        compiles it with, its architecture and gcc's version (a cache shared between machines
+        never loads another machine's library)."""
+        digest = hashlib.sha256((self.key + repr(compile_flags(self.portable))
+                                 + repr(_toolchain())).encode())
+        return digest.hexdigest()[:24]
+
+
+@functools.lru_cache(maxsize=1)
+def _toolchain() -> tuple:
+    """This machine's architecture and gcc's version."""
+    import platform
+
+    try:
+        version = subprocess.run(["gcc", "-dumpfullversion", "-dumpversion"], capture_output=True,
+                                 text=True, timeout=60).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        version = ""
+    return platform.machine(), version
 
 
 @functools.lru_cache(maxsize=1)
@@ -109,8 +133,9 @@ def host_flags() -> tuple:
     ``-mavx`` on an x86-64 CPU with AVX (Linux, from ``/proc/cpuinfo``), else none.
 
     With AVX the scalar arithmetic is VEX-encoded, as glibc's own AVX/FMA paths of ``sin``,
-    ``exp`` and ``log`` are, which removes the SSE/AVX transition stalls around every libm call
-    (measured: 20 % fewer seconds per path-step on the cart's certificate, benchmarks/CAMPAIGN.md).
+    ``exp`` and ``log`` are, which avoids SSE/AVX transitions around libm calls. Measured on the
+    certificate's loop (encoders, estimator, rig) on one core, in interleaved runs: 1.15× the
+    portable build's speed; on the loop without the rig about 1.02× (benchmarks/CAMPAIGN.md).
     The operations and their rounding are the same (no contraction, ``-ffp-contract=off``), so
     the metrics are bit for bit those of the portable build (tests/test_runner.py); a certificate
     records :data:`CFLAGS`, which every machine shares.
@@ -246,7 +271,7 @@ def cache_dir() -> Path:
 
 def load(prog: Program) -> ctypes.CDLL:
     """The compiled library of ``prog`` (built once per machine, loaded once per process)."""
-    key = prog.key
+    key = prog.library_key
     if key in _LOADED:
         return _LOADED[key]
     folder = cache_dir() / "runner"

@@ -850,7 +850,14 @@ def run_campaign_design(design: Design, spec, out: str | Path, engine: str | Non
     prog = None
     if spec.rig is not None:  # behind a rig, the controller sees what the certificate's does
         from . import runner
+        from .campaign import check_friction
         from .certify import measurement_of
+
+        try:
+            check_friction(b, spec.rig)
+        except ValidationError as error:  # named after the command line's option
+            raise ValidationError("--coulomb" + error.field[len("envelope.coulomb"):],
+                                  error.problem, error.valid) from None
 
         measurement = replace(measurement_of(b), delay=spec.rig.delay)
         prog = runner.artefact_program(codegen.generate(b), b, measurement)

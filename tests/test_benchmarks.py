@@ -1,5 +1,6 @@
-"""The benchmarks are run by hand (``make bench-*``), not by the suite: this keeps them
-importable, every name they take from pjnn_sym still existing where they take it from."""
+"""The benchmarks are run by hand (``make bench-*``), not by the suite: this checks that every
+name they import from pjnn_sym (``from pjnn_sym.x import y``) still exists where they take it
+from. Attributes used through a module (``runner.CFLAGS``) are not checked."""
 
 from __future__ import annotations
 

@@ -317,3 +317,13 @@ def test_a_campaign_behind_the_rig_runs_the_certificates_loop(cart, tmp_path):
     assert np.all(_frame(ideal.table)["rms"] != rows["rms"])  # the rig is in the loop
     report = (result.out / "report.md").read_text()
     assert "- rig: cart lag 20 ms" in report and "2 period(s) of measurement delay" in report
+    later = dataclasses.replace(spec, rig=campaign_rig(design, "design", {"delay": 3}))
+    delayed = run_campaign_design(design, later, tmp_path / "delayed", engine="serial",
+                                  progress=False)
+    expected = _run(prog, setup(cart, later), later, "serial", None, False, NAME)[0]["metrics"]
+    np.testing.assert_array_equal(_frame(delayed.table)["rms"], expected[:, 2])
+    assert np.all(_frame(delayed.table)["rms"] != rows["rms"])  # the third period is in the loop
+    sticky = dataclasses.replace(spec, rig=campaign_rig(design, "design", {"coulomb": (1e3, 0.0)}))
+    with pytest.raises(ValidationError, match=r"--coulomb\[0\] \(cart\)"):
+        run_campaign_design(design, sticky, tmp_path / "sticky", engine="serial", progress=False)
+    assert not (tmp_path / "sticky").exists()
