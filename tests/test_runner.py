@@ -448,3 +448,35 @@ def test_the_host_flags_change_no_value(builds, monkeypatch, tmp_path, flags):
     for field in ("x", "tau", "metrics"):
         np.testing.assert_array_equal(getattr(here, field), getattr(there, field))
     assert np.max(np.abs(here.tau)) > 0.1
+
+
+@pytest.mark.parametrize("name", ["pendubot", "three_link_arm"])
+def test_the_host_flags_change_no_value_on_other_robots(builds, monkeypatch, tmp_path, name):
+    """As above on robots with more revolute joints (more of libm's sin and cos, other
+    generated code): this machine's build and the portable one give the same trajectories,
+    efforts and metrics bit for bit, behind a 20 ms lag on every actuated joint."""
+    import dataclasses
+
+    if not runner.host_flags():
+        pytest.skip("this CPU takes no host flags: its build is the portable one")
+    b = builds[name]
+    prog = runner.artefact_program(codegen.generate(b), b)
+    steps = 300
+    rig, dt, _, q_bd = _setup(b, steps)
+    p = _p(b.design.robot)
+    xc0 = b.controller.start_state(rig)
+    n_a = b.design.robot.n - 1
+
+    def run(program):
+        return runner.run_block(program, np.tile(rig, (2, 1)), xc0, p, seed=13, first_path=0,
+                                steps=steps, t0=0.0, dt=dt, q_bd=q_bd, window=(0, steps),
+                                fall_angle=1.0, scale=np.full(b.design.robot.n, 3.0),
+                                record=True, stop_on_fall=False, lag=[0.02] * n_a)
+
+    here = run(prog)
+    monkeypatch.setenv("PJNN_SYM_CACHE", str(tmp_path))
+    there = run(dataclasses.replace(prog, portable=True))
+    assert list(tmp_path.glob("runner/*.so"))
+    for field in ("x", "tau", "metrics"):
+        np.testing.assert_array_equal(getattr(here, field), getattr(there, field))
+    assert np.max(np.abs(here.tau)) > 0.01
