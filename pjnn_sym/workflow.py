@@ -797,8 +797,7 @@ def campaign_rig(design: Design, rig: str | None = None, options: Mapping | None
     if rig not in (None, "ideal", "design"):
         raise ValidationError("--rig", f"{rig!r}", "'ideal' or 'design'")
     base = design.envelope.rig if rig == "design" else ideal_rig(design.robot, 1)
-    merged = {"lag": base.lag, "viscous": base.viscous, "coulomb": base.coulomb,
-              "delay": base.delay, "jitter": base.jitter}
+    merged = {key: getattr(base, key) for key in RIG_OPTIONS}  # the Rig's own fields
     merged.update(options)
     return make_rig(design.robot, merged, prefix="--")
 
